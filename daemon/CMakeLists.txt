@@ -1,0 +1,7 @@
+# canyon_daemon: threads, queues, the estimator loop, publishers and systemd integration.
+file(GLOB canyon_daemon_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
+list(FILTER canyon_daemon_sources EXCLUDE REGEX ".*/main\\.cc$")
+if(canyon_daemon_sources)
+  add_library(canyon_daemon STATIC ${canyon_daemon_sources})
+  target_link_libraries(canyon_daemon PUBLIC canyon_drivers canyon_core)
+endif()

@@ -1,0 +1,20 @@
+# One GoogleTest executable per tests/unit/*_test.cc, registered with ctest.
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+file(GLOB canyon_unit_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*_test.cc)
+foreach(test_source ${canyon_unit_tests})
+  get_filename_component(test_name ${test_source} NAME_WE)
+  add_executable(${test_name} ${test_source})
+  target_link_libraries(${test_name} PRIVATE canyon_tools_lib canyon_drivers canyon_core
+                                             GTest::gtest GTest::gtest_main)
+  target_compile_definitions(${test_name} PRIVATE
+    CANYON_SHARED_DATA="${CANYON_SHARED_DATA}"
+    CANYON_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
+    CANYON_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endforeach()
+
+if(CANYON_BUILD_FUZZ)
+  add_subdirectory(fuzz)
+endif()

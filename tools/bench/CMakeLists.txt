@@ -1,0 +1,1 @@
+# Benchmarks (Google Benchmark) comparing canyon with RTKLIB in the same run.
