@@ -1,0 +1,29 @@
+// WGS84 geodesy: ECEF <-> geodetic, local ENU frames, azimuth/elevation and the Sagnac effect.
+#pragma once
+
+#include <Eigen/Core>
+
+namespace canyon::geo {
+
+// Geodetic coordinates are (lat_rad, lon_rad, h_m), WGS84 ellipsoidal height.
+Eigen::Vector3d ecef_to_llh(const Eigen::Vector3d& ecef_m);
+Eigen::Vector3d llh_to_ecef(const Eigen::Vector3d& llh);
+
+// R such that enu = R * (ecef - ecef_ref), for the ENU frame at (lat_rad, lon_rad).
+Eigen::Matrix3d ecef_to_enu_rotation(double lat_rad, double lon_rad);
+Eigen::Vector3d ecef_to_enu(const Eigen::Vector3d& ecef_m, const Eigen::Vector3d& ref_ecef_m);
+
+struct AzEl {
+  double az_rad = 0.0;  // from north, clockwise, [0, 2pi)
+  double el_rad = 0.0;  // above the local horizon (ellipsoid normal)
+};
+AzEl azimuth_elevation(const Eigen::Vector3d& rcv_ecef_m, const Eigen::Vector3d& sat_ecef_m);
+
+// Range correction for the Earth's rotation during signal transit (IS-GPS-200 20.3.3.4.3.4):
+// omega_e * (x_s * y_r - y_s * x_r) / c, in metres, to add to the geometric range.
+double sagnac_correction_m(const Eigen::Vector3d& sat_ecef_m, const Eigen::Vector3d& rcv_ecef_m);
+
+// Geometric range plus the Sagnac correction.
+double geometric_range_m(const Eigen::Vector3d& sat_ecef_m, const Eigen::Vector3d& rcv_ecef_m);
+
+}  // namespace canyon::geo
