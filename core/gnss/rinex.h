@@ -1,0 +1,72 @@
+// RINEX 2.10/2.11/3.02-3.05 observation and navigation readers (pure: they parse text).
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "core/common/result.h"
+#include "core/gnss/types.h"
+
+namespace canyon {
+
+struct RinexObsHeader {
+  double version = 0.0;
+  char system = 'M';                     // file system letter (G R E C J S M)
+  // Observation types per system letter, as written in the file, mapped to RINEX 3 codes
+  // ("C1C", "L2I", ...; RINEX 2 "C1"/"P2" mapped to "C1C"/"C2P" etc.). Index = system letter.
+  std::array<std::vector<std::string>, 128> obs_types{};
+  Eigen::Vector3d approx_pos_m = Eigen::Vector3d::Zero();  // zero when absent/unknown
+  Eigen::Vector3d antenna_delta_hen_m = Eigen::Vector3d::Zero();
+  TimeSystem time_system = TimeSystem::kGpst;
+  double interval_s = 0.0;
+  std::string marker_name;
+  std::string receiver_type;
+  std::vector<std::pair<int, int>> glonass_slots;  // (slot, frequency channel)
+  int leap_seconds = -1;
+  int header_lines = 0;
+};
+
+// Streaming observation reader over a whole file's text (the text must outlive the reader).
+// Signals with the same 2-character code are grouped in one SignalObs; BeiDou B1I is always
+// stored as band 2 ("2I") whether the file calls it C2I or C1I.
+class RinexObsReader {
+ public:
+  // Parses the header; an error names the file, the line and the reason (e.g. CRINEX).
+  static Result<RinexObsReader> open(std::string_view text, std::string file_name);
+
+  const RinexObsHeader& header() const { return header_; }
+  // Reads the next observation epoch (event records are skipped, counted in warnings).
+  // Returns false at end of file; an unrecoverable syntax error is an Error naming file:line.
+  Result<bool> next(ObsEpoch* epoch);
+  // Recoverable problems met so far (file:line: reason), e.g. a junk epoch line skipped.
+  const std::vector<std::string>& warnings() const { return warnings_; }
+
+ private:
+  RinexObsReader() = default;
+  std::string_view text_;
+  std::string file_name_;
+  std::size_t pos_ = 0;
+  int line_no_ = 0;
+  RinexObsHeader header_;
+  std::vector<std::string> warnings_;
+  friend struct RinexObsReaderAccess;
+};
+
+struct RinexObsFile {
+  RinexObsHeader header;
+  std::vector<ObsEpoch> epochs;
+  std::vector<std::string> warnings;
+};
+Result<RinexObsFile> parse_rinex_obs(std::string_view text, std::string file_name);
+
+// Navigation files: RINEX 2 GPS (.n), GLONASS (.g), Galileo (.e/.l), BDS (.b/.f), QZSS (.q),
+// RINEX 3 mixed or per-system. A meteorological file is an Error saying so.
+Result<NavData> parse_rinex_nav(std::string_view text, std::string file_name);
+
+// Appends `from` into `into` (header iono/leap seconds fill in when missing).
+void merge_nav(NavData* into, const NavData& from);
+
+}  // namespace canyon
