@@ -1,8 +1,9 @@
 // GNSS time as int64 nanoseconds since the GPS epoch, with conversions between time scales.
 #pragma once
 
-#include <cstdint>
 #include <compare>
+#include <cstdint>
+#include <string>
 
 namespace canyon {
 
@@ -58,11 +59,26 @@ void to_bdt_week_sow(GnssTime t_gpst, int* bdt_week, double* sow_s);
 
 // Galileo week (GST, same epoch offset as GPS week 1024 roll-free numbering) <-> GPST.
 // GST week = GPS week - 1024 in the ICD numbering; RINEX carries GAL weeks aligned with GPS weeks.
+// GST week 0 starts 1999-08-22 00:00:00 GPST; GST is steered to GPST (offset broadcast, ~ns).
+GnssTime from_gst_week_tow(int gst_week, double tow_s);
+void to_gst_week_tow(GnssTime t_gpst, int* gst_week, double* tow_s);
+
+// UTC as nanoseconds since 1980-01-06 00:00:00 on the UTC scale (no leap seconds counted).
+// During an inserted leap second (23:59:60) the UTC count repeats the next second's first
+// instants; to_calendar(..., kUtc) shows such instants as second 60 instead.
+std::int64_t gpst_to_utc_ns(GnssTime t_gpst);
+GnssTime utc_ns_to_gpst(std::int64_t utc_ns_since_gps_epoch);
+
+// ISO 8601 "YYYY-MM-DDThh:mm:ss.fff" on `system`'s scale, `decimals` (0..9) digits of second
+// (truncated, so a printed time never lies in the future of the instant).
+std::string to_iso_string(GnssTime t_gpst, TimeSystem system, int decimals = 3);
 
 // Day of year (1-based) of the calendar date.
 int day_of_year(int year, int month, int day);
 
 // Resolves a GPS week that was transmitted modulo 1024 against a reference week (nearest).
 int resolve_week_rollover(int week_mod_1024, int reference_week);
+// Same for any modulus (8192 for 13-bit GPS CNAV / BDS weeks); ties resolve to the later week.
+int resolve_week_modulo(int week_mod, int modulus, int reference_week);
 
 }  // namespace canyon
