@@ -12,7 +12,7 @@ packages=(
   zlib1g-dev libserialport-dev libpcap-dev libsystemd-dev cyclonedds-dev cyclonedds-tools
   libopencv-dev libyaml-cpp-dev libspdlog-dev libfmt-dev libcli11-dev libreaderwriterqueue-dev
   # tests and benchmarks
-  libgtest-dev libgmock-dev libbenchmark-dev rtklib can-utils systemd
+  libgtest-dev libgmock-dev libbenchmark-dev rtklib can-utils systemd python3-numpy
 )
 
 sudo_cmd=()
