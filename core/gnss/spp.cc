@@ -1,0 +1,950 @@
+// Robust single-point positioning: iterated WLS with IRLS M-estimation, residual FDE and Doppler
+// velocity, as the "wls" estimator stage.
+#include "core/gnss/spp.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <numbers>
+
+#include "core/geo/geodesy.h"
+#include "core/gnss/atmosphere.h"
+#include "core/gnss/constants.h"
+
+namespace canyon {
+namespace {
+
+constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
+constexpr double kMadToSigma = 1.4826;
+// A satellite whose robust factor fell below this is reported as kDownweighted; smaller
+// reductions are the M-estimator's ordinary trimming of inliers.
+constexpr double kDownweightedFactor = 0.5;
+// Below this 1 - h the residual has no redundancy (e.g. the only satellite of a constellation,
+// which fixes its own clock): it cannot be tested, so it is never standardised or excluded.
+constexpr double kMinRedundancy = 1e-6;
+// Reciprocal condition number below which the normal matrix is taken as singular.
+constexpr double kMinRcond = 1e-12;
+
+bool check_range(const char* key, double value, double min, double max, const char* unit,
+                 std::string* error) {
+  if (value >= min && value <= max) return true;
+  if (error != nullptr) {
+    char buf[160];
+    std::snprintf(buf, sizeof(buf), "%s: %g outside [%g, %g] %s", key, value, min, max, unit);
+    *error = buf;
+  }
+  return false;
+}
+
+// Clock column (0-based, after x y z) of a constellation; -1 when SPP does not handle it.
+int clock_index(Constellation c) {
+  switch (c) {
+    case Constellation::kGps:
+    case Constellation::kQzss:
+      return 0;
+    case Constellation::kGlonass:
+      return 1;
+    case Constellation::kGalileo:
+      return 2;
+    case Constellation::kBeidou:
+      return 3;
+    default:
+      return -1;
+  }
+}
+
+bool system_enabled(const SppOptions& o, Constellation c) {
+  switch (c) {
+    case Constellation::kGps:
+      return o.use_gps;
+    case Constellation::kGlonass:
+      return o.use_glonass;
+    case Constellation::kGalileo:
+      return o.use_galileo;
+    case Constellation::kBeidou:
+      return o.use_beidou;
+    case Constellation::kQzss:
+      return o.use_qzss;
+    default:
+      return false;
+  }
+}
+
+// The primary signal: L1 C/A-band for GPS/QZS/GAL/GLO, B1I (stored as band 2) for BDS; the first
+// such signal with a pseudorange. Null when none.
+const SignalObs* primary_signal(const SatObs& s) {
+  const int band = s.sat.sys == Constellation::kBeidou ? 2 : 1;
+  for (int i = 0; i < s.n_signals && i < kMaxSignalsPerSat; ++i) {
+    const SignalObs& sig = s.signals[i];
+    if (sig.band == band && std::isfinite(sig.pseudorange_m) && sig.pseudorange_m > 0.0) {
+      return &sig;
+    }
+  }
+  return nullptr;
+}
+
+double robust_factor(RobustLoss loss, double z, double k) {
+  const double a = std::fabs(z);
+  switch (loss) {
+    case RobustLoss::kNone:
+      return 1.0;
+    case RobustLoss::kHuber:
+      return a <= k ? 1.0 : k / a;
+    case RobustLoss::kCauchy:
+      return 1.0 / (1.0 + (z / k) * (z / k));
+  }
+  return 1.0;
+}
+
+// Median of the first n values, reordering them (n small; nth_element allocates nothing).
+double median_inplace(double* v, int n) {
+  if (n <= 0) return 0.0;
+  std::nth_element(v, v + n / 2, v + n);
+  const double hi = v[n / 2];
+  if (n % 2 == 1) return hi;
+  return 0.5 * (hi + *std::max_element(v, v + n / 2));
+}
+
+// Regularised lower incomplete gamma P(a, x) (Numerical Recipes 6.2: series below a + 1,
+// Lentz continued fraction above).
+double gamma_p(double a, double x) {
+  if (x <= 0.0) return 0.0;
+  const double gln = std::lgamma(a);
+  if (x < a + 1.0) {
+    double ap = a, sum = 1.0 / a, del = sum;
+    for (int n = 0; n < 500; ++n) {
+      ap += 1.0;
+      del *= x / ap;
+      sum += del;
+      if (std::fabs(del) < std::fabs(sum) * 1e-15) break;
+    }
+    return sum * std::exp(-x + a * std::log(x) - gln);
+  }
+  constexpr double kTiny = 1e-300;
+  double b = x + 1.0 - a, c = 1.0 / kTiny, d = 1.0 / b, h = d;
+  for (int i = 1; i < 500; ++i) {
+    const double an = -i * (i - a);
+    b += 2.0;
+    d = an * d + b;
+    if (std::fabs(d) < kTiny) d = kTiny;
+    c = b + an / c;
+    if (std::fabs(c) < kTiny) c = kTiny;
+    d = 1.0 / d;
+    const double del = d * c;
+    h *= del;
+    if (std::fabs(del - 1.0) < 1e-15) break;
+  }
+  return 1.0 - std::exp(-x + a * std::log(x) - gln) * h;
+}
+
+// Chi-square quantile: x with P(dof/2, x/2) = p, by bisection (run once per dof at construction).
+double chi2_inverse(double p, int dof) {
+  double lo = 0.0, hi = std::max(10.0, 10.0 * dof);
+  while (gamma_p(0.5 * dof, 0.5 * hi) < p) hi *= 2.0;
+  for (int i = 0; i < 200; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (gamma_p(0.5 * dof, 0.5 * mid) < p ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+}  // namespace
+
+std::string_view to_string(RobustLoss loss) {
+  switch (loss) {
+    case RobustLoss::kNone:
+      return "none";
+    case RobustLoss::kHuber:
+      return "huber";
+    case RobustLoss::kCauchy:
+      return "cauchy";
+  }
+  return "unknown";
+}
+
+bool SppOptions::is_valid(std::string* error) const {
+  if (!weighting.is_valid(error)) {
+    if (error != nullptr) *error = "weighting." + *error;
+    return false;
+  }
+  if (!use_gps && !use_glonass && !use_galileo && !use_beidou && !use_qzss) {
+    if (error != nullptr) *error = "use_*: no constellation enabled";
+    return false;
+  }
+  if (robust_loss != RobustLoss::kNone && robust_loss != RobustLoss::kHuber &&
+      robust_loss != RobustLoss::kCauchy) {
+    if (error != nullptr) *error = "robust_loss: unknown loss";
+    return false;
+  }
+  return check_range("elevation_mask_rad", elevation_mask_rad, 0.0, 1.4, "rad", error) &&
+         check_range("cn0_mask_dbhz", cn0_mask_dbhz, 0.0, 60.0, "dB-Hz", error) &&
+         check_range("robust_threshold", robust_threshold, 0.5, 20.0, "sigma", error) &&
+         check_range("robust_max_iterations", robust_max_iterations, 1, 100, "", error) &&
+         check_range("fde_false_alarm", fde_false_alarm, 1e-9, 0.2, "", error) &&
+         check_range("fde_local_threshold", fde_local_threshold, 1.0, 100.0, "sigma", error) &&
+         check_range("fde_max_exclusions", fde_max_exclusions, 0, 64, "", error) &&
+         check_range("max_iterations", max_iterations, 2, 100, "", error) &&
+         check_range("convergence_m", convergence_m, 1e-8, 1.0, "m", error) &&
+         check_range("doppler_zenith_sigma_m_s", doppler_zenith_sigma_m_s, 1e-4, 100.0, "m/s",
+                     error) &&
+         check_range("max_prediction_age_s", max_prediction_age_s, 0.0, 3600.0, "s", error) &&
+         check_range("prediction_sigma_m", prediction_sigma_m, 0.1, 1e4, "m", error);
+}
+
+WlsStage::WlsStage(const SppOptions& options) : options_(options) {
+  // A satellite appears at most once per epoch, so kMaxSatIndex bounds the candidates.
+  cand_.reserve(kMaxSatIndex);
+  for (int dof = 1; dof < static_cast<int>(chi2_table_.size()); ++dof) {
+    chi2_table_[dof] = chi2_inverse(1.0 - options_.fde_false_alarm, dof);
+  }
+}
+
+void WlsStage::reset() {
+  have_prev_ = false;
+  prev_has_vel_ = false;
+  prev_clock_m_.fill(0.0);
+}
+
+void WlsStage::set_initial_position(const Eigen::Vector3d& ecef_m) { initial_pos_m_ = ecef_m; }
+
+double WlsStage::chi2_quantile(int dof) const {
+  if (dof <= 0) return 0.0;
+  if (dof < static_cast<int>(chi2_table_.size())) return chi2_table_[dof];
+  // Wilson-Hilferty beyond the table (never reached with a few dozen satellites).
+  const double last = static_cast<double>(chi2_table_.size() - 1);
+  const double z = std::cbrt(chi2_table_.back() / last) - 1.0 + 2.0 / (9.0 * last);
+  const double s = std::sqrt(2.0 / (9.0 * last));
+  const double zq = z / s;
+  const double t = 1.0 - 2.0 / (9.0 * dof) + zq * std::sqrt(2.0 / (9.0 * dof));
+  return dof * t * t * t;
+}
+
+void WlsStage::linearise(const EpochContext& ctx) {
+  const Eigen::Vector3d pos = x_.head<3>();
+  const Eigen::Vector3d llh = geo::ecef_to_llh(pos);
+  // Masks and atmosphere only mean something once the iterate is near the Earth's surface.
+  const bool near_surface = pos.norm() > 6.0e6 && llh.z() > -1.0e4 && llh.z() < 1.0e5;
+  const EphemerisStore& eph = *ctx.ephemerides;
+  const GnssTime t = ctx.rover->t;
+  for (Candidate& c : cand_) {
+    const Eigen::Vector3d d = c.st.pos_m - pos;
+    const double r = d.norm();
+    c.los = d / r;
+    const double range_m = geo::geometric_range_m(c.st.pos_m, pos);
+    double iono_m = 0.0, tropo_m = 0.0, iono_var_m2 = 0.0, tropo_var_m2 = 0.0;
+    if (near_surface) {
+      const geo::AzEl ae = geo::azimuth_elevation(pos, c.st.pos_m);
+      c.el_rad = ae.el_rad;
+      c.az_rad = ae.az_rad;
+      c.masked = c.el_rad < options_.elevation_mask_rad;
+      if (options_.iono_correction) {
+        const KlobucharParams& gps = eph.gps_iono();
+        const KlobucharParams& bds = eph.bds_iono();
+        if (c.sat.sys == Constellation::kBeidou && bds.valid) {
+          iono_m = kSpeedOfLight_m_s *
+                   klobuchar_bds_delay_s(bds, t, llh.x(), llh.y(), c.az_rad, c.el_rad) *
+                   iono_frequency_scale(kFreqB1I_hz, c.freq_hz);
+          iono_var_m2 = iono_variance_m2(iono_m);
+        } else if (gps.valid) {
+          iono_m = kSpeedOfLight_m_s *
+                   klobuchar_gps_delay_s(gps, t, llh.x(), llh.y(), c.az_rad, c.el_rad) *
+                   iono_frequency_scale(kFreqL1_hz, c.freq_hz);
+          iono_var_m2 = iono_variance_m2(iono_m);
+        } else {
+          iono_var_m2 = kIonoUnmodelledSigma_m * kIonoUnmodelledSigma_m;
+        }
+      } else {
+        iono_var_m2 = kIonoUnmodelledSigma_m * kIonoUnmodelledSigma_m;
+      }
+      if (options_.tropo_correction) {
+        tropo_m = saastamoinen_delay_m(llh.x(), llh.z(), c.el_rad);
+        tropo_var_m2 = tropo_variance_m2(c.el_rad);
+      }
+    } else {
+      c.el_rad = std::numbers::pi / 2.0;
+      c.az_rad = 0.0;
+      c.masked = false;
+    }
+    c.var_m2 = pseudorange_variance_m2(options_.weighting, c.el_rad, c.cn0_dbhz);
+    if (options_.use_model_variances) c.var_m2 += c.st.variance_m2 + iono_var_m2 + tropo_var_m2;
+    const double model_m = range_m + x_(3 + c.clock) - kSpeedOfLight_m_s * c.st.clock_bias_s +
+                           c.tgd_m + iono_m + tropo_m;
+    c.residual_m = c.pr_m - model_m;
+  }
+}
+
+void WlsStage::normal_equations(Matrix* n, Vector* b, int* rows, int* unknowns) const {
+  n->setZero();
+  b->setZero();
+  std::array<bool, kMaxClocks> used{};
+  int m = 0;
+  for (const Candidate& c : cand_) {
+    if (!c.active()) continue;
+    const double w = c.weight();
+    if (!(w > 0.0)) continue;
+    Eigen::Matrix<double, kMaxUnknowns, 1> h = Vector::Zero();
+    h.head<3>() = -c.los;
+    h(3 + c.clock) = 1.0;
+    n->noalias() += w * h * h.transpose();
+    *b += w * h * c.residual_m;
+    used[c.clock] = true;
+    ++m;
+  }
+  int k = 3;
+  for (int j = 0; j < kMaxClocks; ++j) {
+    if (used[j]) {
+      ++k;
+    } else {
+      (*n)(3 + j, 3 + j) = 1.0;  // absent clock: identity row keeps N invertible, update 0
+    }
+  }
+  *rows = m;
+  *unknowns = k;
+}
+
+bool WlsStage::gauss_newton(const EpochContext& ctx, int* iterations, SolutionStatus* status) {
+  Matrix n;
+  Vector b;
+  for (int it = 0; it < options_.max_iterations; ++it) {
+    linearise(ctx);
+    int rows = 0, unknowns = 0;
+    normal_equations(&n, &b, &rows, &unknowns);
+    ++*iterations;
+    if (rows < unknowns) {
+      *status = SolutionStatus::kTooFewSignals;
+      return false;
+    }
+    Eigen::LDLT<Matrix> ldlt(n);
+    if (ldlt.info() != Eigen::Success || !ldlt.isPositive() || ldlt.rcond() < kMinRcond) {
+      *status = SolutionStatus::kSingular;
+      return false;
+    }
+    const Vector dx = ldlt.solve(b);
+    x_ += dx;
+    if (!x_.allFinite()) {
+      *status = SolutionStatus::kSingular;
+      return false;
+    }
+    if (dx.norm() < options_.convergence_m) {
+      // Final linearisation at the solution, so residuals and weights describe it.
+      linearise(ctx);
+      normal_equations(&n, &b, &rows, &unknowns);
+      if (rows < unknowns) {
+        *status = SolutionStatus::kTooFewSignals;
+        return false;
+      }
+      Eigen::LDLT<Matrix> final_ldlt(n);
+      if (final_ldlt.info() != Eigen::Success || !final_ldlt.isPositive() ||
+          final_ldlt.rcond() < kMinRcond) {
+        *status = SolutionStatus::kSingular;
+        return false;
+      }
+      n_inv_ = final_ldlt.solve(Matrix::Identity());
+      clock_used_.fill(false);
+      for (const Candidate& c : cand_) {
+        if (c.active() && c.weight() > 0.0) clock_used_[c.clock] = true;
+      }
+      *status = SolutionStatus::kOk;
+      return true;
+    }
+  }
+  *status = SolutionStatus::kNotConverged;
+  return false;
+}
+
+double WlsStage::standardise() {
+  // Scratch for the median: the candidates' own storage is reused through std_residual copies.
+  std::array<double, kMaxSatIndex> abs_u;
+  int n = 0;
+  for (Candidate& c : cand_) {
+    c.leverage = 0.0;
+    c.std_residual = 0.0;
+    if (!c.active()) continue;
+    Vector h = Vector::Zero();
+    h.head<3>() = -c.los;
+    h(3 + c.clock) = 1.0;
+    const double w = c.weight();
+    c.leverage = w * h.dot(n_inv_ * h);
+    const double redundancy = 1.0 - c.leverage;
+    if (redundancy < kMinRedundancy) continue;
+    // Standardised with the model (not the robust) weight, so the M-estimator's own down-weighting
+    // does not hide an outlier from the next re-weighting or from FDE.
+    c.std_residual = c.residual_m / std::sqrt(c.var_m2 / c.aiding_scale * redundancy);
+    abs_u[n++] = std::fabs(c.std_residual);
+  }
+  // The a-priori model is the floor: the robust scale only grows when the whole epoch is noisier
+  // than modelled (urban multipath), so outliers are judged against the bulk of the satellites.
+  return std::max(1.0, kMadToSigma * median_inplace(abs_u.data(), n));
+}
+
+bool WlsStage::robust_reweight(double scale) {
+  standardise();
+  double max_change = 0.0;
+  for (Candidate& c : cand_) {
+    if (!c.active()) continue;
+    const double f = c.leverage >= 1.0 - kMinRedundancy
+                         ? 1.0
+                         : robust_factor(options_.robust_loss, c.std_residual / scale,
+                                         options_.robust_threshold);
+    // Floor keeps N well conditioned when Cauchy sends a weight towards 0.
+    const double f_floored = std::max(f, 1e-6);
+    max_change = std::max(max_change, std::fabs(f_floored - c.robust));
+    c.robust = f_floored;
+  }
+  return max_change < 1e-3;
+}
+
+double WlsStage::robust_cost(double scale) const {
+  const double k = options_.robust_threshold;
+  double cost = 0.0;
+  for (const Candidate& c : cand_) {
+    if (c.excluded) continue;
+    // A masked satellite costs as much as a gross outlier, so a start cannot win by pushing
+    // satellites below the mask.
+    const double z =
+        c.masked ? 10.0 * k : c.residual_m / std::sqrt(c.var_m2 / c.aiding_scale) / scale;
+    const double a = std::fabs(z);
+    cost += options_.robust_loss == RobustLoss::kHuber
+                ? (a <= k ? 0.5 * z * z : k * a - 0.5 * k * k)
+                : 0.5 * k * k * std::log1p((z / k) * (z / k));
+  }
+  return cost;
+}
+
+int WlsStage::collect_rows(std::array<Vector, kMaxSatIndex>* a, std::array<double, kMaxSatIndex>* y,
+                           std::array<int, kMaxSatIndex>* which) const {
+  int n = 0;
+  for (int i = 0; i < static_cast<int>(cand_.size()); ++i) {
+    const Candidate& c = cand_[i];
+    if (!c.active()) continue;
+    const double sw = std::sqrt(c.aiding_scale / c.var_m2);
+    Vector h = Vector::Zero();
+    h.head<3>() = -c.los * sw;
+    h(3 + c.clock) = sw;
+    (*a)[n] = h;
+    (*y)[n] = c.residual_m * sw;
+    (*which)[n] = i;
+    ++n;
+  }
+  return n;
+}
+
+bool WlsStage::lmeds_start(Vector* x_start, double* scale) {
+  // Least median of squares over minimal subsets (Rousseeuw & Leroy 1987), in the model
+  // linearised at the least-squares fix: its 50 % breakdown point gives the IRLS a start and a
+  // scale that a group of NLOS satellites pulling together cannot corrupt, as they do the LS fit.
+  const int n = collect_rows(&rows_a_, &rows_y_, &rows_idx_);
+  int p = 3;
+  std::array<bool, kMaxClocks> present{};
+  for (int r = 0; r < n; ++r) present[cand_[rows_idx_[r]].clock] = true;
+  for (bool b : present) p += b ? 1 : 0;
+  if (n < p + 2) return false;  // nothing to be robust with
+  // Deterministic subsets: a fixed-seed splitmix64 stream restarted every epoch.
+  std::uint64_t state = 0x9E3779B97F4A7C15ull;
+  auto next = [&state]() {
+    std::uint64_t z = (state += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+  };
+  double best = std::numeric_limits<double>::infinity();
+  Vector best_dx = Vector::Zero();
+  std::array<int, kMaxUnknowns> pick{};
+  std::array<double, kMaxSatIndex> r2;
+  for (int trial = 0; trial < kLmedsTrials; ++trial) {
+    int got = 0;
+    while (got < p) {
+      const int r = static_cast<int>(next() % static_cast<std::uint64_t>(n));
+      if (std::find(pick.begin(), pick.begin() + got, r) == pick.begin() + got) pick[got++] = r;
+    }
+    Matrix nm = Matrix::Zero();
+    Vector b = Vector::Zero();
+    for (int j = 0; j < p; ++j) {
+      nm.noalias() += rows_a_[pick[j]] * rows_a_[pick[j]].transpose();
+      b += rows_a_[pick[j]] * rows_y_[pick[j]];
+    }
+    for (int j = 0; j < kMaxClocks; ++j) {
+      if (nm(3 + j, 3 + j) == 0.0) nm(3 + j, 3 + j) = 1.0;
+    }
+    Eigen::LDLT<Matrix> ldlt(nm);
+    // Subsets missing a constellation or with near-degenerate geometry say nothing.
+    if (ldlt.info() != Eigen::Success || !ldlt.isPositive() || ldlt.rcond() < 1e-9) continue;
+    // A present clock with no row in the subset is left undetermined (its identity row).
+    bool covers = true;
+    for (int j = 0; j < kMaxClocks && covers; ++j) {
+      if (!present[j]) continue;
+      bool any = false;
+      for (int k = 0; k < p; ++k) any = any || cand_[rows_idx_[pick[k]]].clock == j;
+      covers = any;
+    }
+    if (!covers) continue;
+    const Vector dx = ldlt.solve(b);
+    for (int r = 0; r < n; ++r) {
+      const double e = rows_y_[r] - rows_a_[r].dot(dx);
+      r2[r] = e * e;
+    }
+    const double med = median_inplace(r2.data(), n);
+    if (med < best) {
+      best = med;
+      best_dx = dx;
+    }
+  }
+  if (!std::isfinite(best)) return false;
+  *x_start = x_ + best_dx;
+  // Rousseeuw & Leroy's finite-sample correction of the LMedS scale.
+  *scale = kMadToSigma * (1.0 + 5.0 / (n - p)) * std::sqrt(best);
+  return true;
+}
+
+bool WlsStage::irls(const EpochContext& ctx, int* iterations, SolutionStatus* status) {
+  for (int r = 0; r < options_.robust_max_iterations; ++r) {
+    if (!gauss_newton(ctx, iterations, status)) return false;
+    if (robust_reweight(scale_)) break;
+  }
+  return true;
+}
+
+bool WlsStage::robust_solve(const EpochContext& ctx, int* iterations, SolutionStatus* status) {
+  // Starts: the LS fix, the LMedS fix and the previous fix propagated with its velocity; each is
+  // refined by IRLS with one fixed scale and the lowest robust cost wins.
+  for (Candidate& c : cand_) c.robust = 1.0;
+  const Vector x_ls = x_;
+  const double mad_scale = standardise();
+  std::array<Vector, 3> starts;
+  int n_starts = 0;
+  starts[n_starts++] = x_ls;
+  Vector x_lmeds;
+  double lmeds_scale = 0.0;
+  if (lmeds_start(&x_lmeds, &lmeds_scale)) {
+    starts[n_starts++] = x_lmeds;
+    scale_ = std::max(1.0, lmeds_scale);
+  } else {
+    scale_ = mad_scale;
+  }
+  if (have_prediction_) {
+    // Position from the prediction; each clock from the median of the residuals it leaves.
+    const Eigen::Vector3d dpos = predicted_pos_m_ - x_ls.head<3>();
+    Vector x = x_ls;
+    x.head<3>() = predicted_pos_m_;
+    std::array<double, kMaxSatIndex> e;
+    for (int j = 0; j < kMaxClocks; ++j) {
+      int m = 0;
+      for (const Candidate& c : cand_) {
+        if (c.active() && c.clock == j) e[m++] = c.residual_m + c.los.dot(dpos);
+      }
+      if (m > 0) x(3 + j) += median_inplace(e.data(), m);
+    }
+    starts[n_starts++] = x;
+  }
+  double best_cost = std::numeric_limits<double>::infinity();
+  Vector best_x = x_ls;
+  bool found = false;
+  for (int si = 0; si < n_starts; ++si) {
+    x_ = starts[si];
+    for (Candidate& c : cand_) c.robust = 1.0;
+    linearise(ctx);
+    robust_reweight(scale_);
+    if (!irls(ctx, iterations, status)) continue;
+    double cost = robust_cost(scale_);
+    if (have_prediction_) {
+      // Sanity check against the previous fix moved by its Doppler velocity: among local minima
+      // tens of metres apart (two satellite groups that each fit), prefer the one the vehicle can
+      // have reached. Soft, so a wrong previous fix cannot lock the solution.
+      const double d2 = (x_.head<3>() - predicted_pos_m_).squaredNorm();
+      cost += 0.5 * d2 / (options_.prediction_sigma_m * options_.prediction_sigma_m);
+    }
+    if (cost < best_cost) {
+      best_cost = cost;
+      best_x = x_;
+      for (std::size_t i = 0; i < cand_.size(); ++i) best_robust_[i] = cand_[i].robust;
+      found = true;
+    }
+  }
+  if (!found) {
+    // Re-weighting broke the geometry from every start: fall back to the model weights, which
+    // did converge, rather than lose the epoch.
+    for (Candidate& c : cand_) c.robust = 1.0;
+    x_ = x_ls;
+    return gauss_newton(ctx, iterations, status);
+  }
+  x_ = best_x;
+  for (std::size_t i = 0; i < cand_.size(); ++i) cand_[i].robust = best_robust_[i];
+  return gauss_newton(ctx, iterations, status);
+}
+
+void WlsStage::process(const EpochContext& ctx, PositionSolution* out) {
+  out->sats.clear();
+  out->status = SolutionStatus::kNoObservations;
+  out->has_velocity = false;
+  out->n_used = 0;
+  out->iterations = 0;
+  out->chi2 = 0.0;
+  out->clock_bias_m.fill(kNan);
+  cand_.clear();
+  if (ctx.rover == nullptr || ctx.ephemerides == nullptr) return;
+  const ObsEpoch& epoch = *ctx.rover;
+  out->t = epoch.t;
+  if (epoch.sats.empty()) return;
+  if (out->sats.capacity() < kMaxSatIndex) out->sats.reserve(kMaxSatIndex);
+  const EphemerisStore& eph = *ctx.ephemerides;
+  const SppAiding* aiding = static_cast<const SppAiding*>(ctx.aiding);
+
+  for (const SatObs& so : epoch.sats) {
+    if (out->sats.size() >= static_cast<std::size_t>(kMaxSatIndex)) break;
+    SatReport rep;
+    rep.sat = so.sat;
+    rep.residual_m = kNan;
+    rep.el_rad = kNan;
+    rep.az_rad = kNan;
+    const SignalObs* sig = primary_signal(so);
+    if (sig != nullptr) rep.cn0_dbhz = sig->cn0_dbhz;
+    const int report_index = static_cast<int>(out->sats.size());
+    if (clock_index(so.sat.sys) < 0 || !system_enabled(options_, so.sat.sys)) {
+      rep.reason = SatReason::kSystemDisabled;
+      out->sats.push_back(rep);
+      continue;
+    }
+    if (sig == nullptr) {
+      // Also when the primary band is absent altogether: there is nothing to range with.
+      rep.reason = SatReason::kNoPseudorange;
+      out->sats.push_back(rep);
+      continue;
+    }
+    // Transmission time: the receiver clock error cancels between tag and pseudorange.
+    GnssTime t_tx = epoch.t.plus_s(-sig->pseudorange_m / kSpeedOfLight_m_s);
+    std::optional<SatState> st = eph.compute(so.sat, t_tx);
+    if (st) {
+      t_tx = t_tx.plus_s(-st->clock_bias_s);
+      st = eph.compute(so.sat, t_tx);
+    }
+    if (!st) {
+      rep.reason = SatReason::kNoEphemeris;
+      out->sats.push_back(rep);
+      continue;
+    }
+    if (!st->healthy) {
+      rep.reason = SatReason::kUnhealthy;
+      out->sats.push_back(rep);
+      continue;
+    }
+    if (!st->pos_m.allFinite() || !std::isfinite(st->clock_bias_s) || st->pos_m.norm() < 1.0e7) {
+      rep.reason = SatReason::kBadClock;
+      out->sats.push_back(rep);
+      continue;
+    }
+    if (options_.cn0_mask_dbhz > 0.0 && sig->cn0_dbhz > 0.0 &&
+        sig->cn0_dbhz < options_.cn0_mask_dbhz) {
+      rep.reason = SatReason::kLowCn0;
+      out->sats.push_back(rep);
+      continue;
+    }
+    Candidate c;
+    c.report_index = report_index;
+    c.sat = so.sat;
+    c.clock = clock_index(so.sat.sys);
+    c.pr_m = sig->pseudorange_m;
+    c.doppler_hz = sig->doppler_hz;
+    c.cn0_dbhz = sig->cn0_dbhz;
+    c.st = *st;
+    switch (so.sat.sys) {
+      case Constellation::kBeidou:
+        c.freq_hz = kFreqB1I_hz;
+        break;
+      case Constellation::kGlonass: {
+        const GlonassEphemeris* g = eph.select_glonass(so.sat, t_tx);
+        const int k = g != nullptr ? g->freq_channel : 0;
+        c.freq_hz = kFreqGloG1_hz + k * kFreqGloG1Step_hz;
+        break;
+      }
+      default:
+        c.freq_hz = kFreqL1_hz;
+        break;
+    }
+    const double tgd_s = eph.group_delay_s(so.sat, t_tx, sig->band);
+    // A band without a broadcast group delay is left uncorrected (RTKLIB does the same).
+    c.tgd_m = std::isfinite(tgd_s) ? kSpeedOfLight_m_s * tgd_s : 0.0;
+    if (aiding != nullptr) {
+      const int idx = so.sat.index();
+      if (aiding->weight_scale.size() > static_cast<std::size_t>(idx)) {
+        const double s = aiding->weight_scale[idx];
+        if (!(s > 0.0)) {
+          rep.reason = SatReason::kNlosExcluded;
+          out->sats.push_back(rep);
+          continue;
+        }
+        c.aiding_scale = std::min(s, 1.0);
+      }
+      if (aiding->pseudorange_correction_m.size() > static_cast<std::size_t>(idx)) {
+        const double corr = aiding->pseudorange_correction_m[idx];
+        if (std::isfinite(corr)) c.pr_m -= corr;
+      }
+    }
+    out->sats.push_back(rep);
+    cand_.push_back(c);
+  }
+
+  // Linearisation point: the previous fix propagated with its velocity, else the previous fix,
+  // else the configured initial position, else the Earth's centre (Gauss-Newton converges from
+  // there for GNSS geometry, it only costs a few iterations).
+  x_.setZero();
+  have_prediction_ = false;
+  if (have_prev_ && std::fabs(epoch.t - prev_t_) <= options_.max_prediction_age_s) {
+    const double dt = epoch.t - prev_t_;
+    x_.head<3>() = prev_pos_m_ +
+                   (prev_has_vel_ ? Eigen::Vector3d(prev_vel_m_s_ * dt) : Eigen::Vector3d::Zero());
+    have_prediction_ = prev_has_vel_;
+    predicted_pos_m_ = x_.head<3>();
+    for (int j = 0; j < kMaxClocks; ++j) x_(3 + j) = prev_clock_m_[j];
+  } else {
+    x_.head<3>() = initial_pos_m_;
+  }
+
+  int iterations = 0;
+  SolutionStatus status = SolutionStatus::kTooFewSignals;
+  if (cand_.empty() || !gauss_newton(ctx, &iterations, &status)) {
+    // From a poor prediction, a retry from the Earth's centre can still converge.
+    if (!cand_.empty() && status == SolutionStatus::kNotConverged) {
+      x_.setZero();
+      for (Candidate& c : cand_) c.robust = 1.0;
+      gauss_newton(ctx, &iterations, &status);
+    }
+    if (status != SolutionStatus::kOk) {
+      out->status = status;
+      out->iterations = iterations;
+      for (const Candidate& c : cand_) {
+        SatReport& rep = out->sats[c.report_index];
+        rep.reason = c.masked ? SatReason::kLowElevation : SatReason::kUsed;
+        rep.used = false;
+      }
+      // A failed epoch has no fix to report as used: reasons stay, nothing is marked used.
+      return;
+    }
+  }
+
+  // IRLS M-estimation, then FDE on what the robust fit still cannot explain.
+  int exclusions = 0;
+  bool robust_ok =
+      options_.robust_loss == RobustLoss::kNone || robust_solve(ctx, &iterations, &status);
+  while (robust_ok) {
+    if (!options_.fde || exclusions >= options_.fde_max_exclusions) break;
+    const double mad_scale = standardise();
+    const double s = options_.robust_loss != RobustLoss::kNone ? scale_ : mad_scale;
+    int rows = 0, unknowns = 0;
+    double stat = 0.0;
+    Candidate* worst = nullptr;
+    for (Candidate& c : cand_) {
+      if (!c.active()) continue;
+      ++rows;
+      stat += (c.std_residual / s) * (c.std_residual / s);
+      if (worst == nullptr || std::fabs(c.std_residual) > std::fabs(worst->std_residual)) {
+        worst = &c;
+      }
+    }
+    unknowns = 3;
+    for (bool u : clock_used_) unknowns += u ? 1 : 0;
+    const int dof = rows - unknowns;
+    // Excluding one more must leave a redundancy of at least 1, so the fix stays checkable.
+    if (dof < 2 || worst == nullptr) break;
+    if (stat <= chi2_quantile(dof)) break;
+    if (std::fabs(worst->std_residual) / s < options_.fde_local_threshold) break;
+    const Vector x_before = x_;
+    std::array<double, kMaxSatIndex>& robust_before = best_robust_;
+    for (std::size_t i = 0; i < cand_.size(); ++i) robust_before[i] = cand_[i].robust;
+    worst->excluded = true;
+    ++exclusions;
+    // Refine locally from the robust fix: the excluded satellite already carried little weight,
+    // and a fresh multi-start here would let a chain of exclusions walk into another minimum.
+    const bool refined = options_.robust_loss != RobustLoss::kNone
+                             ? irls(ctx, &iterations, &status)
+                             : gauss_newton(ctx, &iterations, &status);
+    if (!refined) {
+      // The exclusion broke the geometry: undo it and keep the robust solution.
+      worst->excluded = false;
+      --exclusions;
+      x_ = x_before;
+      for (std::size_t i = 0; i < cand_.size(); ++i) cand_[i].robust = robust_before[i];
+      gauss_newton(ctx, &iterations, &status);
+      break;
+    }
+  }
+  if (status != SolutionStatus::kOk) {
+    out->status = status;
+    out->iterations = iterations;
+    return;
+  }
+  fill_solution(ctx, iterations, out);
+}
+
+void WlsStage::fill_solution(const EpochContext& ctx, int iterations, PositionSolution* out) {
+  standardise();
+  const Eigen::Vector3d pos = x_.head<3>();
+  double chi2 = 0.0;
+  int rows = 0;
+  Matrix g = Matrix::Zero();  // unweighted normal matrix for DOPs
+  for (const Candidate& c : cand_) {
+    SatReport& rep = out->sats[c.report_index];
+    rep.el_rad = c.el_rad;
+    rep.az_rad = c.az_rad;
+    rep.residual_m = c.residual_m;
+    if (c.masked) {
+      rep.reason = SatReason::kLowElevation;
+      continue;
+    }
+    if (c.excluded) {
+      rep.reason = SatReason::kExcludedFde;
+      continue;
+    }
+    rep.used = true;
+    rep.weight = c.weight();
+    rep.reason = c.robust < kDownweightedFactor ? SatReason::kDownweighted : SatReason::kUsed;
+    chi2 += c.weight() * c.residual_m * c.residual_m;
+    Vector h = Vector::Zero();
+    h.head<3>() = -c.los;
+    h(3 + c.clock) = 1.0;
+    g.noalias() += h * h.transpose();
+    ++rows;
+  }
+  int unknowns = 3;
+  for (int j = 0; j < kMaxClocks; ++j) {
+    if (clock_used_[j]) {
+      ++unknowns;
+    } else {
+      g(3 + j, 3 + j) = 1.0;
+    }
+  }
+  const int dof = rows - unknowns;
+  // A-posteriori variance factor: an epoch noisier than the model widens its covariance; a
+  // quieter one does not shrink it (with 1-3 redundancies the factor itself is very uncertain).
+  const double vf = dof > 0 ? std::max(1.0, chi2 / dof) : 1.0;
+  out->status = SolutionStatus::kOk;
+  out->ecef_m = pos;
+  out->cov_ecef_m2 = n_inv_.topLeftCorner<3, 3>() * vf;
+  const Eigen::Vector3d llh = geo::ecef_to_llh(pos);
+  const Eigen::Matrix3d r = geo::ecef_to_enu_rotation(llh.x(), llh.y());
+  out->cov_enu_m2 = r * out->cov_ecef_m2 * r.transpose();
+  out->n_used = rows;
+  out->iterations = iterations;
+  out->chi2 = chi2;
+  // Clock of the GPS group dates the fix; otherwise the first constellation present.
+  static constexpr std::array<Constellation, kMaxClocks> kClockSys = {
+      Constellation::kGps, Constellation::kGlonass, Constellation::kGalileo,
+      Constellation::kBeidou};
+  double ref_clock_m = kNan;
+  for (int j = 0; j < kMaxClocks; ++j) {
+    if (!clock_used_[j]) continue;
+    out->clock_bias_m[static_cast<int>(kClockSys[j])] = x_(3 + j);
+    if (j == 0) out->clock_bias_m[static_cast<int>(Constellation::kQzss)] = x_(3);
+    if (std::isnan(ref_clock_m)) ref_clock_m = x_(3 + j);
+  }
+  out->t = ctx.rover->t.plus_s(-ref_clock_m / kSpeedOfLight_m_s);
+
+  Eigen::LDLT<Matrix> gl(g);
+  const Matrix q = gl.solve(Matrix::Identity());
+  const Eigen::Matrix3d q_enu = r * q.topLeftCorner<3, 3>() * r.transpose();
+  double clock_trace = 0.0;
+  for (int j = 0; j < kMaxClocks; ++j) {
+    if (clock_used_[j]) clock_trace += q(3 + j, 3 + j);
+  }
+  out->pdop = std::sqrt(q_enu.trace());
+  out->hdop = std::sqrt(q_enu(0, 0) + q_enu(1, 1));
+  out->vdop = std::sqrt(q_enu(2, 2));
+  out->gdop = std::sqrt(q_enu.trace() + clock_trace);
+
+  if (options_.doppler_velocity) solve_velocity(out);
+
+  have_prev_ = true;
+  prev_t_ = ctx.rover->t;
+  prev_pos_m_ = pos;
+  prev_has_vel_ = out->has_velocity;
+  prev_vel_m_s_ = out->has_velocity ? out->vel_ecef_m_s : Eigen::Vector3d::Zero();
+  for (int j = 0; j < kMaxClocks; ++j) prev_clock_m_[j] = clock_used_[j] ? x_(3 + j) : 0.0;
+}
+
+bool WlsStage::doppler_row(const Candidate& c, Eigen::Vector4d* h, double* y) const {
+  if (!c.active() || !std::isfinite(c.doppler_hz) || c.doppler_hz == 0.0) return false;
+  const Eigen::Vector3d pos = x_.head<3>();
+  const Eigen::Vector3d& vs = c.st.vel_m_s;
+  const Eigen::Vector3d& rs = c.st.pos_m;
+  // Range rate with the Earth-rotation term (RTKLIB resdop), linear in receiver velocity:
+  // rate = e.(vs - vr) + omega/c (vs_y x_r + y_s vr_x - vs_x y_r - x_s vr_y).
+  const double rate0 =
+      c.los.dot(vs) + kOmegaEarth_rad_s / kSpeedOfLight_m_s * (vs.y() * pos.x() - vs.x() * pos.y());
+  h->head<3>() =
+      -c.los + kOmegaEarth_rad_s / kSpeedOfLight_m_s * Eigen::Vector3d(rs.y(), -rs.x(), 0.0);
+  (*h)(3) = 1.0;
+  const double obs_m_s = -kSpeedOfLight_m_s / c.freq_hz * c.doppler_hz;
+  *y = obs_m_s - (rate0 - kSpeedOfLight_m_s * c.st.clock_drift_s_s);
+  return true;
+}
+
+void WlsStage::solve_velocity(PositionSolution* out) {
+  // Range-rate WLS (velocity + one clock drift: all constellations share the oscillator), with
+  // the satellites the position kept and the same robust loss on standardised residuals. The
+  // model is linear in (v, drift): one solve per re-weighting.
+  const double sigma_scale =
+      options_.doppler_zenith_sigma_m_s / options_.weighting.cn0_zenith_sigma_m;
+  const double var_scale = sigma_scale * sigma_scale;
+  std::array<double, kMaxSatIndex> robust;
+  std::array<double, kMaxSatIndex> abs_u;
+  robust.fill(1.0);
+  Eigen::Vector4d h;
+  double y = 0.0;
+  int n_dop = 0;
+  for (const Candidate& c : cand_) n_dop += doppler_row(c, &h, &y) ? 1 : 0;
+  if (n_dop < 5) return;  // 4 unknowns plus one redundancy to check them
+  Eigen::Vector4d v = Eigen::Vector4d::Zero();
+  Eigen::Matrix4d n_inv = Eigen::Matrix4d::Zero();
+  double vf = 1.0;
+  for (int outer = 0; outer < options_.robust_max_iterations; ++outer) {
+    Eigen::Matrix4d n = Eigen::Matrix4d::Zero();
+    Eigen::Vector4d b = Eigen::Vector4d::Zero();
+    for (std::size_t i = 0; i < cand_.size(); ++i) {
+      if (!doppler_row(cand_[i], &h, &y)) continue;
+      const double w = robust[i] / (cand_[i].var_m2 * var_scale);
+      n.noalias() += w * h * h.transpose();
+      b += w * h * y;
+    }
+    Eigen::LDLT<Eigen::Matrix4d> ldlt(n);
+    if (ldlt.info() != Eigen::Success || !ldlt.isPositive() || ldlt.rcond() < kMinRcond) return;
+    v = ldlt.solve(b);
+    n_inv = ldlt.solve(Eigen::Matrix4d::Identity());
+    int m = 0;
+    double chi2 = 0.0;
+    for (std::size_t i = 0; i < cand_.size(); ++i) {
+      if (!doppler_row(cand_[i], &h, &y)) continue;
+      const double var = cand_[i].var_m2 * var_scale;
+      const double r = y - h.dot(v);
+      chi2 += robust[i] / var * r * r;
+      const double redundancy = 1.0 - robust[i] / var * h.dot(n_inv * h);
+      abs_u[i] = redundancy > kMinRedundancy ? std::fabs(r) / std::sqrt(var * redundancy) : 0.0;
+      ++m;
+    }
+    vf = std::max(1.0, chi2 / std::max(1, m - 4));
+    if (options_.robust_loss == RobustLoss::kNone) break;
+    std::array<double, kMaxSatIndex> sorted;
+    int k = 0;
+    for (std::size_t i = 0; i < cand_.size(); ++i) {
+      if (doppler_row(cand_[i], &h, &y)) sorted[k++] = abs_u[i];
+    }
+    const double s = std::max(1.0, kMadToSigma * median_inplace(sorted.data(), k));
+    double max_change = 0.0;
+    for (std::size_t i = 0; i < cand_.size(); ++i) {
+      if (!doppler_row(cand_[i], &h, &y)) continue;
+      const double f = std::max(
+          1e-6, robust_factor(options_.robust_loss, abs_u[i] / s, options_.robust_threshold));
+      max_change = std::max(max_change, std::fabs(f - robust[i]));
+      robust[i] = f;
+    }
+    if (max_change < 1e-3) break;
+  }
+  if (!v.allFinite()) return;
+  out->has_velocity = true;
+  out->vel_ecef_m_s = v.head<3>();
+  out->clock_drift_m_s = v(3);
+  out->vel_cov_ecef_m2_s2 = n_inv.topLeftCorner<3, 3>() * vf;
+}
+
+}  // namespace canyon

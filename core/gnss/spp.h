@@ -1,0 +1,186 @@
+// Robust single-point positioning: iterated WLS with IRLS M-estimation, residual FDE and Doppler
+// velocity, as the "wls" estimator stage.
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "core/estimator/stage.h"
+#include "core/gnss/ephemeris.h"
+#include "core/gnss/solution.h"
+#include "core/gnss/types.h"
+#include "core/gnss/weighting.h"
+
+namespace canyon {
+
+enum class RobustLoss : std::uint8_t { kNone, kHuber, kCauchy };
+std::string_view to_string(RobustLoss loss);
+
+struct SppOptions {
+  // Constellations to use. QZSS shares the GPS receiver clock (QZSST = GPST and the same L1 C/A
+  // signal design); every other constellation gets its own clock unknown.
+  bool use_gps = true;
+  bool use_glonass = true;
+  bool use_galileo = true;
+  bool use_beidou = true;
+  bool use_qzss = true;
+
+  double elevation_mask_rad = 0.1745;  // 10 deg: low satellites are kept but de-weighted
+  double cn0_mask_dbhz = 0.0;          // 0 = off; a C/N0 of 0 (unknown) never fails the mask
+  WeightingOptions weighting;
+  // Add the broadcast URA/SISA and the iono/tropo model residual variances to the code model,
+  // as RTKLIB's varerr + vare + vion + vtrp does.
+  bool use_model_variances = true;
+  bool iono_correction = true;   // Klobuchar (BDS coefficients for BDS when broadcast)
+  bool tropo_correction = true;  // Saastamoinen, standard atmosphere
+
+  // IRLS M-estimator on standardised residuals u = v * sqrt(w) / sqrt(1 - h) / s, with the
+  // robust scale s = max(1, 1.4826 * median |u|). Thresholds in units of s: Huber 1.345 and
+  // Cauchy 2.385 give 95 % efficiency under Gaussian noise (Holland & Welsch 1977).
+  RobustLoss robust_loss = RobustLoss::kCauchy;
+  double robust_threshold = 2.385;
+  int robust_max_iterations = 20;
+
+  // Residual FDE: while the global test (sum of squared standardised residuals > chi-square
+  // quantile at 1 - fde_false_alarm) fails, the worst standardised residual exceeds
+  // fde_local_threshold and a redundancy of at least 2 remains, exclude it and re-solve.
+  bool fde = true;
+  double fde_false_alarm = 1e-3;
+  double fde_local_threshold = 4.0;
+  int fde_max_exclusions = 8;
+
+  int max_iterations = 15;      // Gauss-Newton iterations per solve (from the Earth's centre 6-8)
+  double convergence_m = 1e-4;  // position + clock update norm that ends Gauss-Newton
+
+  // Doppler velocity: zenith sigma of the range rate of a strong signal; the C/N0 + elevation
+  // shape of `weighting` scales it like the code variance.
+  bool doppler_velocity = true;
+  double doppler_zenith_sigma_m_s = 0.1;
+
+  // The previous fix (propagated with its velocity) is the linearisation point when it is at most
+  // this old; older fixes restart from the Earth's centre.
+  double max_prediction_age_s = 30.0;
+  // Sigma of that prediction when it arbitrates between robust starts (several satellite subsets
+  // that each fit): 1 s of unmodelled vehicle acceleration plus Doppler velocity error is a few
+  // metres; 10 m keeps it a tie-breaker between minima tens of metres apart, not a filter.
+  double prediction_sigma_m = 10.0;
+
+  bool is_valid(std::string* error) const;
+};
+
+// Optional per-satellite aiding (e.g. LiDAR/camera NLOS classification), passed to the WLS stage
+// as EpochContext::aiding (null = none). Spans are indexed by SatId::index() and either empty or
+// kMaxSatIndex long.
+struct SppAiding {
+  // Multiplies the model weight: 1 = LOS, (0, 1) = de-weighted NLOS (the seed's K_w), 0 = exclude
+  // (reported as kNlosExcluded).
+  std::span<const double> weight_scale;
+  // Metres subtracted from the pseudorange (corrected NLOS, the seed's "CNLOS"); NaN = none.
+  std::span<const double> pseudorange_correction_m;
+};
+
+// The "wls" stage: one robust SPP fix (and Doppler velocity) per epoch. Construct with validated
+// options; process() allocates nothing after construction, provided the caller reuses `out`.
+class WlsStage final : public EstimatorStage {
+ public:
+  explicit WlsStage(const SppOptions& options = SppOptions{});
+
+  std::string_view name() const override { return "wls"; }
+  void process(const EpochContext& ctx, PositionSolution* out) override;
+  void reset() override;
+
+  // A first linearisation point (e.g. the RINEX APPROX POSITION XYZ); not needed for
+  // convergence, it only saves iterations on the first epoch.
+  void set_initial_position(const Eigen::Vector3d& ecef_m);
+  const SppOptions& options() const { return options_; }
+
+  // Maximum unknowns: x, y, z and clocks of GPS(+QZSS), GLONASS, Galileo, BeiDou.
+  static constexpr int kMaxClocks = 4;
+  static constexpr int kMaxUnknowns = 3 + kMaxClocks;
+  using Matrix = Eigen::Matrix<double, kMaxUnknowns, kMaxUnknowns>;
+  using Vector = Eigen::Matrix<double, kMaxUnknowns, 1>;
+
+ private:
+  struct Candidate {
+    int report_index = 0;
+    SatId sat;
+    int clock = 0;  // clock column - 3
+    double pr_m = 0.0;
+    double doppler_hz = 0.0;
+    double cn0_dbhz = 0.0;
+    double freq_hz = 0.0;
+    double tgd_m = 0.0;
+    double aiding_scale = 1.0;
+    SatState st;
+    // Per iteration.
+    Eigen::Vector3d los = Eigen::Vector3d::Zero();  // unit vector receiver -> satellite
+    double el_rad = 0.0, az_rad = 0.0;
+    double residual_m = 0.0;
+    double var_m2 = 1.0;        // model variance
+    double robust = 1.0;        // M-estimator weight factor in (0, 1]
+    double leverage = 0.0;      // hat-matrix diagonal
+    double std_residual = 0.0;  // standardised residual (before the robust scale)
+    bool masked = false;        // below the elevation mask at the current iterate
+    bool excluded = false;      // excluded by FDE
+    double weight() const { return aiding_scale * robust / var_m2; }
+    bool active() const { return !masked && !excluded; }
+  };
+
+  // Gauss-Newton from x_; false on too few signals / singular geometry (status set).
+  bool gauss_newton(const EpochContext& ctx, int* iterations, SolutionStatus* status);
+  // Residuals, masks and variances at x_.
+  void linearise(const EpochContext& ctx);
+  // Normal equations of the active candidates; the number of active rows and unknowns.
+  void normal_equations(Matrix* n, Vector* b, int* rows, int* unknowns) const;
+  // Leverages and standardised residuals with the current weights; returns the robust scale.
+  double standardise();
+  // Robust factors from the residuals at x_ with a fixed scale; true when they stopped changing.
+  bool robust_reweight(double scale);
+  double robust_cost(double scale) const;
+  // Whitened rows (sqrt(w) h, sqrt(w) residual) of the active candidates.
+  int collect_rows(std::array<Vector, kMaxSatIndex>* a, std::array<double, kMaxSatIndex>* y,
+                   std::array<int, kMaxSatIndex>* which) const;
+  bool lmeds_start(Vector* x_start, double* scale);
+  // IRLS with the fixed scale_ from the current x_ and weights.
+  bool irls(const EpochContext& ctx, int* iterations, SolutionStatus* status);
+  // From the converged LS fix in x_: multi-start IRLS; sets scale_.
+  bool robust_solve(const EpochContext& ctx, int* iterations, SolutionStatus* status);
+  void fill_solution(const EpochContext& ctx, int iterations, PositionSolution* out);
+  void solve_velocity(PositionSolution* out);
+  // Range-rate row (h over vx vy vz drift, and observed minus modelled at zero velocity); false
+  // when the candidate is not used or has no Doppler.
+  bool doppler_row(const Candidate& c, Eigen::Vector4d* h, double* y) const;
+  double chi2_quantile(int dof) const;
+
+  SppOptions options_;
+  std::vector<Candidate> cand_;
+  std::array<double, 256> chi2_table_{};  // quantile at 1 - fde_false_alarm per dof
+  Vector x_ = Vector::Zero();             // x, y, z, clocks (m)
+  std::array<bool, kMaxClocks> clock_used_{};
+  Matrix n_inv_ = Matrix::Zero();
+  double scale_ = 1.0;  // robust scale of the current epoch (>= 1: the model sigma is the floor)
+  static constexpr int kLmedsTrials = 64;
+  // Scratch, sized once (members, not stack: ~30 kB).
+  std::array<Vector, kMaxSatIndex> rows_a_;
+  std::array<double, kMaxSatIndex> rows_y_{};
+  std::array<int, kMaxSatIndex> rows_idx_{};
+  std::array<double, kMaxSatIndex> best_robust_{};
+  bool have_prediction_ = false;
+  Eigen::Vector3d predicted_pos_m_ = Eigen::Vector3d::Zero();
+
+  // State between epochs.
+  bool have_prev_ = false;
+  GnssTime prev_t_;
+  Eigen::Vector3d prev_pos_m_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d prev_vel_m_s_ = Eigen::Vector3d::Zero();
+  bool prev_has_vel_ = false;
+  std::array<double, kMaxClocks> prev_clock_m_{};
+  Eigen::Vector3d initial_pos_m_ = Eigen::Vector3d::Zero();
+};
+
+}  // namespace canyon

@@ -1,0 +1,330 @@
+// WLS stage on recorded urban data (UrbanNav-HK TST 2019, smartLoc Berlin, HK static F9P 2020)
+// against ground truth, and against RTKLIB's rnx2rtkp on the same epochs when it is installed.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <numbers>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "core/geo/geodesy.h"
+#include "core/gnss/ephemeris.h"
+#include "core/gnss/rinex.h"
+#include "core/gnss/spp.h"
+#include "drivers/io/file_reader.h"
+#include "tests/unit/test_data.h"
+
+namespace canyon {
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+
+struct Dataset {
+  RinexObsFile obs;
+  EphemerisStore store;
+  std::string obs_text;
+};
+
+bool load(const std::string& obs_rel, const std::vector<std::string>& nav_rels, Dataset* run) {
+  const std::string obs_path = testing::shared_data(obs_rel);
+  Result<std::string> text = read_file(obs_path);
+  if (!text.ok()) {
+    ADD_FAILURE() << text.error().message;
+    return false;
+  }
+  run->obs_text = *text;
+  Result<RinexObsFile> obs = parse_rinex_obs(run->obs_text, obs_path);
+  if (!obs.ok()) {
+    ADD_FAILURE() << obs.error().message;
+    return false;
+  }
+  run->obs = std::move(*obs);
+  NavData nav;
+  for (const std::string& rel : nav_rels) {
+    const std::string path = testing::shared_data(rel);
+    Result<std::string> nav_text = read_file(path);
+    if (!nav_text.ok()) {
+      ADD_FAILURE() << nav_text.error().message;
+      return false;
+    }
+    Result<NavData> parsed = parse_rinex_nav(*nav_text, path);
+    if (!parsed.ok()) {
+      ADD_FAILURE() << parsed.error().message;
+      return false;
+    }
+    merge_nav(&nav, *parsed);
+  }
+  run->store = EphemerisStore(std::move(nav));
+  return true;
+}
+
+// Fixes keyed by a time key (the caller's rounding of GPST), in ECEF.
+using Fixes = std::map<long long, Eigen::Vector3d>;
+
+struct Stats {
+  int truth_epochs = 0;
+  int solved = 0;
+  double mean_2d_m = 0.0;
+  double p95_2d_m = 0.0;
+  double max_2d_m = 0.0;
+  double mean_3d_m = 0.0;
+  double availability() const { return truth_epochs > 0 ? double(solved) / truth_epochs : 0.0; }
+};
+
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const std::size_t i =
+      std::min(v.size() - 1, static_cast<std::size_t>(std::ceil(p * v.size())) - 1);
+  return v[i];
+}
+
+// Errors of `fixes` at the truth keys; `only` (when non-null) restricts to keys present in it.
+Stats evaluate(const Fixes& truth, const Fixes& fixes, const Fixes* only = nullptr) {
+  Stats s;
+  std::vector<double> e2;
+  double sum3 = 0.0;
+  for (const auto& [key, t] : truth) {
+    if (only != nullptr && only->count(key) == 0) continue;
+    ++s.truth_epochs;
+    const auto it = fixes.find(key);
+    if (it == fixes.end()) continue;
+    ++s.solved;
+    const Eigen::Vector3d enu = geo::ecef_to_enu(it->second, t);
+    e2.push_back(std::hypot(enu.x(), enu.y()));
+    sum3 += enu.norm();
+  }
+  if (!e2.empty()) {
+    double sum = 0.0;
+    for (double e : e2) sum += e;
+    s.mean_2d_m = sum / e2.size();
+    s.mean_3d_m = sum3 / e2.size();
+    s.p95_2d_m = percentile(e2, 0.95);
+    s.max_2d_m = *std::max_element(e2.begin(), e2.end());
+  }
+  return s;
+}
+
+void print(const char* label, const Stats& s) {
+  std::printf(
+      "%-34s availability %5.1f %% (%d/%d)  2D mean %6.2f m  p95 %6.2f m  max %6.2f m"
+      "  3D mean %6.2f m\n",
+      label, 100.0 * s.availability(), s.solved, s.truth_epochs, s.mean_2d_m, s.p95_2d_m,
+      s.max_2d_m, s.mean_3d_m);
+}
+
+// Runs the stage over every epoch; keys are round(GPST seconds * key_per_s).
+Fixes solve_all(const Dataset& run, const SppOptions& options, double key_per_s,
+                int* downweighted = nullptr, int* excluded = nullptr) {
+  WlsStage stage(options);
+  Fixes fixes;
+  PositionSolution sol;
+  for (const ObsEpoch& e : run.obs.epochs) {
+    if (e.flag > 1) continue;
+    EpochContext ctx;
+    ctx.rover = &e;
+    ctx.ephemerides = &run.store;
+    stage.process(ctx, &sol);
+    if (sol.status != SolutionStatus::kOk) continue;
+    const long long key = std::llround(e.t.ns * 1e-9 * key_per_s);
+    fixes[key] = sol.ecef_m;
+    for (const SatReport& r : sol.sats) {
+      if (downweighted != nullptr && r.reason == SatReason::kDownweighted) ++*downweighted;
+      if (excluded != nullptr && r.reason == SatReason::kExcludedFde) ++*excluded;
+    }
+  }
+  return fixes;
+}
+
+// groundTruth_TST.csv: week,tow,lat,lon,h (deg, deg, m ellipsoidal).
+Fixes read_week_tow_truth(const std::string& path) {
+  Fixes truth;
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line)) {
+    std::replace(line.begin(), line.end(), ',', ' ');
+    std::istringstream ss(line);
+    int week = 0;
+    double tow = 0, lat = 0, lon = 0, h = 0;
+    if (!(ss >> week >> tow >> lat >> lon >> h)) continue;
+    const GnssTime t = GnssTime::from_week_tow(week, tow);
+    truth[std::llround(t.ns * 1e-9)] = geo::llh_to_ecef(Eigen::Vector3d(lat * kDeg, lon * kDeg, h));
+  }
+  return truth;
+}
+
+constexpr const char* kTstObs = "urbannav_hk_20190428_tst/COM3_190428_124409.obs.gz";
+constexpr const char* kTstGps = "urbannav_hk_20190428_tst/hksc1180.19n";
+constexpr const char* kTstBds = "urbannav_hk_20190428_tst/hksc1180.19b";
+constexpr const char* kTstTruth = "urbannav_hk_20190428_tst/groundTruth_TST.csv";
+
+SppOptions gps_bds_options() {
+  SppOptions o;
+  o.use_glonass = false;
+  o.use_galileo = false;
+  o.use_qzss = false;
+  return o;
+}
+
+TEST(SppUrbanNavTest, Tst2019GpsBdsMeetsAcceptance) {
+  CANYON_REQUIRE_SHARED(kTstObs);
+  Dataset run;
+  ASSERT_TRUE(load(kTstObs, {kTstGps, kTstBds}, &run));
+  const Fixes truth = read_week_tow_truth(testing::shared_data(kTstTruth));
+  ASSERT_EQ(truth.size(), 485u);
+  int down = 0, excl = 0;
+  const Fixes ours = solve_all(run, gps_bds_options(), 1.0, &down, &excl);
+  const Stats s = evaluate(truth, ours);
+  print("canyon wls (G+C, robust+FDE)", s);
+  std::printf("  satellite reports: %d downweighted, %d excluded by FDE over %zu epochs\n", down,
+              excl, run.obs.epochs.size());
+  SppOptions plain = gps_bds_options();
+  plain.robust_loss = RobustLoss::kNone;
+  plain.fde = false;
+  print("canyon plain WLS (reference)", evaluate(truth, solve_all(run, plain, 1.0)));
+  EXPECT_GE(s.availability(), 0.99);
+  EXPECT_LE(s.mean_2d_m, 10.0);
+  EXPECT_LE(s.p95_2d_m, 30.0);
+}
+
+// Parses an rnx2rtkp .pos (time as "week tow" or "yyyy/mm/dd hh:mm:ss.sss" GPST, then lat lon h),
+// keyed by whole second.
+Fixes read_rtklib_pos(const std::string& path) {
+  Fixes out;
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '%') continue;
+    GnssTime t;
+    double lat = 0, lon = 0, h = 0;
+    std::istringstream ss(line);
+    if (line.find('/') != std::string::npos) {
+      CalendarTime c;
+      char sep1, sep2, sep3, sep4;
+      if (!(ss >> c.year >> sep1 >> c.month >> sep2 >> c.day >> c.hour >> sep3 >> c.minute >>
+            sep4 >> c.second)) {
+        continue;
+      }
+      t = from_calendar(c, TimeSystem::kGpst);
+    } else {
+      int week = 0;
+      double tow = 0;
+      if (!(ss >> week >> tow)) continue;
+      t = GnssTime::from_week_tow(week, tow);
+    }
+    if (!(ss >> lat >> lon >> h)) continue;
+    out[std::llround(t.ns * 1e-9)] = geo::llh_to_ecef(Eigen::Vector3d(lat * kDeg, lon * kDeg, h));
+  }
+  return out;
+}
+
+TEST(SppUrbanNavTest, Tst2019BeatsRtklibOnItsOwnEpochs) {
+  CANYON_REQUIRE_SHARED(kTstObs);
+  const char* rnx2rtkp = "/usr/bin/rnx2rtkp";
+  if (!std::filesystem::exists(rnx2rtkp)) GTEST_SKIP() << "rnx2rtkp not installed";
+  Dataset run;
+  ASSERT_TRUE(load(kTstObs, {kTstGps, kTstBds}, &run));
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("canyon_spp_rtklib_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string obs_path = (dir / "rover.obs").string();
+  const std::string pos_path = (dir / "rtklib.pos").string();
+  {
+    std::ofstream f(obs_path, std::ios::binary);
+    f << run.obs_text;
+  }
+  const std::string cmd = std::string(rnx2rtkp) + " -p 0 -sys G,C -o " + pos_path + " " + obs_path +
+                          " " + testing::shared_data(kTstGps) + " " +
+                          testing::shared_data(kTstBds) + " > /dev/null 2>&1";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  const Fixes rtklib = read_rtklib_pos(pos_path);
+  std::filesystem::remove_all(dir);
+  ASSERT_FALSE(rtklib.empty());
+  const Fixes truth = read_week_tow_truth(testing::shared_data(kTstTruth));
+  const Fixes ours = solve_all(run, gps_bds_options(), 1.0);
+  const Stats r = evaluate(truth, rtklib);
+  const Stats o = evaluate(truth, ours, &rtklib);
+  print("rtklib rnx2rtkp -p 0 -sys G,C", r);
+  print("canyon on rtklib's epochs", o);
+  std::printf("  ratio canyon/rtklib 2D mean: %.3f\n", o.mean_2d_m / r.mean_2d_m);
+  EXPECT_EQ(o.solved, o.truth_epochs);
+  EXPECT_LE(o.mean_2d_m, 0.8 * r.mean_2d_m);
+}
+
+TEST(SppUrbanNavTest, BerlinPotsdamerPlatzGpsGlonass) {
+  constexpr const char* kObs = "smartloc_berlin_potsdamer_platz/Berlin_Potsdamer_Platz.obs.gz";
+  constexpr const char* kGt = "smartloc_berlin_potsdamer_platz/Berlin_Potsdamer_Platz_GT.txt.gz";
+  CANYON_REQUIRE_SHARED(kObs);
+  Dataset run;
+  ASSERT_TRUE(load(kObs,
+                   {"smartloc_berlin_potsdamer_platz/brdc1580.16n",
+                    "smartloc_berlin_potsdamer_platz/brdc1580.16g"},
+                   &run));
+  ASSERT_FALSE(run.obs.epochs.empty());
+  // smartLoc GT: "point3 t x y z ..." with t in seconds from the first observation epoch; keys
+  // are tenths of a second (the receiver runs at ~5 Hz on .0/.2/.4/.7 s tags).
+  Result<std::string> gt_text = read_file(testing::shared_data(kGt));
+  ASSERT_TRUE(gt_text.ok());
+  const double t0_s = run.obs.epochs.front().t.ns * 1e-9;
+  Fixes truth;
+  std::istringstream in(*gt_text);
+  std::string line;
+  while (std::getline(in, line)) {
+    std::istringstream ss(line);
+    std::string tag;
+    double t = 0, x = 0, y = 0, z = 0;
+    if (!(ss >> tag >> t >> x >> y >> z) || tag != "point3") continue;
+    truth[std::llround((t0_s + t) * 10.0)] = Eigen::Vector3d(x, y, z);
+  }
+  ASSERT_GT(truth.size(), 1000u);
+  SppOptions o;  // GPS + GLONASS (the file has nothing else usable; SBAS is not ranged)
+  const Fixes ours = solve_all(run, o, 10.0);
+  const Stats s = evaluate(truth, ours);
+  print("berlin canyon wls (G+R)", s);
+  SppOptions plain = o;
+  plain.robust_loss = RobustLoss::kNone;
+  plain.fde = false;
+  print("berlin canyon plain WLS (reference)", evaluate(truth, solve_all(run, plain, 10.0)));
+  // No external accuracy reference exists for this drive yet (RTKLIB's GPS+GLO result would be
+  // one); availability is the requirement that holds for every drive.
+  EXPECT_GE(s.availability(), 0.99);
+}
+
+TEST(SppUrbanNavTest, HkStaticF9pMultiGnss) {
+  constexpr const char* kObs = "hk_20200603_tst_static_f9p/2020_06_03_TST_03.obs.gz";
+  CANYON_REQUIRE_SHARED(kObs);
+  std::vector<std::string> navs;
+  for (const char* hour : {"c", "d"}) {
+    for (const char* ext : {"20n", "20g", "20l", "20b"}) {
+      navs.push_back(std::string("hk_20200603_tst_static_f9p/hksc155") + hour + "." + ext);
+    }
+  }
+  Dataset run;
+  ASSERT_TRUE(load(kObs, navs, &run));
+  // groundTruth_TST.csv rows are "tow,tow,lat,lon,h" with one static point.
+  const Eigen::Vector3d point =
+      geo::llh_to_ecef(Eigen::Vector3d(22.299915404 * kDeg, 114.177707462 * kDeg, 4.89));
+  Fixes truth;
+  for (const ObsEpoch& e : run.obs.epochs) truth[std::llround(e.t.ns * 1e-9)] = point;
+  SppOptions o;
+  const Fixes ours = solve_all(run, o, 1.0);
+  const Stats s = evaluate(truth, ours);
+  print("hk static f9p canyon wls (G+R+E+C)", s);
+  SppOptions plain = o;
+  plain.robust_loss = RobustLoss::kNone;
+  plain.fde = false;
+  print("hk static f9p plain WLS (reference)", evaluate(truth, solve_all(run, plain, 1.0)));
+  EXPECT_GE(s.availability(), 0.99);
+  EXPECT_LE(s.mean_2d_m, 15.0);
+}
+
+}  // namespace
+}  // namespace canyon
