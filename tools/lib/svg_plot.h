@@ -1,0 +1,34 @@
+// Dependency-free SVG plots: empirical CDFs of horizontal error for several labelled solutions.
+#pragma once
+
+#include <string>
+#include <vector>
+
+namespace canyon {
+
+struct CdfSeries {
+  std::string label;
+  std::vector<double> values_m;  // one error per epoch; order irrelevant, NaNs ignored
+};
+
+struct CdfPlotOptions {
+  std::string title = "CDF of 2D positioning error";
+  std::string x_label = "2D error (m)";
+  std::string y_label = "Cumulative probability";
+  // Right end of the x axis. 0 picks a round number just above the largest 99th percentile of
+  // the series, so a few huge outliers do not squeeze the interesting part into one pixel; curves
+  // that go further are cut at the axis (they stay below 1 there, which is the honest reading).
+  double x_max_m = 0.0;
+  int width_px = 720;
+  int height_px = 480;
+};
+
+// A complete SVG document: axes, ticks, grid, one <polyline> per series (the empirical CDF as a
+// step curve), a legend with every label, and the title.
+std::string render_cdf_svg(const std::vector<CdfSeries>& series, const CdfPlotOptions& options);
+
+// Tick spacing of 1, 2 or 5 times a power of ten giving about `target_ticks` intervals on
+// [0, span].
+double nice_tick_step(double span, int target_ticks);
+
+}  // namespace canyon
