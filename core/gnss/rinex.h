@@ -3,6 +3,7 @@
 
 #include <Eigen/Core>
 #include <array>
+#include <memory>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -11,6 +12,8 @@
 #include "core/gnss/types.h"
 
 namespace canyon {
+
+struct RinexObsLayout;  // column -> signal map built from the header (rinex.cc)
 
 struct RinexObsHeader {
   double version = 0.0;
@@ -52,6 +55,7 @@ class RinexObsReader {
   int line_no_ = 0;
   RinexObsHeader header_;
   std::vector<std::string> warnings_;
+  std::shared_ptr<const RinexObsLayout> layout_;
   friend struct RinexObsReaderAccess;
 };
 
