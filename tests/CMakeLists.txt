@@ -6,8 +6,17 @@ file(GLOB canyon_unit_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*
 foreach(test_source ${canyon_unit_tests})
   get_filename_component(test_name ${test_source} NAME_WE)
   add_executable(${test_name} ${test_source})
-  target_link_libraries(${test_name} PRIVATE canyon_tools_lib canyon_drivers canyon_core
-                                             GTest::gtest GTest::gtest_main)
+  # A test named after a driver folder (ubx_*_test, velodyne_*_test ...) links only that driver,
+  # so each parser's tests build on their own; every other test links everything.
+  string(REGEX MATCH "^(io|nmea|ubx|rtcm3|velodyne|xsens|camera)_" driver_prefix ${test_name})
+  if(driver_prefix)
+    string(REGEX REPLACE "_$" "" driver_folder ${driver_prefix})
+    target_link_libraries(${test_name} PRIVATE canyon_drivers_${driver_folder} canyon_core
+                                               GTest::gtest GTest::gtest_main)
+  else()
+    target_link_libraries(${test_name} PRIVATE canyon_tools_lib canyon_drivers canyon_core
+                                               GTest::gtest GTest::gtest_main)
+  endif()
   target_compile_definitions(${test_name} PRIVATE
     CANYON_SHARED_DATA="${CANYON_SHARED_DATA}"
     CANYON_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"

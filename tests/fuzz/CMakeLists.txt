@@ -7,7 +7,11 @@ endif()
 set(canyon_fuzz_sanitizers address,undefined)
 # The parsers under test are instrumented too, so libFuzzer sees their coverage and the
 # sanitizers check their memory accesses; everything linking them gets the runtimes.
-foreach(lib canyon_core canyon_drivers)
+set(canyon_fuzz_instrumented canyon_core)
+foreach(folder io common nmea ubx rtcm3 velodyne xsens camera)
+  list(APPEND canyon_fuzz_instrumented canyon_drivers_${folder})
+endforeach()
+foreach(lib ${canyon_fuzz_instrumented})
   if(TARGET ${lib})
     target_compile_options(${lib} PRIVATE -fsanitize=fuzzer-no-link,${canyon_fuzz_sanitizers}
                                           -fno-omit-frame-pointer -g)

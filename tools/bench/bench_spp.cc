@@ -4,6 +4,7 @@
 // benchmark run, so the ratio is measured on one machine at one time. Prints the ratio and
 // exits non-zero when canyon is not at least `--min-ratio` (default 3) times faster.
 #include <benchmark/benchmark.h>
+#include <fcntl.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
