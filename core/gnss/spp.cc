@@ -191,7 +191,12 @@ bool SppOptions::is_valid(std::string* error) const {
          check_range("doppler_zenith_sigma_m_s", doppler_zenith_sigma_m_s, 1e-4, 100.0, "m/s",
                      error) &&
          check_range("max_prediction_age_s", max_prediction_age_s, 0.0, 3600.0, "s", error) &&
-         check_range("prediction_sigma_m", prediction_sigma_m, 0.1, 1e4, "m", error);
+         check_range("prediction_sigma_m", prediction_sigma_m, 0.1, 1e4, "m", error) &&
+         check_range("negative_threshold_ratio", negative_threshold_ratio, 1.0, 10.0, "", error) &&
+         check_range("height_rate_sigma_m_s", height_rate_sigma_m_s, 0.01, 100.0, "m/s", error) &&
+         check_range("height_min_sigma_m", height_min_sigma_m, 0.01, 100.0, "m", error) &&
+         check_range("height_gate_sigma", height_gate_sigma, 1.0, 100.0, "sigma", error) &&
+         check_range("height_max_age_s", height_max_age_s, 1.0, 3600.0, "s", error);
 }
 
 WlsStage::WlsStage(const SppOptions& options) : options_(options) {
@@ -204,6 +209,8 @@ WlsStage::WlsStage(const SppOptions& options) : options_(options) {
 
 void WlsStage::reset() {
   have_prev_ = false;
+  height_track_valid_ = false;
+  height_active_ = false;
   prev_has_vel_ = false;
   prev_clock_m_.fill(0.0);
 }
@@ -274,9 +281,93 @@ void WlsStage::linearise(const EpochContext& ctx) {
                            c.tgd_m + iono_m + tropo_m;
     c.residual_m = c.pr_m - model_m;
   }
+  // Height pseudo-observation: the track height minus the iterate's ellipsoidal height, with the
+  // local up unit vector as its (position) Jacobian. Only near the surface, where "up" means it.
+  height_active_ = options_.height_aiding && height_track_valid_ && near_surface;
+  if (height_active_) {
+    const double clat = std::cos(llh.x());
+    up_ = Eigen::Vector3d(clat * std::cos(llh.y()), clat * std::sin(llh.y()), std::sin(llh.x()));
+    height_residual_m_ = height_track_m_ - llh.z();
+  }
 }
 
-void WlsStage::normal_equations(Matrix* n, Vector* b, int* rows, int* unknowns) const {
+void WlsStage::predict_height(GnssTime t) {
+  if (!height_track_valid_) return;
+  if (std::fabs(t - height_t_) > options_.height_max_age_s) {
+    height_track_valid_ = false;
+    return;
+  }
+  const double dt = t - height_pred_t_;
+  // Doppler vertical velocity carries the track over grades; without it the height is held.
+  // Either way the unmodelled climb rate (and the velocity's own error) widens the track.
+  const double rate_var = options_.height_rate_sigma_m_s * options_.height_rate_sigma_m_s +
+                          (prev_has_vel_ ? prev_vel_up_var_m2_s2_ : 0.0);
+  if (prev_has_vel_ && std::fabs(t - prev_t_) <= options_.max_prediction_age_s) {
+    const Eigen::Vector3d llh = geo::ecef_to_llh(prev_pos_m_);
+    const double clat = std::cos(llh.x());
+    const Eigen::Vector3d up(clat * std::cos(llh.y()), clat * std::sin(llh.y()), std::sin(llh.x()));
+    height_track_m_ += up.dot(prev_vel_m_s_) * dt;
+  }
+  height_track_var_m2_ += rate_var * dt * dt;
+  height_track_var_m2_ =
+      std::max(height_track_var_m2_, options_.height_min_sigma_m * options_.height_min_sigma_m);
+  height_pred_t_ = t;
+}
+
+void WlsStage::update_height(const Eigen::Vector3d& llh, double chi2_factor) {
+  diag_.unaided_height_m = kNan;
+  diag_.unaided_height_sigma_m = kNan;
+  if (!options_.height_aiding) return;
+  // The unaided fix from the aided one: at the aided optimum the data gradient balances the
+  // prior's, so one Gauss-Newton step of the data alone moves x by -N_u^-1 u r / var_h.
+  Matrix n;
+  Vector b;
+  int rows = 0, unknowns = 0;
+  normal_equations(&n, &b, &rows, &unknowns, /*with_height=*/false);
+  if (rows < unknowns) return;  // the fix exists only thanks to the aid: nothing to learn
+  Eigen::LDLT<Matrix> ldlt(n);
+  if (ldlt.info() != Eigen::Success || !ldlt.isPositive() || ldlt.rcond() < kMinRcond) return;
+  Vector u = Vector::Zero();
+  const double clat = std::cos(llh.x());
+  u.head<3>() =
+      Eigen::Vector3d(clat * std::cos(llh.y()), clat * std::sin(llh.y()), std::sin(llh.x()));
+  const double var_u = u.dot(ldlt.solve(u));
+  if (!(var_u > 0.0) || !std::isfinite(var_u)) return;
+  double h_u = llh.z();
+  if (height_active_) h_u -= var_u / height_prior_var_m2_ * height_residual_m_;
+  // Unaided variance widened by the epoch's a-posteriori factor and floored: urban NLOS biases
+  // the height coherently, which no formal variance shows.
+  const double r = var_u * chi2_factor + options_.height_min_sigma_m * options_.height_min_sigma_m;
+  diag_.unaided_height_m = h_u;
+  diag_.unaided_height_sigma_m = std::sqrt(r);
+  const GnssTime t = ctx_t_;
+  if (!height_track_valid_) {
+    height_track_valid_ = true;
+    height_track_m_ = h_u;
+    height_track_var_m2_ = r;
+    height_t_ = t;
+    height_pred_t_ = t;
+    diag_.height_track_updated = true;
+    return;
+  }
+  const double innov = h_u - height_track_m_;
+  const double s = height_track_var_m2_ + r;
+  if (innov * innov > options_.height_gate_sigma * options_.height_gate_sigma * s) return;
+  const double k = height_track_var_m2_ / s;
+  height_track_m_ += k * innov;
+  height_track_var_m2_ *= 1.0 - k;
+  height_t_ = t;
+  height_pred_t_ = t;
+  diag_.height_track_updated = true;
+}
+
+double WlsStage::threshold_for(double z) const {
+  return z < 0.0 ? options_.robust_threshold * options_.negative_threshold_ratio
+                 : options_.robust_threshold;
+}
+
+void WlsStage::normal_equations(Matrix* n, Vector* b, int* rows, int* unknowns,
+                                bool with_height) const {
   n->setZero();
   b->setZero();
   std::array<bool, kMaxClocks> used{};
@@ -291,6 +382,12 @@ void WlsStage::normal_equations(Matrix* n, Vector* b, int* rows, int* unknowns) 
     n->noalias() += w * h * h.transpose();
     *b += w * h * c.residual_m;
     used[c.clock] = true;
+    ++m;
+  }
+  if (with_height && height_active_) {
+    const double w = 1.0 / height_prior_var_m2_;
+    n->topLeftCorner<3, 3>().noalias() += w * up_ * up_.transpose();
+    b->head<3>() += w * up_ * height_residual_m_;
     ++m;
   }
   int k = 3;
@@ -388,7 +485,7 @@ bool WlsStage::robust_reweight(double scale) {
     const double f = c.leverage >= 1.0 - kMinRedundancy
                          ? 1.0
                          : robust_factor(options_.robust_loss, c.std_residual / scale,
-                                         options_.robust_threshold);
+                                         threshold_for(c.std_residual));
     // Floor keeps N well conditioned when Cauchy sends a weight towards 0.
     const double f_floored = std::max(f, 1e-6);
     max_change = std::max(max_change, std::fabs(f_floored - c.robust));
@@ -398,19 +495,22 @@ bool WlsStage::robust_reweight(double scale) {
 }
 
 double WlsStage::robust_cost(double scale) const {
-  const double k = options_.robust_threshold;
   double cost = 0.0;
   for (const Candidate& c : cand_) {
     if (c.excluded) continue;
     // A masked satellite costs as much as a gross outlier, so a start cannot win by pushing
     // satellites below the mask.
-    const double z =
-        c.masked ? 10.0 * k : c.residual_m / std::sqrt(c.var_m2 / c.aiding_scale) / scale;
+    const double z = c.masked ? 10.0 * options_.robust_threshold
+                              : c.residual_m / std::sqrt(c.var_m2 / c.aiding_scale) / scale;
+    const double k = threshold_for(z);
     const double a = std::fabs(z);
     cost += options_.robust_loss == RobustLoss::kHuber
                 ? (a <= k ? 0.5 * z * z : k * a - 0.5 * k * k)
                 : 0.5 * k * k * std::log1p((z / k) * (z / k));
   }
+  // The height track is Gaussian by construction (gated updates): a plain quadratic term, so a
+  // start whose satellite subset puts the vehicle tens of metres above the road pays for it.
+  if (height_active_) cost += 0.5 * height_residual_m_ * height_residual_m_ / height_prior_var_m2_;
   return cost;
 }
 
@@ -584,8 +684,13 @@ void WlsStage::process(const EpochContext& ctx, PositionSolution* out) {
   out->chi2 = 0.0;
   out->clock_bias_m.fill(kNan);
   cand_.clear();
+  diag_ = WlsDiagnostics{};
+  height_active_ = false;
   if (ctx.rover == nullptr || ctx.ephemerides == nullptr) return;
   const ObsEpoch& epoch = *ctx.rover;
+  ctx_t_ = epoch.t;
+  predict_height(epoch.t);
+  height_prior_var_m2_ = height_track_var_m2_;
   out->t = epoch.t;
   if (epoch.sats.empty()) return;
   if (out->sats.capacity() < kMaxSatIndex) out->sats.reserve(kMaxSatIndex);
@@ -724,7 +829,11 @@ void WlsStage::process(const EpochContext& ctx, PositionSolution* out) {
     }
   }
 
-  // IRLS M-estimation, then FDE on what the robust fit still cannot explain.
+  // IRLS M-estimation, then FDE on what the robust fit still cannot explain. A negative residual
+  // counts 1/ratio as much (one-sided outlier model, see negative_threshold_ratio).
+  const auto severity = [this](double z) {
+    return z < 0.0 ? -z / options_.negative_threshold_ratio : z;
+  };
   int exclusions = 0;
   bool robust_ok =
       options_.robust_loss == RobustLoss::kNone || robust_solve(ctx, &iterations, &status);
@@ -739,9 +848,14 @@ void WlsStage::process(const EpochContext& ctx, PositionSolution* out) {
       if (!c.active()) continue;
       ++rows;
       stat += (c.std_residual / s) * (c.std_residual / s);
-      if (worst == nullptr || std::fabs(c.std_residual) > std::fabs(worst->std_residual)) {
+      if (worst == nullptr || severity(c.std_residual) > severity(worst->std_residual)) {
         worst = &c;
       }
+    }
+    if (height_active_) {
+      // The height pseudo-observation adds a redundancy (and its own misfit) to the global test.
+      ++rows;
+      stat += height_residual_m_ * height_residual_m_ / height_prior_var_m2_;
     }
     unknowns = 3;
     for (bool u : clock_used_) unknowns += u ? 1 : 0;
@@ -749,7 +863,7 @@ void WlsStage::process(const EpochContext& ctx, PositionSolution* out) {
     // Excluding one more must leave a redundancy of at least 1, so the fix stays checkable.
     if (dof < 2 || worst == nullptr) break;
     if (stat <= chi2_quantile(dof)) break;
-    if (std::fabs(worst->std_residual) / s < options_.fde_local_threshold) break;
+    if (severity(worst->std_residual) / s < options_.fde_local_threshold) break;
     const Vector x_before = x_;
     std::array<double, kMaxSatIndex>& robust_before = best_robust_;
     for (std::size_t i = 0; i < cand_.size(); ++i) robust_before[i] = cand_[i].robust;
@@ -807,6 +921,14 @@ void WlsStage::fill_solution(const EpochContext& ctx, int iterations, PositionSo
     g.noalias() += h * h.transpose();
     ++rows;
   }
+  if (height_active_) {
+    // The pseudo-observation is a row of the fit: it counts in chi2 and in the redundancy.
+    chi2 += height_residual_m_ * height_residual_m_ / height_prior_var_m2_;
+    ++rows;
+    diag_.height_aided = true;
+    diag_.height_prior_m = height_track_m_;
+    diag_.height_prior_sigma_m = std::sqrt(height_prior_var_m2_);
+  }
   int unknowns = 3;
   for (int j = 0; j < kMaxClocks; ++j) {
     if (clock_used_[j]) {
@@ -853,6 +975,7 @@ void WlsStage::fill_solution(const EpochContext& ctx, int iterations, PositionSo
   out->vdop = std::sqrt(q_enu(2, 2));
   out->gdop = std::sqrt(q_enu.trace() + clock_trace);
 
+  update_height(llh, vf);
   if (options_.doppler_velocity) solve_velocity(out);
 
   have_prev_ = true;
@@ -860,6 +983,8 @@ void WlsStage::fill_solution(const EpochContext& ctx, int iterations, PositionSo
   prev_pos_m_ = pos;
   prev_has_vel_ = out->has_velocity;
   prev_vel_m_s_ = out->has_velocity ? out->vel_ecef_m_s : Eigen::Vector3d::Zero();
+  prev_vel_up_var_m2_s2_ =
+      out->has_velocity ? (r * out->vel_cov_ecef_m2_s2 * r.transpose())(2, 2) : 0.0;
   for (int j = 0; j < kMaxClocks; ++j) prev_clock_m_[j] = clock_used_[j] ? x_(3 + j) : 0.0;
 }
 

@@ -70,6 +70,32 @@ struct SppOptions {
   // metres; 10 m keeps it a tie-breaker between minima tens of metres apart, not a filter.
   double prediction_sigma_m = 10.0;
 
+  // One-sided outlier model. NLOS reception and multipath on a blocked direct path only lengthen
+  // the measured range, so after the clock fit a genuine outlier shows a positive residual
+  // (pseudorange minus model); code multipath with the direct path present is bounded to a few
+  // metres of either sign. A large negative residual therefore means the clock (and with it the
+  // height) was dragged by a group of delayed satellites. Negative standardised residuals are
+  // judged against robust_threshold * negative_threshold_ratio (and FDE ranks them by
+  // |u| / ratio), so the fit has to explain them instead of trimming them. 1 = symmetric.
+  double negative_threshold_ratio = 2.0;
+
+  // Height aiding (default on: kinematic road use; set false for aircraft/drones or static
+  // surveys where the height is wanted unaided). A road vehicle's ellipsoidal height changes
+  // slowly, while urban geometry leaves height and clock nearly collinear (all satellites above,
+  // NLOS delays pull both), so a bad epoch diverges vertically first and drags the horizontal
+  // with it. A 1-D track of the height (predicted with the Doppler vertical velocity, updated
+  // with each fix's *unaided* height and its unaided vertical variance, innovation-gated) enters
+  // the normal equations as a pseudo-observation on the local up axis. Its sigma grows with
+  // time since the last accepted update at height_rate_sigma_m_s (road grades of a few percent
+  // at urban speeds plus Doppler vertical velocity error), so the aid fades out in a long bad
+  // stretch instead of locking a wrong height; good geometry outweighs it everywhere else.
+  bool height_aiding = true;
+  double height_rate_sigma_m_s = 0.5;
+  double height_min_sigma_m = 1.0;  // floor of the track sigma (broadcast-orbit/tropo biases)
+  double height_gate_sigma = 4.0;   // innovation gate of a track update, in sigma
+  // A track not updated for this long (or across a gap with no fix) restarts from the next fix.
+  double height_max_age_s = 120.0;
+
   bool is_valid(std::string* error) const;
 };
 
@@ -82,6 +108,16 @@ struct SppAiding {
   std::span<const double> weight_scale;
   // Metres subtracted from the pseudorange (corrected NLOS, the seed's "CNLOS"); NaN = none.
   std::span<const double> pseudorange_correction_m;
+};
+
+// Per-epoch internals of the WLS stage that PositionSolution has no field for (yet).
+struct WlsDiagnostics {
+  bool height_aided = false;          // the height pseudo-observation was in the final fix
+  double height_prior_m = 0.0;        // track height (ellipsoidal) it pulled towards
+  double height_prior_sigma_m = 0.0;  // and its sigma
+  double unaided_height_m = 0.0;      // the fix's height without the aid (NaN: not observable)
+  double unaided_height_sigma_m = 0.0;
+  bool height_track_updated = false;  // this fix passed the gate and updated the track
 };
 
 // The "wls" stage: one robust SPP fix (and Doppler velocity) per epoch. Construct with validated
@@ -98,6 +134,8 @@ class WlsStage final : public EstimatorStage {
   // convergence, it only saves iterations on the first epoch.
   void set_initial_position(const Eigen::Vector3d& ecef_m);
   const SppOptions& options() const { return options_; }
+  // Internals of the last process() call (height aiding state).
+  const WlsDiagnostics& diagnostics() const { return diag_; }
 
   // Maximum unknowns: x, y, z and clocks of GPS(+QZSS), GLONASS, Galileo, BeiDou.
   static constexpr int kMaxClocks = 4;
@@ -135,8 +173,15 @@ class WlsStage final : public EstimatorStage {
   bool gauss_newton(const EpochContext& ctx, int* iterations, SolutionStatus* status);
   // Residuals, masks and variances at x_.
   void linearise(const EpochContext& ctx);
-  // Normal equations of the active candidates; the number of active rows and unknowns.
-  void normal_equations(Matrix* n, Vector* b, int* rows, int* unknowns) const;
+  // Normal equations of the active candidates (plus the height pseudo-observation when
+  // with_height and it is active); the number of rows and unknowns.
+  void normal_equations(Matrix* n, Vector* b, int* rows, int* unknowns,
+                        bool with_height = true) const;
+  // Height track: prediction to this epoch, and update from the final fix.
+  void predict_height(GnssTime t);
+  void update_height(const Eigen::Vector3d& llh, double chi2_factor);
+  // Robust threshold for a standardised residual of this sign (one-sided outlier model).
+  double threshold_for(double z) const;
   // Leverages and standardised residuals with the current weights; returns the robust scale.
   double standardise();
   // Robust factors from the residuals at x_ with a fixed scale; true when they stopped changing.
@@ -173,12 +218,26 @@ class WlsStage final : public EstimatorStage {
   bool have_prediction_ = false;
   Eigen::Vector3d predicted_pos_m_ = Eigen::Vector3d::Zero();
 
+  // Height pseudo-observation at the current iterate (set by linearise()).
+  bool height_active_ = false;  // track valid this epoch and the iterate near the surface
+  Eigen::Vector3d up_ = Eigen::Vector3d::Zero();
+  double height_residual_m_ = 0.0;  // track height minus iterate height
+  double height_prior_var_m2_ = 0.0;
+  WlsDiagnostics diag_;
+
   // State between epochs.
+  bool height_track_valid_ = false;
+  GnssTime height_t_;       // time of the last accepted update
+  GnssTime height_pred_t_;  // time the track was last propagated to
+  double height_track_m_ = 0.0;
+  double height_track_var_m2_ = 0.0;
   bool have_prev_ = false;
   GnssTime prev_t_;
   Eigen::Vector3d prev_pos_m_ = Eigen::Vector3d::Zero();
   Eigen::Vector3d prev_vel_m_s_ = Eigen::Vector3d::Zero();
   bool prev_has_vel_ = false;
+  double prev_vel_up_var_m2_s2_ = 0.0;
+  GnssTime ctx_t_;  // receiver time tag of the epoch being processed
   std::array<double, kMaxClocks> prev_clock_m_{};
   Eigen::Vector3d initial_pos_m_ = Eigen::Vector3d::Zero();
 };

@@ -177,6 +177,58 @@ TEST(SppOptionsTest, ValidationReportsKeyAndRange) {
   o = SppOptions{};
   o.use_gps = o.use_glonass = o.use_galileo = o.use_beidou = o.use_qzss = false;
   EXPECT_FALSE(o.is_valid(&error));
+  o = SppOptions{};
+  o.negative_threshold_ratio = 0.5;
+  EXPECT_FALSE(o.is_valid(&error));
+  EXPECT_EQ(error, "negative_threshold_ratio: 0.5 outside [1, 10] ");
+  o = SppOptions{};
+  o.height_rate_sigma_m_s = 0.0;
+  EXPECT_FALSE(o.is_valid(&error));
+  EXPECT_EQ(error, "height_rate_sigma_m_s: 0 outside [0.01, 100] m/s");
+}
+
+// A static receiver: clean epochs build the height track; then an epoch whose low satellites
+// all carry a common NLOS-like delay (which lifts an unaided fix, height and clock being nearly
+// collinear) is held near the road by the aid, and the diagnostics say so.
+TEST_F(SppSimTest, HeightAidingHoldsHeightInABiasedEpoch) {
+  double up_error_m[2] = {0.0, 0.0};
+  for (int aided = 0; aided < 2; ++aided) {
+    SppOptions o;
+    o.height_aiding = aided == 1;
+    WlsStage stage(o);
+    std::mt19937_64 rng(7);
+    PositionSolution sol;
+    for (int k = 0; k <= 30; ++k) {
+      Simulator sim(&store_, truth_m_, t_.plus_s(k));
+      std::vector<SimSat> sats = sim.visible(o.weighting);
+      ASSERT_GE(sats.size(), 12u);
+      if (k == 30) {
+        for (SimSat& s : sats) {
+          if (s.el_rad < 45.0 * kDeg) s.bias_m = 30.0;
+        }
+      }
+      const ObsEpoch e = sim.epoch(sats, 100.0, 0.0, Eigen::Vector3d::Zero(), &rng, 0.02);
+      EpochContext ctx;
+      ctx.rover = &e;
+      ctx.ephemerides = &store_;
+      stage.process(ctx, &sol);
+      ASSERT_EQ(sol.status, SolutionStatus::kOk) << "epoch " << k;
+      const WlsDiagnostics& d = stage.diagnostics();
+      if (k == 0 || !o.height_aiding) {
+        EXPECT_FALSE(d.height_aided) << "epoch " << k;
+      } else {
+        EXPECT_TRUE(d.height_aided) << "epoch " << k;
+        EXPECT_GT(d.height_prior_sigma_m, 0.0);
+      }
+      if (o.height_aiding && k < 30) {
+        EXPECT_TRUE(d.height_track_updated) << "epoch " << k;
+        EXPECT_TRUE(std::isfinite(d.unaided_height_m));
+      }
+    }
+    up_error_m[aided] = std::fabs(geo::ecef_to_enu(sol.ecef_m, truth_m_).z());
+  }
+  EXPECT_GT(up_error_m[0], 10.0) << "the bias should lift the unaided fix";
+  EXPECT_LT(up_error_m[1], 0.5 * up_error_m[0]);
 }
 
 TEST_F(SppSimTest, ConvergesFromEarthCentreWithCleanData) {

@@ -123,7 +123,7 @@ void print(const char* label, const Stats& s) {
 
 // Runs the stage over every epoch; keys are round(GPST seconds * key_per_s).
 Fixes solve_all(const Dataset& run, const SppOptions& options, double key_per_s,
-                int* downweighted = nullptr, int* excluded = nullptr) {
+                int* downweighted = nullptr, int* excluded = nullptr, int* height_aided = nullptr) {
   WlsStage stage(options);
   Fixes fixes;
   PositionSolution sol;
@@ -136,6 +136,7 @@ Fixes solve_all(const Dataset& run, const SppOptions& options, double key_per_s,
     if (sol.status != SolutionStatus::kOk) continue;
     const long long key = std::llround(e.t.ns * 1e-9 * key_per_s);
     fixes[key] = sol.ecef_m;
+    if (height_aided != nullptr && stage.diagnostics().height_aided) ++*height_aided;
     for (const SatReport& r : sol.sats) {
       if (downweighted != nullptr && r.reason == SatReason::kDownweighted) ++*downweighted;
       if (excluded != nullptr && r.reason == SatReason::kExcludedFde) ++*excluded;
@@ -180,12 +181,17 @@ TEST(SppUrbanNavTest, Tst2019GpsBdsMeetsAcceptance) {
   ASSERT_TRUE(load(kTstObs, {kTstGps, kTstBds}, &run));
   const Fixes truth = read_week_tow_truth(testing::shared_data(kTstTruth));
   ASSERT_EQ(truth.size(), 485u);
-  int down = 0, excl = 0;
-  const Fixes ours = solve_all(run, gps_bds_options(), 1.0, &down, &excl);
+  int down = 0, excl = 0, aided = 0;
+  const Fixes ours = solve_all(run, gps_bds_options(), 1.0, &down, &excl, &aided);
   const Stats s = evaluate(truth, ours);
   print("canyon wls (G+C, robust+FDE)", s);
-  std::printf("  satellite reports: %d downweighted, %d excluded by FDE over %zu epochs\n", down,
-              excl, run.obs.epochs.size());
+  std::printf(
+      "  satellite reports: %d downweighted, %d excluded by FDE; %d height-aided fixes over %zu "
+      "epochs\n",
+      down, excl, aided, run.obs.epochs.size());
+  SppOptions unaided = gps_bds_options();
+  unaided.height_aiding = false;
+  print("canyon wls without height aiding", evaluate(truth, solve_all(run, unaided, 1.0)));
   SppOptions plain = gps_bds_options();
   plain.robust_loss = RobustLoss::kNone;
   plain.fde = false;
@@ -196,8 +202,8 @@ TEST(SppUrbanNavTest, Tst2019GpsBdsMeetsAcceptance) {
 }
 
 // Parses an rnx2rtkp .pos (time as "week tow" or "yyyy/mm/dd hh:mm:ss.sss" GPST, then lat lon h),
-// keyed by whole second.
-Fixes read_rtklib_pos(const std::string& path) {
+// keyed by round(GPST seconds * key_per_s).
+Fixes read_rtklib_pos(const std::string& path, double key_per_s = 1.0) {
   Fixes out;
   std::ifstream in(path);
   std::string line;
@@ -221,8 +227,31 @@ Fixes read_rtklib_pos(const std::string& path) {
       t = GnssTime::from_week_tow(week, tow);
     }
     if (!(ss >> lat >> lon >> h)) continue;
-    out[std::llround(t.ns * 1e-9)] = geo::llh_to_ecef(Eigen::Vector3d(lat * kDeg, lon * kDeg, h));
+    out[std::llround(t.ns * 1e-9 * key_per_s)] =
+        geo::llh_to_ecef(Eigen::Vector3d(lat * kDeg, lon * kDeg, h));
   }
+  return out;
+}
+
+// Runs rnx2rtkp (single point, the given systems) on the loaded observation text; empty when
+// it fails.
+Fixes run_rtklib(const Dataset& run, const std::string& sys, const std::vector<std::string>& navs,
+                 double key_per_s) {
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() /
+                                    ("canyon_spp_rtklib_" + std::to_string(::getpid()) + sys);
+  std::filesystem::create_directories(dir);
+  const std::string obs_path = (dir / "rover.obs").string();
+  const std::string pos_path = (dir / "rtklib.pos").string();
+  {
+    std::ofstream f(obs_path, std::ios::binary);
+    f << run.obs_text;
+  }
+  std::string cmd = "/usr/bin/rnx2rtkp -p 0 -sys " + sys + " -o " + pos_path + " " + obs_path;
+  for (const std::string& n : navs) cmd += " " + testing::shared_data(n);
+  cmd += " > /dev/null 2>&1";
+  Fixes out;
+  if (std::system(cmd.c_str()) == 0) out = read_rtklib_pos(pos_path, key_per_s);
+  std::filesystem::remove_all(dir);
   return out;
 }
 
@@ -285,6 +314,9 @@ TEST(SppUrbanNavTest, BerlinPotsdamerPlatzGpsGlonass) {
     truth[std::llround((t0_s + t) * 10.0)] = Eigen::Vector3d(x, y, z);
   }
   ASSERT_GT(truth.size(), 1000u);
+  // The time base was checked against the dataset's own Input file: its pseudorange3 satellite
+  // positions at t = 0 match the broadcast G12 position at the first RINEX epoch to ~1 m (0.4 ms
+  // of satellite motion), while +-0.5 s is 1.4 km off; so t = 0 is the first observation epoch.
   SppOptions o;  // GPS + GLONASS (the file has nothing else usable; SBAS is not ranged)
   const Fixes ours = solve_all(run, o, 10.0);
   const Stats s = evaluate(truth, ours);
@@ -293,9 +325,20 @@ TEST(SppUrbanNavTest, BerlinPotsdamerPlatzGpsGlonass) {
   plain.robust_loss = RobustLoss::kNone;
   plain.fde = false;
   print("berlin canyon plain WLS (reference)", evaluate(truth, solve_all(run, plain, 10.0)));
-  // No external accuracy reference exists for this drive yet (RTKLIB's GPS+GLO result would be
-  // one); availability is the requirement that holds for every drive.
   EXPECT_GE(s.availability(), 0.99);
+  if (!std::filesystem::exists("/usr/bin/rnx2rtkp")) GTEST_SKIP() << "rnx2rtkp not installed";
+  const Fixes rtklib = run_rtklib(run, "G,R",
+                                  {"smartloc_berlin_potsdamer_platz/brdc1580.16n",
+                                   "smartloc_berlin_potsdamer_platz/brdc1580.16g"},
+                                  10.0);
+  ASSERT_FALSE(rtklib.empty());
+  const Stats r = evaluate(truth, rtklib);
+  const Stats on = evaluate(truth, ours, &rtklib);
+  print("berlin rtklib rnx2rtkp -p 0 -sys G,R", r);
+  print("berlin canyon on rtklib's epochs", on);
+  std::printf("  ratio canyon/rtklib 2D mean: %.3f\n", on.mean_2d_m / r.mean_2d_m);
+  EXPECT_EQ(on.solved, on.truth_epochs);
+  EXPECT_LE(on.mean_2d_m, r.mean_2d_m);
 }
 
 TEST(SppUrbanNavTest, HkStaticF9pMultiGnss) {
