@@ -36,6 +36,7 @@ find_package(GeographicLib REQUIRED)
 find_package(nanoflann REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
+find_package(Threads REQUIRED)
 
 add_subdirectory(core)
 add_subdirectory(drivers)

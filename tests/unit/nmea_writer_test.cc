@@ -1,5 +1,5 @@
 // Tests of the NMEA sentence writer and of the satellite CSV log (both solution output writers).
-#include "tools/lib/nmea_writer.h"
+#include "drivers/nmea/nmea_writer.h"
 
 #include <gtest/gtest.h>
 

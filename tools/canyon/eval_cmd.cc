@@ -2,9 +2,11 @@
 #include "tools/canyon/eval_cmd.h"
 
 #include <cctype>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -143,6 +145,13 @@ int run_eval(const EvalArgs& a) {
     for (const EvalResult& r : results) {
       CdfSeries s{r.label, {}};
       for (const EpochError& e : r.epochs) s.values_m.push_back(e.err_2d_m);
+      // Evaluated epochs without a solution pull the curve down instead of vanishing.
+      for (int i = r.n_matched; i < r.n_evaluated; ++i) {
+        s.values_m.push_back(std::numeric_limits<double>::infinity());
+      }
+      char avail[32];
+      std::snprintf(avail, sizeof(avail), " (%.1f %% avail.)", r.availability_pct);
+      s.label += avail;
       series.push_back(std::move(s));
     }
     CdfPlotOptions popt;

@@ -13,7 +13,7 @@
 #include "core/gnss/rinex.h"
 #include "core/gnss/spp.h"
 #include "drivers/io/file_reader.h"
-#include "tools/lib/nmea_writer.h"
+#include "drivers/nmea/nmea_writer.h"
 #include "tools/lib/pos_format.h"
 #include "tools/lib/progress.h"
 #include "tools/lib/sat_log.h"
@@ -41,11 +41,21 @@ bool apply_systems(const std::string& systems, SppOptions* o, std::string* error
   o->use_gps = o->use_glonass = o->use_galileo = o->use_beidou = o->use_qzss = false;
   for (char c : systems) {
     switch (c) {
-      case 'G': o->use_gps = true; break;
-      case 'R': o->use_glonass = true; break;
-      case 'E': o->use_galileo = true; break;
-      case 'C': o->use_beidou = true; break;
-      case 'J': o->use_qzss = true; break;
+      case 'G':
+        o->use_gps = true;
+        break;
+      case 'R':
+        o->use_glonass = true;
+        break;
+      case 'E':
+        o->use_galileo = true;
+        break;
+      case 'C':
+        o->use_beidou = true;
+        break;
+      case 'J':
+        o->use_qzss = true;
+        break;
       default:
         *error = std::string("--systems: '") + c + "' is not one of G R E C J";
         return false;
@@ -158,7 +168,8 @@ int run_solve(const SolveArgs& args) {
     if (!*more) break;
     epochs.push_back(std::move(epoch));
   }
-  for (const auto& w : reader->warnings()) std::fprintf(stderr, "canyon solve: warning: %s\n", w.c_str());
+  for (const auto& w : reader->warnings())
+    std::fprintf(stderr, "canyon solve: warning: %s\n", w.c_str());
 
   PosHeader header;
   header.inp_files.push_back(args.obs_path);

@@ -58,7 +58,11 @@ std::string tick_label(double v, double step) {
   return buf;
 }
 
-double p99_of(std::vector<double> v) {
+double p99_of(const std::vector<double>& all) {
+  std::vector<double> v;
+  for (double x : all) {
+    if (std::isfinite(x)) v.push_back(x);
+  }
   if (v.empty()) return 0.0;
   std::sort(v.begin(), v.end());
   const double rank = 0.99 * static_cast<double>(v.size() - 1);
@@ -82,8 +86,10 @@ std::string render_cdf_svg(const std::vector<CdfSeries>& series, const CdfPlotOp
   std::vector<std::vector<double>> sorted;
   for (const CdfSeries& s : series) {
     std::vector<double> v;
+    // +inf stands for an epoch without a solution: it counts in the denominator, so the curve of
+    // a solver with 43 % availability tops out at 0.43.
     for (double x : s.values_m) {
-      if (std::isfinite(x)) v.push_back(x);
+      if (!std::isnan(x)) v.push_back(x);
     }
     std::sort(v.begin(), v.end());
     sorted.push_back(std::move(v));

@@ -8,7 +8,9 @@ namespace canyon {
 
 struct CdfSeries {
   std::string label;
-  std::vector<double> values_m;  // one error per epoch; order irrelevant, NaNs ignored
+  // One error per epoch; order irrelevant; NaNs ignored; +inf = an epoch without a solution
+  // (counted in the denominator, never drawn).
+  std::vector<double> values_m;
 };
 
 struct CdfPlotOptions {

@@ -1,5 +1,5 @@
 // NMEA-0183 sentence formatting (GGA, RMC, GSA, GST) from PositionSolution.
-#include "tools/lib/nmea_writer.h"
+#include "drivers/nmea/nmea_writer.h"
 
 #include <algorithm>
 #include <cmath>
@@ -7,7 +7,6 @@
 #include <vector>
 
 #include "core/geo/geodesy.h"
-#include "tools/lib/pos_format.h"
 
 namespace canyon {
 namespace {
@@ -279,7 +278,10 @@ std::string format_gst(const PositionSolution& sol) {
     std::snprintf(b, sizeof(b), "%.3f", std::sqrt(sum_sq / n));
     rms = b;
   }
-  const Eigen::Matrix3d c = enu_covariance_m2(sol);
+  // The ECEF covariance rotated to ENU at the fix (the same rotation the .pos writer uses).
+  const Eigen::Vector3d llh = geo::ecef_to_llh(sol.ecef_m);
+  const Eigen::Matrix3d r = geo::ecef_to_enu_rotation(llh.x(), llh.y());
+  const Eigen::Matrix3d c = r * sol.cov_ecef_m2 * r.transpose();
   const double ee = c(0, 0), nn = c(1, 1), en = c(0, 1);
   // Eigenvalues of the horizontal 2x2 block, and the major axis direction measured from north
   // towards east: theta = atan2(2 c_en, c_nn - c_ee) / 2.

@@ -1,0 +1,101 @@
+// canyond --replay end to end: systemd notify protocol, NMEA output, no epoch lost.
+#include <gtest/gtest.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "core/gnss/rinex.h"
+#include "drivers/io/file_reader.h"
+#include "test_data.h"
+
+namespace canyon {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Binds a datagram socket like systemd's NOTIFY_SOCKET and collects every message sent to it.
+class NotifyHarness {
+ public:
+  NotifyHarness() {
+    path_ = (fs::temp_directory_path() / ("canyon_notify_" + std::to_string(getpid()))).string();
+    fs::remove(path_);
+    fd_ = socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC | SOCK_NONBLOCK, 0);
+    sockaddr_un addr{};
+    addr.sun_family = AF_UNIX;
+    std::snprintf(addr.sun_path, sizeof(addr.sun_path), "%s", path_.c_str());
+    ok_ = fd_ >= 0 && bind(fd_, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) == 0;
+  }
+  ~NotifyHarness() {
+    if (fd_ >= 0) close(fd_);
+    fs::remove(path_);
+  }
+  bool ok() const { return ok_; }
+  const std::string& path() const { return path_; }
+  std::vector<std::string> drain() {
+    std::vector<std::string> messages;
+    char buf[4096];
+    for (;;) {
+      const ssize_t n = recv(fd_, buf, sizeof(buf), 0);
+      if (n <= 0) break;
+      messages.emplace_back(buf, static_cast<std::size_t>(n));
+    }
+    return messages;
+  }
+
+ private:
+  std::string path_;
+  int fd_ = -1;
+  bool ok_ = false;
+};
+
+TEST(DaemonReplay, UrbanNavThroughQueueAndEstimatorThread) {
+  const std::string rel = "urbannav_hk_20190428_tst/COM3_190428_124409.obs.gz";
+  CANYON_REQUIRE_SHARED(rel);
+  const std::string obs = testing::shared_data(rel);
+  const std::string n1 = testing::shared_data("urbannav_hk_20190428_tst/hksc1180.19n");
+  const std::string n2 = testing::shared_data("urbannav_hk_20190428_tst/hksc1180.19b");
+
+  // The epoch count comes from our RINEX reader; the daemon must account for every one.
+  auto text = read_file(obs);
+  ASSERT_TRUE(text.ok());
+  auto file = parse_rinex_obs(*text, obs);
+  ASSERT_TRUE(file.ok());
+  const std::size_t n_epochs = file->epochs.size();
+  ASSERT_GT(n_epochs, 1000u);
+
+  NotifyHarness notify;
+  ASSERT_TRUE(notify.ok());
+  const fs::path out =
+      fs::temp_directory_path() / ("canyond_" + std::to_string(getpid()) + ".nmea");
+  const std::string cmd = "NOTIFY_SOCKET=" + notify.path() + " " + std::string(CANYON_BIN_DIR) +
+                          "/canyond --replay " + obs + " --nav " + n1 + " --nav " + n2 +
+                          " --queue 8 --nmea-out " + out.string() + " 2>/dev/null";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+
+  const auto messages = notify.drain();
+  ASSERT_GE(messages.size(), 2u);
+  EXPECT_NE(messages.front().find("READY=1"), std::string::npos) << messages.front();
+  EXPECT_NE(messages.back().find("STOPPING=1"), std::string::npos) << messages.back();
+
+  std::ifstream in(out);
+  std::string line;
+  std::size_t gga = 0, nofix = 0;
+  while (std::getline(in, line)) {
+    if (line.rfind("$GNGGA", 0) == 0 || line.rfind("$GPGGA", 0) == 0) ++gga;
+    if (line.rfind("$PCNYN", 0) == 0) ++nofix;
+  }
+  fs::remove(out);
+  // Batch replay applies back-pressure: every epoch is published, as a fix or with its reason.
+  EXPECT_EQ(gga + nofix, n_epochs);
+  EXPECT_GT(static_cast<double>(gga), 0.98 * static_cast<double>(n_epochs));
+}
+
+}  // namespace
+}  // namespace canyon
