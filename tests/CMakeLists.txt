@@ -11,6 +11,8 @@ foreach(test_source ${canyon_unit_tests})
   string(REGEX MATCH "^(io|nmea|ubx|rtcm3|velodyne|xsens|camera)_" driver_prefix ${test_name})
   if(driver_prefix)
     string(REGEX REPLACE "_$" "" driver_folder ${driver_prefix})
+  endif()
+  if(driver_prefix AND TARGET canyon_drivers_${driver_folder})
     target_link_libraries(${test_name} PRIVATE canyon_drivers_${driver_folder} canyon_core
                                                GTest::gtest GTest::gtest_main)
   else()
