@@ -119,7 +119,7 @@ class RatioReporter : public benchmark::ConsoleReporter {
   void ReportRuns(const std::vector<Run>& runs) override {
     for (const auto& r : runs) {
       if (!r.error_occurred && r.iterations > 0) {
-        seconds_[r.benchmark_name()] = r.GetAdjustedRealTime() * 1e-3;  // reported in ms
+        seconds_[r.run_name.function_name] = r.GetAdjustedRealTime() * 1e-3;  // reported in ms
       }
     }
     ConsoleReporter::ReportRuns(runs);
