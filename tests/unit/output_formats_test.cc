@@ -1,4 +1,4 @@
-// Tests of the NMEA sentence writer and of the satellite CSV log (both solution output writers).
+// NMEA writer (drivers/nmea) and satellite CSV log (tools/lib) output formats.
 #include "drivers/nmea/nmea_writer.h"
 
 #include <gtest/gtest.h>
