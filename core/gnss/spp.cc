@@ -192,6 +192,8 @@ bool SppOptions::is_valid(std::string* error) const {
                      error) &&
          check_range("max_prediction_age_s", max_prediction_age_s, 0.0, 3600.0, "s", error) &&
          check_range("prediction_sigma_m", prediction_sigma_m, 0.1, 1e4, "m", error) &&
+         check_range("motion_accel_sigma_m_s2", motion_accel_sigma_m_s2, 0.01, 100.0, "m/s^2",
+                     error) &&
          check_range("negative_threshold_ratio", negative_threshold_ratio, 1.0, 10.0, "", error) &&
          check_range("height_rate_sigma_m_s", height_rate_sigma_m_s, 0.01, 100.0, "m/s", error) &&
          check_range("height_min_sigma_m", height_min_sigma_m, 0.01, 100.0, "m", error) &&
@@ -212,6 +214,9 @@ void WlsStage::reset() {
   height_track_valid_ = false;
   height_active_ = false;
   prev_has_vel_ = false;
+  prev_has_cov_ = false;
+  prior_available_ = false;
+  prior_active_ = false;
   prev_clock_m_.fill(0.0);
 }
 
@@ -289,6 +294,8 @@ void WlsStage::linearise(const EpochContext& ctx) {
     up_ = Eigen::Vector3d(clat * std::cos(llh.y()), clat * std::sin(llh.y()), std::sin(llh.x()));
     height_residual_m_ = height_track_m_ - llh.z();
   }
+  // The prior is linear in position (fixed horizontal rows at the prediction).
+  if (prior_active_) prior_residual_m_ = prior_rows_ * (predicted_pos_m_ - pos);
 }
 
 void WlsStage::predict_height(GnssTime t) {
@@ -361,13 +368,77 @@ void WlsStage::update_height(const Eigen::Vector3d& llh, double chi2_factor) {
   diag_.height_track_updated = true;
 }
 
+void WlsStage::predict_motion(GnssTime t) {
+  prior_available_ = false;
+  prior_active_ = false;
+  if (!options_.motion_prior || !have_prediction_ || !prev_has_cov_) return;
+  const double dt = t - prev_t_;
+  // Previous fix error, Doppler velocity error over dt, and an unknown constant acceleration
+  // over the interval (displacement a dt^2 / 2).
+  const double accel_m = 0.5 * options_.motion_accel_sigma_m_s2 * dt * dt;
+  const Eigen::Matrix3d p = prev_cov_ecef_m2_ + prev_vel_cov_ecef_m2_s2_ * (dt * dt) +
+                            accel_m * accel_m * Eigen::Matrix3d::Identity();
+  const Eigen::Vector3d llh = geo::ecef_to_llh(predicted_pos_m_);
+  const Eigen::Matrix3d r = geo::ecef_to_enu_rotation(llh.x(), llh.y());
+  prior_rows_ = r.topRows<2>();
+  prior_cov_m2_ = prior_rows_ * p * prior_rows_.transpose();
+  if (!prior_cov_m2_.allFinite() || !(prior_cov_m2_.determinant() > 0.0)) return;
+  prior_info_ = prior_cov_m2_.inverse();
+  prior_available_ = true;
+  diag_.motion_prior_available = true;
+  diag_.motion_prior_sigma_m = std::sqrt(prior_cov_m2_.trace());
+}
+
+void WlsStage::activate_prior() {
+  // The prior enters at its own information, as in a Kalman update, scaled by the epoch's
+  // robust scale squared: the data's normal equations carry the model weights while their
+  // actual variance is scale^2 times larger, so this keeps the prior's share of the fix right.
+  prior_active_ = prior_available_ && !diag_.motion_prior_rejected;
+  prior_lambda_ = prior_active_ ? scale_ * scale_ : 0.0;
+  prior_robust_ = 1.0;
+}
+
+bool WlsStage::prior_consistent() {
+  // The data-only fix from the aided one: at the optimum the data gradient balances the
+  // prior's, so one Gauss-Newton step of the data alone moves x by -N_d^-1 b_prior.
+  Matrix n;
+  Vector b;
+  int rows = 0, unknowns = 0;
+  normal_equations(&n, &b, &rows, &unknowns, /*with_height=*/true, /*with_prior=*/false);
+  Eigen::LDLT<Matrix> ldlt(n);
+  if (ldlt.info() != Eigen::Success || !ldlt.isPositive() || ldlt.rcond() < kMinRcond) {
+    return true;  // the data alone cannot be tested against it
+  }
+  Vector b_prior = Vector::Zero();
+  const Eigen::Matrix2d w = prior_lambda_ * prior_robust_ * prior_info_;
+  b_prior.head<3>() = prior_rows_.transpose() * (w * prior_residual_m_);
+  const Vector dx = -ldlt.solve(b_prior);
+  const Matrix inv = ldlt.solve(Matrix::Identity());
+  // Innovation of the data-only fix, with its covariance inflated by the epoch's variance
+  // factor (as the reported covariance is) plus the prediction's.
+  double chi2 = 0.0;
+  int m = 0;
+  for (const Candidate& c : cand_) {
+    if (!c.active() || !(c.weight() > 0.0)) continue;
+    chi2 += c.weight() * c.residual_m * c.residual_m;
+    ++m;
+  }
+  const double vf = std::max({1.0, scale_ * scale_, m > unknowns ? chi2 / (m - unknowns) : 1.0});
+  const Eigen::Vector2d nu = prior_rows_ * dx.head<3>() - prior_residual_m_;
+  const Eigen::Matrix2d s =
+      prior_rows_ * inv.topLeftCorner<3, 3>() * prior_rows_.transpose() * vf + prior_cov_m2_;
+  const double d2 = nu.dot(s.inverse() * nu);
+  diag_.motion_prior_mahalanobis = std::sqrt(d2);
+  return d2 <= chi2_quantile(2);
+}
+
 double WlsStage::threshold_for(double z) const {
   return z < 0.0 ? options_.robust_threshold * options_.negative_threshold_ratio
                  : options_.robust_threshold;
 }
 
-void WlsStage::normal_equations(Matrix* n, Vector* b, int* rows, int* unknowns,
-                                bool with_height) const {
+void WlsStage::normal_equations(Matrix* n, Vector* b, int* rows, int* unknowns, bool with_height,
+                                bool with_prior) const {
   n->setZero();
   b->setZero();
   std::array<bool, kMaxClocks> used{};
@@ -389,6 +460,12 @@ void WlsStage::normal_equations(Matrix* n, Vector* b, int* rows, int* unknowns,
     n->topLeftCorner<3, 3>().noalias() += w * up_ * up_.transpose();
     b->head<3>() += w * up_ * height_residual_m_;
     ++m;
+  }
+  if (with_prior && prior_active_ && prior_lambda_ > 0.0) {
+    // Not counted in rows: the prior sharpens a fix, it never makes one out of too few signals.
+    const Eigen::Matrix2d w = prior_lambda_ * prior_robust_ * prior_info_;
+    n->topLeftCorner<3, 3>().noalias() += prior_rows_.transpose() * w * prior_rows_;
+    b->head<3>() += prior_rows_.transpose() * (w * prior_residual_m_);
   }
   int k = 3;
   for (int j = 0; j < kMaxClocks; ++j) {
@@ -491,6 +568,15 @@ bool WlsStage::robust_reweight(double scale) {
     max_change = std::max(max_change, std::fabs(f_floored - c.robust));
     c.robust = f_floored;
   }
+  if (prior_active_) {
+    // Against its own covariance, not the epoch's scale: the prediction's error does not grow
+    // with this epoch's multipath.
+    const double m = std::sqrt(prior_residual_m_.dot(prior_info_ * prior_residual_m_));
+    const double f =
+        std::max(1e-6, robust_factor(options_.robust_loss, m, options_.robust_threshold));
+    max_change = std::max(max_change, std::fabs(f - prior_robust_));
+    prior_robust_ = f;
+  }
   return max_change < 1e-3;
 }
 
@@ -511,6 +597,17 @@ double WlsStage::robust_cost(double scale) const {
   // The height track is Gaussian by construction (gated updates): a plain quadratic term, so a
   // start whose satellite subset puts the vehicle tens of metres above the road pays for it.
   if (height_active_) cost += 0.5 * height_residual_m_ * height_residual_m_ / height_prior_var_m2_;
+  if (prior_active_ && prior_lambda_ > 0.0) {
+    // The same loss on the prior's Mahalanobis distance, weighted as in the normal equations
+    // (lambda, and 1 / scale^2 relative to the data, whose costs are in units of the scale).
+    const double m = std::sqrt(prior_residual_m_.dot(prior_info_ * prior_residual_m_));
+    const double k = options_.robust_threshold;
+    const double rho = options_.robust_loss == RobustLoss::kNone ? 0.5 * m * m
+                       : options_.robust_loss == RobustLoss::kHuber
+                           ? (m <= k ? 0.5 * m * m : k * m - 0.5 * k * k)
+                           : 0.5 * k * k * std::log1p((m / k) * (m / k));
+    cost += prior_lambda_ * rho / (scale * scale);
+  }
   return cost;
 }
 
@@ -624,6 +721,7 @@ bool WlsStage::robust_solve(const EpochContext& ctx, int* iterations, SolutionSt
   } else {
     scale_ = mad_scale;
   }
+  activate_prior();
   if (have_prediction_) {
     // Position from the prediction; each clock from the median of the residuals it leaves.
     const Eigen::Vector3d dpos = predicted_pos_m_ - x_ls.head<3>();
@@ -641,38 +739,124 @@ bool WlsStage::robust_solve(const EpochContext& ctx, int* iterations, SolutionSt
   }
   double best_cost = std::numeric_limits<double>::infinity();
   Vector best_x = x_ls;
+  double best_prior_robust = 1.0;
   bool found = false;
+  std::array<Eigen::Vector3d, 3> minima_x;
+  std::array<double, 3> minima_cost{};
+  int n_minima = 0;
   for (int si = 0; si < n_starts; ++si) {
     x_ = starts[si];
     for (Candidate& c : cand_) c.robust = 1.0;
+    prior_robust_ = 1.0;
     linearise(ctx);
     robust_reweight(scale_);
     if (!irls(ctx, iterations, status)) continue;
     double cost = robust_cost(scale_);
-    if (have_prediction_) {
+    if (have_prediction_ && !prior_active_ && !diag_.motion_prior_rejected) {
       // Sanity check against the previous fix moved by its Doppler velocity: among local minima
       // tens of metres apart (two satellite groups that each fit), prefer the one the vehicle can
       // have reached. Soft, so a wrong previous fix cannot lock the solution.
+      // (Without a motion prior only; the prior's own term above replaces it.)
       const double d2 = (x_.head<3>() - predicted_pos_m_).squaredNorm();
       cost += 0.5 * d2 / (options_.prediction_sigma_m * options_.prediction_sigma_m);
     }
+    minima_x[n_minima] = x_.head<3>();
+    minima_cost[n_minima++] = cost;
     if (cost < best_cost) {
       best_cost = cost;
       best_x = x_;
       for (std::size_t i = 0; i < cand_.size(); ++i) best_robust_[i] = cand_[i].robust;
+      best_prior_robust = prior_robust_;
       found = true;
+    }
+  }
+  // Competing minima (other satellite subsets that also fit) are hypotheses the data cannot
+  // rule out: the costs are negative log-likelihoods in units of the scale, so exp(-dcost)
+  // weighs each, and the spread of the mixture about the chosen fix is added to its covariance.
+  // Starts that converge to the same minimum add nothing.
+  hypothesis_cov_m2_.setZero();
+  if (found) {
+    double wsum = 0.0;
+    for (int i = 0; i < n_minima; ++i) wsum += std::exp(-(minima_cost[i] - best_cost));
+    for (int i = 0; i < n_minima; ++i) {
+      const Eigen::Vector3d d = minima_x[i] - best_x.head<3>();
+      hypothesis_cov_m2_.noalias() +=
+          std::exp(-(minima_cost[i] - best_cost)) / wsum * d * d.transpose();
     }
   }
   if (!found) {
     // Re-weighting broke the geometry from every start: fall back to the model weights, which
     // did converge, rather than lose the epoch.
     for (Candidate& c : cand_) c.robust = 1.0;
+    prior_robust_ = 1.0;
     x_ = x_ls;
     return gauss_newton(ctx, iterations, status);
   }
   x_ = best_x;
   for (std::size_t i = 0; i < cand_.size(); ++i) cand_[i].robust = best_robust_[i];
+  prior_robust_ = best_prior_robust;
   return gauss_newton(ctx, iterations, status);
+}
+
+bool WlsStage::robust_fde(const EpochContext& ctx, int* iterations, SolutionStatus* status) {
+  // IRLS M-estimation, then FDE on what the robust fit still cannot explain. A negative residual
+  // counts 1/ratio as much (one-sided outlier model, see negative_threshold_ratio).
+  const auto severity = [this](double z) {
+    return z < 0.0 ? -z / options_.negative_threshold_ratio : z;
+  };
+  int exclusions = 0;
+  bool robust_ok =
+      options_.robust_loss == RobustLoss::kNone || robust_solve(ctx, iterations, status);
+  while (robust_ok) {
+    if (!options_.fde || exclusions >= options_.fde_max_exclusions) break;
+    const double mad_scale = standardise();
+    const double s = options_.robust_loss != RobustLoss::kNone ? scale_ : mad_scale;
+    int rows = 0, unknowns = 0;
+    double stat = 0.0;
+    Candidate* worst = nullptr;
+    for (Candidate& c : cand_) {
+      if (!c.active()) continue;
+      ++rows;
+      stat += (c.std_residual / s) * (c.std_residual / s);
+      if (worst == nullptr || severity(c.std_residual) > severity(worst->std_residual)) {
+        worst = &c;
+      }
+    }
+    if (height_active_) {
+      // The height pseudo-observation adds a redundancy (and its own misfit) to the global test.
+      ++rows;
+      stat += height_residual_m_ * height_residual_m_ / height_prior_var_m2_;
+    }
+    unknowns = 3;
+    for (bool u : clock_used_) unknowns += u ? 1 : 0;
+    const int dof = rows - unknowns;
+    // Excluding one more must leave a redundancy of at least 1, so the fix stays checkable.
+    if (dof < 2 || worst == nullptr) break;
+    if (stat <= chi2_quantile(dof)) break;
+    if (severity(worst->std_residual) / s < options_.fde_local_threshold) break;
+    const Vector x_before = x_;
+    std::array<double, kMaxSatIndex>& robust_before = best_robust_;
+    for (std::size_t i = 0; i < cand_.size(); ++i) robust_before[i] = cand_[i].robust;
+    const double prior_robust_before = prior_robust_;
+    worst->excluded = true;
+    ++exclusions;
+    // Refine locally from the robust fix: the excluded satellite already carried little weight,
+    // and a fresh multi-start here would let a chain of exclusions walk into another minimum.
+    const bool refined = options_.robust_loss != RobustLoss::kNone
+                             ? irls(ctx, iterations, status)
+                             : gauss_newton(ctx, iterations, status);
+    if (!refined) {
+      // The exclusion broke the geometry: undo it and keep the robust solution.
+      worst->excluded = false;
+      --exclusions;
+      x_ = x_before;
+      for (std::size_t i = 0; i < cand_.size(); ++i) cand_[i].robust = robust_before[i];
+      prior_robust_ = prior_robust_before;
+      gauss_newton(ctx, iterations, status);
+      break;
+    }
+  }
+  return robust_ok && *status == SolutionStatus::kOk;
 }
 
 void WlsStage::process(const EpochContext& ctx, PositionSolution* out) {
@@ -686,6 +870,11 @@ void WlsStage::process(const EpochContext& ctx, PositionSolution* out) {
   cand_.clear();
   diag_ = WlsDiagnostics{};
   height_active_ = false;
+  prior_available_ = false;
+  prior_active_ = false;
+  prior_lambda_ = 0.0;
+  prior_robust_ = 1.0;
+  hypothesis_cov_m2_.setZero();
   if (ctx.rover == nullptr || ctx.ephemerides == nullptr) return;
   const ObsEpoch& epoch = *ctx.rover;
   ctx_t_ = epoch.t;
@@ -829,60 +1018,21 @@ void WlsStage::process(const EpochContext& ctx, PositionSolution* out) {
     }
   }
 
-  // IRLS M-estimation, then FDE on what the robust fit still cannot explain. A negative residual
-  // counts 1/ratio as much (one-sided outlier model, see negative_threshold_ratio).
-  const auto severity = [this](double z) {
-    return z < 0.0 ? -z / options_.negative_threshold_ratio : z;
-  };
-  int exclusions = 0;
-  bool robust_ok =
-      options_.robust_loss == RobustLoss::kNone || robust_solve(ctx, &iterations, &status);
-  while (robust_ok) {
-    if (!options_.fde || exclusions >= options_.fde_max_exclusions) break;
-    const double mad_scale = standardise();
-    const double s = options_.robust_loss != RobustLoss::kNone ? scale_ : mad_scale;
-    int rows = 0, unknowns = 0;
-    double stat = 0.0;
-    Candidate* worst = nullptr;
+  // Robust fit with the motion prior; when the data-only fix contradicts the prior, the prior
+  // (not the data) is taken as wrong: drop it and solve again from the least-squares fix.
+  const Vector x_ls = x_;
+  predict_motion(epoch.t);
+  robust_fde(ctx, &iterations, &status);
+  if (status == SolutionStatus::kOk && prior_active_ && !prior_consistent()) {
+    diag_.motion_prior_rejected = true;
+    prior_active_ = false;
+    prior_robust_ = 1.0;
     for (Candidate& c : cand_) {
-      if (!c.active()) continue;
-      ++rows;
-      stat += (c.std_residual / s) * (c.std_residual / s);
-      if (worst == nullptr || severity(c.std_residual) > severity(worst->std_residual)) {
-        worst = &c;
-      }
+      c.robust = 1.0;
+      c.excluded = false;
     }
-    if (height_active_) {
-      // The height pseudo-observation adds a redundancy (and its own misfit) to the global test.
-      ++rows;
-      stat += height_residual_m_ * height_residual_m_ / height_prior_var_m2_;
-    }
-    unknowns = 3;
-    for (bool u : clock_used_) unknowns += u ? 1 : 0;
-    const int dof = rows - unknowns;
-    // Excluding one more must leave a redundancy of at least 1, so the fix stays checkable.
-    if (dof < 2 || worst == nullptr) break;
-    if (stat <= chi2_quantile(dof)) break;
-    if (severity(worst->std_residual) / s < options_.fde_local_threshold) break;
-    const Vector x_before = x_;
-    std::array<double, kMaxSatIndex>& robust_before = best_robust_;
-    for (std::size_t i = 0; i < cand_.size(); ++i) robust_before[i] = cand_[i].robust;
-    worst->excluded = true;
-    ++exclusions;
-    // Refine locally from the robust fix: the excluded satellite already carried little weight,
-    // and a fresh multi-start here would let a chain of exclusions walk into another minimum.
-    const bool refined = options_.robust_loss != RobustLoss::kNone
-                             ? irls(ctx, &iterations, &status)
-                             : gauss_newton(ctx, &iterations, &status);
-    if (!refined) {
-      // The exclusion broke the geometry: undo it and keep the robust solution.
-      worst->excluded = false;
-      --exclusions;
-      x_ = x_before;
-      for (std::size_t i = 0; i < cand_.size(); ++i) cand_[i].robust = robust_before[i];
-      gauss_newton(ctx, &iterations, &status);
-      break;
-    }
+    x_ = x_ls;
+    if (gauss_newton(ctx, &iterations, &status)) robust_fde(ctx, &iterations, &status);
   }
   if (status != SolutionStatus::kOk) {
     out->status = status;
@@ -890,6 +1040,38 @@ void WlsStage::process(const EpochContext& ctx, PositionSolution* out) {
     return;
   }
   fill_solution(ctx, iterations, out);
+}
+
+Eigen::Matrix3d WlsStage::undetected_bias_cov() {
+  // Accepted satellites may still carry an NLOS delay the robust loss could not see: one whose
+  // standardised residual stays below the threshold, i.e. up to k s sigma_i / sqrt(1 - h_i)
+  // (large where the redundancy is low). The epoch's own flagged fraction (down-weighted or
+  // excluded among the tested satellites) estimates how likely each accepted one is to be
+  // such a case; each moves the fix by its gain column times that bias. A clean epoch adds
+  // nothing; a low-redundancy epoch in a reflective street adds the most.
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  int tested = 0, flagged = 0;
+  for (const Candidate& c : cand_) {
+    if (c.masked) continue;
+    ++tested;
+    if (c.excluded || c.robust < kDownweightedFactor) ++flagged;
+  }
+  diag_.flagged_fraction = tested > 0 ? static_cast<double>(flagged) / tested : 0.0;
+  if (flagged == 0) return cov;
+  const double q = diag_.flagged_fraction;
+  for (const Candidate& c : cand_) {
+    if (!c.active() || c.robust < kDownweightedFactor) continue;
+    const double redundancy = 1.0 - c.leverage;
+    if (redundancy < kMinRedundancy) continue;
+    const double bias_m =
+        options_.robust_threshold * scale_ * std::sqrt(c.var_m2 / c.aiding_scale / redundancy);
+    Vector h = Vector::Zero();
+    h.head<3>() = -c.los;
+    h(3 + c.clock) = 1.0;
+    const Eigen::Vector3d gain = (n_inv_ * h).head<3>() * c.weight();
+    cov.noalias() += q * bias_m * bias_m * gain * gain.transpose();
+  }
+  return cov;
 }
 
 void WlsStage::fill_solution(const EpochContext& ctx, int iterations, PositionSolution* out) {
@@ -941,9 +1123,49 @@ void WlsStage::fill_solution(const EpochContext& ctx, int iterations, PositionSo
   // A-posteriori variance factor: an epoch noisier than the model widens its covariance; a
   // quieter one does not shrink it (with 1-3 redundancies the factor itself is very uncertain).
   const double vf = dof > 0 ? std::max(1.0, chi2 / dof) : 1.0;
+  diag_.variance_factor = vf;
+  diag_.robust_scale = scale_;
+  diag_.hypothesis_sigma_m = std::sqrt(hypothesis_cov_m2_.trace());
   out->status = SolutionStatus::kOk;
   out->ecef_m = pos;
   out->cov_ecef_m2 = n_inv_.topLeftCorner<3, 3>() * vf;
+  if (prior_active_) {
+    // The fix is x = J^-1 (N x_data + W x_pred) with J = N + W. Its errors and the prediction's
+    // share NLOS biases of unknown correlation, so the covariance is the bound that holds for
+    // any correlation: (1 + g) X + (1 + 1/g) Y, X = J^-1 N (vf N^-1) N J^-1 the data's share
+    // (inflated by the variance factor), Y = J^-1 W P_pred W J^-1 the prediction's, and g
+    // minimising the trace (g = 1 gives the covariance-intersection value 2 J^-1 for vf = 1).
+    Matrix n_d;
+    Vector b;
+    int r_rows = 0, r_unknowns = 0;
+    normal_equations(&n_d, &b, &r_rows, &r_unknowns, /*with_height=*/true, /*with_prior=*/false);
+    const Eigen::Matrix2d w = prior_lambda_ * prior_robust_ * prior_info_;
+    Matrix j = n_d;
+    j.topLeftCorner<3, 3>().noalias() += prior_rows_.transpose() * w * prior_rows_;
+    Eigen::LDLT<Matrix> ldlt(j);
+    if (ldlt.info() == Eigen::Success && ldlt.isPositive()) {
+      const Matrix j_inv = ldlt.solve(Matrix::Identity());
+      const Eigen::Matrix<double, 3, 2> jp = j_inv.topLeftCorner<3, 3>() * prior_rows_.transpose();
+      const Eigen::Matrix3d y = jp * (w * prior_cov_m2_ * w) * jp.transpose();
+      // j_inv n_d j_inv = j_inv - j_inv W j_inv (W embedded in the position block).
+      const Eigen::Matrix3d x = (j_inv.topLeftCorner<3, 3>() - jp * w * jp.transpose()) * vf;
+      const double tx = x.trace(), ty = y.trace();
+      const double g = tx > 0.0 && ty > 0.0 ? std::sqrt(ty / tx) : 1.0;
+      out->cov_ecef_m2 = (1.0 + g) * x + (1.0 + 1.0 / g) * y;
+    }
+    diag_.motion_prior_used = true;
+  }
+  if (options_.honest_covariance) {
+    out->cov_ecef_m2 += hypothesis_cov_m2_;
+  }
+  // What the next epoch's prediction inherits. Undetected NLOS biases persist across epochs
+  // (same satellites, same street), so they are common to the prediction and the next data:
+  // they cancel in the innovation and enter the next fix's error once, through its own term.
+  // The chain therefore carries the covariance without them.
+  chain_cov_ecef_m2_ = out->cov_ecef_m2;
+  if (options_.honest_covariance) {
+    out->cov_ecef_m2 += undetected_bias_cov();
+  }
   const Eigen::Vector3d llh = geo::ecef_to_llh(pos);
   const Eigen::Matrix3d r = geo::ecef_to_enu_rotation(llh.x(), llh.y());
   out->cov_enu_m2 = r * out->cov_ecef_m2 * r.transpose();
@@ -985,6 +1207,9 @@ void WlsStage::fill_solution(const EpochContext& ctx, int iterations, PositionSo
   prev_vel_m_s_ = out->has_velocity ? out->vel_ecef_m_s : Eigen::Vector3d::Zero();
   prev_vel_up_var_m2_s2_ =
       out->has_velocity ? (r * out->vel_cov_ecef_m2_s2 * r.transpose())(2, 2) : 0.0;
+  prev_has_cov_ = chain_cov_ecef_m2_.allFinite();
+  prev_cov_ecef_m2_ = chain_cov_ecef_m2_;
+  prev_vel_cov_ecef_m2_s2_ = out->has_velocity ? out->vel_cov_ecef_m2_s2 : Eigen::Matrix3d::Zero();
   for (int j = 0; j < kMaxClocks; ++j) prev_clock_m_[j] = clock_used_[j] ? x_(3 + j) : 0.0;
 }
 

@@ -65,10 +65,41 @@ struct SppOptions {
   // The previous fix (propagated with its velocity) is the linearisation point when it is at most
   // this old; older fixes restart from the Earth's centre.
   double max_prediction_age_s = 30.0;
-  // Sigma of that prediction when it arbitrates between robust starts (several satellite subsets
-  // that each fit): 1 s of unmodelled vehicle acceleration plus Doppler velocity error is a few
-  // metres; 10 m keeps it a tie-breaker between minima tens of metres apart, not a filter.
+  // Without the motion prior (below): sigma of that prediction when it arbitrates between
+  // robust starts (several satellite subsets that each fit): 1 s of unmodelled vehicle
+  // acceleration plus Doppler velocity error is a few metres; 10 m keeps it a tie-breaker
+  // between minima tens of metres apart, not a filter.
   double prediction_sigma_m = 10.0;
+
+  // Motion prior (default on: road vehicles). The previous fix moved by its Doppler velocity is
+  // a strong prior: Doppler is a carrier-phase rate, far less hurt by NLOS than the code, so the
+  // propagated position is good to the previous fix's own error plus a metre or so. It enters
+  // the normal equations (robust stage) as a 2-D pseudo-observation on the local horizontal
+  // (the vertical is the height track's), with covariance
+  //   P_pred = P_prev + P_vel dt^2 + (motion_accel_sigma_m_s2 dt^2 / 2)^2 I,
+  // the last term an unknown constant acceleration over the interval (urban driving: braking,
+  // pulling away and turning are 1-3 m/s^2). It weighs as in a Kalman update (times the epoch's
+  // robust scale^2, so its share is right when the data are noisier than modelled) and carries
+  // the same robust loss on its Mahalanobis distance, so in the multi-start it arbitrates
+  // between satellite subsets that each fit. Two safeguards keep it from locking:
+  //  - the fix's covariance is the bound that holds for any correlation between the prediction
+  //    and the data (they share NLOS biases that persist for seconds): (1 + g) X + (1 + 1/g) Y
+  //    over the data's and the prediction's shares (g = 1 is covariance intersection's 2 J^-1),
+  //    so the chain never shrinks the covariance by counting the same errors twice;
+  //  - the data-only fix is tested against the prediction (chi-square, 2 dof, at
+  //    1 - fde_false_alarm); when inconsistent the prior is rejected (WlsDiagnostics), the epoch
+  //    re-solved without it, and the next prediction starts from this epoch's data-only fix.
+  bool motion_prior = true;
+  double motion_accel_sigma_m_s2 = 2.0;
+
+  // Covariance terms that residual statistics alone miss (the a-posteriori variance factor is
+  // always applied): the spread of competing robust minima (other satellite subsets that also
+  // fit, weighted by their likelihood), and the position effect of NLOS delays just too small to
+  // be flagged on the accepted satellites, at the epoch's flagged fraction (large where the
+  // redundancy is low and many satellites were down-weighted; nothing in a clean epoch). The
+  // latter is kept out of the motion prior's chain: such biases persist, so they are common to
+  // the prediction and the next epoch's data and enter each fix once, through its own term.
+  bool honest_covariance = true;
 
   // One-sided outlier model. NLOS reception and multipath on a blocked direct path only lengthen
   // the measured range, so after the clock fit a genuine outlier shows a positive residual
@@ -118,6 +149,16 @@ struct WlsDiagnostics {
   double unaided_height_m = 0.0;      // the fix's height without the aid (NaN: not observable)
   double unaided_height_sigma_m = 0.0;
   bool height_track_updated = false;  // this fix passed the gate and updated the track
+  // Motion prior (see SppOptions::motion_prior).
+  bool motion_prior_available = false;    // a prediction with covariance existed this epoch
+  bool motion_prior_used = false;         // it was in the final fix
+  bool motion_prior_rejected = false;     // the data-only fix failed the consistency test
+  double motion_prior_sigma_m = 0.0;      // horizontal sigma of the prediction, sqrt(trace)
+  double motion_prior_mahalanobis = 0.0;  // data-only fix vs prediction, horizontal (2 dof)
+  double variance_factor = 1.0;           // a-posteriori factor applied to the covariance
+  double robust_scale = 1.0;              // robust scale of the standardised residuals
+  double hypothesis_sigma_m = 0.0;        // spread of competing robust minima, sqrt(trace)
+  double flagged_fraction = 0.0;          // down-weighted or excluded among tested satellites
 };
 
 // The "wls" stage: one robust SPP fix (and Doppler velocity) per epoch. Construct with validated
@@ -175,8 +216,13 @@ class WlsStage final : public EstimatorStage {
   void linearise(const EpochContext& ctx);
   // Normal equations of the active candidates (plus the height pseudo-observation when
   // with_height and it is active); the number of rows and unknowns.
-  void normal_equations(Matrix* n, Vector* b, int* rows, int* unknowns,
-                        bool with_height = true) const;
+  void normal_equations(Matrix* n, Vector* b, int* rows, int* unknowns, bool with_height = true,
+                        bool with_prior = true) const;
+  // Motion prior: prediction and covariance at the start of the epoch, activation in the
+  // robust stage, and the consistency test of the final fix (false: reject the prior).
+  void predict_motion(GnssTime t);
+  void activate_prior();
+  bool prior_consistent();
   // Height track: prediction to this epoch, and update from the final fix.
   void predict_height(GnssTime t);
   void update_height(const Eigen::Vector3d& llh, double chi2_factor);
@@ -195,7 +241,11 @@ class WlsStage final : public EstimatorStage {
   bool irls(const EpochContext& ctx, int* iterations, SolutionStatus* status);
   // From the converged LS fix in x_: multi-start IRLS; sets scale_.
   bool robust_solve(const EpochContext& ctx, int* iterations, SolutionStatus* status);
+  // robust_solve (or plain LS) followed by residual FDE; false when the fit failed.
+  bool robust_fde(const EpochContext& ctx, int* iterations, SolutionStatus* status);
   void fill_solution(const EpochContext& ctx, int iterations, PositionSolution* out);
+  // Position covariance of biases the robust loss could not detect (see honest_covariance).
+  Eigen::Matrix3d undetected_bias_cov();
   void solve_velocity(PositionSolution* out);
   // Range-rate row (h over vx vy vz drift, and observed minus modelled at zero velocity); false
   // when the candidate is not used or has no Doppler.
@@ -218,6 +268,19 @@ class WlsStage final : public EstimatorStage {
   bool have_prediction_ = false;
   Eigen::Vector3d predicted_pos_m_ = Eigen::Vector3d::Zero();
 
+  // Motion prior of the current epoch: rows e, n of the local horizontal at the prediction;
+  // information of P_pred (2x2); lambda scaling it in the normal equations (scale^2); robust
+  // factor; residual prediction minus iterate (set by linearise()).
+  bool prior_available_ = false;  // prediction and covariance exist
+  bool prior_active_ = false;     // in the normal equations (available, enabled, not rejected)
+  Eigen::Matrix<double, 2, 3> prior_rows_ = Eigen::Matrix<double, 2, 3>::Zero();
+  Eigen::Matrix2d prior_cov_m2_ = Eigen::Matrix2d::Identity();
+  Eigen::Matrix2d prior_info_ = Eigen::Matrix2d::Identity();
+  double prior_lambda_ = 0.0;
+  double prior_robust_ = 1.0;
+  Eigen::Vector2d prior_residual_m_ = Eigen::Vector2d::Zero();
+  Eigen::Matrix3d hypothesis_cov_m2_ = Eigen::Matrix3d::Zero();  // see robust_solve()
+
   // Height pseudo-observation at the current iterate (set by linearise()).
   bool height_active_ = false;  // track valid this epoch and the iterate near the surface
   Eigen::Vector3d up_ = Eigen::Vector3d::Zero();
@@ -237,6 +300,10 @@ class WlsStage final : public EstimatorStage {
   Eigen::Vector3d prev_vel_m_s_ = Eigen::Vector3d::Zero();
   bool prev_has_vel_ = false;
   double prev_vel_up_var_m2_s2_ = 0.0;
+  bool prev_has_cov_ = false;
+  Eigen::Matrix3d prev_cov_ecef_m2_ = Eigen::Matrix3d::Zero();  // chain part, see fill_solution
+  Eigen::Matrix3d chain_cov_ecef_m2_ = Eigen::Matrix3d::Zero();
+  Eigen::Matrix3d prev_vel_cov_ecef_m2_s2_ = Eigen::Matrix3d::Zero();
   GnssTime ctx_t_;  // receiver time tag of the epoch being processed
   std::array<double, kMaxClocks> prev_clock_m_{};
   Eigen::Vector3d initial_pos_m_ = Eigen::Vector3d::Zero();

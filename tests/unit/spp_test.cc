@@ -185,6 +185,81 @@ TEST(SppOptionsTest, ValidationReportsKeyAndRange) {
   o.height_rate_sigma_m_s = 0.0;
   EXPECT_FALSE(o.is_valid(&error));
   EXPECT_EQ(error, "height_rate_sigma_m_s: 0 outside [0.01, 100] m/s");
+  o = SppOptions{};
+  o.motion_accel_sigma_m_s2 = 0.0;
+  EXPECT_FALSE(o.is_valid(&error));
+  EXPECT_EQ(error, "motion_accel_sigma_m_s2: 0 outside [0.01, 100] m/s^2");
+}
+
+// A vehicle driving east at 10 m/s, 1 Hz. The motion prior is used from the second epoch (the
+// first with a previous fix, velocity and covariance); in clean data it is never rejected and
+// the covariance stays honest: the chain must not shrink it by re-counting old information.
+// (With white simulated noise the bound over any correlation is pessimistic; urban errors are
+// correlated, which is what it is for.)
+// Then the vehicle "teleports" 300 m (what a wrong previous fix looks like to the prior): the
+// prior is rejected, the fix follows the data, and the next epoch's prior (from that fix) is
+// consistent again.
+TEST_F(SppSimTest, MotionPriorUsedHonestAndRejectedWhenWrong) {
+  SppOptions o;
+  o.use_model_variances = false;  // the simulated noise is exactly the weighting model's
+  const Eigen::Vector3d llh = geo::ecef_to_llh(truth_m_);
+  const Eigen::Matrix3d r = geo::ecef_to_enu_rotation(llh.x(), llh.y());
+  const Eigen::Vector3d vel = r.transpose() * Eigen::Vector3d(10.0, 0.0, 0.0);
+  const Eigen::Vector3d jump = r.transpose() * Eigen::Vector3d(0.0, 300.0, 0.0);
+  constexpr int kRuns = 10;
+  constexpr int kEpochs = 25;
+  constexpr int kJump = 20;
+  double nees_sum = 0.0;
+  int nees_n = 0;
+  double sigma_first = 0.0, sigma_last = 0.0;
+  for (int run = 0; run < kRuns; ++run) {
+    WlsStage stage(o);
+    std::mt19937_64 rng(100 + run);
+    PositionSolution sol;
+    for (int k = 0; k < kEpochs; ++k) {
+      const Eigen::Vector3d truth =
+          truth_m_ + vel * k + (k >= kJump ? jump : Eigen::Vector3d::Zero());
+      Simulator sim(&store_, truth, t_.plus_s(k));
+      const std::vector<SimSat> sats = sim.visible(o.weighting);
+      const ObsEpoch e = sim.epoch(sats, 30.0, 0.0, vel, &rng, 0.02);
+      EpochContext ctx;
+      ctx.rover = &e;
+      ctx.ephemerides = &store_;
+      stage.process(ctx, &sol);
+      ASSERT_EQ(sol.status, SolutionStatus::kOk) << "epoch " << k;
+      const WlsDiagnostics& d = stage.diagnostics();
+      EXPECT_EQ(d.motion_prior_available, k > 0) << "epoch " << k;
+      EXPECT_LT((sol.ecef_m - truth).norm(), 10.0) << "run " << run << " epoch " << k;
+      if (k == kJump) {
+        EXPECT_TRUE(d.motion_prior_rejected) << "run " << run;
+        EXPECT_FALSE(d.motion_prior_used) << "run " << run;
+        EXPECT_GT(d.motion_prior_mahalanobis, 10.0);
+        continue;
+      }
+      EXPECT_FALSE(d.motion_prior_rejected) << "run " << run << " epoch " << k;
+      EXPECT_EQ(d.motion_prior_used, k > 0) << "run " << run << " epoch " << k;
+      const Eigen::Vector3d enu = geo::ecef_to_enu(sol.ecef_m, truth);
+      const Eigen::Matrix2d c = sol.cov_enu_m2.topLeftCorner<2, 2>();
+      nees_sum += enu.head<2>().dot(c.inverse() * enu.head<2>());
+      ++nees_n;
+      if (k == 0) sigma_first += std::sqrt(c.trace()) / kRuns;
+      if (k == kJump - 1) sigma_last += std::sqrt(c.trace()) / kRuns;
+    }
+  }
+  // 2 dof: an honest covariance gives a mean NEES of 2. The prior's covariance is a bound over
+  // any correlation, so it may be pessimistic (below 2) but never optimistic by much.
+  const double mean_nees = nees_sum / nees_n;
+  std::printf(
+      "motion prior: horizontal mean NEES %.3f; 2D sigma first epoch %.2f m, after %d "
+      "epochs %.2f m\n",
+      mean_nees, sigma_first, kJump - 1, sigma_last);
+  EXPECT_LT(mean_nees, 2.6);
+  EXPECT_GT(mean_nees, 0.3);
+  // The chain neither shrinks the sigma epoch after epoch (as a Kalman filter that took
+  // correlated errors as independent would) nor lets it run away: with 1 m^2 of acceleration
+  // noise per epoch against ~1.5 m of data sigma it settles a little above the data's own.
+  EXPECT_GT(sigma_last, 0.9 * sigma_first);
+  EXPECT_LT(sigma_last, 1.5 * sigma_first);
 }
 
 // A static receiver: clean epochs build the height track; then an epoch whose low satellites

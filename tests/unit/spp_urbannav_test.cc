@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -121,9 +122,16 @@ void print(const char* label, const Stats& s) {
       s.max_2d_m, s.mean_3d_m);
 }
 
+// Per-run counters and covariances from solve_all.
+struct RunInfo {
+  int downweighted = 0, excluded = 0, height_aided = 0;
+  int prior_used = 0, prior_rejected = 0;
+  std::map<long long, Eigen::Matrix3d> cov_enu_m2;  // reported ENU covariance per key
+};
+
 // Runs the stage over every epoch; keys are round(GPST seconds * key_per_s).
 Fixes solve_all(const Dataset& run, const SppOptions& options, double key_per_s,
-                int* downweighted = nullptr, int* excluded = nullptr, int* height_aided = nullptr) {
+                RunInfo* info = nullptr) {
   WlsStage stage(options);
   Fixes fixes;
   PositionSolution sol;
@@ -136,10 +144,15 @@ Fixes solve_all(const Dataset& run, const SppOptions& options, double key_per_s,
     if (sol.status != SolutionStatus::kOk) continue;
     const long long key = std::llround(e.t.ns * 1e-9 * key_per_s);
     fixes[key] = sol.ecef_m;
-    if (height_aided != nullptr && stage.diagnostics().height_aided) ++*height_aided;
+    if (info == nullptr) continue;
+    const WlsDiagnostics& d = stage.diagnostics();
+    info->height_aided += d.height_aided ? 1 : 0;
+    info->prior_used += d.motion_prior_used ? 1 : 0;
+    info->prior_rejected += d.motion_prior_rejected ? 1 : 0;
+    info->cov_enu_m2[key] = sol.cov_enu_m2;
     for (const SatReport& r : sol.sats) {
-      if (downweighted != nullptr && r.reason == SatReason::kDownweighted) ++*downweighted;
-      if (excluded != nullptr && r.reason == SatReason::kExcludedFde) ++*excluded;
+      info->downweighted += r.reason == SatReason::kDownweighted ? 1 : 0;
+      info->excluded += r.reason == SatReason::kExcludedFde ? 1 : 0;
     }
   }
   return fixes;
@@ -175,20 +188,70 @@ SppOptions gps_bds_options() {
   return o;
 }
 
+// The method before the motion prior and the covariance terms (for before/after prints).
+SppOptions without_motion_prior(SppOptions o) {
+  o.motion_prior = false;
+  o.honest_covariance = false;
+  return o;
+}
+
+// Normalised horizontal errors: the 2-D Mahalanobis distance of each fix's error under its
+// reported ENU covariance (for an honest Gaussian covariance sqrt(chi2(2)): median 1.18,
+// P(> 2) = 13.5 %, P(> 3) = 1.1 %).
+struct Honesty {
+  double median = 0.0;
+  double p95 = 0.0;
+  double above_2 = 0.0;  // fractions
+  double above_3 = 0.0;
+};
+
+Honesty honesty(const Fixes& truth, const Fixes& fixes, const RunInfo& info) {
+  std::vector<double> m;
+  for (const auto& [key, t] : truth) {
+    const auto it = fixes.find(key);
+    const auto c = info.cov_enu_m2.find(key);
+    if (it == fixes.end() || c == info.cov_enu_m2.end()) continue;
+    const Eigen::Vector2d e = geo::ecef_to_enu(it->second, t).head<2>();
+    const Eigen::Matrix2d cov = c->second.topLeftCorner<2, 2>();
+    m.push_back(std::sqrt(e.dot(cov.inverse() * e)));
+  }
+  Honesty h;
+  if (m.empty()) return h;
+  h.median = percentile(m, 0.5);
+  h.p95 = percentile(m, 0.95);
+  for (double v : m) {
+    h.above_2 += v > 2.0 ? 1.0 : 0.0;
+    h.above_3 += v > 3.0 ? 1.0 : 0.0;
+  }
+  h.above_2 /= m.size();
+  h.above_3 /= m.size();
+  return h;
+}
+
+void print(const char* label, const Honesty& h) {
+  std::printf(
+      "%-34s normalised 2D error: median %.2f  p95 %.2f  > 2 sigma %5.1f %%  > 3 sigma %5.1f %%\n",
+      label, h.median, h.p95, 100.0 * h.above_2, 100.0 * h.above_3);
+}
+
 TEST(SppUrbanNavTest, Tst2019GpsBdsMeetsAcceptance) {
   CANYON_REQUIRE_SHARED(kTstObs);
   Dataset run;
   ASSERT_TRUE(load(kTstObs, {kTstGps, kTstBds}, &run));
   const Fixes truth = read_week_tow_truth(testing::shared_data(kTstTruth));
   ASSERT_EQ(truth.size(), 485u);
-  int down = 0, excl = 0, aided = 0;
-  const Fixes ours = solve_all(run, gps_bds_options(), 1.0, &down, &excl, &aided);
+  RunInfo info;
+  const Fixes ours = solve_all(run, gps_bds_options(), 1.0, &info);
   const Stats s = evaluate(truth, ours);
   print("canyon wls (G+C, robust+FDE)", s);
   std::printf(
-      "  satellite reports: %d downweighted, %d excluded by FDE; %d height-aided fixes over %zu "
-      "epochs\n",
-      down, excl, aided, run.obs.epochs.size());
+      "  satellite reports: %d downweighted, %d excluded by FDE; %d height-aided fixes, motion "
+      "prior used %d / rejected %d, over %zu epochs\n",
+      info.downweighted, info.excluded, info.height_aided, info.prior_used, info.prior_rejected,
+      run.obs.epochs.size());
+  const Stats before =
+      evaluate(truth, solve_all(run, without_motion_prior(gps_bds_options()), 1.0));
+  print("before: without the motion prior", before);
   SppOptions unaided = gps_bds_options();
   unaided.height_aiding = false;
   print("canyon wls without height aiding", evaluate(truth, solve_all(run, unaided, 1.0)));
@@ -199,6 +262,35 @@ TEST(SppUrbanNavTest, Tst2019GpsBdsMeetsAcceptance) {
   EXPECT_GE(s.availability(), 0.99);
   EXPECT_LE(s.mean_2d_m, 10.0);
   EXPECT_LE(s.p95_2d_m, 30.0);
+  // The motion prior's gain (9.09 -> 7.05 m mean, 29.96 -> 22.97 m p95, max 109 -> 37 m), kept
+  // with a margin: the p95 must no longer sit on its limit.
+  EXPECT_LE(s.mean_2d_m, 8.0);
+  EXPECT_LE(s.p95_2d_m, 26.0);
+  EXPECT_LE(s.max_2d_m, 60.0);
+  EXPECT_LT(s.mean_2d_m, before.mean_2d_m);
+}
+
+// The reported covariance on real urban data: with the motion prior and the covariance terms,
+// the fraction of fixes outside 3 sigma (2-D) must stay below 6 %. An honest Gaussian
+// covariance gives 1.1 %; urban errors are heavy-tailed (NLOS subsets that fit among
+// themselves), so 5x that is allowed, against 12.8 % before. The median must stay above 0.5
+// (Gaussian 1.18): a covariance inflated until nothing is outside it would pass the tail bound
+// and be useless, so typical epochs may be at most ~2.4x pessimistic in sigma.
+TEST(SppUrbanNavTest, Tst2019CovarianceIsHonest) {
+  CANYON_REQUIRE_SHARED(kTstObs);
+  Dataset run;
+  ASSERT_TRUE(load(kTstObs, {kTstGps, kTstBds}, &run));
+  const Fixes truth = read_week_tow_truth(testing::shared_data(kTstTruth));
+  RunInfo info, info_before;
+  const Fixes ours = solve_all(run, gps_bds_options(), 1.0, &info);
+  const Fixes before = solve_all(run, without_motion_prior(gps_bds_options()), 1.0, &info_before);
+  const Honesty h = honesty(truth, ours, info);
+  const Honesty hb = honesty(truth, before, info_before);
+  print("tst before (no prior/cov terms)", hb);
+  print("tst canyon wls", h);
+  EXPECT_LE(h.above_3, 0.06);
+  EXPECT_GE(h.median, 0.5);
+  EXPECT_LT(h.above_3, hb.above_3);
 }
 
 // Parses an rnx2rtkp .pos (time as "week tow" or "yyyy/mm/dd hh:mm:ss.sss" GPST, then lat lon h),
@@ -281,9 +373,13 @@ TEST(SppUrbanNavTest, Tst2019BeatsRtklibOnItsOwnEpochs) {
   const Fixes ours = solve_all(run, gps_bds_options(), 1.0);
   const Stats r = evaluate(truth, rtklib);
   const Stats o = evaluate(truth, ours, &rtklib);
+  const Stats ob =
+      evaluate(truth, solve_all(run, without_motion_prior(gps_bds_options()), 1.0), &rtklib);
   print("rtklib rnx2rtkp -p 0 -sys G,C", r);
+  print("before: canyon on rtklib's epochs", ob);
   print("canyon on rtklib's epochs", o);
-  std::printf("  ratio canyon/rtklib 2D mean: %.3f\n", o.mean_2d_m / r.mean_2d_m);
+  std::printf("  ratio canyon/rtklib 2D mean: %.3f (before %.3f)\n", o.mean_2d_m / r.mean_2d_m,
+              ob.mean_2d_m / r.mean_2d_m);
   EXPECT_EQ(o.solved, o.truth_epochs);
   EXPECT_LE(o.mean_2d_m, 0.8 * r.mean_2d_m);
 }
@@ -318,9 +414,14 @@ TEST(SppUrbanNavTest, BerlinPotsdamerPlatzGpsGlonass) {
   // positions at t = 0 match the broadcast G12 position at the first RINEX epoch to ~1 m (0.4 ms
   // of satellite motion), while +-0.5 s is 1.4 km off; so t = 0 is the first observation epoch.
   SppOptions o;  // GPS + GLONASS (the file has nothing else usable; SBAS is not ranged)
-  const Fixes ours = solve_all(run, o, 10.0);
+  RunInfo info, info_before;
+  const Fixes ours = solve_all(run, o, 10.0, &info);
   const Stats s = evaluate(truth, ours);
+  const Fixes before = solve_all(run, without_motion_prior(o), 10.0, &info_before);
+  print("berlin before (no motion prior)", evaluate(truth, before));
   print("berlin canyon wls (G+R)", s);
+  print("berlin before (no prior/cov terms)", honesty(truth, before, info_before));
+  print("berlin canyon wls", honesty(truth, ours, info));
   SppOptions plain = o;
   plain.robust_loss = RobustLoss::kNone;
   plain.fde = false;
@@ -336,7 +437,9 @@ TEST(SppUrbanNavTest, BerlinPotsdamerPlatzGpsGlonass) {
   const Stats on = evaluate(truth, ours, &rtklib);
   print("berlin rtklib rnx2rtkp -p 0 -sys G,R", r);
   print("berlin canyon on rtklib's epochs", on);
-  std::printf("  ratio canyon/rtklib 2D mean: %.3f\n", on.mean_2d_m / r.mean_2d_m);
+  const Stats on_before = evaluate(truth, before, &rtklib);
+  std::printf("  ratio canyon/rtklib 2D mean: %.3f (before %.3f)\n", on.mean_2d_m / r.mean_2d_m,
+              on_before.mean_2d_m / r.mean_2d_m);
   EXPECT_EQ(on.solved, on.truth_epochs);
   EXPECT_LE(on.mean_2d_m, r.mean_2d_m);
 }
@@ -358,15 +461,20 @@ TEST(SppUrbanNavTest, HkStaticF9pMultiGnss) {
   Fixes truth;
   for (const ObsEpoch& e : run.obs.epochs) truth[std::llround(e.t.ns * 1e-9)] = point;
   SppOptions o;
-  const Fixes ours = solve_all(run, o, 1.0);
+  RunInfo info;
+  const Fixes ours = solve_all(run, o, 1.0, &info);
   const Stats s = evaluate(truth, ours);
+  print("hk static f9p before (no motion prior)",
+        evaluate(truth, solve_all(run, without_motion_prior(o), 1.0)));
   print("hk static f9p canyon wls (G+R+E+C)", s);
+  print("hk static f9p canyon wls", honesty(truth, ours, info));
   SppOptions plain = o;
   plain.robust_loss = RobustLoss::kNone;
   plain.fde = false;
   print("hk static f9p plain WLS (reference)", evaluate(truth, solve_all(run, plain, 1.0)));
   EXPECT_GE(s.availability(), 0.99);
   EXPECT_LE(s.mean_2d_m, 15.0);
+  EXPECT_LE(s.mean_2d_m, 2.5);  // 1.79 m: the prior must not drag a static receiver around
 }
 
 }  // namespace
