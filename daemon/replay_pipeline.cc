@@ -8,6 +8,7 @@
 
 #include "core/gnss/rinex.h"
 #include "drivers/io/file_reader.h"
+#include "drivers/io/rinex_files.h"
 #include "drivers/nmea/nmea_writer.h"
 
 namespace canyon {
@@ -23,15 +24,9 @@ std::int64_t mono_ns() {
 
 Result<bool> run_replay(const ReplayOptions& options, EstimatorStage* stage, std::FILE* out,
                         PipelineCounters* counters, void (*on_first_epoch)(void*), void* user) {
-  NavData nav;
-  for (const auto& path : options.nav_paths) {
-    auto text = read_file(path);
-    if (!text) return text.error();
-    auto parsed = parse_rinex_nav(*text, path);
-    if (!parsed) return parsed.error();
-    merge_nav(&nav, *parsed);
-  }
-  const EphemerisStore ephemerides(std::move(nav));
+  auto nav = load_nav_files(options.nav_paths);
+  if (!nav) return nav.error();
+  const EphemerisStore ephemerides(std::move(nav).value());
   auto obs_text = read_file(options.obs_path);
   if (!obs_text) return obs_text.error();
   auto reader = RinexObsReader::open(*obs_text, options.obs_path);

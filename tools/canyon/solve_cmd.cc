@@ -13,6 +13,7 @@
 #include "core/gnss/rinex.h"
 #include "core/gnss/spp.h"
 #include "drivers/io/file_reader.h"
+#include "drivers/io/rinex_files.h"
 #include "drivers/nmea/nmea_writer.h"
 #include "tools/lib/pos_format.h"
 #include "tools/lib/progress.h"
@@ -92,21 +93,12 @@ int run_solve(const SolveArgs& args) {
     return 2;
   }
 
-  NavData nav;
-  for (const auto& path : args.nav_paths) {
-    auto text = read_file(path);
-    if (!text) {
-      std::fprintf(stderr, "canyon solve: %s\n", text.error().message.c_str());
-      return 1;
-    }
-    auto parsed = parse_rinex_nav(*text, path);
-    if (!parsed) {
-      std::fprintf(stderr, "canyon solve: %s\n", parsed.error().message.c_str());
-      return 1;
-    }
-    merge_nav(&nav, *parsed);
+  auto nav = load_nav_files(args.nav_paths);
+  if (!nav) {
+    std::fprintf(stderr, "canyon solve: %s\n", nav.error().message.c_str());
+    return 1;
   }
-  const EphemerisStore ephemerides(std::move(nav));
+  const EphemerisStore ephemerides(std::move(nav).value());
 
   auto obs_text = read_file(args.obs_path);
   if (!obs_text) {
