@@ -21,3 +21,39 @@ add_executable(bench_wls bench_wls.cc)
 target_link_libraries(bench_wls PRIVATE canyon_tools_lib canyon_drivers canyon_core
                       benchmark::benchmark)
 target_compile_definitions(bench_wls PRIVATE CANYON_SHARED_DATA="${CANYON_SHARED_DATA}")
+
+# Daemon runtime: end-to-end latency (last input byte -> sink) in a real-time replay.
+if(TARGET canyon_daemon)
+  add_executable(bench_daemon_latency bench_daemon_latency.cc)
+  target_link_libraries(bench_daemon_latency PRIVATE canyon_daemon canyon_drivers canyon_core)
+  target_compile_definitions(bench_daemon_latency PRIVATE
+    CANYON_SHARED_DATA="${CANYON_SHARED_DATA}")
+endif()
+
+# LiDAR sliding-window map update per HDL-32E-size scan (deskew, ground, ICP, insert/evict).
+if(TARGET canyon_core)
+  add_executable(bench_swm bench_swm.cc)
+  target_link_libraries(bench_swm PRIVATE canyon_core benchmark::benchmark)
+endif()
+
+# NLOS detection + reflector correction on a 1 M-point map (seed Eq. 3-6), one core.
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench_nlos.cc)
+  add_executable(bench_nlos bench_nlos.cc)
+  target_link_libraries(bench_nlos PRIVATE canyon_core benchmark::benchmark)
+endif()
+
+# Simulated HDL-32E: CPU seconds per simulated second (ray casting, encoding, pcap writing).
+if(TARGET canyon_sim)
+  add_executable(bench_sim_lidar bench_sim_lidar.cc)
+  target_link_libraries(bench_sim_lidar PRIVATE canyon_sim canyon_drivers canyon_core
+                        benchmark::benchmark)
+endif()
+
+# RTK speed: canyon solve --mode rtk against rnx2rtkp -p 2 on the same files.
+if(TARGET canyon_core)
+  add_executable(bench_rtk bench_rtk.cc)
+  target_link_libraries(bench_rtk PRIVATE canyon_drivers benchmark::benchmark)
+  target_compile_definitions(bench_rtk PRIVATE
+    CANYON_SHARED_DATA="${CANYON_SHARED_DATA}"
+    CANYON_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+endif()

@@ -19,6 +19,7 @@
 #include "drivers/io/file_reader.h"
 #include "drivers/io/rinex_files.h"
 #include "drivers/nmea/nmea_writer.h"
+#include "tools/lib/lidar_aiding.h"
 #include "tools/lib/pos_format.h"
 #include "tools/lib/progress.h"
 #include "tools/lib/sat_log.h"
@@ -48,6 +49,10 @@ struct SolveArgs {
   bool partial_ar = true;
   std::vector<std::string> exclude_sats;
   bool elev_mask_given = false;
+  // Seed A (LiDAR-aided modes, tools/lib/lidar_aiding.h).
+  std::string lidar_path;
+  std::string imu_path;
+  std::string config_path;
 };
 
 // Applies the --systems letters to the options; false with a message on an unknown letter.
@@ -128,7 +133,18 @@ int run_solve(const SolveArgs& args) {
   }
 
   std::unique_ptr<EstimatorStage> stage;
-  if (args.mode == "wls") {
+  std::unique_ptr<SeedaSolver> seeda;
+  if (const auto nlos_mode = nlos_mode_from_string(args.mode);
+      nlos_mode && (*nlos_mode != NlosMode::kWls || !args.lidar_path.empty())) {
+    SeedaSolverInputs in{*nlos_mode, options, args.config_path, args.lidar_path, args.imu_path,
+                         reader->header().approx_pos_m};
+    auto s = SeedaSolver::create(in);
+    if (!s) {
+      std::fprintf(stderr, "canyon solve: %s\n", s.error().message.c_str());
+      return 2;
+    }
+    seeda = std::move(*s);
+  } else if (args.mode == "wls") {
     auto wls = std::make_unique<WlsStage>(options);
     if (reader->header().approx_pos_m.norm() > 6.0e6) {
       wls->set_initial_position(reader->header().approx_pos_m);
@@ -160,7 +176,7 @@ int run_solve(const SolveArgs& args) {
       std::fprintf(stderr, "canyon solve: cannot write %s\n", args.sat_log_path.c_str());
       return 1;
     }
-    sat_out << sat_log_header();
+    sat_out << (seeda ? sat_log_header(seeda->sat_log_columns()) : sat_log_header());
   }
 
   // The .pos header names the observation span, so read every epoch first (the whole file is in
@@ -204,7 +220,14 @@ int run_solve(const SolveArgs& args) {
     EpochContext ctx;
     ctx.rover = &epochs[i];
     ctx.ephemerides = &ephemerides;
-    stage->process(ctx, &sol);
+    if (seeda) {
+      if (auto r = seeda->process(ctx, &sol); !r) {
+        std::fprintf(stderr, "canyon solve: %s\n", r.error().message.c_str());
+        return 1;
+      }
+    } else {
+      stage->process(ctx, &sol);
+    }
     if (sol.status == SolutionStatus::kOk) {
       ++n_ok;
       pos_out << format_pos_line(sol, PosQuality::kSingle, pos_options);
@@ -213,10 +236,14 @@ int run_solve(const SolveArgs& args) {
       ++n_fail;
       ++fail_by_status[static_cast<std::size_t>(sol.status)];
     }
-    if (sat_out.is_open()) sat_out << format_sat_log_rows(epochs[i].t, sol);
+    if (sat_out.is_open()) {
+      sat_out << (seeda ? format_sat_log_rows(epochs[i].t, sol, seeda->sat_log_columns())
+                        : format_sat_log_rows(epochs[i].t, sol));
+    }
     progress.update(i + 1);
   }
   progress.finish();
+  if (seeda && !args.quiet) std::fputs(seeda->summary().c_str(), stderr);
   if (!args.quiet) {
     std::fprintf(stderr, "canyon solve: %zu epochs, %zu solved (%.1f %%)", epochs.size(), n_ok,
                  epochs.empty() ? 0.0 : 100.0 * static_cast<double>(n_ok) / epochs.size());
@@ -452,8 +479,16 @@ void add_solve_command(CLI::App& app) {
   cmd->add_option("--systems", args->systems, "Constellations to use, letters of GRECJ")
       ->capture_default_str();
   cmd->add_option("--mode", args->mode,
-                  "Estimator: wls, rtk (needs --base)")
+                  "Estimator: wls, wls-ne, r-wls, cr-wls (LiDAR-aided, need --lidar --imu), rtk "
+                  "(needs --base)")
       ->capture_default_str();
+  cmd->add_option("--lidar", args->lidar_path, "Velodyne pcap for the LiDAR-aided modes")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--imu", args->imu_path, "Xsens MTData2 recording (AHRS attitude)")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--config", args->config_path,
+                  "Seed-A parameters YAML (sections lidar, nlos, weighting, extrinsic)")
+      ->check(CLI::ExistingFile);
   cmd->add_option("--out", args->out_path, "Output solution, RTKLIB .pos format")->required();
   cmd->add_option("--nmea", args->nmea_path, "Also write NMEA GGA/RMC/GSA/GST");
   cmd->add_option("--sat-log", args->sat_log_path, "Per-satellite CSV log, one row per sat/epoch");

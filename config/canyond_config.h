@@ -1,0 +1,195 @@
+// canyond's configuration (/etc/canyon/canyond.yaml) as typed options, its loader and printer.
+#pragma once
+
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "core/common/param_spec.h"
+#include "core/common/result.h"
+
+namespace canyon {
+
+// Numbers follow core/common/param_spec.h: stored as double, integers flagged and checked to be
+// whole, every one with a unit and an inclusive range in the *_params() table below.
+
+enum class SourceKind { kSerial, kFile, kNtrip, kUdp, kPcap, kV4l2 };
+std::string_view to_string(SourceKind kind);
+
+struct UbxSourceOptions {
+  bool enabled = false;
+  SourceKind kind = SourceKind::kSerial;  // serial | file
+  std::string device = "/dev/ttyACM0";
+  double baud = 460800;
+  std::string path;  // recorded stream for kind=file
+  bool operator==(const UbxSourceOptions&) const = default;
+};
+
+struct Rtcm3SourceOptions {
+  bool enabled = false;
+  SourceKind kind = SourceKind::kNtrip;  // ntrip | serial
+  std::string host;
+  double port = 2101;
+  std::string mountpoint;
+  std::string user;
+  // The password lives in its own file (mode 0600, readable by the canyon user), not here.
+  std::string password_file;
+  std::string device;
+  double baud = 115200;
+  bool operator==(const Rtcm3SourceOptions&) const = default;
+};
+
+struct VelodyneSourceOptions {
+  bool enabled = false;
+  SourceKind kind = SourceKind::kUdp;  // udp | pcap
+  std::string model = "vlp16";         // vlp16 | hdl32e
+  std::string bind_address = "0.0.0.0";
+  double data_port = 2368;
+  double position_port = 8308;
+  std::string path;  // pcap for kind=pcap
+  std::string calibration_path;
+  bool operator==(const VelodyneSourceOptions&) const = default;
+};
+
+struct XsensSourceOptions {
+  bool enabled = false;
+  SourceKind kind = SourceKind::kSerial;  // serial | file
+  std::string device = "/dev/ttyUSB0";
+  double baud = 921600;
+  std::string path;
+  bool operator==(const XsensSourceOptions&) const = default;
+};
+
+struct CameraSourceOptions {
+  std::string name;
+  SourceKind kind = SourceKind::kV4l2;  // v4l2 | file
+  std::string device;                   // /dev/videoN for v4l2
+  std::string path;                     // recording for kind=file
+  double width_px = 1280;
+  double height_px = 720;
+  double rate_hz = 10;
+  bool operator==(const CameraSourceOptions&) const = default;
+};
+
+struct SourcesOptions {
+  UbxSourceOptions ubx;
+  Rtcm3SourceOptions rtcm3;
+  VelodyneSourceOptions velodyne;
+  XsensSourceOptions xsens;
+  std::vector<CameraSourceOptions> cameras;
+  bool operator==(const SourcesOptions&) const = default;
+};
+
+enum class EstimatorMode { kAuto, kCrWls, kWls };
+std::string_view to_string(EstimatorMode mode);
+
+struct EstimatorOptions {
+  EstimatorMode mode = EstimatorMode::kAuto;  // auto walks the ladder CR-WLS -> WLS -> hold
+  double latency_ms = 200;                    // L: epoch t is processed at t + L
+  // How long after its time of validity each sensor's data may still arrive (transport + driver).
+  double ubx_delay_ms = 60;
+  double rtcm3_delay_ms = 1500;
+  double velodyne_delay_ms = 110;
+  double xsens_delay_ms = 5;
+  double camera_delay_ms = 80;
+  double output_rate_hz = 50;  // predicted output between GNSS epochs; 0 = epochs only
+  double hold_max_s = 10;      // IMU/motion-model hold before "no solution"
+  bool operator==(const EstimatorOptions&) const = default;
+};
+
+struct DdsOutputOptions {
+  bool enabled = true;
+  double domain_id = 0;
+  std::string config_path;  // Cyclone DDS XML (CYCLONEDDS_URI); empty = Cyclone's defaults
+  bool satellite_status = true;
+  double health_rate_hz = 1;
+  bool operator==(const DdsOutputOptions&) const = default;
+};
+
+struct CanOutputOptions {
+  bool enabled = false;
+  std::string bus = "can0";
+  bool fd = false;  // CAN FD frames (the payloads still fit classic 8-byte frames)
+  bool extended_ids = false;
+  double rate_hz = 10;
+  double position_id = 0x300;
+  double altitude_id = 0x301;
+  double velocity_id = 0x302;
+  double accuracy_id = 0x303;
+  double status_id = 0x304;
+  bool operator==(const CanOutputOptions&) const = default;
+};
+
+struct NmeaOutputOptions {
+  bool enabled = false;
+  // serial:/dev/ttyS1 | tcp:<bind address>:<port> | pty:<symlink path> | file:<path>
+  std::string target = "tcp:127.0.0.1:10110";
+  double baud = 9600;
+  bool operator==(const NmeaOutputOptions&) const = default;
+};
+
+struct OutputsOptions {
+  DdsOutputOptions dds;
+  CanOutputOptions can;
+  NmeaOutputOptions nmea;
+  bool operator==(const OutputsOptions&) const = default;
+};
+
+struct LoggingOptions {
+  std::string level = "info";   // trace | debug | info | warn | error | critical | off
+  double rate_limit_per_s = 1;  // estimator-loop messages per call site and second
+  double rate_limit_burst = 5;  // messages a call site may send at once before limiting
+  bool operator==(const LoggingOptions&) const = default;
+};
+
+enum class SchedPolicy { kOther, kFifo };
+std::string_view to_string(SchedPolicy policy);
+
+struct ThreadOptions {
+  SchedPolicy policy = SchedPolicy::kOther;
+  double priority = 0;  // SCHED_FIFO priority 1..99; 0 with policy other
+  double cpu = -1;      // CPU to pin to; -1 = any
+  bool operator==(const ThreadOptions&) const = default;
+};
+
+struct ThreadsOptions {
+  ThreadOptions ubx, rtcm3, velodyne, xsens, camera, estimator, publisher;
+  bool operator==(const ThreadsOptions&) const = default;
+};
+
+struct DaemonConfig {
+  SourcesOptions sources;
+  EstimatorOptions estimator;
+  OutputsOptions outputs;
+  LoggingOptions logging;
+  ThreadsOptions threads;
+  bool operator==(const DaemonConfig&) const = default;
+};
+
+// Parameter tables (key, unit, range, default meaning) for every numeric option.
+std::span<const ParamSpec<UbxSourceOptions>> ubx_source_params();
+std::span<const ParamSpec<Rtcm3SourceOptions>> rtcm3_source_params();
+std::span<const ParamSpec<VelodyneSourceOptions>> velodyne_source_params();
+std::span<const ParamSpec<XsensSourceOptions>> xsens_source_params();
+std::span<const ParamSpec<CameraSourceOptions>> camera_source_params();
+std::span<const ParamSpec<EstimatorOptions>> estimator_params();
+std::span<const ParamSpec<DdsOutputOptions>> dds_output_params();
+std::span<const ParamSpec<CanOutputOptions>> can_output_params();
+std::span<const ParamSpec<NmeaOutputOptions>> nmea_output_params();
+std::span<const ParamSpec<LoggingOptions>> logging_params();
+std::span<const ParamSpec<ThreadOptions>> thread_params();
+
+// Parses YAML text. `origin` (the file name) starts every error message, followed by the line
+// and column, the full key path, the offending value and what is allowed, e.g.
+//   canyond.yaml:14:14: outputs.can.rate_hz: 500 outside [1, 100] Hz
+// Unknown keys are errors. An empty document gives the defaults.
+Result<DaemonConfig> parse_daemon_config(std::string_view yaml_text, std::string_view origin);
+// Reads and parses a file.
+Result<DaemonConfig> load_daemon_config(const std::string& path);
+
+// The effective configuration as YAML with every key (defaults included), each number commented
+// with its unit and range; parse_daemon_config() reads it back to an equal DaemonConfig.
+std::string format_daemon_config(const DaemonConfig& config);
+
+}  // namespace canyon

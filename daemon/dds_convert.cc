@@ -1,0 +1,162 @@
+// PositionSolution / health -> IDL-generated samples, with every non-finite value mapped to a
+// cleared *_valid flag and 0.
+#include "daemon/dds_convert.h"
+
+#include <algorithm>
+#include <cstring>
+#include <numbers>
+
+#include "core/geo/geodesy.h"
+
+namespace canyon {
+namespace {
+
+constexpr double kRadToDeg = 180.0 / std::numbers::pi;
+
+bool all_finite(const Eigen::MatrixXd& m) { return m.allFinite(); }
+
+void upper_triangle(const Eigen::Matrix3d& m, double out[6]) {
+  out[0] = m(0, 0);
+  out[1] = m(0, 1);
+  out[2] = m(0, 2);
+  out[3] = m(1, 1);
+  out[4] = m(1, 2);
+  out[5] = m(2, 2);
+}
+
+canyon_SolutionStatus to_dds(SolutionStatus s) {
+  switch (s) {
+    case SolutionStatus::kOk:
+      return canyon_STATUS_OK;
+    case SolutionStatus::kNoObservations:
+      return canyon_STATUS_NO_OBSERVATIONS;
+    case SolutionStatus::kTooFewSignals:
+      return canyon_STATUS_TOO_FEW_SIGNALS;
+    case SolutionStatus::kNotConverged:
+      return canyon_STATUS_NOT_CONVERGED;
+    case SolutionStatus::kSingular:
+      return canyon_STATUS_SINGULAR;
+  }
+  return canyon_STATUS_NOT_CONVERGED;
+}
+
+float to_float(double v) {
+  double f = 0.0;
+  finite_or_zero(v, &f);
+  return static_cast<float>(f);
+}
+
+}  // namespace
+
+void to_dds(const PositionSolution& sol, const OutputMeta& meta, std::uint32_t seq_no,
+            std::int64_t publish_mono_ns, canyon_NavSolution* out) {
+  *out = canyon_NavSolution{};
+  out->seq_no = seq_no;
+  out->gpst_ns = sol.t.ns;
+  const int week = sol.t.week();
+  out->gps_week = static_cast<std::uint16_t>(std::clamp(week, 0, 65535));
+  finite_or_zero(sol.t.tow_s(), &out->tow_s);
+  out->rx_mono_ns = meta.rx_mono_ns;
+  out->publish_mono_ns = publish_mono_ns;
+  out->mode = static_cast<canyon_EstimatorMode>(meta.mode);
+  out->predicted = meta.predicted;
+  out->solution_status = to_dds(sol.status);
+  out->sats_used = static_cast<std::uint8_t>(std::clamp(sol.n_used, 0, 255));
+  out->sats_tracked = static_cast<std::uint8_t>(std::clamp(meta.sats_tracked, 0, 255));
+
+  const bool fix = sol.status == SolutionStatus::kOk && sol.ecef_m.allFinite() &&
+                   sol.ecef_m.norm() > 1.0;  // the zero vector is "never solved", not a fix
+  out->fix_type = !fix ? canyon_FIX_NONE : (meta.predicted ? canyon_FIX_PREDICTED : canyon_FIX_SPP);
+  if (!fix) return;
+
+  out->position_valid = true;
+  for (int i = 0; i < 3; ++i) out->ecef_m[i] = sol.ecef_m[i];
+  const Eigen::Vector3d llh = geo::ecef_to_llh(sol.ecef_m);
+  out->lat_deg = llh[0] * kRadToDeg;
+  out->lon_deg = llh[1] * kRadToDeg;
+  out->height_m = llh[2];
+  const Eigen::Matrix3d r = geo::ecef_to_enu_rotation(llh[0], llh[1]);
+
+  if (all_finite(sol.cov_enu_m2) && sol.cov_enu_m2.diagonal().minCoeff() >= 0.0) {
+    out->covariance_valid = true;
+    upper_triangle(sol.cov_enu_m2, out->pos_cov_enu_m2);
+  }
+  if (sol.has_velocity && sol.vel_ecef_m_s.allFinite()) {
+    out->velocity_valid = true;
+    const Eigen::Vector3d v = r * sol.vel_ecef_m_s;
+    for (int i = 0; i < 3; ++i) out->vel_enu_m_s[i] = v[i];
+    if (all_finite(sol.vel_cov_ecef_m2_s2)) {
+      upper_triangle(r * sol.vel_cov_ecef_m2_s2 * r.transpose(), out->vel_cov_enu_m2_s2);
+    }
+  }
+  finite_or_zero(sol.gdop, &out->gdop);
+  finite_or_zero(sol.pdop, &out->pdop);
+  finite_or_zero(sol.hdop, &out->hdop);
+  finite_or_zero(sol.vdop, &out->vdop);
+  // Protection levels need the integrity monitor (not in the WLS stage yet): not valid, 0.
+  out->protection_valid = false;
+}
+
+std::size_t to_dds(const PositionSolution& sol, std::uint32_t seq_no, canyon_SatelliteStatus* out) {
+  out->seq_no = seq_no;
+  out->gpst_ns = sol.t.ns;
+  const std::size_t n = std::min(sol.sats.size(), kMaxDdsSatellites);
+  out->satellites._maximum = static_cast<std::uint32_t>(kMaxDdsSatellites);
+  out->satellites._length = static_cast<std::uint32_t>(n);
+  out->satellites._release = false;
+  for (std::size_t i = 0; i < n; ++i) {
+    const SatReport& s = sol.sats[i];
+    canyon_SatelliteEntry& e = out->satellites._buffer[i];
+    e = canyon_SatelliteEntry{};
+    e.system = constellation_letter(s.sat.sys);
+    e.prn = s.sat.prn;
+    e.elevation_deg = to_float(s.el_rad * kRadToDeg);
+    e.azimuth_deg = to_float(s.az_rad * kRadToDeg);
+    e.cn0_dbhz = to_float(s.cn0_dbhz);
+    // No aiding source classifies satellites yet; an NLOS exclusion is a far NLOS.
+    e.los_class = s.reason == SatReason::kNlosExcluded ? canyon_LOS_FNLOS : canyon_LOS_UNKNOWN;
+    e.delay_valid = false;
+    double residual = 0.0;
+    e.residual_valid = finite_or_zero(s.residual_m, &residual);
+    e.residual_m = static_cast<float>(residual);
+    e.weight = to_float(s.weight);
+    e.used = s.used;
+    e.reason = static_cast<std::uint8_t>(s.reason);
+  }
+  return sol.sats.size() - n;
+}
+
+void to_dds(const HealthSnapshot& h, std::uint32_t seq_no, std::int64_t publish_mono_ns,
+            canyon_Health* out) {
+  out->seq_no = seq_no;
+  out->publish_mono_ns = publish_mono_ns;
+  const std::size_t n = std::min(h.sources.size(), kMaxDdsSources);
+  out->sources._maximum = static_cast<std::uint32_t>(kMaxDdsSources);
+  out->sources._length = static_cast<std::uint32_t>(n);
+  out->sources._release = false;
+  for (std::size_t i = 0; i < n; ++i) {
+    const SourceHealthSnapshot& s = h.sources[i];
+    canyon_SourceHealth& e = out->sources._buffer[i];
+    e = canyon_SourceHealth{};
+    const std::size_t len = std::min(s.name.size(), sizeof(e.name) - 1);
+    std::memcpy(e.name, s.name.data(), len);
+    e.name[len] = '\0';
+    e.connected = s.connected;
+    e.rate_hz = to_float(s.rate_hz);
+    e.bytes = s.bytes;
+    e.messages = s.messages;
+    e.parse_errors = s.parse_errors;
+    e.queue_depth = s.queue_depth;
+    e.queue_drops = s.queue_drops;
+    e.late_inputs = s.late_inputs;
+  }
+  out->epochs_processed = h.epochs_processed;
+  out->deadline_misses = h.deadline_misses;
+  out->latency_p50_ms = to_float(h.latency_p50_ms);
+  out->latency_p99_ms = to_float(h.latency_p99_ms);
+  out->processing_max_ms = to_float(h.processing_max_ms);
+  out->mode = static_cast<canyon_EstimatorMode>(h.mode);
+  out->publish_drops = h.publish_drops;
+}
+
+}  // namespace canyon

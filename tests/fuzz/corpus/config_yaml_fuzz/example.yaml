@@ -1,0 +1,88 @@
+# canyond example configuration: install as /etc/canyon/canyond.yaml.
+# `canyond --check-config /etc/canyon/canyond.yaml` validates it and prints every effective value
+# with its unit and range. Unknown keys are errors. Numbers accept 0x hexadecimal (CAN ids).
+
+sources:
+  ubx:                      # u-blox F9P/X20 raw measurements (RXM-RAWX, RXM-SFRBX)
+    enabled: true
+    kind: serial            # serial | file
+    device: /dev/ttyACM0
+    baud: 460800
+  rtcm3:                    # base-station corrections
+    enabled: false
+    kind: ntrip             # ntrip | serial
+    host: caster.example.net
+    port: 2101
+    mountpoint: BASE0
+    user: canyon
+    password_file: /etc/canyon/ntrip.password
+  velodyne:
+    enabled: true
+    kind: udp               # udp | pcap
+    model: vlp16            # vlp16 | hdl32e
+    bind_address: 0.0.0.0
+    data_port: 2368
+    position_port: 8308
+  xsens:
+    enabled: true
+    kind: serial            # serial | file
+    device: /dev/ttyUSB0
+    baud: 921600
+  cameras:
+    - name: sky
+      kind: v4l2            # v4l2 | file
+      device: /dev/video0
+      width_px: 1280
+      height_px: 720
+      rate_hz: 10
+
+estimator:
+  mode: auto                # auto (CR-WLS -> WLS -> hold ladder) | cr_wls | wls
+  latency_ms: 200           # L: a GNSS epoch at t is processed at t + L
+  ubx_delay_ms: 60
+  rtcm3_delay_ms: 1500
+  velodyne_delay_ms: 110
+  xsens_delay_ms: 5
+  camera_delay_ms: 80
+  output_rate_hz: 50
+  hold_max_s: 10
+
+outputs:
+  dds:
+    enabled: true
+    domain_id: 0
+    config_path: ""         # Cyclone DDS XML; empty = CYCLONEDDS_URI or Cyclone's defaults
+    satellite_status: true
+    health_rate_hz: 1
+  can:
+    enabled: true
+    bus: can0
+    fd: false
+    extended_ids: false
+    rate_hz: 10
+    position_id: 0x300      # ids as in /usr/share/canyon/canyon.dbc
+    altitude_id: 0x301
+    velocity_id: 0x302
+    accuracy_id: 0x303
+    status_id: 0x304
+  nmea:                     # GGA/RMC/GST for gpsd and legacy consumers
+    enabled: true
+    target: tcp:127.0.0.1:10110   # serial:/dev/ttyS1 | tcp:<address>:<port> | pty:/run/canyon/nmea | file:/path
+    baud: 9600
+
+logging:
+  level: info               # trace | debug | info | warn | error | critical | off
+  rate_limit_per_s: 1
+  rate_limit_burst: 5
+
+threads:                    # policy fifo needs CAP_SYS_NICE (granted by canyond.service)
+  estimator:
+    policy: fifo
+    priority: 50
+    cpu: 1
+  ubx:
+    policy: fifo
+    priority: 40
+  velodyne:
+    policy: other
+    cpu: 0

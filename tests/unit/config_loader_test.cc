@@ -1,0 +1,232 @@
+// canyond.yaml loader: example file, defaults, every class of error naming key/value/range, and
+// the effective-config printer reading back to the same options; `canyond --check-config`.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "config/canyond_config.h"
+#include "test_data.h"
+
+namespace canyon {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string example_path() {
+  return (fs::path(CANYON_TEST_DATA) / ".." / ".." / "config" / "canyond.yaml").string();
+}
+
+// The error for a document, or "" when it loads.
+std::string error_of(const std::string& yaml) {
+  const auto r = parse_daemon_config(yaml, "t.yaml");
+  return r.ok() ? std::string() : r.error().message;
+}
+
+TEST(ConfigLoader, ExampleFileLoadsWithTheValuesItSpells) {
+  const auto c = load_daemon_config(example_path());
+  ASSERT_TRUE(c.ok()) << c.error().message;
+  // Values as written in config/canyond.yaml.
+  EXPECT_TRUE(c->sources.ubx.enabled);
+  EXPECT_EQ(c->sources.ubx.kind, SourceKind::kSerial);
+  EXPECT_EQ(c->sources.ubx.device, "/dev/ttyACM0");
+  EXPECT_EQ(c->sources.ubx.baud, 460800);
+  EXPECT_FALSE(c->sources.rtcm3.enabled);
+  EXPECT_EQ(c->sources.rtcm3.mountpoint, "BASE0");
+  EXPECT_EQ(c->sources.velodyne.data_port, 2368);
+  ASSERT_EQ(c->sources.cameras.size(), 1u);
+  EXPECT_EQ(c->sources.cameras[0].name, "sky");
+  EXPECT_EQ(c->sources.cameras[0].rate_hz, 10);
+  EXPECT_EQ(c->estimator.mode, EstimatorMode::kAuto);
+  EXPECT_EQ(c->estimator.latency_ms, 200);
+  EXPECT_EQ(c->outputs.can.status_id, 0x304);  // written as hex in the file
+  EXPECT_EQ(c->outputs.nmea.target, "tcp:127.0.0.1:10110");
+  EXPECT_EQ(c->threads.estimator.policy, SchedPolicy::kFifo);
+  EXPECT_EQ(c->threads.estimator.priority, 50);
+  EXPECT_EQ(c->threads.estimator.cpu, 1);
+  EXPECT_EQ(c->threads.velodyne.cpu, 0);
+  EXPECT_EQ(c->threads.xsens.policy, SchedPolicy::kOther);  // not in the file: default
+}
+
+TEST(ConfigLoader, EmptyDocumentGivesDefaults) {
+  const auto c = parse_daemon_config("", "empty.yaml");
+  ASSERT_TRUE(c.ok()) << c.error().message;
+  EXPECT_EQ(*c, DaemonConfig{});
+}
+
+TEST(ConfigLoader, DefaultsLieInsideTheirDeclaredRanges) {
+  const DaemonConfig d;
+  auto check = [](const auto& specs, const auto& options, const char* section) {
+    for (const auto& s : specs) {
+      const double v = options.*(s.member);
+      EXPECT_LE(s.min, s.max) << section << "." << s.key;
+      EXPECT_GE(v, s.min) << section << "." << s.key;
+      EXPECT_LE(v, s.max) << section << "." << s.key;
+      EXPECT_FALSE(s.unit.empty()) << section << "." << s.key;
+      if (s.integer) {
+        EXPECT_EQ(v, static_cast<double>(static_cast<long long>(v))) << s.key;
+      }
+    }
+  };
+  check(ubx_source_params(), d.sources.ubx, "ubx");
+  check(rtcm3_source_params(), d.sources.rtcm3, "rtcm3");
+  check(velodyne_source_params(), d.sources.velodyne, "velodyne");
+  check(xsens_source_params(), d.sources.xsens, "xsens");
+  check(camera_source_params(), CameraSourceOptions{}, "camera");
+  check(estimator_params(), d.estimator, "estimator");
+  check(dds_output_params(), d.outputs.dds, "dds");
+  check(can_output_params(), d.outputs.can, "can");
+  check(nmea_output_params(), d.outputs.nmea, "nmea");
+  check(logging_params(), d.logging, "logging");
+  check(thread_params(), d.threads.estimator, "thread");
+}
+
+TEST(ConfigLoader, OutOfRangeNamesKeyValueRangeAndUnitWithLine) {
+  EXPECT_EQ(error_of("outputs:\n  can:\n    rate_hz: 500\n"),
+            "t.yaml:3:14: outputs.can.rate_hz: 500 outside [1, 100] Hz");
+  EXPECT_EQ(error_of("estimator:\n  latency_ms: -1\n"),
+            "t.yaml:2:15: estimator.latency_ms: -1 outside [0, 5000] ms");
+}
+
+TEST(ConfigLoader, UnknownKeysAreRejectedWithTheAllowedOnes) {
+  const std::string e = error_of("outputs:\n  can:\n    bux: can1\n");
+  EXPECT_EQ(e.rfind("t.yaml:3:5: outputs.can.bux: unknown key (allowed: enabled, bus, fd,", 0), 0u)
+      << e;
+  EXPECT_NE(error_of("colour: blue\n").find("colour: unknown key"), std::string::npos);
+  EXPECT_NE(error_of("threads:\n  gpu:\n    cpu: 1\n").find("threads.gpu: unknown key"),
+            std::string::npos);
+}
+
+TEST(ConfigLoader, TypeAndChoiceErrors) {
+  EXPECT_EQ(error_of("sources:\n  ubx:\n    kind: usb\n"),
+            "t.yaml:3:11: sources.ubx.kind: 'usb' is not one of serial, file");
+  EXPECT_EQ(error_of("outputs:\n  dds:\n    enabled: maybe\n"),
+            "t.yaml:3:14: outputs.dds.enabled: 'maybe' is not a boolean (true | false)");
+  EXPECT_NE(error_of("sources:\n  ubx:\n    baud: 9600.5\n")
+                .find("sources.ubx.baud: 9600.5 is not a whole number; allowed [1200, 4000000] "
+                      "bit/s (integer)"),
+            std::string::npos);
+  EXPECT_NE(error_of("sources:\n  ubx:\n    baud: fast\n")
+                .find("sources.ubx.baud: 'fast' is not a number"),
+            std::string::npos);
+  EXPECT_NE(error_of("estimator:\n  latency_ms: .nan\n").find("'.nan' is not a number"),
+            std::string::npos);
+  EXPECT_NE(error_of("estimator: 5\n").find("estimator: expected a mapping, got '5'"),
+            std::string::npos);
+  EXPECT_NE(error_of("logging:\n  level: verbose\n")
+                .find("logging.level: 'verbose' is not one of trace, debug, info, warn, error, "
+                      "critical, off"),
+            std::string::npos);
+  EXPECT_NE(error_of("sources:\n  cameras:\n    name: sky\n")
+                .find("sources.cameras: expected a sequence"),
+            std::string::npos);
+}
+
+TEST(ConfigLoader, StringsMustBeUtf8) {
+  // Found by config_yaml_fuzz: a non-UTF-8 byte string printed back as a different string.
+  EXPECT_EQ(error_of("sources:\n  rtcm3:\n    user: can\xbb\xbbyon\n"),
+            "t.yaml:3:11: sources.rtcm3.user: the value is not valid UTF-8");
+  EXPECT_NE(error_of("sources:\n  rtcm3:\n    user: \xc0\xaf\n").find("not valid UTF-8"),
+            std::string::npos);  // overlong '/'
+  EXPECT_EQ(error_of("sources:\n  rtcm3:\n    user: \"M\xc3\xbcller \xe6\x97\xa5\"\n"), "");
+}
+
+TEST(ConfigLoader, CrossFieldRules) {
+  EXPECT_NE(error_of("sources:\n  ubx:\n    enabled: true\n    kind: file\n")
+                .find("sources.ubx.path: required when kind is file"),
+            std::string::npos);
+  EXPECT_NE(error_of("sources:\n  rtcm3:\n    enabled: true\n    host: x\n")
+                .find("sources.rtcm3.mountpoint: required when kind is ntrip"),
+            std::string::npos);
+  EXPECT_NE(error_of("threads:\n  estimator:\n    policy: fifo\n")
+                .find("threads.estimator.priority: 0 outside [1, 99] with policy fifo"),
+            std::string::npos);
+  EXPECT_NE(error_of("threads:\n  ubx:\n    priority: 10\n")
+                .find("threads.ubx.priority: 10 needs policy fifo"),
+            std::string::npos);
+  EXPECT_NE(error_of("outputs:\n  can:\n    status_id: 0x800\n")
+                .find("outputs.can.status_id: 2048 outside [0, 2047] (11-bit id"),
+            std::string::npos);
+  EXPECT_TRUE(
+      error_of("outputs:\n  can:\n    extended_ids: true\n    status_id: 0x18FF0001\n").empty());
+  EXPECT_NE(error_of("outputs:\n  can:\n    velocity_id: 0x300\n")
+                .find("outputs.can.velocity_id: 768 is already used by outputs.can.position_id"),
+            std::string::npos);
+  EXPECT_NE(error_of("outputs:\n  can:\n    bus: a_very_long_interface\n")
+                .find("outputs.can.bus: 'a_very_long_interface' is not a network interface name"),
+            std::string::npos);
+  EXPECT_NE(error_of("sources:\n  xsens:\n    enabled: true\nestimator:\n  xsens_delay_ms: 300\n")
+                .find("estimator.xsens_delay_ms: 300 ms exceeds estimator.latency_ms 200 ms"),
+            std::string::npos);
+  EXPECT_NE(error_of("outputs:\n  nmea:\n    target: udp:1.2.3.4:5\n")
+                .find("outputs.nmea.target: 'udp:1.2.3.4:5' is not"),
+            std::string::npos);
+  EXPECT_NE(error_of("outputs:\n  nmea:\n    target: tcp:0.0.0.0:70000\n").find("nmea.target"),
+            std::string::npos);
+  EXPECT_NE(error_of("sources:\n  cameras:\n    - name: a\n      device: /dev/video0\n    - name: "
+                     "a\n      device: /dev/video1\n")
+                .find("sources.cameras[1].name: 'a' names two cameras"),
+            std::string::npos);
+  EXPECT_NE(error_of("sources:\n  velodyne:\n    position_port: 2368\n")
+                .find("sources.velodyne.position_port: 2368 equals data_port"),
+            std::string::npos);
+}
+
+TEST(ConfigLoader, DuplicateKeysAndSyntaxErrors) {
+  EXPECT_NE(
+      error_of("logging:\n  level: info\n  level: debug\n").find("logging.level: duplicate key"),
+      std::string::npos);
+  const std::string e = error_of("outputs:\n  can: [1, 2\n");
+  EXPECT_EQ(e.rfind("t.yaml:", 0), 0u) << e;
+  EXPECT_NE(e.find("YAML syntax"), std::string::npos) << e;
+}
+
+TEST(ConfigLoader, EffectiveConfigReadsBackEqual) {
+  const auto c = load_daemon_config(example_path());
+  ASSERT_TRUE(c.ok()) << c.error().message;
+  const std::string text = format_daemon_config(*c);
+  const auto again = parse_daemon_config(text, "effective.yaml");
+  ASSERT_TRUE(again.ok()) << again.error().message << "\n" << text;
+  EXPECT_EQ(*again, *c);
+  // Units and ranges are printed next to the numbers for the person reading it.
+  EXPECT_NE(text.find("rate_hz: 10  # [1, 100] Hz"), std::string::npos) << text;
+  const auto defaults = parse_daemon_config(format_daemon_config(DaemonConfig{}), "d.yaml");
+  ASSERT_TRUE(defaults.ok()) << defaults.error().message;
+  EXPECT_EQ(*defaults, DaemonConfig{});
+}
+
+int run(const std::string& cmd) {
+  const int status = std::system(cmd.c_str());
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+TEST(ConfigLoader, CanyondCheckConfig) {
+  const fs::path dir = fs::temp_directory_path() / ("canyon_cfg_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  const std::string canyond = std::string(CANYON_BIN_DIR) + "/canyond";
+  const fs::path out = dir / "effective.yaml";
+  ASSERT_EQ(run(canyond + " --check-config " + example_path() + " > " + out.string()), 0);
+  const auto printed = load_daemon_config(out.string());
+  ASSERT_TRUE(printed.ok()) << printed.error().message;
+  const auto c = load_daemon_config(example_path());
+  ASSERT_TRUE(c.ok());
+  EXPECT_EQ(*printed, *c);
+
+  const fs::path bad = dir / "bad.yaml";
+  std::ofstream(bad) << "outputs:\n  dds:\n    domain_id: 300\n";
+  const fs::path err = dir / "err.txt";
+  EXPECT_NE(run(canyond + " --check-config " + bad.string() + " 2> " + err.string()), 0);
+  std::ifstream in(err);
+  std::string message((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_NE(message.find(bad.string() + ":3:16: outputs.dds.domain_id: 300 outside [0, 232]"),
+            std::string::npos)
+      << message;
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace canyon

@@ -1,0 +1,482 @@
+// Seed A wiring for `canyon solve`: config loader, Velodyne/Xsens replay readers, map update.
+#include "tools/lib/lidar_aiding.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <utility>
+
+#include "core/nlos/nlos_options.h"
+#include "drivers/io/file_reader.h"
+#include "drivers/io/pcap_source.h"
+#include "drivers/velodyne/velodyne_parser.h"
+#include "drivers/xsens/mtdata2.h"
+#include "drivers/xsens/xsens_parser.h"
+
+namespace canyon {
+namespace {
+
+std::string where(std::string_view origin, const YAML::Node& n) {
+  std::string w(origin);
+  const YAML::Mark m = n.Mark();
+  if (m.line >= 0) w += ":" + std::to_string(m.line + 1) + ":" + std::to_string(m.column + 1);
+  return w;
+}
+
+// Reads the scalar keys of one section into `o` through its parameter table: the key must be in
+// the table, the value a number inside the range (and whole where the table says so).
+template <typename Options>
+Result<bool> apply_section(const YAML::Node& node, std::span<const ParamSpec<Options>> specs,
+                           std::string_view path, std::string_view origin, Options* o) {
+  if (!node.IsMap()) return Error{where(origin, node) + ": " + std::string(path) + ": expected a map"};
+  for (const auto& kv : node) {
+    const std::string key = kv.first.as<std::string>();
+    const std::string full = std::string(path) + "." + key;
+    const ParamSpec<Options>* s = find_param(specs, key);
+    if (s == nullptr) return Error{where(origin, kv.first) + ": " + full + ": unknown key"};
+    double v = 0.0;
+    if (!kv.second.IsScalar() || !YAML::convert<double>::decode(kv.second, v)) {
+      return Error{where(origin, kv.second) + ": " + full + ": expected a number"};
+    }
+    char buf[256];
+    if (!(v >= s->min && v <= s->max)) {
+      std::snprintf(buf, sizeof(buf), ": %s: %g outside [%g, %g] %.*s", full.c_str(), v, s->min,
+                    s->max, static_cast<int>(s->unit.size()), s->unit.data());
+      return Error{where(origin, kv.second) + buf};
+    }
+    if (s->integer && v != std::floor(v)) {
+      std::snprintf(buf, sizeof(buf), ": %s: %g is not a whole number", full.c_str(), v);
+      return Error{where(origin, kv.second) + buf};
+    }
+    o->*(s->member) = v;
+  }
+  return true;
+}
+
+Result<Eigen::Isometry3d> read_matrix(const YAML::Node& n, std::string_view path,
+                                      std::string_view origin) {
+  // Accepts a plain list or an OpenCV-style {rows, cols, dt, data} map.
+  const YAML::Node data = n.IsMap() ? n["data"] : n;
+  if (!data.IsSequence() || data.size() != 16) {
+    return Error{where(origin, n) + ": " + std::string(path) + ": expected 16 numbers (row-major 4x4)"};
+  }
+  std::array<double, 16> m{};
+  for (std::size_t i = 0; i < 16; ++i) {
+    if (!YAML::convert<double>::decode(data[i], m[i])) {
+      return Error{where(origin, data[i]) + ": " + std::string(path) + ": element " +
+                   std::to_string(i) + " is not a number"};
+    }
+  }
+  auto iso = isometry_from_row_major(m, 1e-4);
+  if (!iso) return Error{where(origin, n) + ": " + std::string(path) + ": " + iso.error().message};
+  return *iso;
+}
+
+}  // namespace
+
+SeedaConfig default_seeda_config() {
+  SeedaConfig c;
+  // UrbanNav-HK-Data20190428 extrinsic.yaml, body_T_LiDAR (body = the Xsens IMU).
+  static constexpr std::array<double, 16> kUrbanNavBodyTLidar = {
+      2.67949e-08, -1, 0, 0, 1, 2.67949e-08, 0, 0, 0, 0, 1, -0.28, 0, 0, 0, 1};
+  c.body_T_lidar = *isometry_from_row_major(kUrbanNavBodyTLidar, 1e-4);
+  return c;
+}
+
+Result<SeedaConfig> parse_seeda_config(std::string_view yaml_text, std::string_view origin) {
+  SeedaConfig c = default_seeda_config();
+  try {
+    const YAML::Node root = YAML::Load(std::string(yaml_text));
+    if (root.IsNull()) return c;
+    if (!root.IsMap()) return Error{std::string(origin) + ": expected a map at the top level"};
+    for (const auto& kv : root) {
+      const std::string section = kv.first.as<std::string>();
+      const YAML::Node& n = kv.second;
+      Result<bool> r = true;
+      if (section == "nlos") {
+        r = apply_section(n, nlos_params(), "nlos", origin, &c.nlos);
+      } else if (section == "weighting") {
+        r = apply_section(n, cn0_weighting_params(), "weighting", origin, &c.weighting);
+        c.weighting_given = true;
+      } else if (section == "lidar") {
+        if (!n.IsMap()) return Error{where(origin, n) + ": lidar: expected a map"};
+        for (const auto& sub : n) {
+          const std::string name = sub.first.as<std::string>();
+          const std::string path = "lidar." + name;
+          if (name == "odometry") {
+            r = apply_section(sub.second, lidar_odometry_params(), path, origin, &c.lidar);
+          } else if (name == "deskew") {
+            r = apply_section(sub.second, deskew_params(), path, origin, &c.lidar.deskew);
+          } else if (name == "voxel") {
+            r = apply_section(sub.second, voxel_filter_params(), path, origin, &c.lidar.voxel);
+          } else if (name == "ground_voxel") {
+            r = apply_section(sub.second, voxel_filter_params(), path, origin,
+                              &c.lidar.ground_voxel);
+          } else if (name == "ground") {
+            r = apply_section(sub.second, ground_filter_params(), path, origin, &c.lidar.ground);
+          } else if (name == "icp") {
+            r = apply_section(sub.second, icp_params(), path, origin, &c.lidar.icp);
+          } else if (name == "map") {
+            r = apply_section(sub.second, sliding_window_map_params(), path, origin,
+                              &c.lidar.map);
+          } else {
+            return Error{where(origin, sub.first) + ": " + path +
+                         ": unknown section (odometry, deskew, voxel, ground_voxel, ground, icp, "
+                         "map)"};
+          }
+          if (!r) return r.error();
+        }
+      } else if (section == "extrinsic") {
+        if (!n.IsMap()) return Error{where(origin, n) + ": extrinsic: expected a map"};
+        for (const auto& sub : n) {
+          const std::string name = sub.first.as<std::string>();
+          if (name == "body_T_lidar") {
+            auto m = read_matrix(sub.second, "extrinsic.body_T_lidar", origin);
+            if (!m) return m.error();
+            c.body_T_lidar = *m;
+          } else if (name == "body_T_imu") {
+            auto m = read_matrix(sub.second, "extrinsic.body_T_imu", origin);
+            if (!m) return m.error();
+            c.body_T_imu = *m;
+          } else {
+            return Error{where(origin, sub.first) + ": extrinsic." + name +
+                         ": unknown key (body_T_lidar, body_T_imu)"};
+          }
+        }
+      } else {
+        return Error{where(origin, kv.first) + ": " + section +
+                     ": unknown section (lidar, nlos, weighting, extrinsic)"};
+      }
+      if (!r) return r.error();
+    }
+  } catch (const YAML::Exception& ex) {
+    std::string w(origin);
+    if (ex.mark.line >= 0)
+      w += ":" + std::to_string(ex.mark.line + 1) + ":" + std::to_string(ex.mark.column + 1);
+    return Error{w + ": " + ex.msg};
+  }
+  // Cross-field checks (e.g. step vs radius) of the options structs themselves.
+  std::string err;
+  if (!c.lidar.is_valid(&err)) return Error{std::string(origin) + ": lidar: " + err};
+  if (!c.nlos.is_valid(&err)) return Error{std::string(origin) + ": nlos: " + err};
+  return c;
+}
+
+Result<SeedaConfig> load_seeda_config(const std::string& path) {
+  auto text = read_file(path);
+  if (!text) return text.error();
+  return parse_seeda_config(*text, path);
+}
+
+// ---- Xsens attitude ---------------------------------------------------------------------------
+
+namespace {
+
+class AttitudeSink final : public xsens::XsensSink {
+ public:
+  AttitudeSink(AhrsTrack* track, const Eigen::Quaterniond& q_imu_body)
+      : track_(track), q_imu_body_(q_imu_body) {}
+  void on_mtdata2(const xsens::MtData2& m) override {
+    using xsens::DataType;
+    const bool has_att = m.has(DataType::kQuaternion) || m.has(DataType::kRotationMatrix) ||
+                         m.has(DataType::kEulerAngles);
+    if (!has_att) {
+      ++track_->skipped_no_attitude;
+      return;
+    }
+    // Bits 0 and 1: date and time of day valid.
+    if (!m.has(DataType::kUtcTime) || (m.utc_time.flags & 0x03) != 0x03) {
+      ++track_->skipped_no_time;
+      return;
+    }
+    CalendarTime cal;
+    cal.year = m.utc_time.year;
+    cal.month = m.utc_time.month;
+    cal.day = m.utc_time.day;
+    cal.hour = m.utc_time.hour;
+    cal.minute = m.utc_time.minute;
+    cal.second = m.utc_time.second;
+    const GnssTime t = from_calendar(cal, TimeSystem::kUtc);
+    const ImuSample s = xsens::to_imu_sample(m, 0);
+    AttitudeSample a;
+    a.t_ns = t.ns + static_cast<std::int64_t>(m.utc_time.ns);
+    a.q_enu_body = (s.attitude * q_imu_body_).normalized();
+    track_->samples.push_back(a);
+  }
+
+ private:
+  AhrsTrack* track_;
+  Eigen::Quaterniond q_imu_body_;
+};
+
+}  // namespace
+
+Result<AhrsTrack> load_xsens_attitude(const std::string& path,
+                                      const Eigen::Isometry3d& body_T_imu) {
+  auto bytes = read_file(path);
+  if (!bytes) return bytes.error();
+  AhrsTrack track;
+  // q_enu_body = q_enu_imu * q_imu_body, q_imu_body = (body_R_imu)^T.
+  const Eigen::Quaterniond q_imu_body(body_T_imu.rotation().transpose());
+  AttitudeSink sink(&track, q_imu_body);
+  xsens::XsensParser parser(&sink);
+  const std::string& b = *bytes;
+  parser.feed(std::span<const std::byte>(reinterpret_cast<const std::byte*>(b.data()), b.size()));
+  std::stable_sort(track.samples.begin(), track.samples.end(),
+                   [](const AttitudeSample& x, const AttitudeSample& y) { return x.t_ns < y.t_ns; });
+  if (track.samples.empty()) {
+    return Error{path + ": no MTData2 message with orientation and a valid UtcTime"};
+  }
+  return track;
+}
+
+// ---- Velodyne scans ---------------------------------------------------------------------------
+
+struct VelodyneScanReader::Impl final : public VelodyneSink {
+  explicit Impl(const std::string& path)
+      : source(PcapSourceOptions{path}), parser(VelodyneCalibration{}, this), buf(65536) {
+    parser.set_rx_clock_is_unix_utc(true);
+  }
+  void on_scan(const VelodyneScan& s) override {
+    // Recycle a spent cloud's buffers: no allocation per scan once the pool has warmed up.
+    PointCloud c;
+    if (!spare.empty()) {
+      c = std::move(spare.back());
+      spare.pop_back();
+    }
+    c.t_start_mono_ns = s.cloud.t_start_mono_ns;
+    c.t_start = s.cloud.t_start;
+    c.has_gnss_time = s.cloud.has_gnss_time;
+    c.rings = s.cloud.rings;
+    c.points.assign(s.cloud.points.begin(), s.cloud.points.end());
+    ready.emplace_back(std::move(c), s.complete);
+  }
+  void on_position(const VelodynePosition&) override {}
+
+  PcapSource source;
+  VelodyneParser parser;
+  std::vector<std::byte> buf;
+  std::deque<std::pair<PointCloud, bool>> ready;
+  std::vector<PointCloud> spare;
+  bool eof = false;
+};
+
+VelodyneScanReader::VelodyneScanReader(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+VelodyneScanReader::~VelodyneScanReader() = default;
+
+Result<std::unique_ptr<VelodyneScanReader>> VelodyneScanReader::open(const std::string& path) {
+  auto impl = std::make_unique<Impl>(path);
+  if (auto r = impl->source.open(); !r.ok()) return r.error();
+  return std::unique_ptr<VelodyneScanReader>(new VelodyneScanReader(std::move(impl)));
+}
+
+Result<bool> VelodyneScanReader::next(PointCloud* cloud) {
+  Impl& m = *impl_;
+  for (;;) {
+    while (!m.ready.empty()) {
+      auto [c, complete] = std::move(m.ready.front());
+      m.ready.pop_front();
+      if (!complete) {
+        ++incomplete_;  // the stream's first partial revolution, or a flushed tail
+        m.spare.push_back(std::move(c));
+        continue;
+      }
+      if (!c.has_gnss_time) {
+        ++no_time_;
+        m.spare.push_back(std::move(c));
+        continue;
+      }
+      // One clock for all: GPST ns.
+      c.t_start_mono_ns = c.t_start.ns;
+      std::swap(*cloud, c);
+      m.spare.push_back(std::move(c));
+      return true;
+    }
+    if (m.eof) return false;
+    RxChunk chunk;
+    const ReadStatus st = m.source.read(m.buf, 0, &chunk);
+    if (st == ReadStatus::kEndOfInput) {
+      m.parser.flush();
+      m.eof = true;
+      continue;
+    }
+    if (st == ReadStatus::kError) return Error{m.source.last_error()};
+    if (st != ReadStatus::kData) continue;
+    m.parser.feed(std::span<const std::byte>(m.buf.data(), chunk.size), chunk.rx_mono_ns);
+  }
+}
+
+std::int64_t scan_end_ns(const PointCloud& cloud) {
+  std::int32_t dt_max = 0;
+  for (const LidarPoint& p : cloud.points) dt_max = std::max(dt_max, p.dt_ns);
+  return cloud.t_start_mono_ns + dt_max;
+}
+
+// ---- per-epoch map update ---------------------------------------------------------------------
+
+LidarAiding::LidarAiding(const SeedaConfig& config, std::unique_ptr<VelodyneScanReader> reader,
+                         AhrsTrack ahrs)
+    : odometry_(config.lidar, config.body_T_lidar),
+      reader_(std::move(reader)),
+      ahrs_(std::move(ahrs)) {}
+
+Result<bool> LidarAiding::advance_to(GnssTime t, NlosAidedWls* stage) {
+  for (;;) {
+    if (!have_pending_ && !at_end_) {
+      auto more = reader_->next(&pending_);
+      if (!more) return more.error();
+      if (*more) {
+        have_pending_ = true;
+      } else {
+        at_end_ = true;
+      }
+    }
+    if (!have_pending_ || scan_end_ns(pending_) > t.ns) break;
+    // The attitude samples covering the scan, with one sample margin on each side for the slerp.
+    const std::int64_t t0 = pending_.t_start_mono_ns;
+    const std::int64_t t1 = scan_end_ns(pending_);
+    const auto& s = ahrs_.samples;
+    auto lo = std::lower_bound(s.begin(), s.end(), t0,
+                               [](const AttitudeSample& a, std::int64_t v) { return a.t_ns < v; });
+    auto hi = std::upper_bound(s.begin(), s.end(), t1,
+                               [](std::int64_t v, const AttitudeSample& a) { return v < a.t_ns; });
+    if (lo != s.begin()) --lo;
+    if (hi != s.end()) ++hi;
+    ScanInput in;
+    in.cloud = &pending_;
+    in.attitude = std::span<const AttitudeSample>(&*lo, static_cast<std::size_t>(hi - lo));
+    if (lo == hi) in.attitude = {};
+    const auto w0 = std::chrono::steady_clock::now();
+    last_ = odometry_.process(in);
+    const double dt_s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
+    stats_.scan_time_s += dt_s;
+    stats_.max_scan_time_s = std::max(stats_.max_scan_time_s, dt_s);
+    ++stats_.scans;
+    if (last_.source == PoseSource::kIcp || last_.source == PoseSource::kIcpDegenerate)
+      ++stats_.scans_icp;
+    if (last_.source == PoseSource::kMotionModel) ++stats_.scans_motion;
+    if (!last_.attitude_ok) ++stats_.scans_no_attitude;
+    const Eigen::Vector3d p = last_.world_T_lidar.translation();
+    if (have_prev_ && last_.t_ref_ns > prev_t_ns_) {
+      velocity_m_s_ = (p - prev_lidar_pos_m_) / (static_cast<double>(last_.t_ref_ns - prev_t_ns_) * 1e-9);
+    }
+    prev_lidar_pos_m_ = p;
+    prev_t_ns_ = last_.t_ref_ns;
+    have_prev_ = true;
+    have_scan_ = true;
+    have_pending_ = false;
+  }
+  if (!have_scan_ || t.ns - last_.t_ref_ns > kMaxMapAgeNs) {
+    ++stats_.epochs_without_map;
+    stage->set_map(nullptr, Eigen::Matrix3d::Identity());
+    return true;
+  }
+  ++stats_.epochs_with_map;
+  stats_.last_map_points = odometry_.map().size();
+  shifted_.set(&odometry_.map(),
+               velocity_m_s_ * (static_cast<double>(t.ns - last_.t_ref_ns) * 1e-9));
+  stage->set_map(&shifted_, last_.world_T_lidar.rotation());
+  return true;
+}
+
+Result<std::unique_ptr<SeedaSolver>> SeedaSolver::create(const SeedaSolverInputs& in) {
+  Result<SeedaConfig> cfg =
+      in.config_path.empty() ? Result<SeedaConfig>(default_seeda_config())
+                             : load_seeda_config(in.config_path);
+  if (!cfg) return cfg.error();
+  if (in.lidar_path.empty() || in.imu_path.empty())
+    return Error{"the LiDAR-aided modes need --lidar FILE.pcap and --imu FILE.xbus"};
+  auto reader = VelodyneScanReader::open(in.lidar_path);
+  if (!reader) return reader.error();
+  auto ahrs = load_xsens_attitude(in.imu_path, cfg->body_T_imu);
+  if (!ahrs) return ahrs.error();
+
+  NlosStageOptions so;
+  so.mode = in.mode;
+  so.nlos = cfg->nlos;
+  so.spp = in.spp;
+  if (cfg->weighting_given) {
+    const WeightingModel model = so.spp.weighting.model;
+    so.spp.weighting = cfg->weighting;
+    so.spp.weighting.model = model;
+  }
+  std::string err;
+  if (!so.is_valid(&err)) return Error{"invalid NLOS stage options: " + err};
+
+  std::unique_ptr<SeedaSolver> s(new SeedaSolver());
+  s->stage_ = std::make_unique<NlosAidedWls>(so);
+  if (in.initial_ecef_m.norm() > 6.0e6) s->stage_->set_initial_position(in.initial_ecef_m);
+  s->aiding_ = std::make_unique<LidarAiding>(*cfg, std::move(*reader), std::move(*ahrs));
+  return s;
+}
+
+Result<bool> SeedaSolver::process(const EpochContext& ctx, PositionSolution* out) {
+  const auto w0 = std::chrono::steady_clock::now();
+  auto r = aiding_->advance_to(ctx.rover->t, stage_.get());
+  if (!r) return r.error();
+  const auto w1 = std::chrono::steady_clock::now();
+  stage_->process(ctx, out);
+  const auto w2 = std::chrono::steady_clock::now();
+  const double st = std::chrono::duration<double>(w2 - w1).count();
+  stage_time_s_ += st;
+  max_stage_time_s_ = std::max(max_stage_time_s_, st);
+  total_time_s_ += std::chrono::duration<double>(w2 - w0).count();
+  ++epochs_;
+  for (const NlosSatResult& sr : stage_->sats()) {
+    if (sr.cls == NlosClass::kUnknown) continue;
+    ++classified_;
+    if (is_nlos(sr.cls)) ++nlos_detected_;
+    if (sr.cls == NlosClass::kCnlos) ++cnlos_;
+    if (sr.cls == NlosClass::kFnlos) ++fnlos_;
+  }
+  return true;
+}
+
+std::vector<SatLogColumn> SeedaSolver::sat_log_columns() const {
+  std::vector<SatLogColumn> cols = default_sat_log_columns();
+  const NlosAidedWls* stage = stage_.get();
+  // The log is written right after process(): sats() is this epoch's classification.
+  auto find = [stage](const SatReport& sat) -> const NlosSatResult* {
+    for (const NlosSatResult& r : stage->sats())
+      if (r.sat == sat.sat) return &r;
+    return nullptr;
+  };
+  cols.push_back({"class", [find](GnssTime, const PositionSolution&, const SatReport& sat) {
+                    const NlosSatResult* r = find(sat);
+                    return std::string(to_string(r == nullptr ? NlosClass::kUnknown : r->cls));
+                  }});
+  cols.push_back({"delay_m", [find](GnssTime, const PositionSolution&, const SatReport& sat) {
+                    const NlosSatResult* r = find(sat);
+                    if (r == nullptr || r->cls != NlosClass::kCnlos || !std::isfinite(r->delay_m))
+                      return std::string();
+                    char buf[32];
+                    std::snprintf(buf, sizeof(buf), "%.3f", r->delay_m);
+                    return std::string(buf);
+                  }});
+  return cols;
+}
+
+std::string SeedaSolver::summary() const {
+  const LidarAidingStats& a = aiding_->stats();
+  const double n_scan = a.scans == 0 ? 1.0 : static_cast<double>(a.scans);
+  const double n_ep = epochs_ == 0 ? 1.0 : static_cast<double>(epochs_);
+  char buf[768];
+  std::snprintf(buf, sizeof(buf),
+                "canyon solve: %s: %zu scans (%zu ICP, %zu motion model, %zu without attitude), "
+                "%.1f ms/scan mean, %.1f ms max; %zu epochs with map, %zu without; stage %.2f "
+                "ms/epoch mean (%.2f max), whole pipeline %.1f ms/epoch; map %zu points; "
+                "classified %zu sat-epochs, NLOS %zu (CNLOS %zu, FNLOS %zu)\n",
+                std::string(to_string(stage_->options().mode)).c_str(), a.scans, a.scans_icp,
+                a.scans_motion, a.scans_no_attitude, 1e3 * a.scan_time_s / n_scan,
+                1e3 * a.max_scan_time_s, a.epochs_with_map, a.epochs_without_map,
+                1e3 * stage_time_s_ / n_ep, 1e3 * max_stage_time_s_, 1e3 * total_time_s_ / n_ep,
+                a.last_map_points, classified_, nlos_detected_, cnlos_, fnlos_);
+  return buf;
+}
+
+}  // namespace canyon

@@ -1,0 +1,182 @@
+// Seed A wiring for `canyon solve`: config loader, Velodyne/Xsens replay readers and the per-epoch
+// LiDAR map update that feeds the NLOS-aided WLS stage.
+#pragma once
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <cstdint>
+#include <deque>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "core/common/result.h"
+#include "core/lidar/lidar_odometry.h"
+#include "core/lidar/point_cloud.h"
+#include "core/nlos/aided_wls.h"
+#include "core/nlos/occupancy.h"
+#include "core/time/gnss_time.h"
+#include "tools/lib/sat_log.h"
+
+namespace canyon {
+
+// The seed-A parameter file. Sections (every one optional, unknown keys rejected):
+//   lidar:     odometry/deskew/voxel/ground_voxel/ground/icp/map sub-sections (core/lidar tables)
+//   nlos:      nlos_params() (core/nlos/nlos_options.h)
+//   weighting: cn0_weighting_params() (seed Eq. 12 T, a, A, F)
+//   extrinsic: body_T_lidar: [16 numbers row-major], body_T_imu: [16 numbers row-major]
+// The extrinsic default is UrbanNav-HK-Data20190428's extrinsic.yaml body_T_LiDAR (HDL-32E
+// rotated +90 deg in yaw, 0.28 m below the body origin); the IMU defines the body frame.
+struct SeedaConfig {
+  LidarOdometryOptions lidar;
+  NlosOptions nlos;
+  WeightingOptions weighting;
+  bool weighting_given = false;  // else the solver's --weighting choice stands
+  Eigen::Isometry3d body_T_lidar = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d body_T_imu = Eigen::Isometry3d::Identity();
+};
+SeedaConfig default_seeda_config();
+// Errors read "origin:line:col: section.key: value outside [min, max] unit" or name the unknown key.
+Result<SeedaConfig> parse_seeda_config(std::string_view yaml_text, std::string_view origin);
+Result<SeedaConfig> load_seeda_config(const std::string& path);
+
+// Attitude samples (body -> ENU) of an Xsens MTData2 recording, stamped in GPST nanoseconds
+// from each message's UtcTime (messages without a valid UtcTime or orientation are skipped and
+// counted). body_T_imu turns the sensor attitude into the body's.
+struct AhrsTrack {
+  std::vector<AttitudeSample> samples;  // sorted by t_ns (GPST ns)
+  std::size_t skipped_no_time = 0;
+  std::size_t skipped_no_attitude = 0;
+};
+Result<AhrsTrack> load_xsens_attitude(const std::string& path, const Eigen::Isometry3d& body_T_imu);
+
+// Streams the revolutions of a Velodyne pcap through the driver. Each cloud's t_start_mono_ns is
+// set to its GNSS time (GPST ns) so scans, attitude samples and GNSS epochs share one clock;
+// scans without GNSS time are counted and dropped.
+class VelodyneScanReader {
+ public:
+  static Result<std::unique_ptr<VelodyneScanReader>> open(const std::string& path);
+  ~VelodyneScanReader();
+  // The next complete revolution, or false at the end of the file. `cloud` is overwritten
+  // (its buffer reused).
+  Result<bool> next(PointCloud* cloud);
+  std::size_t scans_without_time() const { return no_time_; }
+  std::size_t incomplete_scans() const { return incomplete_; }
+
+  struct Impl;
+
+ private:
+  explicit VelodyneScanReader(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+  std::size_t no_time_ = 0;
+  std::size_t incomplete_ = 0;
+};
+
+// The scan's end time (the LiDAR odometry's reference time), GPST ns.
+std::int64_t scan_end_ns(const PointCloud& cloud);
+
+// The map queried at the antenna's position at the GNSS epoch: the sliding-window map's origin is
+// the LiDAR centre at the newest scan's end, up to one revolution (100 ms, ~1 m at 36 km/h)
+// before the epoch, so query points are shifted by the motion since then.
+class ShiftedOccupancy final : public OccupancyQuery {
+ public:
+  void set(const OccupancyQuery* map, const Eigen::Vector3d& shift_m) {
+    map_ = map;
+    shift_m_ = shift_m;
+  }
+  int count_within(const Eigen::Vector3d& p_m, double radius_m, int stop_after) const override {
+    return map_->count_within(p_m + shift_m_, radius_m, stop_after);
+  }
+  std::size_t size() const override { return map_->size(); }
+
+ private:
+  const OccupancyQuery* map_ = nullptr;
+  Eigen::Vector3d shift_m_ = Eigen::Vector3d::Zero();
+};
+
+struct LidarAidingStats {
+  std::size_t scans = 0;
+  std::size_t scans_icp = 0;        // kIcp or kIcpDegenerate
+  std::size_t scans_motion = 0;     // kMotionModel
+  std::size_t scans_no_attitude = 0;
+  std::size_t epochs_with_map = 0;
+  std::size_t epochs_without_map = 0;  // before the first scan or with a stale map
+  double scan_time_s = 0.0;            // wall time in LidarOdometry::process
+  double max_scan_time_s = 0.0;
+  std::size_t last_map_points = 0;
+};
+
+// Per-epoch driver of the LiDAR side: before the GNSS epoch at t, every scan that ended at or
+// before t goes through the odometry (with the attitude samples covering it), then the stage
+// is pointed at the map. Scans come from the reader in time order.
+class LidarAiding {
+ public:
+  LidarAiding(const SeedaConfig& config, std::unique_ptr<VelodyneScanReader> reader,
+              AhrsTrack ahrs);
+
+  // Feeds the scans up to t and calls stage->set_map(); false with an error on a read failure.
+  Result<bool> advance_to(GnssTime t, NlosAidedWls* stage);
+
+  const LidarAidingStats& stats() const { return stats_; }
+  const LidarOdometry& odometry() const { return odometry_; }
+
+ private:
+  // A map older than this is not used: the motion shift would be extrapolated too far.
+  static constexpr std::int64_t kMaxMapAgeNs = 500'000'000;
+
+  LidarOdometry odometry_;
+  std::unique_ptr<VelodyneScanReader> reader_;
+  AhrsTrack ahrs_;
+  PointCloud pending_;
+  bool have_pending_ = false;
+  bool at_end_ = false;
+  bool have_scan_ = false;
+  ScanResult last_;
+  Eigen::Vector3d prev_lidar_pos_m_ = Eigen::Vector3d::Zero();
+  std::int64_t prev_t_ns_ = 0;
+  bool have_prev_ = false;
+  Eigen::Vector3d velocity_m_s_ = Eigen::Vector3d::Zero();
+  ShiftedOccupancy shifted_;
+  LidarAidingStats stats_;
+};
+
+struct SeedaSolverInputs {
+  NlosMode mode = NlosMode::kCrWls;
+  SppOptions spp;               // the solver's WLS options (systems, mask, robust loss, weights)
+  std::string config_path;      // empty: default_seeda_config()
+  std::string lidar_path;       // Velodyne pcap
+  std::string imu_path;         // Xsens MTData2 recording
+  Eigen::Vector3d initial_ecef_m = Eigen::Vector3d::Zero();  // zero: none
+};
+
+// `canyon solve --mode wls|wls-ne|r-wls|cr-wls --lidar --imu`: the NlosAidedWls stage fed by the
+// LiDAR map, with wall-clock accounting per scan and per epoch.
+class SeedaSolver {
+ public:
+  static Result<std::unique_ptr<SeedaSolver>> create(const SeedaSolverInputs& in);
+
+  // Scans up to the epoch, then the stage. Read errors end the run (returned).
+  Result<bool> process(const EpochContext& ctx, PositionSolution* out);
+
+  // The default sat-log columns plus class,delay_m (class of this epoch's satellite, delay in
+  // metres for CNLOS, empty otherwise).
+  std::vector<SatLogColumn> sat_log_columns() const;
+  // Scans, ICP share, ms per scan (mean, max), ms per epoch (stage only, and with scans).
+  std::string summary() const;
+
+  const NlosAidedWls& stage() const { return *stage_; }
+  const LidarAiding& aiding() const { return *aiding_; }
+
+ private:
+  SeedaSolver() = default;
+  std::unique_ptr<NlosAidedWls> stage_;
+  std::unique_ptr<LidarAiding> aiding_;
+  std::size_t epochs_ = 0;
+  double stage_time_s_ = 0.0;
+  double total_time_s_ = 0.0;
+  double max_stage_time_s_ = 0.0;
+  std::size_t nlos_detected_ = 0, cnlos_ = 0, fnlos_ = 0, classified_ = 0;
+};
+
+}  // namespace canyon
