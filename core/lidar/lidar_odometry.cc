@@ -13,7 +13,7 @@ namespace canyon {
 
 namespace {
 using L = LidarOdometryOptions;
-constexpr std::array<ParamSpec<L>, 5> kOdomParams{{
+constexpr std::array<ParamSpec<L>, 6> kOdomParams{{
     {"use_icp", "1", 0, 1, &L::use_icp, true,
      "1: scan-to-map ICP; 0: AHRS attitude + motion model only"},
     {"use_ground_constraint", "1", 0, 1, &L::use_ground_constraint, true,
@@ -24,6 +24,8 @@ constexpr std::array<ParamSpec<L>, 5> kOdomParams{{
      "fewer plane inliers do not constrain the height"},
     {"redeskew_m", "m", 0.0, 10.0, &L::redeskew_m, false,
      "deskew again when the registered velocity moves the scan's end by more than this"},
+    {"keyframe_spacing_m", "m", 0.0, 50.0, &L::keyframe_spacing_m, false,
+     "a scan opens a new map slot after this much travel, else replaces the newest (0: always new)"},
 }};
 
 Eigen::Isometry3d make_pose(const Eigen::Matrix3d& r, const Eigen::Vector3d& t) {
@@ -189,7 +191,11 @@ ScanResult LidarOdometry::process(const ScanInput& input) {
 
   res.world_T_lidar = world_T_lidar;
   res.world_T_body = world_T_lidar * body_T_lidar_.inverse();
-  res.map = map_.insert(obstacles_ds_, ground_ds_, world_T_lidar);
+  const bool new_slot =
+      scans_ == 0 || (world_T_lidar.translation() - keyframe_origin_m_).norm() >=
+                         options_.keyframe_spacing_m;
+  if (new_slot) keyframe_origin_m_ = world_T_lidar.translation();
+  res.map = map_.insert(obstacles_ds_, ground_ds_, world_T_lidar, !new_slot);
 
   prev_world_T_body_ = last_world_T_body_;
   prev_t_ns_ = last_t_ns_;

@@ -42,6 +42,13 @@ struct LidarOdometryOptions {
   double ground_max_tilt_deg = 15.0;
   double ground_min_inliers = 30;  // integer
   double redeskew_m = 0.05;
+  // Keyframes of the sliding-window map: a scan opens a new window slot only once the LiDAR has
+  // moved this far from where the newest slot was opened; closer scans replace the newest slot.
+  // The window then spans N_sw x spacing of street whatever the speed: the HDL-32E's +10.7 deg
+  // upper beam sees a facade 11 m away only up to ~4 m beside the car, so the facade above
+  // (what blocks 30-70 deg satellites) must come from scans tens of metres back. The live slot
+  // keeps dynamic objects (buses) current while the vehicle stands. 0: every scan is a slot.
+  double keyframe_spacing_m = 2.0;
 
   bool is_valid(std::string* error) const;  // checks the nested options too
 };
@@ -113,6 +120,7 @@ class LidarOdometry {
   std::vector<Eigen::Vector3f> targets_;
 
   int scans_ = 0;
+  Eigen::Vector3d keyframe_origin_m_ = Eigen::Vector3d::Zero();  // where the newest slot opened
   std::int64_t last_t_ns_ = 0;
   std::int64_t prev_t_ns_ = 0;
   Eigen::Isometry3d last_world_T_body_ = Eigen::Isometry3d::Identity();

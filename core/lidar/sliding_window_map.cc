@@ -166,10 +166,12 @@ void SlidingWindowMap::prune(std::size_t slot, SwmInsertStats* stats) {
 
 SwmInsertStats SlidingWindowMap::insert(std::span<const Eigen::Vector3f> obstacles_lidar,
                                         std::span<const Eigen::Vector3f> ground_lidar,
-                                        const Eigen::Isometry3d& world_T_lidar) {
+                                        const Eigen::Isometry3d& world_T_lidar,
+                                        bool replace_newest) {
   SwmInsertStats stats;
-  const std::size_t slot = (newest_ + 1) % slots_.size();
-  evict(slot, &stats);  // the oldest of a full window (no-op while filling)
+  const bool replace = replace_newest && slots_[newest_].used;
+  const std::size_t slot = replace ? newest_ : (newest_ + 1) % slots_.size();
+  evict(slot, &stats);  // the replaced newest, or the oldest of a full window (no-op filling)
   newest_ = slot;
   Slot& s = slots_[slot];
   s.used = true;

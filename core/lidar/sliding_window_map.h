@@ -16,9 +16,12 @@
 namespace canyon {
 
 struct SlidingWindowMapOptions {
-  // N_sw. The seed gives no number; 10 scans = 1 s of HDL-32E at 10 Hz (~10 m of street at city
-  // speed) keeps drift small while filling in the facades above the 10 deg upper beam.
-  double window_scans = 10;  // integer
+  // N_sw. The seed gives no number. With LidarOdometry's 2 m keyframes, 40 slots hold ~80 m of
+  // street: enough to see a facade 11 m away up to ~15 m from scans far back (the HDL-32E's upper
+  // beam is +10.7 deg), which is what detects 30-50 deg NLOS in a 22 m canyon (measured on the
+  // canyon1 simulation: recall 0.04 with 10 consecutive scans, 0.56 with 40 x 2 m keyframes),
+  // while the drift over the window stays bounded.
+  double window_scans = 40;  // integer
   // Occupancy cell: count_within visits the cells its sphere overlaps, so a cell near the NLOS
   // search radius keeps that to 8-27 lookups.
   double cell_m = 1.0;
@@ -51,11 +54,13 @@ class SlidingWindowMap final : public OccupancyQuery {
   explicit SlidingWindowMap(const SlidingWindowMapOptions& options = {});
 
   // Adds one registered scan (LiDAR-frame points, world_T_lidar from registration) and evicts
-  // the oldest scan once N_sw are held. Cost: proportional to this scan's and the evicted
-  // scan's points.
+  // the oldest scan once N_sw are held. With replace_newest the scan takes the newest scan's
+  // slot instead (that scan is evicted): the keyframe policy of LidarOdometry keeps the window's
+  // slots apart in space while the newest slot always holds the live view. Cost: proportional
+  // to this scan's and the evicted scan's points.
   SwmInsertStats insert(std::span<const Eigen::Vector3f> obstacles_lidar,
                         std::span<const Eigen::Vector3f> ground_lidar,
-                        const Eigen::Isometry3d& world_T_lidar);
+                        const Eigen::Isometry3d& world_T_lidar, bool replace_newest = false);
 
   int count_within(const Eigen::Vector3d& p_m, double radius_m, int stop_after) const override;
   std::size_t size() const override { return points_; }

@@ -165,7 +165,17 @@ TEST(LidarOdometry, UrbanNavScanTwiceRegistersToIdentity) {
   EXPECT_EQ(second.source, PoseSource::kIcp);
   EXPECT_LT((second.world_T_lidar.translation() - first.world_T_lidar.translation()).norm(), 0.02);
   EXPECT_NEAR(second.ground_z_correction_m, 0.0, 0.02);
-  EXPECT_EQ(odo.map().scans(), 2U);
+  // Same place: the keyframe policy (2 m spacing) replaces the live slot instead of opening one.
+  EXPECT_EQ(odo.map().scans(), 1U);
+  EXPECT_EQ(odo.map().size(), second.obstacle_points);
+  LidarOdometryOptions every_scan;
+  every_scan.keyframe_spacing_m = 0.0;
+  LidarOdometry odo2(every_scan, body_T_lidar);
+  cloud->t_start_mono_ns -= 100'000'000;
+  odo2.process(in);
+  cloud->t_start_mono_ns += 100'000'000;
+  odo2.process(in);
+  EXPECT_EQ(odo2.map().scans(), 2U);
 }
 
 TEST(LidarOdometry, OptionsTables) {

@@ -120,6 +120,52 @@ TEST(LidarSwm, EvictionKeepsExactlyTheLastNswScans) {
   EXPECT_EQ(map.count_within(Eigen::Vector3d::Zero(), 100.0, 1 << 30), 0);
 }
 
+TEST(LidarSwm, ReplaceNewestKeepsTheKeyframesAndTheLiveScan) {
+  // Keyframe policy: scans 0, 3, 6 open slots, the others replace the newest slot. The window
+  // (3 slots) must then hold the last two keyframes' final scans and the live scan.
+  SlidingWindowMapOptions o;
+  o.window_scans = 3;
+  SlidingWindowMap map(o);
+  std::mt19937 rng(5);
+  std::vector<TestScan> scans;
+  std::vector<int> slot_scan;  // per open slot, the scan it holds now
+  for (int k = 0; k < 10; ++k) {
+    scans.push_back(make_scan(k, &rng));
+    const bool replace = k % 3 != 0;
+    const SwmInsertStats st = map.insert(scans.back().obstacles, scans.back().ground,
+                                         scans.back().world_T_lidar, replace);
+    if (replace) {
+      EXPECT_EQ(st.evicted, scans[static_cast<std::size_t>(slot_scan.back())].obstacles.size());
+      slot_scan.back() = k;
+    } else {
+      const std::size_t evicted =
+          slot_scan.size() >= 3 ? scans[static_cast<std::size_t>(slot_scan[slot_scan.size() - 3])]
+                                      .obstacles.size()
+                                : 0U;
+      EXPECT_EQ(st.evicted, evicted) << k;
+      slot_scan.push_back(k);
+    }
+    EXPECT_EQ(map.scans(), std::min<std::size_t>(slot_scan.size(), 3));
+    const Eigen::Vector3d newest = scans.back().world_T_lidar.translation();
+    std::vector<Eigen::Vector3d> want;
+    for (std::size_t i = slot_scan.size() > 3 ? slot_scan.size() - 3 : 0; i < slot_scan.size();
+         ++i) {
+      const TestScan& sc = scans[static_cast<std::size_t>(slot_scan[i])];
+      const Eigen::Vector3d c = sc.world_T_lidar.translation();
+      for (const auto& pl : sc.obstacles) {
+        const Eigen::Vector3d w = sc.world_T_lidar * pl.cast<double>();
+        if (std::hypot(w.x() - c.x(), w.y() - c.y()) > o.sliding_radius_m) continue;
+        if (std::hypot(w.x() - newest.x(), w.y() - newest.y()) > o.sliding_radius_m) continue;
+        want.push_back(w);
+      }
+    }
+    std::vector<Eigen::Vector3f> got;
+    map.copy_points(&got);
+    expect_same_points(want, got);
+    EXPECT_TRUE(map.origin_world().isApprox(scans.back().world_T_lidar.translation()));
+  }
+}
+
 TEST(LidarSwm, CountWithinMatchesBruteForce) {
   SlidingWindowMapOptions o;
   o.window_scans = 5;

@@ -1,0 +1,76 @@
+// Seed A end to end on a short simulated drive: canyon sim (canyon1 geometry, 30 s) -> canyon
+// solve --mode wls / cr-wls with the LiDAR pcap and Xsens stream -> truth and labels scoring.
+// The truth is the simulator's (analytic geometry, independent of core/lidar and core/nlos).
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "tests/unit/test_data.h"
+#include "tools/lib/eval.h"
+#include "tools/lib/nlos_eval.h"
+#include "tools/lib/pos_format.h"
+#include "tools/lib/truth.h"
+
+namespace canyon {
+namespace {
+
+namespace fs = std::filesystem;
+
+int run(const std::string& cmd) {
+  const int rc = std::system((cmd + " >/dev/null 2>&1").c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+EvalResult eval_pos(const fs::path& pos, const fs::path& truth_csv) {
+  auto recs = read_pos_file(pos.string());
+  EXPECT_TRUE(recs) << pos;
+  TruthOptions topt;
+  if (recs && !recs->empty()) topt.reference_time = recs->front().t;
+  auto truth = read_truth_file(truth_csv.string(), topt);
+  EXPECT_TRUE(truth) << truth_csv;
+  if (!recs || !truth) return {};
+  return evaluate(solution_epochs(*recs), *truth, EvalOptions{});
+}
+
+TEST(SeedaPipeline, ShortCanyonDriveCrWlsBeatsWls) {
+  CANYON_REQUIRE_SHARED("urbannav_hk_20190428_tst/hksc1180.19n");
+  const std::string bin = std::string(CANYON_BIN_DIR) + "/canyon";
+  const fs::path dir = fs::temp_directory_path() / ("seeda_pipeline_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  ASSERT_EQ(run(bin + " sim --preset canyon1 --duration 60 --out " + dir.string()), 0);
+  const std::string common = " --obs " + (dir / "rover.obs").string() + " --nav " +
+                             (dir / "nav.rnx").string() + " --lidar " +
+                             (dir / "lidar.pcap").string() + " --imu " +
+                             (dir / "imu.xbus").string() + " --quiet";
+  ASSERT_EQ(run(bin + " solve --mode wls --out " + (dir / "wls.pos").string() + common), 0);
+  ASSERT_EQ(run(bin + " solve --mode cr-wls --out " + (dir / "crwls.pos").string() +
+                " --sat-log " + (dir / "crwls_sats.csv").string() + common),
+            0);
+
+  const EvalResult wls = eval_pos(dir / "wls.pos", dir / "truth.csv");
+  const EvalResult cr = eval_pos(dir / "crwls.pos", dir / "truth.csv");
+  ASSERT_GT(wls.n_evaluated, 55);
+  EXPECT_DOUBLE_EQ(cr.availability_pct, 100.0);
+  // Seed A's claim: correcting and re-weighting NLOS beats plain WLS in the canyon.
+  EXPECT_LT(cr.err_2d.mean_m, 0.85 * wls.err_2d.mean_m)
+      << "wls " << wls.err_2d.mean_m << " m, cr-wls " << cr.err_2d.mean_m << " m";
+
+  auto nl = evaluate_nlos_files((dir / "labels.csv").string(), (dir / "crwls_sats.csv").string());
+  ASSERT_TRUE(nl) << nl.error().message;
+  EXPECT_GT(nl->matched, 100u);
+  // The HDL-32E sees facades above ~4 m only from tens of metres away, so the 50-70 deg NLOS of
+  // this 22 m x 35 m canyon stay undetected (measured: recall 0 above 50 deg, ~0.6 at 30-50 deg
+  // with the default 40 x 2 m keyframe window); what is detected must be right.
+  EXPECT_GE(nl->precision, 0.9) << format_nlos_eval(*nl, "cr-wls");
+  EXPECT_GE(nl->recall, 0.35) << format_nlos_eval(*nl, "cr-wls");
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace canyon
