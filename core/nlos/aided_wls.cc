@@ -139,7 +139,7 @@ void NlosAidedWls::process(const EpochContext& ctx, PositionSolution* out) {
   }
   fill_nlos_aiding(options_.mode, options_.nlos.fnlos_weight_scale,
                    std::span<NlosSatResult>(results_.data(), n_results_), weight_scale_,
-                   correction_m_);
+                   correction_m_, options_.nlos.cnlos_weight_scale);
   EpochContext aided = ctx;
   if (options_.mode != NlosMode::kWls) aided.aiding = &aiding_;
   wls_.process(aided, out);

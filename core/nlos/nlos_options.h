@@ -46,6 +46,8 @@ struct NlosOptions {
   // tens of metres, against the few metres the LOS model expects: a weight of 0.1 widens its
   // sigma by sqrt(10) = 3.2 so it still helps geometry without pulling the fix.
   double fnlos_weight_scale = 0.1;
+  // Weight factor of a corrected NLOS signal (CNLOS) in cr-wls. The seed weighs it as LOS (1).
+  double cnlos_weight_scale = 1.0;
   // GNSS antenna phase centre relative to the LiDAR centre in the LiDAR body frame (rotated to
   // ENU with the map pose). The seed starts the search at the LiDAR centre (all zero); a
   // roof-mounted antenna 0.3 m beside the LiDAR is a typical offset.

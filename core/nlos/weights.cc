@@ -40,7 +40,7 @@ std::optional<NlosMode> nlos_mode_from_string(std::string_view s) {
   return std::nullopt;
 }
 
-double nlos_weight_scale(NlosMode mode, NlosClass c, double k_w) {
+double nlos_weight_scale(NlosMode mode, NlosClass c, double k_w, double k_c) {
   if (mode == NlosMode::kWls || !is_nlos(c)) return 1.0;
   switch (mode) {
     case NlosMode::kWlsNe:
@@ -48,7 +48,7 @@ double nlos_weight_scale(NlosMode mode, NlosClass c, double k_w) {
     case NlosMode::kRWls:
       return k_w;
     case NlosMode::kCrWls:
-      return c == NlosClass::kCnlos ? 1.0 : k_w;
+      return c == NlosClass::kCnlos ? k_c : k_w;
     case NlosMode::kWls:
       break;
   }
@@ -68,9 +68,10 @@ double nlos_weight_per_m2(const WeightingOptions& w, NlosMode mode, NlosClass c,
 }
 
 void fill_nlos_aiding(NlosMode mode, double k_w, std::span<NlosSatResult> sats,
-                      std::span<double> weight_scale, std::span<double> correction_m) {
+                      std::span<double> weight_scale, std::span<double> correction_m,
+                      double k_c) {
   for (NlosSatResult& r : sats) {
-    r.weight_scale = nlos_weight_scale(mode, r.cls, k_w);
+    r.weight_scale = nlos_weight_scale(mode, r.cls, k_w, k_c);
     r.correction_m = nlos_correction_m(mode, r.cls, r.delay_m);
     const auto idx = static_cast<std::size_t>(r.sat.index());
     if (idx < weight_scale.size()) weight_scale[idx] = r.weight_scale;

@@ -38,7 +38,8 @@ std::optional<NlosMode> nlos_mode_from_string(std::string_view s);
 // Eq. 11 as a factor on the Eq. 12 weight 1 / (sigma^2 f(el, C/N0)) that the WLS stage applies
 // itself: 1 for LOS and CNLOS, K_w for FNLOS (and for any NLOS in r-wls), 0 for NLOS in wls-ne,
 // 1 for everything in wls.
-double nlos_weight_scale(NlosMode mode, NlosClass c, double k_w);
+// k_c scales CNLOS in cr-wls (the seed: 1, corrected signals weigh as LOS).
+double nlos_weight_scale(NlosMode mode, NlosClass c, double k_w, double k_c = 1.0);
 // Metres to subtract from the pseudorange: the excess delay of a CNLOS satellite in cr-wls,
 // NaN otherwise (the WLS stage's "no correction").
 double nlos_correction_m(NlosMode mode, NlosClass c, double delay_m);
@@ -64,6 +65,7 @@ struct NlosSatResult {
 // classified satellites; entries of satellites not in `sats` are left alone. Also writes the
 // weight_scale / correction_m fields of `sats`.
 void fill_nlos_aiding(NlosMode mode, double k_w, std::span<NlosSatResult> sats,
-                      std::span<double> weight_scale, std::span<double> correction_m);
+                      std::span<double> weight_scale, std::span<double> correction_m,
+                      double k_c = 1.0);
 
 }  // namespace canyon

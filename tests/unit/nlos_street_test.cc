@@ -119,7 +119,7 @@ TEST(NlosOptions, DefaultsValidAndTableMatches) {
   NlosOptions o;
   std::string err;
   EXPECT_TRUE(o.is_valid(&err)) << err;
-  EXPECT_EQ(nlos_params().size(), 10u);
+  EXPECT_EQ(nlos_params().size(), 11u);
   const auto* spec = find_param(nlos_params(), "neighbour_threshold");
   ASSERT_NE(spec, nullptr);
   EXPECT_TRUE(spec->integer);
@@ -443,6 +443,8 @@ TEST(NlosWeights, PerMode) {
   EXPECT_EQ(nlos_weight_scale(M::kCrWls, C::kLos, kw), 1.0);
   EXPECT_EQ(nlos_weight_scale(M::kCrWls, C::kCnlos, kw), 1.0);
   EXPECT_EQ(nlos_weight_scale(M::kCrWls, C::kFnlos, kw), kw);
+  EXPECT_EQ(nlos_weight_scale(M::kCrWls, C::kCnlos, kw, 0.4), 0.4);  // cnlos_weight_scale
+  EXPECT_EQ(nlos_weight_scale(M::kRWls, C::kCnlos, kw, 0.4), kw);     // r-wls ignores it
   EXPECT_EQ(nlos_correction_m(M::kCrWls, C::kCnlos, 12.0), 12.0);
   EXPECT_TRUE(std::isnan(nlos_correction_m(M::kCrWls, C::kFnlos, 12.0)));
   EXPECT_TRUE(std::isnan(nlos_correction_m(M::kCrWls, C::kCnlos, NAN)));

@@ -1,0 +1,70 @@
+// LiDAR NLOS pipeline: odometry per scan, velocity of the LiDAR, age-limited shifted map per epoch.
+#include "core/nlos/lidar_nlos_pipeline.h"
+
+#include <algorithm>
+
+namespace canyon {
+
+std::int64_t scan_end_ns(const PointCloud& cloud) {
+  std::int32_t dt_max = 0;
+  for (const LidarPoint& p : cloud.points) dt_max = std::max(dt_max, p.dt_ns);
+  return cloud.t_start_mono_ns + dt_max;
+}
+
+std::span<const AttitudeSample> attitude_covering(std::span<const AttitudeSample> s,
+                                                  std::int64_t t0_ns, std::int64_t t1_ns) {
+  auto lo = std::lower_bound(s.begin(), s.end(), t0_ns,
+                             [](const AttitudeSample& a, std::int64_t v) { return a.t_ns < v; });
+  auto hi = std::upper_bound(s.begin(), s.end(), t1_ns,
+                             [](std::int64_t v, const AttitudeSample& a) { return v < a.t_ns; });
+  if (lo != s.begin()) --lo;
+  if (hi != s.end()) ++hi;
+  if (lo == hi) return {};
+  return s.subspan(static_cast<std::size_t>(lo - s.begin()), static_cast<std::size_t>(hi - lo));
+}
+
+LidarNlosPipeline::LidarNlosPipeline(const LidarOdometryOptions& options,
+                                     const Eigen::Isometry3d& body_T_lidar,
+                                     std::int64_t max_map_age_ns)
+    : odometry_(options, body_T_lidar), max_map_age_ns_(max_map_age_ns) {}
+
+const ScanResult& LidarNlosPipeline::add_scan(const PointCloud& cloud,
+                                              std::span<const AttitudeSample> attitude) {
+  ScanInput in;
+  in.cloud = &cloud;
+  in.attitude = attitude;
+  last_ = odometry_.process(in);
+  ++stats_.scans;
+  if (last_.source == PoseSource::kIcp || last_.source == PoseSource::kIcpDegenerate) {
+    ++stats_.scans_icp;
+  }
+  if (last_.source == PoseSource::kMotionModel) ++stats_.scans_motion;
+  if (!last_.attitude_ok) ++stats_.scans_no_attitude;
+  // The LiDAR's own velocity from the last two poses moves the query origin to the epoch.
+  const Eigen::Vector3d p = last_.world_T_lidar.translation();
+  if (have_prev_ && last_.t_ref_ns > prev_t_ns_) {
+    velocity_m_s_ =
+        (p - prev_lidar_pos_m_) / (static_cast<double>(last_.t_ref_ns - prev_t_ns_) * 1e-9);
+  }
+  prev_lidar_pos_m_ = p;
+  prev_t_ns_ = last_.t_ref_ns;
+  have_prev_ = true;
+  have_scan_ = true;
+  return last_;
+}
+
+bool LidarNlosPipeline::apply_map(std::int64_t t_ns, NlosAidedWls* stage) {
+  if (!have_scan_ || t_ns - last_.t_ref_ns > max_map_age_ns_) {
+    ++stats_.epochs_without_map;
+    stage->set_map(nullptr, Eigen::Matrix3d::Identity());
+    return false;
+  }
+  ++stats_.epochs_with_map;
+  stats_.last_map_points = odometry_.map().size();
+  shifted_.set(&odometry_.map(),
+               velocity_m_s_ * (static_cast<double>(t_ns - last_.t_ref_ns) * 1e-9));
+  stage->set_map(&shifted_, last_.world_T_lidar.rotation());
+  return true;
+}
+
+}  // namespace canyon
