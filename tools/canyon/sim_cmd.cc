@@ -1,5 +1,6 @@
 // `canyon sim`: scenario (preset or file) + overrides -> RINEX obs/nav, truth, labels, LiDAR pcap
-// and Xsens stream in an output folder (see tools/sim/sim.h for the files).
+// and Xsens stream in an output folder (see tools/sim/sim.h for the files); with --scene, the
+// sensor-only run along a real drive (tools/sim/sensor_only.h).
 #include "tools/canyon/sim_cmd.h"
 
 #include <algorithm>
@@ -11,7 +12,9 @@
 #include <string>
 #include <vector>
 
+#include "tools/lib/truth.h"
 #include "tools/sim/scenario.h"
+#include "tools/sim/sensor_only.h"
 #include "tools/sim/sim.h"
 
 namespace canyon {
@@ -30,6 +33,16 @@ struct SimArgs {
   bool no_lidar = false;
   bool no_imu = false;
   bool list = false;
+  // Sensor-only mode (--scene): a real building model and a real drive.
+  std::string scene;
+  int epsg = 0;
+  double geoid_offset_m = sim::SensorOnlyOptions::kDefaultGeoidOffsetM;
+  std::string trajectory;
+  std::string obs;
+  std::string tow_ranges;
+  double antenna_height_m = 1.9;
+  double lead_in_s = 3.0;
+  int threads = 1;
 };
 
 int list_presets(const std::string& dir) {
@@ -47,7 +60,84 @@ int list_presets(const std::string& dir) {
   return 0;
 }
 
+int run_sensor_only(const SimArgs& a) {
+  if (!a.preset.empty() || !a.scenario.empty()) {
+    std::fprintf(stderr,
+                 "canyon sim: --scene runs the sensor-only mode; it takes no --preset or "
+                 "--scenario\n");
+    return 2;
+  }
+  if (a.trajectory.empty() || a.obs.empty() || a.out.empty()) {
+    std::fprintf(stderr,
+                 "canyon sim: --scene needs --trajectory TRUTH, --obs ROVER.obs and --out DIR\n");
+    return 2;
+  }
+  const auto t_start = std::chrono::steady_clock::now();
+  sim::SensorOnlyOptions o;
+  o.scene_path = a.scene;
+  o.epsg = a.epsg;
+  o.geoid_offset_m = a.geoid_offset_m;
+  o.antenna_height_m = a.antenna_height_m;
+  o.lead_in_s = a.lead_in_s;
+  o.threads = a.threads;
+  if (a.seed >= 0) {
+    o.lidar.seed = static_cast<std::uint64_t>(a.seed);
+    o.imu.seed = static_cast<std::uint64_t>(a.seed) + 1;
+  }
+  o.write_lidar = !a.no_lidar;
+  o.write_imu = !a.no_imu;
+  Result<std::vector<GnssTime>> epochs = sim::read_obs_epoch_times(a.obs);
+  if (!epochs) {
+    std::fprintf(stderr, "canyon sim: %s\n", epochs.error().message.c_str());
+    return 1;
+  }
+  o.epochs = std::move(*epochs);
+  TruthOptions to;
+  to.reference_time = o.epochs.front();  // files with a TOW but no week
+  Result<Truth> truth = read_truth_file(a.trajectory, to);
+  if (!truth) {
+    std::fprintf(stderr, "canyon sim: %s: %s\n", a.trajectory.c_str(),
+                 truth.error().message.c_str());
+    return 1;
+  }
+  if (truth->is_static) {
+    std::fprintf(stderr, "canyon sim: %s is a static point, not a trajectory\n",
+                 a.trajectory.c_str());
+    return 1;
+  }
+  for (const TruthEpoch& e : truth->epochs) o.truth.push_back(sim::TruthFix{e.t, e.ecef_m});
+  if (!a.tow_ranges.empty()) {
+    Result<std::vector<sim::TowRange>> r = sim::parse_tow_ranges(a.tow_ranges);
+    if (!r) {
+      std::fprintf(stderr, "canyon sim: %s\n", r.error().message.c_str());
+      return 2;
+    }
+    o.tow_ranges = std::move(*r);
+  }
+  Result<sim::SensorOnlyReport> rep = sim::run_sensor_only(o, a.out);
+  if (!rep) {
+    std::fprintf(stderr, "canyon sim: %s\n", rep.error().message.c_str());
+    return 1;
+  }
+  const double secs =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  std::fprintf(stderr,
+               "canyon sim: sensor-only %s along %s -> %s in %.1f s\n"
+               "  scene: %d buildings, origin %.8f %.8f, ground h %.3f m (z = 0)\n"
+               "  %d epochs in %d segment(s), %d without a completed revolution before them, "
+               "max lag %.1f ms; mean model mask %.1f deg\n"
+               "  lidar.pcap: %lld packets (%.1f s); imu.xbus: %lld messages; skymask.csv\n",
+               a.scene.c_str(), a.trajectory.c_str(), a.out.c_str(), secs, rep->buildings,
+               rep->origin_llh.x() * 180.0 / 3.14159265358979323846,
+               rep->origin_llh.y() * 180.0 / 3.14159265358979323846, rep->ground_h_m, rep->epochs,
+               rep->segments, rep->epochs_without_scan, rep->max_scan_lag_s * 1e3,
+               rep->mean_mask_deg, static_cast<long long>(rep->lidar_packets), rep->lidar_seconds,
+               static_cast<long long>(rep->imu_messages));
+  return 0;
+}
+
 int run_sim(const SimArgs& a) {
+  if (!a.scene.empty()) return run_sensor_only(a);
   const std::string presets = a.presets_dir.empty() ? sim::default_scenario_dir() : a.presets_dir;
   if (a.list) return list_presets(presets);
   if (a.preset.empty() == a.scenario.empty()) {
@@ -127,7 +217,9 @@ void add_sim_command(CLI::App& app) {
       "Urban-canyon physics simulator: RINEX rover/base obs + nav, truth, NLOS labels, HDL-32E "
       "pcap and Xsens stream. The HK presets use the GPL HKSC nav files of shared/data; from a "
       "fresh clone run them on the bundled MIT file: --nav tests/data/nagoya_static/base.nav "
-      "--start 2024-06-24T08:10:00");
+      "--start 2024-06-24T08:10:00. With --scene (sensor-only mode): a real building model and a "
+      "real drive: canyon sim --scene MODEL.kml|MODEL.obj [--epsg N] --trajectory TRUTH --obs "
+      "ROVER.obs --out DIR [--tow-ranges A-B,...] writes lidar.pcap, imu.xbus, skymask.csv");
   cmd->add_option("--preset", args->preset, "Scenario in the presets folder (canyon1, canyon2)");
   cmd->add_option("--scenario", args->scenario, "Scenario YAML file")->check(CLI::ExistingFile);
   cmd->add_option("--presets-dir", args->presets_dir,
@@ -146,6 +238,29 @@ void add_sim_command(CLI::App& app) {
   cmd->add_flag("--no-lidar", args->no_lidar, "Do not write lidar.pcap");
   cmd->add_flag("--no-imu", args->no_imu, "Do not write imu.xbus");
   cmd->add_flag("--list-presets", args->list, "List the presets and exit");
+  cmd->add_option("--scene", args->scene,
+                  "Sensor-only mode: building model (.kml Google Earth extruded footprints, "
+                  ".obj LOD1 mesh; .gz ok). Writes lidar.pcap, imu.xbus and skymask.csv along "
+                  "--trajectory, aligned with the epochs of --obs; no GNSS outputs")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--epsg", args->epsg,
+                  "OBJ projected CRS: 6669-6687 (JGD2011 Japan Plane Rectangular I-XIX), "
+                  "326NN/327NN (WGS 84 UTM)");
+  cmd->add_option("--geoid-offset", args->geoid_offset_m,
+                  "OBJ: geoid undulation N (m) added to its orthometric heights (default 36.7, "
+                  "GSIGEO2011 at the PLATEAU Tokyo sample)");
+  cmd->add_option("--trajectory", args->trajectory,
+                  "Ground truth the vehicle follows (any format canyon eval reads)")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--obs", args->obs, "The real rover RINEX obs whose epochs the sensors serve")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--tow-ranges", args->tow_ranges,
+                  "Only these GPS-seconds-of-week ranges, e.g. 46701-46848,47041-47185");
+  cmd->add_option("--antenna-height", args->antenna_height_m,
+                  "Antenna phase centre above the road (m, default 1.9)");
+  cmd->add_option("--lead-in", args->lead_in_s,
+                  "Sensor time simulated before each range's first epoch (s, default 3)");
+  cmd->add_option("--threads", args->threads, "LiDAR ray-casting threads (default 1)");
   cmd->callback([args] {
     const int rc = run_sim(*args);
     if (rc != 0) throw CLI::RuntimeError(rc);
