@@ -46,6 +46,10 @@ estimator:
   camera_delay_ms: 80
   output_rate_hz: 50
   hold_max_s: 10
+  systems: GRECJ            # constellations for WLS / CR-WLS (letters of GRECJ)
+  elevation_mask_deg: 10
+  seeda_config: ""          # seed-A YAML (lidar, nlos, weighting, extrinsic); "" = built-in
+  lidar_timeout_s: 2        # no LiDAR scan for this long: CR-WLS steps aside for WLS
 
 outputs:
   dds:
@@ -54,6 +58,7 @@ outputs:
     config_path: ""         # Cyclone DDS XML; empty = CYCLONEDDS_URI or Cyclone's defaults
     satellite_status: true
     health_rate_hz: 1
+    wait_for_readers_s: 0   # replays: wait this long for a NavSolution subscriber first
   can:
     enabled: true
     bus: can0
@@ -69,6 +74,11 @@ outputs:
     enabled: true
     target: tcp:127.0.0.1:10110   # serial:/dev/ttyS1 | tcp:<address>:<port> | pty:/run/canyon/nmea | file:/path
     baud: 9600
+  json:                     # every output as JSON lines; SIGHUP reopens (logrotate)
+    enabled: false
+    path: /var/log/canyon/canyond.jsonl
+    wall_times: true
+    health: true
 
 logging:
   level: info               # trace | debug | info | warn | error | critical | off

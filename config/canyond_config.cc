@@ -74,7 +74,7 @@ constexpr std::array<ParamSpec<CameraSourceOptions>, 3> kCameraParams{{
     {"height_px", "px", 16, 8192, &CameraSourceOptions::height_px, true, "capture height"},
     {"rate_hz", "Hz", 0.1, 120, &CameraSourceOptions::rate_hz, false, "frame rate"},
 }};
-constexpr std::array<ParamSpec<EstimatorOptions>, 8> kEstimatorParams{{
+constexpr std::array<ParamSpec<EstimatorOptions>, 10> kEstimatorParams{{
     {"latency_ms", "ms", 0, 5000, &EstimatorOptions::latency_ms, false,
      "fixed latency L: epoch t is processed at t + L"},
     {"ubx_delay_ms", "ms", 0, 5000, &EstimatorOptions::ubx_delay_ms, false, "UBX arrival delay"},
@@ -90,12 +90,18 @@ constexpr std::array<ParamSpec<EstimatorOptions>, 8> kEstimatorParams{{
      "predicted output rate between GNSS epochs (0 = GNSS epochs only)"},
     {"hold_max_s", "s", 0, 600, &EstimatorOptions::hold_max_s, false,
      "IMU/motion-model hold before no solution"},
+    {"elevation_mask_deg", "deg", 0, 90, &EstimatorOptions::elevation_mask_deg, false,
+     "satellites below are not used"},
+    {"lidar_timeout_s", "s", 0.1, 600, &EstimatorOptions::lidar_timeout_s, false,
+     "no LiDAR scan for this long: the CR-WLS rung steps aside"},
 }};
-constexpr std::array<ParamSpec<DdsOutputOptions>, 2> kDdsParams{{
+constexpr std::array<ParamSpec<DdsOutputOptions>, 3> kDdsParams{{
     // DDSI-RTPS port mapping (7400 + 250 * domain) leaves 0..232 usable.
     {"domain_id", "1", 0, 232, &DdsOutputOptions::domain_id, true, "DDS domain"},
     {"health_rate_hz", "Hz", 0.1, 10, &DdsOutputOptions::health_rate_hz, false,
      "canyon/Health publication rate"},
+    {"wait_for_readers_s", "s", 0, 600, &DdsOutputOptions::wait_for_readers_s, false,
+     "wait for a NavSolution subscriber before starting (0 = no wait)"},
 }};
 constexpr std::array<ParamSpec<CanOutputOptions>, 6> kCanParams{{
     {"rate_hz", "Hz", 1, 100, &CanOutputOptions::rate_hz, false, "cyclic frame rate"},
@@ -477,8 +483,18 @@ void read_cameras(Reader* r, const YAML::Node& n, std::vector<CameraSourceOption
 void read_estimator(Reader* r, YAML::Node n, const SourcesOptions& src, EstimatorOptions* o) {
   Section s(r, std::move(n), "estimator");
   s.enumeration("mode", kModes, &o->mode);
+  s.string("systems", &o->systems);
+  s.string("seeda_config", &o->seeda_config);
   s.numbers(estimator_params(), o);
   s.finish();
+  if (r->ok()) {
+    const bool letters =
+        !o->systems.empty() && o->systems.find_first_not_of("GRECJ") == std::string::npos;
+    if (!letters) {
+      r->fail(s.node()["systems"], s.path("systems"),
+              "'" + o->systems + "' is not a set of constellation letters from GRECJ");
+    }
+  }
   // A sensor whose delay exceeds L would always be late: every input of it counted and lost.
   const std::array<std::tuple<bool, std::string_view, double>, 5> delays{{
       {src.ubx.enabled, "ubx_delay_ms", o->ubx_delay_ms},
@@ -540,6 +556,16 @@ void read_can(Reader* r, YAML::Node n, CanOutputOptions* o) {
       }
     }
   }
+}
+
+void read_json(Reader* r, YAML::Node n, JsonOutputOptions* o) {
+  Section s(r, std::move(n), "outputs.json");
+  s.boolean("enabled", &o->enabled);
+  s.string("path", &o->path);
+  s.boolean("wall_times", &o->wall_times);
+  s.boolean("health", &o->health);
+  s.finish();
+  require(r, s, o->enabled, "path", o->path, "when enabled");
 }
 
 bool valid_nmea_target(const std::string& t) {
@@ -672,6 +698,7 @@ Result<DaemonConfig> parse_daemon_config(std::string_view yaml_text, std::string
       read_dds(&r, out.child("dds"), &c.outputs.dds);
       read_can(&r, out.child("can"), &c.outputs.can);
       read_nmea(&r, out.child("nmea"), &c.outputs.nmea);
+      read_json(&r, out.child("json"), &c.outputs.json);
       out.finish();
     }
     {
@@ -764,6 +791,8 @@ std::string format_daemon_config(const DaemonConfig& c) {
 
   e << YAML::Key << "estimator" << YAML::Value << YAML::BeginMap;
   emit(e, "mode", to_string(c.estimator.mode));
+  emit(e, "systems", c.estimator.systems);
+  emit(e, "seeda_config", c.estimator.seeda_config);
   emit_numbers(e, estimator_params(), c.estimator);
   e << YAML::EndMap;
 
@@ -793,6 +822,15 @@ std::string format_daemon_config(const DaemonConfig& c) {
     emit(e, "enabled", o.enabled);
     emit(e, "target", o.target);
     emit_numbers(e, nmea_output_params(), o);
+    e << YAML::EndMap;
+  }
+  {
+    const auto& o = c.outputs.json;
+    e << YAML::Key << "json" << YAML::Value << YAML::BeginMap;
+    emit(e, "enabled", o.enabled);
+    emit(e, "path", o.path);
+    emit(e, "wall_times", o.wall_times);
+    emit(e, "health", o.health);
     e << YAML::EndMap;
   }
   e << YAML::EndMap;

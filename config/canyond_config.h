@@ -95,6 +95,13 @@ struct EstimatorOptions {
   double camera_delay_ms = 80;
   double output_rate_hz = 50;  // predicted output between GNSS epochs; 0 = epochs only
   double hold_max_s = 10;      // IMU/motion-model hold before "no solution"
+  // WLS options, as `canyon solve` takes them: constellation letters from GRECJ, mask.
+  std::string systems = "GRECJ";
+  double elevation_mask_deg = 10;
+  // Seed-A parameter file (tools/lib/lidar_aiding.h: lidar, nlos, weighting, extrinsic); empty =
+  // the built-in defaults. Used by the CR-WLS rung (a Velodyne and an Xsens source configured).
+  std::string seeda_config;
+  double lidar_timeout_s = 2;  // no LiDAR scan for this long: CR-WLS steps aside for WLS
   bool operator==(const EstimatorOptions&) const = default;
 };
 
@@ -104,6 +111,9 @@ struct DdsOutputOptions {
   std::string config_path;  // Cyclone DDS XML (CYCLONEDDS_URI); empty = Cyclone's defaults
   bool satellite_status = true;
   double health_rate_hz = 1;
+  // Before starting, wait up to this long for a NavSolution subscriber (0 = no wait): replays
+  // shown with `canyon listen`, whose first samples would go out before discovery.
+  double wait_for_readers_s = 0;
   bool operator==(const DdsOutputOptions&) const = default;
 };
 
@@ -129,10 +139,21 @@ struct NmeaOutputOptions {
   bool operator==(const NmeaOutputOptions&) const = default;
 };
 
+// Every output as one JSON object per line (daemon/runtime/output.h JsonLinesSink), appended to
+// a file that SIGHUP reopens (log rotation).
+struct JsonOutputOptions {
+  bool enabled = false;
+  std::string path;
+  bool wall_times = false;  // publish/processing wall times (differ between runs)
+  bool health = true;       // health snapshots too
+  bool operator==(const JsonOutputOptions&) const = default;
+};
+
 struct OutputsOptions {
   DdsOutputOptions dds;
   CanOutputOptions can;
   NmeaOutputOptions nmea;
+  JsonOutputOptions json;
   bool operator==(const OutputsOptions&) const = default;
 };
 

@@ -97,4 +97,10 @@ int DdsPublisher::matched_readers(DdsTopic topic) const {
   return static_cast<int>(st.current_count);
 }
 
+bool DdsPublisher::wait_for_acks(int timeout_ms) {
+  const dds_entity_t w = writers_[static_cast<int>(DdsTopic::kNavSolution)];
+  if (w <= 0) return true;
+  return dds_wait_for_acks(w, DDS_MSECS(timeout_ms)) == DDS_RETCODE_OK;
+}
+
 }  // namespace canyon

@@ -36,6 +36,11 @@ class DdsPublisher {
   std::uint64_t satellites_truncated() const { return satellites_truncated_; }
   // Readers currently matched on a topic (start-up diagnostics; tests wait on it).
   int matched_readers(DdsTopic topic) const;
+  // Blocks until every matched reader acknowledged every NavSolution sample written, or the
+  // timeout. A --fast replay writes far faster than the writer's KEEP_LAST history can be
+  // drained; waiting makes the batch replay lossless for the readers present (back-pressure, as
+  // the runtime applies to its own queues in --fast). False on timeout.
+  bool wait_for_acks(int timeout_ms);
 
  private:
   DdsPublisher() = default;

@@ -1,68 +1,76 @@
-// canyond: the positioning daemon. This release runs the GNSS replay pipeline (HIL bench / CI);
-// live drivers, DDS and CAN publishers plug into the same estimator thread.
+// canyond: the positioning daemon. Live sources from /etc/canyon/canyond.yaml, or a recorded
+// drive with --replay DIR, through the runtime's threads to the DDS, CAN, NMEA and JSON outputs.
+#include <signal.h>
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
+#include <atomic>
 #include <cstdint>
 #include <cstdio>
 #include <memory>
 #include <string>
-#include <vector>
 
 #include "config/canyond_config.h"
 #include "config/logging.h"
-#include "core/gnss/spp.h"
-#include "daemon/replay_pipeline.h"
+#include "daemon/canyond_app.h"
+#include "daemon/runtime/time_base.h"
 #include "daemon/sd_notify.h"
 #include "daemon/watchdog.h"
 
 namespace {
 
-struct ServiceHooks {
-  canyon::ServiceNotifier* notifier;
-  canyon::WatchdogSupervisor* supervisor;
-};
+volatile sig_atomic_t g_stop_signal = 0;
+volatile sig_atomic_t g_hup = 0;
 
-// Runs on the estimator thread once the first epoch is processed: the daemon is ready.
-void notify_ready(void* user) {
-  auto* hooks = static_cast<ServiceHooks*>(user);
-  hooks->notifier->ready("estimating (wls), first epoch processed");
-  hooks->supervisor->mark_ready();
+void on_stop_signal(int sig) { g_stop_signal = sig; }
+void on_hup(int /*sig*/) { g_hup = 1; }
+
+void install_handlers() {
+  struct sigaction sa {};
+  sigemptyset(&sa.sa_mask);
+  sa.sa_handler = on_stop_signal;
+  sigaction(SIGTERM, &sa, nullptr);
+  sigaction(SIGINT, &sa, nullptr);
+  sa.sa_handler = on_hup;
+  sigaction(SIGHUP, &sa, nullptr);
+  // A TCP NMEA client that goes away must not kill the daemon.
+  sa.sa_handler = SIG_IGN;
+  sigaction(SIGPIPE, &sa, nullptr);
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"canyond - positioning daemon for urban canyons"};
-  canyon::ReplayOptions replay;
-  std::string out_path = "-";
   std::string config_path;
   std::string check_config_path;
-  std::uint64_t stall_after = 0;
-  int stall_ms = 3000;
+  canyon::CanyondArgs args;
+  bool realtime = false;
+  bool fast = false;
   app.add_option("--config", config_path, "Configuration (/etc/canyon/canyond.yaml)")
       ->check(CLI::ExistingFile);
   app.add_option("--check-config", check_config_path,
                  "Validate a configuration, print the effective values and exit");
-  app.add_option("--replay", replay.obs_path, "Replay a RINEX observation file (.gz accepted)")
-      ->check(CLI::ExistingFile);
-  app.add_option("--nav", replay.nav_paths, "Broadcast navigation file(s)")
-      ->check(CLI::ExistingFile);
-  app.add_option("--speed", replay.speed, "Replay speed: 0 = as fast as possible, 1 = real time")
-      ->check(CLI::Range(0.0, 100.0))
+  app.add_option("--replay", args.replay_dir,
+                 "Replay a recorded drive: a folder with rover.obs + nav (+ lidar.pcap, "
+                 "imu.xbus) from `canyon sim`, or `canyon record` streams")
+      ->check(CLI::ExistingDirectory);
+  auto* rt_flag =
+      app.add_flag("--realtime", realtime, "Replay paced by the recorded receive times (HIL)");
+  app.add_flag("--fast", fast, "Replay as fast as possible, deterministic (the default)")
+      ->excludes(rt_flag);
+  app.add_option("--speed", args.speed, "--realtime pace: 2 = twice as fast as recorded")
+      ->check(CLI::Range(0.01, 1000.0))
       ->capture_default_str();
-  app.add_option("--queue", replay.queue_capacity, "Epoch queue capacity")
-      ->check(CLI::Range(1, 4096))
-      ->capture_default_str();
-  app.add_option("--nmea-out", out_path, "Where to publish NMEA ('-' = stdout)")
-      ->capture_default_str();
-  // Test aid for the systemd watchdog tests: the estimator hangs for --debug-stall-ms once.
-  app.add_option("--debug-stall-after", stall_after,
+  // Test aid for the systemd watchdog tests: the top rung hangs for --debug-stall-ms once.
+  app.add_option("--debug-stall-after", args.debug_stall_after,
                  "TEST AID: block the estimator before the N-th epoch (0 = never)");
-  app.add_option("--debug-stall-ms", stall_ms, "TEST AID: how long the estimator blocks")
+  app.add_option("--debug-stall-ms", args.debug_stall_ms, "TEST AID: how long it blocks")
       ->check(CLI::Range(1, 600000))
       ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
+  args.replay_mode =
+      realtime ? canyon::runtime::RunMode::kRealtime : canyon::runtime::RunMode::kFast;
 
   if (!check_config_path.empty()) {
     const auto checked = canyon::load_daemon_config(check_config_path);
@@ -87,49 +95,66 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "canyond: %s\n", logging.error().message.c_str());
     return 2;
   }
+  install_handlers();
   spdlog::debug("effective configuration:\n{}", canyon::format_daemon_config(config));
-  if (replay.obs_path.empty() || replay.nav_paths.empty()) {
-    // The live driver threads are not wired into canyond yet; only the replay runs.
-    std::fprintf(stderr, "canyond: this build runs replays only: give --replay OBS --nav NAV\n");
-    return 2;
-  }
 
-  std::FILE* out = stdout;
-  if (out_path != "-") {
-    out = std::fopen(out_path.c_str(), "wb");
-    if (out == nullptr) {
-      std::fprintf(stderr, "canyond: cannot write %s\n", out_path.c_str());
-      return 1;
-    }
-  }
-  canyon::WlsStage wls{canyon::SppOptions{}};
-  canyon::StallAfterStage stalling(&wls, stall_after, stall_ms);
-  canyon::EstimatorStage* stage = stall_after > 0 ? static_cast<canyon::EstimatorStage*>(&stalling)
-                                                  : static_cast<canyon::EstimatorStage*>(&wls);
-  canyon::PipelineCounters counters;
   canyon::ServiceNotifier notifier;
-  canyon::WatchdogSupervisor supervisor(&notifier, &counters.epochs_processed, [&counters] {
-    return "estimating (wls): " + std::to_string(counters.solutions.load()) + " fixes in " +
-           std::to_string(counters.epochs_processed.load()) + " epochs";
+  // The supervisor reads this copy of the estimator heartbeat, refreshed by the loop below; it
+  // pings during start-up (loading navigation data, opening sources) and, once ready, only while
+  // the estimator itself advances.
+  std::atomic<std::uint64_t> heartbeat{0};
+  std::unique_ptr<canyon::Canyond> daemon;
+  canyon::WatchdogSupervisor supervisor(&notifier, &heartbeat, [&daemon] {
+    return daemon ? daemon->status_text() : std::string("starting");
   });
   supervisor.start();
-  ServiceHooks hooks{&notifier, &supervisor};
-  const auto result = canyon::run_replay(replay, stage, out, &counters, &notify_ready, &hooks);
-  supervisor.stop();
-  notifier.stopping();
-  if (out != stdout) std::fclose(out);
-  std::fprintf(stderr,
-               "canyond: %llu epochs read, %llu dropped (queue full), %llu processed, %llu "
-               "solutions, %llu without solution, max processing %.3f ms\n",
-               static_cast<unsigned long long>(counters.epochs_read.load()),
-               static_cast<unsigned long long>(counters.epochs_dropped.load()),
-               static_cast<unsigned long long>(counters.epochs_processed.load()),
-               static_cast<unsigned long long>(counters.solutions.load()),
-               static_cast<unsigned long long>(counters.no_solution.load()),
-               static_cast<double>(counters.max_processing_ns.load()) * 1e-6);
-  if (!result) {
-    std::fprintf(stderr, "canyond: %s\n", result.error().message.c_str());
+
+  auto created = canyon::Canyond::create(config, args);
+  if (!created) {
+    spdlog::error("{}", created.error().message);
+    supervisor.stop();
+    notifier.stopping();
     return 1;
   }
+  daemon = std::move(created).value();
+  spdlog::info("canyond: {}", daemon->description());
+  if (auto ok = daemon->start(); !ok) {
+    spdlog::error("{}", ok.error().message);
+    supervisor.stop();
+    notifier.stopping();
+    return 1;
+  }
+  bool ready = false;
+  int stop_signal = 0;
+  while (!daemon->finished()) {
+    heartbeat.store(daemon->runtime().heartbeat(), std::memory_order_relaxed);
+    if (!ready && daemon->runtime().epochs() > 0) {
+      // Sources are open (start() succeeded) and the first epoch is processed.
+      ready = true;
+      notifier.ready(daemon->status_text());
+      supervisor.mark_ready();
+    }
+    if (g_hup != 0) {
+      g_hup = 0;
+      daemon->request_reopen();
+      spdlog::info("SIGHUP: reopening the output files");
+    }
+    if (g_stop_signal != 0 && stop_signal == 0) {
+      stop_signal = g_stop_signal;
+      spdlog::info("signal {}: stopping", stop_signal);
+      supervisor.stop();  // STOPPING=1 is the last message the service manager gets
+      notifier.stopping();
+      daemon->request_stop();
+    }
+    canyon::runtime::sleep_until_mono_ns(canyon::runtime::mono_now_ns() + 20'000'000, nullptr);
+  }
+  daemon->wait();
+  if (!ready && daemon->runtime().epochs() > 0 && stop_signal == 0) {
+    notifier.ready(daemon->status_text());  // a replay shorter than one loop turn
+  }
+  supervisor.stop();
+  if (stop_signal == 0) notifier.stopping();
+  const std::string report = daemon->report();
+  std::fputs(report.c_str(), stderr);
   return 0;
 }

@@ -1,18 +1,80 @@
 #!/usr/bin/env bash
-# The main job: install dependencies, build, and solve the bundled default drive(s), printing the
-# accuracy table of canyon next to RTKLIB's rnx2rtkp on the same files.
+# The main job: install dependencies, build canyon and canyond, simulate urban canyon 1 (works from
+# a fresh clone: the bundled MIT navigation file), replay it through canyond exactly as the
+# vehicle runs it (sources -> queues -> fixed-latency estimator -> DDS on loopback) while
+# `canyon listen` prints the first NavSolution samples, then the seed-style accuracy table:
+# canyond's WLS rung, canyond's CR-WLS rung (LiDAR NLOS aiding) and RTKLIB rnx2rtkp -p 0, with
+# the CDF plot. Then the bundled real drive (and UrbanNav-HK when ../shared/data is present).
 #
-# Bundled (always): tests/data/nagoya_static (MIT, Septentrio static, known position).
-# When ../shared/data is present: also UrbanNav-HK 2019 TST (the urban canyon drive).
+#   CANYON_BUILD_DIR (build), CANYON_OUT_DIR (out), CANYON_SIM_DURATION (150 s of drive)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./tools/install-deps.sh >/dev/null
 build_dir=${CANYON_BUILD_DIR:-build}
 cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
-cmake --build "$build_dir" -j "$(nproc)" --target canyon
+cmake --build "$build_dir" -j "$(nproc)" --target canyon canyond
 canyon="$build_dir/bin/canyon"
+canyond="$build_dir/bin/canyond"
 out=${CANYON_OUT_DIR:-out}
 mkdir -p "$out"
+duration=${CANYON_SIM_DURATION:-150}
+
+# canyond's JSON lines (fixes of the GNSS epochs) as an RTKLIB .pos for `canyon eval`.
+json_to_pos() {  # in.jsonl out.pos
+  python3 - "$1" "$2" <<'PY'
+import json, sys
+rows = []
+for line in open(sys.argv[1]):
+    o = json.loads(line)
+    if o.get("type") != "solution" or o.get("kind") != "fix":
+        continue
+    rows.append("%4d %10.3f %14.9f %14.9f %10.4f %3d %3d %8.4f %8.4f %8.4f %8.4f %8.4f %8.4f %6.2f %6.1f"
+                % (o["week"], o["tow_s"], o["lat_deg"], o["lon_deg"], o["h_m"], 5, o["n_used"],
+                   o["sd_n_m"], o["sd_e_m"], o["sd_u_m"], 0, 0, 0, 0, 0))
+with open(sys.argv[2], "w") as f:
+    f.write("%  GPST          latitude(deg) longitude(deg)  height(m)   Q  ns   sdn(m)   sde(m)"
+            "   sdu(m)  sdne(m)  sdeu(m)  sdun(m) age(s)  ratio\n")
+    f.write("\n".join(rows) + "\n")
+PY
+}
+
+echo "== canyon sim: urban canyon 1, ${duration} s =="
+sim="$out/canyon1"
+"$canyon" sim --preset canyon1 --nav tests/data/nagoya_static/base.nav \
+  --start 2024-06-24T08:10:00 --duration "$duration" --out "$sim"
+
+# DDS stays on the loopback interface (both ends read the same Cyclone configuration).
+export CYCLONEDDS_URI="file://$PWD/config/cyclonedds-loopback.xml"
+
+# The replay configurations write their JSON lines to out/: follow CANYON_OUT_DIR.
+for c in canyond-replay canyond-replay-wls; do
+  sed "s|path: out/|path: $out/|" "config/$c.yaml" >"$out/$c.yaml"
+done
+
+echo "== canyond --replay $sim --fast, WLS rung only =="
+"$canyond" --config "$out/canyond-replay-wls.yaml" --replay "$sim" --fast 2>"$out/canyond-wls.log"
+grep -E "ladder|epochs," "$out/canyond-wls.log" | sed 's/^[0-9-]*T[0-9:.]* //'
+json_to_pos "$out/canyond-replay-wls.jsonl" "$out/canyon1.canyond-wls.pos"
+
+echo "== canyond --replay $sim --fast, ladder CR-WLS -> WLS -> hold; canyon listen --count 5 =="
+"$canyon" listen --count 5 --timeout 120 >"$out/listen.jsonl" &
+listen_pid=$!
+"$canyond" --config "$out/canyond-replay.yaml" --replay "$sim" --fast 2>"$out/canyond.log"
+wait "$listen_pid"
+grep -E "ladder|epochs,|LiDAR" "$out/canyond.log" | sed 's/^[0-9-]*T[0-9:.]* //'
+echo "-- first NavSolution samples (canyon listen):"
+cat "$out/listen.jsonl"
+json_to_pos "$out/canyond-replay.jsonl" "$out/canyon1.canyond-crwls.pos"
+
+echo "== RTKLIB rnx2rtkp -p 0 on the same rover.obs =="
+rnx2rtkp -p 0 -sys G,C -o "$out/canyon1.rtklib.pos" "$sim/rover.obs" "$sim/nav.rnx" 2>/dev/null
+
+echo "== accuracy against the simulator's truth =="
+"$canyon" eval --truth "$sim/truth.csv" \
+  --solution "$out/canyon1.canyond-wls.pos" --label canyond-wls \
+  --solution "$out/canyon1.canyond-crwls.pos" --label canyond-cr-wls \
+  --solution "$out/canyon1.rtklib.pos" --label rtklib-spp \
+  --plot "$out/canyon1.cdf.svg" --plot-title "canyon 1 (simulated): 2D error CDF"
 
 run_set() {  # name obs truth systems_canyon systems_rtklib nav...
   local name=$1 obs=$2 truth=$3 sys_c=$4 sys_r=$5
@@ -29,10 +91,6 @@ run_set() {  # name obs truth systems_canyon systems_rtklib nav...
     --solution "$out/$name.canyon.pos" --label canyon-wls \
     --solution "$out/$name.rtklib.pos" --label rtklib-spp \
     --plot "$out/$name.cdf.svg"
-  echo "-- on the epochs where RTKLIB has a solution:"
-  "$canyon" eval --truth "$truth" --common-with "$out/$name.rtklib.pos" \
-    --solution "$out/$name.canyon.pos" --label canyon-wls \
-    --solution "$out/$name.rtklib.pos" --label rtklib-spp
   rm -f "$plain"
 }
 
@@ -45,6 +103,6 @@ if [[ -d "$u" ]]; then
   run_set urbannav_tst_2019 "$u/COM3_190428_124409.obs.gz" "$u/groundTruth_TST.csv" GC G,C \
     "$u/hksc1180.19n" "$u/hksc1180.19b"
 else
-  echo "(UrbanNav-HK data not found at $u: only the bundled drive was run)"
+  echo "(UrbanNav-HK data not found at $u: only the bundled drives were run)"
 fi
-echo "results, CDF plots (SVG), NMEA and per-satellite logs in $out/"
+echo "results, CDF plots (SVG), canyond logs and JSON lines in $out/"

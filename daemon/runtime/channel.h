@@ -97,6 +97,7 @@ struct ChannelCounters {
   std::atomic<std::uint64_t> timeouts{0};         // reads that returned nothing
   std::atomic<std::uint64_t> clock_backsteps{0};  // receive time went backwards (clamped)
   std::atomic<std::uint64_t> clock_jumps{0};      // receive time jumped forward > 10 s
+  std::atomic<std::uint64_t> partial_scans{0};    // LiDAR revolutions not begun at the cut
   std::atomic<std::int64_t> last_rx_ns{0};
 };
 

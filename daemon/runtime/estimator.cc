@@ -5,12 +5,15 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <thread>
 
 #include "core/geo/geodesy.h"
 
 namespace canyon::runtime {
 namespace {
+
+constexpr std::int64_t kNoForce = std::numeric_limits<std::int64_t>::min();
 
 bool finite3(const Eigen::Vector3d& v) { return v.allFinite(); }
 
@@ -170,7 +173,12 @@ Estimator::Estimator(EstimatorOptions options, RunMode mode, std::vector<SourceC
       std::clamp(options_.max_pending_epochs, 1, static_cast<int>(pending_.size()));
   for (LadderStep& s : ladder_) {
     if (s.name.empty() && s.stage != nullptr) s.name = s.stage->name();
+    if (s.aiding != nullptr &&
+        std::find(providers_.begin(), providers_.end(), s.aiding) == providers_.end()) {
+      providers_.push_back(s.aiding);
+    }
   }
+  for (SourceChannel* ch : channels_) imu_channels_ += ch->kind() == ChannelKind::kImu ? 1 : 0;
   // A stage reports at most one entry per satellite index (WlsStage reserves exactly this on its
   // first epoch when the caller's capacity is smaller, which would be an allocation here).
   sol_.sats.reserve(kMaxSatIndex);
@@ -279,29 +287,40 @@ void Estimator::consume(int j, std::int64_t now_ns) {
     last_rover_t_ = ch->epoch(e->slot).t;
     next_outage_ns_ = m.rx_mono_ns + static_cast<std::int64_t>(options_.gnss_timeout_s * 1e9);
   } else if (auto* c = std::get_if<CloudRef>(&m.body)) {
-    // Keep the newest few scans; the oldest goes back to its pool.
-    HeldCloud* target = nullptr;
-    for (HeldCloud& h : clouds_) {
-      if (h.channel < 0) {
-        target = &h;
-        break;
+    // Keep the newest scans; the oldest goes back to its pool, after the providers saw it (the
+    // odometry must see every scan: a full hold hands it over early, counted).
+    if (cloud_n_ == kHeldClouds) {
+      if (clouds_handed_ == 0) {
+        counters_.scans_forced.fetch_add(1, std::memory_order_relaxed);
+        hand_next_scan();
       }
+      HeldCloud& old = clouds_[cloud_head_];
+      channels_[old.channel]->release_cloud(old.slot);
+      old.channel = -1;
+      cloud_head_ = (cloud_head_ + 1) % kHeldClouds;
+      --cloud_n_;
+      --clouds_handed_;
     }
-    if (target == nullptr) {
-      target = &*std::min_element(
-          clouds_.begin(), clouds_.end(),
-          [](const HeldCloud& a, const HeldCloud& b) { return a.meas_ns < b.meas_ns; });
-      channels_[target->channel]->release_cloud(target->slot);
+    HeldCloud& h = clouds_[(cloud_head_ + cloud_n_) % kHeldClouds];
+    h.channel = j;
+    h.slot = c->slot;
+    h.meas_ns = meas;
+    h.end_gnss_ns = kNever;
+    const PointCloud& cloud = ch->cloud(c->slot);
+    if (cloud.has_gnss_time) {
+      std::int32_t dt_max = 0;
+      for (const LidarPoint& pt : cloud.points) dt_max = std::max(dt_max, pt.dt_ns);
+      h.end_gnss_ns = cloud.t_start.ns + dt_max;
     }
-    target->channel = j;
-    target->slot = c->slot;
-    target->meas_ns = meas;
+    ++cloud_n_;
   } else if (auto* s = std::get_if<ImuSample>(&m.body)) {
     ImuEntry& entry = imu_[imu_head_];
     entry.sample = *s;
     entry.meas_ns = meas;
     imu_head_ = (imu_head_ + 1) % imu_.size();
     imu_n_ = std::min(imu_n_ + 1, imu_.size());
+    newest_imu_gnss_ns_ = std::max(newest_imu_gnss_ns_, s->gnss_time_ns);
+    for (AidingProvider* a : providers_) a->on_imu(*s);
     if (options_.output_on_imu && have_fix_ && meas > fix_meas_ns_) {
       publish_prediction(meas, OutputKind::kPredicted);
     }
@@ -316,6 +335,59 @@ void Estimator::consume(int j, std::int64_t now_ns) {
     }
     store_.add(nav_update_);
     counters_.ephemerides.fetch_add(1, std::memory_order_relaxed);
+  }
+}
+
+bool Estimator::scan_ready(const HeldCloud& h) const {
+  if (h.end_gnss_ns == kNever) return true;  // no GNSS time: the provider decides what to do
+  // The attitude covering the scan: an IMU sample past its end (while an IMU may still send).
+  if (imu_channels_ > 0 && newest_imu_gnss_ns_ <= h.end_gnss_ns) {
+    for (SourceChannel* ch : channels_) {
+      if (ch->kind() == ChannelKind::kImu && (!ch->ended() || ch->peek() != nullptr)) return false;
+    }
+  }
+  // Epochs before the scan's end come first.
+  for (int k = 0; k < pending_n_; ++k) {
+    const Pending& p = pending_[(pending_head_ + k) % static_cast<int>(pending_.size())];
+    if (channels_[p.channel]->epoch(p.slot).t.ns < h.end_gnss_ns) return false;
+  }
+  // ... also those not consumed yet: the next queued epoch of every rover must be later (epochs
+  // of one receiver come in time order). Live and real time, where a queue is often empty, the
+  // receive-minus-GNSS offset of the last epoch tells when an earlier epoch would have arrived.
+  for (SourceChannel* ch : channels_) {
+    if (ch->kind() != ChannelKind::kGnssRover) continue;
+    const bool ended = ch->ended();
+    if (const Message* m = ch->peek()) {
+      const auto* e = std::get_if<EpochRef>(&m->body);
+      if (e != nullptr && ch->epoch(e->slot).t.ns >= h.end_gnss_ns) continue;
+    } else if (ended) {
+      continue;
+    }
+    if (mode_ == RunMode::kFast || last_rover_rx_ns_ == kNever) return false;
+    const std::int64_t gnss_now = mono_now_ns() - (last_rover_rx_ns_ - last_rover_t_.ns);
+    if (gnss_now <= h.end_gnss_ns) return false;
+  }
+  return true;
+}
+
+void Estimator::hand_next_scan() {
+  const HeldCloud& h = clouds_[(cloud_head_ + clouds_handed_) % kHeldClouds];
+  const PointCloud& cloud = channels_[h.channel]->cloud(h.slot);
+  for (AidingProvider* a : providers_) a->on_scan(cloud);
+  counters_.scans_handed.fetch_add(1, std::memory_order_relaxed);
+  ++clouds_handed_;
+}
+
+void Estimator::hand_over_scans(std::int64_t force_until_gnss_ns, bool only_forced) {
+  while (clouds_handed_ < cloud_n_) {
+    const HeldCloud& h = clouds_[(cloud_head_ + clouds_handed_) % kHeldClouds];
+    const bool forced = h.end_gnss_ns != kNever && h.end_gnss_ns <= force_until_gnss_ns;
+    if (!forced && (only_forced || (!providers_.empty() && !scan_ready(h)))) break;
+    if (providers_.empty()) {
+      ++clouds_handed_;  // nobody to hand it to
+    } else {
+      hand_next_scan();
+    }
   }
 }
 
@@ -364,6 +436,9 @@ void Estimator::process_epoch(std::int64_t now_ns) {
   SourceChannel* ch = channels_[p.channel];
   const ObsEpoch& epoch = ch->epoch(p.slot);
 
+  // Every scan that ended by the epoch goes to the providers first (the map the epoch sees);
+  // only those: this epoch is no longer pending, so scan_ready() would let later ones through.
+  hand_over_scans(epoch.t.ns, /*only_forced=*/true);
   // Inputs of this epoch: the newest scan and IMU sample measured at or before it.
   const PointCloud* cloud = nullptr;
   std::int64_t cloud_meas = 0;
@@ -397,7 +472,7 @@ void Estimator::process_epoch(std::int64_t now_ns) {
     if (sol_.status == SolutionStatus::kOk) {
       if (finite_fix(sol_)) {
         used = i;
-        used_lidar = step.aiding != nullptr && cloud != nullptr;
+        used_lidar = step.aiding != nullptr && step.aiding->used_lidar(cloud);
         break;
       }
       non_finite = true;
@@ -424,6 +499,7 @@ void Estimator::process_epoch(std::int64_t now_ns) {
     fix_has_yaw_ = imu != nullptr && imu->has_attitude;
     if (fix_has_yaw_) fix_yaw_rad_ = yaw_enu_rad(imu->attitude);
     last_step_ = ladder_[used].name;
+    step_now_.store(used, std::memory_order_relaxed);
   }
   if (out != nullptr) {
     out->seq = seq_++;
@@ -448,6 +524,7 @@ void Estimator::process_epoch(std::int64_t now_ns) {
       out->step = -1;
       out->step_name = "hold";
       last_step_ = "hold";
+      step_now_.store(kStepHold, std::memory_order_relaxed);
     } else {
       counters_.no_solutions.fetch_add(1, std::memory_order_relaxed);
       out->kind = OutputKind::kNoSolution;
@@ -462,6 +539,7 @@ void Estimator::process_epoch(std::int64_t now_ns) {
       out->solution.t = epoch.t;
       clear_position(&out->solution);
       last_step_ = "none";
+      step_now_.store(kStepNone, std::memory_order_relaxed);
     }
     sanitize(&out->solution);
   }
@@ -551,6 +629,7 @@ void Estimator::publish_outage(std::int64_t now_ns) {
   publisher_->commit_solution(slot);
   counters_.no_solutions.fetch_add(1, std::memory_order_relaxed);
   last_step_ = "none";
+  step_now_.store(kStepNone, std::memory_order_relaxed);
 }
 
 void Estimator::publish_health(std::int64_t now_ns) {
@@ -599,6 +678,7 @@ void Estimator::publish_health(std::int64_t now_ns) {
   h->latency_p99_ms = latency_.percentile_ms(99.0);
   h->processing_p50_ms = processing_.percentile_ms(50.0);
   h->processing_p99_ms = processing_.percentile_ms(99.0);
+  h->processing_max_ms = processing_.max_ms();
   h->slack_min_ms = min_slack_ns_ == kNever ? 0.0 : static_cast<double>(min_slack_ns_) * 1e-6;
   h->step_name = last_step_;
   h->heartbeat = heartbeat_.load(std::memory_order_relaxed);
@@ -661,12 +741,14 @@ void Estimator::run(void (*hook)(bool entering)) {
 
     if (message_first) {
       consume(best, clock_ns_);
+      if (cloud_n_ > clouds_handed_) hand_over_scans(kNoForce, false);
       if (mode_ == RunMode::kFast && clock_ns_ >= next_health_ns_) {
         publish_health(clock_ns_);
         next_health_ns_ = (clock_ns_ / health_period + 1) * health_period;
       }
     } else if (event == due) {
       process_epoch(clock_ns_);
+      if (cloud_n_ > clouds_handed_) hand_over_scans(kNoForce, false);
     } else if (event == next_tick_ns_) {
       const std::int64_t t = next_tick_ns_;
       if (have_fix_ && static_cast<double>(t - fix_meas_ns_) * 1e-9 <= options_.hold_max_s) {
@@ -702,6 +784,7 @@ void Estimator::run(void (*hook)(bool entering)) {
     if (h.channel >= 0) channels_[h.channel]->release_cloud(h.slot);
     h.channel = -1;
   }
+  cloud_n_ = clouds_handed_ = 0;
   if (hook != nullptr) hook(false);
 }
 

@@ -22,15 +22,24 @@
 
 namespace canyon::runtime {
 
-// Turns the LiDAR scan / IMU sample of an epoch into EpochContext::aiding for one ladder step
-// (e.g. the NLOS classifier feeding CR-WLS). Runs on the estimator thread: no allocation.
+// Turns the LiDAR scans / IMU samples into EpochContext::aiding for one ladder step (e.g. the
+// LiDAR NLOS map feeding CR-WLS). Runs on the estimator thread: no allocation.
 class AidingProvider {
  public:
   virtual ~AidingProvider() = default;
-  // cloud/imu are null when none arrived in time. Returns null when it cannot aid this epoch,
-  // and the ladder moves on to the next step.
+  // Every IMU sample the estimator consumes, in receive order.
+  virtual void on_imu(const ImuSample& /*sample*/) {}
+  // Every consumed scan exactly once, in time order: after the epochs before its end (GNSS
+  // time of its last point) were processed, before any epoch at or after its end is, and once
+  // an IMU sample past its end arrived (so the attitude covering it is complete). The cloud is
+  // valid during the call only. A scan without GNSS time is handed over on arrival.
+  virtual void on_scan(const PointCloud& /*cloud*/) {}
+  // The newest cloud / IMU sample measured at or before the epoch (null when none arrived in
+  // time). Returns null when it cannot aid this epoch, and the ladder moves on to the next step.
   virtual const void* prepare(const ObsEpoch& epoch, const PointCloud* cloud,
                               const ImuSample* imu) = 0;
+  // Whether the last prepare() used LiDAR data (published as used_lidar).
+  virtual bool used_lidar(const PointCloud* cloud) const { return cloud != nullptr; }
 };
 
 // One rung of the degradation ladder, best first: e.g. {cr-wls + NLOS aiding}, {wls}. Below the
@@ -121,6 +130,8 @@ struct EstimatorCounters {
   std::atomic<std::uint64_t> forced_epochs{0};
   std::atomic<std::uint64_t> late_inputs{0};
   std::atomic<std::uint64_t> ephemerides{0};
+  std::atomic<std::uint64_t> scans_handed{0};    // scans given to the aiding providers
+  std::atomic<std::uint64_t> scans_forced{0};    // handed early: the scan hold was full
   std::atomic<std::uint64_t> step_used[8] = {};  // per ladder index (first 8)
 };
 
@@ -137,6 +148,10 @@ class Estimator {
   // Advanced every loop, also while idle (at least every 20 ms): the watchdog watches it.
   const std::atomic<std::uint64_t>& heartbeat() const { return heartbeat_; }
   const EstimatorCounters& counters() const { return counters_; }
+  // The ladder step of the last output: an index, kStepHold or kStepNone (any thread).
+  static constexpr int kStepHold = -2;
+  static constexpr int kStepNone = -1;
+  int current_step() const { return step_now_.load(std::memory_order_relaxed); }
   std::uint64_t late_inputs(int channel) const;
   // Statistics of the run so far (read after the thread ended).
   const LatencyHistogram& latency() const { return latency_; }
@@ -155,7 +170,9 @@ class Estimator {
     int channel = -1;
     std::uint32_t slot = 0;
     std::int64_t meas_ns = 0;
+    std::int64_t end_gnss_ns = kNever;  // GNSS time of the last point; kNever: none
   };
+  static constexpr int kHeldClouds = 16;
   struct ImuEntry {
     ImuSample sample;
     std::int64_t meas_ns = 0;
@@ -167,6 +184,11 @@ class Estimator {
   bool all_done() const;
   bool rovers_ended() const;  // every rover channel ended and drained
   void consume(int channel, std::int64_t now_ns);
+  // Scans to the providers in order: every one ending at or before force_until_gnss_ns, then
+  // (unless only_forced) every further one that is ready (see AidingProvider::on_scan).
+  void hand_over_scans(std::int64_t force_until_gnss_ns, bool only_forced);
+  bool scan_ready(const HeldCloud& h) const;
+  void hand_next_scan();
   void process_epoch(std::int64_t now_ns);
   void publish_prediction(std::int64_t t_ns, OutputKind kind);
   void publish_outage(std::int64_t now_ns);
@@ -189,6 +211,7 @@ class Estimator {
   const std::atomic<bool>* stop_;
 
   std::atomic<std::uint64_t> heartbeat_{0};
+  std::atomic<int> step_now_{kStepNone};
   EstimatorCounters counters_;
   std::vector<std::atomic<std::uint64_t>> late_;
   std::vector<std::uint64_t> rate_base_;  // messages at the last health snapshot
@@ -197,7 +220,15 @@ class Estimator {
   std::array<Pending, 64> pending_{};
   int pending_head_ = 0;
   int pending_n_ = 0;
-  std::array<HeldCloud, 4> clouds_{};
+  // Scans in arrival order (a ring): the first clouds_handed_ of them went to the providers,
+  // the newest are kept for prepare()'s `cloud` until the ring needs their place.
+  std::array<HeldCloud, kHeldClouds> clouds_{};
+  int cloud_head_ = 0;
+  int cloud_n_ = 0;
+  int clouds_handed_ = 0;
+  std::vector<AidingProvider*> providers_;  // distinct providers of the ladder
+  int imu_channels_ = 0;
+  std::int64_t newest_imu_gnss_ns_ = 0;
   std::vector<ImuEntry> imu_;  // ring, imu_history entries
   std::size_t imu_head_ = 0;   // next write
   std::size_t imu_n_ = 0;

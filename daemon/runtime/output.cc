@@ -42,6 +42,11 @@ std::string_view to_string(NoFixReason reason) {
 
 void NmeaSink::on_solution(const PublishedSolution& s) {
   if (s.kind == OutputKind::kPredicted && !predicted_) return;
+  const std::string text = format_nmea_output(s);
+  std::fwrite(text.data(), 1, text.size(), out_);
+}
+
+std::string format_nmea_output(const PublishedSolution& s) {
   std::string text;
   if (s.kind == OutputKind::kNoSolution) {
     PositionSolution none = s.solution;
@@ -64,7 +69,7 @@ void NmeaSink::on_solution(const PublishedSolution& s) {
     if (s.predicted) options.fix_quality = 6;
     text = format_nmea_epoch(s.solution, options);
   }
-  std::fwrite(text.data(), 1, text.size(), out_);
+  return text;
 }
 
 void JsonLinesSink::on_solution(const PublishedSolution& s) {

@@ -86,6 +86,7 @@ struct HealthSnapshot {
   double latency_p99_ms = 0.0;
   double processing_p50_ms = 0.0;
   double processing_p99_ms = 0.0;
+  double processing_max_ms = 0.0;
   double slack_min_ms = 0.0;
   std::string_view step_name = "none";  // step of the last epoch
   std::uint64_t heartbeat = 0;
@@ -101,6 +102,9 @@ class OutputSink {
   virtual void on_health(const HealthSnapshot& h) = 0;
   virtual void flush() {}
 };
+
+// The NMEA sentences of one output (see NmeaSink).
+std::string format_nmea_output(const PublishedSolution& s);
 
 // NMEA GGA/RMC/GSA/GST per output to a FILE* (serial port, pty, file). Predicted outputs carry
 // GGA quality 6 (estimated), no-solution outputs a quality-0 GGA plus

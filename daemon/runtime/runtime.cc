@@ -155,6 +155,23 @@ std::uint64_t Runtime::heartbeat() const {
   return estimator_ ? estimator_->heartbeat().load(std::memory_order_relaxed) : 0;
 }
 
+std::uint64_t Runtime::epochs() const {
+  return estimator_ ? estimator_->counters().epochs.load(std::memory_order_relaxed) : 0;
+}
+
+std::uint64_t Runtime::fixes() const {
+  return estimator_ ? estimator_->counters().fixes.load(std::memory_order_relaxed) : 0;
+}
+
+std::string_view Runtime::current_step() const {
+  if (!estimator_) return "none";
+  const int step = estimator_->current_step();
+  if (step == Estimator::kStepHold) return "hold";
+  if (step < 0 || step >= static_cast<int>(ladder_.size())) return "none";
+  const LadderStep& s = ladder_[step];
+  return s.name.empty() ? s.stage->name() : s.name;
+}
+
 RuntimeSummary Runtime::summary() const {
   RuntimeSummary s;
   for (std::size_t j = 0; j < channels_.size(); ++j) {
@@ -295,18 +312,13 @@ Result<ReplayInputs> find_replay_inputs(const std::string& dir) {
   return in;
 }
 
-Result<ReplaySummary> run_replay_dir(const std::string& dir, const ReplayOptions& options,
-                                     std::span<OutputSink* const> sinks) {
-  auto found = find_replay_inputs(dir);
-  if (!found) return found.error();
-  ReplaySummary summary;
-  summary.inputs = *found;
-  const ReplayInputs& in = summary.inputs;
-  if (options.runtime.mode == RunMode::kLive) {
-    return Error{"run_replay_dir: mode must be fast or realtime"};
+Result<ReplaySources> add_replay_sources(Runtime* rt_ptr, const ReplayInputs& in,
+                                         const ReplayOptions& options) {
+  Runtime& rt = *rt_ptr;
+  if (rt.options().mode == RunMode::kLive) {
+    return Error{"replay: mode must be fast or realtime"};
   }
-  Runtime rt(options.runtime);
-
+  ReplaySources built;
   NavData nav;
   if (!in.nav.empty()) {
     auto loaded = load_nav_files(in.nav);
@@ -315,8 +327,6 @@ Result<ReplaySummary> run_replay_dir(const std::string& dir, const ReplayOptions
   }
   rt.set_navigation(std::move(nav));
 
-  std::unique_ptr<WlsStage> wls;
-  RinexObsWorker* rinex = nullptr;
   if (!in.rover_obs.empty()) {
     ChannelOptions co;
     co.name = "rinex";
@@ -324,7 +334,10 @@ Result<ReplaySummary> run_replay_dir(const std::string& dir, const ReplayOptions
     co.queue_capacity = options.queue_capacity;
     auto w = std::make_unique<RinexObsWorker>(in.rover_obs, rt.add_channel(co), rt.clock(),
                                               rt.stop_flag(), options.rinex_delay_ns);
-    rinex = w.get();
+    // The header is needed before start (the first linearisation point).
+    auto prepared = w->prepare();
+    if (!prepared) return prepared.error();
+    built.rinex = w.get();
     rt.add_worker(std::move(w));
   }
   for (const std::string& path : in.ubx_logs) {
@@ -365,11 +378,13 @@ Result<ReplaySummary> run_replay_dir(const std::string& dir, const ReplayOptions
         co.kind = ChannelKind::kLidar;
         co.queue_capacity = std::min<std::size_t>(options.queue_capacity, 8);
         co.delay_ns = options.lidar_delay_ns;
+        built.lidar = true;
         break;
       case DecoderKind::kXsens:
         co.kind = ChannelKind::kImu;
         co.queue_capacity = std::max<std::size_t>(options.queue_capacity, 512);
         co.delay_ns = options.imu_delay_ns;
+        built.imu = true;
         break;
     }
     rt.add_byte_source(std::make_unique<FileSource>(fo), rt.add_channel(co), r.decoder, timing);
@@ -386,6 +401,7 @@ Result<ReplaySummary> run_replay_dir(const std::string& dir, const ReplayOptions
     timing.chunk_clock = ChunkClock::kUnixUtc;
     rt.add_byte_source(std::make_unique<PcapSource>(po), rt.add_channel(co), DecoderKind::kVelodyne,
                        timing);
+    built.lidar = true;
   }
   if (!in.imu_xbus.empty()) {
     ChannelOptions co;
@@ -401,20 +417,33 @@ Result<ReplaySummary> run_replay_dir(const std::string& dir, const ReplayOptions
     timing.policy = StampPolicy::kMessageTime;
     rt.add_byte_source(std::make_unique<FileSource>(fo), rt.add_channel(co), DecoderKind::kXsens,
                        timing);
+    built.imu = true;
   }
+  return built;
+}
 
+Result<ReplaySummary> run_replay_dir(const std::string& dir, const ReplayOptions& options,
+                                     std::span<OutputSink* const> sinks) {
+  auto found = find_replay_inputs(dir);
+  if (!found) return found.error();
+  ReplaySummary summary;
+  summary.inputs = *found;
+  if (options.runtime.mode == RunMode::kLive) {
+    return Error{"run_replay_dir: mode must be fast or realtime"};
+  }
+  Runtime rt(options.runtime);
+  auto built = add_replay_sources(&rt, summary.inputs, options);
+  if (!built) return built.error();
+
+  std::unique_ptr<WlsStage> wls;
   if (!options.ladder.empty()) {
     rt.set_ladder(options.ladder);
   } else {
     wls = std::make_unique<WlsStage>(options.spp);
     // As `canyon solve` does: the RINEX header's approximate position is the first
     // linearisation point (it only saves iterations on the first epoch).
-    if (rinex != nullptr) {
-      auto prepared = rinex->prepare();
-      if (!prepared) return prepared.error();
-      if (rinex->header().approx_pos_m.norm() > 6.0e6) {
-        wls->set_initial_position(rinex->header().approx_pos_m);
-      }
+    if (built->rinex != nullptr && built->rinex->header().approx_pos_m.norm() > 6.0e6) {
+      wls->set_initial_position(built->rinex->header().approx_pos_m);
     }
     rt.set_ladder({LadderStep{wls.get(), nullptr, {}}});
   }

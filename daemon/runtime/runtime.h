@@ -7,6 +7,7 @@
 #include <memory>
 #include <span>
 #include <string>
+#include <string_view>
 #include <thread>
 #include <vector>
 
@@ -97,6 +98,12 @@ class Runtime {
   bool finished() const { return finished_.load(std::memory_order_acquire); }
   // The estimator heartbeat (0 before start).
   std::uint64_t heartbeat() const;
+  // GNSS epochs processed so far (0 before start); any thread.
+  std::uint64_t epochs() const;
+  std::uint64_t fixes() const;
+  // Name of the ladder step of the last output ("cr-wls", "wls", "hold", "none"); any thread.
+  std::string_view current_step() const;
+  const Estimator* estimator() const { return estimator_.get(); }
   RuntimeSummary summary() const;
 
  private:
@@ -149,6 +156,16 @@ struct ReplayOptions {
   std::int64_t lidar_delay_ns = 0;  // per-sensor delays (measurement = receive - delay)
   std::int64_t imu_delay_ns = 0;
 };
+
+// What add_replay_sources() built.
+struct ReplaySources {
+  RinexObsWorker* rinex = nullptr;  // the rover RINEX worker (prepared), null without rover.obs
+  bool lidar = false;               // a Velodyne pcap or recording is replayed
+  bool imu = false;                 // an Xsens Xbus file or recording is replayed
+};
+// Loads the navigation files into `rt` and adds a source for every input (before rt->start()).
+Result<ReplaySources> add_replay_sources(Runtime* rt, const ReplayInputs& inputs,
+                                         const ReplayOptions& options);
 
 struct ReplaySummary {
   ReplayInputs inputs;

@@ -124,6 +124,12 @@ void VelodyneStreamDecoder::feed(std::span<const std::byte> bytes, const RxChunk
 }
 
 void VelodyneStreamDecoder::on_scan(const VelodyneScan& scan) {
+  // A stream's first revolution starts anywhere and the flushed tail ends anywhere: the odometry
+  // takes whole revolutions only (as `canyon solve` does), the rest is counted.
+  if (!scan.complete) {
+    stamper_->channel()->counters().partial_scans.fetch_add(1, std::memory_order_relaxed);
+    return;
+  }
   stamper_->channel()->push_cloud(
       scan.cloud, stamper_->rx_for(scan.cloud.has_gnss_time ? &scan.cloud.t_start : nullptr));
 }
@@ -143,12 +149,17 @@ void XsensStreamDecoder::on_mtdata2(const xsens::MtData2& m) {
     cal.day = m.utc_time.day;
     cal.hour = m.utc_time.hour;
     cal.minute = m.utc_time.minute;
-    cal.second = m.utc_time.second + m.utc_time.ns * 1e-9;
-    t = from_calendar(cal, TimeSystem::kUtc);
+    cal.second = m.utc_time.second;
+    // Whole seconds through the calendar, nanoseconds added as integers: exact, and the same
+    // stamp `canyon solve` gives the sample (tools/lib/lidar_aiding.cc load_xsens_attitude).
+    t = GnssTime{from_calendar(cal, TimeSystem::kUtc).ns +
+                 static_cast<std::int64_t>(m.utc_time.ns)};
     tp = &t;
   }
   const std::int64_t rx = stamper_->rx_for(tp);
-  stamper_->channel()->push_imu(xsens::to_imu_sample(m, rx));
+  ImuSample sample = xsens::to_imu_sample(m, rx);
+  sample.gnss_time_ns = tp != nullptr ? t.ns : 0;
+  stamper_->channel()->push_imu(sample);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-// canyond --replay end to end: systemd notify protocol, NMEA output, no epoch lost.
+// canyond --replay DIR end to end: systemd notify protocol, NMEA file output, no epoch lost.
 #include <gtest/gtest.h>
 #include <sys/socket.h>
 #include <sys/un.h>
@@ -72,11 +72,21 @@ TEST(DaemonReplay, UrbanNavThroughQueueAndEstimatorThread) {
 
   NotifyHarness notify;
   ASSERT_TRUE(notify.ok());
-  const fs::path out =
-      fs::temp_directory_path() / ("canyond_" + std::to_string(getpid()) + ".nmea");
+  // A replay folder as `canyond --replay DIR` takes it: rover.obs + the navigation files.
+  const fs::path dir = fs::temp_directory_path() / ("canyond_replay_" + std::to_string(getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  fs::create_symlink(obs, dir / "rover.obs.gz");
+  fs::create_symlink(n1, dir / "hksc1180.19n");
+  fs::create_symlink(n2, dir / "hksc1180.19b");
+  const fs::path out = dir / "out.nmea";
+  const fs::path config = dir / "canyond.yaml";
+  std::ofstream(config) << "estimator:\n  mode: wls\n  output_rate_hz: 0\n"
+                        << "outputs:\n  dds:\n    enabled: false\n  nmea:\n    enabled: true\n"
+                        << "    target: file:" << out.string() << "\n";
   const std::string cmd = "NOTIFY_SOCKET=" + notify.path() + " " + std::string(CANYON_BIN_DIR) +
-                          "/canyond --replay " + obs + " --nav " + n1 + " --nav " + n2 +
-                          " --queue 8 --nmea-out " + out.string() + " 2>/dev/null";
+                          "/canyond --config " + config.string() + " --replay " + dir.string() +
+                          " --fast 2>/dev/null";
   ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
 
   const auto messages = notify.drain();
@@ -91,7 +101,7 @@ TEST(DaemonReplay, UrbanNavThroughQueueAndEstimatorThread) {
     if (line.rfind("$GNGGA", 0) == 0 || line.rfind("$GPGGA", 0) == 0) ++gga;
     if (line.rfind("$PCNYN", 0) == 0) ++nofix;
   }
-  fs::remove(out);
+  fs::remove_all(dir);
   // Batch replay applies back-pressure: every epoch is published, as a fix or with its reason.
   EXPECT_EQ(gga + nofix, n_epochs);
   EXPECT_GT(static_cast<double>(gga), 0.98 * static_cast<double>(n_epochs));

@@ -195,6 +195,31 @@ class FakeServiceManager {
   bool ok_ = false;
 };
 
+// The bundled static drive as a replay folder, and a configuration with every network output
+// off (the service tests only look at the notify protocol).
+struct NagoyaReplay {
+  fs::path dir;
+  fs::path config;
+  explicit NagoyaReplay(const std::string& tag, const std::string& extra_outputs = "") {
+    dir = fs::temp_directory_path() / ("canyon_svc_" + tag + "_" + std::to_string(getpid()));
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    fs::create_symlink(testing::test_data("nagoya_static/rover.obs.gz"), dir / "rover.obs.gz");
+    fs::create_symlink(testing::test_data("nagoya_static/base.nav"), dir / "base.nav");
+    config = dir / "canyond.yaml";
+    std::ofstream(config) << "estimator:\n  mode: wls\n  output_rate_hz: 0\noutputs:\n"
+                          << "  dds:\n    enabled: false\n"
+                          << extra_outputs;
+  }
+  ~NagoyaReplay() { fs::remove_all(dir); }
+  std::vector<std::string> args(std::vector<std::string> more) const {
+    std::vector<std::string> a{std::string(CANYON_BIN_DIR) + "/canyond", "--config",
+                               config.string(), "--replay", dir.string()};
+    a.insert(a.end(), more.begin(), more.end());
+    return a;
+  }
+};
+
 bool has_line(const std::string& message, const std::string& line) {
   std::istringstream in(message);
   std::string l;
@@ -205,8 +230,7 @@ bool has_line(const std::string& message, const std::string& line) {
 }
 
 TEST(CanyondService, ReadyWatchdogStallAndStopping) {
-  const std::string obs = testing::test_data("nagoya_static/rover.obs.gz");
-  const std::string nav = testing::test_data("nagoya_static/base.nav");
+  NagoyaReplay replay("stall");
   FakeServiceManager sm;
   ASSERT_TRUE(sm.ok());
   // 301 epochs at 1 Hz replayed 50x: ~6 s, the estimator beats every 20 ms. WatchdogSec=0.4 s,
@@ -214,10 +238,10 @@ TEST(CanyondService, ReadyWatchdogStallAndStopping) {
   constexpr long kWatchdogUsec = 400000;
   constexpr double kStallS = 2.0;
   std::vector<FakeServiceManager::Message> msgs;
-  const int rc = sm.run({std::string(CANYON_BIN_DIR) + "/canyond", "--replay", obs, "--nav", nav,
-                         "--speed", "50", "--debug-stall-after", "100", "--debug-stall-ms",
-                         std::to_string(static_cast<int>(kStallS * 1000))},
-                        kWatchdogUsec, &msgs);
+  const int rc =
+      sm.run(replay.args({"--realtime", "--speed", "50", "--debug-stall-after", "100",
+                          "--debug-stall-ms", std::to_string(static_cast<int>(kStallS * 1000))}),
+             kWatchdogUsec, &msgs);
   ASSERT_EQ(rc, 0);
   ASSERT_FALSE(msgs.empty());
 
@@ -263,14 +287,11 @@ TEST(CanyondService, ReadyWatchdogStallAndStopping) {
 }
 
 TEST(CanyondService, NoWatchdogWithoutWatchdogUsec) {
-  const std::string obs = testing::test_data("nagoya_static/rover.obs.gz");
-  const std::string nav = testing::test_data("nagoya_static/base.nav");
+  NagoyaReplay replay("nowd");
   FakeServiceManager sm;
   ASSERT_TRUE(sm.ok());
   std::vector<FakeServiceManager::Message> msgs;
-  ASSERT_EQ(
-      sm.run({std::string(CANYON_BIN_DIR) + "/canyond", "--replay", obs, "--nav", nav}, 0, &msgs),
-      0);
+  ASSERT_EQ(sm.run(replay.args({"--fast"}), 0, &msgs), 0);
   ASSERT_GE(msgs.size(), 2u);
   EXPECT_TRUE(has_line(msgs.front().text, "READY=1"));
   EXPECT_TRUE(has_line(msgs.back().text, "STOPPING=1"));

@@ -32,7 +32,8 @@ std::string where(std::string_view origin, const YAML::Node& n) {
 template <typename Options>
 Result<bool> apply_section(const YAML::Node& node, std::span<const ParamSpec<Options>> specs,
                            std::string_view path, std::string_view origin, Options* o) {
-  if (!node.IsMap()) return Error{where(origin, node) + ": " + std::string(path) + ": expected a map"};
+  if (!node.IsMap())
+    return Error{where(origin, node) + ": " + std::string(path) + ": expected a map"};
   for (const auto& kv : node) {
     const std::string key = kv.first.as<std::string>();
     const std::string full = std::string(path) + "." + key;
@@ -62,7 +63,8 @@ Result<Eigen::Isometry3d> read_matrix(const YAML::Node& n, std::string_view path
   // Accepts a plain list or an OpenCV-style {rows, cols, dt, data} map.
   const YAML::Node data = n.IsMap() ? n["data"] : n;
   if (!data.IsSequence() || data.size() != 16) {
-    return Error{where(origin, n) + ": " + std::string(path) + ": expected 16 numbers (row-major 4x4)"};
+    return Error{where(origin, n) + ": " + std::string(path) +
+                 ": expected 16 numbers (row-major 4x4)"};
   }
   std::array<double, 16> m{};
   for (std::size_t i = 0; i < 16; ++i) {
@@ -121,8 +123,7 @@ Result<SeedaConfig> parse_seeda_config(std::string_view yaml_text, std::string_v
           } else if (name == "icp") {
             r = apply_section(sub.second, icp_params(), path, origin, &c.lidar.icp);
           } else if (name == "map") {
-            r = apply_section(sub.second, sliding_window_map_params(), path, origin,
-                              &c.lidar.map);
+            r = apply_section(sub.second, sliding_window_map_params(), path, origin, &c.lidar.map);
           } else {
             return Error{where(origin, sub.first) + ": " + path +
                          ": unknown section (odometry, deskew, voxel, ground_voxel, ground, icp, "
@@ -226,8 +227,9 @@ Result<AhrsTrack> load_xsens_attitude(const std::string& path,
   xsens::XsensParser parser(&sink);
   const std::string& b = *bytes;
   parser.feed(std::span<const std::byte>(reinterpret_cast<const std::byte*>(b.data()), b.size()));
-  std::stable_sort(track.samples.begin(), track.samples.end(),
-                   [](const AttitudeSample& x, const AttitudeSample& y) { return x.t_ns < y.t_ns; });
+  std::stable_sort(
+      track.samples.begin(), track.samples.end(),
+      [](const AttitudeSample& x, const AttitudeSample& y) { return x.t_ns < y.t_ns; });
   if (track.samples.empty()) {
     return Error{path + ": no MTData2 message with orientation and a valid UtcTime"};
   }
@@ -310,17 +312,11 @@ Result<bool> VelodyneScanReader::next(PointCloud* cloud) {
   }
 }
 
-std::int64_t scan_end_ns(const PointCloud& cloud) {
-  std::int32_t dt_max = 0;
-  for (const LidarPoint& p : cloud.points) dt_max = std::max(dt_max, p.dt_ns);
-  return cloud.t_start_mono_ns + dt_max;
-}
-
 // ---- per-epoch map update ---------------------------------------------------------------------
 
 LidarAiding::LidarAiding(const SeedaConfig& config, std::unique_ptr<VelodyneScanReader> reader,
                          AhrsTrack ahrs)
-    : odometry_(config.lidar, config.body_T_lidar),
+    : pipeline_(config.lidar, config.body_T_lidar),
       reader_(std::move(reader)),
       ahrs_(std::move(ahrs)) {}
 
@@ -336,58 +332,31 @@ Result<bool> LidarAiding::advance_to(GnssTime t, NlosAidedWls* stage) {
       }
     }
     if (!have_pending_ || scan_end_ns(pending_) > t.ns) break;
-    // The attitude samples covering the scan, with one sample margin on each side for the slerp.
-    const std::int64_t t0 = pending_.t_start_mono_ns;
-    const std::int64_t t1 = scan_end_ns(pending_);
-    const auto& s = ahrs_.samples;
-    auto lo = std::lower_bound(s.begin(), s.end(), t0,
-                               [](const AttitudeSample& a, std::int64_t v) { return a.t_ns < v; });
-    auto hi = std::upper_bound(s.begin(), s.end(), t1,
-                               [](std::int64_t v, const AttitudeSample& a) { return v < a.t_ns; });
-    if (lo != s.begin()) --lo;
-    if (hi != s.end()) ++hi;
-    ScanInput in;
-    in.cloud = &pending_;
-    in.attitude = std::span<const AttitudeSample>(&*lo, static_cast<std::size_t>(hi - lo));
-    if (lo == hi) in.attitude = {};
+    const auto attitude =
+        attitude_covering(ahrs_.samples, pending_.t_start_mono_ns, scan_end_ns(pending_));
     const auto w0 = std::chrono::steady_clock::now();
-    last_ = odometry_.process(in);
+    pipeline_.add_scan(pending_, attitude);
     const double dt_s =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
     stats_.scan_time_s += dt_s;
     stats_.max_scan_time_s = std::max(stats_.max_scan_time_s, dt_s);
-    ++stats_.scans;
-    if (last_.source == PoseSource::kIcp || last_.source == PoseSource::kIcpDegenerate)
-      ++stats_.scans_icp;
-    if (last_.source == PoseSource::kMotionModel) ++stats_.scans_motion;
-    if (!last_.attitude_ok) ++stats_.scans_no_attitude;
-    const Eigen::Vector3d p = last_.world_T_lidar.translation();
-    if (have_prev_ && last_.t_ref_ns > prev_t_ns_) {
-      velocity_m_s_ = (p - prev_lidar_pos_m_) / (static_cast<double>(last_.t_ref_ns - prev_t_ns_) * 1e-9);
-    }
-    prev_lidar_pos_m_ = p;
-    prev_t_ns_ = last_.t_ref_ns;
-    have_prev_ = true;
-    have_scan_ = true;
     have_pending_ = false;
   }
-  if (!have_scan_ || t.ns - last_.t_ref_ns > kMaxMapAgeNs) {
-    ++stats_.epochs_without_map;
-    stage->set_map(nullptr, Eigen::Matrix3d::Identity());
-    return true;
-  }
-  ++stats_.epochs_with_map;
-  stats_.last_map_points = odometry_.map().size();
-  shifted_.set(&odometry_.map(),
-               velocity_m_s_ * (static_cast<double>(t.ns - last_.t_ref_ns) * 1e-9));
-  stage->set_map(&shifted_, last_.world_T_lidar.rotation());
+  pipeline_.apply_map(t.ns, stage);
+  const LidarNlosPipelineStats& p = pipeline_.stats();
+  stats_.scans = p.scans;
+  stats_.scans_icp = p.scans_icp;
+  stats_.scans_motion = p.scans_motion;
+  stats_.scans_no_attitude = p.scans_no_attitude;
+  stats_.epochs_with_map = p.epochs_with_map;
+  stats_.epochs_without_map = p.epochs_without_map;
+  stats_.last_map_points = p.last_map_points;
   return true;
 }
 
 Result<std::unique_ptr<SeedaSolver>> SeedaSolver::create(const SeedaSolverInputs& in) {
-  Result<SeedaConfig> cfg =
-      in.config_path.empty() ? Result<SeedaConfig>(default_seeda_config())
-                             : load_seeda_config(in.config_path);
+  Result<SeedaConfig> cfg = in.config_path.empty() ? Result<SeedaConfig>(default_seeda_config())
+                                                   : load_seeda_config(in.config_path);
   if (!cfg) return cfg.error();
   if (in.lidar_path.empty() || in.imu_path.empty())
     return Error{"the LiDAR-aided modes need --lidar FILE.pcap and --imu FILE.xbus"};

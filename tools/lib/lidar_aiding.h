@@ -15,6 +15,7 @@
 #include "core/lidar/lidar_odometry.h"
 #include "core/lidar/point_cloud.h"
 #include "core/nlos/aided_wls.h"
+#include "core/nlos/lidar_nlos_pipeline.h"
 #include "core/nlos/occupancy.h"
 #include "core/time/gnss_time.h"
 #include "tools/lib/sat_log.h"
@@ -37,7 +38,8 @@ struct SeedaConfig {
   Eigen::Isometry3d body_T_imu = Eigen::Isometry3d::Identity();
 };
 SeedaConfig default_seeda_config();
-// Errors read "origin:line:col: section.key: value outside [min, max] unit" or name the unknown key.
+// Errors read "origin:line:col: section.key: value outside [min, max] unit" or name the unknown
+// key.
 Result<SeedaConfig> parse_seeda_config(std::string_view yaml_text, std::string_view origin);
 Result<SeedaConfig> load_seeda_config(const std::string& path);
 
@@ -73,32 +75,13 @@ class VelodyneScanReader {
   std::size_t incomplete_ = 0;
 };
 
-// The scan's end time (the LiDAR odometry's reference time), GPST ns.
-std::int64_t scan_end_ns(const PointCloud& cloud);
-
-// The map queried at the antenna's position at the GNSS epoch: the sliding-window map's origin is
-// the LiDAR centre at the newest scan's end, up to one revolution (100 ms, ~1 m at 36 km/h)
-// before the epoch, so query points are shifted by the motion since then.
-class ShiftedOccupancy final : public OccupancyQuery {
- public:
-  void set(const OccupancyQuery* map, const Eigen::Vector3d& shift_m) {
-    map_ = map;
-    shift_m_ = shift_m;
-  }
-  int count_within(const Eigen::Vector3d& p_m, double radius_m, int stop_after) const override {
-    return map_->count_within(p_m + shift_m_, radius_m, stop_after);
-  }
-  std::size_t size() const override { return map_->size(); }
-
- private:
-  const OccupancyQuery* map_ = nullptr;
-  Eigen::Vector3d shift_m_ = Eigen::Vector3d::Zero();
-};
+// scan_end_ns() and ShiftedOccupancy live in core/nlos/lidar_nlos_pipeline.h (shared with
+// canyond's LiDAR aiding provider); scan times here are GPST ns.
 
 struct LidarAidingStats {
   std::size_t scans = 0;
-  std::size_t scans_icp = 0;        // kIcp or kIcpDegenerate
-  std::size_t scans_motion = 0;     // kMotionModel
+  std::size_t scans_icp = 0;     // kIcp or kIcpDegenerate
+  std::size_t scans_motion = 0;  // kMotionModel
   std::size_t scans_no_attitude = 0;
   std::size_t epochs_with_map = 0;
   std::size_t epochs_without_map = 0;  // before the first scan or with a stale map
@@ -109,7 +92,9 @@ struct LidarAidingStats {
 
 // Per-epoch driver of the LiDAR side: before the GNSS epoch at t, every scan that ended at or
 // before t goes through the odometry (with the attitude samples covering it), then the stage
-// is pointed at the map. Scans come from the reader in time order.
+// is pointed at the map. Scans come from the reader in time order. The logic is
+// LidarNlosPipeline's (core, shared with canyond); this wrapper reads the files and keeps the
+// wall-time statistics.
 class LidarAiding {
  public:
   LidarAiding(const SeedaConfig& config, std::unique_ptr<VelodyneScanReader> reader,
@@ -119,34 +104,24 @@ class LidarAiding {
   Result<bool> advance_to(GnssTime t, NlosAidedWls* stage);
 
   const LidarAidingStats& stats() const { return stats_; }
-  const LidarOdometry& odometry() const { return odometry_; }
+  const LidarOdometry& odometry() const { return pipeline_.odometry(); }
 
  private:
-  // A map older than this is not used: the motion shift would be extrapolated too far.
-  static constexpr std::int64_t kMaxMapAgeNs = 500'000'000;
-
-  LidarOdometry odometry_;
+  LidarNlosPipeline pipeline_;
   std::unique_ptr<VelodyneScanReader> reader_;
   AhrsTrack ahrs_;
   PointCloud pending_;
   bool have_pending_ = false;
   bool at_end_ = false;
-  bool have_scan_ = false;
-  ScanResult last_;
-  Eigen::Vector3d prev_lidar_pos_m_ = Eigen::Vector3d::Zero();
-  std::int64_t prev_t_ns_ = 0;
-  bool have_prev_ = false;
-  Eigen::Vector3d velocity_m_s_ = Eigen::Vector3d::Zero();
-  ShiftedOccupancy shifted_;
   LidarAidingStats stats_;
 };
 
 struct SeedaSolverInputs {
   NlosMode mode = NlosMode::kCrWls;
-  SppOptions spp;               // the solver's WLS options (systems, mask, robust loss, weights)
-  std::string config_path;      // empty: default_seeda_config()
-  std::string lidar_path;       // Velodyne pcap
-  std::string imu_path;         // Xsens MTData2 recording
+  SppOptions spp;           // the solver's WLS options (systems, mask, robust loss, weights)
+  std::string config_path;  // empty: default_seeda_config()
+  std::string lidar_path;   // Velodyne pcap
+  std::string imu_path;     // Xsens MTData2 recording
   Eigen::Vector3d initial_ecef_m = Eigen::Vector3d::Zero();  // zero: none
 };
 

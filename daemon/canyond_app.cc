@@ -1,0 +1,414 @@
+// Building canyond from its configuration: sources, ladder, sinks; the end-of-run report.
+#include "daemon/canyond_app.h"
+
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+
+#include "drivers/io/file_reader.h"
+#include "drivers/io/serial_source.h"
+#include "drivers/io/udp_source.h"
+#include "drivers/rtcm3/ntrip_client.h"
+#include "drivers/velodyne/velodyne_calibration.h"
+#include "tools/lib/lidar_aiding.h"
+
+namespace canyon {
+namespace {
+
+namespace rt = runtime;
+
+std::int64_t ms_to_ns(double ms) { return static_cast<std::int64_t>(std::llround(ms * 1e6)); }
+
+rt::ThreadOptions thread_options(const ThreadOptions& o) {
+  rt::ThreadOptions t;
+  t.fifo_priority = o.policy == SchedPolicy::kFifo ? static_cast<int>(o.priority) : 0;
+  t.cpu = static_cast<int>(o.cpu);
+  return t;
+}
+
+std::string trim(std::string s) {
+  while (!s.empty() && (s.back() == '\n' || s.back() == '\r' || s.back() == ' ')) s.pop_back();
+  return s;
+}
+
+}  // namespace
+
+Result<SppOptions> daemon_spp_options(const EstimatorOptions& e) {
+  SppOptions o;
+  o.use_gps = o.use_glonass = o.use_galileo = o.use_beidou = o.use_qzss = false;
+  for (char c : e.systems) {
+    switch (c) {
+      case 'G':
+        o.use_gps = true;
+        break;
+      case 'R':
+        o.use_glonass = true;
+        break;
+      case 'E':
+        o.use_galileo = true;
+        break;
+      case 'C':
+        o.use_beidou = true;
+        break;
+      case 'J':
+        o.use_qzss = true;
+        break;
+      default:
+        return Error{std::string("estimator.systems: '") + c + "' is not one of G R E C J"};
+    }
+  }
+  // The rest as `canyon solve` defaults (tools/canyon/solve_cmd.cc): the daemon and the offline
+  // solver give the same fixes for the same epochs.
+  o.elevation_mask_rad = e.elevation_mask_deg * M_PI / 180.0;
+  o.fde = true;
+  o.robust_loss = RobustLoss::kCauchy;
+  o.weighting.model = WeightingModel::kCn0Elevation;
+  std::string error;
+  if (!o.is_valid(&error)) return Error{"estimator: invalid WLS options: " + error};
+  return o;
+}
+
+Canyond::~Canyond() {
+  // Threads use the stages and sinks: stop and join them first.
+  if (runtime_) {
+    runtime_->request_stop();
+    runtime_->wait();
+  }
+}
+
+Result<std::unique_ptr<Canyond>> Canyond::create(const DaemonConfig& config,
+                                                 const CanyondArgs& args) {
+  std::unique_ptr<Canyond> d(new Canyond());
+  const EstimatorOptions& e = config.estimator;
+  rt::RuntimeOptions ro;
+  ro.mode = args.replay_dir.empty() ? rt::RunMode::kLive : args.replay_mode;
+  ro.realtime_speed = args.speed;
+  ro.estimator.latency_ns = ms_to_ns(e.latency_ms);
+  ro.estimator.output_rate_hz = e.output_rate_hz;
+  ro.estimator.hold_max_s = e.hold_max_s;
+  ro.estimator.health_period_s = 1.0 / config.outputs.dds.health_rate_hz;
+  ro.estimator_thread = thread_options(config.threads.estimator);
+  ro.publisher_thread = thread_options(config.threads.publisher);
+  // One setting for every source thread (the runtime applies one): the UBX receiver's.
+  ro.source_threads = thread_options(config.threads.ubx);
+  d->runtime_ = std::make_unique<rt::Runtime>(ro);
+
+  bool lidar = false, imu = false;
+  Eigen::Vector3d approx = Eigen::Vector3d::Zero();
+  if (!args.replay_dir.empty()) {
+    auto inputs = rt::find_replay_inputs(args.replay_dir);
+    if (!inputs) return inputs.error();
+    rt::ReplayOptions rep;
+    rep.runtime = ro;
+    rep.lidar_delay_ns = ms_to_ns(e.velodyne_delay_ms);
+    rep.imu_delay_ns = ms_to_ns(e.xsens_delay_ms);
+    auto built = rt::add_replay_sources(d->runtime_.get(), *inputs, rep);
+    if (!built) return built.error();
+    lidar = built->lidar;
+    imu = built->imu;
+    if (built->rinex != nullptr) approx = built->rinex->header().approx_pos_m;
+    d->description_ = "replay " + args.replay_dir + " (" + rt::to_string(ro.mode) + ")";
+  } else {
+    auto ok = d->add_live_sources(config);
+    if (!ok) return ok.error();
+    lidar = config.sources.velodyne.enabled;
+    imu = config.sources.xsens.enabled;
+    d->description_ = "live";
+  }
+  if (auto ok = d->build_ladder(config, args, lidar, imu, approx); !ok) return ok.error();
+  if (auto ok = d->open_outputs(config); !ok) return ok.error();
+  return d;
+}
+
+Result<bool> Canyond::add_live_sources(const DaemonConfig& config) {
+  const SourcesOptions& src = config.sources;
+  const EstimatorOptions& e = config.estimator;
+  rt::Runtime& r = *runtime_;
+  auto file_kind_error = [](const char* key) {
+    return Error{std::string(key) +
+                 ": recorded streams are replayed with `canyond --replay DIR` (live mode stamps "
+                 "CLOCK_MONOTONIC at read)"};
+  };
+  bool rover = false;
+  if (src.ubx.enabled) {
+    if (src.ubx.kind != SourceKind::kSerial) return file_kind_error("sources.ubx.kind");
+    rt::ChannelOptions co;
+    co.name = "ubx";
+    co.kind = rt::ChannelKind::kGnssRover;
+    co.delay_ns = ms_to_ns(e.ubx_delay_ms);
+    SerialOptions so;
+    so.port = src.ubx.device;
+    so.baud = static_cast<int>(src.ubx.baud);
+    r.add_byte_source(std::make_unique<SerialSource>(so), r.add_channel(co), rt::DecoderKind::kUbx);
+    rover = true;
+  }
+  if (src.rtcm3.enabled) {
+    rt::ChannelOptions co;
+    co.name = "rtcm3";
+    co.kind = rt::ChannelKind::kGnssBase;
+    co.delay_ns = ms_to_ns(e.rtcm3_delay_ms);
+    std::unique_ptr<ByteSource> source;
+    if (src.rtcm3.kind == SourceKind::kNtrip) {
+      rtcm3::NtripOptions no;
+      no.host = src.rtcm3.host;
+      no.port = static_cast<std::uint16_t>(src.rtcm3.port);
+      no.mountpoint = src.rtcm3.mountpoint;
+      no.user = src.rtcm3.user;
+      if (!src.rtcm3.password_file.empty()) {
+        auto pw = read_file(src.rtcm3.password_file);
+        if (!pw) return Error{"sources.rtcm3.password_file: " + pw.error().message};
+        no.password = trim(*pw);
+      }
+      source = std::make_unique<rtcm3::NtripClient>(no);
+    } else {
+      SerialOptions so;
+      so.port = src.rtcm3.device;
+      so.baud = static_cast<int>(src.rtcm3.baud);
+      source = std::make_unique<SerialSource>(so);
+    }
+    rt::DecoderConfig dc;
+    // The week / GLONASS day of RTCM times until an ephemeris resolves them: the system clock.
+    const auto unix_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                             std::chrono::system_clock::now().time_since_epoch())
+                             .count();
+    dc.rtcm3_approx_time = GnssTime{rt::unix_ns_to_gpst_ns(unix_ns)};
+    r.add_byte_source(std::move(source), r.add_channel(co), rt::DecoderKind::kRtcm3, {}, {}, dc);
+  }
+  if (src.velodyne.enabled) {
+    if (src.velodyne.kind != SourceKind::kUdp) return file_kind_error("sources.velodyne.kind");
+    rt::ChannelOptions co;
+    co.name = "velodyne";
+    co.kind = rt::ChannelKind::kLidar;
+    co.queue_capacity = 8;
+    co.delay_ns = ms_to_ns(e.velodyne_delay_ms);
+    UdpSourceOptions uo;
+    uo.bind_address = src.velodyne.bind_address;
+    uo.port = static_cast<std::uint16_t>(src.velodyne.data_port);
+    rt::DecoderConfig dc;
+    const VelodyneModel model =
+        src.velodyne.model == "hdl32e" ? VelodyneModel::kHdl32e : VelodyneModel::kVlp16;
+    dc.velodyne_calibration = velodyne_factory_calibration(model);
+    if (!src.velodyne.calibration_path.empty()) {
+      auto xml = read_file(src.velodyne.calibration_path);
+      if (!xml) return Error{"sources.velodyne.calibration_path: " + xml.error().message};
+      auto cal = parse_velodyne_db_xml(*xml, model);
+      if (!cal) return Error{"sources.velodyne.calibration_path: " + cal.error().message};
+      dc.velodyne_calibration = std::move(cal).value();
+    }
+    r.add_byte_source(std::make_unique<UdpSource>(uo), r.add_channel(co),
+                      rt::DecoderKind::kVelodyne, {}, {}, dc);
+  }
+  if (src.xsens.enabled) {
+    if (src.xsens.kind != SourceKind::kSerial) return file_kind_error("sources.xsens.kind");
+    rt::ChannelOptions co;
+    co.name = "xsens";
+    co.kind = rt::ChannelKind::kImu;
+    co.queue_capacity = 512;
+    co.delay_ns = ms_to_ns(e.xsens_delay_ms);
+    SerialOptions so;
+    so.port = src.xsens.device;
+    so.baud = static_cast<int>(src.xsens.baud);
+    r.add_byte_source(std::make_unique<SerialSource>(so), r.add_channel(co),
+                      rt::DecoderKind::kXsens);
+  }
+  if (!src.cameras.empty()) {
+    spdlog::warn(
+        "sources.cameras: {} camera(s) configured; the runtime has no camera channel "
+        "yet, they are not opened",
+        src.cameras.size());
+  }
+  if (!rover) return Error{"sources.ubx: no GNSS rover source enabled (nothing to estimate)"};
+  return true;
+}
+
+Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs& args, bool lidar,
+                                   bool imu, const Eigen::Vector3d& approx) {
+  const EstimatorOptions& e = config.estimator;
+  auto spp = daemon_spp_options(e);
+  if (!spp) return spp.error();
+  const bool initial = approx.norm() > 6.0e6;
+  wls_ = std::make_unique<WlsStage>(*spp);
+  if (initial) wls_->set_initial_position(approx);
+
+  const bool seeda = lidar && imu && e.mode != EstimatorMode::kWls;
+  if (e.mode == EstimatorMode::kCrWls && !seeda) {
+    return Error{"estimator.mode cr_wls needs a Velodyne and an Xsens source"};
+  }
+  std::vector<rt::LadderStep> ladder;
+  if (seeda) {
+    Result<SeedaConfig> cfg = e.seeda_config.empty() ? Result<SeedaConfig>(default_seeda_config())
+                                                     : load_seeda_config(e.seeda_config);
+    if (!cfg) return Error{"estimator.seeda_config: " + cfg.error().message};
+    // As SeedaSolver::create (tools/lib/lidar_aiding.cc) builds the stage for `canyon solve`.
+    NlosStageOptions so;
+    so.mode = NlosMode::kCrWls;
+    so.nlos = cfg->nlos;
+    so.spp = *spp;
+    if (cfg->weighting_given) {
+      const WeightingModel model = so.spp.weighting.model;
+      so.spp.weighting = cfg->weighting;
+      so.spp.weighting.model = model;
+    }
+    std::string err;
+    if (!so.is_valid(&err)) return Error{"estimator.seeda_config: NLOS stage options: " + err};
+    cr_wls_ = std::make_unique<NlosAidedWls>(so);
+    if (initial) cr_wls_->set_initial_position(approx);
+    rt::LidarNlosAidingOptions ao;
+    ao.lidar = cfg->lidar;
+    ao.body_T_lidar = cfg->body_T_lidar;
+    ao.body_T_imu = cfg->body_T_imu;
+    ao.lidar_timeout_ns = static_cast<std::int64_t>(e.lidar_timeout_s * 1e9);
+    aiding_ = std::make_unique<rt::LidarNlosAiding>(ao, cr_wls_.get());
+    ladder.push_back(rt::LadderStep{cr_wls_.get(), aiding_.get(), {}});
+  }
+  ladder.push_back(rt::LadderStep{wls_.get(), nullptr, {}});
+  if (args.debug_stall_after > 0) {
+    // The test aid wraps the top rung; the step keeps its name.
+    stall_ = std::make_unique<StallAfterStage>(ladder.front().stage, args.debug_stall_after,
+                                               args.debug_stall_ms);
+    ladder.front().stage = stall_.get();
+  }
+  std::string names;
+  for (const auto& s : ladder) {
+    names += (names.empty() ? "" : " -> ") + std::string(s.stage->name());
+  }
+  description_ += ", ladder " + names + " -> hold";
+  runtime_->set_ladder(std::move(ladder));
+  return true;
+}
+
+Result<bool> Canyond::open_outputs(const DaemonConfig& config) {
+  const OutputsOptions& o = config.outputs;
+  if (o.dds.enabled) {
+    DdsPublisherOptions po;
+    po.domain_id = static_cast<int>(o.dds.domain_id);
+    po.config_path = o.dds.config_path;
+    po.satellite_status = o.dds.satellite_status;
+    auto pub = DdsPublisher::create(po);
+    if (!pub) return Error{"outputs.dds: " + pub.error().message};
+    dds_ = std::move(pub).value();
+    const bool fast = runtime_->options().mode == rt::RunMode::kFast;
+    dds_sink_ = std::make_unique<DdsSink>(dds_.get(), fast);
+    runtime_->add_sink(dds_sink_.get());
+    description_ += ", DDS domain " + std::to_string(po.domain_id);
+    if (o.dds.wait_for_readers_s > 0.0) {
+      // A replay for a person watching `canyon listen`: let the subscriber be discovered first.
+      const std::int64_t until =
+          rt::mono_now_ns() + static_cast<std::int64_t>(o.dds.wait_for_readers_s * 1e9);
+      while (dds_->matched_readers(DdsTopic::kNavSolution) == 0 && rt::mono_now_ns() < until) {
+        rt::sleep_until_mono_ns(rt::mono_now_ns() + 20'000'000, nullptr);
+      }
+      const int readers = dds_->matched_readers(DdsTopic::kNavSolution);
+      description_ += " (" + std::to_string(readers) + " NavSolution reader(s))";
+    }
+  }
+  if (o.can.enabled) {
+    auto sock = SocketCan::open(o.can.bus, o.can.fd);
+    if (!sock) {
+      return Error{"outputs.can: bus " + o.can.bus + " unavailable: " + sock.error().message +
+                   " (set outputs.can.enabled: false on a machine without CAN)"};
+    }
+    can_socket_ = std::move(sock).value();
+    can_ = std::make_unique<CanPublisher>(o.can, can_socket_.get());
+    can_sink_ = std::make_unique<CanSink>(can_.get());
+    runtime_->add_sink(can_sink_.get());
+    description_ += ", CAN " + o.can.bus;
+  }
+  if (o.nmea.enabled) {
+    auto nmea = NmeaTargetSink::open(o.nmea);
+    if (!nmea) return Error{"outputs.nmea: " + nmea.error().message};
+    nmea_ = std::move(nmea).value();
+    runtime_->add_sink(nmea_.get());
+    description_ += ", NMEA " + o.nmea.target;
+  }
+  if (o.json.enabled) {
+    auto json = JsonFileSink::open(o.json);
+    if (!json) return json.error();
+    json_ = std::move(json).value();
+    runtime_->add_sink(json_.get());
+    description_ += ", JSON " + o.json.path;
+  }
+  return true;
+}
+
+Result<bool> Canyond::start() { return runtime_->start(); }
+
+void Canyond::request_reopen() {
+  if (nmea_) nmea_->request_reopen();
+  if (json_) json_->request_reopen();
+}
+
+std::string Canyond::status_text() const {
+  return "estimating (" + std::string(runtime_->current_step()) +
+         "): " + std::to_string(runtime_->fixes()) + " fixes in " +
+         std::to_string(runtime_->epochs()) + " epochs";
+}
+
+std::string Canyond::report() const {
+  const rt::RuntimeSummary s = runtime_->summary();
+  char buf[1024];
+  std::string out;
+  std::snprintf(
+      buf, sizeof(buf),
+      "canyond: %llu epochs, %llu fixes, %llu holds, %llu predictions, %llu without "
+      "solution (%llu outage reports), %llu deadline misses, %llu late inputs, %llu "
+      "published, %llu publish drops\n",
+      static_cast<unsigned long long>(s.epochs), static_cast<unsigned long long>(s.fixes),
+      static_cast<unsigned long long>(s.holds), static_cast<unsigned long long>(s.predictions),
+      static_cast<unsigned long long>(s.no_solutions),
+      static_cast<unsigned long long>(s.outage_reports),
+      static_cast<unsigned long long>(s.deadline_misses),
+      static_cast<unsigned long long>(s.late_inputs), static_cast<unsigned long long>(s.published),
+      static_cast<unsigned long long>(s.publish_drops));
+  out += buf;
+  const auto& ladder_steps = s.step_used;
+  out += "canyond: ladder use:";
+  for (std::size_t i = 0; i < ladder_steps.size(); ++i) {
+    out += " step" + std::to_string(i) + "=" + std::to_string(ladder_steps[i]);
+  }
+  out += "\n";
+  for (const auto& c : s.channels) {
+    std::snprintf(buf, sizeof(buf),
+                  "canyond: source %s: %llu messages, %llu bytes, %llu drops, %llu late, %llu "
+                  "parse errors, %llu read errors\n",
+                  c.name.c_str(), static_cast<unsigned long long>(c.messages),
+                  static_cast<unsigned long long>(c.bytes),
+                  static_cast<unsigned long long>(c.drops), static_cast<unsigned long long>(c.late),
+                  static_cast<unsigned long long>(c.parse_errors),
+                  static_cast<unsigned long long>(c.read_errors));
+    out += buf;
+  }
+  std::snprintf(buf, sizeof(buf),
+                "canyond: estimator processing p50 %.3f ms, p99 %.3f ms, max %.3f ms; epoch "
+                "receive -> publication p50 %.3f ms, p99 %.3f ms\n",
+                s.processing_p50_ms, s.processing_p99_ms, s.processing_max_ms, s.latency_p50_ms,
+                s.latency_p99_ms);
+  out += buf;
+  if (dds_sink_ && runtime_->options().mode != rt::RunMode::kFast) {
+    const auto& l = dds_sink_->latency();
+    std::snprintf(buf, sizeof(buf),
+                  "canyond: last input byte -> DDS publication: p50 %.3f ms, p99 %.3f ms, max "
+                  "%.3f ms (%llu fixes)\n",
+                  l.percentile_ms(50), l.percentile_ms(99), l.max_ms(),
+                  static_cast<unsigned long long>(l.count()));
+    out += buf;
+  }
+  if (aiding_) {
+    const LidarNlosPipelineStats& p = aiding_->pipeline().stats();
+    std::snprintf(buf, sizeof(buf),
+                  "canyond: LiDAR: %zu scans (%zu ICP, %zu motion model, %zu without attitude, "
+                  "%llu without GNSS time), %zu epochs with map, %zu without, %llu with the "
+                  "LiDAR lost; map %zu points\n",
+                  p.scans, p.scans_icp, p.scans_motion, p.scans_no_attitude,
+                  static_cast<unsigned long long>(aiding_->scans_without_time()), p.epochs_with_map,
+                  p.epochs_without_map,
+                  static_cast<unsigned long long>(aiding_->epochs_lidar_lost()), p.last_map_points);
+    out += buf;
+  }
+  for (const std::string& w : s.warnings) out += "canyond: note: " + w + "\n";
+  return out;
+}
+
+}  // namespace canyon

@@ -1,0 +1,85 @@
+// canyond assembled from its configuration: sources (live devices or a replay folder), the
+// estimator ladder (CR-WLS with LiDAR NLOS aiding -> WLS -> hold), and the DDS/CAN/NMEA/JSON sinks.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "config/canyond_config.h"
+#include "core/common/result.h"
+#include "core/gnss/spp.h"
+#include "core/nlos/aided_wls.h"
+#include "daemon/can_publisher.h"
+#include "daemon/can_socket.h"
+#include "daemon/dds_publisher.h"
+#include "daemon/output_sinks.h"
+#include "daemon/runtime/lidar_nlos_aiding.h"
+#include "daemon/runtime/runtime.h"
+#include "daemon/watchdog.h"
+
+namespace canyon {
+
+struct CanyondArgs {
+  std::string replay_dir;  // empty: live sources from the configuration
+  runtime::RunMode replay_mode = runtime::RunMode::kFast;
+  double speed = 1.0;  // --realtime: 2 = twice as fast as recorded
+  // Test aid (--debug-stall-after/--debug-stall-ms): the top rung blocks before the N-th epoch.
+  std::uint64_t debug_stall_after = 0;
+  int debug_stall_ms = 3000;
+};
+
+// The WLS options `canyon solve` uses by default (Cauchy IRLS, FDE, C/N0 + elevation weights),
+// with the configuration's constellations and mask.
+Result<SppOptions> daemon_spp_options(const EstimatorOptions& options);
+
+class Canyond {
+ public:
+  // Opens every output (an unavailable CAN bus, NMEA target or DDS domain is an error) and
+  // builds the sources and the ladder; nothing runs yet.
+  static Result<std::unique_ptr<Canyond>> create(const DaemonConfig& config,
+                                                 const CanyondArgs& args);
+  ~Canyond();
+
+  Result<bool> start();
+  // Async-signal-safe.
+  void request_stop() { runtime_->request_stop(); }
+  void request_reopen();
+  bool finished() const { return runtime_->finished(); }
+  void wait() { runtime_->wait(); }
+
+  runtime::Runtime& runtime() { return *runtime_; }
+  const runtime::Runtime& runtime() const { return *runtime_; }
+  // "estimating (<step>): N fixes in M epochs" for STATUS=.
+  std::string status_text() const;
+  // Ladder, sources and sinks in one line for the start-up log.
+  const std::string& description() const { return description_; }
+  // The end-of-run report (counters, latencies, LiDAR pipeline) for stderr.
+  std::string report() const;
+  const DdsSink* dds() const { return dds_sink_.get(); }
+  const runtime::LidarNlosAiding* lidar_aiding() const { return aiding_.get(); }
+
+ private:
+  Canyond() = default;
+  Result<bool> add_live_sources(const DaemonConfig& config);
+  Result<bool> build_ladder(const DaemonConfig& config, const CanyondArgs& args, bool lidar,
+                            bool imu, const Eigen::Vector3d& approx_ecef_m);
+  Result<bool> open_outputs(const DaemonConfig& config);
+
+  std::unique_ptr<runtime::Runtime> runtime_;
+  std::unique_ptr<WlsStage> wls_;
+  std::unique_ptr<NlosAidedWls> cr_wls_;
+  std::unique_ptr<runtime::LidarNlosAiding> aiding_;
+  std::unique_ptr<StallAfterStage> stall_;
+  std::unique_ptr<DdsPublisher> dds_;
+  std::unique_ptr<DdsSink> dds_sink_;
+  std::unique_ptr<CanSocket> can_socket_;
+  std::unique_ptr<CanPublisher> can_;
+  std::unique_ptr<CanSink> can_sink_;
+  std::unique_ptr<NmeaTargetSink> nmea_;
+  std::unique_ptr<JsonFileSink> json_;
+  std::string description_;
+};
+
+}  // namespace canyon
