@@ -46,6 +46,8 @@ class RinexObsReader {
   Result<bool> next(ObsEpoch* epoch);
   // Recoverable problems met so far (file:line: reason), e.g. a junk epoch line skipped.
   const std::vector<std::string>& warnings() const { return warnings_; }
+  // Bytes of the text consumed so far (progress of a streamed read).
+  std::size_t bytes_read() const { return pos_; }
 
  private:
   RinexObsReader() = default;

@@ -62,9 +62,44 @@ inline bool has_label(std::string_view line, std::string_view label) {
 
 enum class Field : std::uint8_t { kBlank, kOk, kBad };
 
+// Plain fixed-point fields ("  23456789.123", "-1234.567": nearly every observation) without
+// the copy and std::from_chars: the digits as an integer m < 2^53 and k <= 22 decimals give
+// m / 10^k, one correctly rounded division of two exact doubles, which is the value from_chars
+// returns (Clinger 1990). False (nothing written) for anything else: exponents, more than 15
+// digits, no digit, a second sign or point.
+inline bool parse_fixed_point(std::string_view field, double* out) {
+  static constexpr double kPow10[] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,
+                                      1e8,  1e9,  1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
+                                      1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+  std::uint64_t m = 0;
+  int digits = 0, decimals = 0;
+  bool negative = false, sign = false, point = false;
+  for (char c : field) {
+    if (c >= '0' && c <= '9') {
+      if (++digits > 15) return false;
+      m = m * 10 + static_cast<std::uint64_t>(c - '0');
+      decimals += point ? 1 : 0;
+    } else if (c == ' ' || c == '\t' || c == '\r') {
+      continue;  // BN mode, as parse_real
+    } else if (c == '.' && !point) {
+      point = true;
+    } else if ((c == '-' || c == '+') && !sign && digits == 0 && !point) {
+      sign = true;
+      negative = c == '-';
+    } else {
+      return false;
+    }
+  }
+  if (digits == 0) return false;
+  const double v = static_cast<double>(m) / kPow10[decimals];
+  *out = negative ? -v : v;
+  return true;
+}
+
 // A Fortran F/E/D field: embedded blanks are ignored (Fortran's default BN mode, which some
 // nav writers rely on: ". 000000000000D+00"), 'D' is an exponent letter, '+' may lead.
 inline Field parse_real(std::string_view field, double* out) {
+  if (parse_fixed_point(field, out)) return Field::kOk;
   char buf[48];
   std::size_t n = 0;
   for (char c : field) {

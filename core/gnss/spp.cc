@@ -2,8 +2,8 @@
 // velocity, as the "wls" estimator stage.
 #include "core/gnss/spp.h"
 
-#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
+#include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -28,6 +28,8 @@ constexpr double kDownweightedFactor = 0.5;
 constexpr double kMinRedundancy = 1e-6;
 // Reciprocal condition number below which the normal matrix is taken as singular.
 constexpr double kMinRcond = 1e-12;
+// LMedS subsets (p rows for p unknowns) with a reciprocal condition number below this say nothing.
+constexpr double kLmedsMinRcond = 1e-9;
 
 bool check_range(const char* key, double value, double min, double max, const char* unit,
                  std::string* error) {
@@ -152,6 +154,44 @@ double chi2_inverse(double p, int dof) {
     (gamma_p(0.5 * dof, 0.5 * mid) < p ? lo : hi) = mid;
   }
   return 0.5 * (lo + hi);
+}
+
+// Inverse of a symmetric 4x4 matrix by Cholesky (the Doppler normal matrix, solved once per
+// re-weighting); false when it is not positive definite or its exact 1-norm reciprocal condition
+// number is below min_rcond.
+bool invert_spd4(const Eigen::Matrix4d& a, Eigen::Matrix4d* inv, double min_rcond) {
+  double l[4][4] = {};
+  for (int j = 0; j < 4; ++j) {
+    double d = a(j, j);
+    for (int k = 0; k < j; ++k) d -= l[j][k] * l[j][k];
+    if (!(d > 0.0)) return false;
+    l[j][j] = std::sqrt(d);
+    for (int i = j + 1; i < 4; ++i) {
+      double v = a(i, j);
+      for (int k = 0; k < j; ++k) v -= l[i][k] * l[j][k];
+      l[i][j] = v / l[j][j];
+    }
+  }
+  double m[4][4] = {};  // L^-1, lower triangular
+  for (int j = 0; j < 4; ++j) {
+    m[j][j] = 1.0 / l[j][j];
+    for (int i = j + 1; i < 4; ++i) {
+      double v = 0.0;
+      for (int k = j; k < i; ++k) v -= l[i][k] * m[k][j];
+      m[i][j] = v / l[i][i];
+    }
+  }
+  for (int i = 0; i < 4; ++i) {
+    for (int j = 0; j <= i; ++j) {
+      double v = 0.0;
+      for (int k = i; k < 4; ++k) v += m[k][i] * m[k][j];
+      (*inv)(i, j) = v;
+      (*inv)(j, i) = v;
+    }
+  }
+  const double rcond =
+      1.0 / (a.cwiseAbs().colwise().sum().maxCoeff() * inv->cwiseAbs().colwise().sum().maxCoeff());
+  return rcond >= min_rcond;
 }
 
 // geo::azimuth_elevation from the ENU vector (the caller rotates with its cached frame).
@@ -414,18 +454,14 @@ void WlsStage::update_height(const Eigen::Vector3d& llh, double chi2_factor) {
   if (!options_.height_aiding) return;
   // The unaided fix from the aided one: at the aided optimum the data gradient balances the
   // prior's, so one Gauss-Newton step of the data alone moves x by -N_u^-1 u r / var_h.
-  Matrix n;
-  Vector b;
-  int rows = 0, unknowns = 0;
-  normal_equations(&n, &b, &rows, &unknowns, /*with_height=*/false);
-  if (rows < unknowns) return;  // the fix exists only thanks to the aid: nothing to learn
-  Eigen::LDLT<Matrix> ldlt(n);
-  if (ldlt.info() != Eigen::Success || !ldlt.isPositive() || ldlt.rcond() < kMinRcond) return;
-  Vector u = Vector::Zero();
+  BlockNormal n;
+  block_normal(&n, /*with_height=*/false);
+  if (n.rows < n.unknowns) return;  // the fix exists only thanks to the aid: nothing to learn
+  Matrix inv;
+  if (!solve_block(n, nullptr, &inv, kMinRcond)) return;
   const double clat = std::cos(llh.x());
-  u.head<3>() =
-      Eigen::Vector3d(clat * std::cos(llh.y()), clat * std::sin(llh.y()), std::sin(llh.x()));
-  const double var_u = u.dot(ldlt.solve(u));
+  const Eigen::Vector3d u(clat * std::cos(llh.y()), clat * std::sin(llh.y()), std::sin(llh.x()));
+  const double var_u = u.dot(inv.topLeftCorner<3, 3>() * u);
   if (!(var_u > 0.0) || !std::isfinite(var_u)) return;
   double h_u = llh.z();
   if (height_active_) h_u -= var_u / height_prior_var_m2_ * height_residual_m_;
@@ -488,19 +524,17 @@ void WlsStage::activate_prior() {
 bool WlsStage::prior_consistent() {
   // The data-only fix from the aided one: at the optimum the data gradient balances the
   // prior's, so one Gauss-Newton step of the data alone moves x by -N_d^-1 b_prior.
-  Matrix n;
-  Vector b;
-  int rows = 0, unknowns = 0;
-  normal_equations(&n, &b, &rows, &unknowns, /*with_height=*/true, /*with_prior=*/false);
-  Eigen::LDLT<Matrix> ldlt(n);
-  if (ldlt.info() != Eigen::Success || !ldlt.isPositive() || ldlt.rcond() < kMinRcond) {
+  BlockNormal n;
+  block_normal(&n, /*with_height=*/true, /*with_prior=*/false);
+  const int unknowns = n.unknowns;
+  Matrix inv;
+  if (!solve_block(n, nullptr, &inv, kMinRcond)) {
     return true;  // the data alone cannot be tested against it
   }
-  Vector b_prior = Vector::Zero();
   const Eigen::Matrix2d w = prior_lambda_ * prior_robust_ * prior_info_;
-  b_prior.head<3>() = prior_rows_.transpose() * (w * prior_residual_m_);
-  const Vector dx = -ldlt.solve(b_prior);
-  const Matrix inv = ldlt.solve(Matrix::Identity());
+  // b_prior has only a position part.
+  const Eigen::Vector3d b_prior = prior_rows_.transpose() * (w * prior_residual_m_);
+  const Eigen::Vector3d dx_pos = -(inv.topLeftCorner<3, 3>() * b_prior);
   // Innovation of the data-only fix, with its covariance inflated by the epoch's variance
   // factor (as the reported covariance is) plus the prediction's.
   double chi2 = 0.0;
@@ -511,7 +545,7 @@ bool WlsStage::prior_consistent() {
     ++m;
   }
   const double vf = std::max({1.0, scale_ * scale_, m > unknowns ? chi2 / (m - unknowns) : 1.0});
-  const Eigen::Vector2d nu = prior_rows_ * dx.head<3>() - prior_residual_m_;
+  const Eigen::Vector2d nu = prior_rows_ * dx_pos - prior_residual_m_;
   const Eigen::Matrix2d s =
       prior_rows_ * inv.topLeftCorner<3, 3>() * prior_rows_.transpose() * vf + prior_cov_m2_;
   const double d2 = nu.dot(s.inverse() * nu);
@@ -524,49 +558,7 @@ double WlsStage::threshold_for(double z) const {
                  : options_.robust_threshold;
 }
 
-void WlsStage::normal_equations(Matrix* n, Vector* b, int* rows, int* unknowns, bool with_height,
-                                bool with_prior) const {
-  n->setZero();
-  b->setZero();
-  std::array<bool, kMaxClocks> used{};
-  int m = 0;
-  for (const Candidate& c : cand_) {
-    if (!c.active()) continue;
-    const double w = c.weight();
-    if (!(w > 0.0)) continue;
-    Eigen::Matrix<double, kMaxUnknowns, 1> h = Vector::Zero();
-    h.head<3>() = -c.los;
-    h(3 + c.clock) = 1.0;
-    n->noalias() += w * h * h.transpose();
-    *b += w * h * c.residual_m;
-    used[c.clock] = true;
-    ++m;
-  }
-  if (with_height && height_active_) {
-    const double w = 1.0 / height_prior_var_m2_;
-    n->topLeftCorner<3, 3>().noalias() += w * up_ * up_.transpose();
-    b->head<3>() += w * up_ * height_residual_m_;
-    ++m;
-  }
-  if (with_prior && prior_active_ && prior_lambda_ > 0.0) {
-    // Not counted in rows: the prior sharpens a fix, it never makes one out of too few signals.
-    const Eigen::Matrix2d w = prior_lambda_ * prior_robust_ * prior_info_;
-    n->topLeftCorner<3, 3>().noalias() += prior_rows_.transpose() * w * prior_rows_;
-    b->head<3>() += prior_rows_.transpose() * (w * prior_residual_m_);
-  }
-  int k = 3;
-  for (int j = 0; j < kMaxClocks; ++j) {
-    if (used[j]) {
-      ++k;
-    } else {
-      (*n)(3 + j, 3 + j) = 1.0;  // absent clock: identity row keeps N invertible, update 0
-    }
-  }
-  *rows = m;
-  *unknowns = k;
-}
-
-void WlsStage::block_normal(BlockNormal* n) const {
+void WlsStage::block_normal(BlockNormal* n, bool with_height, bool with_prior) const {
   *n = BlockNormal{};
   for (const Candidate& c : cand_) {
     if (!c.active()) continue;
@@ -593,7 +585,7 @@ void WlsStage::block_normal(BlockNormal* n) const {
     n->used[c.clock] = true;
     ++n->rows;
   }
-  if (height_active_) {
+  if (with_height && height_active_) {
     const double w = 1.0 / height_prior_var_m2_;
     for (int a = 0; a < 3; ++a) {
       for (int b = a; b < 3; ++b) n->pp[3 * a + b] += w * up_(a) * up_(b);
@@ -601,7 +593,7 @@ void WlsStage::block_normal(BlockNormal* n) const {
     }
     ++n->rows;
   }
-  if (prior_active_ && prior_lambda_ > 0.0) {
+  if (with_prior && prior_active_ && prior_lambda_ > 0.0) {
     // Not counted in rows: the prior sharpens a fix, it never makes one out of too few signals.
     // R^T W R and R^T W r for the 2x3 rows R, W = lambda rho P^-1 (symmetric 2x2).
     const double k = prior_lambda_ * prior_robust_;
@@ -623,13 +615,15 @@ void WlsStage::block_normal(BlockNormal* n) const {
   for (int j = 0; j < kMaxClocks; ++j) n->unknowns += n->used[j] ? 1 : 0;
 }
 
-bool WlsStage::solve_block(const BlockNormal& n, Vector* dx, Matrix* inv, double min_rcond) {
+bool WlsStage::factor_block(const BlockNormal& n, BlockFactor* f) {
   // N = [P B; B^T D], D diagonal over the used clocks (an absent clock is an identity row, as in
-  // normal_equations: its update is 0). With S = P - B D^-1 B^T:
+  // the dense form: its update is 0). With S = P - B D^-1 B^T:
   //   N^-1 = [S^-1, -S^-1 B D^-1; -D^-1 B^T S^-1, D^-1 + D^-1 B^T S^-1 B D^-1].
   std::array<double, 9> s = n.pp;
-  std::array<double, 3> r = n.bp;
-  std::array<double, kMaxClocks> d_inv{};
+  std::array<double, 3>& r = f->r;
+  std::array<double, kMaxClocks>& d_inv = f->d_inv;
+  r = n.bp;
+  d_inv.fill(0.0);
   for (int j = 0; j < kMaxClocks; ++j) {
     if (!n.used[j]) continue;
     if (!(n.cc[j] > 0.0)) return false;
@@ -657,7 +651,7 @@ bool WlsStage::solve_block(const BlockNormal& n, Vector* dx, Matrix* inv, double
   const double m10 = -l10 * m00 * m11;
   const double m21 = -l21 * m11 * m22;
   const double m20 = -(l20 * m00 + l21 * m10) * m22;
-  std::array<double, 9> si;
+  std::array<double, 9>& si = f->si;
   si[0] = m00 * m00 + m10 * m10 + m20 * m20;
   si[1] = m10 * m11 + m20 * m21;
   si[2] = m20 * m22;
@@ -667,6 +661,25 @@ bool WlsStage::solve_block(const BlockNormal& n, Vector* dx, Matrix* inv, double
   si[3] = si[1];
   si[6] = si[2];
   si[7] = si[5];
+  return true;
+}
+
+void WlsStage::block_dx(const BlockNormal& n, const BlockFactor& f, Vector* dx) {
+  const std::array<double, 9>& si = f.si;
+  const std::array<double, 3>& r = f.r;
+  double* x = dx->data();
+  for (int a = 0; a < 3; ++a) x[a] = si[3 * a] * r[0] + si[3 * a + 1] * r[1] + si[3 * a + 2] * r[2];
+  for (int j = 0; j < kMaxClocks; ++j) {
+    const std::array<double, 3>& b = n.pc[j];
+    x[3 + j] = n.used[j] ? (n.bc[j] - b[0] * x[0] - b[1] * x[1] - b[2] * x[2]) * f.d_inv[j] : 0.0;
+  }
+}
+
+bool WlsStage::solve_block(const BlockNormal& n, Vector* dx, Matrix* inv, double min_rcond) {
+  BlockFactor f;
+  if (!factor_block(n, &f)) return false;
+  const std::array<double, 9>& si = f.si;
+  const std::array<double, kMaxClocks>& d_inv = f.d_inv;
   // Inverse: the position block S^-1, each clock's coupling g_j = -S^-1 b_j / d_j, and the
   // clock block c_jk = D^-1 + D^-1 B^T S^-1 B D^-1 = delta_jk / d_j - g_j^T b_k / d_k.
   std::array<std::array<double, 3>, kMaxClocks> g{};
@@ -736,15 +749,7 @@ bool WlsStage::solve_block(const BlockNormal& n, Vector* dx, Matrix* inv, double
       }
     }
   }
-  if (dx != nullptr) {
-    double* x = dx->data();
-    for (int a = 0; a < 3; ++a)
-      x[a] = si[3 * a] * r[0] + si[3 * a + 1] * r[1] + si[3 * a + 2] * r[2];
-    for (int j = 0; j < kMaxClocks; ++j) {
-      const std::array<double, 3>& b = n.pc[j];
-      x[3 + j] = n.used[j] ? (n.bc[j] - b[0] * x[0] - b[1] * x[1] - b[2] * x[2]) * d_inv[j] : 0.0;
-    }
-  }
+  if (dx != nullptr) block_dx(n, f, dx);
   return true;
 }
 
@@ -789,7 +794,7 @@ bool WlsStage::gauss_newton(const EpochContext& ctx, int* iterations, SolutionSt
   return false;
 }
 
-double WlsStage::standardise() {
+double WlsStage::standardise(bool with_scale) {
   // Scratch for the median: the candidates' own storage is reused through std_residual copies.
   std::array<double, kMaxSatIndex> abs_u;
   int n = 0;
@@ -816,11 +821,13 @@ double WlsStage::standardise() {
   }
   // The a-priori model is the floor: the robust scale only grows when the whole epoch is noisier
   // than modelled (urban multipath), so outliers are judged against the bulk of the satellites.
+  // The median is a selection over all satellites: skipped when the caller has its own scale.
+  if (!with_scale) return 1.0;
   return std::max(1.0, kMadToSigma * median_inplace(abs_u.data(), n));
 }
 
 bool WlsStage::robust_reweight(double scale) {
-  standardise();
+  standardise(/*with_scale=*/false);
   double max_change = 0.0;
   for (Candidate& c : cand_) {
     if (!c.active()) continue;
@@ -950,9 +957,13 @@ bool WlsStage::lmeds_start(Vector* x_start, double* scale) {
     nm.pp[3] = nm.pp[1];
     nm.pp[6] = nm.pp[2];
     nm.pp[7] = nm.pp[5];
-    // Subsets with near-degenerate geometry say nothing.
+    // Subsets with near-degenerate geometry say nothing. Their condition number needs the whole
+    // inverse, so it is checked only for a subset that would become the best: a losing subset
+    // is discarded either way (same choices as checking every one).
     Vector dxv;
-    if (!solve_block(nm, &dxv, nullptr, 1e-9)) continue;
+    BlockFactor factor;
+    if (!factor_block(nm, &factor)) continue;
+    block_dx(nm, factor, &dxv);
     const double* dx = dxv.data();
     // The median can only beat `best` when at least n/2 (n even: the lower middle value) or
     // n/2 + 1 (n odd) squared residuals are below it; once too many are not, the subset loses
@@ -973,6 +984,7 @@ bool WlsStage::lmeds_start(Vector* x_start, double* scale) {
     if (!can_win) continue;
     const double med = median_inplace(r2.data(), n);
     if (med < best) {
+      if (!solve_block(nm, nullptr, nullptr, kLmedsMinRcond)) continue;
       best = med;
       best_dx = dxv;
     }
@@ -985,11 +997,86 @@ bool WlsStage::lmeds_start(Vector* x_start, double* scale) {
 }
 
 bool WlsStage::irls(const EpochContext& ctx, int* iterations, SolutionStatus* status) {
+  // One Gauss-Newton step per re-weighting, not a converged solve per weight set: from 20,000 km
+  // the model is so close to linear that a step of tens of metres leaves a linearisation error of
+  // micrometres, so each step already lands on the weighted fix of its weights, and iterating
+  // steps and weights together reaches the same fixed point at a third of the linearisations.
+  // It ends when both have settled, in the state a converged solve followed by a re-weighting
+  // leaves: residuals at x_, N^-1 of the last weights, the new robust factors.
+  // Small steps (the tail of every run) move the residuals along the Jacobian instead of
+  // re-evaluating the model; see kLinearDrift_m for what that leaves out. The fix the loop ends
+  // on is always evaluated exactly.
+  BlockNormal n;
+  Vector dx;
+  linearise(ctx);        // free when x_ has not moved since the last call
+  double drift_m = 0.0;  // position moved since the last exact linearisation
   for (int r = 0; r < options_.robust_max_iterations; ++r) {
-    if (!gauss_newton(ctx, iterations, status)) return false;
-    if (robust_reweight(scale_)) break;
+    block_normal(&n);
+    ++*iterations;
+    if (n.rows < n.unknowns) {
+      *status = SolutionStatus::kTooFewSignals;
+      return false;
+    }
+    if (!solve_block(n, &dx, &n_inv_, kMinRcond)) {
+      *status = SolutionStatus::kSingular;
+      return false;
+    }
+    clock_used_ = n.used;
+    x_ += dx;
+    if (!x_.allFinite()) {
+      *status = SolutionStatus::kSingular;
+      return false;
+    }
+    drift_m += dx.head<3>().norm();
+    if (drift_m > kLinearDrift_m) {
+      linearise(ctx);
+      drift_m = 0.0;
+    } else {
+      advance_linear(dx);
+    }
+    bool settled = robust_reweight(scale_);
+    if (settled && dx.norm() < options_.convergence_m) {
+      if (drift_m > 0.0) {
+        linearise(ctx);
+        settled = robust_reweight(scale_);
+      }
+      *status = SolutionStatus::kOk;
+      return true;
+    }
   }
-  return true;
+  // Out of re-weightings: converge on the last weights so residuals and N^-1 describe one fix.
+  return gauss_newton(ctx, iterations, status);
+}
+
+void WlsStage::advance_linear(const Vector& dx) {
+  // Observed minus modelled falls by h^T dx for h = (-los, e_clock); the height row by up^T dx;
+  // the prior is linear in position.
+  const Eigen::Vector3d dpos = dx.head<3>();
+  for (Candidate& c : cand_) c.residual_m -= dx(3 + c.clock) - c.los.dot(dpos);
+  if (height_active_) height_residual_m_ -= up_.dot(dpos);
+  if (prior_active_) prior_residual_m_ -= prior_rows_ * dpos;
+  lin_valid_ = false;  // the residuals no longer are linearise()'s at lin_x_
+}
+
+bool WlsStage::ls_fit_consistent() const {
+  // After standardise() at the LS fix (model weights, robust factors 1).
+  int rows = 0;
+  double stat = 0.0;
+  for (const Candidate& c : cand_) {
+    if (!c.active()) continue;
+    ++rows;
+    const double u = c.std_residual;
+    if (std::fabs(u) > threshold_for(u)) return false;
+    stat += u * u;
+  }
+  int unknowns = 3;
+  for (bool u : clock_used_) unknowns += u ? 1 : 0;
+  if (height_active_) {
+    ++rows;
+    stat += height_residual_m_ * height_residual_m_ / height_prior_var_m2_;
+  }
+  const int dof = rows - unknowns;
+  return dof >= 1 && stat <= chi2_quantile(dof);
 }
 
 bool WlsStage::robust_solve(const EpochContext& ctx, int* iterations, SolutionStatus* status) {
@@ -1003,7 +1090,11 @@ bool WlsStage::robust_solve(const EpochContext& ctx, int* iterations, SolutionSt
   starts[n_starts++] = x_ls;
   Vector x_lmeds;
   double lmeds_scale = 0.0;
-  if (lmeds_start(&x_lmeds, &lmeds_scale)) {
+  // LMedS looks for a fit that a group of outliers dragging the LS fit hides. When the LS fit
+  // itself passes the residual test (global chi-square and every standardised residual inside
+  // the robust threshold at the model scale), no satellite is an outlier at the model's own
+  // accuracy and there is nothing for it to find; the LS and prediction starts remain.
+  if (!ls_fit_consistent() && lmeds_start(&x_lmeds, &lmeds_scale)) {
     starts[n_starts++] = x_lmeds;
     scale_ = std::max(1.0, lmeds_scale);
   } else {
@@ -1097,7 +1188,7 @@ bool WlsStage::robust_fde(const EpochContext& ctx, int* iterations, SolutionStat
       options_.robust_loss == RobustLoss::kNone || robust_solve(ctx, iterations, status);
   while (robust_ok) {
     if (!options_.fde || exclusions >= options_.fde_max_exclusions) break;
-    const double mad_scale = standardise();
+    const double mad_scale = standardise(options_.robust_loss == RobustLoss::kNone);
     const double s = options_.robust_loss != RobustLoss::kNone ? scale_ : mad_scale;
     int rows = 0, unknowns = 0;
     double stat = 0.0;
@@ -1201,8 +1292,14 @@ void WlsStage::process(const EpochContext& ctx, PositionSolution* out) {
     GnssTime t_tx = epoch.t.plus_s(-sig->pseudorange_m / kSpeedOfLight_m_s);
     std::optional<SatState> st = eph.compute(so.sat, t_tx);
     if (st) {
-      t_tx = t_tx.plus_s(-st->clock_bias_s);
-      st = eph.compute(so.sat, t_tx);
+      // Moved to the transmission time on the satellite clock to first order instead of a second
+      // evaluation: over the clock offset (a few ms at most) the orbit's curvature leaves
+      // micrometres (1.6 um worst over the UrbanNav TST ephemerides) and the clock's < 1e-18 s
+      // (spp_speed_paths_test).
+      const double dt_s = -st->clock_bias_s;
+      t_tx = t_tx.plus_s(dt_s);
+      st->pos_m += st->vel_m_s * dt_s;
+      st->clock_bias_s += st->clock_drift_s_s * dt_s;
     }
     if (!st) {
       rep.reason = SatReason::kNoEphemeris;
@@ -1366,12 +1463,12 @@ Eigen::Matrix3d WlsStage::undetected_bias_cov() {
 }
 
 void WlsStage::fill_solution(const EpochContext& ctx, int iterations, PositionSolution* out) {
-  standardise();
+  standardise(/*with_scale=*/false);
   compute_az_el();
   const Eigen::Vector3d pos = x_.head<3>();
   double chi2 = 0.0;
   int rows = 0;
-  Matrix g = Matrix::Zero();  // unweighted normal matrix for DOPs
+  BlockNormal g;  // unweighted normal matrix for DOPs
   for (const Candidate& c : cand_) {
     SatReport& rep = out->sats[c.report_index];
     rep.el_rad = c.el_rad;
@@ -1389,10 +1486,18 @@ void WlsStage::fill_solution(const EpochContext& ctx, int iterations, PositionSo
     rep.weight = c.weight();
     rep.reason = c.robust < kDownweightedFactor ? SatReason::kDownweighted : SatReason::kUsed;
     chi2 += c.weight() * c.residual_m * c.residual_m;
-    Vector h = Vector::Zero();
-    h.head<3>() = -c.los;
-    h(3 + c.clock) = 1.0;
-    g.noalias() += h * h.transpose();
+    const double lx = c.los.x(), ly = c.los.y(), lz = c.los.z();
+    g.pp[0] += lx * lx;
+    g.pp[1] += lx * ly;
+    g.pp[2] += lx * lz;
+    g.pp[4] += ly * ly;
+    g.pp[5] += ly * lz;
+    g.pp[8] += lz * lz;
+    g.pc[c.clock][0] -= lx;
+    g.pc[c.clock][1] -= ly;
+    g.pc[c.clock][2] -= lz;
+    g.cc[c.clock] += 1.0;
+    g.used[c.clock] = true;
     ++rows;
   }
   if (height_active_) {
@@ -1403,14 +1508,11 @@ void WlsStage::fill_solution(const EpochContext& ctx, int iterations, PositionSo
     diag_.height_prior_m = height_track_m_;
     diag_.height_prior_sigma_m = std::sqrt(height_prior_var_m2_);
   }
+  g.pp[3] = g.pp[1];
+  g.pp[6] = g.pp[2];
+  g.pp[7] = g.pp[5];
   int unknowns = 3;
-  for (int j = 0; j < kMaxClocks; ++j) {
-    if (clock_used_[j]) {
-      ++unknowns;
-    } else {
-      g(3 + j, 3 + j) = 1.0;
-    }
-  }
+  for (int j = 0; j < kMaxClocks; ++j) unknowns += clock_used_[j] ? 1 : 0;
   const int dof = rows - unknowns;
   // A-posteriori variance factor: an epoch noisier than the model widens its covariance; a
   // quieter one does not shrink it (with 1-3 redundancies the factor itself is very uncertain).
@@ -1427,16 +1529,10 @@ void WlsStage::fill_solution(const EpochContext& ctx, int iterations, PositionSo
     // any correlation: (1 + g) X + (1 + 1/g) Y, X = J^-1 N (vf N^-1) N J^-1 the data's share
     // (inflated by the variance factor), Y = J^-1 W P_pred W J^-1 the prediction's, and g
     // minimising the trace (g = 1 gives the covariance-intersection value 2 J^-1 for vf = 1).
-    Matrix n_d;
-    Vector b;
-    int r_rows = 0, r_unknowns = 0;
-    normal_equations(&n_d, &b, &r_rows, &r_unknowns, /*with_height=*/true, /*with_prior=*/false);
+    // J^-1 is n_inv_: the final Gauss-Newton solve had the data, the height row and the prior.
     const Eigen::Matrix2d w = prior_lambda_ * prior_robust_ * prior_info_;
-    Matrix j = n_d;
-    j.topLeftCorner<3, 3>().noalias() += prior_rows_.transpose() * w * prior_rows_;
-    Eigen::LDLT<Matrix> ldlt(j);
-    if (ldlt.info() == Eigen::Success && ldlt.isPositive()) {
-      const Matrix j_inv = ldlt.solve(Matrix::Identity());
+    {
+      const Matrix& j_inv = n_inv_;
       const Eigen::Matrix<double, 3, 2> jp = j_inv.topLeftCorner<3, 3>() * prior_rows_.transpose();
       const Eigen::Matrix3d y = jp * (w * prior_cov_m2_ * w) * jp.transpose();
       // j_inv n_d j_inv = j_inv - j_inv W j_inv (W embedded in the position block).
@@ -1477,8 +1573,9 @@ void WlsStage::fill_solution(const EpochContext& ctx, int iterations, PositionSo
   }
   out->t = ctx.rover->t.plus_s(-ref_clock_m / kSpeedOfLight_m_s);
 
-  Eigen::LDLT<Matrix> gl(g);
-  const Matrix q = gl.solve(Matrix::Identity());
+  Matrix q;
+  // Geometry the weighted fix could invert is invertible unweighted too; NaN DOPs otherwise.
+  if (!solve_block(g, nullptr, &q, 0.0)) q.setConstant(kNan);
   const Eigen::Matrix3d q_enu = r * q.topLeftCorner<3, 3>() * r.transpose();
   double clock_trace = 0.0;
   for (int j = 0; j < kMaxClocks; ++j) {
@@ -1555,10 +1652,8 @@ void WlsStage::solve_velocity(PositionSolution* out) {
       n.noalias() += w * h * h.transpose();
       b += w * h * ys[i];
     }
-    Eigen::LDLT<Eigen::Matrix4d> ldlt(n);
-    if (ldlt.info() != Eigen::Success || !ldlt.isPositive() || ldlt.rcond() < kMinRcond) return;
-    v = ldlt.solve(b);
-    n_inv = ldlt.solve(Eigen::Matrix4d::Identity());
+    if (!invert_spd4(n, &n_inv, kMinRcond)) return;
+    v = n_inv * b;
     double chi2 = 0.0;
     for (int i = 0; i < n_dop; ++i) {
       const Eigen::Vector4d& h = hs[i];

@@ -229,11 +229,22 @@ class WlsStage final : public EstimatorStage {
     int rows = 0;
     int unknowns = 3;
   };
-  void block_normal(BlockNormal* n) const;
+  // Of the active candidates, plus the height pseudo-observation and the motion prior when
+  // active and wanted.
+  void block_normal(BlockNormal* n, bool with_height = true, bool with_prior = true) const;
   // Solution and inverse of N (each when non-null; N^-1 is formed either way for the check);
   // false when N is not positive definite or its 1-norm reciprocal condition number is below
   // min_rcond.
   static bool solve_block(const BlockNormal& n, Vector* dx, Matrix* inv, double min_rcond);
+  // The part of solve_block the update needs: S^-1 of the Schur complement S = P - B D^-1 B^T
+  // (false when S or D is not positive definite), the reduced right-hand side and D^-1.
+  struct BlockFactor {
+    std::array<double, 9> si{};
+    std::array<double, 3> r{};
+    std::array<double, kMaxClocks> d_inv{};
+  };
+  static bool factor_block(const BlockNormal& n, BlockFactor* f);
+  static void block_dx(const BlockNormal& n, const BlockFactor& f, Vector* dx);
   // Elevation and azimuth of every candidate at x_ (for the reports).
   void compute_az_el();
   // Broadcast ionosphere (and its variance, el and az) of every candidate at x_ (geodetic llh).
@@ -243,10 +254,6 @@ class WlsStage final : public EstimatorStage {
   bool gauss_newton(const EpochContext& ctx, int* iterations, SolutionStatus* status);
   // Residuals, masks and variances at x_.
   void linearise(const EpochContext& ctx);
-  // Normal equations of the active candidates (plus the height pseudo-observation when
-  // with_height and it is active); the number of rows and unknowns.
-  void normal_equations(Matrix* n, Vector* b, int* rows, int* unknowns, bool with_height = true,
-                        bool with_prior = true) const;
   // Motion prior: prediction and covariance at the start of the epoch, activation in the
   // robust stage, and the consistency test of the final fix (false: reject the prior).
   void predict_motion(GnssTime t);
@@ -257,14 +264,20 @@ class WlsStage final : public EstimatorStage {
   void update_height(const Eigen::Vector3d& llh, double chi2_factor);
   // Robust threshold for a standardised residual of this sign (one-sided outlier model).
   double threshold_for(double z) const;
-  // Leverages and standardised residuals with the current weights; returns the robust scale.
-  double standardise();
+  // Leverages and standardised residuals with the current weights; returns the robust scale
+  // (with_scale; else 1).
+  double standardise(bool with_scale = true);
   // Robust factors from the residuals at x_ with a fixed scale; true when they stopped changing.
   bool robust_reweight(double scale);
   double robust_cost(double scale) const;
   // Whitened rows (sqrt(w) h, sqrt(w) residual) of the active candidates.
   int collect_rows();
   bool lmeds_start(Vector* x_start, double* scale);
+  // The LS fix passes the global and local residual tests at the model scale (after
+  // standardise()): LMedS has nothing to find.
+  bool ls_fit_consistent() const;
+  // Residuals moved to x_ + dx along the Jacobian at the last linearisation (x_ not changed).
+  void advance_linear(const Vector& dx);
   // IRLS with the fixed scale_ from the current x_ and weights.
   bool irls(const EpochContext& ctx, int* iterations, SolutionStatus* status);
   // From the converged LS fix in x_: multi-start IRLS; sets scale_.
@@ -298,7 +311,16 @@ class WlsStage final : public EstimatorStage {
   Vector lin_x_ = Vector::Zero();
   Eigen::Vector3d iono_pos_m_ = Eigen::Vector3d::Zero();
   double scale_ = 1.0;  // robust scale of the current epoch (>= 1: the model sigma is the floor)
+  // LMedS subsets per epoch. Fewer, adaptively (RANSAC's N = log(1 - P) / log(1 - w^p) at the
+  // inlier share w of the best subset so far), was tried: 8 % fewer instructions on UrbanNav
+  // TST, but Smartloc Berlin's 3-D mean error grew from 35.5 to 39.1 m.
   static constexpr int kLmedsTrials = 64;
+  // IRLS steps move the residuals linearly until the position has drifted this far from the last
+  // exact linearisation. What that leaves out over 0.1 m: the line-of-sight change (0.1 m over
+  // 20,000 km: 2.5e-10 m), the Sagnac term's gradient (< 1e-6 m), the troposphere's height
+  // gradient (0.3 mm/m at the zenith, < 1.5 mm/m at a 10 deg mask: < 0.15 mm) and the
+  // elevation-dependent variances and masks (elevations change by < 2e-8 rad).
+  static constexpr double kLinearDrift_m = 0.1;
   // Scratch, sized once (members, not stack). A whitened row sqrt(w) (-los, e_clock), sqrt(w) v.
   struct Row {
     std::array<double, 3> a{};  // sqrt(w) (-los)

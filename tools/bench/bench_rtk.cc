@@ -6,6 +6,7 @@
 #include <benchmark/benchmark.h>
 #include <fcntl.h>
 #include <spawn.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -72,7 +73,14 @@ std::string plain(const std::string& gz, const std::string& name) {
   return out.string();
 }
 
-int run(const std::vector<std::string>& args) {
+// CPU seconds (user + system) of the children, per benchmark name: on a shared machine the
+// wall time of a short run also measures the neighbours, the CPU time much less so.
+std::map<std::string, std::pair<double, int>>& child_cpu() {
+  static std::map<std::string, std::pair<double, int>> m;
+  return m;
+}
+
+int run(const std::vector<std::string>& args, const std::string& cpu_key) {
   std::vector<char*> argv;
   for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
   argv.push_back(nullptr);
@@ -85,7 +93,12 @@ int run(const std::vector<std::string>& args) {
   posix_spawn_file_actions_destroy(&actions);
   if (rc != 0) return -1;
   int status = 0;
-  waitpid(pid, &status, 0);
+  struct rusage ru {};
+  wait4(pid, &status, 0, &ru);
+  auto& c = child_cpu()[cpu_key];
+  c.first += ru.ru_utime.tv_sec + 1e-6 * ru.ru_utime.tv_usec + ru.ru_stime.tv_sec +
+             1e-6 * ru.ru_stime.tv_usec;
+  ++c.second;
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
@@ -113,7 +126,7 @@ void bm_canyon(benchmark::State& state, const DataSet& ds) {
     args.push_back(n);
   }
   for (auto _ : state) {
-    if (run(args) != 0) state.SkipWithError("canyon solve failed");
+    if (run(args, "canyon_solve/" + ds.name) != 0) state.SkipWithError("canyon solve failed");
   }
 }
 
@@ -135,7 +148,7 @@ void bm_rtklib(benchmark::State& state, const DataSet& ds) {
   args.insert(args.end(), {"-o", out, obs, base});
   for (const auto& n : ds.navs) args.push_back(n);
   for (auto _ : state) {
-    if (run(args) != 0) state.SkipWithError("rnx2rtkp failed");
+    if (run(args, "rnx2rtkp/" + ds.name) != 0) state.SkipWithError("rnx2rtkp failed");
   }
 }
 
@@ -200,6 +213,13 @@ int main(int argc, char** argv) {
                 ds.name.c_str(), c->second * 1e3, r->second * 1e3, ratio, min_ratio,
                 ratio >= min_ratio ? "OK" : "BELOW TARGET");
     if (ratio < min_ratio) rc = 1;
+    const auto& cc = child_cpu()["canyon_solve/" + ds.name];
+    const auto& rr = child_cpu()["rnx2rtkp/" + ds.name];
+    if (cc.second > 0 && rr.second > 0 && cc.first > 0.0) {
+      const double c_cpu = cc.first / cc.second, r_cpu = rr.first / rr.second;
+      std::printf("%-20s CPU time (user+sys): canyon %.1f ms  rnx2rtkp %.1f ms  ratio %.1fx\n",
+                  ds.name.c_str(), c_cpu * 1e3, r_cpu * 1e3, r_cpu / c_cpu);
+    }
   }
   fs::remove_all(work_dir());
   return rc;

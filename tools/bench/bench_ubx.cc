@@ -1,15 +1,21 @@
 // UBX parser throughput over the recorded u-blox logs (target: >= 200 MB/s on one core).
 //
 // BM_UbxFraming: framing + typed decoding with a sink that ignores everything (the per-byte
-// cost). BM_UbxToEpochs: the same plus RXM-RAWX -> ObsEpoch conversion (what `canyon solve
-// --ubx` and the daemon do). Both report bytes/s over the concatenated, inflated logs.
+// cost). BM_UbxToEpochs: the same plus RXM-RAWX -> ObsEpoch conversion. BM_UbxFullDecode: plus
+// RXM-SFRBX -> ephemerides (what `canyon solve --ubx` and the daemon do). All report bytes/s
+// over the concatenated, inflated logs; the run exits non-zero when the parser (BM_UbxFraming)
+// or the full decode is below --min-mb-s (default 200, issue 3).
 #include <benchmark/benchmark.h>
 
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <map>
 #include <string>
 #include <vector>
 
 #include "drivers/io/file_reader.h"
+#include "drivers/ubx/sfrbx.h"
 #include "drivers/ubx/ubx_epochs.h"
 #include "drivers/ubx/ubx_parser.h"
 
@@ -45,6 +51,30 @@ class EpochSink : public canyon::UbxSink {
  private:
   canyon::RawxEpochConverter converter_;
   canyon::ObsEpoch epoch_;
+};
+
+// RAWX -> epochs and SFRBX -> ephemerides, the SFRBX time-tagged by the latest RAWX epoch.
+class FullSink : public canyon::UbxSink {
+ public:
+  void on_rawx(const canyon::UbxRxmRawx& m) override {
+    if (converter_.convert(m, &epoch_)) {
+      ++epochs;
+      have_time_ = true;
+    }
+  }
+  void on_sfrbx(const canyon::UbxSfrbx& m) override {
+    if (have_time_) sfrbx_.decode(m.payload, epoch_.t);
+  }
+  std::size_t epochs = 0;
+  std::size_t ephemerides() const {
+    return sfrbx_.nav().kepler.size() + sfrbx_.nav().glonass.size();
+  }
+
+ private:
+  canyon::RawxEpochConverter converter_;
+  canyon::ObsEpoch epoch_;
+  canyon::SfrbxDecoder sfrbx_;
+  bool have_time_ = false;
 };
 
 std::span<const std::byte> as_span(const std::string& s) {
@@ -112,6 +142,67 @@ void BM_UbxToEpochs(benchmark::State& state) {
 }
 BENCHMARK(BM_UbxToEpochs)->Unit(benchmark::kMillisecond);
 
+void BM_UbxFullDecode(benchmark::State& state) {
+  const std::string& bytes = corpus();
+  if (bytes.empty()) {
+    state.SkipWithError("no UBX logs under CANYON_SHARED_DATA");
+    return;
+  }
+  std::size_t epochs = 0, ephemerides = 0;
+  for (auto _ : state) {
+    FullSink sink;
+    canyon::UbxParser parser(&sink);
+    parser.feed(as_span(bytes));
+    parser.finish();
+    epochs = sink.epochs;
+    ephemerides = sink.ephemerides();
+    benchmark::DoNotOptimize(epochs);
+  }
+  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * bytes.size()));
+  state.counters["epochs"] = static_cast<double>(epochs);
+  state.counters["ephemerides"] = static_cast<double>(ephemerides);
+}
+BENCHMARK(BM_UbxFullDecode)->Unit(benchmark::kMillisecond);
+
+// Keeps each run's bytes/s for the target check.
+class RateReporter : public benchmark::ConsoleReporter {
+ public:
+  void ReportRuns(const std::vector<Run>& runs) override {
+    for (const auto& r : runs) {
+      const auto it = r.counters.find("bytes_per_second");
+      if (!r.error_occurred && it != r.counters.end()) {
+        mb_s_[r.run_name.function_name] = it->second.value / 1e6;
+      }
+    }
+    ConsoleReporter::ReportRuns(runs);
+  }
+  std::map<std::string, double> mb_s_;
+};
+
 }  // namespace
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  double min_mb_s = 200.0;
+  std::vector<char*> args;
+  for (int i = 0; i < argc; ++i) {
+    if (std::strncmp(argv[i], "--min-mb-s=", 11) == 0) {
+      min_mb_s = std::atof(argv[i] + 11);
+    } else {
+      args.push_back(argv[i]);
+    }
+  }
+  int n = static_cast<int>(args.size());
+  benchmark::Initialize(&n, args.data());
+  RateReporter reporter;
+  benchmark::RunSpecifiedBenchmarks(&reporter);
+  int rc = 0;
+  for (const char* name : {"BM_UbxFraming", "BM_UbxFullDecode"}) {
+    const auto it = reporter.mb_s_.find(name);
+    if (it == reporter.mb_s_.end()) continue;  // filtered out or skipped
+    const bool ok = it->second >= min_mb_s;
+    std::printf("%-18s %8.1f MB/s (target >= %.0f MB/s) %s\n", name, it->second, min_mb_s,
+                ok ? "OK" : "BELOW TARGET");
+    if (!ok) rc = 1;
+  }
+  return rc;
+}

@@ -1,5 +1,5 @@
-// `canyon solve`: reads RINEX obs/nav, runs the chosen estimator stage epoch by epoch, writes
-// the solution as RTKLIB .pos (plus optional NMEA and a per-satellite CSV log).
+// `canyon solve`: reads RINEX obs/nav or a UBX log, runs the chosen estimator stage epoch by epoch,
+// writes the solution as RTKLIB .pos (plus optional NMEA and a per-satellite CSV log).
 #include "tools/canyon/solve_cmd.h"
 
 #include <algorithm>
@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <fstream>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -20,6 +21,7 @@
 #include "drivers/io/rinex_files.h"
 #include "drivers/nmea/nmea_writer.h"
 #include "tools/lib/lidar_aiding.h"
+#include "tools/lib/obs_input.h"
 #include "tools/lib/pos_format.h"
 #include "tools/lib/progress.h"
 #include "tools/lib/sat_log.h"
@@ -29,6 +31,7 @@ namespace {
 
 struct SolveArgs {
   std::string obs_path;
+  std::string ubx_path;  // instead of --obs: observations and navigation from a u-blox log
   std::vector<std::string> nav_paths;
   std::string systems = "GRECJ";
   std::string mode = "wls";
@@ -47,7 +50,9 @@ struct SolveArgs {
   double ratio_threshold = 3.0;
   bool fix_and_hold = false;
   bool partial_ar = true;
+  double code_sigma_m = 0.3;  // zenith code sigma of the RTK model (geodetic receivers)
   std::vector<std::string> exclude_sats;
+  std::string nlos;  // RTK-NE source: "", "labels:FILE" (oracle) or "lidar"
   bool elev_mask_given = false;
   // Seed A (LiDAR-aided modes, tools/lib/lidar_aiding.h).
   std::string lidar_path;
@@ -89,8 +94,113 @@ bool apply_systems(const std::string& systems, SppOptions* o, std::string* error
 
 int run_rtk(const SolveArgs& args);
 
+// What the single-receiver modes solve: the epochs, the navigation data and a first position.
+// RINEX is streamed (only the epoch being solved is kept: a drive's worth of parsed epochs is
+// megabytes of memory to fault in for nothing); a UBX log comes decoded as a whole.
+struct SolveInput {
+  std::string path;  // the observation input, for the .pos header
+  std::vector<ObsEpoch> epochs;  // UBX
+  std::size_t next = 0;          // next of `epochs`
+  std::unique_ptr<std::string> obs_text;  // RINEX: the text the reader walks
+  std::optional<RinexObsReader> reader;
+  NavData nav;
+  Eigen::Vector3d approx_pos_m = Eigen::Vector3d::Zero();  // zero when unknown
+
+  // Progress units: epochs (UBX) or bytes of RINEX text.
+  std::size_t progress_total() const { return reader ? obs_text->size() : epochs.size(); }
+  std::size_t progress_done() const { return reader ? reader->bytes_read() : next; }
+};
+
+// The next epoch (from the log, or parsed by the reader into `scratch`); false at the end.
+Result<bool> next_epoch(SolveInput* in, ObsEpoch* scratch, const ObsEpoch** out) {
+  if (!in->reader) {
+    if (in->next >= in->epochs.size()) return false;
+    *out = &in->epochs[in->next++];
+    return true;
+  }
+  Result<bool> more = in->reader->next(scratch);
+  if (more.ok() && *more) *out = scratch;
+  return more;
+}
+
+// --obs RINEX with --nav files, or --ubx: RXM-RAWX observations with the log's own RXM-SFRBX
+// ephemerides, unless --nav files are given, which then replace them (the same navigation for a
+// UBX and a RINEX solve, or broadcast files for a log that starts cold). False after printing
+// the error.
+bool read_solve_input(const SolveArgs& args, SolveInput* in) {
+  if (args.obs_path.empty() == args.ubx_path.empty()) {
+    std::fprintf(stderr, "canyon solve: give exactly one of --obs RINEX or --ubx LOG\n");
+    return false;
+  }
+  if (!args.ubx_path.empty()) {
+    in->path = args.ubx_path;
+    auto log = load_obs_input(args.ubx_path);
+    if (!log) {
+      std::fprintf(stderr, "canyon solve: %s\n", log.error().message.c_str());
+      return false;
+    }
+    if (log->format != ObsInputFormat::kUbx) {
+      std::fprintf(stderr, "canyon solve: --ubx %s: this is a %s input, not a UBX log\n",
+                   args.ubx_path.c_str(), to_string(log->format));
+      return false;
+    }
+    for (const auto& w : log->warnings)
+      std::fprintf(stderr, "canyon solve: warning: %s\n", w.c_str());
+    in->epochs = std::move(log->epochs);
+    if (args.nav_paths.empty()) {
+      if (log->nav.kepler.empty() && log->nav.glonass.empty()) {
+        std::fprintf(stderr,
+                     "canyon solve: %s carries no ephemeris (no decodable RXM-SFRBX): give "
+                     "--nav files\n",
+                     args.ubx_path.c_str());
+        return false;
+      }
+      in->nav = std::move(log->nav);
+      return true;
+    }
+  } else {
+    in->path = args.obs_path;
+    if (args.nav_paths.empty()) {
+      std::fprintf(stderr, "canyon solve: --obs needs --nav files\n");
+      return false;
+    }
+  }
+  auto nav = load_nav_files(args.nav_paths);
+  if (!nav) {
+    std::fprintf(stderr, "canyon solve: %s\n", nav.error().message.c_str());
+    return false;
+  }
+  in->nav = std::move(nav).value();
+  if (!args.ubx_path.empty()) return true;
+
+  auto obs_text = read_file(args.obs_path);
+  if (!obs_text) {
+    std::fprintf(stderr, "canyon solve: %s\n", obs_text.error().message.c_str());
+    return false;
+  }
+  in->obs_text = std::make_unique<std::string>(std::move(obs_text).value());
+  auto reader = RinexObsReader::open(*in->obs_text, args.obs_path);
+  if (!reader) {
+    std::fprintf(stderr, "canyon solve: %s\n", reader.error().message.c_str());
+    return false;
+  }
+  in->approx_pos_m = reader->header().approx_pos_m;
+  in->reader.emplace(std::move(reader).value());
+  return true;
+}
+
 int run_solve(const SolveArgs& args) {
-  if (args.mode == "rtk") return run_rtk(args);
+  if (args.mode == "rtk") {
+    if (!args.ubx_path.empty()) {
+      std::fprintf(stderr, "canyon solve: --mode rtk reads RINEX (--obs and --base), not --ubx\n");
+      return 2;
+    }
+    if (args.obs_path.empty()) {
+      std::fprintf(stderr, "canyon solve: --mode rtk needs --obs ROVER\n");
+      return 2;
+    }
+    return run_rtk(args);
+  }
   SppOptions options;
   std::string error;
   if (!apply_systems(args.systems, &options, &error)) {
@@ -114,30 +224,16 @@ int run_solve(const SolveArgs& args) {
     return 2;
   }
 
-  auto nav = load_nav_files(args.nav_paths);
-  if (!nav) {
-    std::fprintf(stderr, "canyon solve: %s\n", nav.error().message.c_str());
-    return 1;
-  }
-  const EphemerisStore ephemerides(std::move(nav).value());
-
-  auto obs_text = read_file(args.obs_path);
-  if (!obs_text) {
-    std::fprintf(stderr, "canyon solve: %s\n", obs_text.error().message.c_str());
-    return 1;
-  }
-  auto reader = RinexObsReader::open(*obs_text, args.obs_path);
-  if (!reader) {
-    std::fprintf(stderr, "canyon solve: %s\n", reader.error().message.c_str());
-    return 1;
-  }
+  SolveInput input;
+  if (!read_solve_input(args, &input)) return 1;
+  const EphemerisStore ephemerides(std::move(input.nav));
 
   std::unique_ptr<EstimatorStage> stage;
   std::unique_ptr<SeedaSolver> seeda;
   if (const auto nlos_mode = nlos_mode_from_string(args.mode);
       nlos_mode && (*nlos_mode != NlosMode::kWls || !args.lidar_path.empty())) {
     SeedaSolverInputs in{*nlos_mode, options, args.config_path, args.lidar_path, args.imu_path,
-                         reader->header().approx_pos_m};
+                         input.approx_pos_m};
     auto s = SeedaSolver::create(in);
     if (!s) {
       std::fprintf(stderr, "canyon solve: %s\n", s.error().message.c_str());
@@ -146,9 +242,7 @@ int run_solve(const SolveArgs& args) {
     seeda = std::move(*s);
   } else if (args.mode == "wls") {
     auto wls = std::make_unique<WlsStage>(options);
-    if (reader->header().approx_pos_m.norm() > 6.0e6) {
-      wls->set_initial_position(reader->header().approx_pos_m);
-    }
+    if (input.approx_pos_m.norm() > 6.0e6) wls->set_initial_position(input.approx_pos_m);
     stage = std::move(wls);
   } else {
     std::fprintf(stderr, "canyon solve: --mode %s is not available (modes: wls, rtk)\n",
@@ -179,46 +273,30 @@ int run_solve(const SolveArgs& args) {
     sat_out << (seeda ? sat_log_header(seeda->sat_log_columns()) : sat_log_header());
   }
 
-  // The .pos header names the observation span, so read every epoch first (the whole file is in
-  // memory anyway), then solve.
-  std::vector<ObsEpoch> epochs;
+  // The .pos header names the observation span, known after the last epoch: the records wait in
+  // memory (tens of bytes per epoch) and follow the header at the end.
+  const PosWriteOptions pos_options;
+  std::string pos_records;
+  ProgressBar progress("solve", input.progress_total());
+  PositionSolution sol;
+  std::size_t n_epochs = 0;
+  std::size_t n_ok = 0;
+  std::size_t n_fail = 0;
+  std::array<std::size_t, 8> fail_by_status{};
+  GnssTime first_t, last_t;
+  ObsEpoch scratch;
   for (;;) {
-    ObsEpoch epoch;
-    auto more = reader->next(&epoch);
+    const ObsEpoch* epoch = nullptr;
+    const Result<bool> more = next_epoch(&input, &scratch, &epoch);
     if (!more) {
       std::fprintf(stderr, "canyon solve: %s\n", more.error().message.c_str());
       return 1;
     }
     if (!*more) break;
-    epochs.push_back(std::move(epoch));
-  }
-  for (const auto& w : reader->warnings())
-    std::fprintf(stderr, "canyon solve: warning: %s\n", w.c_str());
-
-  PosHeader header;
-  header.inp_files.push_back(args.obs_path);
-  for (const auto& n : args.nav_paths) header.inp_files.push_back(n);
-  if (!epochs.empty()) {
-    header.obs_start = epochs.front().t;
-    header.obs_end = epochs.back().t;
-  }
-  PosProcessingInfo info;
-  info.elev_mask_deg = args.elev_mask_deg;
-  for (char c : args.systems) {
-    if (auto sys = constellation_from_letter(c)) info.navi_sys.push_back(*sys);
-  }
-  header.options = info;
-  const PosWriteOptions pos_options;
-  pos_out << format_pos_header(header, pos_options);
-
-  ProgressBar progress("solve", epochs.size());
-  PositionSolution sol;
-  std::size_t n_ok = 0;
-  std::size_t n_fail = 0;
-  std::array<std::size_t, 8> fail_by_status{};
-  for (std::size_t i = 0; i < epochs.size(); ++i) {
+    if (n_epochs++ == 0) first_t = epoch->t;
+    last_t = epoch->t;
     EpochContext ctx;
-    ctx.rover = &epochs[i];
+    ctx.rover = epoch;
     ctx.ephemerides = &ephemerides;
     if (seeda) {
       if (auto r = seeda->process(ctx, &sol); !r) {
@@ -230,23 +308,41 @@ int run_solve(const SolveArgs& args) {
     }
     if (sol.status == SolutionStatus::kOk) {
       ++n_ok;
-      pos_out << format_pos_line(sol, PosQuality::kSingle, pos_options);
+      pos_records += format_pos_line(sol, PosQuality::kSingle, pos_options);
       if (nmea_out.is_open()) nmea_out << format_nmea_epoch(sol);
     } else {
       ++n_fail;
       ++fail_by_status[static_cast<std::size_t>(sol.status)];
     }
     if (sat_out.is_open()) {
-      sat_out << (seeda ? format_sat_log_rows(epochs[i].t, sol, seeda->sat_log_columns())
-                        : format_sat_log_rows(epochs[i].t, sol));
+      sat_out << (seeda ? format_sat_log_rows(epoch->t, sol, seeda->sat_log_columns())
+                        : format_sat_log_rows(epoch->t, sol));
     }
-    progress.update(i + 1);
+    progress.update(input.progress_done());
   }
   progress.finish();
+  if (input.reader) {
+    for (const auto& w : input.reader->warnings())
+      std::fprintf(stderr, "canyon solve: warning: %s\n", w.c_str());
+  }
+  PosHeader header;
+  header.inp_files.push_back(input.path);
+  for (const auto& n : args.nav_paths) header.inp_files.push_back(n);
+  if (n_epochs > 0) {
+    header.obs_start = first_t;
+    header.obs_end = last_t;
+  }
+  PosProcessingInfo info;
+  info.elev_mask_deg = args.elev_mask_deg;
+  for (char c : args.systems) {
+    if (auto sys = constellation_from_letter(c)) info.navi_sys.push_back(*sys);
+  }
+  header.options = info;
+  pos_out << format_pos_header(header, pos_options) << pos_records;
   if (seeda && !args.quiet) std::fputs(seeda->summary().c_str(), stderr);
   if (!args.quiet) {
-    std::fprintf(stderr, "canyon solve: %zu epochs, %zu solved (%.1f %%)", epochs.size(), n_ok,
-                 epochs.empty() ? 0.0 : 100.0 * static_cast<double>(n_ok) / epochs.size());
+    std::fprintf(stderr, "canyon solve: %zu epochs, %zu solved (%.1f %%)", n_epochs, n_ok,
+                 n_epochs == 0 ? 0.0 : 100.0 * static_cast<double>(n_ok) / n_epochs);
     for (std::size_t s = 1; s < fail_by_status.size(); ++s) {
       if (fail_by_status[s] == 0) continue;
       std::fprintf(stderr, ", %zu %s", fail_by_status[s],
@@ -288,6 +384,51 @@ bool load_obs(const std::string& path, std::vector<ObsEpoch>* epochs, RinexObsHe
   }
   for (const auto& w : reader->warnings())
     std::fprintf(stderr, "canyon solve: warning: %s\n", w.c_str());
+  return true;
+}
+
+// RTK-NE oracle: the simulator's labels.csv (week,tow,sat,class,excess_m), reduced to the
+// (epoch, satellite) pairs labelled NLOS, sorted by time. It is the truth of the simulation, so a
+// solution that uses it is an upper bound of what a classifier can give, never a result.
+struct NlosLabel {
+  std::int64_t t_ns = 0;
+  int sat_index = 0;
+  bool operator<(const NlosLabel& o) const {
+    return t_ns != o.t_ns ? t_ns < o.t_ns : sat_index < o.sat_index;
+  }
+};
+
+bool load_nlos_labels(const std::string& path, std::vector<NlosLabel>* out, std::string* error) {
+  auto text = read_file(path);
+  if (!text) {
+    *error = text.error().message;
+    return false;
+  }
+  std::size_t pos = 0, line_no = 0;
+  const std::string& t = *text;
+  while (pos < t.size()) {
+    std::size_t end = t.find('\n', pos);
+    if (end == std::string::npos) end = t.size();
+    const std::string line = t.substr(pos, end - pos);
+    pos = end + 1;
+    ++line_no;
+    if (line.empty() || line.rfind("week", 0) == 0) continue;
+    int week = 0;
+    double tow = 0.0;
+    char sat[8] = {}, cls[16] = {};
+    if (std::sscanf(line.c_str(), "%d,%lf,%7[^,],%15[^,]", &week, &tow, sat, cls) != 4) {
+      *error = path + ":" + std::to_string(line_no) + ": expected week,tow,sat,class,excess_m";
+      return false;
+    }
+    if (std::string_view(cls) != "NLOS") continue;
+    const auto id = SatId::parse(sat);
+    if (!id) {
+      *error = path + ":" + std::to_string(line_no) + ": '" + sat + "' is not a satellite";
+      return false;
+    }
+    out->push_back({GnssTime::from_week_tow(week, tow).ns, id->index()});
+  }
+  std::sort(out->begin(), out->end());
   return true;
 }
 
@@ -345,6 +486,7 @@ int run_rtk(const SolveArgs& args) {
   options.ratio_threshold = args.ratio_threshold;
   options.fix_and_hold = args.fix_and_hold;
   options.partial_ar = args.partial_ar;
+  options.code_weighting.cn0_zenith_sigma_m = args.code_sigma_m;
   options.spp.weighting.model =
       args.weighting == "elevation" ? WeightingModel::kElevation : WeightingModel::kCn0Elevation;
   if (!options.is_valid(&error)) {
@@ -382,6 +524,34 @@ int run_rtk(const SolveArgs& args) {
                  "canyon solve: the base file has no APPROX POSITION XYZ; give --base-pos\n");
     return 2;
   }
+
+  // RTK-NE: per-epoch NLOS classes as SppAiding weights (scale < 1 leaves the RTK sets).
+  std::vector<NlosLabel> labels;
+  std::unique_ptr<SeedaSolver> seeda;
+  if (args.nlos.rfind("labels:", 0) == 0) {
+    if (!load_nlos_labels(args.nlos.substr(7), &labels, &error)) {
+      std::fprintf(stderr, "canyon solve: --nlos: %s\n", error.c_str());
+      return 1;
+    }
+  } else if (args.nlos == "lidar") {
+    // r-wls: NLOS get K_w < 1, so they leave the DDs and the seeding WLS de-weights them.
+    SeedaSolverInputs in{NlosMode::kRWls, options.spp,   args.config_path,
+                         args.lidar_path, args.imu_path, rover_header.approx_pos_m};
+    auto s = SeedaSolver::create(in);
+    if (!s) {
+      std::fprintf(stderr, "canyon solve: --nlos lidar: %s\n", s.error().message.c_str());
+      return 2;
+    }
+    seeda = std::move(*s);
+  } else if (!args.nlos.empty()) {
+    std::fprintf(stderr, "canyon solve: --nlos: '%s' is not labels:FILE or lidar\n",
+                 args.nlos.c_str());
+    return 2;
+  }
+  std::vector<double> label_scale(kMaxSatIndex, 1.0);
+  std::size_t label_i = 0, n_label_excluded = 0;
+  SppAiding aiding;
+  PositionSolution seeda_sol;
 
   rtk::RtkStage stage(options);
   stage.set_base_position(base_pos);
@@ -441,6 +611,24 @@ int run_rtk(const SolveArgs& args) {
     ctx.rover = &rover[i];
     ctx.ephemerides = &ephemerides;
     ctx.base = base.empty() ? nullptr : &base[bi];
+    if (!args.nlos.empty() && seeda == nullptr) {
+      std::fill(label_scale.begin(), label_scale.end(), 1.0);
+      while (label_i < labels.size() && labels[label_i].t_ns < t.ns) ++label_i;
+      for (; label_i < labels.size() && labels[label_i].t_ns == t.ns; ++label_i) {
+        label_scale[static_cast<std::size_t>(labels[label_i].sat_index)] = 0.0;
+        ++n_label_excluded;
+      }
+      aiding.weight_scale = label_scale;
+      ctx.aiding = &aiding;
+    } else if (seeda) {
+      if (auto r = seeda->process(ctx, &seeda_sol); !r) {
+        std::fprintf(stderr, "canyon solve: %s\n", r.error().message.c_str());
+        return 1;
+      }
+      aiding.weight_scale = seeda->stage().weight_scale();
+      aiding.pseudorange_correction_m = seeda->stage().correction_m();
+      ctx.aiding = &aiding;
+    }
     stage.process(ctx, &sol);
     const rtk::RtkInfo& ri = stage.info();
     if (sol.status == SolutionStatus::kOk && ri.quality != rtk::RtkQuality::kNone) {
@@ -462,6 +650,11 @@ int run_rtk(const SolveArgs& args) {
                  "canyon solve: %zu epochs, %zu fixed (%.1f %%), %zu float, %zu dgps, %zu single\n",
                  rover.size(), by_quality[1], 100.0 * by_quality[1] / n, by_quality[2],
                  by_quality[4], by_quality[5]);
+    if (!labels.empty())
+      std::fprintf(stderr,
+                   "canyon solve: ORACLE --nlos labels: %zu NLOS-labelled signals excluded\n",
+                   n_label_excluded);
+    if (seeda) std::fputs(seeda->summary().c_str(), stderr);
   }
   return 0;
 }
@@ -470,11 +663,16 @@ int run_rtk(const SolveArgs& args) {
 void add_solve_command(CLI::App& app) {
   auto args = std::make_shared<SolveArgs>();
   CLI::App* cmd = app.add_subcommand("solve", "Solve RINEX observations epoch by epoch");
-  cmd->add_option("--obs", args->obs_path, "Rover RINEX observation file (.gz accepted)")
-      ->required()
-      ->check(CLI::ExistingFile);
-  cmd->add_option("--nav", args->nav_paths, "Broadcast navigation file(s), any system mix")
-      ->required()
+  auto* obs_opt =
+      cmd->add_option("--obs", args->obs_path, "Rover RINEX observation file (.gz accepted)")
+          ->check(CLI::ExistingFile);
+  cmd->add_option("--ubx", args->ubx_path,
+                  "Instead of --obs: u-blox UBX log (.gz accepted), observations from RXM-RAWX and "
+                  "ephemerides from RXM-SFRBX (--nav files, when given, replace the latter)")
+      ->check(CLI::ExistingFile)
+      ->excludes(obs_opt);
+  cmd->add_option("--nav", args->nav_paths,
+                  "Broadcast navigation file(s), any system mix (needed with --obs)")
       ->check(CLI::ExistingFile);
   cmd->add_option("--systems", args->systems, "Constellations to use, letters of GRECJ")
       ->capture_default_str();
@@ -519,9 +717,18 @@ void add_solve_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_flag("--fix-and-hold", args->fix_and_hold, "Feed validated fixes back to the filter");
   cmd->add_flag("!--no-partial-ar", args->partial_ar, "Disable partial ambiguity resolution");
+  cmd->add_option("--code-sigma", args->code_sigma_m,
+                  "RTK zenith pseudorange sigma (m) at high C/N0: 0.3 geodetic (RTKLIB's default "
+                  "0.003 m x eratio 100), ~1 mass-market")
+      ->check(CLI::Range(0.01, 30.0))
+      ->capture_default_str();
   cmd->add_option("--exclude-sats", args->exclude_sats,
                   "Satellites excluded from RTK (configured NLOS mask), e.g. G05 C14")
       ->delimiter(',');
+  cmd->add_option("--nlos", args->nlos,
+                  "RTK-NE: drop NLOS satellites from the DDs. lidar = seed-A classification (needs "
+                  "--lidar --imu); labels:FILE = the simulator's labels.csv (ORACLE, evaluation "
+                  "only)");
   cmd->callback([args] {
     const int rc = run_solve(*args);
     if (rc != 0) throw CLI::RuntimeError(rc);

@@ -1,7 +1,7 @@
 // LAMBDA decorrelation (L^T D L + Z-transform) and MLAMBDA shrinking-ellipsoid search.
 #include "core/gnss/rtk/lambda.h"
 
-#include <Eigen/LU>
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 
@@ -20,6 +20,11 @@ double round_half_away(double x) { return std::floor(x + 0.5); }
 LambdaSolver::LambdaSolver()
     : l_(kMaxAmbiguities, kMaxAmbiguities),
       z_(kMaxAmbiguities, kMaxAmbiguities),
+      w_(kMaxAmbiguities, kMaxAmbiguities),
+      zp_(kMaxAmbiguities, kMaxAmbiguities),
+      wp_(kMaxAmbiguities, kMaxAmbiguities),
+      tmp_(kMaxAmbiguities, kMaxAmbiguities),
+      qw_(kMaxAmbiguities, kMaxAmbiguities),
       s_(kMaxAmbiguities, kMaxAmbiguities),
       cand_(kMaxAmbiguities, 2),
       work_(kMaxAmbiguities, kMaxAmbiguities),
@@ -32,21 +37,25 @@ LambdaSolver::LambdaSolver()
       cand_sq_(2) {}
 
 bool LambdaSolver::factorize(const Eigen::Ref<const Eigen::MatrixXd>& q, int n) {
-  // Q = L^T D L from the last row up: row i of L is the regression of ambiguity i on those
-  // before it, conditioned on those after it (de Jonge & Tiberius 1996, section 3.3).
+  // Q = L^T D L (L unit lower): row i of L is the regression of ambiguity i on those before it,
+  // conditioned on those after it (de Jonge & Tiberius 1996, section 3.3). With J the index
+  // reversal, J Q J = C C^T (an ordinary Cholesky factor, which Eigen computes blocked and
+  // vectorised), so Q = U U^T with U = J C J upper triangular, U = L^T D^1/2:
+  // d_i = U(i, i)^2 and L(i, j) = U(j, i) / U(i, i), U(j, i) = C(n-1-j, n-1-i).
   auto a = work_.topLeftCorner(n, n);
-  for (int i = 0; i < n; ++i)
-    for (int j = 0; j <= i; ++j) a(i, j) = q(i, j);
+  for (int j = 0; j < n; ++j)
+    for (int i = j; i < n; ++i) a(n - 1 - j, n - 1 - i) = q(i, j);  // lower of J Q J
+  Eigen::Ref<Eigen::MatrixXd> a_ref(a);
+  Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>> llt(a_ref);
+  if (llt.info() != Eigen::Success) return false;
   auto l = l_.topLeftCorner(n, n);
-  l.setZero();
-  for (int i = n - 1; i >= 0; --i) {
-    d_(i) = a(i, i);
+  for (int i = 0; i < n; ++i) {
+    const double uii = a(n - 1 - i, n - 1 - i);
+    d_(i) = uii * uii;
     if (!(d_(i) > 0.0) || !std::isfinite(d_(i))) return false;
-    const double root = std::sqrt(d_(i));
-    for (int j = 0; j <= i; ++j) l(i, j) = a(i, j) / root;
-    for (int j = 0; j < i; ++j)
-      for (int k = 0; k <= j; ++k) a(j, k) -= l(i, k) * l(i, j);
-    for (int j = 0; j <= i; ++j) l(i, j) /= l(i, i);
+    l(i, i) = 1.0;
+    for (int j = 0; j < i; ++j) l(i, j) = a(n - 1 - j, n - 1 - i) / uii;
+    for (int j = i + 1; j < n; ++j) l(i, j) = 0.0;
   }
   return true;
 }
@@ -56,7 +65,9 @@ void LambdaSolver::gauss(int n, int i, int j) {
   const double mu = round_half_away(l_(i, j));
   if (mu == 0.0) return;
   for (int k = i; k < n; ++k) l_(k, j) -= mu * l_(k, i);
-  for (int k = 0; k < n; ++k) z_(k, j) -= mu * z_(k, i);
+  // Z <- Z (I - mu e_i e_j^T) and so Z^-T <- Z^-T (I + mu e_j e_i^T).
+  z_.col(j).head(n) -= mu * z_.col(i).head(n);
+  w_.col(i).head(n) += mu * w_.col(j).head(n);
 }
 
 void LambdaSolver::permute(int n, int j, double delta) {
@@ -72,7 +83,8 @@ void LambdaSolver::permute(int n, int j, double delta) {
   }
   l_(j + 1, j) = lambda;
   for (int k = j + 2; k < n; ++k) std::swap(l_(k, j), l_(k, j + 1));
-  for (int k = 0; k < n; ++k) std::swap(z_(k, j), z_(k, j + 1));
+  z_.col(j).head(n).swap(z_.col(j + 1).head(n));
+  w_.col(j).head(n).swap(w_.col(j + 1).head(n));
 }
 
 void LambdaSolver::reduce(int n) {
@@ -159,19 +171,39 @@ bool LambdaSolver::search(int n, int m) {
 LambdaResult LambdaSolver::solve(const Eigen::Ref<const Eigen::VectorXd>& a,
                                  const Eigen::Ref<const Eigen::MatrixXd>& q, int m,
                                  Eigen::Ref<Eigen::MatrixXd> candidates,
-                                 std::span<double> residuals_sq) {
+                                 std::span<double> residuals_sq, bool warm_start) {
   LambdaResult r;
   const int n = static_cast<int>(a.size());
   r.n = n;
   last_n_ = 0;
   if (n < 1 || n > kMaxAmbiguities || m < 1 || m > 2 || q.rows() < n || q.cols() < n) return r;
-  if (!factorize(q, n)) return r;
-  z_.topLeftCorner(n, n).setIdentity();
+  const bool warm = warm_start && prev_n_ == n;
+  auto zp = zp_.topLeftCorner(n, n);
+  auto wp = wp_.topLeftCorner(n, n);
+  if (warm) {
+    // Q' = Zp^T Q Zp and a' = Zp^T a: integers map to integers, and Q' is close to reduced.
+    // Only the lower triangle of Q' is formed (factorize reads no more).
+    auto t = tmp_.topLeftCorner(n, n);
+    t.noalias() = q.topLeftCorner(n, n).selfadjointView<Eigen::Lower>() * zp;
+    auto qw = qw_.topLeftCorner(n, n);
+    qw.triangularView<Eigen::Lower>() = zp.transpose() * t;
+    if (!factorize(qw, n)) return r;
+    // The reduction's column operations continue on Zp and Wp: Z = Zp Z_new, Z^-T = Wp W_new.
+    z_.topLeftCorner(n, n) = zp;
+    w_.topLeftCorner(n, n) = wp;
+  } else {
+    if (!factorize(q, n)) return r;
+    z_.topLeftCorner(n, n).setIdentity();
+    w_.topLeftCorner(n, n).setIdentity();
+  }
   reduce(n);
   last_n_ = n;
   // z = Z^T a, searched around; the candidates come back as Z^-T z.
   zs_.head(n).noalias() = z_.topLeftCorner(n, n).transpose() * a;
-  if (!search(n, m)) return r;
+  if (!search(n, m)) {
+    prev_n_ = 0;
+    return r;
+  }
   double log_det = 0.0, success = 1.0;
   for (int i = 0; i < n; ++i) {
     log_det += std::log(d_(i));
@@ -182,12 +214,15 @@ LambdaResult LambdaSolver::solve(const Eigen::Ref<const Eigen::VectorXd>& a,
   r.adop_cycles = std::exp(log_det / (2.0 * n));
   r.m = m;
   r.ratio = m == 2 ? (cand_sq_(0) > 0.0 ? cand_sq_(1) / cand_sq_(0) : 1e9) : 0.0;
+  // The total transform, for the next call.
+  zp = z_.topLeftCorner(n, n);
+  wp = w_.topLeftCorner(n, n);
+  prev_n_ = n;
   if (candidates.rows() >= n && candidates.cols() >= m) {
-    // Z^T F = candidates: Z is unimodular with small entries, so a partial-pivot LU is exact
-    // to rounding, and the back-transformed values are rounded to the integers they are.
-    const auto lu = z_.topLeftCorner(n, n).transpose().partialPivLu();
+    // F = Z^-T z: integer matrices of small entries, exact in double; the round only removes
+    // the sign of a zero.
     for (int j = 0; j < m; ++j) {
-      candidates.col(j).head(n) = lu.solve(cand_.col(j).head(n));
+      candidates.col(j).head(n).noalias() = wp * cand_.col(j).head(n);
       for (int i = 0; i < n; ++i) candidates(i, j) = std::round(candidates(i, j));
     }
   }

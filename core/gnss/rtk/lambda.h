@@ -40,9 +40,16 @@ class LambdaSolver {
   // a: float ambiguities (n), q: their covariance (n x n, only the lower triangle is read),
   // m candidates (1 or 2; 2 gives the ratio). candidates (n x m, column j = j-th best) and
   // residuals_sq (m, squared Q^-1 norms) receive the result when non-null.
+  // warm_start: the caller says these are the same ambiguities, in the same order, as in the
+  // previous successful call (an RTK filter from one epoch to the next). The previous Z then
+  // preconditions Q (Q' = Z^T Q Z is already nearly reduced, so the reduction does a handful of
+  // transformations instead of thousands). Any unimodular Z is valid for any Q, so this changes
+  // the work, not the integer least-squares solution, ratio or residuals; the bootstrapped
+  // success rate and ADOP are of the decorrelated problem reached (ADOP is Z-invariant).
   LambdaResult solve(const Eigen::Ref<const Eigen::VectorXd>& a,
                      const Eigen::Ref<const Eigen::MatrixXd>& q, int m,
-                     Eigen::Ref<Eigen::MatrixXd> candidates, std::span<double> residuals_sq);
+                     Eigen::Ref<Eigen::MatrixXd> candidates, std::span<double> residuals_sq,
+                     bool warm_start = false);
 
   // Conditional variances d_i of the last decorrelated problem (ascending index = L^T D L
   // order); for tests and diagnostics.
@@ -58,9 +65,13 @@ class LambdaSolver {
   void permute(int n, int j, double delta);
   bool search(int n, int m);
 
-  Eigen::MatrixXd l_, z_, s_, cand_, work_;
+  // z_ is the Z of this reduction and w_ = Z^-T, kept by the same column operations (so the
+  // candidates come back without a matrix inverse); zp_/wp_ are those of the last successful call
+  // (the warm start), tmp_/qw_ the preconditioned problem.
+  Eigen::MatrixXd l_, z_, w_, zp_, wp_, tmp_, qw_, s_, cand_, work_;
   Eigen::VectorXd d_, zs_, zb_, zi_, step_, dist_, cand_sq_;
   int last_n_ = 0;
+  int prev_n_ = 0;  // dimension of zp_/wp_, 0 = none
   int found_ = 0;
 };
 

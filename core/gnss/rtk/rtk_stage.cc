@@ -101,11 +101,13 @@ bool RtkOptions::is_valid(std::string* error) const {
          check_range("ambiguity_walk_cycles_sqrt_s", ambiguity_walk_cycles_sqrt_s, 0.0, 1.0,
                      "cycles/sqrt(s)", error) &&
          check_range("innovation_gate_sigma", innovation_gate_sigma, 2.0, 100.0, "sigma", error) &&
+         check_range("velocity_gate_sigma", velocity_gate_sigma, 2.0, 1000.0, "sigma", error) &&
          check_range("ratio_threshold", ratio_threshold, 1.0, 100.0, "", error) &&
          check_range("min_success_rate", min_success_rate, 0.0, 1.0, "", error) &&
          check_range("min_fix_ambiguities", min_fix_ambiguities, 1, kMaxAmbiguities, "", error) &&
          check_range("max_partial_drops", max_partial_drops, 0, 64, "", error) &&
          check_range("ar_elevation_mask_rad", ar_elevation_mask_rad, 0.0, 1.4, "rad", error) &&
+         check_range("min_sats", min_sats, 1, 64, "", error) &&
          check_range("hold_sigma_cycles", hold_sigma_cycles, 1e-4, 1.0, "cycles", error) &&
          check_range("wrong_fix_false_alarm", wrong_fix_false_alarm, 1e-12, 0.5, "", error) &&
          check_range("max_base_age_s", max_base_age_s, 0.0, 3600.0, "s", error) &&
@@ -120,11 +122,13 @@ RtkStage::RtkStage(const RtkOptions& options)
       rover_slips_(options.slip),
       base_slips_(options.slip),
       x_(Eigen::VectorXd::Zero(kMaxStates)),
+      x0_(Eigen::VectorXd::Zero(kMaxStates)),
       p_(Eigen::MatrixXd::Zero(kMaxStates, kMaxStates)),
       h_(kMaxRows, kMaxStates),
       r_(kMaxRows, kMaxRows),
       s_(kMaxRows, kMaxRows),
       hp_(kMaxRows, kMaxStates),
+      wt_(kMaxStates, kMaxRows),
       v_(kMaxRows),
       a_(kMaxAmbiguities),
       a_sel_(kMaxAmbiguities),
@@ -274,12 +278,17 @@ bool RtkStage::build_single_differences(const EpochContext& ctx, const Eigen::Ve
     const int g = group_of(ro.sat.sys);
     if (g < 0 || !group_enabled(options_, g)) continue;
     const int si = ro.sat.index();
-    if (si < 0 || si >= kMaxSatIndex || excluded_[si] || base_index_[si] < 0) continue;
+    if (si < 0 || si >= kMaxSatIndex || base_index_[si] < 0) continue;
     double scale = 1.0;
-    if (aiding != nullptr && static_cast<int>(aiding->weight_scale.size()) > si) {
+    if (aiding != nullptr && static_cast<int>(aiding->weight_scale.size()) > si)
       scale = aiding->weight_scale[si];
-      // RTK-NE: an NLOS-classified satellite leaves the float and the AR sets.
-      if (!(scale >= 1.0)) continue;
+    // RTK-NE: an NLOS-classified (or masked) satellite leaves the float and the AR sets, and its
+    // ambiguities are dropped: while it is out, its phase goes unchecked (a re-lock's LLI flag
+    // comes once and would be missed), so it restarts when it returns.
+    if (excluded_[si] || !(scale >= 1.0)) {
+      for (int f = 0; f < kMaxFrequencies; ++f)
+        if (amb_state_[si][f] >= 0) remove_ambiguity(amb_state_[si][f]);
+      continue;
     }
     const SatObs& bo = base.sats[base_index_[si]];
     std::array<int, kMaxFrequencies> ri{}, bi{};
@@ -359,7 +368,7 @@ bool RtkStage::update(const PositionSolution& spp, const Eigen::Vector3d& lin_po
   // Rows: DDs, then the Doppler velocity (3).
   const Eigen::Vector3d dx = x_.head<3>() - lin_pos;
   int rows = 0;
-  std::array<int, kMaxRows> row_dd{};
+  std::array<int, kMaxRows> row_dd{};  // -1: a velocity row
   for (int pass = 0; pass < 2; ++pass) {
     rows = 0;
     info_.n_phase_dd = info_.n_code_dd = 0;
@@ -391,29 +400,41 @@ bool RtkStage::update(const PositionSolution& spp, const Eigen::Vector3d& lin_po
     }
     // R: within a block of one (kind, group, slot) every pair shares the reference's variance.
     auto r = r_.topLeftCorner(rows, rows);
-    r.setZero();
-    for (int a = 0; a < rows; ++a) {
-      const DoubleDifference& da = dd_[row_dd[a]];
-      const auto var = [&](int sdi) {
-        return da.phase ? sd_[sdi].var_phase_m2 : sd_[sdi].var_code_m2;
-      };
-      for (int b = 0; b < rows; ++b) {
-        const DoubleDifference& db = dd_[row_dd[b]];
-        if (db.ref != da.ref || db.phase != da.phase) continue;
-        r(a, b) = var(da.ref) + (a == b ? var(da.sat) : 0.0);
+    // The rows of one block are contiguous (form_double_differences orders them so), and only
+    // the diagonal blocks of R are ever read.
+    for (int b0 = 0; b0 < rows;) {
+      const DoubleDifference& d0 = dd_[row_dd[b0]];
+      int b1 = b0 + 1;
+      while (b1 < rows && dd_[row_dd[b1]].ref == d0.ref && dd_[row_dd[b1]].phase == d0.phase) ++b1;
+      const double var_ref = d0.phase ? sd_[d0.ref].var_phase_m2 : sd_[d0.ref].var_code_m2;
+      r.block(b0, b0, b1 - b0, b1 - b0).setConstant(var_ref);
+      for (int a = b0; a < b1; ++a) {
+        const SingleDifference& sa = sd_[dd_[row_dd[a]].sat];
+        r(a, a) += d0.phase ? sa.var_phase_m2 : sa.var_code_m2;
       }
+      b0 = b1;
     }
     if (pass == 1) break;
     // Innovation gate on the diagonal of S: phase outliers reset their ambiguity (a slip the
     // detectors missed) and the rows are rebuilt; code outliers are dropped.
+    // S(a, a) = h_a P h_a^T from the row's (at most 5) non-zeros.
     bool changed = false;
-    auto hp = hp_.topLeftCorner(rows, n);
-    sparse_hp(rows, n);
+    // Phase rows failing per reference SD: when most of a block fails, the reference's own
+    // ambiguity is the stale one (a re-lock the detectors could not see), and resetting only
+    // the others would leave its error in every row of the block.
+    std::array<int, kMaxAmbiguities> ref_fail{}, ref_rows{};
     for (int a = 0; a < rows; ++a) {
-      const double s = hp.row(a).dot(h_.row(a).head(n)) + r(a, a);
+      const RowNz& nz = row_nz_[a];
+      double s = r(a, a);
+      for (int k = 0; k < nz.count; ++k) {
+        const double hk = h_(a, nz.col[k]);
+        for (int l = 0; l < nz.count; ++l) s += hk * h_(a, nz.col[l]) * p_(nz.col[k], nz.col[l]);
+      }
       const double z = std::fabs(v_(a)) / std::sqrt(s);
-      if (z <= options_.innovation_gate_sigma) continue;
       const DoubleDifference& d = dd_[row_dd[a]];
+      if (d.phase) ++ref_rows[d.ref];
+      if (z <= options_.innovation_gate_sigma) continue;
+      if (d.phase) ++ref_fail[d.ref];
       ++info_.n_outliers;
       if (d.phase) {
         SingleDifference& si = sd_[d.sat];
@@ -424,6 +445,14 @@ bool RtkStage::update(const PositionSolution& spp, const Eigen::Vector3d& lin_po
         sd_[d.sat].code_ok = false;
       }
       changed = true;
+    }
+    for (int k = 0; k < static_cast<int>(sd_.size()); ++k) {
+      SingleDifference& sr = sd_[k];
+      if (ref_rows[k] >= 2 && 2 * ref_fail[k] > ref_rows[k] && sr.amb_state >= 0) {
+        reset_ambiguity(sr.amb_state, (sr.phase_m - sr.code_m) / sr.wavelength_m);
+        sr.fixable = false;
+        ++info_.n_slips;
+      }
     }
     if (!changed) break;
     n_dd_ =
@@ -436,53 +465,109 @@ bool RtkStage::update(const PositionSolution& spp, const Eigen::Vector3d& lin_po
       ++info_.n_code_dd;
   }
   if (rows == 0) return false;
-  if (spp.has_velocity && spp.vel_cov_ecef_m2_s2.allFinite() &&
-      spp.vel_cov_ecef_m2_s2.trace() > 0.0) {
+  // The Doppler velocity is gated as a whole (Mahalanobis distance of its innovation <=
+  // velocity_gate_sigma): NLOS Doppler (the reflected path's rate, up to twice the vehicle
+  // speed) can leave the WLS velocity far off with a small covariance, and through the
+  // position-velocity correlation an accepted outlier would move the position as well.
+  bool velocity_ok = spp.has_velocity && spp.vel_cov_ecef_m2_s2.allFinite() &&
+                     spp.vel_cov_ecef_m2_s2.trace() > 0.0;
+  if (velocity_ok) {
+    const Eigen::Vector3d dv = spp.vel_ecef_m_s - x_.segment<3>(3);
+    const Eigen::Matrix3d sv = p_.block<3, 3>(3, 3) + spp.vel_cov_ecef_m2_s2;
+    const Eigen::LLT<Eigen::Matrix3d> sv_llt(sv);
+    const double gate = options_.velocity_gate_sigma;
+    if (sv_llt.info() != Eigen::Success || sv_llt.matrixL().solve(dv).squaredNorm() > gate * gate) {
+      velocity_ok = false;
+      ++info_.n_outliers;
+    }
+  }
+  if (velocity_ok) {
     for (int c = 0; c < 3; ++c) {
       h_.row(rows + c).head(n).setZero();
       h_(rows + c, 3 + c) = 1.0;
       row_nz_[rows + c].count = 1;
       row_nz_[rows + c].col[0] = 3 + c;
       v_(rows + c) = spp.vel_ecef_m_s(c) - x_(3 + c);
+      row_dd[rows + c] = -1;
     }
-    r_.block(0, rows, rows, 3).setZero();
-    r_.block(rows, 0, 3, rows).setZero();
     r_.block(rows, rows, 3, 3) = spp.vel_cov_ecef_m2_s2;
     rows += 3;
   }
-  // K = P H^T S^-1, x += K v, P -= K H P, with S factorised in place.
-  auto hp = hp_.topLeftCorner(rows, n);
-  auto s = s_.topLeftCorner(rows, rows);
-  // H has at most 5 non-zeros per row (3 position, 2 ambiguity): H P and (H P) H^T are
-  // formed from them, not as dense products.
-  sparse_hp(rows, n);
-  s = r_.topLeftCorner(rows, rows);
-  for (int b = 0; b < rows; ++b) {
-    const RowNz& nz = row_nz_[b];
-    for (int k = 0; k < nz.count; ++k) s.col(b) += h_(b, nz.col[k]) * hp.col(nz.col[k]);
+  // R is block diagonal: the DDs of one kind against one reference correlate only among
+  // themselves, and the Doppler velocity with nothing. Updating block after block is then the
+  // batch update exactly (the model is linear in x; each block's innovations are re-evaluated at
+  // the state the previous blocks left), with a Cholesky factor of a handful of rows per block
+  // instead of one of all of them, and the triangular solves shrink with it.
+  x0_.head(n) = x_.head(n);
+  const auto same_block = [&](int a, int b) {
+    if (row_dd[a] < 0 || row_dd[b] < 0) return row_dd[a] < 0 && row_dd[b] < 0;
+    const DoubleDifference& da = dd_[row_dd[a]];
+    const DoubleDifference& db = dd_[row_dd[b]];
+    return da.ref == db.ref && da.phase == db.phase;
+  };
+  bool ok = true;
+  for (int b0 = 0; b0 < rows && ok;) {
+    int b1 = b0 + 1;
+    while (b1 < rows && same_block(b0, b1)) ++b1;
+    ok = update_block(b0, b1 - b0, n);
+    b0 = b1;
+  }
+  // The blocks kept only P's lower triangle current.
+  auto p = p_.topLeftCorner(n, n);
+  p.triangularView<Eigen::StrictlyUpper>() = p.transpose();
+  return ok;
+}
+
+bool RtkStage::update_block(int r0, int len, int n) {
+  // Innovations at the current state: v -= H (x - x0).
+  for (int a = r0; a < r0 + len; ++a) {
+    const RowNz& nz = row_nz_[a];
+    for (int k = 0; k < nz.count; ++k) {
+      const int c = nz.col[k];
+      v_(a) -= h_(a, c) * (x_(c) - x0_(c));
+    }
+  }
+  // K = P H^T S^-1, x += K v, P -= K H P, with S factorised in place. H has at most 5 non-zeros
+  // per row (3 position, 2 ambiguity): H P and (H P) H^T are formed from them.
+  sparse_hp(r0, len, n);
+  auto hp = hp_.block(r0, 0, len, n);
+  auto s = s_.topLeftCorner(len, len);
+  s = r_.block(r0, r0, len, len);
+  for (int b = 0; b < len; ++b) {
+    const RowNz& nz = row_nz_[r0 + b];
+    for (int k = 0; k < nz.count; ++k) s.col(b) += h_(r0 + b, nz.col[k]) * hp.col(nz.col[k]);
   }
   Eigen::Ref<Eigen::MatrixXd> s_ref(s);
   Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>> llt(s_ref);
   if (llt.info() != Eigen::Success) return false;
-  auto v = v_.head(rows);
+  auto v = v_.segment(r0, len);
   // With S = L L^T and W = L^-1 H P: x += W^T L^-1 v, P -= W^T W (one triangular solve and
   // a symmetric rank update instead of two solves and a full product).
   llt.matrixL().solveInPlace(v);
   llt.matrixL().solveInPlace(hp);
   x_.head(n).noalias() += hp.transpose() * v;
-  auto p = p_.topLeftCorner(n, n);
-  p.selfadjointView<Eigen::Lower>().rankUpdate(hp.transpose(), -1.0);
-  p.triangularView<Eigen::StrictlyUpper>() = p.transpose();
+  // P -= W^T W on the lower triangle, column by column from a contiguous copy of W^T: for the
+  // few rows of a block this beats a packed GEMM kernel, whose set-up is paid per call.
+  auto wt = wt_.topLeftCorner(n, len);
+  wt = hp.transpose();
+  for (int j = 0; j < n; ++j)
+    p_.col(j).segment(j, n - j).noalias() -= wt.bottomRows(n - j) * wt.row(j).transpose();
   return true;
 }
 
-void RtkStage::sparse_hp(int rows, int n) {
-  auto hp = hp_.topLeftCorner(rows, n);
-  for (int a = 0; a < rows; ++a) {
+void RtkStage::sparse_hp(int r0, int len, int n) {
+  // Rows of H P from H's non-zeros, reading only P's lower triangle (the blocked update keeps
+  // just that one current): row c of P is P(c, 0..c) then P(c+1..n-1, c).
+  for (int a = r0; a < r0 + len; ++a) {
     const RowNz& nz = row_nz_[a];
-    auto out = hp.row(a);
-    out = h_(a, nz.col[0]) * p_.row(nz.col[0]).head(n);
-    for (int k = 1; k < nz.count; ++k) out += h_(a, nz.col[k]) * p_.row(nz.col[k]).head(n);
+    auto out = hp_.row(a).head(n);
+    out.setZero();
+    for (int k = 0; k < nz.count; ++k) {
+      const int c = nz.col[k];
+      const double h = h_(a, c);
+      out.head(c + 1) += h * p_.row(c).head(c + 1);
+      out.tail(n - c - 1) += h * p_.col(c).segment(c + 1, n - c - 1).transpose();
+    }
   }
 }
 
@@ -501,9 +586,22 @@ bool RtkStage::try_fix(int m, const Eigen::Vector3d& lin_pos) {
     }
     for (int p = 0; p < 3; ++p) qxa_(p, k) = p_(p, i) - p_(p, r);
   }
+  // The same DD pairs as the last LAMBDA call (the usual case from one epoch to the next):
+  // its Z-transform preconditions this one.
+  bool same_set = m == n_lambda_prev_;
+  for (int k = 0; k < m; ++k) {
+    const int c = sel_[k];
+    const std::int64_t key = static_cast<std::int64_t>(amb_info_[amb_i_[c] - 6].sat_index) << 32 |
+                             amb_info_[amb_i_[c] - 6].slot << 16 |
+                             amb_info_[amb_r_[c] - 6].sat_index << 4 |
+                             amb_info_[amb_r_[c] - 6].slot;
+    if (same_set && lambda_prev_key_[k] != key) same_set = false;
+    lambda_prev_key_[k] = key;
+  }
+  n_lambda_prev_ = m;
   std::array<double, 2> s{};
   const LambdaResult res =
-      lambda_.solve(a_sel_.head(m), qa_.topLeftCorner(m, m), 2, cand_.topRows(m), s);
+      lambda_.solve(a_sel_.head(m), qa_.topLeftCorner(m, m), 2, cand_.topRows(m), s, same_set);
   if (!res.ok) return false;
   info_.ratio = std::min(res.ratio, 999.9);
   info_.success_rate = res.success_rate;
@@ -528,13 +626,13 @@ bool RtkStage::try_fix(int m, const Eigen::Vector3d& lin_pos) {
 
 bool RtkStage::validate_fix(int m, const Eigen::Vector3d& lin_pos) {
   // DD phase residuals with the fixed position and integers, against the phase covariance.
-  // Rows are the fixed DDs; R has the same block structure as in the update.
+  // Within one reference's block R = diag(s_i) + s_r 1 1^T, so by Sherman-Morrison
+  //   v^T R^-1 v = sum v_i^2 / s_i - (sum v_i / s_i)^2 / (1 / s_r + sum 1 / s_i),
+  // exact and O(m) instead of a dense factorisation; blocks are independent.
   const Eigen::Vector3d dx = fix_pos_ - lin_pos;
-  auto r = r_.topLeftCorner(m, m);
   auto v = v_.head(m);
   for (int k = 0; k < m; ++k) {
-    const int c = sel_[k];
-    const DoubleDifference& d = dd_[amb_dd_[c]];
+    const DoubleDifference& d = dd_[amb_dd_[sel_[k]]];
     const SingleDifference& si = sd_[d.sat];
     const SingleDifference& sr = sd_[d.ref];
     double pred = d.model_m;
@@ -542,19 +640,65 @@ bool RtkStage::validate_fix(int m, const Eigen::Vector3d& lin_pos) {
     // b is the DD integer of x_i - x_r (one wavelength per group and slot: CDMA carriers).
     pred += si.wavelength_m * b_(k);
     v(k) = d.observed_m - pred;
-    for (int l = 0; l < m; ++l) {
-      const DoubleDifference& d2 = dd_[amb_dd_[sel_[l]]];
-      r(k, l) = d2.ref == d.ref ? sr.var_phase_m2 + (k == l ? si.var_phase_m2 : 0.0) : 0.0;
-    }
   }
-  Eigen::Ref<Eigen::MatrixXd> r_ref(r);
-  Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>> llt(r_ref);
-  if (llt.info() != Eigen::Success) return false;
-  const double stat = llt.matrixL().solve(v).squaredNorm();
+  double stat = 0.0;
+  std::array<bool, kMaxAmbiguities> done{};
+  for (int k = 0; k < m; ++k) {
+    if (done[k]) continue;
+    const int ref = dd_[amb_dd_[sel_[k]]].ref;
+    const double var_r = sd_[ref].var_phase_m2;
+    if (!(var_r > 0.0)) return false;
+    double sum_v2 = 0.0, sum_v = 0.0, sum_w = 0.0;
+    for (int l = k; l < m; ++l) {
+      const DoubleDifference& d = dd_[amb_dd_[sel_[l]]];
+      if (done[l] || d.ref != ref) continue;
+      done[l] = true;
+      const double var_i = sd_[d.sat].var_phase_m2;
+      if (!(var_i > 0.0)) return false;
+      sum_v2 += v(l) * v(l) / var_i;
+      sum_v += v(l) / var_i;
+      sum_w += 1.0 / var_i;
+    }
+    stat += sum_v2 - sum_v * sum_v / (1.0 / var_r + sum_w);
+  }
   const int dof = std::max(1, m - 3);
   info_.fix_test_statistic = stat;
   info_.fix_test_threshold = chi2_quantile(dof);
-  return stat <= info_.fix_test_threshold;
+  if (stat > info_.fix_test_threshold) return false;
+  // The code DDs at the fixed position, same test on the code covariance. The phase test alone
+  // passes a fix on reflected carriers (in a canyon most of them are NLOS, and each ambiguity
+  // absorbs its path's constant excess, so the phase fits metres away from the truth); the
+  // pseudoranges carry those excess paths and an integer set that moved the position by
+  // metres leaves them far outside their noise.
+  double code_stat = 0.0;
+  int n_code = 0;
+  for (int j0 = 0; j0 < n_dd_;) {
+    const DoubleDifference& d0 = dd_[j0];
+    int j1 = j0 + 1;
+    while (j1 < n_dd_ && dd_[j1].ref == d0.ref && dd_[j1].phase == d0.phase) ++j1;
+    if (!d0.phase) {
+      const SingleDifference& sr = sd_[d0.ref];
+      double sum_v2 = 0.0, sum_v = 0.0, sum_w = 0.0;
+      for (int j = j0; j < j1; ++j) {
+        const DoubleDifference& d = dd_[j];
+        const SingleDifference& si = sd_[d.sat];
+        if (!si.code_ok || !(si.var_code_m2 > 0.0)) continue;
+        double pred = d.model_m;
+        for (int q = 0; q < 3; ++q) pred += (sr.los[q] - si.los[q]) * dx(q);
+        const double res = d.observed_m - pred;
+        sum_v2 += res * res / si.var_code_m2;
+        sum_v += res / si.var_code_m2;
+        sum_w += 1.0 / si.var_code_m2;
+        ++n_code;
+      }
+      if (sum_w > 0.0 && sr.var_code_m2 > 0.0)
+        code_stat += sum_v2 - sum_v * sum_v / (1.0 / sr.var_code_m2 + sum_w);
+    }
+    j0 = j1;
+  }
+  info_.fix_code_statistic = code_stat;
+  info_.fix_code_threshold = n_code > 3 ? chi2_quantile(n_code - 3) : 0.0;
+  return n_code <= 3 || code_stat <= info_.fix_code_threshold;
 }
 
 bool RtkStage::resolve(const Eigen::Vector3d& lin_pos) {
@@ -754,6 +898,10 @@ void RtkStage::process(const EpochContext& ctx, PositionSolution* out) {
   fill(ctx, spp_, fixed, out);
   info_.quality =
       fixed ? RtkQuality::kFixed : (info_.n_phase_dd > 0 ? RtkQuality::kFloat : RtkQuality::kDgps);
+  if (info_.n_sats < options_.min_sats) {
+    out->status = SolutionStatus::kTooFewSignals;
+    info_.quality = RtkQuality::kNone;
+  }
 }
 
 }  // namespace canyon::rtk

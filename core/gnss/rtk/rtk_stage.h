@@ -29,8 +29,9 @@
 //    the satellites one at a time, lowest elevation first (their ambiguities are the noisiest
 //    and the most multipath-prone), down to min_fix_ambiguities.
 //  - Wrong-fix protection: the fixed solution's DD phase residuals must pass a chi-square test
-//    (false alarm wrong_fix_false_alarm) on the phase covariance; a failed fix is output as
-//    float and never held.
+//    (false alarm wrong_fix_false_alarm) on the phase covariance, and its DD code residuals the
+//    same test on the code covariance (NLOS carriers fit a wrong fix; their pseudoranges do
+//    not); a failed fix is output as float and never held.
 //  - Fix-and-hold (optional): a validated fix feeds the integer DDs back as tight pseudo-
 //    measurements.
 //  - NLOS (RTK-NE): satellites excluded by the configured mask or classified NLOS by the aiding
@@ -85,6 +86,11 @@ struct RtkOptions {
   // Innovation gate (|v| / sqrt(S)); phase rows beyond it reset their ambiguity, code rows are
   // dropped.
   double innovation_gate_sigma = 5.0;
+  // Gate of the Doppler velocity update (3-D Mahalanobis distance of its innovation). Only gross
+  // outliers: in a deep canyon the filter's own velocity drifts while the WLS's is NLOS-biased,
+  // and a tight gate starves the filter of its only velocity input (simulated canyon2: 2D mean
+  // 10.1 m with 20 sigma, 13.3 m with 5).
+  double velocity_gate_sigma = 20.0;
   double ratio_threshold = 3.0;
   double min_success_rate = 0.99;
   int min_fix_ambiguities = 4;
@@ -101,6 +107,12 @@ struct RtkOptions {
   // A satellite whose ambiguity restarted fewer epochs ago than this is a phase reference only
   // when its block has no settled one (see select_references).
   int reference_min_lock_epochs = 10;
+  // Fewer satellites than this in the DDs: the epoch's position would rest on the constant-
+  // velocity prediction more than on its own data (in a deep canyon, for tens of seconds), so
+  // it is reported as no solution (the filter keeps running). 5 = 3 position unknowns plus a
+  // reference per constellation of a two-system receiver. RTKLIB likewise reports nothing
+  // when its rover code solution fails its validation.
+  int min_sats = 5;
   SlipOptions slip;
   SppOptions spp;
 
@@ -125,6 +137,8 @@ struct RtkInfo {
   bool fix_rejected = false;  // the wrong-fix test rejected an otherwise accepted fix
   double fix_test_statistic = 0.0;
   double fix_test_threshold = 0.0;
+  double fix_code_statistic = 0.0;  // the code DDs at the fixed position (same test)
+  double fix_code_threshold = 0.0;
 };
 
 class RtkStage final : public EstimatorStage {
@@ -185,6 +199,7 @@ class RtkStage final : public EstimatorStage {
   GnssTime t_prev_;
   int n_states_ = 6;
   Eigen::VectorXd x_;
+  Eigen::VectorXd x0_;  // x before this epoch's update (the innovations' linearisation)
   Eigen::MatrixXd p_;
   std::array<std::array<int, kMaxFrequencies>, kMaxSatIndex> amb_state_{};
   struct AmbInfo {
@@ -211,8 +226,10 @@ class RtkStage final : public EstimatorStage {
     std::array<int, 5> col{};
   };
   std::array<RowNz, kMaxRows> row_nz_{};
-  void sparse_hp(int rows, int n);
-  Eigen::MatrixXd h_, r_, s_, hp_;
+  // H P for rows [r0, r0 + len) into hp_, and the EKF update with those rows (one R block).
+  void sparse_hp(int r0, int len, int n);
+  bool update_block(int r0, int len, int n);
+  Eigen::MatrixXd h_, r_, s_, hp_, wt_;
   Eigen::VectorXd v_;
   // AR workspace: DD ambiguity k = x[amb_i_[k]] - x[amb_r_[k]], of SD amb_sd_[k].
   std::array<int, kMaxAmbiguities> amb_i_{}, amb_r_{}, amb_sd_{}, amb_dd_{};
@@ -223,6 +240,9 @@ class RtkStage final : public EstimatorStage {
   Eigen::Matrix3d fix_cov_ = Eigen::Matrix3d::Zero();
   int n_sel_ = 0;
   std::array<int, kMaxAmbiguities> sel_{};
+  // (sat, slot) pairs of the last LAMBDA problem, to warm-start the next one on the same set.
+  std::array<std::int64_t, kMaxAmbiguities> lambda_prev_key_{};
+  int n_lambda_prev_ = 0;
   RtkInfo info_;
   PositionSolution spp_;
   mutable std::array<double, kMaxRows + 1> chi2_cache_{};
