@@ -17,7 +17,7 @@ struct RinexObsLayout;  // column -> signal map built from the header (rinex.cc)
 
 struct RinexObsHeader {
   double version = 0.0;
-  char system = 'M';                     // file system letter (G R E C J S M)
+  char system = 'M';  // file system letter (G R E C J S M)
   // Observation types per system letter, as written in the file, mapped to RINEX 3 codes
   // ("C1C", "L2I", ...; RINEX 2 "C1"/"P2" mapped to "C1C"/"C2P" etc.). Index = system letter.
   std::array<std::vector<std::string>, 128> obs_types{};

@@ -25,7 +25,8 @@ constexpr std::array<ParamSpec<L>, 6> kOdomParams{{
     {"redeskew_m", "m", 0.0, 10.0, &L::redeskew_m, false,
      "deskew again when the registered velocity moves the scan's end by more than this"},
     {"keyframe_spacing_m", "m", 0.0, 50.0, &L::keyframe_spacing_m, false,
-     "a scan opens a new map slot after this much travel, else replaces the newest (0: always new)"},
+     "a scan opens a new map slot after this much travel, else replaces the newest (0: always "
+     "new)"},
 }};
 
 Eigen::Isometry3d make_pose(const Eigen::Matrix3d& r, const Eigen::Vector3d& t) {
@@ -191,9 +192,8 @@ ScanResult LidarOdometry::process(const ScanInput& input) {
 
   res.world_T_lidar = world_T_lidar;
   res.world_T_body = world_T_lidar * body_T_lidar_.inverse();
-  const bool new_slot =
-      scans_ == 0 || (world_T_lidar.translation() - keyframe_origin_m_).norm() >=
-                         options_.keyframe_spacing_m;
+  const bool new_slot = scans_ == 0 || (world_T_lidar.translation() - keyframe_origin_m_).norm() >=
+                                           options_.keyframe_spacing_m;
   if (new_slot) keyframe_origin_m_ = world_T_lidar.translation();
   res.map = map_.insert(obstacles_ds_, ground_ds_, world_T_lidar, !new_slot);
 

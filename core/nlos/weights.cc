@@ -68,8 +68,7 @@ double nlos_weight_per_m2(const WeightingOptions& w, NlosMode mode, NlosClass c,
 }
 
 void fill_nlos_aiding(NlosMode mode, double k_w, std::span<NlosSatResult> sats,
-                      std::span<double> weight_scale, std::span<double> correction_m,
-                      double k_c) {
+                      std::span<double> weight_scale, std::span<double> correction_m, double k_c) {
   for (NlosSatResult& r : sats) {
     r.weight_scale = nlos_weight_scale(mode, r.cls, k_w, k_c);
     r.correction_m = nlos_correction_m(mode, r.cls, r.delay_m);

@@ -139,9 +139,9 @@ TEST(LidarSwm, ReplaceNewestKeepsTheKeyframesAndTheLiveScan) {
       slot_scan.back() = k;
     } else {
       const std::size_t evicted =
-          slot_scan.size() >= 3 ? scans[static_cast<std::size_t>(slot_scan[slot_scan.size() - 3])]
-                                      .obstacles.size()
-                                : 0U;
+          slot_scan.size() >= 3
+              ? scans[static_cast<std::size_t>(slot_scan[slot_scan.size() - 3])].obstacles.size()
+              : 0U;
       EXPECT_EQ(st.evicted, evicted) << k;
       slot_scan.push_back(k);
     }

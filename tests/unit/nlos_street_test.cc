@@ -444,7 +444,7 @@ TEST(NlosWeights, PerMode) {
   EXPECT_EQ(nlos_weight_scale(M::kCrWls, C::kCnlos, kw), 1.0);
   EXPECT_EQ(nlos_weight_scale(M::kCrWls, C::kFnlos, kw), kw);
   EXPECT_EQ(nlos_weight_scale(M::kCrWls, C::kCnlos, kw, 0.4), 0.4);  // cnlos_weight_scale
-  EXPECT_EQ(nlos_weight_scale(M::kRWls, C::kCnlos, kw, 0.4), kw);     // r-wls ignores it
+  EXPECT_EQ(nlos_weight_scale(M::kRWls, C::kCnlos, kw, 0.4), kw);    // r-wls ignores it
   EXPECT_EQ(nlos_correction_m(M::kCrWls, C::kCnlos, 12.0), 12.0);
   EXPECT_TRUE(std::isnan(nlos_correction_m(M::kCrWls, C::kFnlos, 12.0)));
   EXPECT_TRUE(std::isnan(nlos_correction_m(M::kCrWls, C::kCnlos, NAN)));

@@ -2,14 +2,13 @@
 // solve --mode wls / cr-wls with the LiDAR pcap and Xsens stream -> truth and labels scoring.
 // The truth is the simulator's (analytic geometry, independent of core/lidar and core/nlos).
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <string>
-
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include "tests/unit/test_data.h"
 #include "tools/lib/eval.h"
@@ -49,8 +48,8 @@ TEST(SeedaPipeline, ShortCanyonDriveCrWlsBeatsWls) {
                              (dir / "lidar.pcap").string() + " --imu " +
                              (dir / "imu.xbus").string() + " --quiet";
   ASSERT_EQ(run(bin + " solve --mode wls --out " + (dir / "wls.pos").string() + common), 0);
-  ASSERT_EQ(run(bin + " solve --mode cr-wls --out " + (dir / "crwls.pos").string() +
-                " --sat-log " + (dir / "crwls_sats.csv").string() + common),
+  ASSERT_EQ(run(bin + " solve --mode cr-wls --out " + (dir / "crwls.pos").string() + " --sat-log " +
+                (dir / "crwls_sats.csv").string() + common),
             0);
 
   const EvalResult wls = eval_pos(dir / "wls.pos", dir / "truth.csv");

@@ -39,7 +39,8 @@ int run_nlos_eval(const NlosEvalArgs& a) {
     parts.push_back(*r);
     errs.push_back(std::move(e));
   }
-  if (parts.size() > 1) std::fputs(format_nlos_eval(merge_nlos_results(parts, errs), "all").c_str(), stdout);
+  if (parts.size() > 1)
+    std::fputs(format_nlos_eval(merge_nlos_results(parts, errs), "all").c_str(), stdout);
   return 0;
 }
 

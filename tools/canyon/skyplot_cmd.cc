@@ -131,8 +131,7 @@ int run_skyplot(const SkyplotArgs& a) {
 
   const RayMarcher marcher(&odometry.map(), cfg->nlos);
   ReflectorSearch reflector(&marcher);
-  const Eigen::Vector3d antenna =
-      antenna_in_map(cfg->nlos, sr.world_T_lidar.rotation());
+  const Eigen::Vector3d antenna = antenna_in_map(cfg->nlos, sr.world_T_lidar.rotation());
   std::array<double, kMaskBins> mask{};
   elevation_mask_deg(marcher, antenna, mask);
 
@@ -167,8 +166,8 @@ int run_skyplot(const SkyplotArgs& a) {
     mask_mean += m / kMaskBins;
   }
   SkyplotOptions so;
-  so.title = "LiDAR SWM sky mask and satellites, " + to_iso_string(*t, TimeSystem::kGpst, 0) +
-             " GPST";
+  so.title =
+      "LiDAR SWM sky mask and satellites, " + to_iso_string(*t, TimeSystem::kGpst, 0) + " GPST";
   std::ofstream out(a.out_path, std::ios::binary);
   out << render_skyplot_svg(mask, sats, so);
   out.close();

@@ -14,8 +14,8 @@
 
 #include "core/geo/geodesy.h"
 #include "core/gnss/ephemeris.h"
-#include "core/gnss/rtk/rtk_stage.h"
 #include "core/gnss/rinex.h"
+#include "core/gnss/rtk/rtk_stage.h"
 #include "core/gnss/spp.h"
 #include "drivers/io/file_reader.h"
 #include "drivers/io/rinex_files.h"
@@ -98,9 +98,9 @@ int run_rtk(const SolveArgs& args);
 // RINEX is streamed (only the epoch being solved is kept: a drive's worth of parsed epochs is
 // megabytes of memory to fault in for nothing); a UBX log comes decoded as a whole.
 struct SolveInput {
-  std::string path;  // the observation input, for the .pos header
-  std::vector<ObsEpoch> epochs;  // UBX
-  std::size_t next = 0;          // next of `epochs`
+  std::string path;                       // the observation input, for the .pos header
+  std::vector<ObsEpoch> epochs;           // UBX
+  std::size_t next = 0;                   // next of `epochs`
   std::unique_ptr<std::string> obs_text;  // RINEX: the text the reader walks
   std::optional<RinexObsReader> reader;
   NavData nav;
@@ -232,8 +232,8 @@ int run_solve(const SolveArgs& args) {
   std::unique_ptr<SeedaSolver> seeda;
   if (const auto nlos_mode = nlos_mode_from_string(args.mode);
       nlos_mode && (*nlos_mode != NlosMode::kWls || !args.lidar_path.empty())) {
-    SeedaSolverInputs in{*nlos_mode, options, args.config_path, args.lidar_path, args.imu_path,
-                         input.approx_pos_m};
+    SeedaSolverInputs in{*nlos_mode,      options,       args.config_path,
+                         args.lidar_path, args.imu_path, input.approx_pos_m};
     auto s = SeedaSolver::create(in);
     if (!s) {
       std::fprintf(stderr, "canyon solve: %s\n", s.error().message.c_str());
@@ -352,7 +352,6 @@ int run_solve(const SolveArgs& args) {
   }
   return 0;
 }
-
 
 // ---- --mode rtk ------------------------------------------------------------------------------
 // Rover + base RINEX through the RTK stage (core/gnss/rtk): each rover epoch is paired with the
@@ -690,8 +689,7 @@ void add_solve_command(CLI::App& app) {
   cmd->add_option("--out", args->out_path, "Output solution, RTKLIB .pos format")->required();
   cmd->add_option("--nmea", args->nmea_path, "Also write NMEA GGA/RMC/GSA/GST");
   cmd->add_option("--sat-log", args->sat_log_path, "Per-satellite CSV log, one row per sat/epoch");
-  cmd->add_option("--elev-mask", args->elev_mask_deg,
-                  "Elevation mask in degrees (rtk: default 15)")
+  cmd->add_option("--elev-mask", args->elev_mask_deg, "Elevation mask in degrees (rtk: default 15)")
       ->check(CLI::Range(0.0, 60.0))
       ->capture_default_str()
       ->each([args](const std::string&) { args->elev_mask_given = true; });

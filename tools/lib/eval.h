@@ -76,14 +76,14 @@ struct EvalResult {
   ErrorStats err_2d;
   ErrorStats err_3d;
   // Ambiguity resolution, from the Q column (RTKLIB's files and ours).
-  int n_fixed = 0;           // matched epochs with Q = 1
-  double fix_rate_pct = 0.0;  // 100 * n_fixed / n_evaluated (NaN when n_evaluated == 0)
-  int n_wrong_fix = 0;       // fixed epochs with a 3-D error > wrong_fix_threshold_m
+  int n_fixed = 0;                  // matched epochs with Q = 1
+  double fix_rate_pct = 0.0;        // 100 * n_fixed / n_evaluated (NaN when n_evaluated == 0)
+  int n_wrong_fix = 0;              // fixed epochs with a 3-D error > wrong_fix_threshold_m
   double wrong_fix_rate_pct = 0.0;  // 100 * n_wrong_fix / n_fixed (NaN without fixes)
   // Time to first fix: first Q = 1 epoch minus the start of the window (the window start when
   // given, else the first solution epoch); NaN when nothing is fixed.
   double ttff_s = 0.0;
-  ErrorStats err_3d_fixed;  // 3-D errors of the fixed epochs only
+  ErrorStats err_3d_fixed;         // 3-D errors of the fixed epochs only
   std::vector<EpochError> epochs;  // one per matched truth epoch, in time order
 };
 

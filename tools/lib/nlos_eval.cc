@@ -93,7 +93,8 @@ double median_of(std::vector<double> v) {
 double quantile_of(std::vector<double> v, double q) {
   if (v.empty()) return NAN;
   std::sort(v.begin(), v.end());
-  const std::size_t i = std::min(v.size() - 1, static_cast<std::size_t>(std::ceil(q * v.size())) - 1);
+  const std::size_t i =
+      std::min(v.size() - 1, static_cast<std::size_t>(std::ceil(q * v.size())) - 1);
   return v[i];
 }
 
@@ -156,7 +157,8 @@ Result<NlosEvalResult> evaluate_nlos(std::string_view labels_csv, std::string_vi
       });
   if (!r) return r.error();
   finish(&out, errs);
-  if (delay_errors_m != nullptr) delay_errors_m->insert(delay_errors_m->end(), errs.begin(), errs.end());
+  if (delay_errors_m != nullptr)
+    delay_errors_m->insert(delay_errors_m->end(), errs.begin(), errs.end());
   return out;
 }
 
