@@ -1,7 +1,10 @@
-// Sliding-window map: per-scan point slots linked into a voxel-cell hash; insert/evict in O(scan).
+// Sliding-window map: per-scan point slots linked into blocked voxel cells; insert/evict in
+// O(scan).
 #include "core/lidar/sliding_window_map.h"
 
+#include <algorithm>
 #include <array>
+#include <bit>
 #include <cmath>
 #include <limits>
 
@@ -57,15 +60,47 @@ SlidingWindowMap::SlidingWindowMap(const SlidingWindowMapOptions& options)
       slot_mask_(static_cast<std::int32_t>((std::uint64_t{1} << slot_shift_) - 1)),
       inv_cell_(1.0 / options.cell_m),
       inv_icp_(1.0 / options.icp_voxel_m),
-      cells_(1 << 16),
+      block_index_(1 << 12),
       icp_voxels_(1 << 16) {
   newest_ = slots_.size() - 1;
 }
 
-std::uint64_t SlidingWindowMap::cell_key(float x, float y, float z) const {
-  return pack_voxel(voxel_index(x, inv_cell_), voxel_index(y, inv_cell_),
-                    voxel_index(z, inv_cell_));
+SlidingWindowMap::CellRef SlidingWindowMap::find_cell(float x, float y, float z) {
+  const std::int64_t ix = voxel_index(x, inv_cell_);
+  const std::int64_t iy = voxel_index(y, inv_cell_);
+  const std::int64_t iz = voxel_index(z, inv_cell_);
+  CellRef ref;
+  ref.block_key = pack_voxel(ix >> kBlockShift, iy >> kBlockShift, iz >> kBlockShift);
+  ref.bit = static_cast<int>((ix & kBlockMask) + 4 * (iy & kBlockMask) + 16 * (iz & kBlockMask));
+  const std::int32_t* index = block_index_.find(ref.block_key);
+  if (index != nullptr) ref.block = &blocks_[static_cast<std::size_t>(*index)];
+  return ref;
 }
+
+SlidingWindowMap::CellRef SlidingWindowMap::insert_cell(float x, float y, float z) {
+  CellRef ref = find_cell(x, y, z);
+  if (ref.block != nullptr) return ref;
+  std::int32_t index;
+  if (!free_blocks_.empty()) {
+    index = free_blocks_.back();
+    free_blocks_.pop_back();
+  } else {
+    index = static_cast<std::int32_t>(blocks_.size());
+    blocks_.emplace_back();
+  }
+  block_index_.get_or_insert(ref.block_key) = index;
+  ref.block = &blocks_[static_cast<std::size_t>(index)];
+  ref.block->occupied = 0;
+  const float xyz[3] = {x, y, z};
+  for (int a = 0; a < 3; ++a) ref.block->lo[a] = ref.block->hi[a] = xyz[a];
+  return ref;
+}
+
+void SlidingWindowMap::release_block(std::uint64_t key, Block* block) {
+  free_blocks_.push_back(static_cast<std::int32_t>(block - blocks_.data()));
+  block_index_.erase(key);
+}
+
 std::uint64_t SlidingWindowMap::icp_key(float x, float y, float z) const {
   return pack_voxel(voxel_index(x, inv_icp_), voxel_index(y, inv_icp_), voxel_index(z, inv_icp_));
 }
@@ -91,21 +126,46 @@ void SlidingWindowMap::icp_add(const Eigen::Vector3f& p, int sign) {
   v->sz -= p.z();
 }
 
+std::int32_t SlidingWindowMap::allocate_chunk() {
+  if (!free_chunks_.empty()) {
+    const std::int32_t k = free_chunks_.back();
+    free_chunks_.pop_back();
+    return k;
+  }
+  chunks_.emplace_back();
+  return static_cast<std::int32_t>(chunks_.size() - 1);
+}
+
 void SlidingWindowMap::unlink(std::int32_t g) {
   MapPoint& p = point_at(g);
-  if (p.prev == kUnlinked) return;
-  const std::uint64_t key = cell_key(p.x, p.y, p.z);
-  Cell* c = cells_.find(key);
-  if (p.prev >= 0) {
-    point_at(p.prev).next = p.next;
-  } else if (c != nullptr) {
-    c->head = p.next;
+  if (p.chunk == kUnlinked) return;
+  const CellRef ref = find_cell(p.x, p.y, p.z);
+  if (ref.block != nullptr) {
+    Cell& c = ref.block->cells[ref.bit];
+    Chunk& head = chunks_[static_cast<std::size_t>(c.head)];
+    const int last = head.n - 1;
+    if (p.chunk != c.head || p.index != last) {
+      Chunk& hole = chunks_[static_cast<std::size_t>(p.chunk)];
+      hole.x[p.index] = head.x[last];
+      hole.y[p.index] = head.y[last];
+      hole.z[p.index] = head.z[last];
+      hole.owner[p.index] = head.owner[last];
+      MapPoint& moved = point_at(head.owner[last]);
+      moved.chunk = p.chunk;
+      moved.index = p.index;
+    }
+    if (--head.n == 0) {
+      free_chunks_.push_back(c.head);
+      c.head = head.next;
+    }
+    if (--c.count <= 0) {
+      ref.block->occupied &= ~(std::uint64_t{1} << ref.bit);
+      --occupied_cells_;
+      if (ref.block->occupied == 0) release_block(ref.block_key, ref.block);
+    }
   }
-  if (p.next >= 0) point_at(p.next).prev = p.prev;
-  if (c != nullptr && --c->count <= 0) cells_.erase(key);
   icp_add(Eigen::Vector3f(p.x, p.y, p.z), -1);
-  p.prev = kUnlinked;
-  p.next = -1;
+  p.chunk = kUnlinked;
   --points_;
 }
 
@@ -114,7 +174,7 @@ void SlidingWindowMap::evict(std::size_t slot, SwmInsertStats* stats) {
   if (!s.used) return;
   const std::int32_t base = static_cast<std::int32_t>(slot << slot_shift_);
   for (std::size_t i = 0; i < s.points.size(); ++i) {
-    if (s.points[i].prev == kUnlinked) continue;
+    if (s.points[i].chunk == kUnlinked) continue;
     unlink(base + static_cast<std::int32_t>(i));
     ++stats->evicted;
   }
@@ -141,7 +201,7 @@ void SlidingWindowMap::prune(std::size_t slot, SwmInsertStats* stats) {
   const std::int32_t base = static_cast<std::int32_t>(slot << slot_shift_);
   for (std::size_t i = 0; i < s.points.size(); ++i) {
     MapPoint& p = s.points[i];
-    if (p.prev == kUnlinked) continue;
+    if (p.chunk == kUnlinked) continue;
     const double d = horizontal_distance(origin_world_, p.x, p.y);
     if (d > radius) {
       unlink(base + static_cast<std::int32_t>(i));
@@ -185,6 +245,8 @@ SwmInsertStats SlidingWindowMap::insert(std::span<const Eigen::Vector3f> obstacl
   const std::size_t cap = std::size_t{1} << slot_shift_;
   const std::int32_t base = static_cast<std::int32_t>(slot << slot_shift_);
   double reach = 0.0;
+  s.lo.setConstant(INFINITY);
+  s.hi.setConstant(-INFINITY);
   for (const Eigen::Vector3f& pl : obstacles_lidar) {
     const Eigen::Vector3f pw = r * pl + t;
     if (!pw.allFinite()) continue;
@@ -198,17 +260,48 @@ SwmInsertStats SlidingWindowMap::insert(std::span<const Eigen::Vector3f> obstacl
       continue;
     }
     reach = std::max(reach, d);
+    s.lo = s.lo.cwiseMin(pw);
+    s.hi = s.hi.cwiseMax(pw);
     const auto g = base + static_cast<std::int32_t>(s.points.size());
     MapPoint mp;
     mp.x = pw.x();
     mp.y = pw.y();
     mp.z = pw.z();
-    Cell& c = cells_.get_or_insert(cell_key(mp.x, mp.y, mp.z));
-    mp.prev = -1;
-    mp.next = c.head;
+    const CellRef ref = insert_cell(mp.x, mp.y, mp.z);
+    Cell& c = ref.block->cells[ref.bit];
+    const std::uint64_t bit = std::uint64_t{1} << ref.bit;
+    const float xyz[3] = {mp.x, mp.y, mp.z};
+    if ((ref.block->occupied & bit) == 0) {
+      ref.block->occupied |= bit;
+      ++occupied_cells_;
+      c.head = -1;
+      c.count = 0;
+      for (int a = 0; a < 3; ++a) c.lo[a] = c.hi[a] = xyz[a];
+    } else {
+      for (int a = 0; a < 3; ++a) {
+        c.lo[a] = std::min(c.lo[a], xyz[a]);
+        c.hi[a] = std::max(c.hi[a], xyz[a]);
+      }
+    }
+    for (int a = 0; a < 3; ++a) {
+      ref.block->lo[a] = std::min(ref.block->lo[a], xyz[a]);
+      ref.block->hi[a] = std::max(ref.block->hi[a], xyz[a]);
+    }
+    if (c.head < 0 || chunks_[static_cast<std::size_t>(c.head)].n == kChunkPoints) {
+      const std::int32_t k = allocate_chunk();
+      chunks_[static_cast<std::size_t>(k)].next = c.head;
+      chunks_[static_cast<std::size_t>(k)].n = 0;
+      c.head = k;
+    }
+    Chunk& chunk = chunks_[static_cast<std::size_t>(c.head)];
+    const int i = chunk.n++;
+    chunk.x[i] = mp.x;
+    chunk.y[i] = mp.y;
+    chunk.z[i] = mp.z;
+    chunk.owner[i] = g;
+    mp.chunk = c.head;
+    mp.index = i;
     s.points.push_back(mp);
-    if (c.head >= 0) point_at(c.head).prev = g;
-    c.head = g;
     ++c.count;
     icp_add(pw, +1);
     ++points_;
@@ -228,10 +321,73 @@ SwmInsertStats SlidingWindowMap::insert(std::span<const Eigen::Vector3f> obstacl
     ++stats.ground_inserted;
   }
   s.reach_m = reach;
+  box_lo_.setConstant(INFINITY);
+  box_hi_.setConstant(-INFINITY);
   for (std::size_t i = 0; i < slots_.size(); ++i) {
     if (i != slot) prune(i, &stats);
+    if (slots_[i].used && slots_[i].lo.x() <= slots_[i].hi.x()) {
+      box_lo_ = box_lo_.cwiseMin(slots_[i].lo.cast<double>());
+      box_hi_ = box_hi_.cwiseMax(slots_[i].hi.cast<double>());
+    }
   }
   return stats;
+}
+
+template <typename F>
+bool SlidingWindowMap::for_cells_near(const Eigen::Vector3d& c, double radius_m, F&& f) const {
+  const double r2 = radius_m * radius_m;
+  std::int64_t lo[3], hi[3];
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = voxel_index(c[a] - radius_m, inv_cell_);
+    hi[a] = voxel_index(c[a] + radius_m, inv_cell_);
+  }
+  for (std::int64_t bz = lo[2] >> kBlockShift; bz <= hi[2] >> kBlockShift; ++bz) {
+    for (std::int64_t by = lo[1] >> kBlockShift; by <= hi[1] >> kBlockShift; ++by) {
+      for (std::int64_t bx = lo[0] >> kBlockShift; bx <= hi[0] >> kBlockShift; ++bx) {
+        const std::int32_t* index = block_index_.find(pack_voxel(bx, by, bz));
+        if (index == nullptr) continue;
+        const Block& b = blocks_[static_cast<std::size_t>(*index)];
+        double block_near2 = 0.0;
+        for (int a = 0; a < 3; ++a) {
+          const double below = b.lo[a] - c[a];
+          const double above = c[a] - b.hi[a];
+          const double v = below > 0.0 ? below : (above > 0.0 ? above : 0.0);
+          block_near2 += v * v;
+        }
+        if (block_near2 > r2) continue;
+        // The block's cells inside the sphere's bounding box.
+        const std::int64_t base[3] = {bx << kBlockShift, by << kBlockShift, bz << kBlockShift};
+        int c0[3], c1[3];
+        for (int a = 0; a < 3; ++a) {
+          c0[a] = static_cast<int>(std::max<std::int64_t>(lo[a] - base[a], 0));
+          c1[a] = static_cast<int>(std::min<std::int64_t>(hi[a] - base[a], kBlockMask));
+        }
+        const std::uint64_t xbits =
+            ((std::uint64_t{1} << (c1[0] + 1)) - 1) & ~((std::uint64_t{1} << c0[0]) - 1);
+        std::uint64_t box = 0;
+        for (int z = c0[2]; z <= c1[2]; ++z) {
+          for (int y = c0[1]; y <= c1[1]; ++y) box |= xbits << (4 * y + 16 * z);
+        }
+        for (std::uint64_t cells = b.occupied & box; cells != 0; cells &= cells - 1) {
+          const Cell& cell = b.cells[std::countr_zero(cells)];
+          // Distance to the box of the cell's points: a facade fills a thin slab of its cell,
+          // so most cells the sphere's bounding box overlaps are rejected without a walk.
+          double near2 = 0.0;
+          double far2 = 0.0;
+          for (int a = 0; a < 3; ++a) {
+            const double below = cell.lo[a] - c[a];
+            const double above = c[a] - cell.hi[a];
+            const double v = below > 0.0 ? below : (above > 0.0 ? above : 0.0);
+            near2 += v * v;
+            const double w = std::max(c[a] - cell.lo[a], cell.hi[a] - c[a]);
+            far2 += w * w;
+          }
+          if (near2 <= r2 && f(cell, far2)) return true;
+        }
+      }
+    }
+  }
+  return false;
 }
 
 int SlidingWindowMap::count_within(const Eigen::Vector3d& p_m, double radius_m,
@@ -239,30 +395,36 @@ int SlidingWindowMap::count_within(const Eigen::Vector3d& p_m, double radius_m,
   if (points_ == 0 || radius_m < 0.0) return 0;
   const Eigen::Vector3d c = p_m + origin_world_;
   const double r2 = radius_m * radius_m;
-  const std::int64_t x0 = voxel_index(c.x() - radius_m, inv_cell_);
-  const std::int64_t x1 = voxel_index(c.x() + radius_m, inv_cell_);
-  const std::int64_t y0 = voxel_index(c.y() - radius_m, inv_cell_);
-  const std::int64_t y1 = voxel_index(c.y() + radius_m, inv_cell_);
-  const std::int64_t z0 = voxel_index(c.z() - radius_m, inv_cell_);
-  const std::int64_t z1 = voxel_index(c.z() + radius_m, inv_cell_);
   int count = 0;
-  for (std::int64_t ix = x0; ix <= x1; ++ix) {
-    for (std::int64_t iy = y0; iy <= y1; ++iy) {
-      for (std::int64_t iz = z0; iz <= z1; ++iz) {
-        const Cell* cell = cells_.find(pack_voxel(ix, iy, iz));
-        if (cell == nullptr) continue;
-        for (std::int32_t g = cell->head; g >= 0;) {
-          const MapPoint& p = point_at(g);
-          const double dx = p.x - c.x();
-          const double dy = p.y - c.y();
-          const double dz = p.z - c.z();
-          if (dx * dx + dy * dy + dz * dz <= r2 && ++count >= stop_after) return count;
-          g = p.next;
-        }
-      }
+  const bool stopped = for_cells_near(c, radius_m, [&](const Cell& cell, double far2) {
+    if (far2 <= r2) {  // the whole box inside the sphere: every point of the cell counts
+      count += cell.count;
+      return count >= stop_after;
     }
-  }
-  return count;
+    for (std::int32_t k = cell.head; k >= 0;) {
+      const Chunk& chunk = chunks_[static_cast<std::size_t>(k)];
+      for (int i = 0; i < chunk.n; ++i) {
+        const double dx = chunk.x[i] - c.x();
+        const double dy = chunk.y[i] - c.y();
+        const double dz = chunk.z[i] - c.z();
+        if (dx * dx + dy * dy + dz * dz <= r2 && ++count >= stop_after) return true;
+      }
+      k = chunk.next;
+    }
+    return false;
+  });
+  return stopped ? stop_after : count;
+}
+
+bool SlidingWindowMap::maybe_occupied(const Eigen::Vector3d& p_m, double radius_m) const {
+  if (points_ == 0 || radius_m < 0.0) return false;
+  return for_cells_near(p_m + origin_world_, radius_m, [](const Cell&, double) { return true; });
+}
+
+bool SlidingWindowMap::bounds(Eigen::Vector3d* lo_m, Eigen::Vector3d* hi_m) const {
+  *lo_m = box_lo_ - origin_world_;
+  *hi_m = box_hi_ - origin_world_;
+  return true;  // an empty map gives an empty box: no ray is marched
 }
 
 void SlidingWindowMap::icp_targets(std::vector<Eigen::Vector3f>* out) const {
@@ -279,7 +441,7 @@ void SlidingWindowMap::copy_points(std::vector<Eigen::Vector3f>* out) const {
   for (const Slot& s : slots_) {
     if (!s.used) continue;
     for (const MapPoint& p : s.points) {
-      if (p.prev != kUnlinked) out->emplace_back(p.x, p.y, p.z);
+      if (p.chunk != kUnlinked) out->emplace_back(p.x, p.y, p.z);
     }
   }
 }
@@ -290,7 +452,14 @@ void SlidingWindowMap::clear() {
     s.ground.clear();
     s.used = false;
   }
-  cells_.clear();
+  block_index_.clear();
+  blocks_.clear();
+  free_blocks_.clear();
+  chunks_.clear();
+  free_chunks_.clear();
+  occupied_cells_ = 0;
+  box_lo_.setConstant(INFINITY);
+  box_hi_.setConstant(-INFINITY);
   icp_voxels_.clear();
   scans_ = 0;
   points_ = 0;

@@ -4,6 +4,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <cmath>
 #include <cstdint>
 #include <span>
 #include <string>
@@ -22,8 +23,10 @@ struct SlidingWindowMapOptions {
   // canyon1 simulation: recall 0.04 with 10 consecutive scans, 0.56 with 40 x 2 m keyframes),
   // while the drift over the window stays bounded.
   double window_scans = 40;  // integer
-  // Occupancy cell: count_within visits the cells its sphere overlaps, so a cell near the NLOS
-  // search radius keeps that to 8-27 lookups.
+  // Occupancy cell. Cells are grouped 4 x 4 x 4 into blocks with an occupancy bit mask, so a
+  // query looks up the few blocks its sphere overlaps and visits only occupied cells near it;
+  // a cell near the NLOS search radius keeps that to 1-8 block lookups for the fine test and
+  // 8-27 for the marcher's 4 x radius empty-space test.
   double cell_m = 1.0;
   // Seed: only objects within ~250 m of the receiver cause NLOS; farther points are dropped.
   double sliding_radius_m = 250.0;
@@ -64,11 +67,14 @@ class SlidingWindowMap final : public OccupancyQuery {
 
   int count_within(const Eigen::Vector3d& p_m, double radius_m, int stop_after) const override;
   std::size_t size() const override { return points_; }
+  // Any cell whose point box is within radius_m (no point is visited).
+  bool maybe_occupied(const Eigen::Vector3d& p_m, double radius_m) const override;
+  bool bounds(Eigen::Vector3d* lo_m, Eigen::Vector3d* hi_m) const override;
 
   // The newest LiDAR centre in the world frame (the query origin).
   const Eigen::Vector3d& origin_world() const { return origin_world_; }
   std::size_t scans() const { return scans_; }
-  std::size_t cells() const { return cells_.size(); }
+  std::size_t cells() const { return occupied_cells_; }
   const SlidingWindowMapOptions& options() const { return options_; }
 
   // ICP target: one centroid per occupied ICP voxel (obstacles and ground), world frame.
@@ -79,16 +85,48 @@ class SlidingWindowMap final : public OccupancyQuery {
   void clear();
 
  private:
+  // A point as its slot keeps it (for eviction and pruning); the copy queries read sits in a
+  // chunk of its cell.
   struct MapPoint {
     float x = 0.0F;
     float y = 0.0F;
     float z = 0.0F;
-    std::int32_t prev = -1;  // neighbours in the cell list; kUnlinked when pruned
-    std::int32_t next = -1;
+    std::int32_t chunk = -1;  // kUnlinked once evicted or pruned
+    std::int32_t index = 0;   // position in that chunk
   };
+  // Cell points are stored kChunkPoints at a time in contiguous chunks (structure of arrays),
+  // so a query walks a few cache lines per cell instead of chasing one pointer per point
+  // through the scans' slots. The head chunk is the only partly filled one: inserts fill it,
+  // a removal moves its last point into the hole.
+  static constexpr int kChunkPoints = 8;
+  struct Chunk {
+    float x[kChunkPoints];
+    float y[kChunkPoints];
+    float z[kChunkPoints];
+    std::int32_t owner[kChunkPoints];  // global point id (slot << slot_shift_ | index)
+    std::int32_t next = -1;
+    std::int32_t n = 0;
+  };
+  // lo/hi bound the cell's points (grown on insert, reset when the cell empties: conservative
+  // after evictions, which only costs pruning).
   struct Cell {
-    std::int32_t head = -1;
+    std::int32_t head = -1;  // chunk
     std::int32_t count = 0;
+    float lo[3] = {0.0F, 0.0F, 0.0F};
+    float hi[3] = {0.0F, 0.0F, 0.0F};
+  };
+  static constexpr int kBlockShift = 2;  // 4 cells per block edge
+  static constexpr std::int64_t kBlockMask = (1 << kBlockShift) - 1;
+  struct Block {
+    std::uint64_t occupied = 0;        // bit (x + 4 y + 16 z): cell holds points
+    float lo[3] = {0.0F, 0.0F, 0.0F};  // box of the cells' boxes (grown, reset when allocated)
+    float hi[3] = {0.0F, 0.0F, 0.0F};
+    Cell cells[64];
+  };
+  struct CellRef {
+    Block* block = nullptr;
+    int bit = 0;
+    std::uint64_t block_key = 0;
   };
   struct IcpVoxel {
     double sx = 0.0;
@@ -101,11 +139,21 @@ class SlidingWindowMap final : public OccupancyQuery {
     std::vector<Eigen::Vector3f> ground;  // world frame
     Eigen::Vector3d centre = Eigen::Vector3d::Zero();
     double reach_m = 0.0;  // largest horizontal distance of a kept point from centre
+    Eigen::Vector3f lo = Eigen::Vector3f::Zero();  // box of the obstacle points as inserted
+    Eigen::Vector3f hi = Eigen::Vector3f::Zero();
     bool used = false;
   };
   static constexpr std::int32_t kUnlinked = -2;
 
-  std::uint64_t cell_key(float x, float y, float z) const;
+  CellRef find_cell(float x, float y, float z);
+  CellRef insert_cell(float x, float y, float z);
+  void release_block(std::uint64_t key, Block* block);
+  std::int32_t allocate_chunk();
+  // Calls f(cell, near2, far2) for every occupied cell whose point box is within radius_m of
+  // c (world frame; near2/far2: squared distance to the box's nearest and farthest point) until
+  // f returns true; true if it did.
+  template <typename F>
+  bool for_cells_near(const Eigen::Vector3d& c, double radius_m, F&& f) const;
   std::uint64_t icp_key(float x, float y, float z) const;
   MapPoint& point_at(std::int32_t g) {
     return slots_[static_cast<std::size_t>(g) >> slot_shift_].points[g & slot_mask_];
@@ -127,9 +175,19 @@ class SlidingWindowMap final : public OccupancyQuery {
   std::int32_t slot_mask_ = 0;
   double inv_cell_ = 1.0;
   double inv_icp_ = 1.0;
-  VoxelTable<Cell> cells_;
+  // Block key -> index into blocks_ (a pool: freed blocks are reused, so the pool only grows
+  // while the map warms up).
+  VoxelTable<std::int32_t> block_index_;
+  std::vector<Block> blocks_;
+  std::vector<std::int32_t> free_blocks_;
+  std::vector<Chunk> chunks_;  // pool, like blocks_
+  std::vector<std::int32_t> free_chunks_;
+  std::size_t occupied_cells_ = 0;
   VoxelTable<IcpVoxel> icp_voxels_;
   Eigen::Vector3d origin_world_ = Eigen::Vector3d::Zero();
+  // Union of the used slots' boxes (world frame), refreshed per insert; empty when lo > hi.
+  Eigen::Vector3d box_lo_ = Eigen::Vector3d::Constant(INFINITY);
+  Eigen::Vector3d box_hi_ = Eigen::Vector3d::Constant(-INFINITY);
 };
 
 }  // namespace canyon

@@ -41,15 +41,57 @@ RayResult RayMarcher::march_plain(const Eigen::Vector3d& origin_m, const Eigen::
   return r;
 }
 
+namespace {
+// Parameter interval [t0, t1] of the ray origin + t dir inside the box [lo, hi]; false if none.
+bool ray_box(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, const Eigen::Vector3d& lo,
+             const Eigen::Vector3d& hi, double* t0, double* t1) {
+  double a = -INFINITY, b = INFINITY;
+  for (int i = 0; i < 3; ++i) {
+    if (std::abs(dir[i]) < 1e-12) {
+      if (origin[i] < lo[i] || origin[i] > hi[i]) return false;
+      continue;
+    }
+    const double u = (lo[i] - origin[i]) / dir[i];
+    const double v = (hi[i] - origin[i]) / dir[i];
+    a = std::max(a, std::min(u, v));
+    b = std::min(b, std::max(u, v));
+  }
+  *t0 = a;
+  *t1 = b;
+  return a <= b;
+}
+}  // namespace
+
 void RayMarcher::advance_to(const Eigen::Vector3d& origin_m, const Eigen::Vector3d& dir, int k_max,
                             State* st) const {
   const double dd = options_.step_m;
   const double skip_radius_m = kSkipFactor * options_.search_radius_m;
-  while (st->k <= k_max) {
+  // Search points whose neighbourhood cannot reach the map's box have N = 0: the march only
+  // visits the stretch of the ray within a search radius of the box (same k as the plain
+  // march, fewer queries; the margin covers the float -> double rounding of the box).
+  int k_last = k_max;
+  Eigen::Vector3d lo, hi;
+  if (map_->bounds(&lo, &hi)) {
+    const Eigen::Vector3d pad = Eigen::Vector3d::Constant(options_.search_radius_m + 1e-3);
+    double t0 = 0.0, t1 = 0.0;
+    if (!ray_box(origin_m, dir, lo - pad, hi + pad, &t0, &t1)) {
+      k_last = 0;
+    } else {
+      const int k_first = static_cast<int>(std::ceil(std::max(t0, 0.0) / dd));
+      if (st->k < k_first) {
+        st->k = k_first;
+        st->fine_left = 0;
+      }
+      k_last = std::min<double>(k_max, std::floor(t1 / dd)) < 0.0
+                   ? 0
+                   : static_cast<int>(std::min<double>(k_max, std::floor(t1 / dd)));
+    }
+  }
+  while (st->k <= k_last) {
     const Eigen::Vector3d p = origin_m + (st->k * dd) * dir;
     if (st->fine_left == 0 && skip_samples_ > 0) {
       ++st->queries;
-      if (map_->count_within(p, skip_radius_m, 1) == 0) {
+      if (!map_->maybe_occupied(p, skip_radius_m)) {
         st->k += skip_samples_ + 1;
         continue;
       }
@@ -66,6 +108,8 @@ void RayMarcher::advance_to(const Eigen::Vector3d& origin_m, const Eigen::Vector
     if (st->fine_left > 0) --st->fine_left;
     ++st->k;
   }
+  // Nothing up to k_max (the rest of the ray is outside the box's reach).
+  st->k = std::max(st->k, k_max + 1);
 }
 
 void RayMarcher::advance(const Eigen::Vector3d& origin_m, const Eigen::Vector3d& dir,

@@ -39,6 +39,15 @@ class ShiftedOccupancy final : public OccupancyQuery {
     return map_->count_within(p_m + shift_m_, radius_m, stop_after);
   }
   std::size_t size() const override { return map_->size(); }
+  bool maybe_occupied(const Eigen::Vector3d& p_m, double radius_m) const override {
+    return map_->maybe_occupied(p_m + shift_m_, radius_m);
+  }
+  bool bounds(Eigen::Vector3d* lo_m, Eigen::Vector3d* hi_m) const override {
+    if (!map_->bounds(lo_m, hi_m)) return false;
+    *lo_m -= shift_m_;
+    *hi_m -= shift_m_;
+    return true;
+  }
 
  private:
   const OccupancyQuery* map_ = nullptr;

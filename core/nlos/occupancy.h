@@ -15,6 +15,14 @@ class OccupancyQuery {
   // needs to know whether N_k > N_thres).
   virtual int count_within(const Eigen::Vector3d& p_m, double radius_m, int stop_after) const = 0;
   virtual std::size_t size() const = 0;
+  // Conservative emptiness test for empty-space skipping: false only when no map point is
+  // within radius_m of p_m (true may be answered for a sphere that is in fact empty).
+  virtual bool maybe_occupied(const Eigen::Vector3d& p_m, double radius_m) const {
+    return count_within(p_m, radius_m, 1) > 0;
+  }
+  // A box (query frame) holding every map point, so rays are only marched where they are
+  // within a search radius of it; false when the map has no such bound (march everywhere).
+  virtual bool bounds(Eigen::Vector3d* /*lo_m*/, Eigen::Vector3d* /*hi_m*/) const { return false; }
 };
 
 }  // namespace canyon

@@ -1,6 +1,5 @@
-// NLOS detection + reflector correction for 40 satellites on a ~1 M-point street map, with a
-// two-level voxel hash as the OccupancyQuery (the LiDAR sliding-window map stands behind the
-// same interface in the daemon).
+// NLOS detection + reflector correction for 40 satellites on the LiDAR sliding-window map: a
+// ~1 M-point street map (the target size) and the map a simulated canyon-1 drive builds.
 #include <benchmark/benchmark.h>
 
 #include <Eigen/Core>
@@ -10,181 +9,24 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <memory>
 #include <numbers>
 #include <random>
 #include <vector>
 
+#include "core/lidar/lidar_odometry.h"
+#include "core/lidar/sliding_window_map.h"
 #include "core/nlos/detect.h"
 #include "core/nlos/nlos_options.h"
 #include "core/nlos/occupancy.h"
 #include "core/nlos/reflect.h"
+#include "tools/bench/street_drive.h"
 
 namespace {
 
 using canyon::OccupancyQuery;
 
-// Points sorted by 2 m cell; cells grouped in 4 x 4 x 4 blocks (8 m), each block a hash entry with
-// a 64-bit occupancy mask and a dense table of its cells' point ranges. A query looks up the blocks
-// its sphere's bounding box overlaps, masks the occupied cells inside the box, drops those whose
-// box is farther than the radius, and counts points (stopping at stop_after).
-class VoxelHashMap final : public OccupancyQuery {
- public:
-  explicit VoxelHashMap(std::vector<Eigen::Vector3f> pts) {
-    struct Keyed {
-      std::uint64_t block;
-      int cell;  // 0..63 inside the block
-      Eigen::Vector3f p;
-    };
-    std::vector<Keyed> k;
-    k.reserve(pts.size());
-    for (const auto& p : pts) {
-      const int cx = cell_index(p.x()), cy = cell_index(p.y()), cz = cell_index(p.z());
-      k.push_back({pack(block_of(cx), block_of(cy), block_of(cz)),
-                   (cx & 3) + 4 * (cy & 3) + 16 * (cz & 3), p});
-    }
-    std::sort(k.begin(), k.end(), [](const Keyed& a, const Keyed& b) {
-      return a.block != b.block ? a.block < b.block : a.cell < b.cell;
-    });
-    points_.reserve(k.size());
-    for (std::size_t i = 0; i < k.size(); ++i) {
-      if (i == 0 || k[i].block != k[i - 1].block) {
-        Block b;
-        b.key = k[i].block;
-        const Eigen::Vector3f& p = k[i].p;
-        b.lo = Eigen::Vector3f(block_of(cell_index(p.x())) * 4 * kCell,
-                               block_of(cell_index(p.y())) * 4 * kCell,
-                               block_of(cell_index(p.z())) * 4 * kCell);
-        blocks_.push_back(b);
-      }
-      Block& b = blocks_.back();
-      const int c = k[i].cell;
-      if ((b.occ >> c & 1) == 0) {
-        b.occ |= std::uint64_t{1} << c;
-        b.first[c] = static_cast<std::uint32_t>(points_.size());
-        b.box_lo[c] = k[i].p;
-        b.box_hi[c] = k[i].p;
-      }
-      ++b.count[c];
-      b.box_lo[c] = b.box_lo[c].cwiseMin(k[i].p);
-      b.box_hi[c] = b.box_hi[c].cwiseMax(k[i].p);
-      points_.push_back(k[i].p);
-    }
-    std::size_t cap = 1;
-    while (cap < 2 * blocks_.size()) cap <<= 1;
-    table_.assign(cap, -1);
-    mask_ = cap - 1;
-    for (std::size_t b = 0; b < blocks_.size(); ++b) {
-      std::size_t h = mix(blocks_[b].key) & mask_;
-      while (table_[h] >= 0) h = (h + 1) & mask_;
-      table_[h] = static_cast<std::int32_t>(b);
-    }
-  }
-
-  int count_within(const Eigen::Vector3d& p, double radius_m, int stop_after) const override {
-    const float r = static_cast<float>(radius_m), r2 = r * r;
-    const Eigen::Vector3f q = p.cast<float>();
-    int c0[3], c1[3];
-    for (int a = 0; a < 3; ++a) {
-      c0[a] = cell_index(q[a] - r);
-      c1[a] = cell_index(q[a] + r);
-    }
-    int n = 0;
-    for (int bz = block_of(c0[2]); bz <= block_of(c1[2]); ++bz) {
-      for (int by = block_of(c0[1]); by <= block_of(c1[1]); ++by) {
-        for (int bx = block_of(c0[0]); bx <= block_of(c1[0]); ++bx) {
-          const Block* b = find(pack(bx, by, bz));
-          if (b == nullptr) continue;
-          // Cells of this block inside the bounding box.
-          const int x0 = std::max(c0[0] - 4 * bx, 0), x1 = std::min(c1[0] - 4 * bx, 3);
-          const int y0 = std::max(c0[1] - 4 * by, 0), y1 = std::min(c1[1] - 4 * by, 3);
-          const int z0 = std::max(c0[2] - 4 * bz, 0), z1 = std::min(c1[2] - 4 * bz, 3);
-          const std::uint64_t xbits = ((1u << (x1 + 1)) - 1) & ~((1u << x0) - 1);
-          std::uint64_t box = 0;
-          for (int z = z0; z <= z1; ++z) {
-            for (int y = y0; y <= y1; ++y) box |= xbits << (4 * y + 16 * z);
-          }
-          std::uint64_t cells = b->occ & box;
-          while (cells != 0) {
-            const int c = __builtin_ctzll(cells);
-            cells &= cells - 1;
-            // Distance to the bounding box of the cell's points (tight: a facade's points
-            // fill a thin slab of their cell).
-            const Eigen::Vector3f& lo = b->box_lo[c];
-            const Eigen::Vector3f& hi = b->box_hi[c];
-            float d2 = 0.0f;
-            for (int a = 0; a < 3; ++a) {
-              const float v = q[a] < lo[a] ? lo[a] - q[a] : (q[a] > hi[a] ? q[a] - hi[a] : 0.0f);
-              d2 += v * v;
-            }
-            if (d2 > r2) continue;
-            const std::uint32_t end = b->first[c] + b->count[c];
-            for (std::uint32_t i = b->first[c]; i < end; ++i) {
-              if ((points_[i] - q).squaredNorm() <= r2 && ++n >= stop_after) return n;
-            }
-          }
-        }
-      }
-    }
-    return n;
-  }
-  std::size_t size() const override { return points_.size(); }
-
- private:
-  static constexpr float kCell = 2.0f;
-  struct Block {
-    std::uint64_t key = 0;
-    std::uint64_t occ = 0;
-    Eigen::Vector3f lo = Eigen::Vector3f::Zero();
-    std::array<std::uint32_t, 64> first{};
-    std::array<std::uint32_t, 64> count{};
-    std::array<Eigen::Vector3f, 64> box_lo{};
-    std::array<Eigen::Vector3f, 64> box_hi{};
-  };
-  static int cell_index(float v) { return static_cast<int>(std::floor(v / kCell)); }
-  static int block_of(int c) { return c >> 2; }  // arithmetic shift: floor division by 4
-  static std::uint64_t pack(int x, int y, int z) {
-    constexpr std::int64_t kOff = 1 << 20, kMask = (1 << 21) - 1;
-    return (static_cast<std::uint64_t>((x + kOff) & kMask) << 42) |
-           (static_cast<std::uint64_t>((y + kOff) & kMask) << 21) |
-           static_cast<std::uint64_t>((z + kOff) & kMask);
-  }
-  static std::uint64_t mix(std::uint64_t k) {
-    k ^= k >> 30;
-    k *= 0xbf58476d1ce4e5b9ULL;
-    k ^= k >> 27;
-    k *= 0x94d049bb133111ebULL;
-    return k ^ (k >> 31);
-  }
-  const Block* find(std::uint64_t key) const {
-    std::size_t h = mix(key) & mask_;
-    while (table_[h] >= 0) {
-      const Block& b = blocks_[static_cast<std::size_t>(table_[h])];
-      if (b.key == key) return &b;
-      h = (h + 1) & mask_;
-    }
-    return nullptr;
-  }
-  std::vector<Eigen::Vector3f> points_;
-  std::vector<Block> blocks_;
-  std::vector<std::int32_t> table_;
-  std::size_t mask_ = 0;
-};
-
-// Exactness check of the hash against brute force on random queries (run once at start-up).
-bool hash_matches_brute_force(const VoxelHashMap& map, const std::vector<Eigen::Vector3f>& pts) {
-  std::mt19937 rng(3);
-  std::uniform_real_distribution<float> x(-12.0f, 12.0f), y(-40.0f, 40.0f), z(-2.0f, 35.0f);
-  for (int i = 0; i < 200; ++i) {
-    const Eigen::Vector3d q(x(rng), y(rng), z(rng));
-    for (double r : {1.0, 4.0}) {
-      int brute = 0;
-      for (const auto& p : pts)
-        brute += (p - q.cast<float>()).squaredNorm() <= static_cast<float>(r * r);
-      if (map.count_within(q, r, 1 << 30) != brute) return false;
-    }
-  }
-  return true;
-}
+constexpr int kScans = 40;
 
 // A street 20 m wide between 35 m facades (300 m long), two double-decker buses and a tree,
 // sampled at 0.15 m with 3 cm jitter: ~1 M points, about what a 0.15-0.2 m voxel-filtered
@@ -232,12 +74,42 @@ std::vector<SatDir> forty_satellites() {
   return out;
 }
 
-const VoxelHashMap& shared_map() {
-  static const VoxelHashMap map = [] {
-    std::vector<Eigen::Vector3f> pts = street_points();
-    VoxelHashMap m(pts);
-    if (!hash_matches_brute_force(m, pts)) {
-      std::fprintf(stderr, "bench_nlos: voxel hash disagrees with brute force\n");
+// Exactness check of the map against brute force on random queries (run once at start-up).
+bool map_matches_brute_force(const canyon::SlidingWindowMap& map,
+                             const std::vector<Eigen::Vector3f>& pts) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> x(-12.0f, 12.0f), y(-40.0f, 40.0f), z(-2.0f, 35.0f);
+  for (int i = 0; i < 200; ++i) {
+    const Eigen::Vector3d q(x(rng), y(rng), z(rng));
+    for (double r : {1.0, 4.0}) {
+      int brute = 0;
+      for (const auto& p : pts)
+        brute += (p - q.cast<float>()).squaredNorm() <= static_cast<float>(r * r);
+      if (map.count_within(q, r, 1 << 30) != brute) return false;
+    }
+  }
+  return true;
+}
+
+// The points as N_sw = 40 scans of a sliding-window map (every 40th point in one scan, so a
+// cell's points come from all slots, as with a moving LiDAR), checked once against brute force.
+const canyon::SlidingWindowMap& shared_map() {
+  static const canyon::SlidingWindowMap map = [] {
+    const std::vector<Eigen::Vector3f> pts = street_points();
+    canyon::SlidingWindowMapOptions o;
+    o.window_scans = kScans;
+    o.max_points_per_scan = 1 << 16;
+    canyon::SlidingWindowMap m(o);
+    std::vector<Eigen::Vector3f> scan;
+    for (int k = 0; k < kScans; ++k) {
+      scan.clear();
+      for (std::size_t i = static_cast<std::size_t>(k); i < pts.size(); i += kScans) {
+        scan.push_back(pts[i]);
+      }
+      m.insert(scan, {}, Eigen::Isometry3d::Identity());
+    }
+    if (m.size() != pts.size() || !map_matches_brute_force(m, pts)) {
+      std::fprintf(stderr, "bench_nlos: sliding-window map disagrees with brute force\n");
       std::abort();
     }
     return m;
@@ -245,42 +117,92 @@ const VoxelHashMap& shared_map() {
   return map;
 }
 
-// state.range(0): azimuth resolution in tenths of a degree.
+// The map a drive through the seed's canyon 1 leaves: default LiDAR odometry (voxel filter,
+// ground removal, ICP, 40 keyframes 2 m apart) over 12 s of simulated HDL-32E scans.
+struct DriveMap {
+  std::unique_ptr<canyon::LidarOdometry> odometry;
+  Eigen::Vector3d antenna_m = Eigen::Vector3d::Zero();
+};
+const DriveMap& drive_map() {
+  static const DriveMap d = [] {
+    const canyon::bench::StreetDrive drive = canyon::bench::make_street_drive(120);
+    DriveMap out;
+    canyon::LidarOdometryOptions o;
+    out.odometry = std::make_unique<canyon::LidarOdometry>(o, drive.traj.body_T_lidar);
+    Eigen::Matrix3d enu_from_lidar = Eigen::Matrix3d::Identity();
+    for (const auto& s : drive.scans) {
+      canyon::ScanInput in;
+      in.cloud = &s.cloud;
+      in.attitude = drive.attitude;
+      const canyon::ScanResult r = out.odometry->process(in);
+      enu_from_lidar = r.world_T_lidar.linear();
+    }
+    out.antenna_m = canyon::antenna_in_map(canyon::NlosOptions{}, enu_from_lidar);
+    return out;
+  }();
+  return d;
+}
+
+struct EpochCounts {
+  int nlos = 0, cnlos = 0;
+  long long queries = 0, ring = 0;
+};
+
+EpochCounts detect_and_correct(const canyon::RayMarcher& marcher, canyon::ReflectorSearch* search,
+                               const std::vector<SatDir>& sats, const Eigen::Vector3d& antenna) {
+  EpochCounts c;
+  for (const SatDir& s : sats) {
+    const canyon::RayResult r = marcher.march(antenna, canyon::enu_direction(s.az_rad, s.el_rad));
+    c.queries += r.queries;
+    if (!r.blocked) continue;
+    ++c.nlos;
+    const canyon::Reflection refl = search->search(antenna, s.az_rad, s.el_rad);
+    c.queries += refl.queries;
+    c.ring += refl.ring_queries;
+    if (refl.found) ++c.cnlos;
+    benchmark::DoNotOptimize(refl.excess_m);
+  }
+  return c;
+}
+
+void report(benchmark::State& state, const OccupancyQuery& map, const EpochCounts& c) {
+  state.counters["points"] = static_cast<double>(map.size());
+  state.counters["nlos"] = c.nlos;
+  state.counters["cnlos"] = c.cnlos;
+  state.counters["queries"] = static_cast<double>(c.queries);
+  state.counters["ring_queries"] = static_cast<double>(c.ring);
+}
+
+// One epoch (40 satellites: detection, and the reflector search for each NLOS one) on the
+// 1 M-point map. state.range(0): azimuth resolution in tenths of a degree (default 2 deg).
 void BM_NlosDetectAndCorrect40(benchmark::State& state) {
-  const VoxelHashMap& map = shared_map();
+  const canyon::SlidingWindowMap& map = shared_map();
   canyon::NlosOptions options;
   options.azimuth_resolution_deg = static_cast<double>(state.range(0)) / 10.0;
   canyon::RayMarcher marcher(&map, options);
   canyon::ReflectorSearch search(&marcher);
   const std::vector<SatDir> sats = forty_satellites();
-  const Eigen::Vector3d antenna = Eigen::Vector3d::Zero();
-  int nlos = 0, cnlos = 0;
-  long long queries = 0, ring = 0;
-  for (auto _ : state) {
-    nlos = cnlos = 0;
-    queries = ring = 0;
-    for (const SatDir& s : sats) {
-      const canyon::RayResult r = marcher.march(antenna, canyon::enu_direction(s.az_rad, s.el_rad));
-      queries += r.queries;
-      if (!r.blocked) continue;
-      ++nlos;
-      const canyon::Reflection refl = search.search(antenna, s.az_rad, s.el_rad);
-      queries += refl.queries;
-      ring += refl.ring_queries;
-      if (refl.found) ++cnlos;
-      benchmark::DoNotOptimize(refl.excess_m);
-    }
-  }
-  state.counters["points"] = static_cast<double>(map.size());
-  state.counters["nlos"] = nlos;
-  state.counters["cnlos"] = cnlos;
-  state.counters["queries"] = static_cast<double>(queries);
-  state.counters["ring_queries"] = static_cast<double>(ring);
+  EpochCounts c;
+  for (auto _ : state) c = detect_and_correct(marcher, &search, sats, Eigen::Vector3d::Zero());
+  report(state, map, c);
 }
 BENCHMARK(BM_NlosDetectAndCorrect40)->Arg(10)->Arg(20)->Unit(benchmark::kMillisecond);
 
+// The same epoch on the map of the simulated drive, from the antenna at the newest scan.
+void BM_NlosDetectAndCorrect40Drive(benchmark::State& state) {
+  const DriveMap& d = drive_map();
+  const canyon::NlosOptions options;
+  canyon::RayMarcher marcher(&d.odometry->map(), options);
+  canyon::ReflectorSearch search(&marcher);
+  const std::vector<SatDir> sats = forty_satellites();
+  EpochCounts c;
+  for (auto _ : state) c = detect_and_correct(marcher, &search, sats, d.antenna_m);
+  report(state, d.odometry->map(), c);
+}
+BENCHMARK(BM_NlosDetectAndCorrect40Drive)->Unit(benchmark::kMillisecond);
+
 void BM_NlosDetectOnly40(benchmark::State& state) {
-  const VoxelHashMap& map = shared_map();
+  const canyon::SlidingWindowMap& map = shared_map();
   canyon::RayMarcher marcher(&map, canyon::NlosOptions{});
   const std::vector<SatDir> sats = forty_satellites();
   for (auto _ : state) {
@@ -295,7 +217,7 @@ void BM_NlosDetectOnly40(benchmark::State& state) {
 BENCHMARK(BM_NlosDetectOnly40)->Unit(benchmark::kMicrosecond);
 
 void BM_ElevationMask360(benchmark::State& state) {
-  const VoxelHashMap& map = shared_map();
+  const canyon::SlidingWindowMap& map = shared_map();
   canyon::RayMarcher marcher(&map, canyon::NlosOptions{});
   std::array<double, canyon::kMaskBins> mask{};
   for (auto _ : state) {
