@@ -31,11 +31,6 @@ target_link_libraries(canyon_dds_types PRIVATE canyon_idl_generated PUBLIC Cyclo
 target_include_directories(canyon_dds_types PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(canyon_daemon PUBLIC canyon_dds_types)
 
-# `canyon listen` and `canyon candump-decode` (tools/canyon) use the DDS and CAN modules here;
-# tools/ is configured after daemon/, so that link waits for the end of the top directory.
-cmake_language(DEFER DIRECTORY ${PROJECT_SOURCE_DIR}
-               CALL target_link_libraries canyon PRIVATE canyon_daemon)
-
 # Install: binary, systemd unit (ExecStart rewritten to the install path), sysusers entry and
 # example configuration (config/CMakeLists.txt). The unit's paths are fixed at configure time:
 # package with -DCMAKE_INSTALL_PREFIX=/usr (binary /usr/sbin/canyond, config /etc/canyon).

@@ -10,8 +10,16 @@ target_link_libraries(canyon_tools_lib PRIVATE yaml-cpp)
 add_subdirectory(sim)
 
 file(GLOB canyon_cli_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/canyon/*.cc)
+list(FILTER canyon_cli_sources EXCLUDE REGEX "/listen_(cmd|main)\\.cc$")
 add_executable(canyon ${canyon_cli_sources})
-target_link_libraries(canyon PRIVATE canyon_tools_lib canyon_sim CLI11::CLI11)
+# candump-decode uses daemon/'s CAN modules. `canyon listen` runs canyon-listen, the one command
+# that needs Cyclone DDS, so with --as-needed the tool loads neither DDS (and its iceoryx, TLS)
+# nor libsystemd: 12 shared libraries instead of 25 at every start.
+target_link_libraries(canyon PRIVATE canyon_tools_lib canyon_sim canyon_daemon CLI11::CLI11)
+target_link_options(canyon PRIVATE LINKER:--as-needed)
+add_executable(canyon-listen canyon/listen_main.cc canyon/listen_cmd.cc)
+target_link_libraries(canyon-listen PRIVATE canyon_daemon canyon_tools_lib CLI11::CLI11)
+install(TARGETS canyon canyon-listen RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
 if(CANYON_BUILD_BENCH)
   add_subdirectory(bench)
