@@ -10,6 +10,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "core/geo/geodesy.h"
@@ -189,6 +190,28 @@ bool read_solve_input(const SolveArgs& args, SolveInput* in) {
   return true;
 }
 
+// The output files of a solve (--out, and --nmea / --sat-log when given), opened before any
+// work so that a bad path fails at once.
+struct SolveOutputs {
+  std::ofstream pos;
+  std::ofstream nmea;
+  std::ofstream sat;
+};
+
+bool open_outputs(const SolveArgs& args, SolveOutputs* out) {
+  const std::pair<const std::string*, std::ofstream*> files[] = {
+      {&args.out_path, &out->pos}, {&args.nmea_path, &out->nmea}, {&args.sat_log_path, &out->sat}};
+  for (const auto& [path, stream] : files) {
+    if (path->empty() && stream != &out->pos) continue;
+    stream->open(*path, std::ios::binary);
+    if (!*stream) {
+      std::fprintf(stderr, "canyon solve: cannot write %s\n", path->c_str());
+      return false;
+    }
+  }
+  return true;
+}
+
 int run_solve(const SolveArgs& args) {
   if (args.mode == "rtk") {
     if (!args.ubx_path.empty()) {
@@ -250,26 +273,12 @@ int run_solve(const SolveArgs& args) {
     return 2;
   }
 
-  std::ofstream pos_out(args.out_path, std::ios::binary);
-  if (!pos_out) {
-    std::fprintf(stderr, "canyon solve: cannot write %s\n", args.out_path.c_str());
-    return 1;
-  }
-  std::ofstream nmea_out;
-  if (!args.nmea_path.empty()) {
-    nmea_out.open(args.nmea_path, std::ios::binary);
-    if (!nmea_out) {
-      std::fprintf(stderr, "canyon solve: cannot write %s\n", args.nmea_path.c_str());
-      return 1;
-    }
-  }
-  std::ofstream sat_out;
-  if (!args.sat_log_path.empty()) {
-    sat_out.open(args.sat_log_path, std::ios::binary);
-    if (!sat_out) {
-      std::fprintf(stderr, "canyon solve: cannot write %s\n", args.sat_log_path.c_str());
-      return 1;
-    }
+  SolveOutputs out;
+  if (!open_outputs(args, &out)) return 1;
+  std::ofstream& pos_out = out.pos;
+  std::ofstream& nmea_out = out.nmea;
+  std::ofstream& sat_out = out.sat;
+  if (sat_out.is_open()) {
     sat_out << (seeda ? sat_log_header(seeda->sat_log_columns()) : sat_log_header());
   }
 
@@ -558,28 +567,12 @@ int run_rtk(const SolveArgs& args) {
   if (rover_header.approx_pos_m.norm() > 6.0e6)
     stage.set_initial_position(rover_header.approx_pos_m);
 
-  std::ofstream pos_out(args.out_path, std::ios::binary);
-  if (!pos_out) {
-    std::fprintf(stderr, "canyon solve: cannot write %s\n", args.out_path.c_str());
-    return 1;
-  }
-  std::ofstream sat_out;
-  if (!args.sat_log_path.empty()) {
-    sat_out.open(args.sat_log_path, std::ios::binary);
-    if (!sat_out) {
-      std::fprintf(stderr, "canyon solve: cannot write %s\n", args.sat_log_path.c_str());
-      return 1;
-    }
-    sat_out << sat_log_header();
-  }
-  std::ofstream nmea_out;
-  if (!args.nmea_path.empty()) {
-    nmea_out.open(args.nmea_path, std::ios::binary);
-    if (!nmea_out) {
-      std::fprintf(stderr, "canyon solve: cannot write %s\n", args.nmea_path.c_str());
-      return 1;
-    }
-  }
+  SolveOutputs out;
+  if (!open_outputs(args, &out)) return 1;
+  std::ofstream& pos_out = out.pos;
+  std::ofstream& nmea_out = out.nmea;
+  std::ofstream& sat_out = out.sat;
+  if (sat_out.is_open()) sat_out << sat_log_header();
   PosHeader header;
   header.inp_files = {args.obs_path, args.base_path};
   for (const auto& n : args.nav_paths) header.inp_files.push_back(n);
