@@ -13,7 +13,7 @@ namespace canyon {
 
 namespace {
 using L = LidarOdometryOptions;
-constexpr std::array<ParamSpec<L>, 6> kOdomParams{{
+constexpr std::array<ParamSpec<L>, 7> kOdomParams{{
     {"use_icp", "1", 0, 1, &L::use_icp, true,
      "1: scan-to-map ICP; 0: AHRS attitude + motion model only"},
     {"use_ground_constraint", "1", 0, 1, &L::use_ground_constraint, true,
@@ -27,6 +27,9 @@ constexpr std::array<ParamSpec<L>, 6> kOdomParams{{
     {"keyframe_spacing_m", "m", 0.0, 50.0, &L::keyframe_spacing_m, false,
      "a scan opens a new map slot after this much travel, else replaces the newest (0: always "
      "new)"},
+    {"max_scan_gap_s", "s", 0.25, 3600.0, &L::max_scan_gap_s, false,
+     "scans further apart restart the odometry and the map (0.5 s: a 0.8 g speed change moves "
+     "the constant-velocity prediction by the ICP's 1 m capture range)"},
 }};
 
 Eigen::Isometry3d make_pose(const Eigen::Matrix3d& r, const Eigen::Vector3d& t) {
@@ -79,6 +82,21 @@ LidarOdometry::LidarOdometry(const LidarOdometryOptions& options,
       icp_(options.icp),
       map_(options.map) {}
 
+void LidarOdometry::reset() {
+  map_.clear();
+  scans_ = 0;
+  keyframe_origin_m_.setZero();
+  last_t_ns_ = 0;
+  prev_t_ns_ = 0;
+  last_world_T_body_ = Eigen::Isometry3d::Identity();
+  prev_world_T_body_ = Eigen::Isometry3d::Identity();
+  last_attitude_ = Eigen::Quaterniond::Identity();
+  have_ground_ = false;
+  ground_z_m_ = 0.0;
+  ground_xy_m_.setZero();
+  ground_gradient_.setZero();
+}
+
 ScanResult LidarOdometry::process(const ScanInput& input) {
   ScanResult res;
   const PointCloud& cloud = *input.cloud;
@@ -86,6 +104,14 @@ ScanResult LidarOdometry::process(const ScanInput& input) {
   for (const LidarPoint& p : cloud.points) dt_max = std::max(dt_max, p.dt_ns);
   const std::int64_t t_ref = cloud.t_start_mono_ns + dt_max;
   res.t_ref_ns = t_ref;
+  // A gap (sensor dropout, a recording in pieces) or time going backwards: what the map and the
+  // motion model hold no longer describes where the vehicle is; start over.
+  if (scans_ > 0 && (t_ref < last_t_ns_ ||
+                     static_cast<double>(t_ref - last_t_ns_) * 1e-9 > options_.max_scan_gap_s)) {
+    reset();
+    ++restarts_;
+  }
+  res.restarted = scans_ == 0;
 
   // Velocity: the aid, else constant velocity from the last two poses.
   Eigen::Vector3d vel = Eigen::Vector3d::Zero();

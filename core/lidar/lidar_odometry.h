@@ -49,6 +49,14 @@ struct LidarOdometryOptions {
   // (what blocks 30-70 deg satellites) must come from scans tens of metres back. The live slot
   // keeps dynamic objects (buses) current while the vehicle stands. 0: every scan is a slot.
   double keyframe_spacing_m = 2.0;
+  // Scans further apart in time than this restart the odometry (map, motion model, ground):
+  // across a longer gap the constant-velocity prediction can be off by more than the ICP's
+  // capture range, and the window no longer holds the street the vehicle is in. Bound: a car
+  // braking or accelerating at up to a = 8 m/s^2 (0.8 g) leaves the prediction
+  // 0.5 a dt^2 = 1 m off after dt = 0.5 s, which is icp.max_correspondence_m; at 10 Hz that is
+  // four lost revolutions in a row. A scan whose time goes backwards (a replay restarted)
+  // restarts it too.
+  double max_scan_gap_s = 0.5;
 
   bool is_valid(std::string* error) const;  // checks the nested options too
 };
@@ -80,6 +88,9 @@ struct ScanResult {
   double ground_z_correction_m = 0.0;  // applied to the registration's height
   DeskewStats deskew;
   bool redeskewed = false;  // deskewed a second time with the registered velocity
+  // The odometry restarted at this scan (source kFirstScan): the very first scan, or the first
+  // after a gap longer than max_scan_gap_s. Poses before and after are in unrelated frames.
+  bool restarted = false;
   SwmInsertStats map;
   std::size_t obstacle_points = 0;  // after downsampling
   std::size_t ground_points = 0;
@@ -94,6 +105,11 @@ class LidarOdometry {
   LidarOdometry(const LidarOdometryOptions& options, const Eigen::Isometry3d& body_T_lidar);
 
   ScanResult process(const ScanInput& input);
+  // Back to the state after construction: empty map, no motion model, no road height. The next
+  // scan starts a new world frame (kFirstScan). process() calls it itself on a time gap.
+  void reset();
+  // Restarts after a time gap or a backward time step (not counting the first scan).
+  std::size_t restarts() const { return restarts_; }
 
   const SlidingWindowMap& map() const { return map_; }
   const LidarOdometryOptions& options() const { return options_; }
@@ -119,7 +135,8 @@ class LidarOdometry {
   std::vector<Eigen::Vector3f> source_;
   std::vector<Eigen::Vector3f> targets_;
 
-  int scans_ = 0;
+  int scans_ = 0;  // since the last restart
+  std::size_t restarts_ = 0;
   Eigen::Vector3d keyframe_origin_m_ = Eigen::Vector3d::Zero();  // where the newest slot opened
   std::int64_t last_t_ns_ = 0;
   std::int64_t prev_t_ns_ = 0;

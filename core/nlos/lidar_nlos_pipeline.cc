@@ -40,6 +40,13 @@ const ScanResult& LidarNlosPipeline::add_scan(const PointCloud& cloud,
   }
   if (last_.source == PoseSource::kMotionModel) ++stats_.scans_motion;
   if (!last_.attitude_ok) ++stats_.scans_no_attitude;
+  // After a restart the pose is in a new frame: the velocity from the old frame's last pose
+  // would be meaningless (and the gap before it not a motion).
+  if (last_.restarted) {
+    have_prev_ = false;
+    velocity_m_s_.setZero();
+    if (stats_.scans > 1) ++stats_.odometry_restarts;
+  }
   // The LiDAR's own velocity from the last two poses moves the query origin to the epoch.
   const Eigen::Vector3d p = last_.world_T_lidar.translation();
   if (have_prev_ && last_.t_ref_ns > prev_t_ns_) {

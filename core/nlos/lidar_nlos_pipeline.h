@@ -62,6 +62,8 @@ struct LidarNlosPipelineStats {
   std::size_t epochs_with_map = 0;
   std::size_t epochs_without_map = 0;  // before the first scan or with a stale map
   std::size_t last_map_points = 0;
+  // Odometry restarts after a gap in the scans (LidarOdometryOptions::max_scan_gap_s).
+  std::size_t odometry_restarts = 0;
 };
 
 // Used by `canyon solve` (tools/lib/lidar_aiding.cc, scans read from a pcap) and by canyond's

@@ -15,6 +15,7 @@
 #include "tools/lib/pos_format.h"
 #include "tools/lib/svg_plot.h"
 #include "tools/lib/truth.h"
+#include "tools/sim/sensor_only.h"
 
 namespace canyon {
 namespace {
@@ -27,6 +28,7 @@ struct EvalArgs {
   std::string t0;
   std::string common_with;
   std::string obs_span;
+  std::string tow_ranges;
   double tolerance_s = 0.05;
   int truth_max_q = 0;
   bool json = false;
@@ -111,6 +113,15 @@ int run_eval(const EvalArgs& a) {
     eopt.window_start = span->first.plus_s(-a.tolerance_s);
     if (span->last) eopt.window_end = span->last->plus_s(a.tolerance_s);
   }
+  if (!a.tow_ranges.empty()) {
+    // The parser of `canyon sim --tow-ranges`: one syntax for "the epochs the model covers".
+    Result<std::vector<sim::TowRange>> ranges = sim::parse_tow_ranges(a.tow_ranges);
+    if (!ranges) {
+      std::cerr << "eval: " << ranges.error().message << "\n";
+      return 2;
+    }
+    for (const sim::TowRange& r : *ranges) eopt.tow_ranges.push_back({r.first_s, r.last_s});
+  }
   if (!a.common_with.empty()) {
     Result<std::vector<PosRecord>> other = read_pos_file(a.common_with);
     if (!other) {
@@ -189,6 +200,10 @@ void add_eval_command(CLI::App& app) {
   cmd->add_option("--obs-span", args->obs_span,
                   "RINEX obs file whose TIME OF FIRST/LAST OBS bound the availability window "
                   "(default: the solution's own span)");
+  cmd->add_option("--tow-ranges", args->tow_ranges,
+                  "Evaluate only truth epochs in these GPS time-of-week ranges, e.g. "
+                  "46701-46848,47041-47185 (the syntax of canyon sim --tow-ranges; each range "
+                  "takes [first - 0.5 s, last + 0.5 s))");
   cmd->add_option("--truth-max-q", args->truth_max_q,
                   "For a .pos truth: keep records with 1 <= Q <= this (1 = fixed only; 0 = all)")
       ->capture_default_str();

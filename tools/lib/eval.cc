@@ -149,6 +149,15 @@ ErrorStats compute_stats(std::vector<double> values) {
   return s;
 }
 
+bool in_tow_ranges(const EvalOptions& options, GnssTime t) {
+  if (options.tow_ranges.empty()) return true;
+  const double tow = t.tow_s();
+  for (const EvalOptions::TowRange& r : options.tow_ranges) {
+    if (tow >= r.first_s - 0.5 && tow < r.last_s + 0.5) return true;
+  }
+  return false;
+}
+
 EvalResult evaluate(const std::vector<SolutionEpoch>& solution_in, const Truth& truth,
                     const EvalOptions& options) {
   std::vector<SolutionEpoch> sol = solution_in;
@@ -177,7 +186,9 @@ EvalResult evaluate(const std::vector<SolutionEpoch>& solution_in, const Truth& 
   }
   if (options.window_start) w0 = *options.window_start;
   if (options.window_end) w1 = *options.window_end;
-  const auto in_window = [&](GnssTime t) { return w0 <= t && t <= w1; };
+  const auto in_window = [&](GnssTime t) {
+    return w0 <= t && t <= w1 && in_tow_ranges(options, t);
+  };
   const auto in_common = [&](GnssTime t) {
     return !options.common_with || nearest_within(common, t, tol_ns, plain_time) >= 0;
   };
@@ -198,7 +209,27 @@ EvalResult evaluate(const std::vector<SolutionEpoch>& solution_in, const Truth& 
       const std::int64_t step = dt[dt.size() / 2];
       const GnssTime a = options.window_start ? *options.window_start : sol.front().t;
       const GnssTime b = options.window_end ? *options.window_end : sol.back().t;
-      const int expected = step > 0 ? static_cast<int>(std::llround((b - a) * 1e9 / step)) + 1 : 1;
+      int expected = step > 0 ? static_cast<int>(std::llround((b - a) * 1e9 / step)) + 1 : 1;
+      if (!options.tow_ranges.empty() && step > 0) {
+        // Grid epochs a + k step of [a, b] inside a range [lo, hi) (in every week the window
+        // touches, for a window across a rollover).
+        expected = 0;
+        const auto ceil_div = [](std::int64_t x, std::int64_t y) {
+          return x >= 0 ? (x + y - 1) / y : -((-x) / y);
+        };
+        const auto floor_div = [](std::int64_t x, std::int64_t y) {
+          return x >= 0 ? x / y : -((-x + y - 1) / y);
+        };
+        for (int week = a.week(); week <= b.week(); ++week) {
+          for (const EvalOptions::TowRange& tr : options.tow_ranges) {
+            const std::int64_t lo = GnssTime::from_week_tow(week, tr.first_s - 0.5).ns - a.ns;
+            const std::int64_t hi = GnssTime::from_week_tow(week, tr.last_s + 0.5).ns - a.ns;
+            const std::int64_t k0 = std::max<std::int64_t>(0, ceil_div(lo, step));
+            const std::int64_t k1 = std::min(floor_div(b.ns - a.ns, step), floor_div(hi - 1, step));
+            if (k1 >= k0) expected += static_cast<int>(k1 - k0 + 1);
+          }
+        }
+      }
       r.n_evaluated = std::max(expected, static_cast<int>(r.epochs.size()));
     } else {
       r.n_evaluated = static_cast<int>(r.epochs.size());

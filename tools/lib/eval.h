@@ -35,6 +35,16 @@ struct EvalOptions {
   // When set, only truth epochs that also have one of these solution times (within tolerance)
   // are evaluated: compares two solutions on the epochs both produced (--common-with).
   std::optional<std::vector<GnssTime>> common_with;
+  // When non-empty, only truth epochs (static truth: solution epochs) whose GPS time of week lies
+  // in one of these ranges are evaluated, e.g. the stretches a building model covers (--tow-ranges
+  // "46701-46848,47041-47185", the syntax of `canyon sim --tow-ranges`). A range [first, last]
+  // takes [first - 0.5 s, last + 0.5 s): whole-second bounds select whole epochs whatever the
+  // receiver's few-ms tag offset, the same rule the simulator uses to pick its epochs.
+  struct TowRange {
+    double first_s = 0.0;
+    double last_s = 0.0;
+  };
+  std::vector<TowRange> tow_ranges;
   // A fixed (Q = 1) epoch whose 3-D error exceeds this is a wrong fix (issue 6: > 10 cm).
   double wrong_fix_threshold_m = 0.10;
 };
@@ -89,6 +99,8 @@ struct EvalResult {
 
 EvalResult evaluate(const std::vector<SolutionEpoch>& solution, const Truth& truth,
                     const EvalOptions& options);
+// True when options.tow_ranges is empty or t's time of week lies in one of them.
+bool in_tow_ranges(const EvalOptions& options, GnssTime t);
 
 // Aligned text table, one row per result, with a header line.
 std::string format_eval_table(const std::vector<EvalResult>& results);

@@ -351,6 +351,7 @@ Result<bool> LidarAiding::advance_to(GnssTime t, NlosAidedWls* stage) {
   stats_.epochs_with_map = p.epochs_with_map;
   stats_.epochs_without_map = p.epochs_without_map;
   stats_.last_map_points = p.last_map_points;
+  stats_.odometry_restarts = p.odometry_restarts;
   return true;
 }
 
@@ -439,12 +440,14 @@ std::string SeedaSolver::summary() const {
                 "canyon solve: %s: %zu scans (%zu ICP, %zu motion model, %zu without attitude), "
                 "%.1f ms/scan mean, %.1f ms max; %zu epochs with map, %zu without; stage %.2f "
                 "ms/epoch mean (%.2f max), whole pipeline %.1f ms/epoch; map %zu points; "
-                "classified %zu sat-epochs, NLOS %zu (CNLOS %zu, FNLOS %zu)\n",
+                "classified %zu sat-epochs, NLOS %zu (CNLOS %zu, FNLOS %zu); %zu odometry "
+                "restarts\n",
                 std::string(to_string(stage_->options().mode)).c_str(), a.scans, a.scans_icp,
                 a.scans_motion, a.scans_no_attitude, 1e3 * a.scan_time_s / n_scan,
                 1e3 * a.max_scan_time_s, a.epochs_with_map, a.epochs_without_map,
                 1e3 * stage_time_s_ / n_ep, 1e3 * max_stage_time_s_, 1e3 * total_time_s_ / n_ep,
-                a.last_map_points, classified_, nlos_detected_, cnlos_, fnlos_);
+                a.last_map_points, classified_, nlos_detected_, cnlos_, fnlos_,
+                a.odometry_restarts);
   return buf;
 }
 

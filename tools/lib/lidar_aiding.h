@@ -88,6 +88,7 @@ struct LidarAidingStats {
   double scan_time_s = 0.0;            // wall time in LidarOdometry::process
   double max_scan_time_s = 0.0;
   std::size_t last_map_points = 0;
+  std::size_t odometry_restarts = 0;  // after gaps in the scans (segments of a recording)
 };
 
 // Per-epoch driver of the LiDAR side: before the GNSS epoch at t, every scan that ended at or
