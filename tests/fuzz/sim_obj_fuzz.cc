@@ -6,6 +6,7 @@
 
 // The importer lives in canyon_sim, which the fuzz build does not link (yaml-cpp, not
 // instrumented): its one translation unit is compiled into this target instead.
+#include "tests/fuzz/building_import_check.h"
 #include "tools/sim/building_import.cc"  // NOLINT(bugprone-suspicious-include)
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
@@ -14,22 +15,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   // JGD2011 zones and UTM are exercised.
   const Eigen::Vector3d origin(35.667387 * M_PI / 180.0, 139.791677 * M_PI / 180.0, 36.7);
   const int epsg = size > 0 && (data[0] & 1) != 0 ? 32654 : 6669 + (size > 0 ? data[0] % 19 : 8);
-  const auto rep = canyon::sim::parse_obj_buildings(text, "fuzz.obj", epsg, origin, 36.7);
-  if (!rep.ok()) {
-    if (rep.error().message.rfind("fuzz.obj", 0) != 0) __builtin_trap();
-    return 0;
-  }
-  for (const canyon::sim::ImportedBuilding& b : rep.value().buildings) {
-    const auto& fp = b.building.footprint_m;
-    if (fp.size() < 3 || !(b.building.height_m > 0.0) || !std::isfinite(b.building.height_m)) {
-      __builtin_trap();
-    }
-    double a2 = 0.0;
-    for (std::size_t i = 0, j = fp.size() - 1; i < fp.size(); j = i++) {
-      if (!fp[i].allFinite()) __builtin_trap();
-      a2 += fp[j].x() * fp[i].y() - fp[i].x() * fp[j].y();
-    }
-    if (!(a2 > 0.0)) __builtin_trap();
-  }
+  canyon::sim::check_import(canyon::sim::parse_obj_buildings(text, "fuzz.obj", epsg, origin, 36.7),
+                            "fuzz.obj");
   return 0;
 }
