@@ -28,3 +28,9 @@ outputs:
     health: false           # (health snapshots carry queue depths, timing-dependent)
 logging:
   level: info
+threads:                    # replays run unprivileged: default scheduler, any CPU
+  estimator:
+    policy: other
+  lidar:                    # LiDAR worker (seed-A odometry off the estimator thread)
+    policy: other
+    cpu: -1

@@ -96,3 +96,6 @@ threads:                    # policy fifo needs CAP_SYS_NICE (granted by canyond
   velodyne:
     policy: other
     cpu: 0
+  lidar:                    # LiDAR worker: seed-A odometry, 30-80 ms per scan (30-80 % of a core)
+    policy: other           # SCHED_FIFO here would starve SCHED_OTHER threads on its CPU
+    cpu: 0                  # beside the sources, away from the estimator's CPU

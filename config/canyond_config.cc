@@ -614,7 +614,7 @@ void read_thread(Reader* r, YAML::Node n, const std::string& path, ThreadOptions
 
 void read_threads(Reader* r, YAML::Node n, ThreadsOptions* o) {
   Section s(r, std::move(n), "threads");
-  const std::array<std::pair<std::string_view, ThreadOptions*>, 7> threads{{
+  const std::array<std::pair<std::string_view, ThreadOptions*>, 8> threads{{
       {"ubx", &o->ubx},
       {"rtcm3", &o->rtcm3},
       {"velodyne", &o->velodyne},
@@ -622,6 +622,7 @@ void read_threads(Reader* r, YAML::Node n, ThreadsOptions* o) {
       {"camera", &o->camera},
       {"estimator", &o->estimator},
       {"publisher", &o->publisher},
+      {"lidar", &o->lidar},
   }};
   for (const auto& [key, t] : threads) read_thread(r, s.child(key), s.path(key), t);
   s.finish();
@@ -841,7 +842,7 @@ std::string format_daemon_config(const DaemonConfig& c) {
   e << YAML::EndMap;
 
   e << YAML::Key << "threads" << YAML::Value << YAML::BeginMap;
-  const std::array<std::pair<std::string_view, const ThreadOptions*>, 7> threads{{
+  const std::array<std::pair<std::string_view, const ThreadOptions*>, 8> threads{{
       {"ubx", &c.threads.ubx},
       {"rtcm3", &c.threads.rtcm3},
       {"velodyne", &c.threads.velodyne},
@@ -849,6 +850,7 @@ std::string format_daemon_config(const DaemonConfig& c) {
       {"camera", &c.threads.camera},
       {"estimator", &c.threads.estimator},
       {"publisher", &c.threads.publisher},
+      {"lidar", &c.threads.lidar},
   }};
   for (const auto& [key, t] : threads) {
     e << YAML::Key << std::string(key) << YAML::Value << YAML::BeginMap;

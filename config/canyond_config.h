@@ -175,7 +175,8 @@ struct ThreadOptions {
 };
 
 struct ThreadsOptions {
-  ThreadOptions ubx, rtcm3, velodyne, xsens, camera, estimator, publisher;
+  // lidar: the LiDAR worker (seed A's scan odometry, 30-80 % of a core at 10 Hz).
+  ThreadOptions ubx, rtcm3, velodyne, xsens, camera, estimator, publisher, lidar;
   bool operator==(const ThreadsOptions&) const = default;
 };
 

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 
+#include "config/logging.h"
 #include "drivers/io/file_reader.h"
 #include "drivers/io/serial_source.h"
 #include "drivers/io/udp_source.h"
@@ -27,6 +28,33 @@ rt::ThreadOptions thread_options(const ThreadOptions& o) {
   t.cpu = static_cast<int>(o.cpu);
   return t;
 }
+
+// Warns (publisher thread, at most every 10 s) when the LiDAR worker was late for epochs or
+// dropped scans since the last warning; the counts are in every Health snapshot too.
+class WorkerLateLog final : public rt::OutputSink {
+ public:
+  void on_solution(const rt::PublishedSolution& /*s*/) override {}
+  void on_health(const rt::HealthSnapshot& h) override {
+    const rt::LidarWorkerHealth& w = h.lidar_worker;
+    if (!w.active) return;
+    const std::uint64_t late = w.late_map_epochs - base_.late_map_epochs;
+    const std::uint64_t dropped = w.scans_dropped - base_.scans_dropped;
+    if (late == 0 && dropped == 0) return;
+    if (!limiter_.allow(h.t_mono_ns)) return;
+    limiter_.take_suppressed();
+    spdlog::warn(
+        "LiDAR worker late: {} epoch(s) without the current map ({} with the older map, {} on "
+        "the next rung), {} scan(s) dropped since the last report; queue {}, scan p99 {:.1f} "
+        "ms",
+        late, w.late_map_old - base_.late_map_old, w.late_map_fallback - base_.late_map_fallback,
+        dropped, w.queue_depth, w.scan_p99_ms);
+    base_ = w;
+  }
+
+ private:
+  RateLimiter limiter_{0.1, 1};
+  rt::LidarWorkerHealth base_;
+};
 
 std::string trim(std::string s) {
   while (!s.empty() && (s.back() == '\n' || s.back() == '\r' || s.back() == ' ')) s.pop_back();
@@ -91,6 +119,9 @@ Result<std::unique_ptr<Canyond>> Canyond::create(const DaemonConfig& config,
   ro.estimator.health_period_s = 1.0 / config.outputs.dds.health_rate_hz;
   ro.estimator_thread = thread_options(config.threads.estimator);
   ro.publisher_thread = thread_options(config.threads.publisher);
+  ro.lidar_thread = thread_options(config.threads.lidar);
+  ro.estimator_thread_hook = args.estimator_thread_hook;
+  ro.lidar_thread_hook = args.lidar_thread_hook;
   // One setting for every source thread (the runtime applies one): the UBX receiver's.
   ro.source_threads = thread_options(config.threads.ubx);
   d->runtime_ = std::make_unique<rt::Runtime>(ro);
@@ -260,7 +291,10 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
     ao.body_T_lidar = cfg->body_T_lidar;
     ao.body_T_imu = cfg->body_T_imu;
     ao.lidar_timeout_ns = static_cast<std::int64_t>(e.lidar_timeout_s * 1e9);
+    ao.debug_scan_delay_ns = args.debug_lidar_scan_delay_ns;
     aiding_ = std::make_unique<rt::LidarNlosAiding>(ao, cr_wls_.get());
+    worker_log_ = std::make_unique<WorkerLateLog>();
+    runtime_->add_sink(worker_log_.get());
     ladder.push_back(rt::LadderStep{cr_wls_.get(), aiding_.get(), {}});
   }
   ladder.push_back(rt::LadderStep{wls_.get(), nullptr, {}});
@@ -406,6 +440,20 @@ std::string Canyond::report() const {
                   p.epochs_without_map,
                   static_cast<unsigned long long>(aiding_->epochs_lidar_lost()), p.last_map_points);
     out += buf;
+    const rt::LidarWorkerHealth& w = s.lidar_worker;
+    if (w.active) {
+      std::snprintf(buf, sizeof(buf),
+                    "canyond: LiDAR worker: %llu scans processed (p50 %.3f ms, p99 %.3f ms, max "
+                    "%.3f ms per scan), %llu dropped; %llu late-map epochs (%llu with the older "
+                    "map, %llu on the next rung)\n",
+                    static_cast<unsigned long long>(w.scans_processed), w.scan_p50_ms,
+                    w.scan_p99_ms, w.scan_max_ms,
+                    static_cast<unsigned long long>(w.scans_dropped + s.scans_dropped),
+                    static_cast<unsigned long long>(w.late_map_epochs),
+                    static_cast<unsigned long long>(w.late_map_old),
+                    static_cast<unsigned long long>(w.late_map_fallback));
+      out += buf;
+    }
   }
   for (const std::string& w : s.warnings) out += "canyond: note: " + w + "\n";
   return out;

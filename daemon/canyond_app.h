@@ -28,6 +28,11 @@ struct CanyondArgs {
   // Test aid (--debug-stall-after/--debug-stall-ms): the top rung blocks before the N-th epoch.
   std::uint64_t debug_stall_after = 0;
   int debug_stall_ms = 3000;
+  // Test aids (C++ only, not flags): the LiDAR worker holds the map this much longer per scan;
+  // RuntimeOptions' estimator/LiDAR thread hooks (allocation counting).
+  std::int64_t debug_lidar_scan_delay_ns = 0;
+  void (*estimator_thread_hook)(bool entering) = nullptr;
+  void (*lidar_thread_hook)(bool entering) = nullptr;
 };
 
 // The WLS options `canyon solve` uses by default (Cauchy IRLS, FDE, C/N0 + elevation weights),
@@ -79,6 +84,7 @@ class Canyond {
   std::unique_ptr<CanSink> can_sink_;
   std::unique_ptr<NmeaTargetSink> nmea_;
   std::unique_ptr<JsonFileSink> json_;
+  std::unique_ptr<runtime::OutputSink> worker_log_;
   std::string description_;
 };
 

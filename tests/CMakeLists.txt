@@ -59,3 +59,8 @@ if(TARGET nmea_decode_json_test)
   target_sources(nmea_decode_json_test PRIVATE ${PROJECT_SOURCE_DIR}/tools/lib/decode_nmea.cc)
   target_include_directories(nmea_decode_json_test PRIVATE ${PROJECT_SOURCE_DIR})
 endif()
+
+# daemon_faults_test runs canyond live with the pty shim preloaded.
+if(TARGET daemon_faults_test AND TARGET canyon_pty_serialport_shim)
+  add_dependencies(daemon_faults_test canyond canyon_pty_serialport_shim)
+endif()

@@ -295,6 +295,16 @@ void Estimator::consume(int j, std::int64_t now_ns) {
         hand_next_scan();
       }
       HeldCloud& old = clouds_[cloud_head_];
+      // A provider's worker may still read the oldest: --fast waits for it; real time drops the
+      // new scan instead (the worker is a whole hold behind), counted.
+      if (!cloud_released(old) && mode_ == RunMode::kFast) {
+        for (AidingProvider* a : providers_) a->wait_scans_released(old.handed + 1);
+      }
+      if (!cloud_released(old)) {
+        counters_.scans_dropped.fetch_add(1, std::memory_order_relaxed);
+        ch->release_cloud(c->slot);
+        return;
+      }
       channels_[old.channel]->release_cloud(old.slot);
       old.channel = -1;
       cloud_head_ = (cloud_head_ + 1) % kHeldClouds;
@@ -306,6 +316,7 @@ void Estimator::consume(int j, std::int64_t now_ns) {
     h.slot = c->slot;
     h.meas_ns = meas;
     h.end_gnss_ns = kNever;
+    h.handed = kNotHanded;
     const PointCloud& cloud = ch->cloud(c->slot);
     if (cloud.has_gnss_time) {
       std::int32_t dt_max = 0;
@@ -370,8 +381,17 @@ bool Estimator::scan_ready(const HeldCloud& h) const {
   return true;
 }
 
+bool Estimator::cloud_released(const HeldCloud& h) const {
+  if (h.handed == kNotHanded) return true;
+  for (const AidingProvider* a : providers_) {
+    if (a->scans_released() <= h.handed) return false;
+  }
+  return true;
+}
+
 void Estimator::hand_next_scan() {
-  const HeldCloud& h = clouds_[(cloud_head_ + clouds_handed_) % kHeldClouds];
+  HeldCloud& h = clouds_[(cloud_head_ + clouds_handed_) % kHeldClouds];
+  h.handed = scans_handed_++;
   const PointCloud& cloud = channels_[h.channel]->cloud(h.slot);
   for (AidingProvider* a : providers_) a->on_scan(cloud);
   counters_.scans_handed.fetch_add(1, std::memory_order_relaxed);
@@ -451,6 +471,7 @@ void Estimator::process_epoch(std::int64_t now_ns) {
     }
   }
   const ImuSample* imu = imu_at(p.meas_ns);
+  for (AidingProvider* a : providers_) a->before_epoch();
 
   const std::int64_t t0 = mono_now_ns();
   EpochContext ctx;
@@ -466,9 +487,13 @@ void Estimator::process_epoch(std::int64_t now_ns) {
     ctx.aiding = nullptr;
     if (step.aiding != nullptr) {
       ctx.aiding = step.aiding->prepare(epoch, cloud, imu);
-      if (ctx.aiding == nullptr) continue;
+      if (ctx.aiding == nullptr) {
+        step.aiding->finish_epoch();
+        continue;
+      }
     }
     step.stage->process(ctx, &sol_);
+    if (step.aiding != nullptr) step.aiding->finish_epoch();
     if (sol_.status == SolutionStatus::kOk) {
       if (finite_fix(sol_)) {
         used = i;
@@ -562,6 +587,14 @@ void Estimator::process_epoch(std::int64_t now_ns) {
   ch->release_epoch(p.slot);
   if (used >= 0 || last_step_ == std::string_view("hold"))
     schedule_tick(std::max(now_ns, p.due_ns));
+}
+
+LidarWorkerHealth Estimator::lidar_worker_health() const {
+  LidarWorkerHealth w;
+  for (const AidingProvider* a : providers_) {
+    if (a->has_worker()) a->health(&w);
+  }
+  return w;
 }
 
 void Estimator::publish_prediction(std::int64_t t_ns, OutputKind kind) {
@@ -683,6 +716,22 @@ void Estimator::publish_health(std::int64_t now_ns) {
   h->step_name = last_step_;
   h->heartbeat = heartbeat_.load(std::memory_order_relaxed);
   h->publish_drops = publisher_->drops();
+  h->lidar_worker = lidar_worker_health();
+  if (h->lidar_worker.active && h->n_sources < kMaxHealthSources) {
+    // As a source too: the DDS Health carries sources, not this struct.
+    const LidarWorkerHealth& w = h->lidar_worker;
+    SourceHealth& s = h->sources[h->n_sources++];
+    s = SourceHealth{};
+    std::snprintf(s.name.data(), s.name.size(), "lidar_worker");
+    s.rate_hz = period_s > 0.0 && w.scans_processed >= worker_base_
+                    ? static_cast<double>(w.scans_processed - worker_base_) / period_s
+                    : 0.0;
+    s.messages = w.scans_processed;
+    s.queue_depth = w.queue_depth;
+    s.drops = w.scans_dropped + counters_.scans_dropped.load(std::memory_order_relaxed);
+    s.late = w.late_map_epochs;
+    worker_base_ = w.scans_processed;
+  }
   publisher_->commit_health(slot);
 }
 
@@ -762,9 +811,15 @@ void Estimator::run(void (*hook)(bool entering)) {
         next_outage_ns_ = kNever;  // the end of a replay is not an outage
         continue;
       }
-      if (last_rover_rx_ns_ == kNever ||
-          clock_ns_ - last_rover_rx_ns_ >=
-              static_cast<std::int64_t>(options_.gnss_timeout_s * 1e9)) {
+      // The ladder's hold comes before "no solution": while the output ticks still propagate
+      // the last fix, the outage is not reported (the mode would flip between hold and none);
+      // the first report follows the hold's end.
+      const auto hold_ns = static_cast<std::int64_t>(options_.hold_max_s * 1e9);
+      const bool holding =
+          tick_period != kNever && have_fix_ && clock_ns_ - fix_meas_ns_ <= hold_ns;
+      if (!holding && (last_rover_rx_ns_ == kNever ||
+                       clock_ns_ - last_rover_rx_ns_ >=
+                           static_cast<std::int64_t>(options_.gnss_timeout_s * 1e9))) {
         publish_outage(next_outage_ns_);
       }
       next_outage_ns_ += outage_period;
@@ -773,12 +828,16 @@ void Estimator::run(void (*hook)(bool entering)) {
             std::max(next_outage_ns_,
                      last_rover_rx_ns_ + static_cast<std::int64_t>(options_.gnss_timeout_s * 1e9));
       }
+      if (holding) next_outage_ns_ = std::max(next_outage_ns_, fix_meas_ns_ + hold_ns + 1);
     } else if (event == next_health_ns_) {
       publish_health(next_health_ns_);
       next_health_ns_ += health_period;
     }
   }
-  // End of a replay: give everything back, publish the final health.
+  // End of a replay (or stop): the workers let go of the clouds, everything goes back, the final
+  // health is published.
+  const bool drain = !stop_->load(std::memory_order_relaxed);
+  for (AidingProvider* a : providers_) a->close(drain);
   publish_health(clock_ns_);
   for (HeldCloud& h : clouds_) {
     if (h.channel >= 0) channels_[h.channel]->release_cloud(h.slot);

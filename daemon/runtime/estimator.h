@@ -23,9 +23,11 @@
 namespace canyon::runtime {
 
 // Turns the LiDAR scans / IMU samples into EpochContext::aiding for one ladder step (e.g. the
-// LiDAR NLOS map feeding CR-WLS). Runs on the estimator thread: no allocation.
+// LiDAR NLOS map feeding CR-WLS). Called on the estimator thread: no allocation. A provider may
+// do its heavy part on a worker thread of its own (has_worker(); LidarNlosAiding's odometry).
 class AidingProvider {
  public:
+  static constexpr std::uint64_t kAllReleased = ~std::uint64_t{0};
   virtual ~AidingProvider() = default;
   // Every IMU sample the estimator consumes, in receive order.
   virtual void on_imu(const ImuSample& /*sample*/) {}
@@ -38,8 +40,30 @@ class AidingProvider {
   // time). Returns null when it cannot aid this epoch, and the ladder moves on to the next step.
   virtual const void* prepare(const ObsEpoch& epoch, const PointCloud* cloud,
                               const ImuSample* imu) = 0;
+  // Before an epoch's processing time starts (--fast: a worker catches up here, so the wait is
+  // not counted as processing).
+  virtual void before_epoch() {}
+  // Follows every prepare() once the step's stage has run (or right away when prepare()
+  // returned null): what prepare() pointed the stage at may change again.
+  virtual void finish_epoch() {}
   // Whether the last prepare() used LiDAR data (published as used_lidar).
   virtual bool used_lidar(const PointCloud* cloud) const { return cloud != nullptr; }
+
+  // --- providers with a worker thread ---
+  // The runtime calls start_worker() before its threads start, runs worker_run() on a thread of
+  // its own (threads.lidar) and joins it after the estimator called close().
+  virtual bool has_worker() const { return false; }
+  virtual void start_worker(RunMode /*mode*/, const std::atomic<bool>* /*stop*/) {}
+  virtual void worker_run() {}
+  // The estimator is done: the worker finishes what was handed over (drain, the end of a
+  // replay) or skips it (stop). Returns once no handed cloud is read any more.
+  virtual void close(bool /*drain*/) {}
+  // How many of the scans handed over so far the provider no longer reads: an on_scan() cloud
+  // stays valid (its pool slot held) until then. Default: during the call only.
+  virtual std::uint64_t scans_released() const { return kAllReleased; }
+  // Blocks until scans_released() >= n (or stop): --fast, when the slot is needed.
+  virtual void wait_scans_released(std::uint64_t /*n*/) {}
+  virtual void health(LidarWorkerHealth* /*out*/) const {}
 };
 
 // One rung of the degradation ladder, best first: e.g. {cr-wls + NLOS aiding}, {wls}. Below the
@@ -130,8 +154,10 @@ struct EstimatorCounters {
   std::atomic<std::uint64_t> forced_epochs{0};
   std::atomic<std::uint64_t> late_inputs{0};
   std::atomic<std::uint64_t> ephemerides{0};
-  std::atomic<std::uint64_t> scans_handed{0};    // scans given to the aiding providers
-  std::atomic<std::uint64_t> scans_forced{0};    // handed early: the scan hold was full
+  std::atomic<std::uint64_t> scans_handed{0};  // scans given to the aiding providers
+  std::atomic<std::uint64_t> scans_forced{0};  // handed early: the scan hold was full
+  // Real time: a scan arrived while the hold was full of scans a worker still reads (dropped).
+  std::atomic<std::uint64_t> scans_dropped{0};
   std::atomic<std::uint64_t> step_used[8] = {};  // per ladder index (first 8)
 };
 
@@ -157,6 +183,10 @@ class Estimator {
   const LatencyHistogram& latency() const { return latency_; }
   const LatencyHistogram& processing() const { return processing_; }
   double min_slack_ms() const { return static_cast<double>(min_slack_ns_) * 1e-6; }
+  // The ladder's LiDAR worker (inactive without one); any thread.
+  LidarWorkerHealth lidar_worker_health() const;
+  // The distinct aiding providers of the ladder.
+  const std::vector<AidingProvider*>& providers() const { return providers_; }
 
  private:
   struct Pending {
@@ -166,11 +196,13 @@ class Estimator {
     std::int64_t due_ns = 0;
     std::int64_t meas_ns = 0;
   };
+  static constexpr std::uint64_t kNotHanded = ~std::uint64_t{0};
   struct HeldCloud {
     int channel = -1;
     std::uint32_t slot = 0;
     std::int64_t meas_ns = 0;
     std::int64_t end_gnss_ns = kNever;  // GNSS time of the last point; kNever: none
+    std::uint64_t handed = kNotHanded;  // its number among the scans given to the providers
   };
   static constexpr int kHeldClouds = 16;
   struct ImuEntry {
@@ -189,6 +221,8 @@ class Estimator {
   void hand_over_scans(std::int64_t force_until_gnss_ns, bool only_forced);
   bool scan_ready(const HeldCloud& h) const;
   void hand_next_scan();
+  // Whether no provider reads the cloud any more (its slot may go back to the pool).
+  bool cloud_released(const HeldCloud& h) const;
   void process_epoch(std::int64_t now_ns);
   void publish_prediction(std::int64_t t_ns, OutputKind kind);
   void publish_outage(std::int64_t now_ns);
@@ -216,6 +250,7 @@ class Estimator {
   std::vector<std::atomic<std::uint64_t>> late_;
   std::vector<std::uint64_t> rate_base_;  // messages at the last health snapshot
   std::int64_t rate_base_t_ns_ = kNever;
+  std::uint64_t worker_base_ = 0;  // worker scans at the last health snapshot
 
   std::array<Pending, 64> pending_{};
   int pending_head_ = 0;
@@ -226,6 +261,7 @@ class Estimator {
   int cloud_head_ = 0;
   int cloud_n_ = 0;
   int clouds_handed_ = 0;
+  std::uint64_t scans_handed_ = 0;          // handed over in total (HeldCloud::handed)
   std::vector<AidingProvider*> providers_;  // distinct providers of the ladder
   int imu_channels_ = 0;
   std::int64_t newest_imu_gnss_ns_ = 0;

@@ -1,9 +1,16 @@
-// Seed-A aiding in the estimator thread: attitude history, scans on the GNSS clock, map per epoch.
+// Seed-A aiding: attitude history and scan hand-over (estimator), odometry (LiDAR worker), map
+// per epoch (estimator), and the gate between them.
 #include "daemon/runtime/lidar_nlos_aiding.h"
 
 #include <algorithm>
 
 namespace canyon::runtime {
+namespace {
+
+// Waits re-check their condition at least this often (stop flag, a lost race at start-up).
+constexpr std::int64_t kWaitSliceUs = 20'000;
+
+}  // namespace
 
 LidarNlosAiding::LidarNlosAiding(const LidarNlosAidingOptions& options, NlosAidedWls* stage)
     : options_(options),
@@ -12,8 +19,12 @@ LidarNlosAiding::LidarNlosAiding(const LidarNlosAidingOptions& options, NlosAide
       // q_enu_body = q_enu_imu * q_imu_body, q_imu_body = (body_R_imu)^T.
       q_imu_body_(options.body_T_imu.rotation().transpose()) {
   options_.attitude_history = std::max<std::size_t>(options_.attitude_history, 16);
+  options_.worker_queue = std::max<std::size_t>(options_.worker_queue, 1);
+  options_.max_attitude_per_scan = std::max<std::size_t>(options_.max_attitude_per_scan, 4);
   attitude_.reserve(2 * options_.attitude_history);
   scratch_.points.reserve(options_.max_cloud_points);
+  jobs_.resize(options_.worker_queue);
+  for (ScanJob& j : jobs_) j.attitude.reserve(options_.max_attitude_per_scan);
 }
 
 void LidarNlosAiding::on_imu(const ImuSample& s) {
@@ -34,19 +45,107 @@ void LidarNlosAiding::on_imu(const ImuSample& s) {
   attitude_.push_back(a);
 }
 
-void LidarNlosAiding::on_scan(const PointCloud& cloud) {
-  if (!cloud.has_gnss_time) {
-    ++scans_without_time_;  // cannot be put next to the attitude and the epochs
-    return;
-  }
+void LidarNlosAiding::copy_scan(const PointCloud& cloud) {
   scratch_.t_start_mono_ns = cloud.t_start.ns;
   scratch_.t_start = cloud.t_start;
   scratch_.has_gnss_time = true;
   scratch_.rings = cloud.rings;
   scratch_.points.assign(cloud.points.begin(), cloud.points.end());
-  const auto att = attitude_covering(attitude_, scratch_.t_start_mono_ns, scan_end_ns(scratch_));
-  pipeline_.add_scan(scratch_, att);
 }
+
+void LidarNlosAiding::process_inline(const PointCloud& cloud,
+                                     std::span<const AttitudeSample> attitude) {
+  copy_scan(cloud);
+  pipeline_.add_scan(scratch_, attitude);
+  scans_processed_.fetch_add(1, std::memory_order_relaxed);
+}
+
+void LidarNlosAiding::on_scan(const PointCloud& cloud) {
+  const std::uint64_t call = calls_++;
+  if (!cloud.has_gnss_time) {
+    ++scans_without_time_;  // cannot be put next to the attitude and the epochs
+    return;
+  }
+  std::int32_t dt_max = 0;
+  for (const LidarPoint& p : cloud.points) dt_max = std::max(dt_max, p.dt_ns);
+  const std::int64_t end_ns = cloud.t_start.ns + dt_max;
+  have_scan_ = true;
+  last_scan_end_ns_ = end_ns;
+  // The attitude as it is now (an IMU sample past the scan's end has arrived): the worker gets
+  // a copy, so the track can move on meanwhile and the odometry still sees the same samples.
+  const auto att = attitude_covering(attitude_, cloud.t_start.ns, end_ns);
+  if (!threaded_) {
+    process_inline(cloud, att);
+    return;
+  }
+  const std::size_t k = jobs_.size();
+  const std::uint64_t n = enqueued_.load(std::memory_order_relaxed);
+  auto has_room = [&] { return n - scans_in(map_state_.load(std::memory_order_acquire)) < k; };
+  if (mode_ == RunMode::kFast) {
+    while (!has_room() && !stopping() && !worker_gone()) {
+      estimator_wake_.wait([&] { return has_room() || worker_gone(); }, kWaitSliceUs);
+    }
+  }
+  if (!has_room() || worker_gone()) {
+    // Real time: the worker is `worker_queue` revolutions behind; this one is not processed
+    // (the odometry bridges the gap with its motion model). Counted, published in Health.
+    scans_dropped_.fetch_add(1, std::memory_order_relaxed);
+    return;
+  }
+  ScanJob& job = jobs_[n % k];
+  job.cloud = &cloud;
+  job.call = call;
+  job.end_ns = end_ns;
+  const std::size_t m = std::min(att.size(), job.attitude.capacity());
+  if (m < att.size()) ++attitude_truncated_;
+  job.attitude.assign(att.begin(), att.begin() + static_cast<std::ptrdiff_t>(m));
+  enqueued_.store(n + 1, std::memory_order_release);
+  worker_wake_.notify();
+}
+
+std::uint64_t LidarNlosAiding::scans_released() const {
+  if (!threaded_ || worker_gone()) return calls_;
+  const std::uint64_t r = released_.load(std::memory_order_acquire);
+  if (r < enqueued_.load(std::memory_order_relaxed)) return jobs_[r % jobs_.size()].call;
+  return calls_;
+}
+
+void LidarNlosAiding::wait_scans_released(std::uint64_t n) {
+  while (scans_released() < n && !stopping() && !worker_gone()) {
+    estimator_wake_.wait([&] { return scans_released() >= n || worker_gone(); }, kWaitSliceUs);
+  }
+}
+
+bool LidarNlosAiding::try_gate(std::uint64_t* state) {
+  std::uint64_t s = map_state_.load(std::memory_order_seq_cst);
+  // A failed exchange reloads `s`: retried while the gate stays free (a skipped scan counted).
+  while ((s & kGateMask) == kGateFree) {
+    if (map_state_.compare_exchange_weak(s, s | kGateEstimator, std::memory_order_seq_cst)) {
+      holding_gate_ = true;
+      break;
+    }
+  }
+  *state = s;
+  return holding_gate_;
+}
+
+void LidarNlosAiding::release_gate() {
+  if (!holding_gate_) return;
+  holding_gate_ = false;
+  map_state_.fetch_sub(kGateEstimator, std::memory_order_seq_cst);
+  worker_wake_.notify();
+}
+
+void LidarNlosAiding::before_epoch() {
+  if (!threaded_ || mode_ != RunMode::kFast) return;
+  const std::uint64_t handed = enqueued_.load(std::memory_order_relaxed);
+  auto caught_up = [&] {
+    return scans_in(map_state_.load(std::memory_order_acquire)) == handed || worker_gone();
+  };
+  while (!caught_up() && !stopping()) estimator_wake_.wait(caught_up, kWaitSliceUs);
+}
+
+void LidarNlosAiding::finish_epoch() { release_gate(); }
 
 const void* LidarNlosAiding::prepare(const ObsEpoch& epoch, const PointCloud* /*cloud*/,
                                      const ImuSample* /*imu*/) {
@@ -55,16 +154,154 @@ const void* LidarNlosAiding::prepare(const ObsEpoch& epoch, const PointCloud* /*
     have_first_epoch_ = true;
     first_epoch_ns_ = epoch.t.ns;
   }
-  const std::int64_t since =
-      pipeline_.has_scan() ? pipeline_.last_scan().t_ref_ns : first_epoch_ns_;
+  // The newest scan handed over, processed or not: the rule is about the LiDAR source.
+  const std::int64_t since = have_scan_ ? last_scan_end_ns_ : first_epoch_ns_;
   if (epoch.t.ns - since > options_.lidar_timeout_ns) {
     ++epochs_lidar_lost_;
     stage_->set_map(nullptr, Eigen::Matrix3d::Identity());
     return nullptr;
   }
-  map_used_ = pipeline_.apply_map(epoch.t.ns, stage_);
-  // The stage reads its map from set_map(); the context pointer only says "aided".
-  return &no_aiding_;
+  if (!threaded_) {
+    map_used_ = pipeline_.apply_map(epoch.t.ns, stage_);
+    return &no_aiding_;
+  }
+  const std::uint64_t handed = enqueued_.load(std::memory_order_relaxed);
+  std::uint64_t state = 0;
+  if (mode_ == RunMode::kFast) {
+    // Deterministic: every scan handed over so far is in the map, as if the odometry ran here.
+    auto ready = [&] {
+      const std::uint64_t s = map_state_.load(std::memory_order_seq_cst);
+      return scans_in(s) == handed && (s & kGateMask) == kGateFree;
+    };
+    for (;;) {
+      if (ready() && try_gate(&state) && scans_in(state) == handed) break;
+      release_gate();
+      if (stopping() || worker_gone()) break;
+      estimator_wake_.wait([&] { return ready() || worker_gone(); }, kWaitSliceUs);
+    }
+    if (!holding_gate_) {  // stopped
+      stage_->set_map(nullptr, Eigen::Matrix3d::Identity());
+      return nullptr;
+    }
+    map_used_ = pipeline_.apply_map(epoch.t.ns, stage_);
+    return &no_aiding_;
+  }
+  // Real time: never wait. With the gate the map cannot change until finish_epoch(); the scans
+  // are in time order, so the first one not in the map says whether the map is current.
+  const bool gate = try_gate(&state);
+  const std::uint64_t done = scans_in(state);
+  const bool current = done == handed || jobs_[done % jobs_.size()].end_ns > epoch.t.ns;
+  if (gate && current) {
+    map_used_ = pipeline_.apply_map(epoch.t.ns, stage_);
+    return &no_aiding_;
+  }
+  late_map_epochs_.fetch_add(1, std::memory_order_relaxed);
+  if (gate) {
+    // The map without the newest scan(s), if young enough for the motion shift.
+    if (pipeline_.apply_map(epoch.t.ns, stage_)) {
+      late_map_old_.fetch_add(1, std::memory_order_relaxed);
+      map_used_ = true;
+      return &no_aiding_;
+    }
+    release_gate();
+  }
+  // The worker is inserting (the map is changing) or the older map is too old: next rung.
+  late_map_fallback_.fetch_add(1, std::memory_order_relaxed);
+  stage_->set_map(nullptr, Eigen::Matrix3d::Identity());
+  return nullptr;
+}
+
+void LidarNlosAiding::start_worker(RunMode mode, const std::atomic<bool>* stop) {
+  mode_ = mode;
+  stop_ = stop;
+  threaded_ = true;
+}
+
+void LidarNlosAiding::worker_run() {
+  const std::size_t k = jobs_.size();
+  for (;;) {
+    const std::uint64_t n = scans_in(map_state_.load(std::memory_order_acquire));
+    if (n == enqueued_.load(std::memory_order_acquire)) {
+      if (closing_.load(std::memory_order_seq_cst) || stopping()) break;
+      worker_wake_.wait(
+          [&] {
+            return enqueued_.load(std::memory_order_acquire) > n ||
+                   closing_.load(std::memory_order_seq_cst) || stopping();
+          },
+          kWaitSliceUs);
+      continue;
+    }
+    const ScanJob& job = jobs_[n % k];
+    const bool stale = mode_ != RunMode::kFast &&
+                       enqueued_.load(std::memory_order_acquire) - n > options_.worker_backlog + 1;
+    if (stale || stopping() || (closing_.load(std::memory_order_seq_cst) && !drain_.load())) {
+      // Real time, behind: the newer scans matter more than this one (counted as dropped).
+      if (stale) scans_dropped_.fetch_add(1, std::memory_order_relaxed);
+      scans_skipped_.fetch_add(1, std::memory_order_relaxed);
+      released_.store(n + 1, std::memory_order_release);
+      map_state_.fetch_add(kScanUnit, std::memory_order_seq_cst);
+      estimator_wake_.notify();
+      continue;
+    }
+    const std::int64_t t0 = mono_now_ns();
+    copy_scan(*job.cloud);
+    released_.store(n + 1, std::memory_order_release);  // the pool slot may go back
+    estimator_wake_.notify();
+    if (options_.debug_scan_delay_ns > 0) {
+      sleep_until_mono_ns(mono_now_ns() + options_.debug_scan_delay_ns, stop_);
+    }
+    const std::int64_t t1 = mono_now_ns();
+    for (;;) {
+      std::uint64_t s = map_state_.load(std::memory_order_seq_cst);
+      if ((s & kGateMask) == kGateFree &&
+          map_state_.compare_exchange_strong(s, s | kGateWorker, std::memory_order_seq_cst)) {
+        break;
+      }
+      // The estimator is querying the map for an epoch (at most its NLOS-aided WLS).
+      worker_wake_.wait(
+          [&] { return (map_state_.load(std::memory_order_seq_cst) & kGateMask) == kGateFree; },
+          kWaitSliceUs);
+    }
+    const std::int64_t t2 = mono_now_ns();
+    pipeline_.add_scan(scratch_, job.attitude);
+    // In the map and the gate open, in one store (only this thread changes the count).
+    map_state_.store((n + 1) * kScanUnit + kGateFree, std::memory_order_seq_cst);
+    estimator_wake_.notify();
+    const std::int64_t t3 = mono_now_ns();
+    // The worker's own time per scan: copy, (test delay,) odometry; not the wait for the gate.
+    scan_time_.add((t1 - t0) + (t3 - t2));
+    scan_p50_ms_.store(scan_time_.percentile_ms(50.0), std::memory_order_relaxed);
+    scan_p99_ms_.store(scan_time_.percentile_ms(99.0), std::memory_order_relaxed);
+    scan_max_ms_.store(scan_time_.max_ms(), std::memory_order_relaxed);
+    scans_processed_.fetch_add(1, std::memory_order_relaxed);
+  }
+  worker_exited_.store(true, std::memory_order_seq_cst);
+  estimator_wake_.notify();
+}
+
+void LidarNlosAiding::close(bool drain) {
+  release_gate();
+  if (!threaded_) return;
+  drain_.store(drain);
+  closing_.store(true, std::memory_order_seq_cst);
+  worker_wake_.notify();
+  // Until the worker has let go of every handed cloud: it exits once the ring is empty.
+  while (!worker_gone()) estimator_wake_.wait([&] { return worker_gone(); }, kWaitSliceUs);
+}
+
+void LidarNlosAiding::health(LidarWorkerHealth* out) const {
+  out->active = threaded_;
+  const std::uint64_t e = enqueued_.load(std::memory_order_relaxed);
+  const std::uint64_t c = scans_in(map_state_.load(std::memory_order_relaxed));
+  out->queue_depth = e > c ? e - c : 0;
+  out->scans_processed = scans_processed_.load(std::memory_order_relaxed);
+  out->scans_dropped = scans_dropped_.load(std::memory_order_relaxed);
+  out->scan_p50_ms = scan_p50_ms_.load(std::memory_order_relaxed);
+  out->scan_p99_ms = scan_p99_ms_.load(std::memory_order_relaxed);
+  out->scan_max_ms = scan_max_ms_.load(std::memory_order_relaxed);
+  out->late_map_epochs = late_map_epochs_.load(std::memory_order_relaxed);
+  out->late_map_old = late_map_old_.load(std::memory_order_relaxed);
+  out->late_map_fallback = late_map_fallback_.load(std::memory_order_relaxed);
 }
 
 }  // namespace canyon::runtime

@@ -1,8 +1,12 @@
-// canyond's seed-A aiding provider: every LiDAR scan (with the AHRS attitude covering it) through
-// the core LidarNlosPipeline, and the NLOS-aided WLS stage pointed at the map before each epoch.
+// canyond's seed-A aiding provider: the scan half of the core LidarNlosPipeline (deskew, ground
+// split, ICP odometry, map insert) on a LiDAR worker thread, the epoch half (the map pointed at
+// the NLOS-aided WLS stage) on the estimator thread.
 #pragma once
 
+#include <readerwriterqueue/atomicops.h>
+
 #include <Eigen/Geometry>
+#include <atomic>
 #include <cstddef>
 #include <cstdint>
 #include <vector>
@@ -27,28 +31,104 @@ struct LidarNlosAidingOptions {
   std::int64_t lidar_timeout_ns = 2'000'000'000;
   std::size_t attitude_history = 4096;     // samples kept (40 s at 100 Hz)
   std::size_t max_cloud_points = 140'000;  // scratch reserved at start-up
+  // Scans handed to the worker and not yet in the map; --fast waits for room. Real time: the
+  // worker skips a scan when more than worker_backlog newer ones wait behind it (the map stays
+  // within a few revolutions of now instead of lagging by the whole queue), and a full queue
+  // drops the new scan; both counted as dropped.
+  std::size_t worker_queue = 4;
+  std::size_t worker_backlog = 2;
+  std::size_t max_attitude_per_scan = 1024;  // AHRS samples copied with a scan (reserved)
+  // Test aid only (daemon_lidar_worker_test, via CanyondArgs; not in the configuration): the
+  // worker sleeps this long per scan before it takes the map, as if it were that much slower.
+  std::int64_t debug_scan_delay_ns = 0;
 };
 
+// Threads: on_imu/on_scan/prepare/finish_epoch/close/scans_released/wait_scans_released on the
+// estimator thread, worker_run() on the LiDAR worker thread, health() on either.
+//
+// Hand-shake (no lock held for long, no busy wait):
+//  * Scans reach the worker in time order through a bounded single-producer ring; the estimator
+//    hands a scan ending at e over only after every epoch before e was processed (Estimator's
+//    hand-over rule), so inserting it never changes the map an earlier epoch must see.
+//  * The map has a gate (one atomic): the worker takes it for add_scan(), the estimator from
+//    prepare() to finish_epoch() (the NLOS queries). The estimator never waits for it in real
+//    time; the worker waits (semaphore) at most one epoch's queries.
+//  * An epoch at t uses the map when every handed scan ending at or before t is in it.
+//    Otherwise (worker late): --fast waits for the worker (every handed scan, so the output is
+//    the same as with the odometry on the estimator thread); real time takes the older map under
+//    the max-map-age rule if the gate is free, else steps aside to the next rung, and counts it.
+//  * A cloud is read from its pool slot by the worker; scans_released() tells the estimator
+//    when the slot may go back to the pool.
 class LidarNlosAiding final : public AidingProvider {
  public:
-  // `stage` (owned by the caller) is the ladder step this provider prepares.
+  // `stage` (owned by the caller) is the ladder step this provider prepares. Until
+  // start_worker() the scans are processed inside on_scan() (no thread).
   LidarNlosAiding(const LidarNlosAidingOptions& options, NlosAidedWls* stage);
 
   void on_imu(const ImuSample& sample) override;
   void on_scan(const PointCloud& cloud) override;
   const void* prepare(const ObsEpoch& epoch, const PointCloud* cloud,
                       const ImuSample* imu) override;
+  void before_epoch() override;
+  void finish_epoch() override;
   bool used_lidar(const PointCloud* /*cloud*/) const override { return map_used_; }
 
+  bool has_worker() const override { return true; }
+  void start_worker(RunMode mode, const std::atomic<bool>* stop) override;
+  void worker_run() override;
+  void close(bool drain) override;
+  std::uint64_t scans_released() const override;
+  void wait_scans_released(std::uint64_t n) override;
+  void health(LidarWorkerHealth* out) const override;
+
+  // Read after the threads ended.
   const LidarNlosPipeline& pipeline() const { return pipeline_; }
   std::uint64_t scans_without_time() const { return scans_without_time_; }
   std::uint64_t samples_without_time() const { return samples_without_time_; }
   std::uint64_t epochs_lidar_lost() const { return epochs_lidar_lost_; }
+  std::uint64_t attitude_truncated() const { return attitude_truncated_; }
 
  private:
+  // A wake-up that loses no signal and builds no count while nobody waits: the waiter announces
+  // itself before it re-checks its condition, the notifier signals only an announced waiter
+  // (both sequentially consistent, so one of them sees the other).
+  class Notifier {
+   public:
+    void notify() {
+      if (waiting_.load(std::memory_order_seq_cst)) sem_.signal();
+    }
+    template <typename Pred>
+    void wait(Pred ready, std::int64_t timeout_us) {
+      waiting_.store(true, std::memory_order_seq_cst);
+      if (!ready()) sem_.wait(timeout_us);
+      waiting_.store(false, std::memory_order_seq_cst);
+    }
+
+   private:
+    moodycamel::spsc_sema::LightweightSemaphore sem_;
+    std::atomic<bool> waiting_{false};
+  };
+  struct ScanJob {
+    const PointCloud* cloud = nullptr;     // the pool slot; read by the worker until released
+    std::uint64_t call = 0;                // on_scan() call index (the estimator's scan number)
+    std::int64_t end_ns = 0;               // GPST of the last point
+    std::vector<AttitudeSample> attitude;  // covering the scan, reserved at start-up
+  };
+  static constexpr std::uint64_t kGateFree = 0, kGateEstimator = 1, kGateWorker = 2;
+  static constexpr std::uint64_t kGateMask = 3, kScanUnit = 4;
+  static std::uint64_t scans_in(std::uint64_t state) { return state >> 2; }
+
+  void process_inline(const PointCloud& cloud, std::span<const AttitudeSample> attitude);
+  void copy_scan(const PointCloud& cloud);
+  // Takes the gate if free; `state` gets the map state the decision was made on.
+  bool try_gate(std::uint64_t* state);
+  void release_gate();
+  bool worker_gone() const { return worker_exited_.load(std::memory_order_acquire); }
+  bool stopping() const { return stop_ != nullptr && stop_->load(std::memory_order_relaxed); }
+
   LidarNlosAidingOptions options_;
   NlosAidedWls* stage_;
-  LidarNlosPipeline pipeline_;
+  LidarNlosPipeline pipeline_;  // add_scan: worker (gate), apply_map: estimator (gate)
   Eigen::Quaterniond q_imu_body_;
   // Attitude samples in time order, contiguous (attitude_covering() wants a sorted span): a
   // buffer of twice the history that drops its older half when full, so nothing is allocated.
@@ -57,12 +137,46 @@ class LidarNlosAiding final : public AidingProvider {
   // What prepare() returns: EpochContext::aiding reaches WlsStage when NlosAidedWls has no map,
   // so it must be a valid SppAiding; empty spans mean "no aiding" there (core/gnss/spp.h).
   SppAiding no_aiding_{};
+
+  // --- estimator thread ---
   bool map_used_ = false;
+  bool holding_gate_ = false;
   bool have_first_epoch_ = false;
   std::int64_t first_epoch_ns_ = 0;
+  bool have_scan_ = false;             // a scan with GNSS time was handed over
+  std::int64_t last_scan_end_ns_ = 0;  // its end (the LiDAR-lost rule)
+  std::uint64_t calls_ = 0;
   std::uint64_t scans_without_time_ = 0;
   std::uint64_t samples_without_time_ = 0;
   std::uint64_t epochs_lidar_lost_ = 0;
+  std::uint64_t attitude_truncated_ = 0;
+
+  // --- shared ---
+  bool threaded_ = false;  // set by start_worker() before the threads start
+  RunMode mode_ = RunMode::kFast;
+  const std::atomic<bool>* stop_ = nullptr;
+  std::vector<ScanJob> jobs_;               // ring of worker_queue entries
+  std::atomic<std::uint64_t> enqueued_{0};  // written by the estimator
+  std::atomic<std::uint64_t> released_{0};  // worker: clouds copied (slots free)
+  // Scans in the map (or skipped) x 4 + the gate, in one word: the worker finishes a scan and
+  // opens the gate in one store, so the estimator never sees one without the other.
+  std::atomic<std::uint64_t> map_state_{kGateFree};
+  std::atomic<bool> closing_{false};
+  std::atomic<bool> drain_{true};
+  std::atomic<bool> worker_exited_{false};
+  Notifier worker_wake_;     // jobs, gate, close
+  Notifier estimator_wake_;  // released, completed, exited
+  // Health (relaxed atomics: read by the estimator's health snapshot).
+  std::atomic<std::uint64_t> scans_processed_{0};
+  std::atomic<std::uint64_t> scans_dropped_{0};
+  std::atomic<std::uint64_t> scans_skipped_{0};
+  std::atomic<std::uint64_t> late_map_epochs_{0};
+  std::atomic<std::uint64_t> late_map_old_{0};
+  std::atomic<std::uint64_t> late_map_fallback_{0};
+  std::atomic<double> scan_p50_ms_{0.0};
+  std::atomic<double> scan_p99_ms_{0.0};
+  std::atomic<double> scan_max_ms_{0.0};
+  LatencyHistogram scan_time_;  // worker thread
 };
 
 }  // namespace canyon::runtime

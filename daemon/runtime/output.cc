@@ -133,6 +133,20 @@ void JsonLinesSink::on_health(const HealthSnapshot& h) {
       .field("step", h.step_name)
       .field("heartbeat", h.heartbeat)
       .field("publish_drops", h.publish_drops);
+  if (h.lidar_worker.active) {
+    const LidarWorkerHealth& w = h.lidar_worker;
+    j.begin_object("lidar_worker")
+        .field("queue_depth", w.queue_depth)
+        .field("scans_processed", w.scans_processed)
+        .field("scans_dropped", w.scans_dropped)
+        .field("scan_p50_ms", w.scan_p50_ms)
+        .field("scan_p99_ms", w.scan_p99_ms)
+        .field("scan_max_ms", w.scan_max_ms)
+        .field("late_map_epochs", w.late_map_epochs)
+        .field("late_map_old", w.late_map_old)
+        .field("late_map_fallback", w.late_map_fallback)
+        .end_object();
+  }
   j.begin_array("sources");
   for (int i = 0; i < h.n_sources; ++i) {
     const SourceHealth& s = h.sources[i];

@@ -74,6 +74,22 @@ struct SourceHealth {
   bool ended = false;
 };
 
+// The LiDAR worker thread (seed A's scan half off the estimator thread), when the ladder has one.
+struct LidarWorkerHealth {
+  bool active = false;
+  std::uint64_t queue_depth = 0;      // scans handed to the worker, not yet in the map
+  std::uint64_t scans_processed = 0;  // through the odometry into the map
+  std::uint64_t scans_dropped = 0;    // real time: the worker queue was full (never in --fast)
+  double scan_p50_ms = 0.0;           // worker time per scan (copy + odometry + map insert)
+  double scan_p99_ms = 0.0;
+  double scan_max_ms = 0.0;
+  // Real time: epochs whose map lacked a scan that ended before them (the worker was late);
+  // of which aided with the older map (max-map-age rule), or handed to the next rung.
+  std::uint64_t late_map_epochs = 0;
+  std::uint64_t late_map_old = 0;
+  std::uint64_t late_map_fallback = 0;
+};
+
 struct HealthSnapshot {
   std::int64_t t_mono_ns = 0;  // receive clock
   std::array<SourceHealth, kMaxHealthSources> sources{};
@@ -91,6 +107,9 @@ struct HealthSnapshot {
   std::string_view step_name = "none";  // step of the last epoch
   std::uint64_t heartbeat = 0;
   std::uint64_t publish_drops = 0;  // publisher queue full (real time)
+  // Also in `sources` as "lidar_worker" (so the DDS Health carries it): messages = scans
+  // processed, rate_hz = scans/s, queue_depth, drops = scans dropped, late = late-map epochs.
+  LidarWorkerHealth lidar_worker;
 };
 
 // Publishers (NMEA, JSON, DDS, CAN) implement this. Calls come from the runtime's publisher

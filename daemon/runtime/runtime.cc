@@ -117,6 +117,23 @@ Result<bool> Runtime::start() {
     warnings_.push_back(w);
     warnings_busy_.store(0);
   };
+  // Provider workers first: from their start_worker() on, scans go to them.
+  std::vector<AidingProvider*> workers;
+  for (const LadderStep& s : ladder_) {
+    if (s.aiding != nullptr && s.aiding->has_worker() &&
+        std::find(workers.begin(), workers.end(), s.aiding) == workers.end()) {
+      workers.push_back(s.aiding);
+    }
+  }
+  for (AidingProvider* a : workers) {
+    a->start_worker(options_.mode, &stop_);
+    worker_threads_.emplace_back([this, a, note] {
+      note(apply_thread_options(options_.lidar_thread, "canyon-lidar"));
+      if (options_.lidar_thread_hook != nullptr) options_.lidar_thread_hook(true);
+      a->worker_run();
+      if (options_.lidar_thread_hook != nullptr) options_.lidar_thread_hook(false);
+    });
+  }
   publisher_thread_ = std::thread([this, note] {
     note(apply_thread_options(options_.publisher_thread, "canyon-publish"));
     publisher_->run();
@@ -144,6 +161,10 @@ void Runtime::wait() {
   // The estimator is done (replay over or stop): the sources must end too.
   request_stop();
   for (auto& t : source_threads_) {
+    if (t.joinable()) t.join();
+  }
+  // The estimator closed its providers: their workers have returned or are returning.
+  for (auto& t : worker_threads_) {
     if (t.joinable()) t.join();
   }
   publisher_->close();
@@ -201,6 +222,8 @@ RuntimeSummary Runtime::summary() const {
     s.late_inputs = e.late_inputs.load();
     s.ephemerides = e.ephemerides.load();
     for (std::size_t i = 0; i < ladder_.size() && i < 8; ++i) s.step_used.push_back(e.step_used[i]);
+    s.scans_dropped = e.scans_dropped.load();
+    s.lidar_worker = estimator_->lidar_worker_health();
     if (joined_) {
       s.latency_p50_ms = estimator_->latency().percentile_ms(50);
       s.latency_p99_ms = estimator_->latency().percentile_ms(99);

@@ -37,10 +37,12 @@ struct RuntimeOptions {
   ThreadOptions estimator_thread;
   ThreadOptions source_threads;
   ThreadOptions publisher_thread;
+  ThreadOptions lidar_thread;  // the aiding providers' worker threads (LiDAR odometry)
   std::size_t output_slots = 256;
   // Called on the estimator thread when its start-up is over (true) and before it exits (false):
-  // tests count allocations in between.
+  // tests count allocations in between. The same for a provider's worker thread.
   void (*estimator_thread_hook)(bool entering) = nullptr;
+  void (*lidar_thread_hook)(bool entering) = nullptr;
 };
 
 enum class DecoderKind : std::uint8_t { kUbx, kRtcm3, kVelodyne, kXsens };
@@ -62,6 +64,8 @@ struct RuntimeSummary {
   std::uint64_t outage_reports = 0, deadline_misses = 0, forced_epochs = 0, late_inputs = 0;
   std::uint64_t ephemerides = 0, published = 0, publish_drops = 0;
   std::vector<std::uint64_t> step_used;  // per ladder step
+  std::uint64_t scans_dropped = 0;       // real time: the scan hold was full (worker behind)
+  LidarWorkerHealth lidar_worker;        // the ladder's LiDAR worker (inactive without one)
   double latency_p50_ms = 0, latency_p99_ms = 0, latency_max_ms = 0;
   double processing_p50_ms = 0, processing_p99_ms = 0, processing_max_ms = 0;
   double min_slack_ms = 0;
@@ -122,6 +126,7 @@ class Runtime {
   std::vector<std::thread> source_threads_;
   std::thread estimator_thread_;
   std::thread publisher_thread_;
+  std::vector<std::thread> worker_threads_;
   std::vector<std::string> warnings_;
   std::atomic<int> warnings_busy_{0};
   bool started_ = false;

@@ -295,7 +295,8 @@ TEST(RuntimeFaults, OutageHoldNoSolutionAndClockJumps) {
     EXPECT_EQ(p->stage_status, SolutionStatus::kTooFewSignals);
     EXPECT_EQ(p->solution.ecef_m, Eigen::Vector3d::Zero());
   }
-  // GNSS outage 110 -> 120: reports from 111.5 s every second while it lasts.
+  // GNSS outage 110 -> 120: the 2 s hold first (ticks to 112.0 s), then reports every second
+  // while it lasts; never both at once.
   int outage_in_gap = 0, predicted_in_gap = 0;
   for (const PublishedSolution& p : sink.solutions) {
     if (p.reason == NoFixReason::kGnssOutage && p.rx_mono_ns > 110 * kS && p.rx_mono_ns < 120 * kS)
@@ -306,7 +307,7 @@ TEST(RuntimeFaults, OutageHoldNoSolutionAndClockJumps) {
     }
     EXPECT_TRUE(p.solution.ecef_m.allFinite());
   }
-  EXPECT_EQ(outage_in_gap, 9);
+  EXPECT_EQ(outage_in_gap, 8);
   // 10 Hz ticks from 110.2 s while the 110 s fix is at most 2 s old: 110.2 ... 112.0.
   EXPECT_EQ(predicted_in_gap, 19);
   const RuntimeSummary s = rt.summary();

@@ -1,17 +1,22 @@
 // End-to-end latency of canyond in a real-time replay of the simulated canyon 1 with the full
 // pipeline (sources -> queues -> fixed-latency estimator with the configured ladder -> DDS on
 // loopback): from the last input byte of a GNSS epoch (its receive stamp) to the return of its
-// DDS NavSolution write, p50/p99, and the CPU the process used.
+// DDS NavSolution write, p50/p99, the CPU the process and each of its threads used, and the
+// LiDAR worker's timing and late-map epochs.
 //
 //   bench_daemon_latency SIM_DIR [ladder=auto|wls] [seconds=60] [latency_ms=0] [speed=1]
 //
 // SIM_DIR: `canyon sim --preset canyon1 ... --out SIM_DIR`. auto = CR-WLS (LiDAR NLOS aiding,
 // every scan through the odometry) -> WLS -> hold, as canyond runs with a Velodyne and an Xsens.
 #include <sys/resource.h>
+#include <unistd.h>
 
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
 #include <string>
 
 #include "config/canyond_config.h"
@@ -25,6 +30,36 @@ double cpu_s() {
   getrusage(RUSAGE_SELF, &u);
   return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
          1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
+struct ThreadCpu {
+  std::string name;
+  double cpu_s = 0.0;
+};
+
+// CPU time of every thread of this process, by thread id, from /proc/self/task/*/stat (the
+// last sample of a thread that has ended stays in `seen`).
+void sample_threads(std::map<long, ThreadCpu>* seen) {
+  const double tick_s = 1.0 / static_cast<double>(sysconf(_SC_CLK_TCK));
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator("/proc/self/task", ec)) {
+    std::ifstream in(e.path() / "stat");
+    std::string stat((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const auto open = stat.find('(');
+    const auto close = stat.rfind(')');
+    if (open == std::string::npos || close == std::string::npos) continue;
+    std::istringstream rest(stat.substr(close + 2));
+    std::string field;
+    // Fields after the name: state(3) ... utime(14) stime(15).
+    double utime = 0, stime = 0;
+    for (int k = 3; k <= 15 && rest >> field; ++k) {
+      if (k == 14) utime = std::atof(field.c_str());
+      if (k == 15) stime = std::atof(field.c_str());
+    }
+    ThreadCpu& t = (*seen)[std::atol(e.path().filename().c_str())];
+    t.name = stat.substr(open + 1, close - open - 1);
+    t.cpu_s = (utime + stime) * tick_s;
+  }
 }
 
 }  // namespace
@@ -63,6 +98,8 @@ int main(int argc, char** argv) {
   config.threads.publisher.priority = 45;  // the DDS write is part of the latency
   config.threads.ubx.policy = canyon::SchedPolicy::kFifo;
   config.threads.ubx.priority = 40;
+  // The LiDAR worker (30-80 % of a core): the default scheduler, below every FIFO thread.
+  config.threads.lidar.policy = canyon::SchedPolicy::kOther;
   canyon::CanyondArgs args;
   args.replay_dir = dir;
   args.replay_mode = rt::RunMode::kRealtime;
@@ -80,8 +117,10 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "bench_daemon_latency: %s\n", ok.error().message.c_str());
     return 1;
   }
+  std::map<long, ThreadCpu> threads;
   while (!d.finished() && static_cast<double>(rt::mono_now_ns() - wall0) * 1e-9 < seconds) {
     rt::sleep_until_mono_ns(rt::mono_now_ns() + 100'000'000, nullptr);
+    sample_threads(&threads);
   }
   d.request_stop();
   d.wait();
@@ -105,6 +144,29 @@ int main(int argc, char** argv) {
               s.processing_p50_ms, s.processing_p99_ms, s.processing_max_ms);
   std::printf("  CPU %.2f s over %.1f s wall = %.1f %% of one core (2 cores here)\n", cpu, wall_s,
               100.0 * cpu / wall_s);
+  std::map<std::string, double> by_name;  // source threads summed by name prefix
+  for (const auto& [tid, t] : threads) by_name[t.name] += t.cpu_s;
+  std::printf("  CPU per thread (%% of one core):");
+  for (const auto& [name, c] : by_name) {
+    if (c >= 0.01) std::printf(" %s %.1f", name.c_str(), 100.0 * c / wall_s);
+  }
+  std::printf("\n");
+  const rt::LidarWorkerHealth& lw = s.lidar_worker;
+  if (lw.active) {
+    std::printf(
+        "  LiDAR worker: %llu scans, per scan p50 %.3f ms, p99 %.3f ms, max %.3f ms; %llu "
+        "dropped; late-map epochs %llu of %llu (%llu older map, %llu next rung)\n",
+        static_cast<unsigned long long>(lw.scans_processed), lw.scan_p50_ms, lw.scan_p99_ms,
+        lw.scan_max_ms, static_cast<unsigned long long>(lw.scans_dropped + s.scans_dropped),
+        static_cast<unsigned long long>(lw.late_map_epochs),
+        static_cast<unsigned long long>(s.epochs), static_cast<unsigned long long>(lw.late_map_old),
+        static_cast<unsigned long long>(lw.late_map_fallback));
+  }
+  std::printf("  ladder use:");
+  for (std::size_t i = 0; i < s.step_used.size(); ++i) {
+    std::printf(" step%zu=%llu", i, static_cast<unsigned long long>(s.step_used[i]));
+  }
+  std::printf("\n");
   for (const std::string& w : s.warnings) std::printf("  note: %s\n", w.c_str());
   const bool met = l.count() > 0 && l.percentile_ms(99) - latency_ms <= 10.0;
   std::printf("  target p99 - L <= 10 ms: %s\n", met ? "met" : "NOT met");
