@@ -21,32 +21,15 @@
 #include <vector>
 
 #include "test_data.h"
+#include "text_util.h"
 
 namespace canyon {
 namespace {
 
 namespace fs = std::filesystem;
-
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-std::vector<std::string> lines_of(const std::string& s) {
-  std::vector<std::string> out;
-  std::istringstream in(s);
-  std::string l;
-  while (std::getline(in, l)) out.push_back(l);
-  return out;
-}
-
-double number_after(const std::string& line, const std::string& key) {
-  const auto p = line.find("\"" + key + "\":");
-  if (p == std::string::npos) return std::nan("");
-  return std::strtod(line.c_str() + p + key.size() + 3, nullptr);
-}
+using testing::lines_of;
+using testing::number_after;
+using testing::slurp;
 
 struct Child {
   pid_t pid = -1;

@@ -22,11 +22,14 @@
 #include "daemon/dds_convert.h"
 #include "daemon/dds_publisher.h"
 #include "test_data.h"
+#include "text_util.h"
 
 namespace canyon {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::lines_of;
+using testing::number_after;
 constexpr double kDeg = std::numbers::pi / 180.0;
 
 PositionSolution solution_at(double lat_deg, double lon_deg, double h_m) {
@@ -232,20 +235,6 @@ std::string finish(Child c, int* status, std::chrono::seconds timeout) {
 bool child_running(const Child& c) {
   int st = 0;
   return waitpid(c.pid, &st, WNOHANG) == 0;
-}
-
-double number_after(const std::string& line, const std::string& key) {
-  const auto p = line.find("\"" + key + "\":");
-  if (p == std::string::npos) return std::nan("");
-  return std::strtod(line.c_str() + p + key.size() + 3, nullptr);
-}
-
-std::vector<std::string> lines_of(const std::string& s) {
-  std::vector<std::string> out;
-  std::istringstream in(s);
-  std::string l;
-  while (std::getline(in, l)) out.push_back(l);
-  return out;
 }
 
 class DdsLoopback : public ::testing::Test {

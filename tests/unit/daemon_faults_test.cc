@@ -41,11 +41,13 @@
 #include <vector>
 
 #include "test_data.h"
+#include "text_util.h"
 
 namespace canyon {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::slurp;
 
 // ZED-F9P, static at PolyU, 196 RAWX epochs at 1 Hz with SFRBX and the receiver's own NAV-PVT
 // (see ../shared/data/SOURCES.md, ubx_f9p_hk_polyu_2024).
@@ -407,13 +409,6 @@ class Daemon {
   pid_t pid_ = -1;
   int status_ = -1;
 };
-
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
 
 // ---------------------------------------------------------------------------------------------
 

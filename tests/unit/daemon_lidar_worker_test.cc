@@ -26,9 +26,7 @@
 #include "daemon/canyond_app.h"
 #include "daemon/runtime/time_base.h"
 #include "test_data.h"
-
-// GCC cannot see that the replaced operators below pair malloc with free.
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+#include "text_util.h"
 
 // Allocation counting: only operator new calls on a thread that set its flag (the estimator or
 // the LiDAR worker thread, between start-up and exit) are counted.
@@ -38,63 +36,23 @@ std::atomic<std::uint64_t> g_estimator_allocations{0};
 std::atomic<std::uint64_t> g_worker_allocations{0};
 void estimator_hook(bool entering) { g_count_here = entering ? 1 : 0; }
 void worker_hook(bool entering) { g_count_here = entering ? 2 : 0; }
+}  // namespace
+
 void count_allocation() {
   if (g_count_here == 1) g_estimator_allocations.fetch_add(1, std::memory_order_relaxed);
   if (g_count_here == 2) g_worker_allocations.fetch_add(1, std::memory_order_relaxed);
 }
-}  // namespace
 
-void* operator new(std::size_t n) {
-  count_allocation();
-  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n) { return operator new(n); }
-void* operator new(std::size_t n, std::align_val_t a) {
-  count_allocation();
-  void* p = nullptr;
-  if (posix_memalign(&p, std::max(sizeof(void*), static_cast<std::size_t>(a)), n == 0 ? 1 : n) ==
-      0) {
-    return p;
-  }
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n, std::align_val_t a) { return operator new(n, a); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
-void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+#include "allocation_hook.h"
 
 namespace canyon {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::lines_of;
+using testing::number_after;
+using testing::slurp;
 namespace rt = runtime;
-
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-std::vector<std::string> lines_of(const std::string& s) {
-  std::vector<std::string> out;
-  std::istringstream in(s);
-  std::string l;
-  while (std::getline(in, l)) out.push_back(l);
-  return out;
-}
-
-double number_after(const std::string& line, const std::string& key) {
-  const auto p = line.find("\"" + key + "\":");
-  if (p == std::string::npos) return std::nan("");
-  return std::strtod(line.c_str() + p + key.size() + 3, nullptr);
-}
 
 // Epoch outputs (output_rate_hz 0: one solution line per GNSS epoch, none predicted between).
 struct EpochLine {

@@ -22,9 +22,6 @@
 #include "drivers/io/rinex_files.h"
 #include "test_data.h"
 
-// GCC cannot see that the replaced operators below pair malloc with free.
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-
 // Allocation counting: every operator new of this executable goes through here; only those on a
 // thread that set the flag (the estimator thread, between start-up and exit) are counted.
 namespace {
@@ -33,30 +30,11 @@ std::atomic<std::uint64_t> g_estimator_allocations{0};
 void estimator_hook(bool entering) { g_count_here = entering; }
 }  // namespace
 
-void* operator new(std::size_t n) {
+void count_allocation() {
   if (g_count_here) g_estimator_allocations.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
-  throw std::bad_alloc();
 }
-void* operator new[](std::size_t n) { return operator new(n); }
-void* operator new(std::size_t n, std::align_val_t a) {
-  if (g_count_here) g_estimator_allocations.fetch_add(1, std::memory_order_relaxed);
-  void* p = nullptr;
-  if (posix_memalign(&p, std::max(sizeof(void*), static_cast<std::size_t>(a)), n == 0 ? 1 : n) ==
-      0) {
-    return p;
-  }
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n, std::align_val_t a) { return operator new(n, a); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
-void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+
+#include "allocation_hook.h"
 
 namespace canyon::runtime {
 namespace {

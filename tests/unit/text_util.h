@@ -1,0 +1,37 @@
+// Small text helpers of the tests that read what a process wrote (files, JSON lines).
+#pragma once
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace canyon::testing {
+
+// The whole file ("" when it cannot be read).
+inline std::string slurp(const std::filesystem::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+inline std::vector<std::string> lines_of(const std::string& s) {
+  std::vector<std::string> out;
+  std::istringstream in(s);
+  std::string l;
+  while (std::getline(in, l)) out.push_back(l);
+  return out;
+}
+
+// The number after "key": in a JSON line, NaN when the key is absent.
+inline double number_after(const std::string& line, const std::string& key) {
+  const auto p = line.find("\"" + key + "\":");
+  if (p == std::string::npos) return std::nan("");
+  return std::strtod(line.c_str() + p + key.size() + 3, nullptr);
+}
+
+}  // namespace canyon::testing
