@@ -84,6 +84,11 @@ LidarOdometry::LidarOdometry(const LidarOdometryOptions& options,
 
 void LidarOdometry::reset() {
   map_.clear();
+  pending_ = PendingInsert{};
+  reset_motion();
+}
+
+void LidarOdometry::reset_motion() {
   scans_ = 0;
   keyframe_origin_m_.setZero();
   last_t_ns_ = 0;
@@ -98,6 +103,19 @@ void LidarOdometry::reset() {
 }
 
 ScanResult LidarOdometry::process(const ScanInput& input) {
+  ScanResult res = register_scan(input);
+  res.map = commit_scan();
+  return res;
+}
+
+SwmInsertStats LidarOdometry::commit_scan() {
+  if (!pending_.valid) return {};
+  if (pending_.clear_map) map_.clear();
+  pending_.valid = false;
+  return map_.insert(obstacles_ds_, ground_ds_, pending_.world_T_lidar, !pending_.new_slot);
+}
+
+ScanResult LidarOdometry::register_scan(const ScanInput& input) {
   ScanResult res;
   const PointCloud& cloud = *input.cloud;
   std::int32_t dt_max = 0;
@@ -106,9 +124,11 @@ ScanResult LidarOdometry::process(const ScanInput& input) {
   res.t_ref_ns = t_ref;
   // A gap (sensor dropout, a recording in pieces) or time going backwards: what the map and the
   // motion model hold no longer describes where the vehicle is; start over.
+  bool clear_map = false;
   if (scans_ > 0 && (t_ref < last_t_ns_ ||
                      static_cast<double>(t_ref - last_t_ns_) * 1e-9 > options_.max_scan_gap_s)) {
-    reset();
+    reset_motion();  // the map follows in commit_scan(); with scans_ = 0 no ICP looks at it
+    clear_map = true;
     ++restarts_;
   }
   res.restarted = scans_ == 0;
@@ -221,7 +241,10 @@ ScanResult LidarOdometry::process(const ScanInput& input) {
   const bool new_slot = scans_ == 0 || (world_T_lidar.translation() - keyframe_origin_m_).norm() >=
                                            options_.keyframe_spacing_m;
   if (new_slot) keyframe_origin_m_ = world_T_lidar.translation();
-  res.map = map_.insert(obstacles_ds_, ground_ds_, world_T_lidar, !new_slot);
+  pending_.valid = true;
+  pending_.clear_map = clear_map;
+  pending_.new_slot = new_slot;
+  pending_.world_T_lidar = world_T_lidar;
 
   prev_world_T_body_ = last_world_T_body_;
   prev_t_ns_ = last_t_ns_;

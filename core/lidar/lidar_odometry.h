@@ -104,7 +104,16 @@ class LidarOdometry {
  public:
   LidarOdometry(const LidarOdometryOptions& options, const Eigen::Isometry3d& body_T_lidar);
 
+  // register_scan() then commit_scan().
   ScanResult process(const ScanInput& input);
+  // The scan's pose (deskew, ground split, ICP against the map, ground constraint) without
+  // touching the map: the map only gets the scan in commit_scan(), so a thread that registers
+  // the next scan can let another query the map meanwhile (canyond's LiDAR worker). A time gap
+  // restarts the motion model here and empties the map in commit_scan(). Call commit_scan()
+  // before the next register_scan().
+  ScanResult register_scan(const ScanInput& input);
+  // Puts the registered scan into the map (evicting per the keyframe policy); the insert stats.
+  SwmInsertStats commit_scan();
   // Back to the state after construction: empty map, no motion model, no road height. The next
   // scan starts a new world frame (kFirstScan). process() calls it itself on a time gap.
   void reset();
@@ -134,6 +143,16 @@ class LidarOdometry {
   std::vector<Eigen::Vector3f> ground_ds_;
   std::vector<Eigen::Vector3f> source_;
   std::vector<Eigen::Vector3f> targets_;
+
+  // Between register_scan() and commit_scan().
+  struct PendingInsert {
+    bool valid = false;
+    bool clear_map = false;  // the scan restarted the odometry
+    bool new_slot = false;
+    Eigen::Isometry3d world_T_lidar = Eigen::Isometry3d::Identity();
+  };
+  PendingInsert pending_;
+  void reset_motion();  // reset() without the map
 
   int scans_ = 0;  // since the last restart
   std::size_t restarts_ = 0;

@@ -30,10 +30,21 @@ LidarNlosPipeline::LidarNlosPipeline(const LidarOdometryOptions& options,
 
 const ScanResult& LidarNlosPipeline::add_scan(const PointCloud& cloud,
                                               std::span<const AttitudeSample> attitude) {
+  register_scan(cloud, attitude);
+  return commit_scan();
+}
+
+void LidarNlosPipeline::register_scan(const PointCloud& cloud,
+                                      std::span<const AttitudeSample> attitude) {
   ScanInput in;
   in.cloud = &cloud;
   in.attitude = attitude;
-  last_ = odometry_.process(in);
+  registered_ = odometry_.register_scan(in);
+}
+
+const ScanResult& LidarNlosPipeline::commit_scan() {
+  last_ = registered_;
+  last_.map = odometry_.commit_scan();
   ++stats_.scans;
   if (last_.source == PoseSource::kIcp || last_.source == PoseSource::kIcpDegenerate) {
     ++stats_.scans_icp;

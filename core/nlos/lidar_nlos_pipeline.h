@@ -81,6 +81,11 @@ class LidarNlosPipeline {
   // The next scan in time order, with the attitude samples covering it (attitude_covering()).
   // Its t_start_mono_ns and the samples' t_ns must be on the epochs' clock.
   const ScanResult& add_scan(const PointCloud& cloud, std::span<const AttitudeSample> attitude);
+  // add_scan() in two steps for a thread that shares the map with an epoch thread: register
+  // (reads the map: ICP) and commit (writes the map; then last_scan(), the velocity and the map
+  // that apply_map() uses move to this scan). Nothing apply_map() reads changes before commit.
+  void register_scan(const PointCloud& cloud, std::span<const AttitudeSample> attitude);
+  const ScanResult& commit_scan();
 
   // Points `stage` at the map for the epoch at t_ns (scans ending after t_ns must not have been
   // added yet); with no scan or a map older than the age limit, at no map. True with a map.
@@ -96,6 +101,7 @@ class LidarNlosPipeline {
   std::int64_t max_map_age_ns_;
   bool have_scan_ = false;
   ScanResult last_;
+  ScanResult registered_;  // between register_scan() and commit_scan()
   Eigen::Vector3d prev_lidar_pos_m_ = Eigen::Vector3d::Zero();
   std::int64_t prev_t_ns_ = 0;
   bool have_prev_ = false;

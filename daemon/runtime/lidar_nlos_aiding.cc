@@ -250,6 +250,9 @@ void LidarNlosAiding::worker_run() {
     if (options_.debug_scan_delay_ns > 0) {
       sleep_until_mono_ns(mono_now_ns() + options_.debug_scan_delay_ns, stop_);
     }
+    // Registration only reads the map (an epoch may query it meanwhile); the gate is held for
+    // the insert alone.
+    pipeline_.register_scan(scratch_, job.attitude);
     const std::int64_t t1 = mono_now_ns();
     for (;;) {
       std::uint64_t s = map_state_.load(std::memory_order_seq_cst);
@@ -263,12 +266,13 @@ void LidarNlosAiding::worker_run() {
           kWaitSliceUs);
     }
     const std::int64_t t2 = mono_now_ns();
-    pipeline_.add_scan(scratch_, job.attitude);
+    pipeline_.commit_scan();
     // In the map and the gate open, in one store (only this thread changes the count).
     map_state_.store((n + 1) * kScanUnit + kGateFree, std::memory_order_seq_cst);
     estimator_wake_.notify();
     const std::int64_t t3 = mono_now_ns();
-    // The worker's own time per scan: copy, (test delay,) odometry; not the wait for the gate.
+    // The worker's own time per scan: copy, (test delay,) registration, insert; not the wait
+    // for the gate.
     scan_time_.add((t1 - t0) + (t3 - t2));
     scan_p50_ms_.store(scan_time_.percentile_ms(50.0), std::memory_order_relaxed);
     scan_p99_ms_.store(scan_time_.percentile_ms(99.0), std::memory_order_relaxed);
