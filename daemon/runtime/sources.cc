@@ -2,6 +2,7 @@
 #include "daemon/runtime/sources.h"
 
 #include <chrono>
+#include <optional>
 #include <thread>
 
 #include "drivers/io/file_reader.h"
@@ -139,26 +140,12 @@ void XsensStreamDecoder::feed(std::span<const std::byte> bytes, const RxChunk& /
 }
 
 void XsensStreamDecoder::on_mtdata2(const xsens::MtData2& m) {
-  GnssTime t;
-  const GnssTime* tp = nullptr;
-  // UtcTime flags: bit 0 date valid, bit 1 time of day valid.
-  if (m.has(xsens::DataType::kUtcTime) && (m.utc_time.flags & 0x3) == 0x3) {
-    CalendarTime cal;
-    cal.year = m.utc_time.year;
-    cal.month = m.utc_time.month;
-    cal.day = m.utc_time.day;
-    cal.hour = m.utc_time.hour;
-    cal.minute = m.utc_time.minute;
-    cal.second = m.utc_time.second;
-    // Whole seconds through the calendar, nanoseconds added as integers: exact, and the same
-    // stamp `canyon solve` gives the sample (tools/lib/lidar_aiding.cc load_xsens_attitude).
-    t = GnssTime{from_calendar(cal, TimeSystem::kUtc).ns +
-                 static_cast<std::int64_t>(m.utc_time.ns)};
-    tp = &t;
-  }
+  // The same stamp `canyon solve` gives the sample (tools/lib/lidar_aiding.cc).
+  const std::optional<GnssTime> t = xsens::utc_time_gpst(m);
+  const GnssTime* tp = t ? &*t : nullptr;
   const std::int64_t rx = stamper_->rx_for(tp);
   ImuSample sample = xsens::to_imu_sample(m, rx);
-  sample.gnss_time_ns = tp != nullptr ? t.ns : 0;
+  sample.gnss_time_ns = t ? t->ns : 0;
   stamper_->channel()->push_imu(sample);
 }
 

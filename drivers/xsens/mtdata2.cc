@@ -500,4 +500,17 @@ ImuSample to_imu_sample(const MtData2& m, std::int64_t rx_mono_ns) {
   return s;
 }
 
+std::optional<GnssTime> utc_time_gpst(const MtData2& m) {
+  if (!m.has(DataType::kUtcTime) || (m.utc_time.flags & 0x03) != 0x03) return std::nullopt;
+  CalendarTime cal;
+  cal.year = m.utc_time.year;
+  cal.month = m.utc_time.month;
+  cal.day = m.utc_time.day;
+  cal.hour = m.utc_time.hour;
+  cal.minute = m.utc_time.minute;
+  cal.second = m.utc_time.second;
+  return GnssTime{from_calendar(cal, TimeSystem::kUtc).ns +
+                  static_cast<std::int64_t>(m.utc_time.ns)};
+}
+
 }  // namespace canyon::xsens

@@ -4,9 +4,11 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <span>
 
 #include "core/imu/imu_types.h"
+#include "core/time/gnss_time.h"
 
 namespace canyon::xsens {
 
@@ -183,5 +185,10 @@ MtData2Status decode_mtdata2(std::span<const std::byte> payload, MtData2* out,
 // sensor time from SampleTimeFine (100 us ticks), extended past its 2^32 wrap by
 // SampleTimeCoarse when present.
 ImuSample to_imu_sample(const MtData2& m, std::int64_t rx_mono_ns);
+
+// The packet's UtcTime as GPST: whole seconds through the calendar (leap seconds applied), the
+// nanoseconds added as integers, so the stamp is exact. nullopt unless UtcTime is present with
+// its date and time-of-day valid flags (bits 0 and 1) set.
+std::optional<GnssTime> utc_time_gpst(const MtData2& m);
 
 }  // namespace canyon::xsens

@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <fstream>
 #include <numbers>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -271,14 +272,9 @@ TEST(SensorOnly, ShortRunDecodesThroughTheDrivers) {
   int checked = 0;
   double max_heading_err = 0.0;
   for (const xsens::MtData2& m : imu.msgs) {
-    CalendarTime cal;
-    cal.year = m.utc_time.year;
-    cal.month = m.utc_time.month;
-    cal.day = m.utc_time.day;
-    cal.hour = m.utc_time.hour;
-    cal.minute = m.utc_time.minute;
-    cal.second = m.utc_time.second;
-    const GnssTime t{from_calendar(cal, TimeSystem::kUtc).ns + m.utc_time.ns};
+    const std::optional<GnssTime> stamp = xsens::utc_time_gpst(m);
+    ASSERT_TRUE(stamp.has_value());
+    const GnssTime t = *stamp;
     ASSERT_GE(t, rep->t0);
     ASSERT_LE(t, epochs.back().plus_s(0.01));
     const Eigen::Quaterniond q(m.quaternion.q0, m.quaternion.q1, m.quaternion.q2, m.quaternion.q3);

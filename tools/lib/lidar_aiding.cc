@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <optional>
 #include <utility>
 
 #include "core/nlos/nlos_options.h"
@@ -189,22 +190,14 @@ class AttitudeSink final : public xsens::XsensSink {
       ++track_->skipped_no_attitude;
       return;
     }
-    // Bits 0 and 1: date and time of day valid.
-    if (!m.has(DataType::kUtcTime) || (m.utc_time.flags & 0x03) != 0x03) {
+    const std::optional<GnssTime> t = xsens::utc_time_gpst(m);
+    if (!t) {
       ++track_->skipped_no_time;
       return;
     }
-    CalendarTime cal;
-    cal.year = m.utc_time.year;
-    cal.month = m.utc_time.month;
-    cal.day = m.utc_time.day;
-    cal.hour = m.utc_time.hour;
-    cal.minute = m.utc_time.minute;
-    cal.second = m.utc_time.second;
-    const GnssTime t = from_calendar(cal, TimeSystem::kUtc);
     const ImuSample s = xsens::to_imu_sample(m, 0);
     AttitudeSample a;
-    a.t_ns = t.ns + static_cast<std::int64_t>(m.utc_time.ns);
+    a.t_ns = t->ns;
     a.q_enu_body = (s.attitude * q_imu_body_).normalized();
     track_->samples.push_back(a);
   }
