@@ -18,6 +18,7 @@
 #include <thread>
 #include <vector>
 
+#include "child_process.h"
 #include "core/geo/geodesy.h"
 #include "daemon/dds_convert.h"
 #include "daemon/dds_publisher.h"
@@ -186,56 +187,10 @@ TEST(DdsConvert, SatellitesAndHealthUseCallerBuffers) {
 
 // ---- across processes ----
 
-struct Child {
-  pid_t pid = -1;
-  int out_fd = -1;
-};
-
-Child spawn(const std::vector<std::string>& args) {
-  int pipefd[2];
-  if (pipe2(pipefd, O_CLOEXEC) != 0) return {};
-  const pid_t pid = fork();
-  if (pid == 0) {
-    dup2(pipefd[1], STDOUT_FILENO);
-    std::vector<char*> argv;
-    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    execv(argv[0], argv.data());
-    _exit(127);
-  }
-  close(pipefd[1]);
-  return {pid, pipefd[0]};
-}
-
-// Reads the child's stdout until it exits (or `timeout`), returns stdout and the exit status.
-std::string finish(Child c, int* status, std::chrono::seconds timeout) {
-  std::string out;
-  const auto deadline = std::chrono::steady_clock::now() + timeout;
-  for (;;) {
-    pollfd p{c.out_fd, POLLIN, 0};
-    if (poll(&p, 1, 100) > 0) {
-      char buf[8192];
-      const ssize_t n = read(c.out_fd, buf, sizeof(buf));
-      if (n > 0) {
-        out.append(buf, static_cast<std::size_t>(n));
-        continue;
-      }
-      if (n == 0) break;
-    }
-    if (std::chrono::steady_clock::now() > deadline) {
-      kill(c.pid, SIGKILL);
-      break;
-    }
-  }
-  close(c.out_fd);
-  waitpid(c.pid, status, 0);
-  return out;
-}
-
-bool child_running(const Child& c) {
-  int st = 0;
-  return waitpid(c.pid, &st, WNOHANG) == 0;
-}
+using testing::Child;
+using testing::child_running;
+using testing::finish;
+using testing::spawn;
 
 class DdsLoopback : public ::testing::Test {
  protected:
