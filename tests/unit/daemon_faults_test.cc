@@ -533,6 +533,16 @@ class DaemonFaults : public ::testing::Test {
     }
   }
 
+  // Every case's start: the daemon, the warm-up, then two epochs at 1x; the next epoch to play
+  // (the caller asserts no failure).
+  int start_and_settle(double hold_max_s) {
+    start_daemon(hold_max_s);
+    const int k = warm_up();
+    if (HasFailure()) return k;
+    play(k, k + 2, 1.0);
+    return k + 2;
+  }
+
   // Ephemerides from SFRBX (kWarmupSpeed x) until the first fix; returns the next epoch.
   int warm_up() {
     play(0, 40, kWarmupSpeed, {}, [&] { return has_fix_after(0); });
@@ -712,11 +722,8 @@ class DaemonFaults : public ::testing::Test {
 // 1. The receiver is unplugged (pty master closed, device link gone) for 4 s and comes back as
 // a new pty behind the same link.
 TEST_F(DaemonFaults, ReceiverUnpluggedAndReplugged) {
-  start_daemon(kHoldMax_s);
-  int k = warm_up();
+  int k = start_and_settle(kHoldMax_s);
   ASSERT_FALSE(HasFailure());
-  play(k, k + 2, 1.0);
-  k += 2;
   const Sent last = sent_.back();
   sleep_until_ns(last.t_ns + 500'000'000);
   const std::int64_t unplug_ns = mono_ns();
@@ -779,11 +786,8 @@ TEST_F(DaemonFaults, ReceiverUnpluggedAndReplugged) {
 // 2. Garbage between real frames: random bytes, a frame with a bad checksum and a truncated
 // RAWX header in front of every RXM-RAWX of 6 epochs.
 TEST_F(DaemonFaults, GarbageBetweenFramesIsCountedAndNothingAfterItIsLost) {
-  start_daemon(kHoldMax_s);
-  int k = warm_up();
+  int k = start_and_settle(kHoldMax_s);
   ASSERT_FALSE(HasFailure());
-  play(k, k + 2, 1.0);
-  k += 2;
   ASSERT_TRUE(outputs_->wait_for([&] { return outputs_->fix_for(sent_.back().tow_s); }, 3.0));
   const std::int64_t garbage_ns = mono_ns();
   const UbxLog& log = load_log();
@@ -880,11 +884,8 @@ TEST_F(DaemonFaults, GarbageBetweenFramesIsCountedAndNothingAfterItIsLost) {
 
 // 3. The receiver's time jumps: 60 s forward (the log skips a minute), then 5 s back.
 TEST_F(DaemonFaults, ClockJumpInTheInput) {
-  start_daemon(kHoldMax_s);
-  int k = warm_up();
+  int k = start_and_settle(kHoldMax_s);
   ASSERT_FALSE(HasFailure());
-  play(k, k + 2, 1.0);
-  k += 2;
   ASSERT_TRUE(outputs_->wait_for([&] { return outputs_->fix_for(sent_.back().tow_s); }, 3.0));
   const double tow_before = sent_.back().tow_s;
 
@@ -947,11 +948,8 @@ TEST_F(DaemonFaults, ClockJumpInTheInput) {
 
 // 4. GNSS outage: no RXM-RAWX for 5 s while the pty stays open.
 TEST_F(DaemonFaults, GnssOutageHoldsThenReportsNoSolutionThenRecovers) {
-  start_daemon(kHoldMax_s);
-  int k = warm_up();
+  int k = start_and_settle(kHoldMax_s);
   ASSERT_FALSE(HasFailure());
-  play(k, k + 2, 1.0);
-  k += 2;
   const Sent last = sent_.back();
   const UbxLog& log = load_log();
   auto without_rawx = [&](int e) {
@@ -1005,11 +1003,8 @@ TEST_F(DaemonFaults, GnssOutageHoldsThenReportsNoSolutionThenRecovers) {
 // "no solution" was published, no held position may follow it.
 TEST_F(DaemonFaults, HoldLongerThanGnssTimeoutNeverComesBackAfterNoSolution) {
   constexpr double kLongHold_s = 3.5;
-  start_daemon(kLongHold_s);
-  int k = warm_up();
+  int k = start_and_settle(kLongHold_s);
   ASSERT_FALSE(HasFailure());
-  play(k, k + 2, 1.0);
-  k += 2;
   const Sent last = sent_.back();
   constexpr int kOutageEpochs = 5;
   k += kOutageEpochs;  // silence: nothing at all on the pty
