@@ -122,8 +122,13 @@ Result<std::unique_ptr<Canyond>> Canyond::create(const DaemonConfig& config,
   ro.lidar_thread = thread_options(config.threads.lidar);
   ro.estimator_thread_hook = args.estimator_thread_hook;
   ro.lidar_thread_hook = args.lidar_thread_hook;
-  // One setting for every source thread (the runtime applies one): the UBX receiver's.
-  ro.source_threads = thread_options(config.threads.ubx);
+  auto source_thread = [&](rt::DecoderKind kind) -> rt::ThreadOptions& {
+    return ro.source_threads[static_cast<std::size_t>(kind)];
+  };
+  source_thread(rt::DecoderKind::kUbx) = thread_options(config.threads.ubx);
+  source_thread(rt::DecoderKind::kRtcm3) = thread_options(config.threads.rtcm3);
+  source_thread(rt::DecoderKind::kVelodyne) = thread_options(config.threads.velodyne);
+  source_thread(rt::DecoderKind::kXsens) = thread_options(config.threads.xsens);
   d->runtime_ = std::make_unique<rt::Runtime>(ro);
 
   bool lidar = false, imu = false;

@@ -149,6 +149,13 @@ void to_dds(const HealthSnapshot& h, std::uint32_t seq_no, std::int64_t publish_
     e.queue_depth = s.queue_depth;
     e.queue_drops = s.queue_drops;
     e.late_inputs = s.late_inputs;
+    e.unknown = s.unknown;
+    e.skipped_bytes = s.skipped_bytes;
+    e.read_errors = s.read_errors;
+    e.clock_backsteps = s.clock_backsteps;
+    e.clock_jumps = s.clock_jumps;
+    e.out_of_order = s.out_of_order;
+    e.silent_s = to_float(s.silent_s);
   }
   out->epochs_processed = h.epochs_processed;
   out->deadline_misses = h.deadline_misses;
@@ -157,6 +164,21 @@ void to_dds(const HealthSnapshot& h, std::uint32_t seq_no, std::int64_t publish_
   out->processing_max_ms = to_float(h.processing_max_ms);
   out->mode = static_cast<canyon_EstimatorMode>(h.mode);
   out->publish_drops = h.publish_drops;
+  out->processing_p50_ms = to_float(h.processing_p50_ms);
+  out->processing_p99_ms = to_float(h.processing_p99_ms);
+  const LidarWorkerSnapshot& w = h.lidar_worker;
+  canyon_LidarWorkerHealth& o = out->lidar_worker;
+  o = canyon_LidarWorkerHealth{};
+  o.active = w.active;
+  o.queue_depth = w.queue_depth;
+  o.scans_processed = w.scans_processed;
+  o.scans_dropped = w.scans_dropped;
+  o.scan_p50_ms = to_float(w.scan_p50_ms);
+  o.scan_p99_ms = to_float(w.scan_p99_ms);
+  o.scan_max_ms = to_float(w.scan_max_ms);
+  o.late_map_epochs = w.late_map_epochs;
+  o.late_map_old = w.late_map_old;
+  o.late_map_fallback = w.late_map_fallback;
 }
 
 }  // namespace canyon

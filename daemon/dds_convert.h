@@ -23,6 +23,27 @@ struct SourceHealthSnapshot {
   std::uint32_t queue_depth = 0;
   std::uint64_t queue_drops = 0;
   std::uint64_t late_inputs = 0;
+  std::uint64_t unknown = 0;
+  std::uint64_t skipped_bytes = 0;
+  std::uint64_t read_errors = 0;
+  std::uint64_t clock_backsteps = 0;
+  std::uint64_t clock_jumps = 0;
+  std::uint64_t out_of_order = 0;
+  double silent_s = 0.0;
+};
+
+// The LiDAR worker's health (runtime::LidarWorkerHealth on the wire).
+struct LidarWorkerSnapshot {
+  bool active = false;
+  std::uint32_t queue_depth = 0;
+  std::uint64_t scans_processed = 0;
+  std::uint64_t scans_dropped = 0;
+  double scan_p50_ms = 0.0;
+  double scan_p99_ms = 0.0;
+  double scan_max_ms = 0.0;
+  std::uint64_t late_map_epochs = 0;
+  std::uint64_t late_map_old = 0;
+  std::uint64_t late_map_fallback = 0;
 };
 
 struct HealthSnapshot {
@@ -34,6 +55,9 @@ struct HealthSnapshot {
   double processing_max_ms = 0.0;
   OutputMode mode = OutputMode::kNone;
   std::uint64_t publish_drops = 0;
+  double processing_p50_ms = 0.0;
+  double processing_p99_ms = 0.0;
+  LidarWorkerSnapshot lidar_worker;
 };
 
 inline constexpr std::size_t kMaxDdsSatellites = 160;  // sequence bound in canyon_types.idl

@@ -53,6 +53,13 @@ void DdsSink::on_health(const runtime::HealthSnapshot& h) {
     out.queue_depth = static_cast<std::uint32_t>(in.queue_depth);
     out.queue_drops = in.drops;
     out.late_inputs = in.late;
+    out.unknown = in.unknown;
+    out.skipped_bytes = in.skipped_bytes;
+    out.read_errors = in.read_errors;
+    out.clock_backsteps = in.clock_backsteps;
+    out.clock_jumps = in.clock_jumps;
+    out.out_of_order = in.out_of_order;
+    out.silent_s = in.silent_s;
   }
   HealthSnapshot d;
   d.sources = std::span<const SourceHealthSnapshot>(sources_.data(), static_cast<std::size_t>(n));
@@ -63,6 +70,19 @@ void DdsSink::on_health(const runtime::HealthSnapshot& h) {
   d.processing_max_ms = h.processing_max_ms;
   d.mode = output_mode(h.step_name, false);
   d.publish_drops = h.publish_drops;
+  d.processing_p50_ms = h.processing_p50_ms;
+  d.processing_p99_ms = h.processing_p99_ms;
+  const runtime::LidarWorkerHealth& w = h.lidar_worker;
+  d.lidar_worker = {.active = w.active,
+                    .queue_depth = static_cast<std::uint32_t>(w.queue_depth),
+                    .scans_processed = w.scans_processed,
+                    .scans_dropped = w.scans_dropped,
+                    .scan_p50_ms = w.scan_p50_ms,
+                    .scan_p99_ms = w.scan_p99_ms,
+                    .scan_max_ms = w.scan_max_ms,
+                    .late_map_epochs = w.late_map_epochs,
+                    .late_map_old = w.late_map_old,
+                    .late_map_fallback = w.late_map_fallback};
   publisher_->publish_health(d, runtime::mono_now_ns());
 }
 

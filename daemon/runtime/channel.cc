@@ -147,11 +147,12 @@ void SourceChannel::advance_watermark(std::int64_t rx_ns) {
   }
 }
 
-void SourceChannel::set_parser_stats(const ParserStats& s) {
+void SourceChannel::set_parser_stats(const ParserStats& s, std::uint64_t out_of_order) {
   counters_.parse_errors.store(s.bad_checksum + s.short_payload + s.oversize,
                                std::memory_order_relaxed);
   counters_.unknown.store(s.unknown, std::memory_order_relaxed);
   counters_.skipped_bytes.store(s.skipped_bytes, std::memory_order_relaxed);
+  counters_.out_of_order.store(out_of_order, std::memory_order_relaxed);
 }
 
 void SourceChannel::end() {

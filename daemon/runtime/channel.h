@@ -97,6 +97,7 @@ struct ChannelCounters {
   std::atomic<std::uint64_t> timeouts{0};         // reads that returned nothing
   std::atomic<std::uint64_t> clock_backsteps{0};  // receive time went backwards (clamped)
   std::atomic<std::uint64_t> clock_jumps{0};      // receive time jumped forward > 10 s
+  std::atomic<std::uint64_t> out_of_order{0};     // decoder dropped a message older than the last
   std::atomic<std::uint64_t> partial_scans{0};    // LiDAR revolutions not begun at the cut
   std::atomic<std::int64_t> last_rx_ns{0};
 };
@@ -120,7 +121,8 @@ class SourceChannel {
   bool push_ephemeris(const EphemerisUpdate& eph, std::int64_t rx_ns);
   // Everything up to rx_ns has been delivered although no message was pushed (live timeouts).
   void advance_watermark(std::int64_t rx_ns);
-  void set_parser_stats(const ParserStats& stats);
+  // The decoder's counters: framing (ParserStats) and messages it dropped as out of order.
+  void set_parser_stats(const ParserStats& stats, std::uint64_t out_of_order);
   void end();  // no more messages (replay finished or the source failed for good)
   ChannelCounters& counters() { return counters_; }
   const ChannelCounters& counters() const { return counters_; }

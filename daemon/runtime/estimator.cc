@@ -690,6 +690,7 @@ void Estimator::publish_health(std::int64_t now_ns) {
       s.late = late_[j].load(std::memory_order_relaxed);
       s.clock_backsteps = c.clock_backsteps.load(std::memory_order_relaxed);
       s.clock_jumps = c.clock_jumps.load(std::memory_order_relaxed);
+      s.out_of_order = c.out_of_order.load(std::memory_order_relaxed);
       const std::int64_t last = c.last_rx_ns.load(std::memory_order_relaxed);
       s.silent_s = messages == 0 ? 0.0 : static_cast<double>(now_ns - last) * 1e-9;
       s.ended = channels_[j]->ended();
@@ -718,7 +719,7 @@ void Estimator::publish_health(std::int64_t now_ns) {
   h->publish_drops = publisher_->drops();
   h->lidar_worker = lidar_worker_health();
   if (h->lidar_worker.active && h->n_sources < kMaxHealthSources) {
-    // As a source too: the DDS Health carries sources, not this struct.
+    // As a source too, for readers of the version-1 Health (sources only).
     const LidarWorkerHealth& w = h->lidar_worker;
     SourceHealth& s = h->sources[h->n_sources++];
     s = SourceHealth{};

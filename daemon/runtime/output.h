@@ -70,7 +70,8 @@ struct SourceHealth {
   std::uint64_t late = 0;   // arrived after the epoch it belonged to was processed
   std::uint64_t clock_backsteps = 0;
   std::uint64_t clock_jumps = 0;
-  double silent_s = 0.0;  // since the last message
+  std::uint64_t out_of_order = 0;  // dropped by the decoder: older than the previous message
+  double silent_s = 0.0;           // since the last message
   bool ended = false;
 };
 

@@ -17,6 +17,20 @@
 
 namespace canyon::runtime {
 
+const char* to_string(DecoderKind kind) {
+  switch (kind) {
+    case DecoderKind::kUbx:
+      return "ubx";
+    case DecoderKind::kRtcm3:
+      return "rtcm3";
+    case DecoderKind::kVelodyne:
+      return "velodyne";
+    case DecoderKind::kXsens:
+      return "xsens";
+  }
+  return "source";
+}
+
 std::string apply_thread_options(const ThreadOptions& options, const char* thread_name) {
   std::string warnings;
   pthread_setname_np(pthread_self(), thread_name);
@@ -83,11 +97,12 @@ void Runtime::add_byte_source(std::unique_ptr<ByteSource> source, SourceChannel*
       w->set_decoder(std::make_unique<XsensStreamDecoder>(w->stamper()));
       break;
   }
-  workers_.push_back(std::move(w));
+  add_worker(std::move(w), decoder);
 }
 
-void Runtime::add_worker(std::unique_ptr<SourceWorker> worker) {
+void Runtime::add_worker(std::unique_ptr<SourceWorker> worker, DecoderKind thread_kind) {
   workers_.push_back(std::move(worker));
+  worker_kinds_.push_back(thread_kind);
 }
 
 Result<bool> Runtime::start() {
@@ -146,9 +161,12 @@ Result<bool> Runtime::start() {
   });
   for (std::size_t i = 0; i < workers_.size(); ++i) {
     SourceWorker* w = workers_[i].get();
-    source_threads_.emplace_back([this, w, note, i] {
-      const std::string name = "canyon-src" + std::to_string(i);
-      note(apply_thread_options(options_.source_threads, name.c_str()));
+    const DecoderKind kind = worker_kinds_[i];
+    source_threads_.emplace_back([this, w, note, kind] {
+      // One thread per source; two of a kind (a replay's rover and base) share the name.
+      const std::string name = std::string("canyon-") + to_string(kind);
+      note(apply_thread_options(options_.source_threads[static_cast<std::size_t>(kind)],
+                                name.c_str()));
       w->run();
     });
   }

@@ -2,6 +2,7 @@
 // thread, wired through bounded SPSC queues; and the HIL replay entry point run_replay_dir().
 #pragma once
 
+#include <array>
 #include <atomic>
 #include <cstdint>
 #include <memory>
@@ -30,12 +31,18 @@ struct ThreadOptions {
 // returned as a message for the log; the thread keeps running with the default.
 std::string apply_thread_options(const ThreadOptions& options, const char* thread_name);
 
+enum class DecoderKind : std::uint8_t { kUbx, kRtcm3, kVelodyne, kXsens };
+inline constexpr std::size_t kDecoderKinds = 4;
+const char* to_string(DecoderKind kind);  // "ubx", "rtcm3", "velodyne", "xsens"
+
 struct RuntimeOptions {
   RunMode mode = RunMode::kLive;
   double realtime_speed = 1.0;  // kRealtime: 2 = twice as fast as recorded
   EstimatorOptions estimator;
   ThreadOptions estimator_thread;
-  ThreadOptions source_threads;
+  // Source threads, by what they read (indexed by DecoderKind; a RINEX replay worker is the GNSS
+  // receiver, kUbx).
+  std::array<ThreadOptions, kDecoderKinds> source_threads{};
   ThreadOptions publisher_thread;
   ThreadOptions lidar_thread;  // the aiding providers' worker threads (LiDAR odometry)
   std::size_t output_slots = 256;
@@ -45,7 +52,6 @@ struct RuntimeOptions {
   void (*lidar_thread_hook)(bool entering) = nullptr;
 };
 
-enum class DecoderKind : std::uint8_t { kUbx, kRtcm3, kVelodyne, kXsens };
 struct DecoderConfig {
   RawxConvertOptions rawx;
   GnssTime rtcm3_approx_time;                // 0: none (ephemerides resolve it)
@@ -85,7 +91,9 @@ class Runtime {
   void add_byte_source(std::unique_ptr<ByteSource> source, SourceChannel* channel,
                        DecoderKind decoder, SourceTiming timing = {}, ByteWorkerOptions worker = {},
                        const DecoderConfig& config = {});
-  void add_worker(std::unique_ptr<SourceWorker> worker);
+  // A worker of the source kind `thread_kind` (whose thread options it runs with).
+  void add_worker(std::unique_ptr<SourceWorker> worker,
+                  DecoderKind thread_kind = DecoderKind::kUbx);
   void set_ladder(std::vector<LadderStep> ladder) { ladder_ = std::move(ladder); }
   void set_navigation(NavData nav) { nav_ = std::move(nav); }
   void add_sink(OutputSink* sink) { sinks_.push_back(sink); }
@@ -118,6 +126,7 @@ class Runtime {
   ReplayClock clock_;
   std::vector<std::unique_ptr<SourceChannel>> channels_;
   std::vector<std::unique_ptr<SourceWorker>> workers_;
+  std::vector<DecoderKind> worker_kinds_;  // parallel to workers_
   std::vector<LadderStep> ladder_;
   NavData nav_;
   std::vector<OutputSink*> sinks_;

@@ -192,7 +192,7 @@ void ByteSourceWorker::run() {
         stamper_.set_chunk(clock_->deliver(stamper_.chunk_timeline_ns(chunk.rx_mono_ns)));
       }
       decoder_->feed(std::span<const std::byte>(buffer_.data(), chunk.size), chunk);
-      channel_->set_parser_stats(decoder_->stats());
+      channel_->set_parser_stats(decoder_->stats(), decoder_->out_of_order());
     } else if (st == ReadStatus::kTimeout) {
       c.timeouts.fetch_add(1, std::memory_order_relaxed);
       if (clock_->mode() == RunMode::kLive) channel_->advance_watermark(mono_now_ns());
@@ -207,7 +207,7 @@ void ByteSourceWorker::run() {
     }
   }
   decoder_->finish();
-  channel_->set_parser_stats(decoder_->stats());
+  channel_->set_parser_stats(decoder_->stats(), decoder_->out_of_order());
   channel_->end();
 }
 

@@ -82,6 +82,8 @@ class StreamDecoder {
   virtual void finish() {}
   virtual void reset() = 0;  // after a reconnect: a partial frame from before it is garbage
   virtual ParserStats stats() const = 0;
+  // Messages dropped because they were older than the previous one (time going back).
+  virtual std::uint64_t out_of_order() const { return 0; }
 };
 
 // u-blox: RXM-RAWX -> ObsEpoch (RTKLIB conventions), RXM-SFRBX -> ephemerides.
@@ -92,6 +94,7 @@ class UbxStreamDecoder final : public StreamDecoder, private UbxSink {
   void finish() override { parser_.finish(); }
   void reset() override { parser_.reset(); }
   ParserStats stats() const override { return parser_.stats(); }
+  std::uint64_t out_of_order() const override { return converter_.counters().out_of_order; }
 
  private:
   void on_rawx(const UbxRxmRawx& msg) override;
@@ -132,6 +135,7 @@ class VelodyneStreamDecoder final : public StreamDecoder, private VelodyneSink {
   void finish() override { parser_.flush(); }
   void reset() override {}
   ParserStats stats() const override { return parser_.stats(); }
+  std::uint64_t out_of_order() const override { return parser_.stream_stats().out_of_order; }
 
  private:
   void on_scan(const VelodyneScan& scan) override;

@@ -91,7 +91,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     rx += (data[off] & 0x80) ? -5'000'000 : 1'000'000;
     stamper.set_chunk(stamper.chunk_timeline_ns(c.rx_mono_ns));
     decoder->feed(std::span<const std::byte>(reinterpret_cast<const std::byte*>(data + off), n), c);
-    ch.set_parser_stats(decoder->stats());
+    ch.set_parser_stats(decoder->stats(), decoder->out_of_order());
     drain(&ch, &last_rx);
   }
   decoder->finish();

@@ -270,13 +270,39 @@ TEST_F(DdsLoopback, LateListenerGetsCurrentHealthThroughTransientLocal) {
   o.satellite_status = false;
   auto pub = DdsPublisher::create(o);
   ASSERT_TRUE(pub.ok()) << pub.error().message;
-  const SourceHealthSnapshot sources[] = {{"ubx", true, 10.0, 123456, 1000, 3, 2, 1, 0},
-                                          {"velodyne", false, 0.0, 0, 0, 0, 0, 0, 0}};
+  const SourceHealthSnapshot sources[] = {{.name = "ubx",
+                                           .connected = true,
+                                           .rate_hz = 10.0,
+                                           .bytes = 123456,
+                                           .messages = 1000,
+                                           .parse_errors = 3,
+                                           .queue_depth = 2,
+                                           .queue_drops = 1,
+                                           .late_inputs = 0,
+                                           .unknown = 4,
+                                           .skipped_bytes = 2368,
+                                           .read_errors = 6,
+                                           .clock_backsteps = 7,
+                                           .clock_jumps = 8,
+                                           .out_of_order = 9,
+                                           .silent_s = 0.25},
+                                          {.name = "velodyne", .silent_s = 3.5}};
   HealthSnapshot h;
   h.sources = sources;
   h.epochs_processed = 42;
   h.latency_p50_ms = 1.5;
+  h.processing_p99_ms = 4.75;
   h.mode = OutputMode::kCrWls;
+  h.lidar_worker = {.active = true,
+                    .queue_depth = 1,
+                    .scans_processed = 600,
+                    .scans_dropped = 2,
+                    .scan_p50_ms = 30.5,
+                    .scan_p99_ms = 61.25,
+                    .scan_max_ms = 80.0,
+                    .late_map_epochs = 3,
+                    .late_map_old = 2,
+                    .late_map_fallback = 1};
   // Published before the listener exists: only TRANSIENT_LOCAL durability can deliver it.
   ASSERT_TRUE((*pub)->publish_health(h, 5));
   Child c = spawn({canyon_, "listen", "--topic", "health", "--count", "1", "--domain",
@@ -290,10 +316,19 @@ TEST_F(DdsLoopback, LateListenerGetsCurrentHealthThroughTransientLocal) {
   EXPECT_NE(l.find("\"topic\":\"canyon/Health\""), std::string::npos) << l;
   EXPECT_NE(l.find("{\"name\":\"ubx\",\"connected\":true,\"rate_hz\":10,\"bytes\":123456,"
                    "\"messages\":1000,\"parse_errors\":3,\"queue_depth\":2,\"queue_drops\":1,"
-                   "\"late_inputs\":0}"),
+                   "\"late_inputs\":0,\"unknown\":4,\"skipped_bytes\":2368,\"read_errors\":6,"
+                   "\"clock_backsteps\":7,\"clock_jumps\":8,\"out_of_order\":9,\"silent_s\":0.25}"),
             std::string::npos)
       << l;
   EXPECT_NE(l.find("\"name\":\"velodyne\",\"connected\":false"), std::string::npos) << l;
+  EXPECT_NE(l.find("\"out_of_order\":0,\"silent_s\":3.5}"), std::string::npos) << l;
+  EXPECT_EQ(number_after(l, "processing_p99_ms"), 4.75);
+  EXPECT_NE(l.find("\"lidar_worker\":{\"queue_depth\":1,\"scans_processed\":600,"
+                   "\"scans_dropped\":2,\"scan_p50_ms\":30.5,\"scan_p99_ms\":61.25,"
+                   "\"scan_max_ms\":80,\"late_map_epochs\":3,\"late_map_old\":2,"
+                   "\"late_map_fallback\":1}"),
+            std::string::npos)
+      << l;
   EXPECT_EQ(number_after(l, "epochs_processed"), 42);
   EXPECT_EQ(number_after(l, "latency_p50_ms"), 1.5);
   EXPECT_NE(l.find("\"mode\":\"cr_wls\""), std::string::npos) << l;

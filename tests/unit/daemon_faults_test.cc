@@ -33,6 +33,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <limits>
 #include <map>
 #include <optional>
 #include <random>
@@ -249,7 +250,7 @@ struct Record {
   std::int64_t t_ns = 0;  // solutions: publish_ns; health: t_ns (both CLOCK_MONOTONIC live)
   // Health of the ubx source.
   double messages = 0, bytes = 0, read_errors = 0, parse_errors = 0, skipped_bytes = 0,
-         silent_s = 0;
+         out_of_order = 0, silent_s = 0;
 };
 
 std::optional<std::string> str_field(const std::string& l, const std::string& key) {
@@ -285,6 +286,7 @@ Record parse_record(const std::string& l) {
     r.read_errors = num_field(s, "read_errors").value_or(-1);
     r.parse_errors = num_field(s, "parse_errors").value_or(-1);
     r.skipped_bytes = num_field(s, "skipped_bytes").value_or(-1);
+    r.out_of_order = num_field(s, "out_of_order").value_or(-1);
     r.silent_s = num_field(s, "silent_s").value_or(-1);
     return r;
   }
@@ -937,6 +939,10 @@ TEST_F(DaemonFaults, ClockJumpInTheInput) {
   ASSERT_TRUE(h0 && h1);
   EXPECT_GT(h1->bytes, h0->bytes) << h1->line;
   EXPECT_EQ(h1->read_errors, h0->read_errors) << h1->line;
+  // ... and Health counted exactly the 5 dropped epochs (the newest report has all of them).
+  const Record* h_end = last_health_before(std::numeric_limits<std::int64_t>::max());
+  ASSERT_NE(h_end, nullptr);
+  EXPECT_EQ(h_end->out_of_order - h0->out_of_order, 5.0) << h_end->line;
   // The published GNSS time of the fixes never went backwards, across both jumps.
   double prev = -1.0;
   for (const Record& r : outputs_->records()) {

@@ -4,6 +4,8 @@
 #include <arpa/inet.h>
 #include <gtest/gtest.h>
 #include <netinet/in.h>
+#include <pthread.h>
+#include <sched.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -171,6 +173,59 @@ TEST(RuntimeFaults, FixedLatencyUsesWhatArrivedAndCountsLateInputs) {
     EXPECT_EQ(p.due_mono_ns, p.rx_mono_ns + 100 * kMs);
   }
   EXPECT_EQ(fallback.calls, 0);
+}
+
+// Each source thread runs with its own kind's options (name, CPU), not one setting for all.
+TEST(RuntimeFaults, SourceThreadsGetTheirOwnKindsOptions) {
+  const long n_cpus = sysconf(_SC_NPROCESSORS_ONLN);
+  if (n_cpus < 2) GTEST_SKIP() << "needs two CPUs to tell the pinning apart";
+  RuntimeOptions o;
+  o.mode = RunMode::kFast;
+  o.source_threads[static_cast<std::size_t>(DecoderKind::kUbx)].cpu = 1;
+  o.source_threads[static_cast<std::size_t>(DecoderKind::kXsens)].cpu = 0;
+  Runtime rt(o);
+  SourceChannel* g = rt.add_channel({"gnss", ChannelKind::kGnssRover, 8});
+  SourceChannel* i = rt.add_channel({"imu", ChannelKind::kImu, 8});
+  struct Seen {
+    std::string name;
+    std::vector<int> cpus;
+  };
+  std::mutex mu;
+  Seen gnss_seen, imu_seen;
+  auto observe = [&mu](Seen* out) {
+    char name[16] = {};
+    pthread_getname_np(pthread_self(), name, sizeof(name));
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    sched_getaffinity(0, sizeof(set), &set);
+    std::lock_guard<std::mutex> lock(mu);
+    out->name = name;
+    for (int c = 0; c < CPU_SETSIZE; ++c) {
+      if (CPU_ISSET(c, &set)) out->cpus.push_back(c);
+    }
+  };
+  rt.add_worker(std::make_unique<ScriptWorker>(g, rt.clock(),
+                                               [&](SourceChannel* ch, ReplayClock*) {
+                                                 observe(&gnss_seen);
+                                                 ch->push_epoch(epoch_at(10 * kS), 10 * kS);
+                                               }),
+                DecoderKind::kUbx);
+  rt.add_worker(std::make_unique<ScriptWorker>(
+                    i, rt.clock(), [&](SourceChannel*, ReplayClock*) { observe(&imu_seen); }),
+                DecoderKind::kXsens);
+  FakeStage stage;
+  rt.set_ladder({LadderStep{&stage, nullptr, {}}});
+  CollectSink sink;
+  rt.add_sink(&sink);
+  ASSERT_TRUE(rt.start().ok());
+  rt.wait();
+  EXPECT_EQ(gnss_seen.name, "canyon-ubx");
+  EXPECT_EQ(gnss_seen.cpus, std::vector<int>{1});
+  EXPECT_EQ(imu_seen.name, "canyon-xsens");
+  EXPECT_EQ(imu_seen.cpus, std::vector<int>{0});
+  const std::vector<std::string> warnings = rt.summary().warnings;
+  EXPECT_TRUE(warnings.empty()) << warnings.front();
+  EXPECT_EQ(stage.calls, 1);
 }
 
 TEST(RuntimeFaults, RealtimeEpochIsPublishedAtReceivePlusLatency) {

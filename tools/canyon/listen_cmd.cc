@@ -171,6 +171,13 @@ std::string health_json(const canyon_Health& h) {
         .field("queue_depth", static_cast<std::uint64_t>(s.queue_depth))
         .field("queue_drops", static_cast<std::uint64_t>(s.queue_drops))
         .field("late_inputs", static_cast<std::uint64_t>(s.late_inputs))
+        .field("unknown", static_cast<std::uint64_t>(s.unknown))
+        .field("skipped_bytes", static_cast<std::uint64_t>(s.skipped_bytes))
+        .field("read_errors", static_cast<std::uint64_t>(s.read_errors))
+        .field("clock_backsteps", static_cast<std::uint64_t>(s.clock_backsteps))
+        .field("clock_jumps", static_cast<std::uint64_t>(s.clock_jumps))
+        .field("out_of_order", static_cast<std::uint64_t>(s.out_of_order))
+        .field("silent_s", static_cast<double>(s.silent_s))
         .end_object();
   }
   j.end_array();
@@ -180,7 +187,23 @@ std::string health_json(const canyon_Health& h) {
       .field("latency_p99_ms", static_cast<double>(h.latency_p99_ms))
       .field("processing_max_ms", static_cast<double>(h.processing_max_ms))
       .field("mode", mode_name(h.mode))
-      .field("publish_drops", static_cast<std::uint64_t>(h.publish_drops));
+      .field("publish_drops", static_cast<std::uint64_t>(h.publish_drops))
+      .field("processing_p50_ms", static_cast<double>(h.processing_p50_ms))
+      .field("processing_p99_ms", static_cast<double>(h.processing_p99_ms));
+  const canyon_LidarWorkerHealth& w = h.lidar_worker;
+  if (w.active) {
+    j.begin_object("lidar_worker")
+        .field("queue_depth", static_cast<std::uint64_t>(w.queue_depth))
+        .field("scans_processed", static_cast<std::uint64_t>(w.scans_processed))
+        .field("scans_dropped", static_cast<std::uint64_t>(w.scans_dropped))
+        .field("scan_p50_ms", static_cast<double>(w.scan_p50_ms))
+        .field("scan_p99_ms", static_cast<double>(w.scan_p99_ms))
+        .field("scan_max_ms", static_cast<double>(w.scan_max_ms))
+        .field("late_map_epochs", static_cast<std::uint64_t>(w.late_map_epochs))
+        .field("late_map_old", static_cast<std::uint64_t>(w.late_map_old))
+        .field("late_map_fallback", static_cast<std::uint64_t>(w.late_map_fallback))
+        .end_object();
+  }
   return j.str();
 }
 
