@@ -4,9 +4,11 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -149,6 +151,147 @@ TEST_F(SeedaReplay, CanyondCrWlsEqualsCanyonSolve) {
     max_diff_m = std::max(max_diff_m, std::abs(wls[i].lat_deg - fixes[i].lat_deg) * 111e3);
   }
   EXPECT_GT(max_diff_m, 0.05);
+}
+
+// The LiDAR stops for 10 s (packets cut out of the capture, as when the sensor's UDP stream goes
+// silent) and comes back. The ladder's rule (estimator.lidar_timeout_s, 2 s by default): an
+// epoch more than that after the last scan is not LiDAR-aided; CR-WLS steps aside for WLS,
+// whose fixes are then exactly plain WLS's, and takes over again once scans are back. Health
+// shows the source going silent and recovering.
+TEST_F(SeedaReplay, LidarSilenceStepsAsideForWlsAndBack) {
+  ASSERT_TRUE(sim_ok_) << "canyon sim failed";
+  const fs::path sim = dir_ / "sim";
+  const fs::path gap = dir_ / "sim_gap";
+  fs::create_directories(gap);
+  for (const char* f : {"rover.obs", "nav.rnx", "imu.xbus"}) {
+    fs::copy_file(sim / f, gap / f, fs::copy_options::overwrite_existing);
+  }
+  // libpcap file: 24-byte global header, then per record a 16-byte header (ts_sec, ts_usec,
+  // incl_len, orig_len; little-endian as the simulator writes it) and incl_len bytes.
+  const std::string pcap = slurp(sim / "lidar.pcap");
+  ASSERT_GT(pcap.size(), 24u);
+  auto u32 = [&](std::size_t at) {
+    std::uint32_t v = 0;
+    std::memcpy(&v, pcap.data() + at, 4);
+    return v;
+  };
+  ASSERT_EQ(u32(0), 0xa1b2c3d4u) << "microsecond pcap, little-endian";
+  constexpr double kCutFrom_s = 12.0, kCutTo_s = 22.0;  // after the first packet
+  std::string cut = pcap.substr(0, 24);
+  double first_unix_s = -1.0, cut_from_unix_s = 0.0;
+  int kept = 0, dropped = 0;
+  for (std::size_t at = 24; at + 16 <= pcap.size();) {
+    const double t_s = u32(at) + u32(at + 4) * 1e-6;
+    const std::size_t len = 16 + u32(at + 8);
+    ASSERT_LE(at + len, pcap.size());
+    if (first_unix_s < 0.0) {
+      first_unix_s = t_s;
+      cut_from_unix_s = t_s + kCutFrom_s;
+    }
+    const double rel_s = t_s - first_unix_s;
+    if (rel_s >= kCutFrom_s && rel_s < kCutTo_s) {
+      ++dropped;
+    } else {
+      cut.append(pcap, at, len);
+      ++kept;
+    }
+    at += len;
+  }
+  ASSERT_GT(dropped, 1000);  // 10 s of HDL-32E packets (about 1800/s)
+  ASSERT_GT(kept, dropped);
+  std::ofstream(gap / "lidar.pcap", std::ios::binary) << cut;
+  // Capture time (Unix) -> GPS time of week: GPS - UTC = 18 s since 2017.
+  const double cut_from_tow = std::fmod(cut_from_unix_s - 315964800.0 + 18.0, 604800.0);
+  const double cut_to_tow = cut_from_tow + (kCutTo_s - kCutFrom_s);
+  std::printf("[ gap ] scans cut from tow %.3f to %.3f (%d packets)\n", cut_from_tow, cut_to_tow,
+              dropped);
+
+  // `pace`: "--fast" (deterministic) or "--realtime --speed 2" (Health on the receive clock).
+  auto run = [&](const std::string& mode, const fs::path& json, const std::string& pace) {
+    const fs::path config = dir_ / (mode + "_gap.yaml");
+    std::ofstream(config) << "estimator:\n  mode: " << mode
+                          << "\n  output_rate_hz: 0\n  lidar_timeout_s: 2\noutputs:\n  dds:\n"
+                             "    enabled: false\n    health_rate_hz: 2\n  json:\n    enabled: "
+                             "true\n    path: "
+                          << json.string() << "\n    health: true\n";
+    const fs::path err = dir_ / (mode + "_gap.err");
+    EXPECT_EQ(std::system((bin_ + "/canyond --config " + config.string() + " --replay " +
+                           gap.string() + " " + pace + " 2>" + err.string())
+                              .c_str()),
+              0)
+        << slurp(err);
+    return slurp(err);
+  };
+  const fs::path json = dir_ / "gap.jsonl";
+  const std::string log = run("auto", json, "--fast");
+  const fs::path wls_json = dir_ / "gap_wls.jsonl";
+  run("wls", wls_json, "--fast");
+  const auto fixes = read_fixes(json);
+  const auto wls = read_fixes(wls_json);
+  ASSERT_EQ(fixes.size(), wls.size());
+  ASSERT_GE(fixes.size(), 38u);
+  int aided_before = 0, wls_in_gap = 0, aided_after = 0;
+  for (std::size_t i = 0; i < fixes.size(); ++i) {
+    const Fix& f = fixes[i];
+    ASSERT_NEAR(f.tow_s, wls[i].tow_s, 1e-6);
+    const double since_cut_s = f.tow_s - cut_from_tow;
+    if (i > 0 && since_cut_s < 0.0) {
+      // Scans up to the cut: aided. (In the next 2 s the map is soon too old for the motion
+      // shift: the cr-wls rung runs without it.)
+      EXPECT_EQ(f.step, "cr-wls") << "tow " << f.tow_s;
+      EXPECT_TRUE(f.lidar) << "tow " << f.tow_s;
+      ++aided_before;
+    } else if (since_cut_s > 2.5 && f.tow_s < cut_to_tow) {
+      // More than lidar_timeout_s after the last scan: the WLS rung. Same measurements and
+      // estimator as plain WLS, only without the motion-prior/height history the plain run
+      // built (the rung takes over cold): within a few metres of it.
+      EXPECT_EQ(f.step, "wls") << "tow " << f.tow_s;
+      EXPECT_FALSE(f.lidar) << "tow " << f.tow_s;
+      const double d_m = std::hypot((f.lat_deg - wls[i].lat_deg) * 110.8e3,
+                                    (f.lon_deg - wls[i].lon_deg) * 102.9e3);
+      EXPECT_LT(d_m, 5.0) << "tow " << f.tow_s;
+      ++wls_in_gap;
+    } else if (f.tow_s > cut_to_tow + 1.5) {
+      // Scans again (the odometry restarted on the gap): aided again.
+      EXPECT_EQ(f.step, "cr-wls") << "tow " << f.tow_s;
+      EXPECT_TRUE(f.lidar) << "tow " << f.tow_s;
+      ++aided_after;
+    }
+  }
+  EXPECT_GE(aided_before, 10);
+  EXPECT_GE(wls_in_gap, 6);
+  EXPECT_GE(aided_after, 10);
+  // The run's summary counts the epochs without LiDAR: every epoch from 2 s after the last scan
+  // (the cut, within a revolution) to the first scan after it.
+  int over_timeout = 0;
+  for (const Fix& f : fixes) {
+    if (f.tow_s - cut_from_tow > 2.0 + 0.1 && f.tow_s < cut_to_tow + 0.1) ++over_timeout;
+  }
+  EXPECT_NE(log.find(", " + std::to_string(over_timeout) + " with the LiDAR lost"),
+            std::string::npos)
+      << over_timeout << "\n"
+      << log;
+  // Health, on the receive clock (real time at 2x): the velodyne source falls silent for the
+  // gap and recovers.
+  const fs::path rt_json = dir_ / "gap_rt.jsonl";
+  run("auto", rt_json, "--realtime --speed 2");
+  double max_silent_s = 0.0;
+  int reports = 0;
+  bool recovered = false;  // a report after the silence with the source delivering again
+  for (const std::string& l : lines_of(slurp(rt_json))) {
+    if (l.find("\"type\":\"health\"") == std::string::npos) continue;
+    const auto v = l.find("{\"name\":\"velodyne\"");
+    ASSERT_NE(v, std::string::npos) << l;
+    const double silent = number_after(l.substr(v), "silent_s");
+    if (max_silent_s > 4.0 && silent < 0.5) recovered = true;
+    max_silent_s = std::max(max_silent_s, silent);
+    ++reports;
+  }
+  // 10 s of recording at 2x: about 5 s silent (health every 0.5 s; slack for a loaded machine).
+  EXPECT_GE(reports, 30);
+  EXPECT_GT(max_silent_s, 4.0);
+  EXPECT_LT(max_silent_s, 6.5);
+  EXPECT_TRUE(recovered);
 }
 
 }  // namespace
