@@ -302,7 +302,9 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
     runtime_->add_sink(worker_log_.get());
     ladder.push_back(rt::LadderStep{cr_wls_.get(), aiding_.get(), {}});
   }
-  ladder.push_back(rt::LadderStep{wls_.get(), nullptr, {}});
+  // WLS keeps its history while CR-WLS gives the fixes (about 0.2 ms per epoch, after the
+  // publication): when the LiDAR is lost it takes over with the fix plain WLS would give.
+  ladder.push_back(rt::LadderStep{wls_.get(), nullptr, {}, /*keep_warm=*/true});
   if (args.debug_stall_after > 0) {
     // The test aid wraps the top rung; the step keeps its name.
     stall_ = std::make_unique<StallAfterStage>(ladder.front().stage, args.debug_stall_after,

@@ -182,6 +182,7 @@ Estimator::Estimator(EstimatorOptions options, RunMode mode, std::vector<SourceC
   // A stage reports at most one entry per satellite index (WlsStage reserves exactly this on its
   // first epoch when the caller's capacity is smaller, which would be an allocation here).
   sol_.sats.reserve(kMaxSatIndex);
+  warm_sol_.sats.reserve(kMaxSatIndex);
   last_fix_.sats.reserve(kMaxSatIndex);
   nav_update_.kepler.reserve(1);
   nav_update_.glonass.reserve(1);
@@ -583,6 +584,14 @@ void Estimator::process_epoch(std::int64_t now_ns) {
   if (out != nullptr) {
     out->publish_mono_ns = publish;
     publisher_->commit_solution(slot);
+  }
+  // Published: the fallbacks below the step used see the epoch too (LadderStep::keep_warm).
+  if (used >= 0) {
+    ctx.aiding = nullptr;
+    for (int i = used + 1; i < static_cast<int>(ladder_.size()); ++i) {
+      const LadderStep& step = ladder_[i];
+      if (step.keep_warm && step.aiding == nullptr) step.stage->process(ctx, &warm_sol_);
+    }
   }
   ch->release_epoch(p.slot);
   if (used >= 0 || last_step_ == std::string_view("hold"))

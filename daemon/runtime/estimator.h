@@ -72,6 +72,10 @@ struct LadderStep {
   EstimatorStage* stage = nullptr;
   AidingProvider* aiding = nullptr;  // non-null: the step needs its aiding
   std::string_view name;             // published step name; empty = stage->name()
+  // A fallback that keeps its own history (WLS: previous fix, motion prior, height track): when
+  // a higher step gives the fix, this one still processes the epoch, after the publication (so
+  // the latency is unchanged), and it takes over warm. Only for steps without aiding.
+  bool keep_warm = false;
 };
 
 struct EstimatorOptions {
@@ -272,6 +276,7 @@ class Estimator {
   std::uint32_t base_slot_ = 0;
 
   PositionSolution sol_;       // stage output scratch
+  PositionSolution warm_sol_;  // output of the keep-warm steps (discarded)
   PositionSolution last_fix_;  // last kFix
   bool have_fix_ = false;
   std::int64_t fix_meas_ns_ = 0;

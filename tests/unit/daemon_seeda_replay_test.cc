@@ -156,7 +156,8 @@ TEST_F(SeedaReplay, CanyondCrWlsEqualsCanyonSolve) {
 // The LiDAR stops for 10 s (packets cut out of the capture, as when the sensor's UDP stream goes
 // silent) and comes back. The ladder's rule (estimator.lidar_timeout_s, 2 s by default): an
 // epoch more than that after the last scan is not LiDAR-aided; CR-WLS steps aside for WLS,
-// whose fixes are then exactly plain WLS's, and takes over again once scans are back. Health
+// whose fixes are then exactly plain WLS's (it was kept warm), and takes over again once scans
+// are back. Health
 // shows the source going silent and recovering.
 TEST_F(SeedaReplay, LidarSilenceStepsAsideForWlsAndBack) {
   ASSERT_TRUE(sim_ok_) << "canyon sim failed";
@@ -242,14 +243,13 @@ TEST_F(SeedaReplay, LidarSilenceStepsAsideForWlsAndBack) {
       EXPECT_TRUE(f.lidar) << "tow " << f.tow_s;
       ++aided_before;
     } else if (since_cut_s > 2.5 && f.tow_s < cut_to_tow) {
-      // More than lidar_timeout_s after the last scan: the WLS rung. Same measurements and
-      // estimator as plain WLS, only without the motion-prior/height history the plain run
-      // built (the rung takes over cold): within a few metres of it.
+      // More than lidar_timeout_s after the last scan: the WLS rung, which kept its history
+      // (LadderStep::keep_warm) while CR-WLS gave the fixes: plain WLS's fix, to the bit.
       EXPECT_EQ(f.step, "wls") << "tow " << f.tow_s;
       EXPECT_FALSE(f.lidar) << "tow " << f.tow_s;
-      const double d_m = std::hypot((f.lat_deg - wls[i].lat_deg) * 110.8e3,
-                                    (f.lon_deg - wls[i].lon_deg) * 102.9e3);
-      EXPECT_LT(d_m, 5.0) << "tow " << f.tow_s;
+      EXPECT_EQ(f.lat_deg, wls[i].lat_deg) << "tow " << f.tow_s;
+      EXPECT_EQ(f.lon_deg, wls[i].lon_deg) << "tow " << f.tow_s;
+      EXPECT_EQ(f.h_m, wls[i].h_m) << "tow " << f.tow_s;
       ++wls_in_gap;
     } else if (f.tow_s > cut_to_tow + 1.5) {
       // Scans again (the odometry restarted on the gap): aided again.

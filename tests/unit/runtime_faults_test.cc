@@ -228,6 +228,34 @@ TEST(RuntimeFaults, SourceThreadsGetTheirOwnKindsOptions) {
   EXPECT_EQ(stage.calls, 1);
 }
 
+// A keep-warm fallback processes every epoch the step above solved, after its publication, and
+// its output is not published; a plain fallback is only asked when needed.
+TEST(RuntimeFaults, KeepWarmFallbackSeesEveryEpochAfterPublication) {
+  RuntimeOptions o;
+  o.mode = RunMode::kFast;
+  Runtime rt(o);
+  SourceChannel* g = rt.add_channel({"gnss", ChannelKind::kGnssRover, 8});
+  rt.add_worker(std::make_unique<ScriptWorker>(g, rt.clock(), [](SourceChannel* ch, ReplayClock*) {
+    for (int k = 10; k < 15; ++k) ch->push_epoch(epoch_at(k * kS), k * kS);
+  }));
+  FakeStage top({12 * kS});  // fails on epoch 12: the warm fallback gives that fix
+  FakeStage warm;
+  FakeStage cold;
+  rt.set_ladder({LadderStep{&top, nullptr, "top"}, LadderStep{&warm, nullptr, "warm", true},
+                 LadderStep{&cold, nullptr, "cold"}});
+  CollectSink sink;
+  rt.add_sink(&sink);
+  ASSERT_TRUE(rt.start().ok());
+  rt.wait();
+  ASSERT_EQ(sink.solutions.size(), 5u);
+  for (const PublishedSolution& p : sink.solutions) {
+    EXPECT_EQ(p.step_name, p.solution.t.ns == 12 * kS ? "warm" : "top");
+  }
+  EXPECT_EQ(top.calls, 4);
+  EXPECT_EQ(warm.calls, 5);  // 4 kept warm + the one it solved
+  EXPECT_EQ(cold.calls, 0);
+}
+
 TEST(RuntimeFaults, RealtimeEpochIsPublishedAtReceivePlusLatency) {
   RuntimeOptions o;
   o.mode = RunMode::kRealtime;
