@@ -10,9 +10,6 @@ endif()
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 target_link_libraries(canyon_daemon PUBLIC PkgConfig::SYSTEMD Threads::Threads)
-# The seed-A parameter file reader (tools/lib/lidar_aiding.h) for the CR-WLS rung; the target is
-# defined in tools/, after this directory (resolved at generation).
-target_link_libraries(canyon_daemon PUBLIC canyon_tools_lib)
 add_executable(canyond main.cc)
 target_link_libraries(canyond PRIVATE canyon_daemon CLI11::CLI11)
 

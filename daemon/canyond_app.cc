@@ -8,12 +8,12 @@
 #include <cstdio>
 
 #include "config/logging.h"
+#include "config/seeda_config.h"
 #include "drivers/io/file_reader.h"
 #include "drivers/io/serial_source.h"
 #include "drivers/io/udp_source.h"
 #include "drivers/rtcm3/ntrip_client.h"
 #include "drivers/velodyne/velodyne_calibration.h"
-#include "tools/lib/lidar_aiding.h"
 
 namespace canyon {
 namespace {

@@ -2,10 +2,8 @@
 find_package(CLI11 CONFIG REQUIRED)
 file(GLOB canyon_tools_lib_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/lib/*.cc)
 add_library(canyon_tools_lib STATIC ${canyon_tools_lib_sources})
-target_link_libraries(canyon_tools_lib PUBLIC canyon_drivers canyon_core)
-# Seed-A parameter file (tools/lib/lidar_aiding.cc).
-find_package(yaml-cpp REQUIRED)
-target_link_libraries(canyon_tools_lib PRIVATE yaml-cpp)
+# canyon_config: the seed-A parameter file (config/seeda_config.h) that lidar_aiding.h uses.
+target_link_libraries(canyon_tools_lib PUBLIC canyon_drivers canyon_core canyon_config)
 
 add_subdirectory(sim)
 

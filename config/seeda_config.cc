@@ -1,0 +1,174 @@
+// The seed-A parameter file: YAML through the options' parameter tables, with errors that name
+// file:line:col, the key, the value and the allowed range.
+#include "config/seeda_config.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iterator>
+#include <span>
+
+#include "core/common/param_spec.h"
+
+namespace canyon {
+namespace {
+
+std::string where(std::string_view origin, const YAML::Node& n) {
+  std::string w(origin);
+  const YAML::Mark m = n.Mark();
+  if (m.line >= 0) w += ":" + std::to_string(m.line + 1) + ":" + std::to_string(m.column + 1);
+  return w;
+}
+
+// Reads the scalar keys of one section into `o` through its parameter table: the key must be in
+// the table, the value a number inside the range (and whole where the table says so).
+template <typename Options>
+Result<bool> apply_section(const YAML::Node& node, std::span<const ParamSpec<Options>> specs,
+                           std::string_view path, std::string_view origin, Options* o) {
+  if (!node.IsMap())
+    return Error{where(origin, node) + ": " + std::string(path) + ": expected a map"};
+  for (const auto& kv : node) {
+    const std::string key = kv.first.as<std::string>();
+    const std::string full = std::string(path) + "." + key;
+    const ParamSpec<Options>* s = find_param(specs, key);
+    if (s == nullptr) return Error{where(origin, kv.first) + ": " + full + ": unknown key"};
+    double v = 0.0;
+    if (!kv.second.IsScalar() || !YAML::convert<double>::decode(kv.second, v)) {
+      return Error{where(origin, kv.second) + ": " + full + ": expected a number"};
+    }
+    char buf[256];
+    if (!(v >= s->min && v <= s->max)) {
+      std::snprintf(buf, sizeof(buf), ": %s: %g outside [%g, %g] %.*s", full.c_str(), v, s->min,
+                    s->max, static_cast<int>(s->unit.size()), s->unit.data());
+      return Error{where(origin, kv.second) + buf};
+    }
+    if (s->integer && v != std::floor(v)) {
+      std::snprintf(buf, sizeof(buf), ": %s: %g is not a whole number", full.c_str(), v);
+      return Error{where(origin, kv.second) + buf};
+    }
+    o->*(s->member) = v;
+  }
+  return true;
+}
+
+Result<Eigen::Isometry3d> read_matrix(const YAML::Node& n, std::string_view path,
+                                      std::string_view origin) {
+  // Accepts a plain list or an OpenCV-style {rows, cols, dt, data} map.
+  const YAML::Node data = n.IsMap() ? n["data"] : n;
+  if (!data.IsSequence() || data.size() != 16) {
+    return Error{where(origin, n) + ": " + std::string(path) +
+                 ": expected 16 numbers (row-major 4x4)"};
+  }
+  std::array<double, 16> m{};
+  for (std::size_t i = 0; i < 16; ++i) {
+    if (!YAML::convert<double>::decode(data[i], m[i])) {
+      return Error{where(origin, data[i]) + ": " + std::string(path) + ": element " +
+                   std::to_string(i) + " is not a number"};
+    }
+  }
+  auto iso = isometry_from_row_major(m, 1e-4);
+  if (!iso) return Error{where(origin, n) + ": " + std::string(path) + ": " + iso.error().message};
+  return *iso;
+}
+
+}  // namespace
+
+SeedaConfig default_seeda_config() {
+  SeedaConfig c;
+  // UrbanNav-HK-Data20190428 extrinsic.yaml, body_T_LiDAR (body = the Xsens IMU).
+  static constexpr std::array<double, 16> kUrbanNavBodyTLidar = {
+      2.67949e-08, -1, 0, 0, 1, 2.67949e-08, 0, 0, 0, 0, 1, -0.28, 0, 0, 0, 1};
+  c.body_T_lidar = *isometry_from_row_major(kUrbanNavBodyTLidar, 1e-4);
+  return c;
+}
+
+Result<SeedaConfig> parse_seeda_config(std::string_view yaml_text, std::string_view origin) {
+  SeedaConfig c = default_seeda_config();
+  try {
+    const YAML::Node root = YAML::Load(std::string(yaml_text));
+    if (root.IsNull()) return c;
+    if (!root.IsMap()) return Error{std::string(origin) + ": expected a map at the top level"};
+    for (const auto& kv : root) {
+      const std::string section = kv.first.as<std::string>();
+      const YAML::Node& n = kv.second;
+      Result<bool> r = true;
+      if (section == "nlos") {
+        r = apply_section(n, nlos_params(), "nlos", origin, &c.nlos);
+      } else if (section == "weighting") {
+        r = apply_section(n, cn0_weighting_params(), "weighting", origin, &c.weighting);
+        c.weighting_given = true;
+      } else if (section == "lidar") {
+        if (!n.IsMap()) return Error{where(origin, n) + ": lidar: expected a map"};
+        for (const auto& sub : n) {
+          const std::string name = sub.first.as<std::string>();
+          const std::string path = "lidar." + name;
+          if (name == "odometry") {
+            r = apply_section(sub.second, lidar_odometry_params(), path, origin, &c.lidar);
+          } else if (name == "deskew") {
+            r = apply_section(sub.second, deskew_params(), path, origin, &c.lidar.deskew);
+          } else if (name == "voxel") {
+            r = apply_section(sub.second, voxel_filter_params(), path, origin, &c.lidar.voxel);
+          } else if (name == "ground_voxel") {
+            r = apply_section(sub.second, voxel_filter_params(), path, origin,
+                              &c.lidar.ground_voxel);
+          } else if (name == "ground") {
+            r = apply_section(sub.second, ground_filter_params(), path, origin, &c.lidar.ground);
+          } else if (name == "icp") {
+            r = apply_section(sub.second, icp_params(), path, origin, &c.lidar.icp);
+          } else if (name == "map") {
+            r = apply_section(sub.second, sliding_window_map_params(), path, origin, &c.lidar.map);
+          } else {
+            return Error{where(origin, sub.first) + ": " + path +
+                         ": unknown section (odometry, deskew, voxel, ground_voxel, ground, icp, "
+                         "map)"};
+          }
+          if (!r) return r.error();
+        }
+      } else if (section == "extrinsic") {
+        if (!n.IsMap()) return Error{where(origin, n) + ": extrinsic: expected a map"};
+        for (const auto& sub : n) {
+          const std::string name = sub.first.as<std::string>();
+          if (name == "body_T_lidar") {
+            auto m = read_matrix(sub.second, "extrinsic.body_T_lidar", origin);
+            if (!m) return m.error();
+            c.body_T_lidar = *m;
+          } else if (name == "body_T_imu") {
+            auto m = read_matrix(sub.second, "extrinsic.body_T_imu", origin);
+            if (!m) return m.error();
+            c.body_T_imu = *m;
+          } else {
+            return Error{where(origin, sub.first) + ": extrinsic." + name +
+                         ": unknown key (body_T_lidar, body_T_imu)"};
+          }
+        }
+      } else {
+        return Error{where(origin, kv.first) + ": " + section +
+                     ": unknown section (lidar, nlos, weighting, extrinsic)"};
+      }
+      if (!r) return r.error();
+    }
+  } catch (const YAML::Exception& ex) {
+    std::string w(origin);
+    if (ex.mark.line >= 0)
+      w += ":" + std::to_string(ex.mark.line + 1) + ":" + std::to_string(ex.mark.column + 1);
+    return Error{w + ": " + ex.msg};
+  }
+  // Cross-field checks (e.g. step vs radius) of the options structs themselves.
+  std::string err;
+  if (!c.lidar.is_valid(&err)) return Error{std::string(origin) + ": lidar: " + err};
+  if (!c.nlos.is_valid(&err)) return Error{std::string(origin) + ": nlos: " + err};
+  return c;
+}
+
+Result<SeedaConfig> load_seeda_config(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return Error{path + ": cannot open the seed-A configuration"};
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (in.bad()) return Error{path + ": read error"};
+  return parse_seeda_config(text, path);
+}
+
+}  // namespace canyon

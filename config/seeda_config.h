@@ -1,0 +1,37 @@
+// The seed-A parameter file (LiDAR odometry/map, NLOS detection, C/N0 weighting, extrinsics):
+// shared by `canyon solve`/`canyon skyplot` and canyond's CR-WLS rung (estimator.seeda_config).
+#pragma once
+
+#include <Eigen/Geometry>
+#include <string>
+#include <string_view>
+
+#include "core/common/result.h"
+#include "core/gnss/weighting.h"
+#include "core/lidar/lidar_odometry.h"
+#include "core/nlos/nlos_options.h"
+
+namespace canyon {
+
+// The seed-A parameter file. Sections (every one optional, unknown keys rejected):
+//   lidar:     odometry/deskew/voxel/ground_voxel/ground/icp/map sub-sections (core/lidar tables)
+//   nlos:      nlos_params() (core/nlos/nlos_options.h)
+//   weighting: cn0_weighting_params() (seed Eq. 12 T, a, A, F)
+//   extrinsic: body_T_lidar: [16 numbers row-major], body_T_imu: [16 numbers row-major]
+// The extrinsic default is UrbanNav-HK-Data20190428's extrinsic.yaml body_T_LiDAR (HDL-32E
+// rotated +90 deg in yaw, 0.28 m below the body origin); the IMU defines the body frame.
+struct SeedaConfig {
+  LidarOdometryOptions lidar;
+  NlosOptions nlos;
+  WeightingOptions weighting;
+  bool weighting_given = false;  // else the solver's --weighting choice stands
+  Eigen::Isometry3d body_T_lidar = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d body_T_imu = Eigen::Isometry3d::Identity();
+};
+SeedaConfig default_seeda_config();
+// Errors read "origin:line:col: section.key: value outside [min, max] unit" or name the unknown
+// key.
+Result<SeedaConfig> parse_seeda_config(std::string_view yaml_text, std::string_view origin);
+Result<SeedaConfig> load_seeda_config(const std::string& path);
+
+}  // namespace canyon
