@@ -46,12 +46,17 @@ struct SwmComparison {
   // Against the model mask capped at what the HDL-32E could have seen of the nearest wall from
   // any LiDAR position of the window (its +10.67 deg top beam), same azimuths.
   std::vector<double> abs_diff_seen;
+  // The model mask against the best any HDL-32E map could hold at all: the nearest wall seen up
+  // to the top beam at the sensor's full range (any window length, occlusion ignored).
+  std::vector<double> abs_diff_best_possible;
   int epochs_window_full = 0;
   double seconds = 0.0;
 };
 
-// The HDL-32E's highest beam above the LiDAR's horizontal plane.
+// The HDL-32E's highest beam above the LiDAR's horizontal plane, and its range (datasheet: up to
+// 100 m; the simulator's default max_range_m).
 constexpr double kTopBeamDeg = 10.67;
+constexpr double kLidarRangeM = 100.0;
 // What the LiDAR side of seed A keeps: N_sw keyframes this far apart (LidarOdometryOptions).
 double window_path_m(const SeedaConfig& cfg) {
   return cfg.lidar.map.window_scans * cfg.lidar.keyframe_spacing_m;
@@ -185,6 +190,12 @@ void run_comparison(SwmComparison* out) {
           sky[i][static_cast<std::size_t>(a)],
           std::max(0.0, std::atan2(z_seen - p_ant.z(), d_wall) * 180.0 / std::numbers::pi));
       out->abs_diff_seen.push_back(std::fabs(swm[static_cast<std::size_t>(a)] - seen_deg));
+      const double z_best = window.front().z() + kLidarRangeM * tan_top;  // the LiDAR now
+      const double best_deg = std::min(
+          sky[i][static_cast<std::size_t>(a)],
+          std::max(0.0, std::atan2(z_best - p_ant.z(), d_wall) * 180.0 / std::numbers::pi));
+      out->abs_diff_best_possible.push_back(
+          std::fabs(sky[i][static_cast<std::size_t>(a)] - best_deg));
     }
   }
   out->ran = true;
@@ -210,11 +221,12 @@ const SwmComparison& comparison() {
           "azimuth bins with a building within %.0f m: median |SWM - model| %.2f deg "
           "(acceptance: <= 5), median signed %.2f deg, p90 signed %.2f deg; against the model "
           "capped at what the top beam reached from the window: median |diff| %.2f deg; bins "
-          "with the model mask within +10.67 deg: %zu, median |diff| %.2f deg\n",
+          "with the model mask within +10.67 deg: %zu, median |diff| %.2f deg; the best any "
+          "HDL-32E map could do (top beam at %.0f m range): median |diff| %.2f deg\n",
           c.seconds, c.epochs_with_map, c.epochs, c.epochs_window_full, c.abs_diff.size(),
           kNearBuildingM, median(c.abs_diff), median(c.signed_diff),
           percentile(c.signed_diff, 90.0), median(c.abs_diff_seen), c.abs_diff_in_view.size(),
-          median(c.abs_diff_in_view));
+          median(c.abs_diff_in_view), kLidarRangeM, median(c.abs_diff_best_possible));
     }
   }
   return c;
@@ -226,6 +238,8 @@ const SwmComparison& comparison() {
 // level HDL-32E sees facades only up to +10.67 deg above its centre; a 40 x 2 m window holds the
 // nearest wall 10-20 m away up to ~10-18 m, while the model's roofs that set 30-70 deg masks are
 // higher. The SWM therefore under-reads the mask, never over-reads it: what it holds is real.
+// No HDL-32E map could do much better: with the wall seen up to the top beam at the sensor's full
+// 100 m range (any window length), the model mask is still ~19 deg (median) above it (printed).
 //
 // The second half is the acceptance's 5 deg where the LiDAR's geometry allows it: against the
 // model mask capped at the highest point of the nearest wall that the top beam reached from the
