@@ -77,10 +77,13 @@ def main():
     labels = {(round(float(r["tow"])), r["sat"]): r["class"]
               for r in csv.DictReader(open(f"{sim_dir}/labels.csv"))}
     tan_top = math.tan(math.radians(TOP_BEAM_DEG))
-    n = detected = reach_any = reach_window = 0
+    n = detected = reach_any = reach_window = no_direction = 0
     for r in csv.DictReader(open(sat_log)):
         key = (round(float(r["tow"])), r["sat"])
         if labels.get(key) != "NLOS" or key[0] not in truth:
+            continue
+        if not r["az_deg"] or not r["el_deg"]:
+            no_direction += 1  # epoch without a position: the pipeline could not classify
             continue
         az, el = math.radians(float(r["az_deg"])), math.radians(float(r["el_deg"]))
         u = np.array([math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)])
@@ -96,7 +99,8 @@ def main():
             reach_window += 1
     print(f"labelled NLOS {n}: detected {detected} (recall {detected / n:.3f}); "
           f"ceiling with a {window_m:.0f} m window {reach_window / n:.3f}; "
-          f"ceiling with any window (100 m range) {reach_any / n:.3f}")
+          f"ceiling with any window (100 m range) {reach_any / n:.3f}; "
+          f"{no_direction} more without azimuth/elevation (no fix) left out")
 
 
 if __name__ == "__main__":
