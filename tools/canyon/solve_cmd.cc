@@ -2,6 +2,11 @@
 // writes the solution as RTKLIB .pos (plus optional NMEA and a per-satellite CSV log).
 #include "tools/canyon/solve_cmd.h"
 
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -367,33 +372,85 @@ int run_solve(const SolveArgs& args) {
 // base epoch nearest in time (within the stage's max_base_age_s), Q = 1 fixed / 2 float / 5
 // single in the .pos, with the age and AR ratio columns.
 
-// Reads every epoch of a RINEX observation file.
-bool load_obs(const std::string& path, std::vector<ObsEpoch>* epochs, RinexObsHeader* header) {
-  auto text = read_file(path);
-  if (!text) {
-    std::fprintf(stderr, "canyon solve: %s\n", text.error().message.c_str());
-    return false;
+// A RINEX observation file's text: mapped read-only when it is a plain file (no copy into a
+// zeroed buffer, and the pages come in one populate call instead of a fault per 4 KiB), else
+// read and inflated by read_file (gzip, pipes).
+class ObsText {
+ public:
+  ObsText() = default;
+  ObsText(const ObsText&) = delete;
+  ObsText& operator=(const ObsText&) = delete;
+  ~ObsText() {
+    if (map_ != nullptr) ::munmap(map_, size_);
   }
-  auto reader = RinexObsReader::open(*text, path);
-  if (!reader) {
-    std::fprintf(stderr, "canyon solve: %s\n", reader.error().message.c_str());
-    return false;
-  }
-  *header = reader->header();
-  for (;;) {
-    ObsEpoch epoch;
-    auto more = reader->next(&epoch);
-    if (!more) {
-      std::fprintf(stderr, "canyon solve: %s\n", more.error().message.c_str());
+
+  bool open(const std::string& path) {
+    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    struct stat st {};
+    if (fd >= 0 && ::fstat(fd, &st) == 0 && S_ISREG(st.st_mode) && st.st_size >= 2) {
+      void* m = ::mmap(nullptr, static_cast<std::size_t>(st.st_size), PROT_READ,
+                       MAP_PRIVATE | MAP_POPULATE, fd, 0);
+      if (m != MAP_FAILED) {
+        const auto* b = static_cast<const unsigned char*>(m);
+        if (b[0] == 0x1f && b[1] == 0x8b) {
+          ::munmap(m, static_cast<std::size_t>(st.st_size));  // gzip: read_file inflates it
+        } else {
+          map_ = m;
+          size_ = static_cast<std::size_t>(st.st_size);
+        }
+      }
+    }
+    if (fd >= 0) ::close(fd);
+    if (map_ != nullptr) return true;
+    auto text = read_file(path);
+    if (!text) {
+      std::fprintf(stderr, "canyon solve: %s\n", text.error().message.c_str());
       return false;
     }
-    if (!*more) break;
-    epochs->push_back(std::move(epoch));
+    text_ = std::move(text).value();
+    return true;
   }
-  for (const auto& w : reader->warnings())
-    std::fprintf(stderr, "canyon solve: warning: %s\n", w.c_str());
-  return true;
-}
+  std::string_view view() const {
+    return map_ != nullptr ? std::string_view(static_cast<const char*>(map_), size_)
+                           : std::string_view(text_);
+  }
+
+ private:
+  void* map_ = nullptr;
+  std::size_t size_ = 0;
+  std::string text_;
+};
+
+// A RINEX observation file read epoch by epoch (only the epochs in use are held).
+struct ObsStream {
+  ObsText text;
+  std::optional<RinexObsReader> reader;
+
+  bool open(const std::string& path) {
+    if (!text.open(path)) return false;
+    auto r = RinexObsReader::open(text.view(), path);
+    if (!r) {
+      std::fprintf(stderr, "canyon solve: %s\n", r.error().message.c_str());
+      return false;
+    }
+    reader.emplace(std::move(r).value());
+    return true;
+  }
+  // The next epoch into *epoch; false at the end, or after printing a syntax error (*failed).
+  bool next(ObsEpoch* epoch, bool* failed) {
+    auto more = reader->next(epoch);
+    if (!more) {
+      std::fprintf(stderr, "canyon solve: %s\n", more.error().message.c_str());
+      *failed = true;
+      return false;
+    }
+    return *more;
+  }
+  void print_warnings() const {
+    for (const auto& w : reader->warnings())
+      std::fprintf(stderr, "canyon solve: warning: %s\n", w.c_str());
+  }
+};
 
 // RTK-NE oracle: the simulator's labels.csv (week,tow,sat,class,excess_m), reduced to the
 // (epoch, satellite) pairs labelled NLOS, sorted by time. It is the truth of the simulation, so a
@@ -518,10 +575,11 @@ int run_rtk(const SolveArgs& args) {
     return 1;
   }
   const EphemerisStore ephemerides(std::move(nav).value());
-  std::vector<ObsEpoch> rover, base;
-  RinexObsHeader rover_header, base_header;
-  if (!load_obs(args.obs_path, &rover, &rover_header)) return 1;
-  if (!load_obs(args.base_path, &base, &base_header)) return 1;
+  // Both files are streamed: the rover epoch being solved and the two base epochs around it.
+  ObsStream rover_in, base_in;
+  if (!rover_in.open(args.obs_path) || !base_in.open(args.base_path)) return 1;
+  const RinexObsHeader& rover_header = rover_in.reader->header();
+  const RinexObsHeader& base_header = base_in.reader->header();
   Eigen::Vector3d base_pos = base_header.approx_pos_m;
   if (!args.base_pos.empty() && !parse_base_pos(args.base_pos, &base_pos, &error)) {
     std::fprintf(stderr, "canyon solve: %s\n", error.c_str());
@@ -576,10 +634,6 @@ int run_rtk(const SolveArgs& args) {
   PosHeader header;
   header.inp_files = {args.obs_path, args.base_path};
   for (const auto& n : args.nav_paths) header.inp_files.push_back(n);
-  if (!rover.empty()) {
-    header.obs_start = rover.front().t;
-    header.obs_end = rover.back().t;
-  }
   PosProcessingInfo info;
   info.pos_mode = "Kinematic";
   info.elev_mask_deg = options.elevation_mask_rad * 180.0 / M_PI;
@@ -589,20 +643,33 @@ int run_rtk(const SolveArgs& args) {
   }
   header.options = info;
   const PosWriteOptions pos_options;
-  pos_out << format_pos_header(header, pos_options);
+  // The header names the observation span, known after the last epoch: the records wait in
+  // memory (a hundred bytes per epoch) and follow the header at the end.
+  std::string pos_records;
 
-  ProgressBar progress("solve", rover.size());
+  ProgressBar progress("solve", rover_in.text.view().size());
   PositionSolution sol;
   std::array<std::size_t, 6> by_quality{};
-  std::size_t bi = 0;
-  for (std::size_t i = 0; i < rover.size(); ++i) {
+  std::size_t n_epochs = 0;
+  bool failed = false;
+  ObsEpoch rover_epoch, base_cur, base_next;
+  bool have_base = base_in.next(&base_cur, &failed);
+  bool have_next = have_base && base_in.next(&base_next, &failed);
+  if (failed) return 1;
+  while (rover_in.next(&rover_epoch, &failed)) {
+    const GnssTime t = rover_epoch.t;
+    if (n_epochs++ == 0) header.obs_start = t;
+    header.obs_end = t;
     // Nearest base epoch (both files are in time order).
-    const GnssTime t = rover[i].t;
-    while (bi + 1 < base.size() && std::fabs(base[bi + 1].t - t) <= std::fabs(base[bi].t - t)) ++bi;
+    while (have_next && std::fabs(base_next.t - t) <= std::fabs(base_cur.t - t)) {
+      std::swap(base_cur, base_next);
+      have_next = base_in.next(&base_next, &failed);
+    }
+    if (failed) return 1;
     EpochContext ctx;
-    ctx.rover = &rover[i];
+    ctx.rover = &rover_epoch;
     ctx.ephemerides = &ephemerides;
-    ctx.base = base.empty() ? nullptr : &base[bi];
+    ctx.base = have_base ? &base_cur : nullptr;
     if (!args.nlos.empty() && seeda == nullptr) {
       std::fill(label_scale.begin(), label_scale.end(), 1.0);
       while (label_i < labels.size() && labels[label_i].t_ns < t.ns) ++label_i;
@@ -628,20 +695,29 @@ int run_rtk(const SolveArgs& args) {
       PosRtkColumns cols;
       cols.age_s = ri.quality == rtk::RtkQuality::kSingle ? 0.0 : ri.age_s;
       cols.ratio = ri.ratio;
-      pos_out << format_pos_line(sol, static_cast<PosQuality>(static_cast<int>(ri.quality)),
-                                 pos_options, cols);
+      pos_records += format_pos_line(sol, static_cast<PosQuality>(static_cast<int>(ri.quality)),
+                                     pos_options, cols);
       if (nmea_out.is_open()) nmea_out << format_nmea_epoch(sol);
     }
-    if (sat_out.is_open()) sat_out << format_sat_log_rows(rover[i].t, sol);
-    progress.update(i + 1);
+    if (sat_out.is_open()) sat_out << format_sat_log_rows(t, sol);
+    progress.update(rover_in.reader->bytes_read());
+  }
+  if (failed) return 1;
+  // The rest of the base file, for its warnings (as when it was read whole).
+  while (have_next) {
+    have_next = base_in.next(&base_next, &failed);
+    if (failed) return 1;
   }
   progress.finish();
+  rover_in.print_warnings();
+  base_in.print_warnings();
+  pos_out << format_pos_header(header, pos_options) << pos_records;
   if (!args.quiet) {
-    const double n = rover.empty() ? 1.0 : static_cast<double>(rover.size());
+    const double n = n_epochs == 0 ? 1.0 : static_cast<double>(n_epochs);
     std::fprintf(stderr,
                  "canyon solve: %zu epochs, %zu fixed (%.1f %%), %zu float, %zu dgps, %zu single\n",
-                 rover.size(), by_quality[1], 100.0 * by_quality[1] / n, by_quality[2],
-                 by_quality[4], by_quality[5]);
+                 n_epochs, by_quality[1], 100.0 * by_quality[1] / n, by_quality[2], by_quality[4],
+                 by_quality[5]);
     if (!labels.empty())
       std::fprintf(stderr,
                    "canyon solve: ORACLE --nlos labels: %zu NLOS-labelled signals excluded\n",

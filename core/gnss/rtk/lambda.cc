@@ -1,9 +1,10 @@
 // LAMBDA decorrelation (L^T D L + Z-transform) and MLAMBDA shrinking-ellipsoid search.
 #include "core/gnss/rtk/lambda.h"
 
-#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
+
+#include "core/gnss/rtk/kernels.h"
 
 namespace canyon::rtk {
 namespace {
@@ -34,67 +35,80 @@ LambdaSolver::LambdaSolver()
       zi_(kMaxAmbiguities),
       step_(kMaxAmbiguities),
       dist_(kMaxAmbiguities),
-      cand_sq_(2) {}
+      cand_sq_(2),
+      nz_row_(kMaxAmbiguities * kMaxAmbiguities),
+      nz_count_(kMaxAmbiguities) {}
 
 bool LambdaSolver::factorize(const Eigen::Ref<const Eigen::MatrixXd>& q, int n) {
   // Q = L^T D L (L unit lower): row i of L is the regression of ambiguity i on those before it,
-  // conditioned on those after it (de Jonge & Tiberius 1996, section 3.3). With J the index
-  // reversal, J Q J = C C^T (an ordinary Cholesky factor, which Eigen computes blocked and
-  // vectorised), so Q = U U^T with U = J C J upper triangular, U = L^T D^1/2:
-  // d_i = U(i, i)^2 and L(i, j) = U(j, i) / U(i, i), U(j, i) = C(n-1-j, n-1-i).
-  auto a = work_.topLeftCorner(n, n);
+  // conditioned on those after it (de Jonge & Tiberius 1996, section 3.3), so the factorisation
+  // runs from the last row up. Only the lower triangle of q is read; work_ receives it and is
+  // reduced in place, column by column (contiguous in the column-major workspace).
+  constexpr int ld = kMaxAmbiguities;
+  double* a = work_.data();
+  const double* qd = q.data();
+  const Eigen::Index qs = q.outerStride();
   for (int j = 0; j < n; ++j)
-    for (int i = j; i < n; ++i) a(n - 1 - j, n - 1 - i) = q(i, j);  // lower of J Q J
-  Eigen::Ref<Eigen::MatrixXd> a_ref(a);
-  Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>> llt(a_ref);
-  if (llt.info() != Eigen::Success) return false;
-  auto l = l_.topLeftCorner(n, n);
-  for (int i = 0; i < n; ++i) {
-    const double uii = a(n - 1 - i, n - 1 - i);
-    d_(i) = uii * uii;
-    if (!(d_(i) > 0.0) || !std::isfinite(d_(i))) return false;
-    l(i, i) = 1.0;
-    for (int j = 0; j < i; ++j) l(i, j) = a(n - 1 - j, n - 1 - i) / uii;
-    for (int j = i + 1; j < n; ++j) l(i, j) = 0.0;
-  }
-  return true;
+    for (int i = j; i < n; ++i) a[i + j * ld] = qd[i + j * qs];
+  return kernels::ltdl(a, ld, n, l_.data(), ld, d_.data(), zi_.data());
 }
 
 void LambdaSolver::gauss(int n, int i, int j) {
   // Integer Gauss transformation: makes |L(i, j)| <= 1/2 keeping Z unimodular.
-  const double mu = round_half_away(l_(i, j));
+  constexpr int ld = kMaxAmbiguities;
+  double* l = l_.data();
+  const double mu = round_half_away(l[i + j * ld]);
   if (mu == 0.0) return;
-  for (int k = i; k < n; ++k) l_(k, j) -= mu * l_(k, i);
+  kernels::axpy(l + j * ld + i, l + i * ld + i, -mu, n - i);
   // Z <- Z (I - mu e_i e_j^T) and so Z^-T <- Z^-T (I + mu e_j e_i^T).
-  z_.col(j).head(n) -= mu * z_.col(i).head(n);
-  w_.col(i).head(n) += mu * w_.col(j).head(n);
+  kernels::axpy(z_.data() + j * ld, z_.data() + i * ld, -mu, n);
+  kernels::axpy(w_.data() + i * ld, w_.data() + j * ld, mu, n);
 }
 
 void LambdaSolver::permute(int n, int j, double delta) {
   // Swap ambiguities j and j+1, updating L and D so that L^T D L is unchanged.
+  constexpr int ld = kMaxAmbiguities;
+  double* l = l_.data();
   const double eta = d_(j) / delta;
-  const double lambda = d_(j + 1) * l_(j + 1, j) / delta;
+  const double lambda = d_(j + 1) * l[(j + 1) + j * ld] / delta;
   d_(j) = eta * d_(j + 1);
   d_(j + 1) = delta;
+  const double l10 = l[(j + 1) + j * ld];
   for (int k = 0; k < j; ++k) {
-    const double a0 = l_(j, k), a1 = l_(j + 1, k);
-    l_(j, k) = -l_(j + 1, j) * a0 + a1;
-    l_(j + 1, k) = eta * a0 + lambda * a1;
+    const double a0 = l[j + k * ld], a1 = l[(j + 1) + k * ld];
+    l[j + k * ld] = -l10 * a0 + a1;
+    l[(j + 1) + k * ld] = eta * a0 + lambda * a1;
   }
-  l_(j + 1, j) = lambda;
-  for (int k = j + 2; k < n; ++k) std::swap(l_(k, j), l_(k, j + 1));
-  z_.col(j).head(n).swap(z_.col(j + 1).head(n));
-  w_.col(j).head(n).swap(w_.col(j + 1).head(n));
+  l[(j + 1) + j * ld] = lambda;
+  double* c0 = l + j * ld;
+  double* c1 = c0 + ld;
+  for (int k = j + 2; k < n; ++k) std::swap(c0[k], c1[k]);
+  double* z0 = z_.data() + j * ld;
+  double* w0 = w_.data() + j * ld;
+  for (int k = 0; k < n; ++k) {
+    std::swap(z0[k], z0[k + ld]);
+    std::swap(w0[k], w0[k + ld]);
+  }
 }
 
 void LambdaSolver::reduce(int n) {
   // Decorrelate and order the conditional variances so that the search tree is narrow at its
   // root (d ascending towards index 0 is what the search from the last index wants).
+  constexpr int ld = kMaxAmbiguities;
+  const double* l = l_.data();
   int j = n - 2, k = n - 2;
   while (j >= 0) {
-    if (j <= k)
-      for (int i = j + 1; i < n; ++i) gauss(n, i, j);
-    const double delta = d_(j) + l_(j + 1, j) * l_(j + 1, j) * d_(j + 1);
+    if (j <= k) {
+      for (int i = j + 1; i < n; ++i) {
+        // round_half_away(L(i, j)) == 0 exactly when L(i, j) + 0.5 is in [0, 1): most entries
+        // of a nearly reduced L, skipped without the call.
+        const double y = l[i + j * ld] + 0.5;
+        if (y >= 0.0 && y < 1.0) continue;
+        gauss(n, i, j);
+      }
+    }
+    const double l10 = l[(j + 1) + j * ld];
+    const double delta = d_(j) + l10 * l10 * d_(j + 1);
     // The 1e-6 margin stops ping-pong swaps of equal variances.
     if (delta + 1e-6 < d_(j + 1)) {
       permute(n, j, delta);
@@ -108,7 +122,17 @@ void LambdaSolver::reduce(int n) {
 
 bool LambdaSolver::search(int n, int m) {
   // Depth-first tree search from index n-1 to 0 on the conditional estimates zb; the radius is
-  // the worst of the m candidates kept (infinite until m are found).
+  // the worst of the m candidates kept (infinite until m are found). st(i, k) accumulates the
+  // conditioning of level k on the levels above it; it and L^T are held so that the inner loop
+  // runs down contiguous columns.
+  constexpr int ld = kMaxAmbiguities;
+  double* lt = tmp_.data();  // lt(i, k) = L(k, i)
+  const double* l = l_.data();
+  for (int k = 0; k < n; ++k)
+    for (int i = 0; i < k; ++i) lt[i + k * ld] = l[k + i * ld];
+  double* st = s_.data();
+  for (int c = 0; c < n; ++c)
+    for (int i = 0; i < n; ++i) st[i + c * ld] = 0.0;
   double chi2 = 1e300;
   int k = n - 1;
   int worst = 0;
@@ -118,17 +142,18 @@ bool LambdaSolver::search(int n, int m) {
   zi_(k) = round_half_away(zb_(k));
   double y = zb_(k) - zi_(k);
   step_(k) = sign_of(y);
-  auto s = s_.topLeftCorner(n, n);
-  s.setZero();
   for (int c = 0; c < kMaxSearchSteps; ++c) {
     const double newdist = dist_(k) + y * y / d_(k);
     if (newdist < chi2) {
       if (k != 0) {
         --k;
         dist_(k) = newdist;
-        for (int i = 0; i <= k; ++i)
-          s(k, i) = s(k + 1, i) + (zi_(k + 1) - zb_(k + 1)) * l_(k + 1, i);
-        zb_(k) = zs_(k) + s(k, k);
+        const double dz = zi_(k + 1) - zb_(k + 1);
+        const double* up = st + (k + 1) * ld;
+        const double* lk = lt + (k + 1) * ld;
+        double* sk = st + k * ld;
+        for (int i = 0; i <= k; ++i) sk[i] = up[i] + dz * lk[i];
+        zb_(k) = zs_(k) + sk[k];
         zi_(k) = round_half_away(zb_(k));
         y = zb_(k) - zi_(k);
         step_(k) = sign_of(y);
@@ -182,12 +207,36 @@ LambdaResult LambdaSolver::solve(const Eigen::Ref<const Eigen::VectorXd>& a,
   auto wp = wp_.topLeftCorner(n, n);
   if (warm) {
     // Q' = Zp^T Q Zp and a' = Zp^T a: integers map to integers, and Q' is close to reduced.
-    // Only the lower triangle of Q' is formed (factorize reads no more).
-    auto t = tmp_.topLeftCorner(n, n);
-    t.noalias() = q.topLeftCorner(n, n).selfadjointView<Eigen::Lower>() * zp;
-    auto qw = qw_.topLeftCorner(n, n);
-    qw.triangularView<Eigen::Lower>() = zp.transpose() * t;
-    if (!factorize(qw, n)) return r;
+    // Zp is a product of integer Gauss transformations and permutations: small integers, most
+    // of them zero, so both products go over its non-zeros (column by column, contiguous)
+    // instead of two dense n^3 products. Only the lower triangle of Q' is formed (factorize
+    // reads no more).
+    constexpr int ld = kMaxAmbiguities;
+    double* qf = qw_.data();  // Q, both triangles, from q's lower one
+    const double* qd = q.data();
+    const Eigen::Index qs = q.outerStride();
+    for (int j = 0; j < n; ++j) {
+      for (int i = j; i < n; ++i) {
+        qf[i + j * ld] = qd[i + j * qs];
+        qf[j + i * ld] = qd[i + j * qs];
+      }
+    }
+    // Non-zeros of Zp, column by column.
+    const double* zpd = zp_.data();
+    int* nz = nz_row_.data();
+    for (int j = 0; j < n; ++j) {
+      int c = 0;
+      const double* zj = zpd + j * ld;
+      for (int k = 0; k < n; ++k)
+        if (zj[k] != 0.0) nz[j * ld + c++] = k;
+      nz_count_[j] = c;
+    }
+    double* t = tmp_.data();  // t = Q Zp
+    kernels::sparse_right_product(qf, zpd, nz, nz_count_.data(), n, ld, t);
+    // Q'(i, j) = Zp(:, i)^T t(:, j) for i >= j (Q' overwrites the copy of Q, no longer read).
+    kernels::sparse_lower_gram(zpd, t, nz, nz_count_.data(), n, ld, qw_.data());
+    const auto qw_view = qw_.topLeftCorner(n, n);
+    if (!factorize(qw_view, n)) return r;
     // The reduction's column operations continue on Zp and Wp: Z = Zp Z_new, Z^-T = Wp W_new.
     z_.topLeftCorner(n, n) = zp;
     w_.topLeftCorner(n, n) = wp;

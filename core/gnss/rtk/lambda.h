@@ -3,6 +3,7 @@
 
 #include <Eigen/Core>
 #include <span>
+#include <vector>
 
 namespace canyon::rtk {
 
@@ -70,6 +71,9 @@ class LambdaSolver {
   // (the warm start), tmp_/qw_ the preconditioned problem.
   Eigen::MatrixXd l_, z_, w_, zp_, wp_, tmp_, qw_, s_, cand_, work_;
   Eigen::VectorXd d_, zs_, zb_, zi_, step_, dist_, cand_sq_;
+  // Row indices of the non-zeros of each column of zp_ (column j from j * kMaxAmbiguities).
+  std::vector<int> nz_row_;
+  std::vector<int> nz_count_;
   int last_n_ = 0;
   int prev_n_ = 0;  // dimension of zp_/wp_, 0 = none
   int found_ = 0;

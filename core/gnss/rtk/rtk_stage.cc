@@ -2,6 +2,7 @@
 #include "core/gnss/rtk/rtk_stage.h"
 
 #include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -11,11 +12,15 @@
 #include "core/gnss/atmosphere.h"
 #include "core/gnss/constants.h"
 #include "core/gnss/ephemeris.h"
+#include "core/gnss/rtk/kernels.h"
 
 namespace canyon::rtk {
 namespace {
 
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
+// Largest base - rover transmit-time difference over which the rover's satellite state is
+// carried to the base (build_single_differences).
+constexpr double kMaxStateCarry_s = 1e-3;
 
 bool check_range(const char* key, double value, double min, double max, const char* unit,
                  std::string* error) {
@@ -124,18 +129,17 @@ RtkStage::RtkStage(const RtkOptions& options)
       x_(Eigen::VectorXd::Zero(kMaxStates)),
       x0_(Eigen::VectorXd::Zero(kMaxStates)),
       p_(Eigen::MatrixXd::Zero(kMaxStates, kMaxStates)),
-      h_(kMaxRows, kMaxStates),
-      r_(kMaxRows, kMaxRows),
-      s_(kMaxRows, kMaxRows),
       hp_(kMaxRows, kMaxStates),
-      wt_(kMaxStates, kMaxRows),
+      s_(kMaxRows, kMaxRows),
+      prow_(kMaxStates, 5),
       v_(kMaxRows),
-      a_(kMaxAmbiguities),
+      y_(kMaxRows),
       a_sel_(kMaxAmbiguities),
       b_(kMaxAmbiguities),
       qa_(kMaxAmbiguities, kMaxAmbiguities),
       qxa_(3, kMaxAmbiguities),
-      cand_(kMaxAmbiguities, 2) {
+      cand_(kMaxAmbiguities, 2),
+      g_(kMaxAmbiguities, 4) {
   sd_.reserve(kMaxAmbiguities);
   geo_.reserve(kMaxSatIndex);
   sd_geo_.reserve(kMaxAmbiguities);
@@ -271,6 +275,7 @@ bool RtkStage::build_single_differences(const EpochContext& ctx, const Eigen::Ve
   const Eigen::Vector3d llh_r = geo::ecef_to_llh(rover_pos);
   const Eigen::Vector3d llh_b = geo::ecef_to_llh(base_pos_m_);
   const Eigen::Matrix3d enu_r = geo::ecef_to_enu_rotation(llh_r.x(), llh_r.y());
+  const Eigen::Matrix3d enu_b_rot = geo::ecef_to_enu_rotation(llh_b.x(), llh_b.y());
   const double sin_mask = std::sin(options_.elevation_mask_rad);
   const double pa2 = options_.phase_sigma_a_m * options_.phase_sigma_a_m;
   const double pb2 = options_.phase_sigma_b_m * options_.phase_sigma_b_m;
@@ -303,7 +308,22 @@ bool RtkStage::build_single_differences(const EpochContext& ctx, const Eigen::Ve
     if (!std::isfinite(pr_r) || !std::isfinite(pr_b)) continue;
     SatState st_r, st_b;
     if (!sat_state_at(eph, ro.sat, rover.t, pr_r, -1.0, &st_r) || !st_r.healthy) continue;
-    if (!sat_state_at(eph, ro.sat, base.t, pr_b, st_r.iode, &st_b)) continue;
+    // The base's transmit time is the rover's to within the two receiver clocks' offsets and
+    // the baseline (a millisecond at most when both tag the same epoch): over that the orbit
+    // is a straight line and the clock a linear drift to far below a micrometre (a 1 ms step
+    // leaves 0.5 a dt^2 = 3e-7 m of orbital acceleration), so the rover's state is carried
+    // over instead of a second Kepler solution. A base epoch of another time tag (base data
+    // at a lower rate) is evaluated on its own.
+    const GnssTime t_tx_r = rover.t.plus_s(-pr_r / kSpeedOfLight_m_s);
+    const GnssTime t_tx_b = base.t.plus_s(-pr_b / kSpeedOfLight_m_s);
+    const double dt_tx_s = t_tx_b - t_tx_r;
+    if (std::fabs(dt_tx_s) <= kMaxStateCarry_s) {
+      st_b = st_r;
+      st_b.pos_m += st_r.vel_m_s * dt_tx_s;
+      st_b.clock_bias_s += st_r.clock_drift_s_s * dt_tx_s;
+    } else if (!sat_state_at(eph, ro.sat, base.t, pr_b, st_r.iode, &st_b)) {
+      continue;
+    }
     const Eigen::Vector3d d = st_r.pos_m - rover_pos;
     const double range_r = geo::geometric_range_m(st_r.pos_m, rover_pos);
     const double range_b = geo::geometric_range_m(st_b.pos_m, base_pos_m_);
@@ -317,9 +337,12 @@ bool RtkStage::build_single_differences(const EpochContext& ctx, const Eigen::Ve
     if (sg.az_rad < 0.0) sg.az_rad += 2.0 * M_PI;
     sg.los = d / d.norm();
     sg.aiding_scale = scale;
-    const geo::AzEl ae_b = geo::azimuth_elevation(base_pos_m_, st_b.pos_m);
+    // The base's elevation as geo::azimuth_elevation computes it, with the base's rotation
+    // taken once per epoch instead of once per satellite.
+    const Eigen::Vector3d enu_b = enu_b_rot * (st_b.pos_m - base_pos_m_);
+    const double el_b = std::atan2(enu_b.z(), std::hypot(enu_b.x(), enu_b.y()));
     const double tropo_r = saastamoinen_delay_m(llh_r.x(), llh_r.z(), sg.el_rad);
-    const double tropo_b = saastamoinen_delay_m(llh_b.x(), llh_b.z(), ae_b.el_rad);
+    const double tropo_b = saastamoinen_delay_m(llh_b.x(), llh_b.z(), el_b);
     const double model_m = (range_r - kSpeedOfLight_m_s * st_r.clock_bias_s + tropo_r) -
                            (range_b - kSpeedOfLight_m_s * st_b.clock_bias_s + tropo_b);
     const int gi = static_cast<int>(geo_.size());
@@ -346,7 +369,7 @@ bool RtkStage::build_single_differences(const EpochContext& ctx, const Eigen::Ve
       s.model_m = model_m;
       s.var_phase_m2 = 2.0 * (pa2 + pb2 / (sin_el * sin_el));
       s.var_code_m2 = pseudorange_variance_m2(options_.code_weighting, sg.el_rad, rs.cn0_dbhz) +
-                      pseudorange_variance_m2(options_.code_weighting, ae_b.el_rad, bs.cn0_dbhz);
+                      pseudorange_variance_m2(options_.code_weighting, el_b, bs.cn0_dbhz);
       s.phase_ok = true;
       s.code_ok = true;
       s.fixable = sg.el_rad >= options_.ar_elevation_mask_rad;
@@ -365,10 +388,9 @@ bool RtkStage::update(const PositionSolution& spp, const Eigen::Vector3d& lin_po
   refs_ = select_references(sd_);
   n_dd_ =
       form_double_differences(sd_, refs_, std::span<DoubleDifference>(dd_.data(), kMaxRows - 3));
-  // Rows: DDs, then the Doppler velocity (3).
+  // Rows: the DDs (phase rows first, then code, as form_double_differences orders them).
   const Eigen::Vector3d dx = x_.head<3>() - lin_pos;
   int rows = 0;
-  std::array<int, kMaxRows> row_dd{};  // -1: a velocity row
   for (int pass = 0; pass < 2; ++pass) {
     rows = 0;
     info_.n_phase_dd = info_.n_code_dd = 0;
@@ -377,61 +399,45 @@ bool RtkStage::update(const PositionSolution& spp, const Eigen::Vector3d& lin_po
       const SingleDifference& si = sd_[d.sat];
       const SingleDifference& sr = sd_[d.ref];
       if (d.phase && (si.amb_state < 0 || sr.amb_state < 0)) continue;
-      auto hrow = h_.row(rows).head(n);
-      hrow.setZero();
-      for (int c = 0; c < 3; ++c) hrow(c) = sr.los[c] - si.los[c];
-      RowNz& nz = row_nz_[rows];
-      nz.count = 3;
-      for (int c = 0; c < 3; ++c) nz.col[c] = c;
+      DdRow& row = rows_[rows];
+      row.dd = j;
+      for (int c = 0; c < 3; ++c) row.a[c] = sr.los[c] - si.los[c];
+      double pred = d.model_m + (row.a[0] * dx(0) + row.a[1] * dx(1) + row.a[2] * dx(2));
+      row.ci = row.cr = -1;
+      row.li = row.lr = 0.0;
       if (d.phase) {
-        nz.col[3] = si.amb_state;
-        nz.col[4] = sr.amb_state;
-        nz.count = 5;
-      }
-      double pred = d.model_m + hrow.head<3>().dot(dx);
-      if (d.phase) {
-        hrow(si.amb_state) = si.wavelength_m;
-        hrow(sr.amb_state) = -sr.wavelength_m;
+        row.ci = si.amb_state;
+        row.cr = sr.amb_state;
+        row.li = si.wavelength_m;
+        row.lr = -sr.wavelength_m;
         pred += si.wavelength_m * x_(si.amb_state) - sr.wavelength_m * x_(sr.amb_state);
       }
+      // R: within a block of one (kind, group, slot) every pair shares the reference's variance.
+      row.var_ref = d.phase ? sr.var_phase_m2 : sr.var_code_m2;
+      row.var = d.phase ? si.var_phase_m2 : si.var_code_m2;
       v_(rows) = d.observed_m - pred;
-      row_dd[rows] = j;
       ++rows;
-    }
-    // R: within a block of one (kind, group, slot) every pair shares the reference's variance.
-    auto r = r_.topLeftCorner(rows, rows);
-    // The rows of one block are contiguous (form_double_differences orders them so), and only
-    // the diagonal blocks of R are ever read.
-    for (int b0 = 0; b0 < rows;) {
-      const DoubleDifference& d0 = dd_[row_dd[b0]];
-      int b1 = b0 + 1;
-      while (b1 < rows && dd_[row_dd[b1]].ref == d0.ref && dd_[row_dd[b1]].phase == d0.phase) ++b1;
-      const double var_ref = d0.phase ? sd_[d0.ref].var_phase_m2 : sd_[d0.ref].var_code_m2;
-      r.block(b0, b0, b1 - b0, b1 - b0).setConstant(var_ref);
-      for (int a = b0; a < b1; ++a) {
-        const SingleDifference& sa = sd_[dd_[row_dd[a]].sat];
-        r(a, a) += d0.phase ? sa.var_phase_m2 : sa.var_code_m2;
-      }
-      b0 = b1;
     }
     if (pass == 1) break;
     // Innovation gate on the diagonal of S: phase outliers reset their ambiguity (a slip the
     // detectors missed) and the rows are rebuilt; code outliers are dropped.
-    // S(a, a) = h_a P h_a^T from the row's (at most 5) non-zeros.
     bool changed = false;
     // Phase rows failing per reference SD: when most of a block fails, the reference's own
     // ambiguity is the stale one (a re-lock the detectors could not see), and resetting only
     // the others would leave its error in every row of the block.
     std::array<int, kMaxAmbiguities> ref_fail{}, ref_rows{};
     for (int a = 0; a < rows; ++a) {
-      const RowNz& nz = row_nz_[a];
-      double s = r(a, a);
-      for (int k = 0; k < nz.count; ++k) {
-        const double hk = h_(a, nz.col[k]);
-        for (int l = 0; l < nz.count; ++l) s += hk * h_(a, nz.col[l]) * p_(nz.col[k], nz.col[l]);
+      const DdRow& row = rows_[a];
+      // S(a, a) = h_a P h_a^T + R(a, a) from the row's (at most 5) non-zeros.
+      const std::array<int, 5> col{0, 1, 2, row.ci, row.cr};
+      const std::array<double, 5> h{row.a[0], row.a[1], row.a[2], row.li, row.lr};
+      const int count = row.ci >= 0 ? 5 : 3;
+      double s = row.var_ref + row.var;
+      for (int k = 0; k < count; ++k) {
+        for (int l = 0; l < count; ++l) s += h[k] * h[l] * p_(col[k], col[l]);
       }
       const double z = std::fabs(v_(a)) / std::sqrt(s);
-      const DoubleDifference& d = dd_[row_dd[a]];
+      const DoubleDifference& d = dd_[row.dd];
       if (d.phase) ++ref_rows[d.ref];
       if (z <= options_.innovation_gate_sigma) continue;
       if (d.phase) ++ref_fail[d.ref];
@@ -459,7 +465,7 @@ bool RtkStage::update(const PositionSolution& spp, const Eigen::Vector3d& lin_po
         form_double_differences(sd_, refs_, std::span<DoubleDifference>(dd_.data(), kMaxRows - 3));
   }
   for (int a = 0; a < rows; ++a) {
-    if (dd_[row_dd[a]].phase)
+    if (dd_[rows_[a].dd].phase)
       ++info_.n_phase_dd;
     else
       ++info_.n_code_dd;
@@ -481,110 +487,212 @@ bool RtkStage::update(const PositionSolution& spp, const Eigen::Vector3d& lin_po
       ++info_.n_outliers;
     }
   }
-  if (velocity_ok) {
-    for (int c = 0; c < 3; ++c) {
-      h_.row(rows + c).head(n).setZero();
-      h_(rows + c, 3 + c) = 1.0;
-      row_nz_[rows + c].count = 1;
-      row_nz_[rows + c].col[0] = 3 + c;
-      v_(rows + c) = spp.vel_ecef_m_s(c) - x_(3 + c);
-      row_dd[rows + c] = -1;
-    }
-    r_.block(rows, rows, 3, 3) = spp.vel_cov_ecef_m2_s2;
-    rows += 3;
-  }
   // R is block diagonal: the DDs of one kind against one reference correlate only among
   // themselves, and the Doppler velocity with nothing. Updating block after block is then the
   // batch update exactly (the model is linear in x; each block's innovations are re-evaluated at
-  // the state the previous blocks left), with a Cholesky factor of a handful of rows per block
-  // instead of one of all of them, and the triangular solves shrink with it.
+  // the state the previous blocks left). The phase blocks go one by one (a handful of rows each,
+  // a Cholesky factor of that size); the code rows, which see the position only, go together as
+  // one rank-3 update (code_update), and the velocity as one of rank 3.
   x0_.head(n) = x_.head(n);
-  const auto same_block = [&](int a, int b) {
-    if (row_dd[a] < 0 || row_dd[b] < 0) return row_dd[a] < 0 && row_dd[b] < 0;
-    const DoubleDifference& da = dd_[row_dd[a]];
-    const DoubleDifference& db = dd_[row_dd[b]];
-    return da.ref == db.ref && da.phase == db.phase;
-  };
   bool ok = true;
-  for (int b0 = 0; b0 < rows && ok;) {
-    int b1 = b0 + 1;
-    while (b1 < rows && same_block(b0, b1)) ++b1;
-    ok = update_block(b0, b1 - b0, n);
-    b0 = b1;
+  int a0 = 0;
+  while (ok && a0 < rows && dd_[rows_[a0].dd].phase) {
+    const int ref = dd_[rows_[a0].dd].ref;
+    int a1 = a0 + 1;
+    while (a1 < rows && dd_[rows_[a1].dd].phase && dd_[rows_[a1].dd].ref == ref) ++a1;
+    ok = phase_block(a0, a1 - a0, n);
+    a0 = a1;
   }
-  // The blocks kept only P's lower triangle current.
-  auto p = p_.topLeftCorner(n, n);
-  p.triangularView<Eigen::StrictlyUpper>() = p.transpose();
+  if (ok && a0 < rows) ok = code_update(a0, rows, n);
+  if (ok && velocity_ok) ok = velocity_update(spp, n);
+  // The updates kept only P's lower triangle current.
+  double* p = p_.data();
+  for (int j = 0; j < n; ++j)
+    for (int i = j + 1; i < n; ++i) p[j + i * kMaxStates] = p[i + j * kMaxStates];
   return ok;
 }
 
-bool RtkStage::update_block(int r0, int len, int n) {
-  // Innovations at the current state: v -= H (x - x0).
-  for (int a = r0; a < r0 + len; ++a) {
-    const RowNz& nz = row_nz_[a];
-    for (int k = 0; k < nz.count; ++k) {
-      const int c = nz.col[k];
-      v_(a) -= h_(a, c) * (x_(c) - x0_(c));
-    }
-  }
-  // K = P H^T S^-1, x += K v, P -= K H P, with S factorised in place. H has at most 5 non-zeros
-  // per row (3 position, 2 ambiguity): H P and (H P) H^T are formed from them.
-  sparse_hp(r0, len, n);
-  auto hp = hp_.block(r0, 0, len, n);
-  auto s = s_.topLeftCorner(len, len);
-  s = r_.block(r0, r0, len, len);
-  for (int b = 0; b < len; ++b) {
-    const RowNz& nz = row_nz_[r0 + b];
-    for (int k = 0; k < nz.count; ++k) s.col(b) += h_(r0 + b, nz.col[k]) * hp.col(nz.col[k]);
-  }
-  Eigen::Ref<Eigen::MatrixXd> s_ref(s);
-  Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>> llt(s_ref);
-  if (llt.info() != Eigen::Success) return false;
-  auto v = v_.segment(r0, len);
-  // With S = L L^T and W = L^-1 H P: x += W^T L^-1 v, P -= W^T W (one triangular solve and
-  // a symmetric rank update instead of two solves and a full product).
-  llt.matrixL().solveInPlace(v);
-  llt.matrixL().solveInPlace(hp);
-  x_.head(n).noalias() += hp.transpose() * v;
-  // P -= W^T W on the lower triangle, column by column from a contiguous copy of W^T: for the
-  // few rows of a block this beats a packed GEMM kernel, whose set-up is paid per call.
-  auto wt = wt_.topLeftCorner(n, len);
-  wt = hp.transpose();
-  for (int j = 0; j < n; ++j)
-    p_.col(j).segment(j, n - j).noalias() -= wt.bottomRows(n - j) * wt.row(j).transpose();
-  return true;
+void RtkStage::gather_row(int c, int n, double* out) const {
+  // Row c of P from its lower triangle: P(c, 0..c) lies along row c, P(c+1..n-1, c) down
+  // column c.
+  const double* p = p_.data();
+  for (int i = 0; i <= c; ++i) out[i] = p[c + i * kMaxStates];
+  const double* col = p + c * kMaxStates;
+  for (int i = c + 1; i < n; ++i) out[i] = col[i];
 }
 
-void RtkStage::sparse_hp(int r0, int len, int n) {
-  // Rows of H P from H's non-zeros, reading only P's lower triangle (the blocked update keeps
-  // just that one current): row c of P is P(c, 0..c) then P(c+1..n-1, c).
-  for (int a = r0; a < r0 + len; ++a) {
-    const RowNz& nz = row_nz_[a];
-    auto out = hp_.row(a).head(n);
-    out.setZero();
-    for (int k = 0; k < nz.count; ++k) {
-      const int c = nz.col[k];
-      const double h = h_(a, c);
-      out.head(c + 1) += h * p_.row(c).head(c + 1);
-      out.tail(n - c - 1) += h * p_.col(c).segment(c + 1, n - c - 1).transpose();
+bool RtkStage::phase_block(int a0, int len, int n) {
+  // Innovations at the current state: v -= H (x - x0).
+  for (int a = a0; a < a0 + len; ++a) {
+    const DdRow& row = rows_[a];
+    for (int c = 0; c < 3; ++c) v_(a) -= row.a[c] * (x_(c) - x0_(c));
+    v_(a) -= row.li * (x_(row.ci) - x0_(row.ci));
+    v_(a) -= row.lr * (x_(row.cr) - x0_(row.cr));
+  }
+  // H P from H's non-zeros: 3 position columns and the reference's ambiguity shared by the
+  // block, one ambiguity of each row's own.
+  double* rp = prow_.data();  // rows 0, 1, 2 of P, the reference's row, one scratch row
+  for (int c = 0; c < 3; ++c) gather_row(c, n, rp + c * kMaxStates);
+  gather_row(rows_[a0].cr, n, rp + 3 * kMaxStates);
+  double* own = rp + 4 * kMaxStates;
+  for (int b = 0; b < len; ++b) {
+    const DdRow& row = rows_[a0 + b];
+    gather_row(row.ci, n, own);
+    double* out = hp_.data() + b * kMaxStates;
+    const double h0 = row.a[0], h1 = row.a[1], h2 = row.a[2], hi = row.li, hr = row.lr;
+    const double *p0 = rp, *p1 = rp + kMaxStates, *p2 = rp + 2 * kMaxStates,
+                 *pr = rp + 3 * kMaxStates;
+    for (int i = 0; i < n; ++i)
+      out[i] = h0 * p0[i] + h1 * p1[i] + h2 * p2[i] + hi * own[i] + hr * pr[i];
+  }
+  // S = H P H^T + R (lower triangle), R = var_ref 1 1^T + diag(var).
+  double* s = s_.data();
+  for (int a = 0; a < len; ++a) {
+    const double* hpa = hp_.data() + a * kMaxStates;
+    for (int b = 0; b <= a; ++b) {
+      const DdRow& rb = rows_[a0 + b];
+      double sab = rb.var_ref + (a == b ? rb.var : 0.0);
+      sab += rb.a[0] * hpa[0];
+      sab += rb.a[1] * hpa[1];
+      sab += rb.a[2] * hpa[2];
+      sab += rb.li * hpa[rb.ci];
+      sab += rb.lr * hpa[rb.cr];
+      s[a * len + b] = sab;
+    }
+    y_(a) = v_(a0 + a);
+  }
+  return kalman_rows(len, n);
+}
+
+bool RtkStage::code_update(int a0, int a1, int n) {
+  // The code DDs depend on the position only: H = A E with A (rows x 3) and E selecting the
+  // position, so all their information is N = A^T R^-1 A (3 x 3) and u = A^T R^-1 v. R^-1 of
+  // a block (one reference) is diag(1/s_i) minus a rank-1 term (Sherman-Morrison), so N and u
+  // come in O(rows). With N = V diag(lambda) V^T, the rows sqrt(lambda_k) v_k^T with unit noise
+  // and innovations v_k^T u / sqrt(lambda_k) carry exactly N and u: an update of rank <= 3
+  // instead of one of rank `rows` (the cost of the P update is n^2 per rank).
+  Eigen::Matrix3d info = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d u = Eigen::Vector3d::Zero();
+  const Eigen::Vector3d dx = x_.head<3>() - x0_.head<3>();
+  for (int b0 = a0; b0 < a1;) {
+    const int ref = dd_[rows_[b0].dd].ref;
+    int b1 = b0 + 1;
+    while (b1 < a1 && dd_[rows_[b1].dd].ref == ref) ++b1;
+    const double var_r = rows_[b0].var_ref;
+    if (!(var_r > 0.0) || !std::isfinite(var_r)) return false;
+    Eigen::Matrix3d saa = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d sav = Eigen::Vector3d::Zero(), sa = Eigen::Vector3d::Zero();
+    double sv = 0.0, sw = 0.0;
+    for (int a = b0; a < b1; ++a) {
+      const DdRow& row = rows_[a];
+      if (!(row.var > 0.0) || !std::isfinite(row.var)) return false;
+      const double w = 1.0 / row.var;
+      const Eigen::Vector3d ar(row.a[0], row.a[1], row.a[2]);
+      double va = v_(a);
+      for (int c = 0; c < 3; ++c) va -= row.a[c] * dx(c);
+      saa.noalias() += (w * ar) * ar.transpose();
+      sav += (w * va) * ar;
+      sa += w * ar;
+      sv += w * va;
+      sw += w;
+    }
+    const double gamma = 1.0 / var_r + sw;
+    info.noalias() += saa - sa * sa.transpose() / gamma;
+    u += sav - sa * (sv / gamma);
+    b0 = b1;
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(info);
+  if (eig.info() != Eigen::Success) return false;
+  const Eigen::Vector3d lambda = eig.eigenvalues();
+  const Eigen::Matrix3d& vecs = eig.eigenvectors();
+  if (!(lambda(2) > 0.0)) return true;  // no code information (cannot happen with rows)
+  double* rp = prow_.data();
+  for (int c = 0; c < 3; ++c) gather_row(c, n, rp + c * kMaxStates);
+  std::array<Eigen::Vector3d, 3> h;
+  int m = 0;
+  for (int k = 2; k >= 0; --k) {
+    // Directions the code does not see (fewer than 3 independent DDs) carry no information.
+    if (!(lambda(k) > 1e-12 * lambda(2))) break;
+    const double sq = std::sqrt(lambda(k));
+    h[m] = sq * vecs.col(k);
+    y_(m) = vecs.col(k).dot(u) / sq;
+    double* out = hp_.data() + m * kMaxStates;
+    for (int i = 0; i < n; ++i)
+      out[i] = h[m](0) * rp[i] + h[m](1) * rp[kMaxStates + i] + h[m](2) * rp[2 * kMaxStates + i];
+    ++m;
+  }
+  double* s = s_.data();
+  for (int a = 0; a < m; ++a) {
+    const double* hpa = hp_.data() + a * kMaxStates;
+    for (int b = 0; b <= a; ++b)
+      s[a * m + b] = (a == b ? 1.0 : 0.0) + h[b](0) * hpa[0] + h[b](1) * hpa[1] + h[b](2) * hpa[2];
+  }
+  return kalman_rows(m, n);
+}
+
+bool RtkStage::velocity_update(const PositionSolution& spp, int n) {
+  // H = [0 I 0]: H P is P's velocity rows, S = P_vv + R.
+  for (int c = 0; c < 3; ++c) gather_row(3 + c, n, hp_.data() + c * kMaxStates);
+  double* s = s_.data();
+  for (int a = 0; a < 3; ++a) {
+    const double* hpa = hp_.data() + a * kMaxStates;
+    for (int b = 0; b <= a; ++b) s[a * 3 + b] = spp.vel_cov_ecef_m2_s2(a, b) + hpa[3 + b];
+    y_(a) = (spp.vel_ecef_m_s(a) - x0_(3 + a)) - (x_(3 + a) - x0_(3 + a));
+  }
+  return kalman_rows(3, n);
+}
+
+bool RtkStage::kalman_rows(int len, int n) {
+  // K = P H^T S^-1, x += K v, P -= K H P. With S = L L^T and W = L^-1 H P:
+  // x += W^T L^-1 v, P -= W^T W (one triangular solve and a symmetric rank update instead of
+  // two solves and a full product). s_ holds S's lower triangle (len x len, row-major), hp_
+  // the rows of H P, y_ the innovations; only P's lower triangle is updated.
+  double* s = s_.data();
+  for (int j = 0; j < len; ++j) {
+    double d = s[j * len + j];
+    for (int k = 0; k < j; ++k) d -= s[j * len + k] * s[j * len + k];
+    if (!(d > 0.0)) return false;  // S not positive definite (or NaN)
+    const double ljj = std::sqrt(d);
+    s[j * len + j] = ljj;
+    for (int i = j + 1; i < len; ++i) {
+      double t = s[i * len + j];
+      for (int k = 0; k < j; ++k) t -= s[i * len + k] * s[j * len + k];
+      s[i * len + j] = t / ljj;
     }
   }
+  double* hp = hp_.data();
+  kernels::forward_rows(s, len, hp, kMaxStates, n, y_.data());
+  double* dx = prow_.data() + 4 * kMaxStates;
+  for (int i = 0; i < n; ++i) dx[i] = 0.0;
+  for (int a = 0; a < len; ++a) {
+    const double* wa = hp + a * kMaxStates;
+    const double ya = y_(a);
+    for (int i = 0; i < n; ++i) dx[i] += wa[i] * ya;
+  }
+  double* x = x_.data();
+  for (int i = 0; i < n; ++i) x[i] += dx[i];
+  kernels::rank_update_lower(p_.data(), kMaxStates, hp, kMaxStates, len, n);
+  return true;
 }
 
 bool RtkStage::try_fix(int m, const Eigen::Vector3d& lin_pos) {
   (void)lin_pos;
   // Selected DD ambiguities: a = x_i - x_r, Qa = D P D^T, Qxa = P_pos D^T.
+  const double* p = p_.data();
+  constexpr int ld = kMaxStates;
   for (int k = 0; k < m; ++k) {
     const int c = sel_[k];
     const int i = amb_i_[c], r = amb_r_[c];
     a_sel_(k) = x_(i) - x_(r);
+    const double* pi = p + i * ld;
+    const double* pr = p + r * ld;
     for (int l = 0; l <= k; ++l) {
       const int c2 = sel_[l];
       const int i2 = amb_i_[c2], r2 = amb_r_[c2];
-      qa_(k, l) = p_(i, i2) - p_(i, r2) - p_(r, i2) + p_(r, r2);
+      qa_(k, l) = pi[i2] - pi[r2] - pr[i2] + pr[r2];
       qa_(l, k) = qa_(k, l);
     }
-    for (int p = 0; p < 3; ++p) qxa_(p, k) = p_(p, i) - p_(p, r);
+    for (int q = 0; q < 3; ++q) qxa_(q, k) = pi[q] - pr[q];
   }
   // The same DD pairs as the last LAMBDA call (the usual case from one epoch to the next):
   // its Z-transform preconditions this one.
@@ -609,17 +717,44 @@ bool RtkStage::try_fix(int m, const Eigen::Vector3d& lin_pos) {
   if (res.ratio < options_.ratio_threshold || res.success_rate < options_.min_success_rate)
     return false;
   b_.head(m) = cand_.col(0).head(m);
-  // Fixed position: x_p - Qxa Qa^-1 (a - b), covariance P_pp - Qxa Qa^-1 Qxa^T.
-  Eigen::Ref<Eigen::MatrixXd> qa_ref(qa_.topLeftCorner(m, m));
-  Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>> llt(qa_ref);
-  if (llt.info() != Eigen::Success) return false;
-  Eigen::VectorXd& w = a_;  // workspace of capacity kMaxAmbiguities
-  w.head(m) = a_sel_.head(m) - b_.head(m);
-  llt.solveInPlace(w.head(m));
-  fix_pos_ = x_.head<3>() - qxa_.leftCols(m) * w.head(m);
-  Eigen::Matrix<double, Eigen::Dynamic, 3, 0, kMaxAmbiguities, 3> t = qxa_.leftCols(m).transpose();
-  llt.solveInPlace(t);
-  fix_cov_ = p_.topLeftCorner<3, 3>() - qxa_.leftCols(m) * t;
+  // Fixed position: x_p - Qxa Qa^-1 (a - b), covariance P_pp - Qxa Qa^-1 Qxa^T. With
+  // Qa = C C^T and the rows of G = C^-1 [a - b, Qxa^T] this is x_p - G_q^T g_0 and
+  // P_pp - G_q^T G_q: one factorisation (in place in qa_, lower triangle, right-looking so
+  // that every loop runs down a contiguous column) and one forward substitution.
+  double* qa = qa_.data();
+  const Eigen::Index lq = qa_.outerStride();
+  if (!kernels::cholesky_lower(qa, static_cast<int>(lq), m)) return false;
+  // G (m x 4, column-major in g_): column 0 = a - b, columns 1..3 = Qxa^T.
+  double* g = g_.data();
+  for (int k = 0; k < m; ++k) {
+    g[k] = a_sel_(k) - b_(k);
+    for (int q = 0; q < 3; ++q) g[(q + 1) * kMaxAmbiguities + k] = qxa_(q, k);
+  }
+  for (int j = 0; j < m; ++j) {
+    const double* cj = qa + j * lq;
+    for (int col = 0; col < 4; ++col) {
+      double* gc = g + col * kMaxAmbiguities;
+      gc[j] /= cj[j];
+      const double gj = gc[j];
+      for (int i = j + 1; i < m; ++i) gc[i] -= cj[i] * gj;
+    }
+  }
+  Eigen::Vector3d corr;
+  Eigen::Matrix3d cov;
+  for (int q = 0; q < 3; ++q) {
+    const double* gq = g + (q + 1) * kMaxAmbiguities;
+    double sum = 0.0;
+    for (int k = 0; k < m; ++k) sum += gq[k] * g[k];
+    corr(q) = sum;
+    for (int q2 = 0; q2 <= q; ++q2) {
+      const double* gq2 = g + (q2 + 1) * kMaxAmbiguities;
+      double sum2 = 0.0;
+      for (int k = 0; k < m; ++k) sum2 += gq[k] * gq2[k];
+      cov(q, q2) = cov(q2, q) = sum2;
+    }
+  }
+  fix_pos_ = x_.head<3>() - corr;
+  fix_cov_ = p_.topLeftCorner<3, 3>() - cov;
   n_sel_ = m;
   return true;
 }

@@ -9,15 +9,19 @@
 //    frequencies = 1, dual-frequency (L1/L2, E1/E5b, B1I/B2I) with 2.
 //  - Satellite positions and clocks are computed for each receiver at its own transmit time
 //    (its time tag minus its pseudorange / c minus the satellite clock), with the rover's IODE
-//    for both, so the DD model holds for any baseline and base-data age. Saastamoinen
+//    for both, so the DD model holds for any baseline and base-data age; when the two transmit
+//    times are within 1 ms (both receivers tag the same epoch) the base's state is the rover's
+//    carried over by its velocity and clock drift (sub-micrometre). Saastamoinen
 //    troposphere at each end; broadcast ionosphere is not applied (it cancels to the cm level
 //    over the baselines this is for, < 10 km; longer baselines need an ionosphere state).
 //  - Float estimator: an EKF over position, velocity (constant-velocity model, white
 //    acceleration) and one ambiguity per satellite and slot, held as SINGLE-difference states
 //    in cycles with the DD measurement matrix (RTKLIB's layout): a reference change needs no
 //    state transformation, and a slip resets one state. Code and phase DDs update it with their
-//    full DD covariance (the reference's SD variance correlates every row of a block); the
-//    rover's Doppler velocity (from the WLS stage) updates the velocity. Ambiguities start at
+//    full DD covariance (the reference's SD variance correlates every row of a block), one
+//    block (reference) after another; the code DDs, which see only the position, enter
+//    together as one rank-3 update of their information; the rover's Doppler velocity (from
+//    the WLS stage) updates the velocity. Ambiguities start at
 //    (phase - code) / lambda with a 30-cycle sigma and carry a tiny random walk.
 //  - Cycle slips (cycle_slip.h) on rover and base: LLI bit 0, Doppler-predicted phase,
 //    geometry-free jump, tracking gaps and code changes reset that ambiguity; LLI bit 1 (half
@@ -220,22 +224,35 @@ class RtkStage final : public EstimatorStage {
   std::vector<DoubleDifference> dd_;
   int n_dd_ = 0;
   References refs_;
-  // EKF workspace. H is kept dense (for the P update) with its non-zero columns per row.
-  struct RowNz {
-    int count = 0;
-    std::array<int, 5> col{};
+  // EKF workspace. One DD row of H: 3 position entries, and for phase +lambda_i at the
+  // satellite's SD ambiguity and -lambda_r at the reference's (no dense H: at most 5 non-zeros).
+  struct DdRow {
+    int dd = 0;  // index into dd_
+    std::array<double, 3> a{};
+    int ci = -1, cr = -1;  // ambiguity states (phase rows)
+    double li = 0.0, lr = 0.0;
+    double var = 0.0, var_ref = 0.0;  // SD variances of the satellite and the reference
   };
-  std::array<RowNz, kMaxRows> row_nz_{};
-  // H P for rows [r0, r0 + len) into hp_, and the EKF update with those rows (one R block).
-  void sparse_hp(int r0, int len, int n);
-  bool update_block(int r0, int len, int n);
-  Eigen::MatrixXd h_, r_, s_, hp_, wt_;
-  Eigen::VectorXd v_;
+  std::array<DdRow, kMaxRows> rows_{};
+  // Row c of P (from its lower triangle) into out[0, n).
+  void gather_row(int c, int n, double* out) const;
+  // The updates with one phase block, all code rows, the Doppler velocity; each ends in
+  // kalman_rows with H P in hp_, S in s_ and the innovations in y_. False: S not positive
+  // definite.
+  bool phase_block(int a0, int len, int n);
+  bool code_update(int a0, int a1, int n);
+  bool velocity_update(const PositionSolution& spp, int n);
+  bool kalman_rows(int len, int n);
+  // hp_: rows of H P (row-major, so that a row and W's rows are contiguous); s_: S packed
+  // len x len; prow_: gathered rows of P and scratch.
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> hp_;
+  Eigen::MatrixXd s_, prow_;
+  Eigen::VectorXd v_, y_;
   // AR workspace: DD ambiguity k = x[amb_i_[k]] - x[amb_r_[k]], of SD amb_sd_[k].
   std::array<int, kMaxAmbiguities> amb_i_{}, amb_r_{}, amb_sd_{}, amb_dd_{};
   std::array<bool, kMaxAmbiguities> amb_use_{};
-  Eigen::VectorXd a_, a_sel_, b_;
-  Eigen::MatrixXd qa_, qxa_, cand_;
+  Eigen::VectorXd a_sel_, b_;
+  Eigen::MatrixXd qa_, qxa_, cand_, g_;
   Eigen::Vector3d fix_pos_ = Eigen::Vector3d::Zero();
   Eigen::Matrix3d fix_cov_ = Eigen::Matrix3d::Zero();
   int n_sel_ = 0;
