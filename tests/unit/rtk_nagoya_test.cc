@@ -1,6 +1,7 @@
 // RTK on MatRTKLIB's Nagoya static pair (1 m baseline, open sky), processed kinematic.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 
@@ -75,6 +76,60 @@ TEST(RtkNagoya, SingleFrequencyFixes) {
               worst_fixed_3d);
   EXPECT_GE(fixed, 290);
   EXPECT_LT(worst_fixed_3d, 0.03);
+}
+
+// Without a base the stage reports the code-only fix (quality single), but only with GDOP up to
+// max_single_gdop: with the limit at the median GDOP of the drive, exactly the epochs above it
+// become no solution (singular_geometry), the others stay single with the same position.
+TEST(RtkNagoya, SingleFallbackHonoursTheGdopLimit) {
+  CANYON_REQUIRE_SHARED("matrtklib_static_nagoya_rtk/rover.obs.gz");
+  const std::string dir = canyon::testing::shared_data("matrtklib_static_nagoya_rtk/");
+  const RinexObsFile rover = testing::load_obs(dir + "rover.obs.gz");
+  const EphemerisStore eph(testing::load_nav(dir + "base.nav"));
+  auto run = [&](const RtkOptions& o, std::vector<PositionSolution>* sols,
+                 std::vector<RtkQuality>* q) {
+    RtkStage stage(o);
+    PositionSolution sol;
+    for (const ObsEpoch& e : rover.epochs) {
+      EpochContext ctx;
+      ctx.rover = &e;
+      ctx.ephemerides = &eph;
+      stage.process(ctx, &sol);
+      sols->push_back(sol);
+      q->push_back(stage.info().quality);
+    }
+  };
+  std::vector<PositionSolution> open_sky, limited;
+  std::vector<RtkQuality> q_open, q_limited;
+  run(RtkOptions{}, &open_sky, &q_open);
+  std::vector<double> gdop;
+  for (std::size_t i = 0; i < open_sky.size(); ++i) {
+    ASSERT_EQ(open_sky[i].status, SolutionStatus::kOk) << i;
+    ASSERT_EQ(q_open[i], RtkQuality::kSingle) << i;
+    ASSERT_LE(open_sky[i].gdop, 30.0) << i;
+    gdop.push_back(open_sky[i].gdop);
+  }
+  std::vector<double> sorted = gdop;
+  std::sort(sorted.begin(), sorted.end());
+  RtkOptions o;
+  o.max_single_gdop = sorted[sorted.size() / 2];
+  ASSERT_GT(o.max_single_gdop, 1.0);
+  ASSERT_LT(sorted.front(), o.max_single_gdop);
+  ASSERT_GT(sorted.back(), o.max_single_gdop);
+  run(o, &limited, &q_limited);
+  int rejected = 0;
+  for (std::size_t i = 0; i < limited.size(); ++i) {
+    if (gdop[i] > o.max_single_gdop) {
+      ++rejected;
+      EXPECT_EQ(limited[i].status, SolutionStatus::kSingular) << i;
+      EXPECT_EQ(q_limited[i], RtkQuality::kNone) << i;
+    } else {
+      EXPECT_EQ(limited[i].status, SolutionStatus::kOk) << i;
+      EXPECT_EQ(q_limited[i], RtkQuality::kSingle) << i;
+      EXPECT_EQ(limited[i].ecef_m, open_sky[i].ecef_m) << i;
+    }
+  }
+  EXPECT_GT(rejected, 0);
 }
 
 }  // namespace

@@ -106,6 +106,7 @@ bool RtkOptions::is_valid(std::string* error) const {
          check_range("ambiguity_walk_cycles_sqrt_s", ambiguity_walk_cycles_sqrt_s, 0.0, 1.0,
                      "cycles/sqrt(s)", error) &&
          check_range("innovation_gate_sigma", innovation_gate_sigma, 2.0, 100.0, "sigma", error) &&
+         check_range("max_single_gdop", max_single_gdop, 1.0, 1e6, "", error) &&
          check_range("velocity_gate_sigma", velocity_gate_sigma, 2.0, 1000.0, "sigma", error) &&
          check_range("ratio_threshold", ratio_threshold, 1.0, 100.0, "", error) &&
          check_range("min_success_rate", min_success_rate, 0.0, 1.0, "", error) &&
@@ -957,6 +958,16 @@ void RtkStage::fill(const EpochContext& ctx, const PositionSolution& spp, bool f
   info_.n_sats = out->n_used;
 }
 
+void RtkStage::single_fallback(PositionSolution* out) {
+  *out = spp_;
+  if (spp_.status != SolutionStatus::kOk) return;
+  if (!(spp_.gdop <= options_.max_single_gdop)) {
+    out->status = SolutionStatus::kSingular;
+    return;
+  }
+  info_.quality = RtkQuality::kSingle;
+}
+
 void RtkStage::process(const EpochContext& ctx, PositionSolution* out) {
   info_ = {};
   out->sats.clear();
@@ -970,8 +981,7 @@ void RtkStage::process(const EpochContext& ctx, PositionSolution* out) {
   const bool have_base = ctx.base != nullptr && base_pos_m_.norm() > 6.0e6 &&
                          std::fabs(ctx.rover->t - ctx.base->t) <= options_.max_base_age_s;
   if (!have_base) {
-    *out = spp_;
-    if (spp_ok) info_.quality = RtkQuality::kSingle;
+    single_fallback(out);
     return;
   }
   info_.age_s = ctx.rover->t - ctx.base->t;
@@ -989,8 +999,7 @@ void RtkStage::process(const EpochContext& ctx, PositionSolution* out) {
   t_prev_ = t;
   const Eigen::Vector3d lin_pos = x_.head<3>();
   if (!build_single_differences(ctx, lin_pos)) {
-    *out = spp_;
-    if (spp_ok) info_.quality = RtkQuality::kSingle;
+    single_fallback(out);
     return;
   }
   // Slips on both receivers; a flagged signal restarts its SD ambiguity.
@@ -1024,8 +1033,7 @@ void RtkStage::process(const EpochContext& ctx, PositionSolution* out) {
     s.amb_state = st;
   }
   if (!update(spp_, lin_pos)) {
-    *out = spp_;
-    if (spp_ok) info_.quality = RtkQuality::kSingle;
+    single_fallback(out);
     return;
   }
   const bool fixed = info_.n_phase_dd > 0 && resolve(lin_pos);

@@ -117,6 +117,11 @@ struct RtkOptions {
   // reference per constellation of a two-system receiver. RTKLIB likewise reports nothing
   // when its rover code solution fails its validation.
   int min_sats = 5;
+  // The code-only fallback (quality single: no base, no DDs, or the update failed) is reported
+  // only with GDOP up to this (RTKLIB's maxgdop default); above it the epoch is no solution
+  // (singular_geometry). In a deep canyon the few satellites left can sit in the street's strip
+  // of sky: simulated canyon 2, RTK-NE, 5 satellites, sigma 800 m, 3.3 km off.
+  double max_single_gdop = 30.0;
   SlipOptions slip;
   SppOptions spp;
 
@@ -191,6 +196,8 @@ class RtkStage final : public EstimatorStage {
   double chi2_quantile(int dof) const;
 
   RtkOptions options_;
+  // *out = the code-only fix, quality single unless it fails or its GDOP is over the limit.
+  void single_fallback(PositionSolution* out);
   WlsStage wls_;
   CycleSlipDetector rover_slips_;
   CycleSlipDetector base_slips_;
