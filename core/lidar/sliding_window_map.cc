@@ -1,6 +1,10 @@
-// Sliding-window map: per-scan point slots linked into blocked voxel cells; insert/evict in
-// O(scan).
+// Sliding-window map: per-scan point slots linked into a cell / block / superblock index;
+// insert/evict in O(scan).
 #include "core/lidar/sliding_window_map.h"
+
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
 
 #include <algorithm>
 #include <array>
@@ -32,6 +36,167 @@ std::uint32_t ceil_log2(std::uint64_t v) {
   return s;
 }
 
+// floor() as an index without the libm call (SSE2 has no rounding instruction); the same
+// value as voxel_index for every finite input in range.
+inline std::int64_t floor_index(double v) {
+  const auto i = static_cast<std::int64_t>(v);
+  return i - static_cast<std::int64_t>(static_cast<double>(i) > v);
+}
+
+// Bit masks of a 4 x 4 x 4 group (bit x + 4 y + 16 z) whose coordinate along one axis lies in
+// [from, to]: kAxisRange[axis][from][to].
+constexpr std::array<std::array<std::array<std::uint64_t, 4>, 4>, 3> make_axis_ranges() {
+  std::array<std::array<std::array<std::uint64_t, 4>, 4>, 3> t{};
+  for (int axis = 0; axis < 3; ++axis) {
+    for (int from = 0; from < 4; ++from) {
+      for (int to = from; to < 4; ++to) {
+        for (int bit = 0; bit < 64; ++bit) {
+          const int v = (bit >> (2 * axis)) & 3;
+          if (v >= from && v <= to) t[axis][from][to] |= std::uint64_t{1} << bit;
+        }
+      }
+    }
+  }
+  return t;
+}
+constexpr auto kAxisRange = make_axis_ranges();
+
+// Squared distance from c to the box [lo, hi] (0 inside).
+inline double box_near2(const float* lo, const float* hi, const Eigen::Vector3d& c) {
+  double near2 = 0.0;
+  for (int a = 0; a < 3; ++a) {
+    const double below = lo[a] - c[a];
+    const double above = c[a] - hi[a];
+    const double v = below > 0.0 ? below : (above > 0.0 ? above : 0.0);
+    near2 += v * v;
+  }
+  return near2;
+}
+
+// The stretch [t0, t1] of the ray o + t dir (inv: 1 / dir, inf for a zero component) inside the
+// box [lo - grow, hi + grow], clipped to the given [t0, t1]; false if none.
+inline bool ray_slab(const float* lo, const float* hi, double grow, const Eigen::Vector3d& o,
+                     const Eigen::Vector3d& dir, const double* inv, double* t0, double* t1) {
+  double a = *t0, b = *t1;
+  for (int i = 0; i < 3; ++i) {
+    const double l = lo[i] - grow;
+    const double h = hi[i] + grow;
+    if (dir[i] == 0.0) {
+      if (o[i] < l || o[i] > h) return false;
+      continue;
+    }
+    double u = (l - o[i]) * inv[i];
+    double v = (h - o[i]) * inv[i];
+    if (u > v) std::swap(u, v);
+    a = std::max(a, u);
+    b = std::min(b, v);
+    if (a > b) return false;
+  }
+  *t0 = a;
+  *t1 = b;
+  return true;
+}
+
+// Point counting over a cell's chunk list, a whole chunk (kChunkPoints = 8 slots) at a time in
+// double precision: the scalar test d2 = (dx dx + dy dy) + dz dz <= r2 with dx = x - c.x, lane
+// by lane (no fused multiply-add), so the count is the scalar loop's. The unused slots of a
+// partly filled head chunk are masked off; stopping a chunk late gives the same answer, since a
+// stopped count is reported as stop_after. True once *count reaches stop_after.
+constexpr std::array<std::uint8_t, 256> make_popcount8() {
+  std::array<std::uint8_t, 256> t{};
+  for (int i = 0; i < 256; ++i) t[i] = static_cast<std::uint8_t>(std::popcount(unsigned(i)));
+  return t;
+}
+constexpr auto kPopcount8 = make_popcount8();  // x86-64 baseline has no popcnt instruction
+
+#if defined(__x86_64__)
+template <typename ChunkT>
+bool count_chunks_sse2(const ChunkT* chunks, std::int32_t head, const Eigen::Vector3d& c, double r2,
+                       int stop_after, int* count) {
+  static_assert(sizeof(ChunkT::x) / sizeof(float) == 8);
+  const __m128d cx = _mm_set1_pd(c.x());
+  const __m128d cy = _mm_set1_pd(c.y());
+  const __m128d cz = _mm_set1_pd(c.z());
+  const __m128d rr = _mm_set1_pd(r2);
+  for (std::int32_t k = head; k >= 0;) {
+    const ChunkT& chunk = chunks[k];
+    unsigned mask = 0;
+    for (int i = 0; i < 8; i += 4) {
+      const __m128 x4 = _mm_loadu_ps(chunk.x + i);
+      const __m128 y4 = _mm_loadu_ps(chunk.y + i);
+      const __m128 z4 = _mm_loadu_ps(chunk.z + i);
+      for (int half = 0; half < 2; ++half) {
+        const __m128 xs = half == 0 ? x4 : _mm_movehl_ps(x4, x4);
+        const __m128 ys = half == 0 ? y4 : _mm_movehl_ps(y4, y4);
+        const __m128 zs = half == 0 ? z4 : _mm_movehl_ps(z4, z4);
+        const __m128d dx = _mm_sub_pd(_mm_cvtps_pd(xs), cx);
+        const __m128d dy = _mm_sub_pd(_mm_cvtps_pd(ys), cy);
+        const __m128d dz = _mm_sub_pd(_mm_cvtps_pd(zs), cz);
+        const __m128d d2 =
+            _mm_add_pd(_mm_add_pd(_mm_mul_pd(dx, dx), _mm_mul_pd(dy, dy)), _mm_mul_pd(dz, dz));
+        mask |= static_cast<unsigned>(_mm_movemask_pd(_mm_cmple_pd(d2, rr))) << (i + 2 * half);
+      }
+    }
+    *count += kPopcount8[mask & ((1U << static_cast<unsigned>(chunk.n)) - 1U)];
+    if (*count >= stop_after) return true;
+    k = chunk.next;
+  }
+  return false;
+}
+
+// The same four points per instruction where the CPU has AVX2 (FMA stays off: the products
+// and sums are rounded as in the scalar test).
+template <typename ChunkT>
+__attribute__((target("avx2"))) bool count_chunks_avx2(const ChunkT* chunks, std::int32_t head,
+                                                       const Eigen::Vector3d& c, double r2,
+                                                       int stop_after, int* count) {
+  const __m256d cx = _mm256_set1_pd(c.x());
+  const __m256d cy = _mm256_set1_pd(c.y());
+  const __m256d cz = _mm256_set1_pd(c.z());
+  const __m256d rr = _mm256_set1_pd(r2);
+  for (std::int32_t k = head; k >= 0;) {
+    const ChunkT& chunk = chunks[k];
+    unsigned mask = 0;
+    for (int i = 0; i < 8; i += 4) {
+      const __m256d dx = _mm256_sub_pd(_mm256_cvtps_pd(_mm_loadu_ps(chunk.x + i)), cx);
+      const __m256d dy = _mm256_sub_pd(_mm256_cvtps_pd(_mm_loadu_ps(chunk.y + i)), cy);
+      const __m256d dz = _mm256_sub_pd(_mm256_cvtps_pd(_mm_loadu_ps(chunk.z + i)), cz);
+      const __m256d d2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                                       _mm256_mul_pd(dz, dz));
+      mask |= static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(d2, rr, _CMP_LE_OQ))) << i;
+    }
+    *count += kPopcount8[mask & ((1U << static_cast<unsigned>(chunk.n)) - 1U)];
+    if (*count >= stop_after) return true;
+    k = chunk.next;
+  }
+  return false;
+}
+
+bool cpu_has_avx2() {
+  __builtin_cpu_init();
+  return __builtin_cpu_supports("avx2") != 0;
+}
+const bool kHasAvx2 = cpu_has_avx2();
+#endif
+
+// Other targets: the same test one point at a time.
+template <typename ChunkT>
+bool count_chunks_scalar(const ChunkT* chunks, std::int32_t head, const Eigen::Vector3d& c,
+                         double r2, int stop_after, int* count) {
+  for (std::int32_t k = head; k >= 0;) {
+    const ChunkT& chunk = chunks[k];
+    for (int i = 0; i < chunk.n; ++i) {
+      const double dx = chunk.x[i] - c.x();
+      const double dy = chunk.y[i] - c.y();
+      const double dz = chunk.z[i] - c.z();
+      *count += dx * dx + dy * dy + dz * dz <= r2 ? 1 : 0;
+    }
+    if (*count >= stop_after) return true;
+    k = chunk.next;
+  }
+  return false;
+}
+
 double horizontal_distance(const Eigen::Vector3d& a, float x, float y) {
   return std::hypot(x - a.x(), y - a.y());
 }
@@ -60,26 +225,52 @@ SlidingWindowMap::SlidingWindowMap(const SlidingWindowMapOptions& options)
       slot_mask_(static_cast<std::int32_t>((std::uint64_t{1} << slot_shift_) - 1)),
       inv_cell_(1.0 / options.cell_m),
       inv_icp_(1.0 / options.icp_voxel_m),
-      block_index_(1 << 12),
+      super_index_(1 << 10),
       icp_voxels_(1 << 16) {
   newest_ = slots_.size() - 1;
 }
 
 SlidingWindowMap::CellRef SlidingWindowMap::find_cell(float x, float y, float z) {
-  const std::int64_t ix = voxel_index(x, inv_cell_);
-  const std::int64_t iy = voxel_index(y, inv_cell_);
-  const std::int64_t iz = voxel_index(z, inv_cell_);
+  const std::int64_t ix = floor_index(x * inv_cell_);
+  const std::int64_t iy = floor_index(y * inv_cell_);
+  const std::int64_t iz = floor_index(z * inv_cell_);
   CellRef ref;
-  ref.block_key = pack_voxel(ix >> kBlockShift, iy >> kBlockShift, iz >> kBlockShift);
+  ref.super_key = pack_voxel(ix >> kSuperCellShift, iy >> kSuperCellShift, iz >> kSuperCellShift);
+  ref.block_bit =
+      static_cast<int>(((ix >> kBlockShift) & kBlockMask) + 4 * ((iy >> kBlockShift) & kBlockMask) +
+                       16 * ((iz >> kBlockShift) & kBlockMask));
   ref.bit = static_cast<int>((ix & kBlockMask) + 4 * (iy & kBlockMask) + 16 * (iz & kBlockMask));
-  const std::int32_t* index = block_index_.find(ref.block_key);
-  if (index != nullptr) ref.block = &blocks_[static_cast<std::size_t>(*index)];
+  const std::int32_t* index = super_index_.find(ref.super_key);
+  if (index == nullptr) return ref;
+  ref.super = &supers_[static_cast<std::size_t>(*index)];
+  if ((ref.super->present >> ref.block_bit) & 1U) {
+    ref.block = &blocks_[static_cast<std::size_t>(ref.super->block[ref.block_bit])];
+  }
   return ref;
 }
 
 SlidingWindowMap::CellRef SlidingWindowMap::insert_cell(float x, float y, float z) {
   CellRef ref = find_cell(x, y, z);
   if (ref.block != nullptr) return ref;
+  const float xyz[3] = {x, y, z};
+  if (ref.super == nullptr) {
+    std::int32_t index;
+    if (!free_supers_.empty()) {
+      index = free_supers_.back();
+      free_supers_.pop_back();
+    } else {
+      index = static_cast<std::int32_t>(supers_.size());
+      supers_.emplace_back();
+    }
+    super_index_.get_or_insert(ref.super_key) = index;
+    ref.super = &supers_[static_cast<std::size_t>(index)];
+    ref.super->present = 0;
+    ref.super->coord[0] = static_cast<std::int32_t>(floor_index(x * inv_cell_) >> kSuperCellShift);
+    ref.super->coord[1] = static_cast<std::int32_t>(floor_index(y * inv_cell_) >> kSuperCellShift);
+    ref.super->coord[2] = static_cast<std::int32_t>(floor_index(z * inv_cell_) >> kSuperCellShift);
+    supers_changed_ = true;
+    for (int a = 0; a < 3; ++a) ref.super->lo[a] = ref.super->hi[a] = xyz[a];
+  }
   std::int32_t index;
   if (!free_blocks_.empty()) {
     index = free_blocks_.back();
@@ -88,17 +279,81 @@ SlidingWindowMap::CellRef SlidingWindowMap::insert_cell(float x, float y, float 
     index = static_cast<std::int32_t>(blocks_.size());
     blocks_.emplace_back();
   }
-  block_index_.get_or_insert(ref.block_key) = index;
+  ref.super->block[ref.block_bit] = index;
+  ref.super->present |= std::uint64_t{1} << ref.block_bit;
   ref.block = &blocks_[static_cast<std::size_t>(index)];
   ref.block->occupied = 0;
-  const float xyz[3] = {x, y, z};
   for (int a = 0; a < 3; ++a) ref.block->lo[a] = ref.block->hi[a] = xyz[a];
   return ref;
 }
 
-void SlidingWindowMap::release_block(std::uint64_t key, Block* block) {
-  free_blocks_.push_back(static_cast<std::int32_t>(block - blocks_.data()));
-  block_index_.erase(key);
+void SlidingWindowMap::release_block(const CellRef& ref) {
+  free_blocks_.push_back(static_cast<std::int32_t>(ref.block - blocks_.data()));
+  ref.super->present &= ~(std::uint64_t{1} << ref.block_bit);
+  if (ref.super->present != 0) return;
+  free_supers_.push_back(static_cast<std::int32_t>(ref.super - supers_.data()));
+  super_index_.erase(ref.super_key);
+  supers_changed_ = true;
+}
+
+inline const SlidingWindowMap::Super* SlidingWindowMap::lookup_super(std::int64_t sx,
+                                                                     std::int64_t sy,
+                                                                     std::int64_t sz) const {
+  if (grid_valid_) {
+    const std::int64_t ix = sx - grid_lo_[0];
+    const std::int64_t iy = sy - grid_lo_[1];
+    const std::int64_t iz = sz - grid_lo_[2];
+    if (ix < 0 || iy < 0 || iz < 0 || ix >= grid_n_[0] || iy >= grid_n_[1] || iz >= grid_n_[2]) {
+      return nullptr;
+    }
+    const std::int32_t index =
+        super_grid_[static_cast<std::size_t>((iz * grid_n_[1] + iy) * grid_n_[0] + ix)];
+    return index < 0 ? nullptr : &supers_[static_cast<std::size_t>(index)];
+  }
+  const std::int32_t* index = super_index_.find(pack_voxel(sx, sy, sz));
+  return index == nullptr ? nullptr : &supers_[static_cast<std::size_t>(*index)];
+}
+
+void SlidingWindowMap::rebuild_super_grid() {
+  supers_changed_ = false;
+  std::int64_t lo[3] = {std::numeric_limits<std::int64_t>::max(),
+                        std::numeric_limits<std::int64_t>::max(),
+                        std::numeric_limits<std::int64_t>::max()};
+  std::int64_t hi[3] = {std::numeric_limits<std::int64_t>::min(),
+                        std::numeric_limits<std::int64_t>::min(),
+                        std::numeric_limits<std::int64_t>::min()};
+  for (const Super& s : supers_) {
+    if (s.present == 0) continue;  // free
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::min<std::int64_t>(lo[a], s.coord[a]);
+      hi[a] = std::max<std::int64_t>(hi[a], s.coord[a]);
+    }
+  }
+  grid_valid_ = true;
+  if (lo[0] > hi[0]) {  // no superblock: every lookup misses
+    for (int a = 0; a < 3; ++a) grid_lo_[a] = grid_n_[a] = 0;
+    return;
+  }
+  std::int64_t total = 1;
+  for (int a = 0; a < 3; ++a) {
+    grid_lo_[a] = lo[a];
+    grid_n_[a] = hi[a] - lo[a] + 1;
+    total *= grid_n_[a];
+  }
+  if (total > kMaxSuperGrid) {
+    grid_valid_ = false;
+    return;
+  }
+  super_grid_.assign(static_cast<std::size_t>(total), -1);
+  for (std::size_t i = 0; i < supers_.size(); ++i) {
+    const Super& s = supers_[i];
+    if (s.present == 0) continue;
+    const std::int64_t ix = s.coord[0] - grid_lo_[0];
+    const std::int64_t iy = s.coord[1] - grid_lo_[1];
+    const std::int64_t iz = s.coord[2] - grid_lo_[2];
+    super_grid_[static_cast<std::size_t>((iz * grid_n_[1] + iy) * grid_n_[0] + ix)] =
+        static_cast<std::int32_t>(i);
+  }
 }
 
 std::uint64_t SlidingWindowMap::icp_key(float x, float y, float z) const {
@@ -161,7 +416,7 @@ void SlidingWindowMap::unlink(std::int32_t g) {
     if (--c.count <= 0) {
       ref.block->occupied &= ~(std::uint64_t{1} << ref.bit);
       --occupied_cells_;
-      if (ref.block->occupied == 0) release_block(ref.block_key, ref.block);
+      if (ref.block->occupied == 0) release_block(ref);
     }
   }
   icp_add(Eigen::Vector3f(p.x, p.y, p.z), -1);
@@ -286,6 +541,8 @@ SwmInsertStats SlidingWindowMap::insert(std::span<const Eigen::Vector3f> obstacl
     for (int a = 0; a < 3; ++a) {
       ref.block->lo[a] = std::min(ref.block->lo[a], xyz[a]);
       ref.block->hi[a] = std::max(ref.block->hi[a], xyz[a]);
+      ref.super->lo[a] = std::min(ref.super->lo[a], xyz[a]);
+      ref.super->hi[a] = std::max(ref.super->hi[a], xyz[a]);
     }
     if (c.head < 0 || chunks_[static_cast<std::size_t>(c.head)].n == kChunkPoints) {
       const std::int32_t k = allocate_chunk();
@@ -330,59 +587,67 @@ SwmInsertStats SlidingWindowMap::insert(std::span<const Eigen::Vector3f> obstacl
       box_hi_ = box_hi_.cwiseMax(slots_[i].hi.cast<double>());
     }
   }
+  if (supers_changed_) rebuild_super_grid();
   return stats;
+}
+
+double SlidingWindowMap::cell_far2(const Cell& cell, const Eigen::Vector3d& c) {
+  double far2 = 0.0;
+  for (int a = 0; a < 3; ++a) {
+    const double w = std::max(c[a] - cell.lo[a], cell.hi[a] - c[a]);
+    far2 += w * w;
+  }
+  return far2;
 }
 
 template <typename F>
 bool SlidingWindowMap::for_cells_near(const Eigen::Vector3d& c, double radius_m, F&& f) const {
   const double r2 = radius_m * radius_m;
+  // Cells that can hold a point within the radius (a superset: the boxes decide).
   std::int64_t lo[3], hi[3];
   for (int a = 0; a < 3; ++a) {
-    lo[a] = voxel_index(c[a] - radius_m, inv_cell_);
-    hi[a] = voxel_index(c[a] + radius_m, inv_cell_);
+    lo[a] = floor_index((c[a] - radius_m) * inv_cell_);
+    hi[a] = floor_index((c[a] + radius_m) * inv_cell_);
   }
-  for (std::int64_t bz = lo[2] >> kBlockShift; bz <= hi[2] >> kBlockShift; ++bz) {
-    for (std::int64_t by = lo[1] >> kBlockShift; by <= hi[1] >> kBlockShift; ++by) {
-      for (std::int64_t bx = lo[0] >> kBlockShift; bx <= hi[0] >> kBlockShift; ++bx) {
-        const std::int32_t* index = block_index_.find(pack_voxel(bx, by, bz));
-        if (index == nullptr) continue;
-        const Block& b = blocks_[static_cast<std::size_t>(*index)];
-        double block_near2 = 0.0;
+  constexpr std::int64_t kSuperCells = std::int64_t{1} << kSuperCellShift;
+  for (std::int64_t sz = lo[2] >> kSuperCellShift; sz <= hi[2] >> kSuperCellShift; ++sz) {
+    for (std::int64_t sy = lo[1] >> kSuperCellShift; sy <= hi[1] >> kSuperCellShift; ++sy) {
+      for (std::int64_t sx = lo[0] >> kSuperCellShift; sx <= hi[0] >> kSuperCellShift; ++sx) {
+        const Super* sp = lookup_super(sx, sy, sz);
+        if (sp == nullptr) continue;
+        const Super& s = *sp;
+        if (box_near2(s.lo, s.hi, c) > r2) continue;
+        // The superblock's blocks, then each block's cells, inside the sphere's bounding box.
+        const std::int64_t sbase[3] = {sx * kSuperCells, sy * kSuperCells, sz * kSuperCells};
+        int b0[3], b1[3];
         for (int a = 0; a < 3; ++a) {
-          const double below = b.lo[a] - c[a];
-          const double above = c[a] - b.hi[a];
-          const double v = below > 0.0 ? below : (above > 0.0 ? above : 0.0);
-          block_near2 += v * v;
+          b0[a] = static_cast<int>(std::max<std::int64_t>(lo[a] - sbase[a], 0) >> kBlockShift);
+          b1[a] = static_cast<int>(std::min<std::int64_t>(hi[a] - sbase[a], kSuperCells - 1) >>
+                                   kBlockShift);
         }
-        if (block_near2 > r2) continue;
-        // The block's cells inside the sphere's bounding box.
-        const std::int64_t base[3] = {bx << kBlockShift, by << kBlockShift, bz << kBlockShift};
-        int c0[3], c1[3];
-        for (int a = 0; a < 3; ++a) {
-          c0[a] = static_cast<int>(std::max<std::int64_t>(lo[a] - base[a], 0));
-          c1[a] = static_cast<int>(std::min<std::int64_t>(hi[a] - base[a], kBlockMask));
-        }
-        const std::uint64_t xbits =
-            ((std::uint64_t{1} << (c1[0] + 1)) - 1) & ~((std::uint64_t{1} << c0[0]) - 1);
-        std::uint64_t box = 0;
-        for (int z = c0[2]; z <= c1[2]; ++z) {
-          for (int y = c0[1]; y <= c1[1]; ++y) box |= xbits << (4 * y + 16 * z);
-        }
-        for (std::uint64_t cells = b.occupied & box; cells != 0; cells &= cells - 1) {
-          const Cell& cell = b.cells[std::countr_zero(cells)];
-          // Distance to the box of the cell's points: a facade fills a thin slab of its cell,
-          // so most cells the sphere's bounding box overlaps are rejected without a walk.
-          double near2 = 0.0;
-          double far2 = 0.0;
+        const std::uint64_t bmask = s.present & kAxisRange[0][b0[0]][b1[0]] &
+                                    kAxisRange[1][b0[1]][b1[1]] & kAxisRange[2][b0[2]][b1[2]];
+        for (std::uint64_t blocks = bmask; blocks != 0; blocks &= blocks - 1) {
+          const int bb = std::countr_zero(blocks);
+          const Block& b = blocks_[static_cast<std::size_t>(s.block[bb])];
+          if (box_near2(b.lo, b.hi, c) > r2) continue;
+          const std::int64_t base[3] = {sbase[0] + ((bb & 3) << kBlockShift),
+                                        sbase[1] + (((bb >> 2) & 3) << kBlockShift),
+                                        sbase[2] + (((bb >> 4) & 3) << kBlockShift)};
+          int c0[3], c1[3];
           for (int a = 0; a < 3; ++a) {
-            const double below = cell.lo[a] - c[a];
-            const double above = c[a] - cell.hi[a];
-            const double v = below > 0.0 ? below : (above > 0.0 ? above : 0.0);
-            near2 += v * v;
-            const double w = std::max(c[a] - cell.lo[a], cell.hi[a] - c[a]);
-            far2 += w * w;
+            c0[a] = static_cast<int>(std::max<std::int64_t>(lo[a] - base[a], 0));
+            c1[a] = static_cast<int>(std::min<std::int64_t>(hi[a] - base[a], kBlockMask));
           }
-          if (near2 <= r2 && f(cell, far2)) return true;
+          const std::uint64_t cmask = b.occupied & kAxisRange[0][c0[0]][c1[0]] &
+                                      kAxisRange[1][c0[1]][c1[1]] & kAxisRange[2][c0[2]][c1[2]];
+          for (std::uint64_t cells = cmask; cells != 0; cells &= cells - 1) {
+            const Cell& cell = b.cells[std::countr_zero(cells)];
+            // Distance to the box of the cell's points: a facade fills a thin slab of its cell,
+            // so most cells the sphere's bounding box overlaps are rejected without a walk.
+            if (box_near2(cell.lo, cell.hi, c) > r2) continue;
+            if (f(cell, cell_far2(cell, c))) return true;
+          }
         }
       }
     }
@@ -396,22 +661,42 @@ int SlidingWindowMap::count_within(const Eigen::Vector3d& p_m, double radius_m,
   const Eigen::Vector3d c = p_m + origin_world_;
   const double r2 = radius_m * radius_m;
   int count = 0;
-  const bool stopped = for_cells_near(c, radius_m, [&](const Cell& cell, double far2) {
+  const auto visit = [&](const Cell& cell, double far2) {
     if (far2 <= r2) {  // the whole box inside the sphere: every point of the cell counts
       count += cell.count;
       return count >= stop_after;
     }
-    for (std::int32_t k = cell.head; k >= 0;) {
-      const Chunk& chunk = chunks_[static_cast<std::size_t>(k)];
-      for (int i = 0; i < chunk.n; ++i) {
-        const double dx = chunk.x[i] - c.x();
-        const double dy = chunk.y[i] - c.y();
-        const double dz = chunk.z[i] - c.z();
-        if (dx * dx + dy * dy + dz * dz <= r2 && ++count >= stop_after) return true;
+#if defined(__x86_64__)
+    return kHasAvx2 ? count_chunks_avx2(chunks_.data(), cell.head, c, r2, stop_after, &count)
+                    : count_chunks_sse2(chunks_.data(), cell.head, c, r2, stop_after, &count);
+#else
+    return count_chunks_scalar(chunks_.data(), cell.head, c, r2, stop_after, &count);
+#endif
+  };
+  // The cell holding the query point first: inside a surface it alone usually exceeds the
+  // threshold (the count does not depend on the order of the cells).
+  const Cell* first = nullptr;
+  {
+    const std::int64_t ix = floor_index(c.x() * inv_cell_);
+    const std::int64_t iy = floor_index(c.y() * inv_cell_);
+    const std::int64_t iz = floor_index(c.z() * inv_cell_);
+    const Super* s =
+        lookup_super(ix >> kSuperCellShift, iy >> kSuperCellShift, iz >> kSuperCellShift);
+    const int bb = static_cast<int>(((ix >> kBlockShift) & kBlockMask) +
+                                    4 * ((iy >> kBlockShift) & kBlockMask) +
+                                    16 * ((iz >> kBlockShift) & kBlockMask));
+    if (s != nullptr && ((s->present >> bb) & 1U) != 0) {
+      const Block& b = blocks_[static_cast<std::size_t>(s->block[bb])];
+      const int bit =
+          static_cast<int>((ix & kBlockMask) + 4 * (iy & kBlockMask) + 16 * (iz & kBlockMask));
+      if (((b.occupied >> bit) & 1U) != 0 && box_near2(b.cells[bit].lo, b.cells[bit].hi, c) <= r2) {
+        first = &b.cells[bit];
+        if (visit(*first, cell_far2(*first, c))) return stop_after;
       }
-      k = chunk.next;
     }
-    return false;
+  }
+  const bool stopped = for_cells_near(c, radius_m, [&](const Cell& cell, double far2) {
+    return &cell != first && visit(cell, far2);
   });
   return stopped ? stop_after : count;
 }
@@ -419,6 +704,89 @@ int SlidingWindowMap::count_within(const Eigen::Vector3d& p_m, double radius_m,
 bool SlidingWindowMap::maybe_occupied(const Eigen::Vector3d& p_m, double radius_m) const {
   if (points_ == 0 || radius_m < 0.0) return false;
   return for_cells_near(p_m + origin_world_, radius_m, [](const Cell&, double) { return true; });
+}
+
+bool SlidingWindowMap::ray_candidates(const Eigen::Vector3d& origin_m, const Eigen::Vector3d& dir,
+                                      double step_m, int k_first, int count, double radius_m,
+                                      std::uint64_t* candidates) const {
+  *candidates = 0;
+  count = std::min(count, 64);
+  if (points_ == 0 || count <= 0 || !(step_m > 0.0) || radius_m < 0.0) return true;
+  const std::uint64_t all = count == 64 ? ~std::uint64_t{0} : (std::uint64_t{1} << count) - 1;
+  const Eigen::Vector3d o = origin_m + origin_world_;
+  // A search point within radius_m (Euclidean) of a point lies in the box of the point's block
+  // grown by radius_m along each axis. The margin covers the rounding of the search points
+  // (the marcher's origin + (k step) dir, shifted to the world frame) and of the slab
+  // divisions: below 1e-9 m for any map within 1e5 m of its origin. Blocks, not cells: on the
+  // street maps the cells' boxes name hardly fewer search points and cost more to test than
+  // the counts they save.
+  const double grow = radius_m + 1e-6;
+  const double t_first = k_first * step_m;
+  const double t_last = (k_first + count - 1) * step_m;
+  double inv[3];
+  for (int a = 0; a < 3; ++a) inv[a] = dir[a] == 0.0 ? 0.0 : 1.0 / dir[a];
+  // Bits of the search points k with t0 <= k step <= t1, widened by 1e-9 in k for the
+  // rounding of the divisions (k_first step / step may come out just above k_first).
+  const auto sample_bits = [&](double t0, double t1) -> std::uint64_t {
+    const auto k0 =
+        static_cast<int>(std::max<std::int64_t>(-floor_index(1e-9 - t0 / step_m) - k_first, 0));
+    const auto k1 = static_cast<int>(
+        std::min<std::int64_t>(floor_index(t1 / step_m + 1e-9) - k_first, count - 1));
+    if (k0 > k1) return 0;
+    const std::uint64_t upto = k1 >= 63 ? ~std::uint64_t{0} : (std::uint64_t{1} << (k1 + 1)) - 1;
+    return upto & ~((std::uint64_t{1} << k0) - 1);
+  };
+  // Cells of the stretch [t0, t1]'s bounding box grown by radius_m.
+  const auto cell_range = [&](double t0, double t1, std::int64_t* lo, std::int64_t* hi) {
+    for (int a = 0; a < 3; ++a) {
+      const double u = o[a] + t0 * dir[a];
+      const double v = o[a] + t1 * dir[a];
+      lo[a] = floor_index((std::min(u, v) - grow) * inv_cell_);
+      hi[a] = floor_index((std::max(u, v) + grow) * inv_cell_);
+    }
+  };
+  std::int64_t lo[3], hi[3];
+  cell_range(t_first, t_last, lo, hi);
+  constexpr std::int64_t kSuperCells = std::int64_t{1} << kSuperCellShift;
+  std::uint64_t mask = 0;
+  for (std::int64_t sz = lo[2] >> kSuperCellShift; sz <= hi[2] >> kSuperCellShift; ++sz) {
+    for (std::int64_t sy = lo[1] >> kSuperCellShift; sy <= hi[1] >> kSuperCellShift; ++sy) {
+      for (std::int64_t sx = lo[0] >> kSuperCellShift; sx <= hi[0] >> kSuperCellShift; ++sx) {
+        const Super* sp = lookup_super(sx, sy, sz);
+        if (sp == nullptr) continue;
+        const Super& s = *sp;
+        double s0 = t_first, s1 = t_last;
+        if (!ray_slab(s.lo, s.hi, grow, o, dir, inv, &s0, &s1)) continue;
+        // The blocks of the superblock near the stretch inside its grown box.
+        std::int64_t slo[3], shi[3];
+        cell_range(s0, s1, slo, shi);
+        const std::int64_t sbase[3] = {sx * kSuperCells, sy * kSuperCells, sz * kSuperCells};
+        int b0[3], b1[3];
+        bool outside = false;
+        for (int a = 0; a < 3; ++a) {
+          b0[a] = static_cast<int>(std::max<std::int64_t>(slo[a] - sbase[a], 0) >> kBlockShift);
+          b1[a] = static_cast<int>(std::min<std::int64_t>(shi[a] - sbase[a], kSuperCells - 1) >>
+                                   kBlockShift);
+          outside = outside || b0[a] > b1[a];
+        }
+        if (outside) continue;
+        const std::uint64_t bmask = s.present & kAxisRange[0][b0[0]][b1[0]] &
+                                    kAxisRange[1][b0[1]][b1[1]] & kAxisRange[2][b0[2]][b1[2]];
+        for (std::uint64_t blocks = bmask; blocks != 0; blocks &= blocks - 1) {
+          const Block& b = blocks_[static_cast<std::size_t>(s.block[std::countr_zero(blocks)])];
+          double u0 = s0, u1 = s1;
+          if (!ray_slab(b.lo, b.hi, grow, o, dir, inv, &u0, &u1)) continue;
+          mask |= sample_bits(u0, u1);
+          if (mask == all) {
+            *candidates = mask;
+            return true;
+          }
+        }
+      }
+    }
+  }
+  *candidates = mask;
+  return true;
 }
 
 bool SlidingWindowMap::bounds(Eigen::Vector3d* lo_m, Eigen::Vector3d* hi_m) const {
@@ -452,7 +820,10 @@ void SlidingWindowMap::clear() {
     s.ground.clear();
     s.used = false;
   }
-  block_index_.clear();
+  super_index_.clear();
+  supers_.clear();
+  free_supers_.clear();
+  rebuild_super_grid();
   blocks_.clear();
   free_blocks_.clear();
   chunks_.clear();

@@ -23,10 +23,11 @@ struct SlidingWindowMapOptions {
   // canyon1 simulation: recall 0.04 with 10 consecutive scans, 0.56 with 40 x 2 m keyframes),
   // while the drift over the window stays bounded.
   double window_scans = 40;  // integer
-  // Occupancy cell. Cells are grouped 4 x 4 x 4 into blocks with an occupancy bit mask, so a
-  // query looks up the few blocks its sphere overlaps and visits only occupied cells near it;
-  // a cell near the NLOS search radius keeps that to 1-8 block lookups for the fine test and
-  // 8-27 for the marcher's 4 x radius empty-space test.
+  // Occupancy cell. Cells are grouped 4 x 4 x 4 into blocks and blocks 4 x 4 x 4 into
+  // superblocks, each level with an occupancy bit mask and a box of its points, so a query
+  // finds the one or two superblocks its sphere overlaps (a dense grid, no hashing) and visits
+  // only occupied cells near it; a cell near the NLOS search radius keeps a count to a few
+  // cells, and a ray's empty stretches are told from the block boxes alone.
   double cell_m = 1.0;
   // Seed: only objects within ~250 m of the receiver cause NLOS; farther points are dropped.
   double sliding_radius_m = 250.0;
@@ -69,6 +70,11 @@ class SlidingWindowMap final : public OccupancyQuery {
   std::size_t size() const override { return points_; }
   // Any cell whose point box is within radius_m (no point is visited).
   bool maybe_occupied(const Eigen::Vector3d& p_m, double radius_m) const override;
+  // Walks the superblocks, blocks and cells whose boxes, grown by the radius, the ray's
+  // stretch passes through (slab tests, no point visited).
+  bool ray_candidates(const Eigen::Vector3d& origin_m, const Eigen::Vector3d& dir, double step_m,
+                      int k_first, int count, double radius_m,
+                      std::uint64_t* candidates) const override;
   bool bounds(Eigen::Vector3d* lo_m, Eigen::Vector3d* hi_m) const override;
 
   // The newest LiDAR centre in the world frame (the query origin).
@@ -123,10 +129,25 @@ class SlidingWindowMap final : public OccupancyQuery {
     float hi[3] = {0.0F, 0.0F, 0.0F};
     Cell cells[64];
   };
+  // Blocks are grouped 4 x 4 x 4 into superblocks (16 cells a side), the only hashed level: a
+  // query sphere of the search radius touches 1-2 superblocks where it would touch 1-8 blocks
+  // (the empty-space test's 4 x radius sphere: ~3 instead of 27), and the superblock's box and
+  // block mask reject empty space before any block is read.
+  static constexpr int kSuperShift = 2;  // 4 blocks per superblock edge
+  static constexpr int kSuperCellShift = kBlockShift + kSuperShift;
+  struct Super {
+    std::uint64_t present = 0;         // bit (x + 4 y + 16 z): block allocated
+    float lo[3] = {0.0F, 0.0F, 0.0F};  // box of the blocks' boxes (grown, reset when allocated)
+    float hi[3] = {0.0F, 0.0F, 0.0F};
+    std::int32_t block[64];             // index into blocks_ where the bit is set
+    std::int32_t coord[3] = {0, 0, 0};  // superblock coordinates (cell index >> 4)
+  };
   struct CellRef {
-    Block* block = nullptr;
+    Super* super = nullptr;
+    Block* block = nullptr;  // null when the block is not allocated
+    int block_bit = 0;
     int bit = 0;
-    std::uint64_t block_key = 0;
+    std::uint64_t super_key = 0;
   };
   struct IcpVoxel {
     double sx = 0.0;
@@ -147,11 +168,16 @@ class SlidingWindowMap final : public OccupancyQuery {
 
   CellRef find_cell(float x, float y, float z);
   CellRef insert_cell(float x, float y, float z);
-  void release_block(std::uint64_t key, Block* block);
+  void release_block(const CellRef& ref);
+  // The superblock at superblock coordinates s, null when none (queries only).
+  const Super* lookup_super(std::int64_t sx, std::int64_t sy, std::int64_t sz) const;
+  void rebuild_super_grid();
   std::int32_t allocate_chunk();
-  // Calls f(cell, near2, far2) for every occupied cell whose point box is within radius_m of
-  // c (world frame; near2/far2: squared distance to the box's nearest and farthest point) until
-  // f returns true; true if it did.
+  // Calls f(cell, far2) for every occupied cell whose point box is within radius_m of c (world
+  // frame; far2: squared distance to the box's farthest point) until f returns true; true if
+  // it did.
+  // Squared distance from c to the farthest corner of the cell's point box.
+  static double cell_far2(const Cell& cell, const Eigen::Vector3d& c);
   template <typename F>
   bool for_cells_near(const Eigen::Vector3d& c, double radius_m, F&& f) const;
   std::uint64_t icp_key(float x, float y, float z) const;
@@ -175,9 +201,20 @@ class SlidingWindowMap final : public OccupancyQuery {
   std::int32_t slot_mask_ = 0;
   double inv_cell_ = 1.0;
   double inv_icp_ = 1.0;
-  // Block key -> index into blocks_ (a pool: freed blocks are reused, so the pool only grows
-  // while the map warms up).
-  VoxelTable<std::int32_t> block_index_;
+  // Superblock key -> index into supers_. Superblocks and blocks live in pools: freed ones are
+  // reused, so the pools only grow while the map warms up.
+  VoxelTable<std::int32_t> super_index_;
+  std::vector<Super> supers_;
+  std::vector<std::int32_t> free_supers_;
+  // Queries find superblocks in a dense grid over the live superblocks' extent instead (no
+  // hashing), rebuilt after an insert that allocated or freed one; skipped when the extent
+  // exceeds kMaxSuperGrid entries (outliers far above the street), the hash table then serves.
+  static constexpr std::int64_t kMaxSuperGrid = std::int64_t{1} << 18;
+  std::vector<std::int32_t> super_grid_;
+  std::int64_t grid_lo_[3] = {0, 0, 0};
+  std::int64_t grid_n_[3] = {0, 0, 0};
+  bool grid_valid_ = false;
+  bool supers_changed_ = false;
   std::vector<Block> blocks_;
   std::vector<std::int32_t> free_blocks_;
   std::vector<Chunk> chunks_;  // pool, like blocks_

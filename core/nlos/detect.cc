@@ -2,27 +2,33 @@
 #include "core/nlos/detect.h"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <numbers>
 
 namespace canyon {
+
+namespace {
+int last_index(double limit_m, double step_m) {
+  // floor() without the libm call (x86-64's baseline SSE2 has no rounding instruction).
+  const double v = limit_m / step_m + 1e-9;
+  const auto i = static_cast<int>(v);
+  return i - (static_cast<double>(i) > v ? 1 : 0);
+}
+}  // namespace
 
 RayMarcher::RayMarcher(const OccupancyQuery* map, const NlosOptions& options)
     : map_(map), options_(options) {
   threshold_ = static_cast<int>(std::lround(options.neighbour_threshold));
   const double free_m = (kSkipFactor - 1.0) * options.search_radius_m;
   skip_samples_ = std::max(0, static_cast<int>(std::floor(free_m / options.step_m + 1e-9)));
+  k_full_ = last_index(options.max_distance_m, options.step_m);
 }
 
 bool RayMarcher::blocked_at(const Eigen::Vector3d& p_m) const {
   return map_->count_within(p_m, options_.search_radius_m, threshold_ + 1) > threshold_;
 }
-
-namespace {
-int last_index(double limit_m, double step_m) {
-  return static_cast<int>(std::floor(limit_m / step_m + 1e-9));
-}
-}  // namespace
 
 RayResult RayMarcher::march_plain(const Eigen::Vector3d& origin_m, const Eigen::Vector3d& dir,
                                   double max_m) const {
@@ -63,31 +69,65 @@ bool ray_box(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, const Ei
 }  // namespace
 
 void RayMarcher::advance_to(const Eigen::Vector3d& origin_m, const Eigen::Vector3d& dir, int k_max,
-                            State* st) const {
+                            int k_horizon, State* st) const {
   const double dd = options_.step_m;
   const double skip_radius_m = kSkipFactor * options_.search_radius_m;
-  // Search points whose neighbourhood cannot reach the map's box have N = 0: the march only
-  // visits the stretch of the ray within a search radius of the box (same k as the plain
-  // march, fewer queries; the margin covers the float -> double rounding of the box).
-  int k_last = k_max;
-  Eigen::Vector3d lo, hi;
-  if (map_->bounds(&lo, &hi)) {
-    const Eigen::Vector3d pad = Eigen::Vector3d::Constant(options_.search_radius_m + 1e-3);
-    double t0 = 0.0, t1 = 0.0;
-    if (!ray_box(origin_m, dir, lo - pad, hi + pad, &t0, &t1)) {
-      k_last = 0;
-    } else {
-      const int k_first = static_cast<int>(std::ceil(std::max(t0, 0.0) / dd));
-      if (st->k < k_first) {
-        st->k = k_first;
-        st->fine_left = 0;
+  if (!st->prepared) {
+    // Search points whose neighbourhood cannot reach the map's box have N = 0: the march only
+    // visits the stretch of the ray within a search radius of the box (same k as the plain
+    // march, fewer queries; the margin covers the float -> double rounding of the box).
+    st->prepared = true;
+    st->k_reach = k_horizon;
+    Eigen::Vector3d lo, hi;
+    if (map_->bounds(&lo, &hi)) {
+      const Eigen::Vector3d pad = Eigen::Vector3d::Constant(options_.search_radius_m + 1e-3);
+      double t0 = 0.0, t1 = 0.0;
+      if (!ray_box(origin_m, dir, lo - pad, hi + pad, &t0, &t1)) {
+        st->k_reach = 0;
+      } else {
+        const int k_first = static_cast<int>(std::ceil(std::max(t0, 0.0) / dd));
+        if (st->k < k_first) {
+          st->k = k_first;
+          st->fine_left = 0;
+        }
+        const double k_t1 = std::floor(t1 / dd);
+        st->k_reach = k_t1 < 0.0 ? 0 : static_cast<int>(std::min<double>(k_horizon, k_t1));
       }
-      k_last = std::min<double>(k_max, std::floor(t1 / dd)) < 0.0
-                   ? 0
-                   : static_cast<int>(std::min<double>(k_max, std::floor(t1 / dd)));
     }
   }
+  const int k_last = std::min(k_max, st->k_reach);
+  // A map with an index names the few search points of each window that can hold a point
+  // within the search radius; only those are counted, in order (the plain march's k).
+  bool indexed = true;
   while (st->k <= k_last) {
+    if (st->k >= st->window_k + st->window_n) {
+      const int n = std::min(kRayWindow, st->k_reach - st->k + 1);
+      if (!map_->ray_candidates(origin_m, dir, dd, st->k, n, options_.search_radius_m,
+                                &st->window)) {
+        indexed = false;
+        break;
+      }
+      st->window_k = st->k;
+      st->window_n = n;
+      ++st->queries;
+    }
+    const int end = std::min(k_last, st->window_k + st->window_n - 1);
+    const int span = end - st->k + 1;  // 1..64
+    std::uint64_t candidates = st->window >> (st->k - st->window_k);
+    if (span < 64) candidates &= (std::uint64_t{1} << span) - 1;
+    for (; candidates != 0; candidates &= candidates - 1) {
+      const int k = st->k + std::countr_zero(candidates);
+      ++st->queries;
+      if (blocked_at(origin_m + (k * dd) * dir)) {
+        st->k = k;
+        st->blocked = true;
+        st->done = true;
+        return;
+      }
+    }
+    st->k = end + 1;
+  }
+  while (!indexed && st->k <= k_last) {
     const Eigen::Vector3d p = origin_m + (st->k * dd) * dir;
     if (st->fine_left == 0 && skip_samples_ > 0) {
       ++st->queries;
@@ -120,7 +160,7 @@ void RayMarcher::advance(const Eigen::Vector3d& origin_m, const Eigen::Vector3d&
     return;
   }
   advance_to(origin_m, dir, last_index(std::min(limit_m, options_.max_distance_m), options_.step_m),
-             st);
+             k_full_, st);
   if (limit_m >= options_.max_distance_m) st->done = true;
 }
 
@@ -130,7 +170,8 @@ RayResult RayMarcher::march(const Eigen::Vector3d& origin_m, const Eigen::Vector
   if (map_ == nullptr) return r;
   const double limit = max_m > 0.0 ? max_m : options_.max_distance_m;
   State st;
-  advance_to(origin_m, dir, last_index(limit, options_.step_m), &st);
+  const int k_max = last_index(limit, options_.step_m);
+  advance_to(origin_m, dir, k_max, k_max, &st);
   r.queries = st.queries;
   if (st.blocked) {
     r.blocked = true;

@@ -42,6 +42,14 @@ class ShiftedOccupancy final : public OccupancyQuery {
   bool maybe_occupied(const Eigen::Vector3d& p_m, double radius_m) const override {
     return map_->maybe_occupied(p_m + shift_m_, radius_m);
   }
+  // The map's ray index answers for the shifted ray (its 1e-6 m margin covers the rounding of
+  // the shift).
+  bool ray_candidates(const Eigen::Vector3d& origin_m, const Eigen::Vector3d& dir, double step_m,
+                      int k_first, int count, double radius_m,
+                      std::uint64_t* candidates) const override {
+    return map_->ray_candidates(origin_m + shift_m_, dir, step_m, k_first, count, radius_m,
+                                candidates);
+  }
   bool bounds(Eigen::Vector3d* lo_m, Eigen::Vector3d* hi_m) const override {
     if (!map_->bounds(lo_m, hi_m)) return false;
     *lo_m -= shift_m_;

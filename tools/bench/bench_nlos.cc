@@ -91,6 +91,30 @@ bool map_matches_brute_force(const canyon::SlidingWindowMap& map,
   return true;
 }
 
+// The march with empty-space skipping (the map's ray candidates) against Eq. 3-5 taken
+// literally (every search point counted), on the satellites' rays and a ring of 2-deg rays at
+// three elevations from the antenna (run once at start-up).
+bool march_matches_plain_march(const canyon::SlidingWindowMap& map) {
+  const canyon::RayMarcher marcher(&map, canyon::NlosOptions{});
+  std::vector<Eigen::Vector3d> dirs;
+  for (const SatDir& s : forty_satellites())
+    dirs.push_back(canyon::enu_direction(s.az_rad, s.el_rad));
+  for (double el_deg : {12.0, 35.0, 60.0}) {
+    for (int i = 0; i < 180; ++i) {
+      dirs.push_back(canyon::enu_direction(i * 2.0 * std::numbers::pi / 180.0,
+                                           el_deg * std::numbers::pi / 180.0));
+    }
+  }
+  int blocked = 0;
+  for (const Eigen::Vector3d& d : dirs) {
+    const canyon::RayResult a = marcher.march(Eigen::Vector3d::Zero(), d);
+    const canyon::RayResult b = marcher.march_plain(Eigen::Vector3d::Zero(), d);
+    if (a.blocked != b.blocked || (a.blocked && a.distance_m != b.distance_m)) return false;
+    blocked += a.blocked ? 1 : 0;
+  }
+  return blocked > 0 && blocked < static_cast<int>(dirs.size());  // not a vacuous comparison
+}
+
 // The points as N_sw = 40 scans of a sliding-window map (every 40th point in one scan, so a
 // cell's points come from all slots, as with a moving LiDAR), checked once against brute force.
 const canyon::SlidingWindowMap& shared_map() {
@@ -110,6 +134,10 @@ const canyon::SlidingWindowMap& shared_map() {
     }
     if (m.size() != pts.size() || !map_matches_brute_force(m, pts)) {
       std::fprintf(stderr, "bench_nlos: sliding-window map disagrees with brute force\n");
+      std::abort();
+    }
+    if (!march_matches_plain_march(m)) {
+      std::fprintf(stderr, "bench_nlos: indexed ray march disagrees with the plain march\n");
       std::abort();
     }
     return m;
