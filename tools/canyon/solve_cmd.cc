@@ -100,31 +100,111 @@ bool apply_systems(const std::string& systems, SppOptions* o, std::string* error
 
 int run_rtk(const SolveArgs& args);
 
+// A RINEX observation file's text: mapped read-only when it is a plain file (no copy into a
+// zeroed buffer, and the pages come in one populate call instead of a fault per 4 KiB), else
+// read and inflated by read_file (gzip, pipes).
+class ObsText {
+ public:
+  ObsText() = default;
+  ObsText(const ObsText&) = delete;
+  ObsText& operator=(const ObsText&) = delete;
+  ~ObsText() {
+    if (map_ != nullptr) ::munmap(map_, size_);
+  }
+
+  bool open(const std::string& path) {
+    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    struct stat st {};
+    if (fd >= 0 && ::fstat(fd, &st) == 0 && S_ISREG(st.st_mode) && st.st_size >= 2) {
+      void* m = ::mmap(nullptr, static_cast<std::size_t>(st.st_size), PROT_READ,
+                       MAP_PRIVATE | MAP_POPULATE, fd, 0);
+      if (m != MAP_FAILED) {
+        const auto* b = static_cast<const unsigned char*>(m);
+        if (b[0] == 0x1f && b[1] == 0x8b) {
+          ::munmap(m, static_cast<std::size_t>(st.st_size));  // gzip: read_file inflates it
+        } else {
+          map_ = m;
+          size_ = static_cast<std::size_t>(st.st_size);
+        }
+      }
+    }
+    if (fd >= 0) ::close(fd);
+    if (map_ != nullptr) return true;
+    auto text = read_file(path);
+    if (!text) {
+      std::fprintf(stderr, "canyon solve: %s\n", text.error().message.c_str());
+      return false;
+    }
+    text_ = std::move(text).value();
+    return true;
+  }
+  std::string_view view() const {
+    return map_ != nullptr ? std::string_view(static_cast<const char*>(map_), size_)
+                           : std::string_view(text_);
+  }
+
+ private:
+  void* map_ = nullptr;
+  std::size_t size_ = 0;
+  std::string text_;
+};
+
+// A RINEX observation file read epoch by epoch (only the epochs in use are held): the WLS
+// modes' --obs and the RTK rover and base.
+struct ObsStream {
+  ObsText text;
+  std::optional<RinexObsReader> reader;
+
+  bool open(const std::string& path) {
+    if (!text.open(path)) return false;
+    auto r = RinexObsReader::open(text.view(), path);
+    if (!r) {
+      std::fprintf(stderr, "canyon solve: %s\n", r.error().message.c_str());
+      return false;
+    }
+    reader.emplace(std::move(r).value());
+    return true;
+  }
+  // The next epoch into *epoch; false at the end, or after printing a syntax error (*failed).
+  bool next(ObsEpoch* epoch, bool* failed) {
+    auto more = reader->next(epoch);
+    if (!more) {
+      std::fprintf(stderr, "canyon solve: %s\n", more.error().message.c_str());
+      *failed = true;
+      return false;
+    }
+    return *more;
+  }
+  void print_warnings() const {
+    for (const auto& w : reader->warnings())
+      std::fprintf(stderr, "canyon solve: warning: %s\n", w.c_str());
+  }
+};
+
 // What the single-receiver modes solve: the epochs, the navigation data and a first position.
 // RINEX is streamed (only the epoch being solved is kept: a drive's worth of parsed epochs is
 // megabytes of memory to fault in for nothing); a UBX log comes decoded as a whole.
 struct SolveInput {
-  std::string path;                       // the observation input, for the .pos header
-  std::vector<ObsEpoch> epochs;           // UBX
-  std::size_t next = 0;                   // next of `epochs`
-  std::unique_ptr<std::string> obs_text;  // RINEX: the text the reader walks
-  std::optional<RinexObsReader> reader;
+  std::string path;                  // the observation input, for the .pos header
+  std::vector<ObsEpoch> epochs;      // UBX
+  std::size_t next = 0;              // next of `epochs`
+  std::unique_ptr<ObsStream> rinex;  // RINEX
   NavData nav;
   Eigen::Vector3d approx_pos_m = Eigen::Vector3d::Zero();  // zero when unknown
 
   // Progress units: epochs (UBX) or bytes of RINEX text.
-  std::size_t progress_total() const { return reader ? obs_text->size() : epochs.size(); }
-  std::size_t progress_done() const { return reader ? reader->bytes_read() : next; }
+  std::size_t progress_total() const { return rinex ? rinex->text.view().size() : epochs.size(); }
+  std::size_t progress_done() const { return rinex ? rinex->reader->bytes_read() : next; }
 };
 
 // The next epoch (from the log, or parsed by the reader into `scratch`); false at the end.
 Result<bool> next_epoch(SolveInput* in, ObsEpoch* scratch, const ObsEpoch** out) {
-  if (!in->reader) {
+  if (!in->rinex) {
     if (in->next >= in->epochs.size()) return false;
     *out = &in->epochs[in->next++];
     return true;
   }
-  Result<bool> more = in->reader->next(scratch);
+  Result<bool> more = in->rinex->reader->next(scratch);
   if (more.ok() && *more) *out = scratch;
   return more;
 }
@@ -179,19 +259,9 @@ bool read_solve_input(const SolveArgs& args, SolveInput* in) {
   in->nav = std::move(nav).value();
   if (!args.ubx_path.empty()) return true;
 
-  auto obs_text = read_file(args.obs_path);
-  if (!obs_text) {
-    std::fprintf(stderr, "canyon solve: %s\n", obs_text.error().message.c_str());
-    return false;
-  }
-  in->obs_text = std::make_unique<std::string>(std::move(obs_text).value());
-  auto reader = RinexObsReader::open(*in->obs_text, args.obs_path);
-  if (!reader) {
-    std::fprintf(stderr, "canyon solve: %s\n", reader.error().message.c_str());
-    return false;
-  }
-  in->approx_pos_m = reader->header().approx_pos_m;
-  in->reader.emplace(std::move(reader).value());
+  in->rinex = std::make_unique<ObsStream>();
+  if (!in->rinex->open(args.obs_path)) return false;
+  in->approx_pos_m = in->rinex->reader->header().approx_pos_m;
   return true;
 }
 
@@ -335,10 +405,7 @@ int run_solve(const SolveArgs& args) {
     progress.update(input.progress_done());
   }
   progress.finish();
-  if (input.reader) {
-    for (const auto& w : input.reader->warnings())
-      std::fprintf(stderr, "canyon solve: warning: %s\n", w.c_str());
-  }
+  if (input.rinex) input.rinex->print_warnings();
   PosHeader header;
   header.inp_files.push_back(input.path);
   for (const auto& n : args.nav_paths) header.inp_files.push_back(n);
@@ -371,86 +438,6 @@ int run_solve(const SolveArgs& args) {
 // Rover + base RINEX through the RTK stage (core/gnss/rtk): each rover epoch is paired with the
 // base epoch nearest in time (within the stage's max_base_age_s), Q = 1 fixed / 2 float / 5
 // single in the .pos, with the age and AR ratio columns.
-
-// A RINEX observation file's text: mapped read-only when it is a plain file (no copy into a
-// zeroed buffer, and the pages come in one populate call instead of a fault per 4 KiB), else
-// read and inflated by read_file (gzip, pipes).
-class ObsText {
- public:
-  ObsText() = default;
-  ObsText(const ObsText&) = delete;
-  ObsText& operator=(const ObsText&) = delete;
-  ~ObsText() {
-    if (map_ != nullptr) ::munmap(map_, size_);
-  }
-
-  bool open(const std::string& path) {
-    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-    struct stat st {};
-    if (fd >= 0 && ::fstat(fd, &st) == 0 && S_ISREG(st.st_mode) && st.st_size >= 2) {
-      void* m = ::mmap(nullptr, static_cast<std::size_t>(st.st_size), PROT_READ,
-                       MAP_PRIVATE | MAP_POPULATE, fd, 0);
-      if (m != MAP_FAILED) {
-        const auto* b = static_cast<const unsigned char*>(m);
-        if (b[0] == 0x1f && b[1] == 0x8b) {
-          ::munmap(m, static_cast<std::size_t>(st.st_size));  // gzip: read_file inflates it
-        } else {
-          map_ = m;
-          size_ = static_cast<std::size_t>(st.st_size);
-        }
-      }
-    }
-    if (fd >= 0) ::close(fd);
-    if (map_ != nullptr) return true;
-    auto text = read_file(path);
-    if (!text) {
-      std::fprintf(stderr, "canyon solve: %s\n", text.error().message.c_str());
-      return false;
-    }
-    text_ = std::move(text).value();
-    return true;
-  }
-  std::string_view view() const {
-    return map_ != nullptr ? std::string_view(static_cast<const char*>(map_), size_)
-                           : std::string_view(text_);
-  }
-
- private:
-  void* map_ = nullptr;
-  std::size_t size_ = 0;
-  std::string text_;
-};
-
-// A RINEX observation file read epoch by epoch (only the epochs in use are held).
-struct ObsStream {
-  ObsText text;
-  std::optional<RinexObsReader> reader;
-
-  bool open(const std::string& path) {
-    if (!text.open(path)) return false;
-    auto r = RinexObsReader::open(text.view(), path);
-    if (!r) {
-      std::fprintf(stderr, "canyon solve: %s\n", r.error().message.c_str());
-      return false;
-    }
-    reader.emplace(std::move(r).value());
-    return true;
-  }
-  // The next epoch into *epoch; false at the end, or after printing a syntax error (*failed).
-  bool next(ObsEpoch* epoch, bool* failed) {
-    auto more = reader->next(epoch);
-    if (!more) {
-      std::fprintf(stderr, "canyon solve: %s\n", more.error().message.c_str());
-      *failed = true;
-      return false;
-    }
-    return *more;
-  }
-  void print_warnings() const {
-    for (const auto& w : reader->warnings())
-      std::fprintf(stderr, "canyon solve: warning: %s\n", w.c_str());
-  }
-};
 
 // RTK-NE oracle: the simulator's labels.csv (week,tow,sat,class,excess_m), reduced to the
 // (epoch, satellite) pairs labelled NLOS, sorted by time. It is the truth of the simulation, so a
