@@ -8,15 +8,17 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "daemon/runtime/time_base.h"
+#include "drivers/io/pcap_source.h"
 #include "test_data.h"
 #include "text_util.h"
+#include "tools/sim/pcap_writer.h"
 
 namespace canyon {
 namespace {
@@ -167,43 +169,35 @@ TEST_F(SeedaReplay, LidarSilenceStepsAsideForWlsAndBack) {
   for (const char* f : {"rover.obs", "nav.rnx", "imu.xbus"}) {
     fs::copy_file(sim / f, gap / f, fs::copy_options::overwrite_existing);
   }
-  // libpcap file: 24-byte global header, then per record a 16-byte header (ts_sec, ts_usec,
-  // incl_len, orig_len; little-endian as the simulator writes it) and incl_len bytes.
-  const std::string pcap = slurp(sim / "lidar.pcap");
-  ASSERT_GT(pcap.size(), 24u);
-  auto u32 = [&](std::size_t at) {
-    std::uint32_t v = 0;
-    std::memcpy(&v, pcap.data() + at, 4);
-    return v;
-  };
-  ASSERT_EQ(u32(0), 0xa1b2c3d4u) << "microsecond pcap, little-endian";
-  constexpr double kCutFrom_s = 12.0, kCutTo_s = 22.0;  // after the first packet
-  std::string cut = pcap.substr(0, 24);
-  double first_unix_s = -1.0, cut_from_unix_s = 0.0;
+  // The capture through the driver's own pcap reader, written back by the simulator's writer
+  // without the packets of the cut.
+  // The cut, from the first packet's capture time.
+  constexpr std::int64_t kCutFrom_ns = 12'000'000'000, kCutTo_ns = 22'000'000'000;
+  PcapSource in(PcapSourceOptions{.path = (sim / "lidar.pcap").string()});
+  ASSERT_TRUE(in.open().ok()) << in.last_error();
+  sim::PcapWriter out;
+  ASSERT_TRUE(out.open((gap / "lidar.pcap").string()).ok());
+  std::vector<std::byte> buf(2048);
+  std::int64_t first_unix_ns = -1;
   int kept = 0, dropped = 0;
-  for (std::size_t at = 24; at + 16 <= pcap.size();) {
-    const double t_s = u32(at) + u32(at + 4) * 1e-6;
-    const std::size_t len = 16 + u32(at + 8);
-    ASSERT_LE(at + len, pcap.size());
-    if (first_unix_s < 0.0) {
-      first_unix_s = t_s;
-      cut_from_unix_s = t_s + kCutFrom_s;
-    }
-    const double rel_s = t_s - first_unix_s;
-    if (rel_s >= kCutFrom_s && rel_s < kCutTo_s) {
+  RxChunk chunk;
+  while (in.read(buf, 0, &chunk) == ReadStatus::kData) {
+    if (first_unix_ns < 0) first_unix_ns = chunk.rx_mono_ns;
+    const std::int64_t rel_ns = chunk.rx_mono_ns - first_unix_ns;
+    if (rel_ns >= kCutFrom_ns && rel_ns < kCutTo_ns) {
       ++dropped;
-    } else {
-      cut.append(pcap, at, len);
-      ++kept;
+      continue;
     }
-    at += len;
+    ASSERT_TRUE(out.write_udp(chunk.rx_mono_ns, std::span(buf.data(), chunk.size)).ok());
+    ++kept;
   }
+  ASSERT_TRUE(out.close().ok());
   ASSERT_GT(dropped, 1000);  // 10 s of HDL-32E packets (about 1800/s)
   ASSERT_GT(kept, dropped);
-  std::ofstream(gap / "lidar.pcap", std::ios::binary) << cut;
-  // Capture time (Unix) -> GPS time of week: GPS - UTC = 18 s since 2017.
-  const double cut_from_tow = std::fmod(cut_from_unix_s - 315964800.0 + 18.0, 604800.0);
-  const double cut_to_tow = cut_from_tow + (kCutTo_s - kCutFrom_s);
+  // Capture time (Unix) -> GPS time of week, as canyond maps it.
+  const double cut_from_tow =
+      GnssTime{runtime::unix_ns_to_gpst_ns(first_unix_ns + kCutFrom_ns)}.tow_s();
+  const double cut_to_tow = cut_from_tow + static_cast<double>(kCutTo_ns - kCutFrom_ns) * 1e-9;
   std::printf("[ gap ] scans cut from tow %.3f to %.3f (%d packets)\n", cut_from_tow, cut_to_tow,
               dropped);
 
