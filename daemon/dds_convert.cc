@@ -166,11 +166,11 @@ void to_dds(const HealthSnapshot& h, std::uint32_t seq_no, std::int64_t publish_
   out->publish_drops = h.publish_drops;
   out->processing_p50_ms = to_float(h.processing_p50_ms);
   out->processing_p99_ms = to_float(h.processing_p99_ms);
-  const LidarWorkerSnapshot& w = h.lidar_worker;
+  const runtime::LidarWorkerHealth& w = h.lidar_worker;
   canyon_LidarWorkerHealth& o = out->lidar_worker;
   o = canyon_LidarWorkerHealth{};
   o.active = w.active;
-  o.queue_depth = w.queue_depth;
+  o.queue_depth = static_cast<std::uint32_t>(w.queue_depth);
   o.scans_processed = w.scans_processed;
   o.scans_dropped = w.scans_dropped;
   o.scan_p50_ms = to_float(w.scan_p50_ms);

@@ -9,6 +9,7 @@
 #include "canyon_types.h"
 #include "config/output_meta.h"
 #include "core/gnss/solution.h"
+#include "daemon/runtime/output.h"
 
 namespace canyon {
 
@@ -32,20 +33,6 @@ struct SourceHealthSnapshot {
   double silent_s = 0.0;
 };
 
-// The LiDAR worker's health (runtime::LidarWorkerHealth on the wire).
-struct LidarWorkerSnapshot {
-  bool active = false;
-  std::uint32_t queue_depth = 0;
-  std::uint64_t scans_processed = 0;
-  std::uint64_t scans_dropped = 0;
-  double scan_p50_ms = 0.0;
-  double scan_p99_ms = 0.0;
-  double scan_max_ms = 0.0;
-  std::uint64_t late_map_epochs = 0;
-  std::uint64_t late_map_old = 0;
-  std::uint64_t late_map_fallback = 0;
-};
-
 struct HealthSnapshot {
   std::span<const SourceHealthSnapshot> sources;  // at most 16 are sent
   std::uint64_t epochs_processed = 0;
@@ -57,7 +44,7 @@ struct HealthSnapshot {
   std::uint64_t publish_drops = 0;
   double processing_p50_ms = 0.0;
   double processing_p99_ms = 0.0;
-  LidarWorkerSnapshot lidar_worker;
+  runtime::LidarWorkerHealth lidar_worker;  // as the runtime reports it
 };
 
 inline constexpr std::size_t kMaxDdsSatellites = 160;  // sequence bound in canyon_types.idl

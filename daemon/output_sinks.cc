@@ -72,17 +72,7 @@ void DdsSink::on_health(const runtime::HealthSnapshot& h) {
   d.publish_drops = h.publish_drops;
   d.processing_p50_ms = h.processing_p50_ms;
   d.processing_p99_ms = h.processing_p99_ms;
-  const runtime::LidarWorkerHealth& w = h.lidar_worker;
-  d.lidar_worker = {.active = w.active,
-                    .queue_depth = static_cast<std::uint32_t>(w.queue_depth),
-                    .scans_processed = w.scans_processed,
-                    .scans_dropped = w.scans_dropped,
-                    .scan_p50_ms = w.scan_p50_ms,
-                    .scan_p99_ms = w.scan_p99_ms,
-                    .scan_max_ms = w.scan_max_ms,
-                    .late_map_epochs = w.late_map_epochs,
-                    .late_map_old = w.late_map_old,
-                    .late_map_fallback = w.late_map_fallback};
+  d.lidar_worker = h.lidar_worker;
   publisher_->publish_health(d, runtime::mono_now_ns());
 }
 
