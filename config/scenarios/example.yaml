@@ -68,6 +68,7 @@ receiver:
   max_reflection_distance_m: 150
   bus_reflections: true        # bus sides reflect too
   two_bounce_distance_m: 40    # facade-facade-antenna paths for blocked signals (0 = off)
+  edge_diffraction: true       # knife-edge diffraction over the blocking facade's roof edge
   dll_bandwidth_hz: 1.0        # code noise: Kaplan & Hegarty DLL thermal noise
   correlator_spacing_chips: 0.5  # and the early-minus-late multipath error envelope
   integration_time_s: 0.02

@@ -431,14 +431,93 @@ TEST(SimGnss, Canyon2NlosPseudorangesCarryTheirExcessPath) {
       const double cn0 = std::pow(10.0, sig.cn0_dbhz / 10.0);
       const double sigma = chip * std::sqrt(0.5 / (2 * cn0) * (1 + 2 / (0.02 * cn0 * 1.5)));
       worst_z = std::max(worst_z, std::fabs(sig.pseudorange_m - model - lab.excess_m) / sigma);
-      // A reflected signal is weaker than the direct one at that elevation by >= 7 dB.
-      EXPECT_LE(sig.cn0_dbhz, sc.receiver.cn0_zenith_dbhz - sc.receiver.reflection_loss_db + 1e-3);
+      // A reflected signal is weaker than the direct one at that elevation by the reflection
+      // loss, a diffracted one by at least J(0) = 6 dB (within the C/N0 noise).
+      const double min_loss_db = std::min(sc.receiver.reflection_loss_db, knife_edge_loss_db(0.0));
+      EXPECT_LE(sig.cn0_dbhz, cn0_direct_dbhz(sc.receiver, ae.el_rad) - min_loss_db +
+                                  5.0 * sc.receiver.cn0_noise_db);
       ++nlos;
     }
   }
   EXPECT_EQ(li, out->labels.size());
   ASSERT_GT(nlos, 50);
   EXPECT_LT(worst_z, 5.0);
+}
+
+// Knife-edge loss against the exact Fresnel-Kirchhoff expression (ITU-R P.526 Eq. 26-27):
+//   J(nu) = -20 log10( sqrt((1 - C - S)^2 + (C - S)^2) / 2 ),  C, S = Fresnel integrals at nu,
+// with C and S integrated here by Simpson's rule: the ITU approximation is within 0.13 dB of it
+// from nu = -0.7 to 8.
+TEST(SimGnss, KnifeEdgeLossFollowsTheFresnelIntegrals) {
+  auto fresnel = [](double nu, double* c, double* s) {
+    const int n = 20000;  // even
+    const double h = nu / n;
+    double sc = 0.0, ss = 0.0;
+    for (int i = 0; i <= n; ++i) {
+      const double t = i * h;
+      const double w = (i == 0 || i == n) ? 1.0 : (i % 2 == 1 ? 4.0 : 2.0);
+      sc += w * std::cos(std::numbers::pi * t * t / 2.0);
+      ss += w * std::sin(std::numbers::pi * t * t / 2.0);
+    }
+    *c = sc * h / 3.0;
+    *s = ss * h / 3.0;
+  };
+  for (double nu : {-0.7, -0.3, 0.0, 0.5, 1.0, 1.5, 2.4, 4.0, 8.0}) {
+    double c = 0.0, s = 0.0;
+    fresnel(nu, &c, &s);
+    const double exact_db =
+        -20.0 * std::log10(std::sqrt((1.0 - c - s) * (1.0 - c - s) + (c - s) * (c - s)) / 2.0);
+    EXPECT_NEAR(knife_edge_loss_db(nu), exact_db, 0.2) << "nu " << nu;
+  }
+  EXPECT_NEAR(knife_edge_loss_db(0.0), 6.02, 0.05);  // half the field: -6 dB at the boundary
+  EXPECT_EQ(knife_edge_loss_db(-1.0), 0.0);          // well clear of the edge
+}
+
+// Roof-edge diffraction: the closed-form Keller point against a brute-force search of the least
+// path over the edge, and the broadside case by hand: for an edge at horizontal distance d and
+// height dz above the antenna, seen at elevation theta = atan(dz / d) with R = hypot(d, dz), a
+// satellite at elevation el < theta in the plane normal to the edge diffracts with
+// Delta = R (1 - cos(theta - el)).
+TEST(SimGnss, RoofEdgeDiffractionTakesTheLeastPathOverTheEdge) {
+  Wall wall;
+  wall.a_m = {-60.0, 10.0};
+  wall.b_m = {80.0, 10.0};
+  wall.height_m = 30.0;
+  const Eigen::Vector3d p(3.0, 0.0, 2.0);
+  const double lambda = 0.1903;
+  constexpr double kDeg = std::numbers::pi / 180.0;
+  // Broadside (azimuth north = +y, normal to the edge).
+  {
+    const double d = 10.0, dz = 28.0;
+    const double theta = std::atan2(dz, d), el = theta - 3.0 * kDeg;
+    const Eigen::Vector3d u(0.0, std::cos(el), std::sin(el));
+    Diffraction diff;
+    ASSERT_TRUE(roof_edge_diffraction(wall, p, u, lambda, &diff));
+    const double expected = std::hypot(d, dz) * (1.0 - std::cos(theta - el));
+    EXPECT_NEAR(diff.excess_m, expected, 1e-9);
+    EXPECT_NEAR(diff.edge_point_m.x(), 3.0, 1e-9);
+    EXPECT_NEAR(diff.nu, 2.0 * std::sqrt(expected / lambda), 1e-12);
+  }
+  // Oblique: azimuth 35 deg, so Q slides along the edge.
+  for (double el_deg : {50.0, 60.0, 68.0}) {
+    const double az = 35.0 * kDeg, el = el_deg * kDeg;
+    const Eigen::Vector3d u(std::cos(el) * std::sin(az), std::cos(el) * std::cos(az), std::sin(el));
+    Diffraction diff;
+    ASSERT_TRUE(roof_edge_diffraction(wall, p, u, lambda, &diff));
+    double best = INFINITY, best_x = 0.0;
+    for (double x = -60.0; x <= 80.0; x += 1e-4) {
+      const Eigen::Vector3d w = Eigen::Vector3d(x, 10.0, 30.0) - p;
+      const double excess = w.norm() - w.dot(u);
+      if (excess < best) {
+        best = excess;
+        best_x = x;
+      }
+    }
+    EXPECT_NEAR(diff.excess_m, best, 1e-7) << el_deg;
+    EXPECT_NEAR(diff.edge_point_m.x(), best_x, 2e-4) << el_deg;
+    EXPECT_NEAR(diff.edge_point_m.y(), 10.0, 1e-12);
+    EXPECT_NEAR(diff.edge_point_m.z(), 30.0, 1e-12);
+  }
 }
 
 }  // namespace

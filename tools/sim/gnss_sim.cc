@@ -34,9 +34,10 @@ int signal_band(Constellation sys) { return sys == Constellation::kBeidou ? 2 : 
 struct PathKey {
   bool nlos = false;
   int wall = 0;
-  int wall2 = -1;
+  int wall2 = -1;  // the second wall of a two-bounce path, or kDiffractedPath
   bool operator==(const PathKey&) const = default;
 };
+constexpr int kDiffractedPath = -2;  // PathKey::wall2 of a path over `wall`'s roof edge
 
 struct Lock {
   bool tracking = false;
@@ -154,7 +155,47 @@ Link propagate(const Scenario& sc, const Scene* scene, const Eigen::Vector3d& p_
     }
     loss_db = 2.0 * m.reflection_loss_db;
   }
-  if (best == nullptr) return link;  // blocked, nothing reflected: not received
+  // Over the roof edge of the facade the direct ray enters (both legs clear of everything else:
+  // one edge; paths over two edges lose far more and are not modelled).
+  const double lambda = carrier_wavelength_m(sys);
+  Diffraction diff;
+  double diff_loss_db = INFINITY, diff_foliage_db = 0.0;
+  FacadeHit entry;
+  if (m.edge_diffraction && scene->first_facade_hit(p_enu, u_enu, kSky_m, &entry)) {
+    const Wall& w = scene->walls()[static_cast<std::size_t>(entry.wall_id)];
+    if (roof_edge_diffraction(w, p_enu, u_enu, lambda, &diff)) {
+      const Eigen::Vector3d leg = diff.edge_point_m - p_enu;
+      const double leg_m = leg.norm();
+      const Eigen::Vector3d leg_dir = leg / leg_m;
+      // The edge itself is the building's: stop the legs a centimetre short of it.
+      constexpr double kEdgeClear_m = 0.01;
+      const Eigen::Vector3d above_edge =
+          diff.edge_point_m + Eigen::Vector3d(0.0, 0.0, kEdgeClear_m);
+      if (!scene->blocked(p_enu, leg_dir, leg_m - kEdgeClear_m, t_scene_s) &&
+          !scene->blocked(above_edge, u_enu, kSky_m, t_scene_s)) {
+        diff_loss_db = knife_edge_loss_db(diff.nu);
+        diff_foliage_db = scene->foliage_loss_db(p_enu, leg_dir, leg_m);
+      }
+    }
+  }
+  const bool diffracted =
+      std::isfinite(diff_loss_db) &&
+      (best == nullptr || diff_loss_db + diff_foliage_db < loss_db + best->foliage_db);
+  if (diffracted) {
+    link.tracked_path = true;
+    link.cls = LinkClass::kNlos;
+    link.excess_m = diff.excess_m;
+    link.code_err_m = diff.excess_m;
+    link.phase_err_m = diff.excess_m;
+    link.cn0_dbhz = cn0_el - diff_loss_db - diff_foliage_db;
+    link.path = PathKey{true, entry.wall_id, kDiffractedPath};
+    // d Delta / dt at a fixed edge point (Q is stationary in Delta, so its own motion along the
+    // edge does not enter to first order): (u - w_hat) . v.
+    const Eigen::Vector3d w_hat = (diff.edge_point_m - p_enu).normalized();
+    link.rate_err_m_s = (u_enu - w_hat).dot(v_enu);
+    return link;
+  }
+  if (best == nullptr) return link;  // blocked, nothing reflected or diffracted: not received
   link.tracked_path = true;
   link.cls = LinkClass::kNlos;
   link.excess_m = best->excess_m;
@@ -179,6 +220,33 @@ Link propagate(const Scenario& sc, const Scene* scene, const Eigen::Vector3d& p_
 }
 
 }  // namespace
+
+double knife_edge_loss_db(double nu) {
+  if (nu <= -0.78) return 0.0;
+  const double a = nu - 0.1;
+  return 6.9 + 20.0 * std::log10(std::sqrt(a * a + 1.0) + a);
+}
+
+bool roof_edge_diffraction(const Wall& wall, const Eigen::Vector3d& p, const Eigen::Vector3d& u,
+                           double lambda_m, Diffraction* out) {
+  const Eigen::Vector3d a(wall.a_m.x(), wall.a_m.y(), wall.height_m);
+  const Eigen::Vector3d b(wall.b_m.x(), wall.b_m.y(), wall.height_m);
+  const double len = (b - a).norm();
+  if (!(len > 1e-9)) return false;
+  const Eigen::Vector3d e = (b - a) / len;
+  const Eigen::Vector3d w0 = a - p;
+  const double c = e.dot(u);
+  const double r = (w0 - w0.dot(e) * e).norm();
+  const double tau =
+      std::clamp(c * r / std::sqrt(std::max(1e-12, 1.0 - c * c)) - w0.dot(e), 0.0, len);
+  const Eigen::Vector3d w = w0 + tau * e;
+  const double excess = w.norm() - w.dot(u);
+  if (!(excess >= 0.0)) return false;
+  out->edge_point_m = a + tau * e;
+  out->excess_m = excess;
+  out->nu = 2.0 * std::sqrt(excess / lambda_m);
+  return true;
+}
 
 std::string_view to_string(LinkClass c) {
   switch (c) {

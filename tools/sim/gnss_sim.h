@@ -13,7 +13,10 @@
 // errors. "path" is 0 for LOS, the true excess path for NLOS (direct blocked, reflection
 // tracked) and the DLL multipath error for MULTIPATH (direct and a reflection). A blocked signal
 // with no one-bounce path may still arrive by two bounces between facades (2 x reflection loss),
-// the dominant NLOS mechanism in narrow canyons; it is labelled NLOS with its excess path.
+// the dominant NLOS mechanism in narrow canyons; it is labelled NLOS with its excess path. A
+// blocked signal may also be diffracted over the roof edge of the facade that blocks it
+// (knife-edge loss J(nu), roof_edge_diffraction below); the stronger of that and the best
+// reflection is tracked, labelled NLOS with the diffracted path's (centimetre) excess.
 //
 // DLL multipath model: coherent early-minus-late discriminator with spacing d chips on the ideal
 // triangular correlation of a BPSK code (infinite front-end bandwidth). With the reflection at
@@ -83,6 +86,29 @@ double doppler_sigma_hz(const ReceiverModel& m, double cn0_dbhz);
 double multipath_code_error_m(double delay_m, double a, double chip_m, double spacing_chips);
 // Carrier wavelength and code chip length of the simulated signal of a system.
 double carrier_wavelength_m(Constellation sys);
+
+// Fresnel-Kirchhoff knife-edge loss J(nu) in dB (ITU-R P.526-15 Eq. 31, for nu > -0.78, else 0;
+// 6.0 dB at the shadow boundary nu = 0).
+double knife_edge_loss_db(double nu);
+
+// Diffraction of a plane wave from direction u (unit, towards the satellite) over the horizontal
+// top edge of `wall` into the receiver at p. The diffracted ray leaves the edge at the point Q
+// of least path (Keller's cone: equal angles to the edge on both sides), so with e the unit
+// edge direction, w0 = A - p from the receiver to the edge's start and c = e.u, the distance tau
+// of Q along the edge solves (w0 + tau e).e / |w0 + tau e| = c:
+//   tau = c r / sqrt(1 - c^2) - w0.e,   r = |w0 - (w0.e) e|,
+// clamped to the edge. The excess over the direct path is Delta = |Q - p| - (Q - p).u, and for
+// a far source the knife-edge parameter nu = h sqrt(2 / (lambda d1)) with Delta = h^2 / (2 d1)
+// is nu = 2 sqrt(Delta / lambda) (positive: the receiver is in the edge's shadow). The caller
+// checks that the direct ray is blocked and both legs are clear.
+struct Diffraction {
+  Eigen::Vector3d edge_point_m = Eigen::Vector3d::Zero();
+  double excess_m = 0.0;
+  double nu = 0.0;
+};
+bool roof_edge_diffraction(const Wall& wall, const Eigen::Vector3d& p, const Eigen::Vector3d& u,
+                           double lambda_m, Diffraction* out);
+
 double chip_length_m(Constellation sys);
 
 // Geometry of one satellite seen from a receiver at rx_ecef_m at GPST receive time t_rx.

@@ -370,6 +370,7 @@ void read_receiver(const YAML::Node& node, std::optional<Error>* err, ReceiverMo
   r.number("max_reflection_distance_m", 1.0, 2000.0, "m", &m->max_reflection_distance_m);
   r.boolean("bus_reflections", &m->bus_reflections);
   r.number("two_bounce_distance_m", 0.0, 200.0, "m", &m->two_bounce_distance_m);
+  r.boolean("edge_diffraction", &m->edge_diffraction);
   r.number("dll_bandwidth_hz", 0.05, 10.0, "Hz", &m->dll_bandwidth_hz);
   r.number("correlator_spacing_chips", 0.05, 1.0, "chip", &m->correlator_spacing_chips);
   r.number("integration_time_s", 0.001, 0.02, "s", &m->integration_time_s);

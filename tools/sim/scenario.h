@@ -131,6 +131,11 @@ struct ReceiverModel {
   // Two-bounce paths (facade -> facade -> antenna, 2 x reflection_loss_db) between facades
   // within this distance, searched for blocked signals without a one-bounce path; 0 = off.
   double two_bounce_distance_m = 40.0;
+  // Diffraction over the roof edge of the facade that blocks the direct path (ITU-R P.526
+  // single knife edge, Fresnel-Kirchhoff loss J(nu)): a signal a few degrees inside a roof's
+  // shadow arrives 6-20 dB down with centimetres of excess path and is tracked when that is
+  // above the thresholds; the stronger of it and the best reflection is the tracked path.
+  bool edge_diffraction = true;
   // DLL: coherent early-minus-late with spacing correlator_spacing_chips, noise bandwidth
   // dll_bandwidth_hz, predetection integration integration_time_s (Kaplan & Hegarty 5.6.2).
   double dll_bandwidth_hz = 1.0;

@@ -529,6 +529,31 @@ bool Scene::blocked(const Eigen::Vector3d& origin_m, const Eigen::Vector3d& dir_
   return any;
 }
 
+bool Scene::first_facade_hit(const Eigen::Vector3d& origin_m, const Eigen::Vector3d& dir_unit,
+                             double max_s, FacadeHit* hit) const {
+  double best = max_s;
+  int best_wall = -1;
+  traverse(origin_m, dir_unit, max_s, [&](const std::vector<Object>& cell, double s_exit) {
+    for (const Object& obj : cell) {
+      if (obj.kind != Kind::kBuilding) continue;
+      for (int id : buildings_[obj.index].wall_ids) {
+        double s = 0.0;
+        if (intersect_wall(walls_[id], origin_m, dir_unit, best, &s)) {
+          best = s;
+          best_wall = id;
+        }
+      }
+    }
+    // A hit inside this cell is final; one beyond it may still be beaten by a nearer cell's.
+    return !(best_wall >= 0 && best <= s_exit);
+  });
+  if (best_wall < 0) return false;
+  hit->range_m = best;
+  hit->point_m = origin_m + best * dir_unit;
+  hit->wall_id = best_wall;
+  return true;
+}
+
 double Scene::foliage_loss_db(const Eigen::Vector3d& origin_m, const Eigen::Vector3d& dir_unit,
                               double max_s) const {
   double loss_db = 0.0;

@@ -46,6 +46,13 @@ struct Reflection {
 bool image_reflection(const Wall& wall, const Eigen::Vector3d& p, const Eigen::Vector3d& u,
                       Reflection* out);
 
+// Where a ray first meets a building facade (see Scene::first_facade_hit).
+struct FacadeHit {
+  double range_m = 0.0;                               // along the ray
+  Eigen::Vector3d point_m = Eigen::Vector3d::Zero();  // on the facade, scene ENU
+  int wall_id = -1;                                   // index in Scene::walls()
+};
+
 class Scene final : public RayCaster {
  public:
   explicit Scene(const Scenario& scenario);
@@ -57,6 +64,11 @@ class Scene final : public RayCaster {
   // attenuate GNSS signals, they do not block them). Pass a huge max_s for a ray to the sky.
   bool blocked(const Eigen::Vector3d& origin_m, const Eigen::Vector3d& dir_unit, double max_s,
                double t_s) const;
+  // First building facade met by origin + s dir, 0 < s <= max_s, seen through trees, buses and
+  // roofs: where a satellite's ray from below the roofs enters the building that blocks it (the
+  // point a LiDAR map must hold to call the satellite NLOS). False when no facade is met.
+  bool first_facade_hit(const Eigen::Vector3d& origin_m, const Eigen::Vector3d& dir_unit,
+                        double max_s, FacadeHit* hit) const;
   // GNSS loss in dB of the trees crossed by the segment (see Tree::attenuation_db).
   double foliage_loss_db(const Eigen::Vector3d& origin_m, const Eigen::Vector3d& dir_unit,
                          double max_s) const;
