@@ -14,7 +14,7 @@ constexpr std::int64_t kNsPerDay = kSecondsPerDay * kNsPerSecond;
 constexpr std::int64_t kBdtMinusGpst_ns = -14 * kNsPerSecond;
 constexpr int kBdtWeek0InGpsWeeks = 1356;  // BDT epoch 2006-01-01 00:00:00 BDT
 constexpr int kGstWeek0InGpsWeeks = 1024;  // GST epoch 1999-08-22 00:00:00 GPST
-constexpr std::int64_t kGlonasstMinusUtc_ns = 3 * 3600 * kNsPerSecond;
+constexpr std::int64_t kGlonasstMinusUtc_ns = std::int64_t{3 * 3600} * kNsPerSecond;
 
 constexpr std::int64_t floor_div(std::int64_t a, std::int64_t b) {
   const std::int64_t q = a / b;
@@ -161,7 +161,8 @@ int GnssTime::week() const { return static_cast<int>(floor_div(ns, kNsPerWeek));
 double GnssTime::tow_s() const {
   const std::int64_t rem = ns - floor_div(ns, kNsPerWeek) * kNsPerWeek;
   // Whole and fractional seconds separately: the nearest double to the exact TOW.
-  return static_cast<double>(rem / kNsPerSecond) + static_cast<double>(rem % kNsPerSecond) * 1e-9;
+  const std::int64_t whole_s = rem / kNsPerSecond;
+  return static_cast<double>(whole_s) + static_cast<double>(rem % kNsPerSecond) * 1e-9;
 }
 
 int gpst_minus_utc_s(GnssTime t_gpst) {

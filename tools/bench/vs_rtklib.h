@@ -65,6 +65,7 @@ inline std::map<std::string, std::pair<double, int>>& child_cpu() {
 // run or was killed.
 inline int run_child(const std::vector<std::string>& args, const std::string& cpu_key) {
   std::vector<char*> argv;
+  argv.reserve(args.size() + 1);
   for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
   argv.push_back(nullptr);
   posix_spawn_file_actions_t actions;
