@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <tuple>
 
 #include "tests/unit/test_data.h"
 #include "tools/lib/eval.h"
@@ -139,6 +140,72 @@ TEST_P(RtkSimCanyon, NotWorseThanRnx2rtkp) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Presets, RtkSimCanyon, ::testing::Values("canyon1", "canyon2"));
+
+// RTK-NE with the NLOS a classifier misses: the simulator's own labels (labels.csv, the truth of
+// the simulation) with only the NLOS of excess path > 15 m excluded, as a LiDAR classifier that
+// sees the far reflectors and misses the near ones (seed A's LiDAR misses some on canyon 1 as
+// well). The kept NLOS bias code and phase by their constant excess paths; at the stops the float
+// absorbs them into the ambiguities. Without the code-variance factor in the success rate (the
+// stage before it), every canyon-1 fix is wrong at both code sigmas (0.3 m: 2 of 2, 1 m: 7 of 7;
+// canyon 2 does not fix either way).
+// Whatever the code weight, no fixed epoch may be wrong (> 10 cm 3-D, issue 6's threshold).
+class RtkSimCanyonMissedNlos
+    : public ::testing::TestWithParam<std::tuple<const char*, const char*>> {};
+
+TEST_P(RtkSimCanyonMissedNlos, NoWrongFixAtAnyCodeSigma) {
+  CANYON_REQUIRE_SHARED("urbannav_hk_20190428_tst/hksc1180.19n");
+  const std::string preset = std::get<0>(GetParam());
+  const std::string code_sigma = std::get<1>(GetParam());
+  const fs::path dir = fs::temp_directory_path() / ("rtk_sim_missed_" + preset + "_" + code_sigma +
+                                                    "_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  const std::string canyon = std::string(CANYON_BIN_DIR) + "/canyon";
+  ASSERT_TRUE(run(canyon + " sim --preset " + preset + " --out " + dir.string() +
+                  " --no-lidar --no-imu --shared-data " + canyon::testing::shared_data("")))
+      << "canyon sim failed";
+  // The labels of the "classifier": NLOS rows with excess_m > 15 (header kept).
+  std::ifstream labels_in(dir / "labels.csv");
+  std::ofstream labels_out(dir / "missed.csv");
+  std::string line;
+  int n_kept = 0, n_nlos = 0;
+  while (std::getline(labels_in, line)) {
+    if (line.rfind("week", 0) == 0) {
+      labels_out << line << "\n";
+      continue;
+    }
+    const std::size_t c = line.rfind(',');
+    if (line.find(",NLOS,") == std::string::npos || c == std::string::npos) continue;
+    ++n_nlos;
+    if (std::atof(line.c_str() + c + 1) > 15.0) {
+      labels_out << line << "\n";
+      ++n_kept;
+    }
+  }
+  labels_out.close();
+  ASSERT_GT(n_kept, 0);
+  ASSERT_LT(n_kept, n_nlos);  // some NLOS stay in the DDs: the point of the test
+  const fs::path rover = dir / "rover.obs";
+  const fs::path pos = dir / "canyon.pos";
+  ASSERT_TRUE(run(canyon + " solve --mode rtk --quiet --obs " + rover.string() + " --base " +
+                  (dir / "base.obs").string() + " --nav " + (dir / "nav.rnx").string() +
+                  " --code-sigma " + code_sigma +
+                  " --nlos labels:" + (dir / "missed.csv").string() + " --out " + pos.string()));
+  auto truth = read_truth_file((dir / "truth.csv").string(), TruthOptions{});
+  ASSERT_TRUE(truth.ok()) << truth.error().message;
+  auto span = read_rinex_obs_span(rover.string());
+  ASSERT_TRUE(span.ok());
+  const EvalResult r = evaluate_file(pos, *truth, *span, nullptr);
+  std::printf(
+      "%s missed NLOS (%d of %d excluded), code sigma %s m: %d epochs, %d fixed, %d wrong\n",
+      preset.c_str(), n_kept, n_nlos, code_sigma.c_str(), r.n_matched, r.n_fixed, r.n_wrong_fix);
+  ASSERT_GT(r.n_matched, 0);
+  EXPECT_EQ(r.n_wrong_fix, 0) << r.n_wrong_fix << " of " << r.n_fixed << " fixes wrong";
+  fs::remove_all(dir);
+}
+
+INSTANTIATE_TEST_SUITE_P(PresetsAndCodeSigmas, RtkSimCanyonMissedNlos,
+                         ::testing::Combine(::testing::Values("canyon1", "canyon2"),
+                                            ::testing::Values("0.3", "1")));
 
 }  // namespace
 }  // namespace canyon

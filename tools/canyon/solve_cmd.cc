@@ -56,6 +56,7 @@ struct SolveArgs {
   double ratio_threshold = 3.0;
   bool fix_and_hold = false;
   bool partial_ar = true;
+  bool code_variance_factor = true;
   double code_sigma_m = 0.3;  // zenith code sigma of the RTK model (geodetic receivers)
   std::vector<std::string> exclude_sats;
   std::string nlos;  // RTK-NE source: "", "labels:FILE" (oracle) or "lidar"
@@ -538,6 +539,7 @@ int run_rtk(const SolveArgs& args) {
   options.ratio_threshold = args.ratio_threshold;
   options.fix_and_hold = args.fix_and_hold;
   options.partial_ar = args.partial_ar;
+  options.ar_code_variance_factor = args.code_variance_factor;
   options.code_weighting.cn0_zenith_sigma_m = args.code_sigma_m;
   options.spp.weighting.model =
       args.weighting == "elevation" ? WeightingModel::kElevation : WeightingModel::kCn0Elevation;
@@ -771,6 +773,9 @@ void add_solve_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_flag("--fix-and-hold", args->fix_and_hold, "Feed validated fixes back to the filter");
   cmd->add_flag("!--no-partial-ar", args->partial_ar, "Disable partial ambiguity resolution");
+  cmd->add_flag("!--no-code-variance-factor", args->code_variance_factor,
+                "AR success rate with the model's Qa, not scaled by the code residuals' "
+                "a-posteriori variance factor (for comparison)");
   cmd->add_option("--code-sigma", args->code_sigma_m,
                   "RTK zenith pseudorange sigma (m) at high C/N0: 0.3 geodetic (RTKLIB's default "
                   "0.003 m x eratio 100), ~1 mass-market")

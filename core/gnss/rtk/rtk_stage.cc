@@ -116,6 +116,8 @@ bool RtkOptions::is_valid(std::string* error) const {
          check_range("min_sats", min_sats, 1, 64, "", error) &&
          check_range("hold_sigma_cycles", hold_sigma_cycles, 1e-4, 1.0, "cycles", error) &&
          check_range("wrong_fix_false_alarm", wrong_fix_false_alarm, 1e-12, 0.5, "", error) &&
+         check_range("code_variance_time_constant_s", code_variance_time_constant_s, 0.0, 3600.0,
+                     "s", error) &&
          check_range("max_base_age_s", max_base_age_s, 0.0, 3600.0, "s", error) &&
          check_range("max_gap_s", max_gap_s, 0.0, 86400.0, "s", error) &&
          check_range("reference_min_lock_epochs", reference_min_lock_epochs, 0, 1000, "epochs",
@@ -160,6 +162,7 @@ void RtkStage::reset() {
   initialised_ = false;
   n_states_ = 6;
   for (auto& a : amb_state_) a.fill(-1);
+  code_chi2_sum_ = code_dof_sum_ = 0.0;
   info_ = {};
 }
 
@@ -186,6 +189,7 @@ double RtkStage::chi2_quantile(int dof) const {
 
 void RtkStage::initialise(const PositionSolution& spp) {
   n_states_ = 6;
+  code_chi2_sum_ = code_dof_sum_ = 0.0;
   for (auto& a : amb_state_) a.fill(-1);
   x_.setZero();
   p_.setZero();
@@ -713,10 +717,34 @@ bool RtkStage::try_fix(int m, const Eigen::Vector3d& lin_pos) {
       lambda_.solve(a_sel_.head(m), qa_.topLeftCorner(m, m), 2, cand_.topRows(m), s, same_set);
   if (!res.ok) return false;
   info_.ratio = std::min(res.ratio, 999.9);
-  info_.success_rate = res.success_rate;
+  info_.model_success_rate = res.success_rate;
+  // The success rate with Qa scaled by the code's a-posteriori variance factor f (the ratio and
+  // the integers are invariant under a scaling of Qa; the conditional variances d_i scale by f).
+  // Why: Qa is as good as the code model behind it. Without geometry change (a standstill, a
+  // few seconds of L1-only data) the DD phases do not separate position from ambiguities, so
+  // the float ambiguities are the accumulated pseudoranges; the filter treats their errors as
+  // white noise of the configured sigma, while NLOS excess paths and multipath are metres and
+  // nearly constant over tens of seconds. Qa then shrinks as if N epochs were N independent
+  // looks (simulated canyon 1, RTK-NE, code sigma 1 m: float 8.5 m off in height with a 0.66 m
+  // sigma, bootstrapped success rate 0.993, ratio 3.8 -> fixed 9 m off). The code's own
+  // residuals measure how far its model is optimistic: the chi^2 per degree of freedom of the
+  // code-only least squares (the variance of unit weight, which estimates the factor by which
+  // the assumed variances are too small, Koch 1999 sec. 3.4; its use in the success rate: the
+  // success rate is only as valid as Qa, Teunissen & Verhagen 2007, Verhagen 2005 ch. 5). A
+  // code sigma chosen 3x too small raises f by 9 and Qa's code part shrinks by about as much,
+  // so the decision holds whatever the code weight; with f <= 1 (the model is right or
+  // pessimistic) Qa is used as it is. RTKLIB has no such test (its ratio test alone decides,
+  // and its float is as overconfident), which is why it, too, fixes wrong in canyon 1.
+  double success = res.success_rate;
+  const double f = info_.code_variance_factor;
+  if (options_.ar_code_variance_factor && f > 1.0) {
+    success = 1.0;
+    for (const double d : lambda_.conditional_variances())
+      success *= std::erf(1.0 / (2.0 * std::sqrt(2.0 * f * d)));
+  }
+  info_.success_rate = success;
   if (info_.adop_cycles == 0.0) info_.adop_cycles = res.adop_cycles;
-  if (res.ratio < options_.ratio_threshold || res.success_rate < options_.min_success_rate)
-    return false;
+  if (res.ratio < options_.ratio_threshold || success < options_.min_success_rate) return false;
   b_.head(m) = cand_.col(0).head(m);
   // Fixed position: x_p - Qxa Qa^-1 (a - b), covariance P_pp - Qxa Qa^-1 Qxa^T. With
   // Qa = C C^T and the rows of G = C^-1 [a - b, Qxa^T] this is x_p - G_q^T g_0 and
@@ -835,6 +863,75 @@ bool RtkStage::validate_fix(int m, const Eigen::Vector3d& lin_pos) {
   info_.fix_code_statistic = code_stat;
   info_.fix_code_threshold = n_code > 3 ? chi2_quantile(n_code - 3) : 0.0;
   return n_code <= 3 || code_stat <= info_.fix_code_threshold;
+}
+
+void RtkStage::update_code_variance(double dt_s) {
+  // Exponential forgetting: the sums are a window of about code_variance_time_constant_s.
+  // Long enough that a handful of redundant DDs per epoch add up to tens of degrees of freedom
+  // (one epoch's chi^2 / 4 exceeds 2 one time in eleven with a correct model), short enough
+  // that entering a canyon shows within the window.
+  const double tau = options_.code_variance_time_constant_s;
+  const double keep = tau > 0.0 ? std::exp(-std::max(dt_s, 0.0) / tau) : 0.0;
+  code_chi2_sum_ *= keep;
+  code_dof_sum_ *= keep;
+  // The SDs' model is evaluated at the linearisation point, so v below is the code DD's
+  // residual there. Every SD's code, also the ones the innovation gate will drop: those are the
+  // evidence that the model is optimistic (the gate judges them against the float, which may itself
+  // be off). The code-only DD least squares per (group, slot, band) block, against each block's
+  // highest satellite: with R = diag(s_i) + s_r 1 1^T, Sherman-Morrison gives the block's
+  // information N = A^T R^-1 A, u = A^T R^-1 v and v^T R^-1 v in O(rows) (as code_update), and
+  // chi^2_min = v^T R^-1 v - u^T N^-1 u is the chi^2 at the least-squares position.
+  const References refs = select_references(sd_);
+  Eigen::Matrix3d info = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d u = Eigen::Vector3d::Zero();
+  double chi2 = 0.0;
+  int n_dd = 0;
+  const int n_sd = static_cast<int>(sd_.size());
+  for (int ref = 0; ref < n_sd; ++ref) {
+    const SingleDifference& sr = sd_[ref];
+    if (sr.band < 0 || sr.band >= kMaxBands || refs.code[sr.group][sr.slot][sr.band] != ref)
+      continue;
+    if (!(sr.var_code_m2 > 0.0) || !std::isfinite(sr.var_code_m2)) continue;
+    Eigen::Matrix3d saa = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d sav = Eigen::Vector3d::Zero(), sa = Eigen::Vector3d::Zero();
+    double svv = 0.0, sv = 0.0, sw = 0.0;
+    int rows = 0;
+    for (int i = 0; i < n_sd; ++i) {
+      const SingleDifference& si = sd_[i];
+      if (i == ref || si.group != sr.group || si.slot != sr.slot || si.band != sr.band) continue;
+      if (!(si.var_code_m2 > 0.0) || !std::isfinite(si.var_code_m2)) continue;
+      const double v = (si.code_m - sr.code_m) - (si.model_m - sr.model_m);
+      if (!std::isfinite(v)) continue;
+      const double w = 1.0 / si.var_code_m2;
+      const Eigen::Vector3d a(sr.los[0] - si.los[0], sr.los[1] - si.los[1], sr.los[2] - si.los[2]);
+      saa.noalias() += (w * a) * a.transpose();
+      sav += (w * v) * a;
+      sa += w * a;
+      svv += w * v * v;
+      sv += w * v;
+      sw += w;
+      ++rows;
+    }
+    if (rows == 0) continue;
+    const double gamma = 1.0 / sr.var_code_m2 + sw;
+    info.noalias() += saa - sa * sa.transpose() / gamma;
+    u += sav - sa * (sv / gamma);
+    chi2 += svv - sv * sv / gamma;
+    n_dd += rows;
+  }
+  if (n_dd > 3) {
+    const Eigen::LDLT<Eigen::Matrix3d> ldlt(info);
+    const Eigen::Vector3d dd = ldlt.vectorD();
+    // Without three independent directions the least squares has no unique position, and no
+    // chi^2 of known degrees of freedom (a street's strip of sky can leave one unseen).
+    if (ldlt.info() == Eigen::Success && dd.minCoeff() > 1e-9 * dd.maxCoeff()) {
+      const double chi2_min = std::max(0.0, chi2 - u.dot(ldlt.solve(u)));
+      code_chi2_sum_ += chi2_min;
+      code_dof_sum_ += n_dd - 3;
+    }
+  }
+  info_.code_variance_dof = code_dof_sum_;
+  info_.code_variance_factor = code_dof_sum_ > 0.0 ? code_chi2_sum_ / code_dof_sum_ : 0.0;
 }
 
 bool RtkStage::resolve(const Eigen::Vector3d& lin_pos) {
@@ -1002,6 +1099,7 @@ void RtkStage::process(const EpochContext& ctx, PositionSolution* out) {
     single_fallback(out);
     return;
   }
+  update_code_variance(dt);
   // Slips on both receivers; a flagged signal restarts its SD ambiguity.
   rover_slips_.update(ctx.rover->t, rover_slip_in_, rover_flags_);
   base_slips_.update(ctx.base->t, base_slip_in_, base_flags_);

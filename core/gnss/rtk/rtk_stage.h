@@ -35,7 +35,16 @@
 //  - Wrong-fix protection: the fixed solution's DD phase residuals must pass a chi-square test
 //    (false alarm wrong_fix_false_alarm) on the phase covariance, and its DD code residuals the
 //    same test on the code covariance (NLOS carriers fit a wrong fix; their pseudoranges do
-//    not); a failed fix is output as float and never held.
+//    not); a failed fix is output as float and never held. Both tests are of this epoch and
+//    hold only as far as the code weight is right, and neither sees the failure of a deep
+//    canyon: undetected NLOS bias code and phase by nearly constant excess paths, the float
+//    (whose position at a standstill is the accumulated code) settles metres off with a
+//    decimetre covariance, and a fix next to it fits this epoch's code and phase. So the
+//    success-rate gate uses Qa scaled by the code's a-posteriori variance factor (chi^2 per
+//    degree of freedom of the code-only DD least squares over the last
+//    code_variance_time_constant_s, when > 1): the code's own residuals say how optimistic
+//    the model behind Qa is, and the product is nearly independent of the code sigma chosen
+//    (try_fix has the reasoning and the references).
 //  - Fix-and-hold (optional): a validated fix feeds the integer DDs back as tight pseudo-
 //    measurements.
 //  - NLOS (RTK-NE): satellites excluded by the configured mask or classified NLOS by the aiding
@@ -105,6 +114,12 @@ struct RtkOptions {
   double hold_sigma_cycles = 0.01;
   bool wrong_fix_check = true;
   double wrong_fix_false_alarm = 1e-4;
+  // Success rate with the code's own a-posteriori variance factor (see "Wrong-fix protection"
+  // above): Qa is scaled by max(1, sigma0^2), sigma0^2 = the code-only DD least-squares chi^2
+  // per degree of freedom, accumulated over the recent epochs with exponential forgetting of
+  // this time constant (0 = this epoch alone). Off: the success rate of the model's Qa.
+  bool ar_code_variance_factor = true;
+  double code_variance_time_constant_s = 30.0;
   double max_base_age_s = 30.0;
   // The filter restarts after a gap without an RTK epoch longer than this.
   double max_gap_s = 120.0;
@@ -148,6 +163,12 @@ struct RtkInfo {
   double fix_test_threshold = 0.0;
   double fix_code_statistic = 0.0;  // the code DDs at the fixed position (same test)
   double fix_code_threshold = 0.0;
+  // A-posteriori variance factor of the code DDs (chi^2 / dof of the code-only least squares,
+  // forgotten over code_variance_time_constant_s) and the degrees of freedom behind it; the
+  // success rate above is of Qa scaled by max(1, factor) when ar_code_variance_factor is on.
+  double code_variance_factor = 0.0;
+  double code_variance_dof = 0.0;
+  double model_success_rate = 0.0;  // the same AR attempt with the model's Qa
 };
 
 class RtkStage final : public EstimatorStage {
@@ -190,6 +211,9 @@ class RtkStage final : public EstimatorStage {
   bool resolve(const Eigen::Vector3d& lin_pos);
   bool try_fix(int n, const Eigen::Vector3d& lin_pos);
   bool validate_fix(int n, const Eigen::Vector3d& lin_pos);
+  // This epoch's code-only DD least squares over every SD (the filter's innovation gate
+  // notwithstanding) into the forgotten chi^2 and dof sums behind info_.code_variance_factor.
+  void update_code_variance(double dt_s);
   void hold(int n);
   void fill(const EpochContext& ctx, const PositionSolution& spp, bool fixed,
             PositionSolution* out);
@@ -267,6 +291,9 @@ class RtkStage final : public EstimatorStage {
   // (sat, slot) pairs of the last LAMBDA problem, to warm-start the next one on the same set.
   std::array<std::int64_t, kMaxAmbiguities> lambda_prev_key_{};
   int n_lambda_prev_ = 0;
+  // Exponentially forgotten sums of the code-only chi^2 and its degrees of freedom.
+  double code_chi2_sum_ = 0.0;
+  double code_dof_sum_ = 0.0;
   RtkInfo info_;
   PositionSolution spp_;
   mutable std::array<double, kMaxRows + 1> chi2_cache_{};
