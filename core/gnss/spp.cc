@@ -76,19 +76,6 @@ bool system_enabled(const SppOptions& o, Constellation c) {
   }
 }
 
-// The primary signal: L1 C/A-band for GPS/QZS/GAL/GLO, B1I (stored as band 2) for BDS; the first
-// such signal with a pseudorange. Null when none.
-const SignalObs* primary_signal(const SatObs& s) {
-  const int band = s.sat.sys == Constellation::kBeidou ? 2 : 1;
-  for (int i = 0; i < s.n_signals && i < kMaxSignalsPerSat; ++i) {
-    const SignalObs& sig = s.signals[i];
-    if (sig.band == band && std::isfinite(sig.pseudorange_m) && sig.pseudorange_m > 0.0) {
-      return &sig;
-    }
-  }
-  return nullptr;
-}
-
 double robust_factor(RobustLoss loss, double z, double k) {
   const double a = std::fabs(z);
   switch (loss) {
@@ -207,6 +194,17 @@ geo::AzEl az_el_enu(const Eigen::Vector3d& enu) {
 }
 
 }  // namespace
+
+const SignalObs* primary_signal(const SatObs& s) {
+  const int band = s.sat.sys == Constellation::kBeidou ? 2 : 1;
+  for (int i = 0; i < s.n_signals && i < kMaxSignalsPerSat; ++i) {
+    const SignalObs& sig = s.signals[i];
+    if (sig.band == band && std::isfinite(sig.pseudorange_m) && sig.pseudorange_m > 0.0) {
+      return &sig;
+    }
+  }
+  return nullptr;
+}
 
 std::string_view to_string(RobustLoss loss) {
   switch (loss) {

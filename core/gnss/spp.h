@@ -161,6 +161,10 @@ struct WlsDiagnostics {
   double flagged_fraction = 0.0;          // down-weighted or excluded among tested satellites
 };
 
+// The signal the WLS stage ranges with: L1 C/A-band for GPS/QZS/GAL/GLO, B1I (stored as band
+// 2) for BDS; the first such signal with a pseudorange. Null when none.
+const SignalObs* primary_signal(const SatObs& s);
+
 // The "wls" stage: one robust SPP fix (and Doppler velocity) per epoch. Construct with validated
 // options; process() allocates nothing after construction, provided the caller reuses `out`.
 class WlsStage final : public EstimatorStage {

@@ -6,6 +6,7 @@
 #include "core/geo/geodesy.h"
 #include "core/gnss/constants.h"
 #include "core/gnss/ephemeris.h"
+#include "core/gnss/spp.h"
 
 namespace canyon {
 
@@ -50,6 +51,7 @@ void NlosAidedWls::reset() {
   wls_.reset();
   pre_.reset();
   have_fix_ = false;
+  los_cn0_.reset();
   n_results_ = 0;
   weight_scale_.fill(1.0);
   correction_m_.fill(NAN);
@@ -116,6 +118,8 @@ void NlosAidedWls::process(const EpochContext& ctx, PositionSolution* out) {
     res.az_rad = ae.az_rad;
     res.el_rad = ae.el_rad;
     if (!(ae.el_rad > 0.0)) continue;
+    const SignalObs* sig = primary_signal(so);
+    res.cn0_dbhz = sig != nullptr ? sig->cn0_dbhz : 0.0;
     const RayResult ray = marcher_.march(antenna, enu_direction(ae.az_rad, ae.el_rad));
     queries_ += ray.queries;
     if (!ray.blocked) {
@@ -127,6 +131,14 @@ void NlosAidedWls::process(const EpochContext& ctx, PositionSolution* out) {
       res.cls = NlosClass::kNlos;
       continue;
     }
+    // Weaker than one reflection leaves a signal: no one-bounce delay to correct (los_cn0.h).
+    const double level_dbhz = los_cn0_.level_dbhz(so.sat.sys, ae.el_rad);
+    res.cn0_deficit_db = level_dbhz - res.cn0_dbhz;
+    if (options_.nlos.max_reflection_loss_db > 0.0 && res.cn0_dbhz > 0.0 &&
+        res.cn0_deficit_db > options_.nlos.max_reflection_loss_db) {
+      res.cls = NlosClass::kFnlos;
+      continue;
+    }
     const Reflection refl = reflector_.search(antenna, ae.az_rad, ae.el_rad);
     queries_ += refl.queries;
     if (refl.found && std::isfinite(refl.excess_m)) {
@@ -136,6 +148,12 @@ void NlosAidedWls::process(const EpochContext& ctx, PositionSolution* out) {
     } else {
       res.cls = NlosClass::kFnlos;
     }
+  }
+  // This epoch's LOS signals teach the level for the next epochs (causal: an epoch is never
+  // judged against itself).
+  for (std::size_t i = 0; i < n_results_; ++i) {
+    const NlosSatResult& r = results_[i];
+    if (r.cls == NlosClass::kLos) los_cn0_.add(r.sat.sys, r.el_rad, r.cn0_dbhz);
   }
   fill_nlos_aiding(options_.mode, options_.nlos.fnlos_weight_scale,
                    std::span<NlosSatResult>(results_.data(), n_results_), weight_scale_,

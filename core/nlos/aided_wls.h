@@ -11,6 +11,7 @@
 #include "core/estimator/stage.h"
 #include "core/gnss/spp.h"
 #include "core/nlos/detect.h"
+#include "core/nlos/los_cn0.h"
 #include "core/nlos/nlos_options.h"
 #include "core/nlos/occupancy.h"
 #include "core/nlos/reflect.h"
@@ -68,6 +69,7 @@ class NlosAidedWls final : public EstimatorStage {
   WlsStage pre_;  // an unaided fix for az/el when no recent fix exists
   RayMarcher marcher_;
   ReflectorSearch reflector_;
+  LosCn0Level los_cn0_;
   const OccupancyQuery* map_ = nullptr;
   Eigen::Matrix3d enu_from_lidar_ = Eigen::Matrix3d::Identity();
   bool have_fix_ = false;

@@ -7,7 +7,7 @@ namespace canyon {
 namespace {
 
 using N = NlosOptions;
-constexpr std::array<ParamSpec<NlosOptions>, 11> kNlosParams{{
+constexpr std::array<ParamSpec<NlosOptions>, 12> kNlosParams{{
     {"step_m", "m", 0.05, 10.0, &N::step_m, false,
      "Delta d_pix: spacing of the search points along a ray (<= 2 x search_radius_m)"},
     {"search_radius_m", "m", 0.05, 10.0, &N::search_radius_m, false,
@@ -24,6 +24,8 @@ constexpr std::array<ParamSpec<NlosOptions>, 11> kNlosParams{{
      "K_w: weight factor of NLOS signals without a reflector (FNLOS)"},
     {"cnlos_weight_scale", "1", 0.0, 1.0, &N::cnlos_weight_scale, false,
      "weight factor of corrected NLOS signals (CNLOS) in cr-wls"},
+    {"max_reflection_loss_db", "dB", 0.0, 40.0, &N::max_reflection_loss_db, false,
+     "most one reflection takes from C/N0; weaker blocked signals are FNLOS (0 = off)"},
     {"antenna_x_m", "m", -10.0, 10.0, &N::antenna_x_m, false,
      "antenna phase centre minus LiDAR centre, LiDAR body x"},
     {"antenna_y_m", "m", -10.0, 10.0, &N::antenna_y_m, false,

@@ -48,6 +48,17 @@ struct NlosOptions {
   double fnlos_weight_scale = 0.1;
   // Weight factor of a corrected NLOS signal (CNLOS) in cr-wls. The seed weighs it as LOS (1).
   double cnlos_weight_scale = 1.0;
+  // Most a single specular reflection takes from a signal's C/N0 (the facade's Fresnel loss
+  // plus the RHCP antenna's rejection of the reversed polarisation). A blocked signal weaker
+  // than the learned LOS level at its elevation (LosCn0Level) by more than this came by a longer
+  // route (two facades, a roof edge, foliage) than the one bounce the reflector search models,
+  // so it is FNLOS without a search. 0 = off, the default: the loss is the antenna's and the
+  // facades', so set it from a characterisation. Measured: with the simulator's 7 dB per
+  // bounce, 10 dB takes canyon 1's CR-WLS from 6.53 to 6.13 m (0.74 -> 0.70 x WLS); on the real
+  // UrbanNav TST drive (u-blox patch antenna) the LiDAR-detected NLOS sit 6-15 dB (quartiles)
+  // below the learned level, so 10 dB also drops good corrections (7.09 -> 7.25 m) and 15 dB
+  // changes nothing (7.11 m).
+  double max_reflection_loss_db = 0.0;
   // GNSS antenna phase centre relative to the LiDAR centre in the LiDAR body frame (rotated to
   // ENU with the map pose). The seed starts the search at the LiDAR centre (all zero); a
   // roof-mounted antenna 0.3 m beside the LiDAR is a typical offset.

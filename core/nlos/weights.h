@@ -57,8 +57,12 @@ struct NlosSatResult {
   double blocked_m = NAN;         // distance along the direct ray to the first blocked search point
   double delay_m = NAN;           // excess path of the reflection (CNLOS), NaN otherwise
   double reflector_path_m = NAN;  // antenna -> reflection point
-  double weight_scale = 1.0;      // what went into SppAiding
-  double correction_m = NAN;      // what went into SppAiding
+  double cn0_dbhz = 0.0;          // of the ranging signal (0 unknown)
+  // Learned LOS level at this elevation minus cn0_dbhz (blocked signals in cr-wls; NaN while
+  // the level is unknown): above NlosOptions::max_reflection_loss_db the signal is FNLOS.
+  double cn0_deficit_db = NAN;
+  double weight_scale = 1.0;  // what went into SppAiding
+  double correction_m = NAN;  // what went into SppAiding
 };
 
 // Fills the SppAiding spans (kMaxSatIndex long, indexed by SatId::index()) for `mode` from the

@@ -191,6 +191,56 @@ class NlosWlsTest : public ::testing::Test {
     return e;
   }
 
+  // The satellites above 15 deg at the truth position in `map`'s street: blocked ones carry
+  // the exact one-bounce excess off the facade opposite (or that of a building 40 m behind the
+  // antenna when the map has no specular point), C/N0 30 + 18 sin(el) dB-Hz, 6 dB less when
+  // blocked.
+  std::vector<SimSat> street_sats(const StreetMap& map, const SppOptions& plain, int* n_blocked,
+                                  int* n_reflected, int* n_resolvable) const {
+    const Eigen::Matrix3d r_enu =
+        geo::ecef_to_enu_rotation(geo::ecef_to_llh(truth_).x(), geo::ecef_to_llh(truth_).y());
+    std::vector<SimSat> sats;
+    *n_blocked = *n_reflected = *n_resolvable = 0;
+    for (Constellation sys : {Constellation::kGps, Constellation::kBeidou}) {
+      for (int prn = 1; prn <= (sys == Constellation::kGps ? 32 : 37); ++prn) {
+        const SatId sat{sys, static_cast<std::uint8_t>(prn)};
+        const auto st = store_.compute(sat, t_.plus_s(-0.075));
+        if (!st || !st->healthy) continue;
+        const geo::AzEl ae = geo::azimuth_elevation(truth_, st->pos_m);
+        if (ae.el_rad < 15.0 * kDeg) continue;
+        SimSat s;
+        s.sat = sat;
+        s.el_rad = ae.el_rad;
+        s.az_rad = ae.az_rad;
+        const Eigen::Vector3d sat_enu = r_enu * (st->pos_m - truth_);
+        s.blocked = map.blocked(sat_enu.normalized());
+        s.cn0_dbhz = 30.0 + 18.0 * std::sin(ae.el_rad) - (s.blocked ? 6.0 : 0.0);
+        s.sigma_m = std::sqrt(pseudorange_variance_m2(plain.weighting, ae.el_rad, s.cn0_dbhz));
+        if (s.blocked) {
+          ++*n_blocked;
+          double clearance = 0.0, leave = 0.0;
+          const double ex = map.reflection_excess_m(sat_enu, &clearance, &leave);
+          if (std::isfinite(ex)) {
+            s.delay_m = ex;
+            s.reflected = true;
+            const NlosOptions defaults;
+            s.resolvable =
+                leave >= ReflectorSearch::kMinLeaveRate &&
+                clearance * std::cos(ae.el_rad) > defaults.search_radius_m + defaults.step_m;
+            *n_resolvable += s.resolvable;
+            ++*n_reflected;
+          } else {
+            // Received through a reflector outside the map (a building 40 m away behind the
+            // antenna): 2 D cos(el).
+            s.delay_m = 2.0 * 40.0 * std::cos(ae.el_rad);
+          }
+        }
+        sats.push_back(s);
+      }
+    }
+    return sats;
+  }
+
   EphemerisStore store_;
   Eigen::Vector3d truth_;
   GnssTime t_;
@@ -200,52 +250,13 @@ TEST_F(NlosWlsTest, CrWlsBeatsWlsWithInjectedNlosDelays) {
   // A street 20 m wide between 40 m buildings, running 20 deg east of north, antenna 1.8 m up.
   const double half_width = 10.0, top = 38.2, ground = -1.8;
   StreetMap map(half_width, top, ground, 0.2, 20 * kDeg);
-  const Eigen::Matrix3d r_enu =
-      geo::ecef_to_enu_rotation(geo::ecef_to_llh(truth_).x(), geo::ecef_to_llh(truth_).y());
   SppOptions plain;
   plain.robust_loss = RobustLoss::kNone;
   plain.fde = false;
   plain.motion_prior = false;
   plain.height_aiding = false;
-  std::vector<SimSat> sats;
   int n_blocked = 0, n_reflected = 0, n_resolvable = 0;
-  for (Constellation sys : {Constellation::kGps, Constellation::kBeidou}) {
-    for (int prn = 1; prn <= (sys == Constellation::kGps ? 32 : 37); ++prn) {
-      const SatId sat{sys, static_cast<std::uint8_t>(prn)};
-      const auto st = store_.compute(sat, t_.plus_s(-0.075));
-      if (!st || !st->healthy) continue;
-      const geo::AzEl ae = geo::azimuth_elevation(truth_, st->pos_m);
-      if (ae.el_rad < 15.0 * kDeg) continue;
-      SimSat s;
-      s.sat = sat;
-      s.el_rad = ae.el_rad;
-      s.az_rad = ae.az_rad;
-      const Eigen::Vector3d sat_enu = r_enu * (st->pos_m - truth_);
-      s.blocked = map.blocked(sat_enu.normalized());
-      s.cn0_dbhz = 30.0 + 18.0 * std::sin(ae.el_rad) - (s.blocked ? 6.0 : 0.0);
-      s.sigma_m = std::sqrt(pseudorange_variance_m2(plain.weighting, ae.el_rad, s.cn0_dbhz));
-      if (s.blocked) {
-        ++n_blocked;
-        double clearance = 0.0, leave = 0.0;
-        const double ex = map.reflection_excess_m(sat_enu, &clearance, &leave);
-        if (std::isfinite(ex)) {
-          s.delay_m = ex;
-          s.reflected = true;
-          const NlosOptions defaults;
-          s.resolvable =
-              leave >= ReflectorSearch::kMinLeaveRate &&
-              clearance * std::cos(ae.el_rad) > defaults.search_radius_m + defaults.step_m;
-          n_resolvable += s.resolvable;
-          ++n_reflected;
-        } else {
-          // Received through a reflector outside the map (a building 40 m away behind the
-          // antenna): 2 D cos(el).
-          s.delay_m = 2.0 * 40.0 * std::cos(ae.el_rad);
-        }
-      }
-      sats.push_back(s);
-    }
-  }
+  const std::vector<SimSat> sats = street_sats(map, plain, &n_blocked, &n_reflected, &n_resolvable);
   ASSERT_GE(sats.size(), 14u);
   ASSERT_GE(n_blocked, 4);
   ASSERT_GE(n_reflected, 3);
@@ -325,6 +336,81 @@ TEST_F(NlosWlsTest, CrWlsBeatsWlsWithInjectedNlosDelays) {
   // blocked, de-weighting them leaves too little geometry (the seed's WLS-NE finding, milder).
   EXPECT_LT(crwls, 0.75 * wls);
   EXPECT_LT(crwls, rwls);
+}
+
+// The single-reflection C/N0 test: over a stretch of epochs the stage learns the LOS level from
+// the satellites its map sees as LOS; then a blocked signal 6 dB below it (one bounce) keeps
+// its CNLOS correction, while one 16 dB below (two bounces' worth: the one-bounce delay is not
+// its delay) is FNLOS without a search, whatever reflector the map offers.
+TEST_F(NlosWlsTest, BlockedSignalsWeakerThanOneReflectionAreFnlos) {
+  StreetMap map(10.0, 38.2, -1.8, 0.2, 20 * kDeg);
+  SppOptions plain;
+  plain.robust_loss = RobustLoss::kNone;
+  plain.fde = false;
+  plain.motion_prior = false;
+  plain.height_aiding = false;
+  int n_blocked = 0, n_reflected = 0, n_resolvable = 0;
+  std::vector<SimSat> sats = street_sats(map, plain, &n_blocked, &n_reflected, &n_resolvable);
+  // Every other resolvable reflection arrives 16 dB down instead of 6.
+  std::vector<bool> weak(sats.size(), false);
+  int n_weak = 0;
+  for (std::size_t i = 0; i < sats.size(); ++i) {
+    if (!sats[i].resolvable || (n_weak++ % 2) != 0) continue;
+    weak[i] = true;
+    sats[i].cn0_dbhz -= 10.0;
+    sats[i].sigma_m =
+        std::sqrt(pseudorange_variance_m2(plain.weighting, sats[i].el_rad, sats[i].cn0_dbhz));
+  }
+  NlosStageOptions o;
+  o.mode = NlosMode::kCrWls;
+  o.spp = plain;
+  o.nlos.max_reflection_loss_db = 10.0;
+  NlosAidedWls stage(o);
+  stage.set_map(&map, Eigen::Matrix3d::Identity());
+  // The default (0: off) keeps every correction the map offers.
+  NlosStageOptions o_off = o;
+  o_off.nlos.max_reflection_loss_db = NlosOptions{}.max_reflection_loss_db;
+  ASSERT_EQ(o_off.nlos.max_reflection_loss_db, 0.0);
+  NlosAidedWls off(o_off);
+  off.set_map(&map, Eigen::Matrix3d::Identity());
+  PositionSolution sol_off;
+  std::mt19937_64 rng(11);
+  EpochContext ctx;
+  ctx.ephemerides = &store_;
+  PositionSolution sol;
+  int checked_weak = 0, checked_strong = 0;
+  for (int k = 0; k < 2 * LosCn0Level::kMinSamples; ++k) {
+    const ObsEpoch e = epoch(sats, 30.0, &rng);
+    ctx.rover = &e;
+    stage.process(ctx, &sol);
+    off.process(ctx, &sol_off);
+    ASSERT_EQ(stage.sats().size(), sats.size());
+    for (std::size_t i = 0; i < sats.size(); ++i) {
+      const NlosSatResult& r = stage.sats()[i];
+      if (!sats[i].resolvable) continue;
+      EXPECT_EQ(off.sats()[i].cls, NlosClass::kCnlos) << off.sats()[i].sat.to_string();
+      if (k == 0) {
+        // Nothing learned yet: no level, the seed's CR-WLS.
+        EXPECT_TRUE(std::isnan(r.cn0_deficit_db));
+        EXPECT_EQ(r.cls, NlosClass::kCnlos) << r.sat.to_string();
+        continue;
+      }
+      if (k < LosCn0Level::kMinSamples || !std::isfinite(r.cn0_deficit_db)) continue;
+      if (weak[i]) {
+        ++checked_weak;
+        EXPECT_GT(r.cn0_deficit_db, 10.0) << r.sat.to_string();
+        EXPECT_EQ(r.cls, NlosClass::kFnlos) << r.sat.to_string();
+      } else {
+        ++checked_strong;
+        EXPECT_LT(r.cn0_deficit_db, 10.0) << r.sat.to_string();
+        EXPECT_EQ(r.cls, NlosClass::kCnlos) << r.sat.to_string();
+      }
+    }
+  }
+  std::printf("%d resolvable reflections (%d made weak): checked %d weak, %d strong epochs\n",
+              n_resolvable, (n_weak + 1) / 2, checked_weak, checked_strong);
+  EXPECT_GT(checked_weak, 0);
+  EXPECT_GT(checked_strong, 0);
 }
 
 TEST_F(NlosWlsTest, WithoutMapItIsPlainWlsAndClassifiesNothing) {

@@ -265,6 +265,16 @@ std::vector<SatLogColumn> SeedaSolver::sat_log_columns() const {
                     std::snprintf(buf, sizeof(buf), "%.3f", r->delay_m);
                     return std::string(buf);
                   }});
+  // Blocked signals in cr-wls: how far below the learned LOS C/N0 level (FNLOS without a
+  // reflector search beyond NlosOptions::max_reflection_loss_db).
+  cols.push_back(
+      {"cn0_deficit_db", [find](GnssTime, const PositionSolution&, const SatReport& sat) {
+         const NlosSatResult* r = find(sat);
+         if (r == nullptr || !std::isfinite(r->cn0_deficit_db)) return std::string();
+         char buf[32];
+         std::snprintf(buf, sizeof(buf), "%.1f", r->cn0_deficit_db);
+         return std::string(buf);
+       }});
   return cols;
 }
 

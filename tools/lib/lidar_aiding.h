@@ -115,8 +115,9 @@ class SeedaSolver {
   // Scans up to the epoch, then the stage. Read errors end the run (returned).
   Result<bool> process(const EpochContext& ctx, PositionSolution* out);
 
-  // The default sat-log columns plus class,delay_m (class of this epoch's satellite, delay in
-  // metres for CNLOS, empty otherwise).
+  // The default sat-log columns plus class,delay_m,cn0_deficit_db (class of this epoch's
+  // satellite; delay in metres for CNLOS, empty otherwise; for blocked satellites in cr-wls the
+  // learned LOS C/N0 level minus theirs, empty while unknown).
   std::vector<SatLogColumn> sat_log_columns() const;
   // Scans, ICP share, ms per scan (mean, max), ms per epoch (stage only, and with scans).
   std::string summary() const;
