@@ -121,6 +121,17 @@ class StreetMap final : public OccupancyQuery {
   Eigen::Vector3d along_, across_;
 };
 
+// The WLS of the comparison: no robust loss, FDE, motion or height prior, so every difference
+// between the modes is the aiding's.
+SppOptions plain_spp() {
+  SppOptions o;
+  o.robust_loss = RobustLoss::kNone;
+  o.fde = false;
+  o.motion_prior = false;
+  o.height_aiding = false;
+  return o;
+}
+
 struct SimSat {
   SatId sat;
   double el_rad = 0.0, az_rad = 0.0, cn0_dbhz = 0.0, sigma_m = 0.0;
@@ -250,11 +261,7 @@ TEST_F(NlosWlsTest, CrWlsBeatsWlsWithInjectedNlosDelays) {
   // A street 20 m wide between 40 m buildings, running 20 deg east of north, antenna 1.8 m up.
   const double half_width = 10.0, top = 38.2, ground = -1.8;
   StreetMap map(half_width, top, ground, 0.2, 20 * kDeg);
-  SppOptions plain;
-  plain.robust_loss = RobustLoss::kNone;
-  plain.fde = false;
-  plain.motion_prior = false;
-  plain.height_aiding = false;
+  const SppOptions plain = plain_spp();
   int n_blocked = 0, n_reflected = 0, n_resolvable = 0;
   const std::vector<SimSat> sats = street_sats(map, plain, &n_blocked, &n_reflected, &n_resolvable);
   ASSERT_GE(sats.size(), 14u);
@@ -344,11 +351,7 @@ TEST_F(NlosWlsTest, CrWlsBeatsWlsWithInjectedNlosDelays) {
 // its delay) is FNLOS without a search, whatever reflector the map offers.
 TEST_F(NlosWlsTest, BlockedSignalsWeakerThanOneReflectionAreFnlos) {
   StreetMap map(10.0, 38.2, -1.8, 0.2, 20 * kDeg);
-  SppOptions plain;
-  plain.robust_loss = RobustLoss::kNone;
-  plain.fde = false;
-  plain.motion_prior = false;
-  plain.height_aiding = false;
+  const SppOptions plain = plain_spp();
   int n_blocked = 0, n_reflected = 0, n_resolvable = 0;
   std::vector<SimSat> sats = street_sats(map, plain, &n_blocked, &n_reflected, &n_resolvable);
   // Every other resolvable reflection arrives 16 dB down instead of 6.
