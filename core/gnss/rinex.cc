@@ -67,7 +67,7 @@ struct RinexObsLayout {
     std::vector<Column> columns;
     std::vector<std::array<char, 3>> slot_codes;  // sorted by band, then header order
     // RINEX 2: per band, the slots an L/D/S column may join, most preferred first.
-    std::array<std::vector<std::int8_t>, 10> band_candidates;
+    std::array<std::vector<std::uint8_t>, 10> band_candidates;  // slot indices
   };
   struct Scale {
     int system = 0;
@@ -207,11 +207,11 @@ void build_v2_system(Layout* layout, int sys, std::vector<std::string>* names) {
   }
   sort_slots_by_band(&s);
   for (int band = 1; band <= 9; ++band) {
-    std::vector<std::int8_t>& cand = s.band_candidates[band];
+    std::vector<std::uint8_t>& cand = s.band_candidates[band];
     for (std::size_t j = 0; j < s.slot_codes.size(); ++j) {
-      if (s.slot_codes[j][0] == '0' + band) cand.push_back(static_cast<std::int8_t>(j));
+      if (s.slot_codes[j][0] == '0' + band) cand.push_back(static_cast<std::uint8_t>(j));
     }
-    std::stable_sort(cand.begin(), cand.end(), [&](std::int8_t a, std::int8_t b) {
+    std::stable_sort(cand.begin(), cand.end(), [&](std::uint8_t a, std::uint8_t b) {
       return v2_preference(band, s.slot_codes[a][1]) < v2_preference(band, s.slot_codes[b][1]);
     });
   }
@@ -609,9 +609,9 @@ SatDecode decode_sat(const Layout::System& sys, SatId id, const std::string_view
       if (st == Field::kBlank && (c.kind != Kind::kPhase || lli == 0)) continue;
       int slot = c.slot;
       if (slot < 0) {
-        const std::vector<std::int8_t>& cand = sys.band_candidates[c.band];
+        const std::vector<std::uint8_t>& cand = sys.band_candidates[c.band];
         slot = cand.front();
-        for (std::int8_t k : cand) {
+        for (const std::uint8_t k : cand) {
           if (used[static_cast<std::size_t>(k)] &&
               !std::isnan(buffer[static_cast<std::size_t>(k)].signal.pseudorange_m)) {
             slot = k;

@@ -70,7 +70,7 @@ Result<RinexObsFile> parse_rinex_obs(std::string_view text, std::string file_nam
 
 // Navigation files: RINEX 2 GPS (.n), GLONASS (.g), Galileo (.e/.l), BDS (.b/.f), QZSS (.q),
 // RINEX 3 mixed or per-system. A meteorological file is an Error saying so.
-Result<NavData> parse_rinex_nav(std::string_view text, std::string file_name);
+Result<NavData> parse_rinex_nav(std::string_view text, const std::string& file_name);
 
 // Appends `from` into `into` (header iono/leap seconds fill in when missing).
 void merge_nav(NavData* into, const NavData& from);

@@ -437,7 +437,7 @@ Result<NavData> NavParser::run() {
 
 }  // namespace
 
-Result<NavData> parse_rinex_nav(std::string_view text, std::string file_name) {
+Result<NavData> parse_rinex_nav(std::string_view text, const std::string& file_name) {
   NavParser parser(text, file_name);
   return parser.run();
 }

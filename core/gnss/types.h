@@ -22,8 +22,9 @@ struct SatId {
   Constellation sys = Constellation::kGps;
   std::uint8_t prn = 0;  // RINEX 3 number (QZSS 1-10 not 193-202; SBAS 20-58 = PRN - 100)
 
-  std::string to_string() const;  // "G05", "C14"
+  std::string to_string() const;                          // "G05", "C14"
   static std::optional<SatId> parse(std::string_view s);  // "G05", "G 5", "C14"; RINEX 2 " 5" = GPS
+  // NOLINTNEXTLINE(modernize-use-nullptr): clang-tidy 14 misreads the defaulted <=>
   friend constexpr auto operator<=>(SatId, SatId) = default;
   // Dense index for per-satellite arrays: [0, kMaxSatIndex).
   int index() const;
@@ -34,12 +35,12 @@ inline constexpr int kMaxSatIndex = 7 * kMaxPrnPerSystem;
 // One signal of one satellite in one epoch. A field that the file/stream does not have is NaN
 // (pseudorange/phase/doppler) or 0 (cn0 unknown).
 struct SignalObs {
-  std::array<char, 3> code{};  // RINEX 3 observation code without the type letter: "1C", "2I"
-  double pseudorange_m = 0.0;  // NaN when absent
+  std::array<char, 3> code{};   // RINEX 3 observation code without the type letter: "1C", "2I"
+  double pseudorange_m = 0.0;   // NaN when absent
   double carrier_cycles = 0.0;  // NaN when absent
-  double doppler_hz = 0.0;  // NaN when absent
-  double cn0_dbhz = 0.0;  // 0 when absent
-  std::uint8_t lli = 0;  // loss-of-lock indicator bits (RINEX): 1 = slip, 2 = half-cycle ambiguity
+  double doppler_hz = 0.0;      // NaN when absent
+  double cn0_dbhz = 0.0;        // 0 when absent
+  std::uint8_t lli = 0;   // loss-of-lock indicator bits (RINEX): 1 = slip, 2 = half-cycle ambiguity
   std::uint8_t band = 0;  // frequency band digit from the code: 1, 2, 5, 6, 7, 8
   std::string_view code_view() const { return {code.data(), code[1] ? 2u : (code[0] ? 1u : 0u)}; }
 };
@@ -69,9 +70,9 @@ struct KlobucharParams {
 // Keplerian broadcast ephemeris for GPS, QZSS, Galileo and BeiDou (RINEX field names).
 struct KeplerEphemeris {
   SatId sat;
-  GnssTime toc;  // clock reference time, GPST
-  GnssTime toe;  // ephemeris reference time, GPST
-  int week = 0;  // GPS week of toe (BDT week converted)
+  GnssTime toc;        // clock reference time, GPST
+  GnssTime toe;        // ephemeris reference time, GPST
+  int week = 0;        // GPS week of toe (BDT week converted)
   double toe_s = 0.0;  // toe seconds of week in the system's own scale (BDT for BeiDou)
   double af0_s = 0.0, af1 = 0.0, af2_per_s = 0.0;
   double iode = 0.0;  // IODE (GPS/QZS), IODnav (GAL), AODE (BDS)
@@ -80,23 +81,24 @@ struct KeplerEphemeris {
   double cic_rad = 0.0, omega0_rad = 0.0, cis_rad = 0.0;
   double i0_rad = 0.0, crc_m = 0.0, omega_rad = 0.0, omega_dot_rad_s = 0.0;
   double idot_rad_s = 0.0;
-  double codes_on_l2 = 0.0;  // GAL: data sources bits
-  double sv_accuracy_m = 0.0;  // URA (GPS), SISA (GAL)
-  double health = 0.0;  // SV health (GPS bits, GAL bits, BDS SatH1)
+  double codes_on_l2 = 0.0;       // GAL: data sources bits
+  double sv_accuracy_m = 0.0;     // URA (GPS), SISA (GAL)
+  double health = 0.0;            // SV health (GPS bits, GAL bits, BDS SatH1)
   std::array<double, 2> tgd_s{};  // GPS TGD; GAL BGD E5a/E1, E5b/E1; BDS TGD1 B1/B3, TGD2 B2/B3
-  double iodc = 0.0;  // IODC (GPS/QZS), AODC (BDS)
+  double iodc = 0.0;              // IODC (GPS/QZS), AODC (BDS)
   double fit_interval_h = 0.0;
 };
 
 // GLONASS broadcast ephemeris (PZ-90 state at toe in km-free SI units).
 struct GlonassEphemeris {
   SatId sat;
-  GnssTime toe;  // GPST
+  GnssTime toe;        // GPST
   double tof_s = 0.0;  // message frame time (tk), seconds of UTC(SU) day (informational)
   std::array<double, 3> pos_m{};
   std::array<double, 3> vel_m_s{};
   std::array<double, 3> acc_m_s2{};  // lunisolar acceleration
-  double tau_n_s = 0.0;  // -TauN as RINEX gives it: SV clock bias (sec), i.e. clock = -TauN + GammaN dt
+  double tau_n_s =
+      0.0;  // -TauN as RINEX gives it: SV clock bias (sec), i.e. clock = -TauN + GammaN dt
   double gamma_n = 0.0;  // relative frequency bias
   int freq_channel = 0;  // k, -7..+6
   int health = 0;

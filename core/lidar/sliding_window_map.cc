@@ -104,7 +104,8 @@ inline bool ray_slab(const float* lo, const float* hi, double grow, const Eigen:
 // stopped count is reported as stop_after. True once *count reaches stop_after.
 constexpr std::array<std::uint8_t, 256> make_popcount8() {
   std::array<std::uint8_t, 256> t{};
-  for (int i = 0; i < 256; ++i) t[i] = static_cast<std::uint8_t>(std::popcount(unsigned(i)));
+  for (int i = 0; i < 256; ++i)
+    t[i] = static_cast<std::uint8_t>(std::popcount(static_cast<unsigned>(i)));
   return t;
 }
 constexpr auto kPopcount8 = make_popcount8();  // x86-64 baseline has no popcnt instruction

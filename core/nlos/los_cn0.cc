@@ -2,6 +2,7 @@
 #include "core/nlos/los_cn0.h"
 
 #include <algorithm>
+#include <cmath>
 #include <numbers>
 
 namespace canyon {
@@ -30,7 +31,7 @@ double LosCn0Level::level_dbhz(Constellation sys, double el_rad) const {
   if (i < 0) return NAN;
   const Bin& b = bins_[s][static_cast<std::size_t>(i)];
   std::array<double, kWindow> v = b.cn0_dbhz;
-  const int k = static_cast<int>(kQuantile * (b.n - 1) + 0.5);
+  const auto k = static_cast<int>(std::lround(kQuantile * (b.n - 1)));
   std::nth_element(v.begin(), v.begin() + k, v.begin() + b.n);
   return v[static_cast<std::size_t>(k)];
 }

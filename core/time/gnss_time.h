@@ -39,6 +39,7 @@ struct GnssTime {
   }
   int week() const;
   double tow_s() const;
+  // NOLINTNEXTLINE(modernize-use-nullptr): clang-tidy 14 misreads the defaulted <=>
   friend constexpr auto operator<=>(GnssTime, GnssTime) = default;
 };
 

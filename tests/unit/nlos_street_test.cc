@@ -119,7 +119,11 @@ TEST(NlosOptions, DefaultsValidAndTableMatches) {
   NlosOptions o;
   std::string err;
   EXPECT_TRUE(o.is_valid(&err)) << err;
-  EXPECT_EQ(nlos_params().size(), 11u);
+  EXPECT_EQ(nlos_params().size(), 12u);
+  o.max_reflection_loss_db = 41.0;
+  EXPECT_FALSE(o.is_valid(&err));
+  EXPECT_EQ(err, "max_reflection_loss_db: 41 outside [0, 40] dB");
+  o = NlosOptions{};
   const auto* spec = find_param(nlos_params(), "neighbour_threshold");
   ASSERT_NE(spec, nullptr);
   EXPECT_TRUE(spec->integer);

@@ -470,10 +470,11 @@ bool RtkStage::update(const PositionSolution& spp, const Eigen::Vector3d& lin_po
         form_double_differences(sd_, refs_, std::span<DoubleDifference>(dd_.data(), kMaxRows - 3));
   }
   for (int a = 0; a < rows; ++a) {
-    if (dd_[rows_[a].dd].phase)
+    if (dd_[rows_[a].dd].phase) {
       ++info_.n_phase_dd;
-    else
+    } else {
       ++info_.n_code_dd;
+    }
   }
   if (rows == 0) return false;
   // The Doppler velocity is gated as a whole (Mahalanobis distance of its innovation <=
@@ -608,7 +609,7 @@ bool RtkStage::code_update(int a0, int a1, int n) {
   }
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(info);
   if (eig.info() != Eigen::Success) return false;
-  const Eigen::Vector3d lambda = eig.eigenvalues();
+  const Eigen::Vector3d& lambda = eig.eigenvalues();
   const Eigen::Matrix3d& vecs = eig.eigenvectors();
   if (!(lambda(2) > 0.0)) return true;  // no code information (cannot happen with rows)
   double* rp = prow_.data();
