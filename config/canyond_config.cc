@@ -239,8 +239,9 @@ std::string describe_value(const YAML::Node& node) {
 // finish() can reject every key nobody asked for and list the allowed ones.
 class Section {
  public:
-  Section(Reader* reader, YAML::Node node, std::string path)
-      : reader_(reader), node_(std::move(node)), path_(std::move(path)) {
+  // YAML::Node has no move constructor: a copy is a handle to the same tree.
+  Section(Reader* reader, const YAML::Node& node, std::string path)
+      : reader_(reader), node_(node), path_(std::move(path)) {
     if (!node_.IsDefined() || node_.IsNull()) return;
     if (!node_.IsMap()) {
       reader_->fail(node_, path_, "expected a mapping, got " + describe_value(node_));
@@ -391,8 +392,8 @@ void require(Reader* r, Section& s, bool enabled, std::string_view key, const st
   }
 }
 
-void read_ubx(Reader* r, YAML::Node n, UbxSourceOptions* o) {
-  Section s(r, std::move(n), "sources.ubx");
+void read_ubx(Reader* r, const YAML::Node& n, UbxSourceOptions* o) {
+  Section s(r, n, "sources.ubx");
   s.boolean("enabled", &o->enabled);
   s.enumeration("kind", kSerialOrFile, &o->kind);
   s.string("device", &o->device);
@@ -404,8 +405,8 @@ void read_ubx(Reader* r, YAML::Node n, UbxSourceOptions* o) {
   require(r, s, o->enabled && o->kind == SourceKind::kFile, "path", o->path, "when kind is file");
 }
 
-void read_rtcm3(Reader* r, YAML::Node n, Rtcm3SourceOptions* o) {
-  Section s(r, std::move(n), "sources.rtcm3");
+void read_rtcm3(Reader* r, const YAML::Node& n, Rtcm3SourceOptions* o) {
+  Section s(r, n, "sources.rtcm3");
   s.boolean("enabled", &o->enabled);
   s.enumeration("kind", kNtripOrSerial, &o->kind);
   s.string("host", &o->host);
@@ -422,8 +423,8 @@ void read_rtcm3(Reader* r, YAML::Node n, Rtcm3SourceOptions* o) {
           "when kind is serial");
 }
 
-void read_velodyne(Reader* r, YAML::Node n, VelodyneSourceOptions* o) {
-  Section s(r, std::move(n), "sources.velodyne");
+void read_velodyne(Reader* r, const YAML::Node& n, VelodyneSourceOptions* o) {
+  Section s(r, n, "sources.velodyne");
   s.boolean("enabled", &o->enabled);
   s.enumeration("kind", kUdpOrPcap, &o->kind);
   s.string_choice("model", kVelodyneModels, &o->model);
@@ -439,8 +440,8 @@ void read_velodyne(Reader* r, YAML::Node n, VelodyneSourceOptions* o) {
   }
 }
 
-void read_xsens(Reader* r, YAML::Node n, XsensSourceOptions* o) {
-  Section s(r, std::move(n), "sources.xsens");
+void read_xsens(Reader* r, const YAML::Node& n, XsensSourceOptions* o) {
+  Section s(r, n, "sources.xsens");
   s.boolean("enabled", &o->enabled);
   s.enumeration("kind", kSerialOrFile, &o->kind);
   s.string("device", &o->device);
@@ -480,8 +481,9 @@ void read_cameras(Reader* r, const YAML::Node& n, std::vector<CameraSourceOption
   }
 }
 
-void read_estimator(Reader* r, YAML::Node n, const SourcesOptions& src, EstimatorOptions* o) {
-  Section s(r, std::move(n), "estimator");
+void read_estimator(Reader* r, const YAML::Node& n, const SourcesOptions& src,
+                    EstimatorOptions* o) {
+  Section s(r, n, "estimator");
   s.enumeration("mode", kModes, &o->mode);
   s.string("systems", &o->systems);
   s.string("seeda_config", &o->seeda_config);
@@ -512,8 +514,8 @@ void read_estimator(Reader* r, YAML::Node n, const SourcesOptions& src, Estimato
   }
 }
 
-void read_dds(Reader* r, YAML::Node n, DdsOutputOptions* o) {
-  Section s(r, std::move(n), "outputs.dds");
+void read_dds(Reader* r, const YAML::Node& n, DdsOutputOptions* o) {
+  Section s(r, n, "outputs.dds");
   s.boolean("enabled", &o->enabled);
   s.string("config_path", &o->config_path);
   s.boolean("satellite_status", &o->satellite_status);
@@ -521,8 +523,8 @@ void read_dds(Reader* r, YAML::Node n, DdsOutputOptions* o) {
   s.finish();
 }
 
-void read_can(Reader* r, YAML::Node n, CanOutputOptions* o) {
-  Section s(r, std::move(n), "outputs.can");
+void read_can(Reader* r, const YAML::Node& n, CanOutputOptions* o) {
+  Section s(r, n, "outputs.can");
   s.boolean("enabled", &o->enabled);
   s.string("bus", &o->bus);
   s.boolean("fd", &o->fd);
@@ -558,8 +560,8 @@ void read_can(Reader* r, YAML::Node n, CanOutputOptions* o) {
   }
 }
 
-void read_json(Reader* r, YAML::Node n, JsonOutputOptions* o) {
-  Section s(r, std::move(n), "outputs.json");
+void read_json(Reader* r, const YAML::Node& n, JsonOutputOptions* o) {
+  Section s(r, n, "outputs.json");
   s.boolean("enabled", &o->enabled);
   s.string("path", &o->path);
   s.boolean("wall_times", &o->wall_times);
@@ -583,8 +585,8 @@ bool valid_nmea_target(const std::string& t) {
   return res.ec == std::errc() && res.ptr == port.data() + port.size() && p >= 1 && p <= 65535;
 }
 
-void read_nmea(Reader* r, YAML::Node n, NmeaOutputOptions* o) {
-  Section s(r, std::move(n), "outputs.nmea");
+void read_nmea(Reader* r, const YAML::Node& n, NmeaOutputOptions* o) {
+  Section s(r, n, "outputs.nmea");
   s.boolean("enabled", &o->enabled);
   s.string("target", &o->target);
   s.numbers(nmea_output_params(), o);
@@ -597,8 +599,8 @@ void read_nmea(Reader* r, YAML::Node n, NmeaOutputOptions* o) {
   }
 }
 
-void read_thread(Reader* r, YAML::Node n, const std::string& path, ThreadOptions* o) {
-  Section s(r, std::move(n), path);
+void read_thread(Reader* r, const YAML::Node& n, const std::string& path, ThreadOptions* o) {
+  Section s(r, n, path);
   s.enumeration("policy", kPolicies, &o->policy);
   s.numbers(thread_params(), o);
   s.finish();
@@ -612,8 +614,8 @@ void read_thread(Reader* r, YAML::Node n, const std::string& path, ThreadOptions
   }
 }
 
-void read_threads(Reader* r, YAML::Node n, ThreadsOptions* o) {
-  Section s(r, std::move(n), "threads");
+void read_threads(Reader* r, const YAML::Node& n, ThreadsOptions* o) {
+  Section s(r, n, "threads");
   const std::array<std::pair<std::string_view, ThreadOptions*>, 8> threads{{
       {"ubx", &o->ubx},
       {"rtcm3", &o->rtcm3},

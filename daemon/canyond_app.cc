@@ -455,7 +455,7 @@ std::string Canyond::report() const {
                     "map, %llu on the next rung)\n",
                     static_cast<unsigned long long>(w.scans_processed), w.scan_p50_ms,
                     w.scan_p99_ms, w.scan_max_ms,
-                    static_cast<unsigned long long>(w.scans_dropped + s.scans_dropped),
+                    static_cast<unsigned long long>(w.scans_dropped) + s.scans_dropped,
                     static_cast<unsigned long long>(w.late_map_epochs),
                     static_cast<unsigned long long>(w.late_map_old),
                     static_cast<unsigned long long>(w.late_map_fallback));

@@ -7,6 +7,7 @@
 #include <atomic>
 #include <cstdint>
 #include <cstdio>
+#include <exception>
 #include <memory>
 #include <string>
 
@@ -38,9 +39,7 @@ void install_handlers() {
   sigaction(SIGPIPE, &sa, nullptr);
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
+int run_canyond(int argc, char** argv) {
   CLI::App app{"canyond - positioning daemon for urban canyons"};
   std::string config_path;
   std::string check_config_path;
@@ -157,4 +156,20 @@ int main(int argc, char** argv) {
   const std::string report = daemon->report();
   std::fputs(report.c_str(), stderr);
   return 0;
+}
+
+}  // namespace
+
+// Start-up may throw (allocation, the logging back end); the running daemon does not. A throw
+// ends the process with a message and status 1 instead of std::terminate's abort, so systemd
+// logs the reason and applies Restart= instead of collecting a core dump.
+int main(int argc, char** argv) {
+  try {
+    return run_canyond(argc, argv);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "canyond: fatal: %s\n", e.what());
+  } catch (...) {
+    std::fprintf(stderr, "canyond: fatal: unknown exception\n");
+  }
+  return 1;
 }

@@ -35,8 +35,10 @@ fi
 mapfile -t files < <(printf '%s\n' "${files[@]}" | sort -u)
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
+# Findings in generated headers under the build folder (idlc's canyon_types.h) are not ours.
+generated="^$(cd "$build_dir" && pwd)/"
 printf '%s\n' "${files[@]}" | xargs -P "$(nproc)" -n 1 "$tidy" -p "$build_dir" --quiet 2>/dev/null \
-  | tee "$log" | grep -E 'warning:|error:' || true
-n=$(grep -cE 'warning:|error:' "$log" || true)
+  | grep -E 'warning:|error:' | grep -v "$generated" | sort -u | tee "$log" || true
+n=$(wc -l <"$log")
 echo "run-tidy: ${#files[@]} files, $n findings"
 [[ $n -eq 0 ]]

@@ -82,8 +82,12 @@ bool SourceChannel::acquire(SlotPool<PointCloud>* pool, std::uint32_t* slot) {
 bool SourceChannel::enqueue(Message&& m) {
   const std::int64_t rx = m.rx_mono_ns;
   // The moodycamel queue rounds its capacity up; the configured bound is enforced here.
+  // try_enqueue() checks for room before it constructs, so a failed attempt leaves m intact.
   for (;;) {
-    if (queue_.size_approx() < options_.queue_capacity && queue_.try_enqueue(std::move(m))) break;
+    if (queue_.size_approx() < options_.queue_capacity &&
+        queue_.try_enqueue(std::move(m))) {  // NOLINT(bugprone-use-after-move): see above
+      break;
+    }
     if (!backpressure_ || (stop_ != nullptr && stop_->load(std::memory_order_relaxed))) {
       counters_.drops_queue.fetch_add(1, std::memory_order_relaxed);
       return false;

@@ -60,7 +60,7 @@ std::string apply_thread_options(const ThreadOptions& options, const char* threa
 }
 
 Runtime::Runtime(RuntimeOptions options)
-    : options_(std::move(options)), clock_(options_.mode, options_.realtime_speed, &stop_) {}
+    : options_(options), clock_(options_.mode, options_.realtime_speed, &stop_) {}
 
 Runtime::~Runtime() {
   if (started_ && !joined_) {

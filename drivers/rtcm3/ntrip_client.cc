@@ -170,7 +170,7 @@ void NtripClient::schedule_retry() {
   backoff_ms_ = std::min(backoff_ms_ * 2, opt_.max_backoff_ms);
 }
 
-void NtripClient::drop_connection(std::string why) {
+void NtripClient::drop_connection(const std::string& why) {
   close();
   last_error_ = describe() + ": " + why;
   schedule_retry();
@@ -208,7 +208,7 @@ Result<bool> NtripClient::connect_once() {
   ++attempts_;
   const std::string where = describe();
   const std::string invalid = opt_.validate();
-  auto fail = [this, &where](std::string why) -> Result<bool> {
+  auto fail = [this, &where](const std::string& why) -> Result<bool> {
     close();
     last_error_ = where + ": " + why;
     schedule_retry();

@@ -67,7 +67,7 @@ class NtripClient : public ByteSource {
  private:
   Result<bool> connect_once();
   Result<bool> read_response(std::int64_t deadline_ns);
-  void drop_connection(std::string why);
+  void drop_connection(const std::string& why);
   void schedule_retry();
   bool send_all(std::string_view data);
   void maybe_send_gga(std::int64_t now_ns);
