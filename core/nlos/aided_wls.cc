@@ -6,7 +6,6 @@
 #include "core/geo/geodesy.h"
 #include "core/gnss/constants.h"
 #include "core/gnss/ephemeris.h"
-#include "core/gnss/spp.h"
 
 namespace canyon {
 

@@ -10,8 +10,8 @@
 #include <map>
 #include <tuple>
 
-#include "core/geo/geodesy.h"
 #include "drivers/io/file_reader.h"
+#include "tools/sim/gnss_sim.h"
 #include "tools/sim/hdl32e_encoder.h"
 
 namespace canyon {
@@ -284,11 +284,11 @@ ReachDecision decide_reach(const ReachRay& ray, double antenna_z_m, const ReachO
 }
 
 std::vector<ScenePoint> truth_in_scene(const Truth& truth, const sim::Scenario& sc) {
-  const Eigen::Vector3d origin =
-      geo::llh_to_ecef(Eigen::Vector3d(sc.lat0_rad, sc.lon0_rad, sc.h0_m));
+  // The simulator's own scene frame, so the truth lands where the scene was built.
+  const sim::SceneFrame frame(sc);
   std::vector<ScenePoint> out;
   out.reserve(truth.epochs.size());
-  for (const TruthEpoch& e : truth.epochs) out.push_back({e.t, geo::ecef_to_enu(e.ecef_m, origin)});
+  for (const TruthEpoch& e : truth.epochs) out.push_back({e.t, frame.to_enu(e.ecef_m)});
   return out;
 }
 

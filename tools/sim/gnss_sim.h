@@ -72,6 +72,9 @@ struct SceneFrame {
   Eigen::Vector3d to_ecef(const Eigen::Vector3d& enu_m) const {
     return origin_ecef_m + ecef_to_enu.transpose() * enu_m;
   }
+  Eigen::Vector3d to_enu(const Eigen::Vector3d& ecef_m) const {
+    return ecef_to_enu * (ecef_m - origin_ecef_m);
+  }
 };
 
 // Pure pieces of the receiver model (exposed for tests).
