@@ -64,3 +64,8 @@ endif()
 if(TARGET daemon_faults_test AND TARGET canyon_pty_serialport_shim)
   add_dependencies(daemon_faults_test canyond canyon_pty_serialport_shim)
 endif()
+
+# Every command the README shows is built and answers --help (tests/support/readme_commands_test.sh).
+add_test(NAME readme_commands
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/support/readme_commands_test.sh
+                 ${PROJECT_SOURCE_DIR}/README.md ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})

@@ -18,6 +18,8 @@ target_link_libraries(canyon PRIVATE canyon_tools_lib canyon_sim canyon_daemon C
 target_link_options(canyon PRIVATE LINKER:--as-needed)
 add_executable(canyon-listen canyon/listen_main.cc canyon/listen_cmd.cc)
 target_link_libraries(canyon-listen PRIVATE canyon_daemon canyon_tools_lib CLI11::CLI11)
+# `canyon listen` execs canyon-listen: building canyon builds it too.
+add_dependencies(canyon canyon-listen)
 install(TARGETS canyon canyon-listen RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
 if(CANYON_BUILD_BENCH)

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The main job: install dependencies, build canyon and canyond, simulate urban canyon 1 (works from
+# The main job: install dependencies, build canyon, canyon-listen and canyond, simulate urban canyon 1 (works from
 # a fresh clone: the bundled MIT navigation file), replay it through canyond exactly as the
 # vehicle runs it (sources -> queues -> fixed-latency estimator -> DDS on loopback) while
 # `canyon listen` prints the first NavSolution samples, then the seed-style accuracy table:
@@ -12,7 +12,12 @@ cd "$(dirname "$0")/.."
 ./tools/install-deps.sh >/dev/null
 build_dir=${CANYON_BUILD_DIR:-build}
 cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
-cmake --build "$build_dir" -j "$(nproc)" --target canyon canyond
+# Every program this script runs, built from a clean tree: `canyon listen` runs canyon-listen.
+programs=(canyon canyon-listen canyond)
+cmake --build "$build_dir" -j "$(nproc)" --target "${programs[@]}"
+for p in "${programs[@]}"; do
+  [[ -x "$build_dir/bin/$p" ]] || { echo "run-default: $build_dir/bin/$p was not built" >&2; exit 1; }
+done
 canyon="$build_dir/bin/canyon"
 canyond="$build_dir/bin/canyond"
 out=${CANYON_OUT_DIR:-out}
