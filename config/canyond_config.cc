@@ -42,6 +42,20 @@ std::string_view to_string(EstimatorMode mode) {
       return "cr_wls";
     case EstimatorMode::kWls:
       return "wls";
+    case EstimatorMode::kRtk:
+      return "rtk";
+  }
+  return "?";
+}
+
+std::string_view to_string(RtkAccept accept) {
+  switch (accept) {
+    case RtkAccept::kDgnss:
+      return "dgnss";
+    case RtkAccept::kFloat:
+      return "rtk_float";
+    case RtkAccept::kFixed:
+      return "rtk_fixed";
   }
   return "?";
 }
@@ -74,7 +88,7 @@ constexpr std::array<ParamSpec<CameraSourceOptions>, 3> kCameraParams{{
     {"height_px", "px", 16, 8192, &CameraSourceOptions::height_px, true, "capture height"},
     {"rate_hz", "Hz", 0.1, 120, &CameraSourceOptions::rate_hz, false, "frame rate"},
 }};
-constexpr std::array<ParamSpec<EstimatorOptions>, 10> kEstimatorParams{{
+constexpr std::array<ParamSpec<EstimatorOptions>, 16> kEstimatorParams{{
     {"latency_ms", "ms", 0, 5000, &EstimatorOptions::latency_ms, false,
      "fixed latency L: epoch t is processed at t + L"},
     {"ubx_delay_ms", "ms", 0, 5000, &EstimatorOptions::ubx_delay_ms, false, "UBX arrival delay"},
@@ -94,6 +108,18 @@ constexpr std::array<ParamSpec<EstimatorOptions>, 10> kEstimatorParams{{
      "satellites below are not used"},
     {"lidar_timeout_s", "s", 0.1, 600, &EstimatorOptions::lidar_timeout_s, false,
      "no LiDAR scan for this long: the CR-WLS rung steps aside"},
+    {"rtk_max_base_age_s", "s", 0.1, 600, &EstimatorOptions::rtk_max_base_age_s, false,
+     "base data older than this: the RTK rung steps down"},
+    {"rtk_ratio_threshold", "1", 1, 100, &EstimatorOptions::rtk_ratio_threshold, false,
+     "LAMBDA ratio test"},
+    {"rtk_elevation_mask_deg", "deg", 0, 80, &EstimatorOptions::rtk_elevation_mask_deg, false,
+     "satellites below are not in the RTK double differences"},
+    {"base_lat_deg", "deg", -90, 90, &EstimatorOptions::base_lat_deg, false,
+     "base antenna latitude (all three 0: from the base stream)"},
+    {"base_lon_deg", "deg", -180, 180, &EstimatorOptions::base_lon_deg, false,
+     "base antenna longitude"},
+    {"base_height_m", "m", -1000, 10000, &EstimatorOptions::base_height_m, false,
+     "base antenna ellipsoidal height"},
 }};
 constexpr std::array<ParamSpec<DdsOutputOptions>, 3> kDdsParams{{
     // DDSI-RTPS port mapping (7400 + 250 * domain) leaves 0..232 usable.
@@ -145,9 +171,13 @@ constexpr std::array<EnumName<SourceKind>, 2> kUdpOrPcap{
     {{"udp", SourceKind::kUdp}, {"pcap", SourceKind::kPcap}}};
 constexpr std::array<EnumName<SourceKind>, 2> kV4l2OrFile{
     {{"v4l2", SourceKind::kV4l2}, {"file", SourceKind::kFile}}};
-constexpr std::array<EnumName<EstimatorMode>, 3> kModes{{{"auto", EstimatorMode::kAuto},
+constexpr std::array<EnumName<EstimatorMode>, 4> kModes{{{"auto", EstimatorMode::kAuto},
+                                                         {"rtk", EstimatorMode::kRtk},
                                                          {"cr_wls", EstimatorMode::kCrWls},
                                                          {"wls", EstimatorMode::kWls}}};
+constexpr std::array<EnumName<RtkAccept>, 3> kRtkAccepts{{{"dgnss", RtkAccept::kDgnss},
+                                                         {"rtk_float", RtkAccept::kFloat},
+                                                         {"rtk_fixed", RtkAccept::kFixed}}};
 constexpr std::array<EnumName<SchedPolicy>, 2> kPolicies{
     {{"other", SchedPolicy::kOther}, {"fifo", SchedPolicy::kFifo}}};
 constexpr std::array<std::string_view, 7> kLogLevels{"trace", "debug",    "info", "warn",
@@ -485,6 +515,7 @@ void read_estimator(Reader* r, const YAML::Node& n, const SourcesOptions& src,
                     EstimatorOptions* o) {
   Section s(r, n, "estimator");
   s.enumeration("mode", kModes, &o->mode);
+  s.enumeration("rtk_accept", kRtkAccepts, &o->rtk_accept);
   s.string("systems", &o->systems);
   s.string("seeda_config", &o->seeda_config);
   s.numbers(estimator_params(), o);
@@ -794,6 +825,7 @@ std::string format_daemon_config(const DaemonConfig& c) {
 
   e << YAML::Key << "estimator" << YAML::Value << YAML::BeginMap;
   emit(e, "mode", to_string(c.estimator.mode));
+  emit(e, "rtk_accept", to_string(c.estimator.rtk_accept));
   emit(e, "systems", c.estimator.systems);
   emit(e, "seeda_config", c.estimator.seeda_config);
   emit_numbers(e, estimator_params(), c.estimator);

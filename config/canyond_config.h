@@ -81,8 +81,13 @@ struct SourcesOptions {
   bool operator==(const SourcesOptions&) const = default;
 };
 
-enum class EstimatorMode { kAuto, kCrWls, kWls };
+// auto: RTK (a base source configured) -> CR-WLS (LiDAR + IMU) -> WLS -> hold; rtk: the same,
+// and a base source is required; cr_wls: no RTK rung, LiDAR + IMU required; wls: WLS -> hold.
+enum class EstimatorMode { kAuto, kCrWls, kWls, kRtk };
 std::string_view to_string(EstimatorMode mode);
+
+enum class RtkAccept { kDgnss, kFloat, kFixed };
+std::string_view to_string(RtkAccept accept);
 
 struct EstimatorOptions {
   EstimatorMode mode = EstimatorMode::kAuto;  // auto walks the ladder CR-WLS -> WLS -> hold
@@ -102,6 +107,17 @@ struct EstimatorOptions {
   // the built-in defaults. Used by the CR-WLS rung (a Velodyne and an Xsens source configured).
   std::string seeda_config;
   double lidar_timeout_s = 2;  // no LiDAR scan for this long: CR-WLS steps aside for WLS
+  // The RTK rung (a base source: RTCM3 over NTRIP/serial, base.obs in a replay folder).
+  // Its fix is published down to this quality; below it the ladder steps down.
+  RtkAccept rtk_accept = RtkAccept::kDgnss;
+  double rtk_max_base_age_s = 10;   // older base data: the rung steps down ("base: no data")
+  double rtk_ratio_threshold = 3;   // LAMBDA ratio test
+  double rtk_elevation_mask_deg = 15;
+  // Base antenna position (WGS84 geodetic); all three 0 = from the base stream (RTCM 1005/1006,
+  // the base RINEX header).
+  double base_lat_deg = 0;
+  double base_lon_deg = 0;
+  double base_height_m = 0;
   bool operator==(const EstimatorOptions&) const = default;
 };
 

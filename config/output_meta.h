@@ -4,6 +4,8 @@
 #include <cstdint>
 #include <string_view>
 
+#include "core/gnss/solution.h"
+
 namespace canyon {
 
 // The step of the degradation ladder that produced an output. The numbers are on the wire: the
@@ -14,6 +16,7 @@ enum class OutputMode : std::uint8_t {
   kWls = 2,
   kImuHold = 3,
   kMotionHold = 4,
+  kRtk = 5,  // carrier-phase RTK (RTK-NE with the LiDAR NLOS classes when it has them)
 };
 
 inline std::string_view to_string(OutputMode mode) {
@@ -28,8 +31,54 @@ inline std::string_view to_string(OutputMode mode) {
       return "imu_hold";
     case OutputMode::kMotionHold:
       return "motion_hold";
+    case OutputMode::kRtk:
+      return "rtk";
   }
   return "none";
+}
+
+// The fix type on the wire (DBC VAL_ table of CANYON_Status.FixType, the IDL's canyon::FixType):
+// 0 none, 1 SPP, 2 DGNSS, 3 RTK float, 4 RTK fixed, 5 predicted.
+inline int fix_type_code(NavQuality q) {
+  switch (q) {
+    case NavQuality::kNone:
+      return 0;
+    case NavQuality::kSingle:
+    case NavQuality::kSingleAided:
+      return 1;
+    case NavQuality::kDgnss:
+      return 2;
+    case NavQuality::kRtkFloat:
+      return 3;
+    case NavQuality::kRtkFixed:
+      return 4;
+    case NavQuality::kHold:
+    case NavQuality::kDeadReckoning:
+      return 5;
+  }
+  return 0;
+}
+
+// NMEA 0183 GGA quality: 0 invalid, 1 autonomous, 2 differential, 4 RTK fixed, 5 RTK float,
+// 6 estimated (dead reckoning / hold).
+inline int gga_quality(NavQuality q) {
+  switch (q) {
+    case NavQuality::kNone:
+      return 0;
+    case NavQuality::kSingle:
+    case NavQuality::kSingleAided:
+      return 1;
+    case NavQuality::kDgnss:
+      return 2;
+    case NavQuality::kRtkFixed:
+      return 4;
+    case NavQuality::kRtkFloat:
+      return 5;
+    case NavQuality::kHold:
+    case NavQuality::kDeadReckoning:
+      return 6;
+  }
+  return 0;
 }
 
 struct OutputMeta {

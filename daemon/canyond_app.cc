@@ -8,6 +8,7 @@
 #include <cstdio>
 
 #include "config/logging.h"
+#include "core/geo/geodesy.h"
 #include "config/seeda_config.h"
 #include "drivers/io/file_reader.h"
 #include "drivers/io/serial_source.h"
@@ -98,6 +99,32 @@ Result<SppOptions> daemon_spp_options(const EstimatorOptions& e) {
   return o;
 }
 
+Result<rtk::RtkOptions> daemon_rtk_options(const EstimatorOptions& e) {
+  rtk::RtkOptions o;
+  o.use_gps = o.use_galileo = o.use_beidou = o.use_qzss = false;
+  for (char c : e.systems) {
+    // GLONASS stays code-only in the seeding WLS (FDMA biases, core/gnss/rtk/double_difference.h).
+    if (c == 'G') o.use_gps = true;
+    if (c == 'E') o.use_galileo = true;
+    if (c == 'C') o.use_beidou = true;
+    if (c == 'J') o.use_qzss = true;
+  }
+  // The seeding WLS as `canyon solve --mode rtk` runs it (tools/canyon/solve_cmd.cc run_rtk).
+  o.spp.use_gps = e.systems.find('G') != std::string::npos;
+  o.spp.use_glonass = e.systems.find('R') != std::string::npos;
+  o.spp.use_galileo = e.systems.find('E') != std::string::npos;
+  o.spp.use_beidou = e.systems.find('C') != std::string::npos;
+  o.spp.use_qzss = e.systems.find('J') != std::string::npos;
+  o.spp.weighting.model = WeightingModel::kCn0Elevation;
+  o.elevation_mask_rad = e.rtk_elevation_mask_deg * M_PI / 180.0;
+  o.ar_elevation_mask_rad = o.elevation_mask_rad;
+  o.ratio_threshold = e.rtk_ratio_threshold;
+  o.max_base_age_s = e.rtk_max_base_age_s;
+  std::string error;
+  if (!o.is_valid(&error)) return Error{"estimator: invalid RTK options: " + error};
+  return o;
+}
+
 Canyond::~Canyond() {
   // Threads use the stages and sinks: stop and join them first.
   if (runtime_) {
@@ -117,6 +144,11 @@ Result<std::unique_ptr<Canyond>> Canyond::create(const DaemonConfig& config,
   ro.estimator.output_rate_hz = e.output_rate_hz;
   ro.estimator.hold_max_s = e.hold_max_s;
   ro.estimator.health_period_s = 1.0 / config.outputs.dds.health_rate_hz;
+  if (e.base_lat_deg != 0.0 || e.base_lon_deg != 0.0 || e.base_height_m != 0.0) {
+    ro.estimator.has_configured_base = true;
+    ro.estimator.configured_base.ecef_m = geo::llh_to_ecef(Eigen::Vector3d(
+        e.base_lat_deg * M_PI / 180.0, e.base_lon_deg * M_PI / 180.0, e.base_height_m));
+  }
   ro.estimator_thread = thread_options(config.threads.estimator);
   ro.publisher_thread = thread_options(config.threads.publisher);
   ro.lidar_thread = thread_options(config.threads.lidar);
@@ -131,7 +163,7 @@ Result<std::unique_ptr<Canyond>> Canyond::create(const DaemonConfig& config,
   source_thread(rt::DecoderKind::kXsens) = thread_options(config.threads.xsens);
   d->runtime_ = std::make_unique<rt::Runtime>(ro);
 
-  bool lidar = false, imu = false;
+  bool lidar = false, imu = false, base = false;
   Eigen::Vector3d approx = Eigen::Vector3d::Zero();
   if (!args.replay_dir.empty()) {
     auto inputs = rt::find_replay_inputs(args.replay_dir);
@@ -144,6 +176,7 @@ Result<std::unique_ptr<Canyond>> Canyond::create(const DaemonConfig& config,
     if (!built) return built.error();
     lidar = built->lidar;
     imu = built->imu;
+    base = built->base;
     if (built->rinex != nullptr) approx = built->rinex->header().approx_pos_m;
     d->description_ = "replay " + args.replay_dir + " (" + rt::to_string(ro.mode) + ")";
   } else {
@@ -151,9 +184,10 @@ Result<std::unique_ptr<Canyond>> Canyond::create(const DaemonConfig& config,
     if (!ok) return ok.error();
     lidar = config.sources.velodyne.enabled;
     imu = config.sources.xsens.enabled;
+    base = config.sources.rtcm3.enabled;
     d->description_ = "live";
   }
-  if (auto ok = d->build_ladder(config, args, lidar, imu, approx); !ok) return ok.error();
+  if (auto ok = d->build_ladder(config, args, lidar, imu, base, approx); !ok) return ok.error();
   if (auto ok = d->open_outputs(config); !ok) return ok.error();
   return d;
 }
@@ -260,7 +294,7 @@ Result<bool> Canyond::add_live_sources(const DaemonConfig& config) {
 }
 
 Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs& args, bool lidar,
-                                   bool imu, const Eigen::Vector3d& approx) {
+                                   bool imu, bool base, const Eigen::Vector3d& approx) {
   const EstimatorOptions& e = config.estimator;
   auto spp = daemon_spp_options(e);
   if (!spp) return spp.error();
@@ -272,7 +306,13 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
   if (e.mode == EstimatorMode::kCrWls && !seeda) {
     return Error{"estimator.mode cr_wls needs a Velodyne and an Xsens source"};
   }
+  const bool rtk = base && (e.mode == EstimatorMode::kAuto || e.mode == EstimatorMode::kRtk);
+  if (e.mode == EstimatorMode::kRtk && !rtk) {
+    return Error{"estimator.mode rtk needs a base source (sources.rtcm3, or base.obs in the replay "
+                 "folder)"};
+  }
   std::vector<rt::LadderStep> ladder;
+  NlosStageOptions classify;  // the CR-WLS rung's, also RTK-NE's classifier (mode r-wls)
   if (seeda) {
     Result<SeedaConfig> cfg = e.seeda_config.empty() ? Result<SeedaConfig>(default_seeda_config())
                                                      : load_seeda_config(e.seeda_config);
@@ -291,17 +331,46 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
     if (!so.is_valid(&err)) return Error{"estimator.seeda_config: NLOS stage options: " + err};
     cr_wls_ = std::make_unique<NlosAidedWls>(so);
     if (initial) cr_wls_->set_initial_position(approx);
+    classify = so;
     rt::LidarNlosAidingOptions ao;
     ao.lidar = cfg->lidar;
     ao.body_T_lidar = cfg->body_T_lidar;
     ao.body_T_imu = cfg->body_T_imu;
     ao.lidar_timeout_ns = static_cast<std::int64_t>(e.lidar_timeout_s * 1e9);
     ao.debug_scan_delay_ns = args.debug_lidar_scan_delay_ns;
-    aiding_ = std::make_unique<rt::LidarNlosAiding>(ao, cr_wls_.get());
+    aiding_ = std::make_unique<rt::LidarNlosAiding>(ao);
     worker_log_ = std::make_unique<WorkerLateLog>();
     runtime_->add_sink(worker_log_.get());
-    ladder.push_back(rt::LadderStep{cr_wls_.get(), aiding_.get(), {}});
   }
+  if (rtk) {
+    auto ro = daemon_rtk_options(e);
+    if (!ro) return ro.error();
+    // RTK-NE as `canyon solve --mode rtk --nlos lidar`: r-wls classes, every NLOS out of the DDs.
+    NlosStageOptions c = classify;
+    c.mode = NlosMode::kRWls;
+    c.spp = ro->spp;
+    if (seeda && classify.spp.weighting.model == ro->spp.weighting.model) {
+      c.spp.weighting = classify.spp.weighting;
+    }
+    std::string err;
+    if (!c.is_valid(&err)) return Error{"estimator: RTK-NE classifier options: " + err};
+    rtk_ = std::make_unique<NlosAidedRtk>(*ro, c);
+    if (initial) rtk_->set_initial_position(approx);
+    rt::LadderStep step{rtk_.get(), aiding_.get(), seeda ? "rtk-ne" : "rtk"};
+    switch (e.rtk_accept) {
+      case RtkAccept::kDgnss:
+        step.min_quality = NavQuality::kDgnss;
+        break;
+      case RtkAccept::kFloat:
+        step.min_quality = NavQuality::kRtkFloat;
+        break;
+      case RtkAccept::kFixed:
+        step.min_quality = NavQuality::kRtkFixed;
+        break;
+    }
+    ladder.push_back(step);
+  }
+  if (seeda) ladder.push_back(rt::LadderStep{cr_wls_.get(), aiding_.get(), {}});
   // WLS keeps its history while CR-WLS gives the fixes (about 0.2 ms per epoch, after the
   // publication): when the LiDAR is lost it takes over with the fix plain WLS would give.
   ladder.push_back(rt::LadderStep{wls_.get(), nullptr, {}, /*keep_warm=*/true});
@@ -313,7 +382,8 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
   }
   std::string names;
   for (const auto& s : ladder) {
-    names += (names.empty() ? "" : " -> ") + std::string(s.stage->name());
+    names += (names.empty() ? "" : " -> ") +
+             std::string(s.name.empty() ? s.stage->name() : s.name);
   }
   description_ += ", ladder " + names + " -> hold";
   runtime_->set_ladder(std::move(ladder));

@@ -10,6 +10,8 @@
 #include "config/canyond_config.h"
 #include "core/common/result.h"
 #include "core/gnss/spp.h"
+#include "core/gnss/rtk/rtk_stage.h"
+#include "core/nlos/aided_rtk.h"
 #include "core/nlos/aided_wls.h"
 #include "daemon/can_publisher.h"
 #include "daemon/can_socket.h"
@@ -38,6 +40,10 @@ struct CanyondArgs {
 // The WLS options `canyon solve` uses by default (Cauchy IRLS, FDE, C/N0 + elevation weights),
 // with the configuration's constellations and mask.
 Result<SppOptions> daemon_spp_options(const EstimatorOptions& options);
+
+// The RTK options `canyon solve --mode rtk` uses by default, with the configuration's
+// constellations, mask, ratio threshold and base age limit.
+Result<rtk::RtkOptions> daemon_rtk_options(const EstimatorOptions& options);
 
 class Canyond {
  public:
@@ -69,12 +75,13 @@ class Canyond {
   Canyond() = default;
   Result<bool> add_live_sources(const DaemonConfig& config);
   Result<bool> build_ladder(const DaemonConfig& config, const CanyondArgs& args, bool lidar,
-                            bool imu, const Eigen::Vector3d& approx_ecef_m);
+                            bool imu, bool base, const Eigen::Vector3d& approx_ecef_m);
   Result<bool> open_outputs(const DaemonConfig& config);
 
   std::unique_ptr<runtime::Runtime> runtime_;
   std::unique_ptr<WlsStage> wls_;
   std::unique_ptr<NlosAidedWls> cr_wls_;
+  std::unique_ptr<NlosAidedRtk> rtk_;
   std::unique_ptr<runtime::LidarNlosAiding> aiding_;
   std::unique_ptr<StallAfterStage> stall_;
   std::unique_ptr<DdsPublisher> dds_;

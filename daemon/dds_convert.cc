@@ -40,6 +40,24 @@ canyon_SolutionStatus to_dds(SolutionStatus s) {
   return canyon_STATUS_NOT_CONVERGED;
 }
 
+canyon_LosClass to_dds(LosClass c) {
+  switch (c) {
+    case LosClass::kUnknown:
+      return canyon_LOS_UNKNOWN;
+    case LosClass::kLos:
+      return canyon_LOS_LOS;
+    case LosClass::kMultipath:
+      return canyon_LOS_MULTIPATH;
+    case LosClass::kNlos:
+      return canyon_LOS_NLOS;
+    case LosClass::kCnlos:
+      return canyon_LOS_CNLOS;
+    case LosClass::kFnlos:
+      return canyon_LOS_FNLOS;
+  }
+  return canyon_LOS_UNKNOWN;
+}
+
 float to_float(double v) {
   double f = 0.0;
   finite_or_zero(v, &f);
@@ -66,7 +84,23 @@ void to_dds(const PositionSolution& sol, const OutputMeta& meta, std::uint32_t s
 
   const bool fix = sol.status == SolutionStatus::kOk && sol.ecef_m.allFinite() &&
                    sol.ecef_m.norm() > 1.0;  // the zero vector is "never solved", not a fix
-  out->fix_type = !fix ? canyon_FIX_NONE : (meta.predicted ? canyon_FIX_PREDICTED : canyon_FIX_SPP);
+  out->fix_type = !fix             ? canyon_FIX_NONE
+                  : meta.predicted ? canyon_FIX_PREDICTED
+                                   : static_cast<canyon_FixType>(fix_type_code(sol.quality));
+  out->quality = static_cast<canyon_NavQuality>(fix ? sol.quality : NavQuality::kNone);
+  const std::string_view why = sol.reason.view();
+  const std::size_t len = std::min(why.size(), sizeof(out->reason) - 1);
+  std::memcpy(out->reason, why.data(), len);
+  out->reason[len] = '\0';
+  out->base_station_id = -1;
+  if (fix && sol.rtk.valid) {
+    out->rtk_valid = true;
+    out->rtk_ratio = to_float(sol.rtk.ratio);
+    out->rtk_age_s = to_float(sol.rtk.age_s);
+    out->rtk_fixed_ambiguities = static_cast<std::uint8_t>(std::clamp(sol.rtk.n_fixed, 0, 255));
+    out->rtk_ambiguities = static_cast<std::uint8_t>(std::clamp(sol.rtk.n_ambiguities, 0, 255));
+    out->base_station_id = sol.rtk.base_station_id;
+  }
   if (!fix) return;
 
   out->position_valid = true;
@@ -113,9 +147,10 @@ std::size_t to_dds(const PositionSolution& sol, std::uint32_t seq_no, canyon_Sat
     e.elevation_deg = to_float(s.el_rad * kRadToDeg);
     e.azimuth_deg = to_float(s.az_rad * kRadToDeg);
     e.cn0_dbhz = to_float(s.cn0_dbhz);
-    // No aiding source classifies satellites yet; an NLOS exclusion is a far NLOS.
-    e.los_class = s.reason == SatReason::kNlosExcluded ? canyon_LOS_FNLOS : canyon_LOS_UNKNOWN;
-    e.delay_valid = false;
+    e.los_class = to_dds(s.los_class);
+    double delay = 0.0;
+    e.delay_valid = finite_or_zero(s.nlos_delay_m, &delay);
+    e.nlos_delay_m = static_cast<float>(delay);
     double residual = 0.0;
     e.residual_valid = finite_or_zero(s.residual_m, &residual);
     e.residual_m = static_cast<float>(residual);

@@ -3,7 +3,8 @@
 # a fresh clone: the bundled MIT navigation file), replay it through canyond exactly as the
 # vehicle runs it (sources -> queues -> fixed-latency estimator -> DDS on loopback) while
 # `canyon listen` prints the first NavSolution samples, then the seed-style accuracy table:
-# canyond's WLS rung, canyond's CR-WLS rung (LiDAR NLOS aiding) and RTKLIB rnx2rtkp -p 0, with
+# canyond's WLS rung, canyond's CR-WLS rung (LiDAR NLOS aiding), canyond's full ladder with the
+# RTK-NE rung on top (the simulated base.obs) and RTKLIB rnx2rtkp -p 0, with
 # the CDF plot. Then the bundled real drive (and UrbanNav-HK when ../shared/data is present).
 #
 #   CANYON_BUILD_DIR (build), CANYON_OUT_DIR (out), CANYON_SIM_DURATION (150 s of drive)
@@ -33,9 +34,12 @@ for line in open(sys.argv[1]):
     o = json.loads(line)
     if o.get("type") != "solution" or o.get("kind") != "fix":
         continue
+    # RTKLIB's Q from canyond's quality: 1 fixed, 2 float, 4 DGNSS, 5 single.
+    q = {"rtk_fixed": 1, "rtk_float": 2, "dgnss": 4}.get(o.get("quality"), 5)
     rows.append("%4d %10.3f %14.9f %14.9f %10.4f %3d %3d %8.4f %8.4f %8.4f %8.4f %8.4f %8.4f %6.2f %6.1f"
-                % (o["week"], o["tow_s"], o["lat_deg"], o["lon_deg"], o["h_m"], 5, o["n_used"],
-                   o["sd_n_m"], o["sd_e_m"], o["sd_u_m"], 0, 0, 0, 0, 0))
+                % (o["week"], o["tow_s"], o["lat_deg"], o["lon_deg"], o["h_m"], q, o["n_used"],
+                   o["sd_n_m"], o["sd_e_m"], o["sd_u_m"], 0, 0, 0, o.get("rtk_age_s", 0),
+                   o.get("rtk_ratio", 0)))
 with open(sys.argv[2], "w") as f:
     f.write("%  GPST          latitude(deg) longitude(deg)  height(m)   Q  ns   sdn(m)   sde(m)"
             "   sdu(m)  sdne(m)  sdeu(m)  sdun(m) age(s)  ratio\n")
@@ -55,13 +59,21 @@ export CYCLONEDDS_URI="file://$PWD/config/cyclonedds-loopback.xml"
 for c in canyond-replay canyond-replay-wls; do
   sed "s|path: out/|path: $out/|" "config/$c.yaml" >"$out/$c.yaml"
 done
+# The CR-WLS ladder alone (no RTK rung although the folder has base.obs).
+sed -e "s|path: out/canyond-replay.jsonl|path: $out/canyond-replay-crwls.jsonl|" \
+  -e "s|^  mode: auto|  mode: cr_wls|" config/canyond-replay.yaml >"$out/canyond-replay-crwls.yaml"
 
 echo "== canyond --replay $sim --fast, WLS rung only =="
 "$canyond" --config "$out/canyond-replay-wls.yaml" --replay "$sim" --fast 2>"$out/canyond-wls.log"
 grep -E "ladder|epochs," "$out/canyond-wls.log" | sed 's/^[0-9-]*T[0-9:.]* //'
 json_to_pos "$out/canyond-replay-wls.jsonl" "$out/canyon1.canyond-wls.pos"
 
-echo "== canyond --replay $sim --fast, ladder CR-WLS -> WLS -> hold; canyon listen --count 5 =="
+echo "== canyond --replay $sim --fast, ladder CR-WLS -> WLS -> hold =="
+"$canyond" --config "$out/canyond-replay-crwls.yaml" --replay "$sim" --fast 2>"$out/canyond-crwls.log"
+grep -E "ladder|epochs,|LiDAR" "$out/canyond-crwls.log" | sed 's/^[0-9-]*T[0-9:.]* //'
+json_to_pos "$out/canyond-replay-crwls.jsonl" "$out/canyon1.canyond-crwls.pos"
+
+echo "== canyond --replay $sim --fast, ladder RTK-NE -> CR-WLS -> WLS -> hold; canyon listen --count 5 =="
 "$canyon" listen --count 5 --timeout 120 >"$out/listen.jsonl" &
 listen_pid=$!
 "$canyond" --config "$out/canyond-replay.yaml" --replay "$sim" --fast 2>"$out/canyond.log"
@@ -69,16 +81,21 @@ wait "$listen_pid"
 grep -E "ladder|epochs,|LiDAR" "$out/canyond.log" | sed 's/^[0-9-]*T[0-9:.]* //'
 echo "-- first NavSolution samples (canyon listen):"
 cat "$out/listen.jsonl"
-json_to_pos "$out/canyond-replay.jsonl" "$out/canyon1.canyond-crwls.pos"
+json_to_pos "$out/canyond-replay.jsonl" "$out/canyon1.canyond-auto.pos"
 
 echo "== RTKLIB rnx2rtkp -p 0 on the same rover.obs =="
 rnx2rtkp -p 0 -sys G,C -o "$out/canyon1.rtklib.pos" "$sim/rover.obs" "$sim/nav.rnx" 2>/dev/null
+echo "== RTKLIB rnx2rtkp -p 2 (kinematic RTK) on the same rover.obs and base.obs =="
+rnx2rtkp -p 2 -sys G,C -o "$out/canyon1.rtklib-rtk.pos" "$sim/rover.obs" "$sim/base.obs" \
+  "$sim/nav.rnx" 2>/dev/null
 
 echo "== accuracy against the simulator's truth =="
 "$canyon" eval --truth "$sim/truth.csv" \
   --solution "$out/canyon1.canyond-wls.pos" --label canyond-wls \
   --solution "$out/canyon1.canyond-crwls.pos" --label canyond-cr-wls \
+  --solution "$out/canyon1.canyond-auto.pos" --label canyond-rtk-ne \
   --solution "$out/canyon1.rtklib.pos" --label rtklib-spp \
+  --solution "$out/canyon1.rtklib-rtk.pos" --label rtklib-rtk \
   --plot "$out/canyon1.cdf.svg" --plot-title "canyon 1 (simulated): 2D error CDF"
 
 run_set() {  # name obs truth systems_canyon systems_rtklib nav...

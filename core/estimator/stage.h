@@ -1,6 +1,14 @@
-// The estimator stage interface: WLS today, RTK and the Ceres sliding window beside it later.
+// The estimator stage interface: WLS, CR-WLS (seed A), RTK and RTK-NE implement it; a Ceres
+// sliding-window stage plugs in beside them (core/estimator/README.md says how).
+//
+// Inputs are typed and travel with the epoch: no `void*`, no setter beside process(). What a
+// stage knows about its output (quality, reason, RTK details, per-satellite class and delay)
+// goes into PositionSolution, so every publisher sees it without knowing the concrete stage.
 #pragma once
 
+#include <Eigen/Core>
+#include <cstdint>
+#include <span>
 #include <string_view>
 
 #include "core/gnss/solution.h"
@@ -9,19 +17,49 @@
 namespace canyon {
 
 class EphemerisStore;
+class OccupancyQuery;
 
-// Everything a stage may use for one rover epoch. Optional aiding inputs are null when absent.
+// Per-satellite aiding from an NLOS classifier (LiDAR map, sky camera, labels). Spans are indexed
+// by SatId::index() and either empty or kMaxSatIndex long; they stay valid during process().
+struct SppAiding {
+  // Multiplies the model weight: 1 = LOS, (0, 1) = de-weighted NLOS (the seed's K_w), 0 = exclude
+  // (reported as kNlosExcluded). RTK stages leave every satellite with a scale < 1 out of the
+  // double differences (RTK-NE).
+  std::span<const double> weight_scale;
+  // Metres subtracted from the pseudorange (corrected NLOS, the seed's "CNLOS"); NaN = none.
+  std::span<const double> pseudorange_correction_m;
+  // The class behind the two above, copied into each SatReport (empty: unknown).
+  std::span<const LosClass> los_class;
+};
+
+// The base station of an RTK epoch: antenna reference point (RTCM 1005/1006 or the base RINEX
+// header) and its RTCM station id (-1: unknown).
+struct BaseStation {
+  Eigen::Vector3d ecef_m = Eigen::Vector3d::Zero();
+  int station_id = -1;
+};
+
+// A georeferenced LiDAR map for the NLOS ray casts of this epoch (seed A's sliding-window map or
+// the LIO point cloud map), with the LiDAR's attitude for the antenna lever arm.
+struct LidarMapInput {
+  const OccupancyQuery* map = nullptr;
+  Eigen::Matrix3d enu_from_lidar = Eigen::Matrix3d::Identity();
+};
+
+// Everything a stage may use for one rover epoch. Optional inputs are null when absent.
 struct EpochContext {
   const ObsEpoch* rover = nullptr;
   const EphemerisStore* ephemerides = nullptr;
-  const ObsEpoch* base = nullptr;  // RTK base epoch (later stages)
-  // Per-satellite external classification (e.g. LiDAR NLOS), indexed by SatId::index(); may be null.
-  const void* aiding = nullptr;
+  const ObsEpoch* base = nullptr;              // RTK base epoch nearest the rover's
+  const BaseStation* base_station = nullptr;   // where that base is (RTK needs it)
+  const SppAiding* aiding = nullptr;           // per-satellite NLOS classes
+  const LidarMapInput* lidar_map = nullptr;    // map for stages that classify themselves
 };
 
 // A stage turns an epoch into a solution. It keeps whatever state it needs between epochs
 // (previous fix as the linearisation point, filters), allocates nothing on the hot path after
-// its first epochs, throws nothing, and always fills `out->status` with the reason when it fails.
+// its first epochs, throws nothing, and always fills `out->status`, `out->quality` and, when it
+// fails or steps down, `out->reason`.
 class EstimatorStage {
  public:
   virtual ~EstimatorStage() = default;

@@ -4,6 +4,8 @@
 #include <Eigen/Core>
 #include <array>
 #include <cstdint>
+#include <cstdio>
+#include <limits>
 #include <string_view>
 #include <vector>
 
@@ -36,6 +38,65 @@ enum class SatReason : std::uint8_t {
 };
 std::string_view to_string(SatReason r);
 
+// What a solution is worth, worst first (so that "at least float" is a comparison). The strings
+// are stable: JSON, logs and the DDS/CAN/NMEA mappings use them.
+enum class NavQuality : std::uint8_t {
+  kNone,           // no position
+  kHold,           // the last fix propagated by the motion model (no new measurement)
+  kDeadReckoning,  // propagated with inertial data
+  kSingle,         // code-only single point (WLS)
+  kSingleAided,    // code-only single point with NLOS aiding (CR-WLS, R-WLS, WLS-NE)
+  kDgnss,          // code differential against a base
+  kRtkFloat,       // carrier phase, float ambiguities
+  kRtkFixed,       // carrier phase, validated integer ambiguities
+};
+std::string_view to_string(NavQuality q);
+
+// A satellite's line-of-sight class as an aiding source (LiDAR map, sky camera) saw it.
+enum class LosClass : std::uint8_t {
+  kUnknown,    // not classified (no aiding, no position, below the horizon)
+  kLos,        // line of sight
+  kMultipath,  // line of sight with a reflection beside it
+  kNlos,       // blocked; no reflector searched (modes that only exclude or de-weight)
+  kCnlos,      // blocked, reflection found: corrected by its delay (seed A's CNLOS)
+  kFnlos,      // blocked, no usable reflection: de-weighted or excluded (seed A's FNLOS)
+};
+std::string_view to_string(LosClass c);
+
+// Why a solution has the quality it has (or none): a short text without allocation, e.g.
+// "base: no data 12.0 s". Empty when nothing needs saying.
+class ReasonText {
+ public:
+  void clear() { n_ = 0; }
+  void set(std::string_view text) {
+    n_ = static_cast<std::uint8_t>(text.size() < kCapacity ? text.size() : kCapacity);
+    for (std::size_t i = 0; i < n_; ++i) buf_[i] = text[i];
+  }
+  template <typename... Args>
+  void format(const char* fmt, Args... args) {
+    const int n = std::snprintf(buf_.data(), buf_.size(), fmt, args...);
+    n_ = static_cast<std::uint8_t>(n < 0 ? 0 : (n < static_cast<int>(kCapacity) ? n : kCapacity));
+  }
+  std::string_view view() const { return {buf_.data(), n_}; }
+  bool empty() const { return n_ == 0; }
+  static constexpr std::size_t kCapacity = 63;
+
+ private:
+  std::array<char, kCapacity + 1> buf_{};
+  std::uint8_t n_ = 0;
+};
+
+// Carrier-phase details of an RTK solution (valid = the solution came from an RTK stage).
+struct RtkDetails {
+  bool valid = false;
+  double ratio = 0.0;          // LAMBDA ratio test of the accepted (or last tried) attempt
+  double success_rate = 0.0;   // bootstrapped success rate of the same
+  double age_s = 0.0;          // rover time - base time
+  int n_ambiguities = 0;       // DD ambiguities offered to AR
+  int n_fixed = 0;             // of which fixed
+  int base_station_id = -1;    // RTCM DF003; -1 when unknown (RINEX base)
+};
+
 struct SatReport {
   SatId sat;
   double el_rad = 0.0;
@@ -45,6 +106,9 @@ struct SatReport {
   double weight = 0.0;      // final weight in 1/m^2 (0 when excluded)
   bool used = false;
   SatReason reason = SatReason::kUsed;
+  LosClass los_class = LosClass::kUnknown;
+  // Modelled NLOS excess path removed from the pseudorange (CNLOS); NaN when none.
+  double nlos_delay_m = std::numeric_limits<double>::quiet_NaN();
 };
 
 struct PositionSolution {
@@ -63,6 +127,10 @@ struct PositionSolution {
   int n_used = 0;
   int iterations = 0;
   double chi2 = 0.0;  // weighted sum of squared post-fit residuals
+  // What the solution is worth and why (set by every stage; kNone with the reason on failure).
+  NavQuality quality = NavQuality::kNone;
+  ReasonText reason;
+  RtkDetails rtk;
   std::vector<SatReport> sats;
 };
 

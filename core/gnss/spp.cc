@@ -193,6 +193,16 @@ geo::AzEl az_el_enu(const Eigen::Vector3d& enu) {
   return out;
 }
 
+// The aiding's class and delay of rep.sat into the report (unknown / NaN without).
+void label_from_aiding(const SppAiding* aiding, SatReport* rep) {
+  if (aiding == nullptr) return;
+  const auto i = static_cast<std::size_t>(rep->sat.index());
+  if (i < aiding->los_class.size()) rep->los_class = aiding->los_class[i];
+  if (i < aiding->pseudorange_correction_m.size() &&
+      std::isfinite(aiding->pseudorange_correction_m[i]))
+    rep->nlos_delay_m = aiding->pseudorange_correction_m[i];
+}
+
 }  // namespace
 
 const SignalObs* primary_signal(const SatObs& s) {
@@ -1244,6 +1254,9 @@ void WlsStage::process(const EpochContext& ctx, PositionSolution* out) {
   out->iterations = 0;
   out->chi2 = 0.0;
   out->clock_bias_m.fill(kNan);
+  out->quality = NavQuality::kNone;
+  out->reason.clear();
+  out->rtk = RtkDetails{};
   cand_.clear();
   diag_ = WlsDiagnostics{};
   height_active_ = false;
@@ -1263,12 +1276,14 @@ void WlsStage::process(const EpochContext& ctx, PositionSolution* out) {
   if (epoch.sats.empty()) return;
   if (out->sats.capacity() < kMaxSatIndex) out->sats.reserve(kMaxSatIndex);
   const EphemerisStore& eph = *ctx.ephemerides;
-  const SppAiding* aiding = static_cast<const SppAiding*>(ctx.aiding);
+  const SppAiding* aiding = ctx.aiding;
+  ctx_aided_ = aiding != nullptr;
 
   for (const SatObs& so : epoch.sats) {
     if (out->sats.size() >= static_cast<std::size_t>(kMaxSatIndex)) break;
     SatReport rep;
     rep.sat = so.sat;
+    label_from_aiding(aiding, &rep);
     rep.residual_m = kNan;
     rep.el_rad = kNan;
     rep.az_rad = kNan;
@@ -1519,6 +1534,7 @@ void WlsStage::fill_solution(const EpochContext& ctx, int iterations, PositionSo
   diag_.robust_scale = scale_;
   diag_.hypothesis_sigma_m = std::sqrt(hypothesis_cov_m2_.trace());
   out->status = SolutionStatus::kOk;
+  out->quality = ctx_aided_ ? NavQuality::kSingleAided : NavQuality::kSingle;
   out->ecef_m = pos;
   out->cov_ecef_m2 = n_inv_.topLeftCorner<3, 3>() * vf;
   if (prior_active_) {

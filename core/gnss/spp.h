@@ -130,16 +130,7 @@ struct SppOptions {
   bool is_valid(std::string* error) const;
 };
 
-// Optional per-satellite aiding (e.g. LiDAR/camera NLOS classification), passed to the WLS stage
-// as EpochContext::aiding (null = none). Spans are indexed by SatId::index() and either empty or
-// kMaxSatIndex long.
-struct SppAiding {
-  // Multiplies the model weight: 1 = LOS, (0, 1) = de-weighted NLOS (the seed's K_w), 0 = exclude
-  // (reported as kNlosExcluded).
-  std::span<const double> weight_scale;
-  // Metres subtracted from the pseudorange (corrected NLOS, the seed's "CNLOS"); NaN = none.
-  std::span<const double> pseudorange_correction_m;
-};
+// SppAiding (per-satellite NLOS aiding, EpochContext::aiding) is in core/estimator/stage.h.
 
 // Per-epoch internals of the WLS stage that PositionSolution has no field for (yet).
 struct WlsDiagnostics {
@@ -375,6 +366,7 @@ class WlsStage final : public EstimatorStage {
   Eigen::Matrix3d chain_cov_ecef_m2_ = Eigen::Matrix3d::Zero();
   Eigen::Matrix3d prev_vel_cov_ecef_m2_s2_ = Eigen::Matrix3d::Zero();
   GnssTime ctx_t_;  // receiver time tag of the epoch being processed
+  bool ctx_aided_ = false;  // the epoch being processed has an SppAiding
   std::array<double, kMaxClocks> prev_clock_m_{};
   Eigen::Vector3d initial_pos_m_ = Eigen::Vector3d::Zero();
 };

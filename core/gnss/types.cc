@@ -74,6 +74,32 @@ std::string_view to_string(SolutionStatus s) {
   return "unknown";
 }
 
+std::string_view to_string(NavQuality q) {
+  switch (q) {
+    case NavQuality::kNone: return "none";
+    case NavQuality::kHold: return "hold";
+    case NavQuality::kDeadReckoning: return "dead_reckoning";
+    case NavQuality::kSingle: return "single";
+    case NavQuality::kSingleAided: return "single_aided";
+    case NavQuality::kDgnss: return "dgnss";
+    case NavQuality::kRtkFloat: return "rtk_float";
+    case NavQuality::kRtkFixed: return "rtk_fixed";
+  }
+  return "none";
+}
+
+std::string_view to_string(LosClass c) {
+  switch (c) {
+    case LosClass::kUnknown: return "unknown";
+    case LosClass::kLos: return "los";
+    case LosClass::kMultipath: return "multipath";
+    case LosClass::kNlos: return "nlos";
+    case LosClass::kCnlos: return "cnlos";
+    case LosClass::kFnlos: return "fnlos";
+  }
+  return "unknown";
+}
+
 std::string_view to_string(SatReason r) {
   switch (r) {
     case SatReason::kUsed: return "used";

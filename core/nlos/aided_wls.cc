@@ -44,6 +44,7 @@ NlosAidedWls::NlosAidedWls(const NlosStageOptions& options)
   correction_m_.fill(NAN);
   aiding_.weight_scale = weight_scale_;
   aiding_.pseudorange_correction_m = correction_m_;
+  aiding_.los_class = los_class_;
 }
 
 void NlosAidedWls::reset() {
@@ -54,12 +55,7 @@ void NlosAidedWls::reset() {
   n_results_ = 0;
   weight_scale_.fill(1.0);
   correction_m_.fill(NAN);
-}
-
-void NlosAidedWls::set_map(const OccupancyQuery* map, const Eigen::Matrix3d& enu_from_lidar) {
-  map_ = map;
-  enu_from_lidar_ = enu_from_lidar;
-  marcher_ = RayMarcher(map, options_.nlos);
+  los_class_.fill(LosClass::kUnknown);
 }
 
 void NlosAidedWls::set_initial_position(const Eigen::Vector3d& ecef_m) {
@@ -73,10 +69,15 @@ void NlosAidedWls::process(const EpochContext& ctx, PositionSolution* out) {
     const auto idx = static_cast<std::size_t>(results_[i].sat.index());
     weight_scale_[idx] = 1.0;
     correction_m_[idx] = NAN;
+    los_class_[idx] = LosClass::kUnknown;
   }
   n_results_ = 0;
   queries_ = 0;
-  const bool classify = map_ != nullptr && ctx.rover != nullptr && ctx.ephemerides != nullptr &&
+  const OccupancyQuery* map = ctx.lidar_map != nullptr ? ctx.lidar_map->map : nullptr;
+  const Eigen::Matrix3d enu_from_lidar =
+      ctx.lidar_map != nullptr ? ctx.lidar_map->enu_from_lidar : Eigen::Matrix3d::Identity();
+  marcher_ = RayMarcher(map, options_.nlos);
+  const bool classify = map != nullptr && ctx.rover != nullptr && ctx.ephemerides != nullptr &&
                         (options_.mode != NlosMode::kWls || options_.classify_in_wls);
   if (!classify) {
     wls_.process(ctx, out);
@@ -102,7 +103,7 @@ void NlosAidedWls::process(const EpochContext& ctx, PositionSolution* out) {
       have_position = true;
     }
   }
-  const Eigen::Vector3d antenna = antenna_in_map(options_.nlos, enu_from_lidar_);
+  const Eigen::Vector3d antenna = antenna_in_map(options_.nlos, enu_from_lidar);
   for (const SatObs& so : epoch.sats) {
     if (n_results_ >= results_.size()) break;
     NlosSatResult& res = results_[n_results_++];
@@ -157,6 +158,10 @@ void NlosAidedWls::process(const EpochContext& ctx, PositionSolution* out) {
   fill_nlos_aiding(options_.mode, options_.nlos.fnlos_weight_scale,
                    std::span<NlosSatResult>(results_.data(), n_results_), weight_scale_,
                    correction_m_, options_.nlos.cnlos_weight_scale);
+  for (std::size_t i = 0; i < n_results_; ++i) {
+    const NlosSatResult& r = results_[i];
+    los_class_[static_cast<std::size_t>(r.sat.index())] = to_los_class(r.cls);
+  }
   EpochContext aided = ctx;
   if (options_.mode != NlosMode::kWls) aided.aiding = &aiding_;
   wls_.process(aided, out);

@@ -34,9 +34,9 @@ struct NlosStageOptions {
   bool is_valid(std::string* error) const;
 };
 
-// Usage per epoch: set_map(map, attitude) with the sliding-window map of this epoch, then
-// process(). Without a map (null) it is the plain WLS stage and classifies nothing. The map
-// must stay valid during process(). process() allocates nothing after the first epochs (its
+// Usage per epoch: process() with EpochContext::lidar_map pointing at this epoch's map (the
+// sliding-window map or the LIO's). Without a map (null) it is the plain WLS stage and
+// classifies nothing. process() allocates nothing after the first epochs (its
 // scratch is sized at construction; the wrapped WLS stages keep their own promise).
 class NlosAidedWls final : public EstimatorStage {
  public:
@@ -49,8 +49,6 @@ class NlosAidedWls final : public EstimatorStage {
   void process(const EpochContext& ctx, PositionSolution* out) override;
   void reset() override;
 
-  // enu_from_lidar: LiDAR body -> ENU rotation (AHRS attitude) at the epoch, for the lever arm.
-  void set_map(const OccupancyQuery* map, const Eigen::Matrix3d& enu_from_lidar);
   void set_initial_position(const Eigen::Vector3d& ecef_m);
 
   // The satellites of the last epoch, in the epoch's order (unknown where not classified).
@@ -58,6 +56,10 @@ class NlosAidedWls final : public EstimatorStage {
   // The aiding handed to the WLS stage in the last epoch (kMaxSatIndex long).
   std::span<const double> weight_scale() const { return weight_scale_; }
   std::span<const double> correction_m() const { return correction_m_; }
+  std::span<const LosClass> los_class() const { return los_class_; }
+  // The last epoch's classification as aiding for another stage (RTK-NE), valid until the next
+  // process().
+  const SppAiding& aiding() const { return aiding_; }
   const NlosStageOptions& options() const { return options_; }
   const WlsStage& wls() const { return wls_; }
   // Map queries spent by detection and correction in the last epoch.
@@ -70,8 +72,6 @@ class NlosAidedWls final : public EstimatorStage {
   RayMarcher marcher_;
   ReflectorSearch reflector_;
   LosCn0Level los_cn0_;
-  const OccupancyQuery* map_ = nullptr;
-  Eigen::Matrix3d enu_from_lidar_ = Eigen::Matrix3d::Identity();
   bool have_fix_ = false;
   GnssTime fix_t_;
   Eigen::Vector3d fix_ecef_m_ = Eigen::Vector3d::Zero();
@@ -80,6 +80,7 @@ class NlosAidedWls final : public EstimatorStage {
   std::size_t n_results_ = 0;
   std::array<double, kMaxSatIndex> weight_scale_{};
   std::array<double, kMaxSatIndex> correction_m_{};
+  std::array<LosClass, kMaxSatIndex> los_class_{};
   SppAiding aiding_;
   long long queries_ = 0;
 };

@@ -71,17 +71,18 @@ const ScanResult& LidarNlosPipeline::commit_scan() {
   return last_;
 }
 
-bool LidarNlosPipeline::apply_map(std::int64_t t_ns, NlosAidedWls* stage) {
+bool LidarNlosPipeline::apply_map(std::int64_t t_ns, LidarMapInput* out) {
   if (!have_scan_ || t_ns - last_.t_ref_ns > max_map_age_ns_) {
     ++stats_.epochs_without_map;
-    stage->set_map(nullptr, Eigen::Matrix3d::Identity());
+    *out = LidarMapInput{};
     return false;
   }
   ++stats_.epochs_with_map;
   stats_.last_map_points = odometry_.map().size();
   shifted_.set(&odometry_.map(),
                velocity_m_s_ * (static_cast<double>(t_ns - last_.t_ref_ns) * 1e-9));
-  stage->set_map(&shifted_, last_.world_T_lidar.rotation());
+  out->map = &shifted_;
+  out->enu_from_lidar = last_.world_T_lidar.rotation();
   return true;
 }
 

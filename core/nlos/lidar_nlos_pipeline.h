@@ -95,9 +95,10 @@ class LidarNlosPipeline {
   void register_scan(const PointCloud& cloud, std::span<const AttitudeSample> attitude);
   const ScanResult& commit_scan();
 
-  // Points `stage` at the map for the epoch at t_ns (scans ending after t_ns must not have been
-  // added yet); with no scan or a map older than the age limit, at no map. True with a map.
-  bool apply_map(std::int64_t t_ns, NlosAidedWls* stage);
+  // The map for the epoch at t_ns into *out (scans ending after t_ns must not have been added
+  // yet; valid until the next add/commit); with no scan or a map older than the age limit, no
+  // map (out->map null). True with a map.
+  bool apply_map(std::int64_t t_ns, LidarMapInput* out);
 
   bool has_scan() const { return have_scan_; }
   const ScanResult& last_scan() const { return last_; }

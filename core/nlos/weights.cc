@@ -67,6 +67,22 @@ double nlos_weight_per_m2(const WeightingOptions& w, NlosMode mode, NlosClass c,
   return nlos_weight_scale(mode, c, k_w) / pseudorange_variance_m2(w, el_rad, cn0_dbhz);
 }
 
+LosClass to_los_class(NlosClass c) {
+  switch (c) {
+    case NlosClass::kUnknown:
+      return LosClass::kUnknown;
+    case NlosClass::kLos:
+      return LosClass::kLos;
+    case NlosClass::kNlos:
+      return LosClass::kNlos;
+    case NlosClass::kCnlos:
+      return LosClass::kCnlos;
+    case NlosClass::kFnlos:
+      return LosClass::kFnlos;
+  }
+  return LosClass::kUnknown;
+}
+
 void fill_nlos_aiding(NlosMode mode, double k_w, std::span<NlosSatResult> sats,
                       std::span<double> weight_scale, std::span<double> correction_m, double k_c) {
   for (NlosSatResult& r : sats) {

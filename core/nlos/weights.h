@@ -8,6 +8,7 @@
 #include <span>
 #include <string_view>
 
+#include "core/gnss/solution.h"
 #include "core/gnss/types.h"
 #include "core/gnss/weighting.h"
 
@@ -22,6 +23,8 @@ enum class NlosClass : std::uint8_t {
 };
 // "UNKNOWN", "LOS", "NLOS", "CNLOS", "FNLOS" (sat-log column values).
 std::string_view to_string(NlosClass c);
+// The class as the estimator interface reports it (SatReport::los_class).
+LosClass to_los_class(NlosClass c);
 inline bool is_nlos(NlosClass c) {
   return c == NlosClass::kNlos || c == NlosClass::kCnlos || c == NlosClass::kFnlos;
 }

@@ -144,6 +144,11 @@ bool SourceChannel::push_ephemeris(const EphemerisUpdate& eph, std::int64_t rx_n
   return enqueue(Message{rx_ns, eph});
 }
 
+bool SourceChannel::push_base_station(const BaseStationUpdate& station, std::int64_t rx_ns) {
+  rx_ns = monotone_rx(rx_ns);
+  return enqueue(Message{rx_ns, station});
+}
+
 void SourceChannel::advance_watermark(std::int64_t rx_ns) {
   if (rx_ns > watermark_.load(std::memory_order_relaxed)) {
     watermark_.store(rx_ns, std::memory_order_release);

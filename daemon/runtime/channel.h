@@ -14,6 +14,7 @@
 #include <variant>
 #include <vector>
 
+#include "core/estimator/stage.h"
 #include "core/gnss/types.h"
 #include "core/imu/imu_types.h"
 #include "core/lidar/point_cloud.h"
@@ -35,11 +36,16 @@ struct EphemerisUpdate {
   GlonassEphemeris glonass;
 };
 
+// The base station's antenna reference point (RTCM 1005/1006, a base RINEX header), by value.
+struct BaseStationUpdate {
+  BaseStation station;
+};
+
 // Every message carries its receive time: CLOCK_MONOTONIC ns (live, real-time replay) or the
 // replay timeline (fast replay), see RunMode.
 struct Message {
   std::int64_t rx_mono_ns = 0;
-  std::variant<EpochRef, CloudRef, ImuSample, EphemerisUpdate> body;
+  std::variant<EpochRef, CloudRef, ImuSample, EphemerisUpdate, BaseStationUpdate> body;
 };
 
 // Fixed set of slots, allocated and reserved at start-up. The free list is itself an SPSC queue:
@@ -119,6 +125,7 @@ class SourceChannel {
   bool push_cloud(const PointCloud& cloud, std::int64_t rx_ns);
   bool push_imu(const ImuSample& sample);  // sample.rx_mono_ns is its receive time
   bool push_ephemeris(const EphemerisUpdate& eph, std::int64_t rx_ns);
+  bool push_base_station(const BaseStationUpdate& station, std::int64_t rx_ns);
   // Everything up to rx_ns has been delivered although no message was pushed (live timeouts).
   void advance_watermark(std::int64_t rx_ns);
   // The decoder's counters: framing (ParserStats) and messages it dropped as out of order.

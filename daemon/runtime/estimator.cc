@@ -179,6 +179,10 @@ Estimator::Estimator(EstimatorOptions options, RunMode mode, std::vector<SourceC
     }
   }
   for (SourceChannel* ch : channels_) imu_channels_ += ch->kind() == ChannelKind::kImu ? 1 : 0;
+  if (options_.has_configured_base) {
+    base_station_ = options_.configured_base;
+    have_base_station_ = true;
+  }
   // A stage reports at most one entry per satellite index (WlsStage reserves exactly this on its
   // first epoch when the caller's capacity is smaller, which would be an allocation here).
   sol_.sats.reserve(kMaxSatIndex);
@@ -262,7 +266,8 @@ void Estimator::consume(int j, std::int64_t now_ns) {
   // Aiding inputs measured before an epoch that is already processed came too late for it.
   const bool aiding = ch->kind() != ChannelKind::kGnssRover;
   if (aiding && have_processed_ && meas <= last_processed_meas_ns_ &&
-      !std::holds_alternative<EphemerisUpdate>(m.body)) {
+      !std::holds_alternative<EphemerisUpdate>(m.body) &&
+      !std::holds_alternative<BaseStationUpdate>(m.body)) {
     late_[j].fetch_add(1, std::memory_order_relaxed);
     counters_.late_inputs.fetch_add(1, std::memory_order_relaxed);
   }
@@ -347,6 +352,11 @@ void Estimator::consume(int j, std::int64_t now_ns) {
     }
     store_.add(nav_update_);
     counters_.ephemerides.fetch_add(1, std::memory_order_relaxed);
+  } else if (auto* b = std::get_if<BaseStationUpdate>(&m.body)) {
+    if (!options_.has_configured_base) {
+      base_station_ = b->station;
+      have_base_station_ = true;
+    }
   }
 }
 
@@ -475,37 +485,52 @@ void Estimator::process_epoch(std::int64_t now_ns) {
   for (AidingProvider* a : providers_) a->before_epoch();
 
   const std::int64_t t0 = mono_now_ns();
-  EpochContext ctx;
-  ctx.rover = &epoch;
-  ctx.ephemerides = &store_;
-  ctx.base = base_channel_ >= 0 ? &channels_[base_channel_]->epoch(base_slot_) : nullptr;
+  EpochContext base_ctx;
+  base_ctx.rover = &epoch;
+  base_ctx.ephemerides = &store_;
+  base_ctx.base = base_channel_ >= 0 ? &channels_[base_channel_]->epoch(base_slot_) : nullptr;
+  base_ctx.base_station = have_base_station_ ? &base_station_ : nullptr;
+  EpochContext ctx = base_ctx;
   int used = -1;
   bool used_lidar = false;
   bool non_finite = false;
   SolutionStatus last_status = SolutionStatus::kNoObservations;
+  step_down_.clear();
+  // The first declining step's reason, "<step>: <why>", goes with whatever is published.
+  auto declined = [&](const LadderStep& step, std::string_view why) {
+    if (!step_down_.empty()) return;
+    const std::string_view name = step.name.empty() ? step.stage->name() : step.name;
+    step_down_.format("%.*s: %.*s", static_cast<int>(name.size()), name.data(),
+                      static_cast<int>(why.size()), why.data());
+  };
   for (int i = 0; i < static_cast<int>(ladder_.size()); ++i) {
     const LadderStep& step = ladder_[i];
-    ctx.aiding = nullptr;
-    if (step.aiding != nullptr) {
-      ctx.aiding = step.aiding->prepare(epoch, cloud, imu);
-      if (ctx.aiding == nullptr) {
-        step.aiding->finish_epoch();
-        continue;
-      }
+    ctx = base_ctx;
+    if (step.aiding != nullptr && !step.aiding->prepare(epoch, cloud, imu, &ctx)) {
+      step.aiding->finish_epoch();
+      declined(step, "aiding unavailable");
+      continue;
     }
     step.stage->process(ctx, &sol_);
     if (step.aiding != nullptr) step.aiding->finish_epoch();
     if (sol_.status == SolutionStatus::kOk) {
-      if (finite_fix(sol_)) {
+      if (!finite_fix(sol_)) {
+        non_finite = true;
+        declined(step, "non-finite solution");
+        continue;
+      }
+      if (sol_.quality >= step.min_quality) {
         used = i;
         used_lidar = step.aiding != nullptr && step.aiding->used_lidar(cloud);
         break;
       }
-      non_finite = true;
+      declined(step, sol_.reason.empty() ? to_string(sol_.quality) : sol_.reason.view());
       continue;
     }
+    declined(step, sol_.reason.empty() ? to_string(sol_.status) : sol_.reason.view());
     last_status = sol_.status;
   }
+  if (used >= 0 && !step_down_.empty()) sol_.reason = step_down_;
   const std::int64_t t1 = mono_now_ns();
 
   counters_.epochs.fetch_add(1, std::memory_order_relaxed);
@@ -549,6 +574,8 @@ void Estimator::process_epoch(std::int64_t now_ns) {
       out->predicted = true;
       out->step = -1;
       out->step_name = "hold";
+      out->solution.quality = out->used_imu ? NavQuality::kDeadReckoning : NavQuality::kHold;
+      out->solution.reason = step_down_;
       last_step_ = "hold";
       step_now_.store(kStepHold, std::memory_order_relaxed);
     } else {
@@ -562,6 +589,13 @@ void Estimator::process_epoch(std::int64_t now_ns) {
                                 : NoFixReason::kStagesFailed;
       out->solution = sol_;  // keeps the per-satellite report of why it failed
       out->solution.status = last_status;
+      out->solution.quality = NavQuality::kNone;
+      out->solution.reason = step_down_;
+      if (out->reason == NoFixReason::kHoldExpired) {
+        out->solution.reason.format("%.*s; hold expired",
+                                    static_cast<int>(step_down_.view().size()),
+                                    step_down_.view().data());
+      }
       out->solution.t = epoch.t;
       clear_position(&out->solution);
       last_step_ = "none";
@@ -587,7 +621,7 @@ void Estimator::process_epoch(std::int64_t now_ns) {
   }
   // Published: the fallbacks below the step used see the epoch too (LadderStep::keep_warm).
   if (used >= 0) {
-    ctx.aiding = nullptr;
+    ctx = base_ctx;
     for (int i = used + 1; i < static_cast<int>(ladder_.size()); ++i) {
       const LadderStep& step = ladder_[i];
       if (step.keep_warm && step.aiding == nullptr) step.stage->process(ctx, &warm_sol_);
@@ -619,6 +653,8 @@ void Estimator::publish_prediction(std::int64_t t_ns, OutputKind kind) {
     out->step_name = "none";
     out->predicted = false;
     out->solution.status = SolutionStatus::kNoObservations;
+    out->solution.quality = NavQuality::kNone;
+    out->solution.reason.set("hold expired");
     out->solution.t = GnssTime{last_fix_.t.ns + (t_ns - fix_meas_ns_)};
     out->solution.sats.clear();
     clear_position(&out->solution);
@@ -628,6 +664,8 @@ void Estimator::publish_prediction(std::int64_t t_ns, OutputKind kind) {
     out->predicted = true;
     out->step = -1;
     out->step_name = "predicted";
+    out->solution.quality = out->used_imu ? NavQuality::kDeadReckoning : NavQuality::kHold;
+    out->solution.reason.set("between epochs");
     out->reason = NoFixReason::kNone;
     counters_.predictions.fetch_add(1, std::memory_order_relaxed);
   }
@@ -655,6 +693,8 @@ void Estimator::publish_outage(std::int64_t now_ns) {
   out->reason = NoFixReason::kGnssOutage;
   out->stage_status = SolutionStatus::kNoObservations;
   out->solution.status = SolutionStatus::kNoObservations;
+  out->solution.quality = NavQuality::kNone;
+  out->solution.reason.format("gnss: no data %.1f s", options_.gnss_timeout_s);
   out->solution.sats.clear();
   // The GNSS time the receiver would be at now (last epoch + receive-clock interval).
   out->solution.t = last_rover_rx_ns_ == kNever

@@ -22,8 +22,8 @@
 
 namespace canyon::runtime {
 
-// Turns the LiDAR scans / IMU samples into EpochContext::aiding for one ladder step (e.g. the
-// LiDAR NLOS map feeding CR-WLS). Called on the estimator thread: no allocation. A provider may
+// Turns the LiDAR scans / IMU samples into the typed aiding inputs of an EpochContext for one
+// ladder step (e.g. the LiDAR NLOS map feeding CR-WLS and RTK-NE). Called on the estimator thread: no allocation. A provider may
 // do its heavy part on a worker thread of its own (has_worker(); LidarNlosAiding's odometry).
 class AidingProvider {
  public:
@@ -37,9 +37,10 @@ class AidingProvider {
   // valid during the call only. A scan without GNSS time is handed over on arrival.
   virtual void on_scan(const PointCloud& /*cloud*/) {}
   // The newest cloud / IMU sample measured at or before the epoch (null when none arrived in
-  // time). Returns null when it cannot aid this epoch, and the ladder moves on to the next step.
-  virtual const void* prepare(const ObsEpoch& epoch, const PointCloud* cloud,
-                              const ImuSample* imu) = 0;
+  // time). Sets its inputs in *ctx (e.g. ctx->lidar_map; valid until finish_epoch()). Returns
+  // false when it cannot aid this epoch, and the ladder moves on to the next step.
+  virtual bool prepare(const ObsEpoch& epoch, const PointCloud* cloud, const ImuSample* imu,
+                       EpochContext* ctx) = 0;
   // Before an epoch's processing time starts (--fast: a worker catches up here, so the wait is
   // not counted as processing).
   virtual void before_epoch() {}
@@ -76,6 +77,10 @@ struct LadderStep {
   // a higher step gives the fix, this one still processes the epoch, after the publication (so
   // the latency is unchanged), and it takes over warm. Only for steps without aiding.
   bool keep_warm = false;
+  // The step gives the epoch's fix only at this quality or better (RTK: dgnss, so that its
+  // code-only fallback leaves the epoch to CR-WLS / WLS); below it the ladder steps down and the
+  // published output carries this step's reason ("rtk: base: no data 12.0 s").
+  NavQuality min_quality = NavQuality::kSingle;
 };
 
 struct EstimatorOptions {
@@ -93,6 +98,10 @@ struct EstimatorOptions {
   double health_period_s = 1.0;
   double max_cloud_age_s = 0.5;  // a scan older than this (measurement time) is not used
   int max_pending_epochs = 16;   // more epochs waiting for their due time: the oldest goes now
+  // The base station position from the configuration; it wins over the base stream's
+  // (RTCM 1005/1006, base RINEX header) when set.
+  bool has_configured_base = false;
+  BaseStation configured_base;
   std::size_t imu_history = 1024;
 };
 
@@ -274,6 +283,9 @@ class Estimator {
   std::size_t imu_n_ = 0;
   int base_channel_ = -1;
   std::uint32_t base_slot_ = 0;
+  BaseStation base_station_;  // the newest base position (RTCM 1005/1006, base RINEX header)
+  bool have_base_station_ = false;
+  ReasonText step_down_;  // why the steps above the one used declined this epoch
 
   PositionSolution sol_;       // stage output scratch
   PositionSolution warm_sol_;  // output of the keep-warm steps (discarded)

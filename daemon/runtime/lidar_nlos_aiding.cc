@@ -12,9 +12,8 @@ constexpr std::int64_t kWaitSliceUs = 20'000;
 
 }  // namespace
 
-LidarNlosAiding::LidarNlosAiding(const LidarNlosAidingOptions& options, NlosAidedWls* stage)
+LidarNlosAiding::LidarNlosAiding(const LidarNlosAidingOptions& options)
     : options_(options),
-      stage_(stage),
       pipeline_(options.lidar, options.body_T_lidar, options.max_map_age_ns),
       // q_enu_body = q_enu_imu * q_imu_body, q_imu_body = (body_R_imu)^T.
       q_imu_body_(options.body_T_imu.rotation().transpose()) {
@@ -147,8 +146,10 @@ void LidarNlosAiding::before_epoch() {
 
 void LidarNlosAiding::finish_epoch() { release_gate(); }
 
-const void* LidarNlosAiding::prepare(const ObsEpoch& epoch, const PointCloud* /*cloud*/,
-                                     const ImuSample* /*imu*/) {
+bool LidarNlosAiding::prepare(const ObsEpoch& epoch, const PointCloud* /*cloud*/,
+                              const ImuSample* /*imu*/, EpochContext* ctx) {
+  map_ = LidarMapInput{};
+  ctx->lidar_map = &map_;
   map_used_ = false;
   if (!have_first_epoch_) {
     have_first_epoch_ = true;
@@ -158,12 +159,11 @@ const void* LidarNlosAiding::prepare(const ObsEpoch& epoch, const PointCloud* /*
   const std::int64_t since = have_scan_ ? last_scan_end_ns_ : first_epoch_ns_;
   if (epoch.t.ns - since > options_.lidar_timeout_ns) {
     ++epochs_lidar_lost_;
-    stage_->set_map(nullptr, Eigen::Matrix3d::Identity());
-    return nullptr;
+    return false;
   }
   if (!threaded_) {
-    map_used_ = pipeline_.apply_map(epoch.t.ns, stage_);
-    return &no_aiding_;
+    map_used_ = pipeline_.apply_map(epoch.t.ns, &map_);
+    return true;
   }
   const std::uint64_t handed = enqueued_.load(std::memory_order_relaxed);
   std::uint64_t state = 0;
@@ -180,11 +180,10 @@ const void* LidarNlosAiding::prepare(const ObsEpoch& epoch, const PointCloud* /*
       estimator_wake_.wait([&] { return ready() || worker_gone(); }, kWaitSliceUs);
     }
     if (!holding_gate_) {  // stopped
-      stage_->set_map(nullptr, Eigen::Matrix3d::Identity());
-      return nullptr;
+      return false;
     }
-    map_used_ = pipeline_.apply_map(epoch.t.ns, stage_);
-    return &no_aiding_;
+    map_used_ = pipeline_.apply_map(epoch.t.ns, &map_);
+    return true;
   }
   // Real time: never wait. With the gate the map cannot change until finish_epoch(); the scans
   // are in time order, so the first one not in the map says whether the map is current.
@@ -192,23 +191,22 @@ const void* LidarNlosAiding::prepare(const ObsEpoch& epoch, const PointCloud* /*
   const std::uint64_t done = scans_in(state);
   const bool current = done == handed || jobs_[done % jobs_.size()].end_ns > epoch.t.ns;
   if (gate && current) {
-    map_used_ = pipeline_.apply_map(epoch.t.ns, stage_);
-    return &no_aiding_;
+    map_used_ = pipeline_.apply_map(epoch.t.ns, &map_);
+    return true;
   }
   late_map_epochs_.fetch_add(1, std::memory_order_relaxed);
   if (gate) {
     // The map without the newest scan(s), if young enough for the motion shift.
-    if (pipeline_.apply_map(epoch.t.ns, stage_)) {
+    if (pipeline_.apply_map(epoch.t.ns, &map_)) {
       late_map_old_.fetch_add(1, std::memory_order_relaxed);
       map_used_ = true;
-      return &no_aiding_;
+      return true;
     }
     release_gate();
   }
   // The worker is inserting (the map is changing) or the older map is too old: next rung.
   late_map_fallback_.fetch_add(1, std::memory_order_relaxed);
-  stage_->set_map(nullptr, Eigen::Matrix3d::Identity());
-  return nullptr;
+  return false;
 }
 
 void LidarNlosAiding::start_worker(RunMode mode, const std::atomic<bool>* stop) {

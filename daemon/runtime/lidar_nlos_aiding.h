@@ -63,12 +63,12 @@ class LidarNlosAiding final : public AidingProvider {
  public:
   // `stage` (owned by the caller) is the ladder step this provider prepares. Until
   // start_worker() the scans are processed inside on_scan() (no thread).
-  LidarNlosAiding(const LidarNlosAidingOptions& options, NlosAidedWls* stage);
+  explicit LidarNlosAiding(const LidarNlosAidingOptions& options);
 
   void on_imu(const ImuSample& sample) override;
   void on_scan(const PointCloud& cloud) override;
-  const void* prepare(const ObsEpoch& epoch, const PointCloud* cloud,
-                      const ImuSample* imu) override;
+  bool prepare(const ObsEpoch& epoch, const PointCloud* cloud, const ImuSample* imu,
+               EpochContext* ctx) override;
   void before_epoch() override;
   void finish_epoch() override;
   bool used_lidar(const PointCloud* /*cloud*/) const override { return map_used_; }
@@ -127,16 +127,13 @@ class LidarNlosAiding final : public AidingProvider {
   bool stopping() const { return stop_ != nullptr && stop_->load(std::memory_order_relaxed); }
 
   LidarNlosAidingOptions options_;
-  NlosAidedWls* stage_;
   LidarNlosPipeline pipeline_;  // add_scan: worker (gate), apply_map: estimator (gate)
   Eigen::Quaterniond q_imu_body_;
   // Attitude samples in time order, contiguous (attitude_covering() wants a sorted span): a
   // buffer of twice the history that drops its older half when full, so nothing is allocated.
   std::vector<AttitudeSample> attitude_;
   PointCloud scratch_;  // the scan on the GNSS clock (t_start_mono_ns = GPST of its start)
-  // What prepare() returns: EpochContext::aiding reaches WlsStage when NlosAidedWls has no map,
-  // so it must be a valid SppAiding; empty spans mean "no aiding" there (core/gnss/spp.h).
-  SppAiding no_aiding_{};
+  LidarMapInput map_;  // what prepare() points EpochContext::lidar_map at
 
   // --- estimator thread ---
   bool map_used_ = false;

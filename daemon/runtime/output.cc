@@ -1,6 +1,8 @@
 // NMEA and JSON-lines output sinks.
 #include "daemon/runtime/output.h"
 
+#include "config/output_meta.h"
+
 #include <cmath>
 
 #include "core/geo/geodesy.h"
@@ -65,8 +67,9 @@ std::string format_nmea_output(const PublishedSolution& s) {
     text += nmea_sentence(body);
   } else {
     NmeaOptions options;
-    // NMEA 0183 GGA quality 6 = estimated (dead reckoning): a propagated, not measured, fix.
-    if (s.predicted) options.fix_quality = 6;
+    // GGA quality from the solution's: 4 RTK fixed, 5 float, 2 DGNSS, 1 single; 6 = estimated
+    // (dead reckoning): a propagated, not measured, fix.
+    options.fix_quality = s.predicted ? 6 : gga_quality(s.solution.quality);
     text = format_nmea_epoch(s.solution, options);
   }
   return text;
@@ -84,6 +87,8 @@ void JsonLinesSink::on_solution(const PublishedSolution& s) {
       .field("tow_s", sol.t.tow_s())
       .field("rx_ns", s.rx_mono_ns)
       .field("due_ns", s.due_mono_ns);
+  j.field("quality", to_string(sol.quality));
+  if (!sol.reason.empty()) j.field("why", sol.reason.view());
   if (s.kind == OutputKind::kNoSolution) {
     j.field("reason", to_string(s.reason));
     if (s.reason == NoFixReason::kStagesFailed) j.field("stage_status", to_string(s.stage_status));
@@ -106,6 +111,12 @@ void JsonLinesSink::on_solution(const PublishedSolution& s) {
         .field("prediction_s", s.prediction_s)
         .field("lidar", s.used_lidar)
         .field("imu", s.used_imu);
+    if (sol.rtk.valid) {
+      j.field("rtk_ratio", sol.rtk.ratio)
+          .field("rtk_age_s", sol.rtk.age_s)
+          .field("rtk_fixed", sol.rtk.n_fixed)
+          .field("rtk_ambiguities", sol.rtk.n_ambiguities);
+    }
   }
   if (wall_times_) {
     j.field("publish_ns", s.publish_mono_ns).field("processing_ns", s.processing_ns);

@@ -308,6 +308,8 @@ Result<ReplayInputs> find_replay_inputs(const std::string& dir) {
     const std::string n = base_name(p);
     if (n == "rover.obs") {
       in.rover_obs = p.string();
+    } else if (n == "base.obs") {
+      in.base_obs = p.string();
     } else if (n == "lidar.pcap") {
       in.lidar_pcap = p.string();
     } else if (n == "imu.xbus") {
@@ -381,10 +383,24 @@ Result<ReplaySources> add_replay_sources(Runtime* rt_ptr, const ReplayInputs& in
     built.rinex = w.get();
     rt.add_worker(std::move(w));
   }
+  if (!in.base_obs.empty()) {
+    if (in.rover_obs.empty()) return Error{in.base_obs + ": a base file needs rover.obs beside it"};
+    ChannelOptions co;
+    co.name = "rinex-base";
+    co.kind = ChannelKind::kGnssBase;
+    co.queue_capacity = options.queue_capacity;
+    auto w = std::make_unique<RinexObsWorker>(in.base_obs, rt.add_channel(co), rt.clock(),
+                                              rt.stop_flag(), options.rinex_delay_ns);
+    auto prepared = w->prepare();
+    if (!prepared) return prepared.error();
+    built.base = true;
+    rt.add_worker(std::move(w));
+  }
   for (const std::string& path : in.ubx_logs) {
     ChannelOptions co;
     co.name = "ubx";
     co.kind = in.rover_obs.empty() ? ChannelKind::kGnssRover : ChannelKind::kGnssBase;
+    if (co.kind == ChannelKind::kGnssBase) built.base = true;
     co.queue_capacity = options.queue_capacity;
     FileSourceOptions fo;
     fo.path = path;
@@ -414,6 +430,7 @@ Result<ReplaySources> add_replay_sources(Runtime* rt_ptr, const ReplayInputs& in
       case DecoderKind::kRtcm3:
         co.kind = in.rover_obs.empty() && r.decoder == DecoderKind::kUbx ? ChannelKind::kGnssRover
                                                                          : ChannelKind::kGnssBase;
+        if (co.kind == ChannelKind::kGnssBase) built.base = true;
         break;
       case DecoderKind::kVelodyne:
         co.kind = ChannelKind::kLidar;

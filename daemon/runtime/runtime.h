@@ -148,6 +148,7 @@ class Runtime {
 // What a replay directory holds.
 struct ReplayInputs {
   std::string rover_obs;              // rover.obs[.gz] (else the only *.obs / *.??o)
+  std::string base_obs;               // base.obs[.gz]: the RTK base (with its header position)
   std::vector<std::string> nav;       // nav.rnx, *.nav, *.rnx, *.??n/b/g/l/q/f/p (not .??m)
   std::string lidar_pcap;             // lidar.pcap (else the only *.pcap)
   std::string imu_xbus;               // imu.xbus
@@ -176,6 +177,7 @@ struct ReplaySources {
   RinexObsWorker* rinex = nullptr;  // the rover RINEX worker (prepared), null without rover.obs
   bool lidar = false;               // a Velodyne pcap or recording is replayed
   bool imu = false;                 // an Xsens Xbus file or recording is replayed
+  bool base = false;                // a base input (base.obs, an RTCM3 recording) is replayed
 };
 // Loads the navigation files into `rt` and adds a source for every input (before rt->start()).
 Result<ReplaySources> add_replay_sources(Runtime* rt, const ReplayInputs& inputs,

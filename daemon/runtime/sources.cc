@@ -48,7 +48,23 @@ void Stamper::push_ephemeris(const EphemerisUpdate& eph) {
   channel_->push_ephemeris(eph, rx_for(nullptr));
 }
 
-void Stamper::push_epoch(const ObsEpoch& epoch) { channel_->push_epoch(epoch, rx_for(&epoch.t)); }
+void Stamper::push_epoch(const ObsEpoch& epoch) {
+  const std::int64_t rx = rx_for(&epoch.t);
+  channel_->push_epoch(epoch, rx);
+  if (station_waiting_) {
+    station_waiting_ = false;
+    channel_->push_base_station(waiting_station_, rx);
+  }
+}
+
+void Stamper::push_base_station(const BaseStationUpdate& station) {
+  if (timing_.policy == StampPolicy::kMessageTime && !have_msg_rx_) {
+    waiting_station_ = station;
+    station_waiting_ = true;
+    return;
+  }
+  channel_->push_base_station(station, rx_for(nullptr));
+}
 
 // ---------------------------------------------------------------------------------------------
 // Decoders
@@ -102,6 +118,13 @@ void Rtcm3StreamDecoder::on_kepler(const rtcm3::KeplerMessage& msg) {
   EphemerisUpdate u;
   u.kepler = msg.eph;
   stamper_->push_ephemeris(u);
+}
+
+void Rtcm3StreamDecoder::on_station(const rtcm3::StationArp& msg) {
+  BaseStationUpdate u;
+  u.station.ecef_m = Eigen::Vector3d(msg.ecef_m[0], msg.ecef_m[1], msg.ecef_m[2]);
+  u.station.station_id = msg.station_id;
+  if (u.station.ecef_m.norm() > 6.0e6) stamper_->push_base_station(u);
 }
 
 void Rtcm3StreamDecoder::on_glonass(const rtcm3::GlonassMessage& msg) {
@@ -237,9 +260,18 @@ Result<bool> RinexObsWorker::prepare() {
 
 void RinexObsWorker::run() {
   bool have = have_first_;
+  bool first = true;
   while (have && !stop_->load(std::memory_order_relaxed)) {
     const std::int64_t rx = clock_->deliver(epoch_.t.ns + delay_ns_);
     channel_->push_epoch(epoch_, rx);
+    // A base file's header position is the base station's (RTK rungs need it).
+    if (first && channel_->kind() == ChannelKind::kGnssBase &&
+        reader_->header().approx_pos_m.norm() > 6.0e6) {
+      BaseStationUpdate u;
+      u.station.ecef_m = reader_->header().approx_pos_m;
+      channel_->push_base_station(u, rx);
+    }
+    first = false;
     ++epochs_;
     auto more = reader_->next(&epoch_);
     if (!more) {

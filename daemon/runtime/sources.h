@@ -59,6 +59,8 @@ class Stamper {
   // message (fixed buffer) so that they never anchor the replay clock at an arbitrary time.
   void push_ephemeris(const EphemerisUpdate& eph);
   void push_epoch(const ObsEpoch& epoch);
+  // Before the first timed message (message-time policy) the newest one waits for it.
+  void push_base_station(const BaseStationUpdate& station);
   SourceChannel* channel() { return channel_; }
   const SourceTiming& timing() const { return timing_; }
   std::int64_t chunk_timeline_ns(std::int64_t raw_rx_ns) const;
@@ -71,6 +73,8 @@ class Stamper {
   bool have_msg_rx_ = false;
   std::int64_t msg_rx_ns_ = 0;
   std::array<EphemerisUpdate, 32> waiting_{};
+  BaseStationUpdate waiting_station_;
+  bool station_waiting_ = false;
   std::size_t n_waiting_ = 0;
 };
 
@@ -122,6 +126,7 @@ class Rtcm3StreamDecoder final : public StreamDecoder, private rtcm3::Sink {
   void on_epoch(const ObsEpoch& epoch) override;
   void on_kepler(const rtcm3::KeplerMessage& msg) override;
   void on_glonass(const rtcm3::GlonassMessage& msg) override;
+  void on_station(const rtcm3::StationArp& msg) override;
   Stamper* stamper_;
   rtcm3::Parser parser_;
 };

@@ -108,7 +108,7 @@ class LidarWorker : public ::testing::Test {
 
   static DaemonConfig config(const fs::path& json, bool health) {
     DaemonConfig c;
-    c.estimator.mode = EstimatorMode::kAuto;
+    c.estimator.mode = EstimatorMode::kCrWls;
     c.estimator.output_rate_hz = 0;
     c.estimator.latency_ms = 100;
     c.outputs.dds.enabled = false;
@@ -229,7 +229,7 @@ TEST_F(LidarWorker, StopWhileTheWorkerIsMidScanEndsPromptly) {
 TEST_F(LidarWorker, CanyondProcessSighupThenSigtermWithTheWorkerBusy) {
   const fs::path json = dir_ / "signals.jsonl";
   const fs::path yaml = dir_ / "signals.yaml";
-  std::ofstream(yaml) << "estimator:\n  mode: auto\n  output_rate_hz: 0\noutputs:\n  dds:\n"
+  std::ofstream(yaml) << "estimator:\n  mode: cr_wls\n  output_rate_hz: 0\noutputs:\n  dds:\n"
                          "    enabled: false\n  json:\n    enabled: true\n    path: "
                       << json.string() << "\n    health: false\n";
   const fs::path err = dir_ / "signals.err";

@@ -102,7 +102,7 @@ TEST_F(SeedaReplay, CanyondCrWlsEqualsCanyonSolve) {
 
   const fs::path json = dir_ / "canyond.jsonl";
   const fs::path config = dir_ / "canyond.yaml";
-  std::ofstream(config) << "estimator:\n  mode: auto\n  output_rate_hz: 0\noutputs:\n  dds:\n"
+  std::ofstream(config) << "estimator:\n  mode: cr_wls\n  output_rate_hz: 0\noutputs:\n  dds:\n"
                            "    enabled: false\n  json:\n    enabled: true\n    path: "
                         << json.string() << "\n    health: false\n";
   const fs::path err = dir_ / "canyond.err";
@@ -218,7 +218,7 @@ TEST_F(SeedaReplay, LidarSilenceStepsAsideForWlsAndBack) {
     return slurp(err);
   };
   const fs::path json = dir_ / "gap.jsonl";
-  const std::string log = run("auto", json, "--fast");
+  const std::string log = run("cr_wls", json, "--fast");
   const fs::path wls_json = dir_ / "gap_wls.jsonl";
   run("wls", wls_json, "--fast");
   const auto fixes = read_fixes(json);
@@ -268,7 +268,7 @@ TEST_F(SeedaReplay, LidarSilenceStepsAsideForWlsAndBack) {
   // Health, on the receive clock (real time at 2x): the velodyne source falls silent for the
   // gap and recovers.
   const fs::path rt_json = dir_ / "gap_rt.jsonl";
-  run("auto", rt_json, "--realtime --speed 2");
+  run("cr_wls", rt_json, "--realtime --speed 2");
   double max_silent_s = 0.0;
   int reports = 0;
   bool recovered = false;  // a report after the silence with the source delivering again

@@ -284,8 +284,9 @@ TEST_F(NlosWlsTest, CrWlsBeatsWlsWithInjectedNlosDelays) {
       o.mode = modes[m];
       o.spp = plain;
       NlosAidedWls stage(o);
-      stage.set_map(&map, Eigen::Matrix3d::Identity());
+      const LidarMapInput lidar_map{&map};
       EpochContext ctx;
+      ctx.lidar_map = &lidar_map;
       ctx.rover = &e;
       ctx.ephemerides = &store_;
       PositionSolution sol;
@@ -369,16 +370,16 @@ TEST_F(NlosWlsTest, BlockedSignalsWeakerThanOneReflectionAreFnlos) {
   o.spp = plain;
   o.nlos.max_reflection_loss_db = 10.0;
   NlosAidedWls stage(o);
-  stage.set_map(&map, Eigen::Matrix3d::Identity());
+  const LidarMapInput lidar_map{&map};
   // The default (0: off) keeps every correction the map offers.
   NlosStageOptions o_off = o;
   o_off.nlos.max_reflection_loss_db = NlosOptions{}.max_reflection_loss_db;
   ASSERT_EQ(o_off.nlos.max_reflection_loss_db, 0.0);
   NlosAidedWls off(o_off);
-  off.set_map(&map, Eigen::Matrix3d::Identity());
   PositionSolution sol_off;
   std::mt19937_64 rng(11);
   EpochContext ctx;
+  ctx.lidar_map = &lidar_map;
   ctx.ephemerides = &store_;
   PositionSolution sol;
   int checked_weak = 0, checked_strong = 0;

@@ -45,7 +45,8 @@ inline std::vector<RtkEpoch> run_rtk(const RinexObsFile& rover, const RinexObsFi
                                      const EphemerisStore& eph, const Eigen::Vector3d& base_pos,
                                      const RtkOptions& options) {
   RtkStage stage(options);
-  stage.set_base_position(base_pos);
+  BaseStation station;
+  station.ecef_m = base_pos;
   std::vector<RtkEpoch> out;
   PositionSolution sol;
   std::size_t bi = 0;
@@ -56,6 +57,7 @@ inline std::vector<RtkEpoch> run_rtk(const RinexObsFile& rover, const RinexObsFi
     EpochContext ctx;
     ctx.rover = &e;
     ctx.base = base.epochs.empty() ? nullptr : &base.epochs[bi];
+    ctx.base_station = &station;
     ctx.ephemerides = &eph;
     stage.process(ctx, &sol);
     if (sol.status != SolutionStatus::kOk) continue;

@@ -95,15 +95,12 @@ class FakeStage final : public EstimatorStage {
 // Records which scan (by its t_start_mono_ns) each epoch was given.
 class RecordingAiding final : public AidingProvider {
  public:
-  const void* prepare(const ObsEpoch& epoch, const PointCloud* cloud,
-                      const ImuSample* /*imu*/) override {
+  bool prepare(const ObsEpoch& epoch, const PointCloud* cloud, const ImuSample* /*imu*/,
+               EpochContext* /*ctx*/) override {
     seen.emplace_back(epoch.t.ns, cloud != nullptr ? cloud->t_start_mono_ns : -1);
-    return cloud != nullptr ? &token_ : nullptr;
+    return cloud != nullptr;
   }
   std::vector<std::pair<std::int64_t, std::int64_t>> seen;
-
- private:
-  int token_ = 0;
 };
 
 class CollectSink final : public OutputSink {

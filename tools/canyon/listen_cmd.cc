@@ -51,6 +51,8 @@ const char* mode_name(canyon_EstimatorMode m) {
       return "imu_hold";
     case canyon_MODE_MOTION_HOLD:
       return "motion_hold";
+    case canyon_MODE_RTK:
+      return "rtk";
   }
   return "unknown";
 }
@@ -71,6 +73,11 @@ const char* status_name(canyon_SolutionStatus s) {
   return "unknown";
 }
 
+const char* quality_name(canyon_NavQuality q) {
+  // The same strings as canyon::to_string(NavQuality) (the JSON lines' "quality").
+  return to_string(static_cast<NavQuality>(q)).data();
+}
+
 const char* los_name(canyon_LosClass c) {
   switch (c) {
     case canyon_LOS_UNKNOWN:
@@ -81,6 +88,10 @@ const char* los_name(canyon_LosClass c) {
       return "cnlos";
     case canyon_LOS_FNLOS:
       return "fnlos";
+    case canyon_LOS_MULTIPATH:
+      return "multipath";
+    case canyon_LOS_NLOS:
+      return "nlos";
   }
   return "unknown";
 }
@@ -120,7 +131,15 @@ std::string nav_json(const canyon_NavSolution& s) {
       .field("vdop", s.vdop)
       .field("protection_valid", s.protection_valid)
       .field("hpl_m", s.hpl_m)
-      .field("vpl_m", s.vpl_m);
+      .field("vpl_m", s.vpl_m)
+      .field("quality", quality_name(s.quality))
+      .field("reason", static_cast<const char*>(s.reason))
+      .field("rtk_valid", s.rtk_valid)
+      .field("rtk_ratio", static_cast<double>(s.rtk_ratio))
+      .field("rtk_age_s", static_cast<double>(s.rtk_age_s))
+      .field("rtk_fixed_ambiguities", static_cast<unsigned>(s.rtk_fixed_ambiguities))
+      .field("rtk_ambiguities", static_cast<unsigned>(s.rtk_ambiguities))
+      .field("base_station_id", static_cast<int>(s.base_station_id));
   return j.str();
 }
 

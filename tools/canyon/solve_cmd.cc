@@ -543,11 +543,6 @@ int run_rtk(const SolveArgs& args) {
   options.code_weighting.cn0_zenith_sigma_m = args.code_sigma_m;
   options.spp.weighting.model =
       args.weighting == "elevation" ? WeightingModel::kElevation : WeightingModel::kCn0Elevation;
-  if (!options.is_valid(&error)) {
-    std::fprintf(stderr, "canyon solve: invalid options: %s\n", error.c_str());
-    return 2;
-  }
-  std::vector<SatId> excluded;
   for (const std::string& s : args.exclude_sats) {
     const auto id = SatId::parse(s);
     if (!id) {
@@ -555,7 +550,11 @@ int run_rtk(const SolveArgs& args) {
                    s.c_str());
       return 2;
     }
-    excluded.push_back(*id);
+    options.excluded_sats.push_back(*id);
+  }
+  if (!options.is_valid(&error)) {
+    std::fprintf(stderr, "canyon solve: invalid options: %s\n", error.c_str());
+    return 2;
   }
 
   auto nav = load_nav_files(args.nav_paths);
@@ -609,8 +608,8 @@ int run_rtk(const SolveArgs& args) {
   PositionSolution seeda_sol;
 
   rtk::RtkStage stage(options);
-  stage.set_base_position(base_pos);
-  stage.set_excluded(excluded);
+  BaseStation base_station;
+  base_station.ecef_m = base_pos;
   if (rover_header.approx_pos_m.norm() > 6.0e6)
     stage.set_initial_position(rover_header.approx_pos_m);
 
@@ -659,6 +658,7 @@ int run_rtk(const SolveArgs& args) {
     ctx.rover = &rover_epoch;
     ctx.ephemerides = &ephemerides;
     ctx.base = have_base ? &base_cur : nullptr;
+    ctx.base_station = &base_station;
     if (!args.nlos.empty() && seeda == nullptr) {
       std::fill(label_scale.begin(), label_scale.end(), 1.0);
       while (label_i < labels.size() && labels[label_i].t_ns < t.ns) ++label_i;
@@ -673,8 +673,7 @@ int run_rtk(const SolveArgs& args) {
         std::fprintf(stderr, "canyon solve: %s\n", r.error().message.c_str());
         return 1;
       }
-      aiding.weight_scale = seeda->stage().weight_scale();
-      aiding.pseudorange_correction_m = seeda->stage().correction_m();
+      aiding = seeda->stage().aiding();
       ctx.aiding = &aiding;
     }
     stage.process(ctx, &sol);

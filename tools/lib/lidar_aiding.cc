@@ -157,7 +157,7 @@ LidarAiding::LidarAiding(const SeedaConfig& config, std::unique_ptr<VelodyneScan
       reader_(std::move(reader)),
       ahrs_(std::move(ahrs)) {}
 
-Result<bool> LidarAiding::advance_to(GnssTime t, NlosAidedWls* stage) {
+Result<bool> LidarAiding::advance_to(GnssTime t, LidarMapInput* map) {
   for (;;) {
     if (!have_pending_ && !at_end_) {
       auto more = reader_->next(&pending_);
@@ -179,7 +179,7 @@ Result<bool> LidarAiding::advance_to(GnssTime t, NlosAidedWls* stage) {
     stats_.max_scan_time_s = std::max(stats_.max_scan_time_s, dt_s);
     have_pending_ = false;
   }
-  pipeline_.apply_map(t.ns, stage);
+  pipeline_.apply_map(t.ns, map);
   const LidarNlosPipelineStats& p = pipeline_.stats();
   stats_.scans = p.scans;
   stats_.scans_icp = p.scans_icp;
@@ -224,10 +224,12 @@ Result<std::unique_ptr<SeedaSolver>> SeedaSolver::create(const SeedaSolverInputs
 
 Result<bool> SeedaSolver::process(const EpochContext& ctx, PositionSolution* out) {
   const auto w0 = std::chrono::steady_clock::now();
-  auto r = aiding_->advance_to(ctx.rover->t, stage_.get());
+  auto r = aiding_->advance_to(ctx.rover->t, &map_);
   if (!r) return r.error();
   const auto w1 = std::chrono::steady_clock::now();
-  stage_->process(ctx, out);
+  EpochContext mapped = ctx;
+  mapped.lidar_map = &map_;
+  stage_->process(mapped, out);
   const auto w2 = std::chrono::steady_clock::now();
   const double st = std::chrono::duration<double>(w2 - w1).count();
   stage_time_s_ += st;

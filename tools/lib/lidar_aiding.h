@@ -81,8 +81,9 @@ class LidarAiding {
   LidarAiding(const SeedaConfig& config, std::unique_ptr<VelodyneScanReader> reader,
               AhrsTrack ahrs);
 
-  // Feeds the scans up to t and calls stage->set_map(); false with an error on a read failure.
-  Result<bool> advance_to(GnssTime t, NlosAidedWls* stage);
+  // Feeds the scans up to t and gives the map for the epoch at t (LidarNlosPipeline::apply_map);
+  // an error on a read failure.
+  Result<bool> advance_to(GnssTime t, LidarMapInput* map);
 
   const LidarAidingStats& stats() const { return stats_; }
   const LidarOdometry& odometry() const { return pipeline_.odometry(); }
@@ -128,6 +129,7 @@ class SeedaSolver {
  private:
   SeedaSolver() = default;
   std::unique_ptr<NlosAidedWls> stage_;
+  LidarMapInput map_;  // this epoch's (EpochContext::lidar_map of the stage)
   std::unique_ptr<LidarAiding> aiding_;
   std::size_t epochs_ = 0;
   double stage_time_s_ = 0.0;

@@ -152,6 +152,10 @@ RtkStage::RtkStage(const RtkOptions& options)
   base_flags_.resize(kMaxSatIndex * kMaxFrequencies);
   dd_.resize(kMaxRows);
   spp_.sats.reserve(kMaxSatIndex);
+  for (SatId sat : options_.excluded_sats) {
+    const int i = sat.index();
+    if (i >= 0 && i < kMaxSatIndex) excluded_[i] = true;
+  }
   reset();
 }
 
@@ -164,14 +168,6 @@ void RtkStage::reset() {
   for (auto& a : amb_state_) a.fill(-1);
   code_chi2_sum_ = code_dof_sum_ = 0.0;
   info_ = {};
-}
-
-void RtkStage::set_excluded(std::span<const SatId> sats) {
-  excluded_.fill(false);
-  for (SatId s : sats) {
-    const int i = s.index();
-    if (i >= 0 && i < kMaxSatIndex) excluded_[i] = true;
-  }
 }
 
 double RtkStage::chi2_quantile(int dof) const {
@@ -266,7 +262,7 @@ bool RtkStage::build_single_differences(const EpochContext& ctx, const Eigen::Ve
   const ObsEpoch& rover = *ctx.rover;
   const ObsEpoch& base = *ctx.base;
   const EphemerisStore& eph = *ctx.ephemerides;
-  const SppAiding* aiding = static_cast<const SppAiding*>(ctx.aiding);
+  const SppAiding* aiding = ctx.aiding;
   sd_.clear();
   geo_.clear();
   sd_geo_.clear();
@@ -1050,17 +1046,25 @@ void RtkStage::fill(const EpochContext& ctx, const PositionSolution& spp, bool f
     rep.used = true;
     rep.weight = 1.0;
     rep.reason = SatReason::kUsed;
+    if (const SppAiding* a = ctx.aiding; a != nullptr) {
+      const auto i = static_cast<std::size_t>(g.sat.index());
+      if (i < a->los_class.size()) rep.los_class = a->los_class[i];
+    }
     out->sats.push_back(rep);
   }
   out->n_used = static_cast<int>(geo_.size());
   info_.n_sats = out->n_used;
 }
 
-void RtkStage::single_fallback(PositionSolution* out) {
+void RtkStage::single_fallback(std::string_view why, PositionSolution* out) {
   *out = spp_;
+  out->reason.set(why);
   if (spp_.status != SolutionStatus::kOk) return;
   if (!(spp_.gdop <= options_.max_single_gdop)) {
     out->status = SolutionStatus::kSingular;
+    out->quality = NavQuality::kNone;
+    out->reason.format("%.*s; code-only GDOP %.1f > %.1f", static_cast<int>(why.size()),
+                       why.data(), spp_.gdop, options_.max_single_gdop);
     return;
   }
   info_.quality = RtkQuality::kSingle;
@@ -1076,18 +1080,26 @@ void RtkStage::process(const EpochContext& ctx, PositionSolution* out) {
   }
   wls_.process(ctx, &spp_);
   const bool spp_ok = spp_.status == SolutionStatus::kOk;
-  const bool have_base = ctx.base != nullptr && base_pos_m_.norm() > 6.0e6 &&
-                         std::fabs(ctx.rover->t - ctx.base->t) <= options_.max_base_age_s;
-  if (!have_base) {
-    single_fallback(out);
+  ReasonText why;
+  if (ctx.base == nullptr) {
+    why.set("base: no data");
+  } else if (ctx.base_station == nullptr || !(ctx.base_station->ecef_m.norm() > 6.0e6)) {
+    why.set("base: position unknown");
+  } else if (!(std::fabs(ctx.rover->t - ctx.base->t) <= options_.max_base_age_s)) {
+    why.format("base: no data %.1f s", ctx.rover->t - ctx.base->t);
+  }
+  if (!why.empty()) {
+    single_fallback(why.view(), out);
     return;
   }
+  base_pos_m_ = ctx.base_station->ecef_m;
   info_.age_s = ctx.rover->t - ctx.base->t;
   const GnssTime t = ctx.rover->t;
   const double dt = initialised_ ? t - t_prev_ : 0.0;
   if (!initialised_ || dt <= 0.0 || dt > options_.max_gap_s) {
     if (!spp_ok) {
       *out = spp_;
+      out->reason.set("rtk: no code fix to start from");
       return;
     }
     initialise(spp_);
@@ -1097,7 +1109,7 @@ void RtkStage::process(const EpochContext& ctx, PositionSolution* out) {
   t_prev_ = t;
   const Eigen::Vector3d lin_pos = x_.head<3>();
   if (!build_single_differences(ctx, lin_pos)) {
-    single_fallback(out);
+    single_fallback("rtk: no satellite common to rover and base", out);
     return;
   }
   update_code_variance(dt);
@@ -1132,7 +1144,7 @@ void RtkStage::process(const EpochContext& ctx, PositionSolution* out) {
     s.amb_state = st;
   }
   if (!update(spp_, lin_pos)) {
-    single_fallback(out);
+    single_fallback("rtk: filter update failed", out);
     return;
   }
   const bool fixed = info_.n_phase_dd > 0 && resolve(lin_pos);
@@ -1140,8 +1152,29 @@ void RtkStage::process(const EpochContext& ctx, PositionSolution* out) {
   fill(ctx, spp_, fixed, out);
   info_.quality =
       fixed ? RtkQuality::kFixed : (info_.n_phase_dd > 0 ? RtkQuality::kFloat : RtkQuality::kDgps);
+  out->quality = fixed                   ? NavQuality::kRtkFixed
+                 : info_.n_phase_dd > 0 ? NavQuality::kRtkFloat
+                                        : NavQuality::kDgnss;
+  out->reason.clear();
+  if (!fixed && info_.n_ambiguities > 0) {
+    if (info_.fix_rejected) {
+      out->reason.set("rtk: fix rejected by the residual test");
+    } else {
+      out->reason.format("rtk: float, ratio %.2f, success rate %.3f", info_.ratio,
+                         info_.success_rate);
+    }
+  }
+  out->rtk.valid = true;
+  out->rtk.ratio = info_.ratio;
+  out->rtk.success_rate = info_.success_rate;
+  out->rtk.age_s = info_.age_s;
+  out->rtk.n_ambiguities = info_.n_ambiguities;
+  out->rtk.n_fixed = info_.n_fixed;
+  out->rtk.base_station_id = ctx.base_station->station_id;
   if (info_.n_sats < options_.min_sats) {
     out->status = SolutionStatus::kTooFewSignals;
+    out->quality = NavQuality::kNone;
+    out->reason.format("rtk: %d satellites < %d", info_.n_sats, options_.min_sats);
     info_.quality = RtkQuality::kNone;
   }
 }

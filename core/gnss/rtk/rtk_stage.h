@@ -139,6 +139,9 @@ struct RtkOptions {
   double max_single_gdop = 30.0;
   SlipOptions slip;
   SppOptions spp;
+  // Satellites left out of the DDs by configuration (e.g. known NLOS directions), on top of the
+  // aiding's classes.
+  std::vector<SatId> excluded_sats;
 
   bool is_valid(std::string* error) const;
 };
@@ -176,15 +179,13 @@ class RtkStage final : public EstimatorStage {
   explicit RtkStage(const RtkOptions& options = RtkOptions{});
 
   std::string_view name() const override { return "rtk"; }
-  // ctx.base is the base epoch nearest the rover's (null: code-only output, Q = 5);
-  // ctx.aiding, when set, is an SppAiding.
+  // ctx.base is the base epoch nearest the rover's and ctx.base_station its position (either
+  // null or the base older than max_base_age_s: the code-only output, quality single, with the
+  // reason); ctx.aiding's classes (RTK-NE) leave NLOS satellites out of the DDs.
   void process(const EpochContext& ctx, PositionSolution* out) override;
   void reset() override;
 
-  void set_base_position(const Eigen::Vector3d& ecef_m) { base_pos_m_ = ecef_m; }
   void set_initial_position(const Eigen::Vector3d& ecef_m) { wls_.set_initial_position(ecef_m); }
-  // Satellites excluded by configuration (e.g. known NLOS directions), on top of the aiding.
-  void set_excluded(std::span<const SatId> sats);
   const RtkInfo& info() const { return info_; }
   const RtkOptions& options() const { return options_; }
 
@@ -221,7 +222,7 @@ class RtkStage final : public EstimatorStage {
 
   RtkOptions options_;
   // *out = the code-only fix, quality single unless it fails or its GDOP is over the limit.
-  void single_fallback(PositionSolution* out);
+  void single_fallback(std::string_view why, PositionSolution* out);
   WlsStage wls_;
   CycleSlipDetector rover_slips_;
   CycleSlipDetector base_slips_;

@@ -1,0 +1,31 @@
+#include "core/nlos/aided_rtk.h"
+
+namespace canyon {
+
+NlosAidedRtk::NlosAidedRtk(const rtk::RtkOptions& rtk, const NlosStageOptions& classify)
+    : classify_(classify), rtk_(rtk) {
+  classified_.sats.reserve(kMaxSatIndex);
+}
+
+void NlosAidedRtk::reset() {
+  classify_.reset();
+  rtk_.reset();
+}
+
+void NlosAidedRtk::set_initial_position(const Eigen::Vector3d& ecef_m) {
+  classify_.set_initial_position(ecef_m);
+  rtk_.set_initial_position(ecef_m);
+}
+
+void NlosAidedRtk::process(const EpochContext& ctx, PositionSolution* out) {
+  if (ctx.lidar_map == nullptr || ctx.lidar_map->map == nullptr) {
+    rtk_.process(ctx, out);
+    return;
+  }
+  classify_.process(ctx, &classified_);
+  EpochContext aided = ctx;
+  aided.aiding = &classify_.aiding();
+  rtk_.process(aided, out);
+}
+
+}  // namespace canyon
