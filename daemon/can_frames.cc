@@ -69,7 +69,7 @@ CanSolution to_can_solution(const PositionSolution& sol, const OutputMeta& meta,
   const bool fix =
       sol.status == SolutionStatus::kOk && sol.ecef_m.allFinite() && sol.ecef_m.norm() > 1.0;
   if (!fix) return c;
-  c.fix_type = meta.predicted ? 5 : fix_type_code(sol.quality);
+  c.fix_type = meta.predicted ? 5 : fix_type_code(published_quality(sol));
   c.position_valid = true;
   const Eigen::Vector3d llh = geo::ecef_to_llh(sol.ecef_m);
   c.lat_deg = llh[0] * kRadToDeg;

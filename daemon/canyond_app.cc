@@ -138,7 +138,7 @@ Result<std::unique_ptr<Canyond>> Canyond::create(const DaemonConfig& config,
   std::unique_ptr<Canyond> d(new Canyond());
   const EstimatorOptions& e = config.estimator;
   rt::RuntimeOptions ro;
-  ro.mode = args.replay_dir.empty() ? rt::RunMode::kLive : args.replay_mode;
+  ro.mode = args.replay_dir.empty() && !args.replay_inputs ? rt::RunMode::kLive : args.replay_mode;
   ro.realtime_speed = args.speed;
   ro.estimator.latency_ns = ms_to_ns(e.latency_ms);
   ro.estimator.output_rate_hz = e.output_rate_hz;
@@ -165,8 +165,9 @@ Result<std::unique_ptr<Canyond>> Canyond::create(const DaemonConfig& config,
 
   bool lidar = false, imu = false, base = false;
   Eigen::Vector3d approx = Eigen::Vector3d::Zero();
-  if (!args.replay_dir.empty()) {
-    auto inputs = rt::find_replay_inputs(args.replay_dir);
+  if (!args.replay_dir.empty() || args.replay_inputs) {
+    auto inputs = args.replay_inputs ? Result<rt::ReplayInputs>(*args.replay_inputs)
+                                     : rt::find_replay_inputs(args.replay_dir);
     if (!inputs) return inputs.error();
     rt::ReplayOptions rep;
     rep.runtime = ro;

@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -25,6 +26,9 @@ namespace canyon {
 
 struct CanyondArgs {
   std::string replay_dir;  // empty: live sources from the configuration
+  // Instead of a folder: the files to replay (`canyon solve --mode auto`); replay_dir is then
+  // only the name in the description.
+  std::optional<runtime::ReplayInputs> replay_inputs;
   runtime::RunMode replay_mode = runtime::RunMode::kFast;
   double speed = 1.0;  // --realtime: 2 = twice as fast as recorded
   // Test aid (--debug-stall-after/--debug-stall-ms): the top rung blocks before the N-th epoch.

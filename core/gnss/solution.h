@@ -35,6 +35,7 @@ enum class SatReason : std::uint8_t {
   kSystemDisabled,  // constellation not selected
   kBadClock,        // satellite clock/position could not be computed
   kNlosExcluded,    // excluded as NLOS by an aiding source (LiDAR, camera)
+  kNotDifferenced,  // RTK: not in the double differences (no base signal, mask, system)
 };
 std::string_view to_string(SatReason r);
 
@@ -133,5 +134,12 @@ struct PositionSolution {
   RtkDetails rtk;
   std::vector<SatReport> sats;
 };
+
+// The quality the outputs publish: a solution with a position whose stage set no quality (a stage
+// or test written before the field) is a single-point fix; without a position it is none.
+inline NavQuality published_quality(const PositionSolution& s) {
+  if (s.status != SolutionStatus::kOk) return NavQuality::kNone;
+  return s.quality == NavQuality::kNone ? NavQuality::kSingle : s.quality;
+}
 
 }  // namespace canyon

@@ -113,6 +113,7 @@ std::string_view to_string(SatReason r) {
     case SatReason::kSystemDisabled: return "system_disabled";
     case SatReason::kBadClock: return "bad_clock";
     case SatReason::kNlosExcluded: return "nlos_excluded";
+    case SatReason::kNotDifferenced: return "not_differenced";
   }
   return "unknown";
 }

@@ -69,7 +69,7 @@ std::string format_nmea_output(const PublishedSolution& s) {
     NmeaOptions options;
     // GGA quality from the solution's: 4 RTK fixed, 5 float, 2 DGNSS, 1 single; 6 = estimated
     // (dead reckoning): a propagated, not measured, fix.
-    options.fix_quality = s.predicted ? 6 : gga_quality(s.solution.quality);
+    options.fix_quality = s.predicted ? 6 : gga_quality(published_quality(s.solution));
     text = format_nmea_epoch(s.solution, options);
   }
   return text;
@@ -87,7 +87,7 @@ void JsonLinesSink::on_solution(const PublishedSolution& s) {
       .field("tow_s", sol.t.tow_s())
       .field("rx_ns", s.rx_mono_ns)
       .field("due_ns", s.due_mono_ns);
-  j.field("quality", to_string(sol.quality));
+  j.field("quality", to_string(s.predicted ? sol.quality : published_quality(sol)));
   if (!sol.reason.empty()) j.field("why", sol.reason.view());
   if (s.kind == OutputKind::kNoSolution) {
     j.field("reason", to_string(s.reason));

@@ -1,7 +1,8 @@
 // RTK in the daemon: the Nagoya rover/base pair as a replay folder through
 // `canyond --replay DIR --fast` (ladder rtk -> wls -> hold): every epoch rtk_fixed at millimetres
 // against the surveyed rover position, and the same positions as the offline
-// `canyon solve --mode rtk` on the same files. And the ladder's step-down with its reason when the
+// `canyon solve --mode rtk` on the same files, and byte-identical JSON lines from
+// `canyon solve --mode auto` (the same ladder offline). And the ladder's step-down with its reason when the
 // base stops: the same folder with the base file cut after 60 s.
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -137,6 +138,16 @@ TEST_F(RtkReplay, NagoyaAllFixedAndEqualToCanyonSolve) {
             0);
   const std::vector<Row> offline = read_pos(pos);
   ASSERT_EQ(offline.size(), 301u);
+  // The same ladder offline (`canyon solve --mode auto`): the same JSON lines, byte for byte.
+  const fs::path auto_json = dir_ / "auto.jsonl";
+  ASSERT_EQ(std::system((bin_ + "/canyon solve --quiet --mode auto --canyond-config " +
+                         (dir_ / "canyond.yaml").string() + " --obs " + data +
+                         "rover.obs.gz --base " + data + "base.obs.gz --nav " + data +
+                         "base.nav --out " + (dir_ / "auto.pos").string() + " --json " +
+                         auto_json.string() + " 2>/dev/null")
+                            .c_str()),
+            0);
+  EXPECT_TRUE(slurp(json) == slurp(auto_json)) << "canyond and canyon solve --mode auto differ";
   ASSERT_EQ(live.size(), 301u);
   int fixed = 0;
   double sum_2d = 0.0;

@@ -288,5 +288,72 @@ TEST_F(SeedaReplay, LidarSilenceStepsAsideForWlsAndBack) {
   EXPECT_TRUE(recovered);
 }
 
+// The full ladder with the simulated base: RTK-NE (the LiDAR NLOS classes out of the DDs) on top.
+// canyond --replay --fast and `canyon solve --mode auto` give the same JSON lines byte for byte;
+// the RTK-NE rung's positions are the offline `canyon solve --mode rtk --nlos lidar`'s; every
+// epoch is published with a quality; the satellites carry the classes of the map.
+TEST_F(SeedaReplay, CanyondRtkNeEqualsCanyonSolve) {
+  ASSERT_TRUE(sim_ok_) << "canyon sim failed";
+  const fs::path sim = dir_ / "sim";
+  ASSERT_TRUE(fs::exists(sim / "base.obs"));
+  const fs::path json = dir_ / "rtkne.jsonl";
+  const fs::path config = dir_ / "rtkne.yaml";
+  std::ofstream(config) << "estimator:\n  mode: auto\n  output_rate_hz: 0\noutputs:\n  dds:\n"
+                           "    enabled: false\n  json:\n    enabled: true\n    path: "
+                        << json.string() << "\n    health: false\n";
+  const fs::path err = dir_ / "rtkne.err";
+  ASSERT_EQ(std::system((bin_ + "/canyond --config " + config.string() + " --replay " +
+                         sim.string() + " --fast 2>" + err.string())
+                            .c_str()),
+            0)
+      << slurp(err);
+  const std::string log = slurp(err);
+  EXPECT_NE(log.find("ladder rtk-ne -> cr-wls -> wls -> hold"), std::string::npos) << log;
+
+  const std::string files = " --obs " + (sim / "rover.obs").string() + " --base " +
+                            (sim / "base.obs").string() + " --nav " + (sim / "nav.rnx").string() +
+                            " --lidar " + (sim / "lidar.pcap").string() + " --imu " +
+                            (sim / "imu.xbus").string();
+  const fs::path auto_json = dir_ / "auto.jsonl";
+  const fs::path sats = dir_ / "auto.sats.csv";
+  ASSERT_EQ(std::system((bin_ + "/canyon solve --quiet --mode auto --canyond-config " +
+                         config.string() + files + " --out " + (dir_ / "auto.pos").string() +
+                         " --json " + auto_json.string() + " --sat-log " + sats.string() +
+                         " 2>/dev/null")
+                            .c_str()),
+            0);
+  const std::string live_text = slurp(json);
+  ASSERT_FALSE(live_text.empty());
+  EXPECT_TRUE(live_text == slurp(auto_json)) << "canyond and canyon solve --mode auto differ";
+
+  const fs::path rtk_pos = dir_ / "rtkne.pos";
+  ASSERT_EQ(std::system((bin_ + "/canyon solve --quiet --mode rtk --nlos lidar" + files +
+                         " --out " + rtk_pos.string() + " 2>/dev/null")
+                            .c_str()),
+            0);
+  const auto offline = read_pos(rtk_pos);
+  std::size_t k = 0, rtk_epochs = 0, epochs = 0;
+  for (const std::string& l : lines_of(live_text)) {
+    if (l.find("\"type\":\"solution\"") == std::string::npos) continue;
+    ++epochs;
+    // Every epoch has a quality (a fix's or none with the reason).
+    EXPECT_NE(l.find("\"quality\":\""), std::string::npos) << l;
+    if (l.find("\"step\":\"rtk-ne\"") == std::string::npos) continue;
+    ++rtk_epochs;
+    const double tow = number_after(l, "tow_s");
+    while (k < offline.size() && offline[k].tow_s < tow - 0.5) ++k;
+    ASSERT_LT(k, offline.size()) << l;
+    EXPECT_NEAR(number_after(l, "lat_deg"), offline[k].lat_deg, 1e-9 + 1e-12) << l;
+    EXPECT_NEAR(number_after(l, "lon_deg"), offline[k].lon_deg, 1e-9 + 1e-12) << l;
+    EXPECT_NEAR(number_after(l, "h_m"), offline[k].h_m, 1e-4 + 1e-9) << l;
+  }
+  std::printf("[ rtk-ne ] %zu of %zu epochs from the RTK-NE rung\n", rtk_epochs, epochs);
+  EXPECT_GE(rtk_epochs, epochs * 9 / 10);
+  // The map's classes reach the satellite reports (the sat-log of the same run).
+  const std::string rows = slurp(sats);
+  EXPECT_NE(rows.find(",los,"), std::string::npos);
+  EXPECT_NE(rows.find(",nlos,"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace canyon

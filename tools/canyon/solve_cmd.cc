@@ -26,6 +26,9 @@
 #include "drivers/io/file_reader.h"
 #include "drivers/io/rinex_files.h"
 #include "drivers/nmea/nmea_writer.h"
+#include "config/canyond_config.h"
+#include "daemon/canyond_app.h"
+#include "daemon/runtime/output.h"
 #include "tools/lib/lidar_aiding.h"
 #include "tools/lib/obs_input.h"
 #include "tools/lib/pos_format.h"
@@ -65,6 +68,9 @@ struct SolveArgs {
   std::string lidar_path;
   std::string imu_path;
   std::string config_path;
+  // --mode auto: canyond's configuration (its estimator section builds the ladder).
+  std::string canyond_config_path;
+  std::string json_path;
 };
 
 // Applies the --systems letters to the options; false with a message on an unknown letter.
@@ -100,6 +106,7 @@ bool apply_systems(const std::string& systems, SppOptions* o, std::string* error
 }
 
 int run_rtk(const SolveArgs& args);
+int run_auto(const SolveArgs& args);
 
 // A RINEX observation file's text: mapped read-only when it is a plain file (no copy into a
 // zeroed buffer, and the pages come in one populate call instead of a fault per 4 KiB), else
@@ -289,6 +296,7 @@ bool open_outputs(const SolveArgs& args, SolveOutputs* out) {
 }
 
 int run_solve(const SolveArgs& args) {
+  if (args.mode == "auto") return run_auto(args);
   if (args.mode == "rtk") {
     if (!args.ubx_path.empty()) {
       std::fprintf(stderr, "canyon solve: --mode rtk reads RINEX (--obs and --base), not --ubx\n");
@@ -714,6 +722,151 @@ int run_rtk(const SolveArgs& args) {
   }
   return 0;
 }
+
+// ---- --mode auto ---------------------------------------------------------------------------
+// canyond's ladder offline: the files as a replay through the same Canyond (sources, queues,
+// estimator, the ladder its configuration builds) in --fast mode, every output to this command's
+// files instead of DDS/CAN/NMEA. So the positions are canyond --replay --fast's, byte for byte
+// (the same JSON lines with --json).
+class AutoSolveSink final : public runtime::OutputSink {
+ public:
+  AutoSolveSink(SolveOutputs* out, std::FILE* json, const std::vector<SatLogColumn>* columns)
+      : out_(out), json_(json, false, false), columns_(columns) {}
+  void on_solution(const runtime::PublishedSolution& s) override {
+    if (json_file()) json_.on_solution(s);
+    const PositionSolution& sol = s.solution;
+    if (s.kind == runtime::OutputKind::kPredicted) return;
+    if (n_++ == 0) first_ = sol.t;
+    last_ = sol.t;
+    if (out_->sat.is_open()) out_->sat << format_sat_log_rows(sol.t, sol, *columns_);
+    if (s.kind == runtime::OutputKind::kNoSolution) return;
+    PosQuality q = PosQuality::kSingle;
+    switch (published_quality(sol)) {
+      case NavQuality::kRtkFixed:
+        q = PosQuality::kFix;
+        break;
+      case NavQuality::kRtkFloat:
+        q = PosQuality::kFloat;
+        break;
+      case NavQuality::kDgnss:
+        q = PosQuality::kDgps;
+        break;
+      default:
+        break;
+    }
+    ++by_quality_[static_cast<int>(q)];
+    PosRtkColumns cols;
+    if (sol.rtk.valid) {
+      cols.age_s = sol.rtk.age_s;
+      cols.ratio = sol.rtk.ratio;
+    }
+    records_ += format_pos_line(sol, q, PosWriteOptions{}, cols);
+    if (out_->nmea.is_open()) out_->nmea << runtime::format_nmea_output(s);
+  }
+  void on_health(const runtime::HealthSnapshot& /*h*/) override {}
+  void flush() override { json_.flush(); }
+
+  bool json_file() const { return json_enabled_; }
+  void set_json(bool on) { json_enabled_ = on; }
+  const std::string& records() const { return records_; }
+  std::size_t outputs() const { return n_; }
+  std::size_t by_quality(PosQuality q) const { return by_quality_[static_cast<int>(q)]; }
+  GnssTime first() const { return first_; }
+  GnssTime last() const { return last_; }
+
+ private:
+  SolveOutputs* out_;
+  runtime::JsonLinesSink json_;
+  bool json_enabled_ = false;
+  const std::vector<SatLogColumn>* columns_;
+  std::string records_;
+  std::size_t n_ = 0;
+  std::array<std::size_t, 8> by_quality_{};
+  GnssTime first_, last_;
+};
+
+int run_auto(const SolveArgs& args) {
+  if (args.obs_path.empty() || args.nav_paths.empty()) {
+    std::fprintf(stderr, "canyon solve: --mode auto needs --obs ROVER and --nav\n");
+    return 2;
+  }
+  DaemonConfig config;
+  if (!args.canyond_config_path.empty()) {
+    auto loaded = load_daemon_config(args.canyond_config_path);
+    if (!loaded) {
+      std::fprintf(stderr, "canyon solve: %s\n", loaded.error().message.c_str());
+      return 2;
+    }
+    config = std::move(loaded).value();
+  } else {
+    // canyond's defaults (config/canyond.yaml's values), one output per GNSS epoch.
+    config.estimator.output_rate_hz = 0;
+    config.estimator.systems = args.systems;
+  }
+  if (!args.config_path.empty()) config.estimator.seeda_config = args.config_path;
+  // The files go to this command's outputs only.
+  config.outputs.dds.enabled = false;
+  config.outputs.can.enabled = false;
+  config.outputs.nmea.enabled = false;
+  config.outputs.json.enabled = false;
+  config.threads = ThreadsOptions{};
+
+  runtime::ReplayInputs in;
+  in.rover_obs = args.obs_path;
+  in.base_obs = args.base_path;
+  in.nav = args.nav_paths;
+  in.lidar_pcap = args.lidar_path;
+  in.imu_xbus = args.imu_path;
+  CanyondArgs ca;
+  ca.replay_dir = "files";
+  ca.replay_inputs = in;
+  ca.replay_mode = runtime::RunMode::kFast;
+  auto d = Canyond::create(config, ca);
+  if (!d) {
+    std::fprintf(stderr, "canyon solve: %s\n", d.error().message.c_str());
+    return 2;
+  }
+  SolveOutputs out;
+  if (!open_outputs(args, &out)) return 1;
+  std::FILE* json = nullptr;
+  if (!args.json_path.empty()) {
+    json = std::fopen(args.json_path.c_str(), "w");
+    if (json == nullptr) {
+      std::fprintf(stderr, "canyon solve: cannot write %s\n", args.json_path.c_str());
+      return 1;
+    }
+  }
+  const std::vector<SatLogColumn> columns = estimator_sat_log_columns();
+  if (out.sat.is_open()) out.sat << sat_log_header(columns);
+  AutoSolveSink sink(&out, json, &columns);
+  sink.set_json(json != nullptr);
+  (*d)->runtime().add_sink(&sink);
+  if (auto ok = (*d)->start(); !ok) {
+    std::fprintf(stderr, "canyon solve: %s\n", ok.error().message.c_str());
+    return 1;
+  }
+  (*d)->wait();
+  if (json != nullptr) std::fclose(json);
+  PosHeader header;
+  header.inp_files = {args.obs_path};
+  if (!args.base_path.empty()) header.inp_files.push_back(args.base_path);
+  for (const auto& n : args.nav_paths) header.inp_files.push_back(n);
+  if (sink.outputs() > 0) {
+    header.obs_start = sink.first();
+    header.obs_end = sink.last();
+  }
+  out.pos << format_pos_header(header, PosWriteOptions{}) << sink.records();
+  if (!args.quiet) {
+    std::fprintf(stderr, "canyon solve: %s\n", (*d)->description().c_str());
+    std::fprintf(stderr,
+                 "canyon solve: %zu epochs, %zu fixed, %zu float, %zu dgps, %zu single\n",
+                 sink.outputs(), sink.by_quality(PosQuality::kFix),
+                 sink.by_quality(PosQuality::kFloat), sink.by_quality(PosQuality::kDgps),
+                 sink.by_quality(PosQuality::kSingle));
+    std::fputs((*d)->report().c_str(), stderr);
+  }
+  return 0;
+}
 }  // namespace
 
 void add_solve_command(CLI::App& app) {
@@ -734,7 +887,8 @@ void add_solve_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--mode", args->mode,
                   "Estimator: wls, wls-ne, r-wls, cr-wls (LiDAR-aided, need --lidar --imu), rtk "
-                  "(needs --base)")
+                  "(needs --base), auto (canyond's ladder: RTK-NE/RTK -> CR-WLS -> WLS -> hold "
+                  "with the inputs given)")
       ->capture_default_str();
   cmd->add_option("--lidar", args->lidar_path, "Velodyne pcap for the LiDAR-aided modes")
       ->check(CLI::ExistingFile);
@@ -744,6 +898,12 @@ void add_solve_command(CLI::App& app) {
                   "Seed-A parameters YAML (sections lidar, nlos, weighting, extrinsic)")
       ->check(CLI::ExistingFile);
   cmd->add_option("--out", args->out_path, "Output solution, RTKLIB .pos format")->required();
+  cmd->add_option("--canyond-config", args->canyond_config_path,
+                  "--mode auto: canyond's YAML (its estimator section builds the ladder; outputs "
+                  "are this command's)")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--json", args->json_path,
+                  "--mode auto: canyond's JSON lines (as outputs.json writes them)");
   cmd->add_option("--nmea", args->nmea_path, "Also write NMEA GGA/RMC/GSA/GST");
   cmd->add_option("--sat-log", args->sat_log_path, "Per-satellite CSV log, one row per sat/epoch");
   cmd->add_option("--elev-mask", args->elev_mask_deg, "Elevation mask in degrees (rtk: default 15)")

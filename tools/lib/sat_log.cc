@@ -49,6 +49,17 @@ std::vector<SatLogColumn> default_sat_log_columns() {
   };
 }
 
+std::vector<SatLogColumn> estimator_sat_log_columns() {
+  std::vector<SatLogColumn> c = default_sat_log_columns();
+  c.push_back({"los_class", [](GnssTime, const PositionSolution&, const SatReport& s) {
+                 return std::string(to_string(s.los_class));
+               }});
+  c.push_back({"nlos_delay_m", [](GnssTime, const PositionSolution&, const SatReport& s) {
+                 return number(s.nlos_delay_m, 3);
+               }});
+  return c;
+}
+
 std::string sat_log_header(const std::vector<SatLogColumn>& columns) {
   std::string out;
   for (std::size_t i = 0; i < columns.size(); ++i) {

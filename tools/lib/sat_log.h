@@ -21,6 +21,9 @@ struct SatLogColumn {
 
 // week,tow,sat,el_deg,az_deg,cn0_dbhz,residual_m,weight,used,reason
 std::vector<SatLogColumn> default_sat_log_columns();
+// The defaults plus what the estimator interface reports for every stage: los_class (unknown,
+// los, nlos, cnlos, fnlos) and nlos_delay_m (empty when none).
+std::vector<SatLogColumn> estimator_sat_log_columns();
 
 // The header line (with '\n') and the rows of one epoch, for callers that own the stream.
 std::string sat_log_header(const std::vector<SatLogColumn>& columns = default_sat_log_columns());

@@ -1036,19 +1036,30 @@ void RtkStage::fill(const EpochContext& ctx, const PositionSolution& spp, bool f
   out->vdop = spp.vdop;
   out->iterations = 1;
   out->chi2 = info_.fix_test_statistic;
+  // Every satellite of the epoch, as the seeding WLS reported it (elevation, C/N0, the aiding's
+  // class and delay), marked by whether it is in the double differences.
+  in_dd_.fill(false);
+  for (const SatGeometry& g : geo_) in_dd_[static_cast<std::size_t>(g.sat.index())] = true;
+  const SppAiding* a = ctx.aiding;
   out->sats.clear();
-  for (const SatGeometry& g : geo_) {
-    SatReport rep;
-    rep.sat = g.sat;
-    rep.el_rad = g.el_rad;
-    rep.az_rad = g.az_rad;
+  for (const SatReport& w : spp.sats) {
+    SatReport rep = w;
+    const auto i = static_cast<std::size_t>(w.sat.index());
     rep.residual_m = kNan;
-    rep.used = true;
-    rep.weight = 1.0;
-    rep.reason = SatReason::kUsed;
-    if (const SppAiding* a = ctx.aiding; a != nullptr) {
-      const auto i = static_cast<std::size_t>(g.sat.index());
-      if (i < a->los_class.size()) rep.los_class = a->los_class[i];
+    if (i < in_dd_.size() && in_dd_[i]) {
+      rep.used = true;
+      rep.weight = 1.0;
+      rep.reason = SatReason::kUsed;
+    } else {
+      rep.used = false;
+      rep.weight = 0.0;
+      const bool nlos = (i < excluded_.size() && excluded_[i]) ||
+                        (a != nullptr && i < a->weight_scale.size() && !(a->weight_scale[i] >= 1.0));
+      if (nlos) {
+        rep.reason = SatReason::kNlosExcluded;
+      } else if (w.reason == SatReason::kUsed || w.reason == SatReason::kDownweighted) {
+        rep.reason = SatReason::kNotDifferenced;
+      }
     }
     out->sats.push_back(rep);
   }

@@ -229,6 +229,7 @@ class RtkStage final : public EstimatorStage {
   LambdaSolver lambda_;
   Eigen::Vector3d base_pos_m_ = Eigen::Vector3d::Zero();
   std::array<bool, kMaxSatIndex> excluded_{};
+  std::array<bool, kMaxSatIndex> in_dd_{};  // fill(): the satellite is in the DDs
 
   // Filter state: [pos 3, vel 3, SD ambiguities (cycles)].
   bool initialised_ = false;
