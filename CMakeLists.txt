@@ -38,6 +38,19 @@ find_package(ZLIB REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(Threads REQUIRED)
 
+# Layering by include path: core < drivers < config < daemon < tools < tests. A target sees only
+# its own top-level folder (through a folder of the build holding one symbolic link to it) and
+# those of the targets it links, so `#include "daemon/..."` in core/ or `#include "tests/..."` in
+# tools/ does not compile. Tests (and the fuzz targets) see the whole tree.
+function(canyon_layer target folder)
+  set(root ${CMAKE_BINARY_DIR}/layers/${folder})
+  if(NOT EXISTS ${root}/${folder})
+    file(MAKE_DIRECTORY ${root})
+    file(CREATE_LINK ${CMAKE_SOURCE_DIR}/${folder} ${root}/${folder} SYMBOLIC)
+  endif()
+  target_include_directories(${target} PUBLIC ${root})
+endfunction()
+
 add_subdirectory(core)
 add_subdirectory(drivers)
 if(EXISTS ${CMAKE_SOURCE_DIR}/config/CMakeLists.txt)

@@ -3,6 +3,7 @@ find_package(yaml-cpp REQUIRED)
 find_package(spdlog REQUIRED)
 file(GLOB canyon_config_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 add_library(canyon_config STATIC ${canyon_config_sources})
+canyon_layer(canyon_config config)
 # yaml-cpp 0.7's CMake package exports the plain target name "yaml-cpp".
 target_link_libraries(canyon_config PUBLIC canyon_core yaml-cpp spdlog::spdlog)
 

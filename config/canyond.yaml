@@ -37,7 +37,7 @@ sources:
       rate_hz: 10
 
 estimator:
-  mode: auto                # auto (CR-WLS -> WLS -> hold ladder) | cr_wls | wls
+  mode: auto                # auto (RTK -> CR-WLS -> WLS -> hold, with the sources there are) | rtk | cr_wls | wls
   latency_ms: 200           # L: a GNSS epoch at t is processed at t + L
   ubx_delay_ms: 60
   rtcm3_delay_ms: 1500
@@ -50,6 +50,16 @@ estimator:
   elevation_mask_deg: 10
   seeda_config: ""          # seed-A YAML (lidar, nlos, weighting, extrinsic); "" = built-in
   lidar_timeout_s: 2        # no LiDAR scan for this long: CR-WLS steps aside for WLS
+  # RTK rung (when sources.rtcm3 is enabled; base.obs in a replay folder). mode: auto puts it on
+  # top of the ladder, rtk requires it, cr_wls / wls leave it out.
+  rtk_accept: dgnss         # lowest quality the rung publishes: dgnss | rtk_float | rtk_fixed
+  rtk_max_base_age_s: 10    # older base data: the rung steps down ("base: no data 12.0 s")
+  rtk_ratio_threshold: 3    # LAMBDA ratio test
+  rtk_elevation_mask_deg: 15
+  rtk_code_sigma_m: 0.3     # zenith code sigma of the RTK model (0.3 geodetic, ~1 mass-market)
+  base_lat_deg: 0           # base antenna position; all three 0 = from RTCM 1005/1006 (or the
+  base_lon_deg: 0           #   base RINEX header in a replay)
+  base_height_m: 0
 
 outputs:
   dds:

@@ -88,7 +88,7 @@ constexpr std::array<ParamSpec<CameraSourceOptions>, 3> kCameraParams{{
     {"height_px", "px", 16, 8192, &CameraSourceOptions::height_px, true, "capture height"},
     {"rate_hz", "Hz", 0.1, 120, &CameraSourceOptions::rate_hz, false, "frame rate"},
 }};
-constexpr std::array<ParamSpec<EstimatorOptions>, 16> kEstimatorParams{{
+constexpr std::array<ParamSpec<EstimatorOptions>, 17> kEstimatorParams{{
     {"latency_ms", "ms", 0, 5000, &EstimatorOptions::latency_ms, false,
      "fixed latency L: epoch t is processed at t + L"},
     {"ubx_delay_ms", "ms", 0, 5000, &EstimatorOptions::ubx_delay_ms, false, "UBX arrival delay"},
@@ -114,6 +114,8 @@ constexpr std::array<ParamSpec<EstimatorOptions>, 16> kEstimatorParams{{
      "LAMBDA ratio test"},
     {"rtk_elevation_mask_deg", "deg", 0, 80, &EstimatorOptions::rtk_elevation_mask_deg, false,
      "satellites below are not in the RTK double differences"},
+    {"rtk_code_sigma_m", "m", 0.01, 30, &EstimatorOptions::rtk_code_sigma_m, false,
+     "RTK zenith pseudorange sigma at high C/N0"},
     {"base_lat_deg", "deg", -90, 90, &EstimatorOptions::base_lat_deg, false,
      "base antenna latitude (all three 0: from the base stream)"},
     {"base_lon_deg", "deg", -180, 180, &EstimatorOptions::base_lon_deg, false,
@@ -176,8 +178,8 @@ constexpr std::array<EnumName<EstimatorMode>, 4> kModes{{{"auto", EstimatorMode:
                                                          {"cr_wls", EstimatorMode::kCrWls},
                                                          {"wls", EstimatorMode::kWls}}};
 constexpr std::array<EnumName<RtkAccept>, 3> kRtkAccepts{{{"dgnss", RtkAccept::kDgnss},
-                                                         {"rtk_float", RtkAccept::kFloat},
-                                                         {"rtk_fixed", RtkAccept::kFixed}}};
+                                                          {"rtk_float", RtkAccept::kFloat},
+                                                          {"rtk_fixed", RtkAccept::kFixed}}};
 constexpr std::array<EnumName<SchedPolicy>, 2> kPolicies{
     {{"other", SchedPolicy::kOther}, {"fifo", SchedPolicy::kFifo}}};
 constexpr std::array<std::string_view, 7> kLogLevels{"trace", "debug",    "info", "warn",

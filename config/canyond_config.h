@@ -110,9 +110,12 @@ struct EstimatorOptions {
   // The RTK rung (a base source: RTCM3 over NTRIP/serial, base.obs in a replay folder).
   // Its fix is published down to this quality; below it the ladder steps down.
   RtkAccept rtk_accept = RtkAccept::kDgnss;
-  double rtk_max_base_age_s = 10;   // older base data: the rung steps down ("base: no data")
-  double rtk_ratio_threshold = 3;   // LAMBDA ratio test
+  double rtk_max_base_age_s = 10;  // older base data: the rung steps down ("base: no data")
+  double rtk_ratio_threshold = 3;  // LAMBDA ratio test
   double rtk_elevation_mask_deg = 15;
+  // Zenith code sigma of the RTK model at high C/N0: 0.3 m geodetic receivers (RTKLIB's default),
+  // ~1 m mass-market antennas in a street.
+  double rtk_code_sigma_m = 0.3;
   // Base antenna position (WGS84 geodetic); all three 0 = from the base stream (RTCM 1005/1006,
   // the base RINEX header).
   double base_lat_deg = 0;

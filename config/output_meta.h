@@ -1,7 +1,9 @@
 // What the daemon attaches to every published solution, shared by the DDS, CAN and NMEA outputs.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
+#include <iterator>
 #include <string_view>
 
 #include "core/gnss/solution.h"
@@ -37,49 +39,24 @@ inline std::string_view to_string(OutputMode mode) {
   return "none";
 }
 
-// The fix type on the wire (DBC VAL_ table of CANYON_Status.FixType, the IDL's canyon::FixType):
-// 0 none, 1 SPP, 2 DGNSS, 3 RTK float, 4 RTK fixed, 5 predicted.
-inline int fix_type_code(NavQuality q) {
-  switch (q) {
-    case NavQuality::kNone:
-      return 0;
-    case NavQuality::kSingle:
-    case NavQuality::kSingleAided:
-      return 1;
-    case NavQuality::kDgnss:
-      return 2;
-    case NavQuality::kRtkFloat:
-      return 3;
-    case NavQuality::kRtkFixed:
-      return 4;
-    case NavQuality::kHold:
-    case NavQuality::kDeadReckoning:
-      return 5;
-  }
-  return 0;
+// What a quality is on the wire, by NavQuality (none, hold, dead_reckoning, single, single_aided,
+// dgnss, rtk_float, rtk_fixed):
+//  - fix type: the DBC VAL_ table of CANYON_Status.FixType and the IDL's canyon::FixType,
+//    0 none, 1 SPP, 2 DGNSS, 3 RTK float, 4 RTK fixed, 5 predicted;
+//  - NMEA 0183 GGA quality: 0 invalid, 1 autonomous, 2 differential, 4 RTK fixed, 5 RTK float,
+//    6 estimated (dead reckoning / hold).
+struct QualityCodes {
+  int fix_type = 0;
+  int gga = 0;
+};
+inline QualityCodes quality_codes(NavQuality q) {
+  constexpr QualityCodes kCodes[] = {{0, 0}, {5, 6}, {5, 6}, {1, 1},
+                                     {1, 1}, {2, 2}, {3, 5}, {4, 4}};
+  const auto i = static_cast<std::size_t>(q);
+  return i < std::size(kCodes) ? kCodes[i] : QualityCodes{};
 }
-
-// NMEA 0183 GGA quality: 0 invalid, 1 autonomous, 2 differential, 4 RTK fixed, 5 RTK float,
-// 6 estimated (dead reckoning / hold).
-inline int gga_quality(NavQuality q) {
-  switch (q) {
-    case NavQuality::kNone:
-      return 0;
-    case NavQuality::kSingle:
-    case NavQuality::kSingleAided:
-      return 1;
-    case NavQuality::kDgnss:
-      return 2;
-    case NavQuality::kRtkFixed:
-      return 4;
-    case NavQuality::kRtkFloat:
-      return 5;
-    case NavQuality::kHold:
-    case NavQuality::kDeadReckoning:
-      return 6;
-  }
-  return 0;
-}
+inline int fix_type_code(NavQuality q) { return quality_codes(q).fix_type; }
+inline int gga_quality(NavQuality q) { return quality_codes(q).gga; }
 
 struct OutputMeta {
   OutputMode mode = OutputMode::kNone;

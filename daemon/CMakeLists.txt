@@ -4,6 +4,7 @@ file(GLOB canyon_daemon_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.
 list(FILTER canyon_daemon_sources EXCLUDE REGEX ".*/main\\.cc$")
 if(canyon_daemon_sources)
   add_library(canyon_daemon STATIC ${canyon_daemon_sources})
+  canyon_layer(canyon_daemon daemon)
   target_link_libraries(canyon_daemon PUBLIC canyon_drivers canyon_core)
 endif()
 

@@ -8,8 +8,8 @@
 #include <cstdio>
 
 #include "config/logging.h"
-#include "core/geo/geodesy.h"
 #include "config/seeda_config.h"
+#include "core/geo/geodesy.h"
 #include "drivers/io/file_reader.h"
 #include "drivers/io/serial_source.h"
 #include "drivers/io/udp_source.h"
@@ -120,6 +120,7 @@ Result<rtk::RtkOptions> daemon_rtk_options(const EstimatorOptions& e) {
   o.ar_elevation_mask_rad = o.elevation_mask_rad;
   o.ratio_threshold = e.rtk_ratio_threshold;
   o.max_base_age_s = e.rtk_max_base_age_s;
+  o.code_weighting.cn0_zenith_sigma_m = e.rtk_code_sigma_m;
   std::string error;
   if (!o.is_valid(&error)) return Error{"estimator: invalid RTK options: " + error};
   return o;
@@ -309,8 +310,9 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
   }
   const bool rtk = base && (e.mode == EstimatorMode::kAuto || e.mode == EstimatorMode::kRtk);
   if (e.mode == EstimatorMode::kRtk && !rtk) {
-    return Error{"estimator.mode rtk needs a base source (sources.rtcm3, or base.obs in the replay "
-                 "folder)"};
+    return Error{
+        "estimator.mode rtk needs a base source (sources.rtcm3, or base.obs in the replay "
+        "folder)"};
   }
   std::vector<rt::LadderStep> ladder;
   NlosStageOptions classify;  // the CR-WLS rung's, also RTK-NE's classifier (mode r-wls)
@@ -383,8 +385,7 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
   }
   std::string names;
   for (const auto& s : ladder) {
-    names += (names.empty() ? "" : " -> ") +
-             std::string(s.name.empty() ? s.stage->name() : s.name);
+    names += (names.empty() ? "" : " -> ") + std::string(s.name.empty() ? s.stage->name() : s.name);
   }
   description_ += ", ladder " + names + " -> hold";
   runtime_->set_ladder(std::move(ladder));

@@ -84,9 +84,10 @@ void to_dds(const PositionSolution& sol, const OutputMeta& meta, std::uint32_t s
 
   const bool fix = sol.status == SolutionStatus::kOk && sol.ecef_m.allFinite() &&
                    sol.ecef_m.norm() > 1.0;  // the zero vector is "never solved", not a fix
-  out->fix_type = !fix             ? canyon_FIX_NONE
-                  : meta.predicted ? canyon_FIX_PREDICTED
-                                   : static_cast<canyon_FixType>(fix_type_code(published_quality(sol)));
+  out->fix_type = !fix ? canyon_FIX_NONE
+                  : meta.predicted
+                      ? canyon_FIX_PREDICTED
+                      : static_cast<canyon_FixType>(fix_type_code(published_quality(sol)));
   out->quality = static_cast<canyon_NavQuality>(fix ? published_quality(sol) : NavQuality::kNone);
   const std::string_view why = sol.reason.view();
   const std::size_t len = std::min(why.size(), sizeof(out->reason) - 1);

@@ -2,6 +2,7 @@
 find_package(CLI11 CONFIG REQUIRED)
 file(GLOB canyon_tools_lib_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/lib/*.cc)
 add_library(canyon_tools_lib STATIC ${canyon_tools_lib_sources})
+canyon_layer(canyon_tools_lib tools)
 # canyon_config: the seed-A parameter file (config/seeda_config.h) that lidar_aiding.h uses;
 # canyon_sim: the scene nlos_eval.h traces the reach ceiling on.
 target_link_libraries(canyon_tools_lib PUBLIC canyon_drivers canyon_core canyon_config canyon_sim)

@@ -50,10 +50,10 @@ struct LidarMapInput {
 struct EpochContext {
   const ObsEpoch* rover = nullptr;
   const EphemerisStore* ephemerides = nullptr;
-  const ObsEpoch* base = nullptr;              // RTK base epoch nearest the rover's
-  const BaseStation* base_station = nullptr;   // where that base is (RTK needs it)
-  const SppAiding* aiding = nullptr;           // per-satellite NLOS classes
-  const LidarMapInput* lidar_map = nullptr;    // map for stages that classify themselves
+  const ObsEpoch* base = nullptr;             // RTK base epoch nearest the rover's
+  const BaseStation* base_station = nullptr;  // where that base is (RTK needs it)
+  const SppAiding* aiding = nullptr;          // per-satellite NLOS classes
+  const LidarMapInput* lidar_map = nullptr;   // map for stages that classify themselves
 };
 
 // A stage turns an epoch into a solution. It keeps whatever state it needs between epochs

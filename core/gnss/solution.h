@@ -90,12 +90,12 @@ class ReasonText {
 // Carrier-phase details of an RTK solution (valid = the solution came from an RTK stage).
 struct RtkDetails {
   bool valid = false;
-  double ratio = 0.0;          // LAMBDA ratio test of the accepted (or last tried) attempt
-  double success_rate = 0.0;   // bootstrapped success rate of the same
-  double age_s = 0.0;          // rover time - base time
-  int n_ambiguities = 0;       // DD ambiguities offered to AR
-  int n_fixed = 0;             // of which fixed
-  int base_station_id = -1;    // RTCM DF003; -1 when unknown (RINEX base)
+  double ratio = 0.0;         // LAMBDA ratio test of the accepted (or last tried) attempt
+  double success_rate = 0.0;  // bootstrapped success rate of the same
+  double age_s = 0.0;         // rover time - base time
+  int n_ambiguities = 0;      // DD ambiguities offered to AR
+  int n_fixed = 0;            // of which fixed
+  int base_station_id = -1;   // RTCM DF003; -1 when unknown (RINEX base)
 };
 
 struct SatReport {

@@ -365,7 +365,7 @@ class WlsStage final : public EstimatorStage {
   Eigen::Matrix3d prev_cov_ecef_m2_ = Eigen::Matrix3d::Zero();  // chain part, see fill_solution
   Eigen::Matrix3d chain_cov_ecef_m2_ = Eigen::Matrix3d::Zero();
   Eigen::Matrix3d prev_vel_cov_ecef_m2_s2_ = Eigen::Matrix3d::Zero();
-  GnssTime ctx_t_;  // receiver time tag of the epoch being processed
+  GnssTime ctx_t_;          // receiver time tag of the epoch being processed
   bool ctx_aided_ = false;  // the epoch being processed has an SppAiding
   std::array<double, kMaxClocks> prev_clock_m_{};
   Eigen::Vector3d initial_pos_m_ = Eigen::Vector3d::Zero();

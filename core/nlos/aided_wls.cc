@@ -42,6 +42,9 @@ NlosAidedWls::NlosAidedWls(const NlosStageOptions& options)
       reflector_(&marcher_) {
   weight_scale_.fill(1.0);
   correction_m_.fill(NAN);
+  // The unaided fix for az/el may first run after many epochs (RTK-NE classifies only with a
+  // map): its report list must not be allocated then.
+  pre_sol_.sats.reserve(kMaxSatIndex);
   aiding_.weight_scale = weight_scale_;
   aiding_.pseudorange_correction_m = correction_m_;
   aiding_.los_class = los_class_;

@@ -62,18 +62,6 @@ void clear_position(PositionSolution* s) {
   s->gdop = s->pdop = s->hdop = s->vdop = 0.0;
 }
 
-// Heading of the body x axis in ENU, counter-clockwise from east.
-double yaw_enu_rad(const Eigen::Quaterniond& body_to_enu) {
-  const Eigen::Vector3d x = body_to_enu * Eigen::Vector3d::UnitX();
-  return std::atan2(x.y(), x.x());
-}
-
-double wrap_pi(double a) {
-  while (a > M_PI) a -= 2.0 * M_PI;
-  while (a < -M_PI) a += 2.0 * M_PI;
-  return a;
-}
-
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
@@ -168,7 +156,8 @@ Estimator::Estimator(EstimatorOptions options, RunMode mode, std::vector<SourceC
       stop_(stop),
       late_(channels_.size()),
       rate_base_(channels_.size(), 0),
-      imu_(std::max<std::size_t>(options.imu_history, 2)) {
+      imu_(std::max<std::size_t>(options.imu_history, 2)),
+      hold_(MotionHoldOptions{options.hold_max_s, options.hold_accel_sigma_m_s2}) {
   options_.max_pending_epochs =
       std::clamp(options_.max_pending_epochs, 1, static_cast<int>(pending_.size()));
   for (LadderStep& s : ladder_) {
@@ -187,7 +176,7 @@ Estimator::Estimator(EstimatorOptions options, RunMode mode, std::vector<SourceC
   // first epoch when the caller's capacity is smaller, which would be an allocation here).
   sol_.sats.reserve(kMaxSatIndex);
   warm_sol_.sats.reserve(kMaxSatIndex);
-  last_fix_.sats.reserve(kMaxSatIndex);
+
   nav_update_.kepler.reserve(1);
   nav_update_.glonass.reserve(1);
 }
@@ -273,6 +262,20 @@ void Estimator::consume(int j, std::int64_t now_ns) {
   }
   if (auto* e = std::get_if<EpochRef>(&m.body)) {
     if (ch->kind() == ChannelKind::kGnssBase) {
+      // RTCM MSM time tags carry the time of week only (GLONASS: the day): their week comes from
+      // the decoder's approximate time (the system clock), which a bench replaying an old drive
+      // live gets wrong by whole weeks. The rover's epochs carry their week: a base epoch more
+      // than half a week from the newest rover epoch is moved by whole weeks next to it.
+      ObsEpoch& b = ch->epoch(e->slot);
+      if (last_rover_t_.ns != 0) {
+        constexpr std::int64_t kWeek_ns = 604'800'000'000'000;
+        const std::int64_t d = last_rover_t_.ns - b.t.ns;
+        if (d > kWeek_ns / 2 || d < -kWeek_ns / 2) {
+          const std::int64_t weeks = (d + (d > 0 ? kWeek_ns / 2 : -kWeek_ns / 2)) / kWeek_ns;
+          b.t.ns += weeks * kWeek_ns;
+          counters_.base_week_fixes.fetch_add(1, std::memory_order_relaxed);
+        }
+      }
       if (base_channel_ >= 0) channels_[base_channel_]->release_epoch(base_slot_);
       base_channel_ = j;
       base_slot_ = e->slot;
@@ -422,44 +425,6 @@ void Estimator::hand_over_scans(std::int64_t force_until_gnss_ns, bool only_forc
   }
 }
 
-bool Estimator::propagate(std::int64_t t_ns, const ImuSample* imu, PositionSolution* out,
-                          double* dt_s, bool* used_imu) const {
-  if (!have_fix_) return false;
-  const double dt = static_cast<double>(t_ns - fix_meas_ns_) * 1e-9;
-  if (dt < 0.0 || dt > options_.hold_max_s) return false;
-  *out = last_fix_;
-  out->sats.clear();
-  Eigen::Vector3d v_enu = fix_enu_from_ecef_ * last_fix_.vel_ecef_m_s;
-  if (!last_fix_.has_velocity) v_enu.setZero();
-  double dyaw = 0.0;
-  *used_imu = false;
-  if (imu != nullptr && imu->has_attitude && fix_has_yaw_) {
-    dyaw = wrap_pi(yaw_enu_rad(imu->attitude) - fix_yaw_rad_);
-    *used_imu = true;
-  }
-  // Constant turn rate over the interval: the chord points along the mean heading.
-  const double half = 0.5 * dyaw;
-  const Eigen::Vector3d chord(std::cos(half) * v_enu.x() - std::sin(half) * v_enu.y(),
-                              std::sin(half) * v_enu.x() + std::cos(half) * v_enu.y(), v_enu.z());
-  const Eigen::Vector3d v_now(std::cos(dyaw) * v_enu.x() - std::sin(dyaw) * v_enu.y(),
-                              std::sin(dyaw) * v_enu.x() + std::cos(dyaw) * v_enu.y(), v_enu.z());
-  const Eigen::Matrix3d ecef_from_enu = fix_enu_from_ecef_.transpose();
-  out->ecef_m = last_fix_.ecef_m + ecef_from_enu * (chord * dt);
-  out->vel_ecef_m_s = ecef_from_enu * v_now;
-  out->t = GnssTime{last_fix_.t.ns + (t_ns - fix_meas_ns_)};
-  const double q = options_.hold_accel_sigma_m_s2 * 0.5 * dt * dt;
-  Eigen::Matrix3d grow = Eigen::Matrix3d::Identity() * (q * q);
-  if (last_fix_.has_velocity) {
-    grow += fix_enu_from_ecef_ * last_fix_.vel_cov_ecef_m2_s2 * fix_enu_from_ecef_.transpose() *
-            (dt * dt);
-  }
-  out->cov_enu_m2 = last_fix_.cov_enu_m2 + grow;
-  out->cov_ecef_m2 = ecef_from_enu * out->cov_enu_m2 * fix_enu_from_ecef_;
-  out->n_used = 0;
-  *dt_s = dt;
-  return out->ecef_m.allFinite() && out->cov_enu_m2.allFinite();
-}
-
 void Estimator::process_epoch(std::int64_t now_ns) {
   const Pending p = pending_[pending_head_];
   pending_head_ = (pending_head_ + 1) % static_cast<int>(pending_.size());
@@ -519,7 +484,8 @@ void Estimator::process_epoch(std::int64_t now_ns) {
         declined(step, "non-finite solution");
         continue;
       }
-      if (sol_.quality >= step.min_quality) {
+      // A stage that sets no quality (kNone with kOk) gives a single-point fix.
+      if (published_quality(sol_) >= step.min_quality) {
         used = i;
         used_lidar = step.aiding != nullptr && step.aiding->used_lidar(cloud);
         break;
@@ -542,13 +508,9 @@ void Estimator::process_epoch(std::int64_t now_ns) {
   if (used >= 0) {
     counters_.fixes.fetch_add(1, std::memory_order_relaxed);
     if (used < 8) counters_.step_used[used].fetch_add(1, std::memory_order_relaxed);
-    last_fix_ = sol_;
+    hold_.on_fix(sol_, p.meas_ns, imu);
     have_fix_ = true;
     fix_meas_ns_ = p.meas_ns;
-    const Eigen::Vector3d llh = geo::ecef_to_llh(sol_.ecef_m);
-    fix_enu_from_ecef_ = geo::ecef_to_enu_rotation(llh.x(), llh.y());
-    fix_has_yaw_ = imu != nullptr && imu->has_attitude;
-    if (fix_has_yaw_) fix_yaw_rad_ = yaw_enu_rad(imu->attitude);
     last_step_ = ladder_[used].name;
     step_now_.store(used, std::memory_order_relaxed);
   }
@@ -568,7 +530,7 @@ void Estimator::process_epoch(std::int64_t now_ns) {
       out->step = used;
       out->step_name = ladder_[used].name;
       out->solution = sol_;
-    } else if (propagate(p.meas_ns, imu, &out->solution, &out->prediction_s, &out->used_imu)) {
+    } else if (hold_.predict(p.meas_ns, imu, &out->solution, &out->prediction_s, &out->used_imu)) {
       counters_.holds.fetch_add(1, std::memory_order_relaxed);
       out->kind = OutputKind::kHold;
       out->predicted = true;
@@ -645,7 +607,7 @@ void Estimator::publish_prediction(std::int64_t t_ns, OutputKind kind) {
   PublishedSolution* out = publisher_->acquire_solution(&slot);
   if (out == nullptr) return;
   const ImuSample* imu = imu_at(t_ns);
-  if (!propagate(t_ns, imu, &out->solution, &out->prediction_s, &out->used_imu)) {
+  if (!hold_.predict(t_ns, imu, &out->solution, &out->prediction_s, &out->used_imu)) {
     // Nothing to propagate: give the slot back unpublished.
     out->kind = OutputKind::kNoSolution;
     out->reason = NoFixReason::kHoldExpired;
@@ -655,7 +617,7 @@ void Estimator::publish_prediction(std::int64_t t_ns, OutputKind kind) {
     out->solution.status = SolutionStatus::kNoObservations;
     out->solution.quality = NavQuality::kNone;
     out->solution.reason.set("hold expired");
-    out->solution.t = GnssTime{last_fix_.t.ns + (t_ns - fix_meas_ns_)};
+    out->solution.t = GnssTime{hold_.last_fix().t.ns + (t_ns - fix_meas_ns_)};
     out->solution.sats.clear();
     clear_position(&out->solution);
     counters_.no_solutions.fetch_add(1, std::memory_order_relaxed);

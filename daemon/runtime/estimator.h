@@ -13,6 +13,7 @@
 #include <string_view>
 #include <vector>
 
+#include "core/estimator/motion_hold.h"
 #include "core/estimator/stage.h"
 #include "core/gnss/ephemeris.h"
 #include "core/gnss/solution.h"
@@ -23,8 +24,9 @@
 namespace canyon::runtime {
 
 // Turns the LiDAR scans / IMU samples into the typed aiding inputs of an EpochContext for one
-// ladder step (e.g. the LiDAR NLOS map feeding CR-WLS and RTK-NE). Called on the estimator thread: no allocation. A provider may
-// do its heavy part on a worker thread of its own (has_worker(); LidarNlosAiding's odometry).
+// ladder step (e.g. the LiDAR NLOS map feeding CR-WLS and RTK-NE). Called on the estimator thread:
+// no allocation. A provider may do its heavy part on a worker thread of its own (has_worker();
+// LidarNlosAiding's odometry).
 class AidingProvider {
  public:
   static constexpr std::uint64_t kAllReleased = ~std::uint64_t{0};
@@ -172,6 +174,8 @@ struct EstimatorCounters {
   // Real time: a scan arrived while the hold was full of scans a worker still reads (dropped).
   std::atomic<std::uint64_t> scans_dropped{0};
   std::atomic<std::uint64_t> step_used[8] = {};  // per ladder index (first 8)
+  // Base epochs moved by whole weeks to the rover's (RTCM week from a wrong system clock).
+  std::atomic<std::uint64_t> base_week_fixes{0};
 };
 
 class Estimator {
@@ -240,10 +244,7 @@ class Estimator {
   void publish_prediction(std::int64_t t_ns, OutputKind kind);
   void publish_outage(std::int64_t now_ns);
   void publish_health(std::int64_t now_ns);
-  // The last fix moved to measurement time t_ns with its velocity (turned by the IMU heading
-  // change when an attitude is known). False when there is no fix or it is older than hold_max.
-  bool propagate(std::int64_t t_ns, const ImuSample* imu, PositionSolution* out, double* dt_s,
-                 bool* used_imu) const;
+
   const ImuSample* imu_at(std::int64_t meas_ns) const;
   void schedule_tick(std::int64_t after_ns);
 
@@ -289,12 +290,9 @@ class Estimator {
 
   PositionSolution sol_;       // stage output scratch
   PositionSolution warm_sol_;  // output of the keep-warm steps (discarded)
-  PositionSolution last_fix_;  // last kFix
+  MotionHold hold_;            // the last fix and its propagation (core/estimator/motion_hold.h)
   bool have_fix_ = false;
   std::int64_t fix_meas_ns_ = 0;
-  Eigen::Matrix3d fix_enu_from_ecef_ = Eigen::Matrix3d::Identity();
-  bool fix_has_yaw_ = false;
-  double fix_yaw_rad_ = 0.0;
   bool have_processed_ = false;
   std::int64_t last_processed_meas_ns_ = 0;
   std::string_view last_step_ = "none";

@@ -133,7 +133,7 @@ class LidarNlosAiding final : public AidingProvider {
   // buffer of twice the history that drops its older half when full, so nothing is allocated.
   std::vector<AttitudeSample> attitude_;
   PointCloud scratch_;  // the scan on the GNSS clock (t_start_mono_ns = GPST of its start)
-  LidarMapInput map_;  // what prepare() points EpochContext::lidar_map at
+  LidarMapInput map_;   // what prepare() points EpochContext::lidar_map at
 
   // --- estimator thread ---
   bool map_used_ = false;

@@ -1,12 +1,11 @@
 // NMEA and JSON-lines output sinks.
 #include "daemon/runtime/output.h"
 
-#include "config/output_meta.h"
-
 #include <cmath>
 
+#include "config/output_meta.h"
 #include "core/geo/geodesy.h"
-#include "tools/lib/json_line.h"
+#include "drivers/common/json_line.h"
 
 namespace canyon::runtime {
 

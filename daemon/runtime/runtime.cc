@@ -370,31 +370,31 @@ Result<ReplaySources> add_replay_sources(Runtime* rt_ptr, const ReplayInputs& in
   }
   rt.set_navigation(std::move(nav));
 
-  if (!in.rover_obs.empty()) {
+  // A RINEX observation file as a channel; the header is read before start (the rover's is the
+  // first linearisation point, the base's the base station position).
+  auto add_rinex = [&](const std::string& path, const char* name,
+                       ChannelKind kind) -> Result<RinexObsWorker*> {
     ChannelOptions co;
-    co.name = "rinex";
-    co.kind = ChannelKind::kGnssRover;
+    co.name = name;
+    co.kind = kind;
     co.queue_capacity = options.queue_capacity;
-    auto w = std::make_unique<RinexObsWorker>(in.rover_obs, rt.add_channel(co), rt.clock(),
-                                              rt.stop_flag(), options.rinex_delay_ns);
-    // The header is needed before start (the first linearisation point).
+    auto w = std::make_unique<RinexObsWorker>(path, rt.add_channel(co), rt.clock(), rt.stop_flag(),
+                                              options.rinex_delay_ns);
     auto prepared = w->prepare();
     if (!prepared) return prepared.error();
-    built.rinex = w.get();
+    RinexObsWorker* added = w.get();
     rt.add_worker(std::move(w));
+    return added;
+  };
+  if (!in.rover_obs.empty()) {
+    auto w = add_rinex(in.rover_obs, "rinex", ChannelKind::kGnssRover);
+    if (!w) return w.error();
+    built.rinex = *w;
   }
   if (!in.base_obs.empty()) {
-    if (in.rover_obs.empty()) return Error{in.base_obs + ": a base file needs rover.obs beside it"};
-    ChannelOptions co;
-    co.name = "rinex-base";
-    co.kind = ChannelKind::kGnssBase;
-    co.queue_capacity = options.queue_capacity;
-    auto w = std::make_unique<RinexObsWorker>(in.base_obs, rt.add_channel(co), rt.clock(),
-                                              rt.stop_flag(), options.rinex_delay_ns);
-    auto prepared = w->prepare();
-    if (!prepared) return prepared.error();
+    auto w = add_rinex(in.base_obs, "rinex-base", ChannelKind::kGnssBase);
+    if (!w) return w.error();
     built.base = true;
-    rt.add_worker(std::move(w));
   }
   for (const std::string& path : in.ubx_logs) {
     ChannelOptions co;

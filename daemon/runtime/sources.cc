@@ -1,6 +1,9 @@
 // Source threads: read loops, receive-time stamping and the parser adapters of each sensor.
 #include "daemon/runtime/sources.h"
 
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
 #include <chrono>
 #include <optional>
 #include <thread>
@@ -199,9 +202,17 @@ void ByteSourceWorker::run() {
   ChannelCounters& c = channel_->counters();
   while (!stop_->load(std::memory_order_relaxed)) {
     if (!opened_) {
-      opened_ = source_->open().ok();
+      // A source in its reconnect back-off is not tried (nor counted) before its time.
+      if (const std::int64_t wait_ms = source_->ms_until_retry(); wait_ms > 0) {
+        sleep_until_mono_ns(mono_now_ns() + std::min<std::int64_t>(wait_ms, 500) * 1'000'000,
+                            stop_);
+        continue;
+      }
+      auto opened = source_->open();
+      opened_ = opened.ok();
       if (!opened_) {
         c.read_errors.fetch_add(1, std::memory_order_relaxed);
+        log_error(opened.error().message);
         sleep_until_mono_ns(mono_now_ns() + 500'000'000, stop_);
         continue;
       }
@@ -209,6 +220,11 @@ void ByteSourceWorker::run() {
     RxChunk chunk;
     const ReadStatus st = source_->read(buffer_, options_.read_timeout_ms, &chunk);
     if (st == ReadStatus::kData) {
+      if (failing_) {
+        spdlog::info("{}: receiving again after {} error(s)", source_->describe(), errors_logged_);
+        failing_ = false;
+        last_logged_.clear();
+      }
       c.bytes.fetch_add(chunk.size, std::memory_order_relaxed);
       c.chunks.fetch_add(1, std::memory_order_relaxed);
       if (stamper_.timing().policy == StampPolicy::kChunk) {
@@ -223,6 +239,7 @@ void ByteSourceWorker::run() {
       break;
     } else {
       c.read_errors.fetch_add(1, std::memory_order_relaxed);
+      log_error(source_->last_error());
       decoder_->reset();
       if (options_.end_on_error) break;
       // Sources back off internally; this only guards against one that returns errors at once.
@@ -232,6 +249,19 @@ void ByteSourceWorker::run() {
   decoder_->finish();
   channel_->set_parser_stats(decoder_->stats(), decoder_->out_of_order());
   channel_->end();
+}
+
+void ByteSourceWorker::log_error(const std::string& message) {
+  // Once per distinct message, and a reminder every 60 s while it persists (a caster that
+  // rejects the password is retried with back-off for as long as the daemon runs).
+  ++errors_logged_;
+  failing_ = true;
+  const std::int64_t now = mono_now_ns();
+  if (message == last_logged_ && now - last_log_ns_ < 60'000'000'000) return;
+  spdlog::warn("{} (source error {}; retrying)", message.empty() ? source_->describe() : message,
+               errors_logged_);
+  last_logged_ = message;
+  last_log_ns_ = now;
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -206,6 +206,12 @@ class ByteSourceWorker final : public SourceWorker {
   ByteWorkerOptions options_;
   std::unique_ptr<StreamDecoder> decoder_;
   std::vector<std::byte> buffer_;
+  // Source errors in the log: each distinct one once (then every 60 s), recovery once.
+  void log_error(const std::string& message);
+  std::string last_logged_;
+  std::int64_t last_log_ns_ = 0;
+  std::uint64_t errors_logged_ = 0;
+  bool failing_ = false;
   bool opened_ = false;
 };
 

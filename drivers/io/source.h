@@ -34,6 +34,9 @@ class ByteSource {
   virtual void close() = 0;
   virtual std::string describe() const = 0;  // "serial:/dev/ttyACM0@460800", "udp:0.0.0.0:2368"
   virtual std::string last_error() const = 0;
+  // After a failure, how long the source waits before its next attempt (reconnect back-off):
+  // open() before then makes none. 0 = now.
+  virtual std::int64_t ms_until_retry() const { return 0; }
 };
 
 }  // namespace canyon

@@ -182,6 +182,10 @@ Result<bool> NtripClient::open() {
     last_error_ = describe() + ": invalid options: " + invalid;
     return Error{last_error_};
   }
+  // Within the back-off after a failure: no new attempt (the caller polls open()).
+  if (failures_ > 0 && ms_until_retry() > 0) {
+    return Error{last_error_};
+  }
   auto r = connect_once();
   if (!r.ok()) return r;
   return true;

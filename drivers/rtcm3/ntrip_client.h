@@ -62,7 +62,7 @@ class NtripClient : public ByteSource {
   std::uint64_t gga_sent() const { return gga_sent_; }
   int current_backoff_ms() const { return backoff_ms_; }
   // Milliseconds (CLOCK_MONOTONIC) until the next reconnect attempt may be made; 0 when due.
-  std::int64_t ms_until_retry() const;
+  std::int64_t ms_until_retry() const override;
 
  private:
   Result<bool> connect_once();

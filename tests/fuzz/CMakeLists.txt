@@ -29,6 +29,7 @@ foreach(fuzz_source ${canyon_fuzz_sources})
                                               -fno-omit-frame-pointer -g)
   target_link_options(${fuzz_name} PRIVATE -fsanitize=fuzzer,${canyon_fuzz_sanitizers})
   target_link_libraries(${fuzz_name} PRIVATE canyon_drivers canyon_core)
+  target_include_directories(${fuzz_name} PRIVATE ${PROJECT_SOURCE_DIR})
   list(APPEND canyon_fuzz_targets ${fuzz_name})
 endforeach()
 

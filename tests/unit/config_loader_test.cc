@@ -230,3 +230,35 @@ TEST(ConfigLoader, CanyondCheckConfig) {
 
 }  // namespace
 }  // namespace canyon
+
+namespace canyon {
+namespace {
+
+TEST(ConfigLoader, RtkKeysParseAndNameTheirRanges) {
+  const auto ok = parse_daemon_config(
+      "estimator:\n  mode: rtk\n  rtk_accept: rtk_fixed\n  rtk_max_base_age_s: 5\n"
+      "  rtk_ratio_threshold: 2.5\n  rtk_code_sigma_m: 1\n  base_lat_deg: 35.1\n"
+      "  base_lon_deg: 136.9\n  base_height_m: 104.8\n",
+      "rtk.yaml");
+  ASSERT_TRUE(ok.ok()) << ok.error().message;
+  EXPECT_EQ(ok->estimator.mode, EstimatorMode::kRtk);
+  EXPECT_EQ(ok->estimator.rtk_accept, RtkAccept::kFixed);
+  EXPECT_EQ(ok->estimator.rtk_max_base_age_s, 5);
+  EXPECT_EQ(ok->estimator.rtk_ratio_threshold, 2.5);
+  EXPECT_EQ(ok->estimator.rtk_code_sigma_m, 1);
+  EXPECT_EQ(ok->estimator.base_height_m, 104.8);
+  const auto age = parse_daemon_config("estimator:\n  rtk_max_base_age_s: 0.01\n", "age.yaml");
+  ASSERT_FALSE(age.ok());
+  EXPECT_NE(age.error().message.find("rtk_max_base_age_s"), std::string::npos)
+      << age.error().message;
+  EXPECT_NE(age.error().message.find("0.01"), std::string::npos) << age.error().message;
+  const auto accept = parse_daemon_config("estimator:\n  rtk_accept: maybe\n", "accept.yaml");
+  ASSERT_FALSE(accept.ok());
+  EXPECT_NE(accept.error().message.find("rtk_accept"), std::string::npos)
+      << accept.error().message;
+  EXPECT_NE(accept.error().message.find("rtk_float"), std::string::npos)
+      << accept.error().message;
+}
+
+}  // namespace
+}  // namespace canyon

@@ -41,6 +41,7 @@
 #include <string>
 #include <vector>
 
+#include "live_daemon.h"
 #include "test_data.h"
 #include "text_util.h"
 
@@ -48,7 +49,14 @@ namespace canyon {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::Daemon;
+using testing::mono_ns;
+using testing::Pty;
+using testing::read_le;
+using testing::s_to_ns;
+using testing::sleep_until_ns;
 using testing::slurp;
+using testing::valid_ubx;
 
 // ZED-F9P, static at PolyU, 196 RAWX epochs at 1 Hz with SFRBX and the receiver's own NAV-PVT
 // (see ../shared/data/SOURCES.md, ubx_f9p_hk_polyu_2024).
@@ -71,21 +79,6 @@ constexpr double kReconnectInitial_s = 0.1;
 // is within 4 m horizontally of it (static antenna, open sky at PolyU); 15 m leaves room.
 constexpr double kMaxHorizontalError_m = 15.0;
 
-std::int64_t mono_ns() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * kNsPerS + ts.tv_nsec;
-}
-
-void sleep_until_ns(std::int64_t t_ns) {
-  timespec ts{};
-  ts.tv_sec = t_ns / kNsPerS;
-  ts.tv_nsec = t_ns % kNsPerS;
-  while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
-  }
-}
-
-std::int64_t s_to_ns(double s) { return static_cast<std::int64_t>(s * 1e9); }
 double ns_to_s(std::int64_t ns) { return static_cast<double>(ns) * 1e-9; }
 
 // ---------------------------------------------------------------------------------------------
@@ -121,27 +114,6 @@ struct UbxLog {
   }
 };
 
-template <typename T>
-T read_le(const std::uint8_t* p) {
-  T v;
-  std::memcpy(&v, p, sizeof(T));  // x86-64 and the UBX wire order are both little-endian
-  return v;
-}
-
-bool valid_ubx(const std::vector<std::uint8_t>& b, std::size_t i, std::size_t* size) {
-  if (i + 8 > b.size() || b[i] != 0xB5 || b[i + 1] != 0x62) return false;
-  const std::size_t len = b[i + 4] | (static_cast<std::size_t>(b[i + 5]) << 8);
-  if (i + 8 + len > b.size()) return false;
-  std::uint8_t a = 0, c = 0;
-  for (std::size_t j = i + 2; j < i + 6 + len; ++j) {
-    a = static_cast<std::uint8_t>(a + b[j]);
-    c = static_cast<std::uint8_t>(c + a);
-  }
-  if (a != b[i + 6 + len] || c != b[i + 7 + len]) return false;
-  *size = len + 8;
-  return true;
-}
-
 const UbxLog& load_log() {
   static const UbxLog log = [] {
     UbxLog l;
@@ -176,66 +148,6 @@ const UbxLog& load_log() {
   }();
   return log;
 }
-
-// ---------------------------------------------------------------------------------------------
-// The pty the test owns: master written by the test, slave opened by canyond through the link.
-
-struct Pty {
-  int master = -1;
-  std::string slave;
-
-  bool open(std::string* err) {
-    master = posix_openpt(O_RDWR | O_NOCTTY | O_NONBLOCK);
-    if (master < 0 || grantpt(master) != 0 || unlockpt(master) != 0) {
-      *err = std::string("posix_openpt: ") + std::strerror(errno);
-      return false;
-    }
-    // Not inherited by canyond: a copy of the master in the child would keep the pty from
-    // hanging up when the test "unplugs" it.
-    fcntl(master, F_SETFD, FD_CLOEXEC);
-    slave = ptsname(master);
-    // Raw from the start: bytes written before canyond configures the port must not be echoed
-    // or line-edited by a canonical line discipline.
-    const int s = ::open(slave.c_str(), O_RDWR | O_NOCTTY);
-    if (s < 0) {
-      *err = slave + ": " + std::strerror(errno);
-      return false;
-    }
-    termios t{};
-    tcgetattr(s, &t);
-    cfmakeraw(&t);
-    tcsetattr(s, TCSANOW, &t);
-    ::close(s);
-    return true;
-  }
-  void close() {
-    if (master >= 0) ::close(master);
-    master = -1;
-  }
-  // All bytes or false after timeout_ms (a reader that stopped reading fails the test, not
-  // hangs it).
-  bool write_all(const std::uint8_t* p, std::size_t n, int timeout_ms) {
-    const std::int64_t deadline = mono_ns() + static_cast<std::int64_t>(timeout_ms) * 1'000'000;
-    while (n > 0) {
-      const ssize_t w = ::write(master, p, n);
-      if (w > 0) {
-        p += w;
-        n -= static_cast<std::size_t>(w);
-        continue;
-      }
-      if (w < 0 && errno != EAGAIN && errno != EINTR) return false;
-      if (mono_ns() > deadline) return false;
-      pollfd pfd{master, POLLOUT, 0};
-      poll(&pfd, 1, 20);
-    }
-    // canyond writes nothing to the receiver; drain anyway so that nothing could ever block.
-    std::uint8_t sink[512];
-    while (::read(master, sink, sizeof(sink)) > 0) {
-    }
-    return true;
-  }
-  ~Pty() { close(); }
-};
 
 // ---------------------------------------------------------------------------------------------
 // Published records (outputs.json, daemon/runtime/output.cc JsonLinesSink).
@@ -343,73 +255,6 @@ class Outputs {
   fs::path path_;
   std::size_t offset_ = 0;
   std::vector<Record> records_;
-};
-
-// ---------------------------------------------------------------------------------------------
-// canyond as a child process.
-
-class Daemon {
- public:
-  bool start(const std::vector<std::string>& args, const std::string& preload,
-             const fs::path& log) {
-    pid_ = fork();
-    if (pid_ == 0) {
-      const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      if (fd >= 0) {
-        dup2(fd, STDOUT_FILENO);
-        dup2(fd, STDERR_FILENO);
-      }
-      for (int i = STDERR_FILENO + 1; i < 1024; ++i) ::close(i);  // nothing of the test's
-      setenv("LD_PRELOAD", preload.c_str(), 1);
-      std::vector<char*> argv;
-      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-      argv.push_back(nullptr);
-      execv(argv[0], argv.data());
-      _exit(127);
-    }
-    return pid_ > 0;
-  }
-  bool alive() {
-    if (pid_ <= 0) return false;
-    int st = 0;
-    const pid_t r = waitpid(pid_, &st, WNOHANG);
-    if (r == 0) return true;
-    status_ = st;
-    pid_ = -1;
-    return false;
-  }
-  // SIGTERM, then SIGKILL after timeout_s; the wait status (-1 when it had to be killed).
-  int stop(double timeout_s) {
-    if (pid_ <= 0) return status_;
-    kill(pid_, SIGTERM);
-    const std::int64_t deadline = mono_ns() + s_to_ns(timeout_s);
-    for (;;) {
-      int st = 0;
-      if (waitpid(pid_, &st, WNOHANG) == pid_) {
-        pid_ = -1;
-        status_ = st;
-        return st;
-      }
-      if (mono_ns() > deadline) {
-        kill(pid_, SIGKILL);
-        waitpid(pid_, &st, 0);
-        pid_ = -1;
-        status_ = -1;
-        return -1;
-      }
-      sleep_until_ns(mono_ns() + 20'000'000);
-    }
-  }
-  ~Daemon() {
-    if (pid_ > 0) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, nullptr, 0);
-    }
-  }
-
- private:
-  pid_t pid_ = -1;
-  int status_ = -1;
 };
 
 // ---------------------------------------------------------------------------------------------

@@ -148,6 +148,31 @@ class LidarWorker : public ::testing::Test {
     return r;
   }
 
+  // A --fast replay in this process with the allocation hooks on the estimator and LiDAR
+  // worker threads, predictions between epochs on the estimator thread too.
+  static rt::RuntimeSummary counted_replay(const std::string& tag, EstimatorMode mode,
+                                           std::string* description) {
+    CanyondArgs args;
+    args.replay_dir = (dir_ / "sim").string();
+    args.replay_mode = rt::RunMode::kFast;
+    args.estimator_thread_hook = &estimator_hook;
+    args.lidar_thread_hook = &worker_hook;
+    DaemonConfig c = config(dir_ / (tag + ".jsonl"), true);
+    c.estimator.mode = mode;
+    c.estimator.output_rate_hz = 50;
+    auto created = Canyond::create(c, args);
+    EXPECT_TRUE(created.ok()) << created.error().message;
+    if (!created.ok()) return {};
+    *description = (*created)->description();
+    g_estimator_allocations = 0;
+    g_worker_allocations = 0;
+    EXPECT_TRUE((*created)->start().ok());
+    (*created)->wait();
+    rt::RuntimeSummary s = (*created)->runtime().summary();
+    created->reset();
+    return s;
+  }
+
   static inline fs::path dir_;
   static inline bool sim_ok_ = false;
 };
@@ -275,22 +300,8 @@ TEST_F(LidarWorker, CanyondProcessSighupThenSigtermWithTheWorkerBusy) {
 }
 
 TEST_F(LidarWorker, NoAllocationOnTheEstimatorThreadWithTheCrWlsRung) {
-  const fs::path json = dir_ / "alloc.jsonl";
-  CanyondArgs args;
-  args.replay_dir = (dir_ / "sim").string();
-  args.replay_mode = rt::RunMode::kFast;
-  args.estimator_thread_hook = &estimator_hook;
-  args.lidar_thread_hook = &worker_hook;
-  DaemonConfig c = config(json, true);
-  c.estimator.output_rate_hz = 50;  // predictions between epochs on the same thread
-  auto created = Canyond::create(c, args);
-  ASSERT_TRUE(created.ok()) << created.error().message;
-  g_estimator_allocations = 0;
-  g_worker_allocations = 0;
-  ASSERT_TRUE((*created)->start().ok());
-  (*created)->wait();
-  const rt::RuntimeSummary s = (*created)->runtime().summary();
-  created->reset();
+  std::string description;
+  const rt::RuntimeSummary s = counted_replay("alloc", EstimatorMode::kCrWls, &description);
   ASSERT_GE(s.fixes, 11u);
   ASSERT_GE(s.step_used.size(), 1u);
   EXPECT_EQ(s.step_used[0], s.fixes) << "every fix from the CR-WLS rung";
@@ -300,6 +311,21 @@ TEST_F(LidarWorker, NoAllocationOnTheEstimatorThreadWithTheCrWlsRung) {
   std::printf("LiDAR worker thread: %llu allocations for %llu scans\n",
               static_cast<unsigned long long>(g_worker_allocations.load()),
               static_cast<unsigned long long>(s.lidar_worker.scans_processed));
+  EXPECT_GT(g_worker_allocations.load(), 0u) << "the worker hook is not counting";
+}
+
+// The same with the RTK-NE rung on top (the simulated base.obs): the RTK filter, LAMBDA and the
+// RTK-NE classifier run on the estimator thread without allocating after start-up.
+TEST_F(LidarWorker, NoAllocationOnTheEstimatorThreadWithTheRtkNeRung) {
+  ASSERT_TRUE(fs::exists(dir_ / "sim" / "base.obs"));
+  std::string description;
+  const rt::RuntimeSummary s = counted_replay("alloc_rtk", EstimatorMode::kRtk, &description);
+  EXPECT_NE(description.find("ladder rtk-ne -> cr-wls -> wls -> hold"), std::string::npos)
+      << description;
+  ASSERT_GE(s.fixes, 11u);
+  ASSERT_GE(s.step_used.size(), 1u);
+  EXPECT_GE(s.step_used[0] + 1, s.fixes) << "the fixes from the RTK-NE rung";
+  EXPECT_EQ(g_estimator_allocations.load(), 0u);
   EXPECT_GT(g_worker_allocations.load(), 0u) << "the worker hook is not counting";
 }
 

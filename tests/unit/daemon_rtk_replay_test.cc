@@ -2,8 +2,8 @@
 // `canyond --replay DIR --fast` (ladder rtk -> wls -> hold): every epoch rtk_fixed at millimetres
 // against the surveyed rover position, and the same positions as the offline
 // `canyon solve --mode rtk` on the same files, and byte-identical JSON lines from
-// `canyon solve --mode auto` (the same ladder offline). And the ladder's step-down with its reason when the
-// base stops: the same folder with the base file cut after 60 s.
+// `canyon solve --mode auto` (the same ladder offline). And the ladder's step-down with its reason
+// when the base stops: the same folder with the base file cut after 60 s.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -30,22 +30,8 @@ using testing::slurp;
 
 struct Row {
   double tow_s = 0, lat_deg = 0, lon_deg = 0, h_m = 0;
-  int q = 0;  // .pos Q column
   std::string quality, step, why;
 };
-
-std::vector<Row> read_pos(const fs::path& p) {
-  std::vector<Row> rows;
-  for (const std::string& l : lines_of(slurp(p))) {
-    if (l.empty() || l[0] == '%') continue;
-    std::istringstream in(l);
-    double week;
-    Row r;
-    in >> week >> r.tow_s >> r.lat_deg >> r.lon_deg >> r.h_m >> r.q;
-    rows.push_back(r);
-  }
-  return rows;
-}
 
 std::string string_after(const std::string& line, const std::string& key) {
   const auto p = line.find("\"" + key + "\":\"");
@@ -130,23 +116,23 @@ TEST_F(RtkReplay, NagoyaAllFixedAndEqualToCanyonSolve) {
   char base_pos[96];
   std::snprintf(base_pos, sizeof(base_pos), "%.9f,%.9f,%.4f", base_lat_, base_lon_, base_h_);
   const fs::path pos = dir_ / "solve.pos";
-  ASSERT_EQ(std::system((bin_ + "/canyon solve --quiet --mode rtk --obs " + data +
-                         "rover.obs.gz --base " + data + "base.obs.gz --nav " + data +
-                         "base.nav --base-pos " + base_pos + " --out " + pos.string() +
-                         " 2>/dev/null")
-                            .c_str()),
-            0);
-  const std::vector<Row> offline = read_pos(pos);
+  ASSERT_EQ(
+      std::system((bin_ + "/canyon solve --quiet --mode rtk --obs " + data +
+                   "rover.obs.gz --base " + data + "base.obs.gz --nav " + data +
+                   "base.nav --base-pos " + base_pos + " --out " + pos.string() + " 2>/dev/null")
+                      .c_str()),
+      0);
+  const std::vector<testing::PosRow> offline = testing::read_pos(pos);
   ASSERT_EQ(offline.size(), 301u);
   // The same ladder offline (`canyon solve --mode auto`): the same JSON lines, byte for byte.
   const fs::path auto_json = dir_ / "auto.jsonl";
-  ASSERT_EQ(std::system((bin_ + "/canyon solve --quiet --mode auto --canyond-config " +
-                         (dir_ / "canyond.yaml").string() + " --obs " + data +
-                         "rover.obs.gz --base " + data + "base.obs.gz --nav " + data +
-                         "base.nav --out " + (dir_ / "auto.pos").string() + " --json " +
-                         auto_json.string() + " 2>/dev/null")
-                            .c_str()),
-            0);
+  ASSERT_EQ(
+      std::system((bin_ + "/canyon solve --quiet --mode auto --canyond-config " +
+                   (dir_ / "canyond.yaml").string() + " --obs " + data + "rover.obs.gz --base " +
+                   data + "base.obs.gz --nav " + data + "base.nav --out " +
+                   (dir_ / "auto.pos").string() + " --json " + auto_json.string() + " 2>/dev/null")
+                      .c_str()),
+      0);
   EXPECT_TRUE(slurp(json) == slurp(auto_json)) << "canyond and canyon solve --mode auto differ";
   ASSERT_EQ(live.size(), 301u);
   int fixed = 0;
@@ -167,8 +153,7 @@ TEST_F(RtkReplay, NagoyaAllFixedAndEqualToCanyonSolve) {
     sum_2d += std::hypot(enu.x(), enu.y());
   }
   const double mean_2d = sum_2d / static_cast<double>(live.size());
-  std::printf("[ nagoya canyond ] %d/%zu rtk_fixed, 2D mean %.4f m\n", fixed, live.size(),
-              mean_2d);
+  std::printf("[ nagoya canyond ] %d/%zu rtk_fixed, 2D mean %.4f m\n", fixed, live.size(), mean_2d);
   EXPECT_EQ(fixed, 301);
   EXPECT_LE(mean_2d, 0.005);
 }

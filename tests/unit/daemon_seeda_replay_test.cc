@@ -16,6 +16,7 @@
 
 #include "daemon/runtime/time_base.h"
 #include "drivers/io/pcap_source.h"
+#include "live_daemon.h"
 #include "test_data.h"
 #include "text_util.h"
 #include "tools/sim/pcap_writer.h"
@@ -26,24 +27,8 @@ namespace {
 namespace fs = std::filesystem;
 using testing::lines_of;
 using testing::number_after;
+using testing::read_pos;
 using testing::slurp;
-
-struct PosRow {
-  double tow_s, lat_deg, lon_deg, h_m;
-};
-
-std::vector<PosRow> read_pos(const fs::path& p) {
-  std::vector<PosRow> rows;
-  for (const std::string& l : lines_of(slurp(p))) {
-    if (l.empty() || l[0] == '%') continue;
-    std::istringstream in(l);
-    double week;
-    PosRow r{};
-    in >> week >> r.tow_s >> r.lat_deg >> r.lon_deg >> r.h_m;
-    rows.push_back(r);
-  }
-  return rows;
-}
 
 struct Fix {
   double tow_s, lat_deg, lon_deg, h_m;
@@ -298,15 +283,38 @@ TEST_F(SeedaReplay, CanyondRtkNeEqualsCanyonSolve) {
   ASSERT_TRUE(fs::exists(sim / "base.obs"));
   const fs::path json = dir_ / "rtkne.jsonl";
   const fs::path config = dir_ / "rtkne.yaml";
+  // DDS on loopback, a domain of this test's own; the independent subscriber (C, its own idlc
+  // types) is up first and canyond waits for it.
+  const std::string src = CANYON_TEST_DATA;
+  setenv("CYCLONEDDS_URI",
+         ("file://" + (fs::path(src) / ".." / ".." / "config" / "cyclonedds-loopback.xml")
+                          .lexically_normal()
+                          .string())
+             .c_str(),
+         1);
+  const int domain = 100 + static_cast<int>(getpid() % 100);
   std::ofstream(config) << "estimator:\n  mode: auto\n  output_rate_hz: 0\noutputs:\n  dds:\n"
-                           "    enabled: false\n  json:\n    enabled: true\n    path: "
+                           "    enabled: true\n    domain_id: "
+                        << domain
+                        << "\n    satellite_status: true\n    wait_for_readers_s: 20\n"
+                           "  json:\n    enabled: true\n    path: "
                         << json.string() << "\n    health: false\n";
+  testing::Daemon subscriber;
+  const fs::path sub_out = dir_ / "subscriber.txt";
+  ASSERT_TRUE(subscriber.start({bin_ + "/dds_sat_subscriber", std::to_string(domain), "0", "3"}, "",
+                               sub_out));
   const fs::path err = dir_ / "rtkne.err";
   ASSERT_EQ(std::system((bin_ + "/canyond --config " + config.string() + " --replay " +
                          sim.string() + " --fast 2>" + err.string())
                             .c_str()),
             0)
       << slurp(err);
+  const std::int64_t until = testing::mono_ns() + testing::s_to_ns(30.0);
+  while (subscriber.alive() && testing::mono_ns() < until) {
+    testing::sleep_until_ns(testing::mono_ns() + 50'000'000);
+  }
+  EXPECT_FALSE(subscriber.alive()) << "the subscriber did not finish";
+  subscriber.stop(2.0);
   const std::string log = slurp(err);
   EXPECT_NE(log.find("ladder rtk-ne -> cr-wls -> wls -> hold"), std::string::npos) << log;
 
@@ -316,12 +324,12 @@ TEST_F(SeedaReplay, CanyondRtkNeEqualsCanyonSolve) {
                             (sim / "imu.xbus").string();
   const fs::path auto_json = dir_ / "auto.jsonl";
   const fs::path sats = dir_ / "auto.sats.csv";
-  ASSERT_EQ(std::system((bin_ + "/canyon solve --quiet --mode auto --canyond-config " +
-                         config.string() + files + " --out " + (dir_ / "auto.pos").string() +
-                         " --json " + auto_json.string() + " --sat-log " + sats.string() +
-                         " 2>/dev/null")
-                            .c_str()),
-            0);
+  ASSERT_EQ(
+      std::system((bin_ + "/canyon solve --quiet --mode auto --canyond-config " + config.string() +
+                   files + " --out " + (dir_ / "auto.pos").string() + " --json " +
+                   auto_json.string() + " --sat-log " + sats.string() + " 2>/dev/null")
+                      .c_str()),
+      0);
   const std::string live_text = slurp(json);
   ASSERT_FALSE(live_text.empty());
   EXPECT_TRUE(live_text == slurp(auto_json)) << "canyond and canyon solve --mode auto differ";
@@ -349,10 +357,64 @@ TEST_F(SeedaReplay, CanyondRtkNeEqualsCanyonSolve) {
   }
   std::printf("[ rtk-ne ] %zu of %zu epochs from the RTK-NE rung\n", rtk_epochs, epochs);
   EXPECT_GE(rtk_epochs, epochs * 9 / 10);
-  // The map's classes reach the satellite reports (the sat-log of the same run).
+  // The map's classes reach the satellite reports (the sat-log of the same run) ...
   const std::string rows = slurp(sats);
   EXPECT_NE(rows.find(",los,"), std::string::npos);
   EXPECT_NE(rows.find(",nlos,"), std::string::npos);
+  // ... and the wire: every epoch at the independent subscriber, every satellite's class and
+  // delay as in the sat-log of `canyon solve --mode auto`.
+  struct Entry {
+    double tow_s;
+    std::string sat, cls, delay;
+  };
+  std::vector<Entry> logged, wire;
+  int navs = 0;
+  for (const std::string& l : lines_of(rows)) {
+    if (l.empty() || l.rfind("week", 0) == 0) continue;
+    std::vector<std::string> f;
+    std::stringstream ss(l);
+    for (std::string c; std::getline(ss, c, ',');) f.push_back(c);
+    if (l.back() == ',') f.emplace_back();
+    ASSERT_EQ(f.size(), 12u) << l;
+    logged.push_back({std::stod(f[1]), f[2], f[10], f[11]});
+  }
+  static const char* const kDdsClass[] = {"unknown", "los", "cnlos", "fnlos", "multipath", "nlos"};
+  for (const std::string& l : lines_of(slurp(sub_out))) {
+    std::istringstream in(l);
+    std::string tag;
+    in >> tag;
+    if (tag == "N") ++navs;
+    if (tag != "S") continue;
+    long long gpst_ns;
+    std::string sat;
+    int cls, delay_valid, used;
+    double delay;
+    in >> gpst_ns >> sat >> cls >> delay_valid >> delay >> used;
+    const double tow = static_cast<double>(gpst_ns % 604'800'000'000'000LL) * 1e-9;
+    char d[32] = "";
+    if (delay_valid) std::snprintf(d, sizeof(d), "%.3f", delay);
+    ASSERT_TRUE(cls >= 0 && cls < 6) << l;
+    wire.push_back({tow, sat, kDdsClass[cls], d});
+  }
+  EXPECT_EQ(navs, static_cast<int>(epochs));
+  ASSERT_EQ(wire.size(), logged.size());
+  int nlos_with_delay = 0;
+  for (std::size_t i = 0; i < wire.size(); ++i) {
+    EXPECT_NEAR(wire[i].tow_s, logged[i].tow_s, 1e-3) << i;
+    EXPECT_EQ(wire[i].sat, logged[i].sat) << i;
+    EXPECT_EQ(wire[i].cls, logged[i].cls) << i << " " << wire[i].sat;
+    // float on the wire: the sat-log's millimetres within float precision.
+    if (logged[i].delay.empty() || wire[i].delay.empty()) {
+      EXPECT_EQ(wire[i].delay.empty(), logged[i].delay.empty()) << i;
+    } else {
+      EXPECT_NEAR(std::stod(wire[i].delay), std::stod(logged[i].delay), 2e-3) << i;
+      ++nlos_with_delay;
+    }
+  }
+  std::printf(
+      "[ rtk-ne dds ] %d NavSolutions, %zu satellite entries equal to the sat-log (%d "
+      "with an NLOS delay)\n",
+      navs, wire.size(), nlos_with_delay);
 }
 
 }  // namespace

@@ -6,7 +6,7 @@
 #include <numbers>
 
 #include "core/lidar/deskew.h"
-#include "tests/unit/lidar_street_scene.h"
+#include "tools/sim/lidar_street_scene.h"
 
 namespace canyon {
 namespace {

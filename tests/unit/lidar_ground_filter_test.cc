@@ -5,7 +5,7 @@
 #include <numbers>
 
 #include "core/lidar/ground_filter.h"
-#include "tests/unit/lidar_street_scene.h"
+#include "tools/sim/lidar_street_scene.h"
 
 namespace canyon {
 namespace {

@@ -10,8 +10,8 @@
 
 #include "core/lidar/pcd.h"
 #include "drivers/io/file_reader.h"
-#include "tests/unit/lidar_street_scene.h"
 #include "tests/unit/test_data.h"
+#include "tools/sim/lidar_street_scene.h"
 
 namespace canyon {
 namespace {

@@ -72,6 +72,7 @@ class FakeStage final : public EstimatorStage {
       }
     }
     out->status = SolutionStatus::kOk;
+    out->quality = NavQuality::kSingle;
     // ECEF of 22.3 N 114.17 E on the ellipsoid (approximately) and the local east there.
     const Eigen::Vector3d p0(-2418000.0, 5385000.0, 2405000.0);
     const double lon = std::atan2(p0.y(), p0.x());

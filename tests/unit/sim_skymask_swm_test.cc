@@ -129,9 +129,7 @@ void run_comparison(SwmComparison* out) {
   auto ahrs = load_xsens_attitude(dir + "/imu.xbus", cfg.body_T_imu);
   ASSERT_TRUE(ahrs.ok()) << ahrs.error().message;
   LidarAiding aiding(cfg, std::move(*reader), std::move(*ahrs));
-  NlosStageOptions so;
-  so.nlos = cfg.nlos;
-  NlosAidedWls stage(so);
+  LidarMapInput map;
 
   std::vector<double>& abs_diff = out->abs_diff;
   std::vector<double>& signed_diff = out->signed_diff;
@@ -144,7 +142,7 @@ void run_comparison(SwmComparison* out) {
   const double tan_top = std::tan(kTopBeamDeg * std::numbers::pi / 180.0);
   for (std::size_t i = 0; i < times.size(); ++i) {
     const std::size_t before = aiding.stats().epochs_with_map;
-    auto r = aiding.advance_to(times[i], &stage);
+    auto r = aiding.advance_to(times[i], &map);
     ASSERT_TRUE(r.ok()) << r.error().message;
     if (aiding.stats().epochs_with_map == before) continue;
     ++epochs_with_map;

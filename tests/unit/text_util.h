@@ -34,4 +34,22 @@ inline double number_after(const std::string& line, const std::string& key) {
   return std::strtod(line.c_str() + p + key.size() + 3, nullptr);
 }
 
+// The solution lines of an RTKLIB .pos file (week tow lat lon h Q ...).
+struct PosRow {
+  double tow_s = 0.0, lat_deg = 0.0, lon_deg = 0.0, h_m = 0.0;
+  int q = 0;
+};
+inline std::vector<PosRow> read_pos(const std::filesystem::path& p) {
+  std::vector<PosRow> rows;
+  for (const std::string& l : lines_of(slurp(p))) {
+    if (l.empty() || l[0] == '%') continue;
+    std::istringstream in(l);
+    double week = 0.0;
+    PosRow r;
+    in >> week >> r.tow_s >> r.lat_deg >> r.lon_deg >> r.h_m >> r.q;
+    rows.push_back(r);
+  }
+  return rows;
+}
+
 }  // namespace canyon::testing

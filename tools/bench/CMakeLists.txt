@@ -57,3 +57,11 @@ if(TARGET canyon_core)
     CANYON_SHARED_DATA="${CANYON_SHARED_DATA}"
     CANYON_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
 endif()
+
+# The benchmarks are tools: they see tools/ (vs_rtklib.h, street_drive.h, the simulator's street).
+foreach(bench bench_spp bench_ubx bench_velodyne bench_wls bench_daemon_latency bench_swm bench_nlos
+              bench_sim_lidar bench_rtk)
+  if(TARGET ${bench})
+    canyon_layer(${bench} tools)
+  endif()
+endforeach()

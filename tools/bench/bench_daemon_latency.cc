@@ -4,10 +4,12 @@
 // DDS NavSolution write, p50/p99, the CPU the process and each of its threads used, and the
 // LiDAR worker's timing and late-map epochs.
 //
-//   bench_daemon_latency SIM_DIR [ladder=auto|wls] [seconds=60] [latency_ms=0] [speed=1]
+//   bench_daemon_latency DIR [ladder=auto|rtk|cr_wls|wls] [seconds=60] [latency_ms=0] [speed=1]
 //
-// SIM_DIR: `canyon sim --preset canyon1 ... --out SIM_DIR`. auto = CR-WLS (LiDAR NLOS aiding,
-// every scan through the odometry) -> WLS -> hold, as canyond runs with a Velodyne and an Xsens.
+// DIR: a replay folder, e.g. `canyon sim --preset canyon1 ... --out DIR`. auto = the ladder the
+// folder's inputs give: RTK-NE (base.obs; LiDAR NLOS classes out of the DDs) -> CR-WLS (LiDAR
+// NLOS aiding, every scan through the odometry) -> WLS -> hold, as canyond runs with a base, a
+// Velodyne and an Xsens; rtk requires the base; cr_wls leaves the RTK rung out.
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -67,9 +69,10 @@ void sample_threads(std::map<long, ThreadCpu>* seen) {
 int main(int argc, char** argv) {
   namespace rt = canyon::runtime;
   if (argc < 2) {
-    std::fprintf(stderr,
-                 "usage: bench_daemon_latency SIM_DIR [auto|wls] [seconds=60] [latency_ms=0] "
-                 "[speed=1]\n");
+    std::fprintf(
+        stderr,
+        "usage: bench_daemon_latency DIR [auto|rtk|cr_wls|wls] [seconds=60] [latency_ms=0] "
+        "[speed=1]\n");
     return 2;
   }
   const std::string dir = argv[1];
@@ -82,8 +85,10 @@ int main(int argc, char** argv) {
     return 1;
   }
   canyon::DaemonConfig config;
-  config.estimator.mode =
-      ladder == "wls" ? canyon::EstimatorMode::kWls : canyon::EstimatorMode::kAuto;
+  config.estimator.mode = ladder == "wls"      ? canyon::EstimatorMode::kWls
+                          : ladder == "cr_wls" ? canyon::EstimatorMode::kCrWls
+                          : ladder == "rtk"    ? canyon::EstimatorMode::kRtk
+                                               : canyon::EstimatorMode::kAuto;
   config.estimator.latency_ms = latency_ms;
   config.estimator.velodyne_delay_ms = 0;
   config.estimator.xsens_delay_ms = 0;

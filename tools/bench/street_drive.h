@@ -7,7 +7,7 @@
 #include <vector>
 
 #include "core/lidar/deskew.h"
-#include "tests/unit/lidar_street_scene.h"
+#include "tools/sim/lidar_street_scene.h"
 
 namespace canyon::bench {
 

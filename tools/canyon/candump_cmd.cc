@@ -8,7 +8,7 @@
 
 #include "daemon/can_candump.h"
 #include "daemon/can_dbc.h"
-#include "tools/lib/json_line.h"
+#include "drivers/common/json_line.h"
 
 namespace canyon {
 namespace {

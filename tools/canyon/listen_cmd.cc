@@ -8,7 +8,7 @@
 #include <vector>
 
 #include "daemon/dds_listener.h"
-#include "tools/lib/json_line.h"
+#include "drivers/common/json_line.h"
 
 namespace canyon {
 namespace {

@@ -18,17 +18,17 @@
 #include <utility>
 #include <vector>
 
+#include "config/canyond_config.h"
 #include "core/geo/geodesy.h"
 #include "core/gnss/ephemeris.h"
 #include "core/gnss/rinex.h"
 #include "core/gnss/rtk/rtk_stage.h"
 #include "core/gnss/spp.h"
+#include "daemon/canyond_app.h"
+#include "daemon/runtime/output.h"
 #include "drivers/io/file_reader.h"
 #include "drivers/io/rinex_files.h"
 #include "drivers/nmea/nmea_writer.h"
-#include "config/canyond_config.h"
-#include "daemon/canyond_app.h"
-#include "daemon/runtime/output.h"
 #include "tools/lib/lidar_aiding.h"
 #include "tools/lib/obs_input.h"
 #include "tools/lib/pos_format.h"
@@ -858,8 +858,7 @@ int run_auto(const SolveArgs& args) {
   out.pos << format_pos_header(header, PosWriteOptions{}) << sink.records();
   if (!args.quiet) {
     std::fprintf(stderr, "canyon solve: %s\n", (*d)->description().c_str());
-    std::fprintf(stderr,
-                 "canyon solve: %zu epochs, %zu fixed, %zu float, %zu dgps, %zu single\n",
+    std::fprintf(stderr, "canyon solve: %zu epochs, %zu fixed, %zu float, %zu dgps, %zu single\n",
                  sink.outputs(), sink.by_quality(PosQuality::kFix),
                  sink.by_quality(PosQuality::kFloat), sink.by_quality(PosQuality::kDgps),
                  sink.by_quality(PosQuality::kSingle));

@@ -12,10 +12,10 @@
 #include <string_view>
 
 #include "core/common/result.h"
+#include "drivers/common/json_line.h"
 #include "drivers/common/parser_stats.h"
 #include "drivers/io/file_reader.h"
 #include "tools/lib/decode.h"
-#include "tools/lib/json_line.h"
 
 namespace canyon {
 

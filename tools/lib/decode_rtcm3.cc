@@ -4,11 +4,11 @@
 #include <string>
 
 #include "core/time/gnss_time.h"
+#include "drivers/common/json_line.h"
 #include "drivers/rtcm3/rtcm3_parser.h"
 #include "drivers/rtcm3/rtcm3_signals.h"
 #include "tools/lib/decode.h"
 #include "tools/lib/decode_common.h"
-#include "tools/lib/json_line.h"
 
 namespace canyon {
 

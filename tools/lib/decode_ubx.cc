@@ -3,10 +3,10 @@
 #include <span>
 #include <string>
 
+#include "drivers/common/json_line.h"
 #include "drivers/ubx/ubx_parser.h"
 #include "tools/lib/decode.h"
 #include "tools/lib/decode_common.h"
-#include "tools/lib/json_line.h"
 
 namespace canyon {
 namespace {

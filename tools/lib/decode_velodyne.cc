@@ -3,11 +3,11 @@
 #include <cstddef>
 #include <vector>
 
+#include "drivers/common/json_line.h"
 #include "drivers/io/pcap_source.h"
 #include "drivers/velodyne/velodyne_parser.h"
 #include "tools/lib/decode.h"
 #include "tools/lib/decode_common.h"
-#include "tools/lib/json_line.h"
 
 namespace canyon {
 namespace {

@@ -3,11 +3,11 @@
 #include <span>
 #include <string>
 
+#include "drivers/common/json_line.h"
 #include "drivers/xsens/mtdata2.h"
 #include "drivers/xsens/xsens_parser.h"
 #include "tools/lib/decode.h"
 #include "tools/lib/decode_common.h"
-#include "tools/lib/json_line.h"
 
 namespace canyon {
 namespace {

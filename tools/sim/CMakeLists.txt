@@ -4,6 +4,7 @@ find_package(yaml-cpp REQUIRED)
 file(GLOB canyon_sim_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 if(canyon_sim_sources)
   add_library(canyon_sim STATIC ${canyon_sim_sources})
+  canyon_layer(canyon_sim tools)
   target_link_libraries(canyon_sim PUBLIC canyon_drivers canyon_core yaml-cpp)
   # `canyon sim --preset NAME` finds config/scenarios of this source tree, and
   # ${CANYON_SHARED_DATA}/ in scenario paths defaults to the build's shared-data folder.

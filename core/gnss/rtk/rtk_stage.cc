@@ -1053,8 +1053,9 @@ void RtkStage::fill(const EpochContext& ctx, const PositionSolution& spp, bool f
     } else {
       rep.used = false;
       rep.weight = 0.0;
-      const bool nlos = (i < excluded_.size() && excluded_[i]) ||
-                        (a != nullptr && i < a->weight_scale.size() && !(a->weight_scale[i] >= 1.0));
+      const bool nlos =
+          (i < excluded_.size() && excluded_[i]) ||
+          (a != nullptr && i < a->weight_scale.size() && !(a->weight_scale[i] >= 1.0));
       if (nlos) {
         rep.reason = SatReason::kNlosExcluded;
       } else if (w.reason == SatReason::kUsed || w.reason == SatReason::kDownweighted) {
@@ -1074,8 +1075,8 @@ void RtkStage::single_fallback(std::string_view why, PositionSolution* out) {
   if (!(spp_.gdop <= options_.max_single_gdop)) {
     out->status = SolutionStatus::kSingular;
     out->quality = NavQuality::kNone;
-    out->reason.format("%.*s; code-only GDOP %.1f > %.1f", static_cast<int>(why.size()),
-                       why.data(), spp_.gdop, options_.max_single_gdop);
+    out->reason.format("%.*s; code-only GDOP %.1f > %.1f", static_cast<int>(why.size()), why.data(),
+                       spp_.gdop, options_.max_single_gdop);
     return;
   }
   info_.quality = RtkQuality::kSingle;
@@ -1110,7 +1111,7 @@ void RtkStage::process(const EpochContext& ctx, PositionSolution* out) {
   if (!initialised_ || dt <= 0.0 || dt > options_.max_gap_s) {
     if (!spp_ok) {
       *out = spp_;
-      out->reason.set("rtk: no code fix to start from");
+      out->reason.set("no code fix to start from");
       return;
     }
     initialise(spp_);
@@ -1120,7 +1121,7 @@ void RtkStage::process(const EpochContext& ctx, PositionSolution* out) {
   t_prev_ = t;
   const Eigen::Vector3d lin_pos = x_.head<3>();
   if (!build_single_differences(ctx, lin_pos)) {
-    single_fallback("rtk: no satellite common to rover and base", out);
+    single_fallback("no satellite common to rover and base", out);
     return;
   }
   update_code_variance(dt);
@@ -1155,7 +1156,7 @@ void RtkStage::process(const EpochContext& ctx, PositionSolution* out) {
     s.amb_state = st;
   }
   if (!update(spp_, lin_pos)) {
-    single_fallback("rtk: filter update failed", out);
+    single_fallback("filter update failed", out);
     return;
   }
   const bool fixed = info_.n_phase_dd > 0 && resolve(lin_pos);
@@ -1163,15 +1164,15 @@ void RtkStage::process(const EpochContext& ctx, PositionSolution* out) {
   fill(ctx, spp_, fixed, out);
   info_.quality =
       fixed ? RtkQuality::kFixed : (info_.n_phase_dd > 0 ? RtkQuality::kFloat : RtkQuality::kDgps);
-  out->quality = fixed                   ? NavQuality::kRtkFixed
+  out->quality = fixed                  ? NavQuality::kRtkFixed
                  : info_.n_phase_dd > 0 ? NavQuality::kRtkFloat
                                         : NavQuality::kDgnss;
   out->reason.clear();
   if (!fixed && info_.n_ambiguities > 0) {
     if (info_.fix_rejected) {
-      out->reason.set("rtk: fix rejected by the residual test");
+      out->reason.set("fix rejected by the residual test");
     } else {
-      out->reason.format("rtk: float, ratio %.2f, success rate %.3f", info_.ratio,
+      out->reason.format("float, ratio %.2f, success rate %.3f", info_.ratio,
                          info_.success_rate);
     }
   }
@@ -1185,7 +1186,7 @@ void RtkStage::process(const EpochContext& ctx, PositionSolution* out) {
   if (info_.n_sats < options_.min_sats) {
     out->status = SolutionStatus::kTooFewSignals;
     out->quality = NavQuality::kNone;
-    out->reason.format("rtk: %d satellites < %d", info_.n_sats, options_.min_sats);
+    out->reason.format("%d satellites < %d", info_.n_sats, options_.min_sats);
     info_.quality = RtkQuality::kNone;
   }
 }

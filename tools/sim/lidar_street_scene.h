@@ -1,5 +1,6 @@
-// Analytic test scenes for the LiDAR tests: a street (ground, two facades, a box) ray cast with
-// an HDL-32E-like beam pattern from a moving sensor, with the truth label of every return.
+// Analytic scenes for the LiDAR tests and benchmarks (the simulator's closed-form street): a
+// street (ground, two facades, a box) ray cast with an HDL-32E-like beam pattern from a moving
+// sensor, with the truth label of every return.
 #pragma once
 
 #include <Eigen/Core>
