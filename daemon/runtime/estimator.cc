@@ -7,6 +7,7 @@
 #include <cstring>
 #include <limits>
 #include <thread>
+#include <utility>
 
 #include "core/geo/geodesy.h"
 
@@ -146,7 +147,7 @@ Estimator::Estimator(EstimatorOptions options, RunMode mode, std::vector<SourceC
                      std::vector<LadderStep> ladder, NavData nav, Publisher* publisher,
                      moodycamel::spsc_sema::LightweightSemaphore* wake,
                      const std::atomic<bool>* stop)
-    : options_(options),
+    : options_(std::move(options)),
       mode_(mode),
       channels_(std::move(channels)),
       ladder_(std::move(ladder)),
@@ -156,8 +157,8 @@ Estimator::Estimator(EstimatorOptions options, RunMode mode, std::vector<SourceC
       stop_(stop),
       late_(channels_.size()),
       rate_base_(channels_.size(), 0),
-      imu_(std::max<std::size_t>(options.imu_history, 2)),
-      hold_(MotionHoldOptions{options.hold_max_s, options.hold_accel_sigma_m_s2}) {
+      imu_(std::max<std::size_t>(options_.imu_history, 2)),
+      hold_(MotionHoldOptions{options_.hold_max_s, options_.hold_accel_sigma_m_s2}) {
   options_.max_pending_epochs =
       std::clamp(options_.max_pending_epochs, 1, static_cast<int>(pending_.size()));
   for (LadderStep& s : ladder_) {

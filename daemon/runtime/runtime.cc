@@ -9,6 +9,7 @@
 #include <cstring>
 #include <filesystem>
 #include <regex>
+#include <utility>
 
 #include "drivers/io/file_source.h"
 #include "drivers/io/pcap_source.h"
@@ -60,7 +61,7 @@ std::string apply_thread_options(const ThreadOptions& options, const char* threa
 }
 
 Runtime::Runtime(RuntimeOptions options)
-    : options_(options), clock_(options_.mode, options_.realtime_speed, &stop_) {}
+    : options_(std::move(options)), clock_(options_.mode, options_.realtime_speed, &stop_) {}
 
 Runtime::~Runtime() {
   if (started_ && !joined_) {

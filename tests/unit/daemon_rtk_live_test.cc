@@ -4,8 +4,8 @@
 // caster on 127.0.0.1. canyond logs in with the user's password and the RTK rung takes the
 // epochs; the caster killed for 20 s makes the ladder step down with "base: no data" within the
 // age limit and climb back once corrections return; a wrong password is a clear error in the
-// log, retried with back-off, never a crash. (The zero-baseline accuracy check is disabled: see
-// DISABLED_ZeroBaselineFixIsAtTheBase, an open finding.)
+// log, retried with back-off, never a crash; every fixed solution of the zero baseline is on the
+// configured base position to the millimetre.
 //
 // Both streams are played epoch by epoch from the test, at kSpeed x real time, so rover and base
 // epochs of the same second reach canyond together (as a caster next to the rover would).
@@ -221,6 +221,7 @@ class RtkLive : public ::testing::Test {
 
   void start_canyond(const std::string& password_file) {
     std::ostringstream y;
+    y.precision(12);  // the base position to the millimetre, not the stream's 6 digits
     y << "sources:\n  ubx:\n    enabled: true\n    kind: serial\n    device: "
       << (dir_ / "ubx0").string() << "\n    baud: 460800\n"
       << "  rtcm3:\n    enabled: true\n    kind: ntrip\n    host: 127.0.0.1\n    port: "
@@ -286,14 +287,26 @@ class RtkLive : public ::testing::Test {
   std::string err_;
 };
 
-TEST_F(RtkLive, CasterLossStepsDownAndClimbsBack) {
+// One live run for both: the zero baseline's fixes sit on the configured base position to the
+// millimetre (the same observations at both ends), and the caster's loss steps the ladder down
+// and back.
+TEST_F(RtkLive, ZeroBaselineFixesStepsDownWithoutCasterAndClimbsBack) {
   const std::vector<Out> out = play_zero_baseline();
   ASSERT_GT(out.size(), 150u) << slurp(dir_ / "canyond.log");
+  const Eigen::Vector3d base =
+      geo::llh_to_ecef(Eigen::Vector3d(kBaseLat * M_PI / 180.0, kBaseLon * M_PI / 180.0, kBaseH));
   const double tow0 = out.front().tow_s;
-  int rtk_before = 0, down = 0, rtk_after = 0, fixed_after = 0;
+  int fixed = 0, rtk_before = 0, down = 0, rtk_after = 0, fixed_after = 0;
+  double max_baseline = 0.0;
   std::string reason;
   for (const Out& o : out) {
     const double t = o.tow_s - tow0;
+    if (o.quality == "rtk_fixed") {
+      ++fixed;
+      const Eigen::Vector3d p =
+          geo::llh_to_ecef(Eigen::Vector3d(o.lat * M_PI / 180.0, o.lon * M_PI / 180.0, o.h));
+      max_baseline = std::max(max_baseline, (p - base).norm());
+    }
     if (t < kKillAt - 2) rtk_before += o.step == "rtk" ? 1 : 0;
     // The age limit is 5 s of data: from then until the caster is back the rung is down.
     if (t > kKillAt + 6 && t < kBackAt - 1) {
@@ -308,36 +321,16 @@ TEST_F(RtkLive, CasterLossStepsDownAndClimbsBack) {
     }
   }
   std::printf(
-      "[ caster loss ] %d epochs on the RTK rung before the caster died, %d stepped down "
-      "(\"%s\"), %d on the RTK rung after it came back (%d rtk_fixed)\n",
-      rtk_before, down, reason.c_str(), rtk_after, fixed_after);
+      "[ zero baseline ] %d fixed, max fixed baseline %.4f m; %d epochs on the RTK rung "
+      "before the caster died, %d stepped down (\"%s\"), %d on the RTK rung after it came "
+      "back (%d rtk_fixed)\n",
+      fixed, max_baseline, rtk_before, down, reason.c_str(), rtk_after, fixed_after);
+  EXPECT_GE(fixed, 40);
+  EXPECT_LE(max_baseline, 0.01);
   EXPECT_GE(rtk_before, 20);
   EXPECT_GE(down, 25);
   EXPECT_GE(rtk_after, 20);
   EXPECT_GE(fixed_after, 1);
-}
-
-// OPEN (found by this test, 2026-12-23): on this live path (UBX over a pty + RTCM3 MSM4 over
-// NTRIP from str2str) the fixed solutions sit 46.6 m from the base (east 46.4 m, north -4.4 m, up
-// 0) while the same bytes give a zero baseline to the millimetre offline (the RTCM decoded by
-// canyon's parser or by RTKLIB's convbin, with the UBX rover through canyond --replay, fast or
-// --realtime). Run with --gtest_also_run_disabled_tests.
-TEST_F(RtkLive, DISABLED_ZeroBaselineFixIsAtTheBase) {
-  const std::vector<Out> out = play_zero_baseline();
-  const Eigen::Vector3d base =
-      geo::llh_to_ecef(Eigen::Vector3d(kBaseLat * M_PI / 180.0, kBaseLon * M_PI / 180.0, kBaseH));
-  int fixed = 0;
-  double max_baseline = 0.0;
-  for (const Out& o : out) {
-    if (o.quality != "rtk_fixed") continue;
-    ++fixed;
-    const Eigen::Vector3d p =
-        geo::llh_to_ecef(Eigen::Vector3d(o.lat * M_PI / 180.0, o.lon * M_PI / 180.0, o.h));
-    max_baseline = std::max(max_baseline, (p - base).norm());
-  }
-  std::printf("[ zero baseline ] %d fixed, max fixed baseline %.4f m\n", fixed, max_baseline);
-  EXPECT_GE(fixed, 40);
-  EXPECT_LE(max_baseline, 0.01);
 }
 
 TEST_F(RtkLive, WrongPasswordIsAClearErrorAndRetried) {

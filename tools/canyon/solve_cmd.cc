@@ -714,10 +714,11 @@ int run_rtk(const SolveArgs& args) {
                  "canyon solve: %zu epochs, %zu fixed (%.1f %%), %zu float, %zu dgps, %zu single\n",
                  n_epochs, by_quality[1], 100.0 * by_quality[1] / n, by_quality[2], by_quality[4],
                  by_quality[5]);
-    if (!labels.empty())
+    if (!labels.empty()) {
       std::fprintf(stderr,
                    "canyon solve: ORACLE --nlos labels: %zu NLOS-labelled signals excluded\n",
                    n_label_excluded);
+    }
     if (seeda) std::fputs(seeda->summary().c_str(), stderr);
   }
   return 0;
