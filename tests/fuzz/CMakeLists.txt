@@ -35,3 +35,9 @@ endforeach()
 
 # `ninja -C build-fuzz canyon_fuzz` builds every fuzzer and nothing else (tools/run-fuzz.sh).
 add_custom_target(canyon_fuzz DEPENDS ${canyon_fuzz_targets})
+
+# runtime_stream_fuzz compiles daemon/runtime/sources.cc, which logs source errors with spdlog.
+if(TARGET runtime_stream_fuzz)
+  find_package(spdlog REQUIRED)
+  target_link_libraries(runtime_stream_fuzz PRIVATE spdlog::spdlog)
+endif()
