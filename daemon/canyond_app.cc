@@ -101,20 +101,15 @@ Result<SppOptions> daemon_spp_options(const EstimatorOptions& e) {
 
 Result<rtk::RtkOptions> daemon_rtk_options(const EstimatorOptions& e) {
   rtk::RtkOptions o;
-  o.use_gps = o.use_galileo = o.use_beidou = o.use_qzss = false;
-  for (char c : e.systems) {
-    // GLONASS stays code-only in the seeding WLS (FDMA biases, core/gnss/rtk/double_difference.h).
-    if (c == 'G') o.use_gps = true;
-    if (c == 'E') o.use_galileo = true;
-    if (c == 'C') o.use_beidou = true;
-    if (c == 'J') o.use_qzss = true;
-  }
-  // The seeding WLS as `canyon solve --mode rtk` runs it (tools/canyon/solve_cmd.cc run_rtk).
-  o.spp.use_gps = e.systems.find('G') != std::string::npos;
-  o.spp.use_glonass = e.systems.find('R') != std::string::npos;
-  o.spp.use_galileo = e.systems.find('E') != std::string::npos;
-  o.spp.use_beidou = e.systems.find('C') != std::string::npos;
-  o.spp.use_qzss = e.systems.find('J') != std::string::npos;
+  // The seeding WLS as `canyon solve --mode rtk` runs it (tools/canyon/solve_cmd.cc run_rtk),
+  // with the configured systems; the DDs use the same ones but GLONASS, which stays code-only
+  // there (FDMA biases, core/gnss/rtk/double_difference.h).
+  const auto has = [&](char c) { return e.systems.find(c) != std::string::npos; };
+  o.spp.use_gps = o.use_gps = has('G');
+  o.spp.use_glonass = has('R');
+  o.spp.use_galileo = o.use_galileo = has('E');
+  o.spp.use_beidou = o.use_beidou = has('C');
+  o.spp.use_qzss = o.use_qzss = has('J');
   o.spp.weighting.model = WeightingModel::kCn0Elevation;
   o.elevation_mask_rad = e.rtk_elevation_mask_deg * M_PI / 180.0;
   o.ar_elevation_mask_rad = o.elevation_mask_rad;

@@ -9,27 +9,43 @@ namespace canyon {
 
 char constellation_letter(Constellation c) {
   switch (c) {
-    case Constellation::kGps: return 'G';
-    case Constellation::kGlonass: return 'R';
-    case Constellation::kGalileo: return 'E';
-    case Constellation::kBeidou: return 'C';
-    case Constellation::kQzss: return 'J';
-    case Constellation::kSbas: return 'S';
-    case Constellation::kIrnss: return 'I';
+    case Constellation::kGps:
+      return 'G';
+    case Constellation::kGlonass:
+      return 'R';
+    case Constellation::kGalileo:
+      return 'E';
+    case Constellation::kBeidou:
+      return 'C';
+    case Constellation::kQzss:
+      return 'J';
+    case Constellation::kSbas:
+      return 'S';
+    case Constellation::kIrnss:
+      return 'I';
   }
   return '?';
 }
 
 std::optional<Constellation> constellation_from_letter(char c) {
   switch (c) {
-    case 'G': case ' ': return Constellation::kGps;
-    case 'R': return Constellation::kGlonass;
-    case 'E': return Constellation::kGalileo;
-    case 'C': return Constellation::kBeidou;
-    case 'J': return Constellation::kQzss;
-    case 'S': return Constellation::kSbas;
-    case 'I': return Constellation::kIrnss;
-    default: return std::nullopt;
+    case 'G':
+    case ' ':
+      return Constellation::kGps;
+    case 'R':
+      return Constellation::kGlonass;
+    case 'E':
+      return Constellation::kGalileo;
+    case 'C':
+      return Constellation::kBeidou;
+    case 'J':
+      return Constellation::kQzss;
+    case 'S':
+      return Constellation::kSbas;
+    case 'I':
+      return Constellation::kIrnss;
+    default:
+      return std::nullopt;
   }
 }
 
@@ -65,55 +81,86 @@ int SatId::index() const { return static_cast<int>(sys) * kMaxPrnPerSystem + prn
 
 std::string_view to_string(SolutionStatus s) {
   switch (s) {
-    case SolutionStatus::kOk: return "ok";
-    case SolutionStatus::kNoObservations: return "no_observations";
-    case SolutionStatus::kTooFewSignals: return "too_few_signals";
-    case SolutionStatus::kNotConverged: return "not_converged";
-    case SolutionStatus::kSingular: return "singular_geometry";
+    case SolutionStatus::kOk:
+      return "ok";
+    case SolutionStatus::kNoObservations:
+      return "no_observations";
+    case SolutionStatus::kTooFewSignals:
+      return "too_few_signals";
+    case SolutionStatus::kNotConverged:
+      return "not_converged";
+    case SolutionStatus::kSingular:
+      return "singular_geometry";
   }
   return "unknown";
 }
 
 std::string_view to_string(NavQuality q) {
   switch (q) {
-    case NavQuality::kNone: return "none";
-    case NavQuality::kHold: return "hold";
-    case NavQuality::kDeadReckoning: return "dead_reckoning";
-    case NavQuality::kSingle: return "single";
-    case NavQuality::kSingleAided: return "single_aided";
-    case NavQuality::kDgnss: return "dgnss";
-    case NavQuality::kRtkFloat: return "rtk_float";
-    case NavQuality::kRtkFixed: return "rtk_fixed";
+    case NavQuality::kNone:
+      return "none";
+    case NavQuality::kHold:
+      return "hold";
+    case NavQuality::kDeadReckoning:
+      return "dead_reckoning";
+    case NavQuality::kSingle:
+      return "single";
+    case NavQuality::kSingleAided:
+      return "single_aided";
+    case NavQuality::kDgnss:
+      return "dgnss";
+    case NavQuality::kRtkFloat:
+      return "rtk_float";
+    case NavQuality::kRtkFixed:
+      return "rtk_fixed";
   }
   return "none";
 }
 
 std::string_view to_string(LosClass c) {
   switch (c) {
-    case LosClass::kUnknown: return "unknown";
-    case LosClass::kLos: return "los";
-    case LosClass::kMultipath: return "multipath";
-    case LosClass::kNlos: return "nlos";
-    case LosClass::kCnlos: return "cnlos";
-    case LosClass::kFnlos: return "fnlos";
+    case LosClass::kUnknown:
+      return "unknown";
+    case LosClass::kLos:
+      return "los";
+    case LosClass::kMultipath:
+      return "multipath";
+    case LosClass::kNlos:
+      return "nlos";
+    case LosClass::kCnlos:
+      return "cnlos";
+    case LosClass::kFnlos:
+      return "fnlos";
   }
   return "unknown";
 }
 
 std::string_view to_string(SatReason r) {
   switch (r) {
-    case SatReason::kUsed: return "used";
-    case SatReason::kDownweighted: return "downweighted";
-    case SatReason::kExcludedFde: return "excluded_fde";
-    case SatReason::kNoEphemeris: return "no_ephemeris";
-    case SatReason::kUnhealthy: return "unhealthy";
-    case SatReason::kLowElevation: return "low_elevation";
-    case SatReason::kLowCn0: return "low_cn0";
-    case SatReason::kNoPseudorange: return "no_pseudorange";
-    case SatReason::kSystemDisabled: return "system_disabled";
-    case SatReason::kBadClock: return "bad_clock";
-    case SatReason::kNlosExcluded: return "nlos_excluded";
-    case SatReason::kNotDifferenced: return "not_differenced";
+    case SatReason::kUsed:
+      return "used";
+    case SatReason::kDownweighted:
+      return "downweighted";
+    case SatReason::kExcludedFde:
+      return "excluded_fde";
+    case SatReason::kNoEphemeris:
+      return "no_ephemeris";
+    case SatReason::kUnhealthy:
+      return "unhealthy";
+    case SatReason::kLowElevation:
+      return "low_elevation";
+    case SatReason::kLowCn0:
+      return "low_cn0";
+    case SatReason::kNoPseudorange:
+      return "no_pseudorange";
+    case SatReason::kSystemDisabled:
+      return "system_disabled";
+    case SatReason::kBadClock:
+      return "bad_clock";
+    case SatReason::kNlosExcluded:
+      return "nlos_excluded";
+    case SatReason::kNotDifferenced:
+      return "not_differenced";
   }
   return "unknown";
 }

@@ -17,26 +17,81 @@ class JsonLine {
  public:
   JsonLine() { s_.push_back('{'); }
 
-  JsonLine& field(std::string_view key, std::string_view v) { key_(key); string_(v); return *this; }
+  JsonLine& field(std::string_view key, std::string_view v) {
+    key_(key);
+    string_(v);
+    return *this;
+  }
   JsonLine& field(std::string_view key, const char* v) { return field(key, std::string_view(v)); }
-  JsonLine& field(std::string_view key, double v) { key_(key); number_(v); return *this; }
-  JsonLine& field(std::string_view key, std::int64_t v) { key_(key); int_(v); return *this; }
-  JsonLine& field(std::string_view key, std::uint64_t v) { key_(key); uint_(v); return *this; }
+  JsonLine& field(std::string_view key, double v) {
+    key_(key);
+    number_(v);
+    return *this;
+  }
+  JsonLine& field(std::string_view key, std::int64_t v) {
+    key_(key);
+    int_(v);
+    return *this;
+  }
+  JsonLine& field(std::string_view key, std::uint64_t v) {
+    key_(key);
+    uint_(v);
+    return *this;
+  }
   JsonLine& field(std::string_view key, int v) { return field(key, static_cast<std::int64_t>(v)); }
   JsonLine& field(std::string_view key, unsigned v) {
     return field(key, static_cast<std::uint64_t>(v));
   }
-  JsonLine& field(std::string_view key, bool v) { key_(key); s_ += v ? "true" : "false"; return *this; }
+  JsonLine& field(std::string_view key, bool v) {
+    key_(key);
+    s_ += v ? "true" : "false";
+    return *this;
+  }
 
-  JsonLine& begin_array(std::string_view key) { key_(key); s_.push_back('['); first_ = true; return *this; }
-  JsonLine& end_array() { s_.push_back(']'); first_ = false; return *this; }
-  JsonLine& begin_object(std::string_view key) { key_(key); s_.push_back('{'); first_ = true; return *this; }
+  JsonLine& begin_array(std::string_view key) {
+    key_(key);
+    s_.push_back('[');
+    first_ = true;
+    return *this;
+  }
+  JsonLine& end_array() {
+    s_.push_back(']');
+    first_ = false;
+    return *this;
+  }
+  JsonLine& begin_object(std::string_view key) {
+    key_(key);
+    s_.push_back('{');
+    first_ = true;
+    return *this;
+  }
   // An object as an array element.
-  JsonLine& begin_object() { sep_(); s_.push_back('{'); first_ = true; return *this; }
-  JsonLine& end_object() { s_.push_back('}'); first_ = false; return *this; }
-  JsonLine& value(double v) { sep_(); number_(v); return *this; }
-  JsonLine& value(std::int64_t v) { sep_(); int_(v); return *this; }
-  JsonLine& value(std::string_view v) { sep_(); string_(v); return *this; }
+  JsonLine& begin_object() {
+    sep_();
+    s_.push_back('{');
+    first_ = true;
+    return *this;
+  }
+  JsonLine& end_object() {
+    s_.push_back('}');
+    first_ = false;
+    return *this;
+  }
+  JsonLine& value(double v) {
+    sep_();
+    number_(v);
+    return *this;
+  }
+  JsonLine& value(std::int64_t v) {
+    sep_();
+    int_(v);
+    return *this;
+  }
+  JsonLine& value(std::string_view v) {
+    sep_();
+    string_(v);
+    return *this;
+  }
 
   // The finished object (closes the outer brace).
   std::string str() const { return s_ + "}"; }

@@ -14,8 +14,8 @@ namespace canyon {
 // recorded at capture) and where it came from (UDP port, serial device ...).
 struct RxChunk {
   std::int64_t rx_mono_ns = 0;
-  std::size_t size = 0;     // bytes written into the caller's buffer
-  std::uint16_t port = 0;   // UDP destination port when meaningful (Velodyne 2368/8308), else 0
+  std::size_t size = 0;    // bytes written into the caller's buffer
+  std::uint16_t port = 0;  // UDP destination port when meaningful (Velodyne 2368/8308), else 0
 };
 
 enum class ReadStatus : std::uint8_t {

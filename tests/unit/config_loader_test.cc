@@ -254,10 +254,8 @@ TEST(ConfigLoader, RtkKeysParseAndNameTheirRanges) {
   EXPECT_NE(age.error().message.find("0.01"), std::string::npos) << age.error().message;
   const auto accept = parse_daemon_config("estimator:\n  rtk_accept: maybe\n", "accept.yaml");
   ASSERT_FALSE(accept.ok());
-  EXPECT_NE(accept.error().message.find("rtk_accept"), std::string::npos)
-      << accept.error().message;
-  EXPECT_NE(accept.error().message.find("rtk_float"), std::string::npos)
-      << accept.error().message;
+  EXPECT_NE(accept.error().message.find("rtk_accept"), std::string::npos) << accept.error().message;
+  EXPECT_NE(accept.error().message.find("rtk_float"), std::string::npos) << accept.error().message;
 }
 
 }  // namespace

@@ -1172,8 +1172,7 @@ void RtkStage::process(const EpochContext& ctx, PositionSolution* out) {
     if (info_.fix_rejected) {
       out->reason.set("fix rejected by the residual test");
     } else {
-      out->reason.format("float, ratio %.2f, success rate %.3f", info_.ratio,
-                         info_.success_rate);
+      out->reason.format("float, ratio %.2f, success rate %.3f", info_.ratio, info_.success_rate);
     }
   }
   out->rtk.valid = true;
