@@ -56,7 +56,7 @@ estimator:
   rtk_max_base_age_s: 10    # older base data: the rung steps down ("base: no data 12.0 s")
   rtk_ratio_threshold: 3    # LAMBDA ratio test
   rtk_elevation_mask_deg: 15
-  rtk_code_sigma_m: 0.3     # zenith code sigma of the RTK model (0.3 geodetic, ~1 mass-market)
+  rtk_code_sigma_m: 1       # zenith code sigma of the RTK model (~1 mass-market, 0.3 geodetic)
   base_lat_deg: 0           # base antenna position; all three 0 = from RTCM 1005/1006 (or the
   base_lon_deg: 0           #   base RINEX header in a replay)
   base_height_m: 0

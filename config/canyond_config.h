@@ -113,9 +113,9 @@ struct EstimatorOptions {
   double rtk_max_base_age_s = 10;  // older base data: the rung steps down ("base: no data")
   double rtk_ratio_threshold = 3;  // LAMBDA ratio test
   double rtk_elevation_mask_deg = 15;
-  // Zenith code sigma of the RTK model at high C/N0: 0.3 m geodetic receivers (RTKLIB's default),
-  // ~1 m mass-market antennas in a street.
-  double rtk_code_sigma_m = 0.3;
+  // Zenith code sigma of the RTK model at high C/N0: ~1 m mass-market antennas in a street (the
+  // default: canyond's receivers), 0.3 m geodetic receivers (RTKLIB's default).
+  double rtk_code_sigma_m = 1.0;
   // Base antenna position (WGS84 geodetic); all three 0 = from the base stream (RTCM 1005/1006,
   // the base RINEX header).
   double base_lat_deg = 0;

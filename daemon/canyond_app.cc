@@ -296,7 +296,10 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
   auto spp = daemon_spp_options(e);
   if (!spp) return spp.error();
   const bool initial = approx.norm() > 6.0e6;
-  wls_ = std::make_unique<WlsStage>(*spp);
+  // Every rung predicts (hold, fixed-rate outputs) from its own last fix, as long as canyond holds.
+  MotionHoldOptions prediction;
+  prediction.max_age_s = e.hold_max_s;
+  wls_ = std::make_unique<WlsStage>(*spp, prediction);
   if (initial) wls_->set_initial_position(approx);
 
   const bool seeda = lidar && imu && e.mode != EstimatorMode::kWls;
@@ -327,7 +330,7 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
     }
     std::string err;
     if (!so.is_valid(&err)) return Error{"estimator.seeda_config: NLOS stage options: " + err};
-    cr_wls_ = std::make_unique<NlosAidedWls>(so);
+    cr_wls_ = std::make_unique<NlosAidedWls>(so, prediction);
     if (initial) cr_wls_->set_initial_position(approx);
     classify = so;
     rt::LidarNlosAidingOptions ao;
@@ -352,7 +355,7 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
     }
     std::string err;
     if (!c.is_valid(&err)) return Error{"estimator: RTK-NE classifier options: " + err};
-    rtk_ = std::make_unique<NlosAidedRtk>(*ro, c);
+    rtk_ = std::make_unique<NlosAidedRtk>(*ro, c, prediction);
     if (initial) rtk_->set_initial_position(approx);
     rt::LadderStep step{rtk_.get(), aiding_.get(), seeda ? "rtk-ne" : "rtk"};
     switch (e.rtk_accept) {

@@ -77,6 +77,10 @@ class StallAfterStage final : public EstimatorStage {
   std::string_view name() const override { return inner_->name(); }
   void process(const EpochContext& ctx, PositionSolution* out) override;
   void reset() override { inner_->reset(); }
+  bool predict(GnssTime t, const ImuSample* imu, PositionSolution* out,
+               PredictionInfo* info) const override {
+    return inner_->predict(t, imu, out, info);
+  }
 
  private:
   EstimatorStage* inner_;

@@ -18,6 +18,7 @@ namespace canyon {
 
 class EphemerisStore;
 class OccupancyQuery;
+struct ImuSample;
 
 // Per-satellite aiding from an NLOS classifier (LiDAR map, sky camera, labels). Spans are indexed
 // by SatId::index() and either empty or kMaxSatIndex long; they stay valid during process().
@@ -54,18 +55,35 @@ struct EpochContext {
   const BaseStation* base_station = nullptr;  // where that base is (RTK needs it)
   const SppAiding* aiding = nullptr;          // per-satellite NLOS classes
   const LidarMapInput* lidar_map = nullptr;   // map for stages that classify themselves
+  const ImuSample* imu = nullptr;             // the IMU sample at the epoch (its attitude)
+};
+
+// What EstimatorStage::predict() did.
+struct PredictionInfo {
+  double dt_s = 0.0;      // from the state's time to the predicted time
+  bool used_imu = false;  // an IMU attitude turned the motion (dead reckoning), else hold
 };
 
 // A stage turns an epoch into a solution. It keeps whatever state it needs between epochs
 // (previous fix as the linearisation point, filters), allocates nothing on the hot path after
 // its first epochs, throws nothing, and always fills `out->status`, `out->quality` and, when it
 // fails or steps down, `out->reason`.
+//
+// predict(t) moves the stage's own state to t: the fixed-latency publisher's output at t + L and
+// the ladder's hold after its last fix. Snapshot stages (WLS, CR-WLS, RTK: SnapshotStage) move
+// their last solution; a fusion stage propagates its newest keyframe with its preintegrated IMU.
 class EstimatorStage {
  public:
   virtual ~EstimatorStage() = default;
   virtual std::string_view name() const = 0;
   virtual void process(const EpochContext& ctx, PositionSolution* out) = 0;
   virtual void reset() = 0;
+  // The state at GNSS time t (not before the state's own time) into *out: position, velocity,
+  // covariance grown for the interval, quality hold or dead_reckoning, no satellites. `imu`: the
+  // IMU sample at t (null: none). False when the stage has no state yet, t is before it or
+  // beyond the stage's horizon, or the result is not finite.
+  virtual bool predict(GnssTime t, const ImuSample* imu, PositionSolution* out,
+                       PredictionInfo* info) const = 0;
 };
 
 }  // namespace canyon

@@ -264,7 +264,8 @@ bool SppOptions::is_valid(std::string* error) const {
          check_range("height_max_age_s", height_max_age_s, 1.0, 3600.0, "s", error);
 }
 
-WlsStage::WlsStage(const SppOptions& options) : options_(options) {
+WlsStage::WlsStage(const SppOptions& options, const MotionHoldOptions& prediction)
+    : SnapshotStage(prediction), options_(options) {
   // A satellite appears at most once per epoch, so kMaxSatIndex bounds the candidates.
   cand_.reserve(kMaxSatIndex);
   sin_mask_ = std::sin(options_.elevation_mask_rad);
@@ -272,7 +273,7 @@ WlsStage::WlsStage(const SppOptions& options) : options_(options) {
   // few dozen of its 255 entries.
 }
 
-void WlsStage::reset() {
+void WlsStage::reset_solver() {
   have_prev_ = false;
   height_track_valid_ = false;
   height_active_ = false;
@@ -1246,7 +1247,7 @@ bool WlsStage::robust_fde(const EpochContext& ctx, int* iterations, SolutionStat
   return robust_ok && *status == SolutionStatus::kOk;
 }
 
-void WlsStage::process(const EpochContext& ctx, PositionSolution* out) {
+void WlsStage::solve(const EpochContext& ctx, PositionSolution* out) {
   out->sats.clear();
   out->status = SolutionStatus::kNoObservations;
   out->has_velocity = false;

@@ -10,6 +10,7 @@
 #include <string_view>
 #include <vector>
 
+#include "core/estimator/snapshot_stage.h"
 #include "core/estimator/stage.h"
 #include "core/gnss/ephemeris.h"
 #include "core/gnss/solution.h"
@@ -158,13 +159,12 @@ const SignalObs* primary_signal(const SatObs& s);
 
 // The "wls" stage: one robust SPP fix (and Doppler velocity) per epoch. Construct with validated
 // options; process() allocates nothing after construction, provided the caller reuses `out`.
-class WlsStage final : public EstimatorStage {
+class WlsStage final : public SnapshotStage {
  public:
-  explicit WlsStage(const SppOptions& options = SppOptions{});
+  explicit WlsStage(const SppOptions& options = SppOptions{},
+                    const MotionHoldOptions& prediction = MotionHoldOptions{});
 
   std::string_view name() const override { return "wls"; }
-  void process(const EpochContext& ctx, PositionSolution* out) override;
-  void reset() override;
 
   // A first linearisation point (e.g. the RINEX APPROX POSITION XYZ); not needed for
   // convergence, it only saves iterations on the first epoch.
@@ -180,6 +180,8 @@ class WlsStage final : public EstimatorStage {
   using Vector = Eigen::Matrix<double, kMaxUnknowns, 1>;
 
  private:
+  void solve(const EpochContext& ctx, PositionSolution* out) override;
+  void reset_solver() override;
   struct Candidate {
     int report_index = 0;
     SatId sat;

@@ -2,12 +2,13 @@
 
 namespace canyon {
 
-NlosAidedRtk::NlosAidedRtk(const rtk::RtkOptions& rtk, const NlosStageOptions& classify)
-    : classify_(classify), rtk_(rtk) {
+NlosAidedRtk::NlosAidedRtk(const rtk::RtkOptions& rtk, const NlosStageOptions& classify,
+                           const MotionHoldOptions& prediction)
+    : SnapshotStage(prediction), classify_(classify), rtk_(rtk) {
   classified_.sats.reserve(kMaxSatIndex);
 }
 
-void NlosAidedRtk::reset() {
+void NlosAidedRtk::reset_solver() {
   classify_.reset();
   rtk_.reset();
 }
@@ -17,7 +18,7 @@ void NlosAidedRtk::set_initial_position(const Eigen::Vector3d& ecef_m) {
   rtk_.set_initial_position(ecef_m);
 }
 
-void NlosAidedRtk::process(const EpochContext& ctx, PositionSolution* out) {
+void NlosAidedRtk::solve(const EpochContext& ctx, PositionSolution* out) {
   if (ctx.lidar_map == nullptr || ctx.lidar_map->map == nullptr) {
     rtk_.process(ctx, out);
     return;

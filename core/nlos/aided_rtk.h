@@ -5,29 +5,32 @@
 
 #include <string_view>
 
+#include "core/estimator/snapshot_stage.h"
 #include "core/estimator/stage.h"
 #include "core/gnss/rtk/rtk_stage.h"
 #include "core/nlos/aided_wls.h"
 
 namespace canyon {
 
-class NlosAidedRtk final : public EstimatorStage {
+class NlosAidedRtk final : public SnapshotStage {
  public:
   // `classify` decides the classes (its mode: r-wls de-weights every NLOS, so all of them leave
   // the DDs; cr-wls keeps the corrected ones at cnlos_weight_scale).
-  NlosAidedRtk(const rtk::RtkOptions& rtk, const NlosStageOptions& classify);
+  NlosAidedRtk(const rtk::RtkOptions& rtk, const NlosStageOptions& classify,
+               const MotionHoldOptions& prediction = MotionHoldOptions{});
 
   std::string_view name() const override { return "rtk-ne"; }
   // ctx.lidar_map: this epoch's map (null: RTK without NLOS exclusion); ctx.base, base_station
   // as for RtkStage.
-  void process(const EpochContext& ctx, PositionSolution* out) override;
-  void reset() override;
 
   void set_initial_position(const Eigen::Vector3d& ecef_m);
   const rtk::RtkStage& rtk() const { return rtk_; }
   const NlosAidedWls& classifier() const { return classify_; }
 
  private:
+  void solve(const EpochContext& ctx, PositionSolution* out) override;
+  void reset_solver() override;
+
   NlosAidedWls classify_;
   rtk::RtkStage rtk_;
   PositionSolution classified_;  // the classifier's own (aided WLS) fix, scratch

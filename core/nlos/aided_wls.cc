@@ -34,8 +34,9 @@ bool NlosStageOptions::is_valid(std::string* error) const {
   return true;
 }
 
-NlosAidedWls::NlosAidedWls(const NlosStageOptions& options)
-    : options_(options),
+NlosAidedWls::NlosAidedWls(const NlosStageOptions& options, const MotionHoldOptions& prediction)
+    : SnapshotStage(prediction),
+      options_(options),
       wls_(options.spp),
       pre_(options.spp),
       marcher_(nullptr, options.nlos),
@@ -50,7 +51,7 @@ NlosAidedWls::NlosAidedWls(const NlosStageOptions& options)
   aiding_.los_class = los_class_;
 }
 
-void NlosAidedWls::reset() {
+void NlosAidedWls::reset_solver() {
   wls_.reset();
   pre_.reset();
   have_fix_ = false;
@@ -66,7 +67,7 @@ void NlosAidedWls::set_initial_position(const Eigen::Vector3d& ecef_m) {
   pre_.set_initial_position(ecef_m);
 }
 
-void NlosAidedWls::process(const EpochContext& ctx, PositionSolution* out) {
+void NlosAidedWls::solve(const EpochContext& ctx, PositionSolution* out) {
   // Undo last epoch's entries only (the arrays are kMaxSatIndex long).
   for (std::size_t i = 0; i < n_results_; ++i) {
     const auto idx = static_cast<std::size_t>(results_[i].sat.index());

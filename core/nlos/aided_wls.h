@@ -8,6 +8,7 @@
 #include <string>
 #include <string_view>
 
+#include "core/estimator/snapshot_stage.h"
 #include "core/estimator/stage.h"
 #include "core/gnss/spp.h"
 #include "core/nlos/detect.h"
@@ -38,16 +39,15 @@ struct NlosStageOptions {
 // sliding-window map or the LIO's). Without a map (null) it is the plain WLS stage and
 // classifies nothing. process() allocates nothing after the first epochs (its
 // scratch is sized at construction; the wrapped WLS stages keep their own promise).
-class NlosAidedWls final : public EstimatorStage {
+class NlosAidedWls final : public SnapshotStage {
  public:
-  explicit NlosAidedWls(const NlosStageOptions& options = NlosStageOptions{});
+  explicit NlosAidedWls(const NlosStageOptions& options = NlosStageOptions{},
+                        const MotionHoldOptions& prediction = MotionHoldOptions{});
   // The reflector search points at this instance's marcher.
   NlosAidedWls(const NlosAidedWls&) = delete;
   NlosAidedWls& operator=(const NlosAidedWls&) = delete;
 
   std::string_view name() const override { return to_string(options_.mode); }
-  void process(const EpochContext& ctx, PositionSolution* out) override;
-  void reset() override;
 
   void set_initial_position(const Eigen::Vector3d& ecef_m);
 
@@ -66,6 +66,8 @@ class NlosAidedWls final : public EstimatorStage {
   long long queries() const { return queries_; }
 
  private:
+  void solve(const EpochContext& ctx, PositionSolution* out) override;
+  void reset_solver() override;
   NlosStageOptions options_;
   WlsStage wls_;  // the final, aided fix
   WlsStage pre_;  // an unaided fix for az/el when no recent fix exists

@@ -157,8 +157,7 @@ Estimator::Estimator(EstimatorOptions options, RunMode mode, std::vector<SourceC
       stop_(stop),
       late_(channels_.size()),
       rate_base_(channels_.size(), 0),
-      imu_(std::max<std::size_t>(options_.imu_history, 2)),
-      hold_(MotionHoldOptions{options_.hold_max_s, options_.hold_accel_sigma_m_s2}) {
+      imu_(std::max<std::size_t>(options_.imu_history, 2)) {
   options_.max_pending_epochs =
       std::clamp(options_.max_pending_epochs, 1, static_cast<int>(pending_.size()));
   for (LadderStep& s : ladder_) {
@@ -456,6 +455,7 @@ void Estimator::process_epoch(std::int64_t now_ns) {
   base_ctx.ephemerides = &store_;
   base_ctx.base = base_channel_ >= 0 ? &channels_[base_channel_]->epoch(base_slot_) : nullptr;
   base_ctx.base_station = have_base_station_ ? &base_station_ : nullptr;
+  base_ctx.imu = imu;
   EpochContext ctx = base_ctx;
   int used = -1;
   bool used_lidar = false;
@@ -509,9 +509,10 @@ void Estimator::process_epoch(std::int64_t now_ns) {
   if (used >= 0) {
     counters_.fixes.fetch_add(1, std::memory_order_relaxed);
     if (used < 8) counters_.step_used[used].fetch_add(1, std::memory_order_relaxed);
-    hold_.on_fix(sol_, p.meas_ns, imu);
+    fix_stage_ = ladder_[used].stage;
     have_fix_ = true;
     fix_meas_ns_ = p.meas_ns;
+    fix_t_ = sol_.t;
     last_step_ = ladder_[used].name;
     step_now_.store(used, std::memory_order_relaxed);
   }
@@ -531,7 +532,7 @@ void Estimator::process_epoch(std::int64_t now_ns) {
       out->step = used;
       out->step_name = ladder_[used].name;
       out->solution = sol_;
-    } else if (hold_.predict(p.meas_ns, imu, &out->solution, &out->prediction_s, &out->used_imu)) {
+    } else if (predict_fix(p.meas_ns, imu, &out->solution, &out->prediction_s, &out->used_imu)) {
       counters_.holds.fetch_add(1, std::memory_order_relaxed);
       out->kind = OutputKind::kHold;
       out->predicted = true;
@@ -603,12 +604,23 @@ LidarWorkerHealth Estimator::lidar_worker_health() const {
   return w;
 }
 
+bool Estimator::predict_fix(std::int64_t t_ns, const ImuSample* imu, PositionSolution* out,
+                            double* dt_s, bool* used_imu) const {
+  if (!have_fix_ || fix_stage_ == nullptr) return false;
+  // Receive-clock time to the stage's GNSS time: the offset of the fix's epoch.
+  PredictionInfo info;
+  const bool ok = fix_stage_->predict(GnssTime{fix_t_.ns + (t_ns - fix_meas_ns_)}, imu, out, &info);
+  *dt_s = info.dt_s;
+  *used_imu = info.used_imu;
+  return ok;
+}
+
 void Estimator::publish_prediction(std::int64_t t_ns, OutputKind kind) {
   std::uint32_t slot = 0;
   PublishedSolution* out = publisher_->acquire_solution(&slot);
   if (out == nullptr) return;
   const ImuSample* imu = imu_at(t_ns);
-  if (!hold_.predict(t_ns, imu, &out->solution, &out->prediction_s, &out->used_imu)) {
+  if (!predict_fix(t_ns, imu, &out->solution, &out->prediction_s, &out->used_imu)) {
     // Nothing to propagate: give the slot back unpublished.
     out->kind = OutputKind::kNoSolution;
     out->reason = NoFixReason::kHoldExpired;
@@ -618,7 +630,7 @@ void Estimator::publish_prediction(std::int64_t t_ns, OutputKind kind) {
     out->solution.status = SolutionStatus::kNoObservations;
     out->solution.quality = NavQuality::kNone;
     out->solution.reason.set("hold expired");
-    out->solution.t = GnssTime{hold_.last_fix().t.ns + (t_ns - fix_meas_ns_)};
+    out->solution.t = GnssTime{fix_t_.ns + (t_ns - fix_meas_ns_)};
     out->solution.sats.clear();
     clear_position(&out->solution);
     counters_.no_solutions.fetch_add(1, std::memory_order_relaxed);

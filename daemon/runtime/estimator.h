@@ -92,7 +92,6 @@ struct EstimatorOptions {
   double output_rate_hz = 0.0;         // predicted outputs between epochs on this grid (0 = off)
   bool output_on_imu = false;          // a predicted output at every IMU sample
   double hold_max_s = 5.0;             // the last fix is propagated (hold, predictions) this long
-  double hold_accel_sigma_m_s2 = 2.0;  // unmodelled acceleration in the propagated covariance
   // No epoch for this long: a no-solution output (gnss_outage), repeated every
   // outage_report_period_s. Armed at start (live, real time) or by the first epoch (--fast).
   double gnss_timeout_s = 2.0;
@@ -241,6 +240,9 @@ class Estimator {
   // Whether no provider reads the cloud any more (its slot may go back to the pool).
   bool cloud_released(const HeldCloud& h) const;
   void process_epoch(std::int64_t now_ns);
+  // The last fix's stage moved to receive-clock time t_ns (hold, predictions).
+  bool predict_fix(std::int64_t t_ns, const ImuSample* imu, PositionSolution* out, double* dt_s,
+                   bool* used_imu) const;
   void publish_prediction(std::int64_t t_ns, OutputKind kind);
   void publish_outage(std::int64_t now_ns);
   void publish_health(std::int64_t now_ns);
@@ -290,9 +292,11 @@ class Estimator {
 
   PositionSolution sol_;       // stage output scratch
   PositionSolution warm_sol_;  // output of the keep-warm steps (discarded)
-  MotionHold hold_;            // the last fix and its propagation (core/estimator/motion_hold.h)
+  // The stage of the last published fix: holds and predictions are its predict() (its own state).
+  const EstimatorStage* fix_stage_ = nullptr;
   bool have_fix_ = false;
-  std::int64_t fix_meas_ns_ = 0;
+  std::int64_t fix_meas_ns_ = 0;  // the fix's receive-clock time
+  GnssTime fix_t_;                // and its GNSS time (the stage's time base)
   bool have_processed_ = false;
   std::int64_t last_processed_meas_ns_ = 0;
   std::string_view last_step_ = "none";

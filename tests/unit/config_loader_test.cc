@@ -237,7 +237,7 @@ namespace {
 TEST(ConfigLoader, RtkKeysParseAndNameTheirRanges) {
   const auto ok = parse_daemon_config(
       "estimator:\n  mode: rtk\n  rtk_accept: rtk_fixed\n  rtk_max_base_age_s: 5\n"
-      "  rtk_ratio_threshold: 2.5\n  rtk_code_sigma_m: 1\n  base_lat_deg: 35.1\n"
+      "  rtk_ratio_threshold: 2.5\n  rtk_code_sigma_m: 0.5\n  base_lat_deg: 35.1\n"
       "  base_lon_deg: 136.9\n  base_height_m: 104.8\n",
       "rtk.yaml");
   ASSERT_TRUE(ok.ok()) << ok.error().message;
@@ -245,7 +245,7 @@ TEST(ConfigLoader, RtkKeysParseAndNameTheirRanges) {
   EXPECT_EQ(ok->estimator.rtk_accept, RtkAccept::kFixed);
   EXPECT_EQ(ok->estimator.rtk_max_base_age_s, 5);
   EXPECT_EQ(ok->estimator.rtk_ratio_threshold, 2.5);
-  EXPECT_EQ(ok->estimator.rtk_code_sigma_m, 1);
+  EXPECT_EQ(ok->estimator.rtk_code_sigma_m, 0.5);
   EXPECT_EQ(ok->estimator.base_height_m, 104.8);
   const auto age = parse_daemon_config("estimator:\n  rtk_max_base_age_s: 0.01\n", "age.yaml");
   ASSERT_FALSE(age.ok());

@@ -18,6 +18,7 @@
 #include <thread>
 #include <vector>
 
+#include "core/estimator/snapshot_stage.h"
 #include "daemon/runtime/runtime.h"
 #include "drivers/io/udp_source.h"
 #include "test_data.h"
@@ -55,13 +56,16 @@ ObsEpoch epoch_at(std::int64_t t_ns) {
 }
 
 // A stage whose fix moves east at 10 m/s from a point in Hong Kong; it fails on listed epochs.
-class FakeStage final : public EstimatorStage {
+class FakeStage final : public SnapshotStage {
  public:
   explicit FakeStage(std::vector<std::int64_t> fail_at = {}, std::int64_t sleep_ns = 0)
-      : fail_at_(std::move(fail_at)), sleep_ns_(sleep_ns) {}
+      : SnapshotStage(MotionHoldOptions{}), fail_at_(std::move(fail_at)), sleep_ns_(sleep_ns) {}
   std::string_view name() const override { return "fake"; }
-  void reset() override {}
-  void process(const EpochContext& ctx, PositionSolution* out) override {
+  int calls = 0;
+
+ private:
+  void reset_solver() override {}
+  void solve(const EpochContext& ctx, PositionSolution* out) override {
     if (sleep_ns_ > 0) std::this_thread::sleep_for(std::chrono::nanoseconds(sleep_ns_));
     out->t = ctx.rover->t;
     out->sats.clear();
@@ -86,9 +90,7 @@ class FakeStage final : public EstimatorStage {
     out->n_used = 8;
     ++calls;
   }
-  int calls = 0;
 
- private:
   std::vector<std::int64_t> fail_at_;
   std::int64_t sleep_ns_;
 };

@@ -60,7 +60,7 @@ struct SolveArgs {
   bool fix_and_hold = false;
   bool partial_ar = true;
   bool code_variance_factor = true;
-  double code_sigma_m = 0.3;  // zenith code sigma of the RTK model (geodetic receivers)
+  double code_sigma_m = 1.0;  // zenith code sigma of the RTK model (canyond's default: mass-market)
   std::vector<std::string> exclude_sats;
   std::string nlos;  // RTK-NE source: "", "labels:FILE" (oracle) or "lidar"
   bool elev_mask_given = false;
@@ -936,8 +936,8 @@ void add_solve_command(CLI::App& app) {
                 "AR success rate with the model's Qa, not scaled by the code residuals' "
                 "a-posteriori variance factor (for comparison)");
   cmd->add_option("--code-sigma", args->code_sigma_m,
-                  "RTK zenith pseudorange sigma (m) at high C/N0: 0.3 geodetic (RTKLIB's default "
-                  "0.003 m x eratio 100), ~1 mass-market")
+                  "RTK zenith pseudorange sigma (m) at high C/N0: ~1 mass-market (canyond's default), "
+                  "0.3 geodetic (RTKLIB's 0.003 m x eratio 100)")
       ->check(CLI::Range(0.01, 30.0))
       ->capture_default_str();
   cmd->add_option("--exclude-sats", args->exclude_sats,

@@ -124,8 +124,9 @@ bool RtkOptions::is_valid(std::string* error) const {
                      error);
 }
 
-RtkStage::RtkStage(const RtkOptions& options)
-    : options_(options),
+RtkStage::RtkStage(const RtkOptions& options, const MotionHoldOptions& prediction)
+    : SnapshotStage(prediction),
+      options_(options),
       wls_(options.spp),
       rover_slips_(options.slip),
       base_slips_(options.slip),
@@ -159,7 +160,7 @@ RtkStage::RtkStage(const RtkOptions& options)
   reset();
 }
 
-void RtkStage::reset() {
+void RtkStage::reset_solver() {
   wls_.reset();
   rover_slips_.reset();
   base_slips_.reset();
@@ -1082,7 +1083,7 @@ void RtkStage::single_fallback(std::string_view why, PositionSolution* out) {
   info_.quality = RtkQuality::kSingle;
 }
 
-void RtkStage::process(const EpochContext& ctx, PositionSolution* out) {
+void RtkStage::solve(const EpochContext& ctx, PositionSolution* out) {
   info_ = {};
   out->sats.clear();
   out->has_velocity = false;

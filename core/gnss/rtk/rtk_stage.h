@@ -61,6 +61,7 @@
 #include <string_view>
 #include <vector>
 
+#include "core/estimator/snapshot_stage.h"
 #include "core/estimator/stage.h"
 #include "core/gnss/rtk/cycle_slip.h"
 #include "core/gnss/rtk/double_difference.h"
@@ -113,7 +114,10 @@ struct RtkOptions {
   bool fix_and_hold = false;
   double hold_sigma_cycles = 0.01;
   bool wrong_fix_check = true;
-  double wrong_fix_false_alarm = 1e-4;
+  // 1e-3, not 1e-4: in simulated canyon 1 (RTK-NE) a fix 15 m off passed at 1e-4 (phase
+  // statistic 26.6, threshold 28.4, 6 dof) after the same ambiguities had failed 4 epochs
+  // running; the right fixes there and every Nagoya and GSI fix sit below 12 % of the threshold.
+  double wrong_fix_false_alarm = 1e-3;
   // Success rate with the code's own a-posteriori variance factor (see "Wrong-fix protection"
   // above): Qa is scaled by max(1, sigma0^2), sigma0^2 = the code-only DD least-squares chi^2
   // per degree of freedom, accumulated over the recent epochs with exponential forgetting of
@@ -174,16 +178,15 @@ struct RtkInfo {
   double model_success_rate = 0.0;  // the same AR attempt with the model's Qa
 };
 
-class RtkStage final : public EstimatorStage {
+class RtkStage final : public SnapshotStage {
  public:
-  explicit RtkStage(const RtkOptions& options = RtkOptions{});
+  explicit RtkStage(const RtkOptions& options = RtkOptions{},
+                    const MotionHoldOptions& prediction = MotionHoldOptions{});
 
   std::string_view name() const override { return "rtk"; }
   // ctx.base is the base epoch nearest the rover's and ctx.base_station its position (either
   // null or the base older than max_base_age_s: the code-only output, quality single, with the
-  // reason); ctx.aiding's classes (RTK-NE) leave NLOS satellites out of the DDs.
-  void process(const EpochContext& ctx, PositionSolution* out) override;
-  void reset() override;
+  // reason); ctx.aiding's classes (RTK-NE) leave NLOS satellites out of the DDs: process().
 
   void set_initial_position(const Eigen::Vector3d& ecef_m) { wls_.set_initial_position(ecef_m); }
   const RtkInfo& info() const { return info_; }
@@ -193,6 +196,9 @@ class RtkStage final : public EstimatorStage {
   static constexpr int kMaxRows = 2 * kMaxAmbiguities + 3;
 
  private:
+  void solve(const EpochContext& ctx, PositionSolution* out) override;
+  void reset_solver() override;
+
   struct SatGeometry {
     SatId sat;
     double el_rad = 0.0, az_rad = 0.0;
