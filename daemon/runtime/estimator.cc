@@ -607,6 +607,9 @@ LidarWorkerHealth Estimator::lidar_worker_health() const {
 bool Estimator::predict_fix(std::int64_t t_ns, const ImuSample* imu, PositionSolution* out,
                             double* dt_s, bool* used_imu) const {
   if (!have_fix_ || fix_stage_ == nullptr) return false;
+  // canyond holds hold_max_s at most, whatever the stage's own horizon.
+  const double dt = static_cast<double>(t_ns - fix_meas_ns_) * 1e-9;
+  if (dt < 0.0 || dt > options_.hold_max_s) return false;
   // Receive-clock time to the stage's GNSS time: the offset of the fix's epoch.
   PredictionInfo info;
   const bool ok = fix_stage_->predict(GnssTime{fix_t_.ns + (t_ns - fix_meas_ns_)}, imu, out, &info);

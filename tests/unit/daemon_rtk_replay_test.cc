@@ -85,7 +85,9 @@ class RtkReplay : public ::testing::Test {
                           << base << extra
                           << "outputs:\n  dds:\n    enabled: false\n  json:\n    enabled: true\n"
                              "    path: "
-                          << json.string() << "\n    health: false\n";
+                          << json.string()
+                          << "\n    health: false\n  nmea:\n    enabled: true\n    target: file:"
+                          << (dir_ / "canyond.nmea").string() << "\n";
     const fs::path err = dir_ / "canyond.err";
     const int rc = std::system((bin_ + "/canyond --config " + config.string() + " --replay " +
                                 replay.string() + " --fast 2>" + err.string())
@@ -156,6 +158,21 @@ TEST_F(RtkReplay, NagoyaAllFixedAndEqualToCanyonSolve) {
   std::printf("[ nagoya canyond ] %d/%zu rtk_fixed, 2D mean %.4f m\n", fixed, live.size(), mean_2d);
   EXPECT_EQ(fixed, 301);
   EXPECT_LE(mean_2d, 0.005);
+
+  // The NMEA a gpsd reads: GGA quality 4 (RTK fixed) and GST with the fix's millimetre sigmas,
+  // split here field by field (not canyon's own NMEA parser).
+  int gga_fixed = 0, gst_mm = 0;
+  for (const std::string& l : lines_of(slurp(dir_ / "canyond.nmea"))) {
+    std::vector<std::string> f;
+    std::stringstream ss(l.substr(0, l.find('*')));
+    for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
+    if (f.size() >= 7 && f[0].ends_with("GGA")) gga_fixed += f[6] == "4" ? 1 : 0;
+    if (f.size() >= 8 && f[0].ends_with("GST") && !f[6].empty() && !f[7].empty()) {
+      gst_mm += std::stod(f[6]) < 0.02 && std::stod(f[7]) < 0.02 ? 1 : 0;
+    }
+  }
+  EXPECT_EQ(gga_fixed, 301);
+  EXPECT_EQ(gst_mm, 301);
 }
 
 TEST_F(RtkReplay, BaseLostStepsDownWithReasonAndClimbsBack) {
