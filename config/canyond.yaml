@@ -96,6 +96,7 @@ logging:
   rate_limit_burst: 5
 
 threads:                    # policy fifo needs CAP_SYS_NICE (granted by canyond.service)
+  lock_memory: true         # mlockall at start: no page fault on an epoch (LimitMEMLOCK=infinity)
   estimator:
     policy: fifo
     priority: 50

@@ -660,6 +660,7 @@ void read_threads(Reader* r, const YAML::Node& n, ThreadsOptions* o) {
       {"lidar", &o->lidar},
   }};
   for (const auto& [key, t] : threads) read_thread(r, s.child(key), s.path(key), t);
+  s.boolean("lock_memory", &o->lock_memory);
   s.finish();
 }
 
@@ -894,6 +895,7 @@ std::string format_daemon_config(const DaemonConfig& c) {
     emit_numbers(e, thread_params(), *t);
     e << YAML::EndMap;
   }
+  emit(e, "lock_memory", c.threads.lock_memory);
   e << YAML::EndMap;
   e << YAML::EndMap;
   return std::string(e.c_str()) + "\n";

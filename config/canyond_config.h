@@ -196,6 +196,9 @@ struct ThreadOptions {
 struct ThreadsOptions {
   // lidar: the LiDAR worker (seed A's scan odometry, 30-80 % of a core at 10 Hz).
   ThreadOptions ubx, rtcm3, velodyne, xsens, camera, estimator, publisher, lidar;
+  // mlockall at start-up: no page fault on an epoch (needs LimitMEMLOCK=infinity or
+  // CAP_IPC_LOCK; otherwise a warning and canyond runs unlocked).
+  bool lock_memory = true;
   bool operator==(const ThreadsOptions&) const = default;
 };
 

@@ -1,11 +1,20 @@
 // Building canyond from its configuration: sources, ladder, sinks; the end-of-run report.
 #include "daemon/canyond_app.h"
 
+#include <linux/capability.h>
 #include <spdlog/spdlog.h>
+#include <sys/mman.h>
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
 
+#include <array>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
+#include <fstream>
 
 #include "config/logging.h"
 #include "config/seeda_config.h"
@@ -158,6 +167,7 @@ Result<std::unique_ptr<Canyond>> Canyond::create(const DaemonConfig& config,
   source_thread(rt::DecoderKind::kVelodyne) = thread_options(config.threads.velodyne);
   source_thread(rt::DecoderKind::kXsens) = thread_options(config.threads.xsens);
   d->runtime_ = std::make_unique<rt::Runtime>(ro);
+  d->lock_memory_ = config.threads.lock_memory;
 
   bool lidar = false, imu = false, base = false;
   Eigen::Vector3d approx = Eigen::Vector3d::Zero();
@@ -444,7 +454,57 @@ Result<bool> Canyond::open_outputs(const DaemonConfig& config) {
   return true;
 }
 
-Result<bool> Canyond::start() { return runtime_->start(); }
+namespace {
+
+bool has_ipc_lock_capability() {
+  __user_cap_header_struct header{_LINUX_CAPABILITY_VERSION_3, 0};
+  std::array<__user_cap_data_struct, _LINUX_CAPABILITY_U32S_3> data{};
+  if (syscall(SYS_capget, &header, data.data()) != 0) return false;
+  return (data[CAP_IPC_LOCK / 32].effective & (1u << (CAP_IPC_LOCK % 32))) != 0;
+}
+
+// VmLck of this process in kB (-1: unknown).
+long locked_kb() {
+  std::ifstream status("/proc/self/status");
+  for (std::string line; std::getline(status, line);) {
+    if (line.rfind("VmLck:", 0) == 0) return std::strtol(line.c_str() + 6, nullptr, 10);
+  }
+  return -1;
+}
+
+// Locks canyond's pages in RAM so that no page fault (first touch of a preallocated workspace,
+// a page reclaimed under memory pressure) lands on an epoch: the first RTK epoch took 10-13 ms
+// in real time without, 1.9 ms with. Future allocations are locked too when the memlock limit
+// allows (LimitMEMLOCK=infinity in canyond.service, or CAP_IPC_LOCK); under a finite limit
+// MCL_FUTURE would make later allocations fail, so then only the current pages are locked.
+void lock_memory() {
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  // The sanitizers' shadow memory is terabytes of reserved address space.
+  spdlog::info("memory not locked: sanitizer build");
+  return;
+#endif
+  rlimit limit{};
+  const bool unlimited = getrlimit(RLIMIT_MEMLOCK, &limit) == 0 && limit.rlim_cur == RLIM_INFINITY;
+  const bool future = unlimited || has_ipc_lock_capability();
+  if (mlockall(MCL_CURRENT | (future ? MCL_FUTURE : 0)) != 0) {
+    spdlog::warn(
+        "threads.lock_memory: mlockall failed: {} (RLIMIT_MEMLOCK {} kB); page faults may delay "
+        "epochs (canyond.service sets LimitMEMLOCK=infinity)",
+        std::strerror(errno), unlimited ? -1L : static_cast<long>(limit.rlim_cur / 1024));
+    return;
+  }
+  spdlog::info("memory locked: {} MB{}", locked_kb() / 1024,
+               future ? ", future allocations too"
+                      : "; future allocations not locked (RLIMIT_MEMLOCK is finite and no "
+                        "CAP_IPC_LOCK)");
+}
+
+}  // namespace
+
+Result<bool> Canyond::start() {
+  if (lock_memory_) lock_memory();
+  return runtime_->start();
+}
 
 void Canyond::request_reopen() {
   if (nmea_) nmea_->request_reopen();

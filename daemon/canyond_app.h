@@ -97,6 +97,7 @@ class Canyond {
   std::unique_ptr<JsonFileSink> json_;
   std::unique_ptr<runtime::OutputSink> worker_log_;
   std::string description_;
+  bool lock_memory_ = false;  // threads.lock_memory: mlockall before the threads start
 };
 
 }  // namespace canyon

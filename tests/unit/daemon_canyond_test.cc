@@ -226,6 +226,54 @@ TEST_F(CanyondProcess, SigtermStopsCleanlyAndSighupReopensTheJsonFile) {
   EXPECT_LT(before.size() + after.size(), 60u);  // stopped long before the 301 s of data
 }
 
+// threads.lock_memory (default on): canyond's pages are locked (VmLck in /proc) or the log says
+// why not; off: nothing locked.
+TEST_F(CanyondProcess, LocksItsMemoryUnlessConfiguredNot) {
+  auto vm_locked_kb = [](pid_t pid) -> long {
+    std::ifstream status("/proc/" + std::to_string(pid) + "/status");
+    for (std::string line; std::getline(status, line);) {
+      if (line.rfind("VmLck:", 0) == 0) return std::strtol(line.c_str() + 6, nullptr, 10);
+    }
+    return -1;
+  };
+  for (const bool lock : {true, false}) {
+    const fs::path j = dir_ / "lock.jsonl";
+    fs::remove(j);
+    const fs::path config = write_config(
+        "lock.yaml", std::string("estimator:\n  mode: wls\n  output_rate_hz: 0\noutputs:\n  dds:\n"
+                                 "    enabled: false\n  json:\n    enabled: true\n    path: ") +
+                         j.string() + (lock ? "\n" : "\nthreads:\n  lock_memory: false\n"));
+    const fs::path err = dir_ / "lock.err";
+    Child daemon = spawn({bin_ + "/canyond", "--config", config.string(), "--replay",
+                          (dir_ / "replay").string(), "--realtime"},
+                         err.string());
+    ASSERT_GT(daemon.pid, 0);
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+    while (lines_of(slurp(j)).empty() && std::chrono::steady_clock::now() < until) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    const long locked_kb = vm_locked_kb(daemon.pid);
+    kill(daemon.pid, SIGTERM);
+    int st = 0;
+    finish(daemon, &st, std::chrono::seconds(20));
+    const std::string log = slurp(err);
+    ASSERT_FALSE(lines_of(slurp(j)).empty()) << log;
+    const bool said_locked = log.find("memory locked: ") != std::string::npos;
+    const bool said_failed = log.find("threads.lock_memory: mlockall failed") != std::string::npos;
+    if (lock) {
+      EXPECT_NE(said_locked, said_failed) << log;
+      if (said_locked) {
+        EXPECT_GT(locked_kb, 1024) << log;
+      } else {
+        EXPECT_EQ(locked_kb, 0) << log;
+      }
+    } else {
+      EXPECT_FALSE(said_locked || said_failed) << log;
+      EXPECT_EQ(locked_kb, 0) << log;
+    }
+  }
+}
+
 TEST_F(CanyondProcess, UnavailableCanBusIsAStartupError) {
   const fs::path config =
       write_config("can.yaml",
