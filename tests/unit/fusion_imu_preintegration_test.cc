@@ -1,0 +1,248 @@
+// IMU preintegration and the IMU factor (core/fusion): on an analytic trajectory whose exact
+// angular rate and specific force are sampled at 200 Hz, the true keyframe states satisfy the
+// preintegrated increments; the bias Jacobians are the derivatives of re-integration (numeric
+// central differences); the propagated covariance matches Monte Carlo noise (NEES); a Ceres solve
+// of the factor recovers the second keyframe with the bias correction.
+#include <ceres/ceres.h>
+#include <ceres/manifold.h>
+#include <ceres/product_manifold.h>
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include "core/fusion/imu_factor.h"
+#include "core/fusion/imu_preintegration.h"
+
+namespace canyon::fusion {
+namespace {
+
+const Eigen::Vector3d kGravity(0.0, 0.0, -9.80665);
+constexpr double kRate_hz = 200.0;
+
+// A vehicle-like motion: position, and attitude as a rotation vector phi(t).
+struct Trajectory {
+  Eigen::Vector3d p(double t) const {
+    return {8.0 * t + 2.0 * std::sin(0.7 * t), 3.0 * std::sin(0.4 * t), 0.3 * std::cos(0.9 * t)};
+  }
+  Eigen::Vector3d v(double t) const {
+    return {8.0 + 1.4 * std::cos(0.7 * t), 1.2 * std::cos(0.4 * t), -0.27 * std::sin(0.9 * t)};
+  }
+  Eigen::Vector3d a(double t) const {
+    return {-0.98 * std::sin(0.7 * t), -0.48 * std::sin(0.4 * t), -0.243 * std::cos(0.9 * t)};
+  }
+  Eigen::Vector3d phi(double t) const {
+    return {0.05 * std::sin(1.1 * t), 0.04 * std::cos(0.8 * t), 0.3 * t + 0.2 * std::sin(0.5 * t)};
+  }
+  Eigen::Vector3d phi_dot(double t) const {
+    return {0.055 * std::cos(1.1 * t), -0.032 * std::sin(0.8 * t), 0.3 + 0.1 * std::cos(0.5 * t)};
+  }
+  Eigen::Matrix3d r(double t) const { return so3_exp(phi(t)); }
+  // d/dt Exp(phi) = Exp(phi) [Jr(phi) phi_dot]x: the body rate.
+  Eigen::Vector3d gyro(double t) const { return so3_right_jacobian(phi(t)) * phi_dot(t); }
+  Eigen::Vector3d accel(double t) const { return r(t).transpose() * (a(t) - kGravity); }
+};
+
+struct Samples {
+  std::vector<Eigen::Vector3d> accel, gyro;
+  double dt = 1.0 / kRate_hz;
+};
+
+Samples sample(const Trajectory& tr, double t0, double t1, const Eigen::Vector3d& ba,
+               const Eigen::Vector3d& bg, std::mt19937* rng = nullptr,
+               const ImuNoise& noise = ImuNoise{}) {
+  Samples s;
+  const int n = static_cast<int>(std::lround((t1 - t0) * kRate_hz));
+  std::normal_distribution<double> unit(0.0, 1.0);
+  const double sa = noise.accel_m_s2_sqrt_hz * std::sqrt(kRate_hz);
+  const double sg = noise.gyro_rad_s_sqrt_hz * std::sqrt(kRate_hz);
+  for (int k = 0; k <= n; ++k) {
+    const double t = t0 + k * s.dt;
+    Eigen::Vector3d a = tr.accel(t) + ba, g = tr.gyro(t) + bg;
+    if (rng != nullptr) {
+      for (int c = 0; c < 3; ++c) {
+        a(c) += sa * unit(*rng);
+        g(c) += sg * unit(*rng);
+      }
+    }
+    s.accel.push_back(a);
+    s.gyro.push_back(g);
+  }
+  return s;
+}
+
+ImuPreintegration integrate(const Samples& s, const Eigen::Vector3d& ba, const Eigen::Vector3d& bg,
+                            const ImuNoise& noise = ImuNoise{}) {
+  ImuPreintegration pre(ba, bg, noise);
+  for (std::size_t k = 0; k + 1 < s.accel.size(); ++k) {
+    EXPECT_TRUE(pre.integrate(s.accel[k], s.gyro[k], s.accel[k + 1], s.gyro[k + 1], s.dt));
+  }
+  return pre;
+}
+
+TEST(ImuPreintegration, TrueStatesSatisfyTheIncrements) {
+  const Trajectory tr;
+  const double t0 = 3.0, t1 = 4.0;
+  const Samples s = sample(tr, t0, t1, Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero());
+  const ImuPreintegration pre = integrate(s, Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero());
+  EXPECT_NEAR(pre.dt_s(), 1.0, 1e-12);
+  const double T = pre.dt_s();
+  const Eigen::Matrix3d ri = tr.r(t0);
+  const Eigen::Vector3d e_r = so3_log(pre.delta_r().transpose() * ri.transpose() * tr.r(t1));
+  const Eigen::Vector3d e_v = ri.transpose() * (tr.v(t1) - tr.v(t0) - kGravity * T) -
+                              pre.delta_v_m_s();
+  const Eigen::Vector3d e_p =
+      ri.transpose() * (tr.p(t1) - tr.p(t0) - tr.v(t0) * T - 0.5 * kGravity * T * T) -
+      pre.delta_p_m();
+  std::printf("[ preintegration ] 1 s at 200 Hz: rotation %.2e rad, velocity %.2e m/s, "
+              "position %.2e m\n",
+              e_r.norm(), e_v.norm(), e_p.norm());
+  // Mid-point integration of a smooth motion: second order in the step.
+  EXPECT_LT(e_r.norm(), 1e-6);
+  EXPECT_LT(e_v.norm(), 1e-5);
+  EXPECT_LT(e_p.norm(), 1e-5);
+  // The increments are not trivially small: the check above has something to find.
+  EXPECT_GT(so3_log(pre.delta_r()).norm(), 0.2);
+  EXPECT_GT(pre.delta_p_m().norm(), 5.0);
+}
+
+TEST(ImuPreintegration, BiasJacobiansAreTheDerivativesOfReintegration) {
+  const Trajectory tr;
+  const Eigen::Vector3d ba(0.05, -0.03, 0.02), bg(0.002, -0.001, 0.003);
+  const Samples s = sample(tr, 1.0, 2.5, ba, bg);
+  const ImuPreintegration pre = integrate(s, ba, bg);
+  const double h = 1e-5;
+  Eigen::Matrix3d n_r_bg, n_v_ba, n_v_bg, n_p_ba, n_p_bg;
+  for (int c = 0; c < 3; ++c) {
+    const Eigen::Vector3d e = Eigen::Vector3d::Unit(c) * h;
+    const ImuPreintegration ap = integrate(s, ba + e, bg), am = integrate(s, ba - e, bg);
+    const ImuPreintegration gp = integrate(s, ba, bg + e), gm = integrate(s, ba, bg - e);
+    n_v_ba.col(c) = (ap.delta_v_m_s() - am.delta_v_m_s()) / (2 * h);
+    n_p_ba.col(c) = (ap.delta_p_m() - am.delta_p_m()) / (2 * h);
+    n_v_bg.col(c) = (gp.delta_v_m_s() - gm.delta_v_m_s()) / (2 * h);
+    n_p_bg.col(c) = (gp.delta_p_m() - gm.delta_p_m()) / (2 * h);
+    n_r_bg.col(c) = (so3_log(pre.delta_r().transpose() * gp.delta_r()) -
+                     so3_log(pre.delta_r().transpose() * gm.delta_r())) /
+                    (2 * h);
+  }
+  auto rel = [](const Eigen::Matrix3d& analytic, const Eigen::Matrix3d& numeric) {
+    return (analytic - numeric).norm() / numeric.norm();
+  };
+  std::printf("[ bias jacobians ] relative error r_bg %.1e v_ba %.1e v_bg %.1e p_ba %.1e "
+              "p_bg %.1e\n",
+              rel(pre.j_r_bg(), n_r_bg), rel(pre.j_v_ba(), n_v_ba), rel(pre.j_v_bg(), n_v_bg),
+              rel(pre.j_p_ba(), n_p_ba), rel(pre.j_p_bg(), n_p_bg));
+  EXPECT_LT(rel(pre.j_r_bg(), n_r_bg), 1e-6);
+  EXPECT_LT(rel(pre.j_v_ba(), n_v_ba), 1e-6);
+  EXPECT_LT(rel(pre.j_v_bg(), n_v_bg), 1e-6);
+  EXPECT_LT(rel(pre.j_p_ba(), n_p_ba), 1e-6);
+  EXPECT_LT(rel(pre.j_p_bg(), n_p_bg), 1e-6);
+  // First-order correction against re-integration for a bias step of 0.02 m/s^2, 0.5 mrad/s.
+  const Eigen::Vector3d dba(0.02, -0.01, 0.015), dbg(5e-4, -3e-4, 4e-4);
+  const ImuPreintegration re = integrate(s, ba + dba, bg + dbg);
+  EXPECT_LT((pre.corrected_delta_p(ba + dba, bg + dbg) - re.delta_p_m()).norm(), 1e-4);
+  EXPECT_LT((pre.corrected_delta_v(ba + dba, bg + dbg) - re.delta_v_m_s()).norm(), 1e-4);
+  EXPECT_LT(so3_log(pre.corrected_delta_r(bg + dbg).transpose() * re.delta_r()).norm(), 1e-7);
+}
+
+TEST(ImuPreintegration, CovarianceMatchesMonteCarloNoise) {
+  const Trajectory tr;
+  ImuNoise noise;  // the defaults, an MTi-class unit
+  const Eigen::Vector3d zero = Eigen::Vector3d::Zero();
+  const Samples clean = sample(tr, 0.0, 1.0, zero, zero);
+  const ImuPreintegration ref = integrate(clean, zero, zero, noise);
+  const Eigen::Matrix<double, 9, 9> info = ref.covariance().inverse();
+  std::mt19937 rng(7);
+  const int runs = 400;
+  double nees_sum = 0.0;
+  for (int i = 0; i < runs; ++i) {
+    const Samples s = sample(tr, 0.0, 1.0, zero, zero, &rng, noise);
+    const ImuPreintegration pre = integrate(s, zero, zero, noise);
+    Eigen::Matrix<double, 9, 1> e;
+    e.segment<3>(ImuPreintegration::kRot) = so3_log(ref.delta_r().transpose() * pre.delta_r());
+    e.segment<3>(ImuPreintegration::kVel) = pre.delta_v_m_s() - ref.delta_v_m_s();
+    e.segment<3>(ImuPreintegration::kPos) = pre.delta_p_m() - ref.delta_p_m();
+    nees_sum += e.dot(info * e);
+  }
+  const double nees = nees_sum / runs;
+  std::printf("[ preintegration covariance ] mean NEES %.2f over %d runs (dof 9)\n", nees, runs);
+  // chi^2(9) mean 9, standard error of the mean sqrt(18 / 400) = 0.21.
+  EXPECT_GT(nees, 9.0 - 1.1);
+  EXPECT_LT(nees, 9.0 + 1.1);
+}
+
+TEST(ImuFactor, SmallAtTheTruthAndASolveRecoversKeyframeJ) {
+  const Trajectory tr;
+  const double t0 = 2.0, t1 = 3.0;
+  const Eigen::Vector3d ba_true(0.04, -0.02, 0.03), bg_true(0.001, 0.002, -0.0015);
+  const Samples s = sample(tr, t0, t1, ba_true, bg_true);
+  // Linearised at zero bias: the factor's first-order correction has to carry the true bias.
+  const ImuPreintegration pre = integrate(s, Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero());
+  auto pose_of = [&](double t) {
+    Eigen::Matrix<double, 7, 1> x;
+    x.head<3>() = tr.p(t);
+    x.tail<4>() = Eigen::Quaterniond(tr.r(t)).coeffs();
+    return x;
+  };
+  auto motion_of = [&](double t) {
+    Eigen::Matrix<double, 9, 1> x;
+    x << tr.v(t), ba_true, bg_true;
+    return x;
+  };
+  Eigen::Matrix<double, 7, 1> pi = pose_of(t0), pj = pose_of(t1);
+  Eigen::Matrix<double, 9, 1> mi = motion_of(t0), mj = motion_of(t1);
+  const ImuFactor factor(pre, kGravity);
+  Eigen::Matrix<double, 15, 1> r;
+  ASSERT_TRUE(factor(pi.data(), mi.data(), pj.data(), mj.data(), r.data()));
+  // Whitened: at the truth (biases 0.04 m/s^2, 2 mrad/s off the linearisation point) well
+  // inside one sigma.
+  std::printf("[ imu factor ] whitened residual at the truth %.3f (15 dof)\n", r.norm());
+  EXPECT_LT(r.norm(), 1.0);
+
+  // Keyframe i held (pose, velocity, biases), j perturbed by metres and degrees: the solve puts
+  // j where the preintegration, corrected to i's biases, says, which is the truth.
+  Eigen::Matrix<double, 7, 1> pj0 = pj;
+  pj0.head<3>() += Eigen::Vector3d(1.5, -2.0, 0.7);
+  const Eigen::Vector3d axis = Eigen::Vector3d(0.3, 0.2, 0.9).normalized();
+  pj0.tail<4>() =
+      (Eigen::Quaterniond(pj.tail<4>()) * Eigen::Quaterniond(Eigen::AngleAxisd(0.1, axis)))
+          .coeffs();
+  Eigen::Matrix<double, 9, 1> mj0 = mj;
+  mj0.head<3>() += Eigen::Vector3d(0.5, 0.3, -0.2);
+  mj0.tail<6>().setZero();
+  ceres::Problem problem;
+  problem.AddParameterBlock(
+      pi.data(), 7,
+      new ceres::ProductManifold<ceres::EuclideanManifold<3>, ceres::EigenQuaternionManifold>());
+  problem.AddParameterBlock(
+      pj0.data(), 7,
+      new ceres::ProductManifold<ceres::EuclideanManifold<3>, ceres::EigenQuaternionManifold>());
+  problem.AddResidualBlock(ImuFactor::create(pre, kGravity), nullptr, pi.data(), mi.data(),
+                           pj0.data(), mj0.data());
+  problem.SetParameterBlockConstant(pi.data());
+  problem.SetParameterBlockConstant(mi.data());
+  ceres::Solver::Options options;
+  options.max_num_iterations = 50;
+  options.function_tolerance = 1e-16;
+  options.gradient_tolerance = 1e-16;
+  options.parameter_tolerance = 1e-16;
+  ceres::Solver::Summary summary;
+  ceres::Solve(options, &problem, &summary);
+  ASSERT_TRUE(summary.IsSolutionUsable()) << summary.FullReport();
+  const double e_p = (pj0.head<3>() - pj.head<3>()).norm();
+  const double e_v = (mj0.head<3>() - mj.head<3>()).norm();
+  const double e_r =
+      Eigen::Quaterniond(pj0.tail<4>()).angularDistance(Eigen::Quaterniond(pj.tail<4>()));
+  std::printf("[ imu factor solve ] %d iterations, keyframe j off by %.2e m, %.2e m/s, %.2e rad\n",
+              static_cast<int>(summary.iterations.size()), e_p, e_v, e_r);
+  // The first-order bias correction over 0.04 m/s^2 and 2 mrad/s, the integration's own error.
+  EXPECT_LT(e_p, 1e-3);
+  EXPECT_LT(e_v, 1e-3);
+  EXPECT_LT(e_r, 1e-5);
+  EXPECT_LT((mj0.tail<6>() - mi.tail<6>()).norm(), 1e-6);  // the random walk's mean
+}
+
+}  // namespace
+}  // namespace canyon::fusion
