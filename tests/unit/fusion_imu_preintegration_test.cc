@@ -9,12 +9,19 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <random>
+#include <span>
+#include <string>
 #include <vector>
 
 #include "core/fusion/imu_factor.h"
 #include "core/fusion/imu_preintegration.h"
+#include "drivers/io/file_reader.h"
+#include "drivers/xsens/mtdata2.h"
+#include "drivers/xsens/xsens_parser.h"
+#include "test_data.h"
 
 namespace canyon::fusion {
 namespace {
@@ -242,6 +249,68 @@ TEST(ImuFactor, SmallAtTheTruthAndASolveRecoversKeyframeJ) {
   EXPECT_LT(e_v, 1e-3);
   EXPECT_LT(e_r, 1e-5);
   EXPECT_LT((mj0.tail<6>() - mi.tail<6>()).norm(), 1e-6);  // the random walk's mean
+}
+
+// Real bytes: the MTi recording of ../shared/data (47.5 s at 100 Hz, hand-held, rates up to
+// 5.5 rad/s). Its gyros preintegrated over 1 s windows turn as the device's own attitude output
+// (its AHRS filter, gyros plus accelerometer and magnetometer corrections) says.
+TEST(ImuPreintegration, RealXsensRotationFollowsTheDevicesAttitude) {
+  const std::string rel =
+      "xsens_mtdata2/markvilar_20260503_204234_xsensmti_with_gnss_recording.bin.gz";
+  CANYON_REQUIRE_SHARED(rel);
+  auto bin = read_file(canyon::testing::shared_data(rel));
+  ASSERT_TRUE(bin.ok());
+  struct Sink : xsens::XsensSink {
+    void on_mtdata2(const xsens::MtData2& m) override {
+      if (!m.has(xsens::DataType::kSampleTimeFine) || !m.has(xsens::DataType::kRateOfTurn) ||
+          !m.has(xsens::DataType::kQuaternion)) {
+        return;
+      }
+      samples.push_back(xsens::to_imu_sample(m, 0));
+      stf.push_back(m.sample_time_fine);
+    }
+    std::vector<ImuSample> samples;
+    std::vector<std::uint32_t> stf;
+  } sink;
+  xsens::XsensParser parser(&sink);
+  parser.feed(std::as_bytes(std::span(bin->data(), bin->size())));
+  ASSERT_GT(sink.samples.size(), 4000u);
+  std::vector<double> err_deg, turn_deg;
+  const std::size_t window = 100;
+  for (std::size_t i = 0; i + window < sink.samples.size(); i += window / 2) {
+    ImuPreintegration pre(Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero());
+    for (std::size_t k = i; k < i + window; ++k) {
+      const double dt = static_cast<double>(sink.stf[k + 1] - sink.stf[k]) * 1e-4;
+      pre.integrate(sink.samples[k].accel_m_s2, sink.samples[k].gyro_rad_s,
+                    sink.samples[k + 1].accel_m_s2, sink.samples[k + 1].gyro_rad_s, dt);
+    }
+    const Eigen::Matrix3d device = (sink.samples[i].attitude.conjugate() *
+                                    sink.samples[i + window].attitude)
+                                       .toRotationMatrix();
+    err_deg.push_back(so3_log(pre.delta_r().transpose() * device).norm() * 180.0 / M_PI);
+    turn_deg.push_back(so3_log(device).norm() * 180.0 / M_PI);
+  }
+  auto quantile = [](std::vector<double> v, double q) {
+    std::sort(v.begin(), v.end());
+    return v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1))];
+  };
+  // The windows that turn (the rest are at rest, where the error is the gyro bias, zero here).
+  std::vector<double> turning_err, turning_rel;
+  for (std::size_t k = 0; k < err_deg.size(); ++k) {
+    if (turn_deg[k] < 10.0) continue;
+    turning_err.push_back(err_deg[k]);
+    turning_rel.push_back(err_deg[k] / turn_deg[k]);
+  }
+  ASSERT_GE(turning_err.size(), 5u);
+  std::printf("[ xsens mti ] %zu windows of 1 s, %zu turning > 10 deg (max %.1f deg): "
+              "preintegrated vs device attitude %.2f deg median (%.1f %% of the turn), %.2f deg "
+              "max; at rest %.2f deg median\n",
+              err_deg.size(), turning_err.size(), quantile(turn_deg, 1.0),
+              quantile(turning_err, 0.5), 100.0 * quantile(turning_rel, 0.5),
+              quantile(turning_err, 1.0), quantile(err_deg, 0.5));
+  EXPECT_LT(quantile(turning_rel, 0.5), 0.03);
+  EXPECT_LT(quantile(turning_err, 1.0), 3.0);
+  EXPECT_LT(quantile(err_deg, 0.5), 1.0);
 }
 
 }  // namespace
