@@ -1,0 +1,103 @@
+// The fusion core's sliding window: keyframes (pose p, q body-to-world; motion v, b_a, b_g) tied by
+// IMU factors (imu_factor.h), with position factors from GNSS (position_factor.h), solved by Ceres
+// under an iteration and time budget. When the window is full the oldest keyframe is
+// marginalized: every factor on it is linearized at the current estimate, the Schur complement
+// of its 15 tangent dimensions becomes a prior on the next keyframe (a linear factor with a
+// fixed linearization point, first-estimate style), and the information it held is kept.
+// LiDAR (seed A's LIO) and visual / double-differenced GNSS factors (seed B) are further cost
+// functors on the same keyframe blocks.
+//
+// World frame: a local level frame (ENU at the caller's origin) with gravity (0, 0, -g).
+// Pure: no threads, clocks or I/O. Ceres allocates inside solve(); the window itself keeps its
+// keyframes in a deque (stable addresses for the parameter blocks).
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <deque>
+#include <vector>
+
+#include "core/fusion/imu_preintegration.h"
+
+namespace canyon::fusion {
+
+struct KeyframeState {
+  double t_s = 0.0;
+  std::array<double, 7> pose{0, 0, 0, 0, 0, 0, 1};  // p (3), q (x y z w)
+  std::array<double, 9> motion{};                   // v (3), b_a (3), b_g (3)
+
+  Eigen::Vector3d position() const { return {pose[0], pose[1], pose[2]}; }
+  Eigen::Quaterniond attitude() const { return {pose[6], pose[3], pose[4], pose[5]}; }
+  Eigen::Vector3d velocity() const { return {motion[0], motion[1], motion[2]}; }
+  Eigen::Vector3d accel_bias() const { return {motion[3], motion[4], motion[5]}; }
+  Eigen::Vector3d gyro_bias() const { return {motion[6], motion[7], motion[8]}; }
+};
+
+// Initial uncertainty of the first keyframe (1 sigma per axis).
+struct KeyframePrior {
+  double position_m = 1.0;
+  double attitude_rad = 0.1;
+  double velocity_m_s = 0.5;
+  double accel_bias_m_s2 = 0.1;
+  double gyro_bias_rad_s = 0.01;
+};
+
+struct WindowOptions {
+  int max_keyframes = 10;  // keyframes kept; the oldest beyond is marginalized (0 = keep all)
+  int max_iterations = 10;
+  double max_solver_time_s = 0.03;
+  double gravity_m_s2 = 9.80665;
+  Eigen::Vector3d lever_arm_m = Eigen::Vector3d::Zero();  // GNSS antenna in the body frame
+};
+
+struct SolveReport {
+  bool usable = false;
+  int iterations = 0;
+  double initial_cost = 0.0;
+  double final_cost = 0.0;
+  double solver_time_s = 0.0;
+};
+
+class SlidingWindow {
+ public:
+  explicit SlidingWindow(const WindowOptions& options = WindowOptions{});
+
+  // The first keyframe and its prior.
+  void start(const KeyframeState& first, const KeyframePrior& prior);
+  // A keyframe after the newest, with the IMU preintegrated between them (linearized at the newest
+  // keyframe's biases); its initial estimate is the newest state propagated by `pre`.
+  void add_keyframe(double t_s, const ImuPreintegration& pre);
+  // A GNSS antenna position of the newest keyframe (world frame, covariance in m^2).
+  void add_position(const Eigen::Vector3d& position_m, const Eigen::Matrix3d& cov_m2);
+  // Solves the window, then marginalizes down to max_keyframes.
+  SolveReport solve();
+
+  bool started() const { return !keyframes_.empty(); }
+  int size() const { return static_cast<int>(keyframes_.size()); }
+  const KeyframeState& newest() const { return keyframes_.back().state; }
+  const KeyframeState& keyframe(int i) const { return keyframes_[static_cast<std::size_t>(i)].state; }
+  // The newest state moved to t_s by an IMU preintegration from it (prediction, dead reckoning).
+  KeyframeState propagate(const ImuPreintegration& pre) const;
+  const Eigen::Vector3d& gravity() const { return gravity_; }
+
+ private:
+  struct Keyframe {
+    KeyframeState state;
+    std::vector<ImuPreintegration> imu_to_next;  // 0 or 1 (the newest has none)
+    std::vector<std::pair<Eigen::Vector3d, Eigen::Matrix3d>> positions;
+  };
+  // Linear prior on the oldest keyframe: r = S (x [-] x0) + e.
+  struct Prior {
+    KeyframeState x0;
+    Eigen::Matrix<double, 15, 15> sqrt_h = Eigen::Matrix<double, 15, 15>::Zero();
+    Eigen::Matrix<double, 15, 1> e = Eigen::Matrix<double, 15, 1>::Zero();
+  };
+  void marginalize_oldest();
+
+  WindowOptions options_;
+  Eigen::Vector3d gravity_;
+  std::deque<Keyframe> keyframes_;
+  Prior prior_;
+};
+
+}  // namespace canyon::fusion
