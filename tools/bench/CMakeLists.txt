@@ -58,9 +58,17 @@ if(TARGET canyon_core)
     CANYON_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
 endif()
 
+# Fusion window update (IMU + GNSS position factors, marginalization) on the simulated canyon 1.
+if(TARGET canyon_sim)
+  add_executable(bench_fusion bench_fusion.cc)
+  target_link_libraries(bench_fusion PRIVATE canyon_sim canyon_core)
+  target_compile_definitions(bench_fusion PRIVATE
+    CANYON_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()
+
 # The benchmarks are tools: they see tools/ (vs_rtklib.h, street_drive.h, the simulator's street).
 foreach(bench bench_spp bench_ubx bench_velodyne bench_wls bench_daemon_latency bench_swm bench_nlos
-              bench_sim_lidar bench_rtk)
+              bench_sim_lidar bench_rtk bench_fusion)
   if(TARGET ${bench})
     canyon_layer(${bench} tools)
   endif()
