@@ -381,8 +381,14 @@ Result<GnssSimOutput> simulate_gnss(const Scenario& sc, const EphemerisStore& ep
       v_ecef = frame.ecef_to_enu.transpose() * v_enu;
     }
     const Eigen::Vector3d llh = geo::ecef_to_llh(p_ecef);
+    // In a GNSS outage (a tunnel) the rover tracks nothing and loses every lock.
+    const bool outage = is_rover && sc.in_gnss_outage(t_scene_s);
     for (SatId sat : sats) {
       Lock& lock = rs.locks[static_cast<std::size_t>(sat.index())];
+      if (outage) {
+        lock.tracking = false;
+        continue;
+      }
       SatGeometry g;
       if (!sat_geometry(eph, sat, t_rx, p_ecef, &g) || !g.state.healthy) {
         lock.tracking = false;

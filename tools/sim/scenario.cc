@@ -293,6 +293,23 @@ void read_trees(const YAML::Node& list, std::optional<Error>* err, Scenario* sc)
   }
 }
 
+void read_gnss_outages(const YAML::Node& list, std::optional<Error>* err, Scenario* sc) {
+  if (!list.IsDefined() || list.IsNull()) return;
+  if (!list.IsSequence()) {
+    *err = Error{"gnss_outages: expected a list of {start_s, duration_s}"};
+    return;
+  }
+  for (std::size_t i = 0; i < list.size() && !err->has_value(); ++i) {
+    MapReader r(list[i], "gnss_outages[" + std::to_string(i) + "]", err);
+    Scenario::Outage o;
+    r.number("start_s", 0.0, 86400.0, "s", &o.start_s, true);
+    r.number("duration_s", 0.0, 3600.0, "s", &o.duration_s, true);
+    r.finish();
+    if (r.failed()) return;
+    sc->gnss_outages.push_back(o);
+  }
+}
+
 void read_bus_lanes(const YAML::Node& list, std::optional<Error>* err, Scenario* sc) {
   if (!list.IsDefined() || list.IsNull()) return;
   if (!list.IsSequence()) {
@@ -561,6 +578,7 @@ Result<Scenario> parse_scenario(std::string_view yaml_text, const ScenarioPaths&
   if (!err) read_buildings(r.get("buildings"), &err, &sc);
   if (!err) read_trees(r.get("trees"), &err, &sc);
   if (!err) read_bus_lanes(r.get("bus_lanes"), &err, &sc);
+  if (!err) read_gnss_outages(r.get("gnss_outages"), &err, &sc);
   if (!err) read_trajectory(r.get("trajectory"), &err, &sc);
   if (!err) read_receiver(r.get("receiver"), &err, &sc.receiver);
   if (!err) {

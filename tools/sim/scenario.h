@@ -172,6 +172,17 @@ struct Scenario {
   GnssTime start;
   double duration_s = 300.0;
   double interval_s = 1.0;
+  // GNSS outages (a tunnel, an underpass): [start_s, start_s + duration_s) of scenario time, the
+  // rover receives no signal at all (LiDAR and IMU go on).
+  struct Outage {
+    double start_s = 0.0, duration_s = 0.0;
+  };
+  std::vector<Outage> gnss_outages;
+  bool in_gnss_outage(double t_s) const {
+    for (const Outage& o : gnss_outages)
+      if (t_s >= o.start_s && t_s < o.start_s + o.duration_s) return true;
+    return false;
+  }
   std::vector<std::string> nav_paths;      // resolved
   std::vector<std::string> nav_paths_raw;  // as written
   bool use_gps = true, use_beidou = true, use_galileo = false, use_qzss = false;

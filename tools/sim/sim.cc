@@ -1,7 +1,12 @@
 // Full `canyon sim` run: the GNSS outputs, then the LiDAR pcap and Xsens stream of the sensor half.
 #include "tools/sim/sim.h"
 
+#include <cstdio>
 #include <filesystem>
+#include <string>
+
+#include "core/geo/geodesy.h"
+#include "tools/sim/gnss_sim.h"
 
 #include "tools/sim/scene.h"
 #include "tools/sim/sim_interfaces.h"
@@ -28,6 +33,25 @@ Result<SimReport> run_simulation(const Scenario& sc, const std::string& scenario
     Result<std::int64_t> n = write_imu_xbus(*traj, sc.mount, sc.imu, (dir / "imu.xbus").string());
     if (!n) return Error{"imu.xbus: " + n.error().message};
     rep->imu_messages = *n;
+    // The vehicle's true pose at every IMU sample (the reference point of truth.csv).
+    const SceneFrame frame(sc);
+    std::FILE* f = std::fopen((dir / "truth_pose.csv").string().c_str(), "w");
+    if (f == nullptr) return Error{"truth_pose.csv: cannot write in " + out_dir};
+    std::fprintf(f,
+                 "week,tow_s,lat_deg,lon_deg,h_m,ve_m_s,vn_m_s,vu_m_s,qw,qx,qy,qz  "
+                 "(body to ENU)\n");
+    const auto count = static_cast<std::int64_t>(std::floor(traj->duration_s() * sc.imu.rate_hz));
+    for (std::int64_t k = 0; k <= count; ++k) {
+      const double t = static_cast<double>(k) / sc.imu.rate_hz;
+      const VehicleState s = traj->at(std::min(t, traj->duration_s()));
+      const Eigen::Vector3d llh = geo::ecef_to_llh(frame.to_ecef(s.pos_m));
+      const GnssTime gt = sc.start.plus_s(t);
+      const Eigen::Quaterniond& q = s.body_to_enu;
+      std::fprintf(f, "%d,%.3f,%.9f,%.9f,%.4f,%.4f,%.4f,%.4f,%.9f,%.9f,%.9f,%.9f\n", gt.week(),
+                   gt.tow_s(), llh.x() * 180.0 / M_PI, llh.y() * 180.0 / M_PI, llh.z(), s.vel_m_s.x(),
+                   s.vel_m_s.y(), s.vel_m_s.z(), q.w(), q.x(), q.y(), q.z());
+    }
+    if (std::fclose(f) != 0) return Error{"truth_pose.csv: write failed in " + out_dir};
   }
   return rep;
 }

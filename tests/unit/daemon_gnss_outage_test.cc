@@ -1,0 +1,144 @@
+// A tunnel in the simulator (scenario key gnss_outages: no signal at all for 12 s of the canyon-1
+// drive) through `canyond --replay --fast`: fixes up to the outage, then hold / dead reckoning
+// with the reason for hold_max_s (errors inside 3 published sigma), then no solution with
+// "hold expired", and fixes again when the signals return; the simulator's truth_pose.csv holds
+// the vehicle's pose at every IMU sample and agrees with truth.csv.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "test_data.h"
+#include "text_util.h"
+
+namespace canyon {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::lines_of;
+using testing::number_after;
+using testing::slurp;
+
+std::string text_after(const std::string& line, const std::string& key) {
+  const std::string k = "\"" + key + "\":\"";
+  const auto s = line.find(k);
+  if (s == std::string::npos) return "";
+  const auto b = s + k.size();
+  return line.substr(b, line.find('"', b) - b);
+}
+
+std::vector<double> csv_numbers(const std::string& line) {
+  std::vector<double> v;
+  std::stringstream ss(line);
+  for (std::string x; std::getline(ss, x, ',');) v.push_back(std::stod(x));
+  return v;
+}
+
+TEST(GnssOutage, HoldThenNoSolutionWithReasonThenFixesAgain) {
+  const fs::path dir = fs::temp_directory_path() / ("canyon_outage_" + std::to_string(getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string src = std::string(CANYON_TEST_DATA) + "/../..";
+  const double outage_start_s = 15.0, outage_s = 12.0, hold_max_s = 5.0;
+  {
+    std::ofstream sc(dir / "tunnel.yaml");
+    sc << slurp(src + "/config/scenarios/canyon1.yaml") << "\ngnss_outages:\n  - {start_s: "
+       << outage_start_s << ", duration_s: " << outage_s << "}\n";
+  }
+  const std::string bin = CANYON_BIN_DIR;
+  const fs::path sim = dir / "sim";
+  ASSERT_EQ(std::system((bin + "/canyon sim --scenario " + (dir / "tunnel.yaml").string() +
+                         " --nav " + testing::test_data("nagoya_static/base.nav") +
+                         " --start 2024-06-24T08:10:00 --duration 40 --no-lidar --out " +
+                         sim.string() + " >/dev/null 2>&1")
+                            .c_str()),
+            0);
+
+  // truth_pose.csv: 100 Hz, the same positions as truth.csv at its whole seconds.
+  std::map<long, std::vector<double>> truth;  // tow (s) -> lat, lon
+  for (const std::string& l : lines_of(slurp(sim / "truth.csv"))) {
+    const auto v = csv_numbers(l);
+    truth[std::lround(v[1])] = {v[2], v[3]};
+  }
+  int pose_rows = 0, matched = 0;
+  for (const std::string& l : lines_of(slurp(sim / "truth_pose.csv"))) {
+    if (l.rfind("week", 0) == 0) continue;
+    const auto v = csv_numbers(l);
+    ASSERT_EQ(v.size(), 12u) << l;
+    EXPECT_NEAR(v[8] * v[8] + v[9] * v[9] + v[10] * v[10] + v[11] * v[11], 1.0, 1e-6) << l;
+    ++pose_rows;
+    const long s = std::lround(v[1]);
+    if (std::fabs(v[1] - static_cast<double>(s)) < 1e-6 && truth.count(s) != 0) {
+      EXPECT_NEAR(v[2], truth[s][0], 1e-9) << l;
+      EXPECT_NEAR(v[3], truth[s][1], 1e-9) << l;
+      ++matched;
+    }
+  }
+  EXPECT_EQ(pose_rows, 4001);
+  EXPECT_EQ(matched, 41);
+
+  const fs::path json = dir / "out.jsonl";
+  std::ofstream(dir / "canyond.yaml")
+      << "estimator:\n  mode: wls\n  output_rate_hz: 0\n  hold_max_s: " << hold_max_s
+      << "\noutputs:\n  dds:\n    enabled: false\n  json:\n    enabled: true\n    path: "
+      << json.string() << "\n    health: false\n";
+  const fs::path err = dir / "canyond.err";
+  ASSERT_EQ(std::system((bin + "/canyond --config " + (dir / "canyond.yaml").string() +
+                         " --replay " + sim.string() + " --fast 2>" + err.string())
+                            .c_str()),
+            0)
+      << slurp(err);
+  double t0 = -1.0;
+  int fixes_before = 0, holds = 0, none = 0, fixes_after = 0, other = 0;
+  for (const std::string& l : lines_of(slurp(json))) {
+    if (text_after(l, "type") != "solution") continue;
+    const double tow = number_after(l, "tow_s");
+    if (t0 < 0.0) t0 = tow;
+    const double t = tow - t0;  // scenario time of the epoch
+    const std::string kind = text_after(l, "kind");
+    // Epoch tags are receiver time, the scene sees them a clock bias earlier: the epoch at the
+    // outage's end is still in it.
+    const bool in_outage = t > outage_start_s + 0.5 && t < outage_start_s + outage_s + 0.5;
+    if (!in_outage) {
+      (t < outage_start_s ? fixes_before : fixes_after) += kind == "fix" ? 1 : 0;
+      other += kind == "fix" ? 0 : 1;
+      continue;
+    }
+    if (t <= outage_start_s + hold_max_s + 0.5) {
+      ++holds;
+      EXPECT_EQ(kind, "hold") << l;
+      EXPECT_NE(text_after(l, "why").find("no_observations"), std::string::npos) << l;
+      // Inside 3 sigma of what it publishes.
+      const auto& tr = truth[std::lround(tow)];
+      const double dn = (number_after(l, "lat_deg") - tr[0]) * 111320.0;
+      const double de =
+          (number_after(l, "lon_deg") - tr[1]) * 111320.0 * std::cos(tr[0] * M_PI / 180.0);
+      const double sd = std::hypot(number_after(l, "sd_e_m"), number_after(l, "sd_n_m"));
+      EXPECT_LE(std::hypot(dn, de), 3.0 * sd) << l;
+    } else {
+      ++none;
+      EXPECT_EQ(kind, "no_solution") << l;
+      EXPECT_EQ(text_after(l, "quality"), "none") << l;
+      EXPECT_NE(text_after(l, "why").find("hold expired"), std::string::npos) << l;
+    }
+  }
+  std::printf("[ tunnel ] %d fixes before, %d holds, %d without solution, %d fixes after\n",
+              fixes_before, holds, none, fixes_after);
+  EXPECT_GE(fixes_before, 14);
+  EXPECT_EQ(holds, 5);
+  EXPECT_GE(none, 5);
+  EXPECT_GE(fixes_after, 12);
+  EXPECT_EQ(other, 0);
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace canyon
