@@ -88,7 +88,7 @@ constexpr std::array<ParamSpec<CameraSourceOptions>, 3> kCameraParams{{
     {"height_px", "px", 16, 8192, &CameraSourceOptions::height_px, true, "capture height"},
     {"rate_hz", "Hz", 0.1, 120, &CameraSourceOptions::rate_hz, false, "frame rate"},
 }};
-constexpr std::array<ParamSpec<EstimatorOptions>, 17> kEstimatorParams{{
+constexpr std::array<ParamSpec<EstimatorOptions>, 18> kEstimatorParams{{
     {"latency_ms", "ms", 0, 5000, &EstimatorOptions::latency_ms, false,
      "fixed latency L: epoch t is processed at t + L"},
     {"ubx_delay_ms", "ms", 0, 5000, &EstimatorOptions::ubx_delay_ms, false, "UBX arrival delay"},
@@ -108,6 +108,8 @@ constexpr std::array<ParamSpec<EstimatorOptions>, 17> kEstimatorParams{{
      "satellites below are not used"},
     {"lidar_timeout_s", "s", 0.1, 600, &EstimatorOptions::lidar_timeout_s, false,
      "no LiDAR scan for this long: the CR-WLS rung steps aside"},
+    {"fusion_max_dead_reckoning_s", "s", 0, 600, &EstimatorOptions::fusion_max_dead_reckoning_s,
+     false, "the fusion rung dead-reckons through GNSS loss this long, then steps down"},
     {"rtk_max_base_age_s", "s", 0.1, 600, &EstimatorOptions::rtk_max_base_age_s, false,
      "base data older than this: the RTK rung steps down"},
     {"rtk_ratio_threshold", "1", 1, 100, &EstimatorOptions::rtk_ratio_threshold, false,
@@ -520,6 +522,7 @@ void read_estimator(Reader* r, const YAML::Node& n, const SourcesOptions& src,
   s.enumeration("rtk_accept", kRtkAccepts, &o->rtk_accept);
   s.string("systems", &o->systems);
   s.string("seeda_config", &o->seeda_config);
+  s.boolean("fusion", &o->fusion);
   s.numbers(estimator_params(), o);
   s.finish();
   if (r->ok()) {
@@ -831,6 +834,7 @@ std::string format_daemon_config(const DaemonConfig& c) {
   emit(e, "rtk_accept", to_string(c.estimator.rtk_accept));
   emit(e, "systems", c.estimator.systems);
   emit(e, "seeda_config", c.estimator.seeda_config);
+  emit(e, "fusion", c.estimator.fusion);
   emit_numbers(e, estimator_params(), c.estimator);
   e << YAML::EndMap;
 

@@ -106,6 +106,11 @@ struct EstimatorOptions {
   // Seed-A parameter file (tools/lib/lidar_aiding.h: lidar, nlos, weighting, extrinsic); empty =
   // the built-in defaults. Used by the CR-WLS rung (a Velodyne and an Xsens source configured).
   std::string seeda_config;
+  // The IMU fusion rung (core/fusion: sliding window, IMU preintegration, the GNSS rung's fixes as
+  // position factors) on top of the GNSS rungs, with dead reckoning through GNSS loss. Needs an
+  // Xsens source.
+  bool fusion = false;
+  double fusion_max_dead_reckoning_s = 30;
   double lidar_timeout_s = 2;  // no LiDAR scan for this long: CR-WLS steps aside for WLS
   // The RTK rung (a base source: RTCM3 over NTRIP/serial, base.obs in a replay folder).
   // Its fix is published down to this quality; below it the ladder steps down.

@@ -324,6 +324,7 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
   }
   std::vector<rt::LadderStep> ladder;
   NlosStageOptions classify;  // the CR-WLS rung's, also RTK-NE's classifier (mode r-wls)
+  Eigen::Isometry3d body_T_imu = default_seeda_config().body_T_imu;
   if (seeda) {
     Result<SeedaConfig> cfg = e.seeda_config.empty() ? Result<SeedaConfig>(default_seeda_config())
                                                      : load_seeda_config(e.seeda_config);
@@ -340,6 +341,7 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
     }
     std::string err;
     if (!so.is_valid(&err)) return Error{"estimator.seeda_config: NLOS stage options: " + err};
+    body_T_imu = cfg->body_T_imu;
     cr_wls_ = std::make_unique<NlosAidedWls>(so, prediction);
     if (initial) cr_wls_->set_initial_position(approx);
     classify = so;
@@ -379,6 +381,27 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
         step.min_quality = NavQuality::kRtkFixed;
         break;
     }
+    ladder.push_back(step);
+  }
+  if (e.fusion) {
+    if (!imu) {
+      return Error{
+          "estimator.fusion needs an Xsens source (sources.xsens, or imu.xbus in the replay "
+          "folder)"};
+    }
+    fusion::FusionStageOptions fo;
+    fo.max_dead_reckoning_s = e.fusion_max_dead_reckoning_s;
+    // The GNSS antenna is the body origin: in the IMU frame it sits at imu_T_body's translation.
+    fo.window.lever_arm_m = body_T_imu.inverse().translation();
+    std::unique_ptr<EstimatorStage> gnss;
+    if (seeda) {
+      gnss = std::make_unique<NlosAidedWls>(classify, prediction);
+    } else {
+      gnss = std::make_unique<WlsStage>(*spp, prediction);
+    }
+    fusion_ = std::make_unique<fusion::FusionStage>(std::move(gnss), fo, prediction);
+    rt::LadderStep step{fusion_.get(), seeda ? aiding_.get() : nullptr, {}};
+    step.min_quality = NavQuality::kDeadReckoning;  // its dead reckoning is its own output
     ladder.push_back(step);
   }
   if (seeda) ladder.push_back(rt::LadderStep{cr_wls_.get(), aiding_.get(), {}});

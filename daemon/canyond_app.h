@@ -11,6 +11,7 @@
 #include "config/canyond_config.h"
 #include "core/common/result.h"
 #include "core/gnss/rtk/rtk_stage.h"
+#include "core/fusion/fusion_stage.h"
 #include "core/gnss/spp.h"
 #include "core/nlos/aided_rtk.h"
 #include "core/nlos/aided_wls.h"
@@ -86,6 +87,7 @@ class Canyond {
   std::unique_ptr<WlsStage> wls_;
   std::unique_ptr<NlosAidedWls> cr_wls_;
   std::unique_ptr<NlosAidedRtk> rtk_;
+  std::unique_ptr<fusion::FusionStage> fusion_;
   std::unique_ptr<runtime::LidarNlosAiding> aiding_;
   std::unique_ptr<StallAfterStage> stall_;
   std::unique_ptr<DdsPublisher> dds_;

@@ -13,12 +13,12 @@
 
 #include "core/gnss/solution.h"
 #include "core/gnss/types.h"
+#include "core/imu/imu_types.h"
 
 namespace canyon {
 
 class EphemerisStore;
 class OccupancyQuery;
-struct ImuSample;
 
 // Per-satellite aiding from an NLOS classifier (LiDAR map, sky camera, labels). Spans are indexed
 // by SatId::index() and either empty or kMaxSatIndex long; they stay valid during process().
@@ -56,6 +56,8 @@ struct EpochContext {
   const SppAiding* aiding = nullptr;          // per-satellite NLOS classes
   const LidarMapInput* lidar_map = nullptr;   // map for stages that classify themselves
   const ImuSample* imu = nullptr;             // the IMU sample at the epoch (its attitude)
+  // Every IMU sample since the previous epoch up to this one, in time order (fusion stages).
+  std::span<const ImuSample> imu_samples;
 };
 
 // What EstimatorStage::predict() did.

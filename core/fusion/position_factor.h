@@ -44,3 +44,35 @@ class PositionFactor {
 };
 
 }  // namespace canyon::fusion
+
+namespace canyon::fusion {
+
+// An AHRS tilt (roll and pitch, not heading) as a factor on a keyframe's attitude: the world's up
+// seen in the body, R^T e_up, against the AHRS's R_m^T e_up, sigma per axis in rad. The IMU
+// vendor's filter levels its attitude with the accelerometers over minutes; in the window it
+// keeps a GNSS error's apparent acceleration from being explained as a tilt.
+class TiltFactor {
+ public:
+  TiltFactor(const Eigen::Quaterniond& measured_body_to_world, double sigma_rad)
+      : up_body_(measured_body_to_world.conjugate() * Eigen::Vector3d::UnitZ()),
+        inv_sigma_(1.0 / sigma_rad) {}
+
+  template <typename T>
+  bool operator()(const T* pose, T* residual) const {
+    const Eigen::Map<const Eigen::Quaternion<T>> q(pose + 3);
+    const Eigen::Matrix<T, 3, 1> up = q.conjugate() * Eigen::Matrix<T, 3, 1>(T(0), T(0), T(1));
+    Eigen::Map<Eigen::Matrix<T, 3, 1>> out(residual);
+    out = (up - up_body_.cast<T>()) * T(inv_sigma_);
+    return true;
+  }
+
+  static ceres::CostFunction* create(const Eigen::Quaterniond& measured, double sigma_rad) {
+    return new ceres::AutoDiffCostFunction<TiltFactor, 3, 7>(new TiltFactor(measured, sigma_rad));
+  }
+
+ private:
+  Eigen::Vector3d up_body_;
+  double inv_sigma_;
+};
+
+}  // namespace canyon::fusion

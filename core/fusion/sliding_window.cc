@@ -153,6 +153,10 @@ void SlidingWindow::add_position(const Eigen::Vector3d& position_m, const Eigen:
   keyframes_.back().positions.emplace_back(position_m, cov_m2);
 }
 
+void SlidingWindow::add_tilt(const Eigen::Quaterniond& body_to_world, double sigma_rad) {
+  keyframes_.back().tilts.emplace_back(body_to_world, sigma_rad);
+}
+
 SolveReport SlidingWindow::solve() {
   SolveReport report;
   if (keyframes_.empty()) return report;
@@ -169,6 +173,9 @@ SolveReport SlidingWindow::solve() {
     for (const auto& [z, cov] : k.positions) {
       problem.AddResidualBlock(PositionFactor::create(z, cov, options_.lever_arm_m), nullptr,
                                k.state.pose.data());
+    }
+    for (const auto& [q, sigma] : k.tilts) {
+      problem.AddResidualBlock(TiltFactor::create(q, sigma), nullptr, k.state.pose.data());
     }
     if (!k.imu_to_next.empty() && i + 1 < keyframes_.size()) {
       Keyframe& n = keyframes_[i + 1];
@@ -194,6 +201,21 @@ SolveReport SlidingWindow::solve() {
   report.initial_cost = summary.initial_cost;
   report.final_cost = summary.final_cost;
   report.solver_time_s = summary.total_time_in_seconds;
+  newest_cov_.setZero();
+  if (options_.newest_covariance && report.usable) {
+    ceres::Covariance::Options co;
+    co.algorithm_type = ceres::DENSE_SVD;
+    co.null_space_rank = -1;  // a window without enough GNSS is rank deficient in yaw and position
+    ceres::Covariance cov(co);
+    const double* pose = keyframes_.back().state.pose.data();
+    const std::vector<std::pair<const double*, const double*>> blocks{{pose, pose}};
+    if (cov.Compute(blocks, &problem)) {
+      Eigen::Matrix<double, 6, 6, Eigen::RowMajor> c;
+      if (cov.GetCovarianceBlockInTangentSpace(pose, pose, c.data())) {
+        newest_cov_ = c.topLeftCorner<3, 3>();
+      }
+    }
+  }
   for (Keyframe& k : keyframes_) {
     Eigen::Map<Eigen::Quaterniond> q(k.state.pose.data() + 3);
     q.normalize();
@@ -217,6 +239,10 @@ void SlidingWindow::marginalize_oldest() {
   }
   for (const auto& [z, cov] : k0.positions) {
     std::unique_ptr<ceres::CostFunction> c(PositionFactor::create(z, cov, options_.lever_arm_m));
+    add(linearize(*c, {k0.state.pose.data()}, {0}, {true}));
+  }
+  for (const auto& [q, sigma] : k0.tilts) {
+    std::unique_ptr<ceres::CostFunction> c(TiltFactor::create(q, sigma));
     add(linearize(*c, {k0.state.pose.data()}, {0}, {true}));
   }
   if (!k0.imu_to_next.empty()) {

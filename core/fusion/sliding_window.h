@@ -39,7 +39,7 @@ struct KeyframePrior {
   double attitude_rad = 0.1;
   double velocity_m_s = 0.5;
   double accel_bias_m_s2 = 0.1;
-  double gyro_bias_rad_s = 0.01;
+  double gyro_bias_rad_s = 0.002;
 };
 
 struct WindowOptions {
@@ -48,6 +48,7 @@ struct WindowOptions {
   double max_solver_time_s = 0.03;
   double gravity_m_s2 = 9.80665;
   Eigen::Vector3d lever_arm_m = Eigen::Vector3d::Zero();  // GNSS antenna in the body frame
+  bool newest_covariance = false;  // solve() also computes the newest position's covariance
 };
 
 struct SolveReport {
@@ -69,6 +70,8 @@ class SlidingWindow {
   void add_keyframe(double t_s, const ImuPreintegration& pre);
   // A GNSS antenna position of the newest keyframe (world frame, covariance in m^2).
   void add_position(const Eigen::Vector3d& position_m, const Eigen::Matrix3d& cov_m2);
+  // An AHRS attitude of the newest keyframe: its tilt (roll, pitch) enters, not its heading.
+  void add_tilt(const Eigen::Quaterniond& body_to_world, double sigma_rad);
   // Solves the window, then marginalizes down to max_keyframes.
   SolveReport solve();
 
@@ -79,12 +82,17 @@ class SlidingWindow {
   // The newest state moved to t_s by an IMU preintegration from it (prediction, dead reckoning).
   KeyframeState propagate(const ImuPreintegration& pre) const;
   const Eigen::Vector3d& gravity() const { return gravity_; }
+  // The newest keyframe's position covariance (world frame, m^2) of the last solve() with
+  // newest_covariance on, marginalized over the window (ceres::Covariance); zero otherwise.
+  const Eigen::Matrix3d& newest_position_cov() const { return newest_cov_; }
+  const WindowOptions& options() const { return options_; }
 
  private:
   struct Keyframe {
     KeyframeState state;
     std::vector<ImuPreintegration> imu_to_next;  // 0 or 1 (the newest has none)
     std::vector<std::pair<Eigen::Vector3d, Eigen::Matrix3d>> positions;
+    std::vector<std::pair<Eigen::Quaterniond, double>> tilts;
   };
   // Linear prior on the oldest keyframe: r = S (x [-] x0) + e.
   struct Prior {
@@ -98,6 +106,7 @@ class SlidingWindow {
   Eigen::Vector3d gravity_;
   std::deque<Keyframe> keyframes_;
   Prior prior_;
+  Eigen::Matrix3d newest_cov_ = Eigen::Matrix3d::Zero();
 };
 
 }  // namespace canyon::fusion

@@ -158,6 +158,7 @@ Estimator::Estimator(EstimatorOptions options, RunMode mode, std::vector<SourceC
       late_(channels_.size()),
       rate_base_(channels_.size(), 0),
       imu_(std::max<std::size_t>(options_.imu_history, 2)) {
+  epoch_imu_.reserve(imu_.size());
   options_.max_pending_epochs =
       std::clamp(options_.max_pending_epochs, 1, static_cast<int>(pending_.size()));
   for (LadderStep& s : ladder_) {
@@ -456,6 +457,15 @@ void Estimator::process_epoch(std::int64_t now_ns) {
   base_ctx.base = base_channel_ >= 0 ? &channels_[base_channel_]->epoch(base_slot_) : nullptr;
   base_ctx.base_station = have_base_station_ ? &base_station_ : nullptr;
   base_ctx.imu = imu;
+  // The IMU samples measured after the previous epoch, up to this one, oldest first.
+  epoch_imu_.clear();
+  for (std::size_t k = imu_n_; k > 0; --k) {
+    const ImuEntry& e = imu_[(imu_head_ + imu_.size() - k) % imu_.size()];
+    if (e.meas_ns <= p.meas_ns && (!have_processed_ || e.meas_ns > last_processed_meas_ns_)) {
+      epoch_imu_.push_back(e.sample);
+    }
+  }
+  base_ctx.imu_samples = epoch_imu_;
   EpochContext ctx = base_ctx;
   int used = -1;
   bool used_lidar = false;

@@ -282,6 +282,7 @@ class Estimator {
   int imu_channels_ = 0;
   std::int64_t newest_imu_gnss_ns_ = 0;
   std::vector<ImuEntry> imu_;  // ring, imu_history entries
+  std::vector<ImuSample> epoch_imu_;  // the samples since the previous epoch (capacity reserved)
   std::size_t imu_head_ = 0;   // next write
   std::size_t imu_n_ = 0;
   int base_channel_ = -1;

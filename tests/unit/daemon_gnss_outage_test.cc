@@ -42,32 +42,49 @@ std::vector<double> csv_numbers(const std::string& line) {
   return v;
 }
 
-TEST(GnssOutage, HoldThenNoSolutionWithReasonThenFixesAgain) {
-  const fs::path dir = fs::temp_directory_path() / ("canyon_outage_" + std::to_string(getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+// The tunnel drive (40 s of canyon 1, no GNSS from 15 s for 12 s, no LiDAR) in `dir`/sim.
+bool simulate_tunnel(const fs::path& dir, double outage_start_s, double outage_s) {
   const std::string src = std::string(CANYON_TEST_DATA) + "/../..";
-  const double outage_start_s = 15.0, outage_s = 12.0, hold_max_s = 5.0;
   {
     std::ofstream sc(dir / "tunnel.yaml");
     sc << slurp(src + "/config/scenarios/canyon1.yaml") << "\ngnss_outages:\n  - {start_s: "
        << outage_start_s << ", duration_s: " << outage_s << "}\n";
   }
   const std::string bin = CANYON_BIN_DIR;
-  const fs::path sim = dir / "sim";
-  ASSERT_EQ(std::system((bin + "/canyon sim --scenario " + (dir / "tunnel.yaml").string() +
-                         " --nav " + testing::test_data("nagoya_static/base.nav") +
-                         " --start 2024-06-24T08:10:00 --duration 40 --no-lidar --out " +
-                         sim.string() + " >/dev/null 2>&1")
-                            .c_str()),
-            0);
+  return std::system((bin + "/canyon sim --scenario " + (dir / "tunnel.yaml").string() +
+                      " --nav " + testing::test_data("nagoya_static/base.nav") +
+                      " --start 2024-06-24T08:10:00 --duration 40 --no-lidar --out " +
+                      (dir / "sim").string() + " >/dev/null 2>&1")
+                         .c_str()) == 0;
+}
 
-  // truth_pose.csv: 100 Hz, the same positions as truth.csv at its whole seconds.
+std::map<long, std::vector<double>> read_truth(const fs::path& csv) {
   std::map<long, std::vector<double>> truth;  // tow (s) -> lat, lon
-  for (const std::string& l : lines_of(slurp(sim / "truth.csv"))) {
+  for (const std::string& l : lines_of(slurp(csv))) {
     const auto v = csv_numbers(l);
     truth[std::lround(v[1])] = {v[2], v[3]};
   }
+  return truth;
+}
+
+double error_2d_m(const std::string& l, const std::vector<double>& tr) {
+  const double dn = (number_after(l, "lat_deg") - tr[0]) * 111320.0;
+  const double de =
+      (number_after(l, "lon_deg") - tr[1]) * 111320.0 * std::cos(tr[0] * M_PI / 180.0);
+  return std::hypot(dn, de);
+}
+
+TEST(GnssOutage, HoldThenNoSolutionWithReasonThenFixesAgain) {
+  const fs::path dir = fs::temp_directory_path() / ("canyon_outage_" + std::to_string(getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const double outage_start_s = 15.0, outage_s = 12.0, hold_max_s = 5.0;
+  ASSERT_TRUE(simulate_tunnel(dir, outage_start_s, outage_s));
+  const std::string bin = CANYON_BIN_DIR;
+  const fs::path sim = dir / "sim";
+
+  // truth_pose.csv: 100 Hz, the same positions as truth.csv at its whole seconds.
+  auto truth = read_truth(sim / "truth.csv");
   int pose_rows = 0, matched = 0;
   for (const std::string& l : lines_of(slurp(sim / "truth_pose.csv"))) {
     if (l.rfind("week", 0) == 0) continue;
@@ -117,12 +134,8 @@ TEST(GnssOutage, HoldThenNoSolutionWithReasonThenFixesAgain) {
       EXPECT_EQ(kind, "hold") << l;
       EXPECT_NE(text_after(l, "why").find("no_observations"), std::string::npos) << l;
       // Inside 3 sigma of what it publishes.
-      const auto& tr = truth[std::lround(tow)];
-      const double dn = (number_after(l, "lat_deg") - tr[0]) * 111320.0;
-      const double de =
-          (number_after(l, "lon_deg") - tr[1]) * 111320.0 * std::cos(tr[0] * M_PI / 180.0);
       const double sd = std::hypot(number_after(l, "sd_e_m"), number_after(l, "sd_n_m"));
-      EXPECT_LE(std::hypot(dn, de), 3.0 * sd) << l;
+      EXPECT_LE(error_2d_m(l, truth.at(std::lround(tow))), 3.0 * sd) << l;
     } else {
       ++none;
       EXPECT_EQ(kind, "no_solution") << l;
@@ -136,6 +149,63 @@ TEST(GnssOutage, HoldThenNoSolutionWithReasonThenFixesAgain) {
   EXPECT_EQ(holds, 5);
   EXPECT_GE(none, 5);
   EXPECT_GE(fixes_after, 12);
+  EXPECT_EQ(other, 0);
+  fs::remove_all(dir);
+}
+
+// estimator.fusion: the IMU fusion rung (core/fusion) dead-reckons through the whole tunnel,
+// every epoch published as dead_reckoning with the window's covariance containing the error,
+// where the hold rung gives up after hold_max_s.
+TEST(GnssOutage, FusionRungDeadReckonsThroughTheTunnel) {
+  const fs::path dir = fs::temp_directory_path() / ("canyon_fusion_" + std::to_string(getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const double outage_start_s = 15.0, outage_s = 12.0;
+  ASSERT_TRUE(simulate_tunnel(dir, outage_start_s, outage_s));
+  const auto truth = read_truth(dir / "sim" / "truth.csv");
+  const std::string bin = CANYON_BIN_DIR;
+  const fs::path json = dir / "out.jsonl";
+  std::ofstream(dir / "canyond.yaml")
+      << "estimator:\n  mode: wls\n  fusion: true\n  output_rate_hz: 0\n  hold_max_s: 5\n"
+         "outputs:\n  dds:\n    enabled: false\n  json:\n    enabled: true\n    path: "
+      << json.string() << "\n    health: false\n";
+  const fs::path err = dir / "canyond.err";
+  ASSERT_EQ(std::system((bin + "/canyond --config " + (dir / "canyond.yaml").string() +
+                         " --replay " + (dir / "sim").string() + " --fast 2>" + err.string())
+                            .c_str()),
+            0)
+      << slurp(err);
+  EXPECT_NE(slurp(err).find("ladder fusion -> wls -> hold"), std::string::npos) << slurp(err);
+  double t0 = -1.0, last_dr_err = 0.0, last_dr_sd = 0.0;
+  int dr = 0, fused = 0, other = 0;
+  for (const std::string& l : lines_of(slurp(json))) {
+    if (text_after(l, "type") != "solution") continue;
+    const double tow = number_after(l, "tow_s");
+    if (t0 < 0.0) t0 = tow;
+    const double t = tow - t0;
+    const bool in_outage = t > outage_start_s + 0.5 && t < outage_start_s + outage_s + 0.5;
+    if (text_after(l, "kind") != "fix" || text_after(l, "step") != "fusion") {
+      ++other;
+      continue;
+    }
+    if (!in_outage) {
+      ++fused;
+      continue;
+    }
+    ++dr;
+    EXPECT_EQ(text_after(l, "quality"), "dead_reckoning") << l;
+    EXPECT_NE(text_after(l, "why").find("fusion: dead reckoning"), std::string::npos) << l;
+    const double e = error_2d_m(l, truth.at(std::lround(tow)));
+    const double sd = std::hypot(number_after(l, "sd_e_m"), number_after(l, "sd_n_m"));
+    EXPECT_LE(e, 3.0 * sd) << l;
+    last_dr_err = e;
+    last_dr_sd = sd;
+  }
+  std::printf("[ tunnel, fusion ] %d fused fixes, %d dead-reckoning epochs; after %.0f s without "
+              "GNSS: 2D error %.2f m, published sigma %.2f m\n",
+              fused, dr, outage_s, last_dr_err, last_dr_sd);
+  EXPECT_EQ(dr, 12);
+  EXPECT_GE(fused, 27);
   EXPECT_EQ(other, 0);
   fs::remove_all(dir);
 }
