@@ -10,8 +10,8 @@
 
 #include "config/canyond_config.h"
 #include "core/common/result.h"
-#include "core/gnss/rtk/rtk_stage.h"
 #include "core/fusion/fusion_stage.h"
+#include "core/gnss/rtk/rtk_stage.h"
 #include "core/gnss/spp.h"
 #include "core/nlos/aided_rtk.h"
 #include "core/nlos/aided_wls.h"

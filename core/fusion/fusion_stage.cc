@@ -47,8 +47,8 @@ void FusionStage::publish(const GnssTime& t, const Eigen::Matrix3d& cov_enu_m2,
                           PositionSolution* out) const {
   const KeyframeState& k = window_.newest();
   const double dt = seconds(t.ns) - k.t_s;
-  const Eigen::Vector3d p_enu = k.position() + k.velocity() * dt +
-                                k.attitude() * window_.options().lever_arm_m;
+  const Eigen::Vector3d p_enu =
+      k.position() + k.velocity() * dt + k.attitude() * window_.options().lever_arm_m;
   const Eigen::Matrix3d enu_to_ecef = ecef_to_enu_.transpose();
   out->ecef_m = origin_ecef_m_ + enu_to_ecef * p_enu;
   out->vel_ecef_m_s = enu_to_ecef * k.velocity();
@@ -77,8 +77,8 @@ void FusionStage::solve(const EpochContext& ctx, PositionSolution* out) {
     KeyframeState first;
     first.t_s = 0.0;
     const Eigen::Quaterniond q = last_sample_.attitude.normalized();
-    const Eigen::Vector3d v =
-        out->has_velocity ? Eigen::Vector3d(ecef_to_enu_ * out->vel_ecef_m_s) : Eigen::Vector3d::Zero();
+    const Eigen::Vector3d v = out->has_velocity ? Eigen::Vector3d(ecef_to_enu_ * out->vel_ecef_m_s)
+                                                : Eigen::Vector3d::Zero();
     const Eigen::Vector3d p = -(q * window_.options().lever_arm_m);  // the antenna at the origin
     for (int i = 0; i < 3; ++i) {
       first.pose[i] = p(i);

@@ -47,7 +47,9 @@ class FusionStage final : public SnapshotStage {
   bool integrate(std::span<const ImuSample> samples);
   // The window's newest keyframe as the antenna position at GNSS time t into *out.
   void publish(const GnssTime& t, const Eigen::Matrix3d& cov_enu_m2, PositionSolution* out) const;
-  double seconds(std::int64_t gnss_ns) const { return static_cast<double>(gnss_ns - t_ref_ns_) * 1e-9; }
+  double seconds(std::int64_t gnss_ns) const {
+    return static_cast<double>(gnss_ns - t_ref_ns_) * 1e-9;
+  }
 
   std::unique_ptr<EstimatorStage> gnss_;
   FusionStageOptions options_;

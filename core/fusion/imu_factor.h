@@ -35,10 +35,10 @@ class ImuFactor {
     cov.topLeftCorner<9, 9>() = pre.covariance();
     const double t = pre.dt_s();
     const ImuNoise& n = pre.noise();
-    cov.block<3, 3>(9, 9) = Eigen::Matrix3d::Identity() * n.accel_bias_m_s3_sqrt_hz *
-                            n.accel_bias_m_s3_sqrt_hz * t;
-    cov.block<3, 3>(12, 12) = Eigen::Matrix3d::Identity() * n.gyro_bias_rad_s2_sqrt_hz *
-                              n.gyro_bias_rad_s2_sqrt_hz * t;
+    cov.block<3, 3>(9, 9) =
+        Eigen::Matrix3d::Identity() * n.accel_bias_m_s3_sqrt_hz * n.accel_bias_m_s3_sqrt_hz * t;
+    cov.block<3, 3>(12, 12) =
+        Eigen::Matrix3d::Identity() * n.gyro_bias_rad_s2_sqrt_hz * n.gyro_bias_rad_s2_sqrt_hz * t;
     // sqrt_info^T sqrt_info = cov^-1.
     const Eigen::Matrix<double, 15, 15> info = cov.inverse();
     sqrt_info_ = Eigen::LLT<Eigen::Matrix<double, 15, 15>>(0.5 * (info + info.transpose()))
@@ -77,8 +77,8 @@ class ImuFactor {
     const Eigen::Quaternion<T> q_i_inv = q_i.conjugate();
     const Vec3 dv = pre_.delta_v_m_s().cast<T>() + pre_.j_v_ba().cast<T>() * dba +
                     pre_.j_v_bg().cast<T>() * dbg;
-    const Vec3 dp = pre_.delta_p_m().cast<T>() + pre_.j_p_ba().cast<T>() * dba +
-                    pre_.j_p_bg().cast<T>() * dbg;
+    const Vec3 dp =
+        pre_.delta_p_m().cast<T>() + pre_.j_p_ba().cast<T>() * dba + pre_.j_p_bg().cast<T>() * dbg;
     r.template segment<3>(3) = q_i_inv * (v_j - v_i - g * dt) - dv;
     r.template segment<3>(6) = q_i_inv * (p_j - p_i - v_i * dt - T(0.5) * g * dt * dt) - dp;
     r.template segment<3>(9) = ba_j - ba_i;
@@ -90,8 +90,8 @@ class ImuFactor {
 
   static ceres::CostFunction* create(const ImuPreintegration& pre,
                                      const Eigen::Vector3d& gravity_m_s2) {
-    return new ceres::AutoDiffCostFunction<ImuFactor, kResiduals, kPoseSize, kMotionSize,
-                                           kPoseSize, kMotionSize>(new ImuFactor(pre, gravity_m_s2));
+    return new ceres::AutoDiffCostFunction<ImuFactor, kResiduals, kPoseSize, kMotionSize, kPoseSize,
+                                           kMotionSize>(new ImuFactor(pre, gravity_m_s2));
   }
 
  private:

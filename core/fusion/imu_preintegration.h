@@ -5,7 +5,8 @@
 // Model: gyro w = w_true + b_g + n_g, accelerometer f = R^T (a - g) + b_a + n_a (specific force
 // in the body frame; g the world gravity vector, e.g. (0, 0, -9.80665) in ENU). With the biases
 // held at their linearisation point (b_a0, b_g0) the increments
-//   dR = prod Exp((w_k - b_g) dt_k),  dv = sum dR_m (f_k - b_a) dt_k,  dp = sum (dv dt + dR_m ... dt^2 / 2)
+//   dR = prod Exp((w_k - b_g) dt_k),  dv = sum dR_m (f_k - b_a) dt_k,  dp = sum (dv dt + dR_m ...
+//   dt^2 / 2)
 // depend only on the samples, and the keyframe states satisfy
 //   R_j = R_i dR,  v_j = v_i + g T + R_i dv,  p_j = p_i + v_i T + g T^2 / 2 + R_i dp.
 // Integration is mid-point: each step uses the mean of its two samples, and the rotation at the

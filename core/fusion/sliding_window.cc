@@ -14,7 +14,8 @@
 namespace canyon::fusion {
 namespace {
 
-using PoseManifold = ceres::ProductManifold<ceres::EuclideanManifold<3>, ceres::EigenQuaternionManifold>;
+using PoseManifold =
+    ceres::ProductManifold<ceres::EuclideanManifold<3>, ceres::EigenQuaternionManifold>;
 using Matrix15 = Eigen::Matrix<double, 15, 15>;
 using Vector15 = Eigen::Matrix<double, 15, 1>;
 
@@ -127,8 +128,8 @@ KeyframeState SlidingWindow::propagate(const ImuPreintegration& pre) const {
   const Eigen::Quaterniond qi = s.attitude();
   const double dt = pre.dt_s();
   const Eigen::Vector3d ba = s.accel_bias(), bg = s.gyro_bias();
-  const Eigen::Vector3d p =
-      s.position() + s.velocity() * dt + 0.5 * gravity_ * dt * dt + qi * pre.corrected_delta_p(ba, bg);
+  const Eigen::Vector3d p = s.position() + s.velocity() * dt + 0.5 * gravity_ * dt * dt +
+                            qi * pre.corrected_delta_p(ba, bg);
   const Eigen::Vector3d v = s.velocity() + gravity_ * dt + qi * pre.corrected_delta_v(ba, bg);
   const Eigen::Quaterniond q = (qi * Eigen::Quaterniond(pre.corrected_delta_r(bg))).normalized();
   for (int i = 0; i < 3; ++i) {

@@ -78,7 +78,9 @@ class SlidingWindow {
   bool started() const { return !keyframes_.empty(); }
   int size() const { return static_cast<int>(keyframes_.size()); }
   const KeyframeState& newest() const { return keyframes_.back().state; }
-  const KeyframeState& keyframe(int i) const { return keyframes_[static_cast<std::size_t>(i)].state; }
+  const KeyframeState& keyframe(int i) const {
+    return keyframes_[static_cast<std::size_t>(i)].state;
+  }
   // The newest state moved to t_s by an IMU preintegration from it (prediction, dead reckoning).
   KeyframeState propagate(const ImuPreintegration& pre) const;
   const Eigen::Vector3d& gravity() const { return gravity_; }

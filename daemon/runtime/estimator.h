@@ -89,9 +89,9 @@ struct EstimatorOptions {
   std::int64_t latency_ns = 100'000'000;  // L: an epoch received at t is processed at t + L
   // Deadline after t + L for publication (real time); in --fast, for the ladder's own time.
   std::int64_t processing_budget_ns = 50'000'000;
-  double output_rate_hz = 0.0;         // predicted outputs between epochs on this grid (0 = off)
-  bool output_on_imu = false;          // a predicted output at every IMU sample
-  double hold_max_s = 5.0;             // the last fix is propagated (hold, predictions) this long
+  double output_rate_hz = 0.0;  // predicted outputs between epochs on this grid (0 = off)
+  bool output_on_imu = false;   // a predicted output at every IMU sample
+  double hold_max_s = 5.0;      // the last fix is propagated (hold, predictions) this long
   // No epoch for this long: a no-solution output (gnss_outage), repeated every
   // outage_report_period_s. Armed at start (live, real time) or by the first epoch (--fast).
   double gnss_timeout_s = 2.0;
@@ -281,9 +281,9 @@ class Estimator {
   std::vector<AidingProvider*> providers_;  // distinct providers of the ladder
   int imu_channels_ = 0;
   std::int64_t newest_imu_gnss_ns_ = 0;
-  std::vector<ImuEntry> imu_;  // ring, imu_history entries
+  std::vector<ImuEntry> imu_;         // ring, imu_history entries
   std::vector<ImuSample> epoch_imu_;  // the samples since the previous epoch (capacity reserved)
-  std::size_t imu_head_ = 0;   // next write
+  std::size_t imu_head_ = 0;          // next write
   std::size_t imu_n_ = 0;
   int base_channel_ = -1;
   std::uint32_t base_slot_ = 0;

@@ -47,12 +47,13 @@ bool simulate_tunnel(const fs::path& dir, double outage_start_s, double outage_s
   const std::string src = std::string(CANYON_TEST_DATA) + "/../..";
   {
     std::ofstream sc(dir / "tunnel.yaml");
-    sc << slurp(src + "/config/scenarios/canyon1.yaml") << "\ngnss_outages:\n  - {start_s: "
-       << outage_start_s << ", duration_s: " << outage_s << "}\n";
+    sc << slurp(src + "/config/scenarios/canyon1.yaml")
+       << "\ngnss_outages:\n  - {start_s: " << outage_start_s << ", duration_s: " << outage_s
+       << "}\n";
   }
   const std::string bin = CANYON_BIN_DIR;
-  return std::system((bin + "/canyon sim --scenario " + (dir / "tunnel.yaml").string() +
-                      " --nav " + testing::test_data("nagoya_static/base.nav") +
+  return std::system((bin + "/canyon sim --scenario " + (dir / "tunnel.yaml").string() + " --nav " +
+                      testing::test_data("nagoya_static/base.nav") +
                       " --start 2024-06-24T08:10:00 --duration 40 --no-lidar --out " +
                       (dir / "sim").string() + " >/dev/null 2>&1")
                          .c_str()) == 0;
@@ -201,9 +202,10 @@ TEST(GnssOutage, FusionRungDeadReckonsThroughTheTunnel) {
     last_dr_err = e;
     last_dr_sd = sd;
   }
-  std::printf("[ tunnel, fusion ] %d fused fixes, %d dead-reckoning epochs; after %.0f s without "
-              "GNSS: 2D error %.2f m, published sigma %.2f m\n",
-              fused, dr, outage_s, last_dr_err, last_dr_sd);
+  std::printf(
+      "[ tunnel, fusion ] %d fused fixes, %d dead-reckoning epochs; after %.0f s without "
+      "GNSS: 2D error %.2f m, published sigma %.2f m\n",
+      fused, dr, outage_s, last_dr_err, last_dr_sd);
   EXPECT_EQ(dr, 12);
   EXPECT_GE(fused, 27);
   EXPECT_EQ(other, 0);

@@ -65,7 +65,8 @@ Published read_published(const fs::path& json) {
 }
 
 TEST(RtkCanyon, RtkNeRungAtLeastAsGoodAsCrWlsAndNoWrongFix) {
-  const fs::path dir = fs::temp_directory_path() / ("canyon_rtk_canyon_" + std::to_string(getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("canyon_rtk_canyon_" + std::to_string(getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir);
   const std::string bin = CANYON_BIN_DIR;

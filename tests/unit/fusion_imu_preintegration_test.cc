@@ -19,9 +19,9 @@
 #include "core/fusion/imu_factor.h"
 #include "core/fusion/imu_preintegration.h"
 #include "drivers/io/file_reader.h"
-#include "fusion_test_motion.h"
 #include "drivers/xsens/mtdata2.h"
 #include "drivers/xsens/xsens_parser.h"
+#include "fusion_test_motion.h"
 #include "test_data.h"
 
 namespace canyon::fusion {
@@ -45,14 +45,15 @@ TEST(ImuPreintegration, TrueStatesSatisfyTheIncrements) {
   const double T = pre.dt_s();
   const Eigen::Matrix3d ri = tr.r(t0);
   const Eigen::Vector3d e_r = so3_log(pre.delta_r().transpose() * ri.transpose() * tr.r(t1));
-  const Eigen::Vector3d e_v = ri.transpose() * (tr.v(t1) - tr.v(t0) - kGravity * T) -
-                              pre.delta_v_m_s();
+  const Eigen::Vector3d e_v =
+      ri.transpose() * (tr.v(t1) - tr.v(t0) - kGravity * T) - pre.delta_v_m_s();
   const Eigen::Vector3d e_p =
       ri.transpose() * (tr.p(t1) - tr.p(t0) - tr.v(t0) * T - 0.5 * kGravity * T * T) -
       pre.delta_p_m();
-  std::printf("[ preintegration ] 1 s at 200 Hz: rotation %.2e rad, velocity %.2e m/s, "
-              "position %.2e m\n",
-              e_r.norm(), e_v.norm(), e_p.norm());
+  std::printf(
+      "[ preintegration ] 1 s at 200 Hz: rotation %.2e rad, velocity %.2e m/s, "
+      "position %.2e m\n",
+      e_r.norm(), e_v.norm(), e_p.norm());
   // Mid-point integration of a smooth motion: second order in the step.
   EXPECT_LT(e_r.norm(), 1e-6);
   EXPECT_LT(e_v.norm(), 1e-5);
@@ -84,10 +85,11 @@ TEST(ImuPreintegration, BiasJacobiansAreTheDerivativesOfReintegration) {
   auto rel = [](const Eigen::Matrix3d& analytic, const Eigen::Matrix3d& numeric) {
     return (analytic - numeric).norm() / numeric.norm();
   };
-  std::printf("[ bias jacobians ] relative error r_bg %.1e v_ba %.1e v_bg %.1e p_ba %.1e "
-              "p_bg %.1e\n",
-              rel(pre.j_r_bg(), n_r_bg), rel(pre.j_v_ba(), n_v_ba), rel(pre.j_v_bg(), n_v_bg),
-              rel(pre.j_p_ba(), n_p_ba), rel(pre.j_p_bg(), n_p_bg));
+  std::printf(
+      "[ bias jacobians ] relative error r_bg %.1e v_ba %.1e v_bg %.1e p_ba %.1e "
+      "p_bg %.1e\n",
+      rel(pre.j_r_bg(), n_r_bg), rel(pre.j_v_ba(), n_v_ba), rel(pre.j_v_bg(), n_v_bg),
+      rel(pre.j_p_ba(), n_p_ba), rel(pre.j_p_bg(), n_p_bg));
   EXPECT_LT(rel(pre.j_r_bg(), n_r_bg), 1e-6);
   EXPECT_LT(rel(pre.j_v_ba(), n_v_ba), 1e-6);
   EXPECT_LT(rel(pre.j_v_bg(), n_v_bg), 1e-6);
@@ -231,9 +233,9 @@ TEST(ImuPreintegration, RealXsensRotationFollowsTheDevicesAttitude) {
       pre.integrate(sink.samples[k].accel_m_s2, sink.samples[k].gyro_rad_s,
                     sink.samples[k + 1].accel_m_s2, sink.samples[k + 1].gyro_rad_s, dt);
     }
-    const Eigen::Matrix3d device = (sink.samples[i].attitude.conjugate() *
-                                    sink.samples[i + window].attitude)
-                                       .toRotationMatrix();
+    const Eigen::Matrix3d device =
+        (sink.samples[i].attitude.conjugate() * sink.samples[i + window].attitude)
+            .toRotationMatrix();
     err_deg.push_back(so3_log(pre.delta_r().transpose() * device).norm() * 180.0 / M_PI);
     turn_deg.push_back(so3_log(device).norm() * 180.0 / M_PI);
   }
@@ -249,12 +251,12 @@ TEST(ImuPreintegration, RealXsensRotationFollowsTheDevicesAttitude) {
     turning_rel.push_back(err_deg[k] / turn_deg[k]);
   }
   ASSERT_GE(turning_err.size(), 5u);
-  std::printf("[ xsens mti ] %zu windows of 1 s, %zu turning > 10 deg (max %.1f deg): "
-              "preintegrated vs device attitude %.2f deg median (%.1f %% of the turn), %.2f deg "
-              "max; at rest %.2f deg median\n",
-              err_deg.size(), turning_err.size(), quantile(turn_deg, 1.0),
-              quantile(turning_err, 0.5), 100.0 * quantile(turning_rel, 0.5),
-              quantile(turning_err, 1.0), quantile(err_deg, 0.5));
+  std::printf(
+      "[ xsens mti ] %zu windows of 1 s, %zu turning > 10 deg (max %.1f deg): "
+      "preintegrated vs device attitude %.2f deg median (%.1f %% of the turn), %.2f deg "
+      "max; at rest %.2f deg median\n",
+      err_deg.size(), turning_err.size(), quantile(turn_deg, 1.0), quantile(turning_err, 0.5),
+      100.0 * quantile(turning_rel, 0.5), quantile(turning_err, 1.0), quantile(err_deg, 0.5));
   EXPECT_LT(quantile(turning_rel, 0.5), 0.03);
   EXPECT_LT(quantile(turning_err, 1.0), 3.0);
   EXPECT_LT(quantile(err_deg, 0.5), 1.0);

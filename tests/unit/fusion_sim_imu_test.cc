@@ -59,8 +59,10 @@ TEST(FusionSimImu, PreintegrationIsConsistentWithTheSimulatorsTruthOverCanyon1) 
     const Truth b = truth_at(static_cast<double>(m[i + per_keyframe].t_ns) * 1e-9);
     const double T = pre.dt_s();
     Eigen::Matrix<double, 9, 1> e;
-    e.segment<3>(ImuPreintegration::kRot) = so3_log(pre.delta_r().transpose() * a.rot.transpose() * b.rot);
-    e.segment<3>(ImuPreintegration::kVel) = a.rot.transpose() * (b.v - a.v - g * T) - pre.delta_v_m_s();
+    e.segment<3>(ImuPreintegration::kRot) =
+        so3_log(pre.delta_r().transpose() * a.rot.transpose() * b.rot);
+    e.segment<3>(ImuPreintegration::kVel) =
+        a.rot.transpose() * (b.v - a.v - g * T) - pre.delta_v_m_s();
     e.segment<3>(ImuPreintegration::kPos) =
         a.rot.transpose() * (b.p - a.p - a.v * T - 0.5 * g * T * T) - pre.delta_p_m();
     // The sign convention of the error does not matter for the quadratic form.
@@ -71,9 +73,10 @@ TEST(FusionSimImu, PreintegrationIsConsistentWithTheSimulatorsTruthOverCanyon1) 
   mean /= static_cast<double>(nees.size());
   std::vector<double> sorted = nees;
   std::sort(sorted.begin(), sorted.end());
-  std::printf("[ sim imu ] %zu keyframe intervals of canyon 1: mean NEES %.2f, median %.2f, "
-              "p99 %.1f (dof 9)\n",
-              nees.size(), mean, sorted[sorted.size() / 2], sorted[sorted.size() * 99 / 100]);
+  std::printf(
+      "[ sim imu ] %zu keyframe intervals of canyon 1: mean NEES %.2f, median %.2f, "
+      "p99 %.1f (dof 9)\n",
+      nees.size(), mean, sorted[sorted.size() / 2], sorted[sorted.size() * 99 / 100]);
   EXPECT_GT(mean, 0.5 * 9);
   EXPECT_LT(mean, 2.0 * 9);
 }

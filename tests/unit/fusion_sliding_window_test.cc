@@ -2,14 +2,13 @@
 // 200 Hz IMU and 1 m GNSS positions at 1 Hz: it beats the GNSS alone, estimates the gyro bias,
 // dead-reckons through a GNSS gap, and its marginalized 10-keyframe window gives the newest state
 // of the full batch (all keyframes, nothing marginalized) to centimetres.
-#include "core/fusion/sliding_window.h"
-
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <random>
 #include <vector>
 
+#include "core/fusion/sliding_window.h"
 #include "fusion_test_motion.h"
 
 namespace canyon::fusion {
@@ -43,8 +42,8 @@ WindowRun run_window(int max_keyframes, int gap_from, int gap_len) {
     first.pose[i] = tr.p(0)(i) + gnss_sigma * unit(rng);
     first.motion[i] = tr.v(0)(i) + 0.3 * unit(rng);
   }
-  const Eigen::Quaterniond q0 =
-      Eigen::Quaterniond(tr.r(0)) * Eigen::Quaterniond(Eigen::AngleAxisd(0.03, Eigen::Vector3d::UnitZ()));
+  const Eigen::Quaterniond q0 = Eigen::Quaterniond(tr.r(0)) * Eigen::Quaterniond(Eigen::AngleAxisd(
+                                                                  0.03, Eigen::Vector3d::UnitZ()));
   first.pose[3] = q0.x();
   first.pose[4] = q0.y();
   first.pose[5] = q0.z();
@@ -84,9 +83,10 @@ double rms_after(const std::vector<double>& v, std::size_t from) {
 TEST(SlidingWindow, BeatsTheGnssAloneAndEstimatesTheGyroBias) {
   const WindowRun r = run_window(10, 1000, 0);
   const double window_rms = rms_after(r.err_m, 20), gnss_rms = rms_after(r.gnss_err_m, 20);
-  std::printf("[ window ] newest keyframe 3-D RMS %.3f m against the GNSS's %.3f m; gyro bias "
-              "error %.2e rad/s\n",
-              window_rms, gnss_rms, r.gyro_bias_err);
+  std::printf(
+      "[ window ] newest keyframe 3-D RMS %.3f m against the GNSS's %.3f m; gyro bias "
+      "error %.2e rad/s\n",
+      window_rms, gnss_rms, r.gyro_bias_err);
   EXPECT_LT(window_rms, 0.6 * gnss_rms);
   EXPECT_LT(r.gyro_bias_err, 1e-3);  // of a 2.7 mrad/s bias
 }
@@ -101,9 +101,10 @@ TEST(SlidingWindow, MarginalizationKeepsTheBatchSolution) {
   const WindowRun batch = run_window(0, 1000, 0);
   const WindowRun window = run_window(10, 1000, 0);
   const double d = (window.last.position() - batch.last.position()).norm();
-  std::printf("[ window ] newest state: marginalized 10-keyframe window vs the 60-keyframe batch "
-              "%.3f m (errors %.3f / %.3f m)\n",
-              d, window.err_m.back(), batch.err_m.back());
+  std::printf(
+      "[ window ] newest state: marginalized 10-keyframe window vs the 60-keyframe batch "
+      "%.3f m (errors %.3f / %.3f m)\n",
+      d, window.err_m.back(), batch.err_m.back());
   EXPECT_LT(d, 0.05);
 }
 

@@ -43,8 +43,8 @@ struct Samples {
 };
 
 inline Samples sample(const Trajectory& tr, double t0, double t1, const Eigen::Vector3d& ba,
-               const Eigen::Vector3d& bg, std::mt19937* rng = nullptr,
-               const ImuNoise& noise = ImuNoise{}) {
+                      const Eigen::Vector3d& bg, std::mt19937* rng = nullptr,
+                      const ImuNoise& noise = ImuNoise{}) {
   Samples s;
   const int n = static_cast<int>(std::lround((t1 - t0) * kRate_hz));
   std::normal_distribution<double> unit(0.0, 1.0);

@@ -21,7 +21,8 @@
 int main(int argc, char** argv) {
   using namespace canyon;
   if (argc > 1 && std::string(argv[1]) == "--help") {
-    std::printf("usage: bench_fusion [max_keyframes=10] [scenario=config/scenarios/canyon1.yaml]\n");
+    std::printf(
+        "usage: bench_fusion [max_keyframes=10] [scenario=config/scenarios/canyon1.yaml]\n");
     return 0;
   }
   const int max_keyframes = argc > 1 ? std::atoi(argv[1]) : 10;

@@ -935,9 +935,10 @@ void add_solve_command(CLI::App& app) {
   cmd->add_flag("!--no-code-variance-factor", args->code_variance_factor,
                 "AR success rate with the model's Qa, not scaled by the code residuals' "
                 "a-posteriori variance factor (for comparison)");
-  cmd->add_option("--code-sigma", args->code_sigma_m,
-                  "RTK zenith pseudorange sigma (m) at high C/N0: ~1 mass-market (canyond's default), "
-                  "0.3 geodetic (RTKLIB's 0.003 m x eratio 100)")
+  cmd->add_option(
+         "--code-sigma", args->code_sigma_m,
+         "RTK zenith pseudorange sigma (m) at high C/N0: ~1 mass-market (canyond's default), "
+         "0.3 geodetic (RTKLIB's 0.003 m x eratio 100)")
       ->check(CLI::Range(0.01, 30.0))
       ->capture_default_str();
   cmd->add_option("--exclude-sats", args->exclude_sats,

@@ -10,6 +10,7 @@
 //   start_gpst: "2019-04-28T12:45:00"   # GPST, ISO 8601 (fraction of a second allowed)
 //   duration_s: 330                     # [1, 86400]; 1 Hz GNSS epochs 0..duration_s
 //   interval_s: 1.0                     # GNSS epoch interval [0.05, 60]
+//   gnss_outages: [{start_s: 120, duration_s: 30}]  # no signal at all (a tunnel)
 //   nav: [file, ...]                    # broadcast RINEX nav; "${CANYON_SHARED_DATA}/" prefix is
 //                                       # replaced by the shared-data folder given to the loader,
 //                                       # other relative paths are relative to the scenario file

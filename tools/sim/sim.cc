@@ -7,7 +7,6 @@
 
 #include "core/geo/geodesy.h"
 #include "tools/sim/gnss_sim.h"
-
 #include "tools/sim/scene.h"
 #include "tools/sim/sim_interfaces.h"
 #include "tools/sim/trajectory.h"
@@ -48,8 +47,8 @@ Result<SimReport> run_simulation(const Scenario& sc, const std::string& scenario
       const GnssTime gt = sc.start.plus_s(t);
       const Eigen::Quaterniond& q = s.body_to_enu;
       std::fprintf(f, "%d,%.3f,%.9f,%.9f,%.4f,%.4f,%.4f,%.4f,%.9f,%.9f,%.9f,%.9f\n", gt.week(),
-                   gt.tow_s(), llh.x() * 180.0 / M_PI, llh.y() * 180.0 / M_PI, llh.z(), s.vel_m_s.x(),
-                   s.vel_m_s.y(), s.vel_m_s.z(), q.w(), q.x(), q.y(), q.z());
+                   gt.tow_s(), llh.x() * 180.0 / M_PI, llh.y() * 180.0 / M_PI, llh.z(),
+                   s.vel_m_s.x(), s.vel_m_s.y(), s.vel_m_s.z(), q.w(), q.x(), q.y(), q.z());
     }
     if (std::fclose(f) != 0) return Error{"truth_pose.csv: write failed in " + out_dir};
   }
