@@ -134,8 +134,7 @@ void FusionStage::solve(const EpochContext& ctx, PositionSolution* out) {
     return;
   }
   ReasonText why;
-  const std::string_view inner =
-      out->reason.empty() ? std::string_view(to_string(out->status)) : out->reason.view();
+  const std::string_view inner = out->reason.empty() ? to_string(out->status) : out->reason.view();
   why.format("fusion: dead reckoning %.1f s (%.*s)", dr_s, static_cast<int>(inner.size()),
              inner.data());
   out->status = SolutionStatus::kOk;

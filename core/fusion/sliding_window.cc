@@ -30,19 +30,20 @@ class PriorFactor {
   template <typename T>
   bool operator()(const T* pose, const T* motion, T* residual) const {
     Eigen::Matrix<T, 15, 1> dx;
-    for (int i = 0; i < 3; ++i) dx(i) = pose[i] - T(x0_.pose[i]);
+    for (int i = 0; i < 3; ++i) dx(i) = pose[i] - static_cast<T>(x0_.pose[i]);
     const Eigen::Map<const Eigen::Quaternion<T>> q(pose + 3);
-    const Eigen::Quaternion<T> q0(T(x0_.pose[6]), T(x0_.pose[3]), T(x0_.pose[4]), T(x0_.pose[5]));
+    const Eigen::Quaternion<T> q0(static_cast<T>(x0_.pose[6]), static_cast<T>(x0_.pose[3]),
+                                  static_cast<T>(x0_.pose[4]), static_cast<T>(x0_.pose[5]));
     const Eigen::Quaternion<T> u = q * q0.conjugate();
     const Eigen::Matrix<T, 3, 1> v = u.vec();
     const T n2 = v.squaredNorm();
-    if (n2 < T(1e-20)) {
+    if (n2 < static_cast<T>(1e-20)) {
       dx.template segment<3>(3) = v / u.w();
     } else {
       const T n = sqrt(n2);
       dx.template segment<3>(3) = atan2(n, u.w()) / n * v;
     }
-    for (int i = 0; i < 9; ++i) dx(6 + i) = motion[i] - T(x0_.motion[i]);
+    for (int i = 0; i < 9; ++i) dx(6 + i) = motion[i] - static_cast<T>(x0_.motion[i]);
     Eigen::Map<Eigen::Matrix<T, 15, 1>> out(residual);
     out = s_.cast<T>() * dx + e_.cast<T>();
     return true;

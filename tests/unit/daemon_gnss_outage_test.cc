@@ -26,14 +26,7 @@ namespace fs = std::filesystem;
 using testing::lines_of;
 using testing::number_after;
 using testing::slurp;
-
-std::string text_after(const std::string& line, const std::string& key) {
-  const std::string k = "\"" + key + "\":\"";
-  const auto s = line.find(k);
-  if (s == std::string::npos) return "";
-  const auto b = s + k.size();
-  return line.substr(b, line.find('"', b) - b);
-}
+using testing::text_after;
 
 std::vector<double> csv_numbers(const std::string& line) {
   std::vector<double> v;

@@ -27,6 +27,7 @@ namespace fs = std::filesystem;
 using testing::lines_of;
 using testing::number_after;
 using testing::slurp;
+using testing::text_after;
 
 struct Published {
   std::vector<SolutionEpoch> fixes;  // the GNSS-epoch outputs with a position
@@ -34,14 +35,6 @@ struct Published {
   int without_quality = 0;           // of those, lines with no quality or "none"
   int rtk_rung = 0;                  // fixes from the RTK-NE rung
 };
-
-std::string text_after(const std::string& line, const std::string& key) {
-  const std::string k = "\"" + key + "\":\"";
-  const auto s = line.find(k);
-  if (s == std::string::npos) return "";
-  const auto b = s + k.size();
-  return line.substr(b, line.find('"', b) - b);
-}
 
 Published read_published(const fs::path& json) {
   Published p;

@@ -27,18 +27,12 @@ namespace fs = std::filesystem;
 using testing::lines_of;
 using testing::number_after;
 using testing::slurp;
+using testing::text_after;
 
 struct Row {
   double tow_s = 0, lat_deg = 0, lon_deg = 0, h_m = 0;
   std::string quality, step, why;
 };
-
-std::string string_after(const std::string& line, const std::string& key) {
-  const auto p = line.find("\"" + key + "\":\"");
-  if (p == std::string::npos) return {};
-  const auto s = p + key.size() + 4;
-  return line.substr(s, line.find('"', s) - s);
-}
 
 std::vector<Row> read_solutions(const fs::path& p) {
   std::vector<Row> rows;
@@ -49,9 +43,9 @@ std::vector<Row> read_solutions(const fs::path& p) {
     r.lat_deg = number_after(l, "lat_deg");
     r.lon_deg = number_after(l, "lon_deg");
     r.h_m = number_after(l, "h_m");
-    r.quality = string_after(l, "quality");
-    r.step = string_after(l, "step");
-    r.why = string_after(l, "why");
+    r.quality = text_after(l, "quality");
+    r.step = text_after(l, "step");
+    r.why = text_after(l, "why");
     rows.push_back(r);
   }
   return rows;

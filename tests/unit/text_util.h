@@ -34,6 +34,15 @@ inline double number_after(const std::string& line, const std::string& key) {
   return std::strtod(line.c_str() + p + key.size() + 3, nullptr);
 }
 
+// The string after "key": in a JSON line, empty when the key is absent or not a string.
+inline std::string text_after(const std::string& line, const std::string& key) {
+  const std::string k = "\"" + key + "\":\"";
+  const auto s = line.find(k);
+  if (s == std::string::npos) return "";
+  const auto b = s + k.size();
+  return line.substr(b, line.find('"', b) - b);
+}
+
 // The solution lines of an RTKLIB .pos file (week tow lat lon h Q ...).
 struct PosRow {
   double tow_s = 0.0, lat_deg = 0.0, lon_deg = 0.0, h_m = 0.0;

@@ -18,6 +18,7 @@
 #include "tools/sim/scenario.h"
 #include "tools/sim/trajectory.h"
 
+// NOLINTNEXTLINE(bugprone-exception-escape): a benchmark; std::bad_alloc may end it.
 int main(int argc, char** argv) {
   using namespace canyon;
   if (argc > 1 && std::string(argv[1]) == "--help") {
