@@ -111,7 +111,7 @@ SlidingWindow::SlidingWindow(const WindowOptions& options)
 
 void SlidingWindow::start(const KeyframeState& first, const KeyframePrior& p) {
   keyframes_.clear();
-  keyframes_.push_back(Keyframe{first, {}, {}});
+  keyframes_.push_back(Keyframe{first, {}, {}, {}});
   prior_.x0 = first;
   Vector15 sigma;
   sigma << Eigen::Vector3d::Constant(p.position_m), Eigen::Vector3d::Constant(0.5 * p.attitude_rad),
@@ -148,7 +148,7 @@ void SlidingWindow::add_keyframe(double t_s, const ImuPreintegration& pre) {
   KeyframeState next = propagate(pre);
   next.t_s = t_s;
   keyframes_.back().imu_to_next.assign(1, pre);
-  keyframes_.push_back(Keyframe{next, {}, {}});
+  keyframes_.push_back(Keyframe{next, {}, {}, {}});
 }
 
 void SlidingWindow::add_position(const Eigen::Vector3d& position_m, const Eigen::Matrix3d& cov_m2) {
