@@ -24,7 +24,6 @@ void FusionStage::reset_solver() {
   window_ = SlidingWindow(window_.options());
   pre_.reset(Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero());
   have_sample_ = false;
-  have_origin_ = false;
 }
 
 bool FusionStage::integrate(std::span<const ImuSample> samples) {
@@ -73,7 +72,6 @@ void FusionStage::solve(const EpochContext& ctx, PositionSolution* out) {
     origin_ecef_m_ = out->ecef_m;
     const Eigen::Vector3d llh = geo::ecef_to_llh(origin_ecef_m_);
     ecef_to_enu_ = geo::ecef_to_enu_rotation(llh.x(), llh.y());
-    have_origin_ = true;
     KeyframeState first;
     first.t_s = 0.0;
     const Eigen::Quaterniond q = last_sample_.attitude.normalized();

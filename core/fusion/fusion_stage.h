@@ -57,7 +57,6 @@ class FusionStage final : public SnapshotStage {
   ImuPreintegration pre_;
   bool have_sample_ = false;
   ImuSample last_sample_;
-  bool have_origin_ = false;
   std::int64_t t_ref_ns_ = 0;
   Eigen::Vector3d origin_ecef_m_ = Eigen::Vector3d::Zero();
   Eigen::Matrix3d ecef_to_enu_ = Eigen::Matrix3d::Identity();

@@ -94,14 +94,22 @@ Linearized linearize(const ceres::CostFunction& cost, const std::vector<double*>
   return out;
 }
 
-// Pseudo-inverse of a symmetric positive semi-definite matrix.
-template <int N>
-Eigen::Matrix<double, N, N> psd_inverse(const Eigen::Matrix<double, N, N>& a) {
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, N, N>> es(a);
+// Square roots of a symmetric positive semi-definite A = V L V^T: s = L^1/2 V^T (s^T s = A) and
+// w = L^-1/2 V^T on the eigenvalues above the numerical floor (w^T w = A's pseudo-inverse).
+struct PsdRoot {
+  Matrix15 s, w;
+};
+PsdRoot psd_root(const Matrix15& a) {
+  const Eigen::SelfAdjointEigenSolver<Matrix15> es(0.5 * (a + a.transpose()));
   const double eps = 1e-10 * std::max(1.0, es.eigenvalues().maxCoeff());
-  Eigen::Matrix<double, N, 1> inv;
-  for (int i = 0; i < N; ++i) inv(i) = es.eigenvalues()(i) > eps ? 1.0 / es.eigenvalues()(i) : 0.0;
-  return es.eigenvectors() * inv.asDiagonal() * es.eigenvectors().transpose();
+  Vector15 sq, isq;
+  for (int i = 0; i < 15; ++i) {
+    const double l = es.eigenvalues()(i);
+    sq(i) = l > eps ? std::sqrt(l) : 0.0;
+    isq(i) = l > eps ? 1.0 / std::sqrt(l) : 0.0;
+  }
+  return {sq.asDiagonal() * es.eigenvectors().transpose(),
+          isq.asDiagonal() * es.eigenvectors().transpose()};
 }
 
 }  // namespace
@@ -255,22 +263,16 @@ void SlidingWindow::marginalize_oldest() {
                   {0, 6, 15, 21}, {true, false, true, false}));
   }
   // Schur complement onto keyframe 1.
-  const Matrix15 h00_inv = psd_inverse<15>(h.topLeftCorner<15, 15>());
+  const PsdRoot r00 = psd_root(h.topLeftCorner<15, 15>());
+  const Matrix15 h00_inv = r00.w.transpose() * r00.w;
   const Matrix15 h_star = h.bottomRightCorner<15, 15>() -
                           h.bottomLeftCorner<15, 15>() * h00_inv * h.topRightCorner<15, 15>();
   const Vector15 b_star = b.tail<15>() - h.bottomLeftCorner<15, 15>() * h00_inv * b.head<15>();
   // H* = S^T S, S^T e = b*.
-  const Eigen::SelfAdjointEigenSolver<Matrix15> es(0.5 * (h_star + h_star.transpose()));
-  const double eps = 1e-10 * std::max(1.0, es.eigenvalues().maxCoeff());
-  Vector15 sq, isq;
-  for (int i = 0; i < 15; ++i) {
-    const double l = es.eigenvalues()(i);
-    sq(i) = l > eps ? std::sqrt(l) : 0.0;
-    isq(i) = l > eps ? 1.0 / std::sqrt(l) : 0.0;
-  }
+  const PsdRoot root = psd_root(h_star);
   prior_.x0 = k1.state;
-  prior_.sqrt_h = sq.asDiagonal() * es.eigenvectors().transpose();
-  prior_.e = isq.asDiagonal() * es.eigenvectors().transpose() * b_star;
+  prior_.sqrt_h = root.s;
+  prior_.e = root.w * b_star;
   keyframes_.pop_front();
 }
 

@@ -31,17 +31,7 @@ TEST(FusionSimImu, PreintegrationIsConsistentWithTheSimulatorsTruthOverCanyon1) 
   noise.gyro_rad_s_sqrt_hz = o.gyro_noise_rad_s / std::sqrt(o.rate_hz);
   noise.accel_m_s2_sqrt_hz = o.accel_noise_m_s2 / std::sqrt(o.rate_hz);
   const Eigen::Vector3d g(0.0, 0.0, -o.gravity_m_s2);
-  const Eigen::Vector3d r = sc->mount.imu_to_body.translation();
-  const Eigen::Matrix3d r_mount = sc->mount.imu_to_body.rotation();
-  struct Truth {
-    Eigen::Matrix3d rot;
-    Eigen::Vector3d p, v;
-  };
-  auto truth_at = [&](double t) {
-    const sim::VehicleState s = traj->at(t);
-    const Eigen::Matrix3d rb = s.body_to_enu.toRotationMatrix();
-    return Truth{rb * r_mount, s.pos_m + rb * r, s.vel_m_s + rb * s.omega_body_rad_s.cross(r)};
-  };
+  auto truth_at = [&](double t) { return sim::imu_truth(*traj, sc->mount, t); };
 
   std::vector<sim::ImuMeasurement> m;
   sim::ImuMeasurement x;
@@ -55,16 +45,17 @@ TEST(FusionSimImu, PreintegrationIsConsistentWithTheSimulatorsTruthOverCanyon1) 
       pre.integrate(m[k].accel_m_s2, m[k].gyro_rad_s, m[k + 1].accel_m_s2, m[k + 1].gyro_rad_s,
                     static_cast<double>(m[k + 1].t_ns - m[k].t_ns) * 1e-9);
     }
-    const Truth a = truth_at(static_cast<double>(m[i].t_ns) * 1e-9);
-    const Truth b = truth_at(static_cast<double>(m[i + per_keyframe].t_ns) * 1e-9);
+    const sim::ImuTruth a = truth_at(static_cast<double>(m[i].t_ns) * 1e-9);
+    const sim::ImuTruth b = truth_at(static_cast<double>(m[i + per_keyframe].t_ns) * 1e-9);
     const double T = pre.dt_s();
     Eigen::Matrix<double, 9, 1> e;
     e.segment<3>(ImuPreintegration::kRot) =
-        so3_log(pre.delta_r().transpose() * a.rot.transpose() * b.rot);
+        so3_log(pre.delta_r().transpose() * a.enu_from_sensor.transpose() * b.enu_from_sensor);
     e.segment<3>(ImuPreintegration::kVel) =
-        a.rot.transpose() * (b.v - a.v - g * T) - pre.delta_v_m_s();
+        a.enu_from_sensor.transpose() * (b.vel_m_s - a.vel_m_s - g * T) - pre.delta_v_m_s();
     e.segment<3>(ImuPreintegration::kPos) =
-        a.rot.transpose() * (b.p - a.p - a.v * T - 0.5 * g * T * T) - pre.delta_p_m();
+        a.enu_from_sensor.transpose() * (b.pos_m - a.pos_m - a.vel_m_s * T - 0.5 * g * T * T) -
+        pre.delta_p_m();
     // The sign convention of the error does not matter for the quadratic form.
     nees.push_back(e.dot(pre.covariance().inverse() * e));
   }

@@ -50,12 +50,7 @@ int main(int argc, char** argv) {
   fusion::ImuNoise noise;
   noise.gyro_rad_s_sqrt_hz = o.gyro_noise_rad_s / std::sqrt(o.rate_hz);
   noise.accel_m_s2_sqrt_hz = o.accel_noise_m_s2 / std::sqrt(o.rate_hz);
-  const Eigen::Vector3d r = sc->mount.imu_to_body.translation();
-  const Eigen::Matrix3d r_mount = sc->mount.imu_to_body.rotation();
-  auto imu_position = [&](double t) {
-    const sim::VehicleState s = traj->at(t);
-    return Eigen::Vector3d(s.pos_m + s.body_to_enu * r);
-  };
+  auto imu_position = [&](double t) { return sim::imu_truth(*traj, sc->mount, t).pos_m; };
 
   fusion::WindowOptions wo;
   wo.max_keyframes = max_keyframes;
@@ -64,7 +59,7 @@ int main(int argc, char** argv) {
   const sim::VehicleState s0 = traj->at(0.0);
   fusion::KeyframeState first;
   const Eigen::Vector3d p0 = imu_position(0.0);
-  const Eigen::Quaterniond q0(s0.body_to_enu.toRotationMatrix() * r_mount);
+  const Eigen::Quaterniond q0(sim::imu_truth(*traj, sc->mount, 0.0).enu_from_sensor);
   for (int i = 0; i < 3; ++i) {
     first.pose[i] = p0(i);
     first.motion[i] = s0.vel_m_s(i);

@@ -51,6 +51,14 @@ double ImuSimulator::normal() {
   return u * f;
 }
 
+ImuTruth imu_truth(const Trajectory& trajectory, const Mount& mount, double t_s) {
+  const VehicleState s = trajectory.at(t_s);
+  const Eigen::Matrix3d rb = s.body_to_enu.toRotationMatrix();
+  const Eigen::Vector3d r = mount.imu_to_body.translation();
+  return ImuTruth{rb * mount.imu_to_body.rotation(), s.pos_m + rb * r,
+                  s.vel_m_s + rb * s.omega_body_rad_s.cross(r)};
+}
+
 Result<ImuSimulator> ImuSimulator::create(const Trajectory& trajectory, const Mount& mount,
                                           const ImuSimOptions& o) {
   if (!(o.rate_hz >= 1.0 && o.rate_hz <= 2000.0))

@@ -28,6 +28,15 @@ struct ImuMeasurement {
   Eigen::Vector3d attitude_error_rad = Eigen::Vector3d::Zero();
 };
 
+// The sensor's true state at scenario time t_s: attitude (sensor to ENU), position and velocity
+// (scene ENU) of the IMU, the vehicle's state moved through the mount's lever arm and rotation.
+struct ImuTruth {
+  Eigen::Matrix3d enu_from_sensor = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d pos_m = Eigen::Vector3d::Zero();
+  Eigen::Vector3d vel_m_s = Eigen::Vector3d::Zero();
+};
+ImuTruth imu_truth(const Trajectory& trajectory, const Mount& mount, double t_s);
+
 // The sensor model, per ImuSimOptions:
 // - accelerometer: f = R_sensor^T (a_kin(imu) + g up) + b_a + n_a, where a_kin(imu) carries the
 //   lever-arm terms alpha x r + omega x (omega x r) of the mount; gyro: R^T omega + b_g + n_g;
