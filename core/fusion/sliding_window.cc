@@ -119,7 +119,7 @@ SlidingWindow::SlidingWindow(const WindowOptions& options)
 
 void SlidingWindow::start(const KeyframeState& first, const KeyframePrior& p) {
   keyframes_.clear();
-  keyframes_.push_back(Keyframe{first, {}, {}, {}});
+  keyframes_.push_back(Keyframe{first, {}, {}, {}, {}});
   prior_.x0 = first;
   Vector15 sigma;
   sigma << Eigen::Vector3d::Constant(p.position_m), Eigen::Vector3d::Constant(0.5 * p.attitude_rad),
@@ -156,7 +156,7 @@ void SlidingWindow::add_keyframe(double t_s, const ImuPreintegration& pre) {
   KeyframeState next = propagate(pre);
   next.t_s = t_s;
   keyframes_.back().imu_to_next.assign(1, pre);
-  keyframes_.push_back(Keyframe{next, {}, {}, {}});
+  keyframes_.push_back(Keyframe{next, {}, {}, {}, {}});
 }
 
 void SlidingWindow::add_position(const Eigen::Vector3d& position_m, const Eigen::Matrix3d& cov_m2) {
@@ -167,7 +167,11 @@ void SlidingWindow::add_tilt(const Eigen::Quaterniond& body_to_world, double sig
   keyframes_.back().tilts.emplace_back(body_to_world, sigma_rad);
 }
 
-SolveReport SlidingWindow::solve() {
+void SlidingWindow::set_lidar(int i, const LidarScanCost& cost) {
+  keyframes_[static_cast<std::size_t>(i)].lidar.assign(1, cost);
+}
+
+SolveReport SlidingWindow::solve(Marginalize marginalize) {
   SolveReport report;
   if (keyframes_.empty()) return report;
   ceres::Problem problem;
@@ -186,6 +190,9 @@ SolveReport SlidingWindow::solve() {
     }
     for (const auto& [q, sigma] : k.tilts) {
       problem.AddResidualBlock(TiltFactor::create(q, sigma), nullptr, k.state.pose.data());
+    }
+    for (const LidarScanCost& l : k.lidar) {
+      problem.AddResidualBlock(l.create(), nullptr, k.state.pose.data());
     }
     if (!k.imu_to_next.empty() && i + 1 < keyframes_.size()) {
       Keyframe& n = keyframes_[i + 1];
@@ -230,7 +237,9 @@ SolveReport SlidingWindow::solve() {
     Eigen::Map<Eigen::Quaterniond> q(k.state.pose.data() + 3);
     q.normalize();
   }
-  while (options_.max_keyframes > 0 && size() > options_.max_keyframes) marginalize_oldest();
+  if (marginalize == Marginalize::kYes) {
+    while (options_.max_keyframes > 0 && size() > options_.max_keyframes) marginalize_oldest();
+  }
   return report;
 }
 
@@ -253,6 +262,10 @@ void SlidingWindow::marginalize_oldest() {
   }
   for (const auto& [q, sigma] : k0.tilts) {
     std::unique_ptr<ceres::CostFunction> c(TiltFactor::create(q, sigma));
+    add(linearize(*c, {k0.state.pose.data()}, {0}, {true}));
+  }
+  for (const LidarScanCost& l : k0.lidar) {
+    std::unique_ptr<ceres::CostFunction> c(l.create());
     add(linearize(*c, {k0.state.pose.data()}, {0}, {true}));
   }
   if (!k0.imu_to_next.empty()) {

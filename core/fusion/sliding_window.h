@@ -14,10 +14,12 @@
 
 #include <Eigen/Core>
 #include <array>
+#include <cstdint>
 #include <deque>
 #include <vector>
 
 #include "core/fusion/imu_preintegration.h"
+#include "core/fusion/lidar_factor.h"
 
 namespace canyon::fusion {
 
@@ -72,8 +74,12 @@ class SlidingWindow {
   void add_position(const Eigen::Vector3d& position_m, const Eigen::Matrix3d& cov_m2);
   // An AHRS attitude of the newest keyframe: its tilt (roll, pitch) enters, not its heading.
   void add_tilt(const Eigen::Quaterniond& body_to_world, double sigma_rad);
-  // Solves the window, then marginalizes down to max_keyframes.
-  SolveReport solve();
+  // Keyframe i's LiDAR factor (its scan's plane matches), replacing the one it had: a LIO
+  // associates again after each solve, as an ICP between iterations.
+  void set_lidar(int i, const LidarScanCost& cost);
+  // Solves the window, then (kYes) marginalizes down to max_keyframes.
+  enum class Marginalize : std::uint8_t { kNo, kYes };
+  SolveReport solve(Marginalize marginalize = Marginalize::kYes);
 
   bool started() const { return !keyframes_.empty(); }
   int size() const { return static_cast<int>(keyframes_.size()); }
@@ -95,6 +101,7 @@ class SlidingWindow {
     std::vector<ImuPreintegration> imu_to_next;  // 0 or 1 (the newest has none)
     std::vector<std::pair<Eigen::Vector3d, Eigen::Matrix3d>> positions;
     std::vector<std::pair<Eigen::Quaterniond, double>> tilts;
+    std::vector<LidarScanCost> lidar;  // 0 or 1
   };
   // Linear prior on the oldest keyframe: r = S (x [-] x0) + e.
   struct Prior {

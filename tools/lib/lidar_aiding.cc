@@ -51,7 +51,45 @@ class AttitudeSink final : public xsens::XsensSink {
   Eigen::Quaterniond q_imu_body_;
 };
 
+class ImuSink final : public xsens::XsensSink {
+ public:
+  ImuSink(std::vector<ImuSample>* out, std::size_t* skipped) : out_(out), skipped_(skipped) {}
+  void on_mtdata2(const xsens::MtData2& m) override {
+    const std::optional<GnssTime> t = xsens::utc_time_gpst(m);
+    ImuSample s = xsens::to_imu_sample(m, 0);
+    if (!t || !s.has_accel || !s.has_gyro) {
+      ++*skipped_;
+      return;
+    }
+    s.gnss_time_ns = t->ns;
+    out_->push_back(s);
+  }
+
+ private:
+  std::vector<ImuSample>* out_;
+  std::size_t* skipped_;
+};
+
 }  // namespace
+
+Result<std::vector<ImuSample>> load_xsens_imu(const std::string& path, std::size_t* skipped) {
+  auto bytes = read_file(path);
+  if (!bytes) return bytes.error();
+  std::vector<ImuSample> samples;
+  std::size_t skip = 0;
+  ImuSink sink(&samples, &skip);
+  xsens::XsensParser parser(&sink);
+  const std::string& b = *bytes;
+  parser.feed(std::span<const std::byte>(reinterpret_cast<const std::byte*>(b.data()), b.size()));
+  std::stable_sort(samples.begin(), samples.end(), [](const ImuSample& x, const ImuSample& y) {
+    return x.gnss_time_ns < y.gnss_time_ns;
+  });
+  if (skipped != nullptr) *skipped = skip;
+  if (samples.empty()) {
+    return Error{path + ": no MTData2 message with acceleration, rate of turn and a valid UtcTime"};
+  }
+  return samples;
+}
 
 Result<AhrsTrack> load_xsens_attitude(const std::string& path,
                                       const Eigen::Isometry3d& body_T_imu) {

@@ -13,6 +13,7 @@
 
 #include "config/seeda_config.h"
 #include "core/common/result.h"
+#include "core/imu/imu_types.h"
 #include "core/lidar/lidar_odometry.h"
 #include "core/lidar/point_cloud.h"
 #include "core/nlos/aided_wls.h"
@@ -32,6 +33,12 @@ struct AhrsTrack {
   std::size_t skipped_no_attitude = 0;
 };
 Result<AhrsTrack> load_xsens_attitude(const std::string& path, const Eigen::Isometry3d& body_T_imu);
+
+// The inertial samples of an Xsens MTData2 recording (sensor frame, as the driver delivers them)
+// with gnss_time_ns from each message's UtcTime, in time order; messages without a valid UtcTime
+// or without both acceleration and rate of turn are skipped (counted in *skipped when given).
+Result<std::vector<ImuSample>> load_xsens_imu(const std::string& path,
+                                              std::size_t* skipped = nullptr);
 
 // Streams the revolutions of a Velodyne pcap through the driver. Each cloud's t_start_mono_ns is
 // set to its GNSS time (GPST ns) so scans, attitude samples and GNSS epochs share one clock;

@@ -1,0 +1,239 @@
+#include "core/fusion/lio.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace canyon::fusion {
+namespace {
+
+Eigen::Isometry3d pose_of(const KeyframeState& s) {
+  Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
+  t.linear() = s.attitude().normalized().toRotationMatrix();
+  t.translation() = s.position();
+  return t;
+}
+
+// The sample's measurement at t_ns, linear between a and b.
+void interpolate(const ImuSample& a, const ImuSample& b, std::int64_t t_ns, Eigen::Vector3d* acc,
+                 Eigen::Vector3d* gyr) {
+  const double span = static_cast<double>(b.gnss_time_ns - a.gnss_time_ns);
+  const double u =
+      span > 0.0 ? std::clamp(static_cast<double>(t_ns - a.gnss_time_ns) / span, 0.0, 1.0) : 0.0;
+  *acc = a.accel_m_s2 + u * (b.accel_m_s2 - a.accel_m_s2);
+  *gyr = a.gyro_rad_s + u * (b.gyro_rad_s - a.gyro_rad_s);
+}
+
+}  // namespace
+
+bool LioOptions::is_valid(std::string* error) const {
+  auto fail = [&](const std::string& m) {
+    if (error != nullptr) *error = m;
+    return false;
+  };
+  if (window.max_keyframes < 2) return fail("lio: window.max_keyframes must be >= 2");
+  if (!(point_sigma_m > 0.0)) return fail("lio: point_sigma_m must be > 0");
+  if (!(huber_m > 0.0)) return fail("lio: huber_m must be > 0");
+  if (max_matches_per_scan < 10) return fail("lio: max_matches_per_scan must be >= 10");
+  if (association_rounds < 1 || association_rounds > 10) {
+    return fail("lio: association_rounds must be in [1, 10]");
+  }
+  if (!(keyframe_spacing_m >= 0.0)) return fail("lio: keyframe_spacing_m must be >= 0");
+  if (!(max_position_offset_s > 0.0)) return fail("lio: max_position_offset_s must be > 0");
+  if (ahrs_tilt_sigma_rad < 0.0) return fail("lio: ahrs_tilt_sigma_rad must be >= 0");
+  std::string e;
+  if (!deskew.is_valid(&e) || !map.is_valid(&e) || !match.is_valid(&e)) return fail("lio: " + e);
+  return true;
+}
+
+LioEstimator::LioEstimator(const LioOptions& options, const Eigen::Isometry3d& imu_T_lidar)
+    : options_(options),
+      imu_T_lidar_(imu_T_lidar),
+      window_(options.window),
+      pre_(Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), options.noise),
+      voxel_(options.voxel),
+      ground_voxel_(options.ground_voxel),
+      ground_filter_(options.ground),
+      map_(options.map) {}
+
+void LioEstimator::start(std::int64_t t_ns, const KeyframeState& state,
+                         const KeyframePrior& prior) {
+  t0_ns_ = t_ns;
+  newest_ns_ = t_ns;
+  KeyframeState s = state;
+  s.t_s = 0.0;
+  window_ = SlidingWindow(options_.window);
+  window_.start(s, prior);
+  map_.clear();
+  have_slot_ = false;
+}
+
+void LioEstimator::add_imu(const ImuSample& sample) {
+  if (!sample.has_accel || !sample.has_gyro || sample.gnss_time_ns == 0) return;
+  if (!imu_.empty() && sample.gnss_time_ns <= imu_.back().gnss_time_ns) return;
+  imu_.push_back(sample);
+  // Before the window starts, keep only the newest (its attitude may start it).
+  if (!started()) {
+    while (imu_.size() > 2) imu_.pop_front();
+  }
+}
+
+void LioEstimator::add_position(std::int64_t t_ns, const Eigen::Vector3d& position_m,
+                                const Eigen::Matrix3d& cov_m2) {
+  pending_.push_back(PendingPosition{t_ns, position_m, cov_m2});
+}
+
+Eigen::Isometry3d LioEstimator::world_T_imu() const {
+  return started() ? pose_of(window_.newest()) : Eigen::Isometry3d::Identity();
+}
+
+std::int64_t LioEstimator::newest_t_ns() const { return newest_ns_; }
+
+double LioEstimator::integrate_to(std::int64_t t_end) {
+  const Eigen::Quaterniond q0 = window_.newest().attitude().normalized();
+  attitude_.clear();
+  attitude_.push_back(AttitudeSample{newest_ns_, q0});
+  std::int64_t t = newest_ns_;
+  Eigen::Vector3d a0, g0, a1, g1;
+  auto step = [&](std::int64_t t1) {
+    pre_.integrate(a0, g0, a1, g1, static_cast<double>(t1 - t) * 1e-9);
+    t = t1;
+    attitude_.push_back(AttitudeSample{t, q0 * Eigen::Quaterniond(pre_.delta_r())});
+  };
+  if (!imu_.empty() && imu_.front().gnss_time_ns > t) {
+    // No sample before the keyframe: the first one is held back to it.
+    a0 = a1 = imu_.front().accel_m_s2;
+    g0 = g1 = imu_.front().gyro_rad_s;
+    step(std::min(imu_.front().gnss_time_ns, t_end));
+  }
+  for (std::size_t i = 0; i + 1 < imu_.size() && t < t_end; ++i) {
+    const ImuSample& a = imu_[i];
+    const ImuSample& b = imu_[i + 1];
+    if (b.gnss_time_ns <= t) continue;
+    const std::int64_t t1 = std::min(b.gnss_time_ns, t_end);
+    interpolate(a, b, t, &a0, &g0);
+    interpolate(a, b, t1, &a1, &g1);
+    step(t1);
+  }
+  double held_s = 0.0;
+  if (t < t_end && !imu_.empty()) {
+    a0 = a1 = imu_.back().accel_m_s2;
+    g0 = g1 = imu_.back().gyro_rad_s;
+    held_s = static_cast<double>(t_end - t) * 1e-9;
+    step(t_end);
+  }
+  return held_s;
+}
+
+void LioEstimator::associate(std::vector<PlaneMatch>* out) {
+  out->clear();
+  const Eigen::Isometry3d world_T_lidar = world_T_imu() * imu_T_lidar_;
+  const std::size_t stride = std::max<std::size_t>(
+      1, source_.size() / static_cast<std::size_t>(options_.max_matches_per_scan));
+  const double reach = options_.match.max_correspondence_m;
+  for (std::size_t i = 0; i < source_.size(); i += stride) {
+    const Eigen::Vector3d x_l = source_[i].cast<double>();
+    const Eigen::Vector3d y = world_T_lidar * x_l;
+    Eigen::Vector3d n;
+    double d = 0.0;
+    if (!target_.match(y.cast<float>(), options_.match, &n, &d)) continue;
+    const double e = std::abs(n.dot(y) + d);
+    if (e > reach) continue;
+    const double robust = e <= options_.huber_m ? 1.0 : options_.huber_m / e;
+    out->push_back(PlaneMatch{imu_T_lidar_ * x_l, n, d, std::sqrt(robust) / options_.point_sigma_m});
+  }
+}
+
+LioScanReport LioEstimator::add_scan(const PointCloud& cloud) {
+  LioScanReport rep;
+  std::int32_t dt_max = 0;
+  for (const LidarPoint& p : cloud.points) dt_max = std::max(dt_max, p.dt_ns);
+  const std::int64_t t_ref = cloud.t_start_mono_ns + dt_max;
+  rep.t_ns = t_ref;
+  if (!started()) {
+    // At the scan's first point, level with the IMU's attitude output when it has one.
+    KeyframeState s;
+    if (!imu_.empty() && imu_.back().has_attitude) {
+      const Eigen::Quaterniond q = imu_.back().attitude.normalized();
+      s.pose[3] = q.x();
+      s.pose[4] = q.y();
+      s.pose[5] = q.z();
+      s.pose[6] = q.w();
+    }
+    start(cloud.t_start_mono_ns, s, options_.first_keyframe);
+    rep.started = true;
+  }
+  if (t_ref <= newest_ns_) return rep;  // not after the newest keyframe: nothing to add
+
+  const KeyframeState& k = window_.newest();
+  pre_.reset(k.accel_bias(), k.gyro_bias());
+  rep.imu_extrapolated_s = integrate_to(t_ref);
+  const KeyframeState pred = window_.propagate(pre_);
+
+  DeskewMotion motion;
+  motion.attitude = attitude_;
+  motion.body_T_lidar = imu_T_lidar_;
+  motion.velocity_enu_m_s = 0.5 * (k.velocity() + pred.velocity());
+  motion.t_ref_ns = t_ref;
+  rep.deskew = deskew_scan(cloud, motion, options_.deskew, &deskewed_);
+  const Eigen::Matrix3d r_wl = pred.attitude().normalized().toRotationMatrix() *
+                               imu_T_lidar_.linear();
+  ground_filter_.split(deskewed_, r_wl, &split_);
+  voxel_.filter(split_.obstacles, &obstacles_);
+  ground_voxel_.filter(split_.ground, &ground_);
+  source_.assign(obstacles_.begin(), obstacles_.end());
+  source_.insert(source_.end(), ground_.begin(), ground_.end());
+  rep.source_points = static_cast<int>(
+      std::min<std::size_t>(source_.size(), static_cast<std::size_t>(options_.max_matches_per_scan)));
+
+  window_.add_keyframe(seconds(t_ref), pre_);
+  newest_ns_ = t_ref;
+  if (options_.ahrs_tilt_sigma_rad > 0.0 && !imu_.empty() && imu_.back().has_attitude) {
+    window_.add_tilt(imu_.back().attitude.normalized(), options_.ahrs_tilt_sigma_rad);
+  }
+  // GNSS positions up to this keyframe, moved to its time along its velocity; later ones wait.
+  const Eigen::Vector3d v = window_.newest().velocity();
+  std::size_t kept = 0;
+  for (const PendingPosition& p : pending_) {
+    if (p.t_ns > t_ref) {
+      pending_[kept++] = p;
+      continue;
+    }
+    const double dt = static_cast<double>(p.t_ns - t_ref) * 1e-9;
+    if (-dt > options_.max_position_offset_s) {
+      ++positions_dropped_;
+      continue;
+    }
+    window_.add_position(p.position_m - v * dt, p.cov_m2);
+    ++rep.positions;
+  }
+  pending_.resize(kept);
+
+  const int newest = window_.size() - 1;
+  if (map_.scans() > 0) {
+    map_.icp_targets(&targets_);
+    target_.build(targets_);
+    for (int r = 0; r < options_.association_rounds; ++r) {
+      associate(&matches_);
+      window_.set_lidar(newest, LidarScanCost(matches_, window_.newest().position()));
+      const bool last = r + 1 == options_.association_rounds;
+      rep.solve = window_.solve(last ? SlidingWindow::Marginalize::kYes
+                                     : SlidingWindow::Marginalize::kNo);
+      ++rep.rounds;
+    }
+    rep.matches = static_cast<int>(matches_.size());
+  } else {
+    rep.solve = window_.solve();
+  }
+
+  const Eigen::Isometry3d world_T_lidar = world_T_imu() * imu_T_lidar_;
+  const bool new_slot = !have_slot_ || (world_T_lidar.translation() - slot_origin_m_).norm() >=
+                                           options_.keyframe_spacing_m;
+  if (new_slot) slot_origin_m_ = world_T_lidar.translation();
+  map_.insert(obstacles_, ground_, world_T_lidar, have_slot_ && !new_slot);
+  have_slot_ = true;
+  // Keep the last sample at or before the keyframe: the next interval interpolates from it.
+  while (imu_.size() >= 2 && imu_[1].gnss_time_ns <= t_ref) imu_.pop_front();
+  return rep;
+}
+
+}  // namespace canyon::fusion
