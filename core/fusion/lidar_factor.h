@@ -63,6 +63,8 @@ class LidarScanCost {
     return r.squaredNorm();
   }
   int matches() const { return matches_; }
+  // The same cost after the keyframe and its map planes both moved by delta (world frame).
+  void translate(const Eigen::Vector3d& delta_m) { anchor_ += delta_m; }
   const Eigen::Vector3d& anchor() const { return anchor_; }
 
   template <typename T>

@@ -39,6 +39,9 @@ bool LioOptions::is_valid(std::string* error) const {
   }
   if (!(keyframe_spacing_m >= 0.0)) return fail("lio: keyframe_spacing_m must be >= 0");
   if (!(max_position_offset_s > 0.0)) return fail("lio: max_position_offset_s must be > 0");
+  if (!(drift_sigma_fraction > 0.0)) return fail("lio: drift_sigma_fraction must be > 0");
+  if (!(position_gate_chi2 > 0.0)) return fail("lio: position_gate_chi2 must be > 0");
+  if (!(map_shift_m >= 0.0)) return fail("lio: map_shift_m must be >= 0");
   if (ahrs_tilt_sigma_rad < 0.0) return fail("lio: ahrs_tilt_sigma_rad must be >= 0");
   std::string e;
   if (!deskew.is_valid(&e) || !map.is_valid(&e) || !match.is_valid(&e)) return fail("lio: " + e);
@@ -53,7 +56,8 @@ LioEstimator::LioEstimator(const LioOptions& options, const Eigen::Isometry3d& i
       voxel_(options.voxel),
       ground_voxel_(options.ground_voxel),
       ground_filter_(options.ground),
-      map_(options.map) {}
+      map_(options.map),
+      slots_(static_cast<std::size_t>(std::max(1.0, options.map.window_scans))) {}
 
 void LioEstimator::start(std::int64_t t_ns, const KeyframeState& state,
                          const KeyframePrior& prior) {
@@ -65,6 +69,12 @@ void LioEstimator::start(std::int64_t t_ns, const KeyframeState& state,
   window_.start(s, prior);
   map_.clear();
   have_slot_ = false;
+  slot_head_ = 0;
+  slot_count_ = 0;
+  distance_since_fix_m_ = 0.0;
+  offset_m_.setZero();
+  offset_cov_m2_ = Eigen::Matrix3d::Identity() * prior.position_m * prior.position_m;
+  shift_total_m_.setZero();
 }
 
 void LioEstimator::add_imu(const ImuSample& sample) {
@@ -83,10 +93,47 @@ void LioEstimator::add_position(std::int64_t t_ns, const Eigen::Vector3d& positi
 }
 
 Eigen::Isometry3d LioEstimator::world_T_imu() const {
-  return started() ? pose_of(window_.newest()) : Eigen::Isometry3d::Identity();
+  if (!started()) return Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d t = pose_of(window_.newest());
+  t.translation() += offset_m_;
+  return t;
 }
 
 std::int64_t LioEstimator::newest_t_ns() const { return newest_ns_; }
+
+Eigen::Matrix3d LioEstimator::position_cov_m2() const {
+  return window_.newest_position_cov() + offset_cov_m2_;
+}
+
+bool LioEstimator::update_offset(const Eigen::Vector3d& position_m, const Eigen::Matrix3d& cov_m2) {
+  // z = p_map + d + noise: innovation against the window's newest antenna position.
+  const KeyframeState& k = window_.newest();
+  const Eigen::Vector3d antenna = k.position() + k.attitude() * options_.window.lever_arm_m;
+  const Eigen::Vector3d nu = position_m - antenna - offset_m_;
+  const Eigen::Matrix3d s = offset_cov_m2_ + cov_m2 + window_.newest_position_cov();
+  const Eigen::LDLT<Eigen::Matrix3d> ldlt(s);
+  if (ldlt.info() != Eigen::Success) return false;
+  if (nu.dot(ldlt.solve(nu)) > options_.position_gate_chi2) return false;
+  const Eigen::Matrix3d gain = offset_cov_m2_ * ldlt.solve(Eigen::Matrix3d::Identity());
+  offset_m_ += gain * nu;
+  const Eigen::Matrix3d p = (Eigen::Matrix3d::Identity() - gain) * offset_cov_m2_;
+  offset_cov_m2_ = 0.5 * (p + p.transpose());
+  return true;
+}
+
+void LioEstimator::feed_back_offset() {
+  const Eigen::Vector3d d = offset_m_;
+  window_.translate(d);
+  map_.clear();
+  for (std::size_t i = 0; i < slot_count_; ++i) {
+    MapSlot& slot = slots_[(slot_head_ + i) % slots_.size()];
+    slot.world_T_lidar.translation() += d;
+    map_.insert(slot.obstacles, slot.ground, slot.world_T_lidar, false);
+  }
+  slot_origin_m_ += d;
+  shift_total_m_ += d;
+  offset_m_.setZero();
+}
 
 double LioEstimator::integrate_to(std::int64_t t_end) {
   const Eigen::Quaterniond q0 = window_.newest().attitude().normalized();
@@ -126,7 +173,7 @@ double LioEstimator::integrate_to(std::int64_t t_end) {
 
 void LioEstimator::associate(std::vector<PlaneMatch>* out) {
   out->clear();
-  const Eigen::Isometry3d world_T_lidar = world_T_imu() * imu_T_lidar_;
+  const Eigen::Isometry3d world_T_lidar = pose_of(window_.newest()) * imu_T_lidar_;
   const std::size_t stride = std::max<std::size_t>(
       1, source_.size() / static_cast<std::size_t>(options_.max_matches_per_scan));
   const double reach = options_.match.max_correspondence_m;
@@ -160,6 +207,8 @@ LioScanReport LioEstimator::add_scan(const PointCloud& cloud) {
       s.pose[6] = q.w();
     }
     start(cloud.t_start_mono_ns, s, options_.first_keyframe);
+    // The origin is arbitrary: the first GNSS position places the map wherever it is.
+    offset_cov_m2_ = Eigen::Matrix3d::Identity() * 1e8;
     rep.started = true;
   }
   if (t_ref <= newest_ns_) return rep;  // not after the newest keyframe: nothing to add
@@ -185,28 +234,12 @@ LioScanReport LioEstimator::add_scan(const PointCloud& cloud) {
   rep.source_points = static_cast<int>(
       std::min<std::size_t>(source_.size(), static_cast<std::size_t>(options_.max_matches_per_scan)));
 
+  const Eigen::Vector3d p_before = k.position();
   window_.add_keyframe(seconds(t_ref), pre_);
   newest_ns_ = t_ref;
   if (options_.ahrs_tilt_sigma_rad > 0.0 && !imu_.empty() && imu_.back().has_attitude) {
     window_.add_tilt(imu_.back().attitude.normalized(), options_.ahrs_tilt_sigma_rad);
   }
-  // GNSS positions up to this keyframe, moved to its time along its velocity; later ones wait.
-  const Eigen::Vector3d v = window_.newest().velocity();
-  std::size_t kept = 0;
-  for (const PendingPosition& p : pending_) {
-    if (p.t_ns > t_ref) {
-      pending_[kept++] = p;
-      continue;
-    }
-    const double dt = static_cast<double>(p.t_ns - t_ref) * 1e-9;
-    if (-dt > options_.max_position_offset_s) {
-      ++positions_dropped_;
-      continue;
-    }
-    window_.add_position(p.position_m - v * dt, p.cov_m2);
-    ++rep.positions;
-  }
-  pending_.resize(kept);
 
   const int newest = window_.size() - 1;
   if (map_.scans() > 0) {
@@ -225,11 +258,56 @@ LioScanReport LioEstimator::add_scan(const PointCloud& cloud) {
     rep.solve = window_.solve();
   }
 
-  const Eigen::Isometry3d world_T_lidar = world_T_imu() * imu_T_lidar_;
+  // The map offset: drift grows with the distance driven (sigma linear in it), then the GNSS
+  // positions up to this keyframe, moved to its time along its velocity (later ones wait).
+  const double d_old = distance_since_fix_m_;
+  distance_since_fix_m_ += (window_.newest().position() - p_before).norm();
+  const double f = options_.drift_sigma_fraction;
+  offset_cov_m2_ += Eigen::Matrix3d::Identity() * f * f *
+                    (distance_since_fix_m_ * distance_since_fix_m_ - d_old * d_old);
+  const Eigen::Vector3d v = window_.newest().velocity();
+  std::size_t kept = 0;
+  for (const PendingPosition& p : pending_) {
+    if (p.t_ns > t_ref) {
+      pending_[kept++] = p;
+      continue;
+    }
+    const double dt = static_cast<double>(p.t_ns - t_ref) * 1e-9;
+    if (-dt > options_.max_position_offset_s) {
+      ++positions_dropped_;
+      continue;
+    }
+    if (update_offset(p.position_m - v * dt, p.cov_m2)) {
+      ++rep.positions;
+      distance_since_fix_m_ = 0.0;
+    } else {
+      ++rep.positions_rejected;
+      ++positions_rejected_;
+    }
+  }
+  pending_.resize(kept);
+  if (offset_m_.norm() > options_.map_shift_m) {
+    feed_back_offset();
+    rep.map_shifted = true;
+  }
+  const Eigen::Isometry3d world_T_lidar = pose_of(window_.newest()) * imu_T_lidar_;
   const bool new_slot = !have_slot_ || (world_T_lidar.translation() - slot_origin_m_).norm() >=
                                            options_.keyframe_spacing_m;
   if (new_slot) slot_origin_m_ = world_T_lidar.translation();
   map_.insert(obstacles_, ground_, world_T_lidar, have_slot_ && !new_slot);
+  rep.new_map_slot = new_slot;
+  // The slot's copy (the map's eviction: a new slot past window_scans drops the oldest).
+  if (new_slot) {
+    if (slot_count_ == slots_.size()) {
+      slot_head_ = (slot_head_ + 1) % slots_.size();
+    } else {
+      ++slot_count_;
+    }
+  }
+  MapSlot& slot = slots_[(slot_head_ + slot_count_ - 1) % slots_.size()];
+  slot.obstacles.assign(obstacles_.begin(), obstacles_.end());
+  slot.ground.assign(ground_.begin(), ground_.end());
+  slot.world_T_lidar = world_T_lidar;
   have_slot_ = true;
   // Keep the last sample at or before the keyframe: the next interval interpolates from it.
   while (imu_.size() >= 2 && imu_[1].gnss_time_ns <= t_ref) imu_.pop_front();

@@ -1,17 +1,22 @@
 // Seed A's LiDAR-inertial odometry (claim 1) and its GNSS feedback (claim 4) on the fusion core's
 // sliding window: every LiDAR scan is a keyframe, tied to the previous one by the IMU
 // preintegrated between them (imu_factor.h) and to the map by its point-to-plane matches
-// (lidar_factor.h); GNSS positions (RTK fixed or float, CR-WLS, with their covariance) are
-// position factors on the keyframe nearest in time. The scan is deskewed with the IMU's own
-// propagation from the previous keyframe, matched against the map at the predicted pose, the
-// window solved, matched again at the new pose and solved again (association rounds); then the
-// scan enters the map (the point cloud map, PCM: SlidingWindowMap, which the NLOS stage reads).
+// (lidar_factor.h). The scan is deskewed with the IMU's own propagation from the previous
+// keyframe, matched against the map at the predicted pose, the window solved, matched again at
+// the new pose and solved again (association rounds); then the scan enters the map (the point
+// cloud map, PCM: SlidingWindowMap, which the NLOS stage reads).
 //
-// How the map moves when a fix arrives: the fix pulls the keyframes of the window (the last
-// max_keyframes scans) through their IMU and LiDAR factors, and the scans that enter the map
-// from then on carry the corrected poses; map scans already inserted are not moved, so a fix
-// removes the drift from the map as the vehicle drives on (the map is a window of the last
-// map.n_sw keyframes that are keyframe_spacing_m apart, i.e. tens of metres of street).
+// GNSS feedback. The LiDAR factors tie the window to the map, so what a GNSS position observes
+// is the map's drift, not the vehicle's: a position factor in the window would fight hundreds of
+// point matches and lose. The drift is therefore its own state, the map's offset d (world =
+// map + d, translation: the yaw drift measured on canyon 1 is 0.005 deg / 100 m), a random walk
+// whose sigma grows by drift_sigma_fraction of the distance driven. Each GNSS position (RTK
+// fixed or float, CR-WLS, with its covariance) updates d (chi-square gated); once |d| passes
+// map_shift_m it is fed back: the window's keyframes, its marginalization prior, its LiDAR
+// factors and every map slot move by d (the map is rebuilt from the slots' scans), and d
+// returns to zero. So when a fix arrives the whole local map, and the keyframes registered to
+// it, move together onto the fix; the scans that enter the map afterwards are placed in the
+// corrected frame, and the map's drift against the world stays at the fixes' level.
 //
 // World frame: a local level frame with gravity (0, 0, -g): ENU when the start state's attitude
 // is (the IMU's AHRS output, a GNSS heading). Pure: no threads, clocks or I/O.
@@ -60,6 +65,16 @@ struct LioOptions {
   double ahrs_tilt_sigma_rad = 0.0;
   // A GNSS position further than this from the keyframe it attaches to is dropped (counted).
   double max_position_offset_s = 0.1;
+  // The map's drift: one sigma per axis grows by this fraction of the distance driven since
+  // the last GNSS position (linearly: odometry drift is systematic over a street). Measured on
+  // simulated canyon 1 without GNSS: mean 0.07 %, worst 100 m segment 0.65 %, which 3 sigma of
+  // 0.25 % covers.
+  double drift_sigma_fraction = 0.0025;
+  // GNSS positions whose innovation against the map offset exceeds this chi-square (3 dof;
+  // 16.27 = 1e-3 false alarm) are rejected (counted).
+  double position_gate_chi2 = 16.27;
+  // The offset is fed back into the map and the window once it is this large.
+  double map_shift_m = 0.05;
 
   bool is_valid(std::string* error) const;
 };
@@ -70,7 +85,10 @@ struct LioScanReport {
   int source_points = 0;  // downsampled points tried per round
   int matches = 0;        // matched in the last round
   int rounds = 0;
-  int positions = 0;  // GNSS positions attached to this keyframe
+  int positions = 0;           // GNSS positions that updated the map offset at this keyframe
+  int positions_rejected = 0;  // failed the chi-square gate
+  bool map_shifted = false;    // the offset was fed back into the map and the window
+  bool new_map_slot = false;  // the scan opened a map slot (else it replaced the newest one)
   double imu_extrapolated_s = 0.0;  // scan end past the newest IMU sample (held)
   DeskewStats deskew;
   SolveReport solve;
@@ -96,13 +114,25 @@ class LioEstimator {
   bool started() const { return window_.started(); }
   const SlidingWindow& window() const { return window_; }
   const SlidingWindowMap& map() const { return map_; }
-  // The newest keyframe: the IMU's pose in the world frame at newest_t_ns().
+  // The newest keyframe: the IMU's pose in the world frame at newest_t_ns() (the window's pose
+  // plus the map offset not yet fed back).
   Eigen::Isometry3d world_T_imu() const;
   std::int64_t newest_t_ns() const;
+  // The newest keyframe's position covariance (world, m^2): the window's marginal against the
+  // map (computed when options.window.newest_covariance is on, else zero) plus the map
+  // offset's.
+  Eigen::Matrix3d position_cov_m2() const;
+  const Eigen::Vector3d& map_offset_m() const { return offset_m_; }
+  const Eigen::Matrix3d& map_offset_cov_m2() const { return offset_cov_m2_; }
+  // Total correction fed back into the map (sum of the shifts), metres.
+  const Eigen::Vector3d& map_shift_total_m() const { return shift_total_m_; }
+  // Distance the IMU travelled since the last GNSS position (or the start), metres.
+  double distance_since_fix_m() const { return distance_since_fix_m_; }
   const Eigen::Isometry3d& imu_T_lidar() const { return imu_T_lidar_; }
   // The last scan, deskewed and downsampled (LiDAR frame at its keyframe): obstacles then ground.
   std::span<const Eigen::Vector3f> last_points() const { return source_; }
   std::size_t positions_dropped() const { return positions_dropped_; }
+  std::size_t positions_rejected() const { return positions_rejected_; }
 
  private:
   struct PendingPosition {
@@ -115,6 +145,10 @@ class LioEstimator {
   // attitudes; returns how long past the newest sample the end was held.
   double integrate_to(std::int64_t t_ns);
   void associate(std::vector<PlaneMatch>* out);
+  // One GNSS position at the newest keyframe's time against the map offset; false if gated.
+  bool update_offset(const Eigen::Vector3d& position_m, const Eigen::Matrix3d& cov_m2);
+  // Moves the window and the map by the offset (claim 4) and zeroes it.
+  void feed_back_offset();
 
   LioOptions options_;
   Eigen::Isometry3d imu_T_lidar_;
@@ -133,6 +167,20 @@ class LioEstimator {
   Eigen::Vector3d slot_origin_m_ = Eigen::Vector3d::Zero();
   bool have_slot_ = false;
   std::size_t positions_dropped_ = 0;
+  std::size_t positions_rejected_ = 0;
+  double distance_since_fix_m_ = 0.0;
+  Eigen::Vector3d offset_m_ = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d offset_cov_m2_ = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d shift_total_m_ = Eigen::Vector3d::Zero();
+  // The map's slots as inserted (LiDAR-frame points and pose), oldest first: the map is rebuilt
+  // from them when the offset is fed back. A ring of map.window_scans, buffers reused.
+  struct MapSlot {
+    std::vector<Eigen::Vector3f> obstacles, ground;
+    Eigen::Isometry3d world_T_lidar = Eigen::Isometry3d::Identity();
+  };
+  std::vector<MapSlot> slots_;
+  std::size_t slot_head_ = 0;   // index of the oldest slot
+  std::size_t slot_count_ = 0;
 
   // Scratch, reused scan to scan.
   std::vector<AttitudeSample> attitude_;

@@ -171,6 +171,14 @@ void SlidingWindow::set_lidar(int i, const LidarScanCost& cost) {
   keyframes_[static_cast<std::size_t>(i)].lidar.assign(1, cost);
 }
 
+void SlidingWindow::translate(const Eigen::Vector3d& delta_m) {
+  for (Keyframe& k : keyframes_) {
+    for (int i = 0; i < 3; ++i) k.state.pose[i] += delta_m(i);
+    for (LidarScanCost& l : k.lidar) l.translate(delta_m);
+  }
+  for (int i = 0; i < 3; ++i) prior_.x0.pose[i] += delta_m(i);
+}
+
 SolveReport SlidingWindow::solve(Marginalize marginalize) {
   SolveReport report;
   if (keyframes_.empty()) return report;

@@ -77,6 +77,10 @@ class SlidingWindow {
   // Keyframe i's LiDAR factor (its scan's plane matches), replacing the one it had: a LIO
   // associates again after each solve, as an ICP between iterations.
   void set_lidar(int i, const LidarScanCost& cost);
+  // Moves every keyframe, the marginalization prior and the LiDAR factors' map by delta (world
+  // frame): the map and its window re-anchored (seed A's claim 4). GNSS position and tilt
+  // factors stay where they are.
+  void translate(const Eigen::Vector3d& delta_m);
   // Solves the window, then (kYes) marginalizes down to max_keyframes.
   enum class Marginalize : std::uint8_t { kNo, kYes };
   SolveReport solve(Marginalize marginalize = Marginalize::kYes);

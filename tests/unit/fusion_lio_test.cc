@@ -9,13 +9,18 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <deque>
+#include <memory>
 #include <filesystem>
+#include <fstream>
 #include <random>
+#include <regex>
 #include <string>
 #include <vector>
 
 #include "core/fusion/lio.h"
 #include "test_data.h"
+#include "text_util.h"
 #include "tools/lib/lidar_aiding.h"
 #include "tools/lib/odometry_eval.h"
 #include "tools/sim/imu_sim.h"
@@ -27,17 +32,20 @@ namespace {
 
 namespace fs = std::filesystem;
 
-double duration_s() {
-  const char* e = std::getenv("CANYON_LIO_DURATION_S");
-  return e != nullptr ? std::atof(e) : 331.0;
-}
+// The drive as the scenario has it (3.5 m/s, two stops; CANYON_LIO_DURATION_S shortens it for
+// development), or the same streets at 10 m/s without the first stop (a 500 m straight).
+enum class Drive { kCanyon1, kCanyon1Fast };
 
-// The drive, simulated once per test binary into a temporary directory.
+// A drive, simulated once per test binary into a temporary directory.
 class Canyon1 {
  public:
-  static Canyon1& get() {
-    static Canyon1 c;
-    return c;
+  static Canyon1& get(Drive drive) {
+    if (drive == Drive::kCanyon1) {
+      static Canyon1 slow(Drive::kCanyon1);
+      return slow;
+    }
+    static Canyon1 fast(Drive::kCanyon1Fast);
+    return fast;
   }
   bool ok = false;
   fs::path dir;
@@ -49,19 +57,37 @@ class Canyon1 {
     return sim::imu_truth(*trajectory, scenario.mount,
                           static_cast<double>(t_ns - scenario.start.ns) * 1e-9);
   }
+  Canyon1(const Canyon1&) = delete;
+  Canyon1& operator=(const Canyon1&) = delete;
 
  private:
-  Canyon1() {
-    dir = fs::temp_directory_path() / ("fusion_lio_" + std::to_string(::getpid()));
+  explicit Canyon1(Drive drive) {
+    const bool fast = drive == Drive::kCanyon1Fast;
+    dir = fs::temp_directory_path() /
+          ("fusion_lio_" + std::string(fast ? "fast_" : "") + std::to_string(::getpid()));
     fs::remove_all(dir);
+    fs::create_directories(dir);
     const std::string src = std::string(CANYON_TEST_DATA) + "/../..";
-    const std::string cmd = std::string(CANYON_BIN_DIR) + "/canyon sim --scenario " + src +
-                            "/config/scenarios/canyon1.yaml --nav " +
+    std::string yaml = testing::slurp(src + "/config/scenarios/canyon1.yaml");
+    double duration = 331.0;
+    if (fast) {
+      yaml = std::regex_replace(yaml, std::regex("speed_m_s: 3\\.5"), "speed_m_s: 10");
+      yaml = std::regex_replace(yaml, std::regex(", stop_s: 40"), "");
+      duration = 120.0;
+    } else if (const char* e = std::getenv("CANYON_LIO_DURATION_S")) {
+      duration = std::atof(e);
+    }
+    {
+      std::ofstream f(dir / "drive.yaml");
+      f << yaml;
+    }
+    const std::string cmd = std::string(CANYON_BIN_DIR) + "/canyon sim --scenario " +
+                            (dir / "drive.yaml").string() + " --nav " +
                             testing::test_data("nagoya_static/base.nav") +
-                            " --start 2024-06-24T08:10:00 --duration " +
-                            std::to_string(duration_s()) + " --out " + dir.string() +
-                            " >/dev/null 2>&1";
+                            " --start 2024-06-24T08:10:00 --duration " + std::to_string(duration) +
+                            " --out " + (dir / "sim").string() + " >/dev/null 2>&1";
     if (std::system(cmd.c_str()) != 0) return;
+    dir /= "sim";
     auto sc = sim::load_scenario((dir / "scenario.yaml").string(), "/nonexistent-shared-data");
     if (!sc) return;
     scenario = *sc;
@@ -73,7 +99,7 @@ class Canyon1 {
     imu = std::move(*samples);
     ok = true;
   }
-  ~Canyon1() { fs::remove_all(dir); }
+  ~Canyon1() { fs::remove_all(dir.parent_path()); }
 };
 
 LioOptions lio_options(const sim::Scenario& sc) {
@@ -87,8 +113,14 @@ LioOptions lio_options(const sim::Scenario& sc) {
 struct LioRun {
   std::vector<std::int64_t> t_ns;
   std::vector<Eigen::Isometry3d> estimated, truth;
+  std::vector<Eigen::Matrix3d> cov_m2;
   std::vector<LioScanReport> reports;
   double max_update_ms = 0.0, mean_update_ms = 0.0;
+  // The point cloud map at the end of the drive against the scene: every point of the map's
+  // slots as placed (estimated LiDAR pose) and where the scene has it (true LiDAR pose; the
+  // simulator's points are ray-cast hits on the scene plus 2 cm range noise).
+  double pcm_rms_m = 0.0;
+  std::size_t pcm_points = 0;
 };
 
 Eigen::Isometry3d truth_pose(const sim::ImuTruth& t) {
@@ -128,6 +160,11 @@ LioRun run_lio(const Canyon1& c, const LioOptions& options, Feed feed) {
   lio.start(t0, first, prior);
   std::size_t next_imu = 0;
   PointCloud cloud;
+  struct Slot {
+    Eigen::Isometry3d estimated, truth;
+    std::vector<Eigen::Vector3f> points;
+  };
+  std::deque<Slot> slots;
   double total_ms = 0.0;
   for (;;) {
     auto more = (*reader)->next(&cloud);
@@ -143,6 +180,7 @@ LioRun run_lio(const Canyon1& c, const LioOptions& options, Feed feed) {
       if (c.imu[next_imu++].gnss_time_ns > t_end) break;
     }
     feed(t_end, &lio);
+    const Eigen::Vector3d shift_before = lio.map_shift_total_m();
     const auto w0 = std::chrono::steady_clock::now();
     const LioScanReport rep = lio.add_scan(cloud);
     const double ms =
@@ -153,13 +191,34 @@ LioRun run_lio(const Canyon1& c, const LioOptions& options, Feed feed) {
     run.t_ns.push_back(lio.newest_t_ns());
     run.estimated.push_back(lio.world_T_imu());
     run.truth.push_back(truth_pose(c.truth(lio.newest_t_ns())));
+    run.cov_m2.push_back(lio.position_cov_m2());
+    // A feedback moved the map's slots (the newest scan went in after it).
+    const Eigen::Vector3d shift = lio.map_shift_total_m() - shift_before;
+    for (Slot& s : slots) s.estimated.translation() += shift;
+    if (rep.new_map_slot || slots.empty()) slots.emplace_back();
+    Eigen::Isometry3d placed = run.estimated.back();
+    placed.translation() -= lio.map_offset_m();  // the map frame
+    slots.back() = Slot{placed * imu_T_lidar, run.truth.back() * imu_T_lidar,
+                        std::vector<Eigen::Vector3f>(lio.last_points().begin(),
+                                                     lio.last_points().end())};
+    while (slots.size() > static_cast<std::size_t>(options.map.window_scans)) slots.pop_front();
   }
+  double sum = 0.0;
+  for (const Slot& s : slots) {
+    for (const Eigen::Vector3f& x : s.points) {
+      // Placed in the world: the map frame plus the offset not yet fed back.
+      const Eigen::Vector3d placed = s.estimated * x.cast<double>() + lio.map_offset_m();
+      sum += (placed - s.truth * x.cast<double>()).squaredNorm();
+      ++run.pcm_points;
+    }
+  }
+  if (run.pcm_points > 0) run.pcm_rms_m = std::sqrt(sum / static_cast<double>(run.pcm_points));
   if (!run.reports.empty()) run.mean_update_ms = total_ms / static_cast<double>(run.reports.size());
   return run;
 }
 
 TEST(FusionLio, DriftWithoutGnssOverCanyon1) {
-  Canyon1& c = Canyon1::get();
+  Canyon1& c = Canyon1::get(Drive::kCanyon1);
   ASSERT_TRUE(c.ok) << "canyon sim failed in " << c.dir;
   const LioRun run = run_lio(c, lio_options(c.scenario), [](std::int64_t, LioEstimator*) {});
   ASSERT_GT(run.reports.size(), 100u);
@@ -168,12 +227,97 @@ TEST(FusionLio, DriftWithoutGnssOverCanyon1) {
   const OdometryDrift d = evaluate_odometry(run.estimated, run.truth);
   const double end_err = (run.estimated.back().translation() - run.truth.back().translation()).norm();
   std::printf("[ lio ] %s; end error %.2f m; %zu/%zu scans with >100 matches; %.1f ms mean, %.1f ms "
-              "max per scan\n",
+              "max per scan; PCM at the end: %.3f m RMS over %zu points\n",
               format_odometry_drift(d, "canyon 1, no GNSS").c_str(), end_err, matched,
-              run.reports.size(), run.mean_update_ms, run.max_update_ms);
+              run.reports.size(), run.mean_update_ms, run.max_update_ms, run.pcm_rms_m,
+              run.pcm_points);
   EXPECT_GT(d.segments, 10);
   EXPECT_LE(d.translation_pct, 0.5);
   EXPECT_LE(d.yaw_deg_per_100m, 0.2);
+}
+
+// RTK fixes fed back (claim 4) on the fast drive: 1 Hz antenna positions at the simulator's
+// truth with 2 cm horizontal / 4 cm vertical noise (what a fixed RTK solution gives), none for
+// the 30 s in which the vehicle covers the most ground (the 500 m straight at 10 m/s: a
+// tunnel). The LIO dead-reckons through it with the window's covariance plus the map drift
+// model; at the end of the drive the PCM is scored against the scene, with and without feedback.
+TEST(FusionLio, RtkFeedbackAndA30sOutageAt10MetresPerSecond) {
+  Canyon1& c = Canyon1::get(Drive::kCanyon1Fast);
+  ASSERT_TRUE(c.ok) << "canyon sim failed in " << c.dir;
+  const double outage_s = 30.0;
+  double outage_start_s = 0.0, best_m = 0.0;
+  for (double t = 2.0; t + outage_s < c.scenario.duration_s - 5.0; t += 1.0) {
+    double d = 0.0;
+    for (double u = t; u < t + outage_s; u += 0.1) {
+      d += (c.trajectory->at(u + 0.1).pos_m - c.trajectory->at(u).pos_m).norm();
+    }
+    if (d > best_m) {
+      best_m = d;
+      outage_start_s = t;
+    }
+  }
+  ASSERT_GT(best_m, 280.0) << "no 30 s near 10 m/s in the fast drive";
+  LioOptions o = lio_options(c.scenario);
+  o.window.newest_covariance = true;
+  const double sigma_h = 0.02, sigma_v = 0.04;
+  const Eigen::Matrix3d cov =
+      Eigen::Vector3d(sigma_h * sigma_h, sigma_h * sigma_h, sigma_v * sigma_v).asDiagonal();
+  auto in_outage = [&](std::int64_t t_ns) {
+    const double t = static_cast<double>(t_ns - c.scenario.start.ns) * 1e-9;
+    return t >= outage_start_s && t < outage_start_s + outage_s;
+  };
+  auto fixes = [&](bool outage) {
+    auto rng = std::make_shared<std::mt19937>(11);
+    auto next_ns = std::make_shared<std::int64_t>(c.scenario.start.ns + 1'000'000'000);
+    return [&, rng, next_ns, outage](std::int64_t t_end, LioEstimator* lio) {
+      std::normal_distribution<double> n(0.0, 1.0);
+      for (; *next_ns <= t_end; *next_ns += 1'000'000'000) {
+        if (outage && in_outage(*next_ns)) continue;
+        // Body = antenna = IMU in canyon 1's mount (lever arm zero).
+        const Eigen::Vector3d z =
+            c.truth(*next_ns).pos_m +
+            Eigen::Vector3d(sigma_h * n(*rng), sigma_h * n(*rng), sigma_v * n(*rng));
+        lio->add_position(*next_ns, z, cov);
+      }
+    };
+  };
+  const LioRun run = run_lio(c, o, fixes(true));
+  ASSERT_GT(run.reports.size(), 100u);
+  int epochs = 0, inside = 0;
+  double end_err = 0.0, end_sigma = 0.0, worst_norm = 0.0;
+  for (std::size_t i = 0; i < run.t_ns.size(); ++i) {
+    if (!in_outage(run.t_ns[i])) continue;
+    const Eigen::Vector2d e =
+        (run.estimated[i].translation() - run.truth[i].translation()).head<2>();
+    const Eigen::Matrix2d cv = run.cov_m2[i].topLeftCorner<2, 2>();
+    const double norm = std::sqrt(e.dot(cv.inverse() * e));
+    worst_norm = std::max(worst_norm, norm);
+    ++epochs;
+    inside += norm <= 3.0 ? 1 : 0;
+    end_err = e.norm();
+    end_sigma = std::sqrt(cv.trace());
+  }
+  const double contained = 100.0 * inside / std::max(1, epochs);
+  std::size_t used = 0, rejected = 0, shifts = 0;
+  for (const LioScanReport& r : run.reports) {
+    used += static_cast<std::size_t>(r.positions);
+    rejected += static_cast<std::size_t>(r.positions_rejected);
+    shifts += r.map_shifted ? 1 : 0;
+  }
+  const LioRun open_loop = run_lio(c, lio_options(c.scenario), [](std::int64_t, LioEstimator*) {});
+  std::printf("[ lio outage ] %.0f s without GNSS from %.0f s, %.0f m driven: 2-D error at the end "
+              "%.3f m (published 2-D sigma %.2f m); within 3 sigma %.1f %% of %d epochs (worst "
+              "%.2f sigma)\n",
+              outage_s, outage_start_s, best_m, end_err, end_sigma, contained, epochs, worst_norm);
+  std::printf("[ lio feedback ] %zu fixes used, %zu rejected, %zu map shifts; PCM at the end of the "
+              "drive %.3f m RMS over %zu points (without feedback %.3f m)\n",
+              used, rejected, shifts, run.pcm_rms_m, run.pcm_points, open_loop.pcm_rms_m);
+  EXPECT_GT(epochs, 250);
+  EXPECT_LE(end_err, 1.5);
+  EXPECT_GE(contained, 99.0);
+  EXPECT_EQ(rejected, 0u);
+  EXPECT_LE(run.pcm_rms_m, 0.3);
+  EXPECT_LT(run.pcm_rms_m, open_loop.pcm_rms_m);
 }
 
 }  // namespace
