@@ -254,6 +254,7 @@ LioScanReport LioEstimator::add_scan(const PointCloud& cloud) {
       ++rep.rounds;
     }
     rep.matches = static_cast<int>(matches_.size());
+    for (const PlaneMatch& m : matches_) rep.wall_matches += std::abs(m.normal_world.z()) < 0.5 ? 1 : 0;
   } else {
     rep.solve = window_.solve();
   }
@@ -294,21 +295,26 @@ LioScanReport LioEstimator::add_scan(const PointCloud& cloud) {
   const bool new_slot = !have_slot_ || (world_T_lidar.translation() - slot_origin_m_).norm() >=
                                            options_.keyframe_spacing_m;
   if (new_slot) slot_origin_m_ = world_T_lidar.translation();
-  map_.insert(obstacles_, ground_, world_T_lidar, have_slot_ && !new_slot);
   rep.new_map_slot = new_slot;
-  // The slot's copy (the map's eviction: a new slot past window_scans drops the oldest).
+  // Only keyframes keyframe_spacing_m apart enter the map. A live slot replaced by every scan
+  // (LidarOdometry's policy, for buses in the NLOS map) makes the registration self-referential
+  // while the vehicle stands: each scan matches the previous one at its own estimate, and the
+  // window's gyro bias ran away (0.013 rad/s on the TST scene's second segment, 47 deg of yaw
+  // in 140 s); against fixed keyframes it stays at the simulator's.
   if (new_slot) {
+    map_.insert(obstacles_, ground_, world_T_lidar, false);
+    // The slot's copy (the map's eviction: a new slot past window_scans drops the oldest).
     if (slot_count_ == slots_.size()) {
       slot_head_ = (slot_head_ + 1) % slots_.size();
     } else {
       ++slot_count_;
     }
+    MapSlot& slot = slots_[(slot_head_ + slot_count_ - 1) % slots_.size()];
+    slot.obstacles.assign(obstacles_.begin(), obstacles_.end());
+    slot.ground.assign(ground_.begin(), ground_.end());
+    slot.world_T_lidar = world_T_lidar;
+    have_slot_ = true;
   }
-  MapSlot& slot = slots_[(slot_head_ + slot_count_ - 1) % slots_.size()];
-  slot.obstacles.assign(obstacles_.begin(), obstacles_.end());
-  slot.ground.assign(ground_.begin(), ground_.end());
-  slot.world_T_lidar = world_T_lidar;
-  have_slot_ = true;
   // Keep the last sample at or before the keyframe: the next interval interpolates from it.
   while (imu_.size() >= 2 && imu_[1].gnss_time_ns <= t_ref) imu_.pop_front();
   return rep;

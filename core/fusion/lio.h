@@ -58,8 +58,8 @@ struct LioOptions {
   double point_sigma_m = 0.05;     // point-to-plane one sigma
   double huber_m = 0.10;           // robust kernel on the point-to-plane distance
   int association_rounds = 2;      // match, solve; the last solve marginalizes
-  // A scan opens a new map slot once the LiDAR has moved this far from where the newest slot
-  // was opened; closer scans replace the newest slot (LidarOdometryOptions' policy).
+  // A scan enters the map (a new slot; the oldest beyond map.window_scans leaves) once the
+  // LiDAR has moved this far from where the newest slot was opened; closer scans do not.
   double keyframe_spacing_m = 2.0;
   // The IMU's own attitude output (AHRS) as a tilt factor on every keyframe; 0 = not used.
   double ahrs_tilt_sigma_rad = 0.0;
@@ -84,11 +84,12 @@ struct LioScanReport {
   bool started = false;   // this scan started the window (no map yet, no LiDAR factor)
   int source_points = 0;  // downsampled points tried per round
   int matches = 0;        // matched in the last round
+  int wall_matches = 0;   // of which on near-vertical planes (|n_z| < 0.5): what fixes x, y, yaw
   int rounds = 0;
   int positions = 0;           // GNSS positions that updated the map offset at this keyframe
   int positions_rejected = 0;  // failed the chi-square gate
   bool map_shifted = false;    // the offset was fed back into the map and the window
-  bool new_map_slot = false;  // the scan opened a map slot (else it replaced the newest one)
+  bool new_map_slot = false;  // the scan entered the map as a new slot
   double imu_extrapolated_s = 0.0;  // scan end past the newest IMU sample (held)
   DeskewStats deskew;
   SolveReport solve;

@@ -66,9 +66,18 @@ if(TARGET canyon_sim)
     CANYON_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
 
+# Seed A's LIO update (deskew, matching, IMU + LiDAR window, map) on the simulated canyon 1.
+if(TARGET canyon_sim)
+  add_executable(bench_lio bench_lio.cc)
+  target_link_libraries(bench_lio PRIVATE canyon_tools_lib canyon_sim canyon_core)
+  target_compile_definitions(bench_lio PRIVATE
+    CANYON_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    CANYON_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+endif()
+
 # The benchmarks are tools: they see tools/ (vs_rtklib.h, street_drive.h, the simulator's street).
 foreach(bench bench_spp bench_ubx bench_velodyne bench_wls bench_daemon_latency bench_swm bench_nlos
-              bench_sim_lidar bench_rtk bench_fusion)
+              bench_sim_lidar bench_rtk bench_fusion bench_lio)
   if(TARGET ${bench})
     canyon_layer(${bench} tools)
   endif()

@@ -471,6 +471,7 @@ Result<SensorOnlyReport> run_sensor_only(const SensorOnlyOptions& o, const std::
   const GnssTime span_end = std::min(sel.back(), truth_last.plus_s(kTruthHoldS)).plus_s(0.002);
   const double duration_s = span_end - t0;
   if (!(duration_s > 0.0)) return Error{"the selected epochs end before the first LiDAR turn"};
+  rep.duration_s = duration_s;
   for (Segment& s : segs) {
     const std::int64_t want = sel[s.first].ns - static_cast<std::int64_t>(o.lead_in_s * 1e9);
     const std::int64_t k = std::max<std::int64_t>(0, floor_div(want - t0_ns, rev_ns));

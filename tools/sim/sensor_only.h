@@ -145,6 +145,7 @@ struct SensorOnlyReport {
   double max_scan_lag_s = 0.0;  // largest epoch - end of the revolution before it
   double mean_mask_deg = 0.0;   // mean over rows and azimuths of skymask.csv
   GnssTime t0;                  // scenario t = 0 (a LiDAR revolution boundary)
+  double duration_s = 0.0;      // the trajectory's span from t0 (TruthTrajectory::build)
 };
 
 // Runs the sensor-only simulation into out_dir. The LiDAR's revolutions are phase-locked to the

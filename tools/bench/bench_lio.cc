@@ -1,0 +1,141 @@
+// LIO update time: the simulated canyon-1 drive (`canyon sim`: HDL-32E pcap and Xsens stream,
+// through the real drivers) into seed A's LIO (core/fusion/lio.h: 10 keyframes, IMU + LiDAR
+// factors, two association rounds, marginalization, map insert) on one core; prints the time
+// per scan (deskew, ground split, downsampling, kd-tree, matching, both solves, map) p50 / p99 /
+// max, the window solves alone, and the drift against the simulator's truth.
+//
+//   bench_lio [seconds=120] [scenario=config/scenarios/canyon1.yaml]
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "core/fusion/lio.h"
+#include "tools/lib/lidar_aiding.h"
+#include "tools/lib/odometry_eval.h"
+#include "tools/sim/imu_sim.h"
+#include "tools/sim/scenario.h"
+#include "tools/sim/trajectory.h"
+
+namespace {
+
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<std::size_t>(p * static_cast<double>(v.size())))];
+}
+
+}  // namespace
+
+// NOLINTNEXTLINE(bugprone-exception-escape): a benchmark; std::bad_alloc may end it.
+int main(int argc, char** argv) {
+  using namespace canyon;
+  namespace fs = std::filesystem;
+  if (argc > 1 && std::string(argv[1]) == "--help") {
+    std::printf("usage: bench_lio [seconds=120] [scenario=config/scenarios/canyon1.yaml]\n");
+    return 0;
+  }
+  const double seconds = argc > 1 ? std::atof(argv[1]) : 120.0;
+  const std::string scenario =
+      argc > 2 ? argv[2] : std::string(CANYON_SOURCE_DIR) + "/config/scenarios/canyon1.yaml";
+  const fs::path dir = fs::temp_directory_path() / "bench_lio";
+  fs::remove_all(dir);
+  const std::string cmd = std::string(CANYON_BIN_DIR) + "/canyon sim --scenario " + scenario +
+                          " --nav " + CANYON_SOURCE_DIR + "/tests/data/nagoya_static/base.nav" +
+                          " --start 2024-06-24T08:10:00 --duration " + std::to_string(seconds) +
+                          " --out " + dir.string() + " >/dev/null 2>&1";
+  if (std::system(cmd.c_str()) != 0) {
+    std::fprintf(stderr, "bench_lio: %s failed\n", cmd.c_str());
+    return 2;
+  }
+  auto sc = sim::load_scenario((dir / "scenario.yaml").string(), "/nonexistent-shared-data");
+  if (!sc) {
+    std::fprintf(stderr, "bench_lio: %s\n", sc.error().message.c_str());
+    return 2;
+  }
+  auto traj = sim::WaypointTrajectory::build(sc->trajectory, sc->duration_s);
+  auto imu = load_xsens_imu((dir / "imu.xbus").string());
+  auto reader = VelodyneScanReader::open((dir / "lidar.pcap").string());
+  if (!traj || !imu || !reader) {
+    std::fprintf(stderr, "bench_lio: cannot read the simulated drive in %s\n", dir.c_str());
+    return 2;
+  }
+  fusion::LioOptions o;
+  o.window.gravity_m_s2 = sc->imu.gravity_m_s2;
+  o.noise.gyro_rad_s_sqrt_hz = sc->imu.gyro_noise_rad_s / std::sqrt(sc->imu.rate_hz);
+  o.noise.accel_m_s2_sqrt_hz = sc->imu.accel_noise_m_s2 / std::sqrt(sc->imu.rate_hz);
+  const Eigen::Isometry3d imu_T_lidar = sc->mount.imu_to_body.inverse() * sc->mount.lidar_to_body;
+  fusion::LioEstimator lio(o, imu_T_lidar);
+  auto truth = [&](std::int64_t t_ns) {
+    const sim::ImuTruth t =
+        sim::imu_truth(*traj, sc->mount, static_cast<double>(t_ns - sc->start.ns) * 1e-9);
+    Eigen::Isometry3d p = Eigen::Isometry3d::Identity();
+    p.linear() = t.enu_from_sensor;
+    p.translation() = t.pos_m;
+    return p;
+  };
+  const std::int64_t t0 = imu->front().gnss_time_ns;
+  {
+    const Eigen::Isometry3d p0 = truth(t0);
+    const sim::ImuTruth s0 =
+        sim::imu_truth(*traj, sc->mount, static_cast<double>(t0 - sc->start.ns) * 1e-9);
+    fusion::KeyframeState first;
+    const Eigen::Quaterniond q(p0.linear());
+    for (int i = 0; i < 3; ++i) {
+      first.pose[i] = p0.translation()(i);
+      first.motion[i] = s0.vel_m_s(i);
+    }
+    first.pose[3] = q.x();
+    first.pose[4] = q.y();
+    first.pose[5] = q.z();
+    first.pose[6] = q.w();
+    fusion::KeyframePrior prior;
+    prior.position_m = 0.01;
+    prior.attitude_rad = 0.002;
+    prior.velocity_m_s = 0.01;
+    lio.start(t0, first, prior);
+  }
+  std::vector<double> update_ms, solve_ms;
+  std::vector<Eigen::Isometry3d> est, tru;
+  std::size_t next = 0;
+  PointCloud cloud;
+  for (;;) {
+    auto more = (*reader)->next(&cloud);
+    if (!more || !*more) break;
+    std::int32_t dt_max = 0;
+    for (const LidarPoint& p : cloud.points) dt_max = std::max(dt_max, p.dt_ns);
+    const std::int64_t t_end = cloud.t_start_mono_ns + dt_max;
+    if (t_end <= t0) continue;
+    while (next < imu->size()) {
+      lio.add_imu((*imu)[next]);
+      if ((*imu)[next++].gnss_time_ns > t_end) break;
+    }
+    const auto w0 = std::chrono::steady_clock::now();
+    const fusion::LioScanReport rep = lio.add_scan(cloud);
+    const double ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - w0).count();
+    if (lio.window().size() >= o.window.max_keyframes) {
+      update_ms.push_back(ms);
+      solve_ms.push_back(rep.solve.solver_time_s * 1e3);
+    }
+    est.push_back(lio.world_T_imu());
+    tru.push_back(truth(lio.newest_t_ns()));
+  }
+  fs::remove_all(dir);
+  const OdometryDrift d = evaluate_odometry(est, tru);
+  std::printf(
+      "bench_lio: %zu scans with a full window (%d keyframes, IMU + LiDAR factors, %d rounds): "
+      "update p50 %.1f ms, p99 %.1f ms, max %.1f ms (target p50 <= 30 ms, p99 <= 60 ms: %s); "
+      "the window solve alone (last round) p50 %.2f ms\n",
+      update_ms.size(), o.window.max_keyframes, o.association_rounds, percentile(update_ms, 0.5),
+      percentile(update_ms, 0.99), percentile(update_ms, 1.0),
+      percentile(update_ms, 0.5) <= 30.0 && percentile(update_ms, 0.99) <= 60.0 ? "met"
+                                                                                : "NOT met",
+      percentile(solve_ms, 0.5));
+  std::printf("bench_lio: %s\n", format_odometry_drift(d, "drift without GNSS").c_str());
+  return 0;
+}
