@@ -25,6 +25,10 @@ void interpolate(const ImuSample& a, const ImuSample& b, std::int64_t t_ns, Eige
 
 }  // namespace
 
+bool LioEstimator::placed() const {
+  return started() && offset_cov_m2_.maxCoeff() < 0.5 * kUnplacedVariance;
+}
+
 bool LioOptions::is_valid(std::string* error) const {
   auto fail = [&](const std::string& m) {
     if (error != nullptr) *error = m;
@@ -42,6 +46,7 @@ bool LioOptions::is_valid(std::string* error) const {
   if (!(drift_sigma_fraction > 0.0)) return fail("lio: drift_sigma_fraction must be > 0");
   if (!(position_gate_chi2 > 0.0)) return fail("lio: position_gate_chi2 must be > 0");
   if (!(map_shift_m >= 0.0)) return fail("lio: map_shift_m must be >= 0");
+  if (!(max_scan_gap_s > 0.0)) return fail("lio: max_scan_gap_s must be > 0");
   if (ahrs_tilt_sigma_rad < 0.0) return fail("lio: ahrs_tilt_sigma_rad must be >= 0");
   std::string e;
   if (!deskew.is_valid(&e) || !map.is_valid(&e) || !match.is_valid(&e)) return fail("lio: " + e);
@@ -92,6 +97,12 @@ void LioEstimator::add_position(std::int64_t t_ns, const Eigen::Vector3d& positi
   pending_.push_back(PendingPosition{t_ns, position_m, cov_m2});
 }
 
+void LioEstimator::add_velocity(std::int64_t t_ns, const Eigen::Vector3d& velocity_m_s,
+                                const Eigen::Matrix3d& cov_m2_s2) {
+  if (!velocity_m_s.allFinite()) return;
+  last_velocity_ = Velocity{true, t_ns, velocity_m_s, cov_m2_s2};
+}
+
 Eigen::Isometry3d LioEstimator::world_T_imu() const {
   if (!started()) return Eigen::Isometry3d::Identity();
   Eigen::Isometry3d t = pose_of(window_.newest());
@@ -132,6 +143,7 @@ void LioEstimator::feed_back_offset() {
   }
   slot_origin_m_ += d;
   shift_total_m_ += d;
+  ++map_shifts_;
   offset_m_.setZero();
 }
 
@@ -196,20 +208,38 @@ LioScanReport LioEstimator::add_scan(const PointCloud& cloud) {
   for (const LidarPoint& p : cloud.points) dt_max = std::max(dt_max, p.dt_ns);
   const std::int64_t t_ref = cloud.t_start_mono_ns + dt_max;
   rep.t_ns = t_ref;
-  if (!started()) {
-    // At the scan's first point, level with the IMU's attitude output when it has one.
+  const bool gap =
+      started() && static_cast<double>(cloud.t_start_mono_ns - newest_ns_) * 1e-9 >
+                       options_.max_scan_gap_s;
+  if (!started() || gap) {
+    // At the scan's first point, level with the IMU's attitude output when it has one. After a
+    // gap (a LiDAR dropout, a recording in pieces) the IMU alone cannot bridge, so the window
+    // and the map start over there, unplaced until the next GNSS position.
+    while (imu_.size() >= 2 && imu_[1].gnss_time_ns <= cloud.t_start_mono_ns) imu_.pop_front();
     KeyframeState s;
-    if (!imu_.empty() && imu_.back().has_attitude) {
-      const Eigen::Quaterniond q = imu_.back().attitude.normalized();
+    for (const ImuSample& x : imu_) {
+      if (!x.has_attitude || x.gnss_time_ns < cloud.t_start_mono_ns) continue;
+      const Eigen::Quaterniond q = x.attitude.normalized();
       s.pose[3] = q.x();
       s.pose[4] = q.y();
       s.pose[5] = q.z();
       s.pose[6] = q.w();
+      break;
     }
-    start(cloud.t_start_mono_ns, s, options_.first_keyframe);
+    KeyframePrior prior = options_.first_keyframe;
+    const Velocity& v = last_velocity_;
+    if (v.valid && std::abs(static_cast<double>(cloud.t_start_mono_ns - v.t_ns)) * 1e-9 <=
+                       options_.max_velocity_age_s) {
+      for (int i = 0; i < 3; ++i) s.motion[i] = v.v_m_s(i);
+      prior.velocity_m_s = std::max(0.05, std::sqrt(std::max(0.0, v.cov.diagonal().maxCoeff())));
+    }
+    start(cloud.t_start_mono_ns, s, prior);
     // The origin is arbitrary: the first GNSS position places the map wherever it is.
-    offset_cov_m2_ = Eigen::Matrix3d::Identity() * 1e8;
+    offset_cov_m2_ = Eigen::Matrix3d::Identity() * kUnplacedVariance;
+    pending_.clear();
     rep.started = true;
+    rep.restarted = gap;
+    if (gap) ++restarts_;
   }
   if (t_ref <= newest_ns_) return rep;  // not after the newest keyframe: nothing to add
 

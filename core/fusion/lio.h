@@ -75,6 +75,11 @@ struct LioOptions {
   double position_gate_chi2 = 16.27;
   // The offset is fed back into the map and the window once it is this large.
   double map_shift_m = 0.05;
+  // A scan starting further than this after the newest keyframe restarts the window and the
+  // map (LidarOdometryOptions::max_scan_gap_s: across longer gaps the prediction is lost).
+  double max_scan_gap_s = 0.5;
+  // A (re)start takes the last GNSS velocity no older than this (see add_velocity()).
+  double max_velocity_age_s = 1.5;
 
   bool is_valid(std::string* error) const;
 };
@@ -82,6 +87,7 @@ struct LioOptions {
 struct LioScanReport {
   std::int64_t t_ns = 0;  // the keyframe's time: the scan's last point
   bool started = false;   // this scan started the window (no map yet, no LiDAR factor)
+  bool restarted = false;  // ... after a gap of more than max_scan_gap_s
   int source_points = 0;  // downsampled points tried per round
   int matches = 0;        // matched in the last round
   int wall_matches = 0;   // of which on near-vertical planes (|n_z| < 0.5): what fixes x, y, yaw
@@ -109,10 +115,17 @@ class LioEstimator {
   // A GNSS antenna position (world frame) at t_ns; it enters with the next scan's keyframe.
   void add_position(std::int64_t t_ns, const Eigen::Vector3d& position_m,
                     const Eigen::Matrix3d& cov_m2);
+  // A GNSS velocity (Doppler; world frame, covariance m^2/s^2) at t_ns: a start or restart
+  // within max_velocity_age_s of it starts moving at it, not at rest.
+  void add_velocity(std::int64_t t_ns, const Eigen::Vector3d& velocity_m_s,
+                    const Eigen::Matrix3d& cov_m2_s2);
   // One LiDAR revolution (LiDAR frame, per-point times), after the IMU that covers it.
   LioScanReport add_scan(const PointCloud& cloud);
 
   bool started() const { return window_.started(); }
+  // Started and placed in the world by a GNSS position (or an explicit start) since.
+  bool placed() const;
+  std::size_t restarts() const { return restarts_; }
   const SlidingWindow& window() const { return window_; }
   const SlidingWindowMap& map() const { return map_; }
   // The newest keyframe: the IMU's pose in the world frame at newest_t_ns() (the window's pose
@@ -125,8 +138,10 @@ class LioEstimator {
   Eigen::Matrix3d position_cov_m2() const;
   const Eigen::Vector3d& map_offset_m() const { return offset_m_; }
   const Eigen::Matrix3d& map_offset_cov_m2() const { return offset_cov_m2_; }
-  // Total correction fed back into the map (sum of the shifts), metres.
+  // Total correction fed back into the map (sum of the shifts, including each placement by
+  // the first fix after a start), metres, and the number of shifts.
   const Eigen::Vector3d& map_shift_total_m() const { return shift_total_m_; }
+  std::size_t map_shifts() const { return map_shifts_; }
   // Distance the IMU travelled since the last GNSS position (or the start), metres.
   double distance_since_fix_m() const { return distance_since_fix_m_; }
   const Eigen::Isometry3d& imu_T_lidar() const { return imu_T_lidar_; }
@@ -163,13 +178,24 @@ class LioEstimator {
 
   std::deque<ImuSample> imu_;  // from just before the newest keyframe on
   std::vector<PendingPosition> pending_;
+  struct Velocity {
+    bool valid = false;
+    std::int64_t t_ns = 0;
+    Eigen::Vector3d v_m_s = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  };
+  Velocity last_velocity_;
   std::int64_t t0_ns_ = 0;
   std::int64_t newest_ns_ = 0;
   Eigen::Vector3d slot_origin_m_ = Eigen::Vector3d::Zero();
   bool have_slot_ = false;
   std::size_t positions_dropped_ = 0;
   std::size_t positions_rejected_ = 0;
+  std::size_t restarts_ = 0;
+  std::size_t map_shifts_ = 0;
   double distance_since_fix_m_ = 0.0;
+  // The offset's variance of a start without a given state: anywhere.
+  static constexpr double kUnplacedVariance = 1e8;
   Eigen::Vector3d offset_m_ = Eigen::Vector3d::Zero();
   Eigen::Matrix3d offset_cov_m2_ = Eigen::Matrix3d::Zero();
   Eigen::Vector3d shift_total_m_ = Eigen::Vector3d::Zero();

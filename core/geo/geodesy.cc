@@ -31,6 +31,14 @@ Eigen::Vector3d llh_to_ecef(const Eigen::Vector3d& llh) {
   return {x, y, z};
 }
 
+double normal_gravity_m_s2(double lat_rad, double h_m) {
+  constexpr double kGammaEquator = 9.7803253359;  // m/s^2
+  constexpr double kSomiglianaK = 0.00193185265241;
+  constexpr double kE2 = 0.00669437999013;
+  const double s2 = std::sin(lat_rad) * std::sin(lat_rad);
+  return kGammaEquator * (1.0 + kSomiglianaK * s2) / std::sqrt(1.0 - kE2 * s2) - 3.086e-6 * h_m;
+}
+
 Eigen::Matrix3d ecef_to_enu_rotation(double lat_rad, double lon_rad) {
   const double sl = std::sin(lat_rad), cl = std::cos(lat_rad);
   const double so = std::sin(lon_rad), co = std::cos(lon_rad);

@@ -23,6 +23,10 @@ AzEl azimuth_elevation(const Eigen::Vector3d& rcv_ecef_m, const Eigen::Vector3d&
 // omega_e * (x_s * y_r - y_s * x_r) / c, in metres, to add to the geometric range.
 double sagnac_correction_m(const Eigen::Vector3d& sat_ecef_m, const Eigen::Vector3d& rcv_ecef_m);
 
+// Normal gravity (WGS84 Somigliana on the ellipsoid, minus the free-air gradient 3.086e-6 s^-2
+// times h), m/s^2: 9.7803 at the equator, 9.8322 at the poles, 9.7877 at Hong Kong.
+double normal_gravity_m_s2(double lat_rad, double h_m);
+
 // Geometric range plus the Sagnac correction.
 double geometric_range_m(const Eigen::Vector3d& sat_ecef_m, const Eigen::Vector3d& rcv_ecef_m);
 

@@ -149,3 +149,19 @@ TEST(Geodesy, SagnacMatchesRotatedLightTime) {
 
 }  // namespace
 }  // namespace canyon::geo
+
+namespace canyon::geo {
+namespace {
+
+// Somigliana's closed form against the WGS84 defining values (NIMA TR8350.2, 4.2): normal
+// gravity 9.7803253359 m/s^2 at the equator and 9.8321849378 m/s^2 at the poles; the free-air
+// gradient at 100 m.
+TEST(Geodesy, NormalGravityMatchesWgs84) {
+  EXPECT_NEAR(normal_gravity_m_s2(0.0, 0.0), 9.7803253359, 1e-9);
+  EXPECT_NEAR(normal_gravity_m_s2(std::numbers::pi / 2.0, 0.0), 9.8321849378, 1e-8);
+  EXPECT_NEAR(normal_gravity_m_s2(22.3 * std::numbers::pi / 180.0, 0.0), 9.7877, 1e-4);  // Hong Kong
+  EXPECT_NEAR(normal_gravity_m_s2(0.0, 0.0) - normal_gravity_m_s2(0.0, 100.0), 3.086e-4, 1e-12);
+}
+
+}  // namespace
+}  // namespace canyon::geo

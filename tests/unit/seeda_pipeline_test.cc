@@ -71,5 +71,32 @@ TEST(SeedaPipeline, ShortCanyonDriveCrWlsBeatsWls) {
   fs::remove_all(dir);
 }
 
+// Seed A's claims 1 and 4 end to end: `canyon solve --mode cr-wls --lio` runs the LiDAR-inertial
+// odometry on the same pcap and Xsens stream, each CR-WLS fix updating the map's offset, and
+// outputs the LIO's position: on 90 s of canyon 1 it must beat the CR-WLS fixes it is fed.
+TEST(SeedaPipeline, LioFedBackByCrWlsBeatsCrWls) {
+  CANYON_REQUIRE_SHARED("urbannav_hk_20190428_tst/hksc1180.19n");
+  const std::string bin = std::string(CANYON_BIN_DIR) + "/canyon";
+  const fs::path dir = fs::temp_directory_path() / ("seeda_lio_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  ASSERT_EQ(run(bin + " sim --preset canyon1 --duration 90 --out " + dir.string()), 0);
+  const std::string common = " --mode cr-wls --obs " + (dir / "rover.obs").string() + " --nav " +
+                             (dir / "nav.rnx").string() + " --lidar " +
+                             (dir / "lidar.pcap").string() + " --imu " +
+                             (dir / "imu.xbus").string() + " --quiet";
+  ASSERT_EQ(run(bin + " solve --out " + (dir / "crwls.pos").string() + common), 0);
+  ASSERT_EQ(run(bin + " solve --lio --out " + (dir / "lio.pos").string() + common), 0);
+  const EvalResult cr = eval_pos(dir / "crwls.pos", dir / "truth.csv");
+  const EvalResult lio = eval_pos(dir / "lio.pos", dir / "truth.csv");
+  std::printf("[ seed a lio ] canyon 1, 90 s: CR-WLS %.2f m 2-D mean (max %.2f), LIO fed by it %.2f m "
+              "(max %.2f)\n",
+              cr.err_2d.mean_m, cr.err_2d.max_m, lio.err_2d.mean_m, lio.err_2d.max_m);
+  ASSERT_GT(lio.n_evaluated, 85);
+  EXPECT_DOUBLE_EQ(lio.availability_pct, 100.0);
+  EXPECT_LT(lio.err_2d.mean_m, 0.95 * cr.err_2d.mean_m);
+  EXPECT_LE(lio.err_2d.max_m, cr.err_2d.max_m);
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace canyon

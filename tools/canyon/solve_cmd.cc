@@ -67,6 +67,7 @@ struct SolveArgs {
   // Seed A (LiDAR-aided modes, tools/lib/lidar_aiding.h).
   std::string lidar_path;
   std::string imu_path;
+  bool lio = false;
   std::string config_path;
   // --mode auto: canyond's configuration (its estimator section builds the ladder).
   std::string canyond_config_path;
@@ -340,7 +341,7 @@ int run_solve(const SolveArgs& args) {
   if (const auto nlos_mode = nlos_mode_from_string(args.mode);
       nlos_mode && (*nlos_mode != NlosMode::kWls || !args.lidar_path.empty())) {
     SeedaSolverInputs in{*nlos_mode,      options,       args.config_path,
-                         args.lidar_path, args.imu_path, input.approx_pos_m};
+                         args.lidar_path, args.imu_path, input.approx_pos_m, args.lio};
     auto s = SeedaSolver::create(in);
     if (!s) {
       std::fprintf(stderr, "canyon solve: %s\n", s.error().message.c_str());
@@ -894,6 +895,9 @@ void add_solve_command(CLI::App& app) {
       ->check(CLI::ExistingFile);
   cmd->add_option("--imu", args->imu_path, "Xsens MTData2 recording (AHRS attitude)")
       ->check(CLI::ExistingFile);
+  cmd->add_flag("--lio", args->lio,
+                "LiDAR-aided modes: output seed A's LiDAR-inertial odometry, its map fed back by "
+                "the fixes (dead_reckoning through GNSS loss)");
   cmd->add_option("--config", args->config_path,
                   "Seed-A parameters YAML (sections lidar, nlos, weighting, extrinsic)")
       ->check(CLI::ExistingFile);

@@ -9,6 +9,7 @@
 #include <optional>
 #include <utility>
 
+#include "core/geo/geodesy.h"
 #include "core/nlos/nlos_options.h"
 #include "drivers/io/file_reader.h"
 #include "drivers/io/pcap_source.h"
@@ -190,10 +191,11 @@ Result<bool> VelodyneScanReader::next(PointCloud* cloud) {
 // ---- per-epoch map update ---------------------------------------------------------------------
 
 LidarAiding::LidarAiding(const SeedaConfig& config, std::unique_ptr<VelodyneScanReader> reader,
-                         AhrsTrack ahrs)
+                         AhrsTrack ahrs, LioFeed lio)
     : pipeline_(config.lidar, config.body_T_lidar),
       reader_(std::move(reader)),
-      ahrs_(std::move(ahrs)) {}
+      ahrs_(std::move(ahrs)),
+      lio_(lio) {}
 
 Result<bool> LidarAiding::advance_to(GnssTime t, LidarMapInput* map) {
   for (;;) {
@@ -211,6 +213,15 @@ Result<bool> LidarAiding::advance_to(GnssTime t, LidarMapInput* map) {
         attitude_covering(ahrs_.samples, pending_.t_start_mono_ns, scan_end_ns(pending_));
     const auto w0 = std::chrono::steady_clock::now();
     pipeline_.add_scan(pending_, attitude);
+    if (lio_.lio != nullptr) {
+      const std::vector<ImuSample>& imu = *lio_.imu;
+      const std::int64_t end = scan_end_ns(pending_);
+      while (next_imu_ < imu.size()) {
+        lio_.lio->add_imu(imu[next_imu_]);
+        if (imu[next_imu_++].gnss_time_ns > end) break;
+      }
+      lio_.lio->add_scan(pending_);
+    }
     const double dt_s =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
     stats_.scan_time_s += dt_s;
@@ -256,7 +267,27 @@ Result<std::unique_ptr<SeedaSolver>> SeedaSolver::create(const SeedaSolverInputs
   std::unique_ptr<SeedaSolver> s(new SeedaSolver());
   s->stage_ = std::make_unique<NlosAidedWls>(so);
   if (in.initial_ecef_m.norm() > 6.0e6) s->stage_->set_initial_position(in.initial_ecef_m);
-  s->aiding_ = std::make_unique<LidarAiding>(*cfg, std::move(*reader), std::move(*ahrs));
+  LioFeed feed;
+  if (in.lio) {
+    auto imu = load_xsens_imu(in.imu_path);
+    if (!imu) return imu.error();
+    s->imu_ = std::move(*imu);
+    fusion::LioOptions lo;
+    // Gravity where the receiver is (the RINEX header's approximate position), else standard.
+    if (in.initial_ecef_m.norm() > 6.0e6) {
+      const Eigen::Vector3d llh = geo::ecef_to_llh(in.initial_ecef_m);
+      lo.window.gravity_m_s2 = geo::normal_gravity_m_s2(llh.x(), llh.z());
+    }
+    // The antenna (the body origin) in the IMU frame.
+    s->lever_arm_m_ = cfg->body_T_imu.inverse().translation();
+    lo.window.lever_arm_m = s->lever_arm_m_;
+    lo.window.newest_covariance = true;
+    s->lio_ = std::make_unique<fusion::LioEstimator>(
+        lo, cfg->body_T_imu.inverse() * cfg->body_T_lidar);
+    feed = LioFeed{s->lio_.get(), &s->imu_};
+  }
+  s->aiding_ =
+      std::make_unique<LidarAiding>(*cfg, std::move(*reader), std::move(*ahrs), feed);
   return s;
 }
 
@@ -268,6 +299,7 @@ Result<bool> SeedaSolver::process(const EpochContext& ctx, PositionSolution* out
   EpochContext mapped = ctx;
   mapped.lidar_map = &map_;
   stage_->process(mapped, out);
+  if (lio_) apply_lio(ctx, out);
   const auto w2 = std::chrono::steady_clock::now();
   const double st = std::chrono::duration<double>(w2 - w1).count();
   stage_time_s_ += st;
@@ -282,6 +314,58 @@ Result<bool> SeedaSolver::process(const EpochContext& ctx, PositionSolution* out
     if (sr.cls == NlosClass::kFnlos) ++fnlos_;
   }
   return true;
+}
+
+void SeedaSolver::apply_lio(const EpochContext& ctx, PositionSolution* out) {
+  constexpr double kMaxLioAgeS = 0.5;
+  const bool fix = out->status == SolutionStatus::kOk && out->ecef_m.allFinite();
+  if (fix) {
+    if (!have_origin_) {
+      origin_ecef_m_ = out->ecef_m;
+      const Eigen::Vector3d llh = geo::ecef_to_llh(origin_ecef_m_);
+      ecef_to_enu_ = geo::ecef_to_enu_rotation(llh.x(), llh.y());
+      have_origin_ = true;
+    }
+    // Enters the LIO with the next scan (its map offset), so this epoch's output does not yet
+    // include it.
+    lio_->add_position(ctx.rover->t.ns, ecef_to_enu_ * (out->ecef_m - origin_ecef_m_),
+                       out->cov_enu_m2);
+    if (out->has_velocity) {
+      const Eigen::Matrix3d vc = out->vel_cov_ecef_m2_s2.isZero()
+                                     ? Eigen::Matrix3d(Eigen::Matrix3d::Identity() * 0.09)
+                                     : Eigen::Matrix3d(ecef_to_enu_ * out->vel_cov_ecef_m2_s2 *
+                                                       ecef_to_enu_.transpose());
+      lio_->add_velocity(ctx.rover->t.ns, ecef_to_enu_ * out->vel_ecef_m_s, vc);
+    }
+  }
+  // Before the LIO is placed by a fix, or with no scan within a revolution or so of the epoch
+  // (a LiDAR gap: the LIO restarts at the next scan), the stage's output as it is.
+  if (!have_origin_ || !lio_->placed()) return;
+  const double dt = static_cast<double>(ctx.rover->t.ns - lio_->newest_t_ns()) * 1e-9;
+  if (dt < -0.05 || dt > kMaxLioAgeS) return;
+  const fusion::KeyframeState& k = lio_->window().newest();
+  const Eigen::Isometry3d w = lio_->world_T_imu();
+  const Eigen::Vector3d p_enu = w * lever_arm_m_ + k.velocity() * dt;
+  const Eigen::Matrix3d enu_to_ecef = ecef_to_enu_.transpose();
+  if (!fix) {
+    ReasonText why;
+    const std::string_view inner = out->reason.empty() ? to_string(out->status) : out->reason.view();
+    why.format("lio: dead reckoning %.0f m since the last fix (%.*s)",
+               lio_->distance_since_fix_m(), static_cast<int>(inner.size()), inner.data());
+    out->status = SolutionStatus::kOk;
+    out->quality = NavQuality::kDeadReckoning;
+    out->reason = why;
+    out->n_used = 0;
+    out->t = ctx.rover->t;
+    ++lio_dead_reckoning_;
+  } else {
+    ++lio_fixes_;
+  }
+  out->ecef_m = origin_ecef_m_ + enu_to_ecef * p_enu;
+  out->vel_ecef_m_s = enu_to_ecef * k.velocity();
+  out->has_velocity = true;
+  out->cov_enu_m2 = lio_->position_cov_m2();
+  out->cov_ecef_m2 = enu_to_ecef * out->cov_enu_m2 * ecef_to_enu_;
 }
 
 std::vector<SatLogColumn> SeedaSolver::sat_log_columns() const {
@@ -335,7 +419,16 @@ std::string SeedaSolver::summary() const {
                 1e3 * stage_time_s_ / n_ep, 1e3 * max_stage_time_s_, 1e3 * total_time_s_ / n_ep,
                 a.last_map_points, classified_, nlos_detected_, cnlos_, fnlos_,
                 a.odometry_restarts);
-  return buf;
+  std::string out = buf;
+  if (lio_) {
+    std::snprintf(buf, sizeof(buf),
+                  "canyon solve: lio: %zu epochs on fixes, %zu dead reckoning; %zu fixes "
+                  "rejected by the gate; %zu map shifts by the feedback; %zu restarts\n",
+                  lio_fixes_, lio_dead_reckoning_, lio_->positions_rejected(),
+                  lio_->map_shifts(), lio_->restarts());
+    out += buf;
+  }
+  return out;
 }
 
 }  // namespace canyon

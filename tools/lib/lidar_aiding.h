@@ -13,6 +13,7 @@
 
 #include "config/seeda_config.h"
 #include "core/common/result.h"
+#include "core/fusion/lio.h"
 #include "core/imu/imu_types.h"
 #include "core/lidar/lidar_odometry.h"
 #include "core/lidar/point_cloud.h"
@@ -83,10 +84,17 @@ struct LidarAidingStats {
 // is pointed at the map. Scans come from the reader in time order. The logic is
 // LidarNlosPipeline's (core, shared with canyond); this wrapper reads the files and keeps the
 // wall-time statistics.
+// With a LIO (seed A's claim 1, core/fusion/lio.h) every scan also goes through it, after the IMU
+// samples (imu, time order) up to the first past the scan's end.
+struct LioFeed {
+  fusion::LioEstimator* lio = nullptr;
+  const std::vector<ImuSample>* imu = nullptr;
+};
+
 class LidarAiding {
  public:
   LidarAiding(const SeedaConfig& config, std::unique_ptr<VelodyneScanReader> reader,
-              AhrsTrack ahrs);
+              AhrsTrack ahrs, LioFeed lio = {});
 
   // Feeds the scans up to t and gives the map for the epoch at t (LidarNlosPipeline::apply_map);
   // an error on a read failure.
@@ -103,6 +111,8 @@ class LidarAiding {
   bool have_pending_ = false;
   bool at_end_ = false;
   LidarAidingStats stats_;
+  LioFeed lio_;
+  std::size_t next_imu_ = 0;
 };
 
 struct SeedaSolverInputs {
@@ -112,6 +122,9 @@ struct SeedaSolverInputs {
   std::string lidar_path;   // Velodyne pcap
   std::string imu_path;     // Xsens MTData2 recording
   Eigen::Vector3d initial_ecef_m = Eigen::Vector3d::Zero();  // zero: none
+  // Seed A's LIO fed back by the stage's fixes (claims 1 and 4): the output is the LIO's
+  // position at each epoch (dead_reckoning through GNSS loss), the fixes update its map offset.
+  bool lio = false;
 };
 
 // `canyon solve --mode wls|wls-ne|r-wls|cr-wls --lidar --imu`: the NlosAidedWls stage fed by the
@@ -132,9 +145,12 @@ class SeedaSolver {
 
   const NlosAidedWls& stage() const { return *stage_; }
   const LidarAiding& aiding() const { return *aiding_; }
+  const fusion::LioEstimator* lio() const { return lio_.get(); }
 
  private:
   SeedaSolver() = default;
+  // The LIO's position at the epoch into *out (the stage's fix, if any, is fed back first).
+  void apply_lio(const EpochContext& ctx, PositionSolution* out);
   std::unique_ptr<NlosAidedWls> stage_;
   LidarMapInput map_;  // this epoch's (EpochContext::lidar_map of the stage)
   std::unique_ptr<LidarAiding> aiding_;
@@ -143,6 +159,14 @@ class SeedaSolver {
   double total_time_s_ = 0.0;
   double max_stage_time_s_ = 0.0;
   std::size_t nlos_detected_ = 0, cnlos_ = 0, fnlos_ = 0, classified_ = 0;
+  // LIO aiding.
+  std::vector<ImuSample> imu_;
+  std::unique_ptr<fusion::LioEstimator> lio_;
+  bool have_origin_ = false;
+  Eigen::Vector3d origin_ecef_m_ = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d ecef_to_enu_ = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d lever_arm_m_ = Eigen::Vector3d::Zero();  // antenna in the IMU frame
+  std::size_t lio_fixes_ = 0, lio_dead_reckoning_ = 0;
 };
 
 }  // namespace canyon
