@@ -198,7 +198,8 @@ void LioEstimator::associate(std::vector<PlaneMatch>* out) {
     const double e = std::abs(n.dot(y) + d);
     if (e > reach) continue;
     const double robust = e <= options_.huber_m ? 1.0 : options_.huber_m / e;
-    out->push_back(PlaneMatch{imu_T_lidar_ * x_l, n, d, std::sqrt(robust) / options_.point_sigma_m});
+    out->push_back(
+        PlaneMatch{imu_T_lidar_ * x_l, n, d, std::sqrt(robust) / options_.point_sigma_m});
   }
 }
 
@@ -208,9 +209,8 @@ LioScanReport LioEstimator::add_scan(const PointCloud& cloud) {
   for (const LidarPoint& p : cloud.points) dt_max = std::max(dt_max, p.dt_ns);
   const std::int64_t t_ref = cloud.t_start_mono_ns + dt_max;
   rep.t_ns = t_ref;
-  const bool gap =
-      started() && static_cast<double>(cloud.t_start_mono_ns - newest_ns_) * 1e-9 >
-                       options_.max_scan_gap_s;
+  const bool gap = started() && static_cast<double>(cloud.t_start_mono_ns - newest_ns_) * 1e-9 >
+                                    options_.max_scan_gap_s;
   if (!started() || gap) {
     // At the scan's first point, level with the IMU's attitude output when it has one. After a
     // gap (a LiDAR dropout, a recording in pieces) the IMU alone cannot bridge, so the window
@@ -254,15 +254,15 @@ LioScanReport LioEstimator::add_scan(const PointCloud& cloud) {
   motion.velocity_enu_m_s = 0.5 * (k.velocity() + pred.velocity());
   motion.t_ref_ns = t_ref;
   rep.deskew = deskew_scan(cloud, motion, options_.deskew, &deskewed_);
-  const Eigen::Matrix3d r_wl = pred.attitude().normalized().toRotationMatrix() *
-                               imu_T_lidar_.linear();
+  const Eigen::Matrix3d r_wl =
+      pred.attitude().normalized().toRotationMatrix() * imu_T_lidar_.linear();
   ground_filter_.split(deskewed_, r_wl, &split_);
   voxel_.filter(split_.obstacles, &obstacles_);
   ground_voxel_.filter(split_.ground, &ground_);
   source_.assign(obstacles_.begin(), obstacles_.end());
   source_.insert(source_.end(), ground_.begin(), ground_.end());
-  rep.source_points = static_cast<int>(
-      std::min<std::size_t>(source_.size(), static_cast<std::size_t>(options_.max_matches_per_scan)));
+  rep.source_points = static_cast<int>(std::min<std::size_t>(
+      source_.size(), static_cast<std::size_t>(options_.max_matches_per_scan)));
 
   const Eigen::Vector3d p_before = k.position();
   window_.add_keyframe(seconds(t_ref), pre_);
@@ -279,12 +279,13 @@ LioScanReport LioEstimator::add_scan(const PointCloud& cloud) {
       associate(&matches_);
       window_.set_lidar(newest, LidarScanCost(matches_, window_.newest().position()));
       const bool last = r + 1 == options_.association_rounds;
-      rep.solve = window_.solve(last ? SlidingWindow::Marginalize::kYes
-                                     : SlidingWindow::Marginalize::kNo);
+      rep.solve =
+          window_.solve(last ? SlidingWindow::Marginalize::kYes : SlidingWindow::Marginalize::kNo);
       ++rep.rounds;
     }
     rep.matches = static_cast<int>(matches_.size());
-    for (const PlaneMatch& m : matches_) rep.wall_matches += std::abs(m.normal_world.z()) < 0.5 ? 1 : 0;
+    for (const PlaneMatch& m : matches_)
+      rep.wall_matches += std::abs(m.normal_world.z()) < 0.5 ? 1 : 0;
   } else {
     rep.solve = window_.solve();
   }

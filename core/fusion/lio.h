@@ -85,17 +85,17 @@ struct LioOptions {
 };
 
 struct LioScanReport {
-  std::int64_t t_ns = 0;  // the keyframe's time: the scan's last point
-  bool started = false;   // this scan started the window (no map yet, no LiDAR factor)
+  std::int64_t t_ns = 0;   // the keyframe's time: the scan's last point
+  bool started = false;    // this scan started the window (no map yet, no LiDAR factor)
   bool restarted = false;  // ... after a gap of more than max_scan_gap_s
-  int source_points = 0;  // downsampled points tried per round
-  int matches = 0;        // matched in the last round
-  int wall_matches = 0;   // of which on near-vertical planes (|n_z| < 0.5): what fixes x, y, yaw
+  int source_points = 0;   // downsampled points tried per round
+  int matches = 0;         // matched in the last round
+  int wall_matches = 0;    // of which on near-vertical planes (|n_z| < 0.5): what fixes x, y, yaw
   int rounds = 0;
-  int positions = 0;           // GNSS positions that updated the map offset at this keyframe
-  int positions_rejected = 0;  // failed the chi-square gate
-  bool map_shifted = false;    // the offset was fed back into the map and the window
-  bool new_map_slot = false;  // the scan entered the map as a new slot
+  int positions = 0;                // GNSS positions that updated the map offset at this keyframe
+  int positions_rejected = 0;       // failed the chi-square gate
+  bool map_shifted = false;         // the offset was fed back into the map and the window
+  bool new_map_slot = false;        // the scan entered the map as a new slot
   double imu_extrapolated_s = 0.0;  // scan end past the newest IMU sample (held)
   DeskewStats deskew;
   SolveReport solve;
@@ -206,7 +206,7 @@ class LioEstimator {
     Eigen::Isometry3d world_T_lidar = Eigen::Isometry3d::Identity();
   };
   std::vector<MapSlot> slots_;
-  std::size_t slot_head_ = 0;   // index of the oldest slot
+  std::size_t slot_head_ = 0;  // index of the oldest slot
   std::size_t slot_count_ = 0;
 
   // Scratch, reused scan to scan.

@@ -1,10 +1,9 @@
 // The LiDAR factor's compression (lidar_factor.h): its 13 residuals hold a scan's point-to-plane
 // cost exactly, and its Jacobian (automatic) agrees with central differences of the explicit
 // per-point sum.
-#include <gtest/gtest.h>
-
 #include <ceres/manifold.h>
 #include <ceres/product_manifold.h>
+#include <gtest/gtest.h>
 
 #include <cmath>
 #include <memory>
@@ -63,7 +62,8 @@ TEST(LidarScanCost, HoldsTheScansCostExactlyAndItsGradient) {
   for (int trial = 0; trial < 20; ++trial) {
     const Eigen::Quaterniond q =
         Eigen::Quaterniond(truth.linear()) *
-        Eigen::Quaterniond(Eigen::AngleAxisd(0.05 * d(rng), Eigen::Vector3d(d(rng), d(rng), d(rng)).normalized()));
+        Eigen::Quaterniond(
+            Eigen::AngleAxisd(0.05 * d(rng), Eigen::Vector3d(d(rng), d(rng), d(rng)).normalized()));
     const Eigen::Vector3d p = truth.translation() + 0.5 * Eigen::Vector3d(d(rng), d(rng), d(rng));
     double pose[7] = {p.x(), p.y(), p.z(), q.x(), q.y(), q.z(), q.w()};
     const double exact = explicit_cost(m, pose);

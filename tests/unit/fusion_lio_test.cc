@@ -10,10 +10,10 @@
 #include <cstdio>
 #include <cstdlib>
 #include <deque>
-#include <memory>
 #include <filesystem>
-#include <functional>
 #include <fstream>
+#include <functional>
+#include <memory>
 #include <random>
 #include <regex>
 #include <string>
@@ -26,8 +26,8 @@
 #include "tools/lib/odometry_eval.h"
 #include "tools/lib/truth.h"
 #include "tools/sim/imu_sim.h"
-#include "tools/sim/sensor_only.h"
 #include "tools/sim/scenario.h"
+#include "tools/sim/sensor_only.h"
 #include "tools/sim/trajectory.h"
 
 namespace canyon::fusion {
@@ -232,9 +232,9 @@ LioRun run_lio(const DriveData& d, const LioOptions& options, Feed feed) {
     if (rep.new_map_slot) {
       Eigen::Isometry3d placed = run.estimated.back();
       placed.translation() -= lio->map_offset_m();  // the map frame
-      slots.push_back(Slot{placed * d.imu_T_lidar, run.truth.back() * d.imu_T_lidar,
-                           std::vector<Eigen::Vector3f>(lio->last_points().begin(),
-                                                        lio->last_points().end())});
+      slots.push_back(
+          Slot{placed * d.imu_T_lidar, run.truth.back() * d.imu_T_lidar,
+               std::vector<Eigen::Vector3f>(lio->last_points().begin(), lio->last_points().end())});
     }
     while (slots.size() > static_cast<std::size_t>(options.map.window_scans)) slots.pop_front();
   }
@@ -256,17 +256,19 @@ LioRun run_lio(const DriveData& d, const LioOptions& options, Feed feed) {
 TEST(FusionLio, DriftWithoutGnssOverCanyon1) {
   Canyon1& c = Canyon1::get(Drive::kCanyon1);
   ASSERT_TRUE(c.ok) << "canyon sim failed in " << c.dir;
-  const LioRun run = run_lio(data_of(c), lio_options(c.scenario), [](std::int64_t, LioEstimator*) {});
+  const LioRun run =
+      run_lio(data_of(c), lio_options(c.scenario), [](std::int64_t, LioEstimator*) {});
   ASSERT_GT(run.reports.size(), 100u);
   std::size_t matched = 0;
   for (const LioScanReport& r : run.reports) matched += r.matches > 100 ? 1 : 0;
   const OdometryDrift d = evaluate_odometry(run.estimated, run.truth);
-  const double end_err = (run.estimated.back().translation() - run.truth.back().translation()).norm();
-  std::printf("[ lio ] %s; end error %.2f m; %zu/%zu scans with >100 matches; %.1f ms mean, %.1f ms "
-              "max per scan; PCM at the end: %.3f m RMS over %zu points\n",
-              format_odometry_drift(d, "canyon 1, no GNSS").c_str(), end_err, matched,
-              run.reports.size(), run.mean_update_ms, run.max_update_ms, run.pcm_rms_m,
-              run.pcm_points);
+  const double end_err =
+      (run.estimated.back().translation() - run.truth.back().translation()).norm();
+  std::printf(
+      "[ lio ] %s; end error %.2f m; %zu/%zu scans with >100 matches; %.1f ms mean, %.1f ms "
+      "max per scan; PCM at the end: %.3f m RMS over %zu points\n",
+      format_odometry_drift(d, "canyon 1, no GNSS").c_str(), end_err, matched, run.reports.size(),
+      run.mean_update_ms, run.max_update_ms, run.pcm_rms_m, run.pcm_points);
   EXPECT_GT(d.segments, 10);
   EXPECT_LE(d.translation_pct, 0.5);
   EXPECT_LE(d.yaw_deg_per_100m, 0.2);
@@ -340,14 +342,17 @@ TEST(FusionLio, RtkFeedbackAndA30sOutageAt10MetresPerSecond) {
     rejected += static_cast<std::size_t>(r.positions_rejected);
     shifts += r.map_shifted ? 1 : 0;
   }
-  const LioRun open_loop = run_lio(data_of(c), lio_options(c.scenario), [](std::int64_t, LioEstimator*) {});
-  std::printf("[ lio outage ] %.0f s without GNSS from %.0f s, %.0f m driven: 2-D error at the end "
-              "%.3f m (published 2-D sigma %.2f m); within 3 sigma %.1f %% of %d epochs (worst "
-              "%.2f sigma)\n",
-              outage_s, outage_start_s, best_m, end_err, end_sigma, contained, epochs, worst_norm);
-  std::printf("[ lio feedback ] %zu fixes used, %zu rejected, %zu map shifts; PCM at the end of the "
-              "drive %.3f m RMS over %zu points (without feedback %.3f m)\n",
-              used, rejected, shifts, run.pcm_rms_m, run.pcm_points, open_loop.pcm_rms_m);
+  const LioRun open_loop =
+      run_lio(data_of(c), lio_options(c.scenario), [](std::int64_t, LioEstimator*) {});
+  std::printf(
+      "[ lio outage ] %.0f s without GNSS from %.0f s, %.0f m driven: 2-D error at the end "
+      "%.3f m (published 2-D sigma %.2f m); within 3 sigma %.1f %% of %d epochs (worst "
+      "%.2f sigma)\n",
+      outage_s, outage_start_s, best_m, end_err, end_sigma, contained, epochs, worst_norm);
+  std::printf(
+      "[ lio feedback ] %zu fixes used, %zu rejected, %zu map shifts; PCM at the end of the "
+      "drive %.3f m RMS over %zu points (without feedback %.3f m)\n",
+      used, rejected, shifts, run.pcm_rms_m, run.pcm_points, open_loop.pcm_rms_m);
   EXPECT_GT(epochs, 250);
   EXPECT_LE(end_err, 1.5);
   EXPECT_GE(contained, 99.0);
@@ -379,8 +384,8 @@ TEST(FusionLio, DriftWithoutGnssOnTheRealTstSceneBothSegments) {
   fs::remove_all(dir);
   auto rep = sim::run_sensor_only(o, dir.string());
   ASSERT_TRUE(rep) << rep.error().message;
-  auto traj = sim::TruthTrajectory::build(o.truth, rep->origin_llh, rep->t0, rep->duration_s,
-                                          o.trajectory);
+  auto traj =
+      sim::TruthTrajectory::build(o.truth, rep->origin_llh, rep->t0, rep->duration_s, o.trajectory);
   ASSERT_TRUE(traj) << traj.error().message;
   auto imu = load_xsens_imu((dir / "imu.xbus").string());
   ASSERT_TRUE(imu) << imu.error().message;
@@ -401,11 +406,12 @@ TEST(FusionLio, DriftWithoutGnssOnTheRealTstSceneBothSegments) {
     for (std::size_t i = 0; f != nullptr && i < run.t_ns.size(); ++i) {
       const Eigen::Vector3d e = run.estimated[i].translation() - run.truth[i].translation();
       const Eigen::Matrix3d re = run.truth[i].linear().transpose() * run.estimated[i].linear();
-      std::fprintf(f, "%d %.2f %d %d %.3f %.3f %.3f %.2f %.3f %.5f\n", run.segment[i],
-                   static_cast<double>(run.t_ns[i] - t0.ns) * 1e-9, run.reports[i].matches,
-                   run.reports[i].wall_matches, e.x(), e.y(), e.z(),
-                   (run.truth[i].translation() - run.truth[i > 0 ? i - 1 : 0].translation()).norm() * 10,
-                   std::atan2(re(1, 0), re(0, 0)) * 180.0 / 3.14159265, run.gyro_bias[i].z());
+      std::fprintf(
+          f, "%d %.2f %d %d %.3f %.3f %.3f %.2f %.3f %.5f\n", run.segment[i],
+          static_cast<double>(run.t_ns[i] - t0.ns) * 1e-9, run.reports[i].matches,
+          run.reports[i].wall_matches, e.x(), e.y(), e.z(),
+          (run.truth[i].translation() - run.truth[i > 0 ? i - 1 : 0].translation()).norm() * 10,
+          std::atan2(re(1, 0), re(0, 0)) * 180.0 / 3.14159265, run.gyro_bias[i].z());
     }
     if (f != nullptr) std::fclose(f);
   }

@@ -159,7 +159,8 @@ namespace {
 TEST(Geodesy, NormalGravityMatchesWgs84) {
   EXPECT_NEAR(normal_gravity_m_s2(0.0, 0.0), 9.7803253359, 1e-9);
   EXPECT_NEAR(normal_gravity_m_s2(std::numbers::pi / 2.0, 0.0), 9.8321849378, 1e-8);
-  EXPECT_NEAR(normal_gravity_m_s2(22.3 * std::numbers::pi / 180.0, 0.0), 9.7877, 1e-4);  // Hong Kong
+  EXPECT_NEAR(normal_gravity_m_s2(22.3 * std::numbers::pi / 180.0, 0.0), 9.7877,
+              1e-4);  // Hong Kong
   EXPECT_NEAR(normal_gravity_m_s2(0.0, 0.0) - normal_gravity_m_s2(0.0, 100.0), 3.086e-4, 1e-12);
 }
 

@@ -88,9 +88,10 @@ TEST(SeedaPipeline, LioFedBackByCrWlsBeatsCrWls) {
   ASSERT_EQ(run(bin + " solve --lio --out " + (dir / "lio.pos").string() + common), 0);
   const EvalResult cr = eval_pos(dir / "crwls.pos", dir / "truth.csv");
   const EvalResult lio = eval_pos(dir / "lio.pos", dir / "truth.csv");
-  std::printf("[ seed a lio ] canyon 1, 90 s: CR-WLS %.2f m 2-D mean (max %.2f), LIO fed by it %.2f m "
-              "(max %.2f)\n",
-              cr.err_2d.mean_m, cr.err_2d.max_m, lio.err_2d.mean_m, lio.err_2d.max_m);
+  std::printf(
+      "[ seed a lio ] canyon 1, 90 s: CR-WLS %.2f m 2-D mean (max %.2f), LIO fed by it %.2f m "
+      "(max %.2f)\n",
+      cr.err_2d.mean_m, cr.err_2d.max_m, lio.err_2d.mean_m, lio.err_2d.max_m);
   ASSERT_GT(lio.n_evaluated, 85);
   EXPECT_DOUBLE_EQ(lio.availability_pct, 100.0);
   EXPECT_LT(lio.err_2d.mean_m, 0.95 * cr.err_2d.mean_m);

@@ -133,8 +133,7 @@ int main(int argc, char** argv) {
       "the window solve alone (last round) p50 %.2f ms\n",
       update_ms.size(), o.window.max_keyframes, o.association_rounds, percentile(update_ms, 0.5),
       percentile(update_ms, 0.99), percentile(update_ms, 1.0),
-      percentile(update_ms, 0.5) <= 30.0 && percentile(update_ms, 0.99) <= 60.0 ? "met"
-                                                                                : "NOT met",
+      percentile(update_ms, 0.5) <= 30.0 && percentile(update_ms, 0.99) <= 60.0 ? "met" : "NOT met",
       percentile(solve_ms, 0.5));
   std::printf("bench_lio: %s\n", format_odometry_drift(d, "drift without GNSS").c_str());
   return 0;

@@ -341,7 +341,8 @@ int run_solve(const SolveArgs& args) {
   if (const auto nlos_mode = nlos_mode_from_string(args.mode);
       nlos_mode && (*nlos_mode != NlosMode::kWls || !args.lidar_path.empty())) {
     SeedaSolverInputs in{*nlos_mode,      options,       args.config_path,
-                         args.lidar_path, args.imu_path, input.approx_pos_m, args.lio};
+                         args.lidar_path, args.imu_path, input.approx_pos_m,
+                         args.lio};
     auto s = SeedaSolver::create(in);
     if (!s) {
       std::fprintf(stderr, "canyon solve: %s\n", s.error().message.c_str());

@@ -282,12 +282,11 @@ Result<std::unique_ptr<SeedaSolver>> SeedaSolver::create(const SeedaSolverInputs
     s->lever_arm_m_ = cfg->body_T_imu.inverse().translation();
     lo.window.lever_arm_m = s->lever_arm_m_;
     lo.window.newest_covariance = true;
-    s->lio_ = std::make_unique<fusion::LioEstimator>(
-        lo, cfg->body_T_imu.inverse() * cfg->body_T_lidar);
+    s->lio_ =
+        std::make_unique<fusion::LioEstimator>(lo, cfg->body_T_imu.inverse() * cfg->body_T_lidar);
     feed = LioFeed{s->lio_.get(), &s->imu_};
   }
-  s->aiding_ =
-      std::make_unique<LidarAiding>(*cfg, std::move(*reader), std::move(*ahrs), feed);
+  s->aiding_ = std::make_unique<LidarAiding>(*cfg, std::move(*reader), std::move(*ahrs), feed);
   return s;
 }
 
@@ -331,10 +330,10 @@ void SeedaSolver::apply_lio(const EpochContext& ctx, PositionSolution* out) {
     lio_->add_position(ctx.rover->t.ns, ecef_to_enu_ * (out->ecef_m - origin_ecef_m_),
                        out->cov_enu_m2);
     if (out->has_velocity) {
-      const Eigen::Matrix3d vc = out->vel_cov_ecef_m2_s2.isZero()
-                                     ? Eigen::Matrix3d(Eigen::Matrix3d::Identity() * 0.09)
-                                     : Eigen::Matrix3d(ecef_to_enu_ * out->vel_cov_ecef_m2_s2 *
-                                                       ecef_to_enu_.transpose());
+      const Eigen::Matrix3d vc =
+          out->vel_cov_ecef_m2_s2.isZero()
+              ? Eigen::Matrix3d(Eigen::Matrix3d::Identity() * 0.09)
+              : Eigen::Matrix3d(ecef_to_enu_ * out->vel_cov_ecef_m2_s2 * ecef_to_enu_.transpose());
       lio_->add_velocity(ctx.rover->t.ns, ecef_to_enu_ * out->vel_ecef_m_s, vc);
     }
   }
@@ -349,9 +348,10 @@ void SeedaSolver::apply_lio(const EpochContext& ctx, PositionSolution* out) {
   const Eigen::Matrix3d enu_to_ecef = ecef_to_enu_.transpose();
   if (!fix) {
     ReasonText why;
-    const std::string_view inner = out->reason.empty() ? to_string(out->status) : out->reason.view();
-    why.format("lio: dead reckoning %.0f m since the last fix (%.*s)",
-               lio_->distance_since_fix_m(), static_cast<int>(inner.size()), inner.data());
+    const std::string_view inner =
+        out->reason.empty() ? to_string(out->status) : out->reason.view();
+    why.format("lio: dead reckoning %.0f m since the last fix (%.*s)", lio_->distance_since_fix_m(),
+               static_cast<int>(inner.size()), inner.data());
     out->status = SolutionStatus::kOk;
     out->quality = NavQuality::kDeadReckoning;
     out->reason = why;
@@ -424,8 +424,8 @@ std::string SeedaSolver::summary() const {
     std::snprintf(buf, sizeof(buf),
                   "canyon solve: lio: %zu epochs on fixes, %zu dead reckoning; %zu fixes "
                   "rejected by the gate; %zu map shifts by the feedback; %zu restarts\n",
-                  lio_fixes_, lio_dead_reckoning_, lio_->positions_rejected(),
-                  lio_->map_shifts(), lio_->restarts());
+                  lio_fixes_, lio_dead_reckoning_, lio_->positions_rejected(), lio_->map_shifts(),
+                  lio_->restarts());
     out += buf;
   }
   return out;

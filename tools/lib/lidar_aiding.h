@@ -93,8 +93,8 @@ struct LioFeed {
 
 class LidarAiding {
  public:
-  LidarAiding(const SeedaConfig& config, std::unique_ptr<VelodyneScanReader> reader,
-              AhrsTrack ahrs, LioFeed lio = {});
+  LidarAiding(const SeedaConfig& config, std::unique_ptr<VelodyneScanReader> reader, AhrsTrack ahrs,
+              LioFeed lio = {});
 
   // Feeds the scans up to t and gives the map for the epoch at t (LidarNlosPipeline::apply_map);
   // an error on a read failure.

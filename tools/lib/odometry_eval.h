@@ -18,8 +18,8 @@ struct OdometryEvalOptions {
 
 struct OdometryDrift {
   int segments = 0;
-  double translation_pct = 0.0;  // mean over segments of |t_err| / length
-  double horizontal_pct = 0.0;   // the same for t_err's x, y in the start pose's frame
+  double translation_pct = 0.0;   // mean over segments of |t_err| / length
+  double horizontal_pct = 0.0;    // the same for t_err's x, y in the start pose's frame
   double yaw_deg_per_100m = 0.0;  // mean over segments of |yaw_err| / length * 100 m
   double max_translation_pct = 0.0;
   double distance_m = 0.0;  // travelled by the truth over the poses
