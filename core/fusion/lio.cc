@@ -73,6 +73,7 @@ void LioEstimator::start(std::int64_t t_ns, const KeyframeState& state,
   window_ = SlidingWindow(options_.window);
   window_.start(s, prior);
   map_.clear();
+  target_stale_ = true;
   have_slot_ = false;
   slot_head_ = 0;
   slot_count_ = 0;
@@ -136,6 +137,7 @@ void LioEstimator::feed_back_offset() {
   const Eigen::Vector3d d = offset_m_;
   window_.translate(d);
   map_.clear();
+  target_stale_ = true;
   for (std::size_t i = 0; i < slot_count_; ++i) {
     MapSlot& slot = slots_[(slot_head_ + i) % slots_.size()];
     slot.world_T_lidar.translation() += d;
@@ -273,8 +275,13 @@ LioScanReport LioEstimator::add_scan(const PointCloud& cloud) {
 
   const int newest = window_.size() - 1;
   if (map_.scans() > 0) {
-    map_.icp_targets(&targets_);
-    target_.build(targets_);
+    if (target_stale_) {
+      // The map changes only when a keyframe slot enters it (or the feedback moves it): the
+      // kd-tree and its cached plane normals serve every scan in between.
+      map_.icp_targets(&targets_);
+      target_.build(targets_);
+      target_stale_ = false;
+    }
     for (int r = 0; r < options_.association_rounds; ++r) {
       associate(&matches_);
       window_.set_lidar(newest, LidarScanCost(matches_, window_.newest().position()));
@@ -334,6 +341,7 @@ LioScanReport LioEstimator::add_scan(const PointCloud& cloud) {
   // in 140 s); against fixed keyframes it stays at the simulator's.
   if (new_slot) {
     map_.insert(obstacles_, ground_, world_T_lidar, false);
+    target_stale_ = true;
     // The slot's copy (the map's eviction: a new slot past window_scans drops the oldest).
     if (slot_count_ == slots_.size()) {
       slot_head_ = (slot_head_ + 1) % slots_.size();

@@ -175,6 +175,7 @@ class LioEstimator {
   GroundFilter ground_filter_;
   SlidingWindowMap map_;
   IcpTarget target_;
+  bool target_stale_ = true;  // the map changed since target_ was built
 
   std::deque<ImuSample> imu_;  // from just before the newest keyframe on
   std::vector<PendingPosition> pending_;
