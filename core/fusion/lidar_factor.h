@@ -76,7 +76,7 @@ class LidarScanCost {
       for (int col = 0; col < 3; ++col) y(3 * r + col) = rot(r, col);
       y(9 + r) = pose[r] - static_cast<T>(anchor_(r));
     }
-    y(12) = T(1);
+    y(12) = static_cast<T>(1.0);
     Eigen::Map<Eigen::Matrix<T, 13, 1>> out(residual);
     out = sqrt_m_.cast<T>() * y;
     return true;
