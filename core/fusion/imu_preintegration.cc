@@ -36,7 +36,18 @@ ImuPreintegration::ImuPreintegration(const Eigen::Vector3d& accel_bias_m_s2,
 
 void ImuPreintegration::reset(const Eigen::Vector3d& accel_bias_m_s2,
                               const Eigen::Vector3d& gyro_bias_rad_s) {
+  std::vector<Step> steps = std::move(steps_);  // keeps its capacity
   *this = ImuPreintegration(accel_bias_m_s2, gyro_bias_rad_s, noise_);
+  steps_ = std::move(steps);
+  steps_.clear();
+}
+
+void ImuPreintegration::reintegrate(const Eigen::Vector3d& accel_bias_m_s2,
+                                    const Eigen::Vector3d& gyro_bias_rad_s) {
+  std::vector<Step> steps = std::move(steps_);
+  reset(accel_bias_m_s2, gyro_bias_rad_s);
+  steps_.reserve(steps.size());
+  for (const Step& k : steps) integrate(k.a0, k.g0, k.a1, k.g1, k.dt_s);
 }
 
 bool ImuPreintegration::integrate(const Eigen::Vector3d& accel0_m_s2,
@@ -47,6 +58,7 @@ bool ImuPreintegration::integrate(const Eigen::Vector3d& accel0_m_s2,
       !accel1_m_s2.allFinite() || !gyro0_rad_s.allFinite() || !gyro1_rad_s.allFinite()) {
     return false;
   }
+  steps_.push_back(Step{accel0_m_s2, gyro0_rad_s, accel1_m_s2, gyro1_rad_s, dt_s});
   const double dt = dt_s;
   const Eigen::Vector3d a = 0.5 * (accel0_m_s2 + accel1_m_s2) - ba_;
   const Eigen::Vector3d phi = (0.5 * (gyro0_rad_s + gyro1_rad_s) - bg_) * dt;

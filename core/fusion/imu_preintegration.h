@@ -21,6 +21,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <vector>
 
 namespace canyon::fusion {
 
@@ -51,6 +52,9 @@ class ImuPreintegration {
 
   // Back to the empty interval at a new bias linearisation point.
   void reset(const Eigen::Vector3d& accel_bias_m_s2, const Eigen::Vector3d& gyro_bias_rad_s);
+  // The same samples integrated again at new biases (exact, where the bias Jacobians are first
+  // order): the window does it when a keyframe's bias estimate moves past its threshold.
+  void reintegrate(const Eigen::Vector3d& accel_bias_m_s2, const Eigen::Vector3d& gyro_bias_rad_s);
 
   // One step of dt_s between two consecutive samples (their measured specific force and rate).
   // dt_s <= 0 or non-finite samples are ignored (returns false).
@@ -95,6 +99,12 @@ class ImuPreintegration {
   Eigen::Matrix3d j_v_bg_ = Eigen::Matrix3d::Zero();
   Eigen::Matrix3d j_p_ba_ = Eigen::Matrix3d::Zero();
   Eigen::Matrix3d j_p_bg_ = Eigen::Matrix3d::Zero();
+  // The steps integrated since the last reset (for reintegrate()).
+  struct Step {
+    Eigen::Vector3d a0, g0, a1, g1;
+    double dt_s;
+  };
+  std::vector<Step> steps_;
 };
 
 }  // namespace canyon::fusion

@@ -182,6 +182,17 @@ void SlidingWindow::translate(const Eigen::Vector3d& delta_m) {
 SolveReport SlidingWindow::solve(Marginalize marginalize) {
   SolveReport report;
   if (keyframes_.empty()) return report;
+  for (Keyframe& k : keyframes_) {
+    if (k.imu_to_next.empty()) continue;
+    ImuPreintegration& pre = k.imu_to_next[0];
+    if ((k.state.gyro_bias() - pre.gyro_bias_rad_s()).norm() >
+            options_.reintegrate_gyro_bias_rad_s ||
+        (k.state.accel_bias() - pre.accel_bias_m_s2()).norm() >
+            options_.reintegrate_accel_bias_m_s2) {
+      pre.reintegrate(k.state.accel_bias(), k.state.gyro_bias());
+      ++report.reintegrated;
+    }
+  }
   ceres::Problem problem;
   for (Keyframe& k : keyframes_) {
     problem.AddParameterBlock(k.state.pose.data(), 7, new PoseManifold());

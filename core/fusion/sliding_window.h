@@ -51,6 +51,11 @@ struct WindowOptions {
   double gravity_m_s2 = 9.80665;
   Eigen::Vector3d lever_arm_m = Eigen::Vector3d::Zero();  // GNSS antenna in the body frame
   bool newest_covariance = false;  // solve() also computes the newest position's covariance
+  // A keyframe whose bias estimate has moved this far from its IMU factor's linearisation point
+  // has the interval integrated again at the estimate before the solve (the bias Jacobians
+  // are first order: at 2e-3 rad/s over 1 s the rotation's second-order term is ~1e-6 rad).
+  double reintegrate_gyro_bias_rad_s = 2e-3;
+  double reintegrate_accel_bias_m_s2 = 0.05;
 };
 
 struct SolveReport {
@@ -59,6 +64,7 @@ struct SolveReport {
   double initial_cost = 0.0;
   double final_cost = 0.0;
   double solver_time_s = 0.0;
+  int reintegrated = 0;  // IMU intervals integrated again at moved biases before the solve
 };
 
 class SlidingWindow {

@@ -103,6 +103,32 @@ TEST(ImuPreintegration, BiasJacobiansAreTheDerivativesOfReintegration) {
   EXPECT_LT(so3_log(pre.corrected_delta_r(bg + dbg).transpose() * re.delta_r()).norm(), 1e-7);
 }
 
+// reintegrate() is a fresh integration of the same samples at the new biases (to the bit); the
+// first-order correction it replaces in the window is printed for a bias step past the window's
+// thresholds (0.06 m/s^2, 3.7 mrad/s over 2 s).
+TEST(ImuPreintegration, ReintegrationEqualsAFreshIntegrationAtTheNewBiases) {
+  const Trajectory tr;
+  const Eigen::Vector3d ba(0.05, -0.03, 0.02), bg(0.002, -0.001, 0.003);
+  const Samples s = sample(tr, 1.0, 3.0, ba, bg);
+  ImuPreintegration pre = integrate(s, Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero());
+  const ImuPreintegration at_zero = pre;
+  const ImuPreintegration fresh = integrate(s, ba, bg);
+  pre.reintegrate(ba, bg);
+  EXPECT_EQ(pre.dt_s(), fresh.dt_s());
+  EXPECT_EQ((pre.delta_p_m() - fresh.delta_p_m()).norm(), 0.0);
+  EXPECT_EQ((pre.delta_v_m_s() - fresh.delta_v_m_s()).norm(), 0.0);
+  EXPECT_EQ((pre.delta_r() - fresh.delta_r()).norm(), 0.0);
+  EXPECT_EQ((pre.covariance() - fresh.covariance()).norm(), 0.0);
+  EXPECT_EQ((pre.j_p_bg() - fresh.j_p_bg()).norm(), 0.0);
+  const double first_order_p = (at_zero.corrected_delta_p(ba, bg) - fresh.delta_p_m()).norm();
+  std::printf("[ reintegration ] first-order correction over a %.1f mrad/s gyro bias step: %.2e m "
+              "in dp over %.1f s\n",
+              1e3 * bg.norm(), first_order_p, fresh.dt_s());
+  // Twice: the recorded steps survive a reintegration.
+  pre.reintegrate(Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero());
+  EXPECT_EQ((pre.delta_p_m() - at_zero.delta_p_m()).norm(), 0.0);
+}
+
 TEST(ImuPreintegration, CovarianceMatchesMonteCarloNoise) {
   const Trajectory tr;
   ImuNoise noise;  // the defaults, an MTi-class unit
