@@ -121,9 +121,10 @@ TEST(ImuPreintegration, ReintegrationEqualsAFreshIntegrationAtTheNewBiases) {
   EXPECT_EQ((pre.covariance() - fresh.covariance()).norm(), 0.0);
   EXPECT_EQ((pre.j_p_bg() - fresh.j_p_bg()).norm(), 0.0);
   const double first_order_p = (at_zero.corrected_delta_p(ba, bg) - fresh.delta_p_m()).norm();
-  std::printf("[ reintegration ] first-order correction over a %.1f mrad/s gyro bias step: %.2e m "
-              "in dp over %.1f s\n",
-              1e3 * bg.norm(), first_order_p, fresh.dt_s());
+  std::printf(
+      "[ reintegration ] first-order correction over a %.1f mrad/s gyro bias step: %.2e m "
+      "in dp over %.1f s\n",
+      1e3 * bg.norm(), first_order_p, fresh.dt_s());
   // Twice: the recorded steps survive a reintegration.
   pre.reintegrate(Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero());
   EXPECT_EQ((pre.delta_p_m() - at_zero.delta_p_m()).norm(), 0.0);
