@@ -74,7 +74,6 @@ void LioEstimator::start(std::int64_t t_ns, const KeyframeState& state,
   window_.start(s, prior);
   map_.clear();
   target_stale_ = true;
-  have_slot_ = false;
   slot_head_ = 0;
   slot_count_ = 0;
   distance_since_fix_m_ = 0.0;
@@ -90,6 +89,15 @@ void LioEstimator::add_imu(const ImuSample& sample) {
   // Before the window starts, keep only the newest (its attitude may start it).
   if (!started()) {
     while (imu_.size() > 2) imu_.pop_front();
+  }
+}
+
+void LioEstimator::add_imu_through(std::span<const ImuSample> sorted, std::size_t* next,
+                                   std::int64_t t_end_ns) {
+  while (*next < sorted.size()) {
+    const ImuSample& s = sorted[(*next)++];
+    add_imu(s);
+    if (s.gnss_time_ns > t_end_ns) break;
   }
 }
 
@@ -207,9 +215,7 @@ void LioEstimator::associate(std::vector<PlaneMatch>* out) {
 
 LioScanReport LioEstimator::add_scan(const PointCloud& cloud) {
   LioScanReport rep;
-  std::int32_t dt_max = 0;
-  for (const LidarPoint& p : cloud.points) dt_max = std::max(dt_max, p.dt_ns);
-  const std::int64_t t_ref = cloud.t_start_mono_ns + dt_max;
+  const std::int64_t t_ref = scan_end_ns(cloud);
   rep.t_ns = t_ref;
   const bool gap = started() && static_cast<double>(cloud.t_start_mono_ns - newest_ns_) * 1e-9 >
                                     options_.max_scan_gap_s;
@@ -330,8 +336,8 @@ LioScanReport LioEstimator::add_scan(const PointCloud& cloud) {
     rep.map_shifted = true;
   }
   const Eigen::Isometry3d world_T_lidar = pose_of(window_.newest()) * imu_T_lidar_;
-  const bool new_slot = !have_slot_ || (world_T_lidar.translation() - slot_origin_m_).norm() >=
-                                           options_.keyframe_spacing_m;
+  const bool new_slot = slot_count_ == 0 || (world_T_lidar.translation() - slot_origin_m_).norm() >=
+                                                options_.keyframe_spacing_m;
   if (new_slot) slot_origin_m_ = world_T_lidar.translation();
   rep.new_map_slot = new_slot;
   // Only keyframes keyframe_spacing_m apart enter the map. A live slot replaced by every scan
@@ -352,7 +358,6 @@ LioScanReport LioEstimator::add_scan(const PointCloud& cloud) {
     slot.obstacles.assign(obstacles_.begin(), obstacles_.end());
     slot.ground.assign(ground_.begin(), ground_.end());
     slot.world_T_lidar = world_T_lidar;
-    have_slot_ = true;
   }
   // Keep the last sample at or before the keyframe: the next interval interpolates from it.
   while (imu_.size() >= 2 && imu_[1].gnss_time_ns <= t_ref) imu_.pop_front();

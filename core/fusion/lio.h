@@ -112,6 +112,9 @@ class LioEstimator {
   // IMU samples in time order (gnss_time_ns, the clock of the scans' t_start_mono_ns); feed
   // them past a scan's end before the scan.
   void add_imu(const ImuSample& sample);
+  // The samples of a time-sorted recording from *next up to the first past t_end_ns (what a
+  // scan ending at t_end_ns needs before add_scan()); *next moves past them.
+  void add_imu_through(std::span<const ImuSample> sorted, std::size_t* next, std::int64_t t_end_ns);
   // A GNSS antenna position (world frame) at t_ns; it enters with the next scan's keyframe.
   void add_position(std::int64_t t_ns, const Eigen::Vector3d& position_m,
                     const Eigen::Matrix3d& cov_m2);
@@ -189,7 +192,6 @@ class LioEstimator {
   std::int64_t t0_ns_ = 0;
   std::int64_t newest_ns_ = 0;
   Eigen::Vector3d slot_origin_m_ = Eigen::Vector3d::Zero();
-  bool have_slot_ = false;
   std::size_t positions_dropped_ = 0;
   std::size_t positions_rejected_ = 0;
   std::size_t restarts_ = 0;

@@ -5,12 +5,6 @@
 
 namespace canyon {
 
-std::int64_t scan_end_ns(const PointCloud& cloud) {
-  std::int32_t dt_max = 0;
-  for (const LidarPoint& p : cloud.points) dt_max = std::max(dt_max, p.dt_ns);
-  return cloud.t_start_mono_ns + dt_max;
-}
-
 std::span<const AttitudeSample> attitude_covering(std::span<const AttitudeSample> s,
                                                   std::int64_t t0_ns, std::int64_t t1_ns) {
   auto lo = std::lower_bound(s.begin(), s.end(), t0_ns,

@@ -17,9 +17,7 @@
 
 namespace canyon {
 
-// The scan's end time (the LiDAR odometry's reference time) on the cloud's t_start_mono_ns
-// clock: t_start_mono_ns + the largest point offset.
-std::int64_t scan_end_ns(const PointCloud& cloud);
+// scan_end_ns(): core/lidar/point_cloud.h.
 
 // The attitude samples covering [t0_ns, t1_ns] of a time-sorted track, with one sample of margin
 // on each side for the slerp at the ends; empty when the track has nothing there.

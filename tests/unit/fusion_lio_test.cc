@@ -126,7 +126,6 @@ struct LioRun {
   std::size_t pcm_points = 0;
   int segments = 0;
   std::vector<int> segment;  // per scan
-  std::vector<Eigen::Vector3d> gyro_bias;
 };
 
 Eigen::Isometry3d truth_pose(const sim::ImuTruth& t) {
@@ -193,9 +192,7 @@ LioRun run_lio(const DriveData& d, const LioOptions& options, Feed feed) {
     auto more = (*reader)->next(&cloud);
     EXPECT_TRUE(more) << more.error().message;
     if (!more || !*more) break;
-    std::int32_t dt_max = 0;
-    for (const LidarPoint& p : cloud.points) dt_max = std::max(dt_max, p.dt_ns);
-    const std::int64_t t_end = cloud.t_start_mono_ns + dt_max;
+    const std::int64_t t_end = scan_end_ns(cloud);
     if (cloud.t_start_mono_ns < imu.front().gnss_time_ns) continue;
     if (!lio || cloud.t_start_mono_ns - last_end > 500'000'000) {
       start(cloud.t_start_mono_ns);
@@ -206,11 +203,7 @@ LioRun run_lio(const DriveData& d, const LioOptions& options, Feed feed) {
       if (next_imu > 0) --next_imu;  // the sample before the start, for the interpolation
     }
     last_end = t_end;
-    // The IMU up to the first sample past the scan's end.
-    while (next_imu < imu.size()) {
-      lio->add_imu(imu[next_imu]);
-      if (imu[next_imu++].gnss_time_ns > t_end) break;
-    }
+    lio->add_imu_through(imu, &next_imu, t_end);
     feed(t_end, lio.get());
     const Eigen::Vector3d shift_before = lio->map_shift_total_m();
     const auto w0 = std::chrono::steady_clock::now();
@@ -225,7 +218,6 @@ LioRun run_lio(const DriveData& d, const LioOptions& options, Feed feed) {
     run.estimated.push_back(lio->world_T_imu());
     run.truth.push_back(truth_pose(d.truth(lio->newest_t_ns())));
     run.cov_m2.push_back(lio->position_cov_m2());
-    run.gyro_bias.push_back(lio->window().newest().gyro_bias());
     // A feedback moved the map's slots (the newest scan went in after it).
     const Eigen::Vector3d shift = lio->map_shift_total_m() - shift_before;
     for (Slot& sl : slots) sl.estimated.translation() += shift;
@@ -401,20 +393,6 @@ TEST(FusionLio, DriftWithoutGnssOnTheRealTstSceneBothSegments) {
   lo.noise.accel_m_s2_sqrt_hz = o.imu.accel_noise_m_s2 / std::sqrt(o.imu.rate_hz);
   const LioRun run = run_lio(d, lo, [](std::int64_t, LioEstimator*) {});
   fs::remove_all(dir);
-  if (const char* dump = std::getenv("CANYON_LIO_DUMP")) {
-    FILE* f = std::fopen(dump, "w");
-    for (std::size_t i = 0; f != nullptr && i < run.t_ns.size(); ++i) {
-      const Eigen::Vector3d e = run.estimated[i].translation() - run.truth[i].translation();
-      const Eigen::Matrix3d re = run.truth[i].linear().transpose() * run.estimated[i].linear();
-      std::fprintf(
-          f, "%d %.2f %d %d %.3f %.3f %.3f %.2f %.3f %.5f\n", run.segment[i],
-          static_cast<double>(run.t_ns[i] - t0.ns) * 1e-9, run.reports[i].matches,
-          run.reports[i].wall_matches, e.x(), e.y(), e.z(),
-          (run.truth[i].translation() - run.truth[i > 0 ? i - 1 : 0].translation()).norm() * 10,
-          std::atan2(re(1, 0), re(0, 0)) * 180.0 / 3.14159265, run.gyro_bias[i].z());
-    }
-    if (f != nullptr) std::fclose(f);
-  }
   ASSERT_EQ(run.segments, 2);
   for (int seg = 0; seg < run.segments; ++seg) {
     std::vector<Eigen::Isometry3d> est, tru;

@@ -106,14 +106,9 @@ int main(int argc, char** argv) {
   for (;;) {
     auto more = (*reader)->next(&cloud);
     if (!more || !*more) break;
-    std::int32_t dt_max = 0;
-    for (const LidarPoint& p : cloud.points) dt_max = std::max(dt_max, p.dt_ns);
-    const std::int64_t t_end = cloud.t_start_mono_ns + dt_max;
+    const std::int64_t t_end = scan_end_ns(cloud);
     if (t_end <= t0) continue;
-    while (next < imu->size()) {
-      lio.add_imu((*imu)[next]);
-      if ((*imu)[next++].gnss_time_ns > t_end) break;
-    }
+    lio.add_imu_through(*imu, &next, t_end);
     const auto w0 = std::chrono::steady_clock::now();
     const fusion::LioScanReport rep = lio.add_scan(cloud);
     const double ms =

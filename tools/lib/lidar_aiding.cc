@@ -214,12 +214,7 @@ Result<bool> LidarAiding::advance_to(GnssTime t, LidarMapInput* map) {
     const auto w0 = std::chrono::steady_clock::now();
     pipeline_.add_scan(pending_, attitude);
     if (lio_.lio != nullptr) {
-      const std::vector<ImuSample>& imu = *lio_.imu;
-      const std::int64_t end = scan_end_ns(pending_);
-      while (next_imu_ < imu.size()) {
-        lio_.lio->add_imu(imu[next_imu_]);
-        if (imu[next_imu_++].gnss_time_ns > end) break;
-      }
+      lio_.lio->add_imu_through(*lio_.imu, &next_imu_, scan_end_ns(pending_));
       lio_.lio->add_scan(pending_);
     }
     const double dt_s =
