@@ -51,6 +51,7 @@ estimator:
   seeda_config: ""          # seed-A YAML (lidar, nlos, weighting, extrinsic); "" = built-in
   fusion: false             # IMU fusion rung on top of the GNSS rungs (needs sources.xsens)
   fusion_max_dead_reckoning_s: 30  # the fusion rung dead-reckons through GNSS loss this long
+  lio: false                # seed A's LiDAR-inertial odometry under the CR-WLS rung (its position, fed back by the fixes)
   lidar_timeout_s: 2        # no LiDAR scan for this long: CR-WLS steps aside for WLS
   # RTK rung (when sources.rtcm3 is enabled; base.obs in a replay folder). mode: auto puts it on
   # top of the ladder, rtk requires it, cr_wls / wls leave it out.

@@ -523,6 +523,7 @@ void read_estimator(Reader* r, const YAML::Node& n, const SourcesOptions& src,
   s.string("systems", &o->systems);
   s.string("seeda_config", &o->seeda_config);
   s.boolean("fusion", &o->fusion);
+  s.boolean("lio", &o->lio);
   s.numbers(estimator_params(), o);
   s.finish();
   if (r->ok()) {
@@ -835,6 +836,7 @@ std::string format_daemon_config(const DaemonConfig& c) {
   emit(e, "systems", c.estimator.systems);
   emit(e, "seeda_config", c.estimator.seeda_config);
   emit(e, "fusion", c.estimator.fusion);
+  emit(e, "lio", c.estimator.lio);
   emit_numbers(e, estimator_params(), c.estimator);
   e << YAML::EndMap;
 

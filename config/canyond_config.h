@@ -111,6 +111,10 @@ struct EstimatorOptions {
   // Xsens source.
   bool fusion = false;
   double fusion_max_dead_reckoning_s = 30;
+  // Seed A's LiDAR-inertial odometry (core/fusion/lio.h) on the LiDAR worker, fed back by the
+  // CR-WLS fixes (claim 4): the CR-WLS rung publishes the LIO's position, and dead-reckons on it
+  // through GNSS loss. Needs the CR-WLS rung (a Velodyne and an Xsens source).
+  bool lio = false;
   double lidar_timeout_s = 2;  // no LiDAR scan for this long: CR-WLS steps aside for WLS
   // The RTK rung (a base source: RTCM3 over NTRIP/serial, base.obs in a replay folder).
   // Its fix is published down to this quality; below it the ladder steps down.

@@ -316,6 +316,12 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
   if (e.mode == EstimatorMode::kCrWls && !seeda) {
     return Error{"estimator.mode cr_wls needs a Velodyne and an Xsens source"};
   }
+  if (e.lio && !seeda) {
+    return Error{
+        "estimator.lio needs the CR-WLS rung: a Velodyne and an Xsens source (sources.velodyne, "
+        "sources.xsens, or lidar.pcap and imu.xbus in the replay folder) and mode auto, rtk or "
+        "cr_wls"};
+  }
   const bool rtk = base && (e.mode == EstimatorMode::kAuto || e.mode == EstimatorMode::kRtk);
   if (e.mode == EstimatorMode::kRtk && !rtk) {
     return Error{
@@ -351,7 +357,25 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
     ao.body_T_imu = cfg->body_T_imu;
     ao.lidar_timeout_ns = static_cast<std::int64_t>(e.lidar_timeout_s * 1e9);
     ao.debug_scan_delay_ns = args.debug_lidar_scan_delay_ns;
+    if (e.lio) {
+      // As SeedaSolver::create builds the LIO for `canyon solve --lio`.
+      ao.lio = true;
+      if (initial) {
+        const Eigen::Vector3d llh = geo::ecef_to_llh(approx);
+        ao.lio_options.window.gravity_m_s2 = geo::normal_gravity_m_s2(llh.x(), llh.z());
+      }
+      // The antenna (the body origin) in the IMU frame.
+      ao.lio_options.window.lever_arm_m = cfg->body_T_imu.inverse().translation();
+      ao.lio_options.window.newest_covariance = true;
+      ao.imu_T_lidar = cfg->body_T_imu.inverse() * cfg->body_T_lidar;
+    }
     aiding_ = std::make_unique<rt::LidarNlosAiding>(ao);
+    if (e.lio) {
+      fusion::LioStageOptions lo;
+      lo.lever_arm_m = ao.lio_options.window.lever_arm_m;
+      lio_stage_ =
+          std::make_unique<fusion::LioAidedStage>(cr_wls_.get(), aiding_.get(), lo, prediction);
+    }
     worker_log_ = std::make_unique<WorkerLateLog>();
     runtime_->add_sink(worker_log_.get());
   }
@@ -404,7 +428,15 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
     step.min_quality = NavQuality::kDeadReckoning;  // its dead reckoning is its own output
     ladder.push_back(step);
   }
-  if (seeda) ladder.push_back(rt::LadderStep{cr_wls_.get(), aiding_.get(), {}});
+  if (seeda && lio_stage_) {
+    // CR-WLS under the LIO: its fixes feed the LIO, the LIO's position is published, and dead
+    // reckoning on it is this rung's own output through GNSS loss.
+    rt::LadderStep step{lio_stage_.get(), aiding_.get(), {}};
+    step.min_quality = NavQuality::kDeadReckoning;
+    ladder.push_back(step);
+  } else if (seeda) {
+    ladder.push_back(rt::LadderStep{cr_wls_.get(), aiding_.get(), {}});
+  }
   // WLS keeps its history while CR-WLS gives the fixes (about 0.2 ms per epoch, after the
   // publication): when the LiDAR is lost it takes over with the fix plain WLS would give.
   ladder.push_back(rt::LadderStep{wls_.get(), nullptr, {}, /*keep_warm=*/true});
@@ -612,6 +644,19 @@ std::string Canyond::report() const {
                     static_cast<unsigned long long>(w.late_map_epochs),
                     static_cast<unsigned long long>(w.late_map_old),
                     static_cast<unsigned long long>(w.late_map_fallback));
+      out += buf;
+    }
+    if (const fusion::LioEstimator* lio = aiding_->lio(); lio != nullptr && lio_stage_) {
+      std::snprintf(buf, sizeof(buf),
+                    "canyond: LIO: %llu scans, %llu epochs on fixes, %llu dead reckoning; %zu "
+                    "fixes rejected by the gate, %zu map shifts by the feedback, %zu restarts; "
+                    "%llu IMU samples and %llu fixes dropped (queues full)\n",
+                    static_cast<unsigned long long>(aiding_->lio_scans()),
+                    static_cast<unsigned long long>(lio_stage_->lio_fixes()),
+                    static_cast<unsigned long long>(lio_stage_->lio_dead_reckoning()),
+                    lio->positions_rejected(), lio->map_shifts(), lio->restarts(),
+                    static_cast<unsigned long long>(aiding_->lio_imu_dropped()),
+                    static_cast<unsigned long long>(aiding_->lio_fixes_dropped()));
       out += buf;
     }
   }

@@ -11,6 +11,7 @@
 #include "config/canyond_config.h"
 #include "core/common/result.h"
 #include "core/fusion/fusion_stage.h"
+#include "core/fusion/lio_stage.h"
 #include "core/gnss/rtk/rtk_stage.h"
 #include "core/gnss/spp.h"
 #include "core/nlos/aided_rtk.h"
@@ -89,6 +90,7 @@ class Canyond {
   std::unique_ptr<NlosAidedRtk> rtk_;
   std::unique_ptr<fusion::FusionStage> fusion_;
   std::unique_ptr<runtime::LidarNlosAiding> aiding_;
+  std::unique_ptr<fusion::LioAidedStage> lio_stage_;  // around cr_wls_ (estimator.lio)
   std::unique_ptr<StallAfterStage> stall_;
   std::unique_ptr<DdsPublisher> dds_;
   std::unique_ptr<DdsSink> dds_sink_;

@@ -24,9 +24,88 @@ LidarNlosAiding::LidarNlosAiding(const LidarNlosAidingOptions& options)
   scratch_.points.reserve(options_.max_cloud_points);
   jobs_.resize(options_.worker_queue);
   for (ScanJob& j : jobs_) j.attitude.reserve(options_.max_attitude_per_scan);
+  if (options_.lio) {
+    lio_ = std::make_unique<fusion::LioEstimator>(options_.lio_options, options_.imu_T_lidar);
+    options_.imu_history = std::max<std::size_t>(options_.imu_history, 16);
+    lio_imu_.resize(options_.imu_history);
+    imu_q_ = std::make_unique<moodycamel::ReaderWriterQueue<ImuSample>>(
+        std::max<std::size_t>(options_.imu_queue, 16));
+    fix_q_ = std::make_unique<moodycamel::ReaderWriterQueue<fusion::LioGnssFix>>(
+        std::max<std::size_t>(options_.fix_queue, 4));
+  }
+}
+
+// ---- LIO ----------------------------------------------------------------------------------
+
+void LidarNlosAiding::lio_keep_imu(const ImuSample& s) {
+  const std::size_t k = lio_imu_.size();
+  if (lio_imu_n_ == k) {  // the oldest goes: a scan that needed it is long gone
+    lio_imu_head_ = (lio_imu_head_ + 1) % k;
+    --lio_imu_n_;
+  }
+  lio_imu_[(lio_imu_head_ + lio_imu_n_) % k] = s;
+  ++lio_imu_n_;
+}
+
+void LidarNlosAiding::lio_take_queued() {
+  ImuSample s;
+  while (imu_q_->try_dequeue(s)) lio_keep_imu(s);
+}
+
+void LidarNlosAiding::lio_scan(std::int64_t end_ns) {
+  lio_take_queued();
+  // As LioEstimator::add_imu_through: up to the first sample past the scan's end.
+  const std::size_t k = lio_imu_.size();
+  while (lio_imu_n_ > 0) {
+    const ImuSample& s = lio_imu_[lio_imu_head_];
+    lio_->add_imu(s);
+    const bool past = s.gnss_time_ns > end_ns;
+    lio_imu_head_ = (lio_imu_head_ + 1) % k;
+    --lio_imu_n_;
+    if (past) break;
+  }
+  // The fixes of the epochs before the scan's end (`canyon solve` processes a scan ending at e
+  // before the epoch at e, and gives that epoch's fix to the next scan).
+  for (const fusion::LioGnssFix* f = fix_q_->peek(); f != nullptr && f->t_ns < end_ns;
+       f = fix_q_->peek()) {
+    fusion::give_fix(lio_.get(), *f);
+    fix_q_->pop();
+  }
+  lio_->add_scan(scratch_);
+  ++lio_scans_;
+  const fusion::LioSnapshot snap = fusion::snapshot_of(*lio_);
+  const std::lock_guard<std::mutex> lock(snapshot_mu_);
+  snapshot_ = snap;
+  have_snapshot_ = lio_->started();
+}
+
+bool LidarNlosAiding::latest(fusion::LioSnapshot* out) const {
+  if (!lio_) return false;
+  if (!threaded_ || mode_ == RunMode::kFast) {
+    // Inline, or --fast (the worker is idle at an epoch: prepare() waited for it).
+    const std::lock_guard<std::mutex> lock(snapshot_mu_);
+    read_ = snapshot_;
+    have_read_ = have_snapshot_;
+  } else if (snapshot_mu_.try_lock()) {
+    // Real time: never wait; while the worker writes, the copy taken before serves.
+    read_ = snapshot_;
+    have_read_ = have_snapshot_;
+    snapshot_mu_.unlock();
+  }
+  if (!have_read_) return false;
+  *out = read_;
+  return true;
+}
+
+void LidarNlosAiding::add_fix(const fusion::LioGnssFix& fix) {
+  if (!fix_q_) return;
+  if (!fix_q_->try_enqueue(fix)) lio_fixes_dropped_.fetch_add(1, std::memory_order_relaxed);
 }
 
 void LidarNlosAiding::on_imu(const ImuSample& s) {
+  if (imu_q_ && s.gnss_time_ns != 0 && !imu_q_->try_enqueue(s)) {
+    lio_imu_dropped_.fetch_add(1, std::memory_order_relaxed);
+  }
   if (!s.has_attitude) return;
   if (s.gnss_time_ns == 0) {
     ++samples_without_time_;
@@ -56,6 +135,7 @@ void LidarNlosAiding::process_inline(const PointCloud& cloud,
                                      std::span<const AttitudeSample> attitude) {
   copy_scan(cloud);
   pipeline_.add_scan(scratch_, attitude);
+  if (lio_) lio_scan(scan_end_ns(scratch_));
   scans_processed_.fetch_add(1, std::memory_order_relaxed);
 }
 
@@ -218,6 +298,8 @@ void LidarNlosAiding::start_worker(RunMode mode, const std::atomic<bool>* stop) 
 void LidarNlosAiding::worker_run() {
   const std::size_t k = jobs_.size();
   for (;;) {
+    // At least every wait slice, so the queue never fills while no scan comes.
+    if (lio_) lio_take_queued();
     const std::uint64_t n = scans_in(map_state_.load(std::memory_order_acquire));
     if (n == enqueued_.load(std::memory_order_acquire)) {
       if (closing_.load(std::memory_order_seq_cst) || stopping()) break;
@@ -251,6 +333,8 @@ void LidarNlosAiding::worker_run() {
     // Registration only reads the map (an epoch may query it meanwhile); the gate is held for
     // the insert alone.
     pipeline_.register_scan(scratch_, job.attitude);
+    // The LIO does not read the map the epochs query (it has its own): before the gate.
+    if (lio_) lio_scan(job.end_ns);
     const std::int64_t t1 = mono_now_ns();
     for (;;) {
       std::uint64_t s = map_state_.load(std::memory_order_seq_cst);

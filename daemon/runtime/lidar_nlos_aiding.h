@@ -4,13 +4,18 @@
 #pragma once
 
 #include <readerwriterqueue/atomicops.h>
+#include <readerwriterqueue/readerwriterqueue.h>
 
 #include <Eigen/Geometry>
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
+#include <memory>
+#include <mutex>
 #include <vector>
 
+#include "core/fusion/lio.h"
+#include "core/fusion/lio_stage.h"
 #include "core/gnss/spp.h"
 #include "core/lidar/deskew.h"
 #include "core/lidar/lidar_odometry.h"
@@ -38,6 +43,16 @@ struct LidarNlosAidingOptions {
   std::size_t worker_queue = 4;
   std::size_t worker_backlog = 2;
   std::size_t max_attitude_per_scan = 1024;  // AHRS samples copied with a scan (reserved)
+  // Seed A's LIO (estimator.lio) on the same worker, each scan after the map's odometry: the
+  // IMU samples reach it through a queue (imu_queue; the worker keeps imu_history of them until
+  // a scan needs them), the fixes of the LIO-aided stage through another (fix_queue), and its
+  // newest keyframe comes back as a LioSnapshot (LioLink).
+  bool lio = false;
+  fusion::LioOptions lio_options;
+  Eigen::Isometry3d imu_T_lidar = Eigen::Isometry3d::Identity();
+  std::size_t imu_queue = 4096;
+  std::size_t imu_history = 8192;
+  std::size_t fix_queue = 64;
   // Test aid only (daemon_lidar_worker_test, via CanyondArgs; not in the configuration): the
   // worker sleeps this long per scan before it takes the map, as if it were that much slower.
   std::int64_t debug_scan_delay_ns = 0;
@@ -59,7 +74,14 @@ struct LidarNlosAidingOptions {
 //    the max-map-age rule if the gate is free, else steps aside to the next rung, and counts it.
 //  * A cloud is read from its pool slot by the worker; scans_released() tells the estimator
 //    when the slot may go back to the pool.
-class LidarNlosAiding final : public AidingProvider {
+//
+// With the LIO (options.lio) the provider is also the LIO-aided stage's LioLink: add_fix() and
+// latest() on the estimator thread. The worker gives the LIO, before each scan, the IMU samples
+// up to the first past its end and the fixes older than its end: the order `canyon solve` feeds
+// them in, so --fast replays equal it. latest() reads the snapshot the worker leaves after each
+// scan under a mutex held for the copy; in real time the estimator does not wait for it (it
+// reads the previous copy while the worker writes).
+class LidarNlosAiding final : public AidingProvider, public fusion::LioLink {
  public:
   // `stage` (owned by the caller) is the ladder step this provider prepares. Until
   // start_worker() the scans are processed inside on_scan() (no thread).
@@ -81,12 +103,22 @@ class LidarNlosAiding final : public AidingProvider {
   void wait_scans_released(std::uint64_t n) override;
   void health(LidarWorkerHealth* out) const override;
 
+  // LioLink (options.lio).
+  bool latest(fusion::LioSnapshot* out) const override;
+  void add_fix(const fusion::LioGnssFix& fix) override;
+
   // Read after the threads ended.
   const LidarNlosPipeline& pipeline() const { return pipeline_; }
   std::uint64_t scans_without_time() const { return scans_without_time_; }
   std::uint64_t samples_without_time() const { return samples_without_time_; }
   std::uint64_t epochs_lidar_lost() const { return epochs_lidar_lost_; }
   std::uint64_t attitude_truncated() const { return attitude_truncated_; }
+  const fusion::LioEstimator* lio() const { return lio_.get(); }
+  std::uint64_t lio_scans() const { return lio_scans_; }
+  std::uint64_t lio_imu_dropped() const { return lio_imu_dropped_.load(std::memory_order_relaxed); }
+  std::uint64_t lio_fixes_dropped() const {
+    return lio_fixes_dropped_.load(std::memory_order_relaxed);
+  }
 
  private:
   // A wake-up that loses no signal and builds no count while nobody waits: the waiter announces
@@ -125,6 +157,11 @@ class LidarNlosAiding final : public AidingProvider {
   void release_gate();
   bool worker_gone() const { return worker_exited_.load(std::memory_order_acquire); }
   bool stopping() const { return stop_ != nullptr && stop_->load(std::memory_order_relaxed); }
+  // --- LIO (the worker's thread, or the estimator's before start_worker()) ---
+  void lio_keep_imu(const ImuSample& s);
+  void lio_take_queued();
+  // The scan in scratch_ (ending at end_ns) through the LIO, and the snapshot published.
+  void lio_scan(std::int64_t end_ns);
 
   LidarNlosAidingOptions options_;
   LidarNlosPipeline pipeline_;  // add_scan: worker (gate), apply_map: estimator (gate)
@@ -174,6 +211,21 @@ class LidarNlosAiding final : public AidingProvider {
   std::atomic<double> scan_p99_ms_{0.0};
   std::atomic<double> scan_max_ms_{0.0};
   LatencyHistogram scan_time_;  // worker thread
+
+  // LIO.
+  std::unique_ptr<fusion::LioEstimator> lio_;  // worker
+  std::vector<ImuSample> lio_imu_;             // ring of imu_history, worker
+  std::size_t lio_imu_head_ = 0, lio_imu_n_ = 0;
+  std::uint64_t lio_scans_ = 0;  // worker
+  std::unique_ptr<moodycamel::ReaderWriterQueue<ImuSample>> imu_q_;
+  std::unique_ptr<moodycamel::ReaderWriterQueue<fusion::LioGnssFix>> fix_q_;
+  mutable std::mutex snapshot_mu_;
+  fusion::LioSnapshot snapshot_;      // under snapshot_mu_
+  bool have_snapshot_ = false;        // under snapshot_mu_
+  mutable fusion::LioSnapshot read_;  // estimator: the last copy taken
+  mutable bool have_read_ = false;
+  std::atomic<std::uint64_t> lio_imu_dropped_{0};
+  std::atomic<std::uint64_t> lio_fixes_dropped_{0};
 };
 
 }  // namespace canyon::runtime

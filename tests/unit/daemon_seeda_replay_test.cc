@@ -140,6 +140,81 @@ TEST_F(SeedaReplay, CanyondCrWlsEqualsCanyonSolve) {
   EXPECT_GT(max_diff_m, 0.05);
 }
 
+// estimator.lio: seed A's LIO on the LiDAR worker, fed back by the CR-WLS fixes (claims 1 and 4).
+// canyond --replay --fast publishes the LIO's positions, and they are the offline
+// `canyon solve --mode cr-wls --lio`'s (the same LioAidedStage; the worker gives the LIO the IMU
+// and the fixes in the order the offline solve does). The LIO changes the answer: CR-WLS alone
+// differs from it by more than 5 cm somewhere.
+TEST_F(SeedaReplay, CanyondLioEqualsCanyonSolveLio) {
+  ASSERT_TRUE(sim_ok_) << "canyon sim failed";
+  const fs::path sim = dir_ / "sim";
+  const std::string files = " --obs " + (sim / "rover.obs").string() + " --nav " +
+                            (sim / "nav.rnx").string() + " --lidar " +
+                            (sim / "lidar.pcap").string() + " --imu " + (sim / "imu.xbus").string();
+  const fs::path pos = dir_ / "lio.pos";
+  const fs::path solve_err = dir_ / "lio-solve.err";
+  ASSERT_EQ(std::system((bin_ + "/canyon solve --mode cr-wls --lio" + files + " --out " +
+                         pos.string() + " 2>" + solve_err.string())
+                            .c_str()),
+            0)
+      << slurp(solve_err);
+  const auto offline = read_pos(pos);
+  ASSERT_GE(offline.size(), 40u);
+  const fs::path crwls_pos = dir_ / "lio-crwls.pos";
+  ASSERT_EQ(std::system((bin_ + "/canyon solve --quiet --mode cr-wls" + files + " --out " +
+                         crwls_pos.string() + " 2>/dev/null")
+                            .c_str()),
+            0);
+  const auto crwls = read_pos(crwls_pos);
+  ASSERT_EQ(crwls.size(), offline.size());
+
+  const fs::path json = dir_ / "lio.jsonl";
+  const fs::path config = dir_ / "lio.yaml";
+  std::ofstream(config) << "estimator:\n  mode: cr_wls\n  lio: true\n  output_rate_hz: 0\n"
+                           "outputs:\n  dds:\n    enabled: false\n  json:\n    enabled: true\n"
+                           "    path: "
+                        << json.string() << "\n    health: false\n";
+  const fs::path err = dir_ / "lio.err";
+  ASSERT_EQ(std::system((bin_ + "/canyond --config " + config.string() + " --replay " +
+                         sim.string() + " --fast 2>" + err.string())
+                            .c_str()),
+            0)
+      << slurp(err);
+  const std::string log = slurp(err);
+  EXPECT_NE(log.find("ladder lio -> wls -> hold"), std::string::npos) << log;
+  EXPECT_NE(log.find("LIO: 398 scans"), std::string::npos) << log;
+  EXPECT_NE(log.find("0 IMU samples and 0 fixes dropped"), std::string::npos) << log;
+  // "N epochs on fixes, M dead reckoning": the same in the offline solve's summary.
+  auto counts = [](const std::string& text, const std::string& after) {
+    const auto b = text.find(after);
+    if (b == std::string::npos) return std::string();
+    const auto e = text.find("dead reckoning", b);
+    return text.substr(b + after.size(), e - b - after.size());
+  };
+  const std::string solve_log = slurp(solve_err);
+  const std::string lio_counts = counts(solve_log, "canyon solve: lio: ");
+  EXPECT_FALSE(lio_counts.empty()) << solve_log;
+  EXPECT_EQ(counts(log, "LIO: 398 scans, "), lio_counts) << log << solve_log;
+  EXPECT_GT(std::atoi(lio_counts.c_str()), 30) << solve_log;
+
+  const auto fixes = read_fixes(json);
+  ASSERT_EQ(fixes.size(), offline.size());
+  double max_diff_m = 0.0;
+  for (std::size_t i = 0; i < fixes.size(); ++i) {
+    const Fix& f = fixes[i];
+    EXPECT_EQ(f.step, "lio") << i;
+    EXPECT_NEAR(f.tow_s, offline[i].tow_s, 1e-3) << i;
+    EXPECT_NEAR(f.lat_deg, offline[i].lat_deg, 1e-9 + 1e-12) << i;
+    EXPECT_NEAR(f.lon_deg, offline[i].lon_deg, 1e-9 + 1e-12) << i;
+    EXPECT_NEAR(f.h_m, offline[i].h_m, 1e-4 + 1e-9) << i;
+    max_diff_m = std::max(max_diff_m, std::abs(crwls[i].h_m - f.h_m));
+    max_diff_m = std::max(max_diff_m, std::abs(crwls[i].lat_deg - f.lat_deg) * 111e3);
+  }
+  std::printf("[ lio ] %zu epochs equal to canyon solve --lio; CR-WLS differs by up to %.2f m\n",
+              fixes.size(), max_diff_m);
+  EXPECT_GT(max_diff_m, 0.05);
+}
+
 // The LiDAR stops for 10 s (packets cut out of the capture, as when the sensor's UDP stream goes
 // silent) and comes back. The ladder's rule (estimator.lidar_timeout_s, 2 s by default): an
 // epoch more than that after the last scan is not LiDAR-aided; CR-WLS steps aside for WLS,

@@ -260,8 +260,9 @@ Result<std::unique_ptr<SeedaSolver>> SeedaSolver::create(const SeedaSolverInputs
   if (!so.is_valid(&err)) return Error{"invalid NLOS stage options: " + err};
 
   std::unique_ptr<SeedaSolver> s(new SeedaSolver());
-  s->stage_ = std::make_unique<NlosAidedWls>(so);
-  if (in.initial_ecef_m.norm() > 6.0e6) s->stage_->set_initial_position(in.initial_ecef_m);
+  s->nlos_ = std::make_unique<NlosAidedWls>(so);
+  if (in.initial_ecef_m.norm() > 6.0e6) s->nlos_->set_initial_position(in.initial_ecef_m);
+  s->stage_ = s->nlos_.get();
   LioFeed feed;
   if (in.lio) {
     auto imu = load_xsens_imu(in.imu_path);
@@ -274,11 +275,15 @@ Result<std::unique_ptr<SeedaSolver>> SeedaSolver::create(const SeedaSolverInputs
       lo.window.gravity_m_s2 = geo::normal_gravity_m_s2(llh.x(), llh.z());
     }
     // The antenna (the body origin) in the IMU frame.
-    s->lever_arm_m_ = cfg->body_T_imu.inverse().translation();
-    lo.window.lever_arm_m = s->lever_arm_m_;
+    lo.window.lever_arm_m = cfg->body_T_imu.inverse().translation();
     lo.window.newest_covariance = true;
     s->lio_ =
         std::make_unique<fusion::LioEstimator>(lo, cfg->body_T_imu.inverse() * cfg->body_T_lidar);
+    s->lio_link_ = std::make_unique<fusion::DirectLioLink>(s->lio_.get());
+    fusion::LioStageOptions st;
+    st.lever_arm_m = lo.window.lever_arm_m;
+    s->lio_stage_ = std::make_unique<fusion::LioAidedStage>(s->nlos_.get(), s->lio_link_.get(), st);
+    s->stage_ = s->lio_stage_.get();
     feed = LioFeed{s->lio_.get(), &s->imu_};
   }
   s->aiding_ = std::make_unique<LidarAiding>(*cfg, std::move(*reader), std::move(*ahrs), feed);
@@ -293,14 +298,13 @@ Result<bool> SeedaSolver::process(const EpochContext& ctx, PositionSolution* out
   EpochContext mapped = ctx;
   mapped.lidar_map = &map_;
   stage_->process(mapped, out);
-  if (lio_) apply_lio(ctx, out);
   const auto w2 = std::chrono::steady_clock::now();
   const double st = std::chrono::duration<double>(w2 - w1).count();
   stage_time_s_ += st;
   max_stage_time_s_ = std::max(max_stage_time_s_, st);
   total_time_s_ += std::chrono::duration<double>(w2 - w0).count();
   ++epochs_;
-  for (const NlosSatResult& sr : stage_->sats()) {
+  for (const NlosSatResult& sr : nlos_->sats()) {
     if (sr.cls == NlosClass::kUnknown) continue;
     ++classified_;
     if (is_nlos(sr.cls)) ++nlos_detected_;
@@ -310,62 +314,9 @@ Result<bool> SeedaSolver::process(const EpochContext& ctx, PositionSolution* out
   return true;
 }
 
-void SeedaSolver::apply_lio(const EpochContext& ctx, PositionSolution* out) {
-  constexpr double kMaxLioAgeS = 0.5;
-  const bool fix = out->status == SolutionStatus::kOk && out->ecef_m.allFinite();
-  if (fix) {
-    if (!have_origin_) {
-      origin_ecef_m_ = out->ecef_m;
-      const Eigen::Vector3d llh = geo::ecef_to_llh(origin_ecef_m_);
-      ecef_to_enu_ = geo::ecef_to_enu_rotation(llh.x(), llh.y());
-      have_origin_ = true;
-    }
-    // Enters the LIO with the next scan (its map offset), so this epoch's output does not yet
-    // include it.
-    lio_->add_position(ctx.rover->t.ns, ecef_to_enu_ * (out->ecef_m - origin_ecef_m_),
-                       out->cov_enu_m2);
-    if (out->has_velocity) {
-      const Eigen::Matrix3d vc =
-          out->vel_cov_ecef_m2_s2.isZero()
-              ? Eigen::Matrix3d(Eigen::Matrix3d::Identity() * 0.09)
-              : Eigen::Matrix3d(ecef_to_enu_ * out->vel_cov_ecef_m2_s2 * ecef_to_enu_.transpose());
-      lio_->add_velocity(ctx.rover->t.ns, ecef_to_enu_ * out->vel_ecef_m_s, vc);
-    }
-  }
-  // Before the LIO is placed by a fix, or with no scan within a revolution or so of the epoch
-  // (a LiDAR gap: the LIO restarts at the next scan), the stage's output as it is.
-  if (!have_origin_ || !lio_->placed()) return;
-  const double dt = static_cast<double>(ctx.rover->t.ns - lio_->newest_t_ns()) * 1e-9;
-  if (dt < -0.05 || dt > kMaxLioAgeS) return;
-  const fusion::KeyframeState& k = lio_->window().newest();
-  const Eigen::Isometry3d w = lio_->world_T_imu();
-  const Eigen::Vector3d p_enu = w * lever_arm_m_ + k.velocity() * dt;
-  const Eigen::Matrix3d enu_to_ecef = ecef_to_enu_.transpose();
-  if (!fix) {
-    ReasonText why;
-    const std::string_view inner =
-        out->reason.empty() ? to_string(out->status) : out->reason.view();
-    why.format("lio: dead reckoning %.0f m since the last fix (%.*s)", lio_->distance_since_fix_m(),
-               static_cast<int>(inner.size()), inner.data());
-    out->status = SolutionStatus::kOk;
-    out->quality = NavQuality::kDeadReckoning;
-    out->reason = why;
-    out->n_used = 0;
-    out->t = ctx.rover->t;
-    ++lio_dead_reckoning_;
-  } else {
-    ++lio_fixes_;
-  }
-  out->ecef_m = origin_ecef_m_ + enu_to_ecef * p_enu;
-  out->vel_ecef_m_s = enu_to_ecef * k.velocity();
-  out->has_velocity = true;
-  out->cov_enu_m2 = lio_->position_cov_m2();
-  out->cov_ecef_m2 = enu_to_ecef * out->cov_enu_m2 * ecef_to_enu_;
-}
-
 std::vector<SatLogColumn> SeedaSolver::sat_log_columns() const {
   std::vector<SatLogColumn> cols = default_sat_log_columns();
-  const NlosAidedWls* stage = stage_.get();
+  const NlosAidedWls* stage = nlos_.get();
   // The log is written right after process(): sats() is this epoch's classification.
   auto find = [stage](const SatReport& sat) -> const NlosSatResult* {
     for (const NlosSatResult& r : stage->sats())
@@ -408,7 +359,7 @@ std::string SeedaSolver::summary() const {
                 "ms/epoch mean (%.2f max), whole pipeline %.1f ms/epoch; map %zu points; "
                 "classified %zu sat-epochs, NLOS %zu (CNLOS %zu, FNLOS %zu); %zu odometry "
                 "restarts\n",
-                std::string(to_string(stage_->options().mode)).c_str(), a.scans, a.scans_icp,
+                std::string(to_string(nlos_->options().mode)).c_str(), a.scans, a.scans_icp,
                 a.scans_motion, a.scans_no_attitude, 1e3 * a.scan_time_s / n_scan,
                 1e3 * a.max_scan_time_s, a.epochs_with_map, a.epochs_without_map,
                 1e3 * stage_time_s_ / n_ep, 1e3 * max_stage_time_s_, 1e3 * total_time_s_ / n_ep,
@@ -419,8 +370,9 @@ std::string SeedaSolver::summary() const {
     std::snprintf(buf, sizeof(buf),
                   "canyon solve: lio: %zu epochs on fixes, %zu dead reckoning; %zu fixes "
                   "rejected by the gate; %zu map shifts by the feedback; %zu restarts\n",
-                  lio_fixes_, lio_dead_reckoning_, lio_->positions_rejected(), lio_->map_shifts(),
-                  lio_->restarts());
+                  static_cast<std::size_t>(lio_stage_->lio_fixes()),
+                  static_cast<std::size_t>(lio_stage_->lio_dead_reckoning()),
+                  lio_->positions_rejected(), lio_->map_shifts(), lio_->restarts());
     out += buf;
   }
   return out;

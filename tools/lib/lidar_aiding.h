@@ -14,6 +14,7 @@
 #include "config/seeda_config.h"
 #include "core/common/result.h"
 #include "core/fusion/lio.h"
+#include "core/fusion/lio_stage.h"
 #include "core/imu/imu_types.h"
 #include "core/lidar/lidar_odometry.h"
 #include "core/lidar/point_cloud.h"
@@ -143,15 +144,15 @@ class SeedaSolver {
   // Scans, ICP share, ms per scan (mean, max), ms per epoch (stage only, and with scans).
   std::string summary() const;
 
-  const NlosAidedWls& stage() const { return *stage_; }
+  const NlosAidedWls& stage() const { return *nlos_; }
   const LidarAiding& aiding() const { return *aiding_; }
   const fusion::LioEstimator* lio() const { return lio_.get(); }
 
  private:
   SeedaSolver() = default;
-  // The LIO's position at the epoch into *out (the stage's fix, if any, is fed back first).
-  void apply_lio(const EpochContext& ctx, PositionSolution* out);
-  std::unique_ptr<NlosAidedWls> stage_;
+  std::unique_ptr<NlosAidedWls> nlos_;
+  std::unique_ptr<fusion::LioAidedStage> lio_stage_;  // around nlos_ (--lio)
+  EstimatorStage* stage_ = nullptr;                   // what process() runs: one of the two
   LidarMapInput map_;  // this epoch's (EpochContext::lidar_map of the stage)
   std::unique_ptr<LidarAiding> aiding_;
   std::size_t epochs_ = 0;
@@ -162,11 +163,7 @@ class SeedaSolver {
   // LIO aiding.
   std::vector<ImuSample> imu_;
   std::unique_ptr<fusion::LioEstimator> lio_;
-  bool have_origin_ = false;
-  Eigen::Vector3d origin_ecef_m_ = Eigen::Vector3d::Zero();
-  Eigen::Matrix3d ecef_to_enu_ = Eigen::Matrix3d::Identity();
-  Eigen::Vector3d lever_arm_m_ = Eigen::Vector3d::Zero();  // antenna in the IMU frame
-  std::size_t lio_fixes_ = 0, lio_dead_reckoning_ = 0;
+  std::unique_ptr<fusion::DirectLioLink> lio_link_;
 };
 
 }  // namespace canyon
