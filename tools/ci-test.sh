@@ -15,7 +15,7 @@ if [[ "${CANYON_SKIP_MAIN_JOB:-0}" != 1 ]]; then
   mkdir -p "$build_dir"
   CANYON_SIM_DURATION=${CANYON_MAIN_JOB_DURATION:-30} CANYON_BUILD_DIR="$build_dir" \
     CANYON_OUT_DIR="$build_dir/main-job" ./tools/run-default.sh 2>&1 | tee "$main_log"
-  for row in '^solution +n_truth +n_eval' '^canyond-wls +[0-9]+ +[0-9]+' '^canyond-cr-wls +[0-9]+ +[0-9]+' \
+  for row in '^solution +n_truth +n_eval' '^canyond-wls +[0-9]+ +[0-9]+' '^canyond-cr-wls +[0-9]+ +[0-9]+' '^canyond-lio +[0-9]+ +[0-9]+' \
              '^canyond-rtk-ne +[0-9]+ +[0-9]+'; do
     if ! grep -qE "$row" "$main_log"; then
       echo "ci-test: the main job printed no accuracy table (no line matching '$row')" >&2

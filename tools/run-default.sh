@@ -3,7 +3,8 @@
 # a fresh clone: the bundled MIT navigation file), replay it through canyond exactly as the
 # vehicle runs it (sources -> queues -> fixed-latency estimator -> DDS on loopback) while
 # `canyon listen` prints the first NavSolution samples, then the seed-style accuracy table:
-# canyond's WLS rung, canyond's CR-WLS rung (LiDAR NLOS aiding), canyond's full ladder with the
+# canyond's WLS rung, canyond's CR-WLS rung (LiDAR NLOS aiding), the same with seed A's LIO under
+# it (estimator.lio: the LIO's position, fed back by the CR-WLS fixes), canyond's full ladder with the
 # RTK-NE rung on top (the simulated base.obs) and RTKLIB rnx2rtkp -p 0, with
 # the CDF plot. Then the bundled real drive (and UrbanNav-HK when ../shared/data is present).
 #
@@ -73,6 +74,13 @@ echo "== canyond --replay $sim --fast, ladder CR-WLS -> WLS -> hold =="
 grep -E "ladder|epochs,|LiDAR" "$out/canyond-crwls.log" | sed 's/^[0-9-]*T[0-9:.]* //'
 json_to_pos "$out/canyond-replay-crwls.jsonl" "$out/canyon1.canyond-crwls.pos"
 
+echo "== canyond --replay $sim --fast, ladder LIO (seed A's LiDAR-inertial odometry on CR-WLS) -> WLS -> hold =="
+sed -e "s|path: $out/canyond-replay-crwls.jsonl|path: $out/canyond-replay-lio.jsonl|" \
+  -e "s|^  mode: cr_wls|  mode: cr_wls\n  lio: true|" "$out/canyond-replay-crwls.yaml" >"$out/canyond-replay-lio.yaml"
+"$canyond" --config "$out/canyond-replay-lio.yaml" --replay "$sim" --fast 2>"$out/canyond-lio.log"
+grep -E "ladder|epochs,|LIO" "$out/canyond-lio.log" | sed 's/^[0-9-]*T[0-9:.]* //'
+json_to_pos "$out/canyond-replay-lio.jsonl" "$out/canyon1.canyond-lio.pos"
+
 echo "== canyond --replay $sim --fast, ladder RTK-NE -> CR-WLS -> WLS -> hold; canyon listen --count 5 =="
 "$canyon" listen --count 5 --timeout 120 >"$out/listen.jsonl" &
 listen_pid=$!
@@ -93,6 +101,7 @@ echo "== accuracy against the simulator's truth =="
 "$canyon" eval --truth "$sim/truth.csv" \
   --solution "$out/canyon1.canyond-wls.pos" --label canyond-wls \
   --solution "$out/canyon1.canyond-crwls.pos" --label canyond-cr-wls \
+  --solution "$out/canyon1.canyond-lio.pos" --label canyond-lio \
   --solution "$out/canyon1.canyond-auto.pos" --label canyond-rtk-ne \
   --solution "$out/canyon1.rtklib.pos" --label rtklib-spp \
   --solution "$out/canyon1.rtklib-rtk.pos" --label rtklib-rtk \

@@ -4,9 +4,12 @@
 #include <ceres/manifold.h>
 #include <ceres/product_manifold.h>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <cmath>
 #include <memory>
+#include <vector>
 
 #include "core/fusion/imu_factor.h"
 #include "core/fusion/position_factor.h"
@@ -110,6 +113,46 @@ PsdRoot psd_root(const Matrix15& a) {
   }
   return {sq.asDiagonal() * es.eigenvectors().transpose(),
           isq.asDiagonal() * es.eigenvectors().transpose()};
+}
+
+// The position block of the marginal covariance of `pose` over the whole problem: the
+// Gauss-Newton information H = J^T J at the solution (tangent space, every parameter block),
+// inverted for the three position columns by a dense LDL^T of H. A direction the window does not
+// observe gets the huge variance it deserves (a relative regularization of 1e-12 keeps H
+// factorable), where ceres::Covariance's DENSE_SVD pseudo-inverse would report it as certain,
+// and costs 2 ms instead of 20 on a ten-keyframe window (measured, bench_lio).
+void newest_position_covariance(ceres::Problem* problem, const double* pose, Eigen::Matrix3d* out) {
+  ceres::Problem::EvaluateOptions eo;
+  problem->GetParameterBlocks(&eo.parameter_blocks);
+  eo.num_threads = 1;
+  ceres::CRSMatrix j;
+  if (!problem->Evaluate(eo, nullptr, nullptr, nullptr, &j)) return;
+  int col = -1, n = 0;
+  for (double* b : eo.parameter_blocks) {
+    if (b == pose) col = n;
+    n += problem->ParameterBlockTangentSize(b);
+  }
+  if (col < 0 || n != j.num_cols) return;
+  Eigen::MatrixXd h = Eigen::MatrixXd::Zero(n, n);
+  for (int r = 0; r < j.num_rows; ++r) {
+    const int b = j.rows[static_cast<std::size_t>(r)];
+    const int e = j.rows[static_cast<std::size_t>(r) + 1];
+    for (int a = b; a < e; ++a) {
+      const int ca = j.cols[static_cast<std::size_t>(a)];
+      const double va = j.values[static_cast<std::size_t>(a)];
+      for (int c = a; c < e; ++c) {
+        const int cc = j.cols[static_cast<std::size_t>(c)];
+        h(std::min(ca, cc), std::max(ca, cc)) += va * j.values[static_cast<std::size_t>(c)];
+      }
+    }
+  }
+  const double scale = std::max(h.diagonal().maxCoeff(), 1e-300);
+  for (int i = 0; i < n; ++i) h(i, i) += 1e-12 * scale + (h(i, i) == 0.0 ? 1.0 : 0.0);
+  const Eigen::LDLT<Eigen::MatrixXd, Eigen::Upper> ldlt(h);  // reads the upper triangle
+  if (ldlt.info() != Eigen::Success) return;
+  const Eigen::MatrixXd cols = ldlt.solve(Eigen::MatrixXd::Identity(n, n).middleCols(col, 3));
+  const Eigen::Matrix3d c = cols.middleRows(col, 3);
+  if (c.allFinite()) *out = 0.5 * (c + c.transpose());
 }
 
 }  // namespace
@@ -237,20 +280,11 @@ SolveReport SlidingWindow::solve(Marginalize marginalize) {
   report.initial_cost = summary.initial_cost;
   report.final_cost = summary.final_cost;
   report.solver_time_s = summary.total_time_in_seconds;
-  newest_cov_.setZero();
-  if (options_.newest_covariance && report.usable) {
-    ceres::Covariance::Options co;
-    co.algorithm_type = ceres::DENSE_SVD;
-    co.null_space_rank = -1;  // a window without enough GNSS is rank deficient in yaw and position
-    ceres::Covariance cov(co);
-    const double* pose = keyframes_.back().state.pose.data();
-    const std::vector<std::pair<const double*, const double*>> blocks{{pose, pose}};
-    if (cov.Compute(blocks, &problem)) {
-      Eigen::Matrix<double, 6, 6, Eigen::RowMajor> c;
-      if (cov.GetCovarianceBlockInTangentSpace(pose, pose, c.data())) {
-        newest_cov_ = c.topLeftCorner<3, 3>();
-      }
-    }
+  // Only the solve whose result stays (it marginalizes; the association rounds before it are
+  // re-solved): the dense covariance costs more than the solve.
+  if (marginalize == Marginalize::kYes) newest_cov_.setZero();
+  if (options_.newest_covariance && report.usable && marginalize == Marginalize::kYes) {
+    newest_position_covariance(&problem, keyframes_.back().state.pose.data(), &newest_cov_);
   }
   for (Keyframe& k : keyframes_) {
     Eigen::Map<Eigen::Quaterniond> q(k.state.pose.data() + 3);

@@ -101,7 +101,8 @@ class SlidingWindow {
   KeyframeState propagate(const ImuPreintegration& pre) const;
   const Eigen::Vector3d& gravity() const { return gravity_; }
   // The newest keyframe's position covariance (world frame, m^2) of the last solve() with
-  // newest_covariance on, marginalized over the window (ceres::Covariance); zero otherwise.
+  // Marginalize::kYes and newest_covariance on, marginalized over the window
+  // (ceres::Covariance); zero otherwise.
   const Eigen::Matrix3d& newest_position_cov() const { return newest_cov_; }
   const WindowOptions& options() const { return options_; }
 

@@ -4,12 +4,13 @@
 // DDS NavSolution write, p50/p99, the CPU the process and each of its threads used, and the
 // LiDAR worker's timing and late-map epochs.
 //
-//   bench_daemon_latency DIR [ladder=auto|rtk|cr_wls|wls] [seconds=60] [latency_ms=0] [speed=1]
+//   bench_daemon_latency DIR [ladder=auto|rtk|cr_wls|lio|wls] [seconds=60] [latency_ms=0] [speed=1]
 //
 // DIR: a replay folder, e.g. `canyon sim --preset canyon1 ... --out DIR`. auto = the ladder the
 // folder's inputs give: RTK-NE (base.obs; LiDAR NLOS classes out of the DDs) -> CR-WLS (LiDAR
 // NLOS aiding, every scan through the odometry) -> WLS -> hold, as canyond runs with a base, a
-// Velodyne and an Xsens; rtk requires the base; cr_wls leaves the RTK rung out.
+// Velodyne and an Xsens; rtk requires the base; cr_wls leaves the RTK rung out; lio is cr_wls
+// with seed A's LIO on the LiDAR worker under it (estimator.lio).
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -71,7 +72,7 @@ int main(int argc, char** argv) {
   if (argc < 2) {
     std::fprintf(
         stderr,
-        "usage: bench_daemon_latency DIR [auto|rtk|cr_wls|wls] [seconds=60] [latency_ms=0] "
+        "usage: bench_daemon_latency DIR [auto|rtk|cr_wls|lio|wls] [seconds=60] [latency_ms=0] "
         "[speed=1]\n");
     return 2;
   }
@@ -85,10 +86,11 @@ int main(int argc, char** argv) {
     return 1;
   }
   canyon::DaemonConfig config;
-  config.estimator.mode = ladder == "wls"      ? canyon::EstimatorMode::kWls
-                          : ladder == "cr_wls" ? canyon::EstimatorMode::kCrWls
-                          : ladder == "rtk"    ? canyon::EstimatorMode::kRtk
-                                               : canyon::EstimatorMode::kAuto;
+  config.estimator.mode = ladder == "wls"                         ? canyon::EstimatorMode::kWls
+                          : ladder == "cr_wls" || ladder == "lio" ? canyon::EstimatorMode::kCrWls
+                          : ladder == "rtk"                       ? canyon::EstimatorMode::kRtk
+                                                                  : canyon::EstimatorMode::kAuto;
+  config.estimator.lio = ladder == "lio";
   config.estimator.latency_ms = latency_ms;
   config.estimator.velodyne_delay_ms = 0;
   config.estimator.xsens_delay_ms = 0;

@@ -66,6 +66,8 @@ int main(int argc, char** argv) {
   }
   fusion::LioOptions o;
   o.window.gravity_m_s2 = sc->imu.gravity_m_s2;
+  // As canyond and `canyon solve --lio` run it: the newest position's covariance every scan.
+  o.window.newest_covariance = true;
   o.noise.gyro_rad_s_sqrt_hz = sc->imu.gyro_noise_rad_s / std::sqrt(sc->imu.rate_hz);
   o.noise.accel_m_s2_sqrt_hz = sc->imu.accel_noise_m_s2 / std::sqrt(sc->imu.rate_hz);
   const Eigen::Isometry3d imu_T_lidar = sc->mount.imu_to_body.inverse() * sc->mount.lidar_to_body;
