@@ -48,6 +48,8 @@ class Parser {
 
   // Framing and decoding counters (ParserStats) and the ObsEpoch conversion's.
   const ParserStats& stats() const { return framer_.stats(); }
+  // The framer's scan cost (bytes through the CRC, CRC comparisons, headers examined).
+  const FramerWork& framer_work() const { return framer_.work(); }
   const ObsBuilderStats& obs_stats() const { return obs_.stats(); }
   // Bytes of an unfinished frame held at the end of the input so far.
   std::size_t pending_bytes() const { return framer_.pending(); }

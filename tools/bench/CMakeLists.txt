@@ -11,6 +11,10 @@ add_executable(bench_ubx bench_ubx.cc)
 target_link_libraries(bench_ubx PRIVATE canyon_drivers benchmark::benchmark)
 target_compile_definitions(bench_ubx PRIVATE CANYON_SHARED_DATA="${CANYON_SHARED_DATA}")
 
+# RTCM 3 framer scan time over 9 MiB of adversarial preamble bytes (linear resync, issue 21).
+add_executable(bench_rtcm3 bench_rtcm3.cc)
+target_link_libraries(bench_rtcm3 PRIVATE canyon_drivers benchmark::benchmark)
+
 # Velodyne decode throughput as a multiple of real time.
 add_executable(bench_velodyne bench_velodyne.cc)
 target_link_libraries(bench_velodyne PRIVATE canyon_drivers benchmark::benchmark)
@@ -76,7 +80,7 @@ if(TARGET canyon_sim)
 endif()
 
 # The benchmarks are tools: they see tools/ (vs_rtklib.h, street_drive.h, the simulator's street).
-foreach(bench bench_spp bench_ubx bench_velodyne bench_wls bench_daemon_latency bench_swm bench_nlos
+foreach(bench bench_spp bench_ubx bench_rtcm3 bench_velodyne bench_wls bench_daemon_latency bench_swm bench_nlos
               bench_sim_lidar bench_rtk bench_fusion bench_lio)
   if(TARGET ${bench})
     canyon_layer(${bench} tools)
