@@ -106,7 +106,7 @@ TEST(DecodeUbxJson, TypeFilterAndCount) {
     std::FILE* f = std::tmpfile();
     DecodeOptions o;
     o.types = {"RXM-RAWX", "RXM-SFRBX", "NAV-PVT"};
-    const Result<ParserStats> r = decode_ubx_json(path, f, o);
+    const Result<DecodeReport> r = decode_ubx_json(path, f, o);
     ASSERT_TRUE(r.ok()) << r.error().message;
     std::map<std::string, int> n;
     for (const std::string& l : lines_of(f)) ++n[type_of(l)];

@@ -15,6 +15,9 @@
 namespace canyon {
 namespace {
 
+// Exit status when a damaged .gz input was decoded up to the damage (1: nothing decoded).
+constexpr int kExitDamagedInput = 3;
+
 struct DecodeArgs {
   std::string path;
   std::string format;  // empty: from the content
@@ -22,7 +25,7 @@ struct DecodeArgs {
   bool quiet = false;
 };
 
-using DecodeFn = Result<ParserStats> (*)(const std::string&, std::FILE*, const DecodeOptions&);
+using DecodeFn = Result<DecodeReport> (*)(const std::string&, std::FILE*, const DecodeOptions&);
 
 DecodeFn decoder_for(const std::string& format) {
   if (format == "ubx") return &decode_ubx_json;
@@ -35,14 +38,16 @@ DecodeFn decoder_for(const std::string& format) {
 
 // The --format name for what the content looks like; empty with a reason in *why otherwise.
 std::string format_from_content(const std::string& path, std::string* why) {
-  Result<std::string> bytes = read_file(path);
-  if (!bytes.ok()) {
-    *why = bytes.error().message;
+  // A damaged .gz is judged by what inflated; the decode reports the damage.
+  Result<FileBytes> file = read_file_recovering(path);
+  if (!file.ok()) {
+    *why = file.error().message;
     return {};
   }
+  const std::string& bytes = file->bytes;
   // The first MiB decides; a protocol that has no frame in it is not what the file holds.
-  const std::size_t n = std::min<std::size_t>(bytes->size(), std::size_t{1} << 20);
-  const StreamFormat f = detect_stream_format(std::as_bytes(std::span(bytes->data(), n)));
+  const std::size_t n = std::min<std::size_t>(bytes.size(), std::size_t{1} << 20);
+  const StreamFormat f = detect_stream_format(std::as_bytes(std::span(bytes.data(), n)));
   switch (f) {
     case StreamFormat::kUbx:
     case StreamFormat::kRtcm3:
@@ -60,6 +65,7 @@ std::string format_from_content(const std::string& path, std::string* why) {
   }
   *why = path + ": no UBX, RTCM3, Xbus or NMEA frame with a valid checksum and no pcap header" +
          " in the first " + std::to_string(n) + " bytes; give --format";
+  if (file->damage) *why += " (" + describe(path, *file->damage) + ")";
   return {};
 }
 
@@ -77,14 +83,14 @@ int run_decode(const DecodeArgs& a) {
   // Output is line after line of JSON: a large buffer keeps write() calls few.
   static char buffer[1 << 16];
   std::setvbuf(stdout, buffer, _IOFBF, sizeof(buffer));
-  const Result<ParserStats> stats = decode(a.path, stdout, a.options);
+  const Result<DecodeReport> stats = decode(a.path, stdout, a.options);
   std::fflush(stdout);
   if (!stats.ok()) {
     std::fprintf(stderr, "canyon decode: %s\n", stats.error().message.c_str());
     return 1;
   }
   if (!a.quiet) {
-    const ParserStats& s = *stats;
+    const DecodeReport& s = *stats;
     std::fprintf(stderr,
                  "canyon decode: %s %s: %" PRIu64 " bytes, %" PRIu64 " frames, %" PRIu64
                  " decoded, %" PRIu64 " bad checksum, %" PRIu64 " short payload, %" PRIu64
@@ -92,6 +98,12 @@ int run_decode(const DecodeArgs& a) {
                  " oversize\n",
                  format.c_str(), a.path.c_str(), s.bytes, s.frames, s.decoded, s.bad_checksum,
                  s.short_payload, s.unknown, s.resyncs, s.skipped_bytes, s.oversize);
+  }
+  if (stats->input_damage) {
+    // Printed even with --quiet: the output is incomplete, and the exit status says so too.
+    std::fprintf(stderr, "canyon decode: error: %s; the output covers those bytes only\n",
+                 describe(a.path, *stats->input_damage).c_str());
+    return kExitDamagedInput;
   }
   return 0;
 }
@@ -102,7 +114,9 @@ void add_decode_command(CLI::App& app) {
   auto args = std::make_shared<DecodeArgs>();
   CLI::App* cmd = app.add_subcommand(
       "decode", "Print every message of a recorded stream as one JSON object per line");
-  cmd->add_option("file", args->path, "Recorded stream (.gz accepted; pcap for velodyne)")
+  cmd->add_option("file", args->path,
+                  "Recorded stream (.gz accepted; a damaged .gz is decoded up to the damage, "
+                  "then exit status 3; pcap for velodyne)")
       ->required()
       ->check(CLI::ExistingFile);
   cmd->add_option("--format", args->format,

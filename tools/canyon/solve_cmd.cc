@@ -139,24 +139,40 @@ class ObsText {
     }
     if (fd >= 0) ::close(fd);
     if (map_ != nullptr) return true;
-    auto text = read_file(path);
-    if (!text) {
-      std::fprintf(stderr, "canyon solve: %s\n", text.error().message.c_str());
+    auto file = read_file_recovering(path);
+    if (!file) {
+      std::fprintf(stderr, "canyon solve: %s\n", file.error().message.c_str());
       return false;
     }
-    text_ = std::move(text).value();
+    text_ = std::move(file->bytes);
+    damage_ = file->damage;
     return true;
   }
+  // A damaged .gz: where it stopped (text() then holds what inflated before).
+  const std::optional<GzipDamage>& damage() const { return damage_; }
+  // Keeps the first `n` bytes of an inflated text only.
+  void truncate(std::size_t n) {
+    if (map_ == nullptr && n < text_.size()) text_.resize(n);
+  }
   std::string_view view() const {
-    return map_ != nullptr ? std::string_view(static_cast<const char*>(map_), size_)
-                           : std::string_view(text_);
+    return map_ != nullptr ? std::string_view{static_cast<const char*>(map_), size_}
+                           : std::string_view{text_};
   }
 
  private:
   void* map_ = nullptr;
   std::size_t size_ = 0;
   std::string text_;
+  std::optional<GzipDamage> damage_;
 };
+
+// Exit status of a solve that used a damaged .gz input up to the damage (1: no solve at all).
+constexpr int kExitDamagedInput = 3;
+
+// The error line for a damaged input; `what` says what was done with the rest.
+void print_damage(const std::string& path, const GzipDamage& damage, const char* what) {
+  std::fprintf(stderr, "canyon solve: error: %s; %s\n", describe(path, damage).c_str(), what);
+}
 
 // A RINEX observation file read epoch by epoch (only the epochs in use are held): the WLS
 // modes' --obs and the RTK rover and base.
@@ -169,9 +185,21 @@ struct ObsStream {
     auto r = RinexObsReader::open(text.view(), path);
     if (!r) {
       std::fprintf(stderr, "canyon solve: %s\n", r.error().message.c_str());
+      if (text.damage()) print_damage(path, *text.damage(), "not even the header is readable");
       return false;
     }
     reader.emplace(std::move(r).value());
+    if (text.damage()) {
+      // The text ends where inflating stopped, inside or just after an epoch whose remaining
+      // satellites may be lost: keep the epochs before the last one the reader can see.
+      const std::size_t cut = *rinex_prefix_before_damage(text.view(), path);
+      text.truncate(cut);
+      print_damage(path, *text.damage(),
+                   ("solving the epochs before it (first " + std::to_string(cut) +
+                    " bytes of text; the epoch cut by the damage is dropped)")
+                       .c_str());
+      reader.emplace(std::move(RinexObsReader::open(text.view(), path)).value());
+    }
     return true;
   }
   // The next epoch into *epoch; false at the end, or after printing a syntax error (*failed).
@@ -198,6 +226,7 @@ struct SolveInput {
   std::vector<ObsEpoch> epochs;      // UBX
   std::size_t next = 0;              // next of `epochs`
   std::unique_ptr<ObsStream> rinex;  // RINEX
+  std::optional<GzipDamage> damage;  // a damaged .gz observation input, used up to the damage
   NavData nav;
   Eigen::Vector3d approx_pos_m = Eigen::Vector3d::Zero();  // zero when unknown
 
@@ -241,6 +270,13 @@ bool read_solve_input(const SolveArgs& args, SolveInput* in) {
     }
     for (const auto& w : log->warnings)
       std::fprintf(stderr, "canyon solve: warning: %s\n", w.c_str());
+    if (log->input_damage) {
+      in->damage = log->input_damage;
+      print_damage(
+          args.ubx_path, *log->input_damage,
+          ("solving the " + std::to_string(log->epochs.size()) + " epochs decoded before it")
+              .c_str());
+    }
     in->epochs = std::move(log->epochs);
     if (args.nav_paths.empty()) {
       if (log->nav.kepler.empty() && log->nav.glonass.empty()) {
@@ -270,6 +306,7 @@ bool read_solve_input(const SolveArgs& args, SolveInput* in) {
 
   in->rinex = std::make_unique<ObsStream>();
   if (!in->rinex->open(args.obs_path)) return false;
+  in->damage = in->rinex->text.damage();
   in->approx_pos_m = in->rinex->reader->header().approx_pos_m;
   return true;
 }
@@ -441,6 +478,10 @@ int run_solve(const SolveArgs& args) {
                    std::string(to_string(static_cast<SolutionStatus>(s))).c_str());
     }
     std::fprintf(stderr, "\n");
+  }
+  if (input.damage) {
+    std::fprintf(stderr, "canyon solve: solved up to the damaged input only (exit status 3)\n");
+    return kExitDamagedInput;
   }
   return 0;
 }
@@ -722,6 +763,12 @@ int run_rtk(const SolveArgs& args) {
                    n_label_excluded);
     }
     if (seeda) std::fputs(seeda->summary().c_str(), stderr);
+  }
+  for (const ObsStream* in : {&rover_in, &base_in}) {
+    if (in->text.damage()) {
+      std::fprintf(stderr, "canyon solve: solved up to the damaged input only (exit status 3)\n");
+      return kExitDamagedInput;
+    }
   }
   return 0;
 }

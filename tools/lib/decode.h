@@ -4,6 +4,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
+#include <optional>
 #include <span>
 #include <string>
 #include <string_view>
@@ -11,33 +12,41 @@
 
 #include "core/common/result.h"
 #include "drivers/common/parser_stats.h"
+#include "drivers/io/file_reader.h"
 
 namespace canyon {
+
+// A decode run's parser counters and, for a damaged .gz input, where inflating it stopped: the
+// messages in the bytes before the damage are printed all the same (an Error is returned only
+// when nothing could be read).
+struct DecodeReport : ParserStats {
+  std::optional<GzipDamage> input_damage;
+};
 
 // Each reads the whole file (gzip inflated; pcap for velodyne), prints every decoded message as
 // one JSON object per line to `out` — its name in "type", its fields under their protocol names —
 // and returns the parser's counters (the caller prints them to stderr).
-Result<ParserStats> decode_ubx_json(const std::string& path, std::FILE* out);
-Result<ParserStats> decode_rtcm3_json(const std::string& path, std::FILE* out);
-Result<ParserStats> decode_velodyne_json(const std::string& path, std::FILE* out);
-Result<ParserStats> decode_xsens_json(const std::string& path, std::FILE* out);
-Result<ParserStats> decode_nmea_json(const std::string& path, std::FILE* out);
+Result<DecodeReport> decode_ubx_json(const std::string& path, std::FILE* out);
+Result<DecodeReport> decode_rtcm3_json(const std::string& path, std::FILE* out);
+Result<DecodeReport> decode_velodyne_json(const std::string& path, std::FILE* out);
+Result<DecodeReport> decode_xsens_json(const std::string& path, std::FILE* out);
+Result<DecodeReport> decode_nmea_json(const std::string& path, std::FILE* out);
 
 // What to print (`canyon decode --count/--type`).
 struct DecodeOptions {
   std::uint64_t max_messages = 0;  // stop after this many printed lines; 0 = no limit
   std::vector<std::string> types;  // print only these "type" values; empty = every type
 };
-Result<ParserStats> decode_ubx_json(const std::string& path, std::FILE* out,
-                                    const DecodeOptions& options);
-Result<ParserStats> decode_rtcm3_json(const std::string& path, std::FILE* out,
-                                      const DecodeOptions& options);
-Result<ParserStats> decode_velodyne_json(const std::string& path, std::FILE* out,
-                                         const DecodeOptions& options);
-Result<ParserStats> decode_xsens_json(const std::string& path, std::FILE* out,
-                                      const DecodeOptions& options);
-Result<ParserStats> decode_nmea_json(const std::string& path, std::FILE* out,
+Result<DecodeReport> decode_ubx_json(const std::string& path, std::FILE* out,
                                      const DecodeOptions& options);
+Result<DecodeReport> decode_rtcm3_json(const std::string& path, std::FILE* out,
+                                       const DecodeOptions& options);
+Result<DecodeReport> decode_velodyne_json(const std::string& path, std::FILE* out,
+                                          const DecodeOptions& options);
+Result<DecodeReport> decode_xsens_json(const std::string& path, std::FILE* out,
+                                       const DecodeOptions& options);
+Result<DecodeReport> decode_nmea_json(const std::string& path, std::FILE* out,
+                                      const DecodeOptions& options);
 
 // What a file holds, judged from its content (not its name).
 enum class StreamFormat : std::uint8_t {

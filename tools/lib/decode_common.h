@@ -52,13 +52,15 @@ class JsonLineWriter {
 };
 
 // Reads `path` (gzip inflated) and feeds it to `parser` in chunks until the end or until the
-// writer has printed --count lines; calls finish() at the end when the parser has one.
+// writer has printed --count lines; calls finish() at the end when the parser has one. A damaged
+// .gz feeds what inflated before the damage and reports where it stopped in input_damage.
 template <typename Parser>
-Result<ParserStats> feed_file(const std::string& path, Parser& parser,
-                              const JsonLineWriter& writer) {
-  Result<std::string> bytes = read_file(path);
-  if (!bytes.ok()) return bytes.error();
-  const std::span<const std::byte> all = std::as_bytes(std::span(bytes->data(), bytes->size()));
+Result<DecodeReport> feed_file(const std::string& path, Parser& parser,
+                               const JsonLineWriter& writer) {
+  Result<FileBytes> file = read_file_recovering(path);
+  if (!file.ok()) return file.error();
+  const std::string& bytes = file->bytes;
+  const std::span<const std::byte> all = std::as_bytes(std::span(bytes.data(), bytes.size()));
   // Chunks only so that --count can stop early; the parsers frame across feed() calls.
   constexpr std::size_t kChunkBytes = 64 * 1024;
   for (std::size_t i = 0; i < all.size() && !writer.done(); i += kChunkBytes) {
@@ -67,7 +69,10 @@ Result<ParserStats> feed_file(const std::string& path, Parser& parser,
   if constexpr (requires { parser.finish(); }) {
     if (!writer.done()) parser.finish();
   }
-  return ParserStats(parser.stats());
+  DecodeReport report;
+  static_cast<ParserStats&>(report) = parser.stats();
+  report.input_damage = file->damage;
+  return report;
 }
 
 }  // namespace canyon

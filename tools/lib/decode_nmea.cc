@@ -193,15 +193,15 @@ class JsonSink : public NmeaSink {
 
 }  // namespace
 
-Result<ParserStats> decode_nmea_json(const std::string& path, std::FILE* out,
-                                     const DecodeOptions& options) {
+Result<DecodeReport> decode_nmea_json(const std::string& path, std::FILE* out,
+                                      const DecodeOptions& options) {
   JsonLineWriter writer(out, options);
   JsonSink sink(writer);
   NmeaParser parser(&sink);
   return feed_file(path, parser, writer);
 }
 
-Result<ParserStats> decode_nmea_json(const std::string& path, std::FILE* out) {
+Result<DecodeReport> decode_nmea_json(const std::string& path, std::FILE* out) {
   return decode_nmea_json(path, out, DecodeOptions{});
 }
 

@@ -227,15 +227,15 @@ class JsonSink : public rtcm3::Sink {
 
 }  // namespace
 
-Result<ParserStats> decode_rtcm3_json(const std::string& path, std::FILE* out,
-                                      const DecodeOptions& options) {
+Result<DecodeReport> decode_rtcm3_json(const std::string& path, std::FILE* out,
+                                       const DecodeOptions& options) {
   JsonLineWriter writer(out, options);
   JsonSink sink(writer);
   rtcm3::Parser parser(&sink);
   return feed_file(path, parser, writer);
 }
 
-Result<ParserStats> decode_rtcm3_json(const std::string& path, std::FILE* out) {
+Result<DecodeReport> decode_rtcm3_json(const std::string& path, std::FILE* out) {
   return decode_rtcm3_json(path, out, DecodeOptions{});
 }
 

@@ -230,15 +230,15 @@ class JsonUbxSink : public UbxSink {
 
 }  // namespace
 
-Result<ParserStats> decode_ubx_json(const std::string& path, std::FILE* out,
-                                    const DecodeOptions& options) {
+Result<DecodeReport> decode_ubx_json(const std::string& path, std::FILE* out,
+                                     const DecodeOptions& options) {
   JsonLineWriter writer(out, options);
   JsonUbxSink sink(writer);
   UbxParser parser(&sink);
   return feed_file(path, parser, writer);
 }
 
-Result<ParserStats> decode_ubx_json(const std::string& path, std::FILE* out) {
+Result<DecodeReport> decode_ubx_json(const std::string& path, std::FILE* out) {
   return decode_ubx_json(path, out, DecodeOptions{});
 }
 

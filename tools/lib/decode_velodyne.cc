@@ -65,8 +65,8 @@ class JsonSink final : public VelodyneSink {
 
 }  // namespace
 
-Result<ParserStats> decode_velodyne_json(const std::string& path, std::FILE* out,
-                                         const DecodeOptions& options) {
+Result<DecodeReport> decode_velodyne_json(const std::string& path, std::FILE* out,
+                                          const DecodeOptions& options) {
   PcapSource source(PcapSourceOptions{path});
   if (auto r = source.open(); !r.ok()) return r.error();
   JsonLineWriter writer(out, options);
@@ -99,10 +99,12 @@ Result<ParserStats> decode_velodyne_json(const std::string& path, std::FILE* out
         .field("pcap_truncated", source.truncated());
     writer.emit(j);
   }
-  return parser.stats();
+  DecodeReport report;
+  static_cast<ParserStats&>(report) = parser.stats();
+  return report;
 }
 
-Result<ParserStats> decode_velodyne_json(const std::string& path, std::FILE* out) {
+Result<DecodeReport> decode_velodyne_json(const std::string& path, std::FILE* out) {
   return decode_velodyne_json(path, out, DecodeOptions{});
 }
 

@@ -210,15 +210,15 @@ class JsonSink : public xsens::XsensSink {
 
 }  // namespace
 
-Result<ParserStats> decode_xsens_json(const std::string& path, std::FILE* out,
-                                      const DecodeOptions& options) {
+Result<DecodeReport> decode_xsens_json(const std::string& path, std::FILE* out,
+                                       const DecodeOptions& options) {
   JsonLineWriter writer(out, options);
   JsonSink sink(writer);
   xsens::XsensParser parser(&sink);
   return feed_file(path, parser, writer);
 }
 
-Result<ParserStats> decode_xsens_json(const std::string& path, std::FILE* out) {
+Result<DecodeReport> decode_xsens_json(const std::string& path, std::FILE* out) {
   return decode_xsens_json(path, out, DecodeOptions{});
 }
 

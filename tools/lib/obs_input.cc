@@ -174,10 +174,42 @@ Result<ObsInput> load_obs_input_bytes(std::string_view bytes, const std::string&
   return in;
 }
 
+Result<std::size_t> rinex_prefix_before_damage(std::string_view text, const std::string& name) {
+  Result<RinexObsReader> reader = RinexObsReader::open(text, name);
+  if (!reader.ok()) return reader.error();
+  std::size_t last = reader->bytes_read();
+  ObsEpoch scratch;
+  for (;;) {
+    const std::size_t at = reader->bytes_read();
+    const Result<bool> more = reader->next(&scratch);
+    if (!more.ok()) return at;
+    if (!*more) return last;
+    last = at;
+  }
+}
+
 Result<ObsInput> load_obs_input(const std::string& path, const ObsInputOptions& options) {
-  Result<std::string> bytes = read_file(path);
-  if (!bytes.ok()) return bytes.error();
-  return load_obs_input_bytes(*bytes, path, options);
+  Result<FileBytes> file = read_file_recovering(path);
+  if (!file.ok()) return file.error();
+  std::string_view bytes = file->bytes;
+  if (file->damage) {
+    const std::size_t head = std::min<std::size_t>(bytes.size(), std::size_t{1} << 20);
+    if (detect_stream_format(std::as_bytes(std::span(bytes.data(), head))) ==
+        StreamFormat::kRinexObs) {
+      Result<std::size_t> keep = rinex_prefix_before_damage(bytes, path);
+      if (!keep.ok()) {
+        return Error{keep.error().message + " (" + describe(path, *file->damage) + ")"};
+      }
+      bytes = bytes.substr(0, *keep);
+    }
+  }
+  Result<ObsInput> in = load_obs_input_bytes(bytes, path, options);
+  if (!in.ok()) {
+    if (file->damage) return Error{in.error().message + " (" + describe(path, *file->damage) + ")"};
+    return in;
+  }
+  in->input_damage = file->damage;
+  return in;
 }
 
 }  // namespace canyon

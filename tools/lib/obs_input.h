@@ -11,6 +11,7 @@
 #include "core/common/result.h"
 #include "core/gnss/types.h"
 #include "core/time/gnss_time.h"
+#include "drivers/io/file_reader.h"
 #include "drivers/ubx/ubx_epochs.h"
 
 namespace canyon {
@@ -37,12 +38,22 @@ struct ObsInput {
   Eigen::Vector3d approx_pos_m = Eigen::Vector3d::Zero();
   // Recoverable problems: RINEX reader warnings, damaged frames counted by the stream parsers.
   std::vector<std::string> warnings;
+  // A damaged .gz input (load_obs_input): the epochs are those before the damage.
+  std::optional<GzipDamage> input_damage;
 };
 
 // Reads `path` (gzip inflated) and picks the reader by content, not by name. An Error names the
-// file when it cannot be read, is none of the three formats, or holds no observation epoch.
+// file when it cannot be read, is none of the three formats, or holds no observation epoch. A
+// damaged .gz is read up to the damage (input_damage says where it stopped); for RINEX the
+// epoch the damage cuts is dropped, as it may have lost satellites.
 Result<ObsInput> load_obs_input(const std::string& path, const ObsInputOptions& options = {});
 Result<ObsInput> load_obs_input_bytes(std::string_view bytes, const std::string& name,
                                       const ObsInputOptions& options = {});
+
+// For RINEX observation text that ends where a damaged .gz stopped: how much of it to keep, up to
+// the start of the last epoch record the reader reaches before the end or a syntax error (that
+// epoch may have lost satellites or be garbled). The header's length when no epoch is readable;
+// an Error when the header itself is not.
+Result<std::size_t> rinex_prefix_before_damage(std::string_view text, const std::string& name);
 
 }  // namespace canyon
