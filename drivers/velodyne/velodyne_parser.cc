@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 
 #include "drivers/velodyne/velodyne_time.h"
@@ -162,6 +163,37 @@ const char* velodyne_return_mode_name(VelodyneReturnMode mode) {
   return "unknown";
 }
 
+const char* velodyne_time_source_name(VelodyneTimeSource source) {
+  switch (source) {
+    case VelodyneTimeSource::kNone:
+      return "none";
+    case VelodyneTimeSource::kGnss:
+      return "gnss";
+    case VelodyneTimeSource::kRmc:
+      return "gprmc";
+    case VelodyneTimeSource::kSensor:
+      return "sensor";
+    case VelodyneTimeSource::kReceive:
+      return "receive";
+  }
+  return "?";
+}
+
+std::string VelodyneOptions::validate() const {
+  auto outside = [](const char* key, double v, const char* range) {
+    char buf[160];
+    std::snprintf(buf, sizeof(buf), "%s: %g outside %s", key, v, range);
+    return std::string(buf);
+  };
+  if (!(max_clock_offset_s > 0.0 && max_clock_offset_s <= 1800.0)) {
+    return outside("max_clock_offset_s", max_clock_offset_s, "(0, 1800] s");
+  }
+  if (!(clock_warning_interval_s >= 0.0 && clock_warning_interval_s <= 86400.0)) {
+    return outside("clock_warning_interval_s", clock_warning_interval_s, "[0, 86400] s");
+  }
+  return {};
+}
+
 const char* velodyne_pps_name(std::uint8_t pps_status) {
   switch (pps_status) {
     case 0:
@@ -273,6 +305,41 @@ void VelodyneParser::set_gnss_reference(GnssTime t, std::int64_t rx_ns) {
   gnss_ref_rx_ns_ = rx_ns;
   have_gnss_ref_ = true;
   gnss_ref_from_rmc_ = false;
+  clock_untrusted_ = false;
+}
+
+void VelodyneParser::check_clock_(std::uint32_t stamp_us, std::int64_t rx_ns) {
+  const std::optional<GnssTime> sensor = resolve_us_past_hour_unix(stamp_us, rx_ns);
+  if (!sensor) return;
+  // The packet leaves the sensor one packet period after its first firing (the stamp).
+  const bool dual = mode_ == VelodyneReturnMode::kDual;
+  const std::int64_t first_firing_rx_ns =
+      rx_ns - static_cast<std::int64_t>(std::llround(packet_period_us_[dual] * 1000.0));
+  const GnssTime receive = utc_ns_to_gpst(first_firing_rx_ns - kUnixToGpsEpochS * kNsPerSecond);
+  clock_offset_ns_ = sensor->ns - receive.ns;
+  ++stream_.clock_checks;
+  const std::int64_t magnitude = clock_offset_ns_ < 0 ? -clock_offset_ns_ : clock_offset_ns_;
+  stream_.clock_offset_max_abs_ns = std::max(stream_.clock_offset_max_abs_ns, magnitude);
+  const auto bound_ns = static_cast<std::int64_t>(std::llround(options_.max_clock_offset_s * 1e9));
+  if (magnitude <= bound_ns) return;
+  ++stream_.clock_offset_exceeded;
+  ++exceeded_since_warning_;
+  clock_untrusted_ = true;
+  const auto interval_ns =
+      static_cast<std::int64_t>(std::llround(options_.clock_warning_interval_s * 1e9));
+  if (warned_ && rx_ns - last_warning_rx_ns_ < interval_ns) return;
+  VelodyneClockWarning w;
+  w.rx_ns = rx_ns;
+  w.offset_ns = clock_offset_ns_;
+  w.bound_ns = bound_ns;
+  w.packets = exceeded_since_warning_;
+  w.stamping = options_.unsynced_time == VelodyneOptions::UnsyncedTime::kReceive
+                   ? VelodyneTimeSource::kReceive
+                   : VelodyneTimeSource::kSensor;
+  warned_ = true;
+  last_warning_rx_ns_ = rx_ns;
+  exceeded_since_warning_ = 0;
+  sink_->on_clock_warning(w);
 }
 
 bool VelodyneParser::resolve_(std::uint32_t stamp_us, std::int64_t rx_ns, GnssTime* out) const {
@@ -337,6 +404,7 @@ void VelodyneParser::decode_position_(const std::uint8_t* p, std::int64_t rx_ns)
     gnss_ref_rx_ns_ = rx_ns;
     have_gnss_ref_ = true;
     gnss_ref_from_rmc_ = true;
+    clock_untrusted_ = false;  // synced now: the sensor clock is the reference again
   }
   pos.has_time = pos.timestamp_us < kVelodyneUsPerHour && resolve_(pos.timestamp_us, rx_ns, &pos.t);
   ++stats_.decoded;
@@ -368,6 +436,22 @@ void VelodyneParser::begin_scan_(std::uint32_t stamp_us, std::int32_t offset_ns,
   GnssTime t0;
   scan_.cloud.has_gnss_time = resolve_(stamp_us, rx_ns, &t0);
   scan_.cloud.t_start = scan_.cloud.has_gnss_time ? GnssTime{t0.ns + offset_ns} : GnssTime{};
+  scan_.clock_offset_ns = 0;
+  if (have_gnss_ref_) {
+    scan_.time_source = gnss_ref_from_rmc_ ? VelodyneTimeSource::kRmc : VelodyneTimeSource::kGnss;
+  } else if (scan_.cloud.has_gnss_time) {
+    scan_.time_source = VelodyneTimeSource::kSensor;
+    scan_.clock_offset_ns = clock_offset_ns_;
+    if (clock_untrusted_ && options_.unsynced_time == VelodyneOptions::UnsyncedTime::kReceive) {
+      // The receive clock is UTC here (resolve_ used it): the first firing's receive time.
+      scan_.cloud.t_start =
+          utc_ns_to_gpst(scan_.cloud.t_start_mono_ns - kUnixToGpsEpochS * kNsPerSecond);
+      scan_.time_source = VelodyneTimeSource::kReceive;
+      ++stream_.receive_stamped_scans;
+    }
+  } else {
+    scan_.time_source = VelodyneTimeSource::kNone;
+  }
   packet_counted_ = false;
 }
 
@@ -389,6 +473,10 @@ void VelodyneParser::reset() {
   scan_.cloud.points.clear();
   have_gnss_ref_ = false;
   gnss_ref_from_rmc_ = false;
+  clock_offset_ns_ = 0;
+  clock_untrusted_ = false;
+  warned_ = false;
+  exceeded_since_warning_ = 0;
 }
 
 void VelodyneParser::flush() {
@@ -470,6 +558,7 @@ void VelodyneParser::decode_data_(const std::uint8_t* p, std::int64_t rx_ns) {
   have_prev_ = true;
   prev_stamp_us_ = stamp;
   ++stream_.data_packets;
+  if (!have_gnss_ref_ && rx_unix_utc_) check_clock_(stamp, rx_ns);
   if (scan_open_) scan_.packets_lost += lost;
   packet_counted_ = false;
 

@@ -5,6 +5,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <span>
+#include <string>
 #include <string_view>
 #include <vector>
 
@@ -57,6 +58,16 @@ struct VelodynePosition {
   std::string_view nmea() const { return {nmea_buf.data(), nmea_len}; }
 };
 
+// Where a scan's GnssTime came from.
+enum class VelodyneTimeSource : std::uint8_t {
+  kNone,     // no reference: the scan has no GnssTime
+  kGnss,     // the sensor clock on an explicit GNSS reference (set_gnss_reference)
+  kRmc,      // the sensor clock on the sensor's own $GPRMC position packets
+  kSensor,   // the sensor clock placed in the receive clock's UTC hour (no sync seen)
+  kReceive,  // the receive clock itself (no sync seen and the sensor clock disagreed)
+};
+const char* velodyne_time_source_name(VelodyneTimeSource source);
+
 // One revolution (or the partial first/last one of a stream) in the sensor frame.
 struct VelodyneScan {
   PointCloud cloud;  // rings sorted by elevation, 0 = lowest; dt_ns from the first firing
@@ -71,6 +82,20 @@ struct VelodyneScan {
   double end_azimuth_deg = 0.0;
   double duration_s = 0.0;  // first firing to last firing
   bool complete = false;    // began at the cut azimuth (a stream's first scan starts anywhere)
+  VelodyneTimeSource time_source = VelodyneTimeSource::kNone;
+  // Without sync (kSensor / kReceive): sensor clock minus receive clock at the first packet.
+  std::int64_t clock_offset_ns = 0;
+};
+
+// The sensor clock disagrees with the receive clock by more than the bound while no sync source
+// (GNSS reference, $GPRMC) is known. Reported at the first such packet, then at most once per
+// VelodyneOptions::clock_warning_interval_s of receive time while it lasts.
+struct VelodyneClockWarning {
+  std::int64_t rx_ns = 0;
+  std::int64_t offset_ns = 0;        // sensor minus receive time, this packet
+  std::int64_t bound_ns = 0;         // VelodyneOptions::max_clock_offset_s
+  std::uint64_t packets = 0;         // packets beyond the bound since the previous warning
+  VelodyneTimeSource stamping = {};  // what the scans are stamped with from now on
 };
 
 // Counters beyond ParserStats: what the packet sequence says about the link.
@@ -84,6 +109,12 @@ struct VelodyneStreamStats {
                                      // a larger jump either way restarts (ParserStats::resyncs)
   std::uint64_t model_mismatch = 0;  // product ID differs from the calibration's model
   std::uint64_t bad_nmea = 0;        // position packet whose sentence fails its checksum
+  // Without sync: data packets compared with the receive clock, those beyond the bound, the
+  // largest |sensor - receive| seen, and scans stamped by the receive clock.
+  std::uint64_t clock_checks = 0;
+  std::uint64_t clock_offset_exceeded = 0;
+  std::int64_t clock_offset_max_abs_ns = 0;
+  std::uint64_t receive_stamped_scans = 0;
 };
 
 class VelodyneSink {
@@ -91,6 +122,8 @@ class VelodyneSink {
   virtual ~VelodyneSink() = default;
   virtual void on_scan(const VelodyneScan& scan) = 0;
   virtual void on_position(const VelodynePosition& position) = 0;
+  // The thin source logs this (the parser does no I/O); rate-limited by the parser.
+  virtual void on_clock_warning(const VelodyneClockWarning& /*warning*/) {}
 };
 
 struct VelodyneOptions {
@@ -99,6 +132,18 @@ struct VelodyneOptions {
   double cut_azimuth_deg = 0.0;  // a revolution ends when the firing azimuth passes this
   // Without another reference, take absolute time from the sensor's own $GPRMC position packets.
   bool time_from_rmc = true;
+  // Without any sync source (no GNSS reference, no $GPRMC seen) and with a UTC receive clock (a
+  // pcap replay), the sensor's "microseconds past the hour" count is compared with each data
+  // packet's receive time: a sensor without GPS input counts from power-on, so its stamps can be
+  // anywhere in the hour. Beyond max_clock_offset_s the sensor clock is not trusted: kReceive
+  // stamps the scans by the receive clock (back-dated to the firing), kSensor keeps the sensor's
+  // time; both report on_clock_warning and count.
+  enum class UnsyncedTime : std::uint8_t { kReceive, kSensor };
+  UnsyncedTime unsynced_time = UnsyncedTime::kReceive;
+  double max_clock_offset_s = 0.1;         // valid: (0, 1800]
+  double clock_warning_interval_s = 60.0;  // of receive time; valid: >= 0
+  // Empty when valid, else "key: value outside [min, max] unit" for the first bad field.
+  std::string validate() const;
 };
 
 // Decodes datagrams (one UDP payload per feed) from one sensor. Tables (firing time offsets,
@@ -137,6 +182,8 @@ class VelodyneParser {
                    double azimuth_deg, bool complete);
   void emit_scan_();
   bool resolve_(std::uint32_t stamp_us, std::int64_t rx_ns, GnssTime* out) const;
+  // Without sync: compares one data packet's stamp with its receive time (counts, warns).
+  void check_clock_(std::uint32_t stamp_us, std::int64_t rx_ns);
 
   VelodyneCalibration calib_;
   VelodyneSink* sink_;
@@ -182,6 +229,13 @@ class VelodyneParser {
   bool gnss_ref_from_rmc_ = false;
   GnssTime gnss_ref_;
   std::int64_t gnss_ref_rx_ns_ = 0;
+  // Without sync: sensor minus receive time of the last packet checked; set once the bound was
+  // passed (until a sync source appears or reset()), so scans do not flip between clocks.
+  std::int64_t clock_offset_ns_ = 0;
+  bool clock_untrusted_ = false;
+  bool warned_ = false;
+  std::int64_t last_warning_rx_ns_ = 0;
+  std::uint64_t exceeded_since_warning_ = 0;
 
   VelodynePosition position_;
   ParserStats stats_;

@@ -264,7 +264,12 @@ TEST(VelodynePcapTime, ReplayStampsResolveAgainstThePcapClock) {
   const auto data = load(kHdl32);
   ASSERT_EQ(data.size(), 500U);
   Collect sink;
-  VelodyneParser parser(velodyne_factory_calibration(VelodyneModel::kHdl32e), &sink);
+  // This capture has no position packets and its sensor clock is 12.9 s off the capture time:
+  // by default scans are then stamped by the capture time (velodyne_unsynced_time_test); here
+  // the sensor's own count, resolved in the capture's hour, is checked.
+  VelodyneOptions o;
+  o.unsynced_time = VelodyneOptions::UnsyncedTime::kSensor;
+  VelodyneParser parser(velodyne_factory_calibration(VelodyneModel::kHdl32e), &sink, o);
   parser.set_rx_clock_is_unix_utc(true);
   for (const Datagram& d : data) parser.feed(d.bytes, d.rx_ns);
   ASSERT_FALSE(sink.scans.empty());

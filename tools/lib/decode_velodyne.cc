@@ -1,6 +1,7 @@
 // `canyon decode --format velodyne`: a pcap's revolutions and position packets as JSON lines.
 #include <array>
 #include <cstddef>
+#include <cstdio>
 #include <vector>
 
 #include "drivers/common/json_line.h"
@@ -38,6 +39,29 @@ class JsonSink final : public VelodyneSink {
           .field("t_start_gpst_week", s.cloud.t_start.week())
           .field("t_start_gpst_tow_s", s.cloud.t_start.tow_s());
     }
+    j.field("time_source", velodyne_time_source_name(s.time_source));
+    if (s.time_source == VelodyneTimeSource::kSensor ||
+        s.time_source == VelodyneTimeSource::kReceive) {
+      j.field("clock_offset_s", static_cast<double>(s.clock_offset_ns) * 1e-9);
+    }
+    out_.emit(j);
+  }
+
+  // As a JSON line (filterable with --type clock_warning) and on stderr: scans are not on the
+  // time the sensor's stamps say.
+  void on_clock_warning(const VelodyneClockWarning& w) override {
+    std::fprintf(stderr,
+                 "canyon decode: warning: Velodyne clock %+.6f s off the capture time (bound "
+                 "%.3f s) and no position packet seen: scans stamped by the %s clock\n",
+                 static_cast<double>(w.offset_ns) * 1e-9, static_cast<double>(w.bound_ns) * 1e-9,
+                 w.stamping == VelodyneTimeSource::kReceive ? "capture" : "sensor");
+    JsonLine j;
+    if (!out_.start("clock_warning", &j)) return;
+    j.field("rx_ns", w.rx_ns)
+        .field("clock_offset_s", static_cast<double>(w.offset_ns) * 1e-9)
+        .field("bound_s", static_cast<double>(w.bound_ns) * 1e-9)
+        .field("packets", w.packets)
+        .field("stamping", velodyne_time_source_name(w.stamping));
     out_.emit(j);
   }
 
@@ -95,6 +119,9 @@ Result<DecodeReport> decode_velodyne_json(const std::string& path, std::FILE* ou
         .field("out_of_order", s.out_of_order)
         .field("model_mismatch", s.model_mismatch)
         .field("bad_nmea", s.bad_nmea)
+        .field("clock_offset_exceeded", s.clock_offset_exceeded)
+        .field("clock_offset_max_abs_s", static_cast<double>(s.clock_offset_max_abs_ns) * 1e-9)
+        .field("receive_stamped_scans", s.receive_stamped_scans)
         .field("pcap_skipped", source.skipped())
         .field("pcap_truncated", source.truncated());
     writer.emit(j);
