@@ -97,7 +97,7 @@ logging:
   rate_limit_per_s: 1
   rate_limit_burst: 5
 
-threads:                    # policy fifo needs CAP_SYS_NICE (granted by canyond.service)
+threads:                    # policy fifo: priority up to the rtprio limit (90 in canyond.service)
   lock_memory: true         # mlockall at start: no page fault on an epoch (LimitMEMLOCK=infinity)
   estimator:
     policy: fifo

@@ -1,6 +1,7 @@
 // canyond under a fake service manager (own NOTIFY_SOCKET, WATCHDOG_USEC): READY=1, regular
 // WATCHDOG=1 that stops while the estimator stalls, STOPPING=1; the unit passes
-// `systemd-analyze verify` without a single line of output; the watchdog gate alone.
+// `systemd-analyze verify` without a single line of output and `systemd-analyze security` gives
+// it an exposure of at most 2.0 with a reason for each remaining item; the watchdog gate alone.
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <poll.h>
@@ -88,11 +89,13 @@ TEST(SystemdUnit, VerifyPrintsNothing) {
   std::ifstream in(unit);
   std::stringstream text;
   text << in.rdbuf();
-  for (const char* key : {"Type=notify", "WatchdogSec=", "Restart=on-failure", "User=canyon",
-                          "ProtectSystem=strict", "ProtectHome=yes", "PrivateTmp=yes",
-                          "NoNewPrivileges=yes", "CapabilityBoundingSet=CAP_SYS_NICE",
-                          "DeviceAllow=char-ttyACM rw", "SystemCallFilter=@system-service",
-                          "RestrictAddressFamilies=AF_CAN AF_NETLINK AF_UNIX AF_INET AF_INET6"}) {
+  for (const char* key :
+       {"Type=notify", "WatchdogSec=", "Restart=on-failure", "User=canyon", "ProtectSystem=strict",
+        "ProtectHome=yes", "PrivateTmp=yes", "NoNewPrivileges=yes", "CapabilityBoundingSet=\n",
+        "DeviceAllow=char-ttyACM rw", "SystemCallFilter=@system-service",
+        "SystemCallFilter=~@privileged @resources", "PrivateMounts=yes", "PrivateUsers=yes",
+        "ProcSubset=pid", "LimitRTPRIO=", "SupplementaryGroups=dialout",
+        "RestrictAddressFamilies=AF_CAN AF_NETLINK AF_UNIX AF_INET AF_INET6"}) {
     EXPECT_NE(text.str().find(key), std::string::npos) << key;
   }
   // A broken unit is caught (the check can fail): an unknown directive.
@@ -103,21 +106,57 @@ TEST(SystemdUnit, VerifyPrintsNothing) {
   fs::remove_all(dir);
 }
 
+// `systemd-analyze security --offline=yes` of the unit in dir: the overall exposure (-1 when the
+// output has none) and the whole output.
+double security_exposure(const fs::path& dir, std::string* out) {
+  int rc = -1;
+  *out = run_capture(
+      "cd " + dir.string() + " && systemd-analyze security --offline=yes ./canyond.service 2>&1",
+      &rc);
+  const std::string label = "Overall exposure level for canyond.service: ";
+  const auto p = out->find(label);
+  if (rc != 0 || p == std::string::npos) return -1.0;
+  const char* number = out->c_str() + p + label.size();
+  char* end = nullptr;
+  const double exposure = std::strtod(number, &end);
+  return end == number ? -1.0 : exposure;
+}
+
 TEST(SystemdUnit, SecurityExposureIsLow) {
   if (!fs::exists("/usr/bin/systemd-analyze")) GTEST_SKIP() << "systemd-analyze not installed";
   const fs::path dir = fs::temp_directory_path() / ("canyon_sec_" + std::to_string(getpid()));
-  unit_for_build(dir);
-  int rc = -1;
-  const std::string out = run_capture(
-      "cd " + dir.string() + " && systemd-analyze security --offline=yes ./canyond.service 2>&1",
-      &rc);
-  const auto p = out.find("Overall exposure level for canyond.service: ");
-  ASSERT_NE(p, std::string::npos) << out;
-  const double exposure = std::strtod(out.c_str() + p + 44, nullptr);
+  const fs::path unit = unit_for_build(dir);
+  std::string out;
+  const double exposure = security_exposure(dir, &out);
+  ASSERT_GE(exposure, 0.0) << "no exposure in the output: " << out;
   std::printf("systemd-analyze security: exposure %.1f\n", exposure);
-  // systemd's scale: < 2 very safe ("SAFE"), < 5 "OK", higher is exposed. SCHED_FIFO, devices
-  // and five address families keep us above 2; we hold the line at "OK".
-  EXPECT_LT(exposure, 3.0) << out;
+  // systemd's scale runs 0 (locked down) to 10 (unprotected). Issue 21 asks for <= 2.0; what
+  // remains (host network, devices, SCHED_FIFO) is listed with its reason in the unit.
+  EXPECT_LE(exposure, 2.0) << out;
+  // Every remaining exposure named by the analyzer is explained in the unit's comments.
+  std::ifstream in(source_root() / "systemd" / "canyond.service");
+  std::stringstream unit_text;
+  unit_text << in.rdbuf();
+  const auto reasons_at = unit_text.str().find("still counts against the unit");
+  ASSERT_NE(reasons_at, std::string::npos) << "the unit lists no reasons";
+  const std::string comments = unit_text.str().substr(reasons_at);
+  std::istringstream lines(out);
+  int flagged = 0;
+  for (std::string line; std::getline(lines, line);) {
+    if (line.rfind("\xE2\x9C\x97 ", 0) != 0) continue;  // "✗ Setting=..."
+    const std::string setting = line.substr(4, line.find_first_of("=~", 4) - 4);
+    ++flagged;
+    EXPECT_NE(comments.find(setting + "="), std::string::npos)
+        << setting << " is flagged but has no reason in the unit's comments";
+  }
+  EXPECT_GT(flagged, 0) << out;
+  // The score really follows the unit: without the user namespace and the syscall filter it
+  // rises above the limit (later assignments override, an empty SystemCallFilter= resets it).
+  std::ofstream(unit, std::ios::app) << "\n[Service]\nPrivateUsers=no\nSystemCallFilter=\n";
+  std::string weak_out;
+  const double weak = security_exposure(dir, &weak_out);
+  std::printf("without PrivateUsers and SystemCallFilter: exposure %.1f\n", weak);
+  EXPECT_GT(weak, 2.0) << weak_out;
   fs::remove_all(dir);
 }
 
