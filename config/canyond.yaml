@@ -15,7 +15,7 @@ sources:
     port: 2101
     mountpoint: BASE0
     user: canyon
-    password_file: /etc/canyon/ntrip.password
+    password_file: /etc/canyon/ntrip.password   # mode 0600, owner canyon (--check-config: others may not read it)
   velodyne:
     enabled: true
     kind: udp               # udp | pcap

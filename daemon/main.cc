@@ -8,10 +8,13 @@
 #include <cstdint>
 #include <cstdio>
 #include <exception>
+#include <fstream>
 #include <memory>
+#include <sstream>
 #include <string>
 
 #include "config/canyond_config.h"
+#include "config/config_paths.h"
 #include "config/logging.h"
 #include "daemon/canyond_app.h"
 #include "daemon/runtime/time_base.h"
@@ -21,6 +24,15 @@
 namespace {
 
 volatile sig_atomic_t g_stop_signal = 0;
+
+// The configuration's text again, for the line numbers of its paths ("" if it cannot be read:
+// the findings then carry no line).
+std::string read_text(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
 volatile sig_atomic_t g_hup = 0;
 
 void on_stop_signal(int sig) { g_stop_signal = sig; }
@@ -77,6 +89,14 @@ int run_canyond(int argc, char** argv) {
       std::fprintf(stderr, "canyond: %s\n", checked.error().message.c_str());
       return 2;
     }
+    // Every file and device the configuration names, as this user sees them.
+    int path_errors = 0;
+    for (const auto& f :
+         canyon::check_config_paths(*checked, read_text(check_config_path), check_config_path)) {
+      std::fprintf(stderr, "canyond: %s%s\n", f.error ? "" : "warning: ", f.message.c_str());
+      path_errors += f.error ? 1 : 0;
+    }
+    if (path_errors > 0) return 2;
     const std::string text = canyon::format_daemon_config(*checked);
     std::fwrite(text.data(), 1, text.size(), stdout);
     return 0;
@@ -96,6 +116,18 @@ int run_canyond(int argc, char** argv) {
   }
   install_handlers();
   spdlog::debug("effective configuration:\n{}", canyon::format_daemon_config(config));
+  if (!config_path.empty() && args.replay_dir.empty()) {
+    // What --check-config would report, in the log. Start-up does not stop here: a missing or
+    // unreadable file fails where it is opened, with its own message; a readable password
+    // file with a too open mode is logged as an error and used.
+    for (const auto& f : canyon::check_config_paths(config, read_text(config_path), config_path)) {
+      if (f.error) {
+        spdlog::error("{}", f.message);
+      } else {
+        spdlog::warn("{}", f.message);
+      }
+    }
+  }
 
   canyon::ServiceNotifier notifier;
   // The supervisor reads this copy of the estimator heartbeat, refreshed by the loop below; it

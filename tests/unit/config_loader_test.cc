@@ -1,15 +1,21 @@
 // canyond.yaml loader: example file, defaults, every class of error naming key/value/range, and
-// the effective-config printer reading back to the same options; `canyond --check-config`.
+// the effective-config printer reading back to the same options; `canyond --check-config` and its
+// checks of every file and device the configuration names.
+#include <grp.h>
 #include <gtest/gtest.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <vector>
 
 #include "config/canyond_config.h"
+#include "config/config_paths.h"
 #include "test_data.h"
 
 namespace canyon {
@@ -256,6 +262,222 @@ TEST(ConfigLoader, RtkKeysParseAndNameTheirRanges) {
   ASSERT_FALSE(accept.ok());
   EXPECT_NE(accept.error().message.find("rtk_accept"), std::string::npos) << accept.error().message;
   EXPECT_NE(accept.error().message.find("rtk_float"), std::string::npos) << accept.error().message;
+}
+
+}  // namespace
+}  // namespace canyon
+
+// --check-config's path checks (config/config_paths.h) on temporary files.
+namespace canyon {
+namespace {
+
+namespace fs = std::filesystem;
+
+class ConfigPathsTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("canyon_paths_" + std::to_string(getpid()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    // The folder must be searchable by the unprivileged uid of the unreadable-file case.
+    fs::permissions(dir_, fs::perms::owner_all | fs::perms::group_exec | fs::perms::others_exec);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  std::string file(const std::string& name, fs::perms mode) {
+    const fs::path p = dir_ / name;
+    std::ofstream(p) << "secret\n";
+    fs::permissions(p, mode);
+    return p.string();
+  }
+
+  // The findings for a document, each prefixed "E " (error) or "W " (warning).
+  static std::vector<std::string> findings(const std::string& yaml) {
+    const auto c = parse_daemon_config(yaml, "p.yaml");
+    EXPECT_TRUE(c.ok()) << c.error().message;
+    std::vector<std::string> out;
+    if (!c.ok()) return out;
+    for (const auto& f : check_config_paths(*c, yaml, "p.yaml")) {
+      out.push_back((f.error ? "E " : "W ") + f.message);
+    }
+    return out;
+  }
+
+  static std::string ntrip(const std::string& password_file) {
+    return "sources:\n  rtcm3:\n    enabled: true\n    host: caster\n    mountpoint: M\n"
+           "    password_file: " +
+           password_file + "\n";
+  }
+
+  fs::path dir_;
+};
+
+constexpr fs::perms kMode0600 = fs::perms::owner_read | fs::perms::owner_write;
+constexpr fs::perms kMode0640 = kMode0600 | fs::perms::group_read;
+constexpr fs::perms kMode0644 = kMode0640 | fs::perms::others_read;
+
+TEST_F(ConfigPathsTest, MissingFilesNameKeyValueAndLine) {
+  const std::string missing = (dir_ / "nope").string();
+  // password_file's value starts at line 6, column 20 ("    password_file: " is 19 wide).
+  EXPECT_EQ(findings(ntrip(missing)),
+            std::vector<std::string>{"E p.yaml:6:20: sources.rtcm3.password_file: '" + missing +
+                                     "' does not exist"});
+  EXPECT_EQ(findings("estimator:\n  seeda_config: " + missing + "\n"),
+            std::vector<std::string>{"E p.yaml:2:17: estimator.seeda_config: '" + missing +
+                                     "' does not exist"});
+  EXPECT_EQ(findings("outputs:\n  dds:\n    config_path: " + missing + "\n"),
+            std::vector<std::string>{"E p.yaml:3:18: outputs.dds.config_path: '" + missing +
+                                     "' does not exist"});
+  EXPECT_EQ(
+      findings("sources:\n  velodyne:\n    enabled: true\n    calibration_path: " + missing + "\n"),
+      std::vector<std::string>{"E p.yaml:4:23: sources.velodyne.calibration_path: '" + missing +
+                               "' does not exist"});
+  EXPECT_EQ(findings("sources:\n  cameras:\n    - name: a\n      kind: file\n      path: " +
+                     missing + "\n"),
+            std::vector<std::string>{"E p.yaml:5:13: sources.cameras[0].path: '" + missing +
+                                     "' does not exist"});
+}
+
+TEST_F(ConfigPathsTest, ExistingReadableFilesPass) {
+  const std::string xml = file("dds.xml", kMode0644);
+  const std::string seeda = file("seeda.yaml", kMode0644);
+  EXPECT_TRUE(findings("estimator:\n  seeda_config: " + seeda +
+                       "\noutputs:\n  dds:\n"
+                       "    config_path: " +
+                       xml + "\n")
+                  .empty());
+  EXPECT_TRUE(findings(ntrip(file("pw", kMode0600))).empty());
+}
+
+TEST_F(ConfigPathsTest, DisabledSourcesAndOutputsAreNotChecked) {
+  const std::string missing = (dir_ / "nope").string();
+  EXPECT_TRUE(findings("sources:\n  rtcm3:\n    enabled: false\n    password_file: " + missing +
+                       "\n  ubx:\n    enabled: true\n    kind: file\n    path: " +
+                       file("rover.ubx", kMode0644) + "\n    device: " + missing +
+                       "\noutputs:\n  dds:\n    enabled: false\n    config_path: " + missing +
+                       "\n  json:\n    enabled: false\n    path: " + missing + "/x.jsonl\n")
+                  .empty());
+}
+
+TEST_F(ConfigPathsTest, SecretModes) {
+  const std::string world = file("pw_world", kMode0644);
+  EXPECT_EQ(findings(ntrip(world)),
+            std::vector<std::string>{
+                "E p.yaml:6:20: sources.rtcm3.password_file: '" + world +
+                "' is world-readable (mode 0644); a password file must not be readable by "
+                "others (chmod 0600, owner the canyon user)"});
+  const std::string group = file("pw_group", kMode0640);
+  const auto g = findings(ntrip(group));
+  ASSERT_EQ(g.size(), 1u);
+  EXPECT_EQ(g[0].rfind("W p.yaml:6:20: sources.rtcm3.password_file: '" + group +
+                           "' is group-readable (mode 0640, group gid ",
+                       0),
+            0u)
+      << g[0];
+  // Not a secret: the same mode on the DDS XML is fine.
+  EXPECT_TRUE(findings("outputs:\n  dds:\n    config_path: " + world + "\n").empty());
+}
+
+TEST_F(ConfigPathsTest, UnreadableFile) {
+  const std::string locked = file("locked.xml", fs::perms::none);
+  const std::string yaml = "outputs:\n  dds:\n    config_path: " + locked + "\n";
+  const std::string expected_start =
+      "E p.yaml:3:18: outputs.dds.config_path: '" + locked + "' is not readable by uid ";
+  if (geteuid() != 0) {
+    const auto f = findings(yaml);
+    ASSERT_EQ(f.size(), 1u);
+    EXPECT_EQ(f[0].rfind(expected_start, 0), 0u) << f[0];
+    EXPECT_NE(f[0].find("mode 0000): Permission denied"), std::string::npos) << f[0];
+    return;
+  }
+  // root reads anything: the check runs in a child as uid/gid 65534 (nobody) and sends back the
+  // findings.
+  int pipe_fd[2];
+  ASSERT_EQ(pipe(pipe_fd), 0);
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    close(pipe_fd[0]);
+    if (setgroups(0, nullptr) != 0 || setgid(65534) != 0 || setuid(65534) != 0) _exit(3);
+    std::string text;
+    for (const auto& f : findings(yaml)) text += f + "\n";
+    if (write(pipe_fd[1], text.data(), text.size()) != static_cast<ssize_t>(text.size())) {
+      _exit(4);
+    }
+    _exit(0);
+  }
+  close(pipe_fd[1]);
+  std::string text;
+  char buf[1024];
+  for (ssize_t n; (n = read(pipe_fd[0], buf, sizeof(buf))) > 0;) {
+    text.append(buf, static_cast<std::size_t>(n));
+  }
+  close(pipe_fd[0]);
+  int status = 0;
+  ASSERT_EQ(waitpid(pid, &status, 0), pid);
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << status;
+  EXPECT_EQ(text.rfind(expected_start + "65534 (owner uid 0, mode 0000): Permission denied\n", 0),
+            0u)
+      << text;
+  EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 1) << text;
+}
+
+TEST_F(ConfigPathsTest, WrongKindsDevicesAndOutputs) {
+  EXPECT_EQ(findings("outputs:\n  dds:\n    config_path: " + dir_.string() + "\n"),
+            std::vector<std::string>{"E p.yaml:3:18: outputs.dds.config_path: '" + dir_.string() +
+                                     "' is a directory, not a file"});
+  // A device that is missing is a warning (unplugged); a regular file is no device.
+  const std::string missing = (dir_ / "ttyACM9").string();
+  const std::string plain = file("ttyUSB9", kMode0644);
+  EXPECT_EQ(findings("sources:\n  ubx:\n    enabled: true\n    device: " + missing +
+                     "\n  xsens:\n    enabled: true\n    device: " + plain + "\n"),
+            (std::vector<std::string>{
+                "W p.yaml:4:13: sources.ubx.device: '" + missing +
+                    "' does not exist (now; canyond fails at start-up unless it appears)",
+                "E p.yaml:7:13: sources.xsens.device: '" + plain + "' is not a character device"}));
+  // The default device when the file does not spell it: no line, "(default)".
+  const auto d = findings("sources:\n  ubx:\n    enabled: true\n");
+  if (!fs::exists("/dev/ttyACM0")) {
+    EXPECT_EQ(d, std::vector<std::string>{"W p.yaml: sources.ubx.device: '/dev/ttyACM0' (default) "
+                                          "does not exist (now; canyond fails at start-up unless "
+                                          "it appears)"});
+  }
+  // Output files: the folder must exist.
+  const std::string nowhere = (dir_ / "no_folder" / "out.jsonl").string();
+  EXPECT_EQ(findings("outputs:\n  json:\n    enabled: true\n    path: " + nowhere + "\n"),
+            std::vector<std::string>{"E p.yaml:4:11: outputs.json.path: '" + nowhere +
+                                     "' is in a folder that does not exist (" +
+                                     (dir_ / "no_folder").string() + ")"});
+  EXPECT_TRUE(
+      findings("outputs:\n  json:\n    enabled: true\n    path: " + (dir_ / "out.jsonl").string() +
+               "\n  nmea:\n    enabled: true\n"
+               "    target: file:" +
+               (dir_ / "out.nmea").string() + "\n")
+          .empty());
+}
+
+TEST_F(ConfigPathsTest, CanyondCheckConfigFailsOnAMissingPasswordFile) {
+  const std::string canyond = std::string(CANYON_BIN_DIR) + "/canyond";
+  const std::string missing = (dir_ / "ntrip.password").string();
+  const fs::path cfg = dir_ / "c.yaml";
+  std::ofstream(cfg) << ntrip(missing);
+  const fs::path err = dir_ / "err.txt";
+  const fs::path out = dir_ / "out.txt";
+  EXPECT_EQ(run(canyond + " --check-config " + cfg.string() + " > " + out.string() + " 2> " +
+                err.string()),
+            2);
+  std::ifstream in(err);
+  const std::string message((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(message, "canyond: " + cfg.string() + ":6:20: sources.rtcm3.password_file: '" +
+                         missing + "' does not exist\n");
+  EXPECT_EQ(fs::file_size(out), 0u);  // no effective configuration for a failed check
+  // With the file in place (0600) the same configuration passes and prints.
+  file("ntrip.password", kMode0600);
+  EXPECT_EQ(run(canyond + " --check-config " + cfg.string() + " > " + out.string() + " 2> " +
+                err.string()),
+            0);
+  EXPECT_GT(fs::file_size(out), 0u);
+  EXPECT_EQ(fs::file_size(err), 0u);
 }
 
 }  // namespace
