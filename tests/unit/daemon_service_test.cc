@@ -69,7 +69,7 @@ fs::path unit_for_build(const fs::path& dir) {
     unit.replace(p, from.size(), fs::canonical(fs::path(CANYON_BIN_DIR) / "canyond").string());
   }
   fs::create_directories(dir);
-  const fs::path out = dir / "canyond.service";
+  fs::path out = dir / "canyond.service";
   std::ofstream(out) << unit;
   return out;
 }
@@ -199,6 +199,7 @@ class FakeServiceManager {
       const int devnull = ::open("/dev/null", O_WRONLY);
       dup2(devnull, STDOUT_FILENO);
       std::vector<char*> argv;
+      argv.reserve(args.size() + 1);
       for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
       argv.push_back(nullptr);
       execv(argv[0], argv.data());
