@@ -86,6 +86,10 @@ outputs:
     enabled: true
     target: tcp:127.0.0.1:10110   # serial:/dev/ttyS1 | tcp:<address>:<port> | pty:/run/canyon/nmea | file:/path
     baud: 9600
+    # GGA altitude above mean sea level = ellipsoidal height - N, N (field 11) from this GTX
+    # geoid grid (EGM96 15', Debian proj-data). Missing file: start-up error. "" = no geoid:
+    # the ellipsoidal height is sent as the altitude with separation 0 (and a start-up warning).
+    geoid_path: /usr/share/proj/egm96_15.gtx
   json:                     # every output as JSON lines; SIGHUP reopens (logrotate)
     enabled: false
     path: /var/log/canyon/canyond.jsonl

@@ -625,6 +625,7 @@ void read_nmea(Reader* r, const YAML::Node& n, NmeaOutputOptions* o) {
   Section s(r, n, "outputs.nmea");
   s.boolean("enabled", &o->enabled);
   s.string("target", &o->target);
+  s.string("geoid_path", &o->geoid_path);
   s.numbers(nmea_output_params(), o);
   s.finish();
   if (r->ok() && !valid_nmea_target(o->target)) {
@@ -863,6 +864,7 @@ std::string format_daemon_config(const DaemonConfig& c) {
     e << YAML::Key << "nmea" << YAML::Value << YAML::BeginMap;
     emit(e, "enabled", o.enabled);
     emit(e, "target", o.target);
+    emit(e, "geoid_path", o.geoid_path);
     emit_numbers(e, nmea_output_params(), o);
     e << YAML::EndMap;
   }

@@ -160,6 +160,11 @@ struct NmeaOutputOptions {
   // serial:/dev/ttyS1 | tcp:<bind address>:<port> | pty:<symlink path> | file:<path>
   std::string target = "tcp:127.0.0.1:10110";
   double baud = 9600;
+  // Geoid grid (GTX) for GGA: altitude above mean sea level = ellipsoidal height - N, field 11 =
+  // N. The default is EGM96 from Debian's proj-data; a missing or broken file is a start-up
+  // error. "" = no geoid model: a start-up warning, and GGA carries the ellipsoidal height as
+  // the altitude with a separation of 0.
+  std::string geoid_path = "/usr/share/proj/egm96_15.gtx";
   bool operator==(const NmeaOutputOptions&) const = default;
 };
 

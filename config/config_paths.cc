@@ -184,6 +184,7 @@ std::vector<ConfigPath> config_paths(const DaemonConfig& c) {
     if (t.rfind("file:", 0) == 0 || t.rfind("pty:", 0) == 0) {
       add(&out, "outputs.nmea.target", rest, PathUse::kOutputFile);
     }
+    add(&out, "outputs.nmea.geoid_path", o.nmea.geoid_path, PathUse::kInputFile);
   }
   if (o.json.enabled) add(&out, "outputs.json.path", o.json.path, PathUse::kOutputFile);
   return out;

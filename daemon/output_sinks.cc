@@ -1,6 +1,8 @@
 // Runtime outputs -> DDS samples, CAN frames, NMEA sentences and JSON lines.
 #include "daemon/output_sinks.h"
 
+#include <spdlog/spdlog.h>
+
 #include <algorithm>
 #include <cerrno>
 #include <cstring>
@@ -91,6 +93,24 @@ Result<std::unique_ptr<NmeaTargetSink>> NmeaTargetSink::open(const NmeaOutputOpt
   auto sink = std::make_unique<NmeaTargetSink>();
   sink->options_ = options;
   sink->out_ = std::move(out).value();
+  if (options.geoid_path.empty()) {
+    spdlog::warn(
+        "outputs.nmea.geoid_path is \"\": no geoid model, GGA altitude is the ellipsoidal height "
+        "with a geoid separation of 0 (not above mean sea level)");
+  } else {
+    auto geoid = load_gtx_geoid(options.geoid_path);
+    if (!geoid) {
+      return Error{"geoid_path: " + geoid.error().message +
+                   " (install proj-data for EGM96, or set geoid_path: \"\" to send ellipsoidal "
+                   "heights with a separation of 0)"};
+    }
+    sink->geoid_ = std::move(geoid).value();
+    sink->geoid_grid_ = sink->geoid_.grid();
+    sink->has_geoid_ = true;
+    spdlog::info("NMEA: geoid {} ({} x {} nodes, {} x {} deg)", options.geoid_path,
+                 sink->geoid_.rows, sink->geoid_.cols, sink->geoid_.dlat_deg,
+                 sink->geoid_.dlon_deg);
+  }
   return sink;
 }
 
@@ -102,7 +122,7 @@ void NmeaTargetSink::on_solution(const runtime::PublishedSolution& s) {
     if (again) out_ = std::move(again).value();
   }
   if (s.kind == runtime::OutputKind::kPredicted) return;
-  out_->write(runtime::format_nmea_output(s));
+  out_->write(runtime::format_nmea_output(s, has_geoid_ ? &geoid_grid_ : nullptr));
 }
 
 // ---- JSON lines ----

@@ -16,6 +16,7 @@
 #include "daemon/nmea_out.h"
 #include "daemon/runtime/estimator.h"
 #include "daemon/runtime/output.h"
+#include "drivers/io/geoid_gtx.h"
 
 namespace canyon {
 
@@ -73,6 +74,10 @@ class NmeaTargetSink final : public runtime::OutputSink {
  private:
   NmeaOutputOptions options_;
   std::unique_ptr<NmeaOutput> out_;
+  // outputs.nmea.geoid_path, loaded at open; has_geoid_ false when the key is "".
+  GeoidModel geoid_;
+  geo::GeoidGrid geoid_grid_;
+  bool has_geoid_ = false;
   std::atomic<bool> reopen_{false};
 };
 

@@ -11,8 +11,10 @@ packages=(
   # drivers / daemon / tools
   zlib1g-dev libserialport-dev libpcap-dev libsystemd-dev cyclonedds-dev cyclonedds-tools
   libopencv-dev libyaml-cpp-dev libspdlog-dev libfmt-dev libcli11-dev libreaderwriterqueue-dev
-  # tests and benchmarks
-  libgtest-dev libgmock-dev libbenchmark-dev rtklib can-utils systemd python3-numpy
+  # the EGM96 geoid grid for NMEA altitudes (/usr/share/proj/egm96_15.gtx)
+  proj-data
+  # tests and benchmarks (libproj25: PROJ's vgridshift is the geoid test's oracle)
+  libgtest-dev libgmock-dev libbenchmark-dev rtklib can-utils systemd python3-numpy libproj25
 )
 
 sudo_cmd=()

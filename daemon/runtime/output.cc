@@ -43,11 +43,11 @@ std::string_view to_string(NoFixReason reason) {
 
 void NmeaSink::on_solution(const PublishedSolution& s) {
   if (s.kind == OutputKind::kPredicted && !predicted_) return;
-  const std::string text = format_nmea_output(s);
+  const std::string text = format_nmea_output(s, geoid_);
   std::fwrite(text.data(), 1, text.size(), out_);
 }
 
-std::string format_nmea_output(const PublishedSolution& s) {
+std::string format_nmea_output(const PublishedSolution& s, const geo::GeoidGrid* geoid) {
   std::string text;
   if (s.kind == OutputKind::kNoSolution) {
     PositionSolution none = s.solution;
@@ -69,6 +69,7 @@ std::string format_nmea_output(const PublishedSolution& s) {
     // GGA quality from the solution's: 4 RTK fixed, 5 float, 2 DGNSS, 1 single; 6 = estimated
     // (dead reckoning): a propagated, not measured, fix.
     options.fix_quality = s.predicted ? 6 : gga_quality(published_quality(s.solution));
+    options.geoid = geoid;
     text = format_nmea_epoch(s.solution, options);
   }
   return text;

@@ -8,6 +8,7 @@
 #include <string>
 #include <string_view>
 
+#include "core/geo/geoid.h"
 #include "core/gnss/solution.h"
 #include "drivers/nmea/nmea_writer.h"
 
@@ -123,16 +124,18 @@ class OutputSink {
   virtual void flush() {}
 };
 
-// The NMEA sentences of one output (see NmeaSink).
-std::string format_nmea_output(const PublishedSolution& s);
+// The NMEA sentences of one output (see NmeaSink). geoid (not owned, may be null): GGA altitude
+// above mean sea level and separation from it; null = ellipsoidal height, separation 0.
+std::string format_nmea_output(const PublishedSolution& s, const geo::GeoidGrid* geoid = nullptr);
 
 // NMEA GGA/RMC/GSA/GST per output to a FILE* (serial port, pty, file). Predicted outputs carry
 // GGA quality 6 (estimated), no-solution outputs a quality-0 GGA plus
 // "$PCNYN,<week>,<tow>,NOFIX,<reason>".
 class NmeaSink final : public OutputSink {
  public:
-  explicit NmeaSink(std::FILE* out, bool predicted_outputs = true)
-      : out_(out), predicted_(predicted_outputs) {}
+  explicit NmeaSink(std::FILE* out, bool predicted_outputs = true,
+                    const geo::GeoidGrid* geoid = nullptr)
+      : out_(out), predicted_(predicted_outputs), geoid_(geoid) {}
   void on_solution(const PublishedSolution& s) override;
   void on_health(const HealthSnapshot& /*h*/) override {}
   void flush() override { std::fflush(out_); }
@@ -140,6 +143,7 @@ class NmeaSink final : public OutputSink {
  private:
   std::FILE* out_;
   bool predicted_;
+  const geo::GeoidGrid* geoid_;
 };
 
 // One JSON object per line. `wall_times` adds publish/processing times, which differ from run

@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
+#include <limits>
 #include <vector>
 
 #include "core/geo/geodesy.h"
@@ -67,8 +69,7 @@ const char* talker_of(Constellation c) {
 int system_id(Constellation c) {
   switch (c) {
     case Constellation::kGps:
-      return 1;
-    case Constellation::kSbas:
+    case Constellation::kSbas:  // SBAS ranging goes with GPS
       return 1;
     case Constellation::kGlonass:
       return 2;
@@ -115,12 +116,28 @@ Eigen::Vector3d llh_deg(const PositionSolution& sol) {
   return llh;
 }
 
+// DOPs are x.x with at most two integer digits: 99.9 is the conventional "huge / unknown"
+// (receivers send it for a geometry they cannot use); clamped before rounding so that 99.96
+// cannot print as 100.0.
 std::string dop_field(double dop) {
   if (!(dop > 0.0) || !std::isfinite(dop)) return "";
   char buf[32];
-  std::snprintf(buf, sizeof(buf), "%.1f", dop);
+  std::snprintf(buf, sizeof(buf), "%.1f", std::min(dop, 99.9));
   return buf;
 }
+
+// Lengths in metres (GST sigmas and RMS) as %.3f with at most four integer digits.
+constexpr double kMaxMetresField = 9999.999;
+std::string metres_field(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.3f", std::clamp(v, 0.0, kMaxMetresField));
+  return buf;
+}
+
+// GGA altitude and geoid separation ranges (NMEA gives no width; these bound the sentence).
+constexpr double kMinAltitudeM = -99999.0;
+constexpr double kMaxAltitudeM = 999999.0;
+constexpr double kMaxSeparationM = 999.0;
 
 }  // namespace
 
@@ -150,17 +167,41 @@ std::string nmea_talker(const PositionSolution& sol) {
 std::string format_gga(const PositionSolution& sol, const NmeaOptions& options) {
   const std::string talker = nmea_talker(sol);
   const std::string time = hhmmss(utc_calendar(sol.t));
-  if (sol.status != SolutionStatus::kOk) {
+  const Eigen::Vector3d llh =
+      sol.status == SolutionStatus::kOk
+          ? llh_deg(sol)
+          : Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
+  if (!llh.allFinite()) {
     return nmea_sentence(talker + "GGA," + time + ",,,,,0,00,,,M,,M,,");
   }
-  const Eigen::Vector3d llh = llh_deg(sol);
-  char buf[256];
-  std::snprintf(buf, sizeof(buf), "%sGGA,%s,%s,%c,%s,%c,%d,%02d,%s,%.3f,M,%.3f,M,,", talker.c_str(),
+  double separation_m = options.geoid_separation_m;
+  if (options.geoid != nullptr) {
+    const double n = geo::geoid_undulation_m(*options.geoid, llh.x(), llh.y());
+    if (std::isfinite(n)) separation_m = n;
+  }
+  if (!std::isfinite(separation_m)) separation_m = 0.0;
+  separation_m = std::clamp(separation_m, -kMaxSeparationM, kMaxSeparationM);
+  char head[160];
+  std::snprintf(head, sizeof(head), "%sGGA,%s,%s,%c,%s,%c,%d,%02d,%s,", talker.c_str(),
                 time.c_str(), nmea_angle(llh.x(), 2).c_str(), llh.x() >= 0 ? 'N' : 'S',
                 nmea_angle(llh.y(), 3).c_str(), llh.y() >= 0 ? 'E' : 'W', options.fix_quality,
-                std::min(sol.n_used, 99), dop_field(sol.hdop).c_str(),
-                llh.z() - options.geoid_separation_m, options.geoid_separation_m);
-  return nmea_sentence(buf);
+                std::clamp(sol.n_used, 0, 99), dop_field(sol.hdop).c_str());
+  // '$' + head + altitude + ",M," + separation + ",M,," + "*hh\r\n".
+  const std::size_t fixed = 1 + std::strlen(head) + 3 + 4 + 5;
+  char altitude[32];
+  char separation[32];
+  // Millimetres when they fit, else fewer decimals for both. The separation is rounded first
+  // and the altitude taken against the rounded value, so altitude + separation reproduces the
+  // ellipsoidal height at the printed resolution. (0.0 is added to turn -0 into 0.)
+  for (int decimals = 3; decimals >= 0; --decimals) {
+    const double scale = std::pow(10.0, decimals);
+    const double sep = std::round(separation_m * scale) / scale + 0.0;
+    const double alt = std::clamp(llh.z() - sep, kMinAltitudeM, kMaxAltitudeM) + 0.0;
+    std::snprintf(altitude, sizeof(altitude), "%.*f", decimals, alt);
+    std::snprintf(separation, sizeof(separation), "%.*f", decimals, sep);
+    if (fixed + std::strlen(altitude) + std::strlen(separation) <= kNmeaMaxSentenceChars) break;
+  }
+  return nmea_sentence(std::string(head) + altitude + ",M," + separation + ",M,,");
 }
 
 std::string format_rmc(const PositionSolution& sol, const NmeaOptions& options) {
@@ -172,17 +213,25 @@ std::string format_rmc(const PositionSolution& sol, const NmeaOptions& options) 
     return nmea_sentence(talker + "RMC," + hhmmss(cal) + ",V,,,,,,," + date + ",,,N");
   }
   const Eigen::Vector3d llh = llh_deg(sol);
+  if (!llh.allFinite()) {
+    return nmea_sentence(talker + "RMC," + hhmmss(cal) + ",V,,,,,,," + date + ",,,N");
+  }
   std::string speed, course;
   if (sol.has_velocity) {
     const Eigen::Matrix3d r = geo::ecef_to_enu_rotation(llh.x() / kRadToDeg, llh.y() / kRadToDeg);
     const Eigen::Vector3d v = r * sol.vel_ecef_m_s;
-    char b[32];
-    std::snprintf(b, sizeof(b), "%.3f", std::hypot(v.x(), v.y()) / kMetresPerSecondPerKnot);
-    speed = b;
-    double dir = std::atan2(v.x(), v.y()) * kRadToDeg;
-    if (dir < 0.0) dir += 360.0;
-    std::snprintf(b, sizeof(b), "%.2f", dir);
-    course = b;
+    if (v.allFinite()) {
+      char b[32];
+      // At most 9999.999 kn (5 km/s): a larger figure is a broken velocity, not a vehicle.
+      std::snprintf(b, sizeof(b), "%.3f",
+                    std::min(std::hypot(v.x(), v.y()) / kMetresPerSecondPerKnot, 9999.999));
+      speed = b;
+      double dir = std::atan2(v.x(), v.y()) * kRadToDeg;
+      if (dir < 0.0) dir += 360.0;
+      if (std::round(dir * 100.0) >= 36000.0) dir = 0.0;  // 359.996 prints as 0.00, not 360.00
+      std::snprintf(b, sizeof(b), "%.2f", dir);
+      course = b;
+    }
   }
   // NMEA 2.3 mode indicator from the GGA quality.
   char mode = 'A';
@@ -246,7 +295,9 @@ std::string format_gsa(const PositionSolution& sol) {
     std::vector<int> sats;
     for (const SatReport& r : sol.sats) {
       const Constellation rc = r.sat.sys == Constellation::kSbas ? Constellation::kGps : r.sat.sys;
-      if (r.used && rc == c) sats.push_back(nmea_sat_number(r.sat));
+      // Three digits at most (QZSS 193..202): twelve of them keep the sentence within 82.
+      const int number = nmea_sat_number(r.sat);
+      if (r.used && rc == c && number >= 1 && number <= 999) sats.push_back(number);
     }
     std::sort(sats.begin(), sats.end());
     for (std::size_t i = 0; i < sats.size(); i += 12) {
@@ -273,11 +324,7 @@ std::string format_gst(const PositionSolution& sol) {
     }
   }
   std::string rms;
-  char b[32];
-  if (n > 0) {
-    std::snprintf(b, sizeof(b), "%.3f", std::sqrt(sum_sq / n));
-    rms = b;
-  }
+  if (n > 0) rms = metres_field(std::sqrt(sum_sq / n));
   // The ECEF covariance rotated to ENU at the fix (the same rotation the .pos writer uses).
   const Eigen::Vector3d llh = geo::ecef_to_llh(sol.ecef_m);
   const Eigen::Matrix3d r = geo::ecef_to_enu_rotation(llh.x(), llh.y());
@@ -287,15 +334,20 @@ std::string format_gst(const PositionSolution& sol) {
   // towards east: theta = atan2(2 c_en, c_nn - c_ee) / 2.
   const double mean = 0.5 * (ee + nn);
   const double radius = std::sqrt(0.25 * (nn - ee) * (nn - ee) + en * en);
-  const double major = std::sqrt(std::max(0.0, mean + radius));
-  const double minor = std::sqrt(std::max(0.0, mean - radius));
   double orient_deg = 0.5 * std::atan2(2.0 * en, nn - ee) * kRadToDeg;
   if (orient_deg < 0.0) orient_deg += 180.0;
-  char buf[256];
-  std::snprintf(buf, sizeof(buf), "%sGST,%s,%s,%.3f,%.3f,%.1f,%.3f,%.3f,%.3f", talker.c_str(),
-                time.c_str(), rms.c_str(), major, minor, orient_deg, std::sqrt(std::max(0.0, nn)),
-                std::sqrt(std::max(0.0, ee)), std::sqrt(std::max(0.0, c(2, 2))));
-  return nmea_sentence(buf);
+  if (!std::isfinite(orient_deg)) orient_deg = 0.0;
+  char orient[16];
+  std::snprintf(orient, sizeof(orient), "%.1f", orient_deg);
+  // A NaN covariance has no sigma: the field stays empty rather than printing "nan".
+  const auto sigma = [](double variance) {
+    return std::isfinite(variance) ? metres_field(std::sqrt(std::max(0.0, variance)))
+                                   : std::string();
+  };
+  const std::string body = talker + "GST," + time + "," + rms + "," + sigma(mean + radius) + "," +
+                           sigma(mean - radius) + "," + orient + "," + sigma(nn) + "," + sigma(ee) +
+                           "," + sigma(c(2, 2));
+  return nmea_sentence(body);
 }
 
 std::string format_nmea_epoch(const PositionSolution& sol, const NmeaOptions& options) {

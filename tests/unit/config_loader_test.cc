@@ -338,6 +338,22 @@ TEST_F(ConfigPathsTest, MissingFilesNameKeyValueAndLine) {
                                      "' does not exist"});
 }
 
+TEST_F(ConfigPathsTest, NmeaGeoidGridIsAnInputOfTheNmeaOutput) {
+  const std::string missing = (dir_ / "egm96_15.gtx").string();
+  const std::string yaml =
+      "outputs:\n  nmea:\n    enabled: true\n    geoid_path: " + missing + "\n";
+  EXPECT_EQ(findings(yaml), std::vector<std::string>{"E p.yaml:4:17: outputs.nmea.geoid_path: '" +
+                                                     missing + "' does not exist"});
+  const auto c = parse_daemon_config(yaml, "p.yaml");
+  ASSERT_TRUE(c.ok());
+  EXPECT_EQ(c->outputs.nmea.geoid_path, missing);
+  // "" = no geoid model: nothing to check; a disabled NMEA output names no file.
+  EXPECT_TRUE(findings("outputs:\n  nmea:\n    enabled: true\n    geoid_path: \"\"\n").empty());
+  EXPECT_TRUE(
+      findings("outputs:\n  nmea:\n    enabled: false\n    geoid_path: " + missing + "\n").empty());
+  EXPECT_EQ(DaemonConfig{}.outputs.nmea.geoid_path, "/usr/share/proj/egm96_15.gtx");
+}
+
 TEST_F(ConfigPathsTest, ExistingReadableFilesPass) {
   const std::string xml = file("dds.xml", kMode0644);
   const std::string seeda = file("seeda.yaml", kMode0644);

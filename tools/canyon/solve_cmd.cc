@@ -27,6 +27,7 @@
 #include "daemon/canyond_app.h"
 #include "daemon/runtime/output.h"
 #include "drivers/io/file_reader.h"
+#include "drivers/io/geoid_gtx.h"
 #include "drivers/io/rinex_files.h"
 #include "drivers/nmea/nmea_writer.h"
 #include "tools/lib/lidar_aiding.h"
@@ -46,6 +47,9 @@ struct SolveArgs {
   std::string mode = "wls";
   std::string out_path;
   std::string nmea_path;
+  // --nmea's geoid grid (GGA altitude above mean sea level); "" = none (ellipsoidal height,
+  // separation 0).
+  std::string geoid_path = "/usr/share/proj/egm96_15.gtx";
   std::string sat_log_path;
   double elev_mask_deg = 10.0;
   std::string robust = "cauchy";
@@ -280,6 +284,17 @@ struct SolveOutputs {
   std::ofstream pos;
   std::ofstream nmea;
   std::ofstream sat;
+  // --geoid, loaded when --nmea is given.
+  GeoidModel geoid;
+  geo::GeoidGrid geoid_grid;
+  bool has_geoid = false;
+
+  const geo::GeoidGrid* geoid_or_null() const { return has_geoid ? &geoid_grid : nullptr; }
+  NmeaOptions nmea_options() const {
+    NmeaOptions o;
+    o.geoid = geoid_or_null();
+    return o;
+  }
 };
 
 bool open_outputs(const SolveArgs& args, SolveOutputs* out) {
@@ -291,6 +306,25 @@ bool open_outputs(const SolveArgs& args, SolveOutputs* out) {
     if (!*stream) {
       std::fprintf(stderr, "canyon solve: cannot write %s\n", path->c_str());
       return false;
+    }
+  }
+  if (!args.nmea_path.empty()) {
+    if (args.geoid_path.empty()) {
+      std::fprintf(stderr,
+                   "canyon solve: --geoid \"\": no geoid model, the NMEA altitude is the "
+                   "ellipsoidal height with a separation of 0\n");
+    } else {
+      auto geoid = load_gtx_geoid(args.geoid_path);
+      if (!geoid) {
+        std::fprintf(stderr,
+                     "canyon solve: --geoid: %s (install proj-data, or --geoid \"\" for "
+                     "ellipsoidal heights)\n",
+                     geoid.error().message.c_str());
+        return false;
+      }
+      out->geoid = std::move(geoid).value();
+      out->geoid_grid = out->geoid.grid();
+      out->has_geoid = true;
     }
   }
   return true;
@@ -404,7 +438,7 @@ int run_solve(const SolveArgs& args) {
     if (sol.status == SolutionStatus::kOk) {
       ++n_ok;
       pos_records += format_pos_line(sol, PosQuality::kSingle, pos_options);
-      if (nmea_out.is_open()) nmea_out << format_nmea_epoch(sol);
+      if (nmea_out.is_open()) nmea_out << format_nmea_epoch(sol, out.nmea_options());
     } else {
       ++n_fail;
       ++fail_by_status[static_cast<std::size_t>(sol.status)];
@@ -695,7 +729,7 @@ int run_rtk(const SolveArgs& args) {
       cols.ratio = ri.ratio;
       pos_records += format_pos_line(sol, static_cast<PosQuality>(static_cast<int>(ri.quality)),
                                      pos_options, cols);
-      if (nmea_out.is_open()) nmea_out << format_nmea_epoch(sol);
+      if (nmea_out.is_open()) nmea_out << format_nmea_epoch(sol, out.nmea_options());
     }
     if (sat_out.is_open()) sat_out << format_sat_log_rows(t, sol);
     progress.update(rover_in.reader->bytes_read());
@@ -764,7 +798,9 @@ class AutoSolveSink final : public runtime::OutputSink {
       cols.ratio = sol.rtk.ratio;
     }
     records_ += format_pos_line(sol, q, PosWriteOptions{}, cols);
-    if (out_->nmea.is_open()) out_->nmea << runtime::format_nmea_output(s);
+    if (out_->nmea.is_open()) {
+      out_->nmea << runtime::format_nmea_output(s, out_->geoid_or_null());
+    }
   }
   void on_health(const runtime::HealthSnapshot& /*h*/) override {}
   void flush() override { json_.flush(); }
@@ -910,6 +946,10 @@ void add_solve_command(CLI::App& app) {
   cmd->add_option("--json", args->json_path,
                   "--mode auto: canyond's JSON lines (as outputs.json writes them)");
   cmd->add_option("--nmea", args->nmea_path, "Also write NMEA GGA/RMC/GSA/GST");
+  cmd->add_option("--geoid", args->geoid_path,
+                  "GTX geoid grid for the NMEA altitude above mean sea level (\"\" = none: "
+                  "ellipsoidal height, separation 0)")
+      ->capture_default_str();
   cmd->add_option("--sat-log", args->sat_log_path, "Per-satellite CSV log, one row per sat/epoch");
   cmd->add_option("--elev-mask", args->elev_mask_deg, "Elevation mask in degrees (rtk: default 15)")
       ->check(CLI::Range(0.0, 60.0))
