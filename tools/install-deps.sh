@@ -15,6 +15,8 @@ packages=(
   proj-data
   # tests and benchmarks (libproj25: PROJ's vgridshift is the geoid test's oracle)
   libgtest-dev libgmock-dev libbenchmark-dev rtklib can-utils systemd python3-numpy libproj25
+  # gpsd reading canyond's NMEA (daemon_gpsd_test: gpsfake)
+  gpsd gpsd-clients
 )
 
 sudo_cmd=()
