@@ -15,7 +15,7 @@ sources:
     port: 2101
     mountpoint: BASE0
     user: canyon
-    password_file: /etc/canyon/ntrip.password
+    password_file: /etc/canyon/ntrip.password   # mode 0600, owner canyon (--check-config: others may not read it)
   velodyne:
     enabled: true
     kind: udp               # udp | pcap
@@ -87,6 +87,10 @@ outputs:
     enabled: true
     target: tcp:127.0.0.1:10110   # serial:/dev/ttyS1 | tcp:<address>:<port> | pty:/run/canyon/nmea | file:/path
     baud: 9600
+    # GGA altitude above mean sea level = ellipsoidal height - N, N (field 11) from this GTX
+    # geoid grid (EGM96 15', Debian proj-data). Missing file: start-up error. "" = no geoid:
+    # the ellipsoidal height is sent as the altitude with separation 0 (and a start-up warning).
+    geoid_path: /usr/share/proj/egm96_15.gtx
   json:                     # every output as JSON lines; SIGHUP reopens (logrotate)
     enabled: false
     path: /var/log/canyon/canyond.jsonl
@@ -98,7 +102,7 @@ logging:
   rate_limit_per_s: 1
   rate_limit_burst: 5
 
-threads:                    # policy fifo needs CAP_SYS_NICE (granted by canyond.service)
+threads:                    # policy fifo: priority up to the rtprio limit (90 in canyond.service)
   lock_memory: true         # mlockall at start: no page fault on an epoch (LimitMEMLOCK=infinity)
   estimator:
     policy: fifo
