@@ -63,6 +63,7 @@ bool MotionHold::predict(std::int64_t t_ns, const ImuSample* imu, PositionSoluti
   out->cov_enu_m2 = last_fix_.cov_enu_m2 + grow;
   out->cov_ecef_m2 = ecef_from_enu * out->cov_enu_m2 * enu_from_ecef_;
   out->n_used = 0;
+  out->n_aiding_rows = 0;
   out->quality = *used_imu ? NavQuality::kDeadReckoning : NavQuality::kHold;
   out->rtk = RtkDetails{};
   *dt_s = dt;

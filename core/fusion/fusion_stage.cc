@@ -139,6 +139,7 @@ void FusionStage::solve(const EpochContext& ctx, PositionSolution* out) {
   out->quality = NavQuality::kDeadReckoning;
   out->reason = why;
   out->n_used = 0;
+  out->n_aiding_rows = 0;
   out->t = ctx.rover->t;
   publish(ctx.rover->t, window_.newest_position_cov(), out);
 }

@@ -75,6 +75,7 @@ void LioAidedStage::solve(const EpochContext& ctx, PositionSolution* out) {
     out->quality = NavQuality::kDeadReckoning;
     out->reason = why;
     out->n_used = 0;
+    out->n_aiding_rows = 0;
     out->t = ctx.rover->t;
     ++lio_dead_reckoning_;
   } else {

@@ -125,7 +125,8 @@ struct PositionSolution {
   std::array<double, 7> clock_bias_m{};
   double clock_drift_m_s = 0.0;
   double gdop = 0.0, pdop = 0.0, hdop = 0.0, vdop = 0.0;
-  int n_used = 0;
+  int n_used = 0;         // satellites whose measurements are in the fix (RTKLIB's "ns")
+  int n_aiding_rows = 0;  // pseudo-observations in the fit besides them (height aiding)
   int iterations = 0;
   double chi2 = 0.0;  // weighted sum of squared post-fit residuals
   // What the solution is worth and why (set by every stage; kNone with the reason on failure).

@@ -1252,6 +1252,7 @@ void WlsStage::solve(const EpochContext& ctx, PositionSolution* out) {
   out->status = SolutionStatus::kNoObservations;
   out->has_velocity = false;
   out->n_used = 0;
+  out->n_aiding_rows = 0;
   out->iterations = 0;
   out->chi2 = 0.0;
   out->clock_bias_m.fill(kNan);
@@ -1482,6 +1483,7 @@ void WlsStage::fill_solution(const EpochContext& ctx, int iterations, PositionSo
   const Eigen::Vector3d pos = x_.head<3>();
   double chi2 = 0.0;
   int rows = 0;
+  int aiding_rows = 0;
   BlockNormal g;  // unweighted normal matrix for DOPs
   for (const Candidate& c : cand_) {
     SatReport& rep = out->sats[c.report_index];
@@ -1518,6 +1520,7 @@ void WlsStage::fill_solution(const EpochContext& ctx, int iterations, PositionSo
     // The pseudo-observation is a row of the fit: it counts in chi2 and in the redundancy.
     chi2 += height_residual_m_ * height_residual_m_ / height_prior_var_m2_;
     ++rows;
+    ++aiding_rows;
     diag_.height_aided = true;
     diag_.height_prior_m = height_track_m_;
     diag_.height_prior_sigma_m = std::sqrt(height_prior_var_m2_);
@@ -1572,7 +1575,9 @@ void WlsStage::fill_solution(const EpochContext& ctx, int iterations, PositionSo
   const Eigen::Vector3d llh = geo::ecef_to_llh(pos);
   const Eigen::Matrix3d r = geo::ecef_to_enu_rotation(llh.x(), llh.y());
   out->cov_enu_m2 = r * out->cov_ecef_m2 * r.transpose();
-  out->n_used = rows;
+  // Satellites, not rows: the height row is no satellite (one pseudorange per candidate).
+  out->n_used = rows - aiding_rows;
+  out->n_aiding_rows = aiding_rows;
   out->iterations = iterations;
   out->chi2 = chi2;
   // Clock of the GPS group dates the fix; otherwise the first constellation present.

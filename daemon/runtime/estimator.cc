@@ -60,6 +60,7 @@ void clear_position(PositionSolution* s) {
   s->cov_enu_m2.setZero();
   s->vel_cov_ecef_m2_s2.setZero();
   s->n_used = 0;
+  s->n_aiding_rows = 0;
   s->gdop = s->pdop = s->hdop = s->vdop = 0.0;
 }
 

@@ -1066,6 +1066,7 @@ void RtkStage::fill(const EpochContext& ctx, const PositionSolution& spp, bool f
     out->sats.push_back(rep);
   }
   out->n_used = static_cast<int>(geo_.size());
+  out->n_aiding_rows = 0;  // the DD filter has no pseudo-observation rows
   info_.n_sats = out->n_used;
 }
 

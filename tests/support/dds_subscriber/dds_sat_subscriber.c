@@ -4,7 +4,7 @@
  * SatelliteStatus sample and one per NavSolution, then exits after `count` NavSolutions or when
  * nothing arrived for `idle_s` seconds once something had:
  *   S <gpst_ns> <sys><prn> <los_class> <delay_valid> <nlos_delay_m> <used> <reason>
- *   N <gpst_ns> <fix_type> <quality> <mode>
+ *   N <gpst_ns> <fix_type> <quality> <mode> <sats_used> <sats_tracked> <rx_ns> <publish_ns>
  * Usage: dds_sat_subscriber DOMAIN COUNT IDLE_S */
 #include <stdio.h>
 #include <stdlib.h>
@@ -71,8 +71,9 @@ int main(int argc, char** argv) {
     while (dds_take(nav_reader, samples, info, 1, 1) > 0) {
       if (info[0].valid_data) {
         const canyon_NavSolution* n = (const canyon_NavSolution*)samples[0];
-        printf("N %lld %d %d %d\n", (long long)n->gpst_ns, (int)n->fix_type, (int)n->quality,
-               (int)n->mode);
+        printf("N %lld %d %d %d %u %u %lld %lld\n", (long long)n->gpst_ns, (int)n->fix_type,
+               (int)n->quality, (int)n->mode, (unsigned)n->sats_used, (unsigned)n->sats_tracked,
+               (long long)n->rx_mono_ns, (long long)n->publish_mono_ns);
         ++navs;
       }
       dds_return_loan(nav_reader, samples, 1);
