@@ -466,7 +466,9 @@ Result<bool> Canyond::open_outputs(const DaemonConfig& config) {
     if (!pub) return Error{"outputs.dds: " + pub.error().message};
     dds_ = std::move(pub).value();
     const bool fast = runtime_->options().mode == rt::RunMode::kFast;
-    dds_sink_ = std::make_unique<DdsSink>(dds_.get(), fast);
+    const rt::EstimatorOptions& e = runtime_->options().estimator;
+    dds_sink_ = std::make_unique<DdsSink>(
+        dds_.get(), fast, rt::latency_range_ns(e.latency_ns, e.processing_budget_ns));
     runtime_->add_sink(dds_sink_.get());
     description_ += ", DDS domain " + std::to_string(po.domain_id);
     if (o.dds.wait_for_readers_s > 0.0) {
@@ -607,15 +609,18 @@ std::string Canyond::report() const {
     out += buf;
   }
   std::snprintf(buf, sizeof(buf),
-                "canyond: estimator processing p50 %.3f ms, p99 %.3f ms, max %.3f ms; epoch "
-                "receive -> publication p50 %.3f ms, p99 %.3f ms\n",
-                s.processing_p50_ms, s.processing_p99_ms, s.processing_max_ms, s.latency_p50_ms,
-                s.latency_p99_ms);
+                "canyond: over the run: estimator processing p50 %.3f ms, p99 %.3f ms, max %.3f "
+                "ms; epoch receive -> publication p50 %.3f ms, p99 %.3f ms, max %.3f ms (%llu "
+                "epochs)\n",
+                s.processing_run_p50_ms, s.processing_run_p99_ms, s.processing_run_max_ms,
+                s.latency_run_p50_ms, s.latency_run_p99_ms, s.latency_run_max_ms,
+                static_cast<unsigned long long>(s.latency_run_samples));
   out += buf;
   if (dds_sink_ && runtime_->options().mode != rt::RunMode::kFast) {
     const auto& l = dds_sink_->latency();
     std::snprintf(buf, sizeof(buf),
-                  "canyond: last input byte -> DDS publication: p50 %.3f ms, p99 %.3f ms, max "
+                  "canyond: over the run: last input byte -> DDS publication: p50 %.3f ms, p99 "
+                  "%.3f ms, max "
                   "%.3f ms (%llu fixes)\n",
                   l.percentile_ms(50), l.percentile_ms(99), l.max_ms(),
                   static_cast<unsigned long long>(l.count()));

@@ -28,12 +28,15 @@ OutputMode output_mode(std::string_view step_name, bool used_imu);
 class DdsSink final : public runtime::OutputSink {
  public:
   // `lossless` (--fast replays): each NavSolution waits for the matched readers' acks.
-  explicit DdsSink(DdsPublisher* publisher, bool lossless = false)
-      : publisher_(publisher), lossless_(lossless) {}
+  // `latency_range_ns`: the latency histogram's range (runtime::latency_range_ns of the config).
+  explicit DdsSink(DdsPublisher* publisher, bool lossless = false,
+                   std::int64_t latency_range_ns = 200'000'000)
+      : publisher_(publisher), lossless_(lossless), latency_(latency_range_ns) {}
   void on_solution(const runtime::PublishedSolution& s) override;
   void on_health(const runtime::HealthSnapshot& h) override;
 
-  // Fixes only (GNSS epochs), on CLOCK_MONOTONIC: meaningful in live and --realtime runs.
+  // Fixes only (GNSS epochs), on CLOCK_MONOTONIC, over the run: meaningful in live and
+  // --realtime runs.
   const runtime::LatencyHistogram& latency() const { return latency_; }
   std::uint64_t samples() const { return samples_; }
 

@@ -69,26 +69,58 @@ void clear_position(PositionSolution* s) {
 // ---------------------------------------------------------------------------------------------
 // LatencyHistogram
 
+LatencyHistogram::LatencyHistogram(std::int64_t range_ns)
+    : bins_(static_cast<std::size_t>(std::max<std::int64_t>(range_ns, kBin_ns) / kBin_ns) + 1, 0) {}
+
 void LatencyHistogram::add(std::int64_t ns) {
   if (ns < 0) ns = 0;
+  const std::size_t overflow_bin = bins_.size() - 1;
   const std::int64_t b = ns / kBin_ns;
-  ++bins_[b >= kBins ? kBins : static_cast<std::size_t>(b)];
+  const std::size_t i =
+      b >= static_cast<std::int64_t>(overflow_bin) ? overflow_bin : static_cast<std::size_t>(b);
+  ++bins_[i];
+  if (n_ == 0) {
+    lo_ = hi_ = i;
+    min_ns_ = max_ns_ = ns;
+  } else {
+    lo_ = std::min(lo_, i);
+    hi_ = std::max(hi_, i);
+    min_ns_ = std::min(min_ns_, ns);
+    max_ns_ = std::max(max_ns_, ns);
+  }
   ++n_;
-  max_ns_ = std::max(max_ns_, ns);
+}
+
+void LatencyHistogram::reset() {
+  if (n_ > 0) std::fill(bins_.begin() + lo_, bins_.begin() + hi_ + 1, 0u);
+  n_ = 0;
+  lo_ = hi_ = 0;
+  min_ns_ = max_ns_ = 0;
 }
 
 double LatencyHistogram::percentile_ms(double p) const {
   if (n_ == 0) return 0.0;
-  const auto rank = static_cast<std::uint64_t>(std::ceil(p / 100.0 * static_cast<double>(n_)));
+  const auto rank = std::max<std::uint64_t>(
+      static_cast<std::uint64_t>(std::ceil(p / 100.0 * static_cast<double>(n_))), 1);
+  const std::size_t overflow_bin = bins_.size() - 1;
   std::uint64_t seen = 0;
-  for (int b = 0; b <= kBins; ++b) {
+  for (std::size_t b = lo_; b <= hi_; ++b) {
     seen += bins_[b];
-    if (seen >= std::max<std::uint64_t>(rank, 1)) {
-      // Upper edge of the bin: a percentile is never reported better than it was.
-      return b == kBins ? max_ms() : static_cast<double>((b + 1) * kBin_ns) * 1e-6;
+    if (seen >= rank) {
+      if (b == overflow_bin) return max_ms();
+      // Upper edge of the bin (a percentile is never reported better than it was), inside the
+      // samples' own span: one bin holding them all reads exactly at the edges.
+      const std::int64_t edge = static_cast<std::int64_t>(b + 1) * kBin_ns;
+      return static_cast<double>(std::clamp(edge, min_ns_, max_ns_)) * 1e-6;
     }
   }
   return max_ms();
+}
+
+std::int64_t latency_range_ns(std::int64_t latency_ns, std::int64_t processing_budget_ns) {
+  return 2 * (std::max<std::int64_t>(latency_ns, 0) +
+              std::max<std::int64_t>(processing_budget_ns, 0)) +
+         100'000'000;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -158,7 +190,11 @@ Estimator::Estimator(EstimatorOptions options, RunMode mode, std::vector<SourceC
       stop_(stop),
       late_(channels_.size()),
       rate_base_(channels_.size(), 0),
-      imu_(std::max<std::size_t>(options_.imu_history, 2)) {
+      imu_(std::max<std::size_t>(options_.imu_history, 2)),
+      latency_run_(latency_range_ns(options_.latency_ns, options_.processing_budget_ns)),
+      latency_period_(latency_run_.range_ns()),
+      processing_run_(latency_range_ns(0, options_.processing_budget_ns)),
+      processing_period_(processing_run_.range_ns()) {
   epoch_imu_.reserve(imu_.size());
   options_.max_pending_epochs =
       std::clamp(options_.max_pending_epochs, 1, static_cast<int>(pending_.size()));
@@ -585,9 +621,11 @@ void Estimator::process_epoch(std::int64_t now_ns) {
     slack = options_.processing_budget_ns - (t1 - t0);
   } else {
     slack = p.due_ns + options_.processing_budget_ns - publish;
-    latency_.add(publish - p.rx_ns);
+    latency_run_.add(publish - p.rx_ns);
+    latency_period_.add(publish - p.rx_ns);
   }
-  processing_.add(t1 - t0);
+  processing_run_.add(t1 - t0);
+  processing_period_.add(t1 - t0);
   min_slack_ns_ = std::min(min_slack_ns_, slack);
   if (slack < 0) counters_.deadline_misses.fetch_add(1, std::memory_order_relaxed);
   if (out != nullptr) {
@@ -736,7 +774,12 @@ void Estimator::publish_health(std::int64_t now_ns) {
     rate_base_[j] = messages;
   }
   rate_base_t_ns_ = now_ns;
-  if (h == nullptr) return;
+  if (h == nullptr) {
+    // The period ends without a snapshot (no free slot): the next one covers only its own.
+    latency_period_.reset();
+    processing_period_.reset();
+    return;
+  }
   h->n_sources = n;
   h->t_mono_ns = now_ns;
   h->epochs = counters_.epochs.load(std::memory_order_relaxed);
@@ -746,11 +789,15 @@ void Estimator::publish_health(std::int64_t now_ns) {
   h->no_solutions = counters_.no_solutions.load(std::memory_order_relaxed);
   h->deadline_misses = counters_.deadline_misses.load(std::memory_order_relaxed);
   h->forced_epochs = counters_.forced_epochs.load(std::memory_order_relaxed);
-  h->latency_p50_ms = latency_.percentile_ms(50.0);
-  h->latency_p99_ms = latency_.percentile_ms(99.0);
-  h->processing_p50_ms = processing_.percentile_ms(50.0);
-  h->processing_p99_ms = processing_.percentile_ms(99.0);
-  h->processing_max_ms = processing_.max_ms();
+  // Over the report period: the epochs since the previous snapshot.
+  h->latency_samples = latency_period_.count();
+  h->latency_p50_ms = latency_period_.percentile_ms(50.0);
+  h->latency_p99_ms = latency_period_.percentile_ms(99.0);
+  h->processing_p50_ms = processing_period_.percentile_ms(50.0);
+  h->processing_p99_ms = processing_period_.percentile_ms(99.0);
+  h->processing_max_ms = processing_run_.max_ms();
+  latency_period_.reset();
+  processing_period_.reset();
   h->slack_min_ms = min_slack_ns_ == kNever ? 0.0 : static_cast<double>(min_slack_ns_) * 1e-6;
   h->step_name = last_step_;
   h->heartbeat = heartbeat_.load(std::memory_order_relaxed);

@@ -106,22 +106,36 @@ struct EstimatorOptions {
   std::size_t imu_history = 1024;
 };
 
-// Fixed-bin latency histogram (10 us bins up to 200 ms, then one overflow bin): percentiles
-// without allocation or sorting on the estimator thread.
+// Latency histogram in 10 us bins over [0, range): percentiles to within one bin (0.01 ms) without
+// allocation or sorting once constructed (the bins are allocated then, at start-up). A sample at
+// or past the range goes to one overflow bin; a percentile that falls there reads as the largest
+// sample (an upper bound, counted by overflow()). Size the range to cover what can occur: for an
+// epoch's latency L + processing budget and margin (latency_range_ns()). reset() empties it in
+// time proportional to the span of bins used, so a per-period histogram is cheap to restart.
 class LatencyHistogram {
  public:
+  static constexpr std::int64_t kBin_ns = 10'000;
+  explicit LatencyHistogram(std::int64_t range_ns = 200'000'000);
   void add(std::int64_t ns);
-  double percentile_ms(double p) const;  // 0 when empty
+  void reset();
+  // Nearest rank (the ceil(p/100 n)-th smallest sample) to within its bin: the bin's upper edge,
+  // clamped to the smallest and largest samples; 0 when empty.
+  double percentile_ms(double p) const;
   std::uint64_t count() const { return n_; }
+  std::uint64_t overflow() const { return bins_.back(); }
   double max_ms() const { return static_cast<double>(max_ns_) * 1e-6; }
+  std::int64_t range_ns() const { return static_cast<std::int64_t>(bins_.size() - 1) * kBin_ns; }
 
  private:
-  static constexpr std::int64_t kBin_ns = 10'000;
-  static constexpr int kBins = 20'000;
-  std::array<std::uint32_t, kBins + 1> bins_{};
+  std::vector<std::uint32_t> bins_;  // the last one is the overflow bin
+  std::size_t lo_ = 0, hi_ = 0;      // bins used: [lo_, hi_] when n_ > 0
   std::uint64_t n_ = 0;
-  std::int64_t max_ns_ = 0;
+  std::int64_t min_ns_ = 0, max_ns_ = 0;
 };
+
+// What an epoch's receive -> publication latency can be: L + the processing budget, twice over
+// (a deadline missed by as much again), plus 100 ms.
+std::int64_t latency_range_ns(std::int64_t latency_ns, std::int64_t processing_budget_ns);
 
 // The publisher thread's side: output slots and the queue to the sinks.
 class Publisher {
@@ -195,9 +209,10 @@ class Estimator {
   static constexpr int kStepNone = -1;
   int current_step() const { return step_now_.load(std::memory_order_relaxed); }
   std::uint64_t late_inputs(int channel) const;
-  // Statistics of the run so far (read after the thread ended).
-  const LatencyHistogram& latency() const { return latency_; }
-  const LatencyHistogram& processing() const { return processing_; }
+  // Statistics of the whole run, every epoch since the start (read after the thread ended).
+  // Health carries the same per report period (reset at each snapshot).
+  const LatencyHistogram& latency_run() const { return latency_run_; }
+  const LatencyHistogram& processing_run() const { return processing_run_; }
   double min_slack_ms() const { return static_cast<double>(min_slack_ns_) * 1e-6; }
   // The ladder's LiDAR worker (inactive without one); any thread.
   LidarWorkerHealth lidar_worker_health() const;
@@ -310,8 +325,9 @@ class Estimator {
   GnssTime last_rover_t_;
   std::uint64_t seq_ = 0;
 
-  LatencyHistogram latency_;
-  LatencyHistogram processing_;
+  // Epoch receive -> publication and ladder time: over the run, and since the last Health.
+  LatencyHistogram latency_run_, latency_period_;
+  LatencyHistogram processing_run_, processing_period_;
   std::int64_t min_slack_ns_ = kNever;
 };
 

@@ -210,7 +210,8 @@ class LidarNlosAiding final : public AidingProvider, public fusion::LioLink {
   std::atomic<double> scan_p50_ms_{0.0};
   std::atomic<double> scan_p99_ms_{0.0};
   std::atomic<double> scan_max_ms_{0.0};
-  LatencyHistogram scan_time_;  // worker thread
+  // Worker thread. 1 s: a loaded machine's scans take 0.2-0.5 s (the default 200 ms overflowed).
+  LatencyHistogram scan_time_{1'000'000'000};
 
   // LIO.
   std::unique_ptr<fusion::LioEstimator> lio_;  // worker

@@ -138,6 +138,7 @@ void JsonLinesSink::on_health(const HealthSnapshot& h) {
       .field("predictions", h.predictions)
       .field("no_solutions", h.no_solutions)
       .field("deadline_misses", h.deadline_misses)
+      .field("latency_samples", h.latency_samples)
       .field("latency_p50_ms", h.latency_p50_ms)
       .field("latency_p99_ms", h.latency_p99_ms)
       .field("processing_p50_ms", h.processing_p50_ms)

@@ -99,11 +99,14 @@ struct HealthSnapshot {
   std::uint64_t fixes = 0, holds = 0, predictions = 0, no_solutions = 0;
   std::uint64_t deadline_misses = 0;
   std::uint64_t forced_epochs = 0;  // processed early: too many epochs pending
-  double latency_p50_ms = 0.0;      // epoch receive -> publication (wall)
+  // Over the report period (the epochs since the previous snapshot; 0 without any): epoch
+  // receive -> publication (wall, real time only) and ladder time per epoch.
+  std::uint64_t latency_samples = 0;
+  double latency_p50_ms = 0.0;
   double latency_p99_ms = 0.0;
   double processing_p50_ms = 0.0;
   double processing_p99_ms = 0.0;
-  double processing_max_ms = 0.0;
+  double processing_max_ms = 0.0;  // over the run
   double slack_min_ms = 0.0;
   std::string_view step_name = "none";  // step of the last epoch
   std::uint64_t heartbeat = 0;

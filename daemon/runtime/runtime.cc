@@ -244,12 +244,15 @@ RuntimeSummary Runtime::summary() const {
     s.scans_dropped = e.scans_dropped.load();
     s.lidar_worker = estimator_->lidar_worker_health();
     if (joined_) {
-      s.latency_p50_ms = estimator_->latency().percentile_ms(50);
-      s.latency_p99_ms = estimator_->latency().percentile_ms(99);
-      s.latency_max_ms = estimator_->latency().max_ms();
-      s.processing_p50_ms = estimator_->processing().percentile_ms(50);
-      s.processing_p99_ms = estimator_->processing().percentile_ms(99);
-      s.processing_max_ms = estimator_->processing().max_ms();
+      const LatencyHistogram& latency = estimator_->latency_run();
+      const LatencyHistogram& processing = estimator_->processing_run();
+      s.latency_run_samples = latency.count();
+      s.latency_run_p50_ms = latency.percentile_ms(50);
+      s.latency_run_p99_ms = latency.percentile_ms(99);
+      s.latency_run_max_ms = latency.max_ms();
+      s.processing_run_p50_ms = processing.percentile_ms(50);
+      s.processing_run_p99_ms = processing.percentile_ms(99);
+      s.processing_run_max_ms = processing.max_ms();
       s.min_slack_ms = estimator_->min_slack_ms();
     }
   }

@@ -72,8 +72,10 @@ struct RuntimeSummary {
   std::vector<std::uint64_t> step_used;  // per ladder step
   std::uint64_t scans_dropped = 0;       // real time: the scan hold was full (worker behind)
   LidarWorkerHealth lidar_worker;        // the ladder's LiDAR worker (inactive without one)
-  double latency_p50_ms = 0, latency_p99_ms = 0, latency_max_ms = 0;
-  double processing_p50_ms = 0, processing_p99_ms = 0, processing_max_ms = 0;
+  // Over the whole run (every epoch since the start); Health carries them per report period.
+  std::uint64_t latency_run_samples = 0;
+  double latency_run_p50_ms = 0, latency_run_p99_ms = 0, latency_run_max_ms = 0;
+  double processing_run_p50_ms = 0, processing_run_p99_ms = 0, processing_run_max_ms = 0;
   double min_slack_ms = 0;
   std::vector<std::string> warnings;  // thread priority / affinity, source errors
 };

@@ -148,7 +148,7 @@ int main(int argc, char** argv) {
       l.percentile_ms(50), l.percentile_ms(99), l.max_ms(),
       static_cast<unsigned long long>(l.count()));
   std::printf("  estimator processing: p50 %.3f ms, p99 %.3f ms, max %.3f ms\n",
-              s.processing_p50_ms, s.processing_p99_ms, s.processing_max_ms);
+              s.processing_run_p50_ms, s.processing_run_p99_ms, s.processing_run_max_ms);
   std::printf("  CPU %.2f s over %.1f s wall = %.1f %% of one core (2 cores here)\n", cpu, wall_s,
               100.0 * cpu / wall_s);
   std::map<std::string, double> by_name;  // source threads summed by name prefix
@@ -164,7 +164,7 @@ int main(int argc, char** argv) {
         "  LiDAR worker: %llu scans, per scan p50 %.3f ms, p99 %.3f ms, max %.3f ms; %llu "
         "dropped; late-map epochs %llu of %llu (%llu older map, %llu next rung)\n",
         static_cast<unsigned long long>(lw.scans_processed), lw.scan_p50_ms, lw.scan_p99_ms,
-        lw.scan_max_ms, static_cast<unsigned long long>(lw.scans_dropped + s.scans_dropped),
+        lw.scan_max_ms, static_cast<unsigned long long>(lw.scans_dropped) + s.scans_dropped,
         static_cast<unsigned long long>(lw.late_map_epochs),
         static_cast<unsigned long long>(s.epochs), static_cast<unsigned long long>(lw.late_map_old),
         static_cast<unsigned long long>(lw.late_map_fallback));
