@@ -29,7 +29,8 @@ target_compile_definitions(bench_wls PRIVATE CANYON_SHARED_DATA="${CANYON_SHARED
 # Daemon runtime: end-to-end latency (last input byte -> sink) in a real-time replay.
 if(TARGET canyon_daemon)
   add_executable(bench_daemon_latency bench_daemon_latency.cc)
-  target_link_libraries(bench_daemon_latency PRIVATE canyon_daemon canyon_drivers canyon_core)
+  target_link_libraries(bench_daemon_latency PRIVATE canyon_daemon canyon_dds_types canyon_drivers
+                                                     canyon_core)
   target_compile_definitions(bench_daemon_latency PRIVATE
     CANYON_SHARED_DATA="${CANYON_SHARED_DATA}")
 endif()

@@ -1,8 +1,9 @@
 // End-to-end latency of canyond in a real-time replay of the simulated canyon 1 with the full
 // pipeline (sources -> queues -> fixed-latency estimator with the configured ladder -> DDS on
 // loopback): from the last input byte of a GNSS epoch (its receive stamp) to the return of its
-// DDS NavSolution write, p50/p99, the CPU the process and each of its threads used, and the
-// LiDAR worker's timing and late-map epochs.
+// DDS NavSolution write, p50/p99, the same to the moment a subscriber in another process takes
+// the sample (end to end, beside the write-return figure), the CPU the process and each of its
+// threads used, and the LiDAR worker's timing and late-map epochs.
 //
 //   bench_daemon_latency DIR [ladder=auto|rtk|cr_wls|lio|wls] [seconds=60] [latency_ms=0] [speed=1]
 //
@@ -11,9 +12,14 @@
 // NLOS aiding, every scan through the odometry) -> WLS -> hold, as canyond runs with a base, a
 // Velodyne and an Xsens; rtk requires the base; cr_wls leaves the RTK rung out; lio is cr_wls
 // with seed A's LIO on the LiDAR worker under it (estimator.lio).
+#include <signal.h>
 #include <sys/resource.h>
+#include <sys/wait.h>
+#include <time.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -21,10 +27,13 @@
 #include <map>
 #include <sstream>
 #include <string>
+#include <vector>
 
+#include "canyon_types.h"
 #include "config/canyond_config.h"
 #include "daemon/canyond_app.h"
 #include "daemon/runtime/time_base.h"
+#include "dds/dds.h"
 
 namespace {
 
@@ -63,6 +72,56 @@ void sample_threads(std::map<long, ThreadCpu>* seen) {
     t.name = stat.substr(open + 1, close - open - 1);
     t.cpu_s = (utime + stime) * tick_s;
   }
+}
+
+std::int64_t mono_ns() {
+  timespec ts{};
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
+}
+
+// The subscriber process (forked before this one touches DDS): a reliable keep-all reader of
+// canyon/NavSolution that writes "<rx_mono_ns> <take_mono_ns>" per fix (not predicted, with a
+// position) to `out`. CLOCK_MONOTONIC is one clock for the processes of a host.
+[[noreturn]] void run_subscriber(int domain, const std::string& out) {
+  FILE* f = std::fopen(out.c_str(), "w");
+  const dds_entity_t pp = dds_create_participant(domain, nullptr, nullptr);
+  if (f == nullptr || pp < 0) _exit(1);
+  dds_qos_t* qos = dds_create_qos();
+  dds_qset_reliability(qos, DDS_RELIABILITY_RELIABLE, DDS_SECS(10));
+  dds_qset_history(qos, DDS_HISTORY_KEEP_ALL, 0);
+  const dds_entity_t topic =
+      dds_create_topic(pp, &canyon_NavSolution_desc, "canyon/NavSolution", nullptr, nullptr);
+  const dds_entity_t reader = dds_create_reader(pp, topic, qos, nullptr);
+  dds_delete_qos(qos);
+  if (reader < 0) _exit(1);
+  // Woken by data, not polled: the take is as soon as the sample is there.
+  const dds_entity_t ws = dds_create_waitset(pp);
+  const dds_entity_t cond = dds_create_readcondition(reader, DDS_ANY_STATE);
+  dds_waitset_attach(ws, cond, 0);
+  for (;;) {
+    dds_waitset_wait(ws, nullptr, 0, DDS_MSECS(200));
+    void* samples[1] = {nullptr};
+    dds_sample_info_t info[1];
+    while (dds_take(reader, samples, info, 1, 1) > 0) {
+      const std::int64_t t = mono_ns();
+      const auto* n = static_cast<const canyon_NavSolution*>(samples[0]);
+      if (info[0].valid_data && !n->predicted && n->position_valid) {
+        std::fprintf(f, "%lld %lld\n", static_cast<long long>(n->rx_mono_ns),
+                     static_cast<long long>(t));
+        std::fflush(f);
+      }
+      dds_return_loan(reader, samples, 1);
+      samples[0] = nullptr;
+    }
+  }
+}
+
+// Nearest-rank percentile of `v` (sorted), in ms.
+double rank_ms(const std::vector<std::int64_t>& v, double p) {
+  if (v.empty()) return 0.0;
+  const auto r = static_cast<std::size_t>(std::ceil(p / 100.0 * static_cast<double>(v.size())));
+  return static_cast<double>(v[std::max<std::size_t>(r, 1) - 1]) * 1e-6;
 }
 
 }  // namespace
@@ -112,6 +171,12 @@ int main(int argc, char** argv) {
   args.replay_mode = rt::RunMode::kRealtime;
   args.speed = speed;
 
+  // The subscriber first (fork before any DDS entity here); canyond waits for it.
+  config.outputs.dds.wait_for_readers_s = 10.0;
+  const std::string sub_out = "/tmp/bench_daemon_latency_sub_" + std::to_string(getpid());
+  const pid_t sub = fork();
+  if (sub == 0) run_subscriber(static_cast<int>(config.outputs.dds.domain_id), sub_out);
+
   auto created = canyon::Canyond::create(config, args);
   if (!created) {
     std::fprintf(stderr, "bench_daemon_latency: %s\n", created.error().message.c_str());
@@ -135,6 +200,19 @@ int main(int argc, char** argv) {
   const double cpu = cpu_s() - cpu0;
   const rt::RuntimeSummary s = d.runtime().summary();
   const rt::LatencyHistogram& l = d.dds()->latency();
+  // The subscriber has had its last sample when the writer's acks are in; give it a moment.
+  rt::sleep_until_mono_ns(rt::mono_now_ns() + 500'000'000, nullptr);
+  if (sub > 0) {
+    kill(sub, SIGTERM);
+    waitpid(sub, nullptr, 0);
+  }
+  std::vector<std::int64_t> e2e;
+  {
+    std::ifstream in(sub_out);
+    for (long long rx = 0, take = 0; in >> rx >> take;) e2e.push_back(take - rx);
+  }
+  std::filesystem::remove(sub_out);
+  std::sort(e2e.begin(), e2e.end());
 
   std::printf("bench_daemon_latency: %s, real-time replay %.1f s (speed %.1f), %s, L = %.1f ms\n",
               dir.c_str(), wall_s, speed, d.description().c_str(), latency_ms);
@@ -147,6 +225,10 @@ int main(int argc, char** argv) {
       "  last input byte -> DDS publication: p50 %.3f ms, p99 %.3f ms, max %.3f ms (%llu)\n",
       l.percentile_ms(50), l.percentile_ms(99), l.max_ms(),
       static_cast<unsigned long long>(l.count()));
+  std::printf(
+      "  last input byte -> taken by a subscriber process: p50 %.3f ms, p99 %.3f ms, max %.3f "
+      "ms (%zu)\n",
+      rank_ms(e2e, 50), rank_ms(e2e, 99), e2e.empty() ? 0.0 : rank_ms(e2e, 100), e2e.size());
   std::printf("  estimator processing: p50 %.3f ms, p99 %.3f ms, max %.3f ms\n",
               s.processing_run_p50_ms, s.processing_run_p99_ms, s.processing_run_max_ms);
   std::printf("  CPU %.2f s over %.1f s wall = %.1f %% of one core (2 cores here)\n", cpu, wall_s,
