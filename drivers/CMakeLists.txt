@@ -22,6 +22,8 @@ foreach(folder ${canyon_driver_folders})
   target_link_libraries(canyon_drivers INTERFACE canyon_drivers_${folder})
 endforeach()
 
+# The UBX framer recognises RTCM3 frames in a u-blox stream with the RTCM3 driver's CRC-24Q.
+target_link_libraries(canyon_drivers_ubx PUBLIC canyon_drivers_rtcm3)
 target_link_libraries(canyon_drivers_io PUBLIC ZLIB::ZLIB PkgConfig::SERIALPORT PkgConfig::PCAP)
 if(TARGET canyon_drivers_camera)
   target_link_libraries(canyon_drivers_camera PUBLIC ${OpenCV_LIBS})

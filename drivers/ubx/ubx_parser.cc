@@ -3,29 +3,12 @@
 
 #include <algorithm>
 #include <cassert>
+#include <cstring>
+
+#include "drivers/rtcm3/rtcm3_framer.h"
 
 namespace canyon {
 namespace {
-
-// CRC-24Q (RTCM 10403.3 §4, polynomial 0x1864CFB), table built at compile time.
-constexpr std::array<std::uint32_t, 256> make_crc24q_table() {
-  std::array<std::uint32_t, 256> t{};
-  for (std::uint32_t i = 0; i < 256; ++i) {
-    std::uint32_t c = i << 16;
-    for (int k = 0; k < 8; ++k) c = (c & 0x800000) ? ((c << 1) ^ 0x1864CFB) : (c << 1);
-    t[i] = c & 0xFFFFFF;
-  }
-  return t;
-}
-constexpr std::array<std::uint32_t, 256> kCrc24qTable = make_crc24q_table();
-
-std::uint32_t crc24q(const std::uint8_t* p, std::size_t n) {
-  std::uint32_t crc = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    crc = ((crc << 8) & 0xFFFFFF) ^ kCrc24qTable[((crc >> 16) ^ p[i]) & 0xFF];
-  }
-  return crc;
-}
 
 int hex_value(std::uint8_t c) {
   if (c >= '0' && c <= '9') return c - '0';
@@ -34,116 +17,222 @@ int hex_value(std::uint8_t c) {
   return -1;
 }
 
+bool is_text(std::uint8_t c) { return c == '\r' || (c >= 0x20 && c <= 0x7E); }
+
+// Bytes that may open a frame: UBX sync, RTCM3 preamble, NMEA '$', a comment's '#'.
+constexpr std::array<bool, 256> make_start_table() {
+  std::array<bool, 256> t{};
+  t[0xB5] = t[0xD3] = t['$'] = t['#'] = true;
+  return t;
+}
+constexpr std::array<bool, 256> kStart = make_start_table();
+
 std::span<const std::byte> as_bytes(const std::uint8_t* p, std::size_t n) {
   return {reinterpret_cast<const std::byte*>(p), n};
 }
 
 }  // namespace
 
-UbxFramer::UbxFramer(UbxFrameHandler* handler) : handler_(handler) {
+UbxFramer::UbxFramer(UbxFrameHandler* handler)
+    : handler_(handler),
+      buf_(kCapacity),
+      s1_(kCapacity + 1),
+      s2_(kCapacity + 1),
+      x_(kCapacity + 1),
+      crc_(kCapacity + 1) {
   assert(handler_ != nullptr);
-  // Worst case: a held partial frame plus one maximum frame of new bytes appended to it.
-  pending_.reserve(2 * kMaxFrameBytes);
+}
+
+void UbxFramer::clear_held() {
+  head_ = tail_ = 0;
+  sum_from_ = sum_to_ = crc_from_ = crc_to_ = 0;
+  s1_[0] = s2_[0] = x_[0] = 0;
+  crc_[0] = 0;
+  text_lo_ = text_hi_ = 0;
+  eol_known_ = false;
 }
 
 void UbxFramer::reset() {
-  pending_.clear();
+  clear_held();
   in_sync_ = true;
   at_line_start_ = true;
 }
 
 void UbxFramer::feed(std::span<const std::byte> bytes) {
   stats_.bytes += bytes.size();
-  const auto* p = reinterpret_cast<const std::uint8_t*>(bytes.data());
-  std::size_t n = bytes.size();
-  if (!pending_.empty()) {
-    // Complete the held candidate from the new bytes. Appending kMaxFrameBytes is enough to
-    // decide any candidate that starts in the held part, so the rest is framed in place.
-    const std::size_t held = pending_.size();
-    const std::size_t take = std::min(n, kMaxFrameBytes);
-    pending_.insert(pending_.end(), p, p + take);
-    const std::size_t used = scan(pending_.data(), pending_.size(), false);
-    if (used < held) {
-      assert(take == n);  // a candidate inside the held part always has enough bytes otherwise
-      pending_.erase(pending_.begin(), pending_.begin() + static_cast<std::ptrdiff_t>(used));
-      return;
-    }
-    pending_.clear();
-    p += used - held;
-    n -= used - held;
+  while (!bytes.empty()) {
+    const std::size_t k = append(bytes);
+    bytes = bytes.subspan(k);
+    scan(false);
   }
-  const std::size_t used = scan(p, n, false);
-  pending_.assign(p + used, p + n);
 }
 
 void UbxFramer::finish() {
-  if (pending_.empty()) return;
-  scan(pending_.data(), pending_.size(), true);
-  pending_.clear();
+  scan(true);
+  clear_held();
 }
 
-void UbxFramer::skip_byte(std::uint8_t b) {
-  ++stats_.skipped_bytes;
+std::size_t UbxFramer::append(std::span<const std::byte> data) {
+  if (tail_ == kCapacity || (head_ > 0 && kCapacity - tail_ < data.size())) {
+    // Move the undecided candidate (< kMaxFrameBytes) and the states still valid over it to the
+    // front; states of bytes before head_ are no longer needed.
+    const std::size_t held = tail_ - head_;
+    std::memmove(buf_.data(), buf_.data() + head_, held);
+    if (sum_to_ >= head_) {
+      const std::size_t from = std::max(sum_from_, head_);
+      const std::size_t m = sum_to_ - from + 1;
+      std::memmove(s1_.data() + (from - head_), s1_.data() + from, m);
+      std::memmove(s2_.data() + (from - head_), s2_.data() + from, m);
+      std::memmove(x_.data() + (from - head_), x_.data() + from, m);
+      sum_from_ = from - head_;
+      sum_to_ -= head_;
+    } else {
+      sum_from_ = sum_to_ = 0;
+      s1_[0] = s2_[0] = x_[0] = 0;
+    }
+    if (crc_to_ >= head_) {
+      const std::size_t from = std::max(crc_from_, head_);
+      std::memmove(crc_.data() + (from - head_), crc_.data() + from,
+                   (crc_to_ - from + 1) * sizeof(crc_[0]));
+      crc_from_ = from - head_;
+      crc_to_ -= head_;
+    } else {
+      crc_from_ = crc_to_ = 0;
+      crc_[0] = 0;
+    }
+    if (text_hi_ >= head_) {
+      text_lo_ = std::max(text_lo_, head_) - head_;
+      text_hi_ -= head_;
+    } else {
+      text_lo_ = text_hi_ = 0;
+    }
+    if (eol_known_ && eol_body_ >= head_) {
+      eol_at_ -= head_;
+      eol_body_ -= head_;
+    } else {
+      eol_known_ = false;
+    }
+    head_ = 0;
+    tail_ = held;
+  }
+  const std::size_t k = std::min(data.size(), kCapacity - tail_);
+  std::memcpy(buf_.data() + tail_, data.data(), k);
+  tail_ += k;
+  return k;
+}
+
+void UbxFramer::extend_sums(std::size_t end) {
+  if (sum_to_ < head_) {
+    // The bytes since the last valid state were skipped unsummed: restart the origin here.
+    sum_from_ = sum_to_ = head_;
+    s1_[head_] = s2_[head_] = x_[head_] = 0;
+  }
+  if (end <= sum_to_) return;
+  std::uint8_t a = s1_[sum_to_], b = s2_[sum_to_], x = x_[sum_to_];
+  for (std::size_t i = sum_to_; i < end; ++i) {
+    const std::uint8_t c = buf_[i];
+    a = static_cast<std::uint8_t>(a + c);
+    b = static_cast<std::uint8_t>(b + a);
+    x = static_cast<std::uint8_t>(x ^ c);
+    s1_[i + 1] = a;
+    s2_[i + 1] = b;
+    x_[i + 1] = x;
+  }
+  work_.sum_bytes += end - sum_to_;
+  sum_to_ = end;
+}
+
+void UbxFramer::extend_crc(std::size_t end) {
+  if (crc_to_ < head_) {
+    crc_from_ = crc_to_ = head_;
+    crc_[head_] = 0;
+  }
+  if (end <= crc_to_) return;
+  std::uint32_t crc = crc_[crc_to_];
+  for (std::size_t i = crc_to_; i < end; ++i) {
+    crc = rtcm3::crc24q_step(crc, buf_[i]);
+    crc_[i + 1] = crc;
+  }
+  work_.crc_bytes += end - crc_to_;
+  crc_to_ = end;
+}
+
+std::size_t UbxFramer::text_run_end(std::size_t from, std::size_t to) {
+  if (from < text_lo_ || from > text_hi_) text_lo_ = text_hi_ = from;
+  std::size_t j = text_hi_;
+  while (j < to && is_text(buf_[j])) ++j;
+  work_.text_bytes += j > text_hi_ ? j - text_hi_ : 0;
+  text_hi_ = std::max(text_hi_, j);
+  return std::min(text_hi_, to);
+}
+
+void UbxFramer::skip_bytes(std::size_t k) {
+  stats_.skipped_bytes += k;
   if (in_sync_) {
     ++stats_.resyncs;
     in_sync_ = false;
   }
-  at_line_start_ = b == '\n';
+  head_ += k;
 }
 
-std::size_t UbxFramer::scan(const std::uint8_t* data, std::size_t n, bool at_eof) {
-  std::size_t i = 0;
-  while (i < n) {
-    const std::uint8_t* p = data + i;
-    const std::size_t left = n - i;
+void UbxFramer::scan(bool at_eof) {
+  while (head_ < tail_) {
+    const std::uint8_t b = buf_[head_];
+    if (!kStart[b]) {
+      // A run of bytes that cannot open a frame: skip it whole.
+      std::size_t j = head_ + 1;
+      while (j < tail_ && !kStart[buf_[j]]) ++j;
+      at_line_start_ = buf_[j - 1] == '\n';
+      skip_bytes(j - head_);
+      continue;
+    }
     std::size_t len = 0;
+    std::size_t body = 0;
     Scan r = Scan::kReject;
     UbxFrameKind kind = UbxFrameKind::kUbx;
-    switch (*p) {
+    switch (b) {
       case 0xB5:
-        r = try_ubx(p, left, &len);
+        r = try_ubx(&len);
         break;
       case 0xD3:
-        r = try_rtcm3(p, left, &len);
+        r = try_rtcm3(&len);
         kind = UbxFrameKind::kRtcm3;
         break;
       case '$':
-        r = try_nmea(p, left, &len);
+        r = try_nmea(&len, &body);
         kind = UbxFrameKind::kNmea;
         break;
-      case '#':
+      default:  // '#'
         if (at_line_start_) {
-          r = try_comment(p, left, &len);
+          r = try_comment(&len);
           if (r == Scan::kFrame) {
             // A comment is skipped text, not a frame and not garbage to resync from.
+            ++work_.candidates;
             ++counters_.comment_lines;
             stats_.skipped_bytes += len;
             at_line_start_ = true;
-            i += len;
+            head_ += len;
             continue;
           }
         }
         break;
-      default:
-        break;
     }
     if (r == Scan::kIncomplete) {
-      if (!at_eof) return i;
+      if (!at_eof) return;
       ++counters_.truncated_frames;
       r = Scan::kReject;
     }
+    ++work_.candidates;
     if (r == Scan::kReject) {
-      skip_byte(*p);
-      ++i;
+      at_line_start_ = false;  // a start byte is never '\n'
+      skip_bytes(1);
       continue;
     }
     ++stats_.frames;
     in_sync_ = true;
+    const std::uint8_t* p = buf_.data() + head_;
     if (kind == UbxFrameKind::kNmea) {
       ++counters_.nmea_sentences;
-      // The handler gets the sentence without its line end.
-      std::size_t body = len;
-      while (body > 0 && (p[body - 1] == '\n' || p[body - 1] == '\r')) --body;
       at_line_start_ = true;
       handler_->on_frame(kind, as_bytes(p, body));
     } else {
@@ -155,12 +244,13 @@ std::size_t UbxFramer::scan(const std::uint8_t* data, std::size_t n, bool at_eof
       at_line_start_ = false;
       handler_->on_frame(kind, as_bytes(p, len));
     }
-    i += len;
+    head_ += len;
   }
-  return n;
 }
 
-UbxFramer::Scan UbxFramer::try_ubx(const std::uint8_t* p, std::size_t n, std::size_t* len) {
+UbxFramer::Scan UbxFramer::try_ubx(std::size_t* len) {
+  const std::size_t n = tail_ - head_;
+  const std::uint8_t* p = buf_.data() + head_;
   if (n < 2) return Scan::kIncomplete;
   if (p[1] != 0x62) return Scan::kReject;
   if (n < 6) return Scan::kIncomplete;
@@ -170,13 +260,13 @@ UbxFramer::Scan UbxFramer::try_ubx(const std::uint8_t* p, std::size_t n, std::si
     return Scan::kReject;
   }
   if (n < payload + 8) return Scan::kIncomplete;
-  std::uint8_t ck_a = 0, ck_b = 0;
-  const std::uint8_t* end = p + 6 + payload;
-  for (const std::uint8_t* q = p + 2; q < end; ++q) {
-    ck_a = static_cast<std::uint8_t>(ck_a + *q);
-    ck_b = static_cast<std::uint8_t>(ck_b + ck_a);
-  }
-  if (ck_a != end[0] || ck_b != end[1]) {
+  ++work_.ubx_checks;
+  // Checksum over class, id, length and payload: buf_[head_ + 2, head_ + 6 + payload).
+  const std::size_t s = head_ + 2;
+  const std::size_t e = head_ + 6 + payload;
+  extend_sums(e);
+  const UbxFletcher ck = ubx_fletcher_of_span(s1_[s], s2_[s], s1_[e], s2_[e], e - s);
+  if (ck.ck_a != buf_[e] || ck.ck_b != buf_[e + 1]) {
     ++stats_.bad_checksum;
     ++counters_.ubx_bad_checksum;
     return Scan::kReject;
@@ -185,14 +275,19 @@ UbxFramer::Scan UbxFramer::try_ubx(const std::uint8_t* p, std::size_t n, std::si
   return Scan::kFrame;
 }
 
-UbxFramer::Scan UbxFramer::try_rtcm3(const std::uint8_t* p, std::size_t n, std::size_t* len) {
+UbxFramer::Scan UbxFramer::try_rtcm3(std::size_t* len) {
+  const std::size_t n = tail_ - head_;
+  const std::uint8_t* p = buf_.data() + head_;
   if (n < 3) return Scan::kIncomplete;
   if ((p[1] & 0xFC) != 0) return Scan::kReject;  // 6 reserved bits are zero in RTCM 3
   const std::size_t payload = (static_cast<std::size_t>(p[1] & 0x03) << 8) | p[2];
   if (n < payload + 6) return Scan::kIncomplete;
-  const std::uint32_t crc = (static_cast<std::uint32_t>(p[3 + payload]) << 16) |
-                            (static_cast<std::uint32_t>(p[4 + payload]) << 8) | p[5 + payload];
-  if (crc24q(p, 3 + payload) != crc) {
+  ++work_.rtcm3_checks;
+  const std::size_t c = head_ + 3 + payload;
+  extend_crc(c);
+  const std::uint32_t crc = (static_cast<std::uint32_t>(buf_[c]) << 16) |
+                            (static_cast<std::uint32_t>(buf_[c + 1]) << 8) | buf_[c + 2];
+  if (rtcm3::crc24q_of_span(crc_[head_], crc_[c], 3 + payload) != crc) {
     ++stats_.bad_checksum;
     ++counters_.rtcm3_bad_crc;
     return Scan::kReject;
@@ -201,47 +296,60 @@ UbxFramer::Scan UbxFramer::try_rtcm3(const std::uint8_t* p, std::size_t n, std::
   return Scan::kFrame;
 }
 
-UbxFramer::Scan UbxFramer::try_nmea(const std::uint8_t* p, std::size_t n, std::size_t* len) {
-  std::size_t eol = 0;
+UbxFramer::Scan UbxFramer::try_nmea(std::size_t* len, std::size_t* body) {
+  const std::size_t n = tail_ - head_;
   const std::size_t limit = std::min(n, kMaxNmeaBytes);
-  for (std::size_t j = 1; j < limit; ++j) {
-    const std::uint8_t c = p[j];
-    if (c == '\n') {
-      eol = j;
-      break;
-    }
-    if (c == '\r') continue;
-    if (c < 0x20 || c > 0x7E) return Scan::kReject;  // binary: not a sentence
+  // The first byte after the '$' that is not text: a line end, or binary (not a sentence).
+  const std::size_t stop = text_run_end(head_ + 1, head_ + limit);
+  if (stop == head_ + limit) return n < kMaxNmeaBytes ? Scan::kIncomplete : Scan::kReject;
+  if (buf_[stop] != '\n') return Scan::kReject;
+  if (!eol_known_ || eol_at_ != stop) {
+    std::size_t e = stop;
+    while (e > head_ && buf_[e - 1] == '\r') --e;
+    eol_known_ = true;
+    eol_at_ = stop;
+    eol_body_ = e;
+    work_.text_bytes += stop - e;
   }
-  if (eol == 0) return n < kMaxNmeaBytes ? Scan::kIncomplete : Scan::kReject;
-  std::size_t body = eol;
-  while (body > 0 && p[body - 1] == '\r') --body;
+  // The '\r's before the line end are text, so they all lie after this '$'.
+  const std::size_t b = std::max(eol_body_, head_);
+  const std::uint8_t* p = buf_.data() + head_;
+  const std::size_t k = b - head_;  // body length, '$' included
   // "$" + at least one character + "*hh".
-  if (body < 5 || p[body - 3] != '*') return Scan::kReject;
-  const int hi = hex_value(p[body - 2]);
-  const int lo = hex_value(p[body - 1]);
+  if (k < 5 || p[k - 3] != '*') return Scan::kReject;
+  const int hi = hex_value(p[k - 2]);
+  const int lo = hex_value(p[k - 1]);
   if (hi < 0 || lo < 0) return Scan::kReject;
-  std::uint8_t x = 0;
-  for (std::size_t j = 1; j < body - 3; ++j) x ^= p[j];
+  // XOR of the characters between '$' and '*': buf_[head_ + 1, head_ + k - 3).
+  extend_sums(head_ + k - 3);
+  const auto x = static_cast<std::uint8_t>(x_[head_ + 1] ^ x_[head_ + k - 3]);
   if (x != ((hi << 4) | lo)) {
     ++stats_.bad_checksum;
     ++counters_.nmea_bad_checksum;
     return Scan::kReject;
   }
-  *len = eol + 1;
+  *len = stop - head_ + 1;
+  *body = k;
   return Scan::kFrame;
 }
 
-UbxFramer::Scan UbxFramer::try_comment(const std::uint8_t* p, std::size_t n, std::size_t* len) {
+UbxFramer::Scan UbxFramer::try_comment(std::size_t* len) {
+  const std::size_t n = tail_ - head_;
+  const std::uint8_t* p = buf_.data() + head_;
   const std::size_t limit = std::min(n, kMaxCommentBytes);
   for (std::size_t j = 1; j < limit; ++j) {
     const std::uint8_t c = p[j];
     if (c == '\n') {
+      work_.text_bytes += j;
       *len = j + 1;
       return Scan::kFrame;
     }
-    if (c != '\t' && c != '\r' && (c < 0x20 || c > 0x7E)) return Scan::kReject;
+    if (c != '\t' && c != '\r' && (c < 0x20 || c > 0x7E)) {
+      work_.text_bytes += j;
+      return Scan::kReject;
+    }
   }
+  work_.text_bytes += limit;
   return n < kMaxCommentBytes ? Scan::kIncomplete : Scan::kReject;
 }
 

@@ -39,10 +39,41 @@ class UbxFrameHandler {
   virtual void on_frame(UbxFrameKind kind, std::span<const std::byte> frame) = 0;
 };
 
+// How much work the framer did: the machine-independent measure of its scan cost (issue 21).
+struct UbxFramerWork {
+  std::uint64_t sum_bytes = 0;     // bytes added into the running Fletcher-8 sums
+  std::uint64_t crc_bytes = 0;     // bytes passed through the CRC-24Q table
+  std::uint64_t ubx_checks = 0;    // complete UBX candidates whose checksum was compared
+  std::uint64_t rtcm3_checks = 0;  // complete RTCM3 candidates whose CRC was compared
+  std::uint64_t candidates = 0;    // sync positions (B5, D3, '$', '#') whose header was examined
+  std::uint64_t text_bytes = 0;    // bytes looked at while deciding NMEA / comment candidates
+};
+
+// Fletcher-8 (u-blox CK_A, CK_B) of a span from running sums. With s1[i] the sum of the stream's
+// bytes before byte i and s2[i] the sum of s1[1..i] (both mod 256), i.e. the CK_A and CK_B of
+// the stream's first i bytes, a span [s, e) of m = e - s bytes has
+//   CK_A = s1[e] - s1[s]
+//   CK_B = sum_{k=s+1..e} (s1[k] - s1[s]) = s2[e] - s2[s] - m * s1[s]       (all mod 256),
+// so a candidate's checksum costs O(1) whatever its length.
+struct UbxFletcher {
+  std::uint8_t ck_a = 0;
+  std::uint8_t ck_b = 0;
+};
+inline UbxFletcher ubx_fletcher_of_span(std::uint8_t s1_begin, std::uint8_t s2_begin,
+                                        std::uint8_t s1_end, std::uint8_t s2_end, std::size_t m) {
+  const auto a = static_cast<std::uint8_t>(s1_end - s1_begin);
+  const auto b = static_cast<std::uint8_t>(s2_end - s2_begin - (m & 0xFF) * s1_begin);
+  return {a, b};
+}
+
 // Pure framer: bytes in, verified frames out. Works on whatever chunking the source delivers
-// (a byte at a time or a whole file): a frame split across feed() calls is carried over in a
-// buffer allocated once at construction. A candidate whose checksum fails is dropped one byte at
-// a time, so a real frame that starts inside a corrupt one's declared length is still found.
+// (a byte at a time or a whole file): the bytes are held in a ring-less buffer with head/tail
+// indices, allocated once at construction. A candidate whose checksum fails is dropped one byte
+// at a time, so a real frame that starts inside a corrupt one's declared length is still found.
+// That resync is linear in the input: every byte enters the running Fletcher-8 sums and the
+// running CRC-24Q at most once (lazily, only as far as a candidate needs them), so a candidate's
+// checksum comes from two held states in O(1) instead of a pass over up to 8200 bytes, and runs
+// of bytes that cannot start a frame are skipped without looking at candidates.
 class UbxFramer {
  public:
   explicit UbxFramer(UbxFrameHandler* handler);
@@ -57,6 +88,9 @@ class UbxFramer {
   // are the decoder's: see UbxParser).
   const ParserStats& stats() const { return stats_; }
   const UbxFramerCounters& counters() const { return counters_; }
+  const UbxFramerWork& work() const { return work_; }
+  // Bytes held for an undecided candidate (a frame still arriving).
+  std::size_t pending() const { return tail_ - head_; }
 
   // Largest candidate the framer may have to hold: a maximum-length UBX frame.
   static constexpr std::size_t kMaxFrameBytes = kUbxMaxPayload + 8;
@@ -65,19 +99,51 @@ class UbxFramer {
 
  private:
   enum class Scan : std::uint8_t { kFrame, kIncomplete, kReject };
-  // Frames data[0..n); returns how many bytes were consumed. Without `at_eof` it stops at the
-  // first candidate that needs more bytes.
-  std::size_t scan(const std::uint8_t* data, std::size_t n, bool at_eof);
-  Scan try_ubx(const std::uint8_t* p, std::size_t n, std::size_t* len);
-  Scan try_rtcm3(const std::uint8_t* p, std::size_t n, std::size_t* len);
-  Scan try_nmea(const std::uint8_t* p, std::size_t n, std::size_t* len);
-  Scan try_comment(const std::uint8_t* p, std::size_t n, std::size_t* len);
-  void skip_byte(std::uint8_t b);
+  // Room for one undecided candidate (< kMaxFrameBytes) plus three frames of new input: the held
+  // bytes move to the front at most once per 3 * kMaxFrameBytes fed.
+  static constexpr std::size_t kCapacity = 4 * kMaxFrameBytes;
+
+  // Copies as many bytes as fit behind tail_ (moving the held ones to the front first when
+  // needed); returns how many.
+  std::size_t append(std::span<const std::byte> data);
+  // Decides every candidate at head_ that the held bytes allow; at end of stream, all of them.
+  void scan(bool at_eof);
+  Scan try_ubx(std::size_t* len);
+  Scan try_rtcm3(std::size_t* len);
+  // `body` is the sentence without its line end.
+  Scan try_nmea(std::size_t* len, std::size_t* body);
+  Scan try_comment(std::size_t* len);
+  // Running sums / XOR (resp. CRC) defined from head_ (at least) up to index `end` <= tail_.
+  void extend_sums(std::size_t end);
+  void extend_crc(std::size_t end);
+  // First byte in [from, to) that is not printable text ('\r' counts as text), or `to`.
+  std::size_t text_run_end(std::size_t from, std::size_t to);
+  void skip_bytes(std::size_t k);
+  // Forgets the held bytes and their states (not the line / sync state).
+  void clear_held();
 
   UbxFrameHandler* handler_;
-  std::vector<std::uint8_t> pending_;  // carried-over partial frame, capacity fixed at start-up
+  std::vector<std::uint8_t> buf_;  // kCapacity, fixed at start-up
+  // s1_[i], s2_[i], x_[i]: the running Fletcher-8 sums and the running XOR before buf_[i], valid
+  // for i in [sum_from_, sum_to_]; crc_[i]: the running CRC-24Q before buf_[i], valid in
+  // [crc_from_, crc_to_]. Their origin is arbitrary: a span needs only differences.
+  std::vector<std::uint8_t> s1_;
+  std::vector<std::uint8_t> s2_;
+  std::vector<std::uint8_t> x_;
+  std::vector<std::uint32_t> crc_;
+  std::size_t head_ = 0;  // first byte of the candidate being decided
+  std::size_t tail_ = 0;  // one past the last byte held
+  std::size_t sum_from_ = 0, sum_to_ = 0;
+  std::size_t crc_from_ = 0, crc_to_ = 0;
+  // buf_[text_lo_, text_hi_) is known to be printable text: the '$' candidates inside one line
+  // share that scan instead of each repeating it.
+  std::size_t text_lo_ = 0, text_hi_ = 0;
+  // The last line end met and where its sentence body ends (before its '\r's), likewise shared.
+  std::size_t eol_at_ = 0, eol_body_ = 0;
+  bool eol_known_ = false;
   ParserStats stats_;
   UbxFramerCounters counters_;
+  UbxFramerWork work_;
   bool in_sync_ = true;        // false while skipping garbage (one resync per garbage run)
   bool at_line_start_ = true;  // previous byte was '\n' (or stream start): '#' opens a comment
 };
@@ -138,6 +204,7 @@ class UbxParser : private UbxFrameHandler {
   // Framer counters plus decoded / short_payload / unknown (UBX frames of other types).
   ParserStats stats() const;
   const UbxFramerCounters& framer_counters() const { return framer_.counters(); }
+  const UbxFramerWork& framer_work() const { return framer_.work(); }
   const UbxMessageCounts& message_counts() const { return message_counts_; }
   std::uint64_t invalid() const { return invalid_; }  // frames with inconsistent contents
   std::uint64_t polls() const { return polls_; }      // empty-payload poll requests

@@ -15,6 +15,10 @@ target_compile_definitions(bench_ubx PRIVATE CANYON_SHARED_DATA="${CANYON_SHARED
 add_executable(bench_rtcm3 bench_rtcm3.cc)
 target_link_libraries(bench_rtcm3 PRIVATE canyon_drivers benchmark::benchmark)
 
+# UBX stream framer scan time over 9 MiB of adversarial UBX / RTCM3 sync bytes (issue 21).
+add_executable(bench_ubx_resync bench_ubx_resync.cc)
+target_link_libraries(bench_ubx_resync PRIVATE canyon_drivers benchmark::benchmark)
+
 # Velodyne decode throughput as a multiple of real time.
 add_executable(bench_velodyne bench_velodyne.cc)
 target_link_libraries(bench_velodyne PRIVATE canyon_drivers benchmark::benchmark)
@@ -80,7 +84,7 @@ if(TARGET canyon_sim)
 endif()
 
 # The benchmarks are tools: they see tools/ (vs_rtklib.h, street_drive.h, the simulator's street).
-foreach(bench bench_spp bench_ubx bench_rtcm3 bench_velodyne bench_wls bench_daemon_latency bench_swm bench_nlos
+foreach(bench bench_spp bench_ubx bench_ubx_resync bench_rtcm3 bench_velodyne bench_wls bench_daemon_latency bench_swm bench_nlos
               bench_sim_lidar bench_rtk bench_fusion bench_lio)
   if(TARGET ${bench})
     canyon_layer(${bench} tools)
