@@ -570,7 +570,25 @@ union SlotBuffer {
 };
 
 // Per-satellite decode of the value/LLI/SSI fields of one record.
-enum class SatDecode { kOk, kBadNumber };
+enum class SatDecode { kOk, kBadNumber, kOutOfRange };
+
+// Whether a decoded (scaled) value is within kRinexObsBounds for its observation kind.
+bool plausible(Kind kind, double v) {
+  const RinexObsBounds& b = kRinexObsBounds;
+  switch (kind) {
+    case Kind::kCode:
+      return std::abs(v) <= b.pseudorange_m;
+    case Kind::kPhase:
+      return std::abs(v) <= b.carrier_cycles;
+    case Kind::kDoppler:
+      return std::abs(v) <= b.doppler_hz;
+    case Kind::kSnr:
+      return std::abs(v) <= b.snr;
+    case Kind::kIgnore:
+      break;
+  }
+  return true;
+}
 
 SatDecode decode_sat(const Layout::System& sys, SatId id, const std::string_view* fields,
                      int n_fields, SatObs* out, bool* overflow) {
@@ -619,8 +637,11 @@ SatDecode decode_sat(const Layout::System& sys, SatId id, const std::string_view
           }
         }
       }
+      if (st == Field::kOk) {
+        v /= c.scale;
+        if (!std::isfinite(v) || !plausible(c.kind, v)) return SatDecode::kOutOfRange;
+      }
       SignalObs& s = slot_at(static_cast<std::size_t>(slot));
-      if (st == Field::kOk) v /= c.scale;
       switch (c.kind) {
         case Kind::kCode:
           s.pseudorange_m = v;
@@ -667,9 +688,26 @@ struct RinexObsReaderAccess {
   static Result<RinexObsReader> open(std::string_view text, std::string file_name);
   static Result<bool> next(RinexObsReader& r, ObsEpoch* epoch);
 
-  // Decodes one satellite from its fields; false (with a warning) when it is dropped.
+  // One damage occurrence: counted by kind, with its warning.
+  static void damage(RinexObsReader& r, RinexObsDamage kind, int line_no, std::string_view reason) {
+    ++r.damage_.by_kind[static_cast<std::size_t>(kind)];
+    warn(r, line_no, reason);
+  }
+  static void drop_epoch(RinexObsReader& r, int epoch_line, RinexObsDamage first) {
+    ++r.damage_.dropped_epochs;
+    warn(r, epoch_line, "epoch dropped (" + std::string(to_string(first)) + ")");
+  }
+  // Whether the last line read by `cur` is the file's last one and has no line end: the file
+  // was cut inside it.
+  static bool cut_last_line(const RinexObsReader& r, const LineCursor& cur) {
+    return cur.pos == r.text_.size() && !r.text_.empty() && r.text_.back() != '\n';
+  }
+
+  // Decodes one satellite from its fields; false (with a warning) when it is dropped. Damage
+  // (a value that is not a number or not plausible) is counted and its kind set in *bad.
   static bool add_sat(RinexObsReader& r, const Layout& layout, SatId id,
-                      const std::string_view* fields, int n_fields, int line_no, ObsEpoch* epoch) {
+                      const std::string_view* fields, int n_fields, int line_no, ObsEpoch* epoch,
+                      std::optional<RinexObsDamage>* bad) {
     const int sys = static_cast<int>(id.sys);
     const Layout::System& s = layout.systems[static_cast<std::size_t>(sys)];
     if (s.columns.empty()) {
@@ -683,9 +721,19 @@ struct RinexObsReaderAccess {
     }
     SatObs sat;
     bool overflow = false;
-    if (decode_sat(s, id, fields, n_fields, &sat, &overflow) != SatDecode::kOk) {
-      warn(r, line_no, "unreadable value for " + id.to_string() + "; satellite skipped");
-      return false;
+    switch (decode_sat(s, id, fields, n_fields, &sat, &overflow)) {
+      case SatDecode::kOk:
+        break;
+      case SatDecode::kBadNumber:
+        damage(r, RinexObsDamage::kNonNumeric, line_no,
+               "unreadable value for " + id.to_string() + " (not a number)");
+        if (!*bad) *bad = RinexObsDamage::kNonNumeric;
+        return false;
+      case SatDecode::kOutOfRange:
+        damage(r, RinexObsDamage::kOutOfRange, line_no,
+               "implausible value for " + id.to_string() + " (beyond the bounds for its type)");
+        if (!*bad) *bad = RinexObsDamage::kOutOfRange;
+        return false;
     }
     if (overflow && !(layout.warned_overflow & (1u << sys))) {
       layout.warned_overflow |= 1u << sys;
@@ -788,13 +836,17 @@ Result<bool> RinexObsReaderAccess::next_v3(RinexObsReader& r, ObsEpoch* epoch) {
   while (cur.next(&line)) {
     if (is_blank(line)) continue;
     if (line[0] != '>') {
-      if (!resync) warn(r, cur.line_no, "line outside an epoch skipped up to the next '>'");
+      if (!resync) {
+        damage(r, RinexObsDamage::kStrayLines, cur.line_no,
+               "line outside an epoch skipped up to the next '>'");
+      }
       resync = true;
       continue;
     }
     EpochLine e;
     if (!parse_epoch_fields(line, true, r.header_.time_system, &e)) {
-      warn(r, cur.line_no, "unreadable epoch line '" + excerpt(line) + "' skipped");
+      damage(r, RinexObsDamage::kBadEpochLine, cur.line_no,
+             "unreadable epoch line '" + excerpt(line) + "' skipped");
       resync = true;
       continue;
     }
@@ -811,37 +863,92 @@ Result<bool> RinexObsReaderAccess::next_v3(RinexObsReader& r, ObsEpoch* epoch) {
     // One allocation per epoch instead of log2(n) growth steps (e.n <= 999 checked above).
     epoch->sats.reserve(static_cast<std::size_t>(e.n));
     const Layout& layout = *r.layout_;
+    std::optional<RinexObsDamage> bad;  // the first damage met in this epoch
+    auto hit = [&](RinexObsDamage kind, int line_no, const std::string& reason) {
+      damage(r, kind, line_no, reason);
+      if (!bad) bad = kind;
+    };
+    bool cut_short = false;  // the records stopped before the count (end of file or a '>')
     for (int j = 0; j < e.n; ++j) {
       LineCursor save = cur;
       if (!cur.next(&line)) {
-        warn(r, cur.line_no, "file ends inside the epoch of line " + std::to_string(epoch_line));
+        hit(RinexObsDamage::kTruncatedEpoch, cur.line_no,
+            "file ends inside the epoch of line " + std::to_string(epoch_line));
+        cut_short = true;
         break;
       }
       if (!line.empty() && line[0] == '>') {
         cur = save;
-        warn(r, epoch_line,
-             "epoch lists " + std::to_string(e.n) + " satellites but " + std::to_string(j) +
-                 " follow");
+        hit(RinexObsDamage::kSatelliteCount, epoch_line,
+            "epoch lists " + std::to_string(e.n) + " satellites but " + std::to_string(j) +
+                " follow");
+        cut_short = true;
         break;
       }
       if (slips) continue;
       const auto id = SatId::parse(column(line, 0, 3));
       if (!id) {
-        warn(r, cur.line_no, "unreadable satellite '" + excerpt(column(line, 0, 3)) + "' skipped");
+        hit(RinexObsDamage::kBadSatellite, cur.line_no,
+            "unreadable satellite '" + excerpt(column(line, 0, 3)) + "'");
         continue;
       }
       const int n_cols =
           static_cast<int>(layout.systems[static_cast<std::size_t>(id->sys)].columns.size());
+      // Trailing blanks are padding, not a record that is too long.
+      const std::size_t used = line.find_last_not_of(' ') + 1;
+      if (n_cols > 0 && used > 3 + 16 * static_cast<std::size_t>(n_cols)) {
+        hit(RinexObsDamage::kRecordLength, cur.line_no,
+            "record of " + id->to_string() + " is " + std::to_string(used) +
+                " characters; the header's " + std::to_string(n_cols) + " types allow " +
+                std::to_string(3 + 16 * n_cols));
+        continue;
+      }
       for (int i = 0; i < n_cols; ++i) {
         fields[static_cast<std::size_t>(i)] =
             column(line, 3 + 16 * static_cast<std::size_t>(i), 16);
       }
-      add_sat(r, layout, *id, fields.data(), n_cols, cur.line_no, epoch);
+      add_sat(r, layout, *id, fields.data(), n_cols, cur.line_no, epoch, &bad);
     }
-    if (slips) {
+    if (!cut_short) {
+      if (cut_last_line(r, cur)) {
+        hit(RinexObsDamage::kTruncatedEpoch, cur.line_no,
+            "file ends inside the last line of the epoch of line " + std::to_string(epoch_line));
+      } else {
+        // Satellite records beyond the count make this epoch's count wrong: they are taken
+        // into its damage, up to the next '>'. Lines that are no record (garbage between two
+        // epochs) are left to the next call, which skips them as stray lines.
+        LineCursor look = cur;
+        LineCursor upto = cur;
+        std::string_view l;
+        int extra = 0;
+        int junk = 0;
+        while (look.next(&l)) {
+          if (is_blank(l)) continue;
+          if (l[0] == '>') break;
+          ++(SatId::parse(column(l, 0, 3)) ? extra : junk);
+          upto = look;
+        }
+        if (extra > 0) {
+          cur = upto;
+          hit(RinexObsDamage::kSatelliteCount, epoch_line,
+              "epoch lists " + std::to_string(e.n) + " satellites but " + std::to_string(extra) +
+                  " more records follow");
+          if (junk > 0) {
+            damage(r, RinexObsDamage::kStrayLines, epoch_line,
+                   std::to_string(junk) + " lines that are no record after the epoch skipped");
+          }
+        }
+      }
+    }
+    if (slips && !bad) {
       warn(r, epoch_line, "cycle-slip records (epoch flag 6) skipped");
       continue;
     }
+    if (bad) {
+      drop_epoch(r, epoch_line, *bad);
+      continue;
+    }
+    r.epoch_line_ = epoch_line;
     commit();
     return true;
   }
@@ -863,6 +970,7 @@ Result<bool> RinexObsReaderAccess::next_v2(RinexObsReader& r, ObsEpoch* epoch) {
     EpochLine e;
     if (!parse_epoch_fields(line, false, r.header_.time_system, &e) || e.n > 999) {
       const int bad_line = cur.line_no;
+      ++r.damage_.by_kind[static_cast<std::size_t>(RinexObsDamage::kBadEpochLine)];
       r.pos_ = r.text_.size();  // a RINEX 2 record cannot be re-synchronised: stop here
       return Error{where(r.file_name_, bad_line, "unreadable epoch line '" + excerpt(line) + "'")};
     }
@@ -874,8 +982,9 @@ Result<bool> RinexObsReaderAccess::next_v2(RinexObsReader& r, ObsEpoch* epoch) {
     ids.clear();
     for (int j = 0; j < e.n; ++j) {
       if (j > 0 && j % 12 == 0 && !cur.next(&line)) {
-        warn(r, cur.line_no,
-             "file ends inside the satellite list of line " + std::to_string(epoch_line));
+        damage(r, RinexObsDamage::kTruncatedEpoch, cur.line_no,
+               "file ends inside the satellite list of line " + std::to_string(epoch_line));
+        drop_epoch(r, epoch_line, RinexObsDamage::kTruncatedEpoch);
         commit();
         return false;
       }
@@ -887,16 +996,24 @@ Result<bool> RinexObsReaderAccess::next_v2(RinexObsReader& r, ObsEpoch* epoch) {
     epoch->t = e.t;
     epoch->flag = static_cast<std::uint8_t>(e.flag);
     epoch->sats.clear();
+    std::optional<RinexObsDamage> bad;  // the first damage met in this epoch
+    auto hit = [&](RinexObsDamage kind, int line_no, const std::string& reason) {
+      damage(r, kind, line_no, reason);
+      if (!bad) bad = kind;
+    };
     for (int j = 0; j < e.n; ++j) {
       const int first_line = cur.line_no + 1;
+      bool long_record = false;
       for (int k = 0; k < lines_per_sat; ++k) {
         if (!cur.next(&line)) {
-          warn(r, cur.line_no,
-               "file ends inside the epoch of line " + std::to_string(epoch_line) +
-                   "; epoch dropped");
+          damage(r, RinexObsDamage::kTruncatedEpoch, cur.line_no,
+                 "file ends inside the epoch of line " + std::to_string(epoch_line));
+          drop_epoch(r, epoch_line, bad ? *bad : RinexObsDamage::kTruncatedEpoch);
           commit();
           return false;
         }
+        // Five 16-character fields per line; trailing blanks are padding.
+        if (line.find_last_not_of(' ') + 1 > 80) long_record = true;
         for (int i = 5 * k; i < std::min(n_types, 5 * k + 5); ++i) {
           fields[static_cast<std::size_t>(i)] =
               column(line, 16 * static_cast<std::size_t>(i - 5 * k), 16);
@@ -905,15 +1022,30 @@ Result<bool> RinexObsReaderAccess::next_v2(RinexObsReader& r, ObsEpoch* epoch) {
       if (e.flag == 6) continue;
       const std::optional<SatId>& id = ids[static_cast<std::size_t>(j)];
       if (!id) {
-        warn(r, epoch_line, "unreadable satellite number " + std::to_string(j + 1) + "; skipped");
+        hit(RinexObsDamage::kBadSatellite, epoch_line,
+            "unreadable satellite number " + std::to_string(j + 1));
         continue;
       }
-      add_sat(r, layout, *id, fields.data(), n_types, first_line, epoch);
+      if (long_record) {
+        hit(RinexObsDamage::kRecordLength, first_line,
+            "record of " + id->to_string() + " has a line longer than 80 characters");
+        continue;
+      }
+      add_sat(r, layout, *id, fields.data(), n_types, first_line, epoch, &bad);
     }
-    if (e.flag == 6) {
+    if (cut_last_line(r, cur)) {
+      hit(RinexObsDamage::kTruncatedEpoch, cur.line_no,
+          "file ends inside the last line of the epoch of line " + std::to_string(epoch_line));
+    }
+    if (e.flag == 6 && !bad) {
       warn(r, epoch_line, "cycle-slip records (epoch flag 6) skipped");
       continue;
     }
+    if (bad) {
+      drop_epoch(r, epoch_line, *bad);
+      continue;
+    }
+    r.epoch_line_ = epoch_line;
     commit();
     return true;
   }
@@ -923,7 +1055,73 @@ Result<bool> RinexObsReaderAccess::next_v2(RinexObsReader& r, ObsEpoch* epoch) {
 
 Result<bool> RinexObsReaderAccess::next(RinexObsReader& r, ObsEpoch* epoch) {
   if (!r.layout_) return false;
-  return r.header_.version >= 3.0 ? next_v3(r, epoch) : next_v2(r, epoch);
+  for (;;) {
+    Result<bool> more = r.header_.version >= 3.0 ? next_v3(r, epoch) : next_v2(r, epoch);
+    if (!more.ok() || !*more) return more;
+    if (r.have_last_ && epoch->t.ns <= r.last_t_.ns) {
+      const bool same = epoch->t.ns == r.last_t_.ns;
+      const RinexObsDamage kind =
+          same ? RinexObsDamage::kDuplicateEpoch : RinexObsDamage::kOutOfOrderEpoch;
+      damage(
+          r, kind, r.epoch_line_,
+          same ? std::string("epoch repeats the previous epoch's time")
+               : "epoch is " + std::to_string(r.last_t_ - epoch->t) + " s before the previous one");
+      drop_epoch(r, r.epoch_line_, kind);
+      continue;
+    }
+    r.last_t_ = epoch->t;
+    r.have_last_ = true;
+    return true;
+  }
+}
+
+std::string_view to_string(RinexObsDamage kind) {
+  switch (kind) {
+    case RinexObsDamage::kSatelliteCount:
+      return "satellite_count";
+    case RinexObsDamage::kRecordLength:
+      return "record_length";
+    case RinexObsDamage::kTruncatedEpoch:
+      return "truncated_epoch";
+    case RinexObsDamage::kNonNumeric:
+      return "non_numeric";
+    case RinexObsDamage::kOutOfRange:
+      return "out_of_range";
+    case RinexObsDamage::kBadSatellite:
+      return "bad_satellite";
+    case RinexObsDamage::kBadEpochLine:
+      return "bad_epoch_line";
+    case RinexObsDamage::kStrayLines:
+      return "stray_lines";
+    case RinexObsDamage::kDuplicateEpoch:
+      return "duplicate_epoch";
+    case RinexObsDamage::kOutOfOrderEpoch:
+      return "out_of_order_epoch";
+  }
+  return "unknown";
+}
+
+std::uint64_t RinexObsDamageCounts::total() const {
+  std::uint64_t n = 0;
+  for (const std::uint64_t c : by_kind) n += c;
+  return n;
+}
+
+std::string RinexObsDamageCounts::summary() const {
+  const std::uint64_t n = total();
+  if (n == 0 && dropped_epochs == 0) return {};
+  std::string s = std::to_string(n) + (n == 1 ? " parse error (" : " parse errors (");
+  bool first = true;
+  for (int k = 0; k < kRinexObsDamageKinds; ++k) {
+    if (by_kind[static_cast<std::size_t>(k)] == 0) continue;
+    if (!first) s += ", ";
+    first = false;
+    s += std::string(to_string(static_cast<RinexObsDamage>(k))) + " " +
+         std::to_string(by_kind[static_cast<std::size_t>(k)]);
+  }
+  s += "), " + std::to_string(dropped_epochs) +
+       (dropped_epochs == 1 ? " epoch dropped" : " epochs dropped");
+  return s;
 }
 
 Result<RinexObsReader> RinexObsReader::open(std::string_view text, std::string file_name) {
@@ -947,6 +1145,7 @@ Result<RinexObsFile> parse_rinex_obs(std::string_view text, std::string file_nam
   }
   file.header = reader->header();
   file.warnings = reader->warnings();
+  file.damage = reader->damage();
   return file;
 }
 

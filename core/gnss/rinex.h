@@ -3,6 +3,7 @@
 
 #include <Eigen/Core>
 #include <array>
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <string_view>
@@ -32,6 +33,44 @@ struct RinexObsHeader {
   int header_lines = 0;
 };
 
+// Kinds of input damage the observation reader counts as parse errors (issue 21). An epoch with
+// any of them is never returned: it is dropped, counted by kind, with a warning giving the reason.
+enum class RinexObsDamage : std::uint8_t {
+  kSatelliteCount,   // an epoch's satellite count disagrees with the records that follow it
+  kRecordLength,     // a satellite record longer than the header's observation types allow
+  kTruncatedEpoch,   // the file ends inside an epoch (records missing or the last line cut)
+  kNonNumeric,       // a value field that is not a number ("nan", "inf", junk)
+  kOutOfRange,       // a finite value beyond plausible bounds (see kRinexObsBounds)
+  kBadSatellite,     // an unreadable satellite identifier inside an epoch
+  kBadEpochLine,     // an unreadable epoch line
+  kStrayLines,       // a run of lines outside any epoch (e.g. garbage), skipped
+  kDuplicateEpoch,   // an epoch at the same time as the previous one returned
+  kOutOfOrderEpoch,  // an epoch earlier than the previous one returned
+};
+inline constexpr int kRinexObsDamageKinds = 10;
+// "satellite_count", "record_length", ... (the log's and the tests' name of a kind).
+std::string_view to_string(RinexObsDamage kind);
+
+// Plausible magnitudes of an observation, in the units the reader returns (after scale factors).
+// A GEO pseudorange is ~4e7 m (plus receiver clock offsets of up to a few ms); F14.3 cannot hold a
+// carrier phase of 1e10 cycles; ground receivers see Doppler of kHz; C/N0 is tens of dB-Hz.
+struct RinexObsBounds {
+  double pseudorange_m = 1e9;
+  double carrier_cycles = 1e10;
+  double doppler_hz = 1e6;
+  double snr = 1e3;
+};
+inline constexpr RinexObsBounds kRinexObsBounds{};
+
+struct RinexObsDamageCounts {
+  std::array<std::uint64_t, kRinexObsDamageKinds> by_kind{};
+  std::uint64_t dropped_epochs = 0;  // epochs not returned because of damage in them
+  std::uint64_t count(RinexObsDamage kind) const { return by_kind[static_cast<std::size_t>(kind)]; }
+  std::uint64_t total() const;  // the parse errors: every kind
+  // "3 parse errors (truncated_epoch 1, non_numeric 2), 2 epochs dropped"; "" when none.
+  std::string summary() const;
+};
+
 // Streaming observation reader over a whole file's text (the text must outlive the reader).
 // Signals with the same 2-character code are grouped in one SignalObs; BeiDou B1I is always
 // stored as band 2 ("2I") whether the file calls it C2I or C1I.
@@ -46,6 +85,8 @@ class RinexObsReader {
   Result<bool> next(ObsEpoch* epoch);
   // Recoverable problems met so far (file:line: reason), e.g. a junk epoch line skipped.
   const std::vector<std::string>& warnings() const { return warnings_; }
+  // Damage met so far, by kind (each also has a warning, while warnings are not suppressed).
+  const RinexObsDamageCounts& damage() const { return damage_; }
   // Bytes of the text consumed so far (progress of a streamed read).
   std::size_t bytes_read() const { return pos_; }
 
@@ -57,6 +98,10 @@ class RinexObsReader {
   int line_no_ = 0;
   RinexObsHeader header_;
   std::vector<std::string> warnings_;
+  RinexObsDamageCounts damage_;
+  GnssTime last_t_;  // the previous epoch returned (ordering check)
+  bool have_last_ = false;
+  int epoch_line_ = 0;  // line of the epoch record last read
   std::shared_ptr<const RinexObsLayout> layout_;
   friend struct RinexObsReaderAccess;
 };
@@ -65,6 +110,7 @@ struct RinexObsFile {
   RinexObsHeader header;
   std::vector<ObsEpoch> epochs;
   std::vector<std::string> warnings;
+  RinexObsDamageCounts damage;
 };
 Result<RinexObsFile> parse_rinex_obs(std::string_view text, std::string file_name);
 

@@ -304,12 +304,18 @@ void RinexObsWorker::run() {
     first = false;
     ++epochs_;
     auto more = reader_->next(&epoch_);
+    // Damaged epochs the reader dropped (counted by kind) are this source's parse errors.
+    channel_->counters().parse_errors.store(reader_->damage().total(), std::memory_order_relaxed);
     if (!more) {
       error_ = more.error().message;
       channel_->counters().read_errors.fetch_add(1, std::memory_order_relaxed);
       break;
     }
     have = *more;
+  }
+  channel_->counters().parse_errors.store(reader_->damage().total(), std::memory_order_relaxed);
+  if (reader_->damage().total() > 0) {
+    spdlog::warn("{}: {}", describe(), reader_->damage().summary());
   }
   channel_->end();
 }

@@ -179,8 +179,10 @@ void print_damage(const std::string& path, const GzipDamage& damage, const char*
 struct ObsStream {
   ObsText text;
   std::optional<RinexObsReader> reader;
+  std::string path;
 
-  bool open(const std::string& path) {
+  bool open(const std::string& file_path) {
+    path = file_path;
     if (!text.open(path)) return false;
     auto r = RinexObsReader::open(text.view(), path);
     if (!r) {
@@ -215,6 +217,11 @@ struct ObsStream {
   void print_warnings() const {
     for (const auto& w : reader->warnings())
       std::fprintf(stderr, "canyon solve: warning: %s\n", w.c_str());
+    // The damage the reader counted by kind (its epochs were dropped, not solved).
+    const std::string damage = reader->damage().summary();
+    if (!damage.empty()) {
+      std::fprintf(stderr, "canyon solve: warning: %s: %s\n", path.c_str(), damage.c_str());
+    }
   }
 };
 

@@ -42,6 +42,9 @@ Result<ObsInput> load_rinex(std::string_view text, const std::string& name) {
   in.epochs = std::move(file->epochs);
   in.approx_pos_m = file->header.approx_pos_m;
   in.warnings = std::move(file->warnings);
+  // The damage the reader counted by kind (those epochs were dropped).
+  const std::string damage = file->damage.summary();
+  if (!damage.empty()) in.warnings.push_back(name + ": " + damage);
   return in;
 }
 
@@ -181,9 +184,14 @@ Result<std::size_t> rinex_prefix_before_damage(std::string_view text, const std:
   ObsEpoch scratch;
   for (;;) {
     const std::size_t at = reader->bytes_read();
+    const std::uint64_t cut_before = reader->damage().count(RinexObsDamage::kTruncatedEpoch);
     const Result<bool> more = reader->next(&scratch);
     if (!more.ok()) return at;
-    if (!*more) return last;
+    if (!*more) {
+      // The reader itself dropped an epoch cut by the end of the text: the one before it is
+      // whole. Otherwise the last epoch it returned may still miss records: drop it too.
+      return reader->damage().count(RinexObsDamage::kTruncatedEpoch) > cut_before ? at : last;
+    }
     last = at;
   }
 }

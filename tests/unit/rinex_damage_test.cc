@@ -1,0 +1,396 @@
+// RINEX observation reader damage: a corpus of damaged files made from real RINEX 3 files
+// (truncated, garbage inside, nan/inf/1e308 values, duplicated and out-of-order epochs, wrong
+// satellite counts, overlong records): every case counted by kind, no damaged epoch returned,
+// and every other epoch parsed byte-identical to the clean file's (issue 21).
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "core/gnss/rinex.h"
+#include "daemon/runtime/channel.h"
+#include "daemon/runtime/sources.h"
+#include "daemon/runtime/time_base.h"
+#include "drivers/io/file_reader.h"
+#include "test_data.h"
+
+namespace canyon {
+namespace {
+
+// An epoch as bytes: every field printed exactly (hex floats), so that "identical" means
+// bit-identical, NaN absent values included.
+std::string serialize(const ObsEpoch& e) {
+  std::string s = std::to_string(e.t.ns) + " " + std::to_string(e.flag) + "\n";
+  char buf[256];
+  for (const SatObs& sat : e.sats) {
+    s += sat.sat.to_string();
+    for (int k = 0; k < sat.n_signals; ++k) {
+      const SignalObs& g = sat.signals[static_cast<std::size_t>(k)];
+      std::snprintf(buf, sizeof(buf), " [%c%c %a %a %a %a %u %u]", g.code[0], g.code[1],
+                    g.pseudorange_m, g.carrier_cycles, g.doppler_hz, g.cn0_dbhz, g.lli, g.band);
+      s += buf;
+    }
+    s += "\n";
+  }
+  return s;
+}
+
+struct Parsed {
+  std::vector<std::string> epochs;  // serialized
+  RinexObsDamageCounts damage;
+  std::vector<std::string> warnings;
+  bool error = false;
+};
+
+Parsed parse(const std::string& text) {
+  Parsed p;
+  auto r = RinexObsReader::open(text, "damaged.obs");
+  EXPECT_TRUE(r.ok());
+  if (!r.ok()) return p;
+  ObsEpoch e;
+  for (;;) {
+    auto more = r->next(&e);
+    if (!more.ok()) {
+      p.error = true;
+      break;
+    }
+    if (!*more) break;
+    p.epochs.push_back(serialize(e));
+  }
+  p.damage = r->damage();
+  p.warnings = r->warnings();
+  if (p.damage.total() > 0) std::printf("[ damage   ] %s\n", p.damage.summary().c_str());
+  return p;
+}
+
+// The file cut into its header and its epoch blocks (each from its '>' line to the next),
+// independently of the reader.
+struct Blocks {
+  std::string header;
+  std::vector<std::string> epochs;
+  std::string join() const {
+    std::string s = header;
+    for (const auto& b : epochs) s += b;
+    return s;
+  }
+};
+
+Blocks split(const std::string& text) {
+  Blocks b;
+  const std::size_t end_of_header = text.find("END OF HEADER");
+  std::size_t pos = text.find('\n', end_of_header) + 1;
+  b.header = text.substr(0, pos);
+  while (pos < text.size()) {
+    std::size_t next = pos;
+    do {
+      next = text.find('\n', next);
+      next = next == std::string::npos ? text.size() : next + 1;
+    } while (next < text.size() && text[next] != '>');
+    b.epochs.push_back(text.substr(pos, next - pos));
+    pos = next;
+  }
+  return b;
+}
+
+std::vector<std::string> lines_of(const std::string& block) {
+  std::vector<std::string> v;
+  std::size_t pos = 0;
+  while (pos < block.size()) {
+    const std::size_t nl = block.find('\n', pos);
+    v.push_back(block.substr(pos, nl - pos + 1));
+    pos = nl + 1;
+  }
+  return v;
+}
+
+std::string joined(const std::vector<std::string>& lines) {
+  std::string s;
+  for (const auto& l : lines) s += l;
+  return s;
+}
+
+// The index of observation type `code` (e.g. "C1C") for system `sys` in the header's
+// SYS / # / OBS TYPES records, read here from the text.
+int type_index(const std::string& header, char sys, const std::string& code) {
+  std::vector<std::string> types;
+  bool in_sys = false;
+  for (const std::string& l : lines_of(header)) {
+    if (l.find("SYS / # / OBS TYPES") == std::string::npos) continue;
+    if (l[0] != ' ') in_sys = l[0] == sys;
+    if (!in_sys) continue;
+    for (std::size_t c = 7; c + 3 <= 58 && c + 3 <= l.size(); c += 4) {
+      const std::string t = l.substr(c, 3);
+      if (t != "   ") types.push_back(t);
+    }
+  }
+  for (std::size_t i = 0; i < types.size(); ++i) {
+    if (types[i] == code) return static_cast<int>(i);
+  }
+  return -1;
+}
+
+// Replaces the 14-character value of observation `col` in a satellite record line.
+std::string with_value(std::string line, int col, const std::string& value) {
+  const std::size_t at = 3 + 16 * static_cast<std::size_t>(col);
+  std::string field(14 - value.size(), ' ');
+  field += value;
+  line.replace(at, 14, field);
+  return line;
+}
+
+// The first satellite record of system `sys` with a value in column `col` in `block`.
+int record_with_value(const std::vector<std::string>& lines, char sys, int col) {
+  for (std::size_t i = 1; i < lines.size(); ++i) {
+    const std::size_t at = 3 + 16 * static_cast<std::size_t>(col);
+    if (lines[i][0] == sys && lines[i].size() > at + 14 &&
+        lines[i].substr(at, 14).find_first_not_of(' ') != std::string::npos) {
+      return static_cast<int>(i);
+    }
+  }
+  return -1;
+}
+
+// The clean run's epochs without those at `skip` (indices into the clean epochs).
+std::vector<std::string> without(const std::vector<std::string>& clean,
+                                 const std::vector<std::size_t>& skip) {
+  std::vector<std::string> v;
+  for (std::size_t i = 0; i < clean.size(); ++i) {
+    if (std::find(skip.begin(), skip.end(), i) == skip.end()) v.push_back(clean[i]);
+  }
+  return v;
+}
+
+using Kind = RinexObsDamage;
+
+struct Expect {
+  std::vector<std::pair<Kind, std::uint64_t>> kinds;  // exact counts; every other kind 0
+  std::uint64_t dropped = 0;
+};
+
+void expect_counts(const Parsed& p, const Expect& want) {
+  std::uint64_t sum = 0;
+  for (int k = 0; k < kRinexObsDamageKinds; ++k) {
+    const auto kind = static_cast<Kind>(k);
+    std::uint64_t n = 0;
+    for (const auto& [wk, wn] : want.kinds) {
+      if (wk == kind) n = wn;
+    }
+    EXPECT_EQ(p.damage.count(kind), n) << to_string(kind);
+    sum += n;
+  }
+  EXPECT_EQ(p.damage.total(), sum);
+  EXPECT_EQ(p.damage.dropped_epochs, want.dropped);
+  if (sum > 0) EXPECT_FALSE(p.damage.summary().empty());
+}
+
+class RinexDamage : public ::testing::TestWithParam<std::string> {
+ protected:
+  void SetUp() override {
+    const std::string& path = GetParam();
+    if (path.rfind(CANYON_SHARED_DATA, 0) == 0 && !std::filesystem::exists(path)) {
+      GTEST_SKIP() << "shared data not found: " << path
+                   << " (set -DCANYON_SHARED_DATA=<path to shared/data>)";
+    }
+    auto t = read_file(path);
+    ASSERT_TRUE(t.ok()) << path;
+    text_ = std::move(t).value();
+    blocks_ = split(text_);
+    ASSERT_EQ(blocks_.join(), text_);
+    ASSERT_GT(blocks_.epochs.size(), 20u);
+    clean_ = parse(text_);
+    ASSERT_FALSE(clean_.error);
+    // The clean file has no damage, and every block is one epoch.
+    expect_counts(clean_, {});
+    ASSERT_EQ(clean_.epochs.size(), blocks_.epochs.size());
+    mid_ = blocks_.epochs.size() / 2;
+  }
+  std::string text_;
+  Blocks blocks_;
+  Parsed clean_;
+  std::size_t mid_ = 0;
+};
+
+TEST_P(RinexDamage, TruncatedMidEpoch) {
+  const std::size_t last = blocks_.epochs.size() - 1;
+  const std::vector<std::string> lines = lines_of(blocks_.epochs[last]);
+  ASSERT_GT(lines.size(), 4u);
+  // Cut at a line end halfway through the records, and inside a record line.
+  const std::size_t keep = lines.size() / 2;
+  Blocks b = blocks_;
+  b.epochs[last] = joined({lines.begin(), lines.begin() + static_cast<std::ptrdiff_t>(keep)});
+  Parsed p = parse(b.join());
+  expect_counts(p, {{{Kind::kTruncatedEpoch, 1}}, 1});
+  EXPECT_EQ(p.epochs, without(clean_.epochs, {last}));
+
+  b.epochs[last] += lines[keep].substr(0, lines[keep].size() / 2);
+  p = parse(b.join());
+  expect_counts(p, {{{Kind::kTruncatedEpoch, 1}}, 1});
+  EXPECT_EQ(p.epochs, without(clean_.epochs, {last}));
+
+  // Every record present, the last line cut short (no line end): still truncated.
+  b.epochs[last] = blocks_.epochs[last].substr(0, blocks_.epochs[last].size() - 10);
+  p = parse(b.join());
+  expect_counts(p, {{{Kind::kTruncatedEpoch, 1}}, 1});
+  EXPECT_EQ(p.epochs, without(clean_.epochs, {last}));
+}
+
+TEST_P(RinexDamage, GarbageInsideAnEpoch) {
+  // 4 KiB of random bytes in the middle of an epoch's records.
+  std::mt19937 rng(21);
+  std::string garbage(4096, '\0');
+  for (char& c : garbage) c = static_cast<char>(rng());
+  const std::vector<std::string> lines = lines_of(blocks_.epochs[mid_]);
+  ASSERT_GT(lines.size(), 4u);
+  const std::size_t at = lines.size() / 2;
+  std::vector<std::string> damaged(lines.begin(), lines.begin() + static_cast<std::ptrdiff_t>(at));
+  damaged.push_back(garbage);
+  damaged.insert(damaged.end(), lines.begin() + static_cast<std::ptrdiff_t>(at), lines.end());
+  Blocks b = blocks_;
+  b.epochs[mid_] = joined(damaged);
+  const Parsed p = parse(b.join());
+  EXPECT_FALSE(p.error);
+  EXPECT_EQ(p.epochs, without(clean_.epochs, {mid_}));
+  EXPECT_EQ(p.damage.dropped_epochs, 1u);
+  // Random bytes read as records: unreadable satellites or too-long records, and the epoch's
+  // own records pushed past its count.
+  const std::uint64_t garbage_kinds =
+      p.damage.count(Kind::kBadSatellite) + p.damage.count(Kind::kRecordLength) +
+      p.damage.count(Kind::kSatelliteCount) + p.damage.count(Kind::kBadEpochLine) +
+      p.damage.count(Kind::kStrayLines);
+  EXPECT_GE(garbage_kinds, 1u);
+  EXPECT_EQ(p.damage.total(), garbage_kinds);
+  EXPECT_EQ(p.damage.count(Kind::kDuplicateEpoch) + p.damage.count(Kind::kOutOfOrderEpoch), 0u);
+
+  // The same garbage between two epochs: skipped as stray lines, no epoch lost.
+  b.epochs[mid_] = garbage + "\n" + blocks_.epochs[mid_];
+  const Parsed q = parse(b.join());
+  EXPECT_EQ(q.epochs, clean_.epochs);
+  EXPECT_GE(q.damage.count(Kind::kStrayLines) + q.damage.count(Kind::kBadEpochLine), 1u);
+  EXPECT_EQ(q.damage.dropped_epochs, 0u);
+}
+
+TEST_P(RinexDamage, AbsurdValues) {
+  // Pseudoranges "nan", "inf", "1e308", a carrier phase "1e12", a Doppler "-2.5e7", a C/N0
+  // "99999.000" in six different epochs.
+  struct Case {
+    std::string type;
+    std::string value;
+    Kind kind;
+  };
+  const std::vector<Case> cases = {
+      {"C1C", "nan", Kind::kNonNumeric},    {"C1C", "inf", Kind::kNonNumeric},
+      {"C1C", "1e308", Kind::kOutOfRange},  {"L1C", "1e12", Kind::kOutOfRange},
+      {"D1C", "-2.5e7", Kind::kOutOfRange}, {"S1C", "99999.000", Kind::kOutOfRange},
+  };
+  Blocks b = blocks_;
+  std::vector<std::size_t> hit;
+  std::uint64_t non_numeric = 0, out_of_range = 0;
+  for (std::size_t k = 0; k < cases.size(); ++k) {
+    const std::size_t ep = 3 + 4 * k;
+    const int col = type_index(b.header, 'G', cases[k].type);
+    ASSERT_GE(col, 0) << cases[k].type;
+    std::vector<std::string> lines = lines_of(b.epochs[ep]);
+    const int rec = record_with_value(lines, 'G', col);
+    ASSERT_GT(rec, 0) << "no GPS " << cases[k].type << " in epoch " << ep;
+    lines[static_cast<std::size_t>(rec)] =
+        with_value(lines[static_cast<std::size_t>(rec)], col, cases[k].value);
+    b.epochs[ep] = joined(lines);
+    hit.push_back(ep);
+    (cases[k].kind == Kind::kNonNumeric ? non_numeric : out_of_range) += 1;
+  }
+  const Parsed p = parse(b.join());
+  expect_counts(
+      p, {{{Kind::kNonNumeric, non_numeric}, {Kind::kOutOfRange, out_of_range}}, cases.size()});
+  EXPECT_EQ(p.epochs, without(clean_.epochs, hit));
+}
+
+TEST_P(RinexDamage, DuplicatedEpoch) {
+  Blocks b = blocks_;
+  b.epochs.insert(b.epochs.begin() + static_cast<std::ptrdiff_t>(mid_) + 1, b.epochs[mid_]);
+  const Parsed p = parse(b.join());
+  expect_counts(p, {{{Kind::kDuplicateEpoch, 1}}, 1});
+  EXPECT_EQ(p.epochs, clean_.epochs);
+}
+
+TEST_P(RinexDamage, OutOfOrderEpoch) {
+  // Epochs mid and mid+1 swapped: mid+1 comes first, mid is then earlier and dropped.
+  Blocks b = blocks_;
+  std::swap(b.epochs[mid_], b.epochs[mid_ + 1]);
+  const Parsed p = parse(b.join());
+  expect_counts(p, {{{Kind::kOutOfOrderEpoch, 1}}, 1});
+  EXPECT_EQ(p.epochs, without(clean_.epochs, {mid_}));
+}
+
+TEST_P(RinexDamage, SatelliteCountAndRecordLengthDisagreeWithTheHeader) {
+  // Epoch line's count (columns 32-35) one more than the records, then one fewer.
+  auto recount = [](std::string block, int delta) {
+    const int n = std::stoi(block.substr(32, 3));
+    char buf[8];
+    std::snprintf(buf, sizeof(buf), "%3d", n + delta);
+    block.replace(32, 3, buf);
+    return block;
+  };
+  Blocks b = blocks_;
+  b.epochs[mid_] = recount(b.epochs[mid_], +1);
+  b.epochs[mid_ + 4] = recount(b.epochs[mid_ + 4], -1);
+  // A record longer than its system's observation types allow.
+  std::vector<std::string> lines = lines_of(b.epochs[mid_ + 8]);
+  std::string& rec = lines[1];
+  rec.insert(rec.find_last_not_of("\r\n") + 1,
+             std::string(3 + 16 * 20 - std::min<std::size_t>(rec.size(), 3 + 16 * 20), ' ') +
+                 "    12345678.901");
+  b.epochs[mid_ + 8] = joined(lines);
+  const Parsed p = parse(b.join());
+  expect_counts(p, {{{Kind::kSatelliteCount, 2}, {Kind::kRecordLength, 1}}, 3});
+  EXPECT_EQ(p.epochs, without(clean_.epochs, {mid_, mid_ + 4, mid_ + 8}));
+}
+
+// The replay source (canyond --replay) reports the reader's damage as its parse errors, the
+// counter Health and the exit summary read.
+TEST_P(RinexDamage, ReplaySourceCountsTheDamageAsParseErrors) {
+  Blocks b = blocks_;
+  std::swap(b.epochs[mid_], b.epochs[mid_ + 1]);  // out of order
+  const std::size_t last = b.epochs.size() - 1;
+  b.epochs[last].resize(b.epochs[last].size() / 2);  // truncated
+  const std::string text = b.join();
+  const Parsed want = parse(text);
+  ASSERT_EQ(want.damage.total(), 2u);
+  const std::filesystem::path path = std::filesystem::temp_directory_path() /
+                                     ("canyon_rinex_damage_" + std::to_string(::getpid()) + ".obs");
+  {
+    std::ofstream out(path, std::ios::binary);
+    out << text;
+  }
+  std::atomic<bool> stop{false};
+  moodycamel::spsc_sema::LightweightSemaphore wake;
+  runtime::ChannelOptions options;
+  options.name = "rover";
+  runtime::SourceChannel channel(options, &wake, false, &stop);  // a full queue drops: fine
+  runtime::ReplayClock clock(runtime::RunMode::kFast, 1.0, &stop);
+  runtime::RinexObsWorker worker(path.string(), &channel, &clock, &stop);
+  ASSERT_TRUE(worker.prepare().ok());
+  worker.run();
+  std::filesystem::remove(path);
+  EXPECT_EQ(channel.counters().parse_errors.load(), want.damage.total());
+  EXPECT_EQ(worker.epochs(), want.epochs.size());
+  EXPECT_EQ(channel.counters().read_errors.load(), 0u);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Files, RinexDamage,
+    ::testing::Values(testing::test_data("nagoya_static/rover.obs.gz"),
+                      testing::shared_data("urbannav_hk_20190428_tst/COM3_190428_124409.obs.gz")),
+    [](const ::testing::TestParamInfo<std::string>& info) {
+      return info.index == 0 ? std::string("NagoyaRover") : std::string("UrbanNavTst");
+    });
+
+}  // namespace
+}  // namespace canyon
