@@ -50,6 +50,7 @@ void UbxFramer::clear_held() {
   crc_[0] = 0;
   text_lo_ = text_hi_ = 0;
   eol_known_ = false;
+  direct_to_ = 0;
 }
 
 void UbxFramer::reset() {
@@ -112,6 +113,7 @@ std::size_t UbxFramer::append(std::span<const std::byte> data) {
     } else {
       eol_known_ = false;
     }
+    direct_to_ = direct_to_ > head_ ? direct_to_ - head_ : 0;
     head_ = 0;
     tail_ = held;
   }
@@ -140,6 +142,13 @@ void UbxFramer::extend_sums(std::size_t end) {
   }
   work_.sum_bytes += end - sum_to_;
   sum_to_ = end;
+}
+
+bool UbxFramer::take_direct(std::size_t begin, std::size_t end) {
+  if (begin < direct_to_) return false;
+  direct_to_ = end;
+  work_.direct_bytes += end - begin;
+  return true;
 }
 
 void UbxFramer::extend_crc(std::size_t end) {
@@ -264,8 +273,16 @@ UbxFramer::Scan UbxFramer::try_ubx(std::size_t* len) {
   // Checksum over class, id, length and payload: buf_[head_ + 2, head_ + 6 + payload).
   const std::size_t s = head_ + 2;
   const std::size_t e = head_ + 6 + payload;
-  extend_sums(e);
-  const UbxFletcher ck = ubx_fletcher_of_span(s1_[s], s2_[s], s1_[e], s2_[e], e - s);
+  UbxFletcher ck;
+  if (take_direct(s, e)) {
+    for (std::size_t i = s; i < e; ++i) {
+      ck.ck_a = static_cast<std::uint8_t>(ck.ck_a + buf_[i]);
+      ck.ck_b = static_cast<std::uint8_t>(ck.ck_b + ck.ck_a);
+    }
+  } else {
+    extend_sums(e);
+    ck = ubx_fletcher_of_span(s1_[s], s2_[s], s1_[e], s2_[e], e - s);
+  }
   if (ck.ck_a != buf_[e] || ck.ck_b != buf_[e + 1]) {
     ++stats_.bad_checksum;
     ++counters_.ubx_bad_checksum;
@@ -284,10 +301,16 @@ UbxFramer::Scan UbxFramer::try_rtcm3(std::size_t* len) {
   if (n < payload + 6) return Scan::kIncomplete;
   ++work_.rtcm3_checks;
   const std::size_t c = head_ + 3 + payload;
-  extend_crc(c);
   const std::uint32_t crc = (static_cast<std::uint32_t>(buf_[c]) << 16) |
                             (static_cast<std::uint32_t>(buf_[c + 1]) << 8) | buf_[c + 2];
-  if (rtcm3::crc24q_of_span(crc_[head_], crc_[c], 3 + payload) != crc) {
+  std::uint32_t got = 0;
+  if (take_direct(head_, c)) {
+    for (std::size_t i = head_; i < c; ++i) got = rtcm3::crc24q_step(got, buf_[i]);
+  } else {
+    extend_crc(c);
+    got = rtcm3::crc24q_of_span(crc_[head_], crc_[c], 3 + payload);
+  }
+  if (got != crc) {
     ++stats_.bad_checksum;
     ++counters_.rtcm3_bad_crc;
     return Scan::kReject;
@@ -321,8 +344,13 @@ UbxFramer::Scan UbxFramer::try_nmea(std::size_t* len, std::size_t* body) {
   const int lo = hex_value(p[k - 1]);
   if (hi < 0 || lo < 0) return Scan::kReject;
   // XOR of the characters between '$' and '*': buf_[head_ + 1, head_ + k - 3).
-  extend_sums(head_ + k - 3);
-  const auto x = static_cast<std::uint8_t>(x_[head_ + 1] ^ x_[head_ + k - 3]);
+  std::uint8_t x = 0;
+  if (take_direct(head_ + 1, head_ + k - 3)) {
+    for (std::size_t i = head_ + 1; i < head_ + k - 3; ++i) x ^= buf_[i];
+  } else {
+    extend_sums(head_ + k - 3);
+    x = static_cast<std::uint8_t>(x_[head_ + 1] ^ x_[head_ + k - 3]);
+  }
   if (x != ((hi << 4) | lo)) {
     ++stats_.bad_checksum;
     ++counters_.nmea_bad_checksum;

@@ -41,8 +41,9 @@ class UbxFrameHandler {
 
 // How much work the framer did: the machine-independent measure of its scan cost (issue 21).
 struct UbxFramerWork {
-  std::uint64_t sum_bytes = 0;     // bytes added into the running Fletcher-8 sums
-  std::uint64_t crc_bytes = 0;     // bytes passed through the CRC-24Q table
+  std::uint64_t direct_bytes = 0;  // bytes checksummed directly (spans that overlap no other)
+  std::uint64_t sum_bytes = 0;     // bytes added into the running Fletcher-8 sums and XOR
+  std::uint64_t crc_bytes = 0;     // bytes passed through the running CRC-24Q
   std::uint64_t ubx_checks = 0;    // complete UBX candidates whose checksum was compared
   std::uint64_t rtcm3_checks = 0;  // complete RTCM3 candidates whose CRC was compared
   std::uint64_t candidates = 0;    // sync positions (B5, D3, '$', '#') whose header was examined
@@ -73,7 +74,8 @@ inline UbxFletcher ubx_fletcher_of_span(std::uint8_t s1_begin, std::uint8_t s2_b
 // That resync is linear in the input: every byte enters the running Fletcher-8 sums and the
 // running CRC-24Q at most once (lazily, only as far as a candidate needs them), so a candidate's
 // checksum comes from two held states in O(1) instead of a pass over up to 8200 bytes, and runs
-// of bytes that cannot start a frame are skipped without looking at candidates.
+// of bytes that cannot start a frame are skipped without looking at candidates. A candidate that
+// overlaps no earlier checked span (frames back to back) is checksummed directly instead.
 class UbxFramer {
  public:
   explicit UbxFramer(UbxFrameHandler* handler);
@@ -113,6 +115,10 @@ class UbxFramer {
   // `body` is the sentence without its line end.
   Scan try_nmea(std::size_t* len, std::size_t* body);
   Scan try_comment(std::size_t* len);
+  // Whether the span [begin, end) overlaps no span checksummed directly before: then it is
+  // checksummed directly (the clean-stream case: frames back to back, no running state to
+  // write), else from the running states. Each byte is thus summed directly at most once.
+  bool take_direct(std::size_t begin, std::size_t end);
   // Running sums / XOR (resp. CRC) defined from head_ (at least) up to index `end` <= tail_.
   void extend_sums(std::size_t end);
   void extend_crc(std::size_t end);
@@ -138,6 +144,7 @@ class UbxFramer {
   // buf_[text_lo_, text_hi_) is known to be printable text: the '$' candidates inside one line
   // share that scan instead of each repeating it.
   std::size_t text_lo_ = 0, text_hi_ = 0;
+  std::size_t direct_to_ = 0;  // end of the last span checksummed directly
   // The last line end met and where its sentence body ends (before its '\r's), likewise shared.
   std::size_t eol_at_ = 0, eol_body_ = 0;
   bool eol_known_ = false;

@@ -125,10 +125,12 @@ TEST_P(UbxFramerFlood, LinearWorkAndFramesAfterTheFloodAreBitExact) {
     EXPECT_EQ(f.stats().frames, 2u);
     EXPECT_EQ(f.stats().bytes, in.size());
     EXPECT_EQ(f.stats().skipped_bytes, in.size() - frames.size());
-    // Linear work: each byte summed and CRC'd at most once, one decision per byte at most,
-    // each complete plausible header checked exactly once. A framer that recomputes each
-    // candidate's checksum passes up to 8200 bytes per candidate instead.
+    // Linear work: each byte summed directly, into the running sums and through the running
+    // CRC at most once each, one decision per byte at most, each complete plausible header
+    // checked exactly once. A framer that recomputes each candidate's checksum passes up to
+    // 8200 bytes per candidate instead.
     const UbxFramerWork& w = f.work();
+    EXPECT_LE(w.direct_bytes, in.size());
     EXPECT_LE(w.sum_bytes, in.size());
     EXPECT_LE(w.crc_bytes, in.size());
     EXPECT_LE(w.text_bytes, in.size());
@@ -207,6 +209,7 @@ TEST(UbxFramerResync, RandomGarbageBetweenFramesAnyChunking) {
     } else {
       EXPECT_EQ(got, first);
     }
+    EXPECT_LE(f.work().direct_bytes, in.size());
     EXPECT_LE(f.work().sum_bytes, in.size());
     EXPECT_LE(f.work().crc_bytes, in.size());
   }
