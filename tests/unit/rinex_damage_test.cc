@@ -353,6 +353,87 @@ TEST_P(RinexDamage, SatelliteCountAndRecordLengthDisagreeWithTheHeader) {
   EXPECT_EQ(p.epochs, without(clean_.epochs, {mid_, mid_ + 4, mid_ + 8}));
 }
 
+// RINEX 2: records are cut by the counts (an epoch line, its satellite list continuation lines,
+// then ceil(types / 5) lines per satellite; an event record's count is its header lines), read
+// here from the text. `epoch_block[k]` is the block of the k-th observation epoch.
+struct BlocksV2 : Blocks {
+  std::vector<std::size_t> epoch_block;
+};
+
+BlocksV2 split_v2(const std::string& text, int n_types) {
+  BlocksV2 b;
+  std::size_t pos = text.find('\n', text.find("END OF HEADER")) + 1;
+  b.header = text.substr(0, pos);
+  auto skip_lines = [&](std::size_t at, int k) {
+    for (int i = 0; i < k && at < text.size(); ++i) at = text.find('\n', at) + 1;
+    return at;
+  };
+  while (pos < text.size()) {
+    const char flag = text[pos + 28];
+    const int n = std::stoi(text.substr(pos + 29, 3));
+    const bool event = flag >= '2' && flag <= '5';
+    const int lines = event ? 1 + n : 1 + (n - 1) / 12 + n * ((n_types + 4) / 5);
+    const std::size_t next = skip_lines(pos, lines);
+    if (!event) b.epoch_block.push_back(b.epochs.size());
+    b.epochs.push_back(text.substr(pos, next - pos));
+    pos = next;
+  }
+  return b;
+}
+
+TEST(RinexDamageV2, CountedByKindAndOtherEpochsIdentical) {
+  const std::string rel = "rtklib_gsi_2005_static_baseline/07590920.05o";
+  CANYON_REQUIRE_SHARED(rel);
+  auto t = read_file(testing::shared_data(rel));
+  ASSERT_TRUE(t.ok());
+  const std::string text = std::move(t).value();
+  const std::size_t types_at = text.find("# / TYPES OF OBSERV");
+  ASSERT_NE(types_at, std::string::npos);
+  const int n_types = std::stoi(text.substr(text.rfind('\n', types_at) + 1, 6));
+  const BlocksV2 blocks = split_v2(text, n_types);
+  ASSERT_EQ(blocks.join(), text);
+  ASSERT_GT(blocks.epoch_block.size(), 30u);
+  const Parsed clean = parse(text);
+  expect_counts(clean, {});
+  ASSERT_EQ(clean.epochs.size(), blocks.epoch_block.size());
+  const auto& eb = blocks.epoch_block;
+  const std::size_t mid = eb.size() / 2;
+  const std::size_t last = eb.size() - 1;
+  ASSERT_EQ(eb[mid + 11], eb[mid + 10] + 1);  // two adjacent epochs to swap
+
+  Blocks b = blocks;
+  auto set_first_value = [&](std::size_t block, const std::string& v) {
+    std::vector<std::string> l = lines_of(b.epochs[block]);
+    l[1].replace(0, 14, std::string(14 - v.size(), ' ') + v);
+    b.epochs[block] = joined(l);
+  };
+  set_first_value(eb[3], "nan");
+  set_first_value(eb[5], "1e308");
+  // An overlong record line (a sixth field).
+  std::vector<std::string> l = lines_of(b.epochs[eb[7]]);
+  const std::size_t end = l[1].find_last_not_of("\r\n") + 1;
+  l[1].insert(end, std::string(80 - std::min<std::size_t>(80, end), ' ') + "    12345678.901");
+  b.epochs[eb[7]] = joined(l);
+  std::swap(b.epochs[eb[mid + 10]], b.epochs[eb[mid + 11]]);
+  // Truncated inside the last epoch's records (what follows it cut away with it).
+  const std::vector<std::string> tail = lines_of(b.epochs[eb[last]]);
+  b.epochs[eb[last]] = joined({tail.begin(), tail.begin() + 3});
+  b.epochs.resize(eb[last] + 1);
+  // A duplicated epoch (inserted last: the indices above stay valid).
+  b.epochs.insert(b.epochs.begin() + static_cast<std::ptrdiff_t>(eb[mid]) + 1, b.epochs[eb[mid]]);
+  const Parsed p = parse(b.join());
+  EXPECT_FALSE(p.error);
+  expect_counts(p, {{{Kind::kTruncatedEpoch, 1},
+                     {Kind::kDuplicateEpoch, 1},
+                     {Kind::kOutOfOrderEpoch, 1},
+                     {Kind::kNonNumeric, 1},
+                     {Kind::kOutOfRange, 1},
+                     {Kind::kRecordLength, 1}},
+                    6});
+  // The swap puts epoch mid + 11 first: mid + 10 is then out of order.
+  EXPECT_EQ(p.epochs, without(clean.epochs, {3, 5, 7, mid + 10, last}));
+}
+
 // The replay source (canyond --replay) reports the reader's damage as its parse errors, the
 // counter Health and the exit summary read.
 TEST_P(RinexDamage, ReplaySourceCountsTheDamageAsParseErrors) {
