@@ -312,6 +312,13 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
   wls_ = std::make_unique<WlsStage>(*spp, prediction);
   if (initial) wls_->set_initial_position(approx);
 
+  // A --fast replay is deterministic (and equals `canyon solve`): the fusion windows solve to
+  // their iteration limit, not to the wall-clock budget a loaded machine hits at other places
+  // in every run. Live and real time keep the budget.
+  const bool fast = (!args.replay_dir.empty() || args.replay_inputs.has_value()) &&
+                    args.replay_mode == rt::RunMode::kFast;
+  const double solver_budget_s =
+      fast ? fusion::kNoSolverBudget_s : fusion::WindowOptions{}.max_solver_time_s;
   const bool seeda = lidar && imu && e.mode != EstimatorMode::kWls;
   if (e.mode == EstimatorMode::kCrWls && !seeda) {
     return Error{"estimator.mode cr_wls needs a Velodyne and an Xsens source"};
@@ -367,6 +374,7 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
       // The antenna (the body origin) in the IMU frame.
       ao.lio_options.window.lever_arm_m = cfg->body_T_imu.inverse().translation();
       ao.lio_options.window.newest_covariance = true;
+      ao.lio_options.window.max_solver_time_s = solver_budget_s;
       ao.imu_T_lidar = cfg->body_T_imu.inverse() * cfg->body_T_lidar;
     }
     aiding_ = std::make_unique<rt::LidarNlosAiding>(ao);
@@ -417,6 +425,7 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
     fo.max_dead_reckoning_s = e.fusion_max_dead_reckoning_s;
     // The GNSS antenna is the body origin: in the IMU frame it sits at imu_T_body's translation.
     fo.window.lever_arm_m = body_T_imu.inverse().translation();
+    fo.window.max_solver_time_s = solver_budget_s;
     std::unique_ptr<EstimatorStage> gnss;
     if (seeda) {
       gnss = std::make_unique<NlosAidedWls>(classify, prediction);

@@ -44,10 +44,14 @@ struct KeyframePrior {
   double gyro_bias_rad_s = 0.002;
 };
 
+// A solver time budget that never binds: offline solves and --fast replays stay deterministic
+// (a wall-clock budget stops a solve at another iteration whenever the machine is loaded).
+inline constexpr double kNoSolverBudget_s = 1e9;
+
 struct WindowOptions {
   int max_keyframes = 10;  // keyframes kept; the oldest beyond is marginalized (0 = keep all)
   int max_iterations = 10;
-  double max_solver_time_s = 0.03;
+  double max_solver_time_s = 0.03;  // wall clock; kNoSolverBudget_s: the iterations alone
   double gravity_m_s2 = 9.80665;
   Eigen::Vector3d lever_arm_m = Eigen::Vector3d::Zero();  // GNSS antenna in the body frame
   bool newest_covariance = false;  // solve() also computes the newest position's covariance

@@ -108,6 +108,7 @@ class Canyon1 {
 LioOptions lio_options(const sim::Scenario& sc) {
   LioOptions o;
   o.window.gravity_m_s2 = sc.imu.gravity_m_s2;
+  o.window.max_solver_time_s = kNoSolverBudget_s;  // deterministic, loaded or not
   o.noise.gyro_rad_s_sqrt_hz = sc.imu.gyro_noise_rad_s / std::sqrt(sc.imu.rate_hz);
   o.noise.accel_m_s2_sqrt_hz = sc.imu.accel_noise_m_s2 / std::sqrt(sc.imu.rate_hz);
   return o;
@@ -388,6 +389,7 @@ TEST(FusionLio, DriftWithoutGnssOnTheRealTstSceneBothSegments) {
                     },
                     o.mount.imu_to_body.inverse() * o.mount.lidar_to_body};
   LioOptions lo;
+  lo.window.max_solver_time_s = kNoSolverBudget_s;
   lo.window.gravity_m_s2 = o.imu.gravity_m_s2;
   lo.noise.gyro_rad_s_sqrt_hz = o.imu.gyro_noise_rad_s / std::sqrt(o.imu.rate_hz);
   lo.noise.accel_m_s2_sqrt_hz = o.imu.accel_noise_m_s2 / std::sqrt(o.imu.rate_hz);

@@ -72,6 +72,7 @@ struct SolveArgs {
   std::string lidar_path;
   std::string imu_path;
   bool lio = false;
+  bool lio_map = false;
   std::string config_path;
   // --mode auto: canyond's configuration (its estimator section builds the ladder).
   std::string canyond_config_path;
@@ -420,7 +421,7 @@ int run_solve(const SolveArgs& args) {
       nlos_mode && (*nlos_mode != NlosMode::kWls || !args.lidar_path.empty())) {
     SeedaSolverInputs in{*nlos_mode,      options,       args.config_path,
                          args.lidar_path, args.imu_path, input.approx_pos_m,
-                         args.lio};
+                         args.lio,        args.lio_map};
     auto s = SeedaSolver::create(in);
     if (!s) {
       std::fprintf(stderr, "canyon solve: %s\n", s.error().message.c_str());
@@ -989,6 +990,10 @@ void add_solve_command(CLI::App& app) {
   cmd->add_flag("--lio", args->lio,
                 "LiDAR-aided modes: output seed A's LiDAR-inertial odometry, its map fed back by "
                 "the fixes (dead_reckoning through GNSS loss)");
+  cmd->add_flag(
+      "--lio-map", args->lio_map,
+      "with --lio: classify NLOS on the LIO's point cloud map (seed A claim 1) instead of "
+      "the AHRS + ICP sliding-window map");
   cmd->add_option("--config", args->config_path,
                   "Seed-A parameters YAML (sections lidar, nlos, weighting, extrinsic)")
       ->check(CLI::ExistingFile);

@@ -277,6 +277,7 @@ Result<std::unique_ptr<SeedaSolver>> SeedaSolver::create(const SeedaSolverInputs
     // The antenna (the body origin) in the IMU frame.
     lo.window.lever_arm_m = cfg->body_T_imu.inverse().translation();
     lo.window.newest_covariance = true;
+    lo.window.max_solver_time_s = fusion::kNoSolverBudget_s;  // offline: deterministic
     s->lio_ =
         std::make_unique<fusion::LioEstimator>(lo, cfg->body_T_imu.inverse() * cfg->body_T_lidar);
     s->lio_link_ = std::make_unique<fusion::DirectLioLink>(s->lio_.get());
@@ -285,6 +286,9 @@ Result<std::unique_ptr<SeedaSolver>> SeedaSolver::create(const SeedaSolverInputs
     s->lio_stage_ = std::make_unique<fusion::LioAidedStage>(s->nlos_.get(), s->lio_link_.get(), st);
     s->stage_ = s->lio_stage_.get();
     feed = LioFeed{s->lio_.get(), &s->imu_};
+    s->lio_map_ = in.lio_map;
+  } else if (in.lio_map) {
+    return Error{"--lio-map needs --lio (the map is the LIO's)"};
   }
   s->aiding_ = std::make_unique<LidarAiding>(*cfg, std::move(*reader), std::move(*ahrs), feed);
   return s;
@@ -294,6 +298,22 @@ Result<bool> SeedaSolver::process(const EpochContext& ctx, PositionSolution* out
   const auto w0 = std::chrono::steady_clock::now();
   auto r = aiding_->advance_to(ctx.rover->t, &map_);
   if (!r) return r.error();
+  if (lio_map_) {
+    // The LIO's PCM in place of the sliding-window map: the same occupancy queries, re-anchored
+    // from the newest map slot's LiDAR centre to the LiDAR at the epoch (the window's frame, in
+    // which the map is kept; the offset not yet fed back is under 5 cm).
+    map_ = LidarMapInput{};
+    const double dt = static_cast<double>(ctx.rover->t.ns - lio_->newest_t_ns()) * 1e-9;
+    if (lio_->started() && lio_->map().scans() > 0 && dt > -0.05 && dt <= 0.5) {
+      const Eigen::Isometry3d w_lidar = lio_->world_T_imu() * lio_->imu_T_lidar();
+      const Eigen::Vector3d p_lidar =
+          w_lidar.translation() - lio_->map_offset_m() + lio_->window().newest().velocity() * dt;
+      lio_shifted_.set(&lio_->map(), p_lidar - lio_->map().origin_world());
+      map_.map = &lio_shifted_;
+      map_.enu_from_lidar = w_lidar.rotation();
+      ++epochs_lio_map_;
+    }
+  }
   const auto w1 = std::chrono::steady_clock::now();
   EpochContext mapped = ctx;
   mapped.lidar_map = &map_;
@@ -369,10 +389,12 @@ std::string SeedaSolver::summary() const {
   if (lio_) {
     std::snprintf(buf, sizeof(buf),
                   "canyon solve: lio: %zu epochs on fixes, %zu dead reckoning; %zu fixes "
-                  "rejected by the gate; %zu map shifts by the feedback; %zu restarts\n",
+                  "rejected by the gate; %zu map shifts by the feedback; %zu restarts; %zu "
+                  "epochs classified on the LIO's map\n",
                   static_cast<std::size_t>(lio_stage_->lio_fixes()),
                   static_cast<std::size_t>(lio_stage_->lio_dead_reckoning()),
-                  lio_->positions_rejected(), lio_->map_shifts(), lio_->restarts());
+                  lio_->positions_rejected(), lio_->map_shifts(), lio_->restarts(),
+                  epochs_lio_map_);
     out += buf;
   }
   return out;

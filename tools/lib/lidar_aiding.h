@@ -126,6 +126,9 @@ struct SeedaSolverInputs {
   // Seed A's LIO fed back by the stage's fixes (claims 1 and 4): the output is the LIO's
   // position at each epoch (dead_reckoning through GNSS loss), the fixes update its map offset.
   bool lio = false;
+  // With lio: the NLOS classification ray-casts the LIO's point cloud map (seed A's claim 1:
+  // NLOS detection from the LIO's PCM) instead of the AHRS + ICP sliding-window map.
+  bool lio_map = false;
 };
 
 // `canyon solve --mode wls|wls-ne|r-wls|cr-wls --lidar --imu`: the NlosAidedWls stage fed by the
@@ -164,6 +167,9 @@ class SeedaSolver {
   std::vector<ImuSample> imu_;
   std::unique_ptr<fusion::LioEstimator> lio_;
   std::unique_ptr<fusion::DirectLioLink> lio_link_;
+  bool lio_map_ = false;
+  ShiftedOccupancy lio_shifted_;  // the LIO's map re-anchored at the LiDAR at the epoch
+  std::size_t epochs_lio_map_ = 0;
 };
 
 }  // namespace canyon
