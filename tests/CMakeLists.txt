@@ -65,6 +65,9 @@ endif()
 if(TARGET daemon_faults_test AND TARGET canyon_pty_serialport_shim)
   add_dependencies(daemon_faults_test canyond canyon_pty_serialport_shim)
 endif()
+if(TARGET daemon_ntrip_errors_test AND TARGET canyon_pty_serialport_shim)
+  add_dependencies(daemon_ntrip_errors_test canyond canyon_pty_serialport_shim)
+endif()
 
 # Every command the README shows is built and answers --help (tests/support/readme_commands_test.sh).
 add_test(NAME readme_commands

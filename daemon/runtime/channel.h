@@ -5,12 +5,17 @@
 #include <readerwriterqueue/atomicops.h>
 #include <readerwriterqueue/readerwriterqueue.h>
 
+#include <algorithm>
+#include <array>
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 #include <memory>
+#include <mutex>
 #include <string>
+#include <string_view>
 #include <variant>
 #include <vector>
 
@@ -108,6 +113,33 @@ struct ChannelCounters {
   std::atomic<std::int64_t> last_rx_ns{0};
 };
 
+inline constexpr std::size_t kLastErrorChars = 96;  // with the terminating NUL
+
+// The newest source error as text, written by the source thread when an error happens and
+// copied by the estimator thread into each health snapshot: a fixed buffer (no allocation) behind
+// a mutex that is only ever held for a copy of at most kLastErrorChars bytes.
+class LastError {
+ public:
+  void set(std::string_view text) {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    const std::size_t n = std::min(text.size(), text_.size() - 1);
+    std::memcpy(text_.data(), text.data(), n);
+    text_[n] = '\0';
+  }
+  // NUL-terminated into out[0, size) (cut to fit).
+  void copy_to(char* out, std::size_t size) const {
+    if (size == 0) return;
+    const std::lock_guard<std::mutex> lock(mutex_);
+    const std::size_t n = std::min(std::strlen(text_.data()), size - 1);
+    std::memcpy(out, text_.data(), n);
+    out[n] = '\0';
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  std::array<char, kLastErrorChars> text_{};
+};
+
 // One source's channel: its queue, its pools, its counters and its replay watermark.
 class SourceChannel {
  public:
@@ -133,6 +165,9 @@ class SourceChannel {
   void end();  // no more messages (replay finished or the source failed for good)
   ChannelCounters& counters() { return counters_; }
   const ChannelCounters& counters() const { return counters_; }
+  // The source's newest error ("" until one happens; kept after recovery, as the last one).
+  LastError& last_error() { return last_error_; }
+  const LastError& last_error() const { return last_error_; }
   // Receive time as the channel will stamp it: clamped to be non-decreasing (counted).
   std::int64_t monotone_rx(std::int64_t rx_ns);
 
@@ -162,6 +197,7 @@ class SourceChannel {
   std::unique_ptr<SlotPool<ObsEpoch>> epochs_;
   std::unique_ptr<SlotPool<PointCloud>> clouds_;
   ChannelCounters counters_;
+  LastError last_error_;
   std::int64_t last_rx_ns_ = std::numeric_limits<std::int64_t>::min();
   std::atomic<std::int64_t> watermark_{std::numeric_limits<std::int64_t>::min()};
   std::atomic<bool> ended_{false};

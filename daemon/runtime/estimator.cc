@@ -770,6 +770,7 @@ void Estimator::publish_health(std::int64_t now_ns) {
       const std::int64_t last = c.last_rx_ns.load(std::memory_order_relaxed);
       s.silent_s = messages == 0 ? 0.0 : static_cast<double>(now_ns - last) * 1e-9;
       s.ended = channels_[j]->ended();
+      channels_[j]->last_error().copy_to(s.last_error.data(), s.last_error.size());
     }
     rate_base_[j] = messages;
   }

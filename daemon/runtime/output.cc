@@ -181,6 +181,7 @@ void JsonLinesSink::on_health(const HealthSnapshot& h) {
         .field("out_of_order", s.out_of_order)
         .field("silent_s", s.silent_s)
         .field("ended", s.ended)
+        .field("last_error", s.last_error_view())
         .end_object();
   }
   j.end_array();

@@ -74,6 +74,9 @@ struct SourceHealth {
   std::uint64_t out_of_order = 0;  // dropped by the decoder: older than the previous message
   double silent_s = 0.0;           // since the last message
   bool ended = false;
+  // The source's newest error ("401 Unauthorized ...", "connection reset ..."), "" if none yet.
+  std::array<char, 96> last_error{};
+  std::string_view last_error_view() const { return last_error.data(); }
 };
 
 // The LiDAR worker thread (seed A's scan half off the estimator thread), when the ladder has one.

@@ -200,12 +200,18 @@ Result<bool> ByteSourceWorker::prepare() {
 
 void ByteSourceWorker::run() {
   ChannelCounters& c = channel_->counters();
+  // How long to wait before the next open(): the source's own back-off when it has one (the
+  // NTRIP client doubles 1 s -> 60 s), else the fixed reopen delay.
+  const auto retry_at = [this] {
+    const std::int64_t own_ms = source_->ms_until_retry();
+    const std::int64_t ms = own_ms > 0 ? own_ms : options_.reopen_delay_ms;
+    return mono_now_ns() + ms * 1'000'000;
+  };
   while (!stop_->load(std::memory_order_relaxed)) {
     if (!opened_) {
       // A source in its reconnect back-off is not tried (nor counted) before its time.
       if (const std::int64_t wait_ms = source_->ms_until_retry(); wait_ms > 0) {
-        sleep_until_mono_ns(mono_now_ns() + std::min<std::int64_t>(wait_ms, 500) * 1'000'000,
-                            stop_);
+        sleep_until_mono_ns(mono_now_ns() + wait_ms * 1'000'000, stop_);
         continue;
       }
       auto opened = source_->open();
@@ -213,7 +219,7 @@ void ByteSourceWorker::run() {
       if (!opened_) {
         c.read_errors.fetch_add(1, std::memory_order_relaxed);
         log_error(opened.error().message);
-        sleep_until_mono_ns(mono_now_ns() + 500'000'000, stop_);
+        sleep_until_mono_ns(retry_at(), stop_);
         continue;
       }
     }
@@ -221,9 +227,10 @@ void ByteSourceWorker::run() {
     const ReadStatus st = source_->read(buffer_, options_.read_timeout_ms, &chunk);
     if (st == ReadStatus::kData) {
       if (failing_) {
-        spdlog::info("{}: receiving again after {} error(s)", source_->describe(), errors_logged_);
+        spdlog::info("{}: receiving again after {} error(s)", source_->describe(), errors_);
         failing_ = false;
-        last_logged_.clear();
+        errors_ = 0;
+        for (LoggedKind& k : kinds_) k.since_logged = 0;
       }
       c.bytes.fetch_add(chunk.size, std::memory_order_relaxed);
       c.chunks.fetch_add(1, std::memory_order_relaxed);
@@ -242,7 +249,8 @@ void ByteSourceWorker::run() {
       log_error(source_->last_error());
       decoder_->reset();
       if (options_.end_on_error) break;
-      // Sources back off internally; this only guards against one that returns errors at once.
+      // The source reconnects inside read() after its back-off; this only guards against one
+      // that returns errors at once.
       sleep_until_mono_ns(mono_now_ns() + 10'000'000, stop_);
     }
   }
@@ -252,16 +260,37 @@ void ByteSourceWorker::run() {
 }
 
 void ByteSourceWorker::log_error(const std::string& message) {
-  // Once per distinct message, and a reminder every 60 s while it persists (a caster that
-  // rejects the password is retried with back-off for as long as the daemon runs).
-  ++errors_logged_;
+  // A caster that rejects the password is retried with back-off for as long as the daemon
+  // runs: its first failure is logged at once, the same failure again at most once per
+  // interval, with how often it happened in between.
+  const std::string& text = message.empty() ? source_->describe() : message;
+  channel_->last_error().set(text);
+  ++errors_;
   failing_ = true;
   const std::int64_t now = mono_now_ns();
-  if (message == last_logged_ && now - last_log_ns_ < 60'000'000'000) return;
-  spdlog::warn("{} (source error {}; retrying)", message.empty() ? source_->describe() : message,
-               errors_logged_);
-  last_logged_ = message;
-  last_log_ns_ = now;
+  LoggedKind* kind = nullptr;
+  for (LoggedKind& k : kinds_) {
+    if (k.count > 0 && k.message == text) kind = &k;
+  }
+  if (kind == nullptr) {
+    kind = &*std::min_element(kinds_.begin(), kinds_.end(), [](const auto& a, const auto& b) {
+      return a.last_log_ns < b.last_log_ns;  // an unused slot has 0
+    });
+    *kind = LoggedKind{text, 0, 0, 0};
+  }
+  ++kind->count;
+  ++kind->since_logged;
+  const std::int64_t interval_ns =
+      static_cast<std::int64_t>(options_.error_log_interval_s) * 1'000'000'000;
+  if (kind->count > 1 && now - kind->last_log_ns < interval_ns) return;
+  if (kind->count == 1) {
+    spdlog::warn("{} (retrying)", text);
+  } else {
+    spdlog::warn("{} ({} time(s) in the last {} s, {} in all; retrying)", text, kind->since_logged,
+                 (now - kind->last_log_ns) / 1'000'000'000, kind->count);
+  }
+  kind->last_log_ns = now;
+  kind->since_logged = 0;
 }
 
 // ---------------------------------------------------------------------------------------------

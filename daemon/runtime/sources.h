@@ -181,6 +181,10 @@ struct ByteWorkerOptions {
   // reading (serial/TCP reconnect with backoff inside the source).
   bool end_on_error = false;
   std::size_t buffer_bytes = 65536;
+  // A failure already logged is repeated (with its count) at most this often.
+  int error_log_interval_s = 60;
+  // After a failed open() of a source without its own back-off (ms_until_retry() == 0).
+  int reopen_delay_ms = 500;
 };
 
 class ByteSourceWorker final : public SourceWorker {
@@ -206,11 +210,19 @@ class ByteSourceWorker final : public SourceWorker {
   ByteWorkerOptions options_;
   std::unique_ptr<StreamDecoder> decoder_;
   std::vector<std::byte> buffer_;
-  // Source errors in the log: each distinct one once (then every 60 s), recovery once.
+  // Source errors in the log, rate-limited per kind of failure (the message text): the first
+  // of a kind at once, then at most one line per error_log_interval_s with the count since;
+  // the recovery once. Every error also becomes the channel's last error (Health).
   void log_error(const std::string& message);
-  std::string last_logged_;
-  std::int64_t last_log_ns_ = 0;
-  std::uint64_t errors_logged_ = 0;
+  struct LoggedKind {
+    std::string message;
+    std::int64_t last_log_ns = 0;
+    std::uint64_t count = 0;         // of this kind, over the run
+    std::uint64_t since_logged = 0;  // not logged since its last line
+  };
+  static constexpr std::size_t kLoggedKinds = 8;  // the oldest kind gives way to a new one
+  std::array<LoggedKind, kLoggedKinds> kinds_{};
+  std::uint64_t errors_ = 0;  // since the last data (for the recovery line)
   bool failing_ = false;
   bool opened_ = false;
 };

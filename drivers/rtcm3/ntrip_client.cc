@@ -65,6 +65,15 @@ std::string header_value(std::string_view headers, std::string_view name) {
   return {};
 }
 
+// "idle 30 s: no data for 30000 ms" (the reason an idle connection is dropped).
+std::string idle_reason(int idle_timeout_ms) {
+  const int s = idle_timeout_ms / 1000;
+  const std::string head = s * 1000 == idle_timeout_ms
+                               ? "idle " + std::to_string(s) + " s"
+                               : "idle " + std::to_string(idle_timeout_ms) + " ms";
+  return head + ": no data for " + std::to_string(idle_timeout_ms) + " ms";
+}
+
 bool contains_ci(std::string_view s, std::string_view needle) {
   if (needle.size() > s.size()) return false;
   for (std::size_t i = 0; i + needle.size() <= s.size(); ++i) {
@@ -312,9 +321,9 @@ Result<bool> NtripClient::read_response(std::int64_t deadline_ns) {
           return true;
         }
       } else if (status.rfind("SOURCETABLE 200", 0) == 0) {
-        return Error{
-            "mountpoint '" + opt_.mountpoint +
-            "' not offered: the caster answered with its source table (SOURCETABLE 200 OK)"};
+        return Error{"mountpoint not found: '" + opt_.mountpoint +
+                     "' is not offered, the caster answered with its source table "
+                     "(SOURCETABLE 200 OK)"};
       } else if (status.rfind("HTTP/", 0) == 0) {
         const std::size_t sp = status.find(' ');
         const int code = sp == std::string_view::npos
@@ -325,15 +334,15 @@ Result<bool> NtripClient::read_response(std::int64_t deadline_ns) {
                        quote_line(status) + "')"};
         }
         if (code == 404) {
-          return Error{"404 Not Found: mountpoint '" + opt_.mountpoint + "' does not exist ('" +
+          return Error{"404 Not Found: mountpoint not found: '" + opt_.mountpoint + "' ('" +
                        quote_line(status) + "')"};
         }
         const std::size_t end = head.find("\r\n\r\n");
         if (code == 200 && end != std::string::npos) {
           const std::string_view headers(head.data() + eol + 2, end + 2 - (eol + 2));
           if (contains_ci(header_value(headers, "Content-Type"), "gnss/sourcetable")) {
-            return Error{"mountpoint '" + opt_.mountpoint +
-                         "' not offered: the caster answered with its source table "
+            return Error{"mountpoint not found: '" + opt_.mountpoint +
+                         "' is not offered, the caster answered with its source table "
                          "(Content-Type: gnss/sourcetable)"};
           }
           chunked_ = contains_ci(header_value(headers, "Transfer-Encoding"), "chunked");
@@ -464,7 +473,7 @@ ReadStatus NtripClient::read(std::span<std::byte> buffer, int timeout_ms, RxChun
     }
     if (rc <= 0) {
       if (now >= idle_at) {
-        drop_connection("no data for " + std::to_string(opt_.idle_timeout_ms) + " ms");
+        drop_connection(idle_reason(opt_.idle_timeout_ms));
         return ReadStatus::kError;
       }
       if (now >= deadline) return ReadStatus::kTimeout;
@@ -475,6 +484,10 @@ ReadStatus NtripClient::read(std::span<std::byte> buffer, int timeout_ms, RxChun
                  : buffer;
     const ssize_t n = ::recv(fd_, target.data(), target.size(), 0);
     if (n < 0 && (errno == EINTR || errno == EAGAIN || errno == EWOULDBLOCK)) continue;
+    if (n < 0 && errno == ECONNRESET) {
+      drop_connection("connection reset by the caster");
+      return ReadStatus::kError;
+    }
     if (n < 0) {
       drop_connection(std::string("receive failed: ") + std::strerror(errno));
       return ReadStatus::kError;

@@ -1,6 +1,7 @@
 // NTRIP client against an in-test loopback caster: v2 chunked, v1, GGA upload, refusals,
 // reconnect — and credentials that never show up in errors.
 #include <gtest/gtest.h>
+#include <sys/socket.h>
 
 #include <atomic>
 #include <cstring>
@@ -224,10 +225,14 @@ TEST_P(NtripRefusal, ClearErrorWithoutCredentials) {
 INSTANTIATE_TEST_SUITE_P(
     Responses, NtripRefusal,
     ::testing::Values(
-        Refusal{"HTTP/1.1 401 Unauthorized\r\nWWW-Authenticate: Basic realm=\"x\"\r\n\r\n", "401"},
-        Refusal{"HTTP/1.1 404 Not Found\r\n\r\n", "mountpoint 'CANYON0' does not exist"},
-        Refusal{"SOURCETABLE 200 OK\r\nSTR;OTHER;...\r\nENDSOURCETABLE\r\n", "source table"},
+        Refusal{"HTTP/1.1 401 Unauthorized\r\nWWW-Authenticate: Basic realm=\"x\"\r\n\r\n",
+                "401 Unauthorized"},
+        Refusal{"HTTP/1.1 404 Not Found\r\n\r\n", "mountpoint not found: 'CANYON0'"},
+        Refusal{"SOURCETABLE 200 OK\r\nSTR;OTHER;...\r\nENDSOURCETABLE\r\n",
+                "mountpoint not found: 'CANYON0' is not offered, the caster answered with its "
+                "source table"},
         Refusal{"HTTP/1.1 200 OK\r\nContent-Type: gnss/sourcetable\r\n\r\nSTR;X\r\n",
+                "mountpoint not found: 'CANYON0' is not offered, the caster answered with its "
                 "source table"},
         Refusal{"SSH-2.0-OpenSSH_9.2\r\n", "not an NTRIP caster response"}));
 
@@ -253,6 +258,37 @@ TEST(NtripClient, ReconnectsAfterTheCasterDropsTheStream) {
   EXPECT_EQ(read_frames(&client, 2, 5000), 2);
   EXPECT_EQ(client.connect_attempts(), 2u);
   EXPECT_EQ(caster.requests().size(), 2u);
+}
+
+// The reason of a dropped session names what happened: a reset (RST) or an idle caster.
+TEST(NtripClient, DroppedAndIdleSessionsSayWhy) {
+  Caster caster(2, [&](int fd, const std::string&, int k) {
+    const std::string data = "ICY 200 OK\r\n" + kFrame1005;
+    canyon::testing::send_all(fd, data.data(), data.size());
+    std::this_thread::sleep_for(std::chrono::milliseconds(k == 0 ? 100 : 1500));
+    if (k == 0) {
+      const linger l{1, 0};  // close with RST
+      ::setsockopt(fd, SOL_SOCKET, SO_LINGER, &l, sizeof(l));
+    }
+  });
+  NtripOptions o = options(caster.port(), 1);
+  o.idle_timeout_ms = 1000;
+  NtripClient client(o);
+  ASSERT_TRUE(client.open().ok());
+  const auto next_error = [&client] {
+    std::vector<std::byte> buf(512);
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+    while (std::chrono::steady_clock::now() < until) {
+      RxChunk chunk;
+      if (client.read(buf, 100, &chunk) == ReadStatus::kError) return client.last_error();
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(next_error().find("connection reset by the caster"), std::string::npos)
+      << client.last_error();
+  EXPECT_NE(next_error().find("idle 1 s: no data for 1000 ms"), std::string::npos)
+      << client.last_error();
+  EXPECT_EQ(client.connect_attempts(), 2u);
 }
 
 TEST(NtripClient, RejectsInvalidOptions) {
