@@ -22,8 +22,12 @@ OutputMode output_mode(std::string_view step, bool used_imu) {
 
 OutputMeta output_meta(const runtime::PublishedSolution& s) {
   OutputMeta m;
+  // A prediction between epochs carries the mode of the step it propagates (a CR-WLS fix
+  // extrapolated is CR-WLS, flagged predicted), not "hold".
+  const std::string_view step =
+      s.kind == runtime::OutputKind::kPredicted ? s.mode_step : s.step_name;
   m.mode = s.kind == runtime::OutputKind::kNoSolution ? OutputMode::kNone
-                                                      : output_mode(s.step_name, s.used_imu);
+                                                      : output_mode(step, s.used_imu);
   m.predicted = s.predicted;
   m.rx_mono_ns = s.rx_mono_ns;
   m.sats_tracked = static_cast<int>(s.solution.sats.size());

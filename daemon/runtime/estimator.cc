@@ -578,6 +578,7 @@ void Estimator::process_epoch(std::int64_t now_ns) {
       out->predicted = false;
       out->step = used;
       out->step_name = ladder_[used].name;
+      out->mode_step = out->step_name;
       out->solution = sol_;
     } else if (predict_fix(p.meas_ns, imu, &out->solution, &out->prediction_s, &out->used_imu)) {
       counters_.holds.fetch_add(1, std::memory_order_relaxed);
@@ -585,6 +586,7 @@ void Estimator::process_epoch(std::int64_t now_ns) {
       out->predicted = true;
       out->step = -1;
       out->step_name = "hold";
+      out->mode_step = out->step_name;
       out->solution.quality = out->used_imu ? NavQuality::kDeadReckoning : NavQuality::kHold;
       out->solution.reason = step_down_;
       last_step_ = "hold";
@@ -595,6 +597,7 @@ void Estimator::process_epoch(std::int64_t now_ns) {
       out->predicted = false;
       out->step = -1;
       out->step_name = "none";
+      out->mode_step = out->step_name;
       out->reason = non_finite  ? NoFixReason::kNonFinite
                     : have_fix_ ? NoFixReason::kHoldExpired
                                 : NoFixReason::kStagesFailed;
@@ -678,6 +681,7 @@ void Estimator::publish_prediction(std::int64_t t_ns, OutputKind kind) {
     out->reason = NoFixReason::kHoldExpired;
     out->step = -1;
     out->step_name = "none";
+    out->mode_step = "none";
     out->predicted = false;
     out->solution.status = SolutionStatus::kNoObservations;
     out->solution.quality = NavQuality::kNone;
@@ -691,6 +695,7 @@ void Estimator::publish_prediction(std::int64_t t_ns, OutputKind kind) {
     out->predicted = true;
     out->step = -1;
     out->step_name = "predicted";
+    out->mode_step = last_step_;
     out->solution.quality = out->used_imu ? NavQuality::kDeadReckoning : NavQuality::kHold;
     out->solution.reason.set("between epochs");
     out->reason = NoFixReason::kNone;
@@ -717,6 +722,7 @@ void Estimator::publish_outage(std::int64_t now_ns) {
   out->predicted = false;
   out->step = -1;
   out->step_name = "none";
+  out->mode_step = out->step_name;
   out->reason = NoFixReason::kGnssOutage;
   out->stage_status = SolutionStatus::kNoObservations;
   out->solution.status = SolutionStatus::kNoObservations;

@@ -38,6 +38,10 @@ struct PublishedSolution {
   bool predicted = false;               // kHold and kPredicted
   int step = -1;                        // ladder index used (-1: hold / none)
   std::string_view step_name = "none";  // "wls", "cr-wls", "hold", "none"
+  // The estimator's step when this was published: step_name for an epoch's output; for a
+  // kPredicted output the step of the last epoch, whose output it propagates (the fix's rung,
+  // or "hold" while every stage fails), so a consumer sees the real mode between epochs.
+  std::string_view mode_step = "none";
   NoFixReason reason = NoFixReason::kNone;
   SolutionStatus stage_status = SolutionStatus::kOk;  // last stage's status when it failed
   // position/velocity/covariance/satellites; t = GNSS time of the output (for predictions the

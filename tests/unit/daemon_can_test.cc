@@ -20,6 +20,8 @@
 #include "daemon/can_frames.h"
 #include "daemon/can_publisher.h"
 #include "daemon/can_socket.h"
+#include "daemon/output_sinks.h"
+#include "daemon/runtime/output.h"
 #include "test_data.h"
 
 namespace canyon {
@@ -147,6 +149,43 @@ TEST(CanDbc, ErrorsNameTheLine) {
   r = parse_dbc("CM_ \"never closed;\n", "x.dbc");
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.error().message.find("x.dbc:1: CM_: missing ';'"), std::string::npos);
+}
+
+// A prediction between epochs is sent with the mode of the rung it extrapolates and the
+// Predicted flag (CAN used to say "IMU hold" for every prediction of a CR-WLS fix).
+TEST(CanFrames, PredictionsCarryTheRungModeAndThePredictedFlag) {
+  const DbcDatabase db = load_canyon_dbc();
+  struct Case {
+    runtime::OutputKind kind;
+    std::string_view step_name, mode_step;
+    bool used_imu;
+    OutputMode mode;
+  };
+  const Case cases[] = {
+      {runtime::OutputKind::kPredicted, "predicted", "cr-wls", true, OutputMode::kCrWls},
+      {runtime::OutputKind::kPredicted, "predicted", "wls", false, OutputMode::kWls},
+      {runtime::OutputKind::kPredicted, "predicted", "rtk", true, OutputMode::kRtk},
+      {runtime::OutputKind::kPredicted, "predicted", "hold", true, OutputMode::kImuHold},
+      {runtime::OutputKind::kPredicted, "predicted", "hold", false, OutputMode::kMotionHold},
+      {runtime::OutputKind::kHold, "hold", "hold", true, OutputMode::kImuHold},
+      {runtime::OutputKind::kFix, "cr-wls", "cr-wls", false, OutputMode::kCrWls},
+  };
+  for (const Case& c : cases) {
+    runtime::PublishedSolution p;
+    p.kind = c.kind;
+    p.predicted = c.kind != runtime::OutputKind::kFix;
+    p.step_name = c.step_name;
+    p.mode_step = c.mode_step;
+    p.used_imu = c.used_imu;
+    p.solution = moving_solution();
+    const OutputMeta meta = output_meta(p);
+    EXPECT_EQ(meta.mode, c.mode) << c.mode_step;
+    auto v = decode_all(
+        db, encode_can_frames(to_can_solution(p.solution, meta, 1), CanFrameIds{}, false));
+    EXPECT_EQ(v["Mode"], static_cast<int>(c.mode)) << c.mode_step;
+    EXPECT_EQ(v["Predicted"], p.predicted ? 1 : 0) << c.mode_step;
+    EXPECT_EQ(v["FixType"], p.predicted ? 5 : 1) << c.mode_step;
+  }
 }
 
 TEST(CanFrames, DecodedWithTheDbcEqualsTheSolutionWithinResolution) {

@@ -401,6 +401,50 @@ TEST(RuntimeFaults, OutageHoldNoSolutionAndClockJumps) {
   EXPECT_EQ(s.epochs, 11u + 15u + 1u + 3u);
 }
 
+// Predictions between epochs (50 Hz here, 1 Hz epochs) carry the step of the epoch whose output
+// they propagate: the fix's rung (named "cr-wls" here) while fixes come, "hold" while the top
+// step fails and the last fix is held; never "hold" between two fixes.
+TEST(RuntimeFaults, PredictionsCarryTheModeOfTheStepTheyPropagate) {
+  RuntimeOptions o;
+  o.mode = RunMode::kFast;
+  o.estimator.latency_ns = 100 * kMs;
+  o.estimator.output_rate_hz = 50.0;
+  o.estimator.hold_max_s = 2.0;
+  Runtime rt(o);
+  SourceChannel* g = rt.add_channel({"gnss", ChannelKind::kGnssRover, 8});
+  rt.add_worker(std::make_unique<ScriptWorker>(g, rt.clock(), [](SourceChannel* ch, ReplayClock*) {
+    for (int t = 100; t <= 112; ++t) ch->push_epoch(epoch_at(t * kS), t * kS);
+  }));
+  FakeStage stage({108 * kS});  // epoch 108 fails: a hold, then fixes again
+  rt.set_ladder({LadderStep{&stage, nullptr, "cr-wls"}});
+  CollectSink sink;
+  rt.add_sink(&sink);
+  ASSERT_TRUE(rt.start().ok());
+  rt.wait();
+  std::string_view epoch_step = "none";
+  int from_fix = 0, from_hold = 0, other = 0;
+  for (const PublishedSolution& p : sink.solutions) {
+    if (p.kind == OutputKind::kFix || p.kind == OutputKind::kHold) {
+      EXPECT_EQ(p.mode_step, p.step_name);
+      epoch_step = p.step_name;
+      continue;
+    }
+    if (p.kind != OutputKind::kPredicted) continue;
+    EXPECT_TRUE(p.predicted);
+    EXPECT_EQ(p.step_name, "predicted");
+    EXPECT_EQ(p.mode_step, epoch_step) << p.rx_mono_ns;
+    from_fix += p.mode_step == "cr-wls" ? 1 : 0;
+    from_hold += p.mode_step == "hold" ? 1 : 0;
+    other += p.mode_step != "cr-wls" && p.mode_step != "hold" ? 1 : 0;
+  }
+  std::printf("[ predictions ] %d carry cr-wls, %d hold, %d other\n", from_fix, from_hold, other);
+  // 49 ticks between two 1 Hz epochs: 11 gaps after a fix, one after the hold at 108.
+  EXPECT_GE(from_fix, 10 * 49);
+  EXPECT_GE(from_hold, 40);
+  EXPECT_LE(from_hold, 50);
+  EXPECT_EQ(other, 0);
+}
+
 // Reads einride's golden hex frames (one Xbus MTData2 message per line).
 std::vector<std::vector<unsigned char>> golden_frames(const std::string& path) {
   std::vector<std::vector<unsigned char>> frames;
