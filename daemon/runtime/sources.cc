@@ -195,6 +195,11 @@ Result<bool> ByteSourceWorker::prepare() {
   // A live device may be plugged in later: the read loop retries. A replay file must open now.
   if (!opened.ok() && options_.end_on_error) return opened.error();
   opened_ = opened.ok();
+  if (!opened_) {
+    // The first failure is logged (and is the last error) like every later one.
+    channel_->counters().read_errors.fetch_add(1, std::memory_order_relaxed);
+    log_error(opened.error().message);
+  }
   return true;
 }
 
