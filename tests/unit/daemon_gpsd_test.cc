@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "test_data.h"
+#include "text_util.h"
 
 namespace canyon {
 namespace {
@@ -25,17 +26,7 @@ namespace fs = std::filesystem;
 
 constexpr const char* kEgm96 = "/usr/share/proj/egm96_15.gtx";
 
-std::string run_capture(const std::string& cmd, int* rc) {
-  std::string out;
-  std::FILE* p = popen(cmd.c_str(), "r");
-  if (p == nullptr) return out;
-  char buf[4096];
-  std::size_t n = 0;
-  while ((n = std::fread(buf, 1, sizeof(buf), p)) > 0) out.append(buf, n);
-  const int status = pclose(p);
-  *rc = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return out;
-}
+using testing::run_capture;
 
 std::string slurp(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);

@@ -23,6 +23,7 @@
 
 #include "daemon/watchdog.h"
 #include "test_data.h"
+#include "text_util.h"
 
 namespace canyon {
 namespace {
@@ -32,17 +33,7 @@ using Clock = std::chrono::steady_clock;
 
 fs::path source_root() { return fs::path(CANYON_TEST_DATA) / ".." / ".."; }
 
-std::string run_capture(const std::string& cmd, int* rc) {
-  std::string out;
-  std::FILE* p = popen(cmd.c_str(), "r");
-  if (p == nullptr) return out;
-  char buf[4096];
-  std::size_t n = 0;
-  while ((n = std::fread(buf, 1, sizeof(buf), p)) > 0) out.append(buf, n);
-  const int status = pclose(p);
-  *rc = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return out;
-}
+using testing::run_capture;
 
 TEST(WatchdogGate, PingsBeforeReadyThenOnlyOnProgress) {
   WatchdogGate g;

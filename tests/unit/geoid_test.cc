@@ -21,6 +21,7 @@
 
 #include "drivers/io/geoid_gtx.h"
 #include "test_data.h"
+#include "text_util.h"
 
 namespace canyon {
 namespace {
@@ -134,17 +135,7 @@ struct OracleRow {
   double bilinear;   // the script's own interpolation
 };
 
-std::string run_capture(const std::string& cmd, int* rc) {
-  std::string out;
-  std::FILE* p = popen(cmd.c_str(), "r");
-  if (p == nullptr) return out;
-  char buf[4096];
-  std::size_t n = 0;
-  while ((n = std::fread(buf, 1, sizeof(buf), p)) > 0) out.append(buf, n);
-  const int status = pclose(p);
-  *rc = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return out;
-}
+using testing::run_capture;
 
 class Egm96 : public ::testing::Test {
  protected:

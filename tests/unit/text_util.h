@@ -1,7 +1,10 @@
 // Small text helpers of the tests that read what a process wrote (files, JSON lines).
 #pragma once
 
+#include <sys/wait.h>
+
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -10,6 +13,19 @@
 #include <vector>
 
 namespace canyon::testing {
+
+// The standard output of a shell command; *rc gets its exit status (-1: it did not exit).
+inline std::string run_capture(const std::string& cmd, int* rc) {
+  std::string out;
+  std::FILE* p = popen(cmd.c_str(), "r");
+  if (p == nullptr) return out;
+  char buf[4096];
+  std::size_t n = 0;
+  while ((n = std::fread(buf, 1, sizeof(buf), p)) > 0) out.append(buf, n);
+  const int status = pclose(p);
+  *rc = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return out;
+}
 
 // The whole file ("" when it cannot be read).
 inline std::string slurp(const std::filesystem::path& p) {

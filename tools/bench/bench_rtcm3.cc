@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "drivers/rtcm3/rtcm3_parser.h"
+#include "tools/bench/time_target.h"
 
 namespace {
 
@@ -55,8 +56,8 @@ void run(benchmark::State& state, const std::vector<std::uint8_t>& pattern) {
     }
     stats = parser.stats();
     work = parser.framer_work();
-    stations = sink.stations;
-    benchmark::DoNotOptimize(stations);
+    stations = sink.stations;  // read after the loop: kept (DoNotOptimize on it miscompiles with
+                               // GCC 12 + benchmark 1.7)
   }
   if (stations != 1) state.SkipWithError("the frame after the garbage was not decoded");
   state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * in.size()));
@@ -83,47 +84,8 @@ BENCHMARK(BM_Rtcm3PreambleLength211)->Unit(benchmark::kMillisecond);
 void BM_Rtcm3PreambleLength1023(benchmark::State& state) { run(state, {0xD3, 0x03, 0xFF}); }
 BENCHMARK(BM_Rtcm3PreambleLength1023)->Unit(benchmark::kMillisecond);
 
-// Keeps each run's real time per iteration (ms) for the target check.
-class TimeReporter : public benchmark::ConsoleReporter {
- public:
-  void ReportRuns(const std::vector<Run>& runs) override {
-    for (const auto& r : runs) {
-      if (!r.error_occurred) {
-        ms_[r.run_name.function_name] = r.GetAdjustedRealTime();
-      } else {
-        failed_ = true;
-      }
-    }
-    ConsoleReporter::ReportRuns(runs);
-  }
-  std::map<std::string, double> ms_;
-  bool failed_ = false;
-};
-
 }  // namespace
 
 int main(int argc, char** argv) {
-  double max_s = 0.5;
-  std::vector<char*> args;
-  for (int i = 0; i < argc; ++i) {
-    if (std::strncmp(argv[i], "--max-s=", 8) == 0) {
-      max_s = std::atof(argv[i] + 8);
-    } else {
-      args.push_back(argv[i]);
-    }
-  }
-  int n = static_cast<int>(args.size());
-  benchmark::Initialize(&n, args.data());
-  TimeReporter reporter;
-  benchmark::RunSpecifiedBenchmarks(&reporter);
-  int rc = reporter.failed_ ? 1 : 0;
-  for (const auto& [name, ms] : reporter.ms_) {
-    if (ms / 1e3 > max_s) {
-      std::fprintf(stderr, "%s: %.3f s per 9 MiB, above the %.3f s target\n", name.c_str(),
-                   ms / 1e3, max_s);
-      rc = 1;
-    }
-  }
-  benchmark::Shutdown();
-  return rc;
+  return canyon::bench::run_with_time_target(argc, argv, "per 9 MiB");
 }

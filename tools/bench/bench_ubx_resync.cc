@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "drivers/ubx/ubx_parser.h"
+#include "tools/bench/time_target.h"
 
 namespace {
 
@@ -137,47 +138,8 @@ BENCHMARK(BM_UbxMixedSyncs)->Unit(benchmark::kMillisecond);
 void BM_UbxNmeaDollarFlood(benchmark::State& state) { run(state, {'$'}); }
 BENCHMARK(BM_UbxNmeaDollarFlood)->Unit(benchmark::kMillisecond);
 
-// Keeps each run's real time per iteration (ms) for the target check.
-class TimeReporter : public benchmark::ConsoleReporter {
- public:
-  void ReportRuns(const std::vector<Run>& runs) override {
-    for (const auto& r : runs) {
-      if (!r.error_occurred) {
-        ms_[r.run_name.function_name] = r.GetAdjustedRealTime();
-      } else {
-        failed_ = true;
-      }
-    }
-    ConsoleReporter::ReportRuns(runs);
-  }
-  std::map<std::string, double> ms_;
-  bool failed_ = false;
-};
-
 }  // namespace
 
 int main(int argc, char** argv) {
-  double max_s = 0.5;
-  std::vector<char*> args;
-  for (int i = 0; i < argc; ++i) {
-    if (std::strncmp(argv[i], "--max-s=", 8) == 0) {
-      max_s = std::atof(argv[i] + 8);
-    } else {
-      args.push_back(argv[i]);
-    }
-  }
-  int n = static_cast<int>(args.size());
-  benchmark::Initialize(&n, args.data());
-  TimeReporter reporter;
-  benchmark::RunSpecifiedBenchmarks(&reporter);
-  int rc = reporter.failed_ ? 1 : 0;
-  for (const auto& [name, ms] : reporter.ms_) {
-    if (ms / 1e3 > max_s) {
-      std::fprintf(stderr, "%s: %.3f s per 9 MiB, above the %.3f s target\n", name.c_str(),
-                   ms / 1e3, max_s);
-      rc = 1;
-    }
-  }
-  benchmark::Shutdown();
-  return rc;
+  return canyon::bench::run_with_time_target(argc, argv, "per 9 MiB");
 }
