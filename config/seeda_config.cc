@@ -12,6 +12,7 @@
 #include <span>
 
 #include "core/common/param_spec.h"
+#include "core/geo/geodesy.h"
 
 namespace canyon {
 namespace {
@@ -169,6 +170,20 @@ Result<SeedaConfig> load_seeda_config(const std::string& path) {
   const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   if (in.bad()) return Error{path + ": read error"};
   return parse_seeda_config(text, path);
+}
+
+fusion::LioOptions seeda_lio_options(const SeedaConfig& config,
+                                     const Eigen::Vector3d& approx_ecef_m,
+                                     double max_solver_time_s) {
+  fusion::LioOptions o;
+  if (approx_ecef_m.norm() > 6.0e6) {
+    const Eigen::Vector3d llh = geo::ecef_to_llh(approx_ecef_m);
+    o.window.gravity_m_s2 = geo::normal_gravity_m_s2(llh.x(), llh.z());
+  }
+  o.window.lever_arm_m = config.body_T_imu.inverse().translation();
+  o.window.newest_covariance = true;
+  o.window.max_solver_time_s = max_solver_time_s;
+  return o;
 }
 
 }  // namespace canyon

@@ -7,6 +7,7 @@
 #include <string_view>
 
 #include "core/common/result.h"
+#include "core/fusion/lio.h"
 #include "core/gnss/weighting.h"
 #include "core/lidar/lidar_odometry.h"
 #include "core/nlos/nlos_options.h"
@@ -33,5 +34,17 @@ SeedaConfig default_seeda_config();
 // key.
 Result<SeedaConfig> parse_seeda_config(std::string_view yaml_text, std::string_view origin);
 Result<SeedaConfig> load_seeda_config(const std::string& path);
+
+// Seed A's LIO as canyond (estimator.lio) and `canyon solve --lio` both run it: gravity where the
+// receiver is (approx_ecef_m, the RINEX header's; standard gravity when it is zero), the GNSS
+// antenna (the body origin) as the lever arm, the newest position's covariance on, and the
+// window's solver budget (fusion::kNoSolverBudget_s where the output must be deterministic).
+fusion::LioOptions seeda_lio_options(const SeedaConfig& config,
+                                     const Eigen::Vector3d& approx_ecef_m,
+                                     double max_solver_time_s);
+// The LiDAR in the IMU frame (the LIO's extrinsic).
+inline Eigen::Isometry3d seeda_imu_T_lidar(const SeedaConfig& config) {
+  return config.body_T_imu.inverse() * config.body_T_lidar;
+}
 
 }  // namespace canyon

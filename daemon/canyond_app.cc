@@ -367,15 +367,8 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
     if (e.lio) {
       // As SeedaSolver::create builds the LIO for `canyon solve --lio`.
       ao.lio = true;
-      if (initial) {
-        const Eigen::Vector3d llh = geo::ecef_to_llh(approx);
-        ao.lio_options.window.gravity_m_s2 = geo::normal_gravity_m_s2(llh.x(), llh.z());
-      }
-      // The antenna (the body origin) in the IMU frame.
-      ao.lio_options.window.lever_arm_m = cfg->body_T_imu.inverse().translation();
-      ao.lio_options.window.newest_covariance = true;
-      ao.lio_options.window.max_solver_time_s = solver_budget_s;
-      ao.imu_T_lidar = cfg->body_T_imu.inverse() * cfg->body_T_lidar;
+      ao.lio_options = seeda_lio_options(*cfg, approx, solver_budget_s);
+      ao.imu_T_lidar = seeda_imu_T_lidar(*cfg);
     }
     aiding_ = std::make_unique<rt::LidarNlosAiding>(ao);
     if (e.lio) {

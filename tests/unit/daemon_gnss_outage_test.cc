@@ -61,6 +61,23 @@ bool simulate_tunnel(const fs::path& dir, double outage_start_s, double outage_s
                          .c_str()) == 0;
 }
 
+// `canyond --replay dir/sim --fast` with the estimator keys given (indented YAML lines) and the
+// JSON lines written to dir/out.jsonl; *log gets its standard error. False if it failed.
+bool replay_fast(const fs::path& dir, const std::string& estimator_keys, std::string* log) {
+  std::ofstream(dir / "canyond.yaml")
+      << "estimator:\n"
+      << estimator_keys
+      << "outputs:\n  dds:\n    enabled: false\n  json:\n    enabled: true\n    path: "
+      << (dir / "out.jsonl").string() << "\n    health: false\n";
+  const fs::path err = dir / "canyond.err";
+  const int rc = std::system((std::string(CANYON_BIN_DIR) + "/canyond --config " +
+                              (dir / "canyond.yaml").string() + " --replay " +
+                              (dir / "sim").string() + " --fast 2>" + err.string())
+                                 .c_str());
+  *log = slurp(err);
+  return rc == 0;
+}
+
 std::map<long, std::vector<double>> read_truth(const fs::path& csv) {
   std::map<long, std::vector<double>> truth;  // tow (s) -> lat, lon
   for (const std::string& l : lines_of(slurp(csv))) {
@@ -83,7 +100,6 @@ TEST(GnssOutage, HoldThenNoSolutionWithReasonThenFixesAgain) {
   fs::create_directories(dir);
   const double outage_start_s = 15.0, outage_s = 12.0, hold_max_s = 5.0;
   ASSERT_TRUE(simulate_tunnel(dir, outage_start_s, outage_s));
-  const std::string bin = CANYON_BIN_DIR;
   const fs::path sim = dir / "sim";
 
   // truth_pose.csv: 100 Hz, the same positions as truth.csv at its whole seconds.
@@ -106,16 +122,11 @@ TEST(GnssOutage, HoldThenNoSolutionWithReasonThenFixesAgain) {
   EXPECT_EQ(matched, 41);
 
   const fs::path json = dir / "out.jsonl";
-  std::ofstream(dir / "canyond.yaml")
-      << "estimator:\n  mode: wls\n  output_rate_hz: 0\n  hold_max_s: " << hold_max_s
-      << "\noutputs:\n  dds:\n    enabled: false\n  json:\n    enabled: true\n    path: "
-      << json.string() << "\n    health: false\n";
-  const fs::path err = dir / "canyond.err";
-  ASSERT_EQ(std::system((bin + "/canyond --config " + (dir / "canyond.yaml").string() +
-                         " --replay " + sim.string() + " --fast 2>" + err.string())
-                            .c_str()),
-            0)
-      << slurp(err);
+  std::string log;
+  ASSERT_TRUE(replay_fast(
+      dir, "  mode: wls\n  output_rate_hz: 0\n  hold_max_s: " + std::to_string(hold_max_s) + "\n",
+      &log))
+      << log;
   double t0 = -1.0;
   int fixes_before = 0, holds = 0, none = 0, fixes_after = 0, other = 0;
   for (const std::string& l : lines_of(slurp(json))) {
@@ -166,19 +177,12 @@ TEST(GnssOutage, FusionRungDeadReckonsThroughTheTunnel) {
   const double outage_start_s = 15.0, outage_s = 12.0;
   ASSERT_TRUE(simulate_tunnel(dir, outage_start_s, outage_s));
   const auto truth = read_truth(dir / "sim" / "truth.csv");
-  const std::string bin = CANYON_BIN_DIR;
   const fs::path json = dir / "out.jsonl";
-  std::ofstream(dir / "canyond.yaml")
-      << "estimator:\n  mode: wls\n  fusion: true\n  output_rate_hz: 0\n  hold_max_s: 5\n"
-         "outputs:\n  dds:\n    enabled: false\n  json:\n    enabled: true\n    path: "
-      << json.string() << "\n    health: false\n";
-  const fs::path err = dir / "canyond.err";
-  ASSERT_EQ(std::system((bin + "/canyond --config " + (dir / "canyond.yaml").string() +
-                         " --replay " + (dir / "sim").string() + " --fast 2>" + err.string())
-                            .c_str()),
-            0)
-      << slurp(err);
-  EXPECT_NE(slurp(err).find("ladder fusion -> wls -> hold"), std::string::npos) << slurp(err);
+  std::string log;
+  ASSERT_TRUE(
+      replay_fast(dir, "  mode: wls\n  fusion: true\n  output_rate_hz: 0\n  hold_max_s: 5\n", &log))
+      << log;
+  EXPECT_NE(log.find("ladder fusion -> wls -> hold"), std::string::npos) << log;
   double t0 = -1.0, last_dr_err = 0.0, last_dr_sd = 0.0;
   int dr = 0, fused = 0, other = 0;
   for (const std::string& l : lines_of(slurp(json))) {
@@ -228,19 +232,11 @@ TEST(GnssOutage, LioRungDeadReckonsThirtySecondsAtTenMetresPerSecond) {
   const double outage_start_s = 12.0, outage_s = 30.0;
   ASSERT_TRUE(simulate_tunnel(dir, outage_start_s, outage_s, /*fast=*/true, 46.0));
   const auto truth = read_truth(dir / "sim" / "truth.csv");
-  const std::string bin = CANYON_BIN_DIR;
   const fs::path json = dir / "out.jsonl";
-  std::ofstream(dir / "canyond.yaml")
-      << "estimator:\n  mode: cr_wls\n  lio: true\n  output_rate_hz: 0\n  hold_max_s: 5\n"
-         "outputs:\n  dds:\n    enabled: false\n  json:\n    enabled: true\n    path: "
-      << json.string() << "\n    health: false\n";
-  const fs::path err = dir / "canyond.err";
-  ASSERT_EQ(std::system((bin + "/canyond --config " + (dir / "canyond.yaml").string() +
-                         " --replay " + (dir / "sim").string() + " --fast 2>" + err.string())
-                            .c_str()),
-            0)
-      << slurp(err);
-  const std::string log = slurp(err);
+  std::string log;
+  ASSERT_TRUE(
+      replay_fast(dir, "  mode: cr_wls\n  lio: true\n  output_rate_hz: 0\n  hold_max_s: 5\n", &log))
+      << log;
   EXPECT_NE(log.find("ladder lio -> wls -> hold"), std::string::npos) << log;
   // East, north error (m) of a JSON solution line against the truth.
   auto error_en = [](const std::string& l, const std::vector<double>& tr) {

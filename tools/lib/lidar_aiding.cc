@@ -9,7 +9,6 @@
 #include <optional>
 #include <utility>
 
-#include "core/geo/geodesy.h"
 #include "core/nlos/nlos_options.h"
 #include "drivers/io/file_reader.h"
 #include "drivers/io/pcap_source.h"
@@ -268,18 +267,10 @@ Result<std::unique_ptr<SeedaSolver>> SeedaSolver::create(const SeedaSolverInputs
     auto imu = load_xsens_imu(in.imu_path);
     if (!imu) return imu.error();
     s->imu_ = std::move(*imu);
-    fusion::LioOptions lo;
-    // Gravity where the receiver is (the RINEX header's approximate position), else standard.
-    if (in.initial_ecef_m.norm() > 6.0e6) {
-      const Eigen::Vector3d llh = geo::ecef_to_llh(in.initial_ecef_m);
-      lo.window.gravity_m_s2 = geo::normal_gravity_m_s2(llh.x(), llh.z());
-    }
-    // The antenna (the body origin) in the IMU frame.
-    lo.window.lever_arm_m = cfg->body_T_imu.inverse().translation();
-    lo.window.newest_covariance = true;
-    lo.window.max_solver_time_s = fusion::kNoSolverBudget_s;  // offline: deterministic
-    s->lio_ =
-        std::make_unique<fusion::LioEstimator>(lo, cfg->body_T_imu.inverse() * cfg->body_T_lidar);
+    // Offline: deterministic, no wall-clock solver budget.
+    const fusion::LioOptions lo =
+        seeda_lio_options(*cfg, in.initial_ecef_m, fusion::kNoSolverBudget_s);
+    s->lio_ = std::make_unique<fusion::LioEstimator>(lo, seeda_imu_T_lidar(*cfg));
     s->lio_link_ = std::make_unique<fusion::DirectLioLink>(s->lio_.get());
     fusion::LioStageOptions st;
     st.lever_arm_m = lo.window.lever_arm_m;
