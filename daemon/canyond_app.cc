@@ -477,11 +477,24 @@ Result<bool> Canyond::open_outputs(const DaemonConfig& config) {
       // A replay for a person watching `canyon listen`: let the subscriber be discovered first.
       const std::int64_t until =
           rt::mono_now_ns() + static_cast<std::int64_t>(o.dds.wait_for_readers_s * 1e9);
-      while (dds_->matched_readers(DdsTopic::kNavSolution) == 0 && rt::mono_now_ns() < until) {
-        rt::sleep_until_mono_ns(rt::mono_now_ns() + 20'000'000, nullptr);
+      const auto wait_for = [&](DdsTopic topic, std::int64_t deadline_ns) {
+        while (dds_->matched_readers(topic) == 0 && rt::mono_now_ns() < deadline_ns) {
+          rt::sleep_until_mono_ns(rt::mono_now_ns() + 20'000'000, nullptr);
+        }
+        return dds_->matched_readers(topic);
+      };
+      const int readers = wait_for(DdsTopic::kNavSolution, until);
+      description_ += " (" + std::to_string(readers) + " NavSolution reader(s)";
+      if (po.satellite_status) {
+        // A subscriber's endpoints are discovered one by one: its SatelliteStatus reader can
+        // match after its NavSolution reader, and a best-effort sample written before that is
+        // gone. A listener of NavSolution only costs this grace, not the whole wait.
+        constexpr std::int64_t kSecondTopicGrace_ns = 2'000'000'000;
+        const int sat_readers = wait_for(DdsTopic::kSatelliteStatus,
+                                         std::min(until, rt::mono_now_ns() + kSecondTopicGrace_ns));
+        description_ += ", " + std::to_string(sat_readers) + " SatelliteStatus";
       }
-      const int readers = dds_->matched_readers(DdsTopic::kNavSolution);
-      description_ += " (" + std::to_string(readers) + " NavSolution reader(s))";
+      description_ += ")";
     }
   }
   if (o.can.enabled) {

@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -472,24 +473,45 @@ TEST_F(SeedaReplay, CanyondRtkNeEqualsCanyonSolve) {
     wire.push_back({tow, sat, kDdsClass[cls], d});
   }
   EXPECT_EQ(navs, static_cast<int>(epochs));
-  ASSERT_EQ(wire.size(), logged.size());
+  // SatelliteStatus is best effort (a diagnostic must never hold the writer): a sample the
+  // loopback socket drops is gone, so the comparison is per epoch. Every epoch that arrived
+  // equals the sat-log's; a loss is rare and counted, and the first epoch is not lost to
+  // discovery (canyond waited for the SatelliteStatus reader too).
+  EXPECT_NE(log.find(", 1 SatelliteStatus)"), std::string::npos) << log;
+  const auto by_epoch = [](const std::vector<Entry>& v) {
+    std::map<long long, std::vector<Entry>> m;
+    for (const Entry& e : v) m[std::llround(e.tow_s * 1e3)].push_back(e);
+    return m;
+  };
+  const auto logged_epochs = by_epoch(logged), wire_epochs = by_epoch(wire);
+  ASSERT_FALSE(logged_epochs.empty());
+  EXPECT_TRUE(wire_epochs.count(logged_epochs.begin()->first)) << "the first epoch is missing";
   int nlos_with_delay = 0;
-  for (std::size_t i = 0; i < wire.size(); ++i) {
-    EXPECT_NEAR(wire[i].tow_s, logged[i].tow_s, 1e-3) << i;
-    EXPECT_EQ(wire[i].sat, logged[i].sat) << i;
-    EXPECT_EQ(wire[i].cls, logged[i].cls) << i << " " << wire[i].sat;
-    // float on the wire: the sat-log's millimetres within float precision.
-    if (logged[i].delay.empty() || wire[i].delay.empty()) {
-      EXPECT_EQ(wire[i].delay.empty(), logged[i].delay.empty()) << i;
-    } else {
-      EXPECT_NEAR(std::stod(wire[i].delay), std::stod(logged[i].delay), 2e-3) << i;
-      ++nlos_with_delay;
+  std::size_t wire_entries = 0;
+  for (const auto& [tow_ms, sats] : wire_epochs) {
+    const auto it = logged_epochs.find(tow_ms);
+    ASSERT_NE(it, logged_epochs.end()) << "an epoch at tow " << tow_ms << " ms not in the sat-log";
+    const std::vector<Entry>& ref = it->second;
+    ASSERT_EQ(sats.size(), ref.size()) << tow_ms;
+    wire_entries += sats.size();
+    for (std::size_t i = 0; i < sats.size(); ++i) {
+      EXPECT_EQ(sats[i].sat, ref[i].sat) << tow_ms << " " << i;
+      EXPECT_EQ(sats[i].cls, ref[i].cls) << tow_ms << " " << sats[i].sat;
+      // float on the wire: the sat-log's millimetres within float precision.
+      if (ref[i].delay.empty() || sats[i].delay.empty()) {
+        EXPECT_EQ(sats[i].delay.empty(), ref[i].delay.empty()) << tow_ms << " " << sats[i].sat;
+      } else {
+        EXPECT_NEAR(std::stod(sats[i].delay), std::stod(ref[i].delay), 2e-3) << tow_ms;
+        ++nlos_with_delay;
+      }
     }
   }
+  const std::size_t lost = logged_epochs.size() - wire_epochs.size();
+  EXPECT_LE(lost * 20, logged_epochs.size()) << lost << " SatelliteStatus samples lost";
   std::printf(
       "[ rtk-ne dds ] %d NavSolutions, %zu satellite entries equal to the sat-log (%d "
-      "with an NLOS delay)\n",
-      navs, wire.size(), nlos_with_delay);
+      "with an NLOS delay; %zu of %zu epochs lost)\n",
+      navs, wire_entries, nlos_with_delay, lost, logged_epochs.size());
 }
 
 }  // namespace
