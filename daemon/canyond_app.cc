@@ -606,6 +606,14 @@ std::string Canyond::report() const {
       static_cast<unsigned long long>(s.late_inputs), static_cast<unsigned long long>(s.published),
       static_cast<unsigned long long>(s.publish_drops));
   out += buf;
+  if (s.default_iono_epochs > 0) {
+    std::snprintf(buf, sizeof(buf),
+                  "canyond: warning: %llu epochs without broadcast ionosphere coefficients "
+                  "(RTKLIB's default Klobuchar set applied); at the end: %s\n",
+                  static_cast<unsigned long long>(s.default_iono_epochs),
+                  to_string(s.iono_source));
+    out += buf;
+  }
   const auto& ladder_steps = s.step_used;
   out += "canyond: ladder use:";
   for (std::size_t i = 0; i < ladder_steps.size(); ++i) {

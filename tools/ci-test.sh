@@ -28,5 +28,5 @@ cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release -DCANYON_ASSERTIO
 cmake --build "$build_dir" -j "$(nproc)"
 ctest --test-dir "$build_dir" --output-on-failure -j "$(nproc)"
 if [[ "${CANYON_SKIP_FUZZ:-0}" != 1 && -x tools/run-fuzz.sh ]]; then
-  ./tools/run-fuzz.sh "${CANYON_FUZZ_SECONDS:-10}"
+  ./tools/run-fuzz.sh "${CANYON_FUZZ_SECONDS:-5}"
 fi

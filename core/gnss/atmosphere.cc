@@ -95,4 +95,20 @@ double iono_variance_m2(double delay_m) {
   return sigma_m * sigma_m;
 }
 
+BroadcastIono choose_broadcast_iono(const NavData& nav) {
+  BroadcastIono b;
+  if (nav.gps_iono.valid) {
+    b.gps_model = &nav.gps_iono;
+    b.source = IonoSource::kGps;
+  } else if (nav.qzss_iono.valid) {
+    b.gps_model = &nav.qzss_iono;
+    b.source = IonoSource::kQzss;
+  } else {
+    b.gps_model = &kDefaultKlobuchar;
+    b.source = IonoSource::kDefault;
+  }
+  if (nav.bds_iono.valid) b.bds = &nav.bds_iono;
+  return b;
+}
+
 }  // namespace canyon

@@ -22,6 +22,27 @@ double klobuchar_gps_delay_s(const KlobucharParams& params, GnssTime t, double l
 double klobuchar_bds_delay_s(const KlobucharParams& params, GnssTime t, double lat_rad,
                              double lon_rad, double az_rad, double el_rad);
 
+// Where a solver's broadcast ionosphere comes from. The GPS Klobuchar model takes the GPS
+// coefficients, else QZSS's (LNAV page 18 of a QZS, same model and units), else RTKLIB's default
+// set (ion_default in rtkcmn.c, the GPS broadcast of 2004-01-01): RTKLIB's fallback too, so a
+// navigation file without coefficients (RTKLIB's convbin often writes none, a short UBX log
+// rarely holds page 18) is not silently solved without an ionosphere. BeiDou satellites use the
+// BDS coefficients when broadcast, else this GPS-model set.
+// (IonoSource in types.h.)
+inline constexpr KlobucharParams kDefaultKlobuchar{
+    {0.1118e-07, -0.7451e-08, -0.5961e-07, 0.1192e-06},
+    {0.1167e+06, -0.2294e+06, -0.1311e+06, 0.1049e+07},
+    true};
+
+struct BroadcastIono {
+  const KlobucharParams* gps_model = nullptr;  // for every satellite without its own below
+  const KlobucharParams* bds = nullptr;        // null when no BDS coefficients
+  IonoSource source = IonoSource::kOff;        // of gps_model
+};
+// The choice above for the coefficients a navigation store holds (pointers into `nav` or to
+// kDefaultKlobuchar).
+BroadcastIono choose_broadcast_iono(const NavData& nav);
+
 // Ratio by which a dispersive (ionospheric) delay known at from_hz scales to to_hz.
 constexpr double iono_frequency_scale(double from_hz, double to_hz) {
   return (from_hz / to_hz) * (from_hz / to_hz);

@@ -160,10 +160,17 @@ void rk4_step(GloState* s, double h_s, const std::array<double, 3>& acc_m_s2) {
 
 }  // namespace
 
+bool kepler_healthy(const KeplerEphemeris& eph) {
+  // QZSS: the LSB of the LNAV health is the health of another signal (LEX/L6), set on satellites
+  // whose L1 C/A is fine; RTKLIB masks it the same way (satexclude: "mask QZSS LEX health").
+  if (eph.sat.sys == Constellation::kQzss) return (static_cast<int>(eph.health) & 0xFE) == 0;
+  return eph.health == 0.0;
+}
+
 SatState kepler_state(const KeplerEphemeris& eph, GnssTime t_tx) {
   SatState out;
   out.iode = eph.iode;
-  out.healthy = eph.health == 0.0;
+  out.healthy = kepler_healthy(eph);
   out.variance_m2 = kepler_variance_m2(eph);
   if (!(eph.sqrt_a > 0.0)) {
     // A corrupt record has no orbit; flag it rather than return a plausible-looking zero.
@@ -350,8 +357,16 @@ void EphemerisStore::add(const NavData& nav) {
   }
   if (!nav_.gps_iono.valid && nav.gps_iono.valid) nav_.gps_iono = nav.gps_iono;
   if (!nav_.bds_iono.valid && nav.bds_iono.valid) nav_.bds_iono = nav.bds_iono;
+  if (!nav_.qzss_iono.valid && nav.qzss_iono.valid) nav_.qzss_iono = nav.qzss_iono;
   if (nav_.leap_seconds < 0) nav_.leap_seconds = nav.leap_seconds;
   index();
+}
+
+void EphemerisStore::update_iono(const KlobucharParams& gps, const KlobucharParams& bds,
+                                 const KlobucharParams& qzss) {
+  if (gps.valid) nav_.gps_iono = gps;
+  if (bds.valid) nav_.bds_iono = bds;
+  if (qzss.valid) nav_.qzss_iono = qzss;
 }
 
 const KeplerEphemeris* EphemerisStore::select_kepler(SatId sat, GnssTime t, double iode) const {
@@ -363,7 +378,7 @@ const KeplerEphemeris* EphemerisStore::select_kepler(SatId sat, GnssTime t, doub
   // the I/NAV clock serves the common E1 single-frequency user; the first in toe order wins ties.
   auto rank = [](const KeplerEphemeris& e, double dt_s) {
     const bool fnav = e.sat.sys == Constellation::kGalileo && is_gal_fnav(e);
-    return std::tuple<bool, double, bool>(e.health != 0.0, dt_s, fnav);
+    return std::tuple<bool, double, bool>(!kepler_healthy(e), dt_s, fnav);
   };
   std::tuple<bool, double, bool> best_rank;
   for (int i : kepler_by_sat_[sat.index()]) {

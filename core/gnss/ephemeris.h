@@ -26,8 +26,12 @@ class EphemerisStore {
   EphemerisStore() = default;
   explicit EphemerisStore(NavData nav);
 
-  // Adds ephemerides (e.g. from another nav file or a live stream); duplicates are ignored.
+  // Adds ephemerides (e.g. from another nav file or a live stream); duplicates are ignored. The
+  // first file's ionosphere coefficients of each kind are kept (files merge, nothing replaces).
   void add(const NavData& nav);
+  // A live stream's newest broadcast ionosphere: each valid set replaces the held one.
+  void update_iono(const KlobucharParams& gps, const KlobucharParams& bds,
+                   const KlobucharParams& qzss);
 
   // The ephemeris valid for `t` (GPST) whose toe is nearest, healthy ones first; null if none
   // is within the system's validity window (GPS/QZS 2 h + fit, GAL 4 h, BDS 1 h, GLO 30 min).
@@ -44,6 +48,7 @@ class EphemerisStore {
 
   const KlobucharParams& gps_iono() const { return nav_.gps_iono; }
   const KlobucharParams& bds_iono() const { return nav_.bds_iono; }
+  const KlobucharParams& qzss_iono() const { return nav_.qzss_iono; }
   int leap_seconds() const { return nav_.leap_seconds; }
   const NavData& nav() const { return nav_; }
 
@@ -54,6 +59,9 @@ class EphemerisStore {
   std::vector<std::vector<int>> kepler_by_sat_;
   std::vector<std::vector<int>> glonass_by_sat_;
 };
+
+// The broadcast health says "use it": zero, or for QZSS zero but for the L1C/A-only LSB.
+bool kepler_healthy(const KeplerEphemeris& eph);
 
 // Pure orbit functions, exposed for tests.
 SatState kepler_state(const KeplerEphemeris& eph, GnssTime t_tx);

@@ -29,6 +29,7 @@ struct NavHeader {
   double version = 0.0;
   char system = 'G';  // G R E C J S I, or M for mixed (RINEX 3)
   bool gps_alpha = false, gps_beta = false, bds_alpha = false, bds_beta = false;
+  bool qzs_alpha = false, qzs_beta = false;
 };
 
 // The system of a RINEX 2 nav file: the type letter, the system named in the type text
@@ -187,9 +188,10 @@ std::optional<Error> NavParser::header() {
       const std::string_view kind = column(line, 0, 4);
       const bool gps = kind == "GPSA" || kind == "GPSB";
       const bool bds = kind == "BDSA" || kind == "BDSB";
-      if (!gps && !bds) continue;  // GAL NeQuick, QZSS, IRNSS
+      const bool qzs = kind == "QZSA" || kind == "QZSB";
+      if (!gps && !bds && !qzs) continue;  // GAL NeQuick, IRNSS
       const bool alpha = kind[3] == 'A';
-      KlobucharParams& p = gps ? nav_.gps_iono : nav_.bds_iono;
+      KlobucharParams& p = gps ? nav_.gps_iono : bds ? nav_.bds_iono : nav_.qzss_iono;
       std::array<double, 4>& dst = alpha ? p.alpha : p.beta;
       for (std::size_t k = 0; k < 4; ++k) {
         if (parse_real(column(line, 5 + 12 * k, 12), &dst[k]) != Field::kOk) {
@@ -199,6 +201,7 @@ std::optional<Error> NavParser::header() {
       }
       if (gps) (alpha ? h_.gps_alpha : h_.gps_beta) = true;
       if (bds) (alpha ? h_.bds_alpha : h_.bds_beta) = true;
+      if (qzs) (alpha ? h_.qzs_alpha : h_.qzs_beta) = true;
     } else if (has_label(line, "LEAP SECONDS")) {
       int leap = 0;
       if (parse_int(column(line, 0, 6), &leap) != Field::kOk || leap < 0 || leap >= 100) {
@@ -430,8 +433,10 @@ Result<NavData> NavParser::run() {
   }
   nav_.gps_iono.valid = h_.gps_alpha && h_.gps_beta;
   nav_.bds_iono.valid = h_.bds_alpha && h_.bds_beta;
+  nav_.qzss_iono.valid = h_.qzs_alpha && h_.qzs_beta;
   if (!nav_.gps_iono.valid) nav_.gps_iono = KlobucharParams{};
   if (!nav_.bds_iono.valid) nav_.bds_iono = KlobucharParams{};
+  if (!nav_.qzss_iono.valid) nav_.qzss_iono = KlobucharParams{};
   return std::move(nav_);
 }
 
@@ -447,6 +452,7 @@ void merge_nav(NavData* into, const NavData& from) {
   into->glonass.insert(into->glonass.end(), from.glonass.begin(), from.glonass.end());
   if (!into->gps_iono.valid && from.gps_iono.valid) into->gps_iono = from.gps_iono;
   if (!into->bds_iono.valid && from.bds_iono.valid) into->bds_iono = from.bds_iono;
+  if (!into->qzss_iono.valid && from.qzss_iono.valid) into->qzss_iono = from.qzss_iono;
   if (into->leap_seconds < 0) into->leap_seconds = from.leap_seconds;
 }
 

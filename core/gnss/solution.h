@@ -128,6 +128,8 @@ struct PositionSolution {
   int n_used = 0;         // satellites whose measurements are in the fix (RTKLIB's "ns")
   int n_aiding_rows = 0;  // pseudo-observations in the fit besides them (height aiding)
   int iterations = 0;
+  // The broadcast ionosphere the fit applied (kOff: none, by option or in a stage without one).
+  IonoSource iono_source = IonoSource::kOff;
   double chi2 = 0.0;  // weighted sum of squared post-fit residuals
   // What the solution is worth and why (set by every stage; kNone with the reason on failure).
   NavQuality quality = NavQuality::kNone;

@@ -205,12 +205,31 @@ void label_from_aiding(const SppAiding* aiding, SatReport* rep) {
 
 }  // namespace
 
+std::span<const int> single_point_bands(Constellation c) {
+  static constexpr std::array<int, 3> kGpsQzss = {1, 5, 2};
+  static constexpr std::array<int, 4> kGalileo = {1, 5, 7, 6};
+  static constexpr std::array<int, 5> kBeidou = {2, 6, 7, 1, 5};
+  static constexpr std::array<int, 1> kOther = {1};
+  switch (c) {
+    case Constellation::kGps:
+    case Constellation::kQzss:
+      return kGpsQzss;
+    case Constellation::kGalileo:
+      return kGalileo;
+    case Constellation::kBeidou:
+      return kBeidou;
+    default:
+      return kOther;
+  }
+}
+
 const SignalObs* primary_signal(const SatObs& s) {
-  const int band = s.sat.sys == Constellation::kBeidou ? 2 : 1;
-  for (int i = 0; i < s.n_signals && i < kMaxSignalsPerSat; ++i) {
-    const SignalObs& sig = s.signals[i];
-    if (sig.band == band && std::isfinite(sig.pseudorange_m) && sig.pseudorange_m > 0.0) {
-      return &sig;
+  for (const int band : single_point_bands(s.sat.sys)) {
+    for (int i = 0; i < s.n_signals && i < kMaxSignalsPerSat; ++i) {
+      const SignalObs& sig = s.signals[i];
+      if (sig.band == band && std::isfinite(sig.pseudorange_m) && sig.pseudorange_m > 0.0) {
+        return &sig;
+      }
     }
   }
   return nullptr;
@@ -394,8 +413,8 @@ void WlsStage::refresh_iono(const EpochContext& ctx, const Eigen::Vector3d& llh)
   const GnssTime t = ctx.rover->t;
   const Eigen::Vector3d pos = x_.head<3>();
   const Eigen::Matrix3d rot = geo::ecef_to_enu_rotation(llh.x(), llh.y());
-  const KlobucharParams& gps = eph.gps_iono();
-  const KlobucharParams& bds = eph.bds_iono();
+  const BroadcastIono iono = choose_broadcast_iono(eph.nav());
+  iono_source_ = options_.iono_correction ? iono.source : IonoSource::kOff;
   for (Candidate& c : cand_) {
     const geo::AzEl ae = az_el_enu(rot * (c.st.pos_m - pos));
     c.el_rad = ae.el_rad;
@@ -403,17 +422,16 @@ void WlsStage::refresh_iono(const EpochContext& ctx, const Eigen::Vector3d& llh)
     c.iono_m = 0.0;
     c.iono_var_m2 = kIonoUnmodelledSigma_m * kIonoUnmodelledSigma_m;
     if (!options_.iono_correction) continue;
-    if (c.sat.sys == Constellation::kBeidou && bds.valid) {
+    if (c.sat.sys == Constellation::kBeidou && iono.bds != nullptr) {
       c.iono_m = kSpeedOfLight_m_s *
-                 klobuchar_bds_delay_s(bds, t, llh.x(), llh.y(), c.az_rad, c.el_rad) *
+                 klobuchar_bds_delay_s(*iono.bds, t, llh.x(), llh.y(), c.az_rad, c.el_rad) *
                  iono_frequency_scale(kFreqB1I_hz, c.freq_hz);
-      c.iono_var_m2 = iono_variance_m2(c.iono_m);
-    } else if (gps.valid) {
+    } else {
       c.iono_m = kSpeedOfLight_m_s *
-                 klobuchar_gps_delay_s(gps, t, llh.x(), llh.y(), c.az_rad, c.el_rad) *
+                 klobuchar_gps_delay_s(*iono.gps_model, t, llh.x(), llh.y(), c.az_rad, c.el_rad) *
                  iono_frequency_scale(kFreqL1_hz, c.freq_hz);
-      c.iono_var_m2 = iono_variance_m2(c.iono_m);
     }
+    c.iono_var_m2 = iono_variance_m2(c.iono_m);
   }
 }
 
@@ -1254,6 +1272,7 @@ void WlsStage::solve(const EpochContext& ctx, PositionSolution* out) {
   out->n_used = 0;
   out->n_aiding_rows = 0;
   out->iterations = 0;
+  out->iono_source = IonoSource::kOff;
   out->chi2 = 0.0;
   out->clock_bias_m.fill(kNan);
   out->quality = NavQuality::kNone;
@@ -1268,6 +1287,7 @@ void WlsStage::solve(const EpochContext& ctx, PositionSolution* out) {
   prior_robust_ = 1.0;
   hypothesis_cov_m2_.setZero();
   iono_valid_ = false;
+  iono_source_ = IonoSource::kOff;
   lin_valid_ = false;
   if (ctx.rover == nullptr || ctx.ephemerides == nullptr) return;
   const ObsEpoch& epoch = *ctx.rover;
@@ -1346,19 +1366,12 @@ void WlsStage::solve(const EpochContext& ctx, PositionSolution* out) {
     c.cn0_dbhz = sig->cn0_dbhz;
     c.var_terms = pseudorange_variance_terms(options_.weighting, c.cn0_dbhz);
     c.st = *st;
-    switch (so.sat.sys) {
-      case Constellation::kBeidou:
-        c.freq_hz = kFreqB1I_hz;
-        break;
-      case Constellation::kGlonass: {
-        const GlonassEphemeris* g = eph.select_glonass(so.sat, t_tx);
-        const int k = g != nullptr ? g->freq_channel : 0;
-        c.freq_hz = kFreqGloG1_hz + k * kFreqGloG1Step_hz;
-        break;
-      }
-      default:
-        c.freq_hz = kFreqL1_hz;
-        break;
+    if (so.sat.sys == Constellation::kGlonass) {
+      const GlonassEphemeris* g = eph.select_glonass(so.sat, t_tx);
+      const int k = g != nullptr ? g->freq_channel : 0;
+      c.freq_hz = kFreqGloG1_hz + k * kFreqGloG1Step_hz;
+    } else {
+      c.freq_hz = carrier_frequency_hz(so.sat.sys, sig->band);
     }
     const double tgd_s = eph.group_delay_s(so.sat, t_tx, sig->band);
     // A band without a broadcast group delay is left uncorrected (RTKLIB does the same).
@@ -1579,6 +1592,7 @@ void WlsStage::fill_solution(const EpochContext& ctx, int iterations, PositionSo
   out->n_used = rows - aiding_rows;
   out->n_aiding_rows = aiding_rows;
   out->iterations = iterations;
+  out->iono_source = iono_source_;
   out->chi2 = chi2;
   // Clock of the GPS group dates the fix; otherwise the first constellation present.
   static constexpr std::array<Constellation, kMaxClocks> kClockSys = {

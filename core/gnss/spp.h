@@ -153,8 +153,13 @@ struct WlsDiagnostics {
   double flagged_fraction = 0.0;          // down-weighted or excluded among tested satellites
 };
 
-// The signal the WLS stage ranges with: L1 C/A-band for GPS/QZS/GAL/GLO, B1I (stored as band
-// 2) for BDS; the first such signal with a pseudorange. Null when none.
+// The bands (RINEX digits) the WLS stage ranges with, in order of preference: GPS/QZSS L1, L5,
+// L2; Galileo E1, E5a, E5b, E6; BeiDou B1I (stored as band 2), B3I (the D1/D2 clock's own
+// signal: no group delay), B2I, then B1C and B2a (a triple-band receiver without B1I; their
+// group delay against the D1/D2 clock is not broadcast there and stays uncorrected, a few ns, as
+// RTKLIB leaves it); GLONASS G1.
+std::span<const int> single_point_bands(Constellation c);
+// The signal of the first preferred band with a pseudorange. Null when none.
 const SignalObs* primary_signal(const SatObs& s);
 
 // The "wls" stage: one robust SPP fix (and Doppler velocity) per epoch. Construct with validated
@@ -301,6 +306,7 @@ class WlsStage final : public SnapshotStage {
   // Ionosphere cache: the broadcast delays of all candidates at iono_pos_m_, refreshed when the
   // iterate is more than kIonoRefresh_m from it (see linearise()).
   bool iono_valid_ = false;
+  IonoSource iono_source_ = IonoSource::kOff;  // of the last refresh_iono
   // linearise() at an x_ equal to lin_x_ (bit for bit) reproduces its outputs, so it is skipped:
   // every Gauss-Newton run ends with a linearisation at the solution, and the next one (after a
   // re-weighting) starts there.

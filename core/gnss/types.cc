@@ -3,6 +3,7 @@
 
 #include <cstdio>
 
+#include "core/gnss/constants.h"
 #include "core/gnss/solution.h"
 
 namespace canyon {
@@ -163,6 +164,42 @@ std::string_view to_string(SatReason r) {
       return "not_differenced";
   }
   return "unknown";
+}
+
+const char* to_string(IonoSource source) {
+  switch (source) {
+    case IonoSource::kOff:
+      return "off";
+    case IonoSource::kGps:
+      return "gps";
+    case IonoSource::kQzss:
+      return "qzss";
+    case IonoSource::kDefault:
+      return "default";
+  }
+  return "off";
+}
+
+double carrier_frequency_hz(Constellation c, int band) {
+  if (c == Constellation::kGlonass) {
+    return band == 1 ? kFreqGloG1_hz : band == 2 ? kFreqGloG2_hz : 0.0;
+  }
+  switch (band) {
+    case 1:
+      return kFreqL1_hz;
+    case 2:
+      return c == Constellation::kBeidou ? kFreqB1I_hz : kFreqL2_hz;
+    case 5:
+      return kFreqL5_hz;
+    case 6:
+      return c == Constellation::kBeidou ? kFreqB3I_hz : kFreqE6_hz;
+    case 7:
+      return kFreqE5b_hz;
+    case 8:
+      return 1191.795e6;  // E5a+b / B2a+b
+    default:
+      return 0.0;
+  }
 }
 
 }  // namespace canyon

@@ -67,6 +67,14 @@ struct KlobucharParams {
   bool valid = false;
 };
 
+// Carrier frequency of a RINEX band digit of a constellation (GLONASS: the channel-0 FDMA
+// frequency), 0 when unknown.
+double carrier_frequency_hz(Constellation c, int band);
+
+// Which coefficients a solver's broadcast ionosphere used (choose_broadcast_iono, atmosphere.h).
+enum class IonoSource : std::uint8_t { kOff, kGps, kQzss, kDefault };
+const char* to_string(IonoSource source);
+
 // Keplerian broadcast ephemeris for GPS, QZSS, Galileo and BeiDou (RINEX field names).
 struct KeplerEphemeris {
   SatId sat;
@@ -110,6 +118,7 @@ struct NavData {
   std::vector<GlonassEphemeris> glonass;
   KlobucharParams gps_iono;
   KlobucharParams bds_iono;
+  KlobucharParams qzss_iono;  // QZSS LNAV page 18 (RINEX 3 "QZSA"/"QZSB"): the GPS model
   int leap_seconds = -1;  // from the header, -1 when unknown
 };
 

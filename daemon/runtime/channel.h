@@ -36,9 +36,12 @@ struct CloudRef {
 };
 // A broadcast ephemeris decoded from a stream (SFRBX, RTCM 1019/1020/1042/1046), by value.
 struct EphemerisUpdate {
-  bool is_glonass = false;
+  enum class Kind : std::uint8_t { kKepler, kGlonass, kIono };
+  Kind kind = Kind::kKepler;
   KeplerEphemeris kepler;
   GlonassEphemeris glonass;
+  // kIono: the stream's broadcast ionosphere sets as decoded so far (invalid: not yet seen).
+  KlobucharParams gps_iono, bds_iono, qzss_iono;
 };
 
 // The base station's antenna reference point (RTCM 1005/1006, a base RINEX header), by value.

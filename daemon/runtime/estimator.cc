@@ -10,6 +10,7 @@
 #include <utility>
 
 #include "core/geo/geodesy.h"
+#include "core/gnss/atmosphere.h"
 
 namespace canyon::runtime {
 namespace {
@@ -384,9 +385,13 @@ void Estimator::consume(int j, std::int64_t now_ns) {
     }
   } else if (auto* u = std::get_if<EphemerisUpdate>(&m.body)) {
     // Rare (a new issue of data every 1-2 h per satellite); the store's index may grow here.
+    if (u->kind == EphemerisUpdate::Kind::kIono) {
+      store_.update_iono(u->gps_iono, u->bds_iono, u->qzss_iono);
+      return;
+    }
     nav_update_.kepler.clear();
     nav_update_.glonass.clear();
-    if (u->is_glonass) {
+    if (u->kind == EphemerisUpdate::Kind::kGlonass) {
       nav_update_.glonass.push_back(u->glonass);
     } else {
       nav_update_.kepler.push_back(u->kepler);
@@ -548,6 +553,11 @@ void Estimator::process_epoch(std::int64_t now_ns) {
   const std::int64_t t1 = mono_now_ns();
 
   counters_.epochs.fetch_add(1, std::memory_order_relaxed);
+  const IonoSource iono = choose_broadcast_iono(store_.nav()).source;
+  counters_.iono_source.store(static_cast<std::uint8_t>(iono), std::memory_order_relaxed);
+  if (iono == IonoSource::kDefault) {
+    counters_.default_iono_epochs.fetch_add(1, std::memory_order_relaxed);
+  }
   have_processed_ = true;
   last_processed_meas_ns_ = p.meas_ns;
 
@@ -796,6 +806,8 @@ void Estimator::publish_health(std::int64_t now_ns) {
   h->no_solutions = counters_.no_solutions.load(std::memory_order_relaxed);
   h->deadline_misses = counters_.deadline_misses.load(std::memory_order_relaxed);
   h->forced_epochs = counters_.forced_epochs.load(std::memory_order_relaxed);
+  h->iono_source =
+      static_cast<IonoSource>(counters_.iono_source.load(std::memory_order_relaxed));
   // Over the report period: the epochs since the previous snapshot.
   h->latency_samples = latency_period_.count();
   h->latency_p50_ms = latency_period_.percentile_ms(50.0);

@@ -189,6 +189,10 @@ struct EstimatorCounters {
   std::atomic<std::uint64_t> step_used[8] = {};  // per ladder index (first 8)
   // Base epochs moved by whole weeks to the rover's (RTCM week from a wrong system clock).
   std::atomic<std::uint64_t> base_week_fixes{0};
+  // The broadcast ionosphere the single-point models have (IonoSource of the navigation store at
+  // the last epoch) and the epochs that had only RTKLIB's default coefficients.
+  std::atomic<std::uint8_t> iono_source{0};
+  std::atomic<std::uint64_t> default_iono_epochs{0};
 };
 
 class Estimator {

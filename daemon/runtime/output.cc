@@ -145,6 +145,7 @@ void JsonLinesSink::on_health(const HealthSnapshot& h) {
       .field("processing_p50_ms", h.processing_p50_ms)
       .field("processing_p99_ms", h.processing_p99_ms)
       .field("step", h.step_name)
+      .field("iono", to_string(h.iono_source))
       .field("heartbeat", h.heartbeat)
       .field("publish_drops", h.publish_drops);
   if (h.lidar_worker.active) {

@@ -107,6 +107,9 @@ struct HealthSnapshot {
   std::uint64_t fixes = 0, holds = 0, predictions = 0, no_solutions = 0;
   std::uint64_t deadline_misses = 0;
   std::uint64_t forced_epochs = 0;  // processed early: too many epochs pending
+  // Broadcast ionosphere coefficients at the last epoch: "default" = none broadcast, RTKLIB's
+  // default set in use (a warning: metres of error the broadcast set would remove).
+  IonoSource iono_source = IonoSource::kOff;
   // Over the report period (the epochs since the previous snapshot; 0 without any): epoch
   // receive -> publication (wall, real time only) and ladder time per epoch.
   std::uint64_t latency_samples = 0;

@@ -240,6 +240,8 @@ RuntimeSummary Runtime::summary() const {
     s.forced_epochs = e.forced_epochs.load();
     s.late_inputs = e.late_inputs.load();
     s.ephemerides = e.ephemerides.load();
+    s.iono_source = static_cast<IonoSource>(e.iono_source.load());
+    s.default_iono_epochs = e.default_iono_epochs.load();
     for (std::size_t i = 0; i < ladder_.size() && i < 8; ++i) s.step_used.push_back(e.step_used[i]);
     s.scans_dropped = e.scans_dropped.load();
     s.lidar_worker = estimator_->lidar_worker_health();

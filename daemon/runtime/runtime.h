@@ -69,6 +69,8 @@ struct RuntimeSummary {
   std::uint64_t epochs = 0, fixes = 0, holds = 0, predictions = 0, no_solutions = 0;
   std::uint64_t outage_reports = 0, deadline_misses = 0, forced_epochs = 0, late_inputs = 0;
   std::uint64_t ephemerides = 0, published = 0, publish_drops = 0;
+  IonoSource iono_source = IonoSource::kOff;  // at the last epoch (HealthSnapshot::iono_source)
+  std::uint64_t default_iono_epochs = 0;      // epochs with only the default coefficients
   std::vector<std::uint64_t> step_used;  // per ladder step
   std::uint64_t scans_dropped = 0;       // real time: the scan hold was full (worker behind)
   LidarWorkerHealth lidar_worker;        // the ladder's LiDAR worker (inactive without one)

@@ -92,11 +92,19 @@ void UbxStreamDecoder::on_sfrbx(const UbxSfrbx& msg) {
   // Week numbers and GLONASS days are resolved against the receiver's epoch time.
   if (!have_time_ || !sfrbx_.decode(msg.payload, approx_)) return;
   EphemerisUpdate u;
-  if (sfrbx_.last_update() == SfrbxUpdate::kKepler && !sfrbx_.nav().kepler.empty()) {
-    u.kepler = sfrbx_.nav().kepler.back();
-  } else if (sfrbx_.last_update() == SfrbxUpdate::kGlonass && !sfrbx_.nav().glonass.empty()) {
-    u.is_glonass = true;
-    u.glonass = sfrbx_.nav().glonass.back();
+  const NavData& nav = sfrbx_.nav();
+  if (sfrbx_.last_update() == SfrbxUpdate::kKepler && !nav.kepler.empty()) {
+    u.kepler = nav.kepler.back();
+  } else if (sfrbx_.last_update() == SfrbxUpdate::kGlonass && !nav.glonass.empty()) {
+    u.kind = EphemerisUpdate::Kind::kGlonass;
+    u.glonass = nav.glonass.back();
+  } else if (sfrbx_.last_update() == SfrbxUpdate::kIonoUtc) {
+    // The ionosphere (GPS/QZSS page 18, BDS D1 page 1) as `canyon solve --ubx` uses it; a UTC-
+    // or GLONASS-time-only change resends the same sets, which the store takes as no change.
+    u.kind = EphemerisUpdate::Kind::kIono;
+    u.gps_iono = nav.gps_iono;
+    u.bds_iono = nav.bds_iono;
+    u.qzss_iono = nav.qzss_iono;
   } else {
     return;
   }
@@ -133,7 +141,7 @@ void Rtcm3StreamDecoder::on_station(const rtcm3::StationArp& msg) {
 void Rtcm3StreamDecoder::on_glonass(const rtcm3::GlonassMessage& msg) {
   if (!msg.time_resolved) return;
   EphemerisUpdate u;
-  u.is_glonass = true;
+  u.kind = EphemerisUpdate::Kind::kGlonass;
   u.glonass = msg.eph;
   stamper_->push_ephemeris(u);
 }

@@ -224,7 +224,7 @@ void SfrbxDecoder::clear_nav() {
 void SfrbxDecoder::reset() {
   std::fill(sats_.begin(), sats_.end(), SatState{});
   clear_nav();
-  nav_.gps_iono = nav_.bds_iono = qzss_iono_ = KlobucharParams{};
+  nav_.gps_iono = nav_.bds_iono = nav_.qzss_iono = KlobucharParams{};
   nav_.leap_seconds = -1;
   stats_ = SfrbxStats{};
   last_update_ = SfrbxUpdate::kNone;
@@ -301,7 +301,10 @@ bool SfrbxDecoder::decode(std::span<const std::byte> payload, GnssTime approx_ti
       }
       return decode_inav(sat, words, approx_time_gpst);
     case Constellation::kBeidou:
-      if (sig > 3) {  // B1I/B2I D1/D2 only
+      // B1I/B2I D1/D2 (sigId 0-3) and B3I D1/D2 (4, 10): the same D1/D2 navigation message on
+      // every one of them (BDS-SIS-ICD-B3I 1.0 5); a triple-band receiver without B1I (X20P:
+      // B1C, B2a, B3I) has its D1/D2 on B3I. B1C/B2a carry B-CNAV1/2, not decoded here.
+      if (sig > 4 && sig != 10) {
         ++ss.skipped;
         return false;
       }
@@ -419,7 +422,7 @@ bool SfrbxDecoder::decode_lnav(SatId sat, std::span<const std::byte> words, Gnss
     utc.dn = static_cast<int>(bitu(b, 208, 8));
     utc.dt_lsf_s = bits(b, 216, 8);
     const bool qzss = sat.sys == Constellation::kQzss;
-    const bool a = set_iono(qzss ? &qzss_iono_ : &nav_.gps_iono, ion);
+    const bool a = set_iono(qzss ? &nav_.qzss_iono : &nav_.gps_iono, ion);
     const bool u = set_utc(qzss ? &qzss_utc_ : &gps_utc_, utc);
     return a || u;
   } else {

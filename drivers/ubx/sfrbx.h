@@ -90,7 +90,7 @@ class SfrbxDecoder {
   const SfrbxStats& stats() const { return stats_; }
   SfrbxUpdate last_update() const { return last_update_; }
 
-  const KlobucharParams& qzss_iono() const { return qzss_iono_; }
+  const KlobucharParams& qzss_iono() const { return nav_.qzss_iono; }
   const UtcParams& gps_utc() const { return gps_utc_; }
   const UtcParams& qzss_utc() const { return qzss_utc_; }
   const UtcParams& galileo_utc() const { return galileo_utc_; }
@@ -125,7 +125,6 @@ class SfrbxDecoder {
   NavData nav_;
   SfrbxStats stats_;
   SfrbxUpdate last_update_ = SfrbxUpdate::kNone;
-  KlobucharParams qzss_iono_;
   UtcParams gps_utc_, qzss_utc_, galileo_utc_;
   GlonassTimeParams glonass_time_;
 };

@@ -326,7 +326,29 @@ class FileSink : public UbxSink {
   }
   void on_sfrbx(const UbxSfrbx& msg) override {
 #if CANYON_UBX_HAVE_SFRBX
-    if (have_time_ && sfrbx_.decode(msg.payload, approx_time_)) ++data_->nav_updates;
+    if (!have_time_ || !sfrbx_.decode(msg.payload, approx_time_)) return;
+    ++data_->nav_updates;
+    const NavData& nav = sfrbx_.nav();
+    UbxNavArrival a;
+    a.epochs = data_->epochs.size();
+    switch (sfrbx_.last_update()) {
+      case SfrbxUpdate::kKepler:
+        a.index = nav.kepler.size() - 1;
+        break;
+      case SfrbxUpdate::kGlonass:
+        a.kind = UbxNavArrival::Kind::kGlonass;
+        a.index = nav.glonass.size() - 1;
+        break;
+      case SfrbxUpdate::kIonoUtc:
+        a.kind = UbxNavArrival::Kind::kIono;
+        a.gps_iono = nav.gps_iono;
+        a.bds_iono = nav.bds_iono;
+        a.qzss_iono = nav.qzss_iono;
+        break;
+      case SfrbxUpdate::kNone:
+        return;
+    }
+    data_->nav_arrivals.push_back(a);
 #else
     (void)msg;
 #endif

@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "core/geo/geodesy.h"
+#include "core/gnss/atmosphere.h"
 #include "core/gnss/ephemeris.h"
 #include "core/gnss/rinex.h"
 #include "core/gnss/spp.h"
@@ -268,6 +269,32 @@ TEST(SppUrbanNavTest, Tst2019GpsBdsMeetsAcceptance) {
   EXPECT_LE(s.p95_2d_m, 26.0);
   EXPECT_LE(s.max_2d_m, 60.0);
   EXPECT_LT(s.mean_2d_m, before.mean_2d_m);
+}
+
+// A navigation file without ionosphere coefficients (as RTKLIB's convbin often writes them) on
+// the real TST drive: RTKLIB's default Klobuchar set, the fallback, is far better than no
+// ionosphere at all (measured: 2D mean 6.92 vs 8.13 m, broadcast set 7.03 m) and close to the
+// broadcast set of the day.
+TEST(SppUrbanNavTest, Tst2019WithoutBroadcastIonosphereTheDefaultSetBeatsNone) {
+  CANYON_REQUIRE_SHARED(kTstObs);
+  Dataset run;
+  ASSERT_TRUE(load(kTstObs, {kTstGps, kTstBds}, &run));
+  const Fixes truth = read_week_tow_truth(testing::shared_data(kTstTruth));
+  const Stats broadcast = evaluate(truth, solve_all(run, gps_bds_options(), 1.0));
+  NavData stripped = run.store.nav();
+  stripped.gps_iono = stripped.bds_iono = stripped.qzss_iono = KlobucharParams{};
+  ASSERT_EQ(choose_broadcast_iono(stripped).source, IonoSource::kDefault);
+  run.store = EphemerisStore(std::move(stripped));
+  const Stats fallback = evaluate(truth, solve_all(run, gps_bds_options(), 1.0));
+  SppOptions off = gps_bds_options();
+  off.iono_correction = false;
+  const Stats none = evaluate(truth, solve_all(run, off, 1.0));
+  print("canyon wls, broadcast ionosphere", broadcast);
+  print("canyon wls, RTKLIB's default set", fallback);
+  print("canyon wls, no ionosphere", none);
+  EXPECT_LT(fallback.mean_2d_m, 0.92 * none.mean_2d_m);
+  EXPECT_LT(fallback.mean_3d_m, 0.92 * none.mean_3d_m);
+  EXPECT_LT(fallback.mean_2d_m, 1.1 * broadcast.mean_2d_m);
 }
 
 // The reported covariance on real urban data: with the motion prior and the covariance terms,

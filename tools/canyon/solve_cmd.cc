@@ -20,6 +20,7 @@
 
 #include "config/canyond_config.h"
 #include "core/geo/geodesy.h"
+#include "core/gnss/atmosphere.h"
 #include "core/gnss/ephemeris.h"
 #include "core/gnss/rinex.h"
 #include "core/gnss/rtk/rtk_stage.h"
@@ -42,6 +43,7 @@ namespace {
 struct SolveArgs {
   std::string obs_path;
   std::string ubx_path;  // instead of --obs: observations and navigation from a u-blox log
+  bool nav_as_received = false;  // --ubx: the log's navigation epoch by epoch, as canyond has it
   std::vector<std::string> nav_paths;
   std::string systems = "GRECJ";
   std::string mode = "wls";
@@ -240,6 +242,9 @@ struct SolveInput {
   std::unique_ptr<ObsStream> rinex;  // RINEX
   std::optional<GzipDamage> damage;  // a damaged .gz observation input, used up to the damage
   NavData nav;
+  // --nav-as-received: the UBX log's navigation in stream order, applied epoch by epoch.
+  std::vector<UbxNavArrival> nav_arrivals;
+  std::size_t next_arrival = 0;
   Eigen::Vector3d approx_pos_m = Eigen::Vector3d::Zero();  // zero when unknown
 
   // Progress units: epochs (UBX) or bytes of RINEX text.
@@ -299,6 +304,7 @@ bool read_solve_input(const SolveArgs& args, SolveInput* in) {
         return false;
       }
       in->nav = std::move(log->nav);
+      if (args.nav_as_received) in->nav_arrivals = std::move(log->nav_arrivals);
       return true;
     }
   } else {
@@ -413,7 +419,25 @@ int run_solve(const SolveArgs& args) {
 
   SolveInput input;
   if (!read_solve_input(args, &input)) return 1;
-  const EphemerisStore ephemerides(std::move(input.nav));
+  if (args.nav_as_received && (args.ubx_path.empty() || !args.nav_paths.empty())) {
+    std::fprintf(stderr, "canyon solve: --nav-as-received needs --ubx and no --nav files\n");
+    return 2;
+  }
+  // --nav-as-received starts with nothing (NavData's ionosphere sets invalid, leap seconds
+  // unknown) and takes each piece of the log's navigation when its receiver had it.
+  NavData whole_log_nav;
+  if (args.nav_as_received) {
+    whole_log_nav = std::move(input.nav);
+    input.nav = NavData{};
+  }
+  EphemerisStore ephemerides(std::move(input.nav));
+  if (!args.nav_as_received &&
+      choose_broadcast_iono(ephemerides.nav()).source == IonoSource::kDefault) {
+    // Said even with --quiet: metres of ionospheric error a broadcast set would remove.
+    std::fprintf(stderr,
+                 "canyon solve: warning: the navigation data carry no GPS or QZSS ionosphere "
+                 "coefficients; RTKLIB's default Klobuchar set is applied\n");
+  }
 
   std::unique_ptr<EstimatorStage> stage;
   std::unique_ptr<SeedaSolver> seeda;
@@ -467,6 +491,25 @@ int run_solve(const SolveArgs& args) {
       return 1;
     }
     if (!*more) break;
+    // The navigation a receiver's stream had when it output this epoch: what arrived before the
+    // next epoch (as canyond's estimator consumes it).
+    for (NavData update; input.next_arrival < input.nav_arrivals.size() &&
+                         input.nav_arrivals[input.next_arrival].epochs <= n_epochs + 1;
+         ++input.next_arrival) {
+      const UbxNavArrival& a = input.nav_arrivals[input.next_arrival];
+      if (a.kind == UbxNavArrival::Kind::kIono) {
+        ephemerides.update_iono(a.gps_iono, a.bds_iono, a.qzss_iono);
+        continue;
+      }
+      update.kepler.clear();
+      update.glonass.clear();
+      if (a.kind == UbxNavArrival::Kind::kKepler) {
+        update.kepler.push_back(whole_log_nav.kepler[a.index]);
+      } else {
+        update.glonass.push_back(whole_log_nav.glonass[a.index]);
+      }
+      ephemerides.add(update);
+    }
     if (n_epochs++ == 0) first_t = epoch->t;
     last_t = epoch->t;
     EpochContext ctx;
@@ -997,6 +1040,10 @@ void add_solve_command(CLI::App& app) {
   cmd->add_option("--config", args->config_path,
                   "Seed-A parameters YAML (sections lidar, nlos, weighting, extrinsic)")
       ->check(CLI::ExistingFile);
+  cmd->add_flag("--nav-as-received", args->nav_as_received,
+               "--ubx: each ephemeris and ionosphere set of the log from the epoch its receiver "
+               "had it (as canyond replaying the log), not the whole log's navigation for every "
+               "epoch");
   cmd->add_option("--out", args->out_path, "Output solution, RTKLIB .pos format")->required();
   cmd->add_option("--canyond-config", args->canyond_config_path,
                   "--mode auto: canyond's YAML (its estimator section builds the ladder; outputs "

@@ -57,6 +57,7 @@ Result<ObsInput> load_ubx(std::string_view bytes, const std::string& name,
   in.format = ObsInputFormat::kUbx;
   in.epochs = std::move(d->epochs);
   in.nav = std::move(d->nav);
+  in.nav_arrivals = std::move(d->nav_arrivals);
   add_stream_warnings(name, d->stats, &in.warnings);
   if (!d->nav_decoded) in.warnings.push_back(name + ": this build decodes no RXM-SFRBX");
   if (d->conversion.out_of_order > 0) {

@@ -34,6 +34,8 @@ struct ObsInput {
   // Navigation data the stream itself carried: UBX RXM-SFRBX, RTCM3 1019/1020/1042/1044/1045/
   // 1046 (each ephemeris once). Empty for RINEX obs, whose navigation comes from separate files.
   NavData nav;
+  // UBX: when each piece of `nav` arrived in the stream (UbxFileData::nav_arrivals).
+  std::vector<UbxNavArrival> nav_arrivals;
   // RINEX APPROX POSITION XYZ or an RTCM3 1005/1006 antenna reference point; zero when unknown.
   Eigen::Vector3d approx_pos_m = Eigen::Vector3d::Zero();
   // Recoverable problems: RINEX reader warnings, damaged frames counted by the stream parsers.

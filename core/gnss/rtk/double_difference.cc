@@ -46,25 +46,6 @@ int group_of(Constellation c) {
   }
 }
 
-double carrier_frequency_hz(Constellation c, int band) {
-  switch (band) {
-    case 1:
-      return kFreqL1_hz;
-    case 2:
-      return c == Constellation::kBeidou ? kFreqB1I_hz : kFreqL2_hz;
-    case 5:
-      return kFreqL5_hz;
-    case 6:
-      return c == Constellation::kBeidou ? kFreqB3I_hz : kFreqE6_hz;
-    case 7:
-      return kFreqE5b_hz;
-    case 8:
-      return 1191.795e6;  // E5a+b / B2a+b
-    default:
-      return 0.0;
-  }
-}
-
 bool select_signal(const SatObs& rover, const SatObs& base, int slot, int* rover_index,
                    int* base_index) {
   const int g = group_of(rover.sat.sys);

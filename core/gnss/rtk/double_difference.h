@@ -26,9 +26,6 @@ inline constexpr int kGroupCount = 4;
 // -1 for a constellation the filter does not process (GLONASS, SBAS, NavIC).
 int group_of(Constellation c);
 
-// Carrier frequency of a band digit of a constellation, 0 when unknown.
-double carrier_frequency_hz(Constellation c, int band);
-
 // The signal of `sat` used for frequency slot f: the first preferred code present in both
 // rover and base with a finite phase and pseudorange; -1 when none. Sets *rover_index and
 // *base_index to the SignalObs indices.
