@@ -23,6 +23,7 @@ sources:
     bind_address: 0.0.0.0
     data_port: 2368
     position_port: 8308
+    max_clock_offset_s: 0.1 # no position packets: sensor vs receive clock bound, (0, 1800] s
   xsens:
     enabled: true
     kind: serial            # serial | file

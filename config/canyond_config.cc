@@ -75,10 +75,12 @@ constexpr std::array<ParamSpec<Rtcm3SourceOptions>, 2> kRtcm3Params{{
     {"port", "1", 1, 65535, &Rtcm3SourceOptions::port, true, "NTRIP caster TCP port"},
     {"baud", "bit/s", 1200, kMaxBaud, &Rtcm3SourceOptions::baud, true, "serial line rate"},
 }};
-constexpr std::array<ParamSpec<VelodyneSourceOptions>, 2> kVelodyneParams{{
+constexpr std::array<ParamSpec<VelodyneSourceOptions>, 3> kVelodyneParams{{
     {"data_port", "1", 1, 65535, &VelodyneSourceOptions::data_port, true, "UDP data packets"},
     {"position_port", "1", 1, 65535, &VelodyneSourceOptions::position_port, true,
      "UDP position (GPRMC/PPS) packets"},
+    {"max_clock_offset_s", "s", 0.001, 1800, &VelodyneSourceOptions::max_clock_offset_s, false,
+     "sensor clock vs receive clock beyond which points take receive times (and a warning)"},
 }};
 constexpr std::array<ParamSpec<XsensSourceOptions>, 1> kXsensParams{{
     {"baud", "bit/s", 1200, kMaxBaud, &XsensSourceOptions::baud, true, "serial line rate"},

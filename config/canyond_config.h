@@ -47,6 +47,9 @@ struct VelodyneSourceOptions {
   std::string bind_address = "0.0.0.0";
   double data_port = 2368;
   double position_port = 8308;
+  // Without position packets the sensor's "microseconds past the hour" is checked against the
+  // receive clock; beyond this the sensor clock is not trusted (VelodyneOptions).
+  double max_clock_offset_s = 0.1;
   std::string path;  // pcap for kind=pcap
   std::string calibration_path;
   bool operator==(const VelodyneSourceOptions&) const = default;

@@ -274,6 +274,7 @@ Result<bool> Canyond::add_live_sources(const DaemonConfig& config) {
       if (!cal) return Error{"sources.velodyne.calibration_path: " + cal.error().message};
       dc.velodyne_calibration = std::move(cal).value();
     }
+    dc.velodyne.max_clock_offset_s = src.velodyne.max_clock_offset_s;
     r.add_byte_source(std::make_unique<UdpSource>(uo), r.add_channel(co),
                       rt::DecoderKind::kVelodyne, {}, {}, dc);
   }
