@@ -95,3 +95,11 @@ endif()
 if(TARGET daemon_latency_stats_test)
   add_dependencies(daemon_latency_stats_test canyond canyon)
 endif()
+
+# The camera-model test checks core/vision against cv::fisheye (calib3d), an independent
+# implementation of the Kannala-Brandt model; core itself links no OpenCV.
+if(TARGET vision_fisheye_camera_test)
+  find_package(OpenCV 4 REQUIRED COMPONENTS core calib3d)
+  target_link_libraries(vision_fisheye_camera_test PRIVATE ${OpenCV_LIBS})
+  target_include_directories(vision_fisheye_camera_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+endif()
