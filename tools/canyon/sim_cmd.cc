@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "drivers/io/file_reader.h"
 #include "tools/lib/truth.h"
 #include "tools/sim/scenario.h"
 #include "tools/sim/sensor_only.h"
@@ -32,6 +33,8 @@ struct SimArgs {
   std::int64_t seed = -1;
   bool no_lidar = false;
   bool no_imu = false;
+  bool no_fisheye = false;
+  std::string fisheye;  // a file with the keys of a scenario's fisheye: section
   bool list = false;
   // Sensor-only mode (--scene): a real building model and a real drive.
   std::string scene;
@@ -86,6 +89,20 @@ int run_sensor_only(const SimArgs& a) {
   }
   o.write_lidar = !a.no_lidar;
   o.write_imu = !a.no_imu;
+  if (!a.fisheye.empty() && !a.no_fisheye) {
+    Result<std::string> text = read_file(a.fisheye);
+    if (!text) {
+      std::fprintf(stderr, "canyon sim: %s: %s\n", a.fisheye.c_str(), text.error().message.c_str());
+      return 1;
+    }
+    Result<sim::FisheyeSimOptions> f = sim::parse_fisheye_options(*text, a.fisheye);
+    if (!f) {
+      std::fprintf(stderr, "canyon sim: %s\n", f.error().message.c_str());
+      return 2;
+    }
+    o.fisheye = *f;
+    if (a.seed >= 0) o.fisheye.seed = static_cast<std::uint64_t>(a.seed) + 2;
+  }
   Result<std::vector<GnssTime>> epochs = sim::read_obs_epoch_times(a.obs);
   if (!epochs) {
     std::fprintf(stderr, "canyon sim: %s\n", epochs.error().message.c_str());
@@ -133,6 +150,10 @@ int run_sensor_only(const SimArgs& a) {
                rep->segments, rep->epochs_without_scan, rep->max_scan_lag_s * 1e3,
                rep->mean_mask_deg, static_cast<long long>(rep->lidar_packets), rep->lidar_seconds,
                static_cast<long long>(rep->imu_messages));
+  if (rep->fisheye_frames >= 0) {
+    std::fprintf(stderr, "  fisheye/: %d frames, %.1f ms/frame to render, mean sky %.1f %%\n",
+                 rep->fisheye_frames, rep->fisheye_ms_per_frame, 100.0 * rep->fisheye_sky_fraction);
+  }
   return 0;
 }
 
@@ -172,6 +193,14 @@ int run_sim(const SimArgs& a) {
   o.start_gpst = a.start;
   o.duration_s = a.duration_s;
   o.seed = a.seed;
+  if (!a.fisheye.empty()) {
+    Result<std::string> text = read_file(a.fisheye);
+    if (!text) {
+      std::fprintf(stderr, "canyon sim: %s: %s\n", a.fisheye.c_str(), text.error().message.c_str());
+      return 1;
+    }
+    o.fisheye_yaml = *text;
+  }
   Result<std::string> copy = sim::apply_overrides(o, &*sc);
   if (!copy) {
     std::fprintf(stderr, "canyon sim: %s: %s\n", path.c_str(), copy.error().message.c_str());
@@ -180,6 +209,8 @@ int run_sim(const SimArgs& a) {
   sim::SimOptions opt;
   opt.lidar = !a.no_lidar;
   opt.imu = !a.no_imu;
+  opt.fisheye = !a.no_fisheye;
+  opt.threads = a.threads;
   Result<sim::SimReport> rep = sim::run_simulation(*sc, *copy, a.out, opt);
   if (!rep) {
     std::fprintf(stderr, "canyon sim: %s\n", rep.error().message.c_str());
@@ -204,6 +235,10 @@ int run_sim(const SimArgs& a) {
   }
   if (rep->imu_messages >= 0) {
     std::fprintf(stderr, "  imu.xbus: %lld messages\n", static_cast<long long>(rep->imu_messages));
+  }
+  if (rep->fisheye_frames >= 0) {
+    std::fprintf(stderr, "  fisheye/: %d frames, %.1f ms/frame to render, mean sky %.1f %%\n",
+                 rep->fisheye_frames, rep->fisheye_ms_per_frame, 100.0 * rep->fisheye_sky_fraction);
   }
   return 0;
 }
@@ -237,6 +272,13 @@ void add_sim_command(CLI::App& app) {
   cmd->add_option("--seed", args->seed, "RNG seed replacing the scenario's");
   cmd->add_flag("--no-lidar", args->no_lidar, "Do not write lidar.pcap");
   cmd->add_flag("--no-imu", args->no_imu, "Do not write imu.xbus");
+  cmd->add_flag("--no-fisheye", args->no_fisheye,
+                "Do not render the sky camera even when the scenario enables it");
+  cmd->add_option("--fisheye", args->fisheye,
+                  "Render the sky camera (fisheye/: PNG + true sky mask + sidecars) with the keys "
+                  "of a scenario's fisheye: section in this YAML file (enabled defaults to true; "
+                  "with a scenario it replaces that section, and the run's scenario.yaml says so)")
+      ->check(CLI::ExistingFile);
   cmd->add_flag("--list-presets", args->list, "List the presets and exit");
   cmd->add_option("--scene", args->scene,
                   "Sensor-only mode: building model (.kml Google Earth extruded footprints, "
@@ -260,7 +302,8 @@ void add_sim_command(CLI::App& app) {
                   "Antenna phase centre above the road (m, default 1.9)");
   cmd->add_option("--lead-in", args->lead_in_s,
                   "Sensor time simulated before each range's first epoch (s, default 3)");
-  cmd->add_option("--threads", args->threads, "LiDAR ray-casting threads (default 1)");
+  cmd->add_option("--threads", args->threads,
+                  "LiDAR ray-casting (--scene) and sky-camera render threads (default 1)");
   cmd->callback([args] {
     const int rc = run_sim(*args);
     if (rc != 0) throw CLI::RuntimeError(rc);

@@ -448,6 +448,37 @@ void read_pose(const YAML::Node& node, const std::string& path, std::optional<Er
   out->translation() = Eigen::Vector3d(t[0], t[1], t[2]);
 }
 
+// The sky camera's section (see scenario.h); the intrinsics' ranges are those of
+// vision::fisheye_params(), the same table the camera model checks.
+void read_fisheye(const YAML::Node& node, const std::string& path, std::optional<Error>* err,
+                  FisheyeSimOptions* f) {
+  if (!node.IsDefined() || node.IsNull()) return;
+  MapReader r(node, path, err);
+  r.boolean("enabled", &f->enabled);
+  r.number("rate_hz", 0.1, 30.0, "Hz", &f->rate_hz);
+  std::string model(vision::to_string(f->camera.model));
+  r.string("model", &model);
+  if (!r.failed() && !vision::parse_fisheye_model(model, &f->camera.model)) {
+    r.fail(path + ".model: '" + model + "' is not one of equidistant, kannala_brandt");
+  }
+  const bool has_cx = r.has("cx_px"), has_cy = r.has("cy_px");
+  for (const ParamSpec<vision::FisheyeOptions>& spec : vision::fisheye_params()) {
+    double* v = &(f->camera.*spec.member);
+    r.number(spec.key, spec.min, spec.max, spec.unit, v);
+    if (!r.failed() && spec.integer && *v != std::floor(*v)) {
+      r.fail(r.key_path(spec.key) + ": " + format_number(*v) + " is not a whole number");
+    }
+  }
+  // The principal point follows the image size unless given.
+  if (!has_cx) f->camera.cx_px = 0.5 * (f->camera.width_px - 1.0);
+  if (!has_cy) f->camera.cy_px = 0.5 * (f->camera.height_px - 1.0);
+  read_pose(r.get("mount"), path + ".mount", err, &f->camera_to_body);
+  r.finish();
+  if (r.failed()) return;
+  std::string e;
+  if (!f->camera.is_valid(&e)) r.fail(path + "." + e);
+}
+
 std::uint64_t mix_seed(std::uint64_t seed, std::uint64_t stream) {
   std::uint64_t z = seed + 0x9E3779B97F4A7C15ULL * (stream + 1);
   z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
@@ -646,8 +677,11 @@ Result<Scenario> parse_scenario(std::string_view yaml_text, const ScenarioPaths&
       m.finish();
     }
   }
+  sc.fisheye.seed = mix_seed(sc.seed, 3);
+  if (!err) read_fisheye(r.get("fisheye"), "fisheye", &err, &sc.fisheye);
   r.finish();
   if (err) return *err;
+  sc.fisheye.t0 = sc.start;
   sc.lidar.t0 = sc.start;
   sc.imu.t0 = sc.start;
   for (const std::string& raw : sc.nav_paths_raw) {
@@ -656,6 +690,22 @@ Result<Scenario> parse_scenario(std::string_view yaml_text, const ScenarioPaths&
     sc.nav_paths.push_back(*p);
   }
   return sc;
+}
+
+Result<FisheyeSimOptions> parse_fisheye_options(std::string_view yaml_text,
+                                                const std::string& name) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(std::string(yaml_text));
+  } catch (const YAML::Exception& e) {
+    return Error{name + ": " + e.what()};
+  }
+  std::optional<Error> err;
+  FisheyeSimOptions f;
+  f.enabled = true;
+  read_fisheye(root, "fisheye", &err, &f);
+  if (err) return Error{name + ": " + err->message};
+  return f;
 }
 
 Result<Scenario> load_scenario(const std::string& path, const std::string& shared_data_dir) {

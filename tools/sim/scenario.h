@@ -41,6 +41,19 @@
 //     lidar_to_body: {matrix: [16 numbers, row-major 4x4]}   # as UrbanNav's extrinsic.yaml, or
 //     imu_to_body: {translation_m: [x, y, z], rpy_deg: [roll, pitch, yaw]}
 //   lidar: {range_noise_m: 0.02, max_range_m: 100, rpm: 600, calibration: path}
+//   fisheye:                            # roof sky camera (tools/sim/fisheye_sim.h); off by default
+//     enabled: true                     # renders fisheye/img_*.png, mask_*.png + sidecars
+//     rate_hz: 2                        # [0.1, 30]; frames at t = k / rate_hz
+//     model: equidistant                # or kannala_brandt (k1..k4 used)
+//     width_px: 256, height_px: 256     # [16, 4096]
+//     f_px: 79                          # [1, 10000]; 185 deg across 256 px needs ~79
+//     aspect: 1                         # fy / fx [0.5, 2]
+//     cx_px: 127.5, cy_px: 127.5        # default: the image centre
+//     fov_deg: 185                      # [180, 190]
+//     k1: 0, k2: 0, k3: 0, k4: 0        # [-1, 1]; theta_d must increase over the FOV
+//     mount: {translation_m: [0, 0, 0.1], rpy_deg: [0, 0, 90]}   # camera -> body, the default;
+//                                       # camera axes are OpenCV's (x right, y down, z optical);
+//                                       # give both keys (an absent one is zero)
 //   imu: {rate_hz: 100, gyro_noise_rad_s: .., accel_noise_m_s2: .., gyro_bias_rad_s: ..,
 //         accel_bias_m_s2: .., roll_pitch_sigma_rad: .., heading_drift_rad_per_s: ..}
 #pragma once
@@ -199,10 +212,16 @@ struct Scenario {
   Mount mount;
   LidarSimOptions lidar;
   ImuSimOptions imu;
+  FisheyeSimOptions fisheye;
 };
 
 Result<Scenario> parse_scenario(std::string_view yaml_text, const ScenarioPaths& paths);
 Result<Scenario> load_scenario(const std::string& path, const std::string& shared_data_dir);
+
+// The keys of a scenario's `fisheye:` section as a file of their own (`canyon sim --scene ...
+// --fisheye FILE`); `enabled` defaults to true there. Errors name `name`.
+Result<FisheyeSimOptions> parse_fisheye_options(std::string_view yaml_text,
+                                                const std::string& name);
 
 // "YYYY-MM-DDThh:mm:ss[.fff]" (also with a space or '/' separators) read as GPST.
 Result<GnssTime> parse_iso_gpst(std::string_view text);

@@ -77,9 +77,14 @@ bool slab_z(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double z0, doubl
   return true;
 }
 
-// Interval of the ray inside a tree crown; false when it misses.
-bool crown_interval(const Tree& t, const Eigen::Vector3d& o, const Eigen::Vector3d& d, double* s0,
-                    double* s1) {
+Eigen::Vector3d facing(const Eigen::Vector3d& n, const Eigen::Vector3d& d) {
+  return n.dot(d) > 0.0 ? Eigen::Vector3d(-n) : n;
+}
+
+}  // namespace
+
+bool tree_crown_interval(const Tree& t, const Eigen::Vector3d& o, const Eigen::Vector3d& d,
+                         double* s0, double* s1) {
   if (t.crown == CrownShape::kSphere) {
     const Eigen::Vector3d c(t.xy_m.x(), t.xy_m.y(), t.crown_center_m);
     const Eigen::Vector3d oc = o - c;
@@ -98,12 +103,6 @@ bool crown_interval(const Tree& t, const Eigen::Vector3d& o, const Eigen::Vector
   *s1 = std::min(a1, z1);
   return *s0 < *s1;
 }
-
-Eigen::Vector3d facing(const Eigen::Vector3d& n, const Eigen::Vector3d& d) {
-  return n.dot(d) > 0.0 ? Eigen::Vector3d(-n) : n;
-}
-
-}  // namespace
 
 bool intersect_wall(const Wall& wall, const Eigen::Vector3d& origin, const Eigen::Vector3d& dir,
                     double max_s, double* s) {
@@ -351,7 +350,7 @@ bool Scene::hit_tree(const Tree& t, const Eigen::Vector3d& o, const Eigen::Vecto
   // Crown: a random scatterer. Whether and where a ray returns is a hash of the ray, so a cast
   // is a pure function of its arguments (deterministic and thread-compatible).
   double c0 = 0, c1 = 0;
-  if (t.lidar_hit_probability > 0.0 && crown_interval(t, o, d, &c0, &c1)) {
+  if (t.lidar_hit_probability > 0.0 && tree_crown_interval(t, o, d, &c0, &c1)) {
     c0 = std::max(c0, kEps_m);
     c1 = std::min(c1, best);
     if (c1 > c0) {
@@ -559,7 +558,7 @@ double Scene::foliage_loss_db(const Eigen::Vector3d& origin_m, const Eigen::Vect
   double loss_db = 0.0;
   for (const Tree& t : trees_) {
     double s0 = 0, s1 = 0;
-    if (t.attenuation_db <= 0.0 || !crown_interval(t, origin_m, dir_unit, &s0, &s1)) continue;
+    if (t.attenuation_db <= 0.0 || !tree_crown_interval(t, origin_m, dir_unit, &s0, &s1)) continue;
     s0 = std::max(s0, 0.0);
     s1 = std::min(s1, max_s);
     if (s1 > s0) loss_db += t.attenuation_db * (s1 - s0) / (2.0 * t.crown_radius_m);

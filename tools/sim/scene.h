@@ -25,6 +25,11 @@ struct Wall {
 bool intersect_wall(const Wall& wall, const Eigen::Vector3d& origin, const Eigen::Vector3d& dir,
                     double max_s, double* s);
 
+// Parameter interval [s0, s1] where origin o + s d is inside the tree's crown (sphere or
+// cylinder); false when the line misses it. s0 may be negative (o inside or past the crown).
+bool tree_crown_interval(const Tree& t, const Eigen::Vector3d& o, const Eigen::Vector3d& d,
+                         double* s0, double* s1);
+
 // A specular one-bounce path receiver <- wall <- satellite, for a satellite in the direction
 // u (unit, scene ENU) far enough away for its wave to be plane over the scene.
 struct Reflection {

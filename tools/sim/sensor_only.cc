@@ -16,6 +16,7 @@
 #include "core/gnss/rinex.h"
 #include "drivers/io/file_reader.h"
 #include "tools/sim/building_import.h"
+#include "tools/sim/fisheye_sim.h"
 #include "tools/sim/imu_sim.h"
 #include "tools/sim/lidar_sim.h"
 #include "tools/sim/pcap_writer.h"
@@ -583,6 +584,21 @@ Result<SensorOnlyReport> run_sensor_only(const SensorOnlyOptions& o, const std::
     Result<std::int64_t> n = write_imu_xbus(*traj, o.mount, io, (dir / "imu.xbus").string());
     if (!n) return Error{"imu.xbus: " + n.error().message};
     rep.imu_messages = *n;
+  }
+  if (o.fisheye.enabled) {
+    FisheyeSimOptions fo = o.fisheye;
+    fo.t0 = t0;
+    fo.threads = o.threads;
+    Result<FisheyeRenderer> renderer = FisheyeRenderer::create(road_scene, &scene, {}, fo);
+    if (!renderer) return renderer.error();
+    std::vector<FrameSpan> spans;
+    for (const Segment& s : segs) spans.push_back(FrameSpan{s.start - t0, s.end - t0});
+    Result<FisheyeReport> f =
+        write_fisheye_frames(*renderer, *traj, spans, (dir / "fisheye").string());
+    if (!f) return Error{"fisheye: " + f.error().message};
+    rep.fisheye_frames = f->frames;
+    rep.fisheye_ms_per_frame = f->render_ms_per_frame;
+    rep.fisheye_sky_fraction = f->mean_sky_fraction;
   }
   return rep;
 }

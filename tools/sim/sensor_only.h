@@ -1,10 +1,11 @@
 // "Sensor-only" simulation: LiDAR and AHRS along a real ground-truth trajectory through a real
 // building model, time-aligned with a real GNSS observation file (no GNSS outputs).
 //
-// Output folder: lidar.pcap (HDL-32E), imu.xbus (Xsens MTData2) and skymask.csv: one row per
-// selected GNSS epoch, "week,tow" then 360 columns, column i = the model's true elevation mask
-// (deg) at azimuth i + 0.5 deg (clockwise from north; the bins of core/nlos elevation_mask_deg)
-// seen from the antenna: the elevation above which that azimuth is open sky.
+// Output folder: lidar.pcap (HDL-32E), imu.xbus (Xsens MTData2), optionally fisheye/ (sky camera
+// renders of the same model, frames at t0 + k / rate_hz inside the segments) and skymask.csv: one
+// row per selected GNSS epoch, "week,tow" then 360 columns, column i = the model's true elevation
+// mask (deg) at azimuth i + 0.5 deg (clockwise from north; the bins of core/nlos
+// elevation_mask_deg) seen from the antenna: the elevation above which that azimuth is open sky.
 #pragma once
 
 #include <Eigen/Core>
@@ -123,7 +124,9 @@ struct SensorOnlyOptions {
   ImuSimOptions imu;      // t0 is set by the run
   TruthTrajectoryOptions trajectory;
   bool write_lidar = true, write_imu = true;
-  int threads = 1;  // LiDAR ray-casting workers
+  // Sky camera along the selected segments (fisheye/, see fisheye_sim.h); t0 set by the run.
+  FisheyeSimOptions fisheye;
+  int threads = 1;  // LiDAR ray-casting and sky-camera render workers
 
   static constexpr double kDefaultGeoidOffsetM = 36.7;  // PLATEAU Tokyo sample, see import
   // UrbanNav-HK-Data20190428 extrinsic.yaml (= tools/lib/lidar_aiding default_seeda_config()):
@@ -146,6 +149,9 @@ struct SensorOnlyReport {
   double mean_mask_deg = 0.0;   // mean over rows and azimuths of skymask.csv
   GnssTime t0;                  // scenario t = 0 (a LiDAR revolution boundary)
   double duration_s = 0.0;      // the trajectory's span from t0 (TruthTrajectory::build)
+  int fisheye_frames = -1;      // -1: not rendered
+  double fisheye_ms_per_frame = 0.0;
+  double fisheye_sky_fraction = 0.0;
 };
 
 // Runs the sensor-only simulation into out_dir. The LiDAR's revolutions are phase-locked to the

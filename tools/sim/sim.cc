@@ -6,6 +6,7 @@
 #include <string>
 
 #include "core/geo/geodesy.h"
+#include "tools/sim/fisheye_sim.h"
 #include "tools/sim/gnss_sim.h"
 #include "tools/sim/scene.h"
 #include "tools/sim/sim_interfaces.h"
@@ -17,7 +18,8 @@ Result<SimReport> run_simulation(const Scenario& sc, const std::string& scenario
                                  const std::string& out_dir, const SimOptions& options) {
   Result<SimReport> rep = write_gnss_outputs(sc, scenario_copy, out_dir);
   if (!rep) return rep;
-  if (!options.lidar && !options.imu) return rep;
+  const bool fisheye = options.fisheye && sc.fisheye.enabled;
+  if (!options.lidar && !options.imu && !fisheye) return rep;
   const Scene scene(sc);
   Result<WaypointTrajectory> traj = WaypointTrajectory::build(sc.trajectory, sc.duration_s);
   if (!traj) return traj.error();
@@ -51,6 +53,22 @@ Result<SimReport> run_simulation(const Scenario& sc, const std::string& scenario
                    s.vel_m_s.x(), s.vel_m_s.y(), s.vel_m_s.z(), q.w(), q.x(), q.y(), q.z());
     }
     if (std::fclose(f) != 0) return Error{"truth_pose.csv: write failed in " + out_dir};
+  }
+  if (fisheye) {
+    // The camera draws its own see-through foliage: its solid scene has no trees.
+    Scenario solid_sc = sc;
+    solid_sc.trees.clear();
+    const Scene solid(solid_sc);
+    FisheyeSimOptions fo = sc.fisheye;
+    fo.threads = options.threads;
+    Result<FisheyeRenderer> renderer = FisheyeRenderer::create(solid, &solid, sc.trees, fo);
+    if (!renderer) return renderer.error();
+    Result<FisheyeReport> f = write_fisheye_frames(
+        *renderer, *traj, {FrameSpan{0.0, traj->duration_s()}}, (dir / "fisheye").string());
+    if (!f) return Error{"fisheye: " + f.error().message};
+    rep->fisheye_frames = f->frames;
+    rep->fisheye_ms_per_frame = f->render_ms_per_frame;
+    rep->fisheye_sky_fraction = f->mean_sky_fraction;
   }
   return rep;
 }

@@ -4,7 +4,8 @@
 // used), truth.csv (week,tow,lat,lon,h of the antenna at 1 Hz, GraphGNSSLib format, no header),
 // labels.csv (week,tow,sat,class,excess_m per tracked rover signal), rover_clock.csv and
 // base_clock.csv (week,tow,bias_s,drift_s_s: the simulated receiver clocks), scenario.yaml (the
-// scenario as run), lidar.pcap (HDL-32E) and imu.xbus (Xsens MTData2).
+// scenario as run), lidar.pcap (HDL-32E), imu.xbus (Xsens MTData2) and, with the scenario's
+// fisheye section enabled, fisheye/ (sky-camera PNGs, true sky masks, sidecars: fisheye_sim.h).
 #pragma once
 
 #include <cstdint>
@@ -24,6 +25,7 @@ struct ScenarioOverrides {
   std::string start_gpst;              // replaces `start_gpst` when not empty
   double duration_s = 0.0;             // replaces `duration_s` when > 0
   std::int64_t seed = -1;              // replaces `seed` when >= 0
+  std::string fisheye_yaml;            // replaces the `fisheye` section when not empty
 };
 
 // Applies the overrides to a loaded scenario, and returns the YAML to save as the run's copy:
@@ -44,6 +46,9 @@ struct SimReport {
   double stopped_time_s = 0.0;
   std::int64_t lidar_packets = -1;  // -1: not written
   std::int64_t imu_messages = -1;
+  int fisheye_frames = -1;  // -1: not rendered
+  double fisheye_ms_per_frame = 0.0;
+  double fisheye_sky_fraction = 0.0;  // mean over the frames
 };
 
 // GNSS outputs only (rover/base obs, nav, truth, labels, clocks, scenario copy).
@@ -53,8 +58,11 @@ Result<SimReport> write_gnss_outputs(const Scenario& sc, const std::string& scen
 struct SimOptions {
   bool lidar = true;
   bool imu = true;
+  bool fisheye = true;  // render the sky camera when the scenario enables it
+  int threads = 1;      // sky-camera render workers (the output does not depend on it)
 };
-// Everything: write_gnss_outputs, then lidar.pcap and imu.xbus through the sensor half.
+// Everything: write_gnss_outputs, then lidar.pcap and imu.xbus through the sensor half, and the
+// sky camera's fisheye/ folder when the scenario's fisheye.enabled is set.
 Result<SimReport> run_simulation(const Scenario& sc, const std::string& scenario_copy,
                                  const std::string& out_dir, const SimOptions& options);
 

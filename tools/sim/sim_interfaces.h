@@ -10,6 +10,7 @@
 
 #include "core/common/result.h"
 #include "core/time/gnss_time.h"
+#include "core/vision/fisheye_camera.h"
 
 namespace canyon::sim {
 
@@ -84,6 +85,29 @@ struct ImuSimOptions {
   double roll_pitch_correlation_s = 60.0;  // roll/pitch error is Gauss-Markov with this tau
   double heading_random_walk_rad_per_sqrt_s = 5e-4;  // yaw error random walk on top of the drift
   double gravity_m_s2 = 9.7878;  // normal gravity (Somigliana) at Hong Kong, 22.3 N, h ~ 0
+};
+
+// A roof-mounted sky-pointing fisheye (tools/sim/fisheye_sim.h renders it). Off by default: a
+// frame costs one ray cast per pixel.
+struct FisheyeSimOptions {
+  bool enabled = false;
+  vision::FisheyeOptions camera;
+  double rate_hz = 2.0;  // frames at scenario t = k / rate_hz
+  // Camera (OpenCV axes: x right, y down, z optical axis) -> body. The default looks straight up
+  // with the vehicle's forward at the top of the image (camera x = body y, camera y = -body x),
+  // 10 cm above the antenna.
+  Eigen::Isometry3d camera_to_body = default_camera_to_body();
+  GnssTime t0;  // GPST of scenario t = 0
+  std::uint64_t seed = 3;
+  int threads = 1;  // render workers; the output does not depend on it
+
+  static Eigen::Isometry3d default_camera_to_body() {
+    Eigen::Isometry3d m = Eigen::Isometry3d::Identity();
+    m.linear() = Eigen::AngleAxisd(0.5 * 3.14159265358979323846, Eigen::Vector3d::UnitZ())
+                     .toRotationMatrix();
+    m.translation() = Eigen::Vector3d(0.0, 0.0, 0.1);
+    return m;
+  }
 };
 
 // Writes HDL-32E data packets (UDP 2368, 1206-byte payloads, strongest return) for the whole

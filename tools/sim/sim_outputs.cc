@@ -62,7 +62,8 @@ std::string clock_csv(const std::vector<ClockTruth>& rows) {
 }  // namespace
 
 Result<std::string> apply_overrides(const ScenarioOverrides& o, Scenario* sc) {
-  if (o.nav_paths.empty() && o.start_gpst.empty() && o.duration_s <= 0.0 && o.seed < 0) {
+  if (o.nav_paths.empty() && o.start_gpst.empty() && o.duration_s <= 0.0 && o.seed < 0 &&
+      o.fisheye_yaml.empty()) {
     return sc->text;
   }
   YAML::Node root;
@@ -93,6 +94,18 @@ Result<std::string> apply_overrides(const ScenarioOverrides& o, Scenario* sc) {
   if (o.seed >= 0) {
     root["seed"] = o.seed;
     note += " --seed " + std::to_string(o.seed);
+  }
+  if (!o.fisheye_yaml.empty()) {
+    YAML::Node f;
+    try {
+      f = YAML::Load(o.fisheye_yaml);
+    } catch (const YAML::Exception& e) {
+      return Error{std::string("--fisheye YAML: ") + e.what()};
+    }
+    if (!f.IsMap()) return Error{"--fisheye: expected a map of the fisheye section's keys"};
+    if (!f["enabled"]) f["enabled"] = true;
+    root["fisheye"] = f;
+    note += " --fisheye";
   }
   YAML::Emitter em;
   em << root;
