@@ -55,8 +55,9 @@ std::string slurp(const std::string& path) {
   return ss.str();
 }
 
-// Sum of the solid angles of the mask's sky pixels: an equidistant pixel at angle theta from the
-// axis covers sin(theta) / (theta f^2 aspect) sr (d Omega = sin theta d theta d phi, r = f theta).
+// Sum of the solid angles of the mask's sky pixels. A pixel at theta_d = distort(theta) covers
+// d Omega / dA = sin(theta) / (f^2 aspect theta_d theta_d'(theta)) sr (d Omega = sin theta
+// d theta d phi, dA = f^2 aspect theta_d d theta_d d phi); equidistant: sin(theta) / (theta f^2).
 double sky_solid_angle_sr(const FisheyeFrame& frame, const vision::FisheyeCamera& cam) {
   double sum = 0.0;
   const auto& o = cam.options();
@@ -66,7 +67,12 @@ double sky_solid_angle_sr(const FisheyeFrame& frame, const vision::FisheyeCamera
       Eigen::Vector3d ray;
       if (!cam.unproject(u, v, &ray)) continue;
       const double theta = std::acos(std::clamp(ray.z(), -1.0, 1.0));
-      const double jac = theta > 1e-9 ? std::sin(theta) / theta : 1.0;
+      double jac = 1.0;
+      if (theta > 1e-6) {
+        constexpr double h = 1e-7;
+        const double slope = (cam.distort(theta + h) - cam.distort(theta - h)) / (2.0 * h);
+        jac = std::sin(theta) / (cam.distort(theta) * slope);
+      }
       sum += jac / (o.f_px * o.f_px * o.aspect);
     }
   }
@@ -100,30 +106,40 @@ fisheye: )" +
 }
 
 TEST(FisheyeSim, LongStreetSkyIsTheClosedFormWedge) {
-  const Scenario sc = parse_or_die(long_street_yaml("{enabled: true}"));
-  ASSERT_TRUE(sc.fisheye.enabled);
-  const Scene scene(sc);
-  auto traj = WaypointTrajectory::build(sc.trajectory, sc.duration_s);
-  ASSERT_TRUE(traj.ok()) << traj.error().message;
-  auto r = FisheyeRenderer::create(scene, &scene, {}, sc.fisheye);
-  ASSERT_TRUE(r.ok()) << r.error().message;
-  for (double t : {0.0, 4.0, 9.0}) {
-    const VehicleState s = traj->at(t);
-    FisheyeFrame frame;
-    r->render(static_cast<std::int64_t>(t), t, s, &frame);
-    // Two infinite walls: the sky is the dihedral wedge between the planes through the camera
-    // and each roof edge, of solid angle 2 (pi - beta_n - beta_s).
-    const Eigen::Vector3d cam = s.pos_m + s.body_to_enu * sc.fisheye.camera_to_body.translation();
-    const double beta_n = std::atan2(28.0 - cam.z(), 11.0 - cam.y());
-    const double beta_s = std::atan2(35.0 - cam.z(), cam.y() + 11.0);
-    const double analytic = 2.0 * (kPi - beta_n - beta_s);
-    const double rendered = sky_solid_angle_sr(frame, r->camera());
-    std::printf(
-        "long street t=%.0f s: sky %.4f sr rendered, %.4f sr closed form (%+.2f %%), "
-        "%.1f %% of the pixels\n",
-        t, rendered, analytic, 100.0 * (rendered / analytic - 1.0), 100.0 * frame.sky_fraction);
-    // One ray per pixel: the two silhouette lines cut ~500 pixels, each off by up to half of one.
-    EXPECT_NEAR(rendered / analytic, 1.0, 0.005);
+  // The default equidistant lens, and a Kannala-Brandt one with another size, focal length,
+  // aspect and principal point.
+  for (const std::string cam :
+       {std::string("{enabled: true}"),
+        std::string("{enabled: true, model: kannala_brandt, k1: -0.03, k2: 0.004, width_px: 300, "
+                    "height_px: 280, f_px: 92, aspect: 0.97, cx_px: 151.2, cy_px: 138.7, "
+                    "fov_deg: 188}")}) {
+    const Scenario sc = parse_or_die(long_street_yaml(cam));
+    ASSERT_TRUE(sc.fisheye.enabled);
+    const Scene scene(sc);
+    auto traj = WaypointTrajectory::build(sc.trajectory, sc.duration_s);
+    ASSERT_TRUE(traj.ok()) << traj.error().message;
+    auto r = FisheyeRenderer::create(scene, &scene, {}, sc.fisheye);
+    ASSERT_TRUE(r.ok()) << r.error().message;
+    for (double t : {0.0, 4.0, 9.0}) {
+      const VehicleState s = traj->at(t);
+      FisheyeFrame frame;
+      r->render(static_cast<std::int64_t>(t), t, s, &frame);
+      // Two infinite walls: the sky is the dihedral wedge between the planes through the camera
+      // and each roof edge, of solid angle 2 (pi - beta_n - beta_s).
+      const Eigen::Vector3d c = s.pos_m + s.body_to_enu * sc.fisheye.camera_to_body.translation();
+      const double beta_n = std::atan2(28.0 - c.z(), 11.0 - c.y());
+      const double beta_s = std::atan2(35.0 - c.z(), c.y() + 11.0);
+      const double analytic = 2.0 * (kPi - beta_n - beta_s);
+      const double rendered = sky_solid_angle_sr(frame, r->camera());
+      std::printf(
+          "long street %s t=%.0f s: sky %.4f sr rendered, %.4f sr closed form (%+.2f %%), "
+          "%.1f %% of the pixels\n",
+          std::string(vision::to_string(sc.fisheye.camera.model)).c_str(), t, rendered, analytic,
+          100.0 * (rendered / analytic - 1.0), 100.0 * frame.sky_fraction);
+      // One ray per pixel: the two silhouette lines cut ~500 pixels, each off by up to half of
+      // one.
+      EXPECT_NEAR(rendered / analytic, 1.0, 0.005);
+    }
   }
 }
 
@@ -405,20 +421,22 @@ TEST(FisheyeSim, SameSeedSameBytesAnyThreads) {
   for (const std::string name :
        {"img_000018.png", "img_000019.png", "img_000020.png", "mask_000018.png", "mask_000019.png",
         "mask_000020.png", "images.csv", "masks.csv", "poses.csv"}) {
-    const std::string fa = slurp(a + "/" + name);
+    const std::string pa = (fs::path(a) / name).string(), pb = (fs::path(b) / name).string(),
+                      pc = (fs::path(c) / name).string();
+    const std::string fa = slurp(pa);
     ASSERT_FALSE(fa.empty()) << name;
-    EXPECT_EQ(fa, slurp(b + "/" + name)) << name << " differs between 1 and 2 threads";
+    EXPECT_EQ(fa, slurp(pb)) << name << " differs between 1 and 2 threads";
     if (name.rfind("img_", 0) == 0) {
-      images_differ += fa != slurp(c + "/" + name);
+      images_differ += fa != slurp(pc);
     } else if (name.rfind("mask_", 0) == 0) {
       // Another seed draws other foliage (and looks); buildings and buses stay where they are.
-      const cv::Mat ma = cv::imread(a + "/" + name, cv::IMREAD_UNCHANGED);
-      const cv::Mat mc = cv::imread(c + "/" + name, cv::IMREAD_UNCHANGED);
+      const cv::Mat ma = cv::imread(pa, cv::IMREAD_UNCHANGED);
+      const cv::Mat mc = cv::imread(pc, cv::IMREAD_UNCHANGED);
       const double changed = cv::countNonZero(ma != mc) / static_cast<double>(ma.total());
       std::printf("%s: %.3f %% of the mask changes with the seed\n", name.c_str(), 100.0 * changed);
       EXPECT_LT(changed, 0.01) << name;
     } else {
-      EXPECT_EQ(fa, slurp(c + "/" + name)) << name << ": times and poses depend on the seed";
+      EXPECT_EQ(fa, slurp(pc)) << name << ": times and poses depend on the seed";
     }
   }
   EXPECT_EQ(images_differ, 3);

@@ -250,7 +250,7 @@ Result<FisheyeRenderer> FisheyeRenderer::create(const RayCaster& solid, const Sc
   if (options.threads < 1 || options.threads > 256) {
     return Error{"fisheye threads: " + std::to_string(options.threads) + " outside [1, 256]"};
   }
-  FisheyeRenderer r(std::move(*cam));
+  FisheyeRenderer r(*cam);
   r.options_ = options;
   r.solid_ = &solid;
   r.bus_scene_ = bus_scene;

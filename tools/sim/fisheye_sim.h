@@ -55,7 +55,7 @@ class FisheyeRenderer {
   const FisheyeSimOptions& options() const { return options_; }
 
  private:
-  explicit FisheyeRenderer(vision::FisheyeCamera camera) : camera_(std::move(camera)) {}
+  explicit FisheyeRenderer(const vision::FisheyeCamera& camera) : camera_(camera) {}
 
   vision::FisheyeCamera camera_;
   FisheyeSimOptions options_;

@@ -592,6 +592,7 @@ Result<SensorOnlyReport> run_sensor_only(const SensorOnlyOptions& o, const std::
     Result<FisheyeRenderer> renderer = FisheyeRenderer::create(road_scene, &scene, {}, fo);
     if (!renderer) return renderer.error();
     std::vector<FrameSpan> spans;
+    spans.reserve(segs.size());
     for (const Segment& s : segs) spans.push_back(FrameSpan{s.start - t0, s.end - t0});
     Result<FisheyeReport> f =
         write_fisheye_frames(*renderer, *traj, spans, (dir / "fisheye").string());
