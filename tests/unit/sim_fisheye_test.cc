@@ -108,7 +108,7 @@ fisheye: )" +
 TEST(FisheyeSim, LongStreetSkyIsTheClosedFormWedge) {
   // The default equidistant lens, and a Kannala-Brandt one with another size, focal length,
   // aspect and principal point.
-  for (const std::string cam :
+  for (const std::string& cam :
        {std::string("{enabled: true}"),
         std::string("{enabled: true, model: kannala_brandt, k1: -0.03, k2: 0.004, width_px: 300, "
                     "height_px: 280, f_px: 92, aspect: 0.97, cx_px: 151.2, cy_px: 138.7, "

@@ -36,7 +36,7 @@ FisheyeOptions kb_options() {
 FisheyeCamera make(const FisheyeOptions& o) {
   Result<FisheyeCamera> c = FisheyeCamera::create(o);
   EXPECT_TRUE(c.ok()) << (c.ok() ? "" : c.error().message);
-  return std::move(*c);
+  return *c;
 }
 
 Eigen::Vector3d dir_of(double theta, double phi) {
