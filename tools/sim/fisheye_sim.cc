@@ -273,12 +273,29 @@ Result<FisheyeRenderer> FisheyeRenderer::create(const RayCaster& solid, const Sc
 void FisheyeRenderer::render(std::int64_t index, double t_s, const VehicleState& state,
                              FisheyeFrame* out) const {
   const int w = camera_.width(), h = camera_.height();
-  const Look look = draw_look(options_.seed, index);
-  const std::uint64_t tex_seed = hash(options_.seed, 0x7E47);
+  Look look = draw_look(options_.seed, index);
   const Eigen::Matrix3d cam_to_enu =
       state.body_to_enu.toRotationMatrix() * options_.camera_to_body.linear();
   const Eigen::Vector3d origin =
       state.pos_m + state.body_to_enu * options_.camera_to_body.translation();
+  {
+    // A random sun is behind the buildings most of the time in a deep street; a segmenter must
+    // see it in the sky (and its glare over the roof edges) often: in half the frames it is moved
+    // to a random direction that is open from the camera (one ray per try).
+    Rng rng(hash(options_.seed, index, 0x5A11));
+    if (rng.uniform() < 0.5) {
+      for (int i = 0; i < 64; ++i) {
+        const Eigen::Vector3d d = vision::enu_from_az_el(2.0 * kPi * rng.uniform(),
+                                                         (10.0 + 75.0 * rng.uniform()) * kDegToRad);
+        RayHit h;
+        if (!solid_->cast(origin, d, kMaxRange_m, t_s, &h)) {
+          look.sun = d;
+          break;
+        }
+      }
+    }
+  }
+  const std::uint64_t tex_seed = hash(options_.seed, 0x7E47);
   std::vector<const Tree*> near;
   for (const Tree& t : trees_) {
     if ((t.xy_m - origin.head<2>()).norm() < kTreeRadius_m) near.push_back(&t);

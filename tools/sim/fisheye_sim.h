@@ -13,8 +13,9 @@
 //
 // What makes the images hard, all drawn from the seeded RNG (frame k's look from its own stream,
 // so the bytes do not depend on the thread count): a sky gradient with random colours, fBm clouds
-// of random cover, scale and drift, an overcast veil, a sun disc at a random position with glare
-// that bleeds over the building edges; facades with a per-wall style (colour, floor height, bay
+// of random cover, scale and drift, an overcast veil, a sun disc at a random position (in half the
+// frames one open from the camera, so it is in view) with glare that bleeds over the building
+// edges; facades with a per-wall style (colour, floor height, bay
 // width, punched windows or curtain walls) whose glass reflects the sky (a second ray, so it shows
 // the clouds and the opposite facade); partly see-through tree crowns (3-D noise foliage,
 // composited front to back: the mask is sky only where the leaves let half the light through);
