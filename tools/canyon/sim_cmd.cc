@@ -254,10 +254,9 @@ void add_sim_command(CLI::App& app) {
       "fresh clone run them on the bundled MIT file: --nav tests/data/nagoya_static/base.nav "
       "--start 2024-06-24T08:10:00. With --scene (sensor-only mode): a real building model and a "
       "real drive: canyon sim --scene MODEL.kml|MODEL.obj [--epsg N] --trajectory TRUTH --obs "
-      "ROVER.obs --out DIR [--tow-ranges A-B,...] writes lidar.pcap, imu.xbus, skymask.csv. Either "
-      "mode "
-      "renders a roof sky camera (fisheye/: PNG, true sky mask, sidecars) with --fisheye CAM.yaml "
-      "or a scenario's fisheye: section");
+      "ROVER.obs --out DIR [--tow-ranges A-B,...] writes lidar.pcap, imu.xbus, skymask.csv. "
+      "Either mode renders a roof sky camera (fisheye/: PNG, true sky mask, sidecars) with "
+      "--fisheye CAM.yaml or a scenario's fisheye: section");
   cmd->add_option("--preset", args->preset, "Scenario in the presets folder (canyon1, canyon2)");
   cmd->add_option("--scenario", args->scenario, "Scenario YAML file")->check(CLI::ExistingFile);
   cmd->add_option("--presets-dir", args->presets_dir,
