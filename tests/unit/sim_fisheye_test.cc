@@ -143,42 +143,59 @@ TEST(FisheyeSim, LongStreetSkyIsTheClosedFormWedge) {
   }
 }
 
-// canyon1's buildings (no buses or trees): the rendered sky against the integral of the exact
+// The presets' buildings (no buses or trees): the rendered sky against the integral of the exact
 // prism elevation mask (model_elevation_mask, an independent code path) over azimuth,
-// Omega = sum_i (1 - sin el_i) * 1 deg.
-TEST(FisheyeSim, Canyon1SkyMatchesTheExactPrismMask) {
-  auto loaded = load_scenario(default_scenario_dir() + "/canyon1.yaml", "/nonexistent");
-  ASSERT_TRUE(loaded.ok()) << loaded.error().message;
-  Scenario sc = *loaded;
-  sc.trees.clear();
-  sc.bus_lanes.clear();
-  const Scene scene(sc);
-  auto traj = WaypointTrajectory::build(sc.trajectory, sc.duration_s);
-  ASSERT_TRUE(traj.ok()) << traj.error().message;
-  FisheyeSimOptions fo;
-  fo.enabled = true;
-  auto r = FisheyeRenderer::create(scene, &scene, {}, fo);
-  ASSERT_TRUE(r.ok()) << r.error().message;
-  double worst = 0.0;
-  for (double t : {5.0, 20.0, 35.0, 100.0, 180.0, 230.0, 300.0}) {
-    const VehicleState s = traj->at(t);
-    FisheyeFrame frame;
-    r->render(static_cast<std::int64_t>(t), t, s, &frame);
-    const Eigen::Vector3d cam = s.pos_m + s.body_to_enu * fo.camera_to_body.translation();
-    std::array<double, 360> mask{}, nearest{};
-    model_elevation_mask(sc.buildings, cam, mask, nearest);
-    double exact = 0.0;
-    for (double el : mask) exact += (1.0 - std::sin(el * kDeg)) * kDeg;
-    const double rendered = sky_solid_angle_sr(frame, r->camera());
-    std::printf(
-        "canyon1 t=%5.1f s at (%6.1f, %6.1f): sky %.4f sr rendered, %.4f sr prism mask "
-        "(%+.2f %%)\n",
-        t, s.pos_m.x(), s.pos_m.y(), rendered, exact, 100.0 * (rendered / exact - 1.0));
-    worst = std::max(worst, std::fabs(rendered / exact - 1.0));
+// Omega = sum_i (1 - sin el_i) * d az.
+TEST(FisheyeSim, PresetSkyMatchesTheExactPrismMask) {
+  for (const std::string preset : {"canyon1", "canyon2"}) {
+    auto loaded = load_scenario(default_scenario_dir() + "/" + preset + ".yaml", "/nonexistent");
+    ASSERT_TRUE(loaded.ok()) << loaded.error().message;
+    Scenario sc = *loaded;
+    sc.trees.clear();
+    sc.bus_lanes.clear();
+    const Scene scene(sc);
+    auto traj = WaypointTrajectory::build(sc.trajectory, sc.duration_s);
+    ASSERT_TRUE(traj.ok()) << traj.error().message;
+    FisheyeSimOptions fo;
+    fo.enabled = true;
+    auto r = FisheyeRenderer::create(scene, &scene, {}, fo);
+    ASSERT_TRUE(r.ok()) << r.error().message;
+    double worst = 0.0;
+    for (double t : {5.0, 20.0, 35.0, 100.0, 180.0, 230.0, 300.0}) {
+      const VehicleState s = traj->at(t);
+      FisheyeFrame frame;
+      r->render(static_cast<std::int64_t>(t), t, s, &frame);
+      const Eigen::Vector3d cam = s.pos_m + s.body_to_enu * fo.camera_to_body.translation();
+      // Ten passes with the buildings turned about the camera by 0.1 deg steps sample the mask
+      // every 0.1 deg of azimuth.
+      double exact = 0.0;
+      constexpr int kTurns = 10;
+      for (int k = 0; k < kTurns; ++k) {
+        const Eigen::Rotation2Dd turn(k * 0.1 * kDeg);
+        std::vector<Building> turned = sc.buildings;
+        for (Building& b : turned) {
+          for (Eigen::Vector2d& v : b.footprint_m) v = cam.head<2>() + turn * (v - cam.head<2>());
+        }
+        std::array<double, 360> mask{}, nearest{};
+        model_elevation_mask(turned, cam, mask, nearest);
+        for (double el : mask) exact += (1.0 - std::sin(el * kDeg)) * kDeg / kTurns;
+      }
+      const double rendered = sky_solid_angle_sr(frame, r->camera());
+      std::printf(
+          "%s t=%5.1f s at (%6.1f, %6.1f): sky %.4f sr rendered, %.4f sr prism mask "
+          "(%+.2f %%)\n",
+          preset.c_str(), t, s.pos_m.x(), s.pos_m.y(), rendered, exact,
+          100.0 * (rendered / exact - 1.0));
+      worst = std::max(worst, std::fabs(rendered - exact));
+    }
+    // Both errors live on the silhouette, not in the area: the mask integral samples azimuth
+    // every 0.1 deg (block corners step between samples) and the pixel grid cuts the ~500 px of
+    // roof line at +-0.5 px (1 px = 1 / f^2 = 1.6e-4 sr at the centre). Measured: 0.0024 sr
+    // (canyon1), 0.0051 sr (canyon2) at 256 px; at 1024 px (f = 316 px) canyon2's worst is
+    // 0.0006 sr: the difference is the pixel grid, not the geometry.
+    std::printf("%s: worst |rendered - prism mask| %.4f sr\n", preset.c_str(), worst);
+    EXPECT_LT(worst, 0.01) << preset;
   }
-  // The mask integral samples each 1-degree bin at its centre; silhouettes that step inside a
-  // bin (block corners) and the pixel grid each move the two by a fraction of a percent.
-  EXPECT_LT(worst, 0.01);
 }
 
 // One canyon1 run (60 s, sky camera at 1 Hz) shared by the tests below; removed at exit.
