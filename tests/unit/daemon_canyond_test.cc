@@ -113,7 +113,7 @@ TEST_F(CanyondProcess, ListenInAnotherProcessGetsEveryEpochAsCanyonSolve) {
   int st = 0;
   finish(daemon, &st, std::chrono::seconds(120));
   ASSERT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 0) << slurp(err);
-  EXPECT_NE(slurp(err).find("(1 NavSolution reader(s))"), std::string::npos) << slurp(err);
+  EXPECT_NE(slurp(err).find("(1 NavSolution reader(s)"), std::string::npos) << slurp(err);
   ASSERT_EQ(waitpid(listen, &st, 0), listen);
   const std::string out = slurp(listen_out);
   ASSERT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 0) << out;

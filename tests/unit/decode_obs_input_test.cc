@@ -96,13 +96,16 @@ TEST(ObsInput, UbxLogSolvesLikeItsRtklibRinex) {
   ASSERT_TRUE(rinex_nav.ok()) << rinex_nav.error().message;
 
   // RTKCONV-EX wrote no IONOSPHERIC CORR / LEAP SECONDS header lines into its nav file, so the
-  // RINEX solve runs without Klobuchar; the UBX solve gets the same navigation content: the
-  // ephemerides from SFRBX, without the iono parameters our decoder also found.
+  // RINEX solve runs on the default Klobuchar set; the UBX solve gets the same navigation
+  // content: the ephemerides from SFRBX, without the iono parameters our decoder also found
+  // (the log's QZSS page 18).
   NavData ubx_nav = ubx->nav;
   ASSERT_FALSE(rinex_nav->gps_iono.valid);
   ASSERT_FALSE(rinex_nav->bds_iono.valid);
+  ASSERT_FALSE(rinex_nav->qzss_iono.valid);
   ubx_nav.gps_iono = rinex_nav->gps_iono;
   ubx_nav.bds_iono = rinex_nav->bds_iono;
+  ubx_nav.qzss_iono = rinex_nav->qzss_iono;
   ubx_nav.leap_seconds = rinex_nav->leap_seconds;
   const std::vector<PositionSolution> a = solve_all(*ubx, ubx_nav);
   const std::vector<PositionSolution> b = solve_all(*rinex, *rinex_nav);
