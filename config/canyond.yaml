@@ -64,6 +64,30 @@ estimator:
   base_lon_deg: 0           #   base RINEX header in a replay)
   base_height_m: 0
 
+integrity:                  # protection levels of every output (core/integrity/protection_level.h)
+  integrity_risk: 0.0001    # P(error > PL) per epoch, H + V
+  horizontal_share: 0.5     # of the integrity risk and of the false-alert rate
+  false_alert_rate: 0.001   # P_FA per epoch of the solution-separation tests
+  max_unmonitored_share: 0.5  # unmonitored fault prior above this share of the risk: unavailable
+  horizontal_alert_limit_m: 10  # HPL above it: alert
+  vertical_alert_limit_m: 0     # 0 = vertical not monitored (VPL still published)
+  p_los: 0.001              # fault priors per satellite and epoch, by line-of-sight class
+  p_multipath: 0.01
+  p_cnlos: 0.01             # corrected NLOS (wrong reflector)
+  p_nlos: 0.05              # blocked, used de-weighted
+  p_unknown: 0.001          # not classified (no aiding)
+  risk_elevation_deg: 30    # below it the prior rises, risk_elevation_decades at the horizon
+  risk_elevation_decades: 1
+  risk_cn0_dbhz: 40         # below it the prior rises, risk_cn0_decades over risk_cn0_span_db
+  risk_cn0_span_db: 15
+  risk_cn0_decades: 1
+  p_max: 0.2
+  p_constellation: 0.0001
+  pair_threshold: 0.001     # satellites at least this risky get pair hypotheses
+  max_pair_satellites: 12
+  cnlos_sigma_m: 2          # CR-WLS correction uncertainty: max(this, fraction x delay)
+  cnlos_sigma_fraction: 0.25
+
 outputs:
   dds:
     enabled: true
@@ -83,6 +107,7 @@ outputs:
     velocity_id: 0x302
     accuracy_id: 0x303
     status_id: 0x304
+    integrity_id: 0x305
   nmea:                     # GGA/RMC/GST for gpsd and legacy consumers
     enabled: true
     target: tcp:127.0.0.1:10110   # serial:/dev/ttyS1 | tcp:<address>:<port> | pty:/run/canyon/nmea | file:/path

@@ -133,7 +133,7 @@ constexpr std::array<ParamSpec<DdsOutputOptions>, 3> kDdsParams{{
     {"wait_for_readers_s", "s", 0, 600, &DdsOutputOptions::wait_for_readers_s, false,
      "wait for a NavSolution subscriber before starting (0 = no wait)"},
 }};
-constexpr std::array<ParamSpec<CanOutputOptions>, 6> kCanParams{{
+constexpr std::array<ParamSpec<CanOutputOptions>, 7> kCanParams{{
     {"rate_hz", "Hz", 1, 100, &CanOutputOptions::rate_hz, false, "cyclic frame rate"},
     {"position_id", "1", 0, 0x1FFFFFFF, &CanOutputOptions::position_id, true,
      "CANYON_Position frame id"},
@@ -144,6 +144,8 @@ constexpr std::array<ParamSpec<CanOutputOptions>, 6> kCanParams{{
     {"accuracy_id", "1", 0, 0x1FFFFFFF, &CanOutputOptions::accuracy_id, true,
      "CANYON_Accuracy frame id"},
     {"status_id", "1", 0, 0x1FFFFFFF, &CanOutputOptions::status_id, true, "CANYON_Status frame id"},
+    {"integrity_id", "1", 0, 0x1FFFFFFF, &CanOutputOptions::integrity_id, true,
+     "CANYON_Integrity frame id"},
 }};
 constexpr std::array<ParamSpec<NmeaOutputOptions>, 1> kNmeaParams{{
     {"baud", "bit/s", 1200, kMaxBaud, &NmeaOutputOptions::baud, true,
@@ -575,11 +577,12 @@ void read_can(Reader* r, const YAML::Node& n, CanOutputOptions* o) {
             "'" + o->bus + "' is not a network interface name (1 to 15 characters)");
     return;
   }
-  const std::array<std::pair<std::string_view, double>, 5> ids{{{"position_id", o->position_id},
+  const std::array<std::pair<std::string_view, double>, 6> ids{{{"position_id", o->position_id},
                                                                 {"altitude_id", o->altitude_id},
                                                                 {"velocity_id", o->velocity_id},
                                                                 {"accuracy_id", o->accuracy_id},
-                                                                {"status_id", o->status_id}}};
+                                                                {"status_id", o->status_id},
+                                                                {"integrity_id", o->integrity_id}}};
   for (std::size_t i = 0; i < ids.size() && r->ok(); ++i) {
     const auto& [key, id] = ids[i];
     if (!o->extended_ids && id > 0x7FF) {
@@ -736,6 +739,11 @@ Result<DaemonConfig> parse_daemon_config(std::string_view yaml_text, std::string
     }
     read_estimator(&r, top.child("estimator"), c.sources, &c.estimator);
     {
+      Section in(&r, top.child("integrity"), "integrity");
+      in.numbers(integrity_params(), &c.integrity);
+      in.finish();
+    }
+    {
       Section out(&r, top.child("outputs"), "outputs");
       read_dds(&r, out.child("dds"), &c.outputs.dds);
       read_can(&r, out.child("can"), &c.outputs.can);
@@ -839,6 +847,10 @@ std::string format_daemon_config(const DaemonConfig& c) {
   emit(e, "fusion", c.estimator.fusion);
   emit(e, "lio", c.estimator.lio);
   emit_numbers(e, estimator_params(), c.estimator);
+  e << YAML::EndMap;
+
+  e << YAML::Key << "integrity" << YAML::Value << YAML::BeginMap;
+  emit_numbers(e, integrity_params(), c.integrity);
   e << YAML::EndMap;
 
   e << YAML::Key << "outputs" << YAML::Value << YAML::BeginMap;

@@ -8,6 +8,7 @@
 
 #include "core/common/param_spec.h"
 #include "core/common/result.h"
+#include "core/integrity/protection_level.h"
 
 namespace canyon {
 
@@ -156,6 +157,7 @@ struct CanOutputOptions {
   double velocity_id = 0x302;
   double accuracy_id = 0x303;
   double status_id = 0x304;
+  double integrity_id = 0x305;
   bool operator==(const CanOutputOptions&) const = default;
 };
 
@@ -219,6 +221,8 @@ struct ThreadsOptions {
 struct DaemonConfig {
   SourcesOptions sources;
   EstimatorOptions estimator;
+  // Protection levels and the alert (core/integrity/protection_level.h), section `integrity`.
+  IntegrityOptions integrity;
   OutputsOptions outputs;
   LoggingOptions logging;
   ThreadsOptions threads;

@@ -7,6 +7,7 @@
 #include <string_view>
 
 #include "core/gnss/solution.h"
+#include "core/integrity/protection_level.h"
 
 namespace canyon {
 
@@ -63,6 +64,7 @@ struct OutputMeta {
   bool predicted = false;       // propagated from the last fix, not a GNSS epoch
   std::int64_t rx_mono_ns = 0;  // CLOCK_MONOTONIC receive time of the epoch's last input
   int sats_tracked = 0;         // satellites with observations this epoch
+  IntegrityInfo integrity;      // protection levels and the alert of this output
 };
 
 }  // namespace canyon

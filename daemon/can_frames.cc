@@ -66,6 +66,14 @@ CanSolution to_can_solution(const PositionSolution& sol, const OutputMeta& meta,
   c.gps_week = sol.t.week();
   c.tow_s = finite_or_zero(sol.t.tow_s());
   c.alive_counter = alive_counter & 0xF;
+  c.integrity_status = static_cast<int>(meta.integrity.status);
+  c.pl_method = static_cast<int>(meta.integrity.method);
+  c.protection_valid = meta.integrity.status != IntegrityStatus::kUnavailable &&
+                       std::isfinite(meta.integrity.hpl_m) && std::isfinite(meta.integrity.vpl_m);
+  if (c.protection_valid) {
+    c.hpl_m = meta.integrity.hpl_m;
+    c.vpl_m = meta.integrity.vpl_m;
+  }
   const bool fix =
       sol.status == SolutionStatus::kOk && sol.ecef_m.allFinite() && sol.ecef_m.norm() > 1.0;
   if (!fix) return c;
@@ -103,11 +111,11 @@ CanSolution to_can_solution(const PositionSolution& sol, const OutputMeta& meta,
   return c;
 }
 
-std::array<CanFrame, 5> encode_can_frames(const CanSolution& s, const CanFrameIds& ids, bool fd) {
-  std::array<CanFrame, 5> f{
+std::array<CanFrame, 6> encode_can_frames(const CanSolution& s, const CanFrameIds& ids, bool fd) {
+  std::array<CanFrame, 6> f{
       frame(ids.position, ids.extended, fd), frame(ids.altitude, ids.extended, fd),
       frame(ids.velocity, ids.extended, fd), frame(ids.accuracy, ids.extended, fd),
-      frame(ids.status, ids.extended, fd)};
+      frame(ids.status, ids.extended, fd),   frame(ids.integrity, ids.extended, fd)};
   // CANYON_Position
   put_intel(f[0].data, 0, 32, raw_signed(s.lat_deg, 1e-7, -90, 90, 32));
   put_intel(f[0].data, 32, 32, raw_signed(s.lon_deg, 1e-7, -180, 180, 32));
@@ -138,6 +146,12 @@ std::array<CanFrame, 5> encode_can_frames(const CanSolution& s, const CanFrameId
   put_intel(f[4].data, 61, 1, s.velocity_valid ? 1 : 0);
   put_intel(f[4].data, 62, 1, s.heading_valid ? 1 : 0);
   put_intel(f[4].data, 63, 1, s.predicted ? 1 : 0);
+  // CANYON_Integrity
+  put_intel(f[5].data, 0, 16, raw_unsigned(s.hpl_m, 0.01, 0, 655.35));
+  put_intel(f[5].data, 16, 16, raw_unsigned(s.vpl_m, 0.01, 0, 655.35));
+  put_intel(f[5].data, 32, 2, raw_unsigned(s.integrity_status, 1, 0, 3));
+  put_intel(f[5].data, 34, 2, raw_unsigned(s.pl_method, 1, 0, 3));
+  put_intel(f[5].data, 36, 1, s.protection_valid ? 1 : 0);
   return f;
 }
 

@@ -44,6 +44,12 @@ struct CanSolution {
   double hdop = 0;
   int alive_counter = 0;  // mod 16
   bool position_valid = false, velocity_valid = false, heading_valid = false, predicted = false;
+  // CANYON_Integrity: protection levels (valid with protection_valid), IntegrityStatus (0
+  // unavailable, 1 ok, 2 alert) and the method (0 none, 1 solution separation, 2 covariance).
+  double hpl_m = 0, vpl_m = 0;
+  int integrity_status = 0;
+  int pl_method = 0;
+  bool protection_valid = false;
 };
 
 // Heading is only meaningful when moving; below this horizontal speed HeadingValid is 0.
@@ -55,12 +61,12 @@ CanSolution to_can_solution(const PositionSolution& sol, const OutputMeta& meta,
 
 struct CanFrameIds {
   std::uint32_t position = 0x300, altitude = 0x301, velocity = 0x302, accuracy = 0x303,
-                status = 0x304;
+                status = 0x304, integrity = 0x305;
   bool extended = false;
 };
 
-// The five frames, in DBC order (Position, AltitudeTime, Velocity, Accuracy, Status), each 8
-// bytes (as FD frames with `fd`). Values beyond a signal's DBC range saturate at the range.
-std::array<CanFrame, 5> encode_can_frames(const CanSolution& s, const CanFrameIds& ids, bool fd);
+// The six frames, in DBC order (Position, AltitudeTime, Velocity, Accuracy, Status, Integrity),
+// each 8 bytes (as FD frames with `fd`). Values beyond a signal's DBC range saturate at the range.
+std::array<CanFrame, 6> encode_can_frames(const CanSolution& s, const CanFrameIds& ids, bool fd);
 
 }  // namespace canyon

@@ -14,6 +14,7 @@ CanPublisher::CanPublisher(const CanOutputOptions& o, CanSocket* socket)
   ids_.velocity = static_cast<std::uint32_t>(o.velocity_id);
   ids_.accuracy = static_cast<std::uint32_t>(o.accuracy_id);
   ids_.status = static_cast<std::uint32_t>(o.status_id);
+  ids_.integrity = static_cast<std::uint32_t>(o.integrity_id);
   ids_.extended = o.extended_ids;
 }
 

@@ -148,6 +148,7 @@ Result<std::unique_ptr<Canyond>> Canyond::create(const DaemonConfig& config,
   ro.estimator.latency_ns = ms_to_ns(e.latency_ms);
   ro.estimator.output_rate_hz = e.output_rate_hz;
   ro.estimator.hold_max_s = e.hold_max_s;
+  ro.estimator.integrity = config.integrity;
   ro.estimator.health_period_s = 1.0 / config.outputs.dds.health_rate_hz;
   if (e.base_lat_deg != 0.0 || e.base_lon_deg != 0.0 || e.base_height_m != 0.0) {
     ro.estimator.has_configured_base = true;
@@ -437,11 +438,15 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
     step.min_quality = NavQuality::kDeadReckoning;
     ladder.push_back(step);
   } else if (seeda) {
-    ladder.push_back(rt::LadderStep{cr_wls_.get(), aiding_.get(), {}});
+    rt::LadderStep step{cr_wls_.get(), aiding_.get(), {}};
+    step.snapshot_residuals = true;
+    ladder.push_back(step);
   }
   // WLS keeps its history while CR-WLS gives the fixes (about 0.2 ms per epoch, after the
   // publication): when the LiDAR is lost it takes over with the fix plain WLS would give.
-  ladder.push_back(rt::LadderStep{wls_.get(), nullptr, {}, /*keep_warm=*/true});
+  rt::LadderStep wls_step{wls_.get(), nullptr, {}, /*keep_warm=*/true};
+  wls_step.snapshot_residuals = true;
+  ladder.push_back(wls_step);
   if (args.debug_stall_after > 0) {
     // The test aid wraps the top rung; the step keeps its name.
     stall_ = std::make_unique<StallAfterStage>(ladder.front().stage, args.debug_stall_after,

@@ -3,6 +3,7 @@
 #include "daemon/dds_convert.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <numbers>
 
@@ -93,6 +94,21 @@ void to_dds(const PositionSolution& sol, const OutputMeta& meta, std::uint32_t s
   const std::size_t len = std::min(why.size(), sizeof(out->reason) - 1);
   std::memcpy(out->reason, why.data(), len);
   out->reason[len] = '\0';
+  const std::string_view itext = meta.integrity.text.view();
+  const std::size_t ilen = std::min(itext.size(), sizeof(out->integrity_text) - 1);
+  std::memcpy(out->integrity_text, itext.data(), ilen);
+  out->integrity_text[ilen] = '\0';
+  switch (meta.integrity.status) {
+    case IntegrityStatus::kUnavailable:
+      out->integrity = canyon_INTEGRITY_UNAVAILABLE;
+      break;
+    case IntegrityStatus::kOk:
+      out->integrity = canyon_INTEGRITY_OK;
+      break;
+    case IntegrityStatus::kAlert:
+      out->integrity = canyon_INTEGRITY_ALERT;
+      break;
+  }
   out->base_station_id = -1;
   if (fix && sol.rtk.valid) {
     out->rtk_valid = true;
@@ -128,8 +144,12 @@ void to_dds(const PositionSolution& sol, const OutputMeta& meta, std::uint32_t s
   finite_or_zero(sol.pdop, &out->pdop);
   finite_or_zero(sol.hdop, &out->hdop);
   finite_or_zero(sol.vdop, &out->vdop);
-  // Protection levels need the integrity monitor (not in the WLS stage yet): not valid, 0.
-  out->protection_valid = false;
+  // Protection levels from the integrity monitor; 0 and not valid when it had none.
+  out->protection_valid = meta.integrity.status != IntegrityStatus::kUnavailable &&
+                          std::isfinite(meta.integrity.hpl_m) &&
+                          std::isfinite(meta.integrity.vpl_m);
+  out->hpl_m = out->protection_valid ? meta.integrity.hpl_m : 0.0;
+  out->vpl_m = out->protection_valid ? meta.integrity.vpl_m : 0.0;
 }
 
 std::size_t to_dds(const PositionSolution& sol, std::uint32_t seq_no, canyon_SatelliteStatus* out) {

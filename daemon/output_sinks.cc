@@ -31,6 +31,7 @@ OutputMeta output_meta(const runtime::PublishedSolution& s) {
   m.predicted = s.predicted;
   m.rx_mono_ns = s.rx_mono_ns;
   m.sats_tracked = static_cast<int>(s.solution.sats.size());
+  m.integrity = s.integrity;
   return m;
 }
 

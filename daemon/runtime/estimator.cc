@@ -52,6 +52,11 @@ void sanitize(PositionSolution* s) {
   }
 }
 
+void no_integrity(IntegrityInfo* i) {
+  *i = IntegrityInfo{};
+  i->text.set("unavailable: no fix");
+}
+
 void clear_position(PositionSolution* s) {
   s->ecef_m.setZero();
   s->vel_ecef_m_s.setZero();
@@ -196,6 +201,7 @@ Estimator::Estimator(EstimatorOptions options, RunMode mode, std::vector<SourceC
       processing_run_(latency_range_ns(0, options_.processing_budget_ns)),
       processing_period_(processing_run_.range_ns()) {
   epoch_imu_.reserve(imu_.size());
+  integrity_ = IntegrityMonitor(options_.integrity);
   options_.max_pending_epochs =
       std::clamp(options_.max_pending_epochs, 1, static_cast<int>(pending_.size()));
   for (LadderStep& s : ladder_) {
@@ -545,6 +551,7 @@ void Estimator::process_epoch(std::int64_t now_ns) {
     last_status = sol_.status;
   }
   if (used >= 0 && !step_down_.empty()) sol_.reason = step_down_;
+  if (used >= 0) integrity_.compute(sol_, ladder_[used].snapshot_residuals, &integrity_fix_);
   const std::int64_t t1 = mono_now_ns();
 
   counters_.epochs.fetch_add(1, std::memory_order_relaxed);
@@ -580,6 +587,7 @@ void Estimator::process_epoch(std::int64_t now_ns) {
       out->step_name = ladder_[used].name;
       out->mode_step = out->step_name;
       out->solution = sol_;
+      out->integrity = integrity_fix_;
     } else if (predict_fix(p.meas_ns, imu, &out->solution, &out->prediction_s, &out->used_imu)) {
       counters_.holds.fetch_add(1, std::memory_order_relaxed);
       out->kind = OutputKind::kHold;
@@ -589,6 +597,7 @@ void Estimator::process_epoch(std::int64_t now_ns) {
       out->mode_step = out->step_name;
       out->solution.quality = out->used_imu ? NavQuality::kDeadReckoning : NavQuality::kHold;
       out->solution.reason = step_down_;
+      integrity_.compute(out->solution, false, &out->integrity);
       last_step_ = "hold";
       step_now_.store(kStepHold, std::memory_order_relaxed);
     } else {
@@ -612,6 +621,7 @@ void Estimator::process_epoch(std::int64_t now_ns) {
       }
       out->solution.t = epoch.t;
       clear_position(&out->solution);
+      no_integrity(&out->integrity);
       last_step_ = "none";
       step_now_.store(kStepNone, std::memory_order_relaxed);
     }
@@ -689,6 +699,7 @@ void Estimator::publish_prediction(std::int64_t t_ns, OutputKind kind) {
     out->solution.t = GnssTime{fix_t_.ns + (t_ns - fix_meas_ns_)};
     out->solution.sats.clear();
     clear_position(&out->solution);
+    no_integrity(&out->integrity);
     counters_.no_solutions.fetch_add(1, std::memory_order_relaxed);
   } else {
     out->kind = kind;
@@ -698,6 +709,7 @@ void Estimator::publish_prediction(std::int64_t t_ns, OutputKind kind) {
     out->mode_step = last_step_;
     out->solution.quality = out->used_imu ? NavQuality::kDeadReckoning : NavQuality::kHold;
     out->solution.reason.set("between epochs");
+    integrity_.compute(out->solution, false, &out->integrity);
     out->reason = NoFixReason::kNone;
     counters_.predictions.fetch_add(1, std::memory_order_relaxed);
   }
@@ -734,6 +746,7 @@ void Estimator::publish_outage(std::int64_t now_ns) {
                         ? GnssTime{}
                         : GnssTime{last_rover_t_.ns + (now_ns - last_rover_rx_ns_)};
   clear_position(&out->solution);
+  no_integrity(&out->integrity);
   sanitize(&out->solution);
   out->prediction_s = 0.0;
   out->used_lidar = out->used_imu = false;

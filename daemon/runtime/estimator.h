@@ -17,6 +17,7 @@
 #include "core/estimator/stage.h"
 #include "core/gnss/ephemeris.h"
 #include "core/gnss/solution.h"
+#include "core/integrity/protection_level.h"
 #include "daemon/runtime/channel.h"
 #include "daemon/runtime/output.h"
 #include "daemon/runtime/time_base.h"
@@ -83,6 +84,9 @@ struct LadderStep {
   // code-only fallback leaves the epoch to CR-WLS / WLS); below it the ladder steps down and the
   // published output carries this step's reason ("rtk: base: no data 12.0 s").
   NavQuality min_quality = NavQuality::kSingle;
+  // The stage's satellite reports carry its fix's post-fit residuals and weights (WLS, CR-WLS):
+  // its fixes get solution-separation protection levels; others (RTK, fusion, LIO) covariance.
+  bool snapshot_residuals = false;
 };
 
 struct EstimatorOptions {
@@ -104,6 +108,9 @@ struct EstimatorOptions {
   bool has_configured_base = false;
   BaseStation configured_base;
   std::size_t imu_history = 1024;
+  // Protection levels of every published output (fixes: solution separation or covariance by
+  // the rung's quality; holds and predictions: covariance).
+  IntegrityOptions integrity;
 };
 
 // Latency histogram in 10 us bins over [0, range): percentiles to within one bin (0.01 ms) without
@@ -306,8 +313,10 @@ class Estimator {
   bool have_base_station_ = false;
   ReasonText step_down_;  // why the steps above the one used declined this epoch
 
-  PositionSolution sol_;       // stage output scratch
-  PositionSolution warm_sol_;  // output of the keep-warm steps (discarded)
+  IntegrityMonitor integrity_;
+  IntegrityInfo integrity_fix_;  // of the epoch's fix
+  PositionSolution sol_;         // stage output scratch
+  PositionSolution warm_sol_;    // output of the keep-warm steps (discarded)
   // The stage of the last published fix: holds and predictions are its predict() (its own state).
   const EstimatorStage* fix_stage_ = nullptr;
   bool have_fix_ = false;

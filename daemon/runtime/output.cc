@@ -1,7 +1,9 @@
 // NMEA and JSON-lines output sinks.
 #include "daemon/runtime/output.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "config/output_meta.h"
 #include "core/geo/geodesy.h"
@@ -71,6 +73,20 @@ std::string format_nmea_output(const PublishedSolution& s, const geo::GeoidGrid*
     options.fix_quality = s.predicted ? 6 : gga_quality(published_quality(s.solution));
     options.geoid = geoid;
     text = format_nmea_epoch(s.solution, options);
+    const IntegrityInfo& in = s.integrity;
+    const char* word = in.status == IntegrityStatus::kOk ? "OK"
+                       : in.status == IntegrityStatus::kAlert
+                           ? (in.separation_fault ? "FAULT" : "ALERT")
+                           : "UNAVAIL";
+    char body[96];
+    const double tow = std::isfinite(s.solution.t.tow_s()) ? s.solution.t.tow_s() : 0.0;
+    if (in.status == IntegrityStatus::kUnavailable) {
+      std::snprintf(body, sizeof(body), "PCNYI,%d,%.3f,%s,,", s.solution.t.week(), tow, word);
+    } else {
+      std::snprintf(body, sizeof(body), "PCNYI,%d,%.3f,%s,%.2f,%.2f", s.solution.t.week(), tow,
+                    word, std::clamp(in.hpl_m, 0.0, 99999.99), std::clamp(in.vpl_m, 0.0, 99999.99));
+    }
+    text += nmea_sentence(body);
   }
   return text;
 }
@@ -112,7 +128,10 @@ void JsonLinesSink::on_solution(const PublishedSolution& s) {
         .field("hdop", sol.hdop)
         .field("prediction_s", s.prediction_s)
         .field("lidar", s.used_lidar)
-        .field("imu", s.used_imu);
+        .field("imu", s.used_imu)
+        .field("hpl_m", s.integrity.hpl_m)
+        .field("vpl_m", s.integrity.vpl_m)
+        .field("pl_method", to_string(s.integrity.method));
     if (sol.rtk.valid) {
       j.field("rtk_ratio", sol.rtk.ratio)
           .field("rtk_age_s", sol.rtk.age_s)
@@ -120,6 +139,8 @@ void JsonLinesSink::on_solution(const PublishedSolution& s) {
           .field("rtk_ambiguities", sol.rtk.n_ambiguities);
     }
   }
+  j.field("integrity", to_string(s.integrity.status));
+  if (!s.integrity.text.empty()) j.field("integrity_why", s.integrity.text.view());
   if (wall_times_) {
     j.field("publish_ns", s.publish_mono_ns).field("processing_ns", s.processing_ns);
   }

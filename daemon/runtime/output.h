@@ -10,6 +10,7 @@
 
 #include "core/geo/geoid.h"
 #include "core/gnss/solution.h"
+#include "core/integrity/protection_level.h"
 #include "drivers/nmea/nmea_writer.h"
 
 namespace canyon::runtime {
@@ -47,6 +48,7 @@ struct PublishedSolution {
   // position/velocity/covariance/satellites; t = GNSS time of the output (for predictions the
   // fix's time + the propagation interval). Every number is finite.
   PositionSolution solution;
+  IntegrityInfo integrity;    // protection levels and the alert (core/integrity)
   double prediction_s = 0.0;  // propagation interval (0 for a fix)
   bool used_lidar = false;    // a LiDAR input was given to the stage used
   bool used_imu = false;      // an IMU attitude entered the propagation
@@ -135,7 +137,11 @@ class OutputSink {
 };
 
 // The NMEA sentences of one output (see NmeaSink). geoid (not owned, may be null): GGA altitude
-// above mean sea level and separation from it; null = ellipsoidal height, separation 0.
+// above mean sea level and separation from it; null = ellipsoidal height, separation 0. A fix or
+// prediction ends with canyon's proprietary integrity sentence (GST carries the error ellipse):
+//   $PCNYI,<gps week>,<tow s>,<OK|ALERT|FAULT|UNAVAIL>,<HPL m>,<VPL m>*hh
+// FAULT: a subset solution separated beyond its threshold; ALERT: a PL above its alert limit;
+// either means "do not use". HPL/VPL are empty when unavailable, at most 99999.99 m.
 std::string format_nmea_output(const PublishedSolution& s, const geo::GeoidGrid* geoid = nullptr);
 
 // NMEA GGA/RMC/GSA/GST per output to a FILE* (serial port, pty, file). Predicted outputs carry

@@ -59,7 +59,7 @@ PositionSolution moving_solution() {
   return s;
 }
 
-std::map<std::string, double> decode_all(const DbcDatabase& db, const std::array<CanFrame, 5>& f) {
+std::map<std::string, double> decode_all(const DbcDatabase& db, const std::array<CanFrame, 6>& f) {
   std::map<std::string, double> v;
   for (const CanFrame& frame : f) {
     const DbcMessage* m = db.find(frame.id, frame.extended);
@@ -72,7 +72,7 @@ std::map<std::string, double> decode_all(const DbcDatabase& db, const std::array
 
 TEST(CanDbc, CanyonDbcLayoutAsWritten) {
   const DbcDatabase db = load_canyon_dbc();
-  ASSERT_EQ(db.messages.size(), 5u);
+  ASSERT_EQ(db.messages.size(), 6u);
   const DbcMessage* pos = db.find(0x300, false);
   ASSERT_NE(pos, nullptr);
   EXPECT_EQ(pos->name, "CANYON_Position");
@@ -91,6 +91,15 @@ TEST(CanDbc, CanyonDbcLayoutAsWritten) {
   EXPECT_EQ(value_name(*mode, static_cast<int>(OutputMode::kCrWls)), "CR-WLS");
   EXPECT_EQ(value_name(*mode, static_cast<int>(OutputMode::kImuHold)), "IMU hold");
   EXPECT_EQ(value_name(*db.find("CANYON_Status")->find("FixType"), 5), "Predicted");
+  // CANYON_Integrity's VAL_ tables use IntegrityStatus's and IntegrityMethod's numbers.
+  const DbcMessage* integrity = db.find("CANYON_Integrity");
+  ASSERT_NE(integrity, nullptr);
+  EXPECT_EQ(
+      value_name(*integrity->find("IntegrityStatus"), static_cast<int>(IntegrityStatus::kAlert)),
+      "Alert");
+  EXPECT_EQ(
+      value_name(*integrity->find("PlMethod"), static_cast<int>(IntegrityMethod::kCovariance)),
+      "Covariance");
 }
 
 TEST(CanDbc, IntelMotorolaSignedAndMultiplexedByHand) {
@@ -221,6 +230,29 @@ TEST(CanFrames, DecodedWithTheDbcEqualsTheSolutionWithinResolution) {
   EXPECT_EQ(v["VelocityValid"], 1);
   EXPECT_EQ(v["HeadingValid"], 1);
   EXPECT_EQ(v["Predicted"], 0);
+}
+
+TEST(CanFrames, IntegrityFrameCarriesProtectionLevelsAndTheAlert) {
+  const DbcDatabase db = load_canyon_dbc();
+  OutputMeta meta;
+  meta.mode = OutputMode::kCrWls;
+  meta.integrity.status = IntegrityStatus::kAlert;
+  meta.integrity.method = IntegrityMethod::kSolutionSeparation;
+  meta.integrity.hpl_m = 14.237;
+  meta.integrity.vpl_m = 700.0;  // beyond the signal range: saturates
+  auto v = decode_all(
+      db, encode_can_frames(to_can_solution(moving_solution(), meta, 0), CanFrameIds{}, false));
+  EXPECT_NEAR(v["Hpl"], 14.24, 1e-9);
+  EXPECT_NEAR(v["Vpl"], 655.35, 1e-9);
+  EXPECT_EQ(v["IntegrityStatus"], 2);  // VAL_: Alert
+  EXPECT_EQ(v["PlMethod"], 1);         // solution separation
+  EXPECT_EQ(v["ProtectionValid"], 1);
+  meta.integrity = IntegrityInfo{};
+  v = decode_all(
+      db, encode_can_frames(to_can_solution(moving_solution(), meta, 0), CanFrameIds{}, false));
+  EXPECT_EQ(v["ProtectionValid"], 0);
+  EXPECT_EQ(v["Hpl"], 0.0);
+  EXPECT_EQ(v["IntegrityStatus"], 0);
 }
 
 TEST(CanFrames, NoFixClearsValidityAndSaturatesOutOfRange) {

@@ -119,8 +119,31 @@ TEST(DdsConvert, FixCarriesPositionVelocityAndCovariance) {
   EXPECT_NEAR(n.vel_cov_enu_m2_s2[0], 0.01, 1e-12);  // isotropic: same in ENU
   EXPECT_EQ(n.sats_used, 14);
   EXPECT_EQ(n.sats_tracked, 20);
-  EXPECT_FALSE(n.protection_valid);  // no integrity monitor yet
+  EXPECT_FALSE(n.protection_valid);  // the meta carries no protection level
+  EXPECT_EQ(n.integrity, canyon_INTEGRITY_UNAVAILABLE);
   EXPECT_TRUE(all_finite(n));
+}
+
+TEST(DdsConvert, ProtectionLevelsAndAlertFromTheIntegrityMonitor) {
+  canyon_NavSolution n{};
+  OutputMeta meta;
+  meta.mode = OutputMode::kWls;
+  meta.integrity.status = IntegrityStatus::kAlert;
+  meta.integrity.method = IntegrityMethod::kSolutionSeparation;
+  meta.integrity.hpl_m = 14.2;
+  meta.integrity.vpl_m = 21.5;
+  meta.integrity.text.set("alert: HPL 14.2 m > AL 10 m");
+  to_dds(solution_at(35.1, 136.9, 50.0), meta, 7, 456, &n);
+  EXPECT_TRUE(n.protection_valid);
+  EXPECT_DOUBLE_EQ(n.hpl_m, 14.2);
+  EXPECT_DOUBLE_EQ(n.vpl_m, 21.5);
+  EXPECT_EQ(n.integrity, canyon_INTEGRITY_ALERT);
+  EXPECT_STREQ(n.integrity_text, "alert: HPL 14.2 m > AL 10 m");
+  meta.integrity.status = IntegrityStatus::kUnavailable;
+  to_dds(solution_at(35.1, 136.9, 50.0), meta, 8, 456, &n);
+  EXPECT_FALSE(n.protection_valid);
+  EXPECT_EQ(n.hpl_m, 0.0);
+  EXPECT_EQ(n.integrity, canyon_INTEGRITY_UNAVAILABLE);
 }
 
 TEST(DdsConvert, NoFixNeverPutsNanOnTheWire) {

@@ -212,6 +212,46 @@ TEST(PosFormat, WriteReadRoundTrip) {
   EXPECT_LT((r->at(0).ecef_m - s.ecef_m).norm(), 2e-4);  // 1e-9 deg and 0.1 mm of print
 }
 
+// canyon's integrity columns follow ratio; the reader takes them back, RTKLIB-style readers of the
+// first 15 columns see the same values as without them.
+TEST(PosFormat, IntegrityColumnsRoundTrip) {
+  PosWriteOptions o;
+  o.rtklib_line_endings = false;
+  o.integrity_columns = true;
+  std::string text = format_pos_header(PosHeader{}, o);
+  EXPECT_NE(text.find("ratio   hpl(m)   vpl(m) integrity"), std::string::npos) << text;
+  PositionSolution s = golden_solution();
+  const IntegrityStatus statuses[] = {IntegrityStatus::kOk, IntegrityStatus::kAlert,
+                                      IntegrityStatus::kAlert, IntegrityStatus::kUnavailable};
+  for (int i = 0; i < 4; ++i) {
+    s.t = GnssTime::from_week_tow(2051, 46700.997 + i);
+    IntegrityInfo in;
+    in.status = statuses[i];
+    in.separation_fault = i == 2;
+    in.hpl_m = 4.25 + i;
+    in.vpl_m = 7.5 + i;
+    text += format_pos_line(s, PosQuality::kSingle, o, PosRtkColumns{}, in);
+  }
+  PosWriteOptions plain = o;
+  plain.integrity_columns = false;
+  const std::string without = format_pos_line(s, PosQuality::kSingle, plain);
+  const std::string with = format_pos_line(s, PosQuality::kSingle, o, PosRtkColumns{}, {});
+  EXPECT_EQ(with.substr(0, without.size() - 1), without.substr(0, without.size() - 1));
+  EXPECT_EQ(with.substr(without.size() - 1), "     0.00     0.00 unavail  \n");
+  Result<std::vector<PosRecord>> r = parse_pos(text);
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  ASSERT_EQ(r->size(), 4u);
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_TRUE(r->at(i).has_integrity);
+    EXPECT_EQ(r->at(i).integrity, statuses[i]) << i;
+    EXPECT_EQ(r->at(i).separation_fault, i == 2) << i;
+    if (statuses[i] != IntegrityStatus::kUnavailable) {
+      EXPECT_DOUBLE_EQ(r->at(i).hpl_m, 4.25 + i);
+      EXPECT_DOUBLE_EQ(r->at(i).vpl_m, 7.5 + i);
+    }
+  }
+}
+
 TEST(PosFormat, ReadsCommaSeparatedRtklib242File) {
   CANYON_REQUIRE_SHARED("urbannav_hk_20190428_tst/rtklibResult_rtk_vs_hksc.pos");
   Result<std::vector<PosRecord>> r =

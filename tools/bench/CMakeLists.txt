@@ -30,6 +30,10 @@ target_link_libraries(bench_wls PRIVATE canyon_tools_lib canyon_drivers canyon_c
                       benchmark::benchmark)
 target_compile_definitions(bench_wls PRIVATE CANYON_SHARED_DATA="${CANYON_SHARED_DATA}")
 
+# Protection levels (solution separation) per epoch.
+add_executable(bench_integrity bench_integrity.cc)
+target_link_libraries(bench_integrity PRIVATE canyon_core benchmark::benchmark)
+
 # Daemon runtime: end-to-end latency (last input byte -> sink) in a real-time replay.
 if(TARGET canyon_daemon)
   add_executable(bench_daemon_latency bench_daemon_latency.cc)
@@ -86,7 +90,7 @@ endif()
 
 # The benchmarks are tools: they see tools/ (vs_rtklib.h, street_drive.h, the simulator's street).
 foreach(bench bench_spp bench_ubx bench_ubx_resync bench_rtcm3 bench_velodyne bench_wls bench_daemon_latency bench_swm bench_nlos
-              bench_sim_lidar bench_rtk bench_fusion bench_lio)
+              bench_sim_lidar bench_rtk bench_fusion bench_lio bench_integrity)
   if(TARGET ${bench})
     canyon_layer(${bench} tools)
   endif()

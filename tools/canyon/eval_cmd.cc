@@ -13,6 +13,7 @@
 
 #include "tools/lib/eval.h"
 #include "tools/lib/pos_format.h"
+#include "tools/lib/stanford.h"
 #include "tools/lib/svg_plot.h"
 #include "tools/lib/truth.h"
 #include "tools/sim/sensor_only.h"
@@ -35,6 +36,8 @@ struct EvalArgs {
   std::string plot;
   std::string plot_title = "CDF of 2D positioning error";
   std::string errors_csv;
+  std::string stanford;  // Stanford diagram SVG (several solutions: one per label)
+  double al_m = 10.0;
 };
 
 bool write_text(const std::string& path, const std::string& content) {
@@ -151,6 +154,18 @@ int run_eval(const EvalArgs& a) {
       }
     }
   }
+  if (!a.stanford.empty()) {
+    std::vector<StanfordStats> stats;
+    for (std::size_t i = 0; i < results.size(); ++i) {
+      stats.push_back(stanford_stats(results[i], sols[i], a.al_m));
+      const std::string path = errors_path(a.stanford, results[i].label, results.size() > 1);
+      if (!write_text(path,
+                      render_stanford_svg(stats.back(), "Stanford diagram: " + results[i].label))) {
+        return 1;
+      }
+    }
+    std::cout << format_stanford_table(stats);
+  }
   if (!a.plot.empty()) {
     std::vector<CdfSeries> series;
     for (const EvalResult& r : results) {
@@ -210,6 +225,12 @@ void add_eval_command(CLI::App& app) {
   cmd->add_flag("--json", args->json, "Print JSON instead of the table");
   cmd->add_option("--plot", args->plot, "Write the 2D-error CDFs as SVG to this file");
   cmd->add_option("--plot-title", args->plot_title, "Title of the CDF plot")->capture_default_str();
+  cmd->add_option("--stanford", args->stanford,
+                  "Write the Stanford diagram (error vs HPL from the .pos integrity columns) as "
+                  "SVG and print regions, MI counts, availability at AL and the covariance "
+                  "consistency (several solutions: one file per label)");
+  cmd->add_option("--al", args->al_m, "Horizontal alert limit of the Stanford diagram (m)")
+      ->capture_default_str();
   cmd->add_option("--errors-csv", args->errors_csv,
                   "Write per-epoch errors (several solutions: one file per label)");
   cmd->callback([args] {

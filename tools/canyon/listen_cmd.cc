@@ -139,7 +139,11 @@ std::string nav_json(const canyon_NavSolution& s) {
       .field("rtk_age_s", static_cast<double>(s.rtk_age_s))
       .field("rtk_fixed_ambiguities", static_cast<unsigned>(s.rtk_fixed_ambiguities))
       .field("rtk_ambiguities", static_cast<unsigned>(s.rtk_ambiguities))
-      .field("base_station_id", static_cast<int>(s.base_station_id));
+      .field("base_station_id", static_cast<int>(s.base_station_id))
+      .field("integrity", s.integrity == canyon_INTEGRITY_OK      ? "ok"
+                          : s.integrity == canyon_INTEGRITY_ALERT ? "alert"
+                                                                  : "unavailable")
+      .field("integrity_text", static_cast<const char*>(s.integrity_text));
   return j.str();
 }
 

@@ -24,6 +24,7 @@
 #include "core/gnss/rinex.h"
 #include "core/gnss/rtk/rtk_stage.h"
 #include "core/gnss/spp.h"
+#include "core/integrity/protection_level.h"
 #include "daemon/canyond_app.h"
 #include "daemon/runtime/output.h"
 #include "drivers/io/file_reader.h"
@@ -77,7 +78,33 @@ struct SolveArgs {
   // --mode auto: canyond's configuration (its estimator section builds the ladder).
   std::string canyond_config_path;
   std::string json_path;
+  // Integrity (core/integrity): alert limits and risk; NaN = the default (auto: the config's).
+  double hal_m = NAN;
+  double val_m = NAN;
+  double integrity_risk = NAN;
 };
+
+// The integrity options of `base` with the command line's overrides; false with a message when
+// out of range.
+bool integrity_options(const SolveArgs& args, IntegrityOptions base, IntegrityOptions* out) {
+  if (std::isfinite(args.hal_m)) base.horizontal_alert_limit_m = args.hal_m;
+  if (std::isfinite(args.val_m)) base.vertical_alert_limit_m = args.val_m;
+  if (std::isfinite(args.integrity_risk)) base.integrity_risk = args.integrity_risk;
+  std::string error;
+  if (!base.is_valid(&error)) {
+    std::fprintf(stderr, "canyon solve: integrity: %s\n", error.c_str());
+    return false;
+  }
+  *out = base;
+  return true;
+}
+
+// The .pos layout of canyon solve: RTKLIB's columns, then hpl(m) vpl(m) integrity.
+PosWriteOptions solve_pos_options() {
+  PosWriteOptions o;
+  o.integrity_columns = true;
+  return o;
+}
 
 // Applies the --systems letters to the options; false with a message on an unknown letter.
 bool apply_systems(const std::string& systems, SppOptions* o, std::string* error) {
@@ -438,6 +465,12 @@ int run_solve(const SolveArgs& args) {
     return 2;
   }
 
+  IntegrityOptions integrity;
+  if (!integrity_options(args, IntegrityOptions{}, &integrity)) return 2;
+  IntegrityMonitor monitor(integrity);
+  IntegrityInfo integrity_info;
+  // WLS and CR-WLS publish their own snapshot fix; with --lio the LIO's position.
+  const bool snapshot = !args.lio;
   SolveOutputs out;
   if (!open_outputs(args, &out)) return 1;
   std::ofstream& pos_out = out.pos;
@@ -449,7 +482,7 @@ int run_solve(const SolveArgs& args) {
 
   // The .pos header names the observation span, known after the last epoch: the records wait in
   // memory (tens of bytes per epoch) and follow the header at the end.
-  const PosWriteOptions pos_options;
+  const PosWriteOptions pos_options = solve_pos_options();
   std::string pos_records;
   ProgressBar progress("solve", input.progress_total());
   PositionSolution sol;
@@ -480,9 +513,11 @@ int run_solve(const SolveArgs& args) {
     } else {
       stage->process(ctx, &sol);
     }
+    monitor.compute(sol, snapshot, &integrity_info);
     if (sol.status == SolutionStatus::kOk) {
       ++n_ok;
-      pos_records += format_pos_line(sol, PosQuality::kSingle, pos_options);
+      pos_records +=
+          format_pos_line(sol, PosQuality::kSingle, pos_options, PosRtkColumns{}, integrity_info);
       if (nmea_out.is_open()) nmea_out << format_nmea_epoch(sol, out.nmea_options());
     } else {
       ++n_fail;
@@ -723,7 +758,11 @@ int run_rtk(const SolveArgs& args) {
       info.navi_sys.push_back(*sys);
   }
   header.options = info;
-  const PosWriteOptions pos_options;
+  const PosWriteOptions pos_options = solve_pos_options();
+  IntegrityOptions integrity;
+  if (!integrity_options(args, IntegrityOptions{}, &integrity)) return 2;
+  IntegrityMonitor monitor(integrity);
+  IntegrityInfo integrity_info;
   // The header names the observation span, known after the last epoch: the records wait in
   // memory (a hundred bytes per epoch) and follow the header at the end.
   std::string pos_records;
@@ -770,6 +809,8 @@ int run_rtk(const SolveArgs& args) {
       ctx.aiding = &aiding;
     }
     stage.process(ctx, &sol);
+    // The RTK stage's reports are double differences, not a snapshot fix's: covariance.
+    monitor.compute(sol, false, &integrity_info);
     const rtk::RtkInfo& ri = stage.info();
     if (sol.status == SolutionStatus::kOk && ri.quality != rtk::RtkQuality::kNone) {
       ++by_quality[std::min<std::size_t>(static_cast<std::size_t>(ri.quality), 5)];
@@ -777,7 +818,7 @@ int run_rtk(const SolveArgs& args) {
       cols.age_s = ri.quality == rtk::RtkQuality::kSingle ? 0.0 : ri.age_s;
       cols.ratio = ri.ratio;
       pos_records += format_pos_line(sol, static_cast<PosQuality>(static_cast<int>(ri.quality)),
-                                     pos_options, cols);
+                                     pos_options, cols, integrity_info);
       if (nmea_out.is_open()) nmea_out << format_nmea_epoch(sol, out.nmea_options());
     }
     if (sat_out.is_open()) sat_out << format_sat_log_rows(t, sol);
@@ -852,7 +893,7 @@ class AutoSolveSink final : public runtime::OutputSink {
       cols.age_s = sol.rtk.age_s;
       cols.ratio = sol.rtk.ratio;
     }
-    records_ += format_pos_line(sol, q, PosWriteOptions{}, cols);
+    records_ += format_pos_line(sol, q, solve_pos_options(), cols, s.integrity);
     if (out_->nmea.is_open()) {
       out_->nmea << runtime::format_nmea_output(s, out_->geoid_or_null());
     }
@@ -904,6 +945,7 @@ int run_auto(const SolveArgs& args) {
   config.outputs.nmea.enabled = false;
   config.outputs.json.enabled = false;
   config.threads = ThreadsOptions{};
+  if (!integrity_options(args, config.integrity, &config.integrity)) return 2;
 
   runtime::ReplayInputs in;
   in.rover_obs = args.obs_path;
@@ -949,7 +991,7 @@ int run_auto(const SolveArgs& args) {
     header.obs_start = sink.first();
     header.obs_end = sink.last();
   }
-  out.pos << format_pos_header(header, PosWriteOptions{}) << sink.records();
+  out.pos << format_pos_header(header, solve_pos_options()) << sink.records();
   if (!args.quiet) {
     std::fprintf(stderr, "canyon solve: %s\n", (*d)->description().c_str());
     std::fprintf(stderr, "canyon solve: %zu epochs, %zu fixed, %zu float, %zu dgps, %zu single\n",
@@ -1002,6 +1044,11 @@ void add_solve_command(CLI::App& app) {
                   "--mode auto: canyond's YAML (its estimator section builds the ladder; outputs "
                   "are this command's)")
       ->check(CLI::ExistingFile);
+  cmd->add_option("--hal", args->hal_m,
+                  "Horizontal alert limit in m (default 10; auto: the config's integrity section)");
+  cmd->add_option("--val", args->val_m, "Vertical alert limit in m (0 = not monitored)");
+  cmd->add_option("--integrity-risk", args->integrity_risk,
+                  "Integrity risk per epoch (default 1e-4)");
   cmd->add_option("--json", args->json_path,
                   "--mode auto: canyond's JSON lines (as outputs.json writes them)");
   cmd->add_option("--nmea", args->nmea_path, "Also write NMEA GGA/RMC/GSA/GST");

@@ -233,8 +233,24 @@ std::string format_pos_header(const PosHeader& header, const PosWriteOptions& op
                   "sdu(m)", "sdne(m)", "sdeu(m)", "sdun(m)", "age(s)", "ratio");
   }
   out += buf;
+  if (options.integrity_columns) {
+    std::snprintf(buf, sizeof(buf), " %8s %8s %-9s", "hpl(m)", "vpl(m)", "integrity");
+    out += buf;
+  }
   out += crlf;
   return out;
+}
+
+std::string_view pos_integrity_word(const IntegrityInfo& info) {
+  switch (info.status) {
+    case IntegrityStatus::kOk:
+      return "ok";
+    case IntegrityStatus::kAlert:
+      return info.separation_fault ? "fault" : "alert";
+    case IntegrityStatus::kUnavailable:
+      return "unavail";
+  }
+  return "unavail";
 }
 
 std::string format_pos_line(const PositionSolution& sol, PosQuality quality,
@@ -245,6 +261,12 @@ std::string format_pos_line(const PositionSolution& sol, PosQuality quality,
 
 std::string format_pos_line(const PositionSolution& sol, PosQuality quality,
                             const PosWriteOptions& options, const PosRtkColumns& rtk) {
+  return format_pos_line(sol, quality, options, rtk, IntegrityInfo{});
+}
+
+std::string format_pos_line(const PositionSolution& sol, PosQuality quality,
+                            const PosWriteOptions& options, const PosRtkColumns& rtk,
+                            const IntegrityInfo& integrity) {
   if (sol.status != SolutionStatus::kOk) return "";
   const std::string t = time_column(sol.t, options);
   const int q = static_cast<int>(quality);
@@ -270,6 +292,14 @@ std::string format_pos_line(const PositionSolution& sol, PosQuality quality,
                   signed_sqrt(c(2, 0)), signed_sqrt(c(2, 1)), age_s, ratio);
   }
   std::string out = buf;
+  if (options.integrity_columns) {
+    const IntegrityInfo& in = integrity;
+    const bool pl = in.status != IntegrityStatus::kUnavailable;
+    std::snprintf(buf, sizeof(buf), " %8.2f %8.2f %-9s", pl ? std::min(in.hpl_m, 99999.99) : 0.0,
+                  pl ? std::min(in.vpl_m, 99999.99) : 0.0,
+                  std::string(pos_integrity_word(in)).c_str());
+    out += buf;
+  }
   out += options.rtklib_line_endings ? "\r\n" : "\n";
   return out;
 }
@@ -282,6 +312,7 @@ enum class PosLayout { kLlhDeg, kLlhDms, kXyz, kEnu, kUnknown };
 struct PosColumns {
   PosTimeScale scale = PosTimeScale::kGpst;
   PosLayout layout = PosLayout::kUnknown;
+  bool integrity = false;  // canyon's hpl(m) vpl(m) integrity columns follow ratio
 };
 
 // The column-header line: "%  GPST   latitude(deg) ..." (after '%', first word is the time scale).
@@ -290,6 +321,7 @@ bool parse_column_header(std::string_view line, PosColumns* cols) {
                          line.find("x-ecef(m)") != std::string_view::npos ||
                          line.find("e-baseline(m)") != std::string_view::npos;
   if (!has_coord) return false;
+  cols->integrity = line.find("hpl(m)") != std::string_view::npos;
   if (line.find("UTC") != std::string_view::npos)
     cols->scale = PosTimeScale::kUtc;
   else if (line.find("JST") != std::string_view::npos)
@@ -410,9 +442,20 @@ std::optional<std::string> parse_pos_line(std::string_view line, const PosColumn
     if (k < tok.size()) parse_double(tok[k], f);
     ++k;
   }
-  k += 3;  // the signed off-diagonal terms
+  if (k < tok.size()) parse_double(tok[k], &rec->sdne_m);
+  k += 3;  // the signed off-diagonal terms (sdne kept: the 2-D covariance)
   if (k < tok.size()) parse_double(tok[k], &rec->age_s);
   if (k + 1 < tok.size()) parse_double(tok[k + 1], &rec->ratio);
+  k += 2;
+  if (cols.integrity && k + 2 < tok.size() && parse_double(tok[k], &rec->hpl_m) &&
+      parse_double(tok[k + 1], &rec->vpl_m)) {
+    rec->has_integrity = true;
+    const std::string_view w = tok[k + 2];
+    rec->separation_fault = w == "fault";
+    rec->integrity = w == "ok"                      ? IntegrityStatus::kOk
+                     : w == "alert" || w == "fault" ? IntegrityStatus::kAlert
+                                                    : IntegrityStatus::kUnavailable;
+  }
   return std::nullopt;
 }
 

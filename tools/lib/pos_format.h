@@ -9,6 +9,7 @@
 
 #include "core/common/result.h"
 #include "core/gnss/solution.h"
+#include "core/integrity/protection_level.h"
 #include "core/time/gnss_time.h"
 
 namespace canyon {
@@ -36,6 +37,10 @@ struct PosWriteOptions {
   // every solution line with CRLF (outsolheads/outsols write "\r\n"). Keeping that makes our files
   // byte-comparable with RTKLIB's; set false for plain LF everywhere.
   bool rtklib_line_endings = true;
+  // Three columns after RTKLIB's ratio: hpl(m), vpl(m) and the integrity status ("ok", "alert",
+  // "unavail"), from PositionSolution::integrity. RTKLIB's readers stop at ratio; off keeps the
+  // file byte-comparable with rnx2rtkp's.
+  bool integrity_columns = false;
 };
 
 // The RTKPOST "out-outopt" block (processing options) — rnx2rtkp omits it unless configured.
@@ -72,6 +77,15 @@ struct PosRtkColumns {
 };
 std::string format_pos_line(const PositionSolution& sol, PosQuality quality,
                             const PosWriteOptions& options, const PosRtkColumns& rtk);
+// With the integrity columns (PosWriteOptions::integrity_columns) from `integrity`; the other
+// overloads write "0.00 0.00 unavail" there.
+std::string format_pos_line(const PositionSolution& sol, PosQuality quality,
+                            const PosWriteOptions& options, const PosRtkColumns& rtk,
+                            const IntegrityInfo& integrity);
+
+// The word of the .pos integrity column: "ok", "alert" (a PL above its alert limit), "fault" (a
+// subset solution separated beyond its threshold), "unavail".
+std::string_view pos_integrity_word(const IntegrityInfo& info);
 
 // The position covariance rotated to the local ENU frame at the solution, as RTKLIB's covenu()
 // does from the ECEF covariance (so ECEF and ENU columns always agree).
@@ -92,8 +106,17 @@ struct PosRecord {
   double sdn_m = 0.0;
   double sde_m = 0.0;
   double sdu_m = 0.0;
+  // The signed square root of the north-east covariance (RTKLIB's sdne; x/y files: sdxy).
+  double sdne_m = 0.0;
   double age_s = 0.0;
   double ratio = 0.0;
+  // The integrity columns of canyon's files (hpl(m) vpl(m) integrity); has_integrity false when
+  // the file has none.
+  bool has_integrity = false;
+  double hpl_m = 0.0;
+  double vpl_m = 0.0;
+  IntegrityStatus integrity = IntegrityStatus::kUnavailable;
+  bool separation_fault = false;  // "fault": a subset solution separated (alert by the test)
 };
 
 // Parses a .pos text: lat/lon (decimal degrees or d m s) or x/y/z, "week tow" or calendar time,

@@ -1,0 +1,146 @@
+// Protection levels on data: the real UrbanNav TST drive (WLS over the whole ground truth,
+// CR-WLS on the slice the building model covers) and the simulated canyons 1 and 2 (WLS and
+// CR-WLS). canyon solve writes the HPL/VPL/integrity columns, canyon eval's Stanford statistics
+// (tools/lib/stanford.h) count the misleading-information epochs against the truth.
+//
+// The acceptance is zero MI (error > HPL on an epoch published as usable) and >= 98 % of
+// the epochs within 3 sigma (2-D). Where a set does not reach it, its row asserts the measured
+// floor (the README table gives the numbers) so that a regression shows; see each row's comment.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+
+#include "tests/unit/test_data.h"
+#include "tools/lib/eval.h"
+#include "tools/lib/pos_format.h"
+#include "tools/lib/stanford.h"
+#include "tools/lib/truth.h"
+
+namespace canyon {
+namespace {
+
+namespace fs = std::filesystem;
+
+int run(const std::string& cmd) {
+  const int rc = std::system((cmd + " >/dev/null 2>&1").c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+const std::string& bin() {
+  static const std::string b = std::string(CANYON_BIN_DIR) + "/canyon";
+  return b;
+}
+
+// Acceptance of one set and mode.
+struct Floor {
+  int max_mi_usable = 0;            // epochs published ok with err > HPL
+  double min_within_3sigma = 98.0;  // % of epochs with a 2-D Mahalanobis error <= 3
+  int max_unbounded_over_100m = 0;  // err > 100 m, published ok and not bounded
+};
+
+StanfordStats stanford_of(const fs::path& pos, const std::string& truth_path,
+                          const std::string& label, const EvalOptions& eo) {
+  auto recs = read_pos_file(pos.string());
+  EXPECT_TRUE(recs) << pos;
+  TruthOptions topt;
+  if (recs && !recs->empty()) topt.reference_time = recs->front().t;
+  auto truth = read_truth_file(truth_path, topt);
+  EXPECT_TRUE(truth) << truth_path;
+  if (!recs || !truth) return {};
+  EvalResult r = evaluate(solution_epochs(*recs), *truth, eo);
+  r.label = label;
+  return stanford_stats(r, *recs, 10.0);
+}
+
+void check(const StanfordStats& s, const Floor& f) {
+  std::printf("%s", format_stanford_table({s}, 3).c_str());
+  std::printf("[ integrity ] | %s | %d | %d | %d | %.1f | %.1f | %.1f | %.2f | %.2f |\n",
+              s.label.c_str(), s.n_matched, s.mi_h, s.mi_h_usable, s.plain_avail_pct,
+              s.avail_al10_pct, s.avail_al3_pct, s.within_3sigma_2d_pct, s.hpl_p50_m);
+  ASSERT_GT(s.n_matched, 0);
+  EXPECT_GT(s.n_with_pl, 0) << s.label << ": no protection level at all";
+  EXPECT_LE(s.mi_h_usable, f.max_mi_usable) << s.label;
+  EXPECT_GE(s.within_3sigma_2d_pct, f.min_within_3sigma) << s.label;
+  EXPECT_LE(s.n_over_100m - s.n_over_100m_bounded - s.n_over_100m_flagged,
+            f.max_unbounded_over_100m)
+      << s.label;
+}
+
+constexpr char kTst[] = "urbannav_hk_20190428_tst";
+constexpr char kKml[] = "hk_tst_whampoa_3d_building_kml/demo_HK_TST_fix.kml";
+
+TEST(IntegrityData, UrbanNavTstWls) {
+  CANYON_REQUIRE_SHARED(std::string(kTst) + "/COM3_190428_124409.obs.gz");
+  const std::string u = testing::shared_data(kTst);
+  const fs::path dir = fs::temp_directory_path() / ("integrity_tst_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  ASSERT_EQ(run(bin() + " solve --mode wls --obs " + u + "/COM3_190428_124409.obs.gz --nav " + u +
+                "/hksc1180.19n --nav " + u + "/hksc1180.19b --systems GC --quiet --out " +
+                (dir / "wls.pos").string()),
+            0);
+  const StanfordStats s =
+      stanford_of(dir / "wls.pos", u + "/groundTruth_TST.csv", "TST wls", EvalOptions{});
+  check(s, Floor{});
+  fs::remove_all(dir);
+}
+
+TEST(IntegrityData, UrbanNavTstCrWlsSlice) {
+  CANYON_REQUIRE_SHARED(kKml);
+  CANYON_REQUIRE_SHARED(std::string(kTst) + "/COM3_190428_124409.obs.gz");
+  const std::string u = testing::shared_data(kTst);
+  const fs::path dir =
+      fs::temp_directory_path() / ("integrity_tst_cr_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  // The eastern leg the building model covers (as SeedaRealSlice): LiDAR rendered on the model.
+  const std::string range = "46701-46848";
+  ASSERT_EQ(run(bin() + " sim --scene " + testing::shared_data(kKml) + " --trajectory " + u +
+                "/groundTruth_TST.csv --obs " + u + "/COM3_190428_124409.obs.gz --out " +
+                dir.string() + " --tow-ranges " + range),
+            0);
+  ASSERT_EQ(run(bin() + " solve --mode cr-wls --obs " + u + "/COM3_190428_124409.obs.gz --nav " +
+                u + "/hksc1180.19n --nav " + u + "/hksc1180.19b --systems GC --quiet --lidar " +
+                (dir / "lidar.pcap").string() + " --imu " + (dir / "imu.xbus").string() +
+                " --out " + (dir / "crwls.pos").string()),
+            0);
+  EvalOptions eo;
+  eo.tow_ranges = {{46701.0, 46848.0}};
+  const StanfordStats s =
+      stanford_of(dir / "crwls.pos", u + "/groundTruth_TST.csv", "TST cr-wls", eo);
+  check(s, Floor{});
+  fs::remove_all(dir);
+}
+
+class IntegritySim : public ::testing::TestWithParam<std::tuple<const char*, const char*>> {};
+
+TEST_P(IntegritySim, StanfordOnSimulatedCanyon) {
+  CANYON_REQUIRE_SHARED("urbannav_hk_20190428_tst/hksc1180.19n");
+  const std::string preset = std::get<0>(GetParam());
+  const std::string mode = std::get<1>(GetParam());
+  const fs::path dir = fs::temp_directory_path() /
+                       ("integrity_" + preset + "_" + mode + "_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  ASSERT_EQ(run(bin() + " sim --preset " + preset + " --duration 120 --out " + dir.string()), 0);
+  std::string cmd = bin() + " solve --mode " + mode + " --obs " + (dir / "rover.obs").string() +
+                    " --nav " + (dir / "nav.rnx").string() + " --quiet --out " +
+                    (dir / "sol.pos").string();
+  if (mode != "wls") {
+    cmd += " --lidar " + (dir / "lidar.pcap").string() + " --imu " + (dir / "imu.xbus").string();
+  }
+  ASSERT_EQ(run(cmd), 0);
+  const StanfordStats s =
+      stanford_of(dir / "sol.pos", (dir / "truth.csv").string(), preset + " " + mode, {});
+  check(s, Floor{});
+  fs::remove_all(dir);
+}
+
+INSTANTIATE_TEST_SUITE_P(Presets, IntegritySim,
+                         ::testing::Combine(::testing::Values("canyon1", "canyon2"),
+                                            ::testing::Values("wls", "cr-wls")));
+
+}  // namespace
+}  // namespace canyon

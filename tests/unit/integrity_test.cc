@@ -1,0 +1,342 @@
+// Protection levels: solution separation against a dense brute-force reference, the ARAIM
+// equation at the returned VPL, and single-satellite faults injected into synthetic epochs.
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include "core/gnss/solution.h"
+#include "core/integrity/protection_level.h"
+
+namespace canyon {
+namespace {
+
+struct Sat {
+  Constellation sys;
+  double el_deg, az_deg, sigma_m;
+  LosClass cls = LosClass::kUnknown;
+  double delay_m = NAN;
+};
+
+int clock_of(Constellation c) { return c == Constellation::kGps ? 0 : 1; }
+
+// Dense LS of the satellites in `keep` (ENU position + one clock per present constellation).
+struct DenseFit {
+  Eigen::MatrixXd s;  // 3 x n position rows of the estimator (0 for dropped satellites)
+};
+DenseFit dense_fit(const std::vector<Sat>& sats, const std::vector<bool>& keep,
+                   const std::vector<double>& w) {
+  const int n = static_cast<int>(sats.size());
+  bool clk[2] = {false, false};
+  for (int i = 0; i < n; ++i) {
+    if (keep[i]) clk[clock_of(sats[i].sys)] = true;
+  }
+  int col[2] = {-1, -1};
+  int m = 3;
+  for (int c = 0; c < 2; ++c) {
+    if (clk[c]) col[c] = m++;
+  }
+  Eigen::MatrixXd g = Eigen::MatrixXd::Zero(n, m);
+  Eigen::VectorXd wd = Eigen::VectorXd::Zero(n);
+  for (int i = 0; i < n; ++i) {
+    const double el = sats[i].el_deg * M_PI / 180.0, az = sats[i].az_deg * M_PI / 180.0;
+    g(i, 0) = -std::cos(el) * std::sin(az);
+    g(i, 1) = -std::cos(el) * std::cos(az);
+    g(i, 2) = -std::sin(el);
+    if (keep[i]) {
+      g(i, col[clock_of(sats[i].sys)]) = 1.0;
+      wd[i] = w[i];
+    }
+  }
+  const Eigen::MatrixXd nmat = g.transpose() * wd.asDiagonal() * g;
+  const Eigen::MatrixXd sfull = nmat.inverse() * g.transpose() * wd.asDiagonal();
+  return {sfull.topRows(3)};
+}
+
+std::vector<Sat> geometry() {
+  return {
+      {Constellation::kGps, 75, 10, 1.0, LosClass::kLos},
+      {Constellation::kGps, 50, 80, 1.5, LosClass::kLos},
+      {Constellation::kGps, 35, 160, 2.0, LosClass::kUnknown},
+      {Constellation::kGps, 20, 230, 3.0, LosClass::kUnknown},
+      {Constellation::kGps, 15, 300, 4.0, LosClass::kNlos},
+      {Constellation::kGps, 40, 340, 1.8, LosClass::kCnlos, 12.0},
+      {Constellation::kGalileo, 65, 120, 1.1, LosClass::kLos},
+      {Constellation::kGalileo, 30, 200, 2.2, LosClass::kUnknown},
+      {Constellation::kGalileo, 25, 20, 2.5, LosClass::kCnlos, 30.0},
+      {Constellation::kGalileo, 55, 270, 1.3, LosClass::kLos},
+      {Constellation::kGalileo, 12, 95, 5.0, LosClass::kUnknown},
+  };
+}
+
+// A synthetic epoch: solution at the LS fix of y (truth at the origin), residuals, reports.
+PositionSolution make_solution(const std::vector<Sat>& sats, const std::vector<double>& y,
+                               const IntegrityOptions& o, Eigen::Vector3d* error_m) {
+  const int n = static_cast<int>(sats.size());
+  std::vector<double> w(n), var(n);
+  for (int i = 0; i < n; ++i) {
+    w[i] = 1.0 / (sats[i].sigma_m * sats[i].sigma_m);
+    var[i] = 1.0 / w[i];
+    if (sats[i].cls == LosClass::kCnlos) {
+      const double sc = std::max(o.cnlos_sigma_m, o.cnlos_sigma_fraction * sats[i].delay_m);
+      var[i] += sc * sc;
+    }
+  }
+  // Full fit with a clock per present constellation, for the residuals.
+  bool clk[2] = {false, false};
+  for (int i = 0; i < n; ++i) clk[clock_of(sats[i].sys)] = true;
+  int col[2] = {-1, -1};
+  int m = 3;
+  for (int c = 0; c < 2; ++c) {
+    if (clk[c]) col[c] = m++;
+  }
+  Eigen::MatrixXd g = Eigen::MatrixXd::Zero(n, m);
+  for (int i = 0; i < n; ++i) {
+    const double el = sats[i].el_deg * M_PI / 180.0, az = sats[i].az_deg * M_PI / 180.0;
+    g(i, 0) = -std::cos(el) * std::sin(az);
+    g(i, 1) = -std::cos(el) * std::cos(az);
+    g(i, 2) = -std::sin(el);
+    g(i, col[clock_of(sats[i].sys)]) = 1.0;
+  }
+  const Eigen::VectorXd wd = Eigen::Map<const Eigen::VectorXd>(w.data(), n);
+  const Eigen::VectorXd yv = Eigen::Map<const Eigen::VectorXd>(y.data(), n);
+  const Eigen::MatrixXd sfull =
+      (g.transpose() * wd.asDiagonal() * g).inverse() * g.transpose() * wd.asDiagonal();
+  const Eigen::VectorXd x = sfull * yv;
+  const Eigen::VectorXd r = yv - g * x;
+  *error_m = x.head<3>();
+  PositionSolution sol;
+  sol.status = SolutionStatus::kOk;
+  sol.quality = NavQuality::kSingle;
+  const Eigen::MatrixXd s3 = sfull.topRows(3);
+  Eigen::VectorXd vv = Eigen::Map<const Eigen::VectorXd>(var.data(), n);
+  sol.cov_enu_m2 = s3 * vv.asDiagonal() * s3.transpose();
+  for (int i = 0; i < n; ++i) {
+    SatReport rep;
+    rep.sat = SatId{sats[i].sys, static_cast<std::uint8_t>(i + 1)};
+    rep.el_rad = sats[i].el_deg * M_PI / 180.0;
+    rep.az_rad = sats[i].az_deg * M_PI / 180.0;
+    rep.cn0_dbhz = 45.0;
+    rep.weight = w[i];
+    rep.residual_m = r[i];
+    rep.used = true;
+    rep.los_class = sats[i].cls;
+    rep.nlos_delay_m = sats[i].delay_m;
+    sol.sats.push_back(rep);
+  }
+  return sol;
+}
+
+TEST(Integrity, NormalTailInverseRoundTrips) {
+  for (double p : {0.4, 0.1, 0.02, 1e-3, 1e-5, 1e-7, 1e-9, 1e-12}) {
+    const double x = normal_tail_inverse(p);
+    EXPECT_NEAR(normal_tail(x) / p, 1.0, 1e-9) << p;
+  }
+  EXPECT_NEAR(normal_tail_inverse(0.5), 0.0, 1e-12);
+  EXPECT_NEAR(normal_tail_inverse(0.975), -1.959963985, 1e-8);
+}
+
+TEST(Integrity, OptionsValidatedWithKeyAndRange) {
+  IntegrityOptions o;
+  std::string error;
+  EXPECT_TRUE(o.is_valid(&error)) << error;
+  o.integrity_risk = 0.5;
+  EXPECT_FALSE(o.is_valid(&error));
+  EXPECT_EQ(error, "integrity_risk: 0.5 outside [1e-12, 0.1] 1");
+  o = IntegrityOptions{};
+  o.max_pair_satellites = 3.5;
+  EXPECT_FALSE(o.is_valid(&error));
+  EXPECT_EQ(error, "max_pair_satellites: 3.5 is not a whole number");
+}
+
+TEST(Integrity, SolutionSeparationMatchesBruteForce) {
+  const std::vector<Sat> sats = geometry();
+  const int n = static_cast<int>(sats.size());
+  IntegrityOptions o;
+  IntegrityMonitor mon(o);
+  std::mt19937 rng(7);
+  std::normal_distribution<double> z;
+  std::vector<double> y(n);
+  for (int i = 0; i < n; ++i) y[i] = sats[i].sigma_m * z(rng);
+  Eigen::Vector3d err;
+  PositionSolution sol = make_solution(sats, y, o, &err);
+  IntegrityInfo sol_int;
+  mon.compute(sol, true, &sol_int);
+  ASSERT_EQ(sol_int.method, IntegrityMethod::kSolutionSeparation);
+  ASSERT_GT(sol_int.hpl_m, 0.0) << sol_int.text.view() << " p_nm " << sol_int.p_unmonitored;
+
+  std::vector<double> w(n), var(n);
+  for (int i = 0; i < n; ++i) {
+    w[i] = sol.sats[i].weight;
+    var[i] = 1.0 / w[i];
+    if (sats[i].cls == LosClass::kCnlos) {
+      const double sc = std::max(o.cnlos_sigma_m, o.cnlos_sigma_fraction * sats[i].delay_m);
+      var[i] += sc * sc;
+    }
+  }
+  const Eigen::VectorXd vv = Eigen::Map<const Eigen::VectorXd>(var.data(), n);
+  const Eigen::VectorXd yv = Eigen::Map<const Eigen::VectorXd>(y.data(), n);
+  const DenseFit all = dense_fit(sats, std::vector<bool>(n, true), w);
+  const Eigen::Vector3d x0 = all.s * yv;
+  for (int a = 0; a < 3; ++a) {
+    EXPECT_NEAR(mon.sigma0_m()[a], std::sqrt((all.s * vv.asDiagonal() * all.s.transpose())(a, a)),
+                1e-9);
+  }
+  int singles = 0, pairs = 0, constellations = 0;
+  for (const auto& h : mon.hypotheses()) {
+    std::vector<bool> keep(n, true);
+    if (h.constellation >= 0) {
+      ++constellations;
+      for (int i = 0; i < n; ++i) {
+        if (clock_of(sats[i].sys) == (h.constellation == 0 ? 0 : 1)) keep[i] = false;
+      }
+    } else {
+      keep[mon.used_reports()[h.sats[0]]] = false;
+      if (h.sats[1] >= 0) {
+        keep[mon.used_reports()[h.sats[1]]] = false;
+        ++pairs;
+      } else {
+        ++singles;
+      }
+    }
+    ASSERT_TRUE(h.solvable);
+    const DenseFit sub = dense_fit(sats, keep, w);
+    const Eigen::Vector3d xk = sub.s * yv;
+    const Eigen::Matrix3d pk = sub.s * vv.asDiagonal() * sub.s.transpose();
+    const Eigen::MatrixXd d = sub.s - all.s;
+    const Eigen::Matrix3d pss = d * vv.asDiagonal() * d.transpose();
+    for (int a = 0; a < 3; ++a) {
+      EXPECT_NEAR(h.separation_m[a], xk[a] - x0[a], 1e-9);
+      EXPECT_NEAR(h.sigma_m[a], std::sqrt(pk(a, a)), 1e-9);
+      EXPECT_NEAR(h.sigma_ss_m[a], std::sqrt(pss(a, a)), 1e-9);
+    }
+  }
+  EXPECT_EQ(singles, n);
+  int risky = 0;
+  for (int i = 0; i < n; ++i) risky += mon.fault_prior(sol.sats[i]) >= o.pair_threshold ? 1 : 0;
+  EXPECT_GE(risky, 3);
+  EXPECT_EQ(pairs, risky * (risky - 1) / 2);
+  EXPECT_EQ(constellations, 2);
+
+  // The vertical axis solves 2 Q(VPL / s0) + sum P_k Q((VPL - T_k) / s_k) = PHMI_V (1 - P_nm / IR)
+  // to the search's 1 mm.
+  const double phmi_v = o.integrity_risk * (1.0 - o.horizontal_share) *
+                        (1.0 - sol_int.p_unmonitored / o.integrity_risk);
+  auto risk_at = [&](double pl) {
+    double v = 2.0 * normal_tail(pl / mon.sigma0_m()[2]);
+    for (const auto& h : mon.hypotheses()) {
+      v += h.prior * normal_tail((pl - h.threshold_m[2]) / h.sigma_m[2]);
+    }
+    return v;
+  };
+  EXPECT_LE(risk_at(sol_int.vpl_m), phmi_v * 1.0001);
+  EXPECT_GT(risk_at(sol_int.vpl_m - 0.002), phmi_v);
+}
+
+TEST(Integrity, FaultPriorRisesAtLowElevationAndCn0) {
+  IntegrityOptions o;
+  o.p_los = 1e-4;
+  IntegrityMonitor mon(o);
+  SatReport r;
+  r.used = true;
+  r.weight = 1.0;
+  r.el_rad = 60.0 * M_PI / 180.0;
+  r.cn0_dbhz = 45.0;
+  const double high = mon.fault_prior(r);
+  EXPECT_DOUBLE_EQ(high, mon.options().p_unknown);
+  r.el_rad = 5.0 * M_PI / 180.0;
+  const double low_el = mon.fault_prior(r);
+  r.cn0_dbhz = 28.0;
+  const double low_both = mon.fault_prior(r);
+  EXPECT_GT(low_el, 5.0 * high);
+  EXPECT_GT(low_both, low_el);
+  r.los_class = LosClass::kLos;
+  EXPECT_LT(mon.fault_prior(r), low_both);
+  r.used = false;
+  EXPECT_EQ(mon.fault_prior(r), 0.0);
+}
+
+// One satellite carries a bias of 0-80 m in every trial (a certain fault): the protection level
+// bounds the horizontal error or the separation test raises the alert. The faulted satellite's
+// prior is what its class says, so the conditional missed-detection risk is at most IR / 0.2.
+TEST(Integrity, InjectedSingleFaultIsBoundedOrAlerted) {
+  std::vector<Sat> sats = geometry();
+  for (auto& s : sats) s.cls = LosClass::kLos;
+  const int n = static_cast<int>(sats.size());
+  IntegrityOptions o;
+  o.p_los = 1e-5;
+  o.risk_elevation_decades = 0.0;
+  o.p_unknown = 0.2;
+  o.horizontal_alert_limit_m = 1000.0;
+  std::mt19937 rng(11);
+  std::normal_distribution<double> z;
+  std::uniform_real_distribution<double> bias(0.0, 80.0);
+  std::uniform_int_distribution<int> pick(0, n - 1);
+  IntegrityMonitor mon(o);
+  int mi = 0, alerts = 0, bounded = 0, trials = 0;
+  for (int t = 0; t < 2000; ++t) {
+    const int f = pick(rng);
+    std::vector<Sat> s = sats;
+    s[f].cls = LosClass::kUnknown;  // the satellite at risk (e.g. no map there)
+    std::vector<double> y(n);
+    for (int i = 0; i < n; ++i) y[i] = s[i].sigma_m * z(rng);
+    y[f] += bias(rng);
+    Eigen::Vector3d err;
+    PositionSolution sol = make_solution(s, y, o, &err);
+    IntegrityInfo sol_int;
+    mon.compute(sol, true, &sol_int);
+    ASSERT_NE(sol_int.status, IntegrityStatus::kUnavailable) << sol_int.text.view();
+    ++trials;
+    const double eh = std::hypot(err.x(), err.y());
+    if (sol_int.status == IntegrityStatus::kAlert) {
+      ++alerts;
+    } else if (eh > sol_int.hpl_m) {
+      ++mi;
+    } else {
+      ++bounded;
+    }
+  }
+  EXPECT_EQ(mi, 0) << "of " << trials;
+  // Most biases (uniform in 0-80 m) are far beyond the thresholds (a few metres): detected; the
+  // small ones pass undetected and are bounded.
+  EXPECT_GT(alerts, trials / 2);
+  EXPECT_GT(bounded, trials / 10) << alerts << " alerts";
+}
+
+TEST(Integrity, TooFewSatellitesIsUnavailable) {
+  std::vector<Sat> sats = geometry();
+  sats.resize(4);
+  std::vector<double> y(sats.size(), 0.0);
+  Eigen::Vector3d err;
+  IntegrityMonitor mon;
+  PositionSolution sol = make_solution(sats, y, IntegrityOptions{}, &err);
+  IntegrityInfo sol_int;
+  mon.compute(sol, true, &sol_int);
+  EXPECT_EQ(sol_int.status, IntegrityStatus::kUnavailable);
+  EXPECT_EQ(sol_int.text.view(), "unavailable: 4 satellites for 4 unknowns");
+}
+
+TEST(Integrity, CovarianceMethodForRtkWithWrongFixBudget) {
+  PositionSolution sol;
+  IntegrityInfo sol_int;
+  sol.status = SolutionStatus::kOk;
+  sol.quality = NavQuality::kRtkFixed;
+  sol.cov_enu_m2 = Eigen::Vector3d(0.04, 0.01, 0.09).asDiagonal();
+  sol.rtk.valid = true;
+  sol.rtk.success_rate = 1.0 - 1e-6;
+  IntegrityMonitor mon;
+  mon.compute(sol, true, &sol_int);
+  EXPECT_EQ(sol_int.method, IntegrityMethod::kCovariance);
+  EXPECT_EQ(sol_int.status, IntegrityStatus::kOk);
+  const double phmi_h = 1e-4 * 0.5 * (1.0 - 1e-6 / 1e-4);
+  EXPECT_NEAR(sol_int.hpl_m, std::sqrt(-2.0 * std::log(phmi_h)) * 0.2, 1e-9);
+  sol.rtk.success_rate = 0.999;
+  mon.compute(sol, true, &sol_int);
+  EXPECT_EQ(sol_int.status, IntegrityStatus::kUnavailable);
+  EXPECT_EQ(sol_int.text.view(), "unavailable: wrong-fix probability 1.0e-03 > 5.0e-05");
+}
+
+}  // namespace
+}  // namespace canyon
