@@ -82,9 +82,9 @@ integrity:                  # protection levels of every output (core/integrity/
   risk_cn0_span_db: 15
   risk_cn0_decades: 1
   p_max: 0.2
-  p_constellation: 0.0001
+  p_constellation: 0.00001
   pair_threshold: 0.001     # satellites at least this risky get pair hypotheses
-  max_pair_satellites: 12
+  max_pair_satellites: 16
   cnlos_sigma_m: 2          # CR-WLS correction uncertainty: max(this, fraction x delay)
   cnlos_sigma_fraction: 0.25
 

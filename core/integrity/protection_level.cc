@@ -361,6 +361,13 @@ void IntegrityMonitor::solution_separation(const PositionSolution& sol, Integrit
     p0.noalias() += var_m2_[i] * col * col.transpose();
     chi2 += resid_m_[i] * resid_m_[i] / var_m2_[i];
   }
+  // The published fix minus the satellite-only all-in-view LS (S_0 r): the WLS stage's height and
+  // motion pseudo-observations pull it. Separations are taken from the LS (x_k - x_0), and the
+  // offset is added to the protection levels as a known bias.
+  offset_m_.setZero();
+  for (std::size_t i = 0; i < n_used_; ++i) {
+    offset_m_ -= s0_.col(static_cast<Eigen::Index>(i)) * resid_m_[i];
+  }
   const Eigen::Matrix3d& pub = sol.cov_enu_m2;
   const double h_model = p0(0, 0) + p0(1, 1);
   const double h_pub = pub(0, 0) + pub(1, 1);
@@ -451,7 +458,7 @@ void IntegrityMonitor::solution_separation(const PositionSolution& sol, Integrit
       const Eigen::Vector3d d = sk - s0_.col(ii);
       pk.noalias() += var_m2_[i] * sk * sk.transpose();
       pss.noalias() += var_m2_[i] * d * d.transpose();
-      dx.noalias() += sk * resid_m_[i];
+      dx.noalias() += d * resid_m_[i];
     }
     h.separation_m = dx;
     for (int a = 0; a < 3; ++a) {
@@ -475,10 +482,10 @@ void IntegrityMonitor::solution_separation(const PositionSolution& sol, Integrit
   const double phmi_h = ir * options_.horizontal_share * budget;
   const double phmi_v = ir * (1.0 - options_.horizontal_share) * budget;
   if (budget > 0.0) {
-    const double pe = axis_pl(0, 0.5 * phmi_h);
-    const double pn = axis_pl(1, 0.5 * phmi_h);
+    const double pe = axis_pl(0, 0.5 * phmi_h) + std::abs(offset_m_.x());
+    const double pn = axis_pl(1, 0.5 * phmi_h) + std::abs(offset_m_.y());
     out->hpl_m = std::hypot(pe, pn);
-    out->vpl_m = axis_pl(2, phmi_v);
+    out->vpl_m = axis_pl(2, phmi_v) + std::abs(offset_m_.z());
   }
   if (p_nm > options_.max_unmonitored_share * ir) {
     out->status = IntegrityStatus::kUnavailable;

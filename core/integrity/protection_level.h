@@ -33,10 +33,11 @@
 //    b_nom): the canyon biases are what the fault hypotheses model. The model is scaled per axis
 //    so that sigma_0 is never below the published (honest) covariance, which carries the
 //    estimator's a-posteriori variance factor and competing-hypothesis terms.
-//  - Separations come from the post-fit residuals r of the published fix: x_k - x = S_k r for the
-//    linear subset estimator S_k. The WLS stage's height and motion pseudo-observations are not
-//    part of the subsets (they are not in the per-satellite reports), so the separations are
-//    those of satellite-only subsets from the published fix.
+//  - Separations come from the post-fit residuals r of the published fix x: x_k - x = S_k r for
+//    the linear subset estimator S_k, x_k - x_0 = (S_k - S_0) r. The WLS stage's height and motion
+//    pseudo-observations are not in the per-satellite reports, so the monitored solutions are
+//    satellite-only: the tests use x_k - x_0, and the known offset x - x_0 = -S_0 r is added to
+//    the protection level of each axis.
 //  - The covariance method (RTK float/fixed, fusion, hold) is weaker: it assumes the published
 //    covariance is Gaussian and honest and monitors no fault. HPL = sqrt(-2 ln PHMI_H) sigma_major
 //    (the tail of a 2-D Gaussian beyond K times its major axis is at most exp(-K^2 / 2)), VPL =
@@ -111,10 +112,12 @@ struct IntegrityOptions {
   double risk_cn0_span_db = 15.0;
   double risk_cn0_decades = 1.0;
   double p_max = 0.2;
-  double p_constellation = 1e-4;  // a whole constellation (clock/orbit upload)
+  // A whole constellation (clock/orbit upload). ARAIM ISMs give 1e-8 (GPS) to 1e-4 (Galileo,
+  // early); 1e-5 here: a weak second constellation that cannot be separated then costs 10 % of IR.
+  double p_constellation = 1e-5;
   // Pairs for the riskiest satellites.
   double pair_threshold = 1e-3;
-  double max_pair_satellites = 12;
+  double max_pair_satellites = 16;
   // Uncertainty of a CR-WLS correction (one sigma).
   double cnlos_sigma_m = 2.0;
   double cnlos_sigma_fraction = 0.25;
@@ -158,7 +161,7 @@ class IntegrityMonitor {
     int constellation = -1;                    // clock index of a constellation fault, else -1
     double prior = 0.0;
     bool solvable = false;
-    Eigen::Vector3d separation_m = Eigen::Vector3d::Zero();  // x_k - x (ENU)
+    Eigen::Vector3d separation_m = Eigen::Vector3d::Zero();  // x_k - x_0 (ENU)
     Eigen::Vector3d sigma_ss_m = Eigen::Vector3d::Zero();    // of the separation
     Eigen::Vector3d sigma_m = Eigen::Vector3d::Zero();       // of x_k
     Eigen::Vector3d threshold_m = Eigen::Vector3d::Zero();   // T_k
@@ -194,7 +197,8 @@ class IntegrityMonitor {
   std::size_t n_hyp_ = 0;
   std::array<int, kMaxPairSats> risky_{};
   Eigen::Vector3d sigma0_m_ = Eigen::Vector3d::Zero();
-  Eigen::Vector3d scale2_ = Eigen::Vector3d::Ones();  // per-axis variance scale
+  Eigen::Vector3d offset_m_ = Eigen::Vector3d::Zero();  // published fix - all-in-view LS (ENU)
+  Eigen::Vector3d scale2_ = Eigen::Vector3d::Ones();    // per-axis variance scale
 };
 
 }  // namespace canyon

@@ -1,5 +1,5 @@
 // Solution-separation protection levels per epoch: 40 satellites of four constellations, every
-// single, pairs of the 12 riskiest and the constellations (the target: <= 1 ms).
+// single, pairs of the 16 riskiest and the constellations (the target: <= 1 ms).
 #include <benchmark/benchmark.h>
 
 #include <cmath>
@@ -55,7 +55,7 @@ void BM_ProtectionLevel40(benchmark::State& state) {
   state.counters["hypotheses"] = info.n_hypotheses;
   state.counters["hpl_m"] = info.hpl_m;
 }
-BENCHMARK(BM_ProtectionLevel40)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_ProtectionLevel40)->Unit(benchmark::kMillisecond);
 
 void BM_ProtectionLevel20(benchmark::State& state) {
   PositionSolution sol = street_epoch(20, 5);
@@ -67,12 +67,13 @@ void BM_ProtectionLevel20(benchmark::State& state) {
   }
   state.counters["hypotheses"] = info.n_hypotheses;
 }
-BENCHMARK(BM_ProtectionLevel20)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_ProtectionLevel20)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace canyon
 
-// The target is 1 ms per epoch unless --max-s= says otherwise.
+// The target is 1 ms per epoch unless --max-s= says otherwise (time_target.h reads the reported
+// time as milliseconds: the benchmarks report in ms).
 int main(int argc, char** argv) {
   std::vector<char*> args(argv, argv + argc);
   bool has_target = false;
