@@ -332,19 +332,19 @@ TEST(CanSocket, PublisherThroughSeqpacketSocketpairAtItsRate) {
   OutputMeta meta;
   meta.mode = OutputMode::kWls;
   const std::int64_t ms = 1'000'000;
-  EXPECT_EQ(pub.publish(sol, meta, 1000 * ms), 5);
+  EXPECT_EQ(pub.publish(sol, meta, 1000 * ms), 6);
   EXPECT_EQ(pub.publish(sol, meta, 1050 * ms), 0);  // within the 100 ms cycle
-  EXPECT_EQ(pub.publish(sol, meta, 1100 * ms), 5);
+  EXPECT_EQ(pub.publish(sol, meta, 1100 * ms), 6);
   EXPECT_EQ(pub.cycles(), 2u);
   EXPECT_EQ(pub.send_errors(), 0u);
 
   const DbcDatabase db = load_canyon_dbc();
   const auto expected0 = encode_can_frames(to_can_solution(sol, meta, 0), CanFrameIds{}, false);
   const auto expected1 = encode_can_frames(to_can_solution(sol, meta, 1), CanFrameIds{}, false);
-  for (int i = 0; i < 10; ++i) {
+  for (int i = 0; i < 12; ++i) {
     CanFrame f;
     ASSERT_EQ(rx->receive(&f, 1000), ReadStatus::kData) << i;
-    EXPECT_EQ(f, (i < 5 ? expected0 : expected1)[i % 5]) << i;
+    EXPECT_EQ(f, (i < 6 ? expected0 : expected1)[i % 6]) << i;
   }
   CanFrame none;
   EXPECT_EQ(rx->receive(&none, 10), ReadStatus::kTimeout);
@@ -437,13 +437,17 @@ class CandumpLog : public ::testing::Test {
     CanPublisher pub(o, pair->first.get());
     OutputMeta meta;
     meta.mode = OutputMode::kWls;
+    meta.integrity.status = IntegrityStatus::kOk;
+    meta.integrity.method = IntegrityMethod::kSolutionSeparation;
+    meta.integrity.hpl_m = 8.25;
+    meta.integrity.vpl_m = 12.5;
     std::ofstream out(log_);
     for (int cycle = 0; cycle < 3; ++cycle) {
       PositionSolution s = moving_solution();
       s.t = s.t.plus_s(0.1 * cycle);
       const std::int64_t t_ns = 1'700'000'000'000'000'000 + cycle * 100'000'000LL;
-      ASSERT_EQ(pub.publish(s, meta, t_ns), 5);
-      for (int i = 0; i < 5; ++i) {
+      ASSERT_EQ(pub.publish(s, meta, t_ns), 6);
+      for (int i = 0; i < 6; ++i) {
         CandumpRecord rec;
         rec.interface = "can0";
         rec.time_us = t_ns / 1000 + i;
@@ -470,7 +474,7 @@ TEST_F(CandumpLog, RoundTripsThroughOurReader) {
     EXPECT_EQ(*r, records_[i]) << line;
     ++i;
   }
-  EXPECT_EQ(i, 15u);
+  EXPECT_EQ(i, 18u);
 }
 
 TEST_F(CandumpLog, CanUtilsLog2ascReadsOurLog) {
@@ -501,7 +505,7 @@ TEST_F(CandumpLog, CanUtilsLog2ascReadsOurLog) {
       EXPECT_EQ(byte, records_[frames - 1].frame.data[b]) << l;
     }
   }
-  EXPECT_EQ(frames, 15);
+  EXPECT_EQ(frames, 18);
 }
 
 TEST_F(CandumpLog, CanmatrixDecodesOurFramesWithCanyonDbc) {
@@ -541,6 +545,9 @@ for line in open(sys.argv[2]):
     EXPECT_EQ(values["Mode"][c], 2);
     EXPECT_EQ(values["AliveCounter"][c], c);
     EXPECT_EQ(values["PositionValid"][c], 1);
+    EXPECT_NEAR(values["Hpl"][c], 8.25, 1e-9);
+    EXPECT_NEAR(values["Vpl"][c], 12.5, 1e-9);
+    EXPECT_EQ(values["IntegrityStatus"][c], 1);
   }
 }
 
@@ -564,8 +571,12 @@ TEST_F(CandumpLog, CandumpDecodeCommandPrintsPhysicalValues) {
     if (n == 5) {
       EXPECT_NE(l.find("\"Mode\":{\"value\":2,\"name\":\"WLS\"}"), std::string::npos) << l;
     }
+    if (n == 6) {
+      EXPECT_NE(l.find("\"IntegrityStatus\":{\"value\":1,\"name\":\"OK\"}"), std::string::npos)
+          << l;
+    }
   }
-  EXPECT_EQ(n, 15);
+  EXPECT_EQ(n, 18);
   // A bad line is reported with its line number and makes the exit status non-zero.
   std::ofstream(log_, std::ios::app) << "garbage\n";
   const std::string err =
@@ -573,7 +584,7 @@ TEST_F(CandumpLog, CandumpDecodeCommandPrintsPhysicalValues) {
                       " --dbc " + dbc_path() + " 2>&1 >/dev/null",
                   &rc);
   EXPECT_NE(rc, 0);
-  EXPECT_NE(err.find(":16: candump line column 1"), std::string::npos) << err;
+  EXPECT_NE(err.find(":19: candump line column 1"), std::string::npos) << err;
 }
 
 }  // namespace
