@@ -322,20 +322,22 @@ bool parse_column_header(std::string_view line, PosColumns* cols) {
                          line.find("e-baseline(m)") != std::string_view::npos;
   if (!has_coord) return false;
   cols->integrity = line.find("hpl(m)") != std::string_view::npos;
-  if (line.find("UTC") != std::string_view::npos)
+  if (line.find("UTC") != std::string_view::npos) {
     cols->scale = PosTimeScale::kUtc;
-  else if (line.find("JST") != std::string_view::npos)
+  } else if (line.find("JST") != std::string_view::npos) {
     cols->scale = PosTimeScale::kJst;
-  else
+  } else {
     cols->scale = PosTimeScale::kGpst;
-  if (line.find("latitude(deg)") != std::string_view::npos)
+  }
+  if (line.find("latitude(deg)") != std::string_view::npos) {
     cols->layout = PosLayout::kLlhDeg;
-  else if (line.find("latitude(d") != std::string_view::npos)
+  } else if (line.find("latitude(d") != std::string_view::npos) {
     cols->layout = PosLayout::kLlhDms;
-  else if (line.find("x-ecef(m)") != std::string_view::npos)
+  } else if (line.find("x-ecef(m)") != std::string_view::npos) {
     cols->layout = PosLayout::kXyz;
-  else
+  } else {
     cols->layout = PosLayout::kEnu;
+  }
   return true;
 }
 

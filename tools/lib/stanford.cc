@@ -153,7 +153,7 @@ std::string format_stanford_table(const std::vector<StanfordStats>& stats, int w
     out += buf;
     out += "  regions:";
     for (int r = 0; r < kStanfordRegions; ++r) {
-      std::snprintf(buf, sizeof(buf), " %s %d", std::string(to_string(StanfordRegion(r))).c_str(),
+      std::snprintf(buf, sizeof(buf), " %s %d", std::string(to_string(static_cast<StanfordRegion>(r))).c_str(),
                     s.regions[static_cast<std::size_t>(r)]);
       out += buf;
       out += r + 1 < kStanfordRegions ? "," : "\n";
@@ -272,7 +272,7 @@ std::string render_stanford_svg(const StanfordStats& s, const std::string& title
                   "<rect x=\"%d\" y=\"%d\" width=\"10\" height=\"10\" fill=\"%s\"/>\n<text "
                   "x=\"%d\" y=\"%d\">%s: %d</text>\n",
                   left + pw + 16, y, kColours[static_cast<std::size_t>(r)], left + pw + 32, y + 10,
-                  std::string(to_string(StanfordRegion(r))).c_str(),
+                  std::string(to_string(static_cast<StanfordRegion>(r))).c_str(),
                   s.regions[static_cast<std::size_t>(r)]);
     o += buf;
     y += 20;
