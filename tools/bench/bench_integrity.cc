@@ -1,11 +1,13 @@
 // Solution-separation protection levels per epoch: 40 satellites of four constellations, every
-// single, pairs of the 16 riskiest and the constellations (the target: <= 1 ms).
+// single, pairs of the 16 riskiest and the constellations: 164 subsets (the target: <= 1
+// ms).
 #include <benchmark/benchmark.h>
 
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "core/gnss/solution.h"
@@ -17,12 +19,15 @@ namespace {
 
 PositionSolution street_epoch(int n_sats, std::uint32_t seed) {
   std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> el(8.0, 85.0), az(0.0, 360.0), cn0(22.0, 50.0);
+  std::uniform_real_distribution<double> el(15.0, 85.0), az(0.0, 360.0), cn0(38.0, 50.0);
   std::normal_distribution<double> z;
   static constexpr Constellation kSys[] = {Constellation::kGps, Constellation::kGalileo,
                                            Constellation::kBeidou, Constellation::kGlonass};
-  static constexpr LosClass kCls[] = {LosClass::kLos, LosClass::kLos, LosClass::kUnknown,
-                                      LosClass::kCnlos, LosClass::kFnlos};
+  // A LiDAR-aided epoch: most satellites classified LOS, some corrected NLOS, a few unknown (the
+  // protection level must be available, so the whole computation runs).
+  static constexpr LosClass kCls[] = {LosClass::kLos,     LosClass::kLos,   LosClass::kLos,
+                                      LosClass::kLos,     LosClass::kCnlos, LosClass::kLos,
+                                      LosClass::kUnknown, LosClass::kLos};
   PositionSolution sol;
   sol.status = SolutionStatus::kOk;
   sol.quality = NavQuality::kSingleAided;
@@ -37,16 +42,27 @@ PositionSolution street_epoch(int n_sats, std::uint32_t seed) {
     r.weight = 1.0 / (sigma * sigma);
     r.residual_m = sigma * z(rng);
     r.used = true;
-    r.los_class = kCls[i % 5];
+    r.los_class = kCls[i % 8];
     if (r.los_class == LosClass::kCnlos) r.nlos_delay_m = 15.0;
     sol.sats.push_back(r);
   }
   return sol;
 }
 
+// Priors of a well-classified epoch: with the defaults, 40 satellites leave more than the
+// budget unmonitored (pairs are formed for 16 only) and the search of the levels would be skipped.
+IntegrityOptions bench_options() {
+  IntegrityOptions o;
+  o.p_los = 1e-4;
+  o.p_unknown = 1e-4;
+  o.p_cnlos = 1e-3;
+  o.pair_threshold = 0.0;  // the worst case: pairs for all of the 16 riskiest
+  return o;
+}
+
 void BM_ProtectionLevel40(benchmark::State& state) {
   PositionSolution sol = street_epoch(40, 3);
-  IntegrityMonitor mon;
+  IntegrityMonitor mon(bench_options());
   IntegrityInfo info;
   for (auto _ : state) {
     mon.compute(sol, true, &info);
@@ -54,12 +70,13 @@ void BM_ProtectionLevel40(benchmark::State& state) {
   }
   state.counters["hypotheses"] = info.n_hypotheses;
   state.counters["hpl_m"] = info.hpl_m;
+  state.SetLabel(std::string(info.text.view()));
 }
 BENCHMARK(BM_ProtectionLevel40)->Unit(benchmark::kMillisecond);
 
 void BM_ProtectionLevel20(benchmark::State& state) {
   PositionSolution sol = street_epoch(20, 5);
-  IntegrityMonitor mon;
+  IntegrityMonitor mon(bench_options());
   IntegrityInfo info;
   for (auto _ : state) {
     mon.compute(sol, true, &info);
