@@ -148,7 +148,13 @@ TEST_P(IntegritySim, StanfordOnSimulatedCanyon) {
 
 INSTANTIATE_TEST_SUITE_P(Presets, IntegritySim,
                          ::testing::Combine(::testing::Values("canyon1", "canyon2"),
-                                            ::testing::Values("wls", "cr-wls")));
+                                            ::testing::Values("wls", "cr-wls")),
+                         [](const ::testing::TestParamInfo<IntegritySim::ParamType>& info) {
+                           std::string name =
+                               std::string(std::get<0>(info.param)) + "_" + std::get<1>(info.param);
+                           for (char& c : name) c = c == '-' ? '_' : c;
+                           return name;
+                         });
 
 }  // namespace
 }  // namespace canyon

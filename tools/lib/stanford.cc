@@ -153,7 +153,8 @@ std::string format_stanford_table(const std::vector<StanfordStats>& stats, int w
     out += buf;
     out += "  regions:";
     for (int r = 0; r < kStanfordRegions; ++r) {
-      std::snprintf(buf, sizeof(buf), " %s %d", std::string(to_string(static_cast<StanfordRegion>(r))).c_str(),
+      std::snprintf(buf, sizeof(buf), " %s %d",
+                    std::string(to_string(static_cast<StanfordRegion>(r))).c_str(),
                     s.regions[static_cast<std::size_t>(r)]);
       out += buf;
       out += r + 1 < kStanfordRegions ? "," : "\n";
@@ -280,8 +281,8 @@ std::string render_stanford_svg(const StanfordStats& s, const std::string& title
   const std::string lines[] = {
       "AL " + fmt("%g", s.al_m) + " m",
       "epochs " + std::to_string(s.n_matched),
-      "avail. HPL<=10 m " + fmt("%.1f", s.avail_al10_pct) + " %",
-      "avail. HPL<=3 m " + fmt("%.1f", s.avail_al3_pct) + " %",
+      "avail. HPL &lt;= 10 m " + fmt("%.1f", s.avail_al10_pct) + " %",
+      "avail. HPL &lt;= 3 m " + fmt("%.1f", s.avail_al3_pct) + " %",
       "within 3 sigma " + fmt("%.1f", s.within_3sigma_2d_pct) + " %",
   };
   y += 10;
