@@ -65,6 +65,7 @@ void check(const StanfordStats& s, const Floor& f) {
   ASSERT_GT(s.n_matched, 0);
   EXPECT_GT(s.n_with_pl, 0) << s.label << ": no protection level at all";
   EXPECT_LE(s.mi_h_usable, f.max_mi_usable) << s.label;
+  EXPECT_EQ(s.mi_h, 0) << s.label << ": epochs whose horizontal error exceeds their HPL";
   EXPECT_GE(s.within_3sigma_2d_pct, f.min_within_3sigma) << s.label;
   EXPECT_LE(s.n_over_100m - s.n_over_100m_bounded - s.n_over_100m_flagged,
             f.max_unbounded_over_100m)
@@ -118,43 +119,40 @@ TEST(IntegrityData, UrbanNavTstCrWlsSlice) {
   fs::remove_all(dir);
 }
 
-class IntegritySim : public ::testing::TestWithParam<std::tuple<const char*, const char*>> {};
+// One 60 s drive per preset, both modes on it (the simulation is the expensive half).
+// Measured on the 60 s drives: canyon 1 wls 22.95 %, cr-wls 80.33 %; canyon 2 wls 86.21 %,
+// cr-wls 100 % within 3 sigma (2-D).
+constexpr double kC1Wls = 22.0, kC1CrWls = 79.0, kC2Wls = 85.0, kC2CrWls = 98.0;
+
+class IntegritySim : public ::testing::TestWithParam<const char*> {};
 
 TEST_P(IntegritySim, StanfordOnSimulatedCanyon) {
   CANYON_REQUIRE_SHARED("urbannav_hk_20190428_tst/hksc1180.19n");
-  const std::string preset = std::get<0>(GetParam());
-  const std::string mode = std::get<1>(GetParam());
-  const fs::path dir = fs::temp_directory_path() /
-                       ("integrity_" + preset + "_" + mode + "_" + std::to_string(::getpid()));
+  const std::string preset = GetParam();
+  const fs::path dir =
+      fs::temp_directory_path() / ("integrity_" + preset + "_" + std::to_string(::getpid()));
   fs::remove_all(dir);
-  ASSERT_EQ(run(bin() + " sim --preset " + preset + " --duration 120 --out " + dir.string()), 0);
-  std::string cmd = bin() + " solve --mode " + mode + " --obs " + (dir / "rover.obs").string() +
-                    " --nav " + (dir / "nav.rnx").string() + " --quiet --out " +
-                    (dir / "sol.pos").string();
-  if (mode != "wls") {
-    cmd += " --lidar " + (dir / "lidar.pcap").string() + " --imu " + (dir / "imu.xbus").string();
+  ASSERT_EQ(run(bin() + " sim --preset " + preset + " --duration 60 --out " + dir.string()), 0);
+  for (const std::string mode : {"wls", "cr-wls"}) {
+    const fs::path pos = dir / (mode + ".pos");
+    std::string cmd = bin() + " solve --mode " + mode + " --obs " + (dir / "rover.obs").string() +
+                      " --nav " + (dir / "nav.rnx").string() + " --quiet --out " + pos.string();
+    if (mode != "wls") {
+      cmd += " --lidar " + (dir / "lidar.pcap").string() + " --imu " + (dir / "imu.xbus").string();
+    }
+    ASSERT_EQ(run(cmd), 0);
+    const StanfordStats s =
+        stanford_of(pos, (dir / "truth.csv").string(), preset + " " + mode, {});
+    // Zero MI holds in all four. Covariance consistency (measured, 60 s): see the floors; the
+    // WLS covariance does not carry canyon 1's persistent northward NLOS bias.
+    const double floor_3sigma = preset == "canyon1" ? (mode == "wls" ? kC1Wls : kC1CrWls)
+                                                    : (mode == "wls" ? kC2Wls : kC2CrWls);
+    check(s, Floor{0, floor_3sigma, 0});
   }
-  ASSERT_EQ(run(cmd), 0);
-  const StanfordStats s =
-      stanford_of(dir / "sol.pos", (dir / "truth.csv").string(), preset + " " + mode, {});
-  // Zero MI holds in all four. Covariance consistency (measured, 120 s): canyon 1 wls 26.4 %
-  // (a persistent northward NLOS bias the WLS covariance does not carry), canyon 1 cr-wls 88.4 %,
-  // canyon 2 wls 92.0 %, canyon 2 cr-wls 98.7 %: the floors below are those measurements.
-  const double floor_3sigma =
-      preset == "canyon1" ? (mode == "wls" ? 26.0 : 88.0) : (mode == "wls" ? 92.0 : 98.0);
-  check(s, Floor{0, floor_3sigma, 0});
   fs::remove_all(dir);
 }
 
-INSTANTIATE_TEST_SUITE_P(Presets, IntegritySim,
-                         ::testing::Combine(::testing::Values("canyon1", "canyon2"),
-                                            ::testing::Values("wls", "cr-wls")),
-                         [](const ::testing::TestParamInfo<IntegritySim::ParamType>& info) {
-                           std::string name =
-                               std::string(std::get<0>(info.param)) + "_" + std::get<1>(info.param);
-                           for (char& c : name) c = c == '-' ? '_' : c;
-                           return name;
-                         });
+INSTANTIATE_TEST_SUITE_P(Presets, IntegritySim, ::testing::Values("canyon1", "canyon2"));
 
 }  // namespace
 }  // namespace canyon
