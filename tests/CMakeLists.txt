@@ -12,7 +12,13 @@ foreach(test_source ${canyon_unit_tests})
   if(driver_prefix)
     string(REGEX REPLACE "_$" "" driver_folder ${driver_prefix})
   endif()
-  if(driver_prefix AND TARGET canyon_drivers_${driver_folder})
+  if(test_name MATCHES "^vision_")
+    # Sky segmentation: core + the OpenCV dnn target (and imgcodecs to read the test images).
+    target_link_libraries(${test_name} PRIVATE canyon_vision_cv canyon_core opencv_imgcodecs
+                                               GTest::gtest GTest::gtest_main)
+    target_compile_definitions(${test_name} PRIVATE
+      CANYON_MODEL_DIR="${PROJECT_SOURCE_DIR}/config/models")
+  elseif(driver_prefix AND TARGET canyon_drivers_${driver_folder})
     target_link_libraries(${test_name} PRIVATE canyon_drivers_${driver_folder} canyon_core
                                                GTest::gtest GTest::gtest_main)
   else()

@@ -15,7 +15,9 @@ add_executable(canyon ${canyon_cli_sources})
 # candump-decode uses daemon/'s CAN modules. `canyon listen` runs canyon-listen, the one command
 # that needs Cyclone DDS, so with --as-needed the tool loads neither DDS (and its iceoryx, TLS)
 # nor libsystemd: 12 shared libraries instead of 25 at every start.
-target_link_libraries(canyon PRIVATE canyon_tools_lib canyon_sim canyon_daemon CLI11::CLI11)
+# canyon_vision_cv + imgcodecs: `canyon skyseg` (U-net sky masks through OpenCV dnn).
+target_link_libraries(canyon PRIVATE canyon_tools_lib canyon_sim canyon_daemon canyon_vision_cv
+                                     opencv_imgcodecs CLI11::CLI11)
 target_link_options(canyon PRIVATE LINKER:--as-needed)
 add_executable(canyon-listen canyon/listen_main.cc canyon/listen_cmd.cc)
 target_link_libraries(canyon-listen PRIVATE canyon_daemon canyon_tools_lib CLI11::CLI11)

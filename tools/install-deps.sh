@@ -1,5 +1,8 @@
 #!/usr/bin/env bash
 # Installs every Debian package canyon needs to build, test and benchmark. Idempotent.
+#   tools/install-deps.sh            build, test, benchmark (CI)
+#   tools/install-deps.sh --train    also what tools/skyseg/train_skyseg.py needs (torch 1.13,
+#                                    onnx 1.12, OpenCV's Python binding); the C++ build does not
 set -euo pipefail
 
 packages=(
@@ -18,6 +21,9 @@ packages=(
   # gpsd reading canyond's NMEA (daemon_gpsd_test: gpsfake)
   gpsd gpsd-clients
 )
+if [[ ${1:-} == --train ]]; then
+  packages+=(python3-torch python3-onnx python3-opencv)
+fi
 
 sudo_cmd=()
 if [[ $(id -u) -ne 0 ]]; then sudo_cmd=(sudo); fi

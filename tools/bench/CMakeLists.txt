@@ -91,3 +91,14 @@ foreach(bench bench_spp bench_ubx bench_ubx_resync bench_rtcm3 bench_velodyne be
     canyon_layer(${bench} tools)
   endif()
 endforeach()
+
+# Sky segmentation per frame on one core (U-net through OpenCV dnn, Otsu-blue), p50/p99.
+if(TARGET canyon_vision_cv)
+  add_executable(bench_skyseg bench_skyseg.cc)
+  target_link_libraries(bench_skyseg PRIVATE canyon_vision_cv canyon_core opencv_imgcodecs
+                                             benchmark::benchmark)
+  target_compile_definitions(bench_skyseg PRIVATE
+    CANYON_SHARED_DATA="${CANYON_SHARED_DATA}"
+    CANYON_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  canyon_layer(bench_skyseg tools)
+endif()

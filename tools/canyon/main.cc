@@ -16,6 +16,7 @@
 #include "tools/canyon/nlos_eval_cmd.h"
 #include "tools/canyon/sim_cmd.h"
 #include "tools/canyon/skyplot_cmd.h"
+#include "tools/canyon/skyseg_cmd.h"
 #include "tools/canyon/solve_cmd.h"
 
 namespace {
@@ -51,6 +52,7 @@ int main(int argc, char** argv) {
       ->allow_extras();
   canyon::add_candump_command(app);
   canyon::add_skyplot_command(app);
+  canyon::add_skyseg_command(app);
   canyon::add_nlos_eval_command(app);
   CLI11_PARSE(app, argc, argv);
   return 0;
