@@ -12,7 +12,7 @@ foreach(test_source ${canyon_unit_tests})
   if(driver_prefix)
     string(REGEX REPLACE "_$" "" driver_folder ${driver_prefix})
   endif()
-  if(test_name MATCHES "^vision_")
+  if(test_name MATCHES "^vision_skyseg")
     # Sky segmentation: core + the OpenCV dnn target (and imgcodecs to read the test images).
     target_link_libraries(${test_name} PRIVATE canyon_vision_cv canyon_core opencv_imgcodecs
                                                GTest::gtest GTest::gtest_main)

@@ -9,6 +9,7 @@ jitter, blur, noise, JPEG). The real images are never copied anywhere: they are 
 Deployed contract (core/vision/cv/unet_sky_segmenter.cc does exactly this):
   input   RGB, resized to SIZE x SIZE with cv::INTER_AREA, x' = (x - 127.5) / 63.75, NCHW float
   output  1 x 1 x SIZE x SIZE sky logit; resized to the image with cv::INTER_LINEAR; sky = logit > 0
+          inside the circle inscribed in the image
 
 Shipped model (config/models/skyseg_unet.onnx), reproduced by
   nice -n 10 /usr/bin/python3 tools/skyseg/train_skyseg.py --out config/models/skyseg_unet
@@ -52,9 +53,9 @@ class UNet(nn.Module):
     it). The full-resolution level has one conv per side instead of two: it costs most per
     channel and the speed target (15 ms p99 on one core) is met this way."""
 
-    def __init__(self, ch=(6, 12, 24, 32)):
+    def __init__(self, ch=(6, 12, 24, 32), dec_convs=2):
         super().__init__()
-        depth = [1] + [2] * (len(ch) - 1)
+        depth = [1] + [dec_convs] * (len(ch) - 1)
         self.enc = nn.ModuleList([Block(3, ch[0], 1)] + [Block(ch[i], ch[i + 1]) for i in range(len(ch) - 1)])
         self.up = nn.ModuleList([nn.ConvTranspose2d(ch[i + 1], ch[i], 2, stride=2)
                                  for i in reversed(range(len(ch) - 1))])
@@ -120,6 +121,12 @@ def colour_jitter(rng, im):
     return np.ascontiguousarray(out)
 
 
+def lens_circle(h, w):
+    """The circle inscribed in the image (FisheyeCircle::inscribed): outside is never sky."""
+    yy, xx = np.mgrid[:h, :w]
+    return (xx - (w - 1) / 2) ** 2 + (yy - (h - 1) / 2) ** 2 <= (min(h, w) / 2) ** 2
+
+
 def predict_logits(net, rgb, size):
     """Full-resolution logit map of one RGB image, through the deployed pipeline."""
     h, w = rgb.shape[:2]
@@ -139,7 +146,7 @@ def train(args, synth, real_train, seed, log):
     rng = np.random.default_rng(seed)
     size, crop = args.size, args.crop
     log(f"  real pairs for training: {[k for k, _, _ in real_train]}")
-    net = UNet(tuple(args.channels))
+    net = UNet(tuple(args.channels), args.dec_convs)
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=args.lr, total_steps=args.iters)
     net.train()
@@ -233,7 +240,7 @@ def export(net, size, out_prefix, log):
 def score(net, pairs, size):
     res = {}
     for key, rgb, gt in pairs:
-        res[key] = iou(predict_logits(net, rgb, size) > 0, gt > 127)
+        res[key] = iou((predict_logits(net, rgb, size) > 0) & lens_circle(*gt.shape), gt > 127)
     return res
 
 
@@ -248,6 +255,7 @@ def main():
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--crop", type=int, default=128)
     ap.add_argument("--channels", type=int, nargs="+", default=[6, 12, 24, 32])
+    ap.add_argument("--dec-convs", type=int, default=2, help="3x3 convs per decoder level below the top")
     ap.add_argument("--iters", type=int, default=1500)
     ap.add_argument("--batch", type=int, default=8)
     ap.add_argument("--lr", type=float, default=5e-3)
@@ -282,6 +290,7 @@ def main():
             tr = [] if args.no_real else [p for i, p in enumerate(real) if i % args.folds != f]
             log(f"fold {f}: held out {[k for k, _, _ in test]}")
             net = train(args, synth, tr, args.seed + f, log)
+            torch.save(net.state_dict(), f"{args.out}_fold{f}.pt")
             for k, v in score(net, test, args.size).items():
                 held[k] = v
                 log(f"  held-out IoU {k}: {v:.4f}")

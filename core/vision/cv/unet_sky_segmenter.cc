@@ -6,7 +6,6 @@
 #include <filesystem>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
-#include <utility>
 
 namespace canyon::vision {
 
@@ -41,7 +40,7 @@ Result<std::unique_ptr<UnetSkySegmenter>> UnetSkySegmenter::create(const UnetOpt
   if (net.empty()) return Error{"unet sky segmenter: empty network in " + options.model_path};
   net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
   net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
-  std::unique_ptr<UnetSkySegmenter> seg(new UnetSkySegmenter(std::move(net), options));
+  std::unique_ptr<UnetSkySegmenter> seg(new UnetSkySegmenter(net, options));
   // One run on a zero frame: checks the model against net_size and lets OpenCV allocate its
   // layer buffers now rather than on the first camera frame.
   seg->blob_.setTo(0.0F);
@@ -61,17 +60,22 @@ Result<std::unique_ptr<UnetSkySegmenter>> UnetSkySegmenter::create(const UnetOpt
   return seg;
 }
 
-UnetSkySegmenter::UnetSkySegmenter(cv::dnn::Net net, const UnetOptions& options)
-    : net_(std::move(net)),
-      width_(options.width),
-      height_(options.height),
-      net_size_(options.net_size) {
+// cv::dnn::Net is a shared handle (no move constructor): the copy shares the loaded network.
+UnetSkySegmenter::UnetSkySegmenter(const cv::dnn::Net& net, const UnetOptions& options)
+    : net_(net), width_(options.width), height_(options.height), net_size_(options.net_size) {
   small_.create(net_size_, net_size_, CV_8UC3);
   const int blob_shape[] = {1, 3, net_size_, net_size_};
   blob_.create(4, blob_shape, CV_32F);
   const int out_shape[] = {1, 1, net_size_, net_size_};
   out_.create(4, out_shape, CV_32F);
   logits_full_.create(height_, width_, CV_32F);
+  const FisheyeCircle c =
+      options.circle.radius_px > 0.0 ? options.circle : FisheyeCircle::inscribed(width_, height_);
+  circle_.create(height_, width_, CV_8U);
+  for (int y = 0; y < height_; ++y) {
+    auto* row = circle_.ptr<std::uint8_t>(y);
+    for (int x = 0; x < width_; ++x) row[x] = c.contains(x, y) ? kSky : kNotSky;
+  }
 }
 
 void UnetSkySegmenter::normalize(const cv::Mat& small, PixelOrder order, cv::Mat* blob) const {
@@ -120,6 +124,7 @@ SegmentStatus UnetSkySegmenter::segment(const ImageView& image, const MaskView& 
   const cv::Mat logit(net_size_, net_size_, CV_32F, out_.ptr<float>());
   cv::resize(logit, logits_full_, logits_full_.size(), 0, 0, cv::INTER_LINEAR);
   cv::compare(logits_full_, 0.0, dst, cv::CMP_GT);  // 255 where sky
+  cv::bitwise_and(dst, circle_, dst);
   return SegmentStatus::kOk;
 }
 

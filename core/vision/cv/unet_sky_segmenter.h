@@ -16,17 +16,19 @@ struct UnetOptions {
   std::string model_path;  // config/models/skyseg_unet.onnx
   int width = 0;           // image size the segmenter is built for [px]
   int height = 0;
-  int net_size = 256;  // the model's fixed square input [px], as exported
+  int net_size = 256;  // the model's square input [px], as exported
   // OpenCV's worker threads, set with cv::setNumThreads at create(): a process-wide setting.
   // 1 keeps segmentation on its worker's core (the speed target is for one core); 0 leaves
   // OpenCV's setting as it is.
   int threads = 1;
+  FisheyeCircle circle;  // radius 0: the circle inscribed in the image; outside is never sky
 };
 
 // The preprocessing of training, exactly: resize to net_size x net_size (cv::INTER_AREA), RGB,
 // x' = (x - 127.5) / 63.75 in NCHW float; the output is a 1 x 1 x net_size x net_size sky logit,
-// resized to the image (cv::INTER_LINEAR); sky where logit > 0. All buffers are allocated and the
-// network run once at create(), so a frame of the built-for size reuses them.
+// resized to the image (cv::INTER_LINEAR); sky where logit > 0 inside the lens circle (a blank
+// white frame is not sky beyond the lens, whatever the network says). All buffers are allocated and
+// the network run once at create(), so a frame of the built-for size reuses them.
 class UnetSkySegmenter final : public SkySegmenter {
  public:
   static constexpr float kMean = 127.5F;
@@ -51,7 +53,7 @@ class UnetSkySegmenter final : public SkySegmenter {
   const cv::Mat& last_logits() const { return logits_full_; }
 
  private:
-  UnetSkySegmenter(cv::dnn::Net net, const UnetOptions& options);
+  UnetSkySegmenter(const cv::dnn::Net& net, const UnetOptions& options);
 
   cv::dnn::Net net_;
   int width_;
@@ -61,6 +63,7 @@ class UnetSkySegmenter final : public SkySegmenter {
   cv::Mat blob_;         // 1 x 3 x N x N float
   cv::Mat out_;          // 1 x 1 x N x N float
   cv::Mat logits_full_;  // height x width float
+  cv::Mat circle_;       // height x width CV_8U, 255 inside the lens circle
 };
 
 }  // namespace canyon::vision

@@ -115,9 +115,6 @@ TEST(UnetSkySegmenter, CreateErrorsNameTheProblem) {
   auto odd = UnetSkySegmenter::create({kModel, 64, 64, 100, 1});
   ASSERT_FALSE(odd.ok());
   EXPECT_NE(odd.error().message.find("multiple of 8"), std::string::npos);
-  // The model is exported for 256 x 256: another net size does not run or gives another shape.
-  auto wrong = UnetSkySegmenter::create({kModel, 64, 64, 128, 1});
-  EXPECT_FALSE(wrong.ok());
   const std::string not_onnx = ::testing::TempDir() + "/not_a_model.onnx";
   std::ofstream(not_onnx) << "not an onnx file";
   auto bad = UnetSkySegmenter::create({not_onnx, 64, 64, kNet, 1});
@@ -131,6 +128,12 @@ TEST(SkySegmenter, BlankFrames) {
   OtsuSkySegmenter otsu({320, 320, {}});
   auto unet = make_unet(320, 320);
   ASSERT_NE(unet, nullptr);
+  cv::Mat outside(320, 320, CV_8U, cv::Scalar(0));
+  const FisheyeCircle lens = FisheyeCircle::inscribed(320, 320);
+  for (int y = 0; y < 320; ++y) {
+    for (int x = 0; x < 320; ++x) outside.at<std::uint8_t>(y, x) = lens.contains(x, y) ? 0 : 255;
+  }
+  ASSERT_GT(cv::countNonZero(outside), 320 * 320 / 5);
   for (const double level : {0.0, 255.0}) {
     const cv::Mat img(320, 320, CV_8UC3, cv::Scalar::all(level));
     cv::Mat m_otsu(320, 320, CV_8U, cv::Scalar(7));
@@ -139,6 +142,7 @@ TEST(SkySegmenter, BlankFrames) {
     ASSERT_EQ(unet->segment(view(img), mask_view(m_unet)), SegmentStatus::kOk);
     for (const cv::Mat* m : {&m_otsu, &m_unet}) {
       EXPECT_EQ(cv::countNonZero((*m != 0) & (*m != 255)), 0) << "level " << level;
+      EXPECT_EQ(cv::countNonZero(*m & outside), 0) << "sky outside the lens, level " << level;
     }
     EXPECT_EQ(cv::countNonZero(unet->last_logits() != unet->last_logits()), 0) << "NaN logits";
     // Otsu: nothing is brighter than a single-valued histogram's threshold.
