@@ -40,7 +40,7 @@ MaskView mask_view(cv::Mat& m) {
 }
 
 std::unique_ptr<UnetSkySegmenter> make_unet(int width, int height) {
-  auto r = UnetSkySegmenter::create({kModel, width, height, kNet, 1});
+  auto r = UnetSkySegmenter::create({kModel, width, height, kNet, 1, true, {}});
   EXPECT_TRUE(r.ok()) << (r.ok() ? "" : r.error().message);
   return r.ok() ? std::move(r.value()) : nullptr;
 }
@@ -109,15 +109,20 @@ TEST(SkySegmenter, RefusesWrongImages) {
 }
 
 TEST(UnetSkySegmenter, CreateErrorsNameTheProblem) {
-  auto missing = UnetSkySegmenter::create({"/nonexistent/model.onnx", 64, 64, kNet, 1});
+  auto missing = UnetSkySegmenter::create({"/nonexistent/model.onnx", 64, 64, kNet, 1, true, {}});
   ASSERT_FALSE(missing.ok());
   EXPECT_NE(missing.error().message.find("not found"), std::string::npos);
-  auto odd = UnetSkySegmenter::create({kModel, 64, 64, 100, 1});
+  auto odd = UnetSkySegmenter::create({kModel, 64, 64, 100, 1, true, {}});
   ASSERT_FALSE(odd.ok());
   EXPECT_NE(odd.error().message.find("multiple of 8"), std::string::npos);
+  // The shipped model takes the Otsu plane: built without it, the 3-plane input does not run.
+  auto no_otsu = UnetSkySegmenter::create({kModel, 64, 64, kNet, 1, false, {}});
+  ASSERT_FALSE(no_otsu.ok());
+  EXPECT_NE(no_otsu.error().message.find("does not run on a 1x3x256x256"), std::string::npos)
+      << no_otsu.error().message;
   const std::string not_onnx = ::testing::TempDir() + "/not_a_model.onnx";
   std::ofstream(not_onnx) << "not an onnx file";
-  auto bad = UnetSkySegmenter::create({not_onnx, 64, 64, kNet, 1});
+  auto bad = UnetSkySegmenter::create({not_onnx, 64, 64, kNet, 1, true, {}});
   ASSERT_FALSE(bad.ok());
   EXPECT_NE(bad.error().message.find("cannot load"), std::string::npos);
 }
@@ -185,8 +190,10 @@ TEST(UnetSkySegmenter, MatchesTorchOnStoredInput) {
   EXPECT_LE(max_diff, 1e-4);
   EXPECT_GT(max_abs, 0.5) << "a trivial model output would make the comparison empty";
   // The blob is not accepted in another shape.
-  cv::Mat wrong(std::vector<int>{1, 3, 128, 128}, CV_32F, cv::Scalar(0));
+  cv::Mat wrong(std::vector<int>{1, 4, 128, 128}, CV_32F, cv::Scalar(0));
   EXPECT_FALSE(unet->forward(wrong, &out));
+  cv::Mat rgb_only(std::vector<int>{1, 3, kNet, kNet}, CV_32F, cv::Scalar(0));
+  EXPECT_FALSE(unet->forward(rgb_only, &out));
 }
 
 struct PairScore {

@@ -78,7 +78,7 @@ void timed(benchmark::State& state, const char* name, F&& one_frame) {
 }
 
 std::unique_ptr<canyon::vision::UnetSkySegmenter> unet(int w, int h, benchmark::State& state) {
-  auto r = canyon::vision::UnetSkySegmenter::create({kModel, w, h, 256, 1});
+  auto r = canyon::vision::UnetSkySegmenter::create({kModel, w, h, 256, 1, true, {}});
   if (!r.ok()) {
     state.SkipWithError(r.error().message.c_str());
     return nullptr;

@@ -34,8 +34,8 @@ int run_skyseg(const SkysegArgs& a) {
   if (a.method == "otsu") {
     seg = std::make_unique<vision::OtsuSkySegmenter>(vision::OtsuOptions{img.cols, img.rows, {}});
   } else {
-    auto u =
-        vision::UnetSkySegmenter::create({a.model_path, img.cols, img.rows, a.net_size, a.threads});
+    auto u = vision::UnetSkySegmenter::create(
+        {a.model_path, img.cols, img.rows, a.net_size, a.threads, true, {}});
     if (!u) {
       std::fprintf(stderr, "canyon skyseg: %s\n", u.error().message.c_str());
       return 2;

@@ -53,10 +53,10 @@ class UNet(nn.Module):
     it). The full-resolution level has one conv per side instead of two: it costs most per
     channel and the speed target (15 ms p99 on one core) is met this way."""
 
-    def __init__(self, ch=(6, 12, 24, 32), dec_convs=2):
+    def __init__(self, ch=(6, 12, 24, 32), dec_convs=2, cin=4):
         super().__init__()
         depth = [1] + [dec_convs] * (len(ch) - 1)
-        self.enc = nn.ModuleList([Block(3, ch[0], 1)] + [Block(ch[i], ch[i + 1]) for i in range(len(ch) - 1)])
+        self.enc = nn.ModuleList([Block(cin, ch[0], 1)] + [Block(ch[i], ch[i + 1]) for i in range(len(ch) - 1)])
         self.up = nn.ModuleList([nn.ConvTranspose2d(ch[i + 1], ch[i], 2, stride=2)
                                  for i in reversed(range(len(ch) - 1))])
         self.dec = nn.ModuleList([Block(2 * ch[i], ch[i], depth[i]) for i in reversed(range(len(ch) - 1))])
@@ -74,9 +74,62 @@ class UNet(nn.Module):
         return self.head(x)
 
 
+def otsu_threshold(hist):
+    """Otsu's threshold of a 256-bin histogram, the arithmetic of core/vision/sky_segmenter.cc
+    (same order of double operations, so the same t on ties)."""
+    total = float(sum(int(h) for h in hist))
+    sum_all = float(sum(v * int(h) for v, h in enumerate(hist)))
+    if total == 0.0:
+        return 0
+    w0 = sum0 = 0.0
+    best, best_t = -1.0, 0
+    for t in range(256):
+        w0 += float(int(hist[t]))
+        sum0 += t * float(int(hist[t]))
+        w1 = total - w0
+        if w0 == 0.0:
+            continue
+        if w1 == 0.0:
+            break
+        m0 = sum0 / w0
+        m1 = (sum_all - sum0) / w1
+        between = w0 * w1 * (m0 - m1) * (m0 - m1)
+        if between > best:
+            best, best_t = between, t
+    if best < 0.0:
+        return int(sum_all / total)
+    return best_t
+
+
+_circles = {}
+
+
+def lens_circle(h, w):
+    """The circle inscribed in the image (FisheyeCircle::inscribed): outside is never sky."""
+    if (h, w) not in _circles:
+        yy, xx = np.mgrid[:h, :w]
+        _circles[(h, w)] = (xx - (w - 1) / 2) ** 2 + (yy - (h - 1) / 2) ** 2 <= (min(h, w) / 2) ** 2
+    return _circles[(h, w)]
+
+
+def otsu_blue(rgb_u8):
+    """OtsuSkySegmenter on an RGB image: 255 where blue > Otsu's threshold inside the circle."""
+    circ = lens_circle(*rgb_u8.shape[:2])
+    b = rgb_u8[:, :, 2]
+    t = otsu_threshold(np.bincount(b[circ], minlength=256))
+    return np.where(circ & (b > t), 255, 0).astype(np.uint8)
+
+
+OTSU_CHANNEL = True  # the net's 4th input plane: the Otsu-blue mask of the net-size image
+
+
 def normalize(rgb_u8):
-    """HWC uint8 RGB -> CHW float32, the deployed normalization."""
-    return ((rgb_u8.astype(np.float32) - MEAN) * SCALE).transpose(2, 0, 1)
+    """HWC uint8 RGB (net size) -> CHW float32, the deployed normalization: R, G, B and, with
+    OTSU_CHANNEL, the Otsu-blue mask of the same image, each (x - 127.5) / 63.75."""
+    x = rgb_u8
+    if OTSU_CHANNEL:
+        x = np.concatenate([rgb_u8, otsu_blue(rgb_u8)[..., None]], axis=2)
+    return ((x.astype(np.float32) - MEAN) * SCALE).transpose(2, 0, 1)
 
 
 def load_real(real_dir):
@@ -121,12 +174,6 @@ def colour_jitter(rng, im):
     return np.ascontiguousarray(out)
 
 
-def lens_circle(h, w):
-    """The circle inscribed in the image (FisheyeCircle::inscribed): outside is never sky."""
-    yy, xx = np.mgrid[:h, :w]
-    return (xx - (w - 1) / 2) ** 2 + (yy - (h - 1) / 2) ** 2 <= (min(h, w) / 2) ** 2
-
-
 def predict_logits(net, rgb, size):
     """Full-resolution logit map of one RGB image, through the deployed pipeline."""
     h, w = rgb.shape[:2]
@@ -146,7 +193,7 @@ def train(args, synth, real_train, seed, log):
     rng = np.random.default_rng(seed)
     size, crop = args.size, args.crop
     log(f"  real pairs for training: {[k for k, _, _ in real_train]}")
-    net = UNet(tuple(args.channels), args.dec_convs)
+    net = UNet(tuple(args.channels), args.dec_convs, 4 if OTSU_CHANNEL else 3)
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=args.lr, total_steps=args.iters)
     net.train()
@@ -165,7 +212,8 @@ def train(args, synth, real_train, seed, log):
                 im, m = np.rot90(im, k), np.rot90(m, k)
                 im = colour_jitter(rng, np.ascontiguousarray(im))
             y0, x0 = rng.integers(0, size - crop + 1, 2)
-            xs.append(normalize(np.ascontiguousarray(im[y0:y0 + crop, x0:x0 + crop])))
+            # normalized before cropping: the Otsu plane is the whole image's, as deployed
+            xs.append(np.ascontiguousarray(normalize(np.ascontiguousarray(im))[:, y0:y0 + crop, x0:x0 + crop]))
             ys.append(np.ascontiguousarray(m[y0:y0 + crop, x0:x0 + crop])[None])
         x = torch.from_numpy(np.stack(xs))
         y = torch.from_numpy(np.stack(ys).astype(np.float32))
@@ -214,7 +262,7 @@ def export(net, size, out_prefix, log):
     import onnx
 
     path = out_prefix + ".onnx"
-    dummy = torch.zeros(1, 3, size, size)
+    dummy = torch.zeros(1, 4 if OTSU_CHANNEL else 3, size, size)
     torch.onnx.export(net, dummy, path, opset_version=11, input_names=["image"],
                       output_names=["sky_logit"], do_constant_folding=True)
     model, n = inline_identities(onnx.load(path))
@@ -262,9 +310,13 @@ def main():
     ap.add_argument("--n-synth", type=int, default=600)
     ap.add_argument("--real-frac", type=float, default=0.5)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--no-otsu-channel", action="store_true",
+                    help="RGB input only (no Otsu-blue mask plane)")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
     assert args.size % 2 ** (len(args.channels) - 1) == 0 and args.crop % 2 ** (len(args.channels) - 1) == 0
+    global OTSU_CHANNEL
+    OTSU_CHANNEL = not args.no_otsu_channel
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)

@@ -1,6 +1,8 @@
 // U-net sky segmentation through OpenCV dnn (CPU backend, threads set explicitly).
 #include "core/vision/cv/unet_sky_segmenter.h"
 
+#include <cassert>
+#include <cstddef>
 #include <cstdint>
 #include <exception>
 #include <filesystem>
@@ -48,9 +50,9 @@ Result<std::unique_ptr<UnetSkySegmenter>> UnetSkySegmenter::create(const UnetOpt
     seg->net_.setInput(seg->blob_);
     seg->net_.forward(seg->out_);
   } catch (const std::exception& e) {
-    return Error{"unet sky segmenter: " + options.model_path + " does not run on a 1x3x" +
-                 std::to_string(options.net_size) + "x" + std::to_string(options.net_size) +
-                 " input: " + e.what()};
+    return Error{"unet sky segmenter: " + options.model_path + " does not run on a 1x" +
+                 std::to_string(seg->input_channels()) + "x" + std::to_string(options.net_size) +
+                 "x" + std::to_string(options.net_size) + " input: " + e.what()};
   }
   if (!is_logit_shape(seg->out_, options.net_size)) {
     return Error{
@@ -63,8 +65,12 @@ Result<std::unique_ptr<UnetSkySegmenter>> UnetSkySegmenter::create(const UnetOpt
 // cv::dnn::Net is a shared handle (no move constructor): the copy shares the loaded network.
 UnetSkySegmenter::UnetSkySegmenter(const cv::dnn::Net& net, const UnetOptions& options)
     : net_(net), width_(options.width), height_(options.height), net_size_(options.net_size) {
+  if (options.otsu_channel) {
+    otsu_ = std::make_unique<OtsuSkySegmenter>(OtsuOptions{net_size_, net_size_, {}});
+    otsu_small_.create(net_size_, net_size_, CV_8U);
+  }
   small_.create(net_size_, net_size_, CV_8UC3);
-  const int blob_shape[] = {1, 3, net_size_, net_size_};
+  const int blob_shape[] = {1, input_channels(), net_size_, net_size_};
   blob_.create(4, blob_shape, CV_32F);
   const int out_shape[] = {1, 1, net_size_, net_size_};
   out_.create(4, out_shape, CV_32F);
@@ -78,9 +84,9 @@ UnetSkySegmenter::UnetSkySegmenter(const cv::dnn::Net& net, const UnetOptions& o
   }
 }
 
-void UnetSkySegmenter::normalize(const cv::Mat& small, PixelOrder order, cv::Mat* blob) const {
+void UnetSkySegmenter::normalize(const cv::Mat& small, PixelOrder order, cv::Mat* blob) {
   const int n = net_size_;
-  const int blob_shape[] = {1, 3, n, n};
+  const int blob_shape[] = {1, input_channels(), n, n};
   blob->create(4, blob_shape, CV_32F);  // no-op when already of this shape
   // Plane c of the blob is R, G, B for c = 0, 1, 2 (torch was trained on RGB).
   const int src_ch[3] = {order == PixelOrder::kBgr ? 2 : 0, 1, order == PixelOrder::kBgr ? 0 : 2};
@@ -95,11 +101,25 @@ void UnetSkySegmenter::normalize(const cv::Mat& small, PixelOrder order, cv::Mat
       }
     }
   }
+  if (!otsu_) return;
+  const ImageView iv{
+      n, n, 3, static_cast<std::ptrdiff_t>(small.step[0]), small.ptr<std::uint8_t>(), order};
+  const MaskView mv{n, n, static_cast<std::ptrdiff_t>(otsu_small_.step[0]),
+                    otsu_small_.ptr<std::uint8_t>()};
+  [[maybe_unused]] const SegmentStatus st = otsu_->segment(iv, mv);
+  assert(st == SegmentStatus::kOk);  // the views are ours, of the built-for size
+  float* otsu_plane = planes + 3 * plane;
+  for (int y = 0; y < n; ++y) {
+    const auto* m = otsu_small_.ptr<std::uint8_t>(y);
+    for (int x = 0; x < n; ++x) {
+      otsu_plane[static_cast<std::size_t>(y) * n + x] = (static_cast<float>(m[x]) - kMean) * kScale;
+    }
+  }
 }
 
 bool UnetSkySegmenter::forward(const cv::Mat& blob, cv::Mat* logits) {
-  if (blob.dims != 4 || blob.size[0] != 1 || blob.size[1] != 3 || blob.size[2] != net_size_ ||
-      blob.size[3] != net_size_ || blob.type() != CV_32F) {
+  if (blob.dims != 4 || blob.size[0] != 1 || blob.size[1] != input_channels() ||
+      blob.size[2] != net_size_ || blob.size[3] != net_size_ || blob.type() != CV_32F) {
     return false;
   }
   try {

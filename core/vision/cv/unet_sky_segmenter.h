@@ -8,6 +8,7 @@
 #include <string_view>
 
 #include "core/common/result.h"
+#include "core/vision/otsu_sky_segmenter.h"
 #include "core/vision/sky_segmenter.h"
 
 namespace canyon::vision {
@@ -21,11 +22,15 @@ struct UnetOptions {
   // 1 keeps segmentation on its worker's core (the speed target is for one core); 0 leaves
   // OpenCV's setting as it is.
   int threads = 1;
+  // The model's 4th input plane is the Otsu-blue mask of the resized image (the shipped model
+  // has it: it learns where the blue cue is right and where it fails, e.g. white facades).
+  bool otsu_channel = true;
   FisheyeCircle circle;  // radius 0: the circle inscribed in the image; outside is never sky
 };
 
-// The preprocessing of training, exactly: resize to net_size x net_size (cv::INTER_AREA), RGB,
-// x' = (x - 127.5) / 63.75 in NCHW float; the output is a 1 x 1 x net_size x net_size sky logit,
+// The preprocessing of training, exactly: resize to net_size x net_size (cv::INTER_AREA), planes
+// R, G, B and (otsu_channel) the OtsuSkySegmenter mask of that small image, each
+// x' = (x - 127.5) / 63.75, NCHW float; the output is a 1 x 1 x net_size x net_size sky logit,
 // resized to the image (cv::INTER_LINEAR); sky where logit > 0 inside the lens circle (a blank
 // white frame is not sky beyond the lens, whatever the network says). All buffers are allocated and
 // the network run once at create(), so a frame of the built-for size reuses them.
@@ -42,12 +47,13 @@ class UnetSkySegmenter final : public SkySegmenter {
   int height() const override { return height_; }
   std::string_view name() const override { return "unet"; }
 
-  // The network alone on a normalized 1 x 3 x N x N blob; *logits gets 1 x 1 x N x N. For the
+  // The network alone on a normalized 1 x C x N x N blob; *logits gets 1 x 1 x N x N. For the
   // torch-vs-OpenCV test and the benchmark. False (and nothing written) if the shape is wrong.
   bool forward(const cv::Mat& blob, cv::Mat* logits);
   // Writes the normalized blob of a net_size x net_size 8-bit 3-channel image into *blob
-  // (1 x 3 x N x N float, allocated by the caller or here once).
-  void normalize(const cv::Mat& small, PixelOrder order, cv::Mat* blob) const;
+  // (1 x C x N x N float, C = 3 or 4 with the Otsu plane; allocated here once).
+  void normalize(const cv::Mat& small, PixelOrder order, cv::Mat* blob);
+  int input_channels() const { return otsu_ ? 4 : 3; }
   int net_size() const { return net_size_; }
   // The full-resolution logit map of the last segment() (height x width float).
   const cv::Mat& last_logits() const { return logits_full_; }
@@ -59,11 +65,13 @@ class UnetSkySegmenter final : public SkySegmenter {
   int width_;
   int height_;
   int net_size_;
-  cv::Mat small_;        // net_size x net_size CV_8UC3
-  cv::Mat blob_;         // 1 x 3 x N x N float
-  cv::Mat out_;          // 1 x 1 x N x N float
-  cv::Mat logits_full_;  // height x width float
-  cv::Mat circle_;       // height x width CV_8U, 255 inside the lens circle
+  std::unique_ptr<OtsuSkySegmenter> otsu_;  // on the small image; null without the Otsu plane
+  cv::Mat otsu_small_;                      // net_size x net_size CV_8U
+  cv::Mat small_;                           // net_size x net_size CV_8UC3
+  cv::Mat blob_;                            // 1 x C x N x N float
+  cv::Mat out_;                             // 1 x 1 x N x N float
+  cv::Mat logits_full_;                     // height x width float
+  cv::Mat circle_;                          // height x width CV_8U, 255 inside the lens circle
 };
 
 }  // namespace canyon::vision
