@@ -13,8 +13,10 @@ Deployed contract (core/vision/cv/unet_sky_segmenter.cc does exactly this):
 
 Shipped model (config/models/skyseg_unet.onnx), reproduced by
   nice -n 10 /usr/bin/python3 tools/skyseg/train_skyseg.py --out config/models/skyseg_unet
-Leave-one-out scores (the model scoring image k never saw image k):
+Held-out scores, 3-fold cross-validation (the model scoring image k never saw image k; same
+recipe and seeds as the shipped model, 4 real pairs for training instead of 6):
   nice -n 10 /usr/bin/python3 tools/skyseg/train_skyseg.py --folds 3 --out /tmp/skyseg_cv
+  (or one process per fold: add --only-fold 0, 1, 2; the folds are independent and identical)
 """
 
 import argparse
@@ -299,6 +301,8 @@ def main():
     ap.add_argument("--no-real", action="store_true", help="train on synthetic renders only")
     ap.add_argument("--folds", type=int, default=0,
                     help="k-fold cross-validation over the real pairs (no export); 0: train the shipped model")
+    ap.add_argument("--only-fold", type=int, default=-1,
+                    help="with --folds: run only this fold (folds in parallel processes)")
     ap.add_argument("--out", required=True, help="output prefix (.onnx, _ref_input.png, _ref_output.f32, .json, .log)")
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--crop", type=int, default=128)
@@ -337,7 +341,7 @@ def main():
     if args.folds:
         keys = [k for k, _, _ in real]
         held = {}
-        for f in range(args.folds):
+        for f in range(args.folds) if args.only_fold < 0 else [args.only_fold]:
             test = [p for i, p in enumerate(real) if i % args.folds == f]
             tr = [] if args.no_real else [p for i, p in enumerate(real) if i % args.folds != f]
             log(f"fold {f}: held out {[k for k, _, _ in test]}")
@@ -347,7 +351,7 @@ def main():
                 held[k] = v
                 log(f"  held-out IoU {k}: {v:.4f}")
         summary["held_out_iou"] = held
-        log("held-out IoU: " + " ".join(f"{k} {held[k]:.3f}" for k in keys) +
+        log("held-out IoU: " + " ".join(f"{k} {held[k]:.3f}" for k in keys if k in held) +
             f"  mean {np.mean(list(held.values())):.4f} min {min(held.values()):.4f}")
     else:
         net = train(args, synth, [] if args.no_real else real, args.seed, log)
