@@ -98,6 +98,8 @@ Result<SeedaConfig> parse_seeda_config(std::string_view yaml_text, std::string_v
       Result<bool> r = true;
       if (section == "nlos") {
         r = apply_section(n, nlos_params(), "nlos", origin, &c.nlos);
+      } else if (section == "camera") {
+        r = apply_section(n, camera_nlos_params(), "camera", origin, &c.camera);
       } else if (section == "weighting") {
         r = apply_section(n, cn0_weighting_params(), "weighting", origin, &c.weighting);
         c.weighting_given = true;
@@ -147,7 +149,7 @@ Result<SeedaConfig> parse_seeda_config(std::string_view yaml_text, std::string_v
         }
       } else {
         return Error{where(origin, kv.first) + ": " + section +
-                     ": unknown section (lidar, nlos, weighting, extrinsic)"};
+                     ": unknown section (lidar, nlos, camera, weighting, extrinsic)"};
       }
       if (!r) return r.error();
     }

@@ -10,6 +10,7 @@
 #include "core/fusion/lio.h"
 #include "core/gnss/weighting.h"
 #include "core/lidar/lidar_odometry.h"
+#include "core/nlos/camera_nlos.h"
 #include "core/nlos/nlos_options.h"
 
 namespace canyon {
@@ -18,12 +19,14 @@ namespace canyon {
 //   lidar:     odometry/deskew/voxel/ground_voxel/ground/icp/map sub-sections (core/lidar tables)
 //   nlos:      nlos_params() (core/nlos/nlos_options.h)
 //   weighting: cn0_weighting_params() (seed Eq. 12 T, a, A, F)
+//   camera:    camera_nlos_params() (core/nlos/camera_nlos.h; --nlos camera|fused)
 //   extrinsic: body_T_lidar: [16 numbers row-major], body_T_imu: [16 numbers row-major]
 // The extrinsic default is UrbanNav-HK-Data20190428's extrinsic.yaml body_T_LiDAR (HDL-32E
 // rotated +90 deg in yaw, 0.28 m below the body origin); the IMU defines the body frame.
 struct SeedaConfig {
   LidarOdometryOptions lidar;
   NlosOptions nlos;
+  CameraNlosOptions camera;
   WeightingOptions weighting;
   bool weighting_given = false;  // else the solver's --weighting choice stands
   Eigen::Isometry3d body_T_lidar = Eigen::Isometry3d::Identity();

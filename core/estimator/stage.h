@@ -19,6 +19,7 @@ namespace canyon {
 
 class EphemerisStore;
 class OccupancyQuery;
+struct SkyMaskInput;  // core/nlos/camera_nlos.h
 
 // Per-satellite aiding from an NLOS classifier (LiDAR map, sky camera, labels). Spans are indexed
 // by SatId::index() and either empty or kMaxSatIndex long; they stay valid during process().
@@ -55,6 +56,7 @@ struct EpochContext {
   const BaseStation* base_station = nullptr;  // where that base is (RTK needs it)
   const SppAiding* aiding = nullptr;          // per-satellite NLOS classes
   const LidarMapInput* lidar_map = nullptr;   // map for stages that classify themselves
+  const SkyMaskInput* sky_mask = nullptr;     // sky-camera mask for the same (NLOS camera|fused)
   const ImuSample* imu = nullptr;             // the IMU sample at the epoch (its attitude)
   // Every IMU sample since the previous epoch up to this one, in time order (fusion stages).
   std::span<const ImuSample> imu_samples;

@@ -15,6 +15,10 @@ bool NlosStageOptions::is_valid(std::string* error) const {
     if (error != nullptr) *error = "mode: unknown mode";
     return false;
   }
+  if (!camera.is_valid(error)) {
+    if (error != nullptr) *error = "camera." + *error;
+    return false;
+  }
   if (!nlos.is_valid(error)) {
     if (error != nullptr) *error = "nlos." + *error;
     return false;
@@ -81,7 +85,17 @@ void NlosAidedWls::solve(const EpochContext& ctx, PositionSolution* out) {
   const Eigen::Matrix3d enu_from_lidar =
       ctx.lidar_map != nullptr ? ctx.lidar_map->enu_from_lidar : Eigen::Matrix3d::Identity();
   marcher_ = RayMarcher(map, options_.nlos);
-  const bool classify = map != nullptr && ctx.rover != nullptr && ctx.ephemerides != nullptr &&
+  // The evidence this sensor mode reads: the camera mode uses the map only for the reflector
+  // search, the lidar mode never looks at a mask.
+  const NlosSensorMode sensor = options_.sensor;
+  const SkyMaskInput* sky = sensor != NlosSensorMode::kLidar && ctx.sky_mask != nullptr &&
+                                    ctx.sky_mask->camera != nullptr &&
+                                    ctx.sky_mask->mask.data != nullptr
+                                ? ctx.sky_mask
+                                : nullptr;
+  const bool ray_cast = map != nullptr && sensor != NlosSensorMode::kCamera;
+  const bool classify = (ray_cast || sky != nullptr) && ctx.rover != nullptr &&
+                        ctx.ephemerides != nullptr &&
                         (options_.mode != NlosMode::kWls || options_.classify_in_wls);
   if (!classify) {
     wls_.process(ctx, out);
@@ -124,13 +138,26 @@ void NlosAidedWls::solve(const EpochContext& ctx, PositionSolution* out) {
     if (!(ae.el_rad > 0.0)) continue;
     const SignalObs* sig = primary_signal(so);
     res.cn0_dbhz = sig != nullptr ? sig->cn0_dbhz : 0.0;
-    const RayResult ray = marcher_.march(antenna, enu_direction(ae.az_rad, ae.el_rad));
-    queries_ += ray.queries;
-    if (!ray.blocked) {
+    PathEvidence lidar = PathEvidence::kNone;
+    if (ray_cast) {
+      const RayResult ray = marcher_.march(antenna, enu_direction(ae.az_rad, ae.el_rad));
+      queries_ += ray.queries;
+      lidar = ray.blocked ? PathEvidence::kBlocked : PathEvidence::kClear;
+      if (ray.blocked) res.blocked_m = ray.distance_m;
+    }
+    PathEvidence camera = PathEvidence::kNone;
+    if (sky != nullptr) {
+      res.sky = classify_sky(*sky, vision::SatDirection{ae.az_rad, ae.el_rad}, options_.camera,
+                             &res.sky_margin_px);
+      camera = camera_evidence(res.sky);
+    }
+    const NlosDecision decision = decide_nlos(sensor, lidar, camera);
+    res.decided_by = decision.by;
+    if (decision.path == PathEvidence::kNone) continue;
+    if (decision.path == PathEvidence::kClear) {
       res.cls = NlosClass::kLos;
       continue;
     }
-    res.blocked_m = ray.distance_m;
     if (options_.mode != NlosMode::kCrWls) {
       res.cls = NlosClass::kNlos;
       continue;
@@ -140,6 +167,11 @@ void NlosAidedWls::solve(const EpochContext& ctx, PositionSolution* out) {
     res.cn0_deficit_db = level_dbhz - res.cn0_dbhz;
     if (options_.nlos.max_reflection_loss_db > 0.0 && res.cn0_dbhz > 0.0 &&
         res.cn0_deficit_db > options_.nlos.max_reflection_loss_db) {
+      res.cls = NlosClass::kFnlos;
+      continue;
+    }
+    // Blocked by the camera alone with no map to search: the delay is unknown.
+    if (map == nullptr) {
       res.cls = NlosClass::kFnlos;
       continue;
     }

@@ -11,6 +11,7 @@
 #include "core/estimator/snapshot_stage.h"
 #include "core/estimator/stage.h"
 #include "core/gnss/spp.h"
+#include "core/nlos/camera_nlos.h"
 #include "core/nlos/detect.h"
 #include "core/nlos/los_cn0.h"
 #include "core/nlos/nlos_options.h"
@@ -31,12 +32,18 @@ struct NlosStageOptions {
   double max_fix_age_s = 60.0;
   // Classify even in mode wls (for the sat-log class column), without aiding the fix.
   bool classify_in_wls = true;
+  // Whose evidence classifies (camera_nlos.h): the LiDAR map (default), the sky mask
+  // (EpochContext::sky_mask), or both fused. The reflector search needs the map in every case.
+  NlosSensorMode sensor = NlosSensorMode::kLidar;
+  CameraNlosOptions camera;
 
   bool is_valid(std::string* error) const;
 };
 
 // Usage per epoch: process() with EpochContext::lidar_map pointing at this epoch's map (the
-// sliding-window map or the LIO's). Without a map (null) it is the plain WLS stage and
+// sliding-window map or the LIO's) and, for the camera and fused sensor modes,
+// EpochContext::sky_mask at the epoch's sky mask. Without the evidence its sensor mode reads (no
+// map in lidar mode, neither map nor mask in the others) it is the plain WLS stage and
 // classifies nothing. process() allocates nothing after the first epochs (its
 // scratch is sized at construction; the wrapped WLS stages keep their own promise).
 class NlosAidedWls final : public SnapshotStage {

@@ -11,6 +11,8 @@
 #include "core/gnss/solution.h"
 #include "core/gnss/types.h"
 #include "core/gnss/weighting.h"
+#include "core/nlos/camera_nlos.h"
+#include "core/vision/sky_classify.h"
 
 namespace canyon {
 
@@ -64,6 +66,11 @@ struct NlosSatResult {
   // Learned LOS level at this elevation minus cn0_dbhz (blocked signals in cr-wls; NaN while
   // the level is unknown): above NlosOptions::max_reflection_loss_db the signal is FNLOS.
   double cn0_deficit_db = NAN;
+  // Which sensor's evidence made cls (kNone while unclassified), the camera's class (kUnknown
+  // when no mask was looked at) and the margin it used (NaN then).
+  NlosSensor decided_by = NlosSensor::kNone;
+  vision::SkyClass sky = vision::SkyClass::kUnknown;
+  double sky_margin_px = NAN;
   double weight_scale = 1.0;  // what went into SppAiding
   double correction_m = NAN;  // what went into SppAiding
 };

@@ -42,7 +42,7 @@ namespace {
 
 struct SolveArgs {
   std::string obs_path;
-  std::string ubx_path;  // instead of --obs: observations and navigation from a u-blox log
+  std::string ubx_path;          // instead of --obs: observations and navigation from a u-blox log
   bool nav_as_received = false;  // --ubx: the log's navigation epoch by epoch, as canyond has it
   std::vector<std::string> nav_paths;
   std::string systems = "GRECJ";
@@ -68,7 +68,12 @@ struct SolveArgs {
   bool code_variance_factor = true;
   double code_sigma_m = 1.0;  // zenith code sigma of the RTK model (canyond's default: mass-market)
   std::vector<std::string> exclude_sats;
-  std::string nlos;  // RTK-NE source: "", "labels:FILE" (oracle) or "lidar"
+  // RTK-NE source: "", "labels:FILE" (oracle) or "lidar"; in the LiDAR-aided modes the
+  // classifying sensor: "" (= lidar), "lidar", "camera", "fused".
+  std::string nlos;
+  std::string sky_masks_dir;  // --nlos camera|fused: masks.csv + mask PNGs (the sim's fisheye/)
+  std::string fisheye_path;   // the sky camera's model and mount (else DIR/../scenario.yaml)
+  double max_mask_age_s = 0.6;
   bool elev_mask_given = false;
   // Seed A (LiDAR-aided modes, tools/lib/lidar_aiding.h).
   std::string lidar_path;
@@ -446,6 +451,18 @@ int run_solve(const SolveArgs& args) {
     SeedaSolverInputs in{*nlos_mode,      options,       args.config_path,
                          args.lidar_path, args.imu_path, input.approx_pos_m,
                          args.lio,        args.lio_map};
+    if (!args.nlos.empty()) {
+      const auto sensor = nlos_sensor_mode_from_string(args.nlos);
+      if (!sensor) {
+        std::fprintf(stderr, "canyon solve: --nlos '%s': --mode %s takes lidar, camera or fused\n",
+                     args.nlos.c_str(), args.mode.c_str());
+        return 2;
+      }
+      in.sensor = *sensor;
+    }
+    in.sky_masks_dir = args.sky_masks_dir;
+    in.fisheye_path = args.fisheye_path;
+    in.max_mask_age_s = args.max_mask_age_s;
     auto s = SeedaSolver::create(in);
     if (!s) {
       std::fprintf(stderr, "canyon solve: %s\n", s.error().message.c_str());
@@ -1041,9 +1058,9 @@ void add_solve_command(CLI::App& app) {
                   "Seed-A parameters YAML (sections lidar, nlos, weighting, extrinsic)")
       ->check(CLI::ExistingFile);
   cmd->add_flag("--nav-as-received", args->nav_as_received,
-               "--ubx: each ephemeris and ionosphere set of the log from the epoch its receiver "
-               "had it (as canyond replaying the log), not the whole log's navigation for every "
-               "epoch");
+                "--ubx: each ephemeris and ionosphere set of the log from the epoch its receiver "
+                "had it (as canyond replaying the log), not the whole log's navigation for every "
+                "epoch");
   cmd->add_option("--out", args->out_path, "Output solution, RTKLIB .pos format")->required();
   cmd->add_option("--canyond-config", args->canyond_config_path,
                   "--mode auto: canyond's YAML (its estimator section builds the ladder; outputs "
@@ -1096,9 +1113,19 @@ void add_solve_command(CLI::App& app) {
                   "Satellites excluded from RTK (configured NLOS mask), e.g. G05 C14")
       ->delimiter(',');
   cmd->add_option("--nlos", args->nlos,
-                  "RTK-NE: drop NLOS satellites from the DDs. lidar = seed-A classification (needs "
-                  "--lidar --imu); labels:FILE = the simulator's labels.csv (ORACLE, evaluation "
-                  "only)");
+                  "wls/wls-ne/r-wls/cr-wls: the NLOS classifier, lidar (default), camera (sky "
+                  "masks, --sky-masks) or fused (NLOS when either says blocked). RTK-NE: drop "
+                  "NLOS satellites from the DDs; lidar = seed-A classification (needs --lidar "
+                  "--imu); labels:FILE = the simulator's labels.csv (ORACLE, evaluation only)");
+  cmd->add_option("--sky-masks", args->sky_masks_dir,
+                  "--nlos camera|fused: folder with masks.csv (file,t_ns in Unix UTC ns) and "
+                  "the sky-mask PNGs, e.g. canyon sim's fisheye/");
+  cmd->add_option("--fisheye", args->fisheye_path,
+                  "Sky camera model and mount (keys of a scenario's fisheye section); default: "
+                  "the scenario.yaml beside the --sky-masks folder");
+  cmd->add_option("--mask-max-age", args->max_mask_age_s,
+                  "Oldest sky mask an epoch uses, s (else LiDAR only, counted)")
+      ->check(CLI::Range(0.0, 10.0));
   cmd->callback([args] {
     const int rc = run_solve(*args);
     if (rc != 0) throw CLI::RuntimeError(rc);

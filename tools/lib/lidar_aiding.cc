@@ -255,8 +255,27 @@ Result<std::unique_ptr<SeedaSolver>> SeedaSolver::create(const SeedaSolverInputs
     so.spp.weighting = cfg->weighting;
     so.spp.weighting.model = model;
   }
+  so.sensor = in.sensor;
+  so.camera = cfg->camera;
   std::string err;
   if (!so.is_valid(&err)) return Error{"invalid NLOS stage options: " + err};
+  std::unique_ptr<CameraAiding> camera;
+  if (in.sensor != NlosSensorMode::kLidar) {
+    if (in.sky_masks_dir.empty()) {
+      return Error{std::string("--nlos ") + std::string(to_string(in.sensor)) +
+                   " needs --sky-masks DIR (masks.csv and the mask PNGs)"};
+    }
+    auto cam = load_sky_camera(in.fisheye_path, in.sky_masks_dir);
+    if (!cam) return cam.error();
+    auto masks = open_mask_sequence(in.sky_masks_dir);
+    if (!masks) return masks.error();
+    if (!(in.max_mask_age_s >= 0.0 && in.max_mask_age_s <= 10.0)) {
+      return Error{"mask age limit: " + std::to_string(in.max_mask_age_s) + " outside [0, 10] s"};
+    }
+    auto c = CameraAiding::create(std::move(*masks), *cam, std::llround(in.max_mask_age_s * 1e9));
+    if (!c) return c.error();
+    camera = std::move(*c);
+  }
 
   std::unique_ptr<SeedaSolver> s(new SeedaSolver());
   s->nlos_ = std::make_unique<NlosAidedWls>(so);
@@ -282,6 +301,7 @@ Result<std::unique_ptr<SeedaSolver>> SeedaSolver::create(const SeedaSolverInputs
     return Error{"--lio-map needs --lio (the map is the LIO's)"};
   }
   s->aiding_ = std::make_unique<LidarAiding>(*cfg, std::move(*reader), std::move(*ahrs), feed);
+  s->camera_ = std::move(camera);
   return s;
 }
 
@@ -305,8 +325,13 @@ Result<bool> SeedaSolver::process(const EpochContext& ctx, PositionSolution* out
       ++epochs_lio_map_;
     }
   }
-  const auto w1 = std::chrono::steady_clock::now();
   EpochContext mapped = ctx;
+  if (camera_) {
+    auto c = camera_->advance_to(ctx.rover->t, aiding_->ahrs().samples, &sky_);
+    if (!c) return c.error();
+    if (*c) mapped.sky_mask = &sky_;
+  }
+  const auto w1 = std::chrono::steady_clock::now();
   mapped.lidar_map = &map_;
   stage_->process(mapped, out);
   const auto w2 = std::chrono::steady_clock::now();
@@ -318,7 +343,10 @@ Result<bool> SeedaSolver::process(const EpochContext& ctx, PositionSolution* out
   for (const NlosSatResult& sr : nlos_->sats()) {
     if (sr.cls == NlosClass::kUnknown) continue;
     ++classified_;
-    if (is_nlos(sr.cls)) ++nlos_detected_;
+    if (is_nlos(sr.cls)) {
+      ++nlos_detected_;
+      ++decided_by_nlos_[static_cast<std::size_t>(sr.decided_by)];
+    }
     if (sr.cls == NlosClass::kCnlos) ++cnlos_;
     if (sr.cls == NlosClass::kFnlos) ++fnlos_;
   }
@@ -356,6 +384,23 @@ std::vector<SatLogColumn> SeedaSolver::sat_log_columns() const {
          std::snprintf(buf, sizeof(buf), "%.1f", r->cn0_deficit_db);
          return std::string(buf);
        }});
+  if (!camera_) return cols;  // lidar: the columns (and bytes) of before the camera
+  cols.push_back({"nlos_sensor", [find](GnssTime, const PositionSolution&, const SatReport& sat) {
+                    const NlosSatResult* r = find(sat);
+                    return std::string(to_string(r == nullptr ? NlosSensor::kNone : r->decided_by));
+                  }});
+  cols.push_back({"sky", [find](GnssTime, const PositionSolution&, const SatReport& sat) {
+                    const NlosSatResult* r = find(sat);
+                    if (r == nullptr || !std::isfinite(r->sky_margin_px)) return std::string();
+                    return std::string(vision::to_string(r->sky));
+                  }});
+  cols.push_back({"sky_margin_px", [find](GnssTime, const PositionSolution&, const SatReport& sat) {
+                    const NlosSatResult* r = find(sat);
+                    if (r == nullptr || !std::isfinite(r->sky_margin_px)) return std::string();
+                    char buf[32];
+                    std::snprintf(buf, sizeof(buf), "%.1f", r->sky_margin_px);
+                    return std::string(buf);
+                  }});
   return cols;
 }
 
@@ -377,6 +422,21 @@ std::string SeedaSolver::summary() const {
                 a.last_map_points, classified_, nlos_detected_, cnlos_, fnlos_,
                 a.odometry_restarts);
   std::string out = buf;
+  if (camera_) {
+    const CameraAidingStats& c = camera_->stats();
+    std::snprintf(buf, sizeof(buf),
+                  "canyon solve: nlos %s: %zu masks read (%zu never used); %zu epochs with a "
+                  "mask (oldest used %.2f s), LiDAR only: %zu before the first mask, %zu with a "
+                  "mask too old, %zu without attitude; NLOS decided by lidar %zu, camera %zu, "
+                  "both %zu\n",
+                  std::string(to_string(nlos_->options().sensor)).c_str(), c.masks_read,
+                  c.masks_unused, c.epochs_with_mask, c.max_age_used_s, c.epochs_no_mask,
+                  c.epochs_mask_too_old, c.epochs_no_attitude,
+                  decided_by_nlos_[static_cast<std::size_t>(NlosSensor::kLidar)],
+                  decided_by_nlos_[static_cast<std::size_t>(NlosSensor::kCamera)],
+                  decided_by_nlos_[static_cast<std::size_t>(NlosSensor::kBoth)]);
+    out += buf;
+  }
   if (lio_) {
     std::snprintf(buf, sizeof(buf),
                   "canyon solve: lio: %zu epochs on fixes, %zu dead reckoning; %zu fixes "

@@ -4,6 +4,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <array>
 #include <cstdint>
 #include <deque>
 #include <memory>
@@ -19,10 +20,12 @@
 #include "core/lidar/lidar_odometry.h"
 #include "core/lidar/point_cloud.h"
 #include "core/nlos/aided_wls.h"
+#include "core/nlos/camera_nlos.h"
 #include "core/nlos/lidar_nlos_pipeline.h"
 #include "core/nlos/occupancy.h"
 #include "core/time/gnss_time.h"
 #include "tools/lib/sat_log.h"
+#include "tools/lib/sky_mask_source.h"
 
 namespace canyon {
 
@@ -103,6 +106,7 @@ class LidarAiding {
 
   const LidarAidingStats& stats() const { return stats_; }
   const LidarOdometry& odometry() const { return pipeline_.odometry(); }
+  const AhrsTrack& ahrs() const { return ahrs_; }
 
  private:
   LidarNlosPipeline pipeline_;
@@ -129,6 +133,14 @@ struct SeedaSolverInputs {
   // With lio: the NLOS classification ray-casts the LIO's point cloud map (seed A's claim 1:
   // NLOS detection from the LIO's PCM) instead of the AHRS + ICP sliding-window map.
   bool lio_map = false;
+  // Whose evidence classifies (core/nlos/camera_nlos.h). camera and fused need sky masks:
+  // sky_masks_dir holds masks.csv + the mask PNGs (the simulator's fisheye/ folder); the camera
+  // model and mount come from fisheye_path (the keys of a scenario's fisheye section) or the
+  // scenario.yaml beside that folder.
+  NlosSensorMode sensor = NlosSensorMode::kLidar;
+  std::string sky_masks_dir = {};
+  std::string fisheye_path = {};
+  double max_mask_age_s = 0.6;  // an epoch uses the newest mask not later than it, up to this old
 };
 
 // `canyon solve --mode wls|wls-ne|r-wls|cr-wls --lidar --imu`: the NlosAidedWls stage fed by the
@@ -144,6 +156,9 @@ class SeedaSolver {
   // satellite; delay in metres for CNLOS, empty otherwise; for blocked satellites in cr-wls the
   // learned LOS C/N0 level minus theirs, empty while unknown).
   std::vector<SatLogColumn> sat_log_columns() const;
+  // With sensor camera or fused, also nlos_sensor (lidar, camera, both: whose evidence made the
+  // class; empty when unclassified), sky (sky, non-sky, unknown; empty without a mask) and
+  // sky_margin_px.
   // Scans, ICP share, ms per scan (mean, max), ms per epoch (stage only, and with scans).
   std::string summary() const;
 
@@ -158,6 +173,9 @@ class SeedaSolver {
   EstimatorStage* stage_ = nullptr;                   // what process() runs: one of the two
   LidarMapInput map_;  // this epoch's (EpochContext::lidar_map of the stage)
   std::unique_ptr<LidarAiding> aiding_;
+  std::unique_ptr<CameraAiding> camera_;  // sensor camera or fused
+  SkyMaskInput sky_;                      // this epoch's (EpochContext::sky_mask of the stage)
+  std::array<std::size_t, 4> decided_by_nlos_{};  // NLOS sat-epochs by NlosSensor
   std::size_t epochs_ = 0;
   double stage_time_s_ = 0.0;
   double total_time_s_ = 0.0;

@@ -105,6 +105,8 @@ double quantile_of(std::vector<double> v, double q) {
 void finish(NlosEvalResult* r, const std::vector<double>& errs) {
   r->precision = r->tp + r->fp == 0 ? NAN : static_cast<double>(r->tp) / (r->tp + r->fp);
   r->recall = r->tp + r->fn == 0 ? NAN : static_cast<double>(r->tp) / (r->tp + r->fn);
+  const std::size_t all_nlos = r->tp + r->fn + r->unclassified_nlos;
+  r->recall_all = all_nlos == 0 ? NAN : static_cast<double>(r->tp) / all_nlos;
   r->cnlos_true_nlos = errs.size();
   r->cnlos_delay_err_median_m = median_of(errs);
   r->cnlos_delay_err_p90_m = quantile_of(errs, 0.9);
@@ -142,6 +144,7 @@ Result<NlosEvalResult> evaluate_nlos(std::string_view labels_csv, std::string_vi
         }
         if (!classified) {
           ++out.unclassified;
+          if (it->second.cls == "NLOS") ++out.unclassified_nlos;
           return;
         }
         ++out.matched;
@@ -173,6 +176,7 @@ NlosEvalResult merge_nlos_results(const std::vector<NlosEvalResult>& parts,
   for (const auto& p : parts) {
     m.matched += p.matched;
     m.unclassified += p.unclassified;
+    m.unclassified_nlos += p.unclassified_nlos;
     m.unlabelled += p.unlabelled;
     m.tp += p.tp;
     m.fp += p.fp;
@@ -201,11 +205,12 @@ std::string format_nlos_eval(const NlosEvalResult& r, std::string_view label) {
   char buf[640];
   std::snprintf(buf, sizeof(buf),
                 "%-12.*s matched %zu (unclassified %zu, unlabelled %zu)  TP %zu FP %zu FN %zu TN "
-                "%zu  precision %.3f recall %.3f  CNLOS %zu FNLOS %zu  CNLOS-true-NLOS %zu: "
-                "|delay err| median %.2f m p90 %.2f m\n",
+                "%zu  precision %.3f recall %.3f (%.3f of all NLOS, %zu unclassified)  CNLOS %zu "
+                "FNLOS %zu  CNLOS-true-NLOS %zu: |delay err| median %.2f m p90 %.2f m\n",
                 static_cast<int>(label.size()), label.data(), r.matched, r.unclassified,
-                r.unlabelled, r.tp, r.fp, r.fn, r.tn, r.precision, r.recall, r.cnlos, r.fnlos,
-                r.cnlos_true_nlos, r.cnlos_delay_err_median_m, r.cnlos_delay_err_p90_m);
+                r.unlabelled, r.tp, r.fp, r.fn, r.tn, r.precision, r.recall, r.recall_all,
+                r.unclassified_nlos, r.cnlos, r.fnlos, r.cnlos_true_nlos,
+                r.cnlos_delay_err_median_m, r.cnlos_delay_err_p90_m);
   return buf;
 }
 

@@ -25,11 +25,15 @@ struct NlosEvalResult {
   // Satellite-epochs present in both files with a LiDAR class (UNKNOWN rows are not scored).
   std::size_t matched = 0;
   std::size_t unclassified = 0;  // sat-log rows with class UNKNOWN (or empty) that have a label
-  std::size_t unlabelled = 0;    // classified sat-log rows without a label
+  std::size_t unclassified_nlos = 0;  // of those, labelled NLOS (an aided solver weighs them LOS)
+  std::size_t unlabelled = 0;         // classified sat-log rows without a label
   // Positive = NLOS (truth: label NLOS; LOS and MULTIPATH have a direct path, so negative).
   std::size_t tp = 0, fp = 0, fn = 0, tn = 0;
   double precision = 0.0;  // tp / (tp + fp); NaN without detections
   double recall = 0.0;     // tp / (tp + fn); NaN without truly NLOS satellites
+  // tp / (tp + fn + unclassified_nlos): the share of all labelled NLOS found (a classifier that
+  // abstains, as the camera at a mask edge, is not scored on what it skipped by `recall`).
+  double recall_all = 0.0;
   // CNLOS rows whose label is NLOS with a finite true excess: |delay_m - excess_m|.
   std::size_t cnlos_true_nlos = 0;
   double cnlos_delay_err_median_m = 0.0;  // NaN when none

@@ -1,0 +1,103 @@
+// Sky-camera evidence for the NLOS classification and its fusion with the LiDAR map's: which
+// sensor may decide (--nlos lidar|camera|fused), the per-satellite pixel margin, and the rule.
+#pragma once
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <cstdint>
+#include <optional>
+#include <span>
+#include <string>
+#include <string_view>
+
+#include "core/common/param_spec.h"
+#include "core/vision/fisheye_camera.h"
+#include "core/vision/sky_classify.h"
+
+namespace canyon {
+
+// Which sensor's evidence classifies a satellite. The reflector search of cr-wls always runs on
+// the LiDAR map when there is one: the camera says whether a signal is blocked, only the map
+// says where the reflector is.
+enum class NlosSensorMode : std::uint8_t {
+  kLidar,   // "lidar": the map's ray cast alone (seed A; the default)
+  kCamera,  // "camera": the sky mask alone (seed B)
+  kFused,   // "fused": NLOS when either says blocked; LOS when neither does and one says clear
+};
+std::string_view to_string(NlosSensorMode m);
+std::optional<NlosSensorMode> nlos_sensor_mode_from_string(std::string_view s);
+
+// Which sensor's evidence made a satellite's class (the sat log's nlos_sensor column).
+enum class NlosSensor : std::uint8_t { kNone, kLidar, kCamera, kBoth };
+std::string_view to_string(NlosSensor s);  // "", "lidar", "camera", "both"
+
+// What one sensor says about one satellite's direct path.
+enum class PathEvidence : std::uint8_t {
+  kNone,     // no opinion: no map / mask, or the mask is ambiguous there (kUnknown)
+  kClear,    // LiDAR ray clear to D_thres, or every mask pixel within the margin is sky
+  kBlocked,  // N_k > N_thres somewhere on the ray, or every pixel within the margin is non-sky
+};
+PathEvidence camera_evidence(vision::SkyClass c);
+
+struct NlosDecision {
+  PathEvidence path = PathEvidence::kNone;  // kNone: the satellite stays unclassified
+  NlosSensor by = NlosSensor::kNone;
+};
+
+// The fusion rule. A sensor's blocked or clear is already "with enough confidence" (the LiDAR's
+// N_thres neighbours, the camera's one-class margin disc); the camera's kUnknown (mask edge,
+// heading margin, outside the image) defers to the LiDAR.
+//   lidar / camera: that sensor's evidence alone.
+//   fused: blocked if either is blocked (by both when both are); otherwise clear if either is
+//          clear (by both when both are); otherwise no decision.
+NlosDecision decide_nlos(NlosSensorMode mode, PathEvidence lidar, PathEvidence camera);
+
+struct CameraNlosOptions {
+  // Radius (px) of the disc for the mask-edge error alone: the true mask is exact to its pixel;
+  // a segmenter's edge is a pixel or two off (raise it for one).
+  double mask_margin_px = 1.0;
+  // 1-sigma heading error of the attitude used for the projection (the AHRS's; the simulated
+  // Xsens drifts ~1 deg over a 90 s drive), grown into the margin below.
+  double heading_sigma_deg = 1.0;
+  // The margin adds the pixel displacement of a heading error of this many sigmas at the
+  // satellite's pixel (r(theta) * dpsi for a zenith-pointing lens: nothing at the zenith, most at
+  // the horizon). Measured on canyon 1 (90 s, true masks) with min_class_fraction 0.75: 2 sigmas
+  // and a 2 px mask margin leave 34 % of the satellites unknown to the camera (recall of all
+  // NLOS 0.79), 1 sigma and 1 px 12 % (0.95) at precision 0.995.
+  double heading_margin_sigmas = 1.0;
+  // Roll/pitch error (1 sigma) is added the same way, as a tilt about the body's x and y axes.
+  double tilt_sigma_deg = 0.2;
+  // The camera is confident when at least this share of the disc's pixels is one class (1: all
+  // of them, vision::classify_direction's rule); below it in both directions the satellite is
+  // kUnknown and the LiDAR decides.
+  // 0.75 keeps a satellite whose disc only grazes the edge (a quarter of it across) decided.
+  double min_class_fraction = 0.75;
+  bool is_valid(std::string* error) const;
+};
+// Config table: section "camera" of the seed-A parameter file.
+std::span<const ParamSpec<CameraNlosOptions>> camera_nlos_params();
+
+// The camera's input for one epoch: the newest sky mask not later than the epoch (within the
+// age limit), the camera model and mount, and the body attitude at the epoch. Not owned.
+struct SkyMaskInput {
+  vision::SkyMaskView mask;
+  const vision::FisheyeCamera* camera = nullptr;
+  Eigen::Matrix3d camera_to_body = Eigen::Matrix3d::Identity();
+  Eigen::Quaterniond body_to_enu = Eigen::Quaterniond::Identity();
+  double age_s = 0.0;  // epoch time minus the mask's exposure time (>= 0)
+};
+
+// The margin (px) around the satellite's pixel for this epoch: mask_margin_px plus the pixel
+// displacement of heading_margin_sigmas heading (and tilt) errors, found by projecting the
+// satellite through the perturbed attitudes (exact for any mount and lens model). A direction
+// that leaves the image under a perturbation gets the mask margin plus the displacement of those
+// that stay in it.
+double sky_margin_px(const SkyMaskInput& in, const vision::SatDirection& sat,
+                     const CameraNlosOptions& options);
+
+// The camera's class of one satellite with sky_margin_px's margin (*margin_px when given) and
+// the min_class_fraction rule over the disc.
+vision::SkyClass classify_sky(const SkyMaskInput& in, const vision::SatDirection& sat,
+                              const CameraNlosOptions& options, double* margin_px = nullptr);
+
+}  // namespace canyon

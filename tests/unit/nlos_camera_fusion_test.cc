@@ -1,0 +1,218 @@
+// Camera + LiDAR NLOS classification: the fusion rule, the margin's growth with the heading
+// uncertainty, the disc's confidence rule, and end to end on simulated canyon 1 with the true sky
+// masks (canyon sim --fisheye -> canyon solve --nlos lidar|camera|fused -> labels and truth).
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "core/nlos/camera_nlos.h"
+#include "tests/unit/test_data.h"
+#include "tools/lib/eval.h"
+#include "tools/lib/nlos_eval.h"
+#include "tools/lib/pos_format.h"
+#include "tools/lib/truth.h"
+
+namespace canyon {
+namespace {
+
+namespace fs = std::filesystem;
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+
+TEST(DecideNlos, EachModeReadsItsSensorAndFusedTakesEitherBlock) {
+  using E = PathEvidence;
+  using S = NlosSensor;
+  const E all[] = {E::kNone, E::kClear, E::kBlocked};
+  for (const E l : all) {
+    for (const E c : all) {
+      const NlosDecision dl = decide_nlos(NlosSensorMode::kLidar, l, c);
+      EXPECT_EQ(dl.path, l);
+      EXPECT_EQ(dl.by, l == E::kNone ? S::kNone : S::kLidar);
+      const NlosDecision dc = decide_nlos(NlosSensorMode::kCamera, l, c);
+      EXPECT_EQ(dc.path, c);
+      EXPECT_EQ(dc.by, c == E::kNone ? S::kNone : S::kCamera);
+    }
+  }
+  const auto f = [](E l, E c) { return decide_nlos(NlosSensorMode::kFused, l, c); };
+  // Either sensor's block wins over the other's clear; both blocked: both decided.
+  EXPECT_EQ(f(E::kBlocked, E::kClear).path, E::kBlocked);
+  EXPECT_EQ(f(E::kBlocked, E::kClear).by, S::kLidar);
+  EXPECT_EQ(f(E::kClear, E::kBlocked).by, S::kCamera);
+  EXPECT_EQ(f(E::kBlocked, E::kBlocked).by, S::kBoth);
+  // Camera unknown defers to the LiDAR, and the reverse.
+  EXPECT_EQ(f(E::kClear, E::kNone).path, E::kClear);
+  EXPECT_EQ(f(E::kClear, E::kNone).by, S::kLidar);
+  EXPECT_EQ(f(E::kNone, E::kBlocked).by, S::kCamera);
+  EXPECT_EQ(f(E::kClear, E::kClear).by, S::kBoth);
+  EXPECT_EQ(f(E::kNone, E::kNone).path, E::kNone);
+  EXPECT_EQ(f(E::kNone, E::kNone).by, S::kNone);
+}
+
+struct Fixture {
+  vision::FisheyeCamera camera;
+  std::vector<std::uint8_t> pixels;
+  SkyMaskInput in;
+};
+
+// A zenith camera (the simulator's default mount) over a mask that is sky for u >= `edge_u`.
+Fixture make_fixture(int edge_u) {
+  auto cam = vision::FisheyeCamera::create(vision::FisheyeOptions{});
+  EXPECT_TRUE(cam);
+  Fixture f{*cam, {}, {}};
+  f.pixels.assign(static_cast<std::size_t>(f.camera.width()) * f.camera.height(), 0);
+  for (int v = 0; v < f.camera.height(); ++v)
+    for (int u = edge_u; u < f.camera.width(); ++u)
+      f.pixels[static_cast<std::size_t>(v) * f.camera.width() + u] = 255;
+  return f;
+}
+void point(Fixture* f) {
+  f->in.mask = vision::SkyMaskView{f->pixels.data(), f->camera.width(), f->camera.height(),
+                                   static_cast<std::size_t>(f->camera.width())};
+  f->in.camera = &f->camera;
+  f->in.camera_to_body = Eigen::AngleAxisd(90 * kDeg, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  f->in.body_to_enu = Eigen::Quaterniond::Identity();
+}
+
+TEST(SkyMargin, GrowsWithHeadingSigmaAndZenithAngle) {
+  Fixture f = make_fixture(0);
+  point(&f);
+  CameraNlosOptions o;
+  o.tilt_sigma_deg = 0.0;
+  o.heading_sigma_deg = 0.0;
+  const vision::SatDirection low{30 * kDeg, 20 * kDeg}, high{30 * kDeg, 80 * kDeg};
+  EXPECT_NEAR(sky_margin_px(f.in, low, o), o.mask_margin_px, 1e-9);
+  o.heading_sigma_deg = 1.0;
+  const double m_low = sky_margin_px(f.in, low, o);
+  const double m_high = sky_margin_px(f.in, high, o);
+  // Zenith lens: a heading error moves a pixel by r(theta) dpsi = f theta dpsi (equidistant).
+  const double dpsi = o.heading_margin_sigmas * 1.0 * kDeg;
+  const double chord = [&](double theta) {
+    return 2.0 * 79.0 * theta * std::sin(dpsi / 2);
+  }(70 * kDeg);
+  EXPECT_NEAR(m_low - o.mask_margin_px, chord, 1e-6);
+  EXPECT_LT(m_high, m_low);
+  o.heading_sigma_deg = 2.0;
+  EXPECT_GT(sky_margin_px(f.in, low, o), m_low + 1.0);
+}
+
+TEST(ClassifySky, UnanimousOrFractionOfTheDisc) {
+  // Sky for u >= 128: a satellite whose pixel lies 2 px on the sky side of that edge.
+  Fixture f = make_fixture(128);
+  point(&f);
+  CameraNlosOptions o;
+  o.heading_sigma_deg = 0.0;
+  o.tilt_sigma_deg = 0.0;
+  o.mask_margin_px = 4.0;
+  o.min_class_fraction = 1.0;
+  vision::SatDirection sat{0.0, 45 * kDeg};
+  double best = 1e9;
+  for (double az = 0; az < 360; az += 0.05) {
+    const vision::Pixel p = vision::project_az_el(f.camera, az * kDeg, sat.el_rad, f.in.body_to_enu,
+                                                  f.in.camera_to_body);
+    if (p.in_image && std::abs(p.u_px - 129.5) < best && std::abs(p.v_px - 127.5) < 40) {
+      best = std::abs(p.u_px - 129.5);
+      sat.az_rad = az * kDeg;
+    }
+  }
+  ASSERT_LT(best, 0.1);
+  EXPECT_EQ(classify_sky(f.in, sat, o), vision::SkyClass::kUnknown);  // the disc straddles
+  o.min_class_fraction = 0.6;  // ~ 3/4 of a 4 px disc 2 px into the sky is sky
+  EXPECT_EQ(classify_sky(f.in, sat, o), vision::SkyClass::kSky);
+  o.min_class_fraction = 0.9;
+  EXPECT_EQ(classify_sky(f.in, sat, o), vision::SkyClass::kUnknown);
+  o.mask_margin_px = 1.0;  // the disc is all sky now
+  o.min_class_fraction = 1.0;
+  EXPECT_EQ(classify_sky(f.in, sat, o), vision::SkyClass::kSky);
+}
+
+int run(const std::string& cmd) {
+  const int rc = std::system((cmd + " >/dev/null 2>&1").c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+EvalResult eval_pos(const fs::path& pos, const fs::path& truth_csv) {
+  auto recs = read_pos_file(pos.string());
+  EXPECT_TRUE(recs) << pos;
+  TruthOptions topt;
+  if (recs && !recs->empty()) topt.reference_time = recs->front().t;
+  auto truth = read_truth_file(truth_csv.string(), topt);
+  EXPECT_TRUE(truth) << truth_csv;
+  if (!recs || !truth) return {};
+  return evaluate(solution_epochs(*recs), *truth, EvalOptions{});
+}
+
+// Canyon 1, 45 s of drive, sky camera at 1 Hz with the simulator's true masks.
+TEST(CameraFusionCanyon1, CameraAndFusedClassesAgainstLabels) {
+  const std::string bin = std::string(CANYON_BIN_DIR) + "/canyon";
+  const fs::path dir = fs::temp_directory_path() / ("nlos_fusion_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::ofstream(dir / "cam.yaml") << "rate_hz: 1\n";
+  ASSERT_EQ(
+      run(bin + " sim --preset canyon1 --nav " + testing::test_data("nagoya_static/base.nav") +
+          " --start 2024-06-24T08:10:00 --duration 45 --fisheye " + (dir / "cam.yaml").string() +
+          " --out " + (dir / "sim").string()),
+      0);
+  const fs::path sim = dir / "sim";
+  const std::string common =
+      " --obs " + (sim / "rover.obs").string() + " --nav " + (sim / "nav.rnx").string() +
+      " --lidar " + (sim / "lidar.pcap").string() + " --imu " + (sim / "imu.xbus").string() +
+      " --sky-masks " + (sim / "fisheye").string() + " --quiet";
+  ASSERT_EQ(run(bin + " solve --mode wls --out " + (dir / "wls.pos").string() + common), 0);
+  const EvalResult wls = eval_pos(dir / "wls.pos", sim / "truth.csv");
+  ASSERT_GT(wls.n_evaluated, 40);
+  struct Row {
+    const char* sensor;
+    NlosEvalResult nl;
+    EvalResult pos;
+  };
+  std::vector<Row> rows;
+  for (const char* sensor : {"lidar", "camera", "fused"}) {
+    const std::string s = sensor;
+    ASSERT_EQ(
+        run(bin + " solve --mode cr-wls --nlos " + s + " --out " + (dir / (s + ".pos")).string() +
+            " --sat-log " + (dir / (s + ".csv")).string() + common),
+        0)
+        << s;
+    auto nl = evaluate_nlos_files((sim / "labels.csv").string(), (dir / (s + ".csv")).string());
+    ASSERT_TRUE(nl) << nl.error().message;
+    rows.push_back({sensor, *nl, eval_pos(dir / (s + ".pos"), sim / "truth.csv")});
+  }
+  std::printf("canyon 1, 45 s, true sky masks at 1 Hz: WLS 2D mean %.2f m\n", wls.err_2d.mean_m);
+  std::printf("%-7s %9s %7s %10s %7s %12s %8s %7s\n", "nlos", "precision", "recall", "recall_all",
+              "uncls", "cr-wls 2D m", "x WLS", "avail%");
+  for (const Row& r : rows) {
+    std::printf("%-7s %9.3f %7.3f %10.3f %7zu %12.2f %8.2f %7.1f\n", r.sensor, r.nl.precision,
+                r.nl.recall, r.nl.recall_all, r.nl.unclassified, r.pos.err_2d.mean_m,
+                r.pos.err_2d.mean_m / wls.err_2d.mean_m, r.pos.availability_pct);
+  }
+  const Row& lidar = rows[0];
+  const Row& camera = rows[1];
+  const Row& fused = rows[2];
+  for (const Row& r : rows) {
+    EXPECT_GT(r.nl.matched + r.nl.unclassified, 500u) << r.sensor;
+    EXPECT_DOUBLE_EQ(r.pos.availability_pct, 100.0) << r.sensor;
+  }
+  // The camera sees every facade the LiDAR's +10.7 deg top beam misses: where it is sure, it is
+  // right (true masks; the margin covers the AHRS heading drift).
+  EXPECT_GE(camera.nl.precision, 0.95) << format_nlos_eval(camera.nl, "camera");
+  EXPECT_GE(camera.nl.recall, 0.95) << format_nlos_eval(camera.nl, "camera");
+  EXPECT_GE(fused.nl.precision, 0.95) << format_nlos_eval(fused.nl, "fused");
+  // Fusion finds far more of all labelled NLOS than the LiDAR alone (measured 0.43 -> 0.80 on 90 s)
+  // and at least what the camera alone finds.
+  EXPECT_GE(fused.nl.recall_all, lidar.nl.recall_all + 0.25) << format_nlos_eval(fused.nl, "fused");
+  EXPECT_GE(fused.nl.recall_all, camera.nl.recall_all) << format_nlos_eval(fused.nl, "fused");
+  // Positioning: fused CR-WLS clearly beats WLS.
+  EXPECT_LT(fused.pos.err_2d.mean_m, 0.75 * wls.err_2d.mean_m);
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace canyon

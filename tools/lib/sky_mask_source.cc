@@ -1,0 +1,184 @@
+// Sky-mask sources (the simulator's true masks) and the mask-to-epoch association.
+#include "tools/lib/sky_mask_source.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <opencv2/core.hpp>
+#include <sstream>
+#include <utility>
+
+#include "drivers/camera/frame_pool.h"
+#include "drivers/camera/replay_camera.h"
+#include "drivers/velodyne/velodyne_time.h"
+#include "tools/sim/scenario.h"
+
+namespace canyon {
+
+namespace {
+
+class MaskSequenceSource final : public SkyMaskSource {
+ public:
+  explicit MaskSequenceSource(const std::string& dir)
+      : dir_(dir),
+        images_(
+            ImageSequenceOptions{dir, dir + "/masks.csv", 0, 0, ImageColor::kUnchanged, false}) {}
+
+  Result<bool> open() {
+    if (auto r = images_.open(); !r) return r.error();
+    if (images_.type() != CV_8UC1) {
+      return Error{dir_ + "/masks.csv: the masks are not 8-bit single-channel images"};
+    }
+    pool_ = std::make_unique<FramePool>(1, images_.width(), images_.height(), images_.type());
+    return true;
+  }
+
+  Result<bool> next(SkyMaskFrame* out) override {
+    int slot = FramePool::kNoSlot;
+    const FrameStatus st = images_.next(pool_.get(), &slot);
+    if (st == FrameStatus::kEnd) return false;
+    if (st != FrameStatus::kFrame) return Error{describe() + ": " + images_.last_error()};
+    const Frame& f = pool_->frame(slot);
+    if (f.image.type() != CV_8UC1) {
+      pool_->release(slot);
+      return Error{describe() + ": mask " + std::to_string(f.info.index) +
+                   " is not 8-bit single-channel"};
+    }
+    out->width = f.image.cols;
+    out->height = f.image.rows;
+    out->pixels.resize(static_cast<std::size_t>(out->width) * out->height);
+    for (int v = 0; v < out->height; ++v) {
+      std::memcpy(out->pixels.data() + static_cast<std::size_t>(v) * out->width, f.image.ptr(v),
+                  static_cast<std::size_t>(out->width));
+    }
+    // Sidecar times are Unix UTC ns, as lidar.pcap's records: onto GPST as the pcap's are.
+    out->t_ns = utc_ns_to_gpst(f.info.rx_mono_ns - kUnixToGpsEpochS * kNsPerSecond).ns;
+    pool_->release(slot);
+    return true;
+  }
+
+  std::string describe() const override { return "masks:" + dir_; }
+
+ private:
+  std::string dir_;
+  ImageSequenceSource images_;
+  std::unique_ptr<FramePool> pool_;
+};
+
+Result<std::string> read_text(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return Error{path + ": cannot open: " + std::strerror(errno)};
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return std::move(ss).str();
+}
+
+}  // namespace
+
+Result<std::unique_ptr<SkyMaskSource>> open_mask_sequence(const std::string& dir) {
+  auto s = std::make_unique<MaskSequenceSource>(dir);
+  if (auto r = s->open(); !r) return r.error();
+  return std::unique_ptr<SkyMaskSource>(std::move(s));
+}
+
+Result<sim::FisheyeSimOptions> load_sky_camera(const std::string& fisheye_yaml,
+                                               const std::string& masks_dir) {
+  if (!fisheye_yaml.empty()) {
+    auto text = read_text(fisheye_yaml);
+    if (!text) return text.error();
+    return sim::parse_fisheye_options(*text, fisheye_yaml);
+  }
+  const std::string scenario =
+      (std::filesystem::path(masks_dir) / ".." / "scenario.yaml").lexically_normal().string();
+  auto text = read_text(scenario);
+  if (!text) {
+    return Error{"the sky camera's model: no --fisheye CAM.yaml and " + text.error().message};
+  }
+  YAML::Node fisheye;
+  try {
+    fisheye = YAML::Load(*text)["fisheye"];
+  } catch (const YAML::Exception& e) {
+    return Error{scenario + ": " + e.what()};
+  }
+  if (!fisheye || !fisheye.IsMap()) return Error{scenario + ": no fisheye section"};
+  YAML::Emitter em;
+  em << fisheye;
+  return sim::parse_fisheye_options(em.c_str(), scenario + " (fisheye)");
+}
+
+Result<std::unique_ptr<CameraAiding>> CameraAiding::create(std::unique_ptr<SkyMaskSource> source,
+                                                           const sim::FisheyeSimOptions& camera,
+                                                           std::int64_t max_mask_age_ns) {
+  auto cam = vision::FisheyeCamera::create(camera.camera);
+  if (!cam) return Error{"sky camera: " + cam.error().message};
+  if (max_mask_age_ns < 0) return Error{"sky camera: negative mask age limit"};
+  return std::unique_ptr<CameraAiding>(
+      new CameraAiding(std::move(source), *cam, camera.camera_to_body.linear(), max_mask_age_ns));
+}
+
+CameraAiding::CameraAiding(std::unique_ptr<SkyMaskSource> source,
+                           const vision::FisheyeCamera& camera,
+                           const Eigen::Matrix3d& camera_to_body, std::int64_t max_age_ns)
+    : source_(std::move(source)),
+      camera_(camera),
+      camera_to_body_(camera_to_body),
+      max_age_ns_(max_age_ns) {}
+
+Result<bool> CameraAiding::advance_to(GnssTime t, std::span<const AttitudeSample> attitude,
+                                      SkyMaskInput* out) {
+  out->mask = vision::SkyMaskView{};
+  out->camera = nullptr;
+  for (;;) {
+    if (!have_pending_ && !at_end_) {
+      auto more = source_->next(&pending_);
+      if (!more) return more.error();
+      if (*more) {
+        if (pending_.width != camera_.width() || pending_.height != camera_.height()) {
+          return Error{source_->describe() + ": mask " + std::to_string(pending_.width) + " x " +
+                       std::to_string(pending_.height) + " px, the camera model's " +
+                       std::to_string(camera_.width()) + " x " + std::to_string(camera_.height())};
+        }
+        have_pending_ = true;
+        ++stats_.masks_read;
+      } else {
+        at_end_ = true;
+      }
+    }
+    if (!have_pending_ || pending_.t_ns > t.ns) break;
+    if (have_current_ && !current_used_) ++stats_.masks_unused;
+    std::swap(current_, pending_);
+    have_current_ = true;
+    current_used_ = false;
+    have_pending_ = false;
+  }
+  if (!have_current_) {
+    ++stats_.epochs_no_mask;
+    return false;
+  }
+  const std::int64_t age_ns = t.ns - current_.t_ns;
+  if (age_ns > max_age_ns_) {
+    ++stats_.epochs_mask_too_old;
+    return false;
+  }
+  Eigen::Quaterniond q;
+  std::int64_t gap_ns = 0;
+  if (!interpolate_attitude(attitude, t.ns, &q, &gap_ns) || gap_ns > kMaxAttitudeGapNs) {
+    ++stats_.epochs_no_attitude;
+    return false;
+  }
+  out->mask = vision::SkyMaskView{current_.pixels.data(), current_.width, current_.height,
+                                  static_cast<std::size_t>(current_.width)};
+  out->camera = &camera_;
+  out->camera_to_body = camera_to_body_;
+  out->body_to_enu = q;
+  out->age_s = static_cast<double>(age_ns) * 1e-9;
+  current_used_ = true;
+  ++stats_.epochs_with_mask;
+  stats_.max_age_used_s = std::max(stats_.max_age_used_s, out->age_s);
+  return true;
+}
+
+}  // namespace canyon
