@@ -69,9 +69,11 @@ Fixture make_fixture(int edge_u) {
   EXPECT_TRUE(cam);
   Fixture f{*cam, {}, {}};
   f.pixels.assign(static_cast<std::size_t>(f.camera.width()) * f.camera.height(), 0);
-  for (int v = 0; v < f.camera.height(); ++v)
-    for (int u = edge_u; u < f.camera.width(); ++u)
+  for (int v = 0; v < f.camera.height(); ++v) {
+    for (int u = edge_u; u < f.camera.width(); ++u) {
       f.pixels[static_cast<std::size_t>(v) * f.camera.width() + u] = 255;
+    }
+  }
   return f;
 }
 void point(Fixture* f) {
@@ -267,11 +269,12 @@ TEST(CameraFusionCanyon1, CameraAndFusedClassesAgainstLabels) {
   };
   std::vector<Row> rows;
   for (const std::string s : {"lidar", "fused"}) {
-    ASSERT_EQ(
-        run(bin + " solve --mode cr-wls --nlos " + s + " --out " + (dir / (s + ".pos")).string() +
-            " --sat-log " + (dir / (s + ".csv")).string() + common),
-        0)
-        << s;
+    std::string cmd = bin;
+    cmd += " solve --mode cr-wls --nlos " + s;
+    cmd += " --out " + (dir / (s + ".pos")).string();
+    cmd += " --sat-log " + (dir / (s + ".csv")).string();
+    cmd += common;
+    ASSERT_EQ(run(cmd), 0) << s;
     auto nl = evaluate_nlos(labels, slurp(dir / (s + ".csv")));
     ASSERT_TRUE(nl) << nl.error().message;
     rows.push_back({s, *nl, eval_pos(dir / (s + ".pos"), sim / "truth.csv")});
