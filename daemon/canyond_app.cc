@@ -616,8 +616,7 @@ std::string Canyond::report() const {
     std::snprintf(buf, sizeof(buf),
                   "canyond: warning: %llu epochs without broadcast ionosphere coefficients "
                   "(RTKLIB's default Klobuchar set applied); at the end: %s\n",
-                  static_cast<unsigned long long>(s.default_iono_epochs),
-                  to_string(s.iono_source));
+                  static_cast<unsigned long long>(s.default_iono_epochs), to_string(s.iono_source));
     out += buf;
   }
   const auto& ladder_steps = s.step_used;

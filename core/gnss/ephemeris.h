@@ -14,10 +14,10 @@ namespace canyon {
 struct SatState {
   Eigen::Vector3d pos_m = Eigen::Vector3d::Zero();
   Eigen::Vector3d vel_m_s = Eigen::Vector3d::Zero();
-  double clock_bias_s = 0.0;      // includes the relativistic eccentricity term, excludes TGD
+  double clock_bias_s = 0.0;  // includes the relativistic eccentricity term, excludes TGD
   double clock_drift_s_s = 0.0;
-  double variance_m2 = 0.0;       // signal-in-space variance from URA/SISA (or a default)
-  double iode = -1.0;             // issue of data of the ephemeris used
+  double variance_m2 = 0.0;  // signal-in-space variance from URA/SISA (or a default)
+  double iode = -1.0;        // issue of data of the ephemeris used
   bool healthy = true;
 };
 

@@ -119,7 +119,7 @@ struct NavData {
   KlobucharParams gps_iono;
   KlobucharParams bds_iono;
   KlobucharParams qzss_iono;  // QZSS LNAV page 18 (RINEX 3 "QZSA"/"QZSB"): the GPS model
-  int leap_seconds = -1;  // from the header, -1 when unknown
+  int leap_seconds = -1;      // from the header, -1 when unknown
 };
 
 }  // namespace canyon

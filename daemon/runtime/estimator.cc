@@ -819,8 +819,7 @@ void Estimator::publish_health(std::int64_t now_ns) {
   h->no_solutions = counters_.no_solutions.load(std::memory_order_relaxed);
   h->deadline_misses = counters_.deadline_misses.load(std::memory_order_relaxed);
   h->forced_epochs = counters_.forced_epochs.load(std::memory_order_relaxed);
-  h->iono_source =
-      static_cast<IonoSource>(counters_.iono_source.load(std::memory_order_relaxed));
+  h->iono_source = static_cast<IonoSource>(counters_.iono_source.load(std::memory_order_relaxed));
   // Over the report period: the epochs since the previous snapshot.
   h->latency_samples = latency_period_.count();
   h->latency_p50_ms = latency_period_.percentile_ms(50.0);

@@ -71,9 +71,9 @@ struct RuntimeSummary {
   std::uint64_t ephemerides = 0, published = 0, publish_drops = 0;
   IonoSource iono_source = IonoSource::kOff;  // at the last epoch (HealthSnapshot::iono_source)
   std::uint64_t default_iono_epochs = 0;      // epochs with only the default coefficients
-  std::vector<std::uint64_t> step_used;  // per ladder step
-  std::uint64_t scans_dropped = 0;       // real time: the scan hold was full (worker behind)
-  LidarWorkerHealth lidar_worker;        // the ladder's LiDAR worker (inactive without one)
+  std::vector<std::uint64_t> step_used;       // per ladder step
+  std::uint64_t scans_dropped = 0;            // real time: the scan hold was full (worker behind)
+  LidarWorkerHealth lidar_worker;             // the ladder's LiDAR worker (inactive without one)
   // Over the whole run (every epoch since the start); Health carries them per report period.
   std::uint64_t latency_run_samples = 0;
   double latency_run_p50_ms = 0, latency_run_p99_ms = 0, latency_run_max_ms = 0;

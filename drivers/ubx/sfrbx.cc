@@ -380,7 +380,7 @@ bool SfrbxDecoder::decode_lnav(SatId sat, std::span<const std::byte> words, Gnss
   std::uint32_t prev = 0;
   ss.words += 10;
   for (int k = 0; k < 10; ++k) {
-    const std::uint32_t u = le32(&words[static_cast<std::size_t>(4 * k)]) & 0x3FFFFFFFu;
+    const std::uint32_t u = le32(&words[4 * static_cast<std::size_t>(k)]) & 0x3FFFFFFFu;
     const std::uint32_t t = (prev & 1u) ? u ^ 0x3FFFFFFFu : u;
     if (!lnav_word_parity_ok(t, prev)) {
       ++ss.parity_failures;
@@ -497,7 +497,7 @@ bool SfrbxDecoder::decode_inav(SatId sat, std::span<const std::byte> words, Gnss
   // the receiver (OS SIS ICD 4.3.2.1).
   std::array<std::uint8_t, 32> pg{};
   for (int k = 0; k < 8; ++k) {
-    setbitu(pg.data(), 32 * k, 32, le32(&words[static_cast<std::size_t>(4 * k)]));
+    setbitu(pg.data(), 32 * k, 32, le32(&words[4 * static_cast<std::size_t>(k)]));
   }
   ss.words += 2;
   const std::uint8_t* b = pg.data();
@@ -609,7 +609,7 @@ bool SfrbxDecoder::decode_bds(SatId sat, std::span<const std::byte> words, GnssT
   std::array<std::uint8_t, 38> sf{};
   ss.words += 10;
   for (int k = 0; k < 10; ++k) {
-    const std::uint32_t w = le32(&words[static_cast<std::size_t>(4 * k)]) & 0x3FFFFFFFu;
+    const std::uint32_t w = le32(&words[4 * static_cast<std::size_t>(k)]) & 0x3FFFFFFFu;
     if (!bds_word_ok(w, k == 0)) {
       ++ss.parity_failures;
       return false;
@@ -783,7 +783,7 @@ bool SfrbxDecoder::decode_glonass(SatId sat, int freq_id, std::span<const std::b
   // and frame (bits 7-0) numbers, 0 when unknown.
   std::array<std::uint8_t, 11> s{};
   for (int k = 0; k < 3; ++k) {
-    const std::uint32_t w = le32(&words[static_cast<std::size_t>(4 * k)]);
+    const std::uint32_t w = le32(&words[4 * static_cast<std::size_t>(k)]);
     setbitu(s.data(), 32 * k, k < 2 ? 32 : 21, k < 2 ? w : w >> 11);
   }
   const std::uint32_t w3 = le32(&words[12]);

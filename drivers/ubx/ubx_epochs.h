@@ -109,15 +109,15 @@ class RawxEpochConverter {
 struct UbxNavArrival {
   std::size_t epochs = 0;
   enum class Kind : std::uint8_t { kKepler, kGlonass, kIono } kind = Kind::kKepler;
-  std::size_t index = 0;  // into nav.kepler / nav.glonass
+  std::size_t index = 0;                          // into nav.kepler / nav.glonass
   KlobucharParams gps_iono, bds_iono, qzss_iono;  // kIono: the sets as decoded so far
 };
 
 struct UbxFileData {
   std::vector<ObsEpoch> epochs;
-  NavData nav;                    // from RXM-SFRBX, when built with the SFRBX decoder
+  NavData nav;                              // from RXM-SFRBX, when built with the SFRBX decoder
   std::vector<UbxNavArrival> nav_arrivals;  // every nav update, in stream order
-  bool nav_decoded = false;       // false: this build has no drivers/ubx/sfrbx.h decoder
+  bool nav_decoded = false;                 // false: this build has no drivers/ubx/sfrbx.h decoder
   std::uint64_t nav_updates = 0;  // SFRBX payloads that completed an ephemeris or iono/UTC set
   ParserStats stats;
   UbxFramerCounters framing;

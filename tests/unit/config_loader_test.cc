@@ -183,7 +183,8 @@ TEST(ConfigLoader, CrossFieldRules) {
   const std::string offset = error_of("sources:\n  velodyne:\n    max_clock_offset_s: 3600\n");
   EXPECT_NE(offset.find("sources.velodyne.max_clock_offset_s: 3600"), std::string::npos) << offset;
   EXPECT_NE(offset.find("1800"), std::string::npos) << offset;
-  const auto c = parse_daemon_config("sources:\n  velodyne:\n    max_clock_offset_s: 0.5\n", "t.yaml");
+  const auto c =
+      parse_daemon_config("sources:\n  velodyne:\n    max_clock_offset_s: 0.5\n", "t.yaml");
   ASSERT_TRUE(c.ok()) << c.error().message;
   EXPECT_EQ(c->sources.velodyne.max_clock_offset_s, 0.5);
 }

@@ -68,8 +68,8 @@ TEST(IonoFallback, GpsThenQzssThenRtklibsDefault) {
   // The default set is a real ionosphere: at 14 h local time over Hong Kong a 30 deg satellite
   // sees metres of delay (RTKLIB's ion_default at this geometry, computed with the same model).
   const GnssTime t = GnssTime::from_week_tow(2384, 6.0 * 3600.0);  // 14:00 local at 114 E
-  const double d_m = kSpeedOfLight_m_s * klobuchar_gps_delay_s(kDefaultKlobuchar, t, 0.389,
-                                                                1.993, 0.0, 30.0 * M_PI / 180.0);
+  const double d_m = kSpeedOfLight_m_s * klobuchar_gps_delay_s(kDefaultKlobuchar, t, 0.389, 1.993,
+                                                               0.0, 30.0 * M_PI / 180.0);
   EXPECT_GT(d_m, 2.0);
   EXPECT_LT(d_m, 30.0);
 }
@@ -250,10 +250,10 @@ TEST_F(UbxIono, TripleBandBeidouWithoutB1iIsUsed) {
   CANYON_REQUIRE_SHARED(kX20p);
   std::string err;
   const fs::path json = dir_ / "x20p.pos", sats = dir_ / "x20p.sats.csv";
-  ASSERT_EQ(solve(std::string("--ubx ") + testing::shared_data(kX20p) + " --sat-log " +
-                      sats.string(),
-                  json, &err),
-            0)
+  ASSERT_EQ(
+      solve(std::string("--ubx ") + testing::shared_data(kX20p) + " --sat-log " + sats.string(),
+            json, &err),
+      0)
       << err;
   std::map<std::string, int> used_epochs, no_pseudorange;
   for (const std::string& l : lines_of(slurp(sats))) {

@@ -141,8 +141,7 @@ TEST_P(IntegritySim, StanfordOnSimulatedCanyon) {
       cmd += " --lidar " + (dir / "lidar.pcap").string() + " --imu " + (dir / "imu.xbus").string();
     }
     ASSERT_EQ(run(cmd), 0);
-    const StanfordStats s =
-        stanford_of(pos, (dir / "truth.csv").string(), preset + " " + mode, {});
+    const StanfordStats s = stanford_of(pos, (dir / "truth.csv").string(), preset + " " + mode, {});
     // Zero MI holds in all four. Covariance consistency (measured, 60 s): see the floors; the
     // WLS covariance does not carry canyon 1's persistent northward NLOS bias.
     const double floor_3sigma = preset == "canyon1" ? (mode == "wls" ? kC1Wls : kC1CrWls)

@@ -38,9 +38,9 @@ class RayCaster {
 // The vehicle's true state. Body frame: x forward, y left, z up; origin = the GNSS antenna
 // phase centre (the receiver body frame of the seed).
 struct VehicleState {
-  Eigen::Vector3d pos_m = Eigen::Vector3d::Zero();        // scene ENU
-  Eigen::Vector3d vel_m_s = Eigen::Vector3d::Zero();      // scene ENU
-  Eigen::Vector3d accel_m_s2 = Eigen::Vector3d::Zero();   // scene ENU, kinematic (no gravity)
+  Eigen::Vector3d pos_m = Eigen::Vector3d::Zero();       // scene ENU
+  Eigen::Vector3d vel_m_s = Eigen::Vector3d::Zero();     // scene ENU
+  Eigen::Vector3d accel_m_s2 = Eigen::Vector3d::Zero();  // scene ENU, kinematic (no gravity)
   Eigen::Quaterniond body_to_enu = Eigen::Quaterniond::Identity();
   Eigen::Vector3d omega_body_rad_s = Eigen::Vector3d::Zero();  // body angular rate
 };
@@ -60,12 +60,13 @@ struct Mount {
 };
 
 struct LidarSimOptions {
-  GnssTime t0;                   // GPST of scenario t = 0 (packet timestamps are UTC top-of-hour us)
-  double range_noise_m = 0.02;   // 1-sigma range noise
-  double max_range_m = 100.0;    // HDL-32E
-  double rpm = 600.0;            // 10 Hz
+  GnssTime t0;                  // GPST of scenario t = 0 (packet timestamps are UTC top-of-hour us)
+  double range_noise_m = 0.02;  // 1-sigma range noise
+  double max_range_m = 100.0;   // HDL-32E
+  double rpm = 600.0;           // 10 Hz
   std::uint64_t seed = 1;
-  std::string calibration_path;  // HDL-32E vertical angles (shared/data or bundled copy); "" built-in
+  std::string
+      calibration_path;  // HDL-32E vertical angles (shared/data or bundled copy); "" built-in
   // Worker threads for the ray casting (0: one per core). The output does not depend on it:
   // every packet draws its noise from its own seeded stream.
   int threads = 0;
@@ -74,12 +75,12 @@ struct LidarSimOptions {
 struct ImuSimOptions {
   GnssTime t0;
   double rate_hz = 100.0;
-  double gyro_noise_rad_s = 1e-3;          // white noise per sample
+  double gyro_noise_rad_s = 1e-3;  // white noise per sample
   double accel_noise_m_s2 = 0.02;
-  double gyro_bias_rad_s = 2e-4;           // constant turn-on bias (random sign per axis)
+  double gyro_bias_rad_s = 2e-4;  // constant turn-on bias (random sign per axis)
   double accel_bias_m_s2 = 0.02;
-  double roll_pitch_sigma_rad = 0.0035;    // AHRS attitude error, ~0.2 deg
-  double heading_drift_rad_per_s = 2e-4;   // AHRS yaw random-walk / drift
+  double roll_pitch_sigma_rad = 0.0035;   // AHRS attitude error, ~0.2 deg
+  double heading_drift_rad_per_s = 2e-4;  // AHRS yaw random-walk / drift
   std::uint64_t seed = 2;
   // Added by the sensor half (defaults keep the fields above meaning what they said):
   double roll_pitch_correlation_s = 60.0;  // roll/pitch error is Gauss-Markov with this tau
