@@ -16,6 +16,7 @@
 #include <string>
 
 #include "tests/unit/test_data.h"
+#include "tests/unit/text_util.h"
 #include "tools/lib/eval.h"
 #include "tools/lib/pos_format.h"
 #include "tools/lib/stanford.h"
@@ -26,10 +27,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-int run(const std::string& cmd) {
-  const int rc = std::system((cmd + " >/dev/null 2>&1").c_str());
-  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
-}
+using testing::run_quiet;
 
 const std::string& bin() {
   static const std::string b = std::string(CANYON_BIN_DIR) + "/canyon";
@@ -80,9 +78,9 @@ TEST(IntegrityData, UrbanNavTstWls) {
   const std::string u = testing::shared_data(kTst);
   const fs::path dir = fs::temp_directory_path() / ("integrity_tst_" + std::to_string(::getpid()));
   fs::create_directories(dir);
-  ASSERT_EQ(run(bin() + " solve --mode wls --obs " + u + "/COM3_190428_124409.obs.gz --nav " + u +
-                "/hksc1180.19n --nav " + u + "/hksc1180.19b --systems GC --quiet --out " +
-                (dir / "wls.pos").string()),
+  ASSERT_EQ(run_quiet(bin() + " solve --mode wls --obs " + u + "/COM3_190428_124409.obs.gz --nav " +
+                      u + "/hksc1180.19n --nav " + u + "/hksc1180.19b --systems GC --quiet --out " +
+                      (dir / "wls.pos").string()),
             0);
   const StanfordStats s =
       stanford_of(dir / "wls.pos", u + "/groundTruth_TST.csv", "TST wls", EvalOptions{});
@@ -101,15 +99,16 @@ TEST(IntegrityData, UrbanNavTstCrWlsSlice) {
   fs::create_directories(dir);
   // The eastern leg the building model covers (as SeedaRealSlice): LiDAR rendered on the model.
   const std::string range = "46701-46848";
-  ASSERT_EQ(run(bin() + " sim --scene " + testing::shared_data(kKml) + " --trajectory " + u +
-                "/groundTruth_TST.csv --obs " + u + "/COM3_190428_124409.obs.gz --out " +
-                dir.string() + " --tow-ranges " + range),
+  ASSERT_EQ(run_quiet(bin() + " sim --scene " + testing::shared_data(kKml) + " --trajectory " + u +
+                      "/groundTruth_TST.csv --obs " + u + "/COM3_190428_124409.obs.gz --out " +
+                      dir.string() + " --tow-ranges " + range),
             0);
-  ASSERT_EQ(run(bin() + " solve --mode cr-wls --obs " + u + "/COM3_190428_124409.obs.gz --nav " +
+  ASSERT_EQ(
+      run_quiet(bin() + " solve --mode cr-wls --obs " + u + "/COM3_190428_124409.obs.gz --nav " +
                 u + "/hksc1180.19n --nav " + u + "/hksc1180.19b --systems GC --quiet --lidar " +
                 (dir / "lidar.pcap").string() + " --imu " + (dir / "imu.xbus").string() +
                 " --out " + (dir / "crwls.pos").string()),
-            0);
+      0);
   EvalOptions eo;
   eo.tow_ranges = {{46701.0, 46848.0}};
   const StanfordStats s =
@@ -132,7 +131,8 @@ TEST_P(IntegritySim, StanfordOnSimulatedCanyon) {
   const fs::path dir =
       fs::temp_directory_path() / ("integrity_" + preset + "_" + std::to_string(::getpid()));
   fs::remove_all(dir);
-  ASSERT_EQ(run(bin() + " sim --preset " + preset + " --duration 60 --out " + dir.string()), 0);
+  ASSERT_EQ(run_quiet(bin() + " sim --preset " + preset + " --duration 60 --out " + dir.string()),
+            0);
   for (const std::string mode : {"wls", "cr-wls"}) {
     const fs::path pos = dir / (mode + ".pos");
     std::string cmd = bin() + " solve --mode " + mode + " --obs " + (dir / "rover.obs").string() +
@@ -140,7 +140,7 @@ TEST_P(IntegritySim, StanfordOnSimulatedCanyon) {
     if (mode != "wls") {
       cmd += " --lidar " + (dir / "lidar.pcap").string() + " --imu " + (dir / "imu.xbus").string();
     }
-    ASSERT_EQ(run(cmd), 0);
+    ASSERT_EQ(run_quiet(cmd), 0);
     const StanfordStats s = stanford_of(pos, (dir / "truth.csv").string(), preset + " " + mode, {});
     // Zero MI holds in all four. Covariance consistency (measured, 60 s): see the floors; the
     // WLS covariance does not carry canyon 1's persistent northward NLOS bias.

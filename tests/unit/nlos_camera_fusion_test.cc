@@ -10,12 +10,15 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include "core/nlos/camera_nlos.h"
+#include "tests/unit/pos_eval_util.h"
 #include "tests/unit/test_data.h"
+#include "tests/unit/text_util.h"
 #include "tools/lib/eval.h"
 #include "tools/lib/nlos_eval.h"
 #include "tools/lib/pos_format.h"
@@ -187,21 +190,7 @@ TEST(CameraAiding, NewestMaskNotLaterThanTheEpochWithinTheAgeLimit) {
   EXPECT_EQ(s.epochs_with_mask, 2u);
 }
 
-int run(const std::string& cmd) {
-  const int rc = std::system((cmd + " >/dev/null 2>&1").c_str());
-  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
-}
-
-EvalResult eval_pos(const fs::path& pos, const fs::path& truth_csv) {
-  auto recs = read_pos_file(pos.string());
-  EXPECT_TRUE(recs) << pos;
-  TruthOptions topt;
-  if (recs && !recs->empty()) topt.reference_time = recs->front().t;
-  auto truth = read_truth_file(truth_csv.string(), topt);
-  EXPECT_TRUE(truth) << truth_csv;
-  if (!recs || !truth) return {};
-  return evaluate(solution_epochs(*recs), *truth, EvalOptions{});
-}
+using testing::run_quiet;
 
 // The camera alone as a classifier, from a fused run's sat log: its `sky` column is the
 // camera's own class of every satellite (non-sky = NLOS, sky = LOS, unknown or empty =
@@ -248,18 +237,18 @@ TEST(CameraFusionCanyon1, CameraAndFusedClassesAgainstLabels) {
   fs::remove_all(dir);
   fs::create_directories(dir);
   std::ofstream(dir / "cam.yaml") << "rate_hz: 1\n";
-  ASSERT_EQ(
-      run(bin + " sim --preset canyon1 --nav " + testing::test_data("nagoya_static/base.nav") +
-          " --start 2024-06-24T08:10:00 --duration 40 --fisheye " + (dir / "cam.yaml").string() +
-          " --out " + (dir / "sim").string()),
-      0);
+  ASSERT_EQ(run_quiet(bin + " sim --preset canyon1 --nav " +
+                      testing::test_data("nagoya_static/base.nav") +
+                      " --start 2024-06-24T08:10:00 --duration 40 --fisheye " +
+                      (dir / "cam.yaml").string() + " --out " + (dir / "sim").string()),
+            0);
   const fs::path sim = dir / "sim";
   const std::string common =
       " --obs " + (sim / "rover.obs").string() + " --nav " + (sim / "nav.rnx").string() +
       " --lidar " + (sim / "lidar.pcap").string() + " --imu " + (sim / "imu.xbus").string() +
       " --sky-masks " + (sim / "fisheye").string() + " --quiet";
-  ASSERT_EQ(run(bin + " solve --mode wls --out " + (dir / "wls.pos").string() + common), 0);
-  const EvalResult wls = eval_pos(dir / "wls.pos", sim / "truth.csv");
+  ASSERT_EQ(run_quiet(bin + " solve --mode wls --out " + (dir / "wls.pos").string() + common), 0);
+  const EvalResult wls = testing::eval_pos(dir / "wls.pos", sim / "truth.csv");
   ASSERT_GT(wls.n_evaluated, 35);
   const std::string labels = slurp(sim / "labels.csv");
   struct Row {
@@ -274,10 +263,10 @@ TEST(CameraFusionCanyon1, CameraAndFusedClassesAgainstLabels) {
     cmd += " --out " + (dir / (s + ".pos")).string();
     cmd += " --sat-log " + (dir / (s + ".csv")).string();
     cmd += common;
-    ASSERT_EQ(run(cmd), 0) << s;
+    ASSERT_EQ(run_quiet(cmd), 0) << s;
     auto nl = evaluate_nlos(labels, slurp(dir / (s + ".csv")));
     ASSERT_TRUE(nl) << nl.error().message;
-    rows.push_back({s, *nl, eval_pos(dir / (s + ".pos"), sim / "truth.csv")});
+    rows.push_back({s, *nl, testing::eval_pos(dir / (s + ".pos"), sim / "truth.csv")});
   }
   auto cam = evaluate_nlos(labels, camera_only_log(slurp(dir / "fused.csv")));
   ASSERT_TRUE(cam) << cam.error().message;
@@ -311,6 +300,33 @@ TEST(CameraFusionCanyon1, CameraAndFusedClassesAgainstLabels) {
   // the NLOS that only the camera sees have a heavy error tail, and de-weighting them instead is
   // worse still (0.76 x on 90 s).
   EXPECT_LT(fused.pos.err_2d.mean_m, wls.err_2d.mean_m);
+
+  // The camera side as it runs without a true mask: the rendered images segmented by the shipped
+  // U-net (trained on real photos and its own synthetic skies, never on these renders) and by
+  // Otsu-blue. Measured on this drive: U-net fused P 0.966 / R 0.873, Otsu 0.975 / 0.762, true
+  // masks 0.980 / 0.939, LiDAR alone 0.952 / 0.386.
+  const std::string model =
+      (fs::path(CANYON_TEST_DATA) / ".." / ".." / "config" / "models" / "skyseg_unet.onnx")
+          .lexically_normal()
+          .string();
+  std::map<std::string, NlosEvalResult> segmented;
+  for (const std::string m : {"unet", "otsu"}) {
+    std::string cmd =
+        bin + " solve --mode cr-wls --nlos fused --segmenter " + m + " --skyseg-model " + model +
+        " --sky-images " + (sim / "fisheye").string() + " --out " + (dir / (m + ".pos")).string() +
+        " --sat-log " + (dir / (m + ".csv")).string() + " --obs " + (sim / "rover.obs").string() +
+        " --nav " + (sim / "nav.rnx").string() + " --lidar " + (sim / "lidar.pcap").string() +
+        " --imu " + (sim / "imu.xbus").string() + " --quiet";
+    ASSERT_EQ(run_quiet(cmd), 0) << m;
+    auto nl = evaluate_nlos(labels, slurp(dir / (m + ".csv")));
+    ASSERT_TRUE(nl) << nl.error().message;
+    std::printf("fused with %s masks: precision %.3f recall %.3f\n", m.c_str(), nl->precision,
+                nl->recall_all);
+    segmented[m] = *nl;
+  }
+  EXPECT_GE(segmented["unet"].precision, 0.95) << format_nlos_eval(segmented["unet"], "unet");
+  EXPECT_GE(segmented["unet"].recall_all, lidar.nl.recall_all + 0.3);
+  EXPECT_GT(segmented["unet"].recall_all, segmented["otsu"].recall_all);
   fs::remove_all(dir);
 }
 

@@ -10,7 +10,9 @@
 #include <filesystem>
 #include <string>
 
+#include "tests/unit/pos_eval_util.h"
 #include "tests/unit/test_data.h"
+#include "tests/unit/text_util.h"
 #include "tools/lib/eval.h"
 #include "tools/lib/nlos_eval.h"
 #include "tools/lib/pos_format.h"
@@ -21,39 +23,25 @@ namespace {
 
 namespace fs = std::filesystem;
 
-int run(const std::string& cmd) {
-  const int rc = std::system((cmd + " >/dev/null 2>&1").c_str());
-  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
-}
-
-EvalResult eval_pos(const fs::path& pos, const fs::path& truth_csv) {
-  auto recs = read_pos_file(pos.string());
-  EXPECT_TRUE(recs) << pos;
-  TruthOptions topt;
-  if (recs && !recs->empty()) topt.reference_time = recs->front().t;
-  auto truth = read_truth_file(truth_csv.string(), topt);
-  EXPECT_TRUE(truth) << truth_csv;
-  if (!recs || !truth) return {};
-  return evaluate(solution_epochs(*recs), *truth, EvalOptions{});
-}
+using testing::run_quiet;
 
 TEST(SeedaPipeline, ShortCanyonDriveCrWlsBeatsWls) {
   CANYON_REQUIRE_SHARED("urbannav_hk_20190428_tst/hksc1180.19n");
   const std::string bin = std::string(CANYON_BIN_DIR) + "/canyon";
   const fs::path dir = fs::temp_directory_path() / ("seeda_pipeline_" + std::to_string(::getpid()));
   fs::remove_all(dir);
-  ASSERT_EQ(run(bin + " sim --preset canyon1 --duration 60 --out " + dir.string()), 0);
+  ASSERT_EQ(run_quiet(bin + " sim --preset canyon1 --duration 60 --out " + dir.string()), 0);
   const std::string common = " --obs " + (dir / "rover.obs").string() + " --nav " +
                              (dir / "nav.rnx").string() + " --lidar " +
                              (dir / "lidar.pcap").string() + " --imu " +
                              (dir / "imu.xbus").string() + " --quiet";
-  ASSERT_EQ(run(bin + " solve --mode wls --out " + (dir / "wls.pos").string() + common), 0);
-  ASSERT_EQ(run(bin + " solve --mode cr-wls --out " + (dir / "crwls.pos").string() + " --sat-log " +
-                (dir / "crwls_sats.csv").string() + common),
+  ASSERT_EQ(run_quiet(bin + " solve --mode wls --out " + (dir / "wls.pos").string() + common), 0);
+  ASSERT_EQ(run_quiet(bin + " solve --mode cr-wls --out " + (dir / "crwls.pos").string() +
+                      " --sat-log " + (dir / "crwls_sats.csv").string() + common),
             0);
 
-  const EvalResult wls = eval_pos(dir / "wls.pos", dir / "truth.csv");
-  const EvalResult cr = eval_pos(dir / "crwls.pos", dir / "truth.csv");
+  const EvalResult wls = testing::eval_pos(dir / "wls.pos", dir / "truth.csv");
+  const EvalResult cr = testing::eval_pos(dir / "crwls.pos", dir / "truth.csv");
   ASSERT_GT(wls.n_evaluated, 55);
   EXPECT_DOUBLE_EQ(cr.availability_pct, 100.0);
   // Seed A's claim: correcting and re-weighting NLOS beats plain WLS in the canyon.
@@ -79,15 +67,15 @@ TEST(SeedaPipeline, LioFedBackByCrWlsBeatsCrWls) {
   const std::string bin = std::string(CANYON_BIN_DIR) + "/canyon";
   const fs::path dir = fs::temp_directory_path() / ("seeda_lio_" + std::to_string(::getpid()));
   fs::remove_all(dir);
-  ASSERT_EQ(run(bin + " sim --preset canyon1 --duration 90 --out " + dir.string()), 0);
+  ASSERT_EQ(run_quiet(bin + " sim --preset canyon1 --duration 90 --out " + dir.string()), 0);
   const std::string common = " --mode cr-wls --obs " + (dir / "rover.obs").string() + " --nav " +
                              (dir / "nav.rnx").string() + " --lidar " +
                              (dir / "lidar.pcap").string() + " --imu " +
                              (dir / "imu.xbus").string() + " --quiet";
-  ASSERT_EQ(run(bin + " solve --out " + (dir / "crwls.pos").string() + common), 0);
-  ASSERT_EQ(run(bin + " solve --lio --out " + (dir / "lio.pos").string() + common), 0);
-  const EvalResult cr = eval_pos(dir / "crwls.pos", dir / "truth.csv");
-  const EvalResult lio = eval_pos(dir / "lio.pos", dir / "truth.csv");
+  ASSERT_EQ(run_quiet(bin + " solve --out " + (dir / "crwls.pos").string() + common), 0);
+  ASSERT_EQ(run_quiet(bin + " solve --lio --out " + (dir / "lio.pos").string() + common), 0);
+  const EvalResult cr = testing::eval_pos(dir / "crwls.pos", dir / "truth.csv");
+  const EvalResult lio = testing::eval_pos(dir / "lio.pos", dir / "truth.csv");
   std::printf(
       "[ seed a lio ] canyon 1, 90 s: CR-WLS %.2f m 2-D mean (max %.2f), LIO fed by it %.2f m "
       "(max %.2f)\n",

@@ -12,6 +12,7 @@
 #include <string>
 
 #include "tests/unit/test_data.h"
+#include "tests/unit/text_util.h"
 #include "tools/lib/eval.h"
 #include "tools/lib/pos_format.h"
 #include "tools/lib/truth.h"
@@ -27,10 +28,7 @@ constexpr char kDir[] = "urbannav_hk_20190428_tst";
 // m/s between buildings on both sides; the simulator adds its 3 s lead-in of scans before them.
 constexpr char kRange[] = "46801-46830";
 
-int run(const std::string& cmd) {
-  const int rc = std::system((cmd + " >/dev/null 2>&1").c_str());
-  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
-}
+using testing::run_quiet;
 
 EvalResult eval_slice(const fs::path& pos, const std::string& truth_csv) {
   auto recs = read_pos_file(pos.string());
@@ -54,18 +52,18 @@ TEST(SeedaRealSlice, CrWlsBeatsWlsOnRealObservations) {
       fs::temp_directory_path() / ("canyon_seeda_real_" + std::to_string(::getpid()));
   fs::create_directories(dir);
   const auto t0 = std::chrono::steady_clock::now();
-  ASSERT_EQ(run(bin + " sim --scene " + testing::shared_data(kKml) + " --trajectory " + u +
-                "/groundTruth_TST.csv --obs " + u + "/COM3_190428_124409.obs.gz --out " +
-                dir.string() + " --tow-ranges " + kRange),
+  ASSERT_EQ(run_quiet(bin + " sim --scene " + testing::shared_data(kKml) + " --trajectory " + u +
+                      "/groundTruth_TST.csv --obs " + u + "/COM3_190428_124409.obs.gz --out " +
+                      dir.string() + " --tow-ranges " + kRange),
             0);
   const std::string common = " --obs " + u + "/COM3_190428_124409.obs.gz --nav " + u +
                              "/hksc1180.19n --nav " + u + "/hksc1180.19b --systems GC";
   // Plain wls gives the same fixes with or without the LiDAR (it classifies without aiding).
-  ASSERT_EQ(run(bin + " solve --mode wls --out " + (dir / "wls.pos").string() + common), 0);
-  ASSERT_EQ(
-      run(bin + " solve --mode cr-wls --out " + (dir / "crwls.pos").string() + common +
-          " --lidar " + (dir / "lidar.pcap").string() + " --imu " + (dir / "imu.xbus").string()),
-      0);
+  ASSERT_EQ(run_quiet(bin + " solve --mode wls --out " + (dir / "wls.pos").string() + common), 0);
+  ASSERT_EQ(run_quiet(bin + " solve --mode cr-wls --out " + (dir / "crwls.pos").string() + common +
+                      " --lidar " + (dir / "lidar.pcap").string() + " --imu " +
+                      (dir / "imu.xbus").string()),
+            0);
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const std::string truth = u + "/groundTruth_TST.csv";
   const EvalResult wls = eval_slice(dir / "wls.pos", truth);

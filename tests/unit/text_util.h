@@ -27,6 +27,12 @@ inline std::string run_capture(const std::string& cmd, int* rc) {
   return out;
 }
 
+// A shell command's exit status (-1: it did not exit), its output and errors thrown away.
+inline int run_quiet(const std::string& cmd) {
+  const int rc = std::system((cmd + " >/dev/null 2>&1").c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
 // The whole file ("" when it cannot be read).
 inline std::string slurp(const std::filesystem::path& p) {
   std::ifstream in(p, std::ios::binary);

@@ -26,6 +26,8 @@
 #include "core/gnss/rtk/rtk_stage.h"
 #include "core/gnss/spp.h"
 #include "core/integrity/protection_level.h"
+#include "core/vision/cv/unet_sky_segmenter.h"
+#include "core/vision/otsu_sky_segmenter.h"
 #include "daemon/canyond_app.h"
 #include "daemon/runtime/output.h"
 #include "drivers/io/file_reader.h"
@@ -72,8 +74,11 @@ struct SolveArgs {
   // RTK-NE source: "", "labels:FILE" (oracle) or "lidar"; in the LiDAR-aided modes the
   // classifying sensor: "" (= lidar), "lidar", "camera", "fused".
   std::string nlos;
-  std::string sky_masks_dir;  // --nlos camera|fused: masks.csv + mask PNGs (the sim's fisheye/)
-  std::string fisheye_path;   // the sky camera's model and mount (else DIR/../scenario.yaml)
+  std::string sky_masks_dir;   // --nlos camera|fused: masks.csv + mask PNGs (the sim's fisheye/)
+  std::string sky_images_dir;  // ... or images.csv + images, segmented by `segmenter`
+  std::string segmenter = "unet";
+  std::string skyseg_model = "config/models/skyseg_unet.onnx";
+  std::string fisheye_path;  // the sky camera's model and mount (else DIR/../scenario.yaml)
   double max_mask_age_s = 0.6;
   bool elev_mask_given = false;
   // Seed A (LiDAR-aided modes, tools/lib/lidar_aiding.h).
@@ -488,6 +493,23 @@ int run_solve(const SolveArgs& args) {
       in.sensor = *sensor;
     }
     in.sky_masks_dir = args.sky_masks_dir;
+    in.sky_images_dir = args.sky_images_dir;
+    if (!args.sky_images_dir.empty()) {
+      in.make_segmenter = [method = args.segmenter, model = args.skyseg_model](
+                              int w, int h) -> Result<std::unique_ptr<vision::SkySegmenter>> {
+        if (method == "otsu") {
+          return std::unique_ptr<vision::SkySegmenter>(
+              std::make_unique<vision::OtsuSkySegmenter>(vision::OtsuOptions{w, h, {}}));
+        }
+        vision::UnetOptions u;
+        u.model_path = model;
+        u.width = w;
+        u.height = h;
+        auto seg = vision::UnetSkySegmenter::create(u);
+        if (!seg) return seg.error();
+        return std::unique_ptr<vision::SkySegmenter>(std::move(*seg));
+      };
+    }
     in.fisheye_path = args.fisheye_path;
     in.max_mask_age_s = args.max_mask_age_s;
     auto s = SeedaSolver::create(in);
@@ -1167,6 +1189,14 @@ void add_solve_command(CLI::App& app) {
   cmd->add_option("--sky-masks", args->sky_masks_dir,
                   "--nlos camera|fused: folder with masks.csv (file,t_ns in Unix UTC ns) and "
                   "the sky-mask PNGs, e.g. canyon sim's fisheye/");
+  cmd->add_option("--sky-images", args->sky_images_dir,
+                  "--nlos camera|fused, instead of --sky-masks: folder with images.csv and the sky "
+                  "camera's images (canyon sim's fisheye/), each segmented by --segmenter");
+  cmd->add_option("--segmenter", args->segmenter, "--sky-images: unet or otsu (Otsu-blue)")
+      ->check(CLI::IsMember({"unet", "otsu"}))
+      ->capture_default_str();
+  cmd->add_option("--skyseg-model", args->skyseg_model, "--segmenter unet: the ONNX model")
+      ->capture_default_str();
   cmd->add_option("--fisheye", args->fisheye_path,
                   "Sky camera model and mount (keys of a scenario's fisheye section); default: "
                   "the scenario.yaml beside the --sky-masks folder");

@@ -261,13 +261,18 @@ Result<std::unique_ptr<SeedaSolver>> SeedaSolver::create(const SeedaSolverInputs
   if (!so.is_valid(&err)) return Error{"invalid NLOS stage options: " + err};
   std::unique_ptr<CameraAiding> camera;
   if (in.sensor != NlosSensorMode::kLidar) {
-    if (in.sky_masks_dir.empty()) {
+    const bool segment = !in.sky_images_dir.empty();
+    if (in.sky_masks_dir.empty() == !segment) {
       return Error{std::string("--nlos ") + std::string(to_string(in.sensor)) +
-                   " needs --sky-masks DIR (masks.csv and the mask PNGs)"};
+                   " needs one of --sky-masks DIR (masks.csv and the mask PNGs) or --sky-images "
+                   "DIR (images.csv and the images, segmented)"};
     }
-    auto cam = load_sky_camera(in.fisheye_path, in.sky_masks_dir);
+    if (segment && !in.make_segmenter) return Error{"--sky-images: no segmenter given"};
+    const std::string& dir = segment ? in.sky_images_dir : in.sky_masks_dir;
+    auto cam = load_sky_camera(in.fisheye_path, dir);
     if (!cam) return cam.error();
-    auto masks = open_mask_sequence(in.sky_masks_dir);
+    auto masks =
+        segment ? open_segmented_sequence(dir, in.make_segmenter) : open_mask_sequence(dir);
     if (!masks) return masks.error();
     if (!(in.max_mask_age_s >= 0.0 && in.max_mask_age_s <= 10.0)) {
       return Error{"mask age limit: " + std::to_string(in.max_mask_age_s) + " outside [0, 10] s"};

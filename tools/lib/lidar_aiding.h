@@ -139,6 +139,10 @@ struct SeedaSolverInputs {
   // scenario.yaml beside that folder.
   NlosSensorMode sensor = NlosSensorMode::kLidar;
   std::string sky_masks_dir = {};
+  // Instead of sky_masks_dir: the camera's images (images.csv + PNGs), each segmented by
+  // make_segmenter (U-net or Otsu-blue): the camera side without a true mask.
+  std::string sky_images_dir = {};
+  SkySegmenterFactory make_segmenter = {};
   std::string fisheye_path = {};
   double max_mask_age_s = 0.6;  // an epoch uses the newest mask not later than it, up to this old
 };

@@ -20,6 +20,11 @@ namespace canyon {
 
 namespace {
 
+// Sidecar times are Unix UTC ns, as lidar.pcap's records: onto GPST as the pcap's are.
+std::int64_t sidecar_to_gpst_ns(std::int64_t unix_ns) {
+  return utc_ns_to_gpst(unix_ns - kUnixToGpsEpochS * kNsPerSecond).ns;
+}
+
 class MaskSequenceSource final : public SkyMaskSource {
  public:
   explicit MaskSequenceSource(const std::string& dir)
@@ -54,8 +59,7 @@ class MaskSequenceSource final : public SkyMaskSource {
       std::memcpy(out->pixels.data() + static_cast<std::size_t>(v) * out->width, f.image.ptr(v),
                   static_cast<std::size_t>(out->width));
     }
-    // Sidecar times are Unix UTC ns, as lidar.pcap's records: onto GPST as the pcap's are.
-    out->t_ns = utc_ns_to_gpst(f.info.rx_mono_ns - kUnixToGpsEpochS * kNsPerSecond).ns;
+    out->t_ns = sidecar_to_gpst_ns(f.info.rx_mono_ns);
     pool_->release(slot);
     return true;
   }
@@ -65,6 +69,60 @@ class MaskSequenceSource final : public SkyMaskSource {
  private:
   std::string dir_;
   ImageSequenceSource images_;
+  std::unique_ptr<FramePool> pool_;
+};
+
+class SegmentedSequenceSource final : public SkyMaskSource {
+ public:
+  SegmentedSequenceSource(const std::string& dir, SkySegmenterFactory factory)
+      : dir_(dir),
+        factory_(std::move(factory)),
+        images_(ImageSequenceOptions{dir, dir + "/images.csv", 0, 0, ImageColor::kBgr, false}) {}
+
+  Result<bool> open() {
+    if (auto r = images_.open(); !r) return r.error();
+    if (images_.type() != CV_8UC3) {
+      return Error{dir_ + "/images.csv: the images are not 8-bit colour"};
+    }
+    auto seg = factory_(images_.width(), images_.height());
+    if (!seg) return Error{describe() + ": " + seg.error().message};
+    segmenter_ = std::move(*seg);
+    pool_ = std::make_unique<FramePool>(1, images_.width(), images_.height(), images_.type());
+    return true;
+  }
+
+  Result<bool> next(SkyMaskFrame* out) override {
+    int slot = FramePool::kNoSlot;
+    const FrameStatus st = images_.next(pool_.get(), &slot);
+    if (st == FrameStatus::kEnd) return false;
+    if (st != FrameStatus::kFrame) return Error{describe() + ": " + images_.last_error()};
+    const Frame& f = pool_->frame(slot);
+    out->width = f.image.cols;
+    out->height = f.image.rows;
+    out->pixels.resize(static_cast<std::size_t>(out->width) * out->height);
+    const vision::ImageView iv{f.image.cols, f.image.rows, f.image.channels(),
+                               static_cast<std::ptrdiff_t>(f.image.step[0]), f.image.data};
+    const vision::MaskView mv{out->width, out->height, out->width, out->pixels.data()};
+    const vision::SegmentStatus s = segmenter_->segment(iv, mv);
+    const std::uint64_t index = f.info.index;
+    out->t_ns = sidecar_to_gpst_ns(f.info.rx_mono_ns);
+    pool_->release(slot);
+    if (s != vision::SegmentStatus::kOk) {
+      return Error{describe() + ": image " + std::to_string(index) + ": " +
+                   std::string(vision::to_string(s))};
+    }
+    return true;
+  }
+
+  std::string describe() const override {
+    return std::string(segmenter_ ? segmenter_->name() : "segmenter") + ":" + dir_;
+  }
+
+ private:
+  std::string dir_;
+  SkySegmenterFactory factory_;
+  ImageSequenceSource images_;
+  std::unique_ptr<vision::SkySegmenter> segmenter_;
   std::unique_ptr<FramePool> pool_;
 };
 
@@ -80,6 +138,13 @@ Result<std::string> read_text(const std::string& path) {
 
 Result<std::unique_ptr<SkyMaskSource>> open_mask_sequence(const std::string& dir) {
   auto s = std::make_unique<MaskSequenceSource>(dir);
+  if (auto r = s->open(); !r) return r.error();
+  return std::unique_ptr<SkyMaskSource>(std::move(s));
+}
+
+Result<std::unique_ptr<SkyMaskSource>> open_segmented_sequence(const std::string& dir,
+                                                               SkySegmenterFactory factory) {
+  auto s = std::make_unique<SegmentedSequenceSource>(dir, std::move(factory));
   if (auto r = s->open(); !r) return r.error();
   return std::unique_ptr<SkyMaskSource>(std::move(s));
 }

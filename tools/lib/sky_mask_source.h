@@ -6,6 +6,7 @@
 #include <Eigen/Core>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <span>
 #include <string>
@@ -16,6 +17,7 @@
 #include "core/nlos/camera_nlos.h"
 #include "core/time/gnss_time.h"
 #include "core/vision/fisheye_camera.h"
+#include "core/vision/sky_segmenter.h"
 #include "tools/sim/sim_interfaces.h"
 
 namespace canyon {
@@ -41,6 +43,15 @@ class SkyMaskSource {
 // folder, the clock of lidar.pcap's records), read by drivers/camera's ImageSequenceSource with
 // their stored 8-bit single channel; times turned into GPST ns.
 Result<std::unique_ptr<SkyMaskSource>> open_mask_sequence(const std::string& dir);
+
+// A segmenter for images of one size (the camera's); the caller picks which (U-net, Otsu-blue).
+using SkySegmenterFactory =
+    std::function<Result<std::unique_ptr<vision::SkySegmenter>>(int width, int height)>;
+
+// The sky camera's images listed in DIR/images.csv (same clock as masks.csv), each segmented by
+// the factory's segmenter into its mask: the camera pipeline as it runs without a true mask.
+Result<std::unique_ptr<SkyMaskSource>> open_segmented_sequence(const std::string& dir,
+                                                               SkySegmenterFactory factory);
 
 // The sky camera's model and mount: a `--fisheye CAM.yaml` (the keys of a scenario's fisheye
 // section, tools/sim's parser), else the fisheye section of the simulator's scenario.yaml beside
