@@ -25,18 +25,22 @@ std::int64_t sidecar_to_gpst_ns(std::int64_t unix_ns) {
   return utc_ns_to_gpst(unix_ns - kUnixToGpsEpochS * kNsPerSecond).ns;
 }
 
-class MaskSequenceSource final : public SkyMaskSource {
+// The frames a sidecar lists ("file,t_ns" in Unix UTC ns), one at a time through a one-slot pool;
+// what a frame becomes (a copied mask, a segmenter's output) is the subclass's convert().
+class SidecarMaskSource : public SkyMaskSource {
  public:
-  explicit MaskSequenceSource(const std::string& dir)
+  SidecarMaskSource(const std::string& dir, const char* sidecar, ImageColor color, int cv_type)
       : dir_(dir),
-        images_(
-            ImageSequenceOptions{dir, dir + "/masks.csv", 0, 0, ImageColor::kUnchanged, false}) {}
+        sidecar_(sidecar),
+        cv_type_(cv_type),
+        images_(ImageSequenceOptions{dir, dir + "/" + sidecar, 0, 0, color, false}) {}
 
   Result<bool> open() {
     if (auto r = images_.open(); !r) return r.error();
-    if (images_.type() != CV_8UC1) {
-      return Error{dir_ + "/masks.csv: the masks are not 8-bit single-channel images"};
+    if (images_.type() != cv_type_) {
+      return Error{dir_ + "/" + sidecar_ + ": the frames are not " + type_text()};
     }
+    if (auto r = start(images_.width(), images_.height()); !r) return r.error();
     pool_ = std::make_unique<FramePool>(1, images_.width(), images_.height(), images_.type());
     return true;
   }
@@ -47,83 +51,83 @@ class MaskSequenceSource final : public SkyMaskSource {
     if (st == FrameStatus::kEnd) return false;
     if (st != FrameStatus::kFrame) return Error{describe() + ": " + images_.last_error()};
     const Frame& f = pool_->frame(slot);
-    if (f.image.type() != CV_8UC1) {
-      pool_->release(slot);
-      return Error{describe() + ": mask " + std::to_string(f.info.index) +
-                   " is not 8-bit single-channel"};
+    Result<bool> r = true;
+    if (f.image.type() != cv_type_) {
+      r = Error{describe() + ": frame " + std::to_string(f.info.index) + " is not " + type_text()};
+    } else {
+      out->width = f.image.cols;
+      out->height = f.image.rows;
+      out->pixels.resize(static_cast<std::size_t>(out->width) * out->height);
+      out->t_ns = sidecar_to_gpst_ns(f.info.rx_mono_ns);
+      r = convert(f, out);
     }
-    out->width = f.image.cols;
-    out->height = f.image.rows;
-    out->pixels.resize(static_cast<std::size_t>(out->width) * out->height);
-    for (int v = 0; v < out->height; ++v) {
-      std::memcpy(out->pixels.data() + static_cast<std::size_t>(v) * out->width, f.image.ptr(v),
-                  static_cast<std::size_t>(out->width));
-    }
-    out->t_ns = sidecar_to_gpst_ns(f.info.rx_mono_ns);
     pool_->release(slot);
-    return true;
+    return r;
   }
 
-  std::string describe() const override { return "masks:" + dir_; }
+ protected:
+  // Once, with the frames' size, before the first frame.
+  virtual Result<bool> start(int /*width*/, int /*height*/) { return true; }
+  // out's size, buffer and time are set: its pixels from the frame.
+  virtual Result<bool> convert(const Frame& frame, SkyMaskFrame* out) = 0;
+  const std::string& dir() const { return dir_; }
 
  private:
+  const char* type_text() const {
+    return cv_type_ == CV_8UC1 ? "8-bit single-channel images" : "8-bit colour images";
+  }
   std::string dir_;
+  const char* sidecar_;
+  int cv_type_;
   ImageSequenceSource images_;
   std::unique_ptr<FramePool> pool_;
 };
 
-class SegmentedSequenceSource final : public SkyMaskSource {
+// The simulator's true masks (masks.csv), copied.
+class MaskSequenceSource final : public SidecarMaskSource {
  public:
-  SegmentedSequenceSource(const std::string& dir, SkySegmenterFactory factory)
-      : dir_(dir),
-        factory_(std::move(factory)),
-        images_(ImageSequenceOptions{dir, dir + "/images.csv", 0, 0, ImageColor::kBgr, false}) {}
+  explicit MaskSequenceSource(const std::string& dir)
+      : SidecarMaskSource(dir, "masks.csv", ImageColor::kUnchanged, CV_8UC1) {}
+  std::string describe() const override { return "masks:" + dir(); }
 
-  Result<bool> open() {
-    if (auto r = images_.open(); !r) return r.error();
-    if (images_.type() != CV_8UC3) {
-      return Error{dir_ + "/images.csv: the images are not 8-bit colour"};
+ private:
+  Result<bool> convert(const Frame& f, SkyMaskFrame* out) override {
+    for (int v = 0; v < out->height; ++v) {
+      std::memcpy(out->pixels.data() + static_cast<std::size_t>(v) * out->width, f.image.ptr(v),
+                  static_cast<std::size_t>(out->width));
     }
-    auto seg = factory_(images_.width(), images_.height());
-    if (!seg) return Error{describe() + ": " + seg.error().message};
-    segmenter_ = std::move(*seg);
-    pool_ = std::make_unique<FramePool>(1, images_.width(), images_.height(), images_.type());
     return true;
   }
+};
 
-  Result<bool> next(SkyMaskFrame* out) override {
-    int slot = FramePool::kNoSlot;
-    const FrameStatus st = images_.next(pool_.get(), &slot);
-    if (st == FrameStatus::kEnd) return false;
-    if (st != FrameStatus::kFrame) return Error{describe() + ": " + images_.last_error()};
-    const Frame& f = pool_->frame(slot);
-    out->width = f.image.cols;
-    out->height = f.image.rows;
-    out->pixels.resize(static_cast<std::size_t>(out->width) * out->height);
+// The camera's images (images.csv), each segmented.
+class SegmentedSequenceSource final : public SidecarMaskSource {
+ public:
+  SegmentedSequenceSource(const std::string& dir, SkySegmenterFactory factory)
+      : SidecarMaskSource(dir, "images.csv", ImageColor::kBgr, CV_8UC3),
+        factory_(std::move(factory)) {}
+  std::string describe() const override {
+    return std::string(segmenter_ ? segmenter_->name() : "segmenter") + ":" + dir();
+  }
+
+ private:
+  Result<bool> start(int width, int height) override {
+    auto seg = factory_(width, height);
+    if (!seg) return Error{describe() + ": " + seg.error().message};
+    segmenter_ = std::move(*seg);
+    return true;
+  }
+  Result<bool> convert(const Frame& f, SkyMaskFrame* out) override {
     const vision::ImageView iv{f.image.cols, f.image.rows, f.image.channels(),
                                static_cast<std::ptrdiff_t>(f.image.step[0]), f.image.data};
     const vision::MaskView mv{out->width, out->height, out->width, out->pixels.data()};
     const vision::SegmentStatus s = segmenter_->segment(iv, mv);
-    const std::uint64_t index = f.info.index;
-    out->t_ns = sidecar_to_gpst_ns(f.info.rx_mono_ns);
-    pool_->release(slot);
-    if (s != vision::SegmentStatus::kOk) {
-      return Error{describe() + ": image " + std::to_string(index) + ": " +
-                   std::string(vision::to_string(s))};
-    }
-    return true;
+    if (s == vision::SegmentStatus::kOk) return true;
+    return Error{describe() + ": image " + std::to_string(f.info.index) + ": " +
+                 std::string(vision::to_string(s))};
   }
-
-  std::string describe() const override {
-    return std::string(segmenter_ ? segmenter_->name() : "segmenter") + ":" + dir_;
-  }
-
- private:
-  std::string dir_;
   SkySegmenterFactory factory_;
-  ImageSequenceSource images_;
   std::unique_ptr<vision::SkySegmenter> segmenter_;
-  std::unique_ptr<FramePool> pool_;
 };
 
 Result<std::string> read_text(const std::string& path) {
