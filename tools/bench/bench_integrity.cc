@@ -60,8 +60,10 @@ IntegrityOptions bench_options() {
   return o;
 }
 
-void BM_ProtectionLevel40(benchmark::State& state) {
-  PositionSolution sol = street_epoch(40, 3);
+// Args: satellites, seed of the street epoch.
+void BM_ProtectionLevel(benchmark::State& state) {
+  PositionSolution sol =
+      street_epoch(static_cast<int>(state.range(0)), static_cast<std::uint32_t>(state.range(1)));
   IntegrityMonitor mon(bench_options());
   IntegrityInfo info;
   for (auto _ : state) {
@@ -72,19 +74,7 @@ void BM_ProtectionLevel40(benchmark::State& state) {
   state.counters["hpl_m"] = info.hpl_m;
   state.SetLabel(std::string(info.text.view()));
 }
-BENCHMARK(BM_ProtectionLevel40)->Unit(benchmark::kMillisecond);
-
-void BM_ProtectionLevel20(benchmark::State& state) {
-  PositionSolution sol = street_epoch(20, 5);
-  IntegrityMonitor mon(bench_options());
-  IntegrityInfo info;
-  for (auto _ : state) {
-    mon.compute(sol, true, &info);
-    benchmark::DoNotOptimize(info.hpl_m);
-  }
-  state.counters["hypotheses"] = info.n_hypotheses;
-}
-BENCHMARK(BM_ProtectionLevel20)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ProtectionLevel)->Args({40, 3})->Args({20, 5})->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace canyon
