@@ -13,3 +13,5 @@ include(GNUInstallDirs)
 install(FILES canyond.yaml DESTINATION ${CMAKE_INSTALL_FULL_SYSCONFDIR}/canyon)
 install(FILES canyon.dbc canyon_types.idl cyclonedds-loopback.xml
         DESTINATION ${CMAKE_INSTALL_DATADIR}/canyon)
+# The sky camera's U-net (estimator.camera_model_path's default).
+install(FILES models/skyseg_unet.onnx DESTINATION ${CMAKE_INSTALL_DATADIR}/canyon/models)

@@ -54,6 +54,14 @@ estimator:
   fusion_max_dead_reckoning_s: 30  # the fusion rung dead-reckons through GNSS loss this long
   lio: false                # seed A's LiDAR-inertial odometry under the CR-WLS rung (its position, fed back by the fixes)
   lidar_timeout_s: 2        # no LiDAR scan for this long: CR-WLS steps aside for WLS
+  # The sky camera in the CR-WLS rung: which sensor classifies the satellites. camera and fused
+  # need the camera (sources.cameras entry "sky", or fisheye/images.csv in a replay folder).
+  nlos_source: lidar        # lidar | camera | fused
+  camera_segmenter: unet    # unet (OpenCV dnn, camera_model_path) | otsu (Otsu on the blue channel)
+  camera_model_path: /usr/share/canyon/models/skyseg_unet.onnx
+  camera_fisheye: ""        # camera model + mount (a scenario's fisheye keys); "" = replay folder's scenario.yaml
+  camera_max_mask_age_s: 0.6  # [0, 10] s: older newest mask -> the epoch is LiDAR only (counted)
+  camera_budget_ms: 100     # [1, 5000] ms: a frame that waited longer for the worker is dropped
   # RTK rung (when sources.rtcm3 is enabled; base.obs in a replay folder). mode: auto puts it on
   # top of the ladder, rtk requires it, cr_wls / wls leave it out.
   rtk_accept: dgnss         # lowest quality the rung publishes: dgnss | rtk_float | rtk_fixed

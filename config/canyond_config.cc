@@ -60,6 +60,22 @@ std::string_view to_string(RtkAccept accept) {
   return "?";
 }
 
+std::string_view to_string(NlosSource source) {
+  switch (source) {
+    case NlosSource::kLidar:
+      return "lidar";
+    case NlosSource::kCamera:
+      return "camera";
+    case NlosSource::kFused:
+      return "fused";
+  }
+  return "?";
+}
+
+std::string_view to_string(SkySegmenterKind kind) {
+  return kind == SkySegmenterKind::kOtsu ? "otsu" : "unet";
+}
+
 std::string_view to_string(SchedPolicy policy) {
   return policy == SchedPolicy::kFifo ? "fifo" : "other";
 }
@@ -90,7 +106,7 @@ constexpr std::array<ParamSpec<CameraSourceOptions>, 3> kCameraParams{{
     {"height_px", "px", 16, 8192, &CameraSourceOptions::height_px, true, "capture height"},
     {"rate_hz", "Hz", 0.1, 120, &CameraSourceOptions::rate_hz, false, "frame rate"},
 }};
-constexpr std::array<ParamSpec<EstimatorOptions>, 18> kEstimatorParams{{
+constexpr std::array<ParamSpec<EstimatorOptions>, 20> kEstimatorParams{{
     {"latency_ms", "ms", 0, 5000, &EstimatorOptions::latency_ms, false,
      "fixed latency L: epoch t is processed at t + L"},
     {"ubx_delay_ms", "ms", 0, 5000, &EstimatorOptions::ubx_delay_ms, false, "UBX arrival delay"},
@@ -110,6 +126,10 @@ constexpr std::array<ParamSpec<EstimatorOptions>, 18> kEstimatorParams{{
      "satellites below are not used"},
     {"lidar_timeout_s", "s", 0.1, 600, &EstimatorOptions::lidar_timeout_s, false,
      "no LiDAR scan for this long: the CR-WLS rung steps aside"},
+    {"camera_max_mask_age_s", "s", 0, 10, &EstimatorOptions::camera_max_mask_age_s, false,
+     "an epoch uses the newest sky mask not later than it up to this old, else LiDAR only"},
+    {"camera_budget_ms", "ms", 1, 5000, &EstimatorOptions::camera_budget_ms, false,
+     "sky-camera worker: frames waiting longer are dropped, slower segmentations counted"},
     {"fusion_max_dead_reckoning_s", "s", 0, 600, &EstimatorOptions::fusion_max_dead_reckoning_s,
      false, "the fusion rung dead-reckons through GNSS loss this long, then steps down"},
     {"rtk_max_base_age_s", "s", 0.1, 600, &EstimatorOptions::rtk_max_base_age_s, false,
@@ -186,6 +206,11 @@ constexpr std::array<EnumName<EstimatorMode>, 4> kModes{{{"auto", EstimatorMode:
 constexpr std::array<EnumName<RtkAccept>, 3> kRtkAccepts{{{"dgnss", RtkAccept::kDgnss},
                                                           {"rtk_float", RtkAccept::kFloat},
                                                           {"rtk_fixed", RtkAccept::kFixed}}};
+constexpr std::array<EnumName<NlosSource>, 3> kNlosSources{{{"lidar", NlosSource::kLidar},
+                                                             {"camera", NlosSource::kCamera},
+                                                             {"fused", NlosSource::kFused}}};
+constexpr std::array<EnumName<SkySegmenterKind>, 2> kSegmenters{
+    {{"unet", SkySegmenterKind::kUnet}, {"otsu", SkySegmenterKind::kOtsu}}};
 constexpr std::array<EnumName<SchedPolicy>, 2> kPolicies{
     {{"other", SchedPolicy::kOther}, {"fifo", SchedPolicy::kFifo}}};
 constexpr std::array<std::string_view, 7> kLogLevels{"trace", "debug",    "info", "warn",
@@ -524,6 +549,10 @@ void read_estimator(Reader* r, const YAML::Node& n, const SourcesOptions& src,
   Section s(r, n, "estimator");
   s.enumeration("mode", kModes, &o->mode);
   s.enumeration("rtk_accept", kRtkAccepts, &o->rtk_accept);
+  s.enumeration("nlos_source", kNlosSources, &o->nlos_source);
+  s.enumeration("camera_segmenter", kSegmenters, &o->camera_segmenter);
+  s.string("camera_model_path", &o->camera_model_path);
+  s.string("camera_fisheye", &o->camera_fisheye);
   s.string("systems", &o->systems);
   s.string("seeda_config", &o->seeda_config);
   s.boolean("fusion", &o->fusion);
@@ -844,6 +873,10 @@ std::string format_daemon_config(const DaemonConfig& c) {
   e << YAML::Key << "estimator" << YAML::Value << YAML::BeginMap;
   emit(e, "mode", to_string(c.estimator.mode));
   emit(e, "rtk_accept", to_string(c.estimator.rtk_accept));
+  emit(e, "nlos_source", to_string(c.estimator.nlos_source));
+  emit(e, "camera_segmenter", to_string(c.estimator.camera_segmenter));
+  emit(e, "camera_model_path", c.estimator.camera_model_path);
+  emit(e, "camera_fisheye", c.estimator.camera_fisheye);
   emit(e, "systems", c.estimator.systems);
   emit(e, "seeda_config", c.estimator.seeda_config);
   emit(e, "fusion", c.estimator.fusion);

@@ -93,6 +93,14 @@ std::string_view to_string(EstimatorMode mode);
 enum class RtkAccept { kDgnss, kFloat, kFixed };
 std::string_view to_string(RtkAccept accept);
 
+// Whose evidence classifies a satellite in the CR-WLS rung (core/nlos/camera_nlos.h's
+// NlosSensorMode): the LiDAR map, the sky camera's mask, or both fused.
+enum class NlosSource { kLidar, kCamera, kFused };
+std::string_view to_string(NlosSource source);
+// The sky camera's segmenter: the U-net (OpenCV dnn, camera_model_path) or Otsu on blue.
+enum class SkySegmenterKind { kUnet, kOtsu };
+std::string_view to_string(SkySegmenterKind kind);
+
 struct EstimatorOptions {
   EstimatorMode mode = EstimatorMode::kAuto;  // auto walks the ladder CR-WLS -> WLS -> hold
   double latency_ms = 200;                    // L: epoch t is processed at t + L
@@ -120,6 +128,20 @@ struct EstimatorOptions {
   // through GNSS loss. Needs the CR-WLS rung (a Velodyne and an Xsens source).
   bool lio = false;
   double lidar_timeout_s = 2;  // no LiDAR scan for this long: CR-WLS steps aside for WLS
+  // The sky camera in the CR-WLS rung (nlos_source camera|fused need a camera: sources.cameras
+  // entry "sky", or a fisheye/ folder with images.csv in the replay folder). Its frames are
+  // segmented on a worker thread; an epoch uses the newest mask not later than it within
+  // camera_max_mask_age_s, else LiDAR only (counted in Health).
+  NlosSource nlos_source = NlosSource::kLidar;
+  SkySegmenterKind camera_segmenter = SkySegmenterKind::kUnet;
+  std::string camera_model_path = "/usr/share/canyon/models/skyseg_unet.onnx";  // U-net ONNX
+  // The camera model and mount (the keys of a scenario's fisheye section); "" = the
+  // scenario.yaml of the replay folder (canyon sim's).
+  std::string camera_fisheye;
+  double camera_max_mask_age_s = 0.6;
+  // Real time: a frame that waited longer than this for the worker is dropped (it arrived
+  // while the worker was busy); a segmentation over it is counted.
+  double camera_budget_ms = 100;
   // The RTK rung (a base source: RTCM3 over NTRIP/serial, base.obs in a replay folder).
   // Its fix is published down to this quality; below it the ladder steps down.
   RtkAccept rtk_accept = RtkAccept::kDgnss;

@@ -175,6 +175,13 @@ std::vector<ConfigPath> config_paths(const DaemonConfig& c) {
     if (cam.kind == SourceKind::kFile) add(&out, key + ".path", cam.path, PathUse::kInputFile);
   }
   add(&out, "estimator.seeda_config", c.estimator.seeda_config, PathUse::kInputFile);
+  if (c.estimator.nlos_source != NlosSource::kLidar) {
+    if (c.estimator.camera_segmenter == SkySegmenterKind::kUnet) {
+      add(&out, "estimator.camera_model_path", c.estimator.camera_model_path,
+          PathUse::kInputFile);
+    }
+    add(&out, "estimator.camera_fisheye", c.estimator.camera_fisheye, PathUse::kInputFile);
+  }
   const OutputsOptions& o = c.outputs;
   if (o.dds.enabled) add(&out, "outputs.dds.config_path", o.dds.config_path, PathUse::kInputFile);
   if (o.nmea.enabled) {

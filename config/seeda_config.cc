@@ -174,6 +174,24 @@ Result<SeedaConfig> load_seeda_config(const std::string& path) {
   return parse_seeda_config(text, path);
 }
 
+Result<NlosStageOptions> seeda_stage_options(const SeedaConfig& config, NlosMode mode,
+                                             const SppOptions& spp, NlosSensorMode sensor) {
+  NlosStageOptions so;
+  so.mode = mode;
+  so.nlos = config.nlos;
+  so.spp = spp;
+  if (config.weighting_given) {
+    const WeightingModel model = so.spp.weighting.model;
+    so.spp.weighting = config.weighting;
+    so.spp.weighting.model = model;
+  }
+  so.sensor = sensor;
+  so.camera = config.camera;
+  std::string err;
+  if (!so.is_valid(&err)) return Error{"invalid NLOS stage options: " + err};
+  return so;
+}
+
 fusion::LioOptions seeda_lio_options(const SeedaConfig& config,
                                      const Eigen::Vector3d& approx_ecef_m,
                                      double max_solver_time_s) {

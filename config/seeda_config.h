@@ -10,6 +10,7 @@
 #include "core/fusion/lio.h"
 #include "core/gnss/weighting.h"
 #include "core/lidar/lidar_odometry.h"
+#include "core/nlos/aided_wls.h"
 #include "core/nlos/camera_nlos.h"
 #include "core/nlos/nlos_options.h"
 
@@ -45,6 +46,13 @@ Result<SeedaConfig> load_seeda_config(const std::string& path);
 fusion::LioOptions seeda_lio_options(const SeedaConfig& config,
                                      const Eigen::Vector3d& approx_ecef_m,
                                      double max_solver_time_s);
+// The NLOS-aided WLS stage's options as canyond's CR-WLS rung and `canyon solve --mode
+// wls|wls-ne|r-wls|cr-wls --lidar` both build them: the file's nlos and camera sections, its
+// weighting (when given) under the solver's weighting model, and whose evidence classifies.
+// An error names what is invalid.
+Result<NlosStageOptions> seeda_stage_options(const SeedaConfig& config, NlosMode mode,
+                                             const SppOptions& spp, NlosSensorMode sensor);
+
 // The LiDAR in the IMU frame (the LIO's extrinsic).
 inline Eigen::Isometry3d seeda_imu_T_lidar(const SeedaConfig& config) {
   return config.body_T_imu.inverse() * config.body_T_lidar;

@@ -5,7 +5,7 @@ list(FILTER canyon_daemon_sources EXCLUDE REGEX ".*/main\\.cc$")
 if(canyon_daemon_sources)
   add_library(canyon_daemon STATIC ${canyon_daemon_sources})
   canyon_layer(canyon_daemon daemon)
-  target_link_libraries(canyon_daemon PUBLIC canyon_drivers canyon_core)
+  target_link_libraries(canyon_daemon PUBLIC canyon_drivers canyon_core canyon_vision_cv)
 endif()
 
 find_package(PkgConfig REQUIRED)

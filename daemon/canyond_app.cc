@@ -18,7 +18,11 @@
 
 #include "config/logging.h"
 #include "config/seeda_config.h"
+#include "config/sky_camera.h"
 #include "core/geo/geodesy.h"
+#include "core/vision/cv/sky_segmenter_factory.h"
+#include "drivers/camera/replay_camera.h"
+#include "drivers/camera/v4l2_camera.h"
 #include "drivers/io/file_reader.h"
 #include "drivers/io/serial_source.h"
 #include "drivers/io/udp_source.h"
@@ -29,6 +33,18 @@ namespace canyon {
 namespace {
 
 namespace rt = runtime;
+
+NlosSensorMode nlos_sensor_mode(NlosSource s) {
+  switch (s) {
+    case NlosSource::kCamera:
+      return NlosSensorMode::kCamera;
+    case NlosSource::kFused:
+      return NlosSensorMode::kFused;
+    case NlosSource::kLidar:
+      break;
+  }
+  return NlosSensorMode::kLidar;
+}
 
 std::int64_t ms_to_ns(double ms) { return static_cast<std::int64_t>(std::llround(ms * 1e6)); }
 
@@ -186,6 +202,7 @@ Result<std::unique_ptr<Canyond>> Canyond::create(const DaemonConfig& config,
     imu = built->imu;
     base = built->base;
     if (built->rinex != nullptr) approx = built->rinex->header().approx_pos_m;
+    d->sky_images_dir_ = inputs->sky_images_dir;
     d->description_ = "replay " + args.replay_dir + " (" + rt::to_string(ro.mode) + ")";
   } else {
     auto ok = d->add_live_sources(config);
@@ -292,14 +309,63 @@ Result<bool> Canyond::add_live_sources(const DaemonConfig& config) {
     r.add_byte_source(std::make_unique<SerialSource>(so), r.add_channel(co),
                       rt::DecoderKind::kXsens);
   }
-  if (!src.cameras.empty()) {
+  if (!src.cameras.empty() && e.nlos_source == NlosSource::kLidar) {
     spdlog::warn(
-        "sources.cameras: {} camera(s) configured; the runtime has no camera channel "
-        "yet, they are not opened",
+        "sources.cameras: {} camera(s) configured and estimator.nlos_source lidar: they are not "
+        "opened",
         src.cameras.size());
   }
   if (!rover) return Error{"sources.ubx: no GNSS rover source enabled (nothing to estimate)"};
   return true;
+}
+
+Result<std::unique_ptr<rt::SkyCameraWorker>> Canyond::open_sky_camera(
+    const DaemonConfig& config, const CameraNlosOptions& /*classification*/) {
+  const EstimatorOptions& e = config.estimator;
+  const std::string what = "estimator.nlos_source " + std::string(to_string(e.nlos_source));
+  std::unique_ptr<FrameSource> source;
+  rt::SkyCameraWorkerOptions wo;
+  if (runtime_->options().mode != rt::RunMode::kLive) {
+    if (sky_images_dir_.empty()) {
+      return Error{what + ": the replay folder has no fisheye/images.csv (the sky camera's frames)"};
+    }
+    source = std::make_unique<ImageSequenceSource>(ImageSequenceOptions{
+        sky_images_dir_, sky_images_dir_ + "/images.csv", 0, 0, ImageColor::kBgr, false});
+    wo.clock = rt::FrameClock::kSidecarUnix;
+  } else {
+    const CameraSourceOptions* sky = nullptr;
+    for (const CameraSourceOptions& c : config.sources.cameras) {
+      if (c.name == "sky" || config.sources.cameras.size() == 1) sky = &c;
+    }
+    if (sky == nullptr) return Error{what + ": no sources.cameras entry named sky"};
+    if (sky->kind != SourceKind::kV4l2) {
+      return Error{"sources.cameras " + sky->name +
+                   ": recorded frames are replayed with `canyond --replay DIR` (fisheye/)"};
+    }
+    V4l2CameraOptions vo;
+    vo.device = sky->device;
+    vo.width = static_cast<int>(sky->width_px);
+    vo.height = static_cast<int>(sky->height_px);
+    vo.fps = sky->rate_hz;
+    source = std::make_unique<V4l2Camera>(vo);
+    wo.clock = rt::FrameClock::kMonotonic;
+    if (e.camera_fisheye.empty()) {
+      return Error{what + ": estimator.camera_fisheye (the sky camera's model and mount) is empty"};
+    }
+  }
+  auto model = load_sky_camera(e.camera_fisheye, sky_images_dir_);
+  if (!model) return Error{"estimator.camera_fisheye: " + model.error().message};
+  wo.camera = model->camera;
+  wo.camera_to_body = model->camera_to_body.linear();
+  wo.max_mask_age_ns = static_cast<std::int64_t>(std::llround(e.camera_max_mask_age_s * 1e9));
+  wo.budget_ns = ms_to_ns(e.camera_budget_ms);
+  auto seg = vision::make_sky_segmenter(to_string(e.camera_segmenter), e.camera_model_path,
+                                        static_cast<int>(model->camera.width_px),
+                                        static_cast<int>(model->camera.height_px));
+  if (!seg) return Error{"estimator.camera_segmenter: " + seg.error().message};
+  auto w = rt::SkyCameraWorker::create(wo, std::move(source), std::move(*seg), runtime_->clock());
+  if (!w) return Error{what + ": " + w.error().message};
+  return std::move(*w);
 }
 
 Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs& args, bool lidar,
@@ -325,6 +391,11 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
   if (e.mode == EstimatorMode::kCrWls && !seeda) {
     return Error{"estimator.mode cr_wls needs a Velodyne and an Xsens source"};
   }
+  if (e.nlos_source != NlosSource::kLidar && !seeda) {
+    return Error{"estimator.nlos_source " + std::string(to_string(e.nlos_source)) +
+                 " needs the CR-WLS rung: a Velodyne and an Xsens source and mode auto, rtk or "
+                 "cr_wls"};
+  }
   if (e.lio && !seeda) {
     return Error{
         "estimator.lio needs the CR-WLS rung: a Velodyne and an Xsens source (sources.velodyne, "
@@ -344,18 +415,11 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
     Result<SeedaConfig> cfg = e.seeda_config.empty() ? Result<SeedaConfig>(default_seeda_config())
                                                      : load_seeda_config(e.seeda_config);
     if (!cfg) return Error{"estimator.seeda_config: " + cfg.error().message};
-    // As SeedaSolver::create (tools/lib/lidar_aiding.cc) builds the stage for `canyon solve`.
-    NlosStageOptions so;
-    so.mode = NlosMode::kCrWls;
-    so.nlos = cfg->nlos;
-    so.spp = *spp;
-    if (cfg->weighting_given) {
-      const WeightingModel model = so.spp.weighting.model;
-      so.spp.weighting = cfg->weighting;
-      so.spp.weighting.model = model;
-    }
-    std::string err;
-    if (!so.is_valid(&err)) return Error{"estimator.seeda_config: NLOS stage options: " + err};
+    // The stage `canyon solve --mode cr-wls --nlos ...` builds (SeedaSolver::create).
+    const auto sensor = nlos_sensor_mode(e.nlos_source);
+    auto stage_options = seeda_stage_options(*cfg, NlosMode::kCrWls, *spp, sensor);
+    if (!stage_options) return Error{"estimator.seeda_config: " + stage_options.error().message};
+    const NlosStageOptions& so = *stage_options;
     body_T_imu = cfg->body_T_imu;
     cr_wls_ = std::make_unique<NlosAidedWls>(so, prediction);
     if (initial) cr_wls_->set_initial_position(approx);
@@ -366,6 +430,15 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
     ao.body_T_imu = cfg->body_T_imu;
     ao.lidar_timeout_ns = static_cast<std::int64_t>(e.lidar_timeout_s * 1e9);
     ao.debug_scan_delay_ns = args.debug_lidar_scan_delay_ns;
+    if (e.nlos_source != NlosSource::kLidar) {
+      auto cam = open_sky_camera(config, cfg->camera);
+      if (!cam) return cam.error();
+      camera_ = std::move(*cam);
+      ao.camera = camera_.get();
+      runtime_->add_camera_worker(camera_.get());
+      description_ += ", NLOS " + std::string(to_string(e.nlos_source)) + " (sky camera: " +
+                      camera_->describe() + ")";
+    }
     if (e.lio) {
       // As SeedaSolver::create builds the LIO for `canyon solve --lio`.
       ao.lio = true;
@@ -692,6 +765,25 @@ std::string Canyond::report() const {
                     static_cast<unsigned long long>(aiding_->lio_fixes_dropped()));
       out += buf;
     }
+  }
+  if (const rt::CameraWorkerHealth& c = s.camera; c.active) {
+    std::snprintf(buf, sizeof(buf),
+                  "canyond: sky camera: %llu frames received, %llu segmented (p50 %.3f ms, p99 "
+                  "%.3f ms, max %.3f ms), %llu dropped, %llu over budget, %llu errors; %llu "
+                  "epochs with a mask, %llu LiDAR only (%llu before the first mask, %llu with "
+                  "the mask too old, %llu without attitude)\n",
+                  static_cast<unsigned long long>(c.frames_received),
+                  static_cast<unsigned long long>(c.frames_segmented), c.segment_p50_ms,
+                  c.segment_p99_ms, c.segment_max_ms,
+                  static_cast<unsigned long long>(c.frames_dropped),
+                  static_cast<unsigned long long>(c.frames_over_budget),
+                  static_cast<unsigned long long>(c.frame_errors),
+                  static_cast<unsigned long long>(c.epochs_with_mask),
+                  static_cast<unsigned long long>(c.epochs_lidar_only),
+                  static_cast<unsigned long long>(c.epochs_no_mask),
+                  static_cast<unsigned long long>(c.epochs_mask_too_old),
+                  static_cast<unsigned long long>(c.epochs_no_attitude));
+    out += buf;
   }
   for (const std::string& w : s.warnings) out += "canyond: note: " + w + "\n";
   return out;

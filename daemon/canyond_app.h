@@ -83,13 +83,19 @@ class Canyond {
   Result<bool> build_ladder(const DaemonConfig& config, const CanyondArgs& args, bool lidar,
                             bool imu, bool base, const Eigen::Vector3d& approx_ecef_m);
   Result<bool> open_outputs(const DaemonConfig& config);
+  // The CR-WLS rung's sky camera (estimator.nlos_source camera|fused): the replay folder's
+  // fisheye/ or the live sources.cameras entry "sky", segmented by estimator.camera_segmenter.
+  Result<std::unique_ptr<runtime::SkyCameraWorker>> open_sky_camera(
+      const DaemonConfig& config, const CameraNlosOptions& classification);
 
   std::unique_ptr<runtime::Runtime> runtime_;
   std::unique_ptr<WlsStage> wls_;
   std::unique_ptr<NlosAidedWls> cr_wls_;
   std::unique_ptr<NlosAidedRtk> rtk_;
   std::unique_ptr<fusion::FusionStage> fusion_;
+  std::unique_ptr<runtime::SkyCameraWorker> camera_;  // before aiding_, which points at it
   std::unique_ptr<runtime::LidarNlosAiding> aiding_;
+  std::string sky_images_dir_;  // the replay folder's fisheye/ (empty: none, or live)
   std::unique_ptr<fusion::LioAidedStage> lio_stage_;  // around cr_wls_ (estimator.lio)
   std::unique_ptr<StallAfterStage> stall_;
   std::unique_ptr<DdsPublisher> dds_;

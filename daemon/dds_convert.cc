@@ -178,6 +178,7 @@ std::size_t to_dds(const PositionSolution& sol, std::uint32_t seq_no, canyon_Sat
     e.weight = to_float(s.weight);
     e.used = s.used;
     e.reason = static_cast<std::uint8_t>(s.reason);
+    e.class_sensor = static_cast<std::uint8_t>(s.class_sensor);
   }
   return sol.sats.size() - n;
 }

@@ -32,6 +32,8 @@ struct SppAiding {
   std::span<const double> pseudorange_correction_m;
   // The class behind the two above, copied into each SatReport (empty: unknown).
   std::span<const LosClass> los_class;
+  // Which sensor decided that class (empty: none), copied likewise.
+  std::span<const NlosSensor> class_sensor;
 };
 
 // The base station of an RTK epoch: antenna reference point (RTCM 1005/1006 or the base RINEX

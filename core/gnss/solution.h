@@ -98,6 +98,11 @@ struct RtkDetails {
   int base_station_id = -1;   // RTCM DF003; -1 when unknown (RINEX base)
 };
 
+// Which sensor's evidence made a satellite's NLOS class (the sat log's nlos_sensor column, DDS
+// SatelliteEntry.class_sensor): none (unclassified, or no camera in the classification), the
+// LiDAR map, the sky camera, or both agreeing.
+enum class NlosSensor : std::uint8_t { kNone, kLidar, kCamera, kBoth };
+
 struct SatReport {
   SatId sat;
   double el_rad = 0.0;
@@ -110,6 +115,7 @@ struct SatReport {
   LosClass los_class = LosClass::kUnknown;
   // Modelled NLOS excess path removed from the pseudorange (CNLOS); NaN when none.
   double nlos_delay_m = std::numeric_limits<double>::quiet_NaN();
+  NlosSensor class_sensor = NlosSensor::kNone;  // who decided los_class
 };
 
 struct PositionSolution {

@@ -198,6 +198,7 @@ void label_from_aiding(const SppAiding* aiding, SatReport* rep) {
   if (aiding == nullptr) return;
   const auto i = static_cast<std::size_t>(rep->sat.index());
   if (i < aiding->los_class.size()) rep->los_class = aiding->los_class[i];
+  if (i < aiding->class_sensor.size()) rep->class_sensor = aiding->class_sensor[i];
   if (i < aiding->pseudorange_correction_m.size() &&
       std::isfinite(aiding->pseudorange_correction_m[i]))
     rep->nlos_delay_m = aiding->pseudorange_correction_m[i];

@@ -53,6 +53,7 @@ NlosAidedWls::NlosAidedWls(const NlosStageOptions& options, const MotionHoldOpti
   aiding_.weight_scale = weight_scale_;
   aiding_.pseudorange_correction_m = correction_m_;
   aiding_.los_class = los_class_;
+  aiding_.class_sensor = class_sensor_;
 }
 
 void NlosAidedWls::reset_solver() {
@@ -64,6 +65,7 @@ void NlosAidedWls::reset_solver() {
   weight_scale_.fill(1.0);
   correction_m_.fill(NAN);
   los_class_.fill(LosClass::kUnknown);
+  class_sensor_.fill(NlosSensor::kNone);
 }
 
 void NlosAidedWls::set_initial_position(const Eigen::Vector3d& ecef_m) {
@@ -78,6 +80,7 @@ void NlosAidedWls::solve(const EpochContext& ctx, PositionSolution* out) {
     weight_scale_[idx] = 1.0;
     correction_m_[idx] = NAN;
     los_class_[idx] = LosClass::kUnknown;
+    class_sensor_[idx] = NlosSensor::kNone;
   }
   n_results_ = 0;
   queries_ = 0;
@@ -197,6 +200,7 @@ void NlosAidedWls::solve(const EpochContext& ctx, PositionSolution* out) {
   for (std::size_t i = 0; i < n_results_; ++i) {
     const NlosSatResult& r = results_[i];
     los_class_[static_cast<std::size_t>(r.sat.index())] = to_los_class(r.cls);
+    class_sensor_[static_cast<std::size_t>(r.sat.index())] = r.decided_by;
   }
   EpochContext aided = ctx;
   if (options_.mode != NlosMode::kWls) aided.aiding = &aiding_;

@@ -90,6 +90,7 @@ class NlosAidedWls final : public SnapshotStage {
   std::array<double, kMaxSatIndex> weight_scale_{};
   std::array<double, kMaxSatIndex> correction_m_{};
   std::array<LosClass, kMaxSatIndex> los_class_{};
+  std::array<NlosSensor, kMaxSatIndex> class_sensor_{};
   SppAiding aiding_;
   long long queries_ = 0;
 };

@@ -160,4 +160,24 @@ vision::SkyClass classify_sky(const SkyMaskInput& in, const vision::SatDirection
   return vision::SkyClass::kUnknown;
 }
 
+SkyMaskUse sky_mask_for_epoch(const SkyMaskForEpoch& in, std::span<const AttitudeSample> attitude,
+                              SkyMaskInput* out) {
+  out->mask = vision::SkyMaskView{};
+  out->camera = nullptr;
+  if (in.mask.data == nullptr || in.camera == nullptr) return SkyMaskUse::kNoMask;
+  const std::int64_t age_ns = in.epoch_ns - in.mask_t_ns;
+  if (age_ns > in.max_age_ns) return SkyMaskUse::kTooOld;
+  Eigen::Quaterniond q;
+  std::int64_t gap_ns = 0;
+  if (!interpolate_attitude(attitude, in.epoch_ns, &q, &gap_ns) || gap_ns > kMaxAttitudeGapNs) {
+    return SkyMaskUse::kNoAttitude;
+  }
+  out->mask = in.mask;
+  out->camera = in.camera;
+  out->camera_to_body = in.camera_to_body;
+  out->body_to_enu = q;
+  out->age_s = static_cast<double>(age_ns) * 1e-9;
+  return SkyMaskUse::kUsed;
+}
+
 }  // namespace canyon

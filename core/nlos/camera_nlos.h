@@ -11,6 +11,8 @@
 #include <string_view>
 
 #include "core/common/param_spec.h"
+#include "core/gnss/solution.h"
+#include "core/lidar/deskew.h"
 #include "core/vision/fisheye_camera.h"
 #include "core/vision/sky_classify.h"
 
@@ -27,8 +29,8 @@ enum class NlosSensorMode : std::uint8_t {
 std::string_view to_string(NlosSensorMode m);
 std::optional<NlosSensorMode> nlos_sensor_mode_from_string(std::string_view s);
 
-// Which sensor's evidence made a satellite's class (the sat log's nlos_sensor column).
-enum class NlosSensor : std::uint8_t { kNone, kLidar, kCamera, kBoth };
+// NlosSensor (which sensor's evidence made a satellite's class) is in core/gnss/solution.h: the
+// satellite reports carry it.
 std::string_view to_string(NlosSensor s);  // "", "lidar", "camera", "both"
 
 // What one sensor says about one satellite's direct path.
@@ -86,6 +88,29 @@ struct SkyMaskInput {
   Eigen::Quaterniond body_to_enu = Eigen::Quaterniond::Identity();
   double age_s = 0.0;  // epoch time minus the mask's exposure time (>= 0)
 };
+
+// Which mask an epoch gets: the newest not later than it (the caller keeps that one), if it is at
+// most max_age_ns old and the attitude is known within kMaxAttitudeGapNs of the epoch. The one
+// rule of `canyon solve --nlos camera|fused` and canyond's camera channel.
+enum class SkyMaskUse : std::uint8_t {
+  kUsed,        // *out points at the mask
+  kNoMask,      // no mask yet: LiDAR only
+  kTooOld,      // the newest is older than the limit: LiDAR only
+  kNoAttitude,  // no attitude sample within kMaxAttitudeGapNs: LiDAR only
+};
+inline constexpr std::int64_t kMaxAttitudeGapNs = 500'000'000;
+inline constexpr std::int64_t kDefaultMaxMaskAgeNs = 600'000'000;
+struct SkyMaskForEpoch {
+  vision::SkyMaskView mask;  // data null: no mask yet
+  std::int64_t mask_t_ns = 0;
+  std::int64_t epoch_ns = 0;
+  std::int64_t max_age_ns = kDefaultMaxMaskAgeNs;
+  const vision::FisheyeCamera* camera = nullptr;
+  Eigen::Matrix3d camera_to_body = Eigen::Matrix3d::Identity();
+};
+// Fills *out (its mask null unless kUsed).
+SkyMaskUse sky_mask_for_epoch(const SkyMaskForEpoch& in, std::span<const AttitudeSample> attitude,
+                              SkyMaskInput* out);
 
 // The margin (px) around the satellite's pixel for this epoch: mask_margin_px plus the pixel
 // displacement of heading_margin_sigmas heading (and tilt) errors, found by projecting the

@@ -496,7 +496,7 @@ void Estimator::process_epoch(std::int64_t now_ns) {
     }
   }
   const ImuSample* imu = imu_at(p.meas_ns);
-  for (AidingProvider* a : providers_) a->before_epoch();
+  for (AidingProvider* a : providers_) a->before_epoch(epoch.t.ns);
 
   const std::int64_t t0 = mono_now_ns();
   EpochContext base_ctx;
@@ -676,6 +676,12 @@ LidarWorkerHealth Estimator::lidar_worker_health() const {
   return w;
 }
 
+CameraWorkerHealth Estimator::camera_health() const {
+  CameraWorkerHealth c;
+  for (const AidingProvider* a : providers_) a->camera_health(&c);
+  return c;
+}
+
 bool Estimator::predict_fix(std::int64_t t_ns, const ImuSample* imu, PositionSolution* out,
                             double* dt_s, bool* used_imu) const {
   if (!have_fix_ || fix_stage_ == nullptr) return false;
@@ -834,6 +840,7 @@ void Estimator::publish_health(std::int64_t now_ns) {
   h->heartbeat = heartbeat_.load(std::memory_order_relaxed);
   h->publish_drops = publisher_->drops();
   h->lidar_worker = lidar_worker_health();
+  h->camera = camera_health();
   if (h->lidar_worker.active && h->n_sources < kMaxHealthSources) {
     // As a source too, for readers of the version-1 Health (sources only).
     const LidarWorkerHealth& w = h->lidar_worker;

@@ -46,7 +46,7 @@ class AidingProvider {
                        EpochContext* ctx) = 0;
   // Before an epoch's processing time starts (--fast: a worker catches up here, so the wait is
   // not counted as processing).
-  virtual void before_epoch() {}
+  virtual void before_epoch(std::int64_t /*epoch_gnss_ns*/) {}
   // Follows every prepare() once the step's stage has run (or right away when prepare()
   // returned null): what prepare() pointed the stage at may change again.
   virtual void finish_epoch() {}
@@ -68,6 +68,8 @@ class AidingProvider {
   // Blocks until scans_released() >= n (or stop): --fast, when the slot is needed.
   virtual void wait_scans_released(std::uint64_t /*n*/) {}
   virtual void health(LidarWorkerHealth* /*out*/) const {}
+  // A provider with a sky camera (the CR-WLS rung's): its worker's and the epochs' counts.
+  virtual void camera_health(CameraWorkerHealth* /*out*/) const {}
 };
 
 // One rung of the degradation ladder, best first: e.g. {cr-wls + NLOS aiding}, {wls}. Below the
@@ -227,6 +229,7 @@ class Estimator {
   double min_slack_ms() const { return static_cast<double>(min_slack_ns_) * 1e-6; }
   // The ladder's LiDAR worker (inactive without one); any thread.
   LidarWorkerHealth lidar_worker_health() const;
+  CameraWorkerHealth camera_health() const;  // the ladder's sky camera (inactive without one)
   // The distinct aiding providers of the ladder.
   const std::vector<AidingProvider*>& providers() const { return providers_; }
 

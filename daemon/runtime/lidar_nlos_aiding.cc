@@ -215,7 +215,8 @@ void LidarNlosAiding::release_gate() {
   worker_wake_.notify();
 }
 
-void LidarNlosAiding::before_epoch() {
+void LidarNlosAiding::before_epoch(std::int64_t epoch_gnss_ns) {
+  if (options_.camera != nullptr) options_.camera->catch_up(epoch_gnss_ns);
   if (!threaded_ || mode_ != RunMode::kFast) return;
   const std::uint64_t handed = enqueued_.load(std::memory_order_relaxed);
   auto caught_up = [&] {
@@ -240,6 +241,15 @@ bool LidarNlosAiding::prepare(const ObsEpoch& epoch, const PointCloud* /*cloud*/
   if (epoch.t.ns - since > options_.lidar_timeout_ns) {
     ++epochs_lidar_lost_;
     return false;
+  }
+  if (options_.camera != nullptr) {
+    // Once per epoch: the rungs that share this provider (RTK-NE, fusion, CR-WLS) see one mask.
+    if (!sky_prepared_ || sky_epoch_ns_ != epoch.t.ns) {
+      sky_ok_ = options_.camera->prepare(epoch.t.ns, attitude_, &sky_);
+      sky_epoch_ns_ = epoch.t.ns;
+      sky_prepared_ = true;
+    }
+    ctx->sky_mask = sky_ok_ ? &sky_ : nullptr;
   }
   if (!threaded_) {
     map_used_ = pipeline_.apply_map(epoch.t.ns, &map_);
@@ -367,12 +377,17 @@ void LidarNlosAiding::worker_run() {
 
 void LidarNlosAiding::close(bool drain) {
   release_gate();
+  if (options_.camera != nullptr) options_.camera->close();
   if (!threaded_) return;
   drain_.store(drain);
   closing_.store(true, std::memory_order_seq_cst);
   worker_wake_.notify();
   // Until the worker has let go of every handed cloud: it exits once the ring is empty.
   while (!worker_gone()) estimator_wake_.wait([&] { return worker_gone(); }, kWaitSliceUs);
+}
+
+void LidarNlosAiding::camera_health(CameraWorkerHealth* out) const {
+  if (options_.camera != nullptr) options_.camera->health(out);
 }
 
 void LidarNlosAiding::health(LidarWorkerHealth* out) const {

@@ -22,6 +22,8 @@
 #include "core/nlos/aided_wls.h"
 #include "core/nlos/lidar_nlos_pipeline.h"
 #include "daemon/runtime/estimator.h"
+#include "daemon/runtime/notifier.h"
+#include "daemon/runtime/sky_camera_worker.h"
 
 namespace canyon::runtime {
 
@@ -56,6 +58,9 @@ struct LidarNlosAidingOptions {
   // Test aid only (daemon_lidar_worker_test, via CanyondArgs; not in the configuration): the
   // worker sleeps this long per scan before it takes the map, as if it were that much slower.
   std::int64_t debug_scan_delay_ns = 0;
+  // The sky camera (seed B; not owned, its thread the runtime's): each epoch's mask goes with the
+  // map as EpochContext::sky_mask, for the stage's camera|fused classification.
+  SkyCameraWorker* camera = nullptr;
 };
 
 // Threads: on_imu/on_scan/prepare/finish_epoch/close/scans_released/wait_scans_released on the
@@ -91,7 +96,7 @@ class LidarNlosAiding final : public AidingProvider, public fusion::LioLink {
   void on_scan(const PointCloud& cloud) override;
   bool prepare(const ObsEpoch& epoch, const PointCloud* cloud, const ImuSample* imu,
                EpochContext* ctx) override;
-  void before_epoch() override;
+  void before_epoch(std::int64_t epoch_gnss_ns) override;
   void finish_epoch() override;
   bool used_lidar(const PointCloud* /*cloud*/) const override { return map_used_; }
 
@@ -102,6 +107,7 @@ class LidarNlosAiding final : public AidingProvider, public fusion::LioLink {
   std::uint64_t scans_released() const override;
   void wait_scans_released(std::uint64_t n) override;
   void health(LidarWorkerHealth* out) const override;
+  void camera_health(CameraWorkerHealth* out) const override;
 
   // LioLink (options.lio).
   bool latest(fusion::LioSnapshot* out) const override;
@@ -121,25 +127,6 @@ class LidarNlosAiding final : public AidingProvider, public fusion::LioLink {
   }
 
  private:
-  // A wake-up that loses no signal and builds no count while nobody waits: the waiter announces
-  // itself before it re-checks its condition, the notifier signals only an announced waiter
-  // (both sequentially consistent, so one of them sees the other).
-  class Notifier {
-   public:
-    void notify() {
-      if (waiting_.load(std::memory_order_seq_cst)) sem_.signal();
-    }
-    template <typename Pred>
-    void wait(Pred ready, std::int64_t timeout_us) {
-      waiting_.store(true, std::memory_order_seq_cst);
-      if (!ready()) sem_.wait(timeout_us);
-      waiting_.store(false, std::memory_order_seq_cst);
-    }
-
-   private:
-    moodycamel::spsc_sema::LightweightSemaphore sem_;
-    std::atomic<bool> waiting_{false};
-  };
   struct ScanJob {
     const PointCloud* cloud = nullptr;     // the pool slot; read by the worker until released
     std::uint64_t call = 0;                // on_scan() call index (the estimator's scan number)
@@ -171,6 +158,10 @@ class LidarNlosAiding final : public AidingProvider, public fusion::LioLink {
   std::vector<AttitudeSample> attitude_;
   PointCloud scratch_;  // the scan on the GNSS clock (t_start_mono_ns = GPST of its start)
   LidarMapInput map_;   // what prepare() points EpochContext::lidar_map at
+  SkyMaskInput sky_;    // and EpochContext::sky_mask (with a camera)
+  bool sky_ok_ = false;
+  std::int64_t sky_epoch_ns_ = 0;  // the epoch sky_ is for (rungs sharing this provider)
+  bool sky_prepared_ = false;
 
   // --- estimator thread ---
   bool map_used_ = false;

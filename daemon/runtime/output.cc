@@ -183,6 +183,25 @@ void JsonLinesSink::on_health(const HealthSnapshot& h) {
         .field("late_map_fallback", w.late_map_fallback)
         .end_object();
   }
+  if (h.camera.active) {
+    const CameraWorkerHealth& c = h.camera;
+    j.begin_object("camera")
+        .field("frames_received", c.frames_received)
+        .field("frames_segmented", c.frames_segmented)
+        .field("frames_dropped", c.frames_dropped)
+        .field("frames_over_budget", c.frames_over_budget)
+        .field("frame_errors", c.frame_errors)
+        .field("segment_p50_ms", c.segment_p50_ms)
+        .field("segment_p99_ms", c.segment_p99_ms)
+        .field("segment_max_ms", c.segment_max_ms)
+        .field("epochs_with_mask", c.epochs_with_mask)
+        .field("epochs_lidar_only", c.epochs_lidar_only)
+        .field("epochs_no_mask", c.epochs_no_mask)
+        .field("epochs_mask_too_old", c.epochs_mask_too_old)
+        .field("epochs_no_attitude", c.epochs_no_attitude)
+        .field("masks_unused", c.masks_unused)
+        .end_object();
+  }
   j.begin_array("sources");
   for (int i = 0; i < h.n_sources; ++i) {
     const SourceHealth& s = h.sources[i];

@@ -101,6 +101,24 @@ struct LidarWorkerHealth {
   std::uint64_t late_map_fallback = 0;
 };
 
+// The sky camera's worker (daemon/runtime/sky_camera_worker.h) and what the epochs got from it.
+struct CameraWorkerHealth {
+  bool active = false;
+  std::uint64_t frames_received = 0;    // from the source
+  std::uint64_t frames_segmented = 0;   // masks handed to the estimator
+  std::uint64_t frames_dropped = 0;     // real time: waited past the budget, or no free mask slot
+  std::uint64_t frames_over_budget = 0; // segmented, but slower than the budget
+  std::uint64_t frame_errors = 0;       // source or segmenter errors
+  double segment_p50_ms = 0.0;          // worker time per frame (segmentation)
+  double segment_p99_ms = 0.0;
+  double segment_max_ms = 0.0;
+  std::uint64_t epochs_with_mask = 0;
+  // Epochs LiDAR only for want of a mask: none yet, the newest too old, no attitude.
+  std::uint64_t epochs_lidar_only = 0;
+  std::uint64_t epochs_no_mask = 0, epochs_mask_too_old = 0, epochs_no_attitude = 0;
+  std::uint64_t masks_unused = 0;  // superseded before an epoch used them
+};
+
 struct HealthSnapshot {
   std::int64_t t_mono_ns = 0;  // receive clock
   std::array<SourceHealth, kMaxHealthSources> sources{};
@@ -127,6 +145,7 @@ struct HealthSnapshot {
   // Also in `sources` as "lidar_worker" (so the DDS Health carries it): messages = scans
   // processed, rate_hz = scans/s, queue_depth, drops = scans dropped, late = late-map epochs.
   LidarWorkerHealth lidar_worker;
+  CameraWorkerHealth camera;  // the CR-WLS rung's sky camera (inactive without one)
 };
 
 // Publishers (NMEA, JSON, DDS, CAN) implement this. Calls come from the runtime's publisher

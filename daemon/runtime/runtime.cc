@@ -150,6 +150,13 @@ Result<bool> Runtime::start() {
       if (options_.lidar_thread_hook != nullptr) options_.lidar_thread_hook(false);
     });
   }
+  for (SkyCameraWorker* c : cameras_) {
+    c->start(options_.mode, &stop_);
+    worker_threads_.emplace_back([this, c, note] {
+      note(apply_thread_options(options_.lidar_thread, "canyon-camera"));
+      c->run();
+    });
+  }
   publisher_thread_ = std::thread([this, note] {
     note(apply_thread_options(options_.publisher_thread, "canyon-publish"));
     publisher_->run();
@@ -245,6 +252,7 @@ RuntimeSummary Runtime::summary() const {
     for (std::size_t i = 0; i < ladder_.size() && i < 8; ++i) s.step_used.push_back(e.step_used[i]);
     s.scans_dropped = e.scans_dropped.load();
     s.lidar_worker = estimator_->lidar_worker_health();
+    s.camera = estimator_->camera_health();
     if (joined_) {
       const LatencyHistogram& latency = estimator_->latency_run();
       const LatencyHistogram& processing = estimator_->processing_run();
@@ -344,6 +352,9 @@ Result<ReplayInputs> find_replay_inputs(const std::string& dir) {
     } else if (std::regex_match(n, kNav)) {
       in.nav.push_back(p.string());
     }
+  }
+  if (fs::is_regular_file(fs::path(dir) / "fisheye" / "images.csv", ec)) {
+    in.sky_images_dir = (fs::path(dir) / "fisheye").string();
   }
   if (in.rover_obs.empty() && obs.size() == 1) in.rover_obs = obs.front();
   if (in.rover_obs.empty() && obs.size() > 1) {

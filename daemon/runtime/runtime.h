@@ -18,6 +18,7 @@
 #include "daemon/runtime/channel.h"
 #include "daemon/runtime/estimator.h"
 #include "daemon/runtime/output.h"
+#include "daemon/runtime/sky_camera_worker.h"
 #include "daemon/runtime/sources.h"
 #include "daemon/runtime/time_base.h"
 
@@ -74,6 +75,7 @@ struct RuntimeSummary {
   std::vector<std::uint64_t> step_used;       // per ladder step
   std::uint64_t scans_dropped = 0;            // real time: the scan hold was full (worker behind)
   LidarWorkerHealth lidar_worker;             // the ladder's LiDAR worker (inactive without one)
+  CameraWorkerHealth camera;                  // the ladder's sky camera (inactive without one)
   // Over the whole run (every epoch since the start); Health carries them per report period.
   std::uint64_t latency_run_samples = 0;
   double latency_run_p50_ms = 0, latency_run_p99_ms = 0, latency_run_max_ms = 0;
@@ -98,6 +100,9 @@ class Runtime {
   // A worker of the source kind `thread_kind` (whose thread options it runs with).
   void add_worker(std::unique_ptr<SourceWorker> worker,
                   DecoderKind thread_kind = DecoderKind::kUbx);
+  // The sky camera's worker (not owned), run on a thread of its own with lidar_thread's options;
+  // its provider closes it when the estimator is done.
+  void add_camera_worker(SkyCameraWorker* camera) { cameras_.push_back(camera); }
   void set_ladder(std::vector<LadderStep> ladder) { ladder_ = std::move(ladder); }
   void set_navigation(NavData nav) { nav_ = std::move(nav); }
   void add_sink(OutputSink* sink) { sinks_.push_back(sink); }
@@ -132,6 +137,7 @@ class Runtime {
   std::vector<std::unique_ptr<SourceWorker>> workers_;
   std::vector<DecoderKind> worker_kinds_;  // parallel to workers_
   std::vector<LadderStep> ladder_;
+  std::vector<SkyCameraWorker*> cameras_;
   NavData nav_;
   std::vector<OutputSink*> sinks_;
   std::unique_ptr<Publisher> publisher_;
@@ -156,6 +162,8 @@ struct ReplayInputs {
   std::vector<std::string> nav;       // nav.rnx, *.nav, *.rnx, *.??n/b/g/l/q/f/p (not .??m)
   std::string lidar_pcap;             // lidar.pcap (else the only *.pcap)
   std::string imu_xbus;               // imu.xbus
+  // The sky camera's frames: fisheye/ with images.csv ("file,t_ns", Unix UTC ns; canyon sim's).
+  std::string sky_images_dir;
   std::vector<std::string> ubx_logs;  // raw *.ubx[.gz] (receiver logs without rx times)
   struct Recording {
     std::string path;

@@ -45,8 +45,11 @@ std::int64_t unix_ns_to_gpst_ns(std::int64_t unix_ns) {
   return utc_ns_to_gpst(unix_ns - kUnixToGpsEpoch_ns).ns;
 }
 
-std::int64_t ReplayClock::deliver(std::int64_t timeline_ns) {
-  if (mode_ != RunMode::kRealtime) return timeline_ns;
+std::int64_t ReplayClock::deliver(std::int64_t timeline_ns, std::int64_t* due_mono_ns) {
+  if (mode_ != RunMode::kRealtime) {
+    if (due_mono_ns != nullptr) *due_mono_ns = timeline_ns;
+    return timeline_ns;
+  }
   if (!anchored_.load(std::memory_order_acquire)) {
     int expected = 0;
     if (anchoring_.compare_exchange_strong(expected, 1)) {
@@ -63,6 +66,7 @@ std::int64_t ReplayClock::deliver(std::int64_t timeline_ns) {
       speed_;
   const std::int64_t due =
       anchor_mono_ns_.load(std::memory_order_relaxed) + static_cast<std::int64_t>(offset_ns);
+  if (due_mono_ns != nullptr) *due_mono_ns = due;
   sleep_until_mono_ns(due, stop_);
   return mono_now_ns();
 }

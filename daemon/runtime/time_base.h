@@ -40,8 +40,9 @@ class ReplayClock {
 
   RunMode mode() const { return mode_; }
   // kFast and kLive: returns timeline_ns. kRealtime: waits until the message is due and returns
-  // the CLOCK_MONOTONIC time it was delivered (what a live driver stamps).
-  std::int64_t deliver(std::int64_t timeline_ns);
+  // the CLOCK_MONOTONIC time it was delivered (what a live driver stamps); *due_mono_ns (when
+  // given) gets the time it was due (kRealtime; otherwise the returned value).
+  std::int64_t deliver(std::int64_t timeline_ns, std::int64_t* due_mono_ns = nullptr);
 
  private:
   RunMode mode_;

@@ -160,7 +160,7 @@ class FakeMasks final : public SkyMaskSource {
 TEST(CameraAiding, NewestMaskNotLaterThanTheEpochWithinTheAgeLimit) {
   constexpr std::int64_t kS = 1'000'000'000;
   const std::int64_t t0 = 1000 * kS;
-  sim::FisheyeSimOptions cam;
+  SkyCameraModel cam;
   auto c = CameraAiding::create(std::make_unique<FakeMasks>(std::vector<std::int64_t>{
                                     t0 + kS / 2, t0 + 3 * kS / 4, t0 + 3 * kS}),
                                 cam, 600'000'000);

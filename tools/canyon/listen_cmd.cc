@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "core/nlos/camera_nlos.h"
 #include "daemon/dds_listener.h"
 #include "drivers/common/json_line.h"
 
@@ -170,6 +171,7 @@ std::string sat_json(const canyon_SatelliteStatus& s) {
         .field("weight", static_cast<double>(e.weight))
         .field("used", e.used)
         .field("reason", to_string(static_cast<SatReason>(e.reason)))
+        .field("class_sensor", to_string(static_cast<NlosSensor>(e.class_sensor & 3u)))
         .end_object();
   }
   j.end_array();

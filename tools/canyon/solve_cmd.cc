@@ -26,8 +26,7 @@
 #include "core/gnss/rtk/rtk_stage.h"
 #include "core/gnss/spp.h"
 #include "core/integrity/protection_level.h"
-#include "core/vision/cv/unet_sky_segmenter.h"
-#include "core/vision/otsu_sky_segmenter.h"
+#include "core/vision/cv/sky_segmenter_factory.h"
 #include "daemon/canyond_app.h"
 #include "daemon/runtime/output.h"
 #include "drivers/io/file_reader.h"
@@ -495,19 +494,8 @@ int run_solve(const SolveArgs& args) {
     in.sky_masks_dir = args.sky_masks_dir;
     in.sky_images_dir = args.sky_images_dir;
     if (!args.sky_images_dir.empty()) {
-      in.make_segmenter = [method = args.segmenter, model = args.skyseg_model](
-                              int w, int h) -> Result<std::unique_ptr<vision::SkySegmenter>> {
-        if (method == "otsu") {
-          return std::unique_ptr<vision::SkySegmenter>(
-              std::make_unique<vision::OtsuSkySegmenter>(vision::OtsuOptions{w, h, {}}));
-        }
-        vision::UnetOptions u;
-        u.model_path = model;
-        u.width = w;
-        u.height = h;
-        auto seg = vision::UnetSkySegmenter::create(u);
-        if (!seg) return seg.error();
-        return std::unique_ptr<vision::SkySegmenter>(std::move(*seg));
+      in.make_segmenter = [method = args.segmenter, model = args.skyseg_model](int w, int h) {
+        return vision::make_sky_segmenter(method, model, w, h);
       };
     }
     in.fisheye_path = args.fisheye_path;

@@ -246,19 +246,9 @@ Result<std::unique_ptr<SeedaSolver>> SeedaSolver::create(const SeedaSolverInputs
   auto ahrs = load_xsens_attitude(in.imu_path, cfg->body_T_imu);
   if (!ahrs) return ahrs.error();
 
-  NlosStageOptions so;
-  so.mode = in.mode;
-  so.nlos = cfg->nlos;
-  so.spp = in.spp;
-  if (cfg->weighting_given) {
-    const WeightingModel model = so.spp.weighting.model;
-    so.spp.weighting = cfg->weighting;
-    so.spp.weighting.model = model;
-  }
-  so.sensor = in.sensor;
-  so.camera = cfg->camera;
-  std::string err;
-  if (!so.is_valid(&err)) return Error{"invalid NLOS stage options: " + err};
+  auto stage_options = seeda_stage_options(*cfg, in.mode, in.spp, in.sensor);
+  if (!stage_options) return stage_options.error();
+  const NlosStageOptions& so = *stage_options;
   std::unique_ptr<CameraAiding> camera;
   if (in.sensor != NlosSensorMode::kLidar) {
     const bool segment = !in.sky_images_dir.empty();

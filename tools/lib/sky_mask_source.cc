@@ -1,20 +1,14 @@
 // Sky-mask sources (the simulator's true masks) and the mask-to-epoch association.
 #include "tools/lib/sky_mask_source.h"
 
-#include <yaml-cpp/yaml.h>
-
 #include <algorithm>
 #include <cstring>
-#include <filesystem>
-#include <fstream>
 #include <opencv2/core.hpp>
-#include <sstream>
 #include <utility>
 
 #include "drivers/camera/frame_pool.h"
 #include "drivers/camera/replay_camera.h"
 #include "drivers/velodyne/velodyne_time.h"
-#include "tools/sim/scenario.h"
 
 namespace canyon {
 
@@ -130,14 +124,6 @@ class SegmentedSequenceSource final : public SidecarMaskSource {
   std::unique_ptr<vision::SkySegmenter> segmenter_;
 };
 
-Result<std::string> read_text(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return Error{path + ": cannot open: " + std::strerror(errno)};
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return std::move(ss).str();
-}
-
 }  // namespace
 
 Result<std::unique_ptr<SkyMaskSource>> open_mask_sequence(const std::string& dir) {
@@ -153,33 +139,8 @@ Result<std::unique_ptr<SkyMaskSource>> open_segmented_sequence(const std::string
   return std::unique_ptr<SkyMaskSource>(std::move(s));
 }
 
-Result<sim::FisheyeSimOptions> load_sky_camera(const std::string& fisheye_yaml,
-                                               const std::string& masks_dir) {
-  if (!fisheye_yaml.empty()) {
-    auto text = read_text(fisheye_yaml);
-    if (!text) return text.error();
-    return sim::parse_fisheye_options(*text, fisheye_yaml);
-  }
-  const std::string scenario =
-      (std::filesystem::path(masks_dir) / ".." / "scenario.yaml").lexically_normal().string();
-  auto text = read_text(scenario);
-  if (!text) {
-    return Error{"the sky camera's model: no --fisheye CAM.yaml and " + text.error().message};
-  }
-  YAML::Node fisheye;
-  try {
-    fisheye = YAML::Load(*text)["fisheye"];
-  } catch (const YAML::Exception& e) {
-    return Error{scenario + ": " + e.what()};
-  }
-  if (!fisheye || !fisheye.IsMap()) return Error{scenario + ": no fisheye section"};
-  YAML::Emitter em;
-  em << fisheye;
-  return sim::parse_fisheye_options(em.c_str(), scenario + " (fisheye)");
-}
-
 Result<std::unique_ptr<CameraAiding>> CameraAiding::create(std::unique_ptr<SkyMaskSource> source,
-                                                           const sim::FisheyeSimOptions& camera,
+                                                           const SkyCameraModel& camera,
                                                            std::int64_t max_mask_age_ns) {
   auto cam = vision::FisheyeCamera::create(camera.camera);
   if (!cam) return Error{"sky camera: " + cam.error().message};
@@ -227,23 +188,27 @@ Result<bool> CameraAiding::advance_to(GnssTime t, std::span<const AttitudeSample
     ++stats_.epochs_no_mask;
     return false;
   }
-  const std::int64_t age_ns = t.ns - current_.t_ns;
-  if (age_ns > max_age_ns_) {
-    ++stats_.epochs_mask_too_old;
-    return false;
+  SkyMaskForEpoch in;
+  in.mask = vision::SkyMaskView{current_.pixels.data(), current_.width, current_.height,
+                                static_cast<std::size_t>(current_.width)};
+  in.mask_t_ns = current_.t_ns;
+  in.epoch_ns = t.ns;
+  in.max_age_ns = max_age_ns_;
+  in.camera = &camera_;
+  in.camera_to_body = camera_to_body_;
+  switch (sky_mask_for_epoch(in, attitude, out)) {
+    case SkyMaskUse::kUsed:
+      break;
+    case SkyMaskUse::kNoMask:  // not reached: current_ is set
+      ++stats_.epochs_no_mask;
+      return false;
+    case SkyMaskUse::kTooOld:
+      ++stats_.epochs_mask_too_old;
+      return false;
+    case SkyMaskUse::kNoAttitude:
+      ++stats_.epochs_no_attitude;
+      return false;
   }
-  Eigen::Quaterniond q;
-  std::int64_t gap_ns = 0;
-  if (!interpolate_attitude(attitude, t.ns, &q, &gap_ns) || gap_ns > kMaxAttitudeGapNs) {
-    ++stats_.epochs_no_attitude;
-    return false;
-  }
-  out->mask = vision::SkyMaskView{current_.pixels.data(), current_.width, current_.height,
-                                  static_cast<std::size_t>(current_.width)};
-  out->camera = &camera_;
-  out->camera_to_body = camera_to_body_;
-  out->body_to_enu = q;
-  out->age_s = static_cast<double>(age_ns) * 1e-9;
   current_used_ = true;
   ++stats_.epochs_with_mask;
   stats_.max_age_used_s = std::max(stats_.max_age_used_s, out->age_s);

@@ -18,7 +18,7 @@
 #include "core/time/gnss_time.h"
 #include "core/vision/fisheye_camera.h"
 #include "core/vision/sky_segmenter.h"
-#include "tools/sim/sim_interfaces.h"
+#include "config/sky_camera.h"
 
 namespace canyon {
 
@@ -53,12 +53,6 @@ using SkySegmenterFactory =
 Result<std::unique_ptr<SkyMaskSource>> open_segmented_sequence(const std::string& dir,
                                                                SkySegmenterFactory factory);
 
-// The sky camera's model and mount: a `--fisheye CAM.yaml` (the keys of a scenario's fisheye
-// section, tools/sim's parser), else the fisheye section of the simulator's scenario.yaml beside
-// the masks folder (DIR/../scenario.yaml).
-Result<sim::FisheyeSimOptions> load_sky_camera(const std::string& fisheye_yaml,
-                                               const std::string& masks_dir);
-
 struct CameraAidingStats {
   std::size_t masks_read = 0;
   std::size_t masks_unused = 0;  // superseded before any epoch used them
@@ -73,11 +67,8 @@ struct CameraAidingStats {
 // the newest one not later than it, with the body attitude at the epoch (slerp of the AHRS).
 class CameraAiding {
  public:
-  static constexpr std::int64_t kDefaultMaxMaskAgeNs = 600'000'000;
-  static constexpr std::int64_t kMaxAttitudeGapNs = 500'000'000;
-
   static Result<std::unique_ptr<CameraAiding>> create(
-      std::unique_ptr<SkyMaskSource> source, const sim::FisheyeSimOptions& camera,
+      std::unique_ptr<SkyMaskSource> source, const SkyCameraModel& camera,
       std::int64_t max_mask_age_ns = kDefaultMaxMaskAgeNs);
 
   // True with a mask in *out for the epoch at t (out->mask.data null otherwise); an error on a
