@@ -207,8 +207,8 @@ constexpr std::array<EnumName<RtkAccept>, 3> kRtkAccepts{{{"dgnss", RtkAccept::k
                                                           {"rtk_float", RtkAccept::kFloat},
                                                           {"rtk_fixed", RtkAccept::kFixed}}};
 constexpr std::array<EnumName<NlosSource>, 3> kNlosSources{{{"lidar", NlosSource::kLidar},
-                                                             {"camera", NlosSource::kCamera},
-                                                             {"fused", NlosSource::kFused}}};
+                                                            {"camera", NlosSource::kCamera},
+                                                            {"fused", NlosSource::kFused}}};
 constexpr std::array<EnumName<SkySegmenterKind>, 2> kSegmenters{
     {{"unet", SkySegmenterKind::kUnet}, {"otsu", SkySegmenterKind::kOtsu}}};
 constexpr std::array<EnumName<SchedPolicy>, 2> kPolicies{

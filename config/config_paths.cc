@@ -177,8 +177,7 @@ std::vector<ConfigPath> config_paths(const DaemonConfig& c) {
   add(&out, "estimator.seeda_config", c.estimator.seeda_config, PathUse::kInputFile);
   if (c.estimator.nlos_source != NlosSource::kLidar) {
     if (c.estimator.camera_segmenter == SkySegmenterKind::kUnet) {
-      add(&out, "estimator.camera_model_path", c.estimator.camera_model_path,
-          PathUse::kInputFile);
+      add(&out, "estimator.camera_model_path", c.estimator.camera_model_path, PathUse::kInputFile);
     }
     add(&out, "estimator.camera_fisheye", c.estimator.camera_fisheye, PathUse::kInputFile);
   }

@@ -149,10 +149,11 @@ Result<SkyCameraModel> parse_sky_camera(std::string_view yaml_text, const std::s
 
 Result<SkyCameraModel> load_sky_camera(const std::string& fisheye_yaml,
                                        const std::string& images_dir) {
-  const std::string path =
-      !fisheye_yaml.empty()
-          ? fisheye_yaml
-          : (std::filesystem::path(images_dir) / ".." / "scenario.yaml").lexically_normal().string();
+  const std::string path = !fisheye_yaml.empty()
+                               ? fisheye_yaml
+                               : (std::filesystem::path(images_dir) / ".." / "scenario.yaml")
+                                     .lexically_normal()
+                                     .string();
   std::ifstream in(path, std::ios::binary);
   if (!in) {
     return Error{fisheye_yaml.empty()

@@ -327,7 +327,8 @@ Result<std::unique_ptr<rt::SkyCameraWorker>> Canyond::open_sky_camera(
   rt::SkyCameraWorkerOptions wo;
   if (runtime_->options().mode != rt::RunMode::kLive) {
     if (sky_images_dir_.empty()) {
-      return Error{what + ": the replay folder has no fisheye/images.csv (the sky camera's frames)"};
+      return Error{what +
+                   ": the replay folder has no fisheye/images.csv (the sky camera's frames)"};
     }
     source = std::make_unique<ImageSequenceSource>(ImageSequenceOptions{
         sky_images_dir_, sky_images_dir_ + "/images.csv", 0, 0, ImageColor::kBgr, false});
@@ -436,8 +437,8 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
       camera_ = std::move(*cam);
       ao.camera = camera_.get();
       runtime_->add_camera_worker(camera_.get());
-      description_ += ", NLOS " + std::string(to_string(e.nlos_source)) + " (sky camera: " +
-                      camera_->describe() + ")";
+      description_ += ", NLOS " + std::string(to_string(e.nlos_source)) +
+                      " (sky camera: " + camera_->describe() + ")";
     }
     if (e.lio) {
       // As SeedaSolver::create builds the LIO for `canyon solve --lio`.

@@ -104,12 +104,12 @@ struct LidarWorkerHealth {
 // The sky camera's worker (daemon/runtime/sky_camera_worker.h) and what the epochs got from it.
 struct CameraWorkerHealth {
   bool active = false;
-  std::uint64_t frames_received = 0;    // from the source
-  std::uint64_t frames_segmented = 0;   // masks handed to the estimator
-  std::uint64_t frames_dropped = 0;     // real time: waited past the budget, or no free mask slot
-  std::uint64_t frames_over_budget = 0; // segmented, but slower than the budget
-  std::uint64_t frame_errors = 0;       // source or segmenter errors
-  double segment_p50_ms = 0.0;          // worker time per frame (segmentation)
+  std::uint64_t frames_received = 0;     // from the source
+  std::uint64_t frames_segmented = 0;    // masks handed to the estimator
+  std::uint64_t frames_dropped = 0;      // real time: waited past the budget, or no free mask slot
+  std::uint64_t frames_over_budget = 0;  // segmented, but slower than the budget
+  std::uint64_t frame_errors = 0;        // source or segmenter errors
+  double segment_p50_ms = 0.0;           // worker time per frame (segmentation)
   double segment_p99_ms = 0.0;
   double segment_max_ms = 0.0;
   std::uint64_t epochs_with_mask = 0;

@@ -157,11 +157,11 @@ class Runtime {
 
 // What a replay directory holds.
 struct ReplayInputs {
-  std::string rover_obs;              // rover.obs[.gz] (else the only *.obs / *.??o)
-  std::string base_obs;               // base.obs[.gz]: the RTK base (with its header position)
-  std::vector<std::string> nav;       // nav.rnx, *.nav, *.rnx, *.??n/b/g/l/q/f/p (not .??m)
-  std::string lidar_pcap;             // lidar.pcap (else the only *.pcap)
-  std::string imu_xbus;               // imu.xbus
+  std::string rover_obs;         // rover.obs[.gz] (else the only *.obs / *.??o)
+  std::string base_obs;          // base.obs[.gz]: the RTK base (with its header position)
+  std::vector<std::string> nav;  // nav.rnx, *.nav, *.rnx, *.??n/b/g/l/q/f/p (not .??m)
+  std::string lidar_pcap;        // lidar.pcap (else the only *.pcap)
+  std::string imu_xbus;          // imu.xbus
   // The sky camera's frames: fisheye/ with images.csv ("file,t_ns", Unix UTC ns; canyon sim's).
   std::string sky_images_dir;
   std::vector<std::string> ubx_logs;  // raw *.ubx[.gz] (receiver logs without rx times)

@@ -11,6 +11,13 @@ namespace {
 
 constexpr std::int64_t kWaitSliceUs = 20'000;
 
+// When a live frame was captured on CLOCK_MONOTONIC: the driver's buffer time when it is one
+// (within a second of the read; a backend may give another clock), else the read time.
+std::int64_t capture_mono_ns(const FrameInfo& info) {
+  const std::int64_t d = info.device_ns - info.rx_mono_ns;
+  return info.device_ns >= 0 && d > -1'000'000'000 && d <= 0 ? info.device_ns : info.rx_mono_ns;
+}
+
 }  // namespace
 
 Result<std::unique_ptr<SkyCameraWorker>> SkyCameraWorker::create(
@@ -64,7 +71,7 @@ void SkyCameraWorker::start(RunMode mode, const std::atomic<bool>* stop) {
 std::int64_t SkyCameraWorker::frame_gpst_ns(const FrameInfo& info) const {
   if (options_.clock == FrameClock::kSidecarUnix) return unix_ns_to_gpst_ns(info.rx_mono_ns);
   // Live: the capture's CLOCK_MONOTONIC moved onto the (disciplined) system clock.
-  const std::int64_t mono = info.device_ns >= 0 ? info.device_ns : info.rx_mono_ns;
+  const std::int64_t mono = capture_mono_ns(info);
   const std::int64_t unix_now = std::chrono::duration_cast<std::chrono::nanoseconds>(
                                     std::chrono::system_clock::now().time_since_epoch())
                                     .count();
@@ -105,7 +112,7 @@ void SkyCameraWorker::run() {
     if (options_.clock == FrameClock::kSidecarUnix && clock_ != nullptr) {
       clock_->deliver(t_ns, &due_ns);
     } else {
-      due_ns = f.info.device_ns >= 0 ? f.info.device_ns : f.info.rx_mono_ns;
+      due_ns = capture_mono_ns(f.info);
     }
     received_.fetch_add(1, std::memory_order_relaxed);
     if (!fast && mono_now_ns() - due_ns > options_.budget_ns) {

@@ -332,6 +332,17 @@ TEST_F(ConfigPathsTest, MissingFilesNameKeyValueAndLine) {
   EXPECT_EQ(findings("estimator:\n  seeda_config: " + missing + "\n"),
             std::vector<std::string>{"E p.yaml:2:17: estimator.seeda_config: '" + missing +
                                      "' does not exist"});
+  // The sky camera's U-net model is checked when a camera classifies (not with nlos_source lidar,
+  // nor with the Otsu segmenter, which has no model).
+  // "  camera_model_path: " is 21 wide: the value starts at column 22 of line 3.
+  EXPECT_EQ(findings("estimator:\n  nlos_source: fused\n  camera_model_path: " + missing + "\n"),
+            std::vector<std::string>{"E p.yaml:3:22: estimator.camera_model_path: '" + missing +
+                                     "' does not exist"});
+  EXPECT_TRUE(findings("estimator:\n  camera_model_path: " + missing + "\n").empty());
+  EXPECT_TRUE(findings("estimator:\n  nlos_source: camera\n  camera_segmenter: otsu\n"
+                       "  camera_model_path: " +
+                       missing + "\n")
+                  .empty());
   EXPECT_EQ(findings("outputs:\n  dds:\n    config_path: " + missing + "\n"),
             std::vector<std::string>{"E p.yaml:3:18: outputs.dds.config_path: '" + missing +
                                      "' does not exist"});

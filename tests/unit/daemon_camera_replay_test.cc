@@ -12,6 +12,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <sstream>
 #include <string>
@@ -80,26 +81,29 @@ class CameraReplay : public ::testing::Test {
     bin_ = CANYON_BIN_DIR;
     std::error_code ec;
     const auto stamp = fs::last_write_time(bin_ + "/canyon", ec).time_since_epoch().count();
-    sim_ = fs::temp_directory_path() /
-           ("canyon_camera_replay_" + std::to_string(getuid()) + "_" + std::to_string(stamp));
+    // Per build tree (the binaries' folder) and build (the canyon binary's time stamp).
+    const std::string prefix = "canyon_camera_replay_" + std::to_string(getuid()) + "_" +
+                               std::to_string(std::hash<std::string>{}(bin_)) + "_";
+    sim_ = fs::temp_directory_path() / (prefix + std::to_string(stamp));
     dir_ = fs::temp_directory_path() / ("canyon_camera_test_" + std::to_string(getpid()));
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     if (fs::exists(sim_ / "fisheye" / "images.csv")) return;
-    // Drives of earlier builds go.
-    const std::string prefix = "canyon_camera_replay_" + std::to_string(getuid()) + "_";
+    // The drives of this tree's earlier builds go.
+    std::vector<fs::path> old;
     for (const auto& e : fs::directory_iterator(fs::temp_directory_path(), ec)) {
       const std::string n = e.path().filename().string();
-      if (n.rfind(prefix, 0) == 0 && n.find(".tmp") == std::string::npos) fs::remove_all(e, ec);
+      if (n.rfind(prefix, 0) == 0 && n.find(".tmp") == std::string::npos) old.push_back(e.path());
     }
+    for (const fs::path& p : old) fs::remove_all(p, ec);
     const fs::path tmp = sim_.string() + ".tmp" + std::to_string(getpid());
     fs::create_directories(tmp);
     std::ofstream(tmp / "cam.yaml") << "rate_hz: 2\n";
-    const int rc = run_quiet(bin_ + "/canyon sim --preset canyon1 --nav " +
-                             testing::test_data("nagoya_static/base.nav") +
-                             " --start 2024-06-24T08:10:00 --duration " + std::to_string(kDriveS) +
-                             " --fisheye " + (tmp / "cam.yaml").string() + " --out " +
-                             (tmp / "sim").string());
+    const int rc =
+        run_quiet(bin_ + "/canyon sim --preset canyon1 --nav " +
+                  testing::test_data("nagoya_static/base.nav") +
+                  " --start 2024-06-24T08:10:00 --duration " + std::to_string(kDriveS) +
+                  " --fisheye " + (tmp / "cam.yaml").string() + " --out " + (tmp / "sim").string());
     ASSERT_EQ(rc, 0) << "canyon sim failed";
     fs::remove(tmp / "sim" / "base.obs");  // CR-WLS alone, no RTK rung
     fs::rename(tmp / "sim", sim_, ec);     // another test process may have won the race
@@ -114,8 +118,7 @@ class CameraReplay : public ::testing::Test {
     const fs::path config = dir_ / (name + ".yaml");
     std::ofstream(config) << "estimator:\n  mode: cr_wls\n  output_rate_hz: 0\n"
                              "  nlos_source: fused\n  camera_segmenter: otsu\n"
-                          << extra
-                          << "outputs:\n  dds:\n"
+                          << extra << "outputs:\n  dds:\n"
                           << dds
                           << "  json:\n    enabled: true\n"
                              "    health: true\n    path: "
@@ -143,13 +146,13 @@ TEST_F(CameraReplay, FastEqualsCanyonSolveFused) {
   const auto offline = read_pos(pos);
   ASSERT_GE(offline.size(), static_cast<std::size_t>(kDriveS));
   // DDS on loopback, a domain of this test's own, the independent C subscriber up first.
-  setenv("CYCLONEDDS_URI",
-         ("file://" + (fs::path(CANYON_TEST_DATA) / ".." / ".." / "config" /
-                       "cyclonedds-loopback.xml")
-                          .lexically_normal()
-                          .string())
-             .c_str(),
-         1);
+  setenv(
+      "CYCLONEDDS_URI",
+      ("file://" + (fs::path(CANYON_TEST_DATA) / ".." / ".." / "config" / "cyclonedds-loopback.xml")
+                       .lexically_normal()
+                       .string())
+          .c_str(),
+      1);
   const int domain = 150 + static_cast<int>(getpid() % 50);
   testing::Daemon subscriber;
   const fs::path sub_out = dir_ / "subscriber.txt";
@@ -221,7 +224,8 @@ TEST_F(CameraReplay, FastEqualsCanyonSolveFused) {
     if (tag != "S") continue;
     in >> gpst_ns >> sat >> cls >> delay_valid >> delay >> used >> reason >> sensor;
     ASSERT_LT(sensor, 4u) << l;
-    const long long tow_ms = std::llround(static_cast<double>(gpst_ns % 604'800'000'000'000LL) * 1e-6);
+    const long long tow_ms =
+        std::llround(static_cast<double>(gpst_ns % 604'800'000'000'000LL) * 1e-6);
     const auto it = logged.find(std::to_string(tow_ms) + " " + sat);
     ASSERT_NE(it, logged.end()) << l;
     EXPECT_EQ(kSensor[sensor], it->second) << l;
@@ -309,9 +313,9 @@ TEST_F(CameraReplay, RealTimeEveryEpochPublishedCountersConsistent) {
   EXPECT_EQ(number_after(h, "epochs_with_mask") + number_after(h, "epochs_lidar_only"),
             static_cast<double>(fixes.size()))
       << h;
-  EXPECT_EQ(number_after(h, "epochs_lidar_only"),
-            number_after(h, "epochs_no_mask") + number_after(h, "epochs_mask_too_old") +
-                number_after(h, "epochs_no_attitude"))
+  EXPECT_EQ(number_after(h, "epochs_lidar_only"), number_after(h, "epochs_no_mask") +
+                                                      number_after(h, "epochs_mask_too_old") +
+                                                      number_after(h, "epochs_no_attitude"))
       << h;
   // "epoch receive -> publication p50 X ms, p99 Y ms": p99 - L (L = 200 ms, the default).
   const auto p = log.find("epoch receive -> publication");

@@ -40,7 +40,8 @@ if(TARGET canyon_daemon)
   target_link_libraries(bench_daemon_latency PRIVATE canyon_daemon canyon_dds_types canyon_drivers
                                                      canyon_core)
   target_compile_definitions(bench_daemon_latency PRIVATE
-    CANYON_SHARED_DATA="${CANYON_SHARED_DATA}")
+    CANYON_SHARED_DATA="${CANYON_SHARED_DATA}"
+    CANYON_MODEL_DIR="${PROJECT_SOURCE_DIR}/config/models")
 endif()
 
 # LiDAR sliding-window map update per HDL-32E-size scan (deskew, ground, ICP, insert/evict).

@@ -3,15 +3,18 @@
 // loopback): from the last input byte of a GNSS epoch (its receive stamp) to the return of its
 // DDS NavSolution write, p50/p99, the same to the moment a subscriber in another process takes
 // the sample (end to end, beside the write-return figure), the CPU the process and each of its
-// threads used, and the LiDAR worker's timing and late-map epochs.
+// threads used, the LiDAR worker's timing and late-map epochs, and the sky camera's.
 //
-//   bench_daemon_latency DIR [ladder=auto|rtk|cr_wls|lio|wls] [seconds=60] [latency_ms=0] [speed=1]
+//   bench_daemon_latency DIR [ladder=auto|rtk|cr_wls|lio|wls|fused_unet|fused_otsu] [seconds=60]
+//                        [latency_ms=0] [speed=1]
 //
 // DIR: a replay folder, e.g. `canyon sim --preset canyon1 ... --out DIR`. auto = the ladder the
 // folder's inputs give: RTK-NE (base.obs; LiDAR NLOS classes out of the DDs) -> CR-WLS (LiDAR
 // NLOS aiding, every scan through the odometry) -> WLS -> hold, as canyond runs with a base, a
 // Velodyne and an Xsens; rtk requires the base; cr_wls leaves the RTK rung out; lio is cr_wls
-// with seed A's LIO on the LiDAR worker under it (estimator.lio).
+// with seed A's LIO on the LiDAR worker under it (estimator.lio); fused_unet / fused_otsu are
+// cr_wls with the sky camera (DIR/fisheye/, `canyon sim --fisheye`) fused into the NLOS classes,
+// its frames segmented by the shipped U-net (config/models) or Otsu-blue on the camera worker.
 #include <signal.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
@@ -129,10 +132,9 @@ double rank_ms(const std::vector<std::int64_t>& v, double p) {
 int main(int argc, char** argv) {
   namespace rt = canyon::runtime;
   if (argc < 2) {
-    std::fprintf(
-        stderr,
-        "usage: bench_daemon_latency DIR [auto|rtk|cr_wls|lio|wls] [seconds=60] [latency_ms=0] "
-        "[speed=1]\n");
+    std::fprintf(stderr,
+                 "usage: bench_daemon_latency DIR [auto|rtk|cr_wls|lio|wls|fused_unet|fused_otsu] "
+                 "[seconds=60] [latency_ms=0] [speed=1]\n");
     return 2;
   }
   const std::string dir = argv[1];
@@ -145,11 +147,19 @@ int main(int argc, char** argv) {
     return 1;
   }
   canyon::DaemonConfig config;
-  config.estimator.mode = ladder == "wls"                         ? canyon::EstimatorMode::kWls
-                          : ladder == "cr_wls" || ladder == "lio" ? canyon::EstimatorMode::kCrWls
-                          : ladder == "rtk"                       ? canyon::EstimatorMode::kRtk
-                                                                  : canyon::EstimatorMode::kAuto;
+  const bool camera = ladder == "fused_unet" || ladder == "fused_otsu";
+  config.estimator.mode = ladder == "wls" ? canyon::EstimatorMode::kWls
+                          : ladder == "cr_wls" || ladder == "lio" || camera
+                              ? canyon::EstimatorMode::kCrWls
+                          : ladder == "rtk" ? canyon::EstimatorMode::kRtk
+                                            : canyon::EstimatorMode::kAuto;
   config.estimator.lio = ladder == "lio";
+  if (camera) {
+    config.estimator.nlos_source = canyon::NlosSource::kFused;
+    config.estimator.camera_segmenter =
+        ladder == "fused_otsu" ? canyon::SkySegmenterKind::kOtsu : canyon::SkySegmenterKind::kUnet;
+    config.estimator.camera_model_path = std::string(CANYON_MODEL_DIR) + "/skyseg_unet.onnx";
+  }
   config.estimator.latency_ms = latency_ms;
   config.estimator.velodyne_delay_ms = 0;
   config.estimator.xsens_delay_ms = 0;
@@ -250,6 +260,18 @@ int main(int argc, char** argv) {
         static_cast<unsigned long long>(lw.late_map_epochs),
         static_cast<unsigned long long>(s.epochs), static_cast<unsigned long long>(lw.late_map_old),
         static_cast<unsigned long long>(lw.late_map_fallback));
+  }
+  const rt::CameraWorkerHealth& cw = s.camera;
+  if (cw.active) {
+    std::printf(
+        "  sky camera: %llu frames, %llu segmented (p50 %.3f ms, p99 %.3f ms, max %.3f ms), %llu "
+        "dropped, %llu over budget; epochs with a mask %llu, LiDAR only %llu\n",
+        static_cast<unsigned long long>(cw.frames_received),
+        static_cast<unsigned long long>(cw.frames_segmented), cw.segment_p50_ms, cw.segment_p99_ms,
+        cw.segment_max_ms, static_cast<unsigned long long>(cw.frames_dropped),
+        static_cast<unsigned long long>(cw.frames_over_budget),
+        static_cast<unsigned long long>(cw.epochs_with_mask),
+        static_cast<unsigned long long>(cw.epochs_lidar_only));
   }
   std::printf("  ladder use:");
   for (std::size_t i = 0; i < s.step_used.size(); ++i) {

@@ -12,13 +12,13 @@
 #include <string>
 #include <vector>
 
+#include "config/sky_camera.h"
 #include "core/common/result.h"
 #include "core/lidar/deskew.h"
 #include "core/nlos/camera_nlos.h"
 #include "core/time/gnss_time.h"
 #include "core/vision/fisheye_camera.h"
 #include "core/vision/sky_segmenter.h"
-#include "config/sky_camera.h"
 
 namespace canyon {
 
