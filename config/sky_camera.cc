@@ -64,13 +64,15 @@ Result<Eigen::Isometry3d> read_mount(const YAML::Node& m, const std::string& key
   double t[3] = {0, 0, 0}, rpy[3] = {0, 0, 0};
   for (const auto& kv : m) {
     const std::string k = kv.first.as<std::string>();
+    std::string path = key;
+    path.append(".").append(k);
     Result<bool> r = true;
     if (k == "translation_m") {
-      r = numbers_of(kv.second, key + "." + k, 3, -10.0, 10.0, t);
+      r = numbers_of(kv.second, path, 3, -10.0, 10.0, t);
     } else if (k == "rpy_deg") {
-      r = numbers_of(kv.second, key + "." + k, 3, -360.0, 360.0, rpy);
+      r = numbers_of(kv.second, path, 3, -360.0, 360.0, rpy);
     } else {
-      r = Error{key + "." + k + ": unknown key (translation_m, rpy_deg, matrix)"};
+      r = Error{path.append(": unknown key (translation_m, rpy_deg, matrix)")};
     }
     if (!r) return r.error();
   }
@@ -89,12 +91,14 @@ Result<SkyCameraModel> read_camera(const YAML::Node& node, const std::string& ke
   bool has_cx = false, has_cy = false;
   for (const auto& kv : node) {
     const std::string k = kv.first.as<std::string>();
-    const std::string path = key + "." + k;
+    std::string path = key;
+    path.append(".").append(k);
     if (k == "enabled" || k == "rate_hz" || k == "seed" || k == "threads") continue;  // sim's
     if (k == "model") {
       const std::string m = kv.second.as<std::string>("");
       if (!vision::parse_fisheye_model(m, &out.camera.model)) {
-        return Error{path + ": '" + m + "' is not one of equidistant, kannala_brandt"};
+        return Error{
+            path.append(": '").append(m).append("' is not one of equidistant, kannala_brandt")};
       }
       continue;
     }

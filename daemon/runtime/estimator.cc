@@ -856,6 +856,22 @@ void Estimator::publish_health(std::int64_t now_ns) {
     s.late = w.late_map_epochs;
     worker_base_ = w.scans_processed;
   }
+  if (h->camera.active && h->n_sources < kMaxHealthSources) {
+    // The sky camera as a source too (DDS Health readers): messages = frames received, drops =
+    // frames dropped, late = epochs LiDAR only for want of a mask.
+    const CameraWorkerHealth& c = h->camera;
+    SourceHealth& s = h->sources[h->n_sources++];
+    s = SourceHealth{};
+    std::snprintf(s.name.data(), s.name.size(), "camera:sky");
+    s.rate_hz = period_s > 0.0 && c.frames_received >= camera_base_
+                    ? static_cast<double>(c.frames_received - camera_base_) / period_s
+                    : 0.0;
+    s.messages = c.frames_received;
+    s.drops = c.frames_dropped;
+    s.late = c.epochs_lidar_only;
+    s.parse_errors = c.frame_errors;
+    camera_base_ = c.frames_received;
+  }
   publisher_->commit_health(slot);
 }
 

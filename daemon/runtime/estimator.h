@@ -296,6 +296,7 @@ class Estimator {
   std::vector<std::uint64_t> rate_base_;  // messages at the last health snapshot
   std::int64_t rate_base_t_ns_ = kNever;
   std::uint64_t worker_base_ = 0;  // worker scans at the last health snapshot
+  std::uint64_t camera_base_ = 0;  // camera frames at the last health snapshot
 
   std::array<Pending, 64> pending_{};
   int pending_head_ = 0;

@@ -145,7 +145,10 @@ struct HealthSnapshot {
   // Also in `sources` as "lidar_worker" (so the DDS Health carries it): messages = scans
   // processed, rate_hz = scans/s, queue_depth, drops = scans dropped, late = late-map epochs.
   LidarWorkerHealth lidar_worker;
-  CameraWorkerHealth camera;  // the CR-WLS rung's sky camera (inactive without one)
+  // The CR-WLS rung's sky camera (inactive without one); also in `sources` as "camera:sky"
+  // (messages = frames received, rate_hz = frames/s, drops = frames dropped, parse_errors =
+  // frame errors, late = epochs LiDAR only for want of a mask).
+  CameraWorkerHealth camera;
 };
 
 // Publishers (NMEA, JSON, DDS, CAN) implement this. Calls come from the runtime's publisher

@@ -290,6 +290,11 @@ TEST_F(CameraReplay, MissingFramesFallBackToLidarAndAreCounted) {
   EXPECT_EQ(number_after(h, "epochs_with_mask"),
             static_cast<double>(fixes.size()) - expect_lidar_only)
       << h;
+  // The same in Health's sources (what DDS Health readers get): camera:sky, late = LiDAR only.
+  const auto src = h.find("\"name\":\"camera:sky\"");
+  ASSERT_NE(src, std::string::npos) << h;
+  EXPECT_EQ(number_after(h.substr(src), "messages"), static_cast<double>(kept.size())) << h;
+  EXPECT_EQ(number_after(h.substr(src), "late"), expect_lidar_only) << h;
 }
 
 // Real time (not --fast): the camera never delays an epoch. Every epoch is published by the

@@ -269,7 +269,9 @@ TEST_F(CanyondProcess, LocksItsMemoryUnlessConfiguredNot) {
       }
     } else {
       EXPECT_FALSE(said_locked || said_failed) << log;
-      EXPECT_EQ(locked_kb, 0) << log;
+      // Nothing of canyond's: at most a library's own secure memory (libgcrypt's 16 kB, set up by
+      // libssh's constructor, which OpenCV videoio's libavformat brings in with the V4L2 camera).
+      EXPECT_LE(locked_kb, 64) << log;
     }
   }
 }
