@@ -9,6 +9,8 @@
 #include <fstream>
 #include <sstream>
 
+#include "core/lidar/lidar_odometry.h"
+
 namespace canyon {
 namespace {
 
@@ -48,18 +50,10 @@ Result<Eigen::Isometry3d> read_mount(const YAML::Node& m, const std::string& key
   if (m["matrix"]) {
     double v[16];
     if (auto r = numbers_of(m["matrix"], key + ".matrix", 16, -1e3, 1e3, v); !r) return r.error();
-    Eigen::Matrix4d mat;
-    for (int i = 0; i < 16; ++i) mat(i / 4, i % 4) = v[i];
-    const Eigen::Matrix3d rot = mat.topLeftCorner<3, 3>();
-    const double ortho = (rot * rot.transpose() - Eigen::Matrix3d::Identity()).norm();
-    if (ortho > 1e-6 || rot.determinant() < 0.0 ||
-        (mat.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).norm() > 1e-12) {
-      return Error{key + ".matrix: not a rigid transform"};
-    }
-    Eigen::JacobiSVD<Eigen::Matrix3d> svd(rot, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    pose.linear() = svd.matrixU() * svd.matrixV().transpose();
-    pose.translation() = mat.topRightCorner<3, 1>();
-    return pose;
+    // The same check and re-orthonormalisation as the seed-A extrinsics.
+    auto iso = isometry_from_row_major(v);
+    if (!iso) return Error{key + ".matrix: " + iso.error().message};
+    return *iso;
   }
   double t[3] = {0, 0, 0}, rpy[3] = {0, 0, 0};
   for (const auto& kv : m) {
