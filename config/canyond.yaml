@@ -99,7 +99,11 @@ outputs:
     wait_for_readers_s: 0   # replays: wait this long for a NavSolution subscriber first
   can:
     enabled: true
-    bus: can0
+    sink: socket            # socket: SocketCAN on `bus` | candump: `candump -L` log lines to candump_path
+    # candump_path: /var/log/canyon/can.log  # sink candump: "(sec.usec) <bus> ID#DATA" appended, same
+    #                       # frames and cycle as the socket (canplayer/log2asc read it); stamped with
+    #                       # the output's GNSS time as UTC in --replay --fast, CLOCK_REALTIME otherwise
+    bus: can0               # interface (socket), or the bus name written in the log (candump)
     fd: false
     extended_ids: false
     rate_hz: 10

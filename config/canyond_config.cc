@@ -191,6 +191,7 @@ constexpr std::array<EnumName<SchedPolicy>, 2> kPolicies{
 constexpr std::array<std::string_view, 7> kLogLevels{"trace", "debug",    "info", "warn",
                                                      "error", "critical", "off"};
 constexpr std::array<std::string_view, 2> kVelodyneModels{"vlp16", "hdl32e"};
+constexpr std::array<std::string_view, 2> kCanSinks{"socket", "candump"};
 
 std::string format_number(double v) {
   // Whole numbers as integers (4000000, not 4e+06); others as the shortest exact text.
@@ -567,11 +568,15 @@ void read_dds(Reader* r, const YAML::Node& n, DdsOutputOptions* o) {
 void read_can(Reader* r, const YAML::Node& n, CanOutputOptions* o) {
   Section s(r, n, "outputs.can");
   s.boolean("enabled", &o->enabled);
+  s.string_choice("sink", kCanSinks, &o->sink);
+  s.string("candump_path", &o->candump_path);
   s.string("bus", &o->bus);
   s.boolean("fd", &o->fd);
   s.boolean("extended_ids", &o->extended_ids);
   s.numbers(can_output_params(), o);
   s.finish();
+  require(r, s, o->enabled && o->sink == "candump", "candump_path", o->candump_path,
+          "when sink is candump");
   if (!r->ok()) return;
   // IFNAMSIZ is 16 including the terminator.
   if (o->bus.empty() || o->bus.size() > 15) {
@@ -869,6 +874,8 @@ std::string format_daemon_config(const DaemonConfig& c) {
     const auto& o = c.outputs.can;
     e << YAML::Key << "can" << YAML::Value << YAML::BeginMap;
     emit(e, "enabled", o.enabled);
+    emit(e, "sink", o.sink);
+    emit(e, "candump_path", o.candump_path);
     emit(e, "bus", o.bus);
     emit(e, "fd", o.fd);
     emit(e, "extended_ids", o.extended_ids);

@@ -151,8 +151,12 @@ struct DdsOutputOptions {
 
 struct CanOutputOptions {
   bool enabled = false;
-  std::string bus = "can0";
-  bool fd = false;  // CAN FD frames (the payloads still fit classic 8-byte frames)
+  // socket: SocketCAN on `bus`. candump: `candump -L` lines "(sec.usec) <bus> ID#DATA" appended
+  // to candump_path, the same frames at the same cycle (a bench replay without CAN hardware).
+  std::string sink = "socket";
+  std::string candump_path;
+  std::string bus = "can0";  // the interface, or the bus name written in a candump log
+  bool fd = false;           // CAN FD frames (the payloads still fit classic 8-byte frames)
   bool extended_ids = false;
   double rate_hz = 10;
   double position_id = 0x300;

@@ -186,6 +186,9 @@ std::vector<ConfigPath> config_paths(const DaemonConfig& c) {
     }
     add(&out, "outputs.nmea.geoid_path", o.nmea.geoid_path, PathUse::kInputFile);
   }
+  if (o.can.enabled && o.can.sink == "candump") {
+    add(&out, "outputs.can.candump_path", o.can.candump_path, PathUse::kOutputFile);
+  }
   if (o.json.enabled) add(&out, "outputs.json.path", o.json.path, PathUse::kOutputFile);
   return out;
 }

@@ -1,6 +1,8 @@
 // candump -L lines <-> CandumpRecord, following can-utils' sprint_canframe/parse_canframe.
 #include "daemon/can_candump.h"
 
+#include <algorithm>
+#include <array>
 #include <charconv>
 #include <cstdio>
 
@@ -122,37 +124,47 @@ Result<CandumpRecord> parse_candump_line(std::string_view line) {
   return rec;
 }
 
-std::string format_candump_line(const CandumpRecord& rec) {
-  const CanFrame& f = rec.frame;
-  char head[64];
-  std::snprintf(head, sizeof(head), "(%010lld.%06lld) ",
-                static_cast<long long>(rec.time_us / 1000000),
-                static_cast<long long>(rec.time_us % 1000000));
-  std::string out = head;
-  out += rec.interface;
-  out.push_back(' ');
-  char id[16];
+std::size_t format_candump_line(std::int64_t time_us, std::string_view interface, const CanFrame& f,
+                                std::span<char, kMaxCandumpLine> out) {
+  const std::int64_t t = time_us < 0 ? 0 : time_us;
+  const std::string_view iface = interface.substr(0, 15);
+  const int head = std::snprintf(
+      out.data(), out.size(), "(%010lld.%06lld) %.*s ", static_cast<long long>(t / 1000000),
+      static_cast<long long>(t % 1000000), static_cast<int>(iface.size()), iface.data());
+  std::size_t n = head > 0 ? static_cast<std::size_t>(head) : 0;
   if (f.extended || f.error_frame) {
-    std::snprintf(id, sizeof(id), "%08X", f.id | (f.error_frame ? kErrorFlag : 0u));
+    n += static_cast<std::size_t>(std::snprintf(out.data() + n, out.size() - n, "%08X",
+                                                f.id | (f.error_frame ? kErrorFlag : 0u)));
   } else {
-    std::snprintf(id, sizeof(id), "%03X", f.id);
+    n += static_cast<std::size_t>(std::snprintf(out.data() + n, out.size() - n, "%03X", f.id));
   }
-  out += id;
-  out.push_back('#');
   static constexpr char kHex[] = "0123456789ABCDEF";
+  const auto put = [&](char c) {
+    if (n + 1 < out.size()) out[n++] = c;
+  };
+  put('#');
   if (f.fd) {
-    out.push_back('#');
-    out.push_back(kHex[f.fd_flags & 0xF]);
+    put('#');
+    put(kHex[f.fd_flags & 0xF]);
   } else if (f.rtr) {
-    out.push_back('R');
-    if (f.len > 0) out.push_back(kHex[f.len & 0xF]);
-    return out;
+    put('R');
+    if (f.len > 0) put(kHex[f.len & 0xF]);
+    out[n] = '\0';
+    return n;
   }
-  for (int i = 0; i < f.len; ++i) {
-    out.push_back(kHex[f.data[i] >> 4]);
-    out.push_back(kHex[f.data[i] & 0xF]);
+  const int len = std::min<int>(f.len, f.fd ? 64 : 8);
+  for (int i = 0; i < len; ++i) {
+    put(kHex[f.data[i] >> 4]);
+    put(kHex[f.data[i] & 0xF]);
   }
-  return out;
+  out[n] = '\0';
+  return n;
+}
+
+std::string format_candump_line(const CandumpRecord& rec) {
+  std::array<char, kMaxCandumpLine> buf{};
+  const std::size_t n = format_candump_line(rec.time_us, rec.interface, rec.frame, buf);
+  return std::string(buf.data(), n);
 }
 
 }  // namespace canyon

@@ -1,7 +1,9 @@
 // The `candump -L` log line format (can-utils lib.c): read and write, pure.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
+#include <span>
 #include <string>
 #include <string_view>
 
@@ -24,5 +26,13 @@ struct CandumpRecord {
 Result<CandumpRecord> parse_candump_line(std::string_view line);
 // The line candump -L would print (no newline).
 std::string format_candump_line(const CandumpRecord& record);
+
+// The longest line format_candump_line writes, with its NUL: a 64-byte FD frame on a 15-character
+// interface at a 20-digit second.
+inline constexpr std::size_t kMaxCandumpLine = 200;
+// The same line into `out`, NUL-terminated, without allocating; returns its length. A negative
+// time is written as 0.
+std::size_t format_candump_line(std::int64_t time_us, std::string_view interface,
+                                const CanFrame& frame, std::span<char, kMaxCandumpLine> out);
 
 }  // namespace canyon

@@ -111,12 +111,25 @@ Result<bool> SocketCan::send(const CanFrame& frame) {
   if (frame.fd && !fd_frames_) return Error{describe() + ": CAN FD frame on a classic socket"};
   if (!frame.fd && frame.len > 8) return Error{describe() + ": classic frame longer than 8"};
   if (frame.fd && !valid_can_fd_length(frame.len)) return Error{describe() + ": bad FD length"};
+  const CanSendResult r = write(frame, 0);
+  if (r.status == CanSendStatus::kSent) return true;
+  if (r.error_number == 0) return Error{describe() + ": short write"};
+  return Error{describe() + ": send: " + std::strerror(r.error_number)};
+}
+
+CanSendResult SocketCan::write(const CanFrame& frame, std::int64_t /*t_unix_ns*/) {
+  const bool valid = frame.fd ? fd_frames_ && valid_can_fd_length(frame.len) : frame.len <= 8;
+  if (!valid) return {CanSendStatus::kError, 0};
   std::uint8_t buf[72];
   const std::size_t n = to_wire(frame, std::span<std::uint8_t, 72>(buf));
   const ssize_t w = ::send(fd_, buf, n, MSG_DONTWAIT | MSG_NOSIGNAL);
-  if (w < 0) return Error{describe() + ": send: " + std::strerror(errno)};
-  if (static_cast<std::size_t>(w) != n) return Error{describe() + ": short write"};
-  return true;
+  if (w < 0) {
+    const int e = errno;
+    const bool full = e == ENOBUFS || e == EAGAIN || e == EWOULDBLOCK;
+    return {full ? CanSendStatus::kQueueFull : CanSendStatus::kError, e};
+  }
+  if (static_cast<std::size_t>(w) != n) return {CanSendStatus::kError, 0};
+  return {};
 }
 
 ReadStatus SocketCan::receive(CanFrame* frame, int timeout_ms) {

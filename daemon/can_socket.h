@@ -1,4 +1,6 @@
-// CanSocket: where CAN frames go. SocketCAN (PF_CAN raw, optional CAN FD) and a socketpair twin.
+// Where CAN frames go: the CanFrameWriter interface (a SocketCAN socket, or a candump log file:
+// daemon/can_candump_writer.h), and CanSocket, SocketCAN (PF_CAN raw, optional CAN FD) and its
+// socketpair twin.
 #pragma once
 
 #include <cstdint>
@@ -13,9 +15,29 @@
 
 namespace canyon {
 
-class CanSocket {
+// The outcome of one frame write, without allocation (the publisher counts it per kind).
+enum class CanSendStatus : std::uint8_t {
+  kSent,
+  kQueueFull,  // ENOBUFS / EAGAIN: the transmit queue (or the socket buffer) is full
+  kError,      // any other failure: error_number says which (0: a frame the writer refuses)
+};
+struct CanSendResult {
+  CanSendStatus status = CanSendStatus::kSent;
+  int error_number = 0;  // errno of the failure
+};
+
+// One frame at a time to a bus or a log. Calls come from one thread (the publisher's).
+class CanFrameWriter {
  public:
-  virtual ~CanSocket() = default;
+  virtual ~CanFrameWriter() = default;
+  // Never blocks. `t_unix_ns`: the frame's time stamp where the writer records one (a candump
+  // log); a socket ignores it (the kernel stamps frames on the bus).
+  virtual CanSendResult write(const CanFrame& frame, std::int64_t t_unix_ns) = 0;
+  virtual std::string describe() const = 0;
+};
+
+class CanSocket : public CanFrameWriter {
+ public:
   // Never blocks: a full transmit queue (ENOBUFS/EAGAIN) is an error the caller counts.
   virtual Result<bool> send(const CanFrame& frame) = 0;
   // Waits up to timeout_ms for one frame.
@@ -40,6 +62,7 @@ class SocketCan final : public CanSocket {
   ~SocketCan() override;
 
   Result<bool> send(const CanFrame& frame) override;
+  CanSendResult write(const CanFrame& frame, std::int64_t t_unix_ns) override;
   ReadStatus receive(CanFrame* frame, int timeout_ms) override;
   std::string describe() const override { return description_; }
 

@@ -504,16 +504,30 @@ Result<bool> Canyond::open_outputs(const DaemonConfig& config) {
     }
   }
   if (o.can.enabled) {
-    auto sock = SocketCan::open(o.can.bus, o.can.fd);
-    if (!sock) {
-      return Error{"outputs.can: bus " + o.can.bus + " unavailable: " + sock.error().message +
-                   " (set outputs.can.enabled: false on a machine without CAN)"};
+    CanFrameWriter* writer = nullptr;
+    if (o.can.sink == "candump") {
+      auto log = CandumpFileWriter::open(o.can.candump_path, o.can.bus);
+      if (!log) return Error{"outputs.can.candump_path: " + log.error().message};
+      can_log_ = std::move(log).value();
+      writer = can_log_.get();
+    } else {
+      auto sock = SocketCan::open(o.can.bus, o.can.fd);
+      if (!sock) {
+        return Error{"outputs.can: bus " + o.can.bus + " unavailable: " + sock.error().message +
+                     " (set outputs.can.enabled: false, or sink: candump, on a machine without "
+                     "CAN)"};
+      }
+      can_socket_ = std::move(sock).value();
+      writer = can_socket_.get();
     }
-    can_socket_ = std::move(sock).value();
-    can_ = std::make_unique<CanPublisher>(o.can, can_socket_.get());
+    // A --fast replay stamps its candump lines with the replay's timeline (deterministic).
+    can_ = std::make_unique<CanPublisher>(o.can, writer,
+                                          runtime_->options().mode == rt::RunMode::kFast
+                                              ? CanStampClock::kReplayTimeline
+                                              : CanStampClock::kRealtime);
     can_sink_ = std::make_unique<CanSink>(can_.get());
     runtime_->add_sink(can_sink_.get());
-    description_ += ", CAN " + o.can.bus;
+    description_ += ", CAN " + writer->describe();
   }
   if (o.nmea.enabled) {
     auto nmea = NmeaTargetSink::open(o.nmea);
@@ -585,6 +599,7 @@ Result<bool> Canyond::start() {
 }
 
 void Canyond::request_reopen() {
+  if (can_log_) can_log_->request_reopen();
   if (nmea_) nmea_->request_reopen();
   if (json_) json_->request_reopen();
 }
@@ -625,6 +640,17 @@ std::string Canyond::report() const {
     out += " step" + std::to_string(i) + "=" + std::to_string(ladder_steps[i]);
   }
   out += "\n";
+  if (can_) {
+    std::snprintf(buf, sizeof(buf),
+                  "canyond: CAN %s: %llu cycles, %llu frames sent, %llu not sent (%llu queue "
+                  "full, %llu other errors)\n",
+                  can_->health_target().c_str(), static_cast<unsigned long long>(can_->cycles()),
+                  static_cast<unsigned long long>(can_->frames_sent()),
+                  static_cast<unsigned long long>(can_->send_errors()),
+                  static_cast<unsigned long long>(can_->queue_full()),
+                  static_cast<unsigned long long>(can_->other_errors()));
+    out += buf;
+  }
   for (const auto& c : s.channels) {
     std::snprintf(buf, sizeof(buf),
                   "canyond: source %s: %llu messages, %llu bytes, %llu drops, %llu late, %llu "

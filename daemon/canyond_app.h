@@ -16,6 +16,7 @@
 #include "core/gnss/spp.h"
 #include "core/nlos/aided_rtk.h"
 #include "core/nlos/aided_wls.h"
+#include "daemon/can_candump_writer.h"
 #include "daemon/can_publisher.h"
 #include "daemon/can_socket.h"
 #include "daemon/dds_publisher.h"
@@ -95,6 +96,7 @@ class Canyond {
   std::unique_ptr<DdsPublisher> dds_;
   std::unique_ptr<DdsSink> dds_sink_;
   std::unique_ptr<CanSocket> can_socket_;
+  std::unique_ptr<CandumpFileWriter> can_log_;  // outputs.can.sink: candump
   std::unique_ptr<CanPublisher> can_;
   std::unique_ptr<CanSink> can_sink_;
   std::unique_ptr<NmeaTargetSink> nmea_;

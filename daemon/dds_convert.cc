@@ -65,6 +65,14 @@ float to_float(double v) {
   return static_cast<float>(f);
 }
 
+// A bounded IDL string (char[N + 1]): the text cut to fit, NUL-terminated.
+template <std::size_t N>
+void copy_bounded(std::string_view text, char (&out)[N]) {
+  const std::size_t len = std::min(text.size(), N - 1);
+  std::memcpy(out, text.data(), len);
+  out[len] = '\0';
+}
+
 }  // namespace
 
 void to_dds(const PositionSolution& sol, const OutputMeta& meta, std::uint32_t seq_no,
@@ -90,14 +98,8 @@ void to_dds(const PositionSolution& sol, const OutputMeta& meta, std::uint32_t s
                       ? canyon_FIX_PREDICTED
                       : static_cast<canyon_FixType>(fix_type_code(published_quality(sol)));
   out->quality = static_cast<canyon_NavQuality>(fix ? published_quality(sol) : NavQuality::kNone);
-  const std::string_view why = sol.reason.view();
-  const std::size_t len = std::min(why.size(), sizeof(out->reason) - 1);
-  std::memcpy(out->reason, why.data(), len);
-  out->reason[len] = '\0';
-  const std::string_view itext = meta.integrity.text.view();
-  const std::size_t ilen = std::min(itext.size(), sizeof(out->integrity_text) - 1);
-  std::memcpy(out->integrity_text, itext.data(), ilen);
-  out->integrity_text[ilen] = '\0';
+  copy_bounded(sol.reason.view(), out->reason);
+  copy_bounded(meta.integrity.text.view(), out->integrity_text);
   switch (meta.integrity.status) {
     case IntegrityStatus::kUnavailable:
       out->integrity = canyon_INTEGRITY_UNAVAILABLE;
@@ -194,9 +196,7 @@ void to_dds(const HealthSnapshot& h, std::uint32_t seq_no, std::int64_t publish_
     const SourceHealthSnapshot& s = h.sources[i];
     canyon_SourceHealth& e = out->sources._buffer[i];
     e = canyon_SourceHealth{};
-    const std::size_t len = std::min(s.name.size(), sizeof(e.name) - 1);
-    std::memcpy(e.name, s.name.data(), len);
-    e.name[len] = '\0';
+    copy_bounded(s.name, e.name);
     e.connected = s.connected;
     e.rate_hz = to_float(s.rate_hz);
     e.bytes = s.bytes;
@@ -212,6 +212,7 @@ void to_dds(const HealthSnapshot& h, std::uint32_t seq_no, std::int64_t publish_
     e.clock_jumps = s.clock_jumps;
     e.out_of_order = s.out_of_order;
     e.silent_s = to_float(s.silent_s);
+    copy_bounded(s.last_error, e.last_error);
   }
   out->epochs_processed = h.epochs_processed;
   out->deadline_misses = h.deadline_misses;
@@ -235,6 +236,23 @@ void to_dds(const HealthSnapshot& h, std::uint32_t seq_no, std::int64_t publish_
   o.late_map_epochs = w.late_map_epochs;
   o.late_map_old = w.late_map_old;
   o.late_map_fallback = w.late_map_fallback;
+  out->iono = static_cast<canyon_IonoSource>(h.iono);
+  const std::size_t n_out = std::min(h.outputs.size(), kMaxDdsOutputs);
+  out->outputs._maximum = static_cast<std::uint32_t>(kMaxDdsOutputs);
+  out->outputs._length = static_cast<std::uint32_t>(n_out);
+  out->outputs._release = false;
+  for (std::size_t i = 0; i < n_out; ++i) {
+    const runtime::OutputHealth& in = h.outputs[i];
+    canyon_OutputHealth& e = out->outputs._buffer[i];
+    e = canyon_OutputHealth{};
+    copy_bounded(in.name_view(), e.name);
+    copy_bounded(in.target_view(), e.target);
+    e.cycles = in.cycles;
+    e.sent = in.sent;
+    e.queue_full = in.queue_full;
+    e.other_errors = in.other_errors;
+    copy_bounded(in.last_error_view(), e.last_error);
+  }
 }
 
 }  // namespace canyon

@@ -31,6 +31,7 @@ struct SourceHealthSnapshot {
   std::uint64_t clock_jumps = 0;
   std::uint64_t out_of_order = 0;
   double silent_s = 0.0;
+  std::string_view last_error;  // at most 95 characters are sent
 };
 
 struct HealthSnapshot {
@@ -45,10 +46,13 @@ struct HealthSnapshot {
   double processing_p50_ms = 0.0;
   double processing_p99_ms = 0.0;
   runtime::LidarWorkerHealth lidar_worker;  // as the runtime reports it
+  IonoSource iono = IonoSource::kOff;
+  std::span<const runtime::OutputHealth> outputs;  // at most kMaxDdsOutputs are sent
 };
 
 inline constexpr std::size_t kMaxDdsSatellites = 160;  // sequence bound in canyon_types.idl
 inline constexpr std::size_t kMaxDdsSources = 16;
+inline constexpr std::size_t kMaxDdsOutputs = 4;
 
 // Fills `out` from a solution. Position, velocity, covariance and DOPs are copied only when the
 // solution has them and they are finite; otherwise the matching *_valid flag is false and the
@@ -61,7 +65,8 @@ void to_dds(const PositionSolution& sol, const OutputMeta& meta, std::uint32_t s
 // caller: nothing is allocated here.
 std::size_t to_dds(const PositionSolution& sol, std::uint32_t seq_no, canyon_SatelliteStatus* out);
 
-// Same for health; `out->sources._buffer` must hold kMaxDdsSources entries.
+// Same for health; `out->sources._buffer` must hold kMaxDdsSources entries and
+// `out->outputs._buffer` kMaxDdsOutputs.
 void to_dds(const HealthSnapshot& health, std::uint32_t seq_no, std::int64_t publish_mono_ns,
             canyon_Health* out);
 

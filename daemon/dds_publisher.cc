@@ -55,8 +55,10 @@ Result<std::unique_ptr<DdsPublisher>> DdsPublisher::create(const DdsPublisherOpt
   }
   pub->sat_buffer_.resize(kMaxDdsSatellites);
   pub->source_buffer_.resize(kMaxDdsSources);
+  pub->output_buffer_.resize(kMaxDdsOutputs);
   pub->sats_.satellites._buffer = pub->sat_buffer_.data();
   pub->health_.sources._buffer = pub->source_buffer_.data();
+  pub->health_.outputs._buffer = pub->output_buffer_.data();
   return pub;
 }
 

@@ -54,6 +54,7 @@ class DdsPublisher {
   canyon_Health health_{};
   std::vector<canyon_SatelliteEntry> sat_buffer_;
   std::vector<canyon_SourceHealth> source_buffer_;
+  std::vector<canyon_OutputHealth> output_buffer_;
   std::uint64_t write_errors_ = 0;
   std::uint64_t satellites_truncated_ = 0;
 };

@@ -68,6 +68,7 @@ void DdsSink::on_health(const runtime::HealthSnapshot& h) {
     out.clock_jumps = in.clock_jumps;
     out.out_of_order = in.out_of_order;
     out.silent_s = in.silent_s;
+    out.last_error = in.last_error_view();
   }
   HealthSnapshot d;
   d.sources = std::span<const SourceHealthSnapshot>(sources_.data(), static_cast<std::size_t>(n));
@@ -81,6 +82,9 @@ void DdsSink::on_health(const runtime::HealthSnapshot& h) {
   d.processing_p50_ms = h.processing_p50_ms;
   d.processing_p99_ms = h.processing_p99_ms;
   d.lidar_worker = h.lidar_worker;
+  d.iono = h.iono_source;
+  d.outputs = std::span<const runtime::OutputHealth>(h.outputs.data(),
+                                                     static_cast<std::size_t>(h.n_outputs));
   publisher_->publish_health(d, runtime::mono_now_ns());
 }
 

@@ -50,13 +50,18 @@ class DdsSink final : public runtime::OutputSink {
   std::uint64_t samples_ = 0;
 };
 
-// The five canyon.dbc frames at outputs.can.rate_hz (the publisher's own rate limit, on the
+// The six canyon.dbc frames at outputs.can.rate_hz (the publisher's own rate limit, on the
 // receive clock of the outputs, so a --fast replay sends one cycle per period of data time).
 class CanSink final : public runtime::OutputSink {
  public:
   explicit CanSink(CanPublisher* publisher) : publisher_(publisher) {}
   void on_solution(const runtime::PublishedSolution& s) override;
   void on_health(const runtime::HealthSnapshot& /*h*/) override {}
+  void flush() override { publisher_->finish(); }
+  bool output_health(runtime::OutputHealth* out) const override {
+    publisher_->health(out);
+    return true;
+  }
 
  private:
   CanPublisher* publisher_;

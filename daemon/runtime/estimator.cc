@@ -168,7 +168,14 @@ void Publisher::run() {
       continue;
     }
     if (item.health) {
-      for (OutputSink* s : sinks_) s->on_health(health_[item.slot]);
+      HealthSnapshot& h = health_[item.slot];
+      h.n_outputs = 0;
+      for (const OutputSink* s : sinks_) {
+        if (h.n_outputs < kMaxHealthOutputs && s->output_health(&h.outputs[h.n_outputs])) {
+          ++h.n_outputs;
+        }
+      }
+      for (OutputSink* s : sinks_) s->on_health(h);
       health_.release(item.slot);
     } else {
       for (OutputSink* s : sinks_) s->on_solution(solutions_[item.slot]);

@@ -207,6 +207,20 @@ void JsonLinesSink::on_health(const HealthSnapshot& h) {
         .end_object();
   }
   j.end_array();
+  j.begin_array("outputs");
+  for (int i = 0; i < h.n_outputs; ++i) {
+    const OutputHealth& o = h.outputs[i];
+    j.begin_object()
+        .field("name", o.name_view())
+        .field("target", o.target_view())
+        .field("cycles", o.cycles)
+        .field("sent", o.sent)
+        .field("queue_full", o.queue_full)
+        .field("other_errors", o.other_errors)
+        .field("last_error", o.last_error_view())
+        .end_object();
+  }
+  j.end_array();
   const std::string line = j.str();
   std::fwrite(line.data(), 1, line.size(), out_);
   std::fputc('\n', out_);

@@ -101,6 +101,23 @@ struct LidarWorkerHealth {
   std::uint64_t late_map_fallback = 0;
 };
 
+inline constexpr int kMaxHealthOutputs = 4;
+
+// One publisher's delivery counters (the CAN output: cycles of six frames). Filled on the
+// publisher thread, where the sinks run, just before the snapshot is handed to them.
+struct OutputHealth {
+  std::array<char, 16> name{};        // "can"
+  std::array<char, 64> target{};      // "can:can0", "candump:/var/log/canyon/can.log"
+  std::uint64_t cycles = 0;           // publications (CAN: one per outputs.can.rate_hz period)
+  std::uint64_t sent = 0;             // frames written
+  std::uint64_t queue_full = 0;       // frames not written: ENOBUFS / EAGAIN (dropped)
+  std::uint64_t other_errors = 0;     // frames not written: any other error (dropped)
+  std::array<char, 96> last_error{};  // "No buffer space available (queue full)"; "" if none
+  std::string_view name_view() const { return name.data(); }
+  std::string_view target_view() const { return target.data(); }
+  std::string_view last_error_view() const { return last_error.data(); }
+};
+
 struct HealthSnapshot {
   std::int64_t t_mono_ns = 0;  // receive clock
   std::array<SourceHealth, kMaxHealthSources> sources{};
@@ -127,6 +144,10 @@ struct HealthSnapshot {
   // Also in `sources` as "lidar_worker" (so the DDS Health carries it): messages = scans
   // processed, rate_hz = scans/s, queue_depth, drops = scans dropped, late = late-map epochs.
   LidarWorkerHealth lidar_worker;
+  // The outputs that count their deliveries (OutputSink::output_health), as of this snapshot's
+  // turn on the publisher thread (every output published before it is counted).
+  std::array<OutputHealth, kMaxHealthOutputs> outputs{};
+  int n_outputs = 0;
 };
 
 // Publishers (NMEA, JSON, DDS, CAN) implement this. Calls come from the runtime's publisher
@@ -137,6 +158,9 @@ class OutputSink {
   virtual void on_solution(const PublishedSolution& s) = 0;
   virtual void on_health(const HealthSnapshot& h) = 0;
   virtual void flush() {}
+  // A sink that counts its deliveries fills `out` and returns true (called on the publisher
+  // thread before each snapshot goes to the sinks).
+  virtual bool output_health(OutputHealth* /*out*/) const { return false; }
 };
 
 // The NMEA sentences of one output (see NmeaSink). geoid (not owned, may be null): GGA altitude

@@ -201,6 +201,7 @@ std::string health_json(const canyon_Health& h) {
         .field("clock_jumps", static_cast<std::uint64_t>(s.clock_jumps))
         .field("out_of_order", static_cast<std::uint64_t>(s.out_of_order))
         .field("silent_s", static_cast<double>(s.silent_s))
+        .field("last_error", std::string_view(s.last_error))
         .end_object();
   }
   j.end_array();
@@ -213,6 +214,21 @@ std::string health_json(const canyon_Health& h) {
       .field("publish_drops", static_cast<std::uint64_t>(h.publish_drops))
       .field("processing_p50_ms", static_cast<double>(h.processing_p50_ms))
       .field("processing_p99_ms", static_cast<double>(h.processing_p99_ms));
+  j.field("iono", to_string(static_cast<IonoSource>(h.iono)));
+  j.begin_array("outputs");
+  for (std::uint32_t i = 0; i < h.outputs._length; ++i) {
+    const canyon_OutputHealth& o = h.outputs._buffer[i];
+    j.begin_object()
+        .field("name", std::string_view(o.name))
+        .field("target", std::string_view(o.target))
+        .field("cycles", static_cast<std::uint64_t>(o.cycles))
+        .field("sent", static_cast<std::uint64_t>(o.sent))
+        .field("queue_full", static_cast<std::uint64_t>(o.queue_full))
+        .field("other_errors", static_cast<std::uint64_t>(o.other_errors))
+        .field("last_error", std::string_view(o.last_error))
+        .end_object();
+  }
+  j.end_array();
   const canyon_LidarWorkerHealth& w = h.lidar_worker;
   if (w.active) {
     j.begin_object("lidar_worker")
