@@ -15,7 +15,8 @@ outputs:
     satellite_status: true
     wait_for_readers_s: 10  # `canyon listen` started first sees the first samples
   can:
-    enabled: false          # no CAN on the bench machine (an absent bus is a start-up error)
+    enabled: false          # no CAN on the bench machine (an absent bus is a start-up error);
+    #                         sink: candump + candump_path: out/can.log writes the frames as a log
   nmea:                     # GGA/RMC/GST for gpsd: e.g. target tcp:127.0.0.1:10110
     enabled: false
     target: file:/tmp/canyond-replay-wls.nmea

@@ -36,13 +36,13 @@ class CanFrameWriter {
   virtual std::string describe() const = 0;
 };
 
+// A CAN bus both ways: write() for the publisher, send() with the reason as text, receive().
 class CanSocket : public CanFrameWriter {
  public:
   // Never blocks: a full transmit queue (ENOBUFS/EAGAIN) is an error the caller counts.
   virtual Result<bool> send(const CanFrame& frame) = 0;
   // Waits up to timeout_ms for one frame.
   virtual ReadStatus receive(CanFrame* frame, int timeout_ms) = 0;
-  virtual std::string describe() const = 0;
 };
 
 // The kernel's struct can_frame (16 bytes) / canfd_frame (72 bytes) images of a frame; the same

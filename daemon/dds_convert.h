@@ -31,7 +31,7 @@ struct SourceHealthSnapshot {
   std::uint64_t clock_jumps = 0;
   std::uint64_t out_of_order = 0;
   double silent_s = 0.0;
-  std::string_view last_error;  // at most 95 characters are sent
+  std::string_view last_error = {};  // at most 95 characters are sent
 };
 
 struct HealthSnapshot {

@@ -100,7 +100,10 @@ TEST(ConfigLoader, OutOfRangeNamesKeyValueRangeAndUnitWithLine) {
 
 TEST(ConfigLoader, UnknownKeysAreRejectedWithTheAllowedOnes) {
   const std::string e = error_of("outputs:\n  can:\n    bux: can1\n");
-  EXPECT_EQ(e.rfind("t.yaml:3:5: outputs.can.bux: unknown key (allowed: enabled, bus, fd,", 0), 0u)
+  EXPECT_EQ(e.rfind("t.yaml:3:5: outputs.can.bux: unknown key (allowed: enabled, sink, "
+                    "candump_path, bus, fd,",
+                    0),
+            0u)
       << e;
   EXPECT_NE(error_of("colour: blue\n").find("colour: unknown key"), std::string::npos);
   EXPECT_NE(error_of("threads:\n  gpu:\n    cpu: 1\n").find("threads.gpu: unknown key"),
@@ -162,6 +165,11 @@ TEST(ConfigLoader, CrossFieldRules) {
   EXPECT_NE(error_of("outputs:\n  can:\n    velocity_id: 0x300\n")
                 .find("outputs.can.velocity_id: 768 is already used by outputs.can.position_id"),
             std::string::npos);
+  EXPECT_EQ(error_of("outputs:\n  can:\n    sink: vcan\n"),
+            "t.yaml:3:11: outputs.can.sink: 'vcan' is not one of socket, candump");
+  EXPECT_EQ(error_of("outputs:\n  can:\n    enabled: true\n    sink: candump\n"),
+            "t.yaml:3:5: outputs.can.candump_path: required when sink is candump");
+  EXPECT_TRUE(error_of("outputs:\n  can:\n    sink: candump\n").empty());  // disabled
   EXPECT_NE(error_of("outputs:\n  can:\n    bus: a_very_long_interface\n")
                 .find("outputs.can.bus: 'a_very_long_interface' is not a network interface name"),
             std::string::npos);
@@ -471,6 +479,17 @@ TEST_F(ConfigPathsTest, WrongKindsDevicesAndOutputs) {
             std::vector<std::string>{"E p.yaml:4:11: outputs.json.path: '" + nowhere +
                                      "' is in a folder that does not exist (" +
                                      (dir_ / "no_folder").string() + ")"});
+  // The candump log of outputs.can.sink candump likewise (nothing for the socket sink).
+  const std::string can_log =
+      "outputs:\n  can:\n    enabled: true\n    sink: candump\n"
+      "    candump_path: ";
+  EXPECT_EQ(findings(can_log + nowhere + "\n"),
+            std::vector<std::string>{"E p.yaml:5:19: outputs.can.candump_path: '" + nowhere +
+                                     "' is in a folder that does not exist (" +
+                                     (dir_ / "no_folder").string() + ")"});
+  EXPECT_TRUE(findings(can_log + (dir_ / "can.log").string() + "\n").empty());
+  EXPECT_TRUE(
+      findings("outputs:\n  can:\n    enabled: true\n    candump_path: " + nowhere + "\n").empty());
   EXPECT_TRUE(
       findings("outputs:\n  json:\n    enabled: true\n    path: " + (dir_ / "out.jsonl").string() +
                "\n  nmea:\n    enabled: true\n"

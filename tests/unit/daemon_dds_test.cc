@@ -308,8 +308,9 @@ TEST_F(DdsLoopback, LateListenerGetsCurrentHealthThroughTransientLocal) {
                                            .clock_backsteps = 7,
                                            .clock_jumps = 8,
                                            .out_of_order = 9,
-                                           .silent_s = 0.25},
-                                          {.name = "velodyne", .silent_s = 3.5}};
+                                           .silent_s = 0.25,
+                                           .last_error = "caster: HTTP 401 Unauthorized"},
+                                          {.name = "velodyne", .silent_s = 3.5, .last_error = ""}};
   HealthSnapshot h;
   h.sources = sources;
   h.epochs_processed = 42;
@@ -326,6 +327,17 @@ TEST_F(DdsLoopback, LateListenerGetsCurrentHealthThroughTransientLocal) {
                     .late_map_epochs = 3,
                     .late_map_old = 2,
                     .late_map_fallback = 1};
+  h.iono = IonoSource::kDefault;
+  runtime::OutputHealth can;
+  std::snprintf(can.name.data(), can.name.size(), "can");
+  std::snprintf(can.target.data(), can.target.size(), "can:can0");
+  can.cycles = 600;
+  can.sent = 3000;
+  can.queue_full = 590;
+  can.other_errors = 10;
+  std::snprintf(can.last_error.data(), can.last_error.size(), "%s",
+                "No buffer space available (queue full)");
+  h.outputs = std::span<const runtime::OutputHealth>(&can, 1);
   // Published before the listener exists: only TRANSIENT_LOCAL durability can deliver it.
   ASSERT_TRUE((*pub)->publish_health(h, 5));
   Child c = spawn({canyon_, "listen", "--topic", "health", "--count", "1", "--domain",
@@ -340,11 +352,20 @@ TEST_F(DdsLoopback, LateListenerGetsCurrentHealthThroughTransientLocal) {
   EXPECT_NE(l.find("{\"name\":\"ubx\",\"connected\":true,\"rate_hz\":10,\"bytes\":123456,"
                    "\"messages\":1000,\"parse_errors\":3,\"queue_depth\":2,\"queue_drops\":1,"
                    "\"late_inputs\":0,\"unknown\":4,\"skipped_bytes\":2368,\"read_errors\":6,"
-                   "\"clock_backsteps\":7,\"clock_jumps\":8,\"out_of_order\":9,\"silent_s\":0.25}"),
+                   "\"clock_backsteps\":7,\"clock_jumps\":8,\"out_of_order\":9,\"silent_s\":0.25,"
+                   "\"last_error\":\"caster: HTTP 401 Unauthorized\"}"),
             std::string::npos)
       << l;
   EXPECT_NE(l.find("\"name\":\"velodyne\",\"connected\":false"), std::string::npos) << l;
-  EXPECT_NE(l.find("\"out_of_order\":0,\"silent_s\":3.5}"), std::string::npos) << l;
+  EXPECT_NE(l.find("\"out_of_order\":0,\"silent_s\":3.5,\"last_error\":\"\"}"), std::string::npos)
+      << l;
+  // Version 5: the ionosphere in use and the CAN output's delivery counters.
+  EXPECT_NE(l.find("\"iono\":\"default\""), std::string::npos) << l;
+  EXPECT_NE(l.find("\"outputs\":[{\"name\":\"can\",\"target\":\"can:can0\",\"cycles\":600,"
+                   "\"sent\":3000,\"queue_full\":590,\"other_errors\":10,"
+                   "\"last_error\":\"No buffer space available (queue full)\"}]"),
+            std::string::npos)
+      << l;
   EXPECT_EQ(number_after(l, "processing_p99_ms"), 4.75);
   EXPECT_NE(l.find("\"lidar_worker\":{\"queue_depth\":1,\"scans_processed\":600,"
                    "\"scans_dropped\":2,\"scan_p50_ms\":30.5,\"scan_p99_ms\":61.25,"
