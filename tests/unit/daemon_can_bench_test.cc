@@ -205,7 +205,7 @@ TEST_F(CanBench, CandumpLogIsReadByLog2ascAndAnIndependentDbcDecoder) {
   // Each cycle carries one JSON output: its time, predicted flag and values; its Mode is the rung
   // of the last fix (or hold) before it in publication order.
   int fix_cycles = 0, compared = 0;
-  std::size_t from = 0;
+  double previous_tow_s = 0.0;
   std::string epoch_step = "none";
   std::vector<std::string> epoch_step_at(json.size());
   for (std::size_t k = 0; k < json.size(); ++k) {
@@ -225,8 +225,9 @@ TEST_F(CanBench, CandumpLogIsReadByLog2ascAndAnIndependentDbcDecoder) {
     }
     ASSERT_EQ(matches, 1) << "TimeOfWeek " << v.at("TimeOfWeek");
     const JsonSolution& s = json[static_cast<std::size_t>(match)];
-    EXPECT_GE(match, static_cast<int>(from) - 60) << "outputs go out in order";
-    from = static_cast<std::size_t>(match);
+    // A fix kept for the next cycle is at most L (200 ms) older than the prediction before it.
+    EXPECT_GE(s.tow_s, previous_tow_s - 0.2 - 1e-6) << "cycles follow the outputs";
+    previous_tow_s = s.tow_s;
     fix_cycles += predicted ? 0 : 1;
     EXPECT_NEAR(v.at("Latitude"), s.lat_deg, 0.5e-7 + 1e-9);
     EXPECT_NEAR(v.at("Longitude"), s.lon_deg, 0.5e-7 + 1e-9);
