@@ -29,6 +29,12 @@ foreach(test_source ${canyon_unit_tests})
     endif()
   endif()
   target_include_directories(${test_name} PRIVATE ${PROJECT_SOURCE_DIR})
+  # The product's code (the libraries the tests link) is built at the build type's level (-O3 in
+  # Release), the test sources themselves at -O1 with small-function inlining: 38 % less compile
+  # time per test (rinex_test 8.7 -> 5.4 s; the tests are half of CI's compile time), and Eigen in
+  # test bodies still inlines. GCC takes the last -O. (The fuzz build, Clang, is untouched.)
+  target_compile_options(${test_name} PRIVATE
+    "$<$<AND:$<CONFIG:Release>,$<CXX_COMPILER_ID:GNU>>:-O1;-finline-small-functions>")
   target_compile_definitions(${test_name} PRIVATE
     CANYON_SHARED_DATA="${CANYON_SHARED_DATA}"
     CANYON_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
