@@ -42,23 +42,6 @@ bool check_range(const char* key, double value, double min, double max, const ch
   return false;
 }
 
-// Clock column (0-based, after x y z) of a constellation; -1 when SPP does not handle it.
-int clock_index(Constellation c) {
-  switch (c) {
-    case Constellation::kGps:
-    case Constellation::kQzss:
-      return 0;
-    case Constellation::kGlonass:
-      return 1;
-    case Constellation::kGalileo:
-      return 2;
-    case Constellation::kBeidou:
-      return 3;
-    default:
-      return -1;
-  }
-}
-
 bool system_enabled(const SppOptions& o, Constellation c) {
   switch (c) {
     case Constellation::kGps:
@@ -204,36 +187,6 @@ void label_from_aiding(const SppAiding* aiding, SatReport* rep) {
 }
 
 }  // namespace
-
-std::span<const int> single_point_bands(Constellation c) {
-  static constexpr std::array<int, 3> kGpsQzss = {1, 5, 2};
-  static constexpr std::array<int, 4> kGalileo = {1, 5, 7, 6};
-  static constexpr std::array<int, 5> kBeidou = {2, 6, 7, 1, 5};
-  static constexpr std::array<int, 1> kOther = {1};
-  switch (c) {
-    case Constellation::kGps:
-    case Constellation::kQzss:
-      return kGpsQzss;
-    case Constellation::kGalileo:
-      return kGalileo;
-    case Constellation::kBeidou:
-      return kBeidou;
-    default:
-      return kOther;
-  }
-}
-
-const SignalObs* primary_signal(const SatObs& s) {
-  for (const int band : single_point_bands(s.sat.sys)) {
-    for (int i = 0; i < s.n_signals && i < kMaxSignalsPerSat; ++i) {
-      const SignalObs& sig = s.signals[i];
-      if (sig.band == band && std::isfinite(sig.pseudorange_m) && sig.pseudorange_m > 0.0) {
-        return &sig;
-      }
-    }
-  }
-  return nullptr;
-}
 
 std::string_view to_string(RobustLoss loss) {
   switch (loss) {
@@ -422,15 +375,8 @@ void WlsStage::refresh_iono(const EpochContext& ctx, const Eigen::Vector3d& llh)
     c.iono_m = 0.0;
     c.iono_var_m2 = kIonoUnmodelledSigma_m * kIonoUnmodelledSigma_m;
     if (!options_.iono_correction) continue;
-    if (c.sat.sys == Constellation::kBeidou && iono.bds != nullptr) {
-      c.iono_m = kSpeedOfLight_m_s *
-                 klobuchar_bds_delay_s(*iono.bds, t, llh.x(), llh.y(), c.az_rad, c.el_rad) *
-                 iono_frequency_scale(kFreqB1I_hz, c.freq_hz);
-    } else {
-      c.iono_m = kSpeedOfLight_m_s *
-                 klobuchar_gps_delay_s(*iono.gps_model, t, llh.x(), llh.y(), c.az_rad, c.el_rad) *
-                 iono_frequency_scale(kFreqL1_hz, c.freq_hz);
-    }
+    c.iono_m =
+        broadcast_iono_delay_m(iono, c.sat.sys, t, llh.x(), llh.y(), c.az_rad, c.el_rad, c.freq_hz);
     c.iono_var_m2 = iono_variance_m2(c.iono_m);
   }
 }
@@ -1312,7 +1258,7 @@ void WlsStage::solve(const EpochContext& ctx, PositionSolution* out) {
     const SignalObs* sig = primary_signal(so);
     if (sig != nullptr) rep.cn0_dbhz = sig->cn0_dbhz;
     const int report_index = static_cast<int>(out->sats.size());
-    if (clock_index(so.sat.sys) < 0 || !system_enabled(options_, so.sat.sys)) {
+    if (receiver_clock_index(so.sat.sys) < 0 || !system_enabled(options_, so.sat.sys)) {
       rep.reason = SatReason::kSystemDisabled;
       out->sats.push_back(rep);
       continue;
@@ -1323,31 +1269,9 @@ void WlsStage::solve(const EpochContext& ctx, PositionSolution* out) {
       out->sats.push_back(rep);
       continue;
     }
-    // Transmission time: the receiver clock error cancels between tag and pseudorange.
-    GnssTime t_tx = epoch.t.plus_s(-sig->pseudorange_m / kSpeedOfLight_m_s);
-    std::optional<SatState> st = eph.compute(so.sat, t_tx);
-    if (st) {
-      // Moved to the transmission time on the satellite clock to first order instead of a second
-      // evaluation: over the clock offset (a few ms at most) the orbit's curvature leaves
-      // micrometres (1.6 um worst over the UrbanNav TST ephemerides) and the clock's < 1e-18 s
-      // (spp_speed_paths_test).
-      const double dt_s = -st->clock_bias_s;
-      t_tx = t_tx.plus_s(dt_s);
-      st->pos_m += st->vel_m_s * dt_s;
-      st->clock_bias_s += st->clock_drift_s_s * dt_s;
-    }
-    if (!st) {
-      rep.reason = SatReason::kNoEphemeris;
-      out->sats.push_back(rep);
-      continue;
-    }
-    if (!st->healthy) {
-      rep.reason = SatReason::kUnhealthy;
-      out->sats.push_back(rep);
-      continue;
-    }
-    if (!st->pos_m.allFinite() || !std::isfinite(st->clock_bias_s) || st->pos_m.norm() < 1.0e7) {
-      rep.reason = SatReason::kBadClock;
+    SatAtTransmit at;
+    rep.reason = satellite_at_transmit(eph, so.sat, *sig, epoch.t, &at);
+    if (rep.reason != SatReason::kUsed) {
       out->sats.push_back(rep);
       continue;
     }
@@ -1360,22 +1284,14 @@ void WlsStage::solve(const EpochContext& ctx, PositionSolution* out) {
     Candidate c;
     c.report_index = report_index;
     c.sat = so.sat;
-    c.clock = clock_index(so.sat.sys);
+    c.clock = receiver_clock_index(so.sat.sys);
     c.pr_m = sig->pseudorange_m;
     c.doppler_hz = sig->doppler_hz;
     c.cn0_dbhz = sig->cn0_dbhz;
     c.var_terms = pseudorange_variance_terms(options_.weighting, c.cn0_dbhz);
-    c.st = *st;
-    if (so.sat.sys == Constellation::kGlonass) {
-      const GlonassEphemeris* g = eph.select_glonass(so.sat, t_tx);
-      const int k = g != nullptr ? g->freq_channel : 0;
-      c.freq_hz = kFreqGloG1_hz + k * kFreqGloG1Step_hz;
-    } else {
-      c.freq_hz = carrier_frequency_hz(so.sat.sys, sig->band);
-    }
-    const double tgd_s = eph.group_delay_s(so.sat, t_tx, sig->band);
-    // A band without a broadcast group delay is left uncorrected (RTKLIB does the same).
-    c.tgd_m = std::isfinite(tgd_s) ? kSpeedOfLight_m_s * tgd_s : 0.0;
+    c.st = at.st;
+    c.freq_hz = at.freq_hz;
+    c.tgd_m = at.tgd_m;
     if (aiding != nullptr) {
       const int idx = so.sat.index();
       if (aiding->weight_scale.size() > static_cast<std::size_t>(idx)) {

@@ -13,6 +13,7 @@
 #include "core/estimator/snapshot_stage.h"
 #include "core/estimator/stage.h"
 #include "core/gnss/ephemeris.h"
+#include "core/gnss/pseudorange_model.h"
 #include "core/gnss/solution.h"
 #include "core/gnss/types.h"
 #include "core/gnss/weighting.h"
@@ -152,15 +153,6 @@ struct WlsDiagnostics {
   double hypothesis_sigma_m = 0.0;        // spread of competing robust minima, sqrt(trace)
   double flagged_fraction = 0.0;          // down-weighted or excluded among tested satellites
 };
-
-// The bands (RINEX digits) the WLS stage ranges with, in order of preference: GPS/QZSS L1, L5,
-// L2; Galileo E1, E5a, E5b, E6; BeiDou B1I (stored as band 2), B3I (the D1/D2 clock's own
-// signal: no group delay), B2I, then B1C and B2a (a triple-band receiver without B1I; their
-// group delay against the D1/D2 clock is not broadcast there and stays uncorrected, a few ns, as
-// RTKLIB leaves it); GLONASS G1.
-std::span<const int> single_point_bands(Constellation c);
-// The signal of the first preferred band with a pseudorange. Null when none.
-const SignalObs* primary_signal(const SatObs& s);
 
 // The "wls" stage: one robust SPP fix (and Doppler velocity) per epoch. Construct with validated
 // options; process() allocates nothing after construction, provided the caller reuses `out`.

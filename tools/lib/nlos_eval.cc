@@ -11,30 +11,12 @@
 #include <tuple>
 
 #include "drivers/io/file_reader.h"
+#include "tools/lib/csv_rows.h"
 #include "tools/sim/gnss_sim.h"
 #include "tools/sim/hdl32e_encoder.h"
 
 namespace canyon {
 namespace {
-
-std::vector<std::string_view> split(std::string_view line) {
-  std::vector<std::string_view> out;
-  std::size_t b = 0;
-  for (;;) {
-    const std::size_t e = line.find(',', b);
-    out.push_back(line.substr(b, e == std::string_view::npos ? std::string_view::npos : e - b));
-    if (e == std::string_view::npos) break;
-    b = e + 1;
-  }
-  return out;
-}
-
-double to_double(std::string_view s) {
-  const std::string tmp(s);
-  char* end = nullptr;
-  const double v = std::strtod(tmp.c_str(), &end);
-  return end == tmp.c_str() ? NAN : v;
-}
 
 // (week, tow in tolerance units, sat): tow rounded to the tolerance grid, so two files agreeing
 // to within the tolerance share a key (epochs are far more than a tolerance apart).
@@ -48,44 +30,6 @@ struct Label {
   std::string cls;
   double excess_m = NAN;
 };
-
-template <typename Fn>
-Result<bool> for_each_row(std::string_view text, std::string_view what,
-                          const std::vector<std::string_view>& need, Fn&& fn) {
-  std::size_t pos = 0;
-  std::vector<int> col(need.size(), -1);
-  bool header = true;
-  std::size_t line_no = 0;
-  while (pos < text.size()) {
-    std::size_t e = text.find('\n', pos);
-    if (e == std::string_view::npos) e = text.size();
-    std::string_view line = text.substr(pos, e - pos);
-    pos = e + 1;
-    ++line_no;
-    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
-    if (line.empty() || line.front() == '#') continue;
-    const auto f = split(line);
-    if (header) {
-      for (std::size_t k = 0; k < need.size(); ++k) {
-        for (std::size_t i = 0; i < f.size(); ++i)
-          if (f[i] == need[k]) col[k] = static_cast<int>(i);
-        if (col[k] < 0)
-          return Error{std::string(what) + ": header has no column '" + std::string(need[k]) + "'"};
-      }
-      header = false;
-      continue;
-    }
-    std::vector<std::string_view> v(need.size());
-    for (std::size_t k = 0; k < need.size(); ++k) {
-      if (static_cast<std::size_t>(col[k]) >= f.size())
-        return Error{std::string(what) + ":" + std::to_string(line_no) + ": short row"};
-      v[k] = f[col[k]];
-    }
-    fn(v);
-  }
-  if (header) return Error{std::string(what) + ": empty (no header)"};
-  return true;
-}
 
 double median_of(std::vector<double> v) {
   if (v.empty()) return NAN;
@@ -126,8 +70,8 @@ Result<NlosEvalResult> evaluate_nlos(std::string_view labels_csv, std::string_vi
   std::map<Key, Label> labels;
   auto r = for_each_row(labels_csv, "labels", {"week", "tow", "sat", "class", "excess_m"},
                         [&](const std::vector<std::string_view>& v) {
-                          labels[make_key(to_double(v[0]), to_double(v[1]), v[2], tol)] =
-                              Label{std::string(v[3]), to_double(v[4])};
+                          labels[make_key(csv_to_double(v[0]), csv_to_double(v[1]), v[2], tol)] =
+                              Label{std::string(v[3]), csv_to_double(v[4])};
                         });
   if (!r) return r.error();
   NlosEvalResult out;
@@ -135,7 +79,7 @@ Result<NlosEvalResult> evaluate_nlos(std::string_view labels_csv, std::string_vi
   r = for_each_row(
       sat_log_csv, "sat log", {"week", "tow", "sat", "class", "delay_m"},
       [&](const std::vector<std::string_view>& v) {
-        const auto it = labels.find(make_key(to_double(v[0]), to_double(v[1]), v[2], tol));
+        const auto it = labels.find(make_key(csv_to_double(v[0]), csv_to_double(v[1]), v[2], tol));
         const std::string_view cls = v[3];
         const bool classified = cls == "LOS" || cls == "NLOS" || cls == "CNLOS" || cls == "FNLOS";
         if (it == labels.end()) {
@@ -157,7 +101,7 @@ Result<NlosEvalResult> evaluate_nlos(std::string_view labels_csv, std::string_vi
         if (!det_nlos && truth_nlos) ++out.fn;
         if (!det_nlos && !truth_nlos) ++out.tn;
         if (cls == "CNLOS" && truth_nlos) {
-          const double d = to_double(v[4]);
+          const double d = csv_to_double(v[4]);
           if (std::isfinite(d) && std::isfinite(it->second.excess_m))
             errs.push_back(std::fabs(d - it->second.excess_m));
         }
@@ -307,7 +251,7 @@ Result<ReachResult> evaluate_reach(std::string_view labels_csv, std::string_view
   std::map<Key, bool> nlos;
   auto r = for_each_row(labels_csv, "labels", {"week", "tow", "sat", "class"},
                         [&](const std::vector<std::string_view>& v) {
-                          nlos[make_key(to_double(v[0]), to_double(v[1]), v[2], tol)] =
+                          nlos[make_key(csv_to_double(v[0]), csv_to_double(v[1]), v[2], tol)] =
                               v[3] == "NLOS";
                         });
   if (!r) return r.error();
@@ -315,7 +259,7 @@ Result<ReachResult> evaluate_reach(std::string_view labels_csv, std::string_view
   r = for_each_row(
       sat_log_csv, "sat log", {"week", "tow", "sat", "az_deg", "el_deg", "class"},
       [&](const std::vector<std::string_view>& v) {
-        const double week = to_double(v[0]), tow = to_double(v[1]);
+        const double week = csv_to_double(v[0]), tow = csv_to_double(v[1]);
         const auto it = nlos.find(make_key(week, tow, v[2], tol));
         if (it == nlos.end() || !it->second) return;
         const auto pt = at.find(epoch_key(week, tow, tol));
@@ -323,7 +267,7 @@ Result<ReachResult> evaluate_reach(std::string_view labels_csv, std::string_view
           ++out.no_truth;
           return;
         }
-        const double az = to_double(v[3]) * kDegToRad, el = to_double(v[4]) * kDegToRad;
+        const double az = csv_to_double(v[3]) * kDegToRad, el = csv_to_double(v[4]) * kDegToRad;
         if (!std::isfinite(az) || !std::isfinite(el)) {
           ++out.no_direction;  // an epoch without a position: the pipeline could not classify
           return;

@@ -1,0 +1,52 @@
+// Gaussian overbounds of measured error samples, for the integrity monitor's nominal error model.
+//
+// A zero-mean Gaussian N(0, sigma^2) overbounds an error distribution in the two-sided tail sense
+// when, for every threshold t >= 0, P(|e| > t) <= 2 Q(t / sigma): a protection level built on
+// sigma then never understates the probability of an error beyond it. (DeCleene's CDF overbound,
+// ION GPS 2000, bounds each tail separately; the folded form here is its two-sided variant, which
+// also covers an asymmetric distribution such as the one-sided NLOS delays, at the price of a
+// larger sigma.) On n samples the empirical tail beyond the k-th largest |e| is k / n, so
+//   sigma_ob = max_k |e|_(k) / Q^-1(k / (2 n)),
+// the smallest sigma that overbounds the sample, where the tail is at most `max_tail` (default
+// 0.5: the errors beyond the median |e|). The core is left out: there the empirical CDF's sampling
+// noise decides (a Gaussian's own 20000 samples would need 2.2 times its sigma to be bounded down
+// to the smallest |e|), and a protection level never works in it. Nothing is added for the
+// sampling error of the tail (a confidence margin would inflate it further); with few samples
+// the deep tail is unobserved, which the table shows by its n.
+#pragma once
+
+#include <span>
+#include <string>
+#include <vector>
+
+namespace canyon {
+
+struct OverboundResult {
+  int n = 0;
+  double sigma_m = 0.0;  // the overbounding sigma (NaN when n == 0)
+  double mean_m = 0.0;   // sample mean and standard deviation, for comparison
+  double std_m = 0.0;
+  double median_m = 0.0;
+  double p95_abs_m = 0.0;      // 95th percentile of |e|
+  double binding_abs_m = 0.0;  // |e| of the sample that sets sigma
+};
+
+// `samples` are reordered (by |e|). NaN samples must not be passed.
+OverboundResult gaussian_overbound(std::span<double> samples, double max_tail = 0.5);
+
+// The overbound holds on the samples: P_emp(|e| > t) <= 2 Q(t / sigma) at every sample's |e|
+// whose tail is at most max_tail (an independent check of gaussian_overbound, by direct
+// counting; O(n log n)).
+bool overbounds(std::span<const double> samples, double sigma_m, double max_tail = 0.5);
+
+// Elevation-binned table of overbounds for one class of signals.
+struct OverboundBin {
+  double el_min_deg = 0.0, el_max_deg = 90.0;
+  OverboundResult r;
+};
+// bins_deg: ascending bin edges (e.g. 0 15 30 45 60 90); samples as (elevation deg, error m).
+std::vector<OverboundBin> overbound_by_elevation(std::span<const double> bin_edges_deg,
+                                                 std::span<const double> elevation_deg,
+                                                 std::span<const double> error_m);
+
+}  // namespace canyon

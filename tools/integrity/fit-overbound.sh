@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Refits the shipped overbound tables (config/integrity/overbound_*.csv) from the recorded data:
+# the pseudorange errors of every signal at the ground truth (`canyon pr-errors`), overbounded by a
+# zero-mean Gaussian per elevation bin (core/integrity/overbound.h). Usage:
+#   tools/integrity/fit-overbound.sh [BUILD_DIR]      (CANYON_SHARED_DATA: ../shared/data)
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
+bin="${1:-$root/build}/bin/canyon"
+shared="${CANYON_SHARED_DATA:-$root/../shared/data}"
+out="$root/config/integrity"
+bins=15,30,45,60,90
+
+fit() {  # name, then pr-errors arguments
+  local name="$1"
+  shift
+  local tmp args="${*//$shared/\$CANYON_SHARED_DATA}"
+  args="${args//$root\//}"
+  tmp="$(mktemp)"
+  "$bin" pr-errors "$@" --el-bins "$bins" --overbound-out "$tmp" >/dev/null
+  {
+    echo "# Two-sided Gaussian overbounds of pseudorange errors at the ground truth ($name)."
+    echo "# Refit: tools/integrity/fit-overbound.sh  (canyon pr-errors $args)"
+    cat "$tmp"
+  } >"$out/overbound_$name.csv"
+  rm -f "$tmp"
+  echo "wrote $out/overbound_$name.csv"
+}
+
+d="$root/tests/data/nagoya_static"
+fit nagoya_static_open_sky --obs "$d/rover.obs.gz" --nav "$d/base.nav" \
+  --truth "$d/rover_position.txt"
+u="$shared/urbannav_hk_20190428_tst"
+if [[ -d "$u" ]]; then
+  fit urbannav_tst_2019 --obs "$u/COM3_190428_124409.obs.gz" --nav "$u/hksc1180.19n" \
+    --nav "$u/hksc1180.19b" --truth "$u/groundTruth_TST.csv"
+else
+  echo "fit-overbound: $u not found: only the bundled Nagoya table was refit" >&2
+fi
