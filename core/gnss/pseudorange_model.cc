@@ -169,6 +169,10 @@ int pseudorange_errors_at(const ObsEpoch& epoch, const EphemerisStore& eph,
   std::vector<double> v;
   v.reserve(out->size());
   for (int g = 0; g < kReceiverClocks; ++g) {
+    if (std::isfinite(options.known_clock_m)) {
+      clock_m[g] = options.known_clock_m;
+      continue;
+    }
     const auto in_group = [&](const PseudorangeError& e) {
       return std::isfinite(e.error_m) && receiver_clock_index(e.sat.sys) == g;
     };

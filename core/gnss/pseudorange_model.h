@@ -4,6 +4,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <limits>
 #include <span>
 #include <vector>
 
@@ -64,6 +65,9 @@ struct PseudorangeErrorOptions {
   double clock_min_elevation_rad = 0.5236;  // 30 deg
   int clock_min_satellites = 3;
   bool clock_fallback_to_all = true;
+  // When finite: the receiver clock (c x bias, metres, every group), e.g. the simulator's own
+  // rover_clock.csv; nothing is estimated and no satellite is a reference.
+  double known_clock_m = std::numeric_limits<double>::quiet_NaN();
   bool iono_correction = true;
   bool tropo_correction = true;
 };

@@ -24,6 +24,7 @@ struct PrErrorsArgs {
   std::vector<std::string> nav;
   std::string truth;
   std::string classes;
+  std::string clock;
   std::string tow_ranges;
   std::string out;
   std::string overbound_out;
@@ -58,6 +59,20 @@ int run_pr_errors(const PrErrorsArgs& a) {
     }
     classes = std::move(*text);
   }
+  std::vector<std::pair<GnssTime, double>> clock;
+  if (!a.clock.empty()) {
+    auto text = read_file(a.clock);
+    if (!text) {
+      std::fprintf(stderr, "pr-errors: %s\n", text.error().message.c_str());
+      return 1;
+    }
+    auto c = parse_receiver_clock_csv(*text);
+    if (!c) {
+      std::fprintf(stderr, "pr-errors: %s: %s\n", a.clock.c_str(), c.error().message.c_str());
+      return 1;
+    }
+    clock = std::move(*c);
+  }
   PrErrorsOptions opt;
   opt.model.clock_min_elevation_rad = a.clock_min_elevation_deg * std::numbers::pi / 180.0;
   if (!a.tow_ranges.empty()) {
@@ -76,7 +91,7 @@ int run_pr_errors(const PrErrorsArgs& a) {
     }
   }
   const EphemerisStore eph(std::move(*nav));
-  Result<PrErrors> errors = compute_pr_errors(obs->epochs, eph, *truth, classes, opt);
+  Result<PrErrors> errors = compute_pr_errors(obs->epochs, eph, *truth, classes, opt, clock);
   if (!errors) {
     std::fprintf(stderr, "pr-errors: %s\n", errors.error().message.c_str());
     return 1;
@@ -123,6 +138,9 @@ void add_pr_errors_command(CLI::App& app) {
   cmd->add_option("--classes", args->classes,
                   "Line-of-sight classes: a canyon solve --sat-log (los_class) or the "
                   "simulator's labels.csv (class, excess_m); their LOS satellites set the clock")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--clock", args->clock,
+                  "The true receiver clock instead of an estimate (canyon sim's rover_clock.csv)")
       ->check(CLI::ExistingFile);
   cmd->add_option("--tow-ranges", args->tow_ranges,
                   "Only these GPS-seconds-of-week ranges, e.g. 46701-46848,47041-47185");

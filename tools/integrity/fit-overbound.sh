@@ -37,7 +37,7 @@ sim="$(mktemp -d)"  # (set before fit reads it)
 trap 'rm -rf "$sim"' EXIT
 "$bin" sim --preset canyon1 --no-lidar --no-imu --no-fisheye --out "$sim" >/dev/null 2>&1
 fit sim_canyon1 --obs "$sim/rover.obs" --nav "$sim/nav.rnx" --truth "$sim/truth.csv" \
-  --classes "$sim/labels.csv"
+  --classes "$sim/labels.csv" --clock "$sim/rover_clock.csv"
 u="$shared/urbannav_hk_20190428_tst"
 if [[ -d "$u" ]]; then
   fit urbannav_tst_2019 --obs "$u/COM3_190428_124409.obs.gz" --nav "$u/hksc1180.19n" \

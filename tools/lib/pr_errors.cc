@@ -10,6 +10,7 @@
 #include <set>
 #include <tuple>
 
+#include "core/gnss/constants.h"
 #include "tools/lib/csv_rows.h"
 
 namespace canyon {
@@ -80,9 +81,24 @@ std::string fixed(double v, int decimals) {
 
 }  // namespace
 
+Result<std::vector<std::pair<GnssTime, double>>> parse_receiver_clock_csv(std::string_view csv) {
+  std::vector<std::pair<GnssTime, double>> out;
+  auto r = for_each_row(
+      csv, "receiver clock", {"week", "tow", "bias_s"},
+      [&](const std::vector<std::string_view>& v) {
+        out.emplace_back(
+            GnssTime::from_week_tow(static_cast<int>(csv_to_double(v[0])), csv_to_double(v[1])),
+            csv_to_double(v[2]));
+      });
+  if (!r) return r.error();
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
 Result<PrErrors> compute_pr_errors(const std::vector<ObsEpoch>& epochs, const EphemerisStore& eph,
                                    const Truth& truth, std::string_view classes_csv,
-                                   const PrErrorsOptions& options) {
+                                   const PrErrorsOptions& options,
+                                   std::span<const std::pair<GnssTime, double>> clock) {
   auto classes = read_classes(classes_csv);
   if (!classes) return classes.error();
   PrErrors out;
@@ -116,7 +132,17 @@ Result<PrErrors> compute_pr_errors(const std::vector<ObsEpoch>& epochs, const Ep
       reference = std::span<const bool>(ref.get(), kMaxSatIndex);
     }
     PseudorangeErrorOptions model = options.model;
-    if (!classes->empty()) {
+    if (!clock.empty()) {
+      const auto c = std::lower_bound(
+          clock.begin(), clock.end(), ep.t.plus_s(-options.match_tolerance_s),
+          [](const std::pair<GnssTime, double>& a, GnssTime t) { return a.first < t; });
+      if (c == clock.end() || std::fabs(c->first - ep.t) > options.match_tolerance_s) {
+        --out.epochs;
+        ++out.epochs_no_truth;
+        continue;
+      }
+      model.known_clock_m = c->second * kSpeedOfLight_m_s;
+    } else if (!classes->empty()) {
       // The LOS satellites set the clock; a group without one has no honest clock.
       model.clock_min_satellites = 1;
       model.clock_fallback_to_all = false;

@@ -4,8 +4,10 @@
 // elevation (the integrity monitor's nominal error model, fitted from data).
 #pragma once
 
+#include <span>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "core/common/result.h"
@@ -24,6 +26,10 @@ struct PrErrorsOptions {
   PseudorangeErrorOptions model;
 };
 
+// The receiver clock of a simulated run (`canyon sim`'s rover_clock.csv: week,tow,bias_s), to
+// take errors against instead of an estimate.
+Result<std::vector<std::pair<GnssTime, double>>> parse_receiver_clock_csv(std::string_view csv);
+
 struct PrErrorRow {
   GnssTime t;
   PseudorangeError e;
@@ -40,9 +46,12 @@ struct PrErrors {
 // `classes_csv` (may be empty): a `canyon solve --sat-log` (columns week, tow, sat, los_class) or
 // the simulator's labels.csv (week, tow, sat, class[, excess_m]). With classes, each clock group's
 // reference satellites are its "LOS" ones (a group without one gets no errors in that epoch).
+// `clock` (may be empty): the true receiver clock (GPST, bias in s) per epoch; an epoch without
+// one within the match tolerance is skipped (counted with the epochs without truth).
 Result<PrErrors> compute_pr_errors(const std::vector<ObsEpoch>& epochs, const EphemerisStore& eph,
                                    const Truth& truth, std::string_view classes_csv,
-                                   const PrErrorsOptions& options);
+                                   const PrErrorsOptions& options,
+                                   std::span<const std::pair<GnssTime, double>> clock = {});
 
 // week,tow,sat,band,el_deg,az_deg,cn0_dbhz,class,clock_ref,error_m,excess_m
 std::string format_pr_errors_csv(const PrErrors& errors);
