@@ -40,20 +40,6 @@ if(CANYON_BUILD_FUZZ)
   add_subdirectory(fuzz)
 endif()
 
-# Serial tests drive libserialport through a pty, which it cannot open as shipped (no sysfs
-# entry, TIOCMGET fails): tests/support/pty_serialport_shim.c answers those calls. It is
-# compiled into the serial test itself, whose definitions take precedence over libc's for
-# libserialport's calls, so the test needs no LD_PRELOAD under ctest, gtest discovery or a
-# direct run. The same shim is built as a shared library for LD_PRELOAD with the tools:
-#   LD_PRELOAD=build/tests/libcanyon_pty_serialport_shim.so canyon ... /dev/pts/N
-if(TARGET io_serial_source_test)
-  add_library(canyon_pty_serialport_shim SHARED support/pty_serialport_shim.c)
-  target_link_libraries(canyon_pty_serialport_shim PRIVATE ${CMAKE_DL_LIBS})
-  target_sources(io_serial_source_test PRIVATE support/pty_serialport_shim.c)
-  target_link_libraries(io_serial_source_test PRIVATE ${CMAKE_DL_LIBS})
-  set_target_properties(io_serial_source_test PROPERTIES ENABLE_EXPORTS ON)
-endif()
-
 # The xsens JSON decoder (tools/lib) is tested against the xsens driver alone, so that test
 # does not wait for the other drivers that canyon_tools_lib links.
 if(TARGET xsens_decode_json_test)
@@ -67,13 +53,12 @@ if(TARGET nmea_decode_json_test)
   target_include_directories(nmea_decode_json_test PRIVATE ${PROJECT_SOURCE_DIR})
 endif()
 
-# daemon_faults_test runs canyond live with the pty shim preloaded.
-if(TARGET daemon_faults_test AND TARGET canyon_pty_serialport_shim)
-  add_dependencies(daemon_faults_test canyond canyon_pty_serialport_shim)
-endif()
-if(TARGET daemon_ntrip_errors_test AND TARGET canyon_pty_serialport_shim)
-  add_dependencies(daemon_ntrip_errors_test canyond canyon_pty_serialport_shim)
-endif()
+# The live daemon tests run canyond on a pty (the serial source's termios path).
+foreach(t daemon_faults_test daemon_ntrip_errors_test daemon_rtk_live_test)
+  if(TARGET ${t} AND TARGET canyond)
+    add_dependencies(${t} canyond)
+  endif()
+endforeach()
 
 # Every command the README shows is built and answers --help (tests/support/readme_commands_test.sh).
 add_test(NAME readme_commands

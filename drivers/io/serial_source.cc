@@ -1,8 +1,11 @@
-// Serial-port ByteSource: libserialport for opening and line settings, poll()/read() for data.
+// Serial-port ByteSource: libserialport for opening and line settings, poll()/read() for data;
+// a pseudo-terminal (which libserialport cannot open) through termios directly.
 #include "drivers/io/serial_source.h"
 
+#include <fcntl.h>
 #include <libserialport.h>
 #include <poll.h>
+#include <termios.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -21,6 +24,36 @@ std::string sp_error_text() {
   std::string s = msg != nullptr ? msg : "unknown error";
   sp_free_error_message(msg);
   return s;
+}
+
+// The termios speed constant of a baud rate, or B0 for a rate termios has no constant for.
+speed_t termios_speed(int baud) {
+  switch (baud) {
+    case 1200:
+      return B1200;
+    case 2400:
+      return B2400;
+    case 4800:
+      return B4800;
+    case 9600:
+      return B9600;
+    case 19200:
+      return B19200;
+    case 38400:
+      return B38400;
+    case 57600:
+      return B57600;
+    case 115200:
+      return B115200;
+    case 230400:
+      return B230400;
+    case 460800:
+      return B460800;
+    case 921600:
+      return B921600;
+    default:
+      return B0;
+  }
 }
 
 }  // namespace
@@ -53,9 +86,15 @@ Result<bool> SerialSource::open_port_() {
     return Error{where + ": cannot resolve device path: " + std::strerror(errno)};
   }
   resolved_ = resolved;
+  // A pty slave has no sysfs entry and no modem lines: libserialport refuses it, termios opens it.
+  if (resolved_.rfind("/dev/pts/", 0) == 0) return open_termios_();
   sp_port* port = nullptr;
   if (sp_get_port_by_name(resolved_.c_str(), &port) != SP_OK) {
-    return Error{where + ": " + resolved_ + " is not a serial port: " + sp_error_text()};
+    const std::string why = sp_error_text();
+    // Any other terminal libserialport does not know (a pty under another name, a tty driver
+    // without sysfs details) still opens through termios.
+    if (open_termios_().ok()) return true;
+    return Error{where + ": " + resolved_ + " is not a serial port: " + why};
   }
   if (sp_open(port, SP_MODE_READ_WRITE) != SP_OK) {
     std::string why = sp_error_text();
@@ -88,6 +127,55 @@ Result<bool> SerialSource::open_port_() {
   return true;
 }
 
+Result<bool> SerialSource::open_termios_() {
+  const std::string where = describe() + " (" + resolved_ + ", termios)";
+  const speed_t speed = termios_speed(options_.baud);
+  if (speed == B0) {
+    return Error{where + ": baud " + std::to_string(options_.baud) +
+                 " has no termios rate (1200 ... 921600)"};
+  }
+  const int fd = ::open(resolved_.c_str(), O_RDWR | O_NOCTTY | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0) return Error{where + ": open failed: " + std::strerror(errno)};
+  const char* step = nullptr;
+  termios tio{};
+  if (isatty(fd) == 0) {
+    step = "a terminal (isatty)";
+  } else if (tcgetattr(fd, &tio) != 0) {
+    step = "the line settings (tcgetattr)";
+  } else {
+    // Raw 8N1 without flow control: bytes pass unchanged (no CR/LF mapping, no XON/XOFF, no echo).
+    cfmakeraw(&tio);
+    tio.c_cflag &= ~static_cast<tcflag_t>(CSTOPB | CRTSCTS | PARENB);
+    tio.c_cflag |= CLOCAL | CREAD | CS8;
+    tio.c_cc[VMIN] = 0;
+    tio.c_cc[VTIME] = 0;
+    if (cfsetispeed(&tio, speed) != 0 || cfsetospeed(&tio, speed) != 0) {
+      step = "the baud rate (cfsetspeed)";
+    } else if (tcsetattr(fd, TCSANOW, &tio) != 0) {
+      step = "raw 8N1 (tcsetattr)";
+    }
+  }
+  if (step != nullptr) {
+    const int err = errno;
+    ::close(fd);
+    return Error{where + ": cannot set " + step + ": " + std::strerror(err)};
+  }
+  fd_ = fd;
+  backoff_ms_ = 0;
+  return true;
+}
+
+void SerialSource::release_() {
+  if (port_ != nullptr) {
+    sp_close(port_);
+    sp_free_port(port_);
+    port_ = nullptr;
+  } else if (fd_ >= 0) {
+    ::close(fd_);
+  }
+  fd_ = -1;
+}
+
 Result<bool> SerialSource::open() {
   close();
   wanted_ = true;
@@ -104,28 +192,20 @@ Result<bool> SerialSource::open() {
 
 void SerialSource::close() {
   wanted_ = false;
-  if (port_ != nullptr) {
-    sp_close(port_);
-    sp_free_port(port_);
-    port_ = nullptr;
-    fd_ = -1;
-  }
+  release_();
 }
 
 void SerialSource::lose_port_(const std::string& why) {
   ++disconnects_;
   last_error_ = describe() + ": device lost (" + why + "); reconnecting";
-  sp_close(port_);
-  sp_free_port(port_);
-  port_ = nullptr;
-  fd_ = -1;
+  release_();
   backoff_ms_ = options_.reconnect_initial_ms;
   next_attempt_ns_ = now_ns_() + static_cast<std::int64_t>(backoff_ms_) * 1'000'000;
 }
 
 ReadStatus SerialSource::read(std::span<std::byte> buffer, int timeout_ms, RxChunk* chunk) {
   const std::int64_t deadline_ns = now_ns_() + static_cast<std::int64_t>(timeout_ms) * 1'000'000;
-  if (port_ == nullptr) {
+  if (!connected()) {
     if (!wanted_) {
       last_error_ = describe() + ": read on a closed source";
       return ReadStatus::kError;
@@ -180,12 +260,37 @@ ReadStatus SerialSource::read(std::span<std::byte> buffer, int timeout_ms, RxChu
 }
 
 Result<bool> SerialSource::write(std::span<const std::byte> bytes, int timeout_ms) {
-  if (port_ == nullptr) return Error{describe() + ": write while not connected"};
+  if (!connected()) return Error{describe() + ": write while not connected"};
+  if (port_ == nullptr) return write_termios_(bytes, timeout_ms < 1 ? 1 : timeout_ms);
   const int n = sp_blocking_write(port_, bytes.data(), bytes.size(),
                                   static_cast<unsigned>(timeout_ms < 1 ? 1 : timeout_ms));
   if (n < 0) return Error{describe() + ": write failed: " + sp_error_text()};
   if (static_cast<std::size_t>(n) != bytes.size()) {
     return Error{describe() + ": write timed out after " + std::to_string(n) + " of " +
+                 std::to_string(bytes.size()) + " bytes"};
+  }
+  return true;
+}
+
+Result<bool> SerialSource::write_termios_(std::span<const std::byte> bytes, int timeout_ms) {
+  const std::int64_t deadline_ns = now_ns_() + static_cast<std::int64_t>(timeout_ms) * 1'000'000;
+  std::size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n = ::write(fd_, bytes.data() + done, bytes.size() - done);
+    if (n > 0) {
+      done += static_cast<std::size_t>(n);
+      continue;
+    }
+    if (n < 0 && errno != EAGAIN && errno != EINTR) {
+      return Error{describe() + ": write failed: " + std::strerror(errno)};
+    }
+    const std::int64_t left_ns = deadline_ns - now_ns_();
+    if (left_ns <= 0) break;
+    pollfd pfd{fd_, POLLOUT, 0};
+    ::poll(&pfd, 1, static_cast<int>((left_ns + 999'999) / 1'000'000));
+  }
+  if (done != bytes.size()) {
+    return Error{describe() + ": write timed out after " + std::to_string(done) + " of " +
                  std::to_string(bytes.size()) + " bytes"};
   }
   return true;

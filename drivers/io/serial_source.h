@@ -1,4 +1,7 @@
 // Serial-port ByteSource over libserialport: 8N1, no flow control, reconnect with backoff.
+// A pseudo-terminal (/dev/pts/N, or a symlink to one), or any terminal libserialport refuses,
+// is opened with termios instead (raw 8N1 at the configured baud), so a bench can feed the
+// source from a recorded stream through a pty.
 #pragma once
 
 #include <cstddef>
@@ -46,7 +49,9 @@ class SerialSource final : public ByteSource {
   // Writes all bytes (config-mode commands) within timeout_ms (>= 1). Needs an open port.
   Result<bool> write(std::span<const std::byte> bytes, int timeout_ms);
 
-  bool connected() const { return port_ != nullptr; }
+  bool connected() const { return fd_ >= 0; }
+  // The open port is a terminal opened through termios (a pty), not through libserialport.
+  bool via_termios() const { return fd_ >= 0 && port_ == nullptr; }
   // Successful re-opens after a loss or a failed open (not counting the first open()).
   std::uint64_t reconnects() const { return reconnects_; }
   std::uint64_t disconnects() const { return disconnects_; }
@@ -55,11 +60,14 @@ class SerialSource final : public ByteSource {
 
  private:
   Result<bool> open_port_();
+  Result<bool> open_termios_();
+  Result<bool> write_termios_(std::span<const std::byte> bytes, int timeout_ms);
+  void release_();
   void lose_port_(const std::string& why);
   static std::int64_t now_ns_();
 
   SerialOptions options_;
-  sp_port* port_ = nullptr;
+  sp_port* port_ = nullptr;  // null with fd_ >= 0: opened through termios
   int fd_ = -1;
   bool wanted_ = false;  // open() was called and close() was not: keep reconnecting
   int backoff_ms_ = 0;

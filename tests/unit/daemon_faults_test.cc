@@ -5,10 +5,10 @@
 // The receiver is emulated by the test: the log is cut after every RXM-RAWX frame, and chunk k
 // is written to the pty master at its RAWX time (rcvTow) on the test's CLOCK_MONOTONIC, which
 // is also the clock of the daemon's receive stamps and of the JSON publish_ns/t_ns fields, so
-// every published record can be placed against what the test did and when. libserialport
-// cannot open a pty as shipped: canyond runs with LD_PRELOAD=libcanyon_pty_serialport_shim.so
-// (tests/support/pty_serialport_shim.c), and the configured device is a symlink that the test
-// re-points at a new pty to "replug" the receiver, as udev's /dev/serial/by-id links do.
+// every published record can be placed against what the test did and when. canyond's serial
+// source opens the pty slave through termios (libserialport cannot open a pty), and the
+// configured device is a symlink that the test re-points at a new pty to "replug" the receiver,
+// as udev's /dev/serial/by-id links do.
 //
 // Live mode has no navigation file: ephemerides come from RXM-SFRBX. Collecting them takes the
 // first 13 epochs of the log, which every test plays at kWarmupSpeed x real time so that the
@@ -285,13 +285,6 @@ class DaemonFaults : public ::testing::Test {
     bin_ = CANYON_BIN_DIR;
     canyond_ = bin_ / "canyond";
     ASSERT_TRUE(fs::exists(canyond_)) << canyond_ << ": build the canyond target";
-    for (const fs::path& p : {bin_ / ".." / "tests" / "libcanyon_pty_serialport_shim.so",
-                              bin_ / "libcanyon_pty_serialport_shim.so"}) {
-      if (fs::exists(p)) shim_ = fs::canonical(p);
-    }
-    ASSERT_FALSE(shim_.empty())
-        << "libcanyon_pty_serialport_shim.so not found next to " << bin_
-        << ": build the canyon_pty_serialport_shim target (tests/CMakeLists.txt)";
     char tmpl[] = "/tmp/canyon_faults_XXXXXX";
     ASSERT_NE(mkdtemp(tmpl), nullptr);
     dir_ = tmpl;
@@ -344,8 +337,8 @@ class DaemonFaults : public ::testing::Test {
       << "threads:\n  estimator:\n    policy: other\n  ubx:\n    policy: other\n";
     const fs::path config = dir_ / "canyond.yaml";
     std::ofstream(config) << y.str();
-    ASSERT_TRUE(daemon_.start({canyond_.string(), "--config", config.string()}, shim_.string(),
-                              dir_ / "canyond.log"));
+    ASSERT_TRUE(
+        daemon_.start({canyond_.string(), "--config", config.string()}, dir_ / "canyond.log"));
     started_ = true;
     // Started: the first health snapshot is out (sources open, estimator running).
     ASSERT_TRUE(
@@ -556,7 +549,7 @@ class DaemonFaults : public ::testing::Test {
         g.first_outage_ns == 0 || sent_.empty() ? 0.0 : ns_to_s(g.first_outage_ns - gap_last_ns_));
   }
 
-  fs::path bin_, canyond_, shim_, dir_, link_;
+  fs::path bin_, canyond_, dir_, link_;
   std::int64_t gap_last_ns_ = 0;
   Pty pty_;
   Daemon daemon_;

@@ -41,15 +41,14 @@ struct Case {
 
 class Refused {
  public:
-  Refused(const fs::path& dir, const fs::path& bin, const fs::path& shim, const Case& c)
-      : dir_(dir / c.name) {
+  Refused(const fs::path& dir, const fs::path& bin, const Case& c) : dir_(dir / c.name) {
     fs::create_directories(dir_);
     const std::string script =
         (fs::path(CANYON_TEST_DATA) / ".." / "support" / "ntrip_caster.py").string();
     ok_ = caster_.start({"/usr/bin/python3", script, "--port-file", (dir_ / "port").string(),
                          "--events", (dir_ / "events.jsonl").string(), "--mountpoint", "CANYON",
                          "--user", "canyon", "--password", "s3cret"},
-                        "", dir_ / "caster.log");
+                        dir_ / "caster.log");
     const std::int64_t until = mono_ns() + s_to_ns(10.0);
     while (!fs::exists(dir_ / "port") && mono_ns() < until) sleep_until_ns(mono_ns() + 20'000'000);
     port_ = std::atoi(slurp(dir_ / "port").c_str());
@@ -75,7 +74,7 @@ class Refused {
       << "    policy: other\n  rtcm3:\n    policy: other\n";
     std::ofstream(dir_ / "canyond.yaml") << y.str();
     ok_ = daemon_.start({(bin / "canyond").string(), "--config", (dir_ / "canyond.yaml").string()},
-                        shim.string(), dir_ / "canyond.log");
+                        dir_ / "canyond.log");
     start_ns_ = mono_ns();
   }
   ~Refused() { caster_.stop(2.0); }
@@ -111,12 +110,6 @@ int count(const std::string& text, const std::string& needle) {
 
 TEST(NtripErrors, RefusalsAreLoggedOnceWithTheReasonAndRetriedWithDoublingBackoff) {
   const fs::path bin = CANYON_BIN_DIR;
-  fs::path shim;
-  for (const fs::path& p : {bin / ".." / "tests" / "libcanyon_pty_serialport_shim.so",
-                            bin / "libcanyon_pty_serialport_shim.so"}) {
-    if (fs::exists(p)) shim = fs::canonical(p);
-  }
-  ASSERT_FALSE(shim.empty()) << "build the canyon_pty_serialport_shim target";
   char tmpl[] = "/tmp/canyon_ntrip_errors_XXXXXX";
   ASSERT_NE(mkdtemp(tmpl), nullptr);
   const fs::path dir = tmpl;
@@ -126,7 +119,7 @@ TEST(NtripErrors, RefusalsAreLoggedOnceWithTheReasonAndRetriedWithDoublingBackof
   };
   std::vector<std::unique_ptr<Refused>> runs;
   for (const Case& c : cases) {
-    runs.push_back(std::make_unique<Refused>(dir, bin, shim, c));
+    runs.push_back(std::make_unique<Refused>(dir, bin, c));
     ASSERT_TRUE(runs.back()->ok()) << c.name;
   }
   sleep_until_ns(runs.front()->start_ns() + s_to_ns(kRun_s));

@@ -38,7 +38,6 @@ using testing::Pty;
 using testing::s_to_ns;
 using testing::sleep_until_ns;
 using testing::slurp;
-using testing::valid_ubx;
 
 constexpr const char* kLog = "ubx_f9p_hk_polyu_2024/COM18___9600_240925_072456.ubx";
 constexpr double kSpeed = 2.0;
@@ -48,8 +47,7 @@ constexpr int kKillAt = 60, kBackAt = 100;
 // the DDs of identical observations put the rover exactly there).
 constexpr double kBaseLat = 22.30434, kBaseLon = 114.17955, kBaseH = 60.0;
 
-// Byte ranges of a log, one per epoch.
-using Chunks = std::vector<std::pair<std::size_t, std::size_t>>;
+using Chunks = testing::Chunks;
 
 std::vector<std::uint8_t> read_bytes(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
@@ -57,24 +55,6 @@ std::vector<std::uint8_t> read_bytes(const fs::path& p) {
 }
 
 // UBX: a chunk ends with each RXM-RAWX frame.
-Chunks ubx_epochs(const std::vector<std::uint8_t>& b) {
-  Chunks out;
-  std::size_t begin = 0;
-  for (std::size_t i = 0; i < b.size();) {
-    std::size_t size = 0;
-    if (!valid_ubx(b, i, &size)) {
-      ++i;
-      continue;
-    }
-    if (b[i + 2] == 0x02 && b[i + 3] == 0x15) {
-      out.emplace_back(begin, i + size);
-      begin = i + size;
-    }
-    i += size;
-  }
-  return out;
-}
-
 // RTCM3 (0xD3, 10-bit length, payload, CRC-24Q): a chunk ends with each MSM frame whose multiple
 // message bit (DF393, bit 54 of every MSM header: DF002 12 + DF003 12 + epoch 30) is 0, the last
 // MSM of an epoch. The test's own framing, independent of canyon's RTCM3 parser.
@@ -158,17 +138,12 @@ class RtkLive : public ::testing::Test {
       GTEST_SKIP() << "RTKLIB str2str not installed (tools/install-deps.sh installs rtklib)";
     }
     bin_ = CANYON_BIN_DIR;
-    for (const fs::path& p : {bin_ / ".." / "tests" / "libcanyon_pty_serialport_shim.so",
-                              bin_ / "libcanyon_pty_serialport_shim.so"}) {
-      if (fs::exists(p)) shim_ = fs::canonical(p);
-    }
-    ASSERT_FALSE(shim_.empty()) << "build the canyon_pty_serialport_shim target";
     char tmpl[] = "/tmp/canyon_rtk_live_XXXXXX";
     ASSERT_NE(mkdtemp(tmpl), nullptr);
     dir_ = tmpl;
     const std::string log = testing::shared_data(kLog);
     rover_ = read_bytes(log);
-    rover_epochs_ = ubx_epochs(rover_);
+    rover_epochs_ = testing::ubx_epochs(rover_);
     // The base stream: RTKLIB turns the same log into MSM4 + GPS/GLONASS/BDS/Galileo ephemerides.
     const fs::path rtcm = dir_ / "base.rtcm3";
     const std::string conv = "timeout 8 str2str -in file://" + log + "#ubx -out file://" +
@@ -204,7 +179,7 @@ class RtkLive : public ::testing::Test {
     ASSERT_TRUE(
         caster_.start({"/usr/bin/str2str", "-in", "tcpsvr://:" + std::to_string(in_port_), "-out",
                        "ntripc://canyon:s3cret@:" + std::to_string(caster_port_) + "/CANYON"},
-                      "", dir_ / "caster.log"));
+                      dir_ / "caster.log"));
     const std::int64_t until = mono_ns() + s_to_ns(10.0);
     while ((base_fd_ = connect_to(in_port_)) < 0 && mono_ns() < until) {
       sleep_until_ns(mono_ns() + 50'000'000);
@@ -239,7 +214,7 @@ class RtkLive : public ::testing::Test {
     std::ofstream(dir_ / "canyond.yaml") << y.str();
     ASSERT_TRUE(
         daemon_.start({(bin_ / "canyond").string(), "--config", (dir_ / "canyond.yaml").string()},
-                      shim_.string(), dir_ / "canyond.log"));
+                      dir_ / "canyond.log"));
     sleep_until_ns(mono_ns() + 1'000'000'000);
     ASSERT_TRUE(daemon_.alive()) << slurp(dir_ / "canyond.log");
   }
@@ -278,7 +253,7 @@ class RtkLive : public ::testing::Test {
     return read_outputs(dir_ / "out.jsonl");
   }
 
-  fs::path bin_, shim_, dir_;
+  fs::path bin_, dir_;
   std::vector<std::uint8_t> rover_, base_;
   Chunks rover_epochs_, base_epochs_;
   int in_port_ = 0, caster_port_ = 0, base_fd_ = -1;

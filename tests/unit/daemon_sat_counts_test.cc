@@ -63,8 +63,8 @@ class SatCounts : public ::testing::Test {
                           << json_.string() << "\n    health: false\n";
     testing::Daemon subscriber;
     sub_ = dir_ / (mode + ".sub.txt");
-    ASSERT_TRUE(subscriber.start({bin + "/dds_sat_subscriber", std::to_string(domain), "0", "3"},
-                                 "", sub_));
+    ASSERT_TRUE(
+        subscriber.start({bin + "/dds_sat_subscriber", std::to_string(domain), "0", "3"}, sub_));
     const fs::path err = dir_ / (mode + ".err");
     ASSERT_EQ(std::system((bin + "/canyond --config " + config.string() + " --replay " +
                            (dir_ / "sim").string() + " --fast 2>" + err.string())

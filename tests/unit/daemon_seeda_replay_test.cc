@@ -377,8 +377,8 @@ TEST_F(SeedaReplay, CanyondRtkNeEqualsCanyonSolve) {
                         << json.string() << "\n    health: false\n";
   testing::Daemon subscriber;
   const fs::path sub_out = dir_ / "subscriber.txt";
-  ASSERT_TRUE(subscriber.start({bin_ + "/dds_sat_subscriber", std::to_string(domain), "0", "3"}, "",
-                               sub_out));
+  ASSERT_TRUE(
+      subscriber.start({bin_ + "/dds_sat_subscriber", std::to_string(domain), "0", "3"}, sub_out));
   const fs::path err = dir_ / "rtkne.err";
   ASSERT_EQ(std::system((bin_ + "/canyond --config " + config.string() + " --replay " +
                          sim.string() + " --fast 2>" + err.string())

@@ -1,8 +1,10 @@
 // The broadcast ionosphere on every path (issue 21): the fallback order GPS -> QZSS -> RTKLIB's
 // default Klobuchar set, QZSS health as RTKLIB reads it, and canyond's live UBX path carrying the
 // SFRBX ionosphere to its estimator, so that `canyond --replay` of a real F9P log and
-// `canyon solve --ubx` on it give the same positions.
+// `canyon solve --ubx` on it give the same positions, replayed from the file and fed live through
+// a pty as the receiver's serial port.
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -19,6 +21,8 @@
 #include "core/gnss/atmosphere.h"
 #include "core/gnss/constants.h"
 #include "core/gnss/ephemeris.h"
+#include "drivers/io/file_reader.h"
+#include "live_daemon.h"
 #include "test_data.h"
 #include "text_util.h"
 #include "tools/lib/pos_format.h"
@@ -131,6 +135,31 @@ std::map<long long, Fix> fixes_of_pos(const fs::path& pos) {
   return out;
 }
 
+// canyond's fixes against `canyon solve`'s, epoch by epoch: every epoch both solve from the same
+// satellites is the same position to 1 cm, and that is most of canyond's epochs.
+void expect_same_fixes(const std::map<long long, Fix>& live,
+                       const std::map<long long, Fix>& offline, const char* what) {
+  int compared = 0, same_sats = 0, within_1cm = 0;
+  double worst_m = 0.0;
+  for (const auto& [tow_ms, f] : live) {
+    const auto it = offline.find(tow_ms);
+    if (it == offline.end()) continue;
+    ++compared;
+    // Until the daemon has decoded a satellite's ephemeris it solves without it.
+    if (it->second.sats != f.sats) continue;
+    ++same_sats;
+    const double d_m = (it->second.ecef - f.ecef).norm();
+    worst_m = std::max(worst_m, d_m);
+    if (d_m <= 0.01) ++within_1cm;
+  }
+  std::printf(
+      "[ blockz ] %s: canyond %zu fixes, canyon solve --ubx %zu; %d epochs in both, %d from the "
+      "same satellites: %d within 1 cm (worst %.4f m)\n",
+      what, live.size(), offline.size(), compared, same_sats, within_1cm, worst_m);
+  EXPECT_GT(same_sats, static_cast<int>(live.size()) / 2) << what;
+  EXPECT_EQ(within_1cm, same_sats) << what;
+}
+
 class UbxIono : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -190,26 +219,99 @@ TEST_F(UbxIono, CanyondReplayOfAnF9pLogEqualsCanyonSolveUbx) {
   // The 3-minute log holds a QZSS page 18 but no GPS one: the QZSS set is the fallback.
   EXPECT_EQ(text_after(last_health, "iono"), "qzss") << last_health;
 
-  const auto live = fixes_of(live_json), offline = fixes_of_pos(offline_pos);
-  int compared = 0, same_sats = 0, within_1cm = 0;
-  double worst_m = 0.0;
-  for (const auto& [tow_ms, f] : live) {
-    const auto it = offline.find(tow_ms);
-    if (it == offline.end()) continue;
-    ++compared;
-    // Until the daemon has decoded a satellite's ephemeris it solves without it.
-    if (it->second.sats != f.sats) continue;
-    ++same_sats;
-    const double d_m = (it->second.ecef - f.ecef).norm();
-    worst_m = std::max(worst_m, d_m);
-    if (d_m <= 0.01) ++within_1cm;
+  expect_same_fixes(fixes_of(live_json), fixes_of_pos(offline_pos), "--replay");
+}
+
+// The bench: the receiver's serial port is a pty whose master the test writes the F9P log into,
+// one RXM-RAWX epoch at a time at kBenchEpochs_hz (10x real time); canyond runs live with
+// sources.ubx on the slave (its serial source opens a pty through termios). What it publishes
+// equals `canyon solve --ubx --nav-as-received` on the same bytes. A slice of the log keeps the
+// test short: the first kBenchEpochs epochs (ephemerides arrive in the first ~40).
+TEST_F(UbxIono, CanyondLiveOnAPtyFedAnF9pLogEqualsCanyonSolveUbx) {
+  CANYON_REQUIRE_SHARED(kBlockzUbx);
+  constexpr std::size_t kBenchEpochs = 75;
+  constexpr double kBenchEpochs_hz = 10.0;
+  // An epoch is solved L after it arrived, with the navigation data received until then: L is
+  // kept under the 100 ms between epochs, as 200 ms is under a real receiver's 1 s, so that no
+  // later epoch's SFRBX reaches the estimator before it.
+  constexpr int kBenchLatency_ms = 60;
+  auto file = read_file(testing::shared_data(kBlockzUbx));
+  ASSERT_TRUE(file.ok()) << file.error().message;
+  const std::vector<std::uint8_t> log(file->begin(), file->end());
+  const testing::Chunks epochs = testing::ubx_epochs(log);
+  ASSERT_GT(epochs.size(), kBenchEpochs);
+  // Where epoch k's RXM-RAWX frame starts (it ends the chunk).
+  const auto rawx_at = [&](std::size_t k) {
+    std::size_t i = epochs[k].first, size = 0;
+    while (i < epochs[k].second &&
+           !(testing::valid_ubx(log, i, &size) && i + size == epochs[k].second)) {
+      ++i;
+    }
+    return i;
+  };
+  // The F9P sends an epoch's SFRBX right after its RAWX, in the same output burst (canyon solve
+  // --nav-as-received applies them to that epoch): write k is RAWX k and what follows it up to
+  // RAWX k + 1 (write 0 also the frames before the first RAWX).
+  std::vector<std::size_t> cut(kBenchEpochs + 1, 0);
+  for (std::size_t k = 1; k <= kBenchEpochs; ++k) cut[k] = rawx_at(k);
+  const fs::path slice = dir_ / "slice.ubx";
+  std::ofstream(slice, std::ios::binary)
+      .write(reinterpret_cast<const char*>(log.data()),
+             static_cast<std::streamsize>(cut[kBenchEpochs]));
+
+  testing::Pty pty;
+  std::string pty_err;
+  ASSERT_TRUE(pty.open(&pty_err)) << pty_err;
+  fs::create_symlink(pty.slave, dir_ / "ubx0");
+  const fs::path live_json = dir_ / "live.jsonl";
+  std::ofstream(dir_ / "live.yaml")
+      << "sources:\n  ubx:\n    enabled: true\n    kind: serial\n    device: "
+      << (dir_ / "ubx0").string() << "\n    baud: 921600\n"
+      << "estimator:\n  mode: wls\n  latency_ms: " << kBenchLatency_ms
+      << "\n  ubx_delay_ms: 20\n  output_rate_hz: 0\n"
+      << "outputs:\n  dds:\n    enabled: false\n  can:\n    enabled: false\n"
+      << "  nmea:\n    enabled: false\n  json:\n    enabled: true\n    path: " << live_json.string()
+      << "\n"
+      << "threads:\n  lock_memory: false\n  estimator:\n    policy: other\n  ubx:\n"
+      << "    policy: other\n";
+  testing::Daemon daemon;
+  const fs::path daemon_log = dir_ / "live.log";
+  ASSERT_TRUE(
+      daemon.start({bin_ + "/canyond", "--config", (dir_ / "live.yaml").string()}, daemon_log));
+  // Started (its description logged), then its sources opening: a port that fails to open is a
+  // log line with the path and the reason, and the test fails on what follows.
+  const std::int64_t open_deadline = testing::mono_ns() + testing::s_to_ns(10.0);
+  while (slurp(daemon_log).find("canyond: ") == std::string::npos && daemon.alive() &&
+         testing::mono_ns() < open_deadline) {
+    testing::sleep_until_ns(testing::mono_ns() + 20'000'000);
   }
-  std::printf(
-      "[ blockz ] canyond %zu fixes, canyon solve --ubx %zu; %d epochs in both, %d from the same "
-      "satellites: %d within 1 cm (worst %.4f m)\n",
-      live.size(), offline.size(), compared, same_sats, within_1cm, worst_m);
-  EXPECT_GT(same_sats, static_cast<int>(live.size()) / 2);
-  EXPECT_EQ(within_1cm, same_sats);
+  testing::sleep_until_ns(testing::mono_ns() + 300'000'000);
+  ASSERT_TRUE(daemon.alive()) << slurp(daemon_log);
+  const std::int64_t t0 = testing::mono_ns();
+  for (std::size_t k = 0; k < kBenchEpochs; ++k) {
+    testing::sleep_until_ns(t0 + testing::s_to_ns(static_cast<double>(k) / kBenchEpochs_hz));
+    ASSERT_TRUE(pty.write_all(log.data() + cut[k], cut[k + 1] - cut[k], 3000)) << "epoch " << k;
+  }
+  // The last epoch is released L after it arrived; then a clean stop. Its fix is stamped at the
+  // receiver time less the clock bias: the whole second of the 1 Hz log.
+  const long long last_tow_ms =
+      std::llround(testing::read_le<double>(log.data() + rawx_at(kBenchEpochs - 1) + 6)) * 1000;
+  const std::int64_t end_deadline = testing::mono_ns() + testing::s_to_ns(5.0);
+  while (fixes_of(live_json).count(last_tow_ms) == 0 && testing::mono_ns() < end_deadline) {
+    testing::sleep_until_ns(testing::mono_ns() + 50'000'000);
+  }
+  const int st = daemon.stop(10.0);
+  EXPECT_TRUE(st != -1 && WIFEXITED(st) && WEXITSTATUS(st) == 0) << st << "\n" << slurp(daemon_log);
+  const std::string log_text = slurp(daemon_log);
+  EXPECT_EQ(log_text.find("not a serial port"), std::string::npos) << log_text;
+
+  std::string solve_err;
+  const fs::path offline_pos = dir_ / "slice.pos";
+  ASSERT_EQ(solve("--nav-as-received --ubx " + slice.string(), offline_pos, &solve_err), 0)
+      << solve_err;
+  const auto live = fixes_of(live_json);
+  EXPECT_EQ(live.count(last_tow_ms), 1U) << "the last epoch sent was not solved";
+  expect_same_fixes(live, fixes_of_pos(offline_pos), "live on a pty");
 }
 
 // The log's RINEX conversion (RTKLIB's) has a navigation file without ionosphere coefficients:

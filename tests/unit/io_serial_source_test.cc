@@ -1,12 +1,13 @@
 // SerialSource through a pty pair: data, write, unplug (master closed) and replug with backoff.
 //
-// libserialport cannot open a pty as shipped; tests/support/pty_serialport_shim.c is linked
-// into this executable (see the end of tests/CMakeLists.txt) and makes it. The port name is a
-// symlink, so "replugging" re-points it at a new pty, like udev's /dev/serial/by-id links.
+// libserialport cannot open a pty (no sysfs entry, no modem lines): the source opens it through
+// termios, raw 8N1 at the configured baud. The port name is a symlink, so "replugging"
+// re-points it at a new pty, like udev's /dev/serial/by-id links.
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <poll.h>
 #include <stdlib.h>
+#include <termios.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -30,12 +31,14 @@ std::int64_t mono_ns() {
 struct Pty {
   int master = -1;
   std::string slave;
-  static Pty make() {
+  static Pty make(bool unlock = true) {
     Pty p;
     p.master = posix_openpt(O_RDWR | O_NOCTTY);
     EXPECT_GE(p.master, 0) << std::strerror(errno);
     EXPECT_EQ(grantpt(p.master), 0);
-    EXPECT_EQ(unlockpt(p.master), 0);
+    if (unlock) {
+      EXPECT_EQ(unlockpt(p.master), 0);
+    }
     p.slave = ptsname(p.master);
     return p;
   }
@@ -105,6 +108,31 @@ TEST_F(SerialPty, OpenFailureNamesThePort) {
   EXPECT_FALSE(src.connected());
 }
 
+// A pty the source cannot open (its master never unlocked it: open() fails with EIO) or cannot
+// set (a baud termios has no rate for): the error names the link, the pty and the reason.
+TEST_F(SerialPty, PtyFailuresNameThePathAndTheReason) {
+  Pty locked = Pty::make(false);
+  point_link(locked.slave);
+  SerialSource src(SerialOptions{link_, 115200, 10, 40});
+  auto r = src.open();
+  ASSERT_FALSE(r.ok());
+  const std::string& m = r.error().message;
+  EXPECT_NE(m.find(link_), std::string::npos) << m;
+  EXPECT_NE(m.find(locked.slave), std::string::npos) << m;
+  EXPECT_NE(m.find(std::strerror(EIO)), std::string::npos) << m;
+  EXPECT_EQ(src.last_error(), m);
+  locked.close_master();
+
+  Pty pty = Pty::make();
+  point_link(pty.slave);
+  SerialSource odd(SerialOptions{link_, 123456, 10, 40});
+  r = odd.open();
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.error().message.find("baud 123456"), std::string::npos) << r.error().message;
+  EXPECT_NE(r.error().message.find(pty.slave), std::string::npos) << r.error().message;
+  pty.close_master();
+}
+
 TEST_F(SerialPty, DataUnplugAndReplugWithBackoff) {
   Pty pty = Pty::make();
   point_link(pty.slave);
@@ -112,6 +140,19 @@ TEST_F(SerialPty, DataUnplugAndReplugWithBackoff) {
   const auto opened = src.open();
   ASSERT_TRUE(opened.ok()) << opened.error().message;
   ASSERT_TRUE(src.connected());
+  EXPECT_TRUE(src.via_termios());  // libserialport refuses a pty: the termios path opened it
+  // Raw 8N1 at the configured rate on the slave (the kernel keeps a pty's speed settings).
+  {
+    const int fd = ::open(pty.slave.c_str(), O_RDWR | O_NOCTTY);
+    ASSERT_GE(fd, 0);
+    termios t{};
+    ASSERT_EQ(tcgetattr(fd, &t), 0);
+    ::close(fd);
+    EXPECT_EQ(cfgetispeed(&t), static_cast<speed_t>(B460800));
+    EXPECT_EQ(t.c_lflag & (ICANON | ECHO | ISIG), 0U);
+    EXPECT_EQ(t.c_iflag & (IXON | ICRNL | INLCR), 0U);
+    EXPECT_EQ(t.c_cflag & CSIZE, static_cast<tcflag_t>(CS8));
+  }
 
   // Device -> host: the bytes arrive unchanged, stamped with the monotonic clock at read.
   const std::int64_t before = mono_ns();

@@ -1,5 +1,5 @@
 // canyond live in a test: the test's clock, a pty the test writes as the receiver would, canyond
-// as a child process (with the pty shim preloaded), and UBX framing of recorded logs.
+// as a child process (it opens the pty slave through termios), and UBX framing of recorded logs.
 #pragma once
 
 #include <fcntl.h>
@@ -56,6 +56,29 @@ inline bool valid_ubx(const std::vector<std::uint8_t>& b, std::size_t i, std::si
   if (a != b[i + 6 + len] || c != b[i + 7 + len]) return false;
   *size = len + 8;
   return true;
+}
+
+// Byte ranges of a log, one per epoch.
+using Chunks = std::vector<std::pair<std::size_t, std::size_t>>;
+
+// A UBX log cut after every RXM-RAWX frame: each chunk is one receiver epoch (the SFRBX and NAV
+// frames before its RAWX with it), as the receiver sends it once per measurement epoch.
+inline Chunks ubx_epochs(const std::vector<std::uint8_t>& b) {
+  Chunks out;
+  std::size_t begin = 0;
+  for (std::size_t i = 0; i < b.size();) {
+    std::size_t size = 0;
+    if (!valid_ubx(b, i, &size)) {
+      ++i;
+      continue;
+    }
+    if (b[i + 2] == 0x02 && b[i + 3] == 0x15) {
+      out.emplace_back(begin, i + size);
+      begin = i + size;
+    }
+    i += size;
+  }
+  return out;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -123,8 +146,7 @@ struct Pty {
 
 class Daemon {
  public:
-  bool start(const std::vector<std::string>& args, const std::string& preload,
-             const std::filesystem::path& log) {
+  bool start(const std::vector<std::string>& args, const std::filesystem::path& log) {
     pid_ = fork();
     if (pid_ == 0) {
       const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
@@ -133,7 +155,6 @@ class Daemon {
         dup2(fd, STDERR_FILENO);
       }
       for (int i = STDERR_FILENO + 1; i < 1024; ++i) ::close(i);  // nothing of the test's
-      setenv("LD_PRELOAD", preload.c_str(), 1);
       std::vector<char*> argv;
       for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
       argv.push_back(nullptr);
