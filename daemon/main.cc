@@ -187,6 +187,15 @@ int run_canyond(int argc, char** argv) {
   if (stop_signal == 0) notifier.stopping();
   const std::string report = daemon->report();
   std::fputs(report.c_str(), stderr);
+  // A replay input used up to its damage (the log names where it stopped) exits 3, as
+  // `canyon decode` and `canyon solve` do for the same files.
+  std::uint64_t damaged = 0;
+  for (const auto& c : daemon->runtime().summary().channels) damaged += c.damaged_inputs;
+  if (damaged > 0) {
+    std::fprintf(stderr, "canyond: %llu replay input(s) damaged: published what came before\n",
+                 static_cast<unsigned long long>(damaged));
+    return 3;
+  }
   return 0;
 }
 

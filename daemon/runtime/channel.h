@@ -113,6 +113,8 @@ struct ChannelCounters {
   std::atomic<std::uint64_t> clock_jumps{0};      // receive time jumped forward > 10 s
   std::atomic<std::uint64_t> out_of_order{0};     // decoder dropped a message older than the last
   std::atomic<std::uint64_t> partial_scans{0};    // LiDAR revolutions not begun at the cut
+  std::atomic<std::uint64_t> damaged_inputs{0};   // replay files that ended at damage (a cut or
+                                                  // corrupt .gz, a truncated recording)
   std::atomic<std::int64_t> last_rx_ns{0};
 };
 

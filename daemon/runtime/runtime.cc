@@ -223,6 +223,7 @@ RuntimeSummary Runtime::summary() const {
     cs.drops = c.drops_queue.load() + c.drops_pool.load();
     cs.parse_errors = c.parse_errors.load();
     cs.read_errors = c.read_errors.load();
+    cs.damaged_inputs = c.damaged_inputs.load();
     cs.clock_backsteps = c.clock_backsteps.load();
     cs.clock_jumps = c.clock_jumps.load();
     cs.late = estimator_ ? estimator_->late_inputs(static_cast<int>(j)) : 0;

@@ -63,6 +63,7 @@ struct ChannelSummary {
   std::string name;
   std::uint64_t messages = 0, bytes = 0, drops = 0, late = 0, parse_errors = 0, read_errors = 0;
   std::uint64_t clock_backsteps = 0, clock_jumps = 0;
+  std::uint64_t damaged_inputs = 0;  // replay files used up to their damage
 };
 struct RuntimeSummary {
   std::vector<ChannelSummary> channels;

@@ -183,6 +183,12 @@ void XsensStreamDecoder::on_mtdata2(const xsens::MtData2& m) {
   stamper_->channel()->push_imu(sample);
 }
 
+void report_damaged_input(SourceChannel* channel, const std::string& why) {
+  channel->counters().damaged_inputs.fetch_add(1, std::memory_order_relaxed);
+  channel->last_error().set(why);
+  spdlog::warn("{}: replayed up to the damage, nothing after it", why);
+}
+
 // ---------------------------------------------------------------------------------------------
 // ByteSourceWorker
 
@@ -256,6 +262,11 @@ void ByteSourceWorker::run() {
       c.timeouts.fetch_add(1, std::memory_order_relaxed);
       if (clock_->mode() == RunMode::kLive) channel_->advance_watermark(mono_now_ns());
     } else if (st == ReadStatus::kEndOfInput) {
+      // A replay file that ended at damage (FileSource: a damaged .gz, a truncated recording):
+      // everything before it was replayed; said once, counted, the source's last error.
+      if (const std::string why = source_->last_error(); !why.empty()) {
+        report_damaged_input(channel_, why);
+      }
       break;
     } else {
       c.read_errors.fetch_add(1, std::memory_order_relaxed);
@@ -317,9 +328,12 @@ RinexObsWorker::RinexObsWorker(std::string path, SourceChannel* channel, ReplayC
 
 Result<bool> RinexObsWorker::prepare() {
   if (reader_ != nullptr) return true;  // already prepared (the header was needed early)
-  auto text = read_file(path_);
-  if (!text) return text.error();
-  text_ = std::move(text).value();
+  // A damaged .gz is replayed up to the damage (the epoch it cuts is the reader's truncated
+  // epoch), as `canyon solve --obs` reads it.
+  auto file = read_file_recovering(path_);
+  if (!file) return file.error();
+  text_ = std::move(file->bytes);
+  if (file->damage) report_damaged_input(channel_, canyon::describe(path_, *file->damage));
   auto reader = RinexObsReader::open(text_, path_);
   if (!reader) return reader.error();
   reader_ = std::make_unique<RinexObsReader>(std::move(reader).value());

@@ -187,6 +187,10 @@ struct ByteWorkerOptions {
   int reopen_delay_ms = 500;
 };
 
+// A replay input that ended at damage: counted (damaged_inputs), the channel's last error, and
+// one warning naming where it stopped.
+void report_damaged_input(SourceChannel* channel, const std::string& why);
+
 class ByteSourceWorker final : public SourceWorker {
  public:
   // The decoder must be built on `stamper()` of this worker: use the factory below.

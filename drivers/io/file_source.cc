@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cstdio>
 #include <cstring>
 #include <ctime>
 
@@ -23,6 +24,16 @@ void sleep_until_mono_ns(std::int64_t t_ns) {
   ts.tv_nsec = t_ns % 1000000000;
   while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
   }
+}
+
+// The file starts with the gzip magic (1f 8b).
+bool is_gzip_file(const std::string& path) {
+  std::FILE* f = std::fopen(path.c_str(), "rb");
+  if (f == nullptr) return false;
+  unsigned char magic[2] = {0, 0};
+  const std::size_t got = std::fread(magic, 1, sizeof(magic), f);
+  std::fclose(f);
+  return got == 2 && magic[0] == 0x1f && magic[1] == 0x8b;
 }
 
 // Time for `bytes` at `rate` bytes/s without overflowing for any file size a disk holds.
@@ -65,10 +76,18 @@ Result<bool> FileSource::open() {
       return Error{options_.path +
                    ": real-time replay of a raw file needs raw_bytes_per_s (it has no rx times)"};
     }
-    gzFile gz = gzopen(options_.path.c_str(), "rb");
-    if (gz == nullptr) return Error{options_.path + ": cannot open: " + std::strerror(errno)};
-    gzbuffer(gz, 1 << 16);
-    gz_ = gz;
+    if (is_gzip_file(options_.path)) {
+      auto file = read_file_recovering(options_.path);
+      if (!file.ok()) return file.error();
+      inflated_ = std::move(file->bytes);
+      gzip_damage_ = file->damage;
+      in_memory_ = true;
+    } else {
+      gzFile gz = gzopen(options_.path.c_str(), "rb");
+      if (gz == nullptr) return Error{options_.path + ": cannot open: " + std::strerror(errno)};
+      gzbuffer(gz, 1 << 16);
+      gz_ = gz;
+    }
     raw_buffer_.resize(options_.raw_chunk_bytes);
   }
   open_ = true;
@@ -82,6 +101,10 @@ Result<bool> FileSource::open() {
 void FileSource::close() {
   if (gz_ != nullptr) gzclose(static_cast<gzFile>(gz_));
   gz_ = nullptr;
+  in_memory_ = false;
+  inflated_.clear();
+  inflated_.shrink_to_fit();
+  gzip_damage_.reset();
   reader_.close();
   open_ = false;
   have_pending_ = false;
@@ -94,24 +117,36 @@ std::string FileSource::describe() const {
 }
 
 ReadStatus FileSource::next_raw(std::size_t max_bytes, RxChunk* pending) {
-  const int got = gzread(static_cast<gzFile>(gz_), raw_buffer_.data(),
-                         static_cast<unsigned>(std::min(raw_buffer_.size(), max_bytes)));
-  if (got < 0) {
-    int errnum = 0;
-    const char* msg = gzerror(static_cast<gzFile>(gz_), &errnum);
-    error_ = options_.path + ": read error at byte " + std::to_string(raw_offset_) + ": " +
-             (msg != nullptr ? msg : "gzread failed");
-    return ReadStatus::kError;
+  const std::size_t want = std::min(raw_buffer_.size(), max_bytes);
+  std::size_t n = 0;
+  if (in_memory_) {
+    n = std::min(want, inflated_.size() - static_cast<std::size_t>(raw_offset_));
+    if (n == 0) {
+      if (gzip_damage_) error_ = canyon::describe(options_.path, *gzip_damage_);
+      return ReadStatus::kEndOfInput;
+    }
+    pending_bytes_ = std::as_bytes(std::span<const char>(inflated_.data() + raw_offset_, n));
+  } else {
+    const int got =
+        gzread(static_cast<gzFile>(gz_), raw_buffer_.data(), static_cast<unsigned>(want));
+    if (got < 0) {
+      int errnum = 0;
+      const char* msg = gzerror(static_cast<gzFile>(gz_), &errnum);
+      error_ = options_.path + ": read error at byte " + std::to_string(raw_offset_) + ": " +
+               (msg != nullptr ? msg : "gzread failed");
+      return ReadStatus::kError;
+    }
+    if (got == 0) return ReadStatus::kEndOfInput;
+    n = static_cast<std::size_t>(got);
+    pending_bytes_ = std::span<const std::byte>(raw_buffer_.data(), n);
   }
-  if (got == 0) return ReadStatus::kEndOfInput;
-  raw_offset_ += static_cast<std::uint64_t>(got);
-  pending->size = static_cast<std::size_t>(got);
+  raw_offset_ += n;
+  pending->size = n;
   pending->port = 0;
   pending->rx_mono_ns =
       options_.raw_bytes_per_s == 0
           ? 0
           : options_.raw_start_mono_ns + bytes_to_ns(raw_offset_, options_.raw_bytes_per_s);
-  pending_bytes_ = std::span<const std::byte>(raw_buffer_.data(), static_cast<std::size_t>(got));
   return ReadStatus::kData;
 }
 

@@ -4,11 +4,13 @@
 #include <cstddef>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
 
 #include "core/common/result.h"
+#include "drivers/io/file_reader.h"
 #include "drivers/io/recorder.h"
 #include "drivers/io/source.h"
 
@@ -39,7 +41,10 @@ struct FileSourceOptions {
 // Replays a file. A recording gives back every recorded chunk with its rx time and port; when the
 // caller's buffer is smaller than a recorded chunk, the chunk comes in several reads with the same
 // time and port. A truncated last record ends the replay normally (kEndOfInput) and is reported
-// in truncated_tail_bytes(). gzip files are inflated while reading.
+// in truncated_tail_bytes(). gzip files are inflated while reading (a raw gzip file is inflated
+// at open(), as `canyon decode` and `canyon solve` read it): a damaged one is replayed up to the
+// damage, then ends with kEndOfInput and last_error() saying where it stopped (gzip_damage()).
+// At kEndOfInput an empty last_error() means the input was whole.
 class FileSource : public ByteSource {
  public:
   explicit FileSource(FileSourceOptions options);
@@ -58,6 +63,8 @@ class FileSource : public ByteSource {
   const RecordingHeader& recording_header() const { return reader_.header(); }
   std::uint64_t truncated_tail_bytes() const { return reader_.truncated_tail_bytes(); }
   std::uint64_t bytes_delivered() const { return bytes_delivered_; }
+  // A raw gzip file's damage (valid after open()): inflating stopped there.
+  const std::optional<GzipDamage>& gzip_damage() const { return gzip_damage_; }
 
  private:
   ReadStatus next_raw(std::size_t max_bytes, RxChunk* pending);
@@ -67,7 +74,11 @@ class FileSource : public ByteSource {
   std::string error_;
   bool recording_ = false;
   bool open_ = false;
-  void* gz_ = nullptr;  // gzFile for raw files
+  void* gz_ = nullptr;  // gzFile for raw files that are not gzip
+  // A raw gzip file, inflated at open() up to any damage.
+  std::string inflated_;
+  std::optional<GzipDamage> gzip_damage_;
+  bool in_memory_ = false;
   RecordingReader reader_;
 
   // The chunk being delivered: a recorded chunk or a raw block, with how much is left of it.

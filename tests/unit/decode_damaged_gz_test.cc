@@ -1,5 +1,6 @@
-// `canyon decode` and `canyon solve` on damaged .gz inputs: everything before the damage comes
-// out exactly as from the same bytes undamaged, the error names the position, exit status 3.
+// `canyon decode`, `canyon solve` and `canyond --replay` on damaged .gz inputs: everything before
+// the damage comes out exactly as from the same bytes undamaged, the error names the position,
+// exit status 3.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -186,6 +187,77 @@ TEST_F(DamagedGz, SolveUbxAndRinexUpToTheDamage) {
   EXPECT_EQ(rcut_pos, pos_records(dir_ + "/rprefix.pos"));
   std::printf("solve: --ubx %zu epochs, --obs %zu epochs before the cut\n", cut_pos.size(),
               rcut_pos.size());
+}
+
+// canyond --replay of a directory whose UBX log (or RINEX rover file) is a cut .gz: it publishes
+// what the bytes before the cut give, exactly the JSON lines of a replay of what gzip(1) recovers
+// from them, logs where it stopped, and exits 3 as the tools do.
+TEST_F(DamagedGz, CanyondReplaysUpToTheDamage) {
+  CANYON_REQUIRE_SHARED(kUbx);
+  CANYON_REQUIRE_SHARED(kObs);
+  CANYON_REQUIRE_SHARED(kNav);
+  const std::string canyond = std::string(CANYON_BIN_DIR) + "/canyond";
+  // A replay of `dir` (its files given as name -> bytes); the JSON solution lines and the log.
+  auto replay = [&](const std::string& name,
+                    const std::vector<std::pair<std::string, std::string>>& files,
+                    std::vector<std::string>* json, std::string* log) {
+    const std::string d = dir_ + "/" + name;
+    fs::create_directories(d + "/in");
+    for (const auto& [file, bytes] : files) write(d + "/in/" + file, bytes);
+    write(d + "/canyond.yaml",
+          "estimator:\n  mode: wls\n  output_rate_hz: 0\noutputs:\n  dds:\n    enabled: false\n"
+          "  json:\n    enabled: true\n    path: " +
+              d + "/out.jsonl\n");
+    const int rc = std::system((canyond + " --config " + d + "/canyond.yaml --replay " + d +
+                                "/in --fast 2>" + d + "/canyond.log")
+                                   .c_str());
+    *log = slurp(d + "/canyond.log");
+    for (const std::string& l : lines_of(slurp(d + "/out.jsonl"))) {
+      if (l.find("\"type\":\"solution\"") != std::string::npos) json->push_back(l);
+    }
+    return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  };
+  const std::string ubx_gz = slurp(testing::shared_data(kUbx));
+  std::vector<std::string> cut, prefix;
+  std::string cut_log, prefix_log;
+  EXPECT_EQ(replay("ubx_cut", {{"receiver.ubx.gz", ubx_gz.substr(0, 800000)}}, &cut, &cut_log), 3)
+      << cut_log;
+  EXPECT_EQ(
+      replay("ubx_prefix", {{"receiver.ubx", gunzip_head(ubx_gz, 800000)}}, &prefix, &prefix_log),
+      0)
+      << prefix_log;
+  EXPECT_NE(cut_log.find("truncated"), std::string::npos) << cut_log;
+  EXPECT_NE(cut_log.find("at compressed byte 800000 of 800000"), std::string::npos) << cut_log;
+  EXPECT_NE(cut_log.find("1 replay input(s) damaged"), std::string::npos) << cut_log;
+  EXPECT_GT(cut.size(), 50u);
+  EXPECT_EQ(cut, prefix);
+
+  // RINEX: the epoch the cut lands in is dropped (a truncated epoch); the oracle cuts the text
+  // gzip(1) recovers at its last epoch line.
+  const std::string obs_gz = slurp(testing::shared_data(kObs));
+  const std::string nav = slurp(testing::shared_data(kNav));
+  const std::size_t n = obs_gz.size() / 2;
+  const std::string text = gunzip_head(obs_gz, n);
+  const std::size_t last_epoch = text.rfind("\n> ");
+  ASSERT_NE(last_epoch, std::string::npos);
+  std::vector<std::string> rcut, rprefix;
+  EXPECT_EQ(replay("obs_cut", {{"rover.obs.gz", obs_gz.substr(0, n)}, {"blockz.nav", nav}}, &rcut,
+                   &cut_log),
+            3)
+      << cut_log;
+  EXPECT_EQ(
+      replay("obs_prefix", {{"rover.obs", text.substr(0, last_epoch + 1)}, {"blockz.nav", nav}},
+             &rprefix, &prefix_log),
+      0)
+      << prefix_log;
+  EXPECT_NE(cut_log.find("at compressed byte " + std::to_string(n) + " of " + std::to_string(n)),
+            std::string::npos)
+      << cut_log;
+  EXPECT_NE(cut_log.find("truncated_epoch 1"), std::string::npos) << cut_log;
+  EXPECT_GT(rcut.size(), 50u);
+  EXPECT_EQ(rcut, rprefix);
+  std::printf("canyond --replay: UBX %zu solutions, RINEX %zu before the cut\n", cut.size(),
+              rcut.size());
 }
 
 }  // namespace
