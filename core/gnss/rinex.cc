@@ -563,6 +563,17 @@ bool parse_epoch_fields(std::string_view line, bool v3, TimeSystem ts, EpochLine
   return true;
 }
 
+// A RINEX 2 observation epoch line lists its first 12 satellites (columns 33-68): all of them
+// readable, so that a line of garbage or of observation values is not taken for an epoch. Event
+// records (flags 2-5) carry a count of header lines instead.
+bool v2_satellite_list_readable(std::string_view line, const EpochLine& e) {
+  if (e.flag >= 2 && e.flag <= 5) return true;
+  for (int j = 0; j < std::min(e.n, 12); ++j) {
+    if (!SatId::parse(column(line, 32 + 3 * static_cast<std::size_t>(j), 3))) return false;
+  }
+  return true;
+}
+
 // Storage for a SignalObs that is constructed only when its slot is first used.
 union SlotBuffer {
   SlotBuffer() {}
@@ -965,15 +976,23 @@ Result<bool> RinexObsReaderAccess::next_v2(RinexObsReader& r, ObsEpoch* epoch) {
   std::array<std::string_view, kMaxObsTypes> fields;
   std::vector<std::optional<SatId>> ids;
   std::string_view line;
+  // RINEX 2 has no epoch marker: after an unreadable epoch line (garbage, or the records of an
+  // epoch whose count was wrong) every line is skipped up to the next one that reads as an epoch
+  // line with a readable satellite list, as the '>' resync of RINEX 3 does.
+  bool resync = false;
   while (cur.next(&line)) {
     if (is_blank(line)) continue;
     EpochLine e;
-    if (!parse_epoch_fields(line, false, r.header_.time_system, &e) || e.n > 999) {
-      const int bad_line = cur.line_no;
-      ++r.damage_.by_kind[static_cast<std::size_t>(RinexObsDamage::kBadEpochLine)];
-      r.pos_ = r.text_.size();  // a RINEX 2 record cannot be re-synchronised: stop here
-      return Error{where(r.file_name_, bad_line, "unreadable epoch line '" + excerpt(line) + "'")};
+    if (!parse_epoch_fields(line, false, r.header_.time_system, &e) || e.n > 999 ||
+        !v2_satellite_list_readable(line, e)) {
+      if (!resync) {
+        damage(r, RinexObsDamage::kBadEpochLine, cur.line_no,
+               "unreadable epoch line '" + excerpt(line) + "': lines skipped up to the next epoch");
+      }
+      resync = true;
+      continue;
     }
+    resync = false;
     if (e.flag >= 2 && e.flag <= 5) {
       skip_event(r, &cur, e, false);
       continue;

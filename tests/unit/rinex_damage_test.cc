@@ -5,12 +5,16 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <random>
+#include <set>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -21,6 +25,7 @@
 #include "daemon/runtime/time_base.h"
 #include "drivers/io/file_reader.h"
 #include "test_data.h"
+#include "text_util.h"
 
 namespace canyon {
 namespace {
@@ -188,7 +193,9 @@ void expect_counts(const Parsed& p, const Expect& want) {
   }
   EXPECT_EQ(p.damage.total(), sum);
   EXPECT_EQ(p.damage.dropped_epochs, want.dropped);
-  if (sum > 0) EXPECT_FALSE(p.damage.summary().empty());
+  if (sum > 0) {
+    EXPECT_FALSE(p.damage.summary().empty());
+  }
 }
 
 class RinexDamage : public ::testing::TestWithParam<std::string> {
@@ -333,7 +340,7 @@ TEST_P(RinexDamage, SatelliteCountAndRecordLengthDisagreeWithTheHeader) {
   // Epoch line's count (columns 32-35) one more than the records, then one fewer.
   auto recount = [](std::string block, int delta) {
     const int n = std::stoi(block.substr(32, 3));
-    char buf[8];
+    char buf[16];
     std::snprintf(buf, sizeof(buf), "%3d", n + delta);
     block.replace(32, 3, buf);
     return block;
@@ -432,6 +439,200 @@ TEST(RinexDamageV2, CountedByKindAndOtherEpochsIdentical) {
                     6});
   // The swap puts epoch mid + 11 first: mid + 10 is then out of order.
   EXPECT_EQ(p.epochs, without(clean.epochs, {3, 5, 7, mid + 10, last}));
+}
+
+// RINEX 2 has no epoch marker: garbage inside an epoch's records pushes them out of step, the
+// reader then skips up to the next line that reads as an epoch line (a readable time and
+// satellite list), as it does at RINEX 3's '>'. Only the epoch the garbage is in is lost.
+TEST(RinexDamageV2, GarbageInsideAnEpochResyncsAtTheNextEpochLine) {
+  const std::string rel = "rtklib_gsi_2005_static_baseline/07590920.05o";
+  CANYON_REQUIRE_SHARED(rel);
+  auto t = read_file(testing::shared_data(rel));
+  ASSERT_TRUE(t.ok());
+  const std::string text = std::move(t).value();
+  const std::size_t types_at = text.find("# / TYPES OF OBSERV");
+  ASSERT_NE(types_at, std::string::npos);
+  const BlocksV2 blocks = split_v2(text, std::stoi(text.substr(text.rfind('\n', types_at) + 1, 6)));
+  const Parsed clean = parse(text);
+  ASSERT_EQ(clean.epochs.size(), blocks.epoch_block.size());
+  std::mt19937 rng(2);
+  std::string garbage(4096, '\0');
+  for (char& c : garbage) c = static_cast<char>(rng());
+  for (const std::size_t k : {std::size_t{4}, blocks.epoch_block.size() / 2}) {
+    Blocks b = blocks;
+    std::vector<std::string> lines = lines_of(b.epochs[blocks.epoch_block[k]]);
+    ASSERT_GT(lines.size(), 4u);
+    lines.insert(lines.begin() + static_cast<std::ptrdiff_t>(lines.size() / 2), garbage + "\n");
+    b.epochs[blocks.epoch_block[k]] = joined(lines);
+    const Parsed p = parse(b.join());
+    EXPECT_FALSE(p.error) << "epoch " << k;
+    EXPECT_EQ(p.epochs, without(clean.epochs, {k})) << "epoch " << k;
+    EXPECT_EQ(p.damage.dropped_epochs, 1u);
+    EXPECT_GE(p.damage.count(Kind::kBadEpochLine), 1u);
+    EXPECT_EQ(p.damage.count(Kind::kDuplicateEpoch) + p.damage.count(Kind::kOutOfOrderEpoch), 0u);
+
+    // Between two epochs: skipped, nothing lost.
+    b.epochs[blocks.epoch_block[k]] = garbage + "\n" + blocks.epochs[blocks.epoch_block[k]];
+    const Parsed q = parse(b.join());
+    EXPECT_EQ(q.epochs, clean.epochs) << "epoch " << k;
+    EXPECT_EQ(q.damage.count(Kind::kBadEpochLine), 1u);
+    EXPECT_EQ(q.damage.dropped_epochs, 0u);
+  }
+}
+
+// What the tools publish from a damaged file (issue 21's acceptance): 400 epochs of the UrbanNav
+// TST rover with garbage inside one epoch, a "nan" pseudorange in another, a duplicated epoch, two
+// epochs swapped and the last epoch cut. `canyon solve` and `canyond --replay` count every case
+// by kind, publish none of the damaged epochs, and every other output line is byte-identical to
+// the same run on the clean file with those epochs taken out (cut here from the text, not by the
+// reader). Against the whole clean file, lines before the first damaged epoch are identical and
+// later ones differ by design: the WLS stage's motion prior and height track predict from the
+// previous fix, over 2 s instead of 1 s across a missing epoch (see the README).
+TEST(RinexDamageOutput, CountedByKindNonePublishedOtherLinesIdentical) {
+  const std::string obs_rel = "urbannav_hk_20190428_tst/COM3_190428_124409.obs.gz";
+  const std::string nav_rel = "urbannav_hk_20190428_tst/hksc1180.19n";
+  CANYON_REQUIRE_SHARED(obs_rel);
+  auto t = read_file(testing::shared_data(obs_rel));
+  ASSERT_TRUE(t.ok());
+  Blocks all = split(*t);
+  ASSERT_GT(all.epochs.size(), 400u);
+  Blocks clean = all;
+  clean.epochs.resize(400);
+  const Parsed clean_parsed = parse(clean.join());
+  ASSERT_EQ(clean_parsed.epochs.size(), 400u);
+  // The whole second of each clean epoch, as the .pos and JSON lines stamp it (1 Hz).
+  std::vector<long long> tow_s;
+  for (const std::string& e : clean_parsed.epochs) {
+    tow_s.push_back(std::llround(GnssTime{std::stoll(e)}.tow_s()));
+  }
+
+  constexpr std::size_t kGarbage = 100, kNan = 150, kDuplicate = 200, kSwapped = 250, kLast = 399;
+  Blocks damaged = clean;
+  std::mt19937 rng(21);
+  std::string garbage(4096, '\0');
+  for (char& c : garbage) c = static_cast<char>(rng());
+  std::vector<std::string> lines = lines_of(damaged.epochs[kGarbage]);
+  ASSERT_GT(lines.size(), 4u);
+  lines.insert(lines.begin() + static_cast<std::ptrdiff_t>(lines.size() / 2), garbage + "\n");
+  damaged.epochs[kGarbage] = joined(lines);
+  lines = lines_of(damaged.epochs[kNan]);
+  const int col = type_index(damaged.header, 'G', "C1C");
+  const int rec = record_with_value(lines, 'G', col);
+  ASSERT_GT(rec, 0);
+  lines[static_cast<std::size_t>(rec)] =
+      with_value(lines[static_cast<std::size_t>(rec)], col, "nan");
+  damaged.epochs[kNan] = joined(lines);
+  // Epoch kSwapped + 1 comes first: kSwapped is then out of order.
+  std::swap(damaged.epochs[kSwapped], damaged.epochs[kSwapped + 1]);
+  damaged.epochs[kLast].resize(damaged.epochs[kLast].size() / 2);
+  damaged.epochs.insert(damaged.epochs.begin() + kDuplicate + 1, damaged.epochs[kDuplicate]);
+  const std::vector<std::size_t> lost = {kGarbage, kNan, kSwapped, kLast};
+  Blocks oracle = clean;
+  oracle.epochs.clear();
+  for (std::size_t i = 0; i < clean.epochs.size(); ++i) {
+    if (std::find(lost.begin(), lost.end(), i) == lost.end())
+      oracle.epochs.push_back(clean.epochs[i]);
+  }
+
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() /
+                                    ("canyon_rinex_output_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  const std::string bin = CANYON_BIN_DIR, nav = testing::shared_data(nav_rel);
+  struct Run {
+    std::vector<std::string> pos, json;  // .pos records; JSON solution lines without "seq"
+    std::string solve_err;
+    int solve_rc = -1, replay_rc = -1;
+  };
+  auto run = [&](const std::string& name, const Blocks& b) {
+    Run r;
+    const std::filesystem::path d = dir / name;
+    std::filesystem::create_directories(d / "replay");
+    std::ofstream(d / "replay" / "rover.obs", std::ios::binary) << b.join();
+    std::filesystem::copy_file(nav, d / "replay" / "hksc1180.19n");
+    r.solve_rc = std::system((bin + "/canyon solve --quiet --obs " +
+                              (d / "replay" / "rover.obs").string() + " --nav " + nav + " --out " +
+                              (d / "out.pos").string() + " 2>" + (d / "solve.err").string())
+                                 .c_str());
+    r.solve_err = testing::slurp(d / "solve.err");
+    for (const std::string& l : testing::lines_of(testing::slurp(d / "out.pos"))) {
+      if (!l.empty() && l[0] != '%') r.pos.push_back(l);
+    }
+    std::ofstream(d / "canyond.yaml")
+        << "estimator:\n  mode: wls\n  output_rate_hz: 0\noutputs:\n  dds:\n    enabled: false\n"
+           "  json:\n    enabled: true\n    path: "
+        << (d / "out.jsonl").string() << "\n";
+    r.replay_rc = testing::run_quiet(bin + "/canyond --config " + (d / "canyond.yaml").string() +
+                                     " --replay " + (d / "replay").string() + " --fast");
+    for (std::string l : testing::lines_of(testing::slurp(d / "out.jsonl"))) {
+      if (testing::text_after(l, "type") != "solution") continue;
+      const std::size_t at = l.find("\"seq\":");
+      l.erase(at, l.find(',', at) + 1 - at);
+      r.json.push_back(l);
+    }
+    return r;
+  };
+  const Run c = run("clean", clean), d = run("damaged", damaged), o = run("oracle", oracle);
+  for (const Run* r : {&c, &d, &o}) {
+    EXPECT_EQ(r->solve_rc, 0) << r->solve_err;
+    EXPECT_EQ(r->replay_rc, 0);
+  }
+  ASSERT_GT(c.pos.size(), 300u);
+  ASSERT_GT(c.json.size(), 300u);
+
+  // Counted by kind: canyon solve's summary line and the reader's counts agree with what was done.
+  const Parsed p = parse(damaged.join());
+  EXPECT_EQ(p.damage.count(Kind::kNonNumeric), 1u);
+  EXPECT_EQ(p.damage.count(Kind::kDuplicateEpoch), 1u);
+  EXPECT_EQ(p.damage.count(Kind::kOutOfOrderEpoch), 1u);
+  EXPECT_EQ(p.damage.count(Kind::kTruncatedEpoch), 1u);
+  EXPECT_EQ(p.damage.dropped_epochs, lost.size() + 1);  // and the duplicate
+  EXPECT_EQ(p.epochs, without(clean_parsed.epochs, lost));
+  EXPECT_NE(d.solve_err.find(p.damage.summary()), std::string::npos)
+      << d.solve_err << "\nwant: " << p.damage.summary();
+
+  // None of the damaged epochs published, as a fix or otherwise.
+  // A .pos record starts "week tow".
+  auto pos_tow = [](const std::string& l) {
+    return std::llround(std::strtod(l.c_str() + 4, nullptr));
+  };
+  auto tows = [&](const std::vector<std::string>& v, bool json) {
+    std::multiset<long long> s;
+    for (const std::string& l : v) {
+      s.insert(json ? std::llround(testing::number_after(l, "tow_s")) : pos_tow(l));
+    }
+    return s;
+  };
+  for (const bool json : {false, true}) {
+    const std::multiset<long long> published = tows(json ? d.json : d.pos, json);
+    for (const std::size_t k : lost) {
+      EXPECT_EQ(published.count(tow_s[k]), 0u) << (json ? "JSON" : ".pos") << " epoch " << k;
+    }
+    EXPECT_EQ(published.count(tow_s[kDuplicate]), 1u) << (json ? "JSON" : ".pos");
+  }
+  // Every other line byte-identical to the clean file's run without the damaged epochs.
+  EXPECT_EQ(d.pos, o.pos);
+  EXPECT_EQ(d.json, o.json);
+  // Against the whole clean run: identical up to the first damaged epoch.
+  auto identical = [](const std::vector<std::string>& a, const std::vector<std::string>& b) {
+    const std::set<std::string> in_b(b.begin(), b.end());
+    return std::count_if(a.begin(), a.end(),
+                         [&](const std::string& l) { return in_b.count(l) > 0; });
+  };
+  std::size_t before = 0;
+  while (before < d.pos.size() && before < c.pos.size() && d.pos[before] == c.pos[before]) ++before;
+  EXPECT_GE(before, static_cast<std::size_t>(std::count_if(
+                        c.pos.begin(), c.pos.end(),
+                        [&](const std::string& l) { return pos_tow(l) < tow_s[kGarbage]; })));
+  std::printf(
+      "[ output   ] %s; .pos: damaged %zu lines = clean-minus-damaged %zu lines (%s), clean %zu: "
+      "%zu identical (first %zu in a row); JSON: damaged %zu = oracle %zu (%s), %zu of clean %zu "
+      "identical\n",
+      p.damage.summary().c_str(), d.pos.size(), o.pos.size(),
+      d.pos == o.pos ? "identical" : "DIFFER", c.pos.size(),
+      static_cast<std::size_t>(identical(d.pos, c.pos)), before, d.json.size(), o.json.size(),
+      d.json == o.json ? "identical" : "DIFFER",
+      static_cast<std::size_t>(identical(d.json, c.json)), c.json.size());
+  if (!::testing::Test::HasFailure()) std::filesystem::remove_all(dir);
 }
 
 // The replay source (canyond --replay) reports the reader's damage as its parse errors, the

@@ -145,9 +145,9 @@ TEST(RinexEdgeCases, EveryFileParsesOrFailsWithFileAndLine) {
   }
   EXPECT_EQ(files, 24);
   std::sort(failed.begin(), failed.end());
-  // Only the Hatanaka file and the one with a broken epoch time ("0 .0000000") are refused.
-  EXPECT_EQ(failed,
-            (std::vector<std::string>{"P43300USA_R_20190012056_17M_15S_MO.crx", "badtime.10o"}));
+  // Only the Hatanaka file is refused (the one with a broken epoch time, "0 .0000000", is read
+  // past that epoch: RinexEdgeCases.HatanakaAndBadTimeMessages).
+  EXPECT_EQ(failed, (std::vector<std::string>{"P43300USA_R_20190012056_17M_15S_MO.crx"}));
 }
 
 TEST(RinexEdgeCases, HatanakaAndBadTimeMessages) {
@@ -160,9 +160,19 @@ TEST(RinexEdgeCases, HatanakaAndBadTimeMessages) {
   auto n = parse_rinex_nav(load("rinex_edge_cases/" + crx), crx);
   ASSERT_FALSE(n.ok());
   EXPECT_NE(n.error().message.find("crx2rnx"), std::string::npos);
+  // A RINEX 2 epoch line with a broken time: counted, its records skipped up to the next epoch
+  // line, which is read.
   auto bad = parse_rinex_obs(load("rinex_edge_cases/badtime.10o"), "badtime.10o");
-  ASSERT_FALSE(bad.ok());
-  EXPECT_EQ(bad.error().message.rfind("badtime.10o:5: ", 0), 0u) << bad.error().message;
+  ASSERT_TRUE(bad.ok()) << bad.error().message;
+  EXPECT_EQ(bad->damage.count(RinexObsDamage::kBadEpochLine), 1u);
+  EXPECT_EQ(bad->damage.total(), 1u);
+  ASSERT_FALSE(bad->warnings.empty());
+  EXPECT_EQ(bad->warnings.front().rfind("badtime.10o:5: unreadable epoch line", 0), 0u)
+      << bad->warnings.front();
+  ASSERT_EQ(bad->epochs.size(), 1u);
+  EXPECT_EQ(bad->epochs[0].t, from_calendar({2010, 3, 5, 0, 1, 0.0}, TimeSystem::kGpst));
+  ASSERT_EQ(bad->epochs[0].sats.size(), 1u);
+  EXPECT_EQ(bad->epochs[0].sats[0].sat.to_string(), "G13");
 }
 
 TEST(RinexEdgeCases, Minimal2MapsRinex2Codes) {
