@@ -11,6 +11,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <string>
@@ -117,6 +118,7 @@ TEST_F(SerialPty, PtyFailuresNameThePathAndTheReason) {
   auto r = src.open();
   ASSERT_FALSE(r.ok());
   const std::string& m = r.error().message;
+  std::printf("[ serial ] %s\n", m.c_str());
   EXPECT_NE(m.find(link_), std::string::npos) << m;
   EXPECT_NE(m.find(locked.slave), std::string::npos) << m;
   EXPECT_NE(m.find(std::strerror(EIO)), std::string::npos) << m;
