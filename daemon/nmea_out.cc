@@ -13,35 +13,12 @@
 #include <cstdlib>
 #include <cstring>
 
+#include "drivers/io/termios_speed.h"
+
 namespace canyon {
 namespace {
 
 std::string errno_text() { return std::strerror(errno); }
-
-speed_t baud_constant(int baud) {
-  switch (baud) {
-    case 4800:
-      return B4800;
-    case 9600:
-      return B9600;
-    case 19200:
-      return B19200;
-    case 38400:
-      return B38400;
-    case 57600:
-      return B57600;
-    case 115200:
-      return B115200;
-    case 230400:
-      return B230400;
-    case 460800:
-      return B460800;
-    case 921600:
-      return B921600;
-    default:
-      return 0;
-  }
-}
 
 // Raw 8N1 at `baud`, so the line carries the sentences unchanged.
 Result<bool> make_raw(int fd, int baud, const std::string& what) {
@@ -49,8 +26,8 @@ Result<bool> make_raw(int fd, int baud, const std::string& what) {
   if (tcgetattr(fd, &t) < 0) return Error{what + ": tcgetattr: " + errno_text()};
   cfmakeraw(&t);
   if (baud > 0) {
-    const speed_t s = baud_constant(baud);
-    if (s == 0) return Error{what + ": unsupported baud " + std::to_string(baud)};
+    const speed_t s = termios_speed(baud);
+    if (s == B0) return Error{what + ": unsupported baud " + std::to_string(baud)};
     cfsetispeed(&t, s);
     cfsetospeed(&t, s);
   }
