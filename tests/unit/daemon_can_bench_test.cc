@@ -362,6 +362,7 @@ TEST(CanSendFailures, FullSocketIsCountedInHealthAndLoggedOncePerMinute) {
   std::printf("[ full socket ] %llu frames sent, %llu queue full in %d cycles; %zu log lines\n",
               static_cast<unsigned long long>(can.frames_sent()),
               static_cast<unsigned long long>(can.queue_full()), kOutputs, log.size());
+  for (const std::string& l : log) std::printf("[ full socket ] %s\n", l.c_str());
   ASSERT_EQ(log.size(), 3u) << captured.str();
   EXPECT_EQ(log[0].rfind("warning CAN socketpair:full: ", 0), 0u) << log[0];
   EXPECT_NE(log[0].find("(queue full)"), std::string::npos) << log[0];
