@@ -157,7 +157,7 @@ TEST_F(CameraReplay, FastEqualsCanyonSolveFused) {
   testing::Daemon subscriber;
   const fs::path sub_out = dir_ / "subscriber.txt";
   ASSERT_TRUE(subscriber.start({bin_ + "/dds_sat_subscriber", std::to_string(domain), "0", "1.5"},
-                               "", sub_out));
+                               sub_out));
   ASSERT_EQ(canyond(sim_, "fast", "--fast", "",
                     "    enabled: true\n    domain_id: " + std::to_string(domain) +
                         "\n    satellite_status: true\n    wait_for_readers_s: 20\n"),
