@@ -183,6 +183,7 @@ fusion::LioOptions seeda_lio_options(const SeedaConfig& config,
     o.window.gravity_m_s2 = geo::normal_gravity_m_s2(llh.x(), llh.z());
   }
   o.window.lever_arm_m = config.body_T_imu.inverse().translation();
+  o.vehicle.imu_T_vehicle = config.body_T_imu.inverse();  // the body frame is the vehicle's
   o.window.newest_covariance = true;
   o.window.max_solver_time_s = max_solver_time_s;
   return o;

@@ -48,6 +48,9 @@ bool LioOptions::is_valid(std::string* error) const {
   if (!(map_shift_m >= 0.0)) return fail("lio: map_shift_m must be >= 0");
   if (!(max_scan_gap_s > 0.0)) return fail("lio: max_scan_gap_s must be > 0");
   if (ahrs_tilt_sigma_rad < 0.0) return fail("lio: ahrs_tilt_sigma_rad must be >= 0");
+  if (!(vehicle.lateral_sigma_m_s >= 0.0) || !(vehicle.vertical_sigma_m_s >= 0.0)) {
+    return fail("lio: vehicle.lateral_sigma_m_s and vertical_sigma_m_s must be >= 0 (0 = off)");
+  }
   std::string e;
   if (!deskew.is_valid(&e) || !map.is_valid(&e) || !match.is_valid(&e)) return fail("lio: " + e);
   return true;
@@ -277,6 +280,17 @@ LioScanReport LioEstimator::add_scan(const PointCloud& cloud) {
   newest_ns_ = t_ref;
   if (options_.ahrs_tilt_sigma_rad > 0.0 && !imu_.empty() && imu_.back().has_attitude) {
     window_.add_tilt(imu_.back().attitude.normalized(), options_.ahrs_tilt_sigma_rad);
+  }
+  const VehicleMotionOptions& vo = options_.vehicle;
+  if ((vo.lateral_sigma_m_s > 0.0 || vo.vertical_sigma_m_s > 0.0) && pre_.dt_s() > 0.0) {
+    VehicleConstraint c;
+    c.imu_R_vehicle = vo.imu_T_vehicle.linear();
+    c.imu_p_vehicle_m = vo.imu_T_vehicle.translation();
+    // The interval's mean body rate (the preintegration removed the gyro bias).
+    c.body_rate_rad_s = so3_log(pre_.delta_r()) / pre_.dt_s();
+    c.lateral_sigma_m_s = vo.lateral_sigma_m_s;
+    c.vertical_sigma_m_s = vo.vertical_sigma_m_s;
+    window_.set_vehicle_constraint(c);
   }
 
   const int newest = window_.size() - 1;

@@ -43,6 +43,21 @@
 
 namespace canyon::fusion {
 
+// The vehicle's motion constraints on every keyframe (vehicle_factor.h).
+struct VehicleMotionOptions {
+  // The vehicle frame (x forward, y left, z up; its origin the point that does not slide, e.g.
+  // the rear axle's centre) in the IMU frame.
+  Eigen::Isometry3d imu_T_vehicle = Eigen::Isometry3d::Identity();
+  // Non-holonomic constraint: sigma of the lateral and of the vertical velocity (m/s) on every
+  // keyframe (each scan, 10 Hz); 0 = off. Lateral 0.01 m/s measured on the real TST scene
+  // without GNSS (segment 2, whose open stretches leave only the road plane to the LiDAR):
+  // horizontal drift 10.8 % -> 0.30 % (0.02 m/s: 0.56 %, 0.005 m/s: 0.18 %), yaw 1.51 ->
+  // 0.14 deg/100 m; canyon 1 and TST segment 1 unchanged. Vertical off: the simulator's vehicle
+  // keeps zero pitch on climbing roads (TruthTrajectory), so its body does move vertically.
+  double lateral_sigma_m_s = 0.01;
+  double vertical_sigma_m_s = 0.0;
+};
+
 struct LioOptions {
   WindowOptions window;  // lever_arm_m: the GNSS antenna in the IMU frame
   ImuNoise noise;
@@ -61,6 +76,7 @@ struct LioOptions {
   // A scan enters the map (a new slot; the oldest beyond map.window_scans leaves) once the
   // LiDAR has moved this far from where the newest slot was opened; closer scans do not.
   double keyframe_spacing_m = 2.0;
+  VehicleMotionOptions vehicle;
   // The IMU's own attitude output (AHRS) as a tilt factor on every keyframe; 0 = not used.
   double ahrs_tilt_sigma_rad = 0.0;
   // A GNSS position further than this from the keyframe it attaches to is dropped (counted).

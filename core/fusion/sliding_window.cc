@@ -162,7 +162,7 @@ SlidingWindow::SlidingWindow(const WindowOptions& options)
 
 void SlidingWindow::start(const KeyframeState& first, const KeyframePrior& p) {
   keyframes_.clear();
-  keyframes_.push_back(Keyframe{first, {}, {}, {}, {}});
+  keyframes_.push_back(Keyframe{first, {}, {}, {}, {}, {}});
   prior_.x0 = first;
   Vector15 sigma;
   sigma << Eigen::Vector3d::Constant(p.position_m), Eigen::Vector3d::Constant(0.5 * p.attitude_rad),
@@ -199,7 +199,7 @@ void SlidingWindow::add_keyframe(double t_s, const ImuPreintegration& pre) {
   KeyframeState next = propagate(pre);
   next.t_s = t_s;
   keyframes_.back().imu_to_next.assign(1, pre);
-  keyframes_.push_back(Keyframe{next, {}, {}, {}, {}});
+  keyframes_.push_back(Keyframe{next, {}, {}, {}, {}, {}});
 }
 
 void SlidingWindow::add_position(const Eigen::Vector3d& position_m, const Eigen::Matrix3d& cov_m2) {
@@ -208,6 +208,10 @@ void SlidingWindow::add_position(const Eigen::Vector3d& position_m, const Eigen:
 
 void SlidingWindow::add_tilt(const Eigen::Quaterniond& body_to_world, double sigma_rad) {
   keyframes_.back().tilts.emplace_back(body_to_world, sigma_rad);
+}
+
+void SlidingWindow::set_vehicle_constraint(const VehicleConstraint& c) {
+  keyframes_.back().vehicle.assign(1, c);
 }
 
 void SlidingWindow::set_lidar(int i, const LidarScanCost& cost) {
@@ -255,6 +259,10 @@ SolveReport SlidingWindow::solve(Marginalize marginalize) {
     }
     for (const LidarScanCost& l : k.lidar) {
       problem.AddResidualBlock(l.create(), nullptr, k.state.pose.data());
+    }
+    for (const VehicleConstraint& c : k.vehicle) {
+      problem.AddResidualBlock(VehicleVelocityFactor::create(c), nullptr, k.state.pose.data(),
+                               k.state.motion.data());
     }
     if (!k.imu_to_next.empty() && i + 1 < keyframes_.size()) {
       Keyframe& n = keyframes_[i + 1];
@@ -320,6 +328,10 @@ void SlidingWindow::marginalize_oldest() {
   for (const LidarScanCost& l : k0.lidar) {
     std::unique_ptr<ceres::CostFunction> c(l.create());
     add(linearize(*c, {k0.state.pose.data()}, {0}, {true}));
+  }
+  for (const VehicleConstraint& v : k0.vehicle) {
+    std::unique_ptr<ceres::CostFunction> c(VehicleVelocityFactor::create(v));
+    add(linearize(*c, {k0.state.pose.data(), k0.state.motion.data()}, {0, 6}, {true, false}));
   }
   if (!k0.imu_to_next.empty()) {
     std::unique_ptr<ceres::CostFunction> c(ImuFactor::create(k0.imu_to_next[0], gravity_));

@@ -20,6 +20,7 @@
 
 #include "core/fusion/imu_preintegration.h"
 #include "core/fusion/lidar_factor.h"
+#include "core/fusion/vehicle_factor.h"
 
 namespace canyon::fusion {
 
@@ -84,6 +85,9 @@ class SlidingWindow {
   void add_position(const Eigen::Vector3d& position_m, const Eigen::Matrix3d& cov_m2);
   // An AHRS attitude of the newest keyframe: its tilt (roll, pitch) enters, not its heading.
   void add_tilt(const Eigen::Quaterniond& body_to_world, double sigma_rad);
+  // A vehicle motion constraint (no lateral / vertical velocity, vehicle_factor.h) on the
+  // newest keyframe, replacing the one it had.
+  void set_vehicle_constraint(const VehicleConstraint& c);
   // Keyframe i's LiDAR factor (its scan's plane matches), replacing the one it had: a LIO
   // associates again after each solve, as an ICP between iterations.
   void set_lidar(int i, const LidarScanCost& cost);
@@ -116,7 +120,8 @@ class SlidingWindow {
     std::vector<ImuPreintegration> imu_to_next;  // 0 or 1 (the newest has none)
     std::vector<std::pair<Eigen::Vector3d, Eigen::Matrix3d>> positions;
     std::vector<std::pair<Eigen::Quaterniond, double>> tilts;
-    std::vector<LidarScanCost> lidar;  // 0 or 1
+    std::vector<LidarScanCost> lidar;        // 0 or 1
+    std::vector<VehicleConstraint> vehicle;  // 0 or 1
   };
   // Linear prior on the oldest keyframe: r = S (x [-] x0) + e.
   struct Prior {

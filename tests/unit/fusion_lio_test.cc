@@ -111,6 +111,7 @@ LioOptions lio_options(const sim::Scenario& sc) {
   o.window.max_solver_time_s = kNoSolverBudget_s;  // deterministic, loaded or not
   o.noise.gyro_rad_s_sqrt_hz = sc.imu.gyro_noise_rad_s / std::sqrt(sc.imu.rate_hz);
   o.noise.accel_m_s2_sqrt_hz = sc.imu.accel_noise_m_s2 / std::sqrt(sc.imu.rate_hz);
+  o.vehicle.imu_T_vehicle = sc.mount.imu_to_body.inverse();  // the simulator's body: the vehicle
   return o;
 }
 
@@ -393,6 +394,7 @@ TEST(FusionLio, DriftWithoutGnssOnTheRealTstSceneBothSegments) {
   lo.window.gravity_m_s2 = o.imu.gravity_m_s2;
   lo.noise.gyro_rad_s_sqrt_hz = o.imu.gyro_noise_rad_s / std::sqrt(o.imu.rate_hz);
   lo.noise.accel_m_s2_sqrt_hz = o.imu.accel_noise_m_s2 / std::sqrt(o.imu.rate_hz);
+  lo.vehicle.imu_T_vehicle = o.mount.imu_to_body.inverse();
   const LioRun run = run_lio(d, lo, [](std::int64_t, LioEstimator*) {});
   fs::remove_all(dir);
   ASSERT_EQ(run.segments, 2);
@@ -413,17 +415,11 @@ TEST(FusionLio, DriftWithoutGnssOnTheRealTstSceneBothSegments) {
     // model has no terrain; RoadFollowingScene), so the ground a scan saw a few seconds ago sits
     // at another height than the same ground seen now, and no LiDAR odometry can keep its
     // height on it (measured: 3.5 m of vertical error over segment 1, 4 cm horizontal).
-    // Segment 2's acceptance is not met (issue 17's note has the numbers).
-    if (seg == 0) {
-      EXPECT_LE(dr.horizontal_pct, 0.5);
-      EXPECT_LE(dr.yaw_deg_per_100m, 0.2);
-    } else {
-      // A guard against divergence, not the acceptance: the live-slot map diverged here to
-      // 24.6 % and 11 deg/100 m. The open stretches make the result chaotic (5.4 % before the
-      // window re-integrated moved biases, 10.8 % after, canyon 1 unchanged).
-      EXPECT_LE(dr.horizontal_pct, 16.0);
-      EXPECT_LE(dr.yaw_deg_per_100m, 3.0);
-    }
+    // Segment 2 crosses open stretches where the model has no buildings (0-40 wall matches a
+    // scan for ~20 s): there the vehicle's non-holonomic constraint keeps the IMU's velocity on
+    // its heading (measured 0.30 %, 0.14 deg/100 m; without it 10.8 %, 1.51 deg/100 m).
+    EXPECT_LE(dr.horizontal_pct, 0.5) << "segment " << seg + 1;
+    EXPECT_LE(dr.yaw_deg_per_100m, 0.2) << "segment " << seg + 1;
   }
 }
 

@@ -70,6 +70,7 @@ int main(int argc, char** argv) {
   o.window.newest_covariance = true;
   o.noise.gyro_rad_s_sqrt_hz = sc->imu.gyro_noise_rad_s / std::sqrt(sc->imu.rate_hz);
   o.noise.accel_m_s2_sqrt_hz = sc->imu.accel_noise_m_s2 / std::sqrt(sc->imu.rate_hz);
+  o.vehicle.imu_T_vehicle = sc->mount.imu_to_body.inverse();
   const Eigen::Isometry3d imu_T_lidar = sc->mount.imu_to_body.inverse() * sc->mount.lidar_to_body;
   fusion::LioEstimator lio(o, imu_T_lidar);
   auto truth = [&](std::int64_t t_ns) {
