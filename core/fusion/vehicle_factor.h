@@ -49,8 +49,8 @@ class VehicleVelocityFactor {
   template <typename T>
   bool operator()(const T* pose, const T* motion, T* residual) const {
     const Eigen::Matrix<T, 3, 1> u = vehicle_velocity(pose, motion);
-    residual[0] = u.y() * T(w_lateral_);
-    residual[1] = u.z() * T(w_vertical_);
+    residual[0] = u.y() * static_cast<T>(w_lateral_);
+    residual[1] = u.z() * static_cast<T>(w_vertical_);
     return true;
   }
 
