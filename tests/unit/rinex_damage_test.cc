@@ -362,13 +362,17 @@ TEST_P(RinexDamage, SatelliteCountAndRecordLengthDisagreeWithTheHeader) {
 
 // RINEX 2: records are cut by the counts (an epoch line, its satellite list continuation lines,
 // then ceil(types / 5) lines per satellite; an event record's count is its header lines), read
-// here from the text. `epoch_block[k]` is the block of the k-th observation epoch.
+// here from the text. `epoch_block[k]` is the block of the k-th observation epoch; empty when
+// the header has no "# / TYPES OF OBSERV".
 struct BlocksV2 : Blocks {
   std::vector<std::size_t> epoch_block;
 };
 
-BlocksV2 split_v2(const std::string& text, int n_types) {
+BlocksV2 split_v2(const std::string& text) {
   BlocksV2 b;
+  const std::size_t types_at = text.find("# / TYPES OF OBSERV");
+  if (types_at == std::string::npos) return b;
+  const int n_types = std::stoi(text.substr(text.rfind('\n', types_at) + 1, 6));
   std::size_t pos = text.find('\n', text.find("END OF HEADER")) + 1;
   b.header = text.substr(0, pos);
   auto skip_lines = [&](std::size_t at, int k) {
@@ -394,10 +398,7 @@ TEST(RinexDamageV2, CountedByKindAndOtherEpochsIdentical) {
   auto t = read_file(testing::shared_data(rel));
   ASSERT_TRUE(t.ok());
   const std::string text = std::move(t).value();
-  const std::size_t types_at = text.find("# / TYPES OF OBSERV");
-  ASSERT_NE(types_at, std::string::npos);
-  const int n_types = std::stoi(text.substr(text.rfind('\n', types_at) + 1, 6));
-  const BlocksV2 blocks = split_v2(text, n_types);
+  const BlocksV2 blocks = split_v2(text);
   ASSERT_EQ(blocks.join(), text);
   ASSERT_GT(blocks.epoch_block.size(), 30u);
   const Parsed clean = parse(text);
@@ -450,9 +451,8 @@ TEST(RinexDamageV2, GarbageInsideAnEpochResyncsAtTheNextEpochLine) {
   auto t = read_file(testing::shared_data(rel));
   ASSERT_TRUE(t.ok());
   const std::string text = std::move(t).value();
-  const std::size_t types_at = text.find("# / TYPES OF OBSERV");
-  ASSERT_NE(types_at, std::string::npos);
-  const BlocksV2 blocks = split_v2(text, std::stoi(text.substr(text.rfind('\n', types_at) + 1, 6)));
+  const BlocksV2 blocks = split_v2(text);
+  ASSERT_GT(blocks.epoch_block.size(), 30u);
   const Parsed clean = parse(text);
   ASSERT_EQ(clean.epochs.size(), blocks.epoch_block.size());
   std::mt19937 rng(2);
