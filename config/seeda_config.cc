@@ -202,6 +202,11 @@ fusion::LioOptions seeda_lio_options(const SeedaConfig& config,
   }
   o.window.lever_arm_m = config.body_T_imu.inverse().translation();
   o.vehicle.imu_T_vehicle = config.body_T_imu.inverse();  // the body frame is the vehicle's
+  // The non-holonomic constraint stays off where fixes feed the LIO back (canyond, canyon solve
+  // --lio): on the real TST drive LIO-aided CR-WLS went from 7.35 m to 49.1 m 2-D mean with it
+  // (not understood yet; the LIO alone, without feedback, gains from it: TST segment 2 drift
+  // 10.8 % -> 0.30 %).
+  o.vehicle.lateral_sigma_m_s = 0.0;
   o.window.newest_covariance = true;
   o.window.max_solver_time_s = max_solver_time_s;
   return o;
