@@ -50,7 +50,12 @@ Result<CandumpRecord> parse_candump_line(std::string_view line) {
   if (p >= line.size() || line[p] != ' ') return bad(line, p, "' '");
   ++p;
   const std::size_t if_begin = p;
-  while (p < line.size() && line[p] != ' ') ++p;
+  // A Linux interface name: 1-15 printable characters (never a control byte such as NUL).
+  while (p < line.size() && line[p] != ' ') {
+    const auto c = static_cast<unsigned char>(line[p]);
+    if (c < 0x21 || c == 0x7F) return bad(line, p, "a printable interface name");
+    ++p;
+  }
   if (p == if_begin || p - if_begin > 15) return bad(line, if_begin, "an interface name");
   rec.interface = std::string(line.substr(if_begin, p - if_begin));
   if (p >= line.size()) return bad(line, p, "' ' and a frame");
@@ -128,10 +133,15 @@ std::size_t format_candump_line(std::int64_t time_us, std::string_view interface
                                 std::span<char, kMaxCandumpLine> out) {
   const std::int64_t t = time_us < 0 ? 0 : time_us;
   const std::string_view iface = interface.substr(0, 15);
-  const int head = std::snprintf(
-      out.data(), out.size(), "(%010lld.%06lld) %.*s ", static_cast<long long>(t / 1000000),
-      static_cast<long long>(t % 1000000), static_cast<int>(iface.size()), iface.data());
+  const int head =
+      std::snprintf(out.data(), out.size(), "(%010lld.%06lld) ",
+                    static_cast<long long>(t / 1000000), static_cast<long long>(t % 1000000));
   std::size_t n = head > 0 ? static_cast<std::size_t>(head) : 0;
+  // The name's bytes as they are (printf's %s would stop at a NUL).
+  for (const char c : iface) {
+    if (n + 1 < out.size()) out[n++] = c;
+  }
+  if (n + 1 < out.size()) out[n++] = ' ';
   if (f.extended || f.error_frame) {
     n += static_cast<std::size_t>(std::snprintf(out.data() + n, out.size() - n, "%08X",
                                                 f.id | (f.error_frame ? kErrorFlag : 0u)));

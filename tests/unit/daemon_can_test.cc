@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <numbers>
 #include <sstream>
@@ -366,6 +367,38 @@ TEST(CanSocket, RealSocketCanReportsMissingInterface) {
   auto s = SocketCan::open("canyon_nope0", false);
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.error().message.find("canyon_nope0"), std::string::npos) << s.error().message;
+}
+
+// A control byte in the interface name (the fuzzer's NUL) is refused, not written back as a
+// shorter name: every line the reader accepts formats and reads back to the same record (the
+// fuzz target's property, replayed here on its regression input).
+TEST(Candump, InterfaceNamesArePrintableAndEveryAcceptedLineRoundTrips) {
+  using namespace std::string_literals;
+  EXPECT_FALSE(parse_candump_line("(0000000001.000000) ca\0n0 123#00"s).ok());
+  EXPECT_FALSE(parse_candump_line("(0000000001.000000) can\t0 123#00").ok());
+  EXPECT_TRUE(parse_candump_line("(0000000001.000000) vcan0 123#00").ok());
+  std::ifstream in(std::string(CANYON_TEST_DATA) +
+                       "/../fuzz/corpus/can_candump_fuzz/regression-nul-in-interface",
+                   std::ios::binary);
+  ASSERT_TRUE(in.good());
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  int accepted = 0;
+  std::size_t pos = 0;
+  while (pos <= text.size()) {
+    std::size_t eol = text.find('\n', pos);
+    if (eol == std::string::npos) eol = text.size();
+    const auto rec = parse_candump_line(std::string_view(text).substr(pos, eol - pos));
+    if (rec.ok()) {
+      ++accepted;
+      const std::string line = format_candump_line(rec.value());
+      const auto again = parse_candump_line(line);
+      ASSERT_TRUE(again.ok()) << line;
+      EXPECT_TRUE(again.value() == rec.value()) << line;
+      EXPECT_EQ(format_candump_line(again.value()), line);
+    }
+    pos = eol + 1;
+  }
+  EXPECT_GE(accepted, 2);
 }
 
 TEST(Candump, ParsesCanUtilsLinesAndFormatsThemBack) {
