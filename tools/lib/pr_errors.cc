@@ -103,7 +103,11 @@ Result<PrErrors> compute_pr_errors(const std::vector<ObsEpoch>& epochs, const Ep
   if (!classes) return classes.error();
   PrErrors out;
   std::vector<PseudorangeError> errs;
-  std::vector<char> los(kMaxSatIndex);
+  // Per epoch, by SatId::index(): the satellite's class row and whether it is a LOS reference.
+  std::vector<const ClassRow*> cls(kMaxSatIndex);
+  const auto los = std::make_unique<bool[]>(kMaxSatIndex);
+  const std::span<const bool> reference =
+      classes->empty() ? std::span<const bool>() : std::span<const bool>(los.get(), kMaxSatIndex);
   for (const ObsEpoch& ep : epochs) {
     if (!in_ranges(options, ep.t)) continue;
     const TruthEpoch* tr = truth_at(truth, ep.t, options.match_tolerance_s);
@@ -114,22 +118,15 @@ Result<PrErrors> compute_pr_errors(const std::vector<ObsEpoch>& epochs, const Ep
     ++out.epochs;
     const int week = ep.t.week();
     const double tow = ep.t.tow_s();
-    std::fill(los.begin(), los.end(), 0);
-    std::vector<const ClassRow*> cls(ep.sats.size(), nullptr);
-    for (std::size_t i = 0; i < ep.sats.size(); ++i) {
-      const auto it = classes->find(make_key(week, tow, ep.sats[i].sat.to_string()));
+    std::fill(cls.begin(), cls.end(), nullptr);
+    std::fill(los.get(), los.get() + kMaxSatIndex, false);
+    for (const SatObs& so : ep.sats) {
+      const int idx = so.sat.index();
+      if (idx < 0 || idx >= kMaxSatIndex) continue;
+      const auto it = classes->find(make_key(week, tow, so.sat.to_string()));
       if (it == classes->end()) continue;
-      cls[i] = &it->second;
-      const int idx = ep.sats[i].sat.index();
-      if (idx >= 0 && idx < kMaxSatIndex && it->second.cls == "LOS") los[idx] = 1;
-    }
-    // std::vector<bool> has no contiguous storage for a span: copy into a bool array.
-    std::unique_ptr<bool[]> ref;
-    std::span<const bool> reference;
-    if (!classes->empty()) {
-      ref = std::make_unique<bool[]>(kMaxSatIndex);
-      for (int i = 0; i < kMaxSatIndex; ++i) ref[i] = los[i] != 0;
-      reference = std::span<const bool>(ref.get(), kMaxSatIndex);
+      cls[idx] = &it->second;
+      los[idx] = it->second.cls == "LOS";
     }
     PseudorangeErrorOptions model = options.model;
     if (!clock.empty()) {
@@ -150,11 +147,10 @@ Result<PrErrors> compute_pr_errors(const std::vector<ObsEpoch>& epochs, const Ep
     pseudorange_errors_at(ep, eph, tr->ecef_m, model, reference, &errs);
     for (const PseudorangeError& e : errs) {
       PrErrorRow row{ep.t, e, "", NAN};
-      for (std::size_t i = 0; i < ep.sats.size(); ++i) {
-        if (ep.sats[i].sat == e.sat && cls[i] != nullptr) {
-          row.cls = cls[i]->cls;
-          row.excess_m = cls[i]->excess_m;
-        }
+      const int idx = e.sat.index();
+      if (idx >= 0 && idx < kMaxSatIndex && cls[idx] != nullptr) {
+        row.cls = cls[idx]->cls;
+        row.excess_m = cls[idx]->excess_m;
       }
       out.rows.push_back(row);
     }
