@@ -96,6 +96,8 @@ integrity:                  # protection levels of every output (core/integrity/
   max_pair_satellites: 16
   cnlos_sigma_m: 2          # CR-WLS correction uncertainty: max(this, fraction x delay)
   cnlos_sigma_fraction: 0.25
+  overbound_table: ""       # nominal errors fitted to data, e.g. config/integrity/overbound_urbannav_tst_2019.csv
+  inflate_covariance: false # publish at least the nominal model's covariance (WLS / CR-WLS)
 
 outputs:
   dds:

@@ -9,6 +9,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <optional>
 #include <sstream>
@@ -777,6 +778,15 @@ Result<DaemonConfig> parse_daemon_config(std::string_view yaml_text, std::string
     {
       Section in(&r, top.child("integrity"), "integrity");
       in.numbers(integrity_params(), &c.integrity);
+      in.boolean("inflate_covariance", &c.integrity.inflate_covariance);
+      in.string("overbound_table", &c.integrity_overbound_table);
+      if (r.ok() && !c.integrity_overbound_table.empty()) {
+        std::string error;
+        if (!load_overbound_table(c.integrity_overbound_table, &c.integrity.nominal, &error)) {
+          r.fail(in.node()["overbound_table"], "integrity.overbound_table",
+                 "'" + c.integrity_overbound_table + "': " + error);
+        }
+      }
       in.finish();
     }
     {
@@ -802,6 +812,27 @@ Result<DaemonConfig> parse_daemon_config(std::string_view yaml_text, std::string
   }
   if (!r.ok()) return r.error();
   return c;
+}
+
+bool load_overbound_table(const std::string& path, OverboundTable* out, std::string* error) {
+  constexpr std::uintmax_t kMaxBytes = 1 << 20;
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) {
+    *error = "not a readable file";
+    return false;
+  }
+  const std::uintmax_t size = std::filesystem::file_size(path, ec);
+  if (ec || size > kMaxBytes) {
+    *error = ec ? "cannot read its size" : "larger than 1 MiB";
+    return false;
+  }
+  std::ifstream in(path, std::ios::binary);
+  std::string text(static_cast<std::size_t>(size), '\0');
+  if (!in.read(text.data(), static_cast<std::streamsize>(size))) {
+    *error = "cannot be read";
+    return false;
+  }
+  return parse_overbound_table(text, out, error);
 }
 
 Result<DaemonConfig> load_daemon_config(const std::string& path) {
@@ -891,6 +922,8 @@ std::string format_daemon_config(const DaemonConfig& c) {
 
   e << YAML::Key << "integrity" << YAML::Value << YAML::BeginMap;
   emit_numbers(e, integrity_params(), c.integrity);
+  emit(e, "inflate_covariance", c.integrity.inflate_covariance);
+  emit(e, "overbound_table", c.integrity_overbound_table);
   e << YAML::EndMap;
 
   e << YAML::Key << "outputs" << YAML::Value << YAML::BeginMap;

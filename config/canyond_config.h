@@ -251,7 +251,10 @@ struct DaemonConfig {
   SourcesOptions sources;
   EstimatorOptions estimator;
   // Protection levels and the alert (core/integrity/protection_level.h), section `integrity`.
+  // integrity.overbound_table names the CSV (config/integrity/overbound_*.csv) parsed into
+  // integrity.nominal at load ("" = none).
   IntegrityOptions integrity;
+  std::string integrity_overbound_table;
   OutputsOptions outputs;
   LoggingOptions logging;
   ThreadsOptions threads;
@@ -278,6 +281,10 @@ std::span<const ParamSpec<ThreadOptions>> thread_params();
 Result<DaemonConfig> parse_daemon_config(std::string_view yaml_text, std::string_view origin);
 // Reads and parses a file.
 Result<DaemonConfig> load_daemon_config(const std::string& path);
+
+// Reads an overbound table (config/integrity/overbound_*.csv; a regular file of at most 1 MiB):
+// false with the reason (unreadable, or the parser's "line N: ...").
+bool load_overbound_table(const std::string& path, OverboundTable* out, std::string* error);
 
 // The effective configuration as YAML with every key (defaults included), each number commented
 // with its unit and range; parse_daemon_config() reads it back to an equal DaemonConfig.

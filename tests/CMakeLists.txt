@@ -2,10 +2,31 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
+# The product's code (the libraries the tests link) is built at the build type's level (-O3 in
+# Release), the test sources themselves at -O1 with small-function inlining: 38 % less compile
+# time per test (rinex_test 8.7 -> 5.4 s; the tests are half of CI's compile time), and Eigen in
+# test bodies still inlines. GCC takes the last -O. (The fuzz build, Clang, is untouched.)
+set(canyon_test_compile_options
+    "$<$<AND:$<CONFIG:Release>,$<CXX_COMPILER_ID:GNU>>:-O1;-finline-small-functions>")
+set(canyon_test_definitions
+    CANYON_SHARED_DATA="${CANYON_SHARED_DATA}"
+    CANYON_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
+    CANYON_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+
+# One precompiled header (support/test_pch.h: GoogleTest, Eigen, std) built once with the tests'
+# flags and reused by every test source: 2-3.5 s less per test source on this machine. A source
+# whose flags differ would parse the headers as text (GCC checks, -Winvalid-pch says so).
+add_library(canyon_test_pch OBJECT support/test_pch.cc)
+target_link_libraries(canyon_test_pch PRIVATE Eigen3::Eigen GTest::gtest)
+target_compile_options(canyon_test_pch PRIVATE ${canyon_test_compile_options})
+target_compile_definitions(canyon_test_pch PRIVATE ${canyon_test_definitions})
+target_precompile_headers(canyon_test_pch PRIVATE support/test_pch.h)
+
 file(GLOB canyon_unit_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*_test.cc)
 foreach(test_source ${canyon_unit_tests})
   get_filename_component(test_name ${test_source} NAME_WE)
   add_executable(${test_name} ${test_source})
+  target_precompile_headers(${test_name} REUSE_FROM canyon_test_pch)
   # A test named after a driver folder (ubx_*_test, velodyne_*_test ...) links only that driver,
   # so each parser's tests build on their own; every other test links everything.
   string(REGEX MATCH "^(io|nmea|ubx|rtcm3|velodyne|xsens|camera)_" driver_prefix ${test_name})
@@ -29,16 +50,8 @@ foreach(test_source ${canyon_unit_tests})
     endif()
   endif()
   target_include_directories(${test_name} PRIVATE ${PROJECT_SOURCE_DIR})
-  # The product's code (the libraries the tests link) is built at the build type's level (-O3 in
-  # Release), the test sources themselves at -O1 with small-function inlining: 38 % less compile
-  # time per test (rinex_test 8.7 -> 5.4 s; the tests are half of CI's compile time), and Eigen in
-  # test bodies still inlines. GCC takes the last -O. (The fuzz build, Clang, is untouched.)
-  target_compile_options(${test_name} PRIVATE
-    "$<$<AND:$<CONFIG:Release>,$<CXX_COMPILER_ID:GNU>>:-O1;-finline-small-functions>")
-  target_compile_definitions(${test_name} PRIVATE
-    CANYON_SHARED_DATA="${CANYON_SHARED_DATA}"
-    CANYON_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
-    CANYON_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  target_compile_options(${test_name} PRIVATE ${canyon_test_compile_options})
+  target_compile_definitions(${test_name} PRIVATE ${canyon_test_definitions})
   gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endforeach()
 

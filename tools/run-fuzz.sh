@@ -6,6 +6,7 @@
 #   CANYON_FUZZ_FILTER=re  only targets whose name matches the regex
 #   CANYON_SHARED_DATA=dir recorded data for seeds (default ../shared/data)
 #   CANYON_FUZZ_JOBS=N     build parallelism (default 2)
+#   CANYON_FUZZ_BUILD_ONLY=1  build the targets and stop
 # Seeds per target: tests/fuzz/corpus/<target>/ if present, plus the first 20 KB of every
 # shared-data file matched by the globs in tests/fuzz/<target>.seeds. Exits non-zero when a
 # target crashes, leaks, times out or fails to build; reproducers land in build-fuzz/artifacts/.
@@ -27,6 +28,7 @@ CC=clang-14 CXX=clang++-14 cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_T
   -DCANYON_BUILD_FUZZ=ON -DCANYON_BUILD_TESTS=ON -DCANYON_BUILD_BENCH=OFF \
   -DCANYON_SHARED_DATA="$shared" >/dev/null
 ninja -C "$build" -j "$jobs" canyon_fuzz
+[[ "${CANYON_FUZZ_BUILD_ONLY:-0}" == 1 ]] && exit 0
 
 # Copies the first $seed_bytes bytes (inflated when gzip) of each file matched by the globs.
 make_seeds() {

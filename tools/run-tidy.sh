@@ -34,10 +34,15 @@ if [[ ${#files[@]} -eq 0 ]]; then
 fi
 mapfile -t files < <(printf '%s\n' "${files[@]}" | sort -u)
 log=$(mktemp)
-trap 'rm -f "$log"' EXIT
+db=$(mktemp -d)
+trap 'rm -rf "$log" "$db"' EXIT
+# The tests' GCC precompiled header is no PCH to clang: tidy reads the sources without it (each
+# includes what it uses).
+sed -E 's# -Winvalid-pch -include [^ ]*cmake_pch\.hxx##g' "$build_dir/compile_commands.json" \
+  >"$db/compile_commands.json"
 # Findings in generated headers under the build folder (idlc's canyon_types.h) are not ours.
 generated="^$(cd "$build_dir" && pwd)/"
-printf '%s\n' "${files[@]}" | xargs -P "$(nproc)" -n 1 "$tidy" -p "$build_dir" --quiet 2>/dev/null \
+printf '%s\n' "${files[@]}" | xargs -P "$(nproc)" -n 1 "$tidy" -p "$db" --quiet 2>/dev/null \
   | grep -E 'warning:|error:' | grep -v "$generated" | sort -u | tee "$log" || true
 n=$(wc -l <"$log")
 echo "run-tidy: ${#files[@]} files, $n findings"

@@ -2,6 +2,7 @@
 #include "core/integrity/overbound.h"
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <functional>
 #include <limits>
@@ -12,6 +13,44 @@ namespace canyon {
 namespace {
 
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
+
+std::string_view trim(std::string_view s) {
+  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r'))
+    s.remove_suffix(1);
+  return s;
+}
+
+bool iequals(std::string_view a, std::string_view b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    const auto lower = [](char c) { return c >= 'A' && c <= 'Z' ? static_cast<char>(c + 32) : c; };
+    if (lower(a[i]) != lower(b[i])) return false;
+  }
+  return true;
+}
+
+bool parse_class(std::string_view s, OverboundClass* c) {
+  constexpr std::array<std::pair<std::string_view, OverboundClass>, 4> kNames{{
+      {"all", OverboundClass::kAll},
+      {"los", OverboundClass::kLos},
+      {"multipath", OverboundClass::kMultipath},
+      {"nlos", OverboundClass::kNlos},
+  }};
+  for (const auto& [name, value] : kNames) {
+    if (iequals(s, name)) {
+      *c = value;
+      return true;
+    }
+  }
+  return false;
+}
+
+bool parse_number(std::string_view s, double* v) {
+  s = trim(s);
+  const auto r = std::from_chars(s.data(), s.data() + s.size(), *v);
+  return r.ec == std::errc() && r.ptr == s.data() + s.size() && std::isfinite(*v);
+}
 
 }  // namespace
 
@@ -90,6 +129,109 @@ std::vector<OverboundBin> overbound_by_elevation(std::span<const double> bin_edg
     bins.push_back(bin);
   }
   return bins;
+}
+
+double OverboundTable::sigma_m(OverboundClass cls, double el_deg) const {
+  bool has_class = false;
+  for (int i = 0; i < n_rows; ++i) has_class = has_class || rows[i].cls == cls;
+  const OverboundClass use = has_class ? cls : OverboundClass::kAll;
+  const Row* lowest = nullptr;
+  const Row* highest = nullptr;
+  for (int i = 0; i < n_rows; ++i) {
+    const Row& r = rows[i];
+    if (r.cls != use) continue;
+    if (el_deg >= r.el_min_deg && el_deg < r.el_max_deg) return r.sigma_m;
+    if (lowest == nullptr || r.el_min_deg < lowest->el_min_deg) lowest = &r;
+    if (highest == nullptr || r.el_max_deg > highest->el_max_deg) highest = &r;
+  }
+  if (lowest == nullptr) return kNan;
+  if (el_deg < lowest->el_min_deg) return lowest->sigma_m;
+  if (el_deg >= highest->el_max_deg) return highest->sigma_m;
+  // In a gap between bins: the larger sigma of the bins on either side (conservative).
+  const Row* below = lowest;
+  const Row* above = highest;
+  for (int i = 0; i < n_rows; ++i) {
+    const Row& r = rows[i];
+    if (r.cls != use) continue;
+    if (r.el_max_deg <= el_deg && r.el_max_deg >= below->el_max_deg) below = &r;
+    if (r.el_min_deg > el_deg && r.el_min_deg <= above->el_min_deg) above = &r;
+  }
+  return std::max(below->sigma_m, above->sigma_m);
+}
+
+bool parse_overbound_table(std::string_view csv, OverboundTable* out, std::string* error) {
+  OverboundTable t;
+  constexpr int kColumns = 4;  // class, el_min_deg, el_max_deg, sigma_ob_m
+  constexpr std::array<std::string_view, kColumns> kNeeded{"class", "el_min_deg", "el_max_deg",
+                                                           "sigma_ob_m"};
+  std::array<int, kColumns> column{-1, -1, -1, -1};
+  bool header = false;
+  int line_no = 0;
+  const auto fail = [&](const std::string& what) {
+    *error = "line " + std::to_string(line_no) + ": " + what;
+    return false;
+  };
+  while (!csv.empty()) {
+    const std::size_t nl = csv.find('\n');
+    const std::string_view line = trim(csv.substr(0, nl));
+    csv.remove_prefix(nl == std::string_view::npos ? csv.size() : nl + 1);
+    ++line_no;
+    if (line.empty() || line.front() == '#') continue;
+    // The fields of the line, at most 16.
+    std::array<std::string_view, 16> f{};
+    int n = 0;
+    for (std::string_view rest = line;; ++n) {
+      if (n == static_cast<int>(f.size())) return fail("more than 16 columns");
+      const std::size_t comma = rest.find(',');
+      f[n] = trim(rest.substr(0, comma));
+      if (comma == std::string_view::npos) {
+        ++n;
+        break;
+      }
+      rest.remove_prefix(comma + 1);
+    }
+    if (!header) {
+      for (int k = 0; k < kColumns; ++k) {
+        for (int i = 0; i < n; ++i) {
+          if (f[i] == kNeeded[k]) column[k] = i;
+        }
+        if (column[k] < 0)
+          return fail("the header has no column '" + std::string(kNeeded[k]) + "'");
+      }
+      header = true;
+      continue;
+    }
+    for (int k = 0; k < kColumns; ++k) {
+      if (column[k] >= n) return fail("no value for " + std::string(kNeeded[k]));
+    }
+    OverboundTable::Row r;
+    if (!parse_class(f[column[0]], &r.cls)) {
+      return fail("class '" + std::string(f[column[0]]) +
+                  "' is not one of all, LOS, MULTIPATH, NLOS");
+    }
+    if (!parse_number(f[column[1]], &r.el_min_deg) || !parse_number(f[column[2]], &r.el_max_deg) ||
+        !(r.el_min_deg >= 0.0 && r.el_min_deg < r.el_max_deg && r.el_max_deg <= 90.0)) {
+      return fail("el_min_deg '" + std::string(f[column[1]]) + "', el_max_deg '" +
+                  std::string(f[column[2]]) + "': need 0 <= el_min_deg < el_max_deg <= 90");
+    }
+    if (!parse_number(f[column[3]], &r.sigma_m) || !(r.sigma_m > 0.0)) {
+      return fail("sigma_ob_m '" + std::string(f[column[3]]) + "' is not a number > 0");
+    }
+    if (t.n_rows == OverboundTable::kMaxRows) {
+      return fail("more than " + std::to_string(OverboundTable::kMaxRows) + " rows");
+    }
+    t.rows[t.n_rows++] = r;
+  }
+  if (!header) {
+    *error = "no header line";
+    return false;
+  }
+  if (t.empty()) {
+    *error = "no rows";
+    return false;
+  }
+  *out = t;
+  return true;
 }
 
 }  // namespace canyon

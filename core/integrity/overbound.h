@@ -15,8 +15,11 @@
 // the deep tail is unobserved, which the table shows by its n.
 #pragma once
 
+#include <array>
+#include <cstdint>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace canyon {
@@ -48,5 +51,37 @@ struct OverboundBin {
 std::vector<OverboundBin> overbound_by_elevation(std::span<const double> bin_edges_deg,
                                                  std::span<const double> elevation_deg,
                                                  std::span<const double> error_m);
+
+// Which rows of a table a signal takes its sigma from. The tables' class column: "all" (every
+// signal, whatever its class), "LOS", "MULTIPATH", "NLOS" (as `canyon pr-errors --classes`
+// writes them; case-insensitive).
+enum class OverboundClass : std::uint8_t { kAll, kLos, kMultipath, kNlos };
+
+// An overbound table as the integrity monitor's nominal error model: sigma_ob by class and
+// elevation bin (config/integrity/overbound_*.csv, written by `canyon pr-errors
+// --overbound-out`). Fixed size, nothing allocated; empty (n_rows == 0) means not used.
+struct OverboundTable {
+  static constexpr int kMaxRows = 32;
+  struct Row {
+    OverboundClass cls = OverboundClass::kAll;
+    double el_min_deg = 0.0, el_max_deg = 90.0;
+    double sigma_m = 0.0;
+    bool operator==(const Row&) const = default;
+  };
+  std::array<Row, kMaxRows> rows{};
+  int n_rows = 0;
+
+  bool empty() const { return n_rows == 0; }
+  // sigma_ob of a signal of class `cls` at `el_deg`: from the class's own rows when the table has
+  // any, else from the "all" rows; below the lowest bin the lowest bin's sigma, above the highest
+  // the highest's. NaN when the table has neither.
+  double sigma_m(OverboundClass cls, double el_deg) const;
+  bool operator==(const OverboundTable&) const = default;
+};
+
+// Parses a table's CSV text: '#' comments, a header naming at least class, el_min_deg,
+// el_max_deg and sigma_ob_m (any order, other columns ignored), then one row per bin with
+// sigma_ob_m > 0 and el_min_deg < el_max_deg in [0, 90]. false with "line N: ..." in *error.
+bool parse_overbound_table(std::string_view csv, OverboundTable* out, std::string* error);
 
 }  // namespace canyon

@@ -4,7 +4,9 @@
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
+#include <numbers>
 
+#include "core/geo/geodesy.h"
 #include "core/nlos/nlos_options.h"
 
 namespace canyon {
@@ -82,6 +84,25 @@ double chi2_upper_quantile(int dof, double p) {
   const double a = 2.0 / (9.0 * k);
   const double c = 1.0 - a + z * std::sqrt(a);
   return k * c * c * c;
+}
+
+constexpr double kDeg = 180.0 / std::numbers::pi;
+
+// The overbound table's rows a signal of this class takes (see IntegrityOptions::nominal).
+OverboundClass overbound_class(LosClass c) {
+  switch (c) {
+    case LosClass::kLos:
+    case LosClass::kCnlos:
+      return OverboundClass::kLos;
+    case LosClass::kMultipath:
+      return OverboundClass::kMultipath;
+    case LosClass::kNlos:
+    case LosClass::kFnlos:
+      return OverboundClass::kNlos;
+    case LosClass::kUnknown:
+      break;
+  }
+  return OverboundClass::kAll;
 }
 
 }  // namespace
@@ -196,10 +217,21 @@ std::string_view to_string(IntegrityMethod m) {
   return "none";
 }
 
+void IntegrityMonitor::inflate_covariance(PositionSolution* sol) const {
+  if (!options_.inflate_covariance || inflate2_ == Eigen::Vector3d::Ones()) return;
+  const Eigen::Vector3d d = inflate2_.cwiseSqrt();
+  sol->cov_enu_m2 = d.asDiagonal() * sol->cov_enu_m2 * d.asDiagonal();
+  // The ECEF covariance is the same matrix in the other frame: enu = R ecef.
+  const Eigen::Vector3d llh = geo::ecef_to_llh(sol->ecef_m);
+  const Eigen::Matrix3d r = geo::ecef_to_enu_rotation(llh[0], llh[1]);
+  sol->cov_ecef_m2 = r.transpose() * sol->cov_enu_m2 * r;
+}
+
 void IntegrityMonitor::compute(const PositionSolution& sol, bool snapshot_residuals,
                                IntegrityInfo* info) {
   IntegrityInfo& out = *info;
   out = IntegrityInfo{};
+  inflate2_.setOnes();
   if (sol.status != SolutionStatus::kOk) {
     out.text.set("unavailable: no fix");
     return;
@@ -305,6 +337,7 @@ double IntegrityMonitor::axis_pl(int axis, double phmi) const {
 void IntegrityMonitor::solution_separation(const PositionSolution& sol, IntegrityInfo* out) {
   *out = IntegrityInfo{};
   out->method = IntegrityMethod::kSolutionSeparation;
+  inflate2_.setOnes();
   n_used_ = 0;
   n_hyp_ = 0;
   n0_.setZero();
@@ -321,6 +354,10 @@ void IntegrityMonitor::solution_separation(const PositionSolution& sol, Integrit
     used_[i] = static_cast<int>(j);
     w_[i] = r.weight;
     double var = 1.0 / r.weight;
+    if (!options_.nominal.empty()) {
+      const double s_ob = options_.nominal.sigma_m(overbound_class(r.los_class), r.el_rad * kDeg);
+      if (std::isfinite(s_ob)) var = std::max(var, s_ob * s_ob);
+    }
     if (r.los_class == LosClass::kCnlos && std::isfinite(r.nlos_delay_m)) {
       const double sc = std::max(options_.cnlos_sigma_m,
                                  options_.cnlos_sigma_fraction * std::abs(r.nlos_delay_m));
@@ -375,6 +412,10 @@ void IntegrityMonitor::solution_separation(const PositionSolution& sol, Integrit
   const double sv =
       std::isfinite(pub(2, 2)) && p0(2, 2) > 0.0 ? std::max(1.0, pub(2, 2) / p0(2, 2)) : 1.0;
   scale2_ = Eigen::Vector3d(sh, sh, sv);
+  if (std::isfinite(h_pub) && h_pub > 0.0 && std::isfinite(pub(2, 2)) && pub(2, 2) > 0.0) {
+    const double ih = std::max(1.0, h_model / h_pub);
+    inflate2_ = Eigen::Vector3d(ih, ih, std::max(1.0, p0(2, 2) / pub(2, 2)));
+  }
   for (int a = 0; a < 3; ++a) sigma0_m_[a] = std::sqrt(p0(a, a) * scale2_[a]);
   const int dof = static_cast<int>(n_used_) - unknowns;
   out->chi2_ratio = chi2 / chi2_upper_quantile(dof, options_.false_alert_rate);

@@ -28,8 +28,10 @@
 //    the priors (Poisson-binomial): P(>= 2 faults) minus the monitored pairs' "exactly these two"
 //    mass, plus the priors of hypotheses whose subset cannot be solved.
 //  - Nominal error: the solution's own weights W (elevation + C/N0 model, NLOS scale, robust
-//    down-weighting) with variance 1/w_i, plus for corrected NLOS (CR-WLS) the uncertainty of the
-//    correction, max(cnlos_sigma_m, cnlos_sigma_fraction * delay). No nominal bias term (ARAIM's
+//    down-weighting) with variance 1/w_i, at least sigma_ob^2 of an overbound table fitted to data
+//    when one is configured (`nominal`: by class and elevation, core/integrity/overbound.h), plus
+//    for corrected NLOS (CR-WLS) the uncertainty of the correction, max(cnlos_sigma_m,
+//    cnlos_sigma_fraction * delay). No nominal bias term (ARAIM's
 //    b_nom): the canyon biases are what the fault hypotheses model. The model is scaled per axis
 //    so that sigma_0 is never below the published (honest) covariance, which carries the
 //    estimator's a-posteriori variance factor and competing-hypothesis terms.
@@ -54,6 +56,7 @@
 
 #include "core/common/param_spec.h"
 #include "core/gnss/solution.h"
+#include "core/integrity/overbound.h"
 
 namespace canyon {
 
@@ -121,6 +124,15 @@ struct IntegrityOptions {
   // Uncertainty of a CR-WLS correction (one sigma).
   double cnlos_sigma_m = 2.0;
   double cnlos_sigma_fraction = 0.25;
+  // Nominal error overbounds from data (config/integrity/overbound_*.csv; empty: the weights
+  // alone). A signal's class picks its rows: LOS and corrected NLOS the LOS rows, multipath the
+  // MULTIPATH rows, blocked (NLOS, FNLOS) the NLOS rows, unclassified the "all" rows.
+  OverboundTable nominal;
+  // Publish at least the nominal model's covariance (IntegrityMonitor::inflate_covariance): a
+  // solution-separation fix whose covariance is below the model's all-in-view one (per the
+  // horizontal trace and the vertical variance) is scaled up to it. With a fitted table this makes
+  // the published sigma an overbound too, not only the protection level.
+  bool inflate_covariance = false;
 
   // "key: value outside [min, max] unit".
   bool is_valid(std::string* error) const;
@@ -145,6 +157,11 @@ class IntegrityMonitor {
   void compute(const PositionSolution& sol, bool snapshot_residuals, IntegrityInfo* out);
   void solution_separation(const PositionSolution& sol, IntegrityInfo* out);
   void covariance_based(const PositionSolution& sol, IntegrityInfo* out) const;
+  // With options().inflate_covariance, after compute() on the same solution: scales its
+  // cov_enu_m2 (horizontal block and vertical separately, the shape kept) up to the nominal
+  // model's covariance of the last solution separation; nothing otherwise or when the published
+  // one is already larger.
+  void inflate_covariance(PositionSolution* sol) const;
 
   // The prior fault probability of one satellite of a solution (0 when not used).
   double fault_prior(const SatReport& r) const;
@@ -197,6 +214,9 @@ class IntegrityMonitor {
   std::size_t n_hyp_ = 0;
   std::array<int, kMaxPairSats> risky_{};
   Eigen::Vector3d sigma0_m_ = Eigen::Vector3d::Zero();
+  // Variance factors (E and N share one) from the published covariance up to the model's, of the
+  // last solution separation; 1 when none.
+  Eigen::Vector3d inflate2_ = Eigen::Vector3d::Ones();
   Eigen::Vector3d offset_m_ = Eigen::Vector3d::Zero();  // published fix - all-in-view LS (ENU)
   Eigen::Vector3d scale2_ = Eigen::Vector3d::Ones();    // per-axis variance scale
 };

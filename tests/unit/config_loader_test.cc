@@ -279,6 +279,35 @@ TEST(ConfigLoader, RtkKeysParseAndNameTheirRanges) {
   EXPECT_NE(accept.error().message.find("rtk_float"), std::string::npos) << accept.error().message;
 }
 
+// integrity.overbound_table reads a shipped table into the monitor's nominal model; a missing
+// or malformed file is an error naming the key, the file and the table's line.
+TEST(ConfigLoader, OverboundTableLoadsOrNamesKeyFileAndLine) {
+  const std::string table = (fs::path(CANYON_TEST_DATA) / ".." / ".." / "config" / "integrity" /
+                             "overbound_sim_canyon1.csv")
+                                .string();
+  const auto ok = parse_daemon_config(
+      "integrity:\n  inflate_covariance: true\n  overbound_table: " + table + "\n", "ob.yaml");
+  ASSERT_TRUE(ok.ok()) << ok.error().message;
+  EXPECT_TRUE(ok->integrity.inflate_covariance);
+  EXPECT_EQ(ok->integrity_overbound_table, table);
+  EXPECT_EQ(ok->integrity.nominal.n_rows, 16);
+  EXPECT_EQ(ok->integrity.nominal.sigma_m(OverboundClass::kNlos, 50.0), 15.12);
+  // It reads back equal from the effective configuration.
+  const auto again = parse_daemon_config(format_daemon_config(*ok), "effective.yaml");
+  ASSERT_TRUE(again.ok()) << again.error().message;
+  EXPECT_EQ(*again, *ok);
+
+  EXPECT_EQ(error_of("integrity:\n  overbound_table: /nonexistent.csv\n"),
+            "t.yaml:2:20: integrity.overbound_table: '/nonexistent.csv': not a readable file");
+  const fs::path bad =
+      fs::temp_directory_path() / ("ob_bad_" + std::to_string(::getpid()) + ".csv");
+  std::ofstream(bad) << "class,el_min_deg,el_max_deg,sigma_ob_m\nLOS,15,30,0\n";
+  EXPECT_EQ(error_of("integrity:\n  overbound_table: " + bad.string() + "\n"),
+            "t.yaml:2:20: integrity.overbound_table: '" + bad.string() +
+                "': line 2: sigma_ob_m '0' is not a number > 0");
+  fs::remove(bad);
+}
+
 }  // namespace
 }  // namespace canyon
 

@@ -87,6 +87,34 @@ TEST(IntegrityData, UrbanNavTstWls) {
   // Zero MI holds. The WLS covariance is not: 96.1 % within 3 sigma (measured), the misses
   // horizontal NLOS biases of 20-33 m carried with sigmas of 5-7 m.
   check(s, Floor{0, 96.0, 0});
+
+  // The same fixes with an overbound table as the nominal error model and the covariance
+  // inflated to it: the table fitted on the simulated canyon 1 (not on this drive: out of sample)
+  // makes the published covariance consistent (measured 100 % within 3 sigma; the open-sky Nagoya
+  // table gives 96.5 %, this drive's own 100 %), still no MI, and the levels rise (p50 73 ->
+  // 191 m). The table only raises variances, but the weights-only model is scaled up to the
+  // published covariance as a whole and the table's is not: 3 of 485 epochs (all alerts, 95-160 m)
+  // come out 1-3 % lower.
+  ASSERT_EQ(run_quiet(bin() + " solve --mode wls --obs " + u + "/COM3_190428_124409.obs.gz --nav " +
+                      u + "/hksc1180.19n --nav " + u + "/hksc1180.19b --systems GC --quiet " +
+                      "--inflate-covariance --overbound-table " + std::string(CANYON_TEST_DATA) +
+                      "/../../config/integrity/overbound_sim_canyon1.csv --out " +
+                      (dir / "wls_ob.pos").string()),
+            0);
+  const StanfordStats t =
+      stanford_of(dir / "wls_ob.pos", u + "/groundTruth_TST.csv", "TST wls + table", EvalOptions{});
+  check(t, Floor{0, 98.0, 0});
+  EXPECT_EQ(t.n_matched, s.n_matched);
+  EXPECT_GT(t.hpl_p50_m, s.hpl_p50_m);
+  const auto plain = read_pos_file((dir / "wls.pos").string());
+  const auto table = read_pos_file((dir / "wls_ob.pos").string());
+  ASSERT_TRUE(plain && table);
+  ASSERT_EQ(plain->size(), table->size());
+  int lower = 0;
+  for (std::size_t i = 0; i < plain->size(); ++i) {
+    if ((*table)[i].hpl_m < (*plain)[i].hpl_m - 1e-3) ++lower;
+  }
+  EXPECT_LE(lower, 5) << "epochs whose level went down with the table";
   fs::remove_all(dir);
 }
 

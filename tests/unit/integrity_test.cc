@@ -5,10 +5,14 @@
 #include <Eigen/Dense>
 #include <cmath>
 #include <random>
+#include <string>
+#include <utility>
 #include <vector>
 
+#include "core/geo/geodesy.h"
 #include "core/gnss/solution.h"
 #include "core/integrity/protection_level.h"
+#include "tests/unit/text_util.h"
 
 namespace canyon {
 namespace {
@@ -303,6 +307,142 @@ TEST(Integrity, InjectedSingleFaultIsBoundedOrAlerted) {
   // small ones pass undetected and are bounded.
   EXPECT_GT(alerts, trials / 2);
   EXPECT_GT(bounded, trials / 10) << alerts << " alerts";
+}
+
+// A table as `canyon pr-errors --overbound-out` writes it, with comments, CRLF, extra columns and
+// the columns in another order; a gap (40-45 deg) in the LOS rows.
+constexpr char kTable[] =
+    "# fitted somewhere\r\n"
+    "n,class,sigma_ob_m,el_min_deg,el_max_deg,mean_m\r\n"
+    "10,all,6.0,15,30,0.1\r\n"
+    "10,all,4.0,30,45,0.1\n"
+    "10,ALL,2.0,45,90,0.1\n"
+    "\n"
+    "10,LOS,1.5,10,40,0\n"
+    "10,los,0.8,45,90,0\n"
+    "10,NLOS,25,0,90,9\n";
+
+TEST(Integrity, OverboundTableParsedAndLookedUpByClassAndElevation) {
+  OverboundTable t;
+  std::string error;
+  ASSERT_TRUE(parse_overbound_table(kTable, &t, &error)) << error;
+  EXPECT_EQ(t.n_rows, 6);
+  EXPECT_EQ(t.sigma_m(OverboundClass::kAll, 20.0), 6.0);
+  EXPECT_EQ(t.sigma_m(OverboundClass::kAll, 30.0), 4.0);  // a bin includes its lower edge
+  EXPECT_EQ(t.sigma_m(OverboundClass::kAll, 5.0), 6.0);   // below the table: its lowest bin
+  EXPECT_EQ(t.sigma_m(OverboundClass::kAll, 90.0), 2.0);  // the zenith: the highest
+  EXPECT_EQ(t.sigma_m(OverboundClass::kLos, 42.0), 1.5);  // in the gap: the larger neighbour
+  EXPECT_EQ(t.sigma_m(OverboundClass::kLos, 60.0), 0.8);
+  EXPECT_EQ(t.sigma_m(OverboundClass::kNlos, 60.0), 25.0);
+  EXPECT_EQ(t.sigma_m(OverboundClass::kMultipath, 60.0), 2.0);  // no rows of its own: "all"
+  // The shipped tables parse.
+  for (const char* name : {"nagoya_static_open_sky", "urbannav_tst_2019", "sim_canyon1"}) {
+    const std::string text = testing::slurp(std::string(CANYON_TEST_DATA) +
+                                            "/../../config/integrity/overbound_" + name + ".csv");
+    OverboundTable shipped;
+    EXPECT_TRUE(parse_overbound_table(text, &shipped, &error)) << name << ": " << error;
+    EXPECT_GE(shipped.n_rows, 4) << name;
+  }
+  // Errors name the line and the value; nothing is half-parsed into the output.
+  const std::pair<std::string, std::string> bad[] = {
+      {"", "no header line"},
+      {"class,el_min_deg,el_max_deg\n", "line 1: the header has no column 'sigma_ob_m'"},
+      {"class,el_min_deg,el_max_deg,sigma_ob_m\n", "no rows"},
+      {"class,el_min_deg,el_max_deg,sigma_ob_m\nLOS,0,90\n", "line 2: no value for sigma_ob_m"},
+      {"class,el_min_deg,el_max_deg,sigma_ob_m\nCNLOS,0,90,1\n",
+       "line 2: class 'CNLOS' is not one of all, LOS, MULTIPATH, NLOS"},
+      {"class,el_min_deg,el_max_deg,sigma_ob_m\n# x\nLOS,45,30,1\n",
+       "line 3: el_min_deg '45', el_max_deg '30': need 0 <= el_min_deg < el_max_deg <= 90"},
+      {"class,el_min_deg,el_max_deg,sigma_ob_m\nLOS,0,90,nan\n",
+       "line 2: sigma_ob_m 'nan' is not a number > 0"},
+      {"class,el_min_deg,el_max_deg,sigma_ob_m\nLOS,0,90,-1\n",
+       "line 2: sigma_ob_m '-1' is not a number > 0"},
+  };
+  for (const auto& [text, message] : bad) {
+    OverboundTable out = t;
+    EXPECT_FALSE(parse_overbound_table(text, &out, &error)) << text;
+    EXPECT_EQ(error, message) << text;
+    EXPECT_EQ(out, t) << text;
+  }
+}
+
+// With a table the nominal variance of each used signal is max(1 / w, sigma_ob^2) of its class's
+// rows (LOS and corrected NLOS: LOS; blocked: NLOS; unclassified: all), plus the correction's own
+// uncertainty for CNLOS: the all-in-view sigma is S diag(var) S^T of that model.
+TEST(Integrity, OverboundTableFloorsTheNominalVarianceOfEachSignal) {
+  const std::vector<Sat> sats = geometry();
+  const int n = static_cast<int>(sats.size());
+  IntegrityOptions o;
+  std::string error;
+  ASSERT_TRUE(parse_overbound_table(kTable, &o.nominal, &error)) << error;
+  std::mt19937 rng(11);
+  std::normal_distribution<double> z;
+  std::vector<double> y(n);
+  for (int i = 0; i < n; ++i) y[i] = sats[i].sigma_m * z(rng);
+  Eigen::Vector3d err;
+  const PositionSolution sol = make_solution(sats, y, o, &err);
+  IntegrityMonitor with(o), without{IntegrityOptions{}};
+  IntegrityInfo a, b;
+  with.compute(sol, true, &a);
+  without.compute(sol, true, &b);
+  ASSERT_EQ(a.method, IntegrityMethod::kSolutionSeparation) << a.text.view();
+  ASSERT_GT(b.hpl_m, 0.0) << b.text.view();
+  // The table's sigma per satellite of geometry(), read off kTable by hand, at the elevation
+  // its report carries (30 deg through radians and back is 29.999... deg: the 15-30 bin).
+  const auto table_sigma = [](LosClass cls, double el_deg) {
+    switch (cls) {
+      case LosClass::kLos:
+      case LosClass::kCnlos:
+        return el_deg < 40.0 ? 1.5 : el_deg < 45.0 ? 1.5 : 0.8;
+      case LosClass::kNlos:
+        return 25.0;
+      default:
+        return el_deg < 30.0 ? 6.0 : el_deg < 45.0 ? 4.0 : 2.0;
+    }
+  };
+  std::vector<double> w(n), var(n);
+  for (int i = 0; i < n; ++i) {
+    w[i] = sol.sats[i].weight;
+    const double s_ob = table_sigma(sats[i].cls, sol.sats[i].el_rad * 180.0 / M_PI);
+    var[i] = std::max(1.0 / w[i], s_ob * s_ob);
+    if (sats[i].cls == LosClass::kCnlos) {
+      const double sc = std::max(o.cnlos_sigma_m, o.cnlos_sigma_fraction * sats[i].delay_m);
+      var[i] += sc * sc;
+    }
+  }
+  const Eigen::VectorXd vv = Eigen::Map<const Eigen::VectorXd>(var.data(), n);
+  const DenseFit all = dense_fit(sats, std::vector<bool>(n, true), w);
+  const Eigen::Matrix3d p0 = all.s * vv.asDiagonal() * all.s.transpose();
+  for (int k = 0; k < 3; ++k) EXPECT_NEAR(with.sigma0_m()[k], std::sqrt(p0(k, k)), 1e-9) << k;
+  // Larger nominal errors: larger protection levels.
+  EXPECT_GT(a.hpl_m, 1.5 * b.hpl_m);
+  EXPECT_GT(a.vpl_m, b.vpl_m);
+
+  // inflate_covariance: the published covariance is scaled up to the model's, the horizontal
+  // block by one factor (its shape kept), the vertical by its own; the ECEF matrix follows.
+  PositionSolution pub = sol;
+  const Eigen::Vector3d llh(22.3 * M_PI / 180.0, 114.2 * M_PI / 180.0, 10.0);
+  pub.ecef_m = geo::llh_to_ecef(llh);
+  const Eigen::Matrix3d r = geo::ecef_to_enu_rotation(llh[0], llh[1]);
+  pub.cov_ecef_m2 = r.transpose() * pub.cov_enu_m2 * r;
+  PositionSolution same = pub;
+  with.inflate_covariance(&same);  // the option is off: nothing changes
+  EXPECT_EQ(same.cov_enu_m2, pub.cov_enu_m2);
+  IntegrityOptions oi = o;
+  oi.inflate_covariance = true;
+  IntegrityMonitor inflating(oi);
+  IntegrityInfo c;
+  inflating.compute(pub, true, &c);
+  PositionSolution out = pub;
+  inflating.inflate_covariance(&out);
+  const Eigen::Matrix3d& q = out.cov_enu_m2;
+  ASSERT_GT(p0(0, 0) + p0(1, 1), pub.cov_enu_m2(0, 0) + pub.cov_enu_m2(1, 1));
+  EXPECT_NEAR(q(0, 0) + q(1, 1), p0(0, 0) + p0(1, 1), 1e-9);
+  EXPECT_NEAR(q(0, 0) / q(1, 1), pub.cov_enu_m2(0, 0) / pub.cov_enu_m2(1, 1), 1e-12);
+  EXPECT_NEAR(q(2, 2), std::max(p0(2, 2), pub.cov_enu_m2(2, 2)), 1e-9);
+  EXPECT_LT((r * out.cov_ecef_m2 * r.transpose() - q).norm(), 1e-9);
+  // The protection levels are those of the uninflated solution (the monitor ran first).
+  EXPECT_EQ(c.hpl_m, a.hpl_m);
 }
 
 TEST(Integrity, TooFewSatellitesIsUnavailable) {

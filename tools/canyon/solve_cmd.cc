@@ -93,6 +93,8 @@ struct SolveArgs {
   double hal_m = NAN;
   double val_m = NAN;
   double integrity_risk = NAN;
+  std::string overbound_table;  // the integrity monitor's nominal error model (CSV)
+  bool inflate_covariance = false;
 };
 
 // The integrity options of `base` with the command line's overrides; false with a message when
@@ -102,6 +104,13 @@ bool integrity_options(const SolveArgs& args, IntegrityOptions base, IntegrityOp
   if (std::isfinite(args.val_m)) base.vertical_alert_limit_m = args.val_m;
   if (std::isfinite(args.integrity_risk)) base.integrity_risk = args.integrity_risk;
   std::string error;
+  if (args.inflate_covariance) base.inflate_covariance = true;
+  if (!args.overbound_table.empty() &&
+      !load_overbound_table(args.overbound_table, &base.nominal, &error)) {
+    std::fprintf(stderr, "canyon solve: --overbound-table %s: %s\n", args.overbound_table.c_str(),
+                 error.c_str());
+    return false;
+  }
   if (!base.is_valid(&error)) {
     std::fprintf(stderr, "canyon solve: integrity: %s\n", error.c_str());
     return false;
@@ -584,6 +593,7 @@ int run_solve(const SolveArgs& args) {
       stage->process(ctx, &sol);
     }
     monitor.compute(sol, snapshot, &integrity_info);
+    monitor.inflate_covariance(&sol);
     if (sol.status == SolutionStatus::kOk) {
       ++n_ok;
       pos_records +=
@@ -1123,6 +1133,14 @@ void add_solve_command(CLI::App& app) {
   cmd->add_option("--val", args->val_m, "Vertical alert limit in m (0 = not monitored)");
   cmd->add_option("--integrity-risk", args->integrity_risk,
                   "Integrity risk per epoch (default 1e-4)");
+  cmd->add_option("--overbound-table", args->overbound_table,
+                  "Nominal error overbounds by class and elevation for the protection levels "
+                  "(config/integrity/overbound_*.csv; auto: the config's "
+                  "integrity.overbound_table)")
+      ->check(CLI::ExistingFile);
+  cmd->add_flag("--inflate-covariance", args->inflate_covariance,
+                "Publish at least the integrity model's covariance for WLS / CR-WLS fixes (with "
+                "--overbound-table: the fitted errors'; auto: integrity.inflate_covariance)");
   cmd->add_option("--json", args->json_path,
                   "--mode auto: canyond's JSON lines (as outputs.json writes them)");
   cmd->add_option("--nmea", args->nmea_path, "Also write NMEA GGA/RMC/GSA/GST");
