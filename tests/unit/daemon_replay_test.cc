@@ -4,6 +4,7 @@
 #include <sys/un.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -14,6 +15,7 @@
 #include "core/gnss/rinex.h"
 #include "drivers/io/file_reader.h"
 #include "test_data.h"
+#include "text_util.h"
 
 namespace canyon {
 namespace {
@@ -105,6 +107,67 @@ TEST(DaemonReplay, UrbanNavThroughQueueAndEstimatorThread) {
   // Batch replay applies back-pressure: every epoch is published, as a fix or with its reason.
   EXPECT_EQ(gga + nofix, n_epochs);
   EXPECT_GT(static_cast<double>(gga), 0.98 * static_cast<double>(n_epochs));
+}
+
+// canyond with an overbound table and integrity.inflate_covariance: its published sigmas are
+// the inflated ones (larger than without, never smaller), and `canyon solve --mode auto` with the
+// same config writes the same JSON lines byte for byte (one builder, one monitor).
+TEST(DaemonReplay, OverboundTableInflatesThePublishedSigmasAsCanyonSolveDoes) {
+  const std::string rel = "urbannav_hk_20190428_tst/COM3_190428_124409.obs.gz";
+  CANYON_REQUIRE_SHARED(rel);
+  const fs::path dir = fs::temp_directory_path() / ("canyond_inflate_" + std::to_string(getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir / "replay");
+  fs::create_symlink(testing::shared_data(rel), dir / "replay" / "rover.obs.gz");
+  for (const char* n : {"hksc1180.19n", "hksc1180.19b"}) {
+    fs::create_symlink(testing::shared_data(std::string("urbannav_hk_20190428_tst/") + n),
+                       dir / "replay" / n);
+  }
+  const std::string table =
+      std::string(CANYON_TEST_DATA) + "/../../config/integrity/overbound_sim_canyon1.csv";
+  const std::string bin = CANYON_BIN_DIR;
+  const auto run = [&](const std::string& name, const std::string& integrity) {
+    const fs::path config = dir / (name + ".yaml");
+    std::ofstream(config) << "estimator:\n  mode: wls\n  systems: GC\n  output_rate_hz: 0\n"
+                          << integrity << "outputs:\n  dds:\n    enabled: false\n"
+                          << "  json:\n    enabled: true\n    health: false\n    path: "
+                          << (dir / (name + ".jsonl")).string() << "\n";
+    const std::string cmd = bin + "/canyond --config " + config.string() + " --replay " +
+                            (dir / "replay").string() + " --fast 2>/dev/null";
+    EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
+    return testing::lines_of(testing::slurp(dir / (name + ".jsonl")));
+  };
+  const auto plain = run("plain", "");
+  const auto inflated =
+      run("inflated", "integrity:\n  inflate_covariance: true\n  overbound_table: " + table + "\n");
+  ASSERT_EQ(plain.size(), inflated.size());
+  int larger = 0, fixes = 0;
+  for (std::size_t i = 0; i < plain.size(); ++i) {
+    if (plain[i].find("\"type\":\"solution\"") == std::string::npos) continue;
+    if (plain[i].find("\"sd_n_m\"") == std::string::npos) continue;
+    ++fixes;
+    const double a = std::hypot(testing::number_after(plain[i], "sd_e_m"),
+                                testing::number_after(plain[i], "sd_n_m"));
+    const double b = std::hypot(testing::number_after(inflated[i], "sd_e_m"),
+                                testing::number_after(inflated[i], "sd_n_m"));
+    EXPECT_GE(b, a - 1e-3) << i;
+    larger += b > 1.05 * a ? 1 : 0;
+  }
+  std::printf("[ inflate ] %d of %d fixes published with a larger 2-D sigma\n", larger, fixes);
+  EXPECT_GT(fixes, 1000);
+  EXPECT_GT(larger, fixes / 2);
+  // The same configuration offline.
+  const fs::path auto_json = dir / "auto.jsonl";
+  const std::string solve =
+      bin + "/canyon solve --quiet --mode auto --canyond-config " +
+      (dir / "inflated.yaml").string() + " --obs " + (dir / "replay" / "rover.obs.gz").string() +
+      " --nav " + (dir / "replay" / "hksc1180.19n").string() + " --nav " +
+      (dir / "replay" / "hksc1180.19b").string() + " --out " + (dir / "auto.pos").string() +
+      " --json " + auto_json.string() + " 2>/dev/null";
+  ASSERT_EQ(std::system(solve.c_str()), 0) << solve;
+  EXPECT_TRUE(testing::slurp(dir / "inflated.jsonl") == testing::slurp(auto_json))
+      << "canyond and canyon solve --mode auto differ";
+  fs::remove_all(dir);
 }
 
 }  // namespace
