@@ -133,8 +133,11 @@ TEST(ImageSequence, MasksUnchangedAndFpsTimesWithoutSidecar) {
     fs::copy_file(testing::shared_data(std::string(kFisheye) + "/" + stem + "_img_roi.png"),
                   dir.file(std::string(stem) + "_img_roi.png"));
   }
-  ImageSequenceSource src(ImageSequenceOptions{
-      .directory = dir.path(), .fps = 5.0, .start_ns = 1000, .color = ImageColor::kUnchanged});
+  ImageSequenceSource src(ImageSequenceOptions{.directory = dir.path(),
+                                               .sidecar = {},
+                                               .fps = 5.0,
+                                               .start_ns = 1000,
+                                               .color = ImageColor::kUnchanged});
   ASSERT_TRUE(src.open().ok()) << src.last_error();
   EXPECT_EQ(src.frame_count(), 6u);
   EXPECT_EQ(src.type(), CV_8UC1);  // 8-bit grayscale masks stay single-channel
@@ -152,8 +155,8 @@ TEST(ImageSequence, MasksUnchangedAndFpsTimesWithoutSidecar) {
 
 TEST(ImageSequence, FullPoolDropsAndCounts) {
   CANYON_REQUIRE_SHARED(std::string(kFisheye) + "/280353_img_roi.jpg");
-  ImageSequenceSource src(
-      ImageSequenceOptions{.directory = testing::shared_data(kFisheye), .fps = 10.0});
+  ImageSequenceSource src(ImageSequenceOptions{
+      .directory = testing::shared_data(kFisheye), .sidecar = {}, .fps = 10.0});
   ASSERT_TRUE(src.open().ok());
   EXPECT_EQ(src.frame_count(), 13u);  // 6 jpg + 6 png masks + polyu_skyview.png
   FramePool pool(2, src.width(), src.height(), src.type());
@@ -205,7 +208,7 @@ std::string write_video(const TempDir& dir, int n, double fps) {
 TEST(VideoFile, FpsDerivedTimesFromTheContainer) {
   TempDir dir;
   const std::string path = write_video(dir, 12, 25.0);
-  VideoFileSource src(VideoFileOptions{.path = path, .start_ns = 5000000000LL});
+  VideoFileSource src(VideoFileOptions{.path = path, .sidecar = {}, .start_ns = 5000000000LL});
   ASSERT_TRUE(src.open().ok()) << src.last_error();
   EXPECT_DOUBLE_EQ(src.fps(), 25.0);
   EXPECT_EQ(src.width(), 64);
@@ -265,7 +268,7 @@ TEST(VideoFile, SidecarTimesAndMismatches) {
   EXPECT_NE(run("long.csv").find("video ends after 5 frames but"), std::string::npos)
       << run("long.csv");
   EXPECT_NE(run("gap.csv").find("expected frame 1"), std::string::npos) << run("gap.csv");
-  VideoFileSource missing(VideoFileOptions{.path = dir.file("none.avi")});
+  VideoFileSource missing(VideoFileOptions{.path = dir.file("none.avi"), .sidecar = {}});
   auto m = missing.open();
   ASSERT_FALSE(m.ok());
   EXPECT_NE(m.error().message.find("none.avi: no such video file"), std::string::npos);

@@ -67,7 +67,9 @@ TEST_P(UdpStamps, PcapPayloadsArriveInOrderWithIncreasingTimes) {
   ASSERT_NE(src.bound_port(), 0);
   // Linux doubles the request for bookkeeping; at least what we asked for must be granted
   // (SO_RCVBUFFORCE as root; otherwise capped by net.core.rmem_max).
-  if (geteuid() == 0) EXPECT_GE(src.rcvbuf_bytes(), opt.rcvbuf_bytes);
+  if (geteuid() == 0) {
+    EXPECT_GE(src.rcvbuf_bytes(), opt.rcvbuf_bytes);
+  }
   const std::int64_t t_before = mono_ns();
   std::thread sender(send_all, std::cref(sent), src.bound_port(), std::chrono::microseconds(50));
   std::vector<std::byte> buf(2048);

@@ -362,7 +362,9 @@ Comparison compare(const std::vector<ObsEpoch>& got, const RinexObsFile& ref,
       }
     }
   }
-  if (!allow_cycle_offset) EXPECT_EQ(c.nonzero_cycle_offsets, 0);
+  if (!allow_cycle_offset) {
+    EXPECT_EQ(c.nonzero_cycle_offsets, 0);
+  }
   std::printf(
       "[ compare  ] %d epochs, %d/%d signals; pr %d (max %.4f m), phase %d (max frac %.4f cyc), "
       "doppler %d (max %.4f Hz), cn0 %d (max %.3f); absent in stream %d, lost %d; cycle jumps "
@@ -389,7 +391,9 @@ void expect_full_match(const Comparison& c, int min_epochs, bool check_half_cycl
   EXPECT_GT(c.pr, 1000);
   EXPECT_GT(c.cp, 1000);
   EXPECT_EQ(c.unexplained_cycle_jumps, 0);
-  if (check_half_cycle) EXPECT_EQ(c.half_cycle_mismatch, 0);
+  if (check_half_cycle) {
+    EXPECT_EQ(c.half_cycle_mismatch, 0);
+  }
 }
 
 TEST_F(Str2strTest, Msm7ObservationsEqualConvbinRinex) {

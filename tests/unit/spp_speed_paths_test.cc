@@ -88,7 +88,9 @@ TEST(SppSpeedPaths, FixedPointNumbersParseBitForBitAsFromChars) {
     double got = 1.0, want = 1.0;
     const rinex_text::Field a = rinex_text::parse_real(f, &got);
     ASSERT_EQ(a, reference_parse(f, &want)) << f;
-    if (a == rinex_text::Field::kOk) EXPECT_TRUE(same_bits(got, want)) << f;
+    if (a == rinex_text::Field::kOk) {
+      EXPECT_TRUE(same_bits(got, want)) << f;
+    }
   }
   EXPECT_GT(checked, 200000);
   EXPECT_GT(fast_shapes, 0);
