@@ -203,9 +203,12 @@ fusion::LioOptions seeda_lio_options(const SeedaConfig& config,
   o.window.lever_arm_m = config.body_T_imu.inverse().translation();
   o.vehicle.imu_T_vehicle = config.body_T_imu.inverse();  // the body frame is the vehicle's
   // The non-holonomic constraint stays off where fixes feed the LIO back (canyond, canyon solve
-  // --lio): on the real TST drive LIO-aided CR-WLS went from 7.35 m to 49.1 m 2-D mean with it
-  // (not understood yet; the LIO alone, without feedback, gains from it: TST segment 2 drift
-  // 10.8 % -> 0.30 %).
+  // --lio). On the real TST drive LIO-aided CR-WLS went from 7.35 m to 49.1 m 2-D mean with it:
+  // segment 1's start solve stopped at 10 iterations with the window tilted 2.3 deg (the
+  // Doppler start velocity's lateral component turned into gravity), frozen by the map; with
+  // the start solve converged (LioOptions::start_iterations) segment 1 is 2.79 m as without it,
+  // but segment 2 (a restart at 10.8 m/s) is 13.8 m against 12.0 m without (all: 8.23 m): its
+  // gyro bias runs to 0.01 rad/s within 0.4 s of the restart and the tilt to 3 deg.
   o.vehicle.lateral_sigma_m_s = 0.0;
   o.window.newest_covariance = true;
   o.window.max_solver_time_s = max_solver_time_s;

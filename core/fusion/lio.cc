@@ -41,6 +41,9 @@ bool LioOptions::is_valid(std::string* error) const {
   if (association_rounds < 1 || association_rounds > 10) {
     return fail("lio: association_rounds must be in [1, 10]");
   }
+  if (start_iterations < 1 || start_iterations > 1000) {
+    return fail("lio: start_iterations must be in [1, 1000]");
+  }
   if (!(keyframe_spacing_m >= 0.0)) return fail("lio: keyframe_spacing_m must be >= 0");
   if (!(max_position_offset_s > 0.0)) return fail("lio: max_position_offset_s must be > 0");
   if (!(drift_sigma_fraction > 0.0)) return fail("lio: drift_sigma_fraction must be > 0");
@@ -314,7 +317,8 @@ LioScanReport LioEstimator::add_scan(const PointCloud& cloud) {
     for (const PlaneMatch& m : matches_)
       rep.wall_matches += std::abs(m.normal_world.z()) < 0.5 ? 1 : 0;
   } else {
-    rep.solve = window_.solve();
+    // A start (the map is empty only then): to convergence (LioOptions::start_iterations).
+    rep.solve = window_.solve(SlidingWindow::Marginalize::kYes, options_.start_iterations);
   }
 
   // The map offset: drift grows with the distance driven (sigma linear in it), then the GNSS

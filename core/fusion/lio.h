@@ -73,6 +73,15 @@ struct LioOptions {
   double point_sigma_m = 0.05;     // point-to-plane one sigma
   double huber_m = 0.10;           // robust kernel on the point-to-plane distance
   int association_rounds = 2;      // match, solve; the last solve marginalizes
+  // The solve of a (re)started window, before the map has a scan, runs to this many iterations
+  // (window.max_iterations bounds the others). Its start state (the AHRS attitude, the GNSS
+  // velocity) need not satisfy the vehicle constraint: on the real TST drive the Doppler
+  // velocity at rest had 0.04 m/s across the AHRS heading (4 sigma of the constraint) and 0.42
+  // m/s vertical, and 10 iterations stopped half way, the window tilted 2.3 deg to turn
+  // gravity into the missing lateral velocity; the first scan's map slot froze the tilt and
+  // the accelerometer bias took 0.36 m/s^2 of gravity (LIO-aided CR-WLS 49 m). Converged (28
+  // iterations, two keyframes, well under a millisecond) the velocity moves, not the tilt.
+  int start_iterations = 100;
   // A scan enters the map (a new slot; the oldest beyond map.window_scans leaves) once the
   // LiDAR has moved this far from where the newest slot was opened; closer scans do not.
   double keyframe_spacing_m = 2.0;

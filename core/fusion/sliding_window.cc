@@ -226,7 +226,7 @@ void SlidingWindow::translate(const Eigen::Vector3d& delta_m) {
   for (int i = 0; i < 3; ++i) prior_.x0.pose[i] += delta_m(i);
 }
 
-SolveReport SlidingWindow::solve(Marginalize marginalize) {
+SolveReport SlidingWindow::solve(Marginalize marginalize, int max_iterations) {
   SolveReport report;
   if (keyframes_.empty()) return report;
   for (Keyframe& k : keyframes_) {
@@ -277,7 +277,7 @@ SolveReport SlidingWindow::solve(Marginalize marginalize) {
   o.linear_solver_type = ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)
                              ? ceres::SPARSE_NORMAL_CHOLESKY
                              : ceres::DENSE_NORMAL_CHOLESKY;
-  o.max_num_iterations = options_.max_iterations;
+  o.max_num_iterations = max_iterations > 0 ? max_iterations : options_.max_iterations;
   o.max_solver_time_in_seconds = options_.max_solver_time_s;
   o.num_threads = 1;
   o.logging_type = ceres::SILENT;

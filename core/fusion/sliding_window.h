@@ -95,9 +95,10 @@ class SlidingWindow {
   // frame): the map and its window re-anchored (seed A's claim 4). GNSS position and tilt
   // factors stay where they are.
   void translate(const Eigen::Vector3d& delta_m);
-  // Solves the window, then (kYes) marginalizes down to max_keyframes.
+  // Solves the window, then (kYes) marginalizes down to max_keyframes. max_iterations > 0
+  // replaces options.max_iterations for this solve (the time budget still applies).
   enum class Marginalize : std::uint8_t { kNo, kYes };
-  SolveReport solve(Marginalize marginalize = Marginalize::kYes);
+  SolveReport solve(Marginalize marginalize = Marginalize::kYes, int max_iterations = 0);
 
   bool started() const { return !keyframes_.empty(); }
   int size() const { return static_cast<int>(keyframes_.size()); }

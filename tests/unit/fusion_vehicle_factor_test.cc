@@ -6,10 +6,13 @@
 #include <ceres/product_manifold.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <memory>
 #include <random>
 
+#include "core/fusion/lio.h"
 #include "core/fusion/sliding_window.h"
 #include "core/fusion/vehicle_factor.h"
 
@@ -172,6 +175,72 @@ TEST(VehicleVelocityFactor, TheWindowCannotKeepALateralVelocity) {
   EXPECT_GT(free.y(), 0.4);
   EXPECT_LT(std::abs(held.y()), 0.05);
   EXPECT_NEAR(held.x(), 10.0, 0.05);
+}
+
+// A LIO started at rest with the real TST drive's first CR-WLS Doppler velocity (0.05 m/s across
+// the AHRS heading: 5 sigma of the constraint; 0.42 m/s vertical; sigma 1.03 m/s): the start solve
+// must converge, where the constraint is met by moving that loose velocity, not by tilting the
+// window. On the real drive the window's 10 iterations stopped half way with a 2.3 deg tilt
+// (gravity turned into the lateral velocity), the first map slot froze it and the accelerometer
+// bias took 0.36 m/s^2 of gravity (LIO-aided CR-WLS on TST 49 m instead of 7.35 m). Here the
+// truncated solve's path tilts less (the real IMU's noise is not simulated), but it stops short
+// of the optimum all the same.
+TEST(VehicleVelocityFactor, LioStartSolveConvergesAtRestWithALooseGnssVelocity) {
+  struct Start {
+    double tilt_deg, cost;
+    int iterations;
+  };
+  auto start = [](int start_iterations) {
+    LioOptions o;  // the constraint on (lateral 0.01 m/s)
+    o.start_iterations = start_iterations;
+    o.window.max_solver_time_s = kNoSolverBudget_s;
+    LioEstimator lio(o, Eigen::Isometry3d::Identity());
+    const Eigen::Quaterniond q(Eigen::AngleAxisd(-2.3, Eigen::Vector3d::UnitZ()));  // the AHRS
+    const Eigen::Quaterniond q_true =  // 0.23 deg of AHRS tilt error
+        q * Eigen::Quaterniond(Eigen::AngleAxisd(0.004, Eigen::Vector3d(1, 1, 0).normalized()));
+    const std::int64_t t0 = 1'000'000'000;
+    for (int i = 0; i <= 11; ++i) {  // 100 Hz at rest, to the first sample past the scan
+      ImuSample s;
+      s.gnss_time_ns = t0 + i * 10'000'000LL;
+      s.accel_m_s2 = q_true.conjugate() * Eigen::Vector3d(0.0, 0.0, o.window.gravity_m_s2) +
+                     Eigen::Vector3d(0.02, -0.02, 0.02);
+      s.attitude = q;
+      s.has_accel = s.has_gyro = s.has_attitude = true;
+      lio.add_imu(s);
+    }
+    const Eigen::Vector3d v_doppler =
+        q * Eigen::Vector3d(0.0, -0.05, 0.0) + Eigen::Vector3d(0.0, 0.0, -0.42);
+    lio.add_velocity(t0, v_doppler, Eigen::Matrix3d::Identity() * 1.057);
+    PointCloud cloud;  // one revolution of a 20 m cylinder (not matched: no map yet)
+    cloud.t_start_mono_ns = t0 + 5'000'000;
+    for (int i = 0; i < 2000; ++i) {
+      const double a = 2.0 * M_PI * i / 2000.0;
+      LidarPoint p;
+      p.x_m = static_cast<float>(20.0 * std::cos(a));
+      p.y_m = static_cast<float>(20.0 * std::sin(a));
+      p.z_m = static_cast<float>((i % 16) * 0.5 - 1.5);
+      p.dt_ns = static_cast<std::int32_t>(i * 50'000);
+      cloud.points.push_back(p);
+    }
+    const LioScanReport rep = lio.add_scan(cloud);
+    EXPECT_TRUE(rep.started);
+    EXPECT_TRUE(rep.solve.usable);
+    const Eigen::Vector3d up = lio.window().newest().attitude() * Eigen::Vector3d::UnitZ();
+    const Eigen::Vector3d ahrs_up = q * Eigen::Vector3d::UnitZ();
+    return Start{std::acos(std::clamp(up.dot(ahrs_up), -1.0, 1.0)) * 180.0 / M_PI,
+                 rep.solve.final_cost, rep.solve.iterations};
+  };
+  const Start converged = start(LioOptions{}.start_iterations);
+  const Start truncated = start(WindowOptions{}.max_iterations);
+  std::printf(
+      "[ lio start ] after the start solve: tilt %.3f deg, cost %.6f, %d iterations; "
+      "with the window's budget %.3f deg, %.6f, %d\n",
+      converged.tilt_deg, converged.cost, converged.iterations, truncated.tilt_deg, truncated.cost,
+      truncated.iterations);
+  EXPECT_LT(converged.iterations, LioOptions{}.start_iterations);  // converged, not stopped
+  EXPECT_LT(converged.tilt_deg, 0.1);
+  // The case needs it: the window's own budget stops before the optimum.
+  EXPECT_GT(truncated.cost, 1.05 * converged.cost);
 }
 
 }  // namespace
