@@ -76,7 +76,7 @@ double sagnac_correction_m(const Eigen::Vector3d& sat_ecef_m, const Eigen::Vecto
 }
 
 double geometric_range_m(const Eigen::Vector3d& sat_ecef_m, const Eigen::Vector3d& rcv_ecef_m) {
-  return (sat_ecef_m - rcv_ecef_m).norm() + sagnac_correction_m(sat_ecef_m, rcv_ecef_m);
+  return geometric_range<double>(sat_ecef_m, rcv_ecef_m);
 }
 
 }  // namespace canyon::geo

@@ -2,6 +2,9 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cmath>
+
+#include "core/gnss/constants.h"
 
 namespace canyon::geo {
 
@@ -29,5 +32,31 @@ double normal_gravity_m_s2(double lat_rad, double h_m);
 
 // Geometric range plus the Sagnac correction.
 double geometric_range_m(const Eigen::Vector3d& sat_ecef_m, const Eigen::Vector3d& rcv_ecef_m);
+
+// The same range as a template on the receiver position, for the fusion window's cost functors
+// (Ceres Jets): geometric_range_m is this at T = double.
+template <typename T>
+T geometric_range(const Eigen::Vector3d& sat_ecef_m, const Eigen::Matrix<T, 3, 1>& rcv_ecef_m) {
+  using std::sqrt;
+  const Eigen::Matrix<T, 3, 1> d = sat_ecef_m.cast<T>() - rcv_ecef_m;
+  return sqrt(d.squaredNorm()) +
+         kOmegaEarth_rad_s * (sat_ecef_m.x() * rcv_ecef_m.y() - sat_ecef_m.y() * rcv_ecef_m.x()) /
+             kSpeedOfLight_m_s;
+}
+// Its rate for a receiver moving at rcv_vel and a satellite at sat_vel (ECEF, m/s): the line of
+// sight component of the relative velocity plus the Sagnac term's derivative.
+template <typename T>
+T geometric_range_rate(const Eigen::Vector3d& sat_ecef_m, const Eigen::Vector3d& sat_vel_m_s,
+                       const Eigen::Matrix<T, 3, 1>& rcv_ecef_m,
+                       const Eigen::Matrix<T, 3, 1>& rcv_vel_m_s) {
+  using std::sqrt;
+  const Eigen::Matrix<T, 3, 1> d = sat_ecef_m.cast<T>() - rcv_ecef_m;
+  const Eigen::Matrix<T, 3, 1> dv = sat_vel_m_s.cast<T>() - rcv_vel_m_s;
+  return d.dot(dv) / sqrt(d.squaredNorm()) +
+         kOmegaEarth_rad_s *
+             (sat_vel_m_s.x() * rcv_ecef_m.y() + sat_ecef_m.x() * rcv_vel_m_s.y() -
+              sat_vel_m_s.y() * rcv_ecef_m.x() - sat_ecef_m.y() * rcv_vel_m_s.x()) /
+             kSpeedOfLight_m_s;
+}
 
 }  // namespace canyon::geo

@@ -50,9 +50,19 @@ struct SingleDifference {
   bool phase_ok = false;      // phase usable in the float filter
   bool code_ok = false;
   bool fixable = false;         // phase may enter ambiguity resolution
-  bool fresh = false;           // ambiguity (re)started this epoch (slip, new satellite)
+  bool fresh = false;           // ambiguity (re)started recently (reference_min_lock_epochs)
+  bool restarted = false;       // ambiguity (re)started this epoch (slip, new signal)
   int amb_state = -1;           // filter state of this SD ambiguity (cycles)
   std::array<double, 3> los{};  // rover -> satellite unit vector (for the DD Jacobian)
+  // For the fusion window's factors (core/fusion/dd_factor.h, doppler_factor.h), which
+  // evaluate the rover's range at their own states: the satellite at the rover's transmit time
+  // (ECEF), the rover's range to it at the linearisation point (model_m less this does not
+  // depend on the rover position), the satellite's clock drift and the rover's Doppler.
+  std::array<double, 3> sat_pos_m{};
+  std::array<double, 3> sat_vel_m_s{};
+  double sat_clock_drift_s_s = 0.0;
+  double rover_range_m = 0.0;
+  double rover_doppler_hz = 0.0;  // NaN when the rover gave none
 };
 
 // A double difference sd[sat] - sd[ref] of one kind.

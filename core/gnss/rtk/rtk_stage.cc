@@ -376,6 +376,11 @@ bool RtkStage::build_single_differences(const EpochContext& ctx, const Eigen::Ve
       s.code_ok = true;
       s.fixable = sg.el_rad >= options_.ar_elevation_mask_rad;
       s.los = {sg.los.x(), sg.los.y(), sg.los.z()};
+      s.sat_pos_m = {st_r.pos_m.x(), st_r.pos_m.y(), st_r.pos_m.z()};
+      s.sat_vel_m_s = {st_r.vel_m_s.x(), st_r.vel_m_s.y(), st_r.vel_m_s.z()};
+      s.sat_clock_drift_s_s = st_r.clock_drift_s_s;
+      s.rover_range_m = range_r;
+      s.rover_doppler_hz = rs.doppler_hz;
       sd_.push_back(s);
       sd_geo_.push_back(gi);
     }
@@ -1147,8 +1152,10 @@ void RtkStage::solve(const EpochContext& ctx, PositionSolution* out) {
         continue;
       }
       reset_ambiguity(st, init);
+      s.restarted = true;
     } else if (fl & kSlipResetMask) {
       reset_ambiguity(st, init);
+      s.restarted = true;
       ++info_.n_slips;
     }
     // Until it has been tracked for a while, an ambiguity does not anchor a DD block.

@@ -190,6 +190,9 @@ class RtkStage final : public SnapshotStage {
 
   void set_initial_position(const Eigen::Vector3d& ecef_m) { wls_.set_initial_position(ecef_m); }
   const RtkInfo& info() const { return info_; }
+  // The last epoch's single differences (with slip resets in `fresh`): the fusion window's DD
+  // factors are formed from them (core/fusion/dd_factor.h).
+  std::span<const SingleDifference> single_differences() const { return sd_; }
   const RtkOptions& options() const { return options_; }
 
   static constexpr int kMaxStates = 6 + kMaxAmbiguities;

@@ -1,0 +1,368 @@
+// The fusion window's GNSS factors (core/fusion/dd_factor.h, doppler_factor.h): their automatic
+// Jacobians against Richardson-extrapolated central differences (the pose on its manifold), and
+// at the simulator's true states (open sky, IMU preintegrated from a keyframe half a second
+// before each epoch, lever arm, true receiver clock drift) their whitened residuals are standard
+// normal: the DD code and Doppler directly, the DD carrier once its integer ambiguities are
+// read off the residual (the fractional parts must vanish).
+#include <ceres/manifold.h>
+#include <ceres/product_manifold.h>
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "core/fusion/dd_factor.h"
+#include "core/fusion/doppler_factor.h"
+#include "core/gnss/rtk/rtk_stage.h"
+#include "tests/unit/test_data.h"
+#include "tools/sim/gnss_sim.h"
+#include "tools/sim/imu_sim.h"
+#include "tools/sim/sim.h"
+#include "tools/sim/trajectory.h"
+
+namespace canyon::fusion {
+namespace {
+
+using PoseManifold =
+    ceres::ProductManifold<ceres::EuclideanManifold<3>, ceres::EigenQuaternionManifold>;
+using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+// Automatic Jacobians (tangent space for the pose) against Richardson-extrapolated central
+// differences with a step per block (h[b]); the largest |difference| over the block's largest
+// |entry| (at least 1) is returned per block.
+std::vector<double> jacobian_errors(const ceres::CostFunction& cost,
+                                    std::vector<std::vector<double>> params,
+                                    const std::vector<double>& h) {
+  const int rows = cost.num_residuals();
+  const auto& sizes = cost.parameter_block_sizes();
+  const std::size_t nb = sizes.size();
+  std::vector<const double*> ptr(nb);
+  for (std::size_t b = 0; b < nb; ++b) ptr[b] = params[b].data();
+  std::vector<RowMajor> jac(nb);
+  std::vector<double*> jptr(nb);
+  for (std::size_t b = 0; b < nb; ++b) {
+    jac[b].resize(rows, sizes[b]);
+    jptr[b] = jac[b].data();
+  }
+  Eigen::VectorXd r(rows);
+  EXPECT_TRUE(cost.Evaluate(ptr.data(), r.data(), jptr.data()));
+  const PoseManifold manifold;
+  std::vector<double> out;
+  for (std::size_t b = 0; b < nb; ++b) {
+    const bool pose = b == 0;
+    const int tangent = pose ? 6 : sizes[b];
+    Eigen::MatrixXd analytic = jac[b];
+    if (pose) {
+      Eigen::Matrix<double, 7, 6, Eigen::RowMajor> plus;
+      manifold.PlusJacobian(params[0].data(), plus.data());
+      analytic = jac[b] * plus;
+    }
+    const std::vector<double> x0 = params[b];
+    auto eval = [&](int k, double step) {
+      std::vector<double> x = x0;
+      if (pose) {
+        Eigen::Matrix<double, 6, 1> d = Eigen::Matrix<double, 6, 1>::Zero();
+        d(k) = step;
+        manifold.Plus(x0.data(), d.data(), x.data());
+      } else {
+        x[static_cast<std::size_t>(k)] += step;
+      }
+      params[b] = x;
+      ptr[b] = params[b].data();
+      Eigen::VectorXd rr(rows);
+      cost.Evaluate(ptr.data(), rr.data(), nullptr);
+      params[b] = x0;
+      ptr[b] = params[b].data();
+      return rr;
+    };
+    Eigen::MatrixXd numeric(rows, tangent);
+    for (int k = 0; k < tangent; ++k) {
+      const double s = pose && k >= 3 ? 1e-2 : (b == 1 ? (k < 6 ? 1.0 : 0.05) : h[b]);
+      const Eigen::VectorXd d1 = (eval(k, s) - eval(k, -s)) / (2.0 * s);
+      const Eigen::VectorXd d2 = (eval(k, 0.5 * s) - eval(k, -0.5 * s)) / s;
+      numeric.col(k) = (4.0 * d2 - d1) / 3.0;
+    }
+    out.push_back((analytic - numeric).cwiseAbs().maxCoeff() /
+                  std::max(1.0, analytic.cwiseAbs().maxCoeff()));
+  }
+  return out;
+}
+
+// A keyframe 0.4 s before the epoch, the IMU turning and accelerating in between, a lever arm, a
+// yawed and shifted link, biases away from the preintegration's linearisation point.
+struct FactorState {
+  EpochLink link;
+  std::vector<double> pose, motion, link_state;
+};
+FactorState synthetic_setup() {
+  FactorState s;
+  s.link.anchor = EnuAnchor::at(geo::llh_to_ecef(Eigen::Vector3d(0.6132, 2.3906, 60.0)));
+  s.link.lever_arm_m = Eigen::Vector3d(0.4, -0.3, 1.1);
+  s.link.gyro_rad_s = Eigen::Vector3d(0.02, -0.03, 0.35);
+  s.link.pre = ImuPreintegration(Eigen::Vector3d(0.02, -0.01, 0.03), Eigen::Vector3d(1e-3, 0, 0));
+  for (int i = 0; i < 40; ++i) {
+    const double t = 0.01 * i;
+    const Eigen::Vector3d a(1.0 + 0.5 * t, 0.3, 9.81), g(0.01, -0.02, 0.3 + 0.1 * t);
+    s.link.pre.integrate(a, g, a + Eigen::Vector3d(0.005, 0, 0), g, 0.01);
+  }
+  const Eigen::Quaterniond q(Eigen::AngleAxisd(0.7, Eigen::Vector3d(0.1, -0.2, 1).normalized()));
+  s.pose = {35.0, -12.0, 1.5, q.x(), q.y(), q.z(), q.w()};
+  s.motion = {4.0, 2.5, 0.1, 0.05, -0.02, 0.04, 2e-3, -1e-3, 5e-4};
+  s.link_state = {0.3, 5.0, -3.0, 0.7};
+  return s;
+}
+
+DdSignal sat_signal(int prn, const Eigen::Vector3d& dir_enu, const EnuAnchor& a, double sigma) {
+  DdSignal d;
+  d.sat = SatId{Constellation::kGps, static_cast<std::uint8_t>(prn)};
+  d.sat_pos_ecef_m = a.origin_ecef_m + a.enu_to_ecef * (2.2e7 * dir_enu.normalized());
+  d.rest_m = 1234.5 + prn;
+  d.observed_m = 2.2e7 + 0.3 * prn;
+  d.wavelength_m = kSpeedOfLight_m_s / kFreqL1_hz;
+  d.sigma_m = sigma;
+  return d;
+}
+
+DdBlock synthetic_block(const EnuAnchor& a, bool phase) {
+  const double sigma = phase ? 0.004 : 0.4;
+  DdBlock b;
+  b.phase = phase;
+  b.ref = sat_signal(1, Eigen::Vector3d(0.1, 0.2, 1.0), a, sigma);
+  b.sats = {sat_signal(3, Eigen::Vector3d(1.0, 0.3, 0.4), a, 1.5 * sigma),
+            sat_signal(7, Eigen::Vector3d(-0.7, 0.6, 0.5), a, 1.2 * sigma),
+            sat_signal(9, Eigen::Vector3d(0.2, -1.0, 0.3), a, 2.0 * sigma)};
+  return b;
+}
+
+TEST(FusionGnssFactors, DdPseudorangeJacobiansMatchCentralDifferences) {
+  const FactorState s = synthetic_setup();
+  std::unique_ptr<ceres::CostFunction> c(
+      DdPseudorangeFactor::create(s.link, synthetic_block(s.link.anchor, false)));
+  ASSERT_EQ(c->num_residuals(), 3);
+  const auto e = jacobian_errors(*c, {s.pose, s.motion, s.link_state}, {0.5, 1e-2, 1e-3});
+  for (std::size_t b = 0; b < e.size(); ++b) EXPECT_LT(e[b], 1e-6) << "block " << b;
+}
+
+TEST(FusionGnssFactors, DdCarrierJacobiansMatchCentralDifferences) {
+  const FactorState s = synthetic_setup();
+  std::unique_ptr<ceres::CostFunction> c(
+      DdCarrierFactor::create(s.link, synthetic_block(s.link.anchor, true)));
+  ASSERT_EQ(c->parameter_block_sizes().size(), 3u + 4u);
+  const auto e = jacobian_errors(*c, {s.pose, s.motion, s.link_state, {3.0}, {-7.0}, {12.0}, {1.0}},
+                                 {0.5, 1e-2, 1e-3, 1.0, 1.0, 1.0, 1.0});
+  for (std::size_t b = 0; b < e.size(); ++b) EXPECT_LT(e[b], 1e-6) << "block " << b;
+}
+
+TEST(FusionGnssFactors, DopplerJacobiansMatchCentralDifferences) {
+  const FactorState s = synthetic_setup();
+  DopplerObs o;
+  o.sat_pos_ecef_m =
+      s.link.anchor.origin_ecef_m + s.link.anchor.enu_to_ecef * Eigen::Vector3d(8e6, 1.2e7, 1.6e7);
+  o.sat_vel_ecef_m_s = Eigen::Vector3d(1500.0, -2500.0, 900.0);
+  o.sat_clock_drift_s_s = 1e-11;
+  o.wavelength_m = kSpeedOfLight_m_s / kFreqL1_hz;
+  o.doppler_hz = -1234.0;
+  o.sigma_m_s = 0.05;
+  std::unique_ptr<ceres::CostFunction> c(DopplerFactor::create(s.link, o));
+  const auto e =
+      jacobian_errors(*c, {s.pose, s.motion, s.link_state, {120.0}}, {0.5, 1e-2, 1e-3, 1.0});
+  for (std::size_t b = 0; b < e.size(); ++b) EXPECT_LT(e[b], 1e-6) << "block " << b;
+}
+
+// Open sky in Nagoya on the bundled nav file: a drive with a turn and a stop, a base 100 m
+// away at the same height, the IMU mounted yawed and 1.3 m from the antenna, C/N0 without
+// noise (the sigmas below are the simulator's own at the recorded C/N0).
+constexpr const char* kOpenSkyYaml = R"(
+name: opensky-dd
+origin: {lat_deg: 35.13470, lon_deg: 136.97758, h_m: 103.0}
+start_gpst: "2024-06-24T08:10:00"
+duration_s: 40
+systems: [gps, beidou]
+seed: 5
+trajectory:
+  waypoints:
+    - {xy_m: [0, 0], speed_m_s: 6}
+    - {xy_m: [90, 0], speed_m_s: 6}
+    - {xy_m: [90, 80], speed_m_s: 4, stop_s: 5}
+receiver: {cn0_noise_db: 0}
+mount: {imu_to_body: {translation_m: [0.6, -0.3, -1.1], rpy_deg: [0, 0, 90]}}
+base: {lat_deg: 35.13560, lon_deg: 136.97758, h_m: 104.9}
+)";
+
+// The keyframe this long before each epoch (1.2 m of driving, through the turns): the IMU's own
+// noise over the interval is not in the factors' sigmas, and it stays small against the DD phase
+// sigma here (measured: phase residual variance 1.06 at the true antenna, 1.10 propagated over
+// 0.2 s, 1.22 over 0.5 s).
+constexpr double kKeyframeLead_s = 0.2;
+
+struct Stats {
+  double sum = 0.0, sum2 = 0.0;
+  int n = 0;
+  void add(double z) {
+    sum += z;
+    sum2 += z * z;
+    ++n;
+  }
+  double mean() const { return sum / n; }
+  double var() const { return sum2 / n - mean() * mean(); }
+};
+
+TEST(FusionGnssFactors, ResidualsAtTheSimulatorsTruthMatchTheirNoise) {
+  const std::string nav = testing::test_data("nagoya_static/base.nav");
+  std::string yaml = kOpenSkyYaml;
+  yaml.insert(yaml.find("systems:"), "nav: [\"" + nav + "\"]\n");
+  auto sc = sim::parse_scenario(yaml, sim::ScenarioPaths{});
+  ASSERT_TRUE(sc.ok()) << sc.error().message;
+  auto eph = sim::load_nav(*sc);
+  ASSERT_TRUE(eph.ok()) << eph.error().message;
+  auto traj = sim::WaypointTrajectory::build(sc->trajectory, sc->duration_s);
+  ASSERT_TRUE(traj.ok());
+  const sim::Scene scene(*sc);
+  auto gnss = sim::simulate_gnss(*sc, *eph, scene, *traj);
+  ASSERT_TRUE(gnss.ok()) << gnss.error().message;
+  ASSERT_EQ(gnss->n_nlos + gnss->n_multipath, 0);
+  ASSERT_EQ(gnss->base.size(), gnss->rover.size());
+  auto imu = sim::ImuSimulator::create(*traj, sc->mount, sc->imu);
+  ASSERT_TRUE(imu.ok());
+  std::vector<sim::ImuMeasurement> m;
+  for (sim::ImuMeasurement x; imu->next(&x);) m.push_back(x);
+  ASSERT_GT(m.size(), 1000u);
+  const Eigen::Matrix3d r_ib = sc->mount.imu_to_body.rotation();
+
+  EpochLink link;
+  link.anchor = EnuAnchor::at(sim::SceneFrame(*sc).origin_ecef_m);
+  link.gravity_m_s2 = Eigen::Vector3d(0.0, 0.0, -sc->imu.gravity_m_s2);
+  link.lever_arm_m = -r_ib.transpose() * sc->mount.imu_to_body.translation();
+  const std::vector<double> link_state = {0.0, 0.0, 0.0, 0.0};
+  std::map<int, double> base_cn0;  // sat index -> base C/N0 of the epoch
+
+  rtk::RtkOptions ro;
+  ro.frequencies = 1;
+  rtk::RtkStage stage(ro);
+  BaseStation station;
+  station.ecef_m = gnss->base_ecef_m;
+  const sim::ReceiverModel& rx = sc->receiver;
+  Stats code, carrier, doppler;
+  double worst_frac = 0.0;
+  PositionSolution sol;
+  for (std::size_t k = 0; k < gnss->rover.size(); ++k) {
+    const ObsEpoch& e = gnss->rover[k];
+    EpochContext ctx;
+    ctx.rover = &e;
+    ctx.base = &gnss->base[k];
+    ctx.base_station = &station;
+    ctx.ephemerides = &*eph;
+    stage.process(ctx, &sol);
+    const double t_rx = (e.t - sc->start) - gnss->rover_clock[k].bias_s;
+    if (t_rx < 1.0) continue;
+    // The keyframe before (an IMU sample), the IMU preintegrated from it to the epoch.
+    auto after = [&](double t) {
+      return static_cast<std::size_t>(std::lower_bound(m.begin(), m.end(), t,
+                                                       [](const sim::ImuMeasurement& x, double v) {
+                                                         return static_cast<double>(x.t_ns) * 1e-9 <
+                                                                v;
+                                                       }) -
+                                      m.begin());
+    };
+    const std::size_t i0 = after(t_rx - kKeyframeLead_s);
+    const sim::ImuTruth kf =
+        sim::imu_truth(*traj, sc->mount, static_cast<double>(m[i0].t_ns) * 1e-9);
+    link.pre = ImuPreintegration(imu->accel_bias_m_s2(), imu->gyro_bias_rad_s());
+    std::size_t j = i0;
+    for (; static_cast<double>(m[j + 1].t_ns) * 1e-9 <= t_rx; ++j)
+      link.pre.integrate(m[j].accel_m_s2, m[j].gyro_rad_s, m[j + 1].accel_m_s2, m[j + 1].gyro_rad_s,
+                         static_cast<double>(m[j + 1].t_ns - m[j].t_ns) * 1e-9);
+    const double tj = static_cast<double>(m[j].t_ns) * 1e-9;
+    const double u = (t_rx - tj) / (static_cast<double>(m[j + 1].t_ns - m[j].t_ns) * 1e-9);
+    const Eigen::Vector3d a_e = (1 - u) * m[j].accel_m_s2 + u * m[j + 1].accel_m_s2;
+    link.gyro_rad_s = (1 - u) * m[j].gyro_rad_s + u * m[j + 1].gyro_rad_s;
+    link.pre.integrate(m[j].accel_m_s2, m[j].gyro_rad_s, a_e, link.gyro_rad_s, t_rx - tj);
+    const Eigen::Quaterniond q(kf.enu_from_sensor);
+    const std::vector<double> pose = {kf.pos_m.x(), kf.pos_m.y(), kf.pos_m.z(), q.x(),
+                                      q.y(),        q.z(),        q.w()};
+    std::vector<double> motion = {kf.vel_m_s.x(), kf.vel_m_s.y(), kf.vel_m_s.z()};
+    for (int i = 0; i < 3; ++i) motion.push_back(imu->accel_bias_m_s2()(i));
+    for (int i = 0; i < 3; ++i) motion.push_back(imu->gyro_bias_rad_s()(i));
+
+    base_cn0.clear();
+    for (const SatObs& b : gnss->base[k].sats) base_cn0[b.sat.index()] = b.signals[0].cn0_dbhz;
+    std::map<int, const SatObs*> rover_obs;
+    for (const SatObs& r : e.sats) rover_obs[r.sat.index()] = &r;
+    // The simulator's own sigmas for the SDs (code: the DLL's thermal noise at each end).
+    std::vector<rtk::SingleDifference> sd(stage.single_differences().begin(),
+                                          stage.single_differences().end());
+    for (rtk::SingleDifference& s : sd) {
+      const SatObs* r = rover_obs[s.sat.index()];
+      const double chip = sim::chip_length_m(s.sat.sys);
+      const double a = sim::code_sigma_m(rx, r->signals[0].cn0_dbhz, chip);
+      const double b = sim::code_sigma_m(rx, base_cn0[s.sat.index()], chip);
+      s.var_code_m2 = a * a + b * b;
+      const double pa = sim::phase_sigma_cycles(rx, r->signals[0].cn0_dbhz) * s.wavelength_m;
+      const double pb = sim::phase_sigma_cycles(rx, base_cn0[s.sat.index()]) * s.wavelength_m;
+      s.var_phase_m2 = pa * pa + pb * pb;
+    }
+    for (const DdBlock& b : dd_blocks(sd, 0.0)) {
+      const DdBlockCost cost(link, b);
+      const int n = cost.rows();
+      Eigen::VectorXd z(n);
+      const double zero = 0.0;
+      std::vector<double> amb(static_cast<std::size_t>(n), 0.0);
+      std::vector<const double*> amb_ptr(static_cast<std::size_t>(n));
+      for (int i = 0; i < n; ++i)
+        amb_ptr[static_cast<std::size_t>(i)] = &amb[static_cast<std::size_t>(i)];
+      cost.residuals<double>(pose.data(), motion.data(), link_state.data(),
+                             b.phase ? &zero : nullptr, b.phase ? amb_ptr.data() : nullptr,
+                             z.data());
+      if (b.phase) {
+        // Unwhitened residual at zero ambiguities: -lambda N_dd + noise.
+        const Eigen::VectorXd r = cost.sqrt_information().triangularView<Eigen::Lower>().solve(z);
+        for (int i = 0; i < n; ++i) {
+          const double cycles = -r(i) / b.sats[static_cast<std::size_t>(i)].wavelength_m;
+          amb[static_cast<std::size_t>(i)] = std::round(cycles);
+          worst_frac = std::max(worst_frac, std::fabs(cycles - std::round(cycles)));
+        }
+        cost.residuals<double>(pose.data(), motion.data(), link_state.data(), &zero, amb_ptr.data(),
+                               z.data());
+      }
+      for (int i = 0; i < n; ++i) (b.phase ? carrier : code).add(z(i));
+    }
+    for (const rtk::SingleDifference& s : sd) {
+      const SatObs* r = rover_obs[s.sat.index()];
+      DopplerObs o;
+      o.sat = s.sat;
+      o.sat_pos_ecef_m = Eigen::Vector3d(s.sat_pos_m[0], s.sat_pos_m[1], s.sat_pos_m[2]);
+      o.sat_vel_ecef_m_s = Eigen::Vector3d(s.sat_vel_m_s[0], s.sat_vel_m_s[1], s.sat_vel_m_s[2]);
+      o.sat_clock_drift_s_s = s.sat_clock_drift_s_s;
+      o.wavelength_m = s.wavelength_m;
+      o.doppler_hz = s.rover_doppler_hz;
+      o.sigma_m_s = sim::doppler_sigma_hz(rx, r->signals[0].cn0_dbhz) * s.wavelength_m;
+      const DopplerFactor f(link, o);
+      const double drift = kSpeedOfLight_m_s * gnss->rover_clock[k].drift_s_s;
+      double z = 0.0;
+      f(pose.data(), motion.data(), link_state.data(), &drift, &z);
+      doppler.add(z);
+    }
+  }
+  std::printf(
+      "[ truth ] code n %d mean %.3f var %.3f | carrier n %d mean %.3f var %.3f worst "
+      "fraction %.3f cycles | doppler n %d mean %.3f var %.3f\n",
+      code.n, code.mean(), code.var(), carrier.n, carrier.mean(), carrier.var(), worst_frac,
+      doppler.n, doppler.mean(), doppler.var());
+  ASSERT_GT(code.n, 300);
+  ASSERT_GT(carrier.n, 300);
+  ASSERT_GT(doppler.n, 300);
+  for (const Stats* st : {&code, &carrier, &doppler}) {
+    EXPECT_LT(std::fabs(st->mean()), 4.0 / std::sqrt(st->n));
+    EXPECT_NEAR(st->var(), 1.0, 4.0 * std::sqrt(2.0 / st->n));
+  }
+  EXPECT_LT(worst_frac, 0.1);
+}
+
+}  // namespace
+}  // namespace canyon::fusion
