@@ -19,6 +19,8 @@ DdSignal signal_of(const rtk::SingleDifference& s, bool phase, double phase_sigm
               : phase_sigma_ratio > 0.0 ? code_sigma_m / phase_sigma_ratio
                                         : std::sqrt(s.var_phase_m2);
   d.restarted = s.restarted;
+  d.fixable = s.fixable;
+  d.el_rad = s.el_rad;
   return d;
 }
 

@@ -40,6 +40,8 @@ struct DdSignal {
   double wavelength_m = 0.0;
   double sigma_m = 0.0;    // of the SD observation (rover and base)
   bool restarted = false;  // its ambiguity (re)started this epoch (slip, new signal)
+  bool fixable = false;    // may enter ambiguity resolution (RTK's AR mask, no half cycle)
+  double el_rad = 0.0;
 };
 
 struct DdBlock {

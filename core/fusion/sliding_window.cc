@@ -1,6 +1,7 @@
 #include "core/fusion/sliding_window.h"
 
 #include <ceres/ceres.h>
+#include <ceres/dynamic_autodiff_cost_function.h>
 #include <ceres/manifold.h>
 #include <ceres/product_manifold.h>
 
@@ -8,7 +9,9 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <memory>
+#include <utility>
 #include <vector>
 
 #include "core/fusion/imu_factor.h"
@@ -19,62 +22,108 @@ namespace {
 
 using PoseManifold =
     ceres::ProductManifold<ceres::EuclideanManifold<3>, ceres::EigenQuaternionManifold>;
-using Matrix15 = Eigen::Matrix<double, 15, 15>;
 using Vector15 = Eigen::Matrix<double, 15, 1>;
 
-// The marginalization prior: r = S (x [-] x0) + e, where [-] is the pose manifold's Minus
-// (Ceres' EigenQuaternionManifold: delta = atan2(|u|, w) / |u| u of u = q q0^-1) and a
-// difference for the Euclidean parts, so the tangent is the one the Jacobians were taken in.
+// The marginalization prior: r = S (x [-] x0) + e over its blocks, where [-] is the pose
+// manifold's Minus (Ceres' EigenQuaternionManifold: delta = atan2(|u|, w) / |u| u of u = q q0^-1)
+// and a difference for the Euclidean blocks, so the tangent is the one the Jacobians were taken
+// in.
 class PriorFactor {
  public:
-  PriorFactor(const KeyframeState& x0, const Matrix15& sqrt_h, const Vector15& e)
-      : x0_(x0), s_(sqrt_h), e_(e) {}
+  PriorFactor(std::vector<std::vector<double>> x0, std::vector<bool> pose, Eigen::MatrixXd s,
+              Eigen::VectorXd e)
+      : x0_(std::move(x0)), pose_(std::move(pose)), s_(std::move(s)), e_(std::move(e)) {}
 
   template <typename T>
-  bool operator()(const T* pose, const T* motion, T* residual) const {
-    Eigen::Matrix<T, 15, 1> dx;
-    for (int i = 0; i < 3; ++i) dx(i) = pose[i] - static_cast<T>(x0_.pose[i]);
-    const Eigen::Map<const Eigen::Quaternion<T>> q(pose + 3);
-    const Eigen::Quaternion<T> q0(static_cast<T>(x0_.pose[6]), static_cast<T>(x0_.pose[3]),
-                                  static_cast<T>(x0_.pose[4]), static_cast<T>(x0_.pose[5]));
-    const Eigen::Quaternion<T> u = q * q0.conjugate();
-    const Eigen::Matrix<T, 3, 1> v = u.vec();
-    const T n2 = v.squaredNorm();
-    if (n2 < static_cast<T>(1e-20)) {
-      dx.template segment<3>(3) = v / u.w();
-    } else {
-      const T n = sqrt(n2);
-      dx.template segment<3>(3) = atan2(n, u.w()) / n * v;
+  bool operator()(const T* const* x, T* residual) const {
+    Eigen::Matrix<T, Eigen::Dynamic, 1> dx(s_.cols());
+    int o = 0;
+    for (std::size_t b = 0; b < x0_.size(); ++b) {
+      const std::vector<double>& x0 = x0_[b];
+      if (!pose_[b]) {
+        for (std::size_t i = 0; i < x0.size(); ++i) dx(o++) = x[b][i] - static_cast<T>(x0[i]);
+        continue;
+      }
+      for (int i = 0; i < 3; ++i)
+        dx(o++) = x[b][i] - static_cast<T>(x0[static_cast<std::size_t>(i)]);
+      const Eigen::Map<const Eigen::Quaternion<T>> q(x[b] + 3);
+      const Eigen::Quaternion<T> q0(static_cast<T>(x0[6]), static_cast<T>(x0[3]),
+                                    static_cast<T>(x0[4]), static_cast<T>(x0[5]));
+      const Eigen::Quaternion<T> u = q * q0.conjugate();
+      const Eigen::Matrix<T, 3, 1> v = u.vec();
+      const T n2 = v.squaredNorm();
+      if (n2 < static_cast<T>(1e-20)) {
+        dx.template segment<3>(o) = v / u.w();
+      } else {
+        const T n = sqrt(n2);
+        dx.template segment<3>(o) = atan2(n, u.w()) / n * v;
+      }
+      o += 3;
     }
-    for (int i = 0; i < 9; ++i) dx(6 + i) = motion[i] - static_cast<T>(x0_.motion[i]);
-    Eigen::Map<Eigen::Matrix<T, 15, 1>> out(residual);
+    Eigen::Map<Eigen::Matrix<T, Eigen::Dynamic, 1>> out(residual, s_.rows());
     out = s_.cast<T>() * dx + e_.cast<T>();
     return true;
   }
 
  private:
-  KeyframeState x0_;
-  Matrix15 s_;
-  Vector15 e_;
+  std::vector<std::vector<double>> x0_;
+  std::vector<bool> pose_;
+  Eigen::MatrixXd s_;
+  Eigen::VectorXd e_;
 };
 
-ceres::CostFunction* prior_cost(const KeyframeState& x0, const Matrix15& s, const Vector15& e) {
-  return new ceres::AutoDiffCostFunction<PriorFactor, 15, 7, 9>(new PriorFactor(x0, s, e));
+template <typename Prior>
+ceres::CostFunction* prior_cost(const Prior& p) {
+  std::vector<std::vector<double>> x0;
+  std::vector<bool> pose;
+  for (const auto& b : p.blocks) {
+    x0.push_back(b.x0);
+    pose.push_back(b.pose);
+  }
+  auto* c = new ceres::DynamicAutoDiffCostFunction<PriorFactor, 4>(
+      new PriorFactor(std::move(x0), std::move(pose), p.sqrt_h, p.e));
+  for (const auto& b : p.blocks) c->AddParameterBlock(b.size);
+  c->SetNumResiduals(static_cast<int>(p.sqrt_h.rows()));
+  return c;
 }
 
-// One residual block's whitened residual and its Jacobians in the tangent layout
-// [pose0 (6), motion0 (9), pose1 (6), motion1 (9)] (columns of blocks absent stay zero).
+// A Gaussian prior on one scalar block (a new ambiguity) or the link: (x - x0) / sigma.
+class ScalarPrior {
+ public:
+  ScalarPrior(std::vector<double> x0, std::vector<double> sigma)
+      : x0_(std::move(x0)), sigma_(std::move(sigma)) {}
+  template <typename T>
+  bool operator()(const T* const* x, T* r) const {
+    for (std::size_t i = 0; i < x0_.size(); ++i) r[i] = (x[0][i] - T(x0_[i])) / T(sigma_[i]);
+    return true;
+  }
+  static ceres::CostFunction* create(std::vector<double> x0, std::vector<double> sigma) {
+    const int n = static_cast<int>(x0.size());
+    auto* c = new ceres::DynamicAutoDiffCostFunction<ScalarPrior, 4>(
+        new ScalarPrior(std::move(x0), std::move(sigma)));
+    c->AddParameterBlock(n);
+    c->SetNumResiduals(n);
+    return c;
+  }
+
+ private:
+  std::vector<double> x0_, sigma_;
+};
+
+// One residual block's whitened residual and its Jacobian in a tangent layout: block b's
+// columns start at tangent_offset[b] (pose blocks 6 wide, through the manifold's Plus Jacobian).
 struct Linearized {
   Eigen::MatrixXd j;
   Eigen::VectorXd r;
 };
 
 Linearized linearize(const ceres::CostFunction& cost, const std::vector<double*>& params,
-                     const std::vector<int>& tangent_offset, const std::vector<bool>& is_pose) {
+                     const std::vector<int>& tangent_offset, const std::vector<bool>& is_pose,
+                     int cols) {
   const int rows = cost.num_residuals();
   Linearized out;
   out.r.resize(rows);
-  out.j = Eigen::MatrixXd::Zero(rows, 30);
+  out.j = Eigen::MatrixXd::Zero(rows, cols);
   const auto& sizes = cost.parameter_block_sizes();
   std::vector<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> jac(
       params.size());
@@ -89,9 +138,9 @@ Linearized linearize(const ceres::CostFunction& cost, const std::vector<double*>
     if (is_pose[b]) {
       Eigen::Matrix<double, 7, 6, Eigen::RowMajor> plus;
       pose_manifold.PlusJacobian(params[b], plus.data());
-      out.j.block(0, tangent_offset[b], rows, 6) = jac[b] * plus;
+      out.j.block(0, tangent_offset[b], rows, 6) += jac[b] * plus;
     } else {
-      out.j.block(0, tangent_offset[b], rows, 9) = jac[b];
+      out.j.block(0, tangent_offset[b], rows, sizes[b]) += jac[b];
     }
   }
   return out;
@@ -100,13 +149,14 @@ Linearized linearize(const ceres::CostFunction& cost, const std::vector<double*>
 // Square roots of a symmetric positive semi-definite A = V L V^T: s = L^1/2 V^T (s^T s = A) and
 // w = L^-1/2 V^T on the eigenvalues above the numerical floor (w^T w = A's pseudo-inverse).
 struct PsdRoot {
-  Matrix15 s, w;
+  Eigen::MatrixXd s, w;
 };
-PsdRoot psd_root(const Matrix15& a) {
-  const Eigen::SelfAdjointEigenSolver<Matrix15> es(0.5 * (a + a.transpose()));
+PsdRoot psd_root(const Eigen::MatrixXd& a) {
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(0.5 * (a + a.transpose()));
   const double eps = 1e-10 * std::max(1.0, es.eigenvalues().maxCoeff());
-  Vector15 sq, isq;
-  for (int i = 0; i < 15; ++i) {
+  const Eigen::Index n = a.rows();
+  Eigen::VectorXd sq(n), isq(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
     const double l = es.eigenvalues()(i);
     sq(i) = l > eps ? std::sqrt(l) : 0.0;
     isq(i) = l > eps ? 1.0 / std::sqrt(l) : 0.0;
@@ -121,19 +171,33 @@ PsdRoot psd_root(const Matrix15& a) {
 // observe gets the huge variance it deserves (a relative regularization of 1e-12 keeps H
 // factorable), where ceres::Covariance's DENSE_SVD pseudo-inverse would report it as certain,
 // and costs 2 ms instead of 20 on a ten-keyframe window (measured, bench_lio).
-void newest_position_covariance(ceres::Problem* problem, const double* pose, Eigen::Matrix3d* out) {
+// The regularized information (upper triangle) and each block's first column.
+struct Information {
+  Eigen::MatrixXd h;
+  std::vector<double*> blocks;
+  std::vector<int> col;
+  int column_of(const double* p) const {
+    for (std::size_t i = 0; i < blocks.size(); ++i)
+      if (blocks[i] == p) return col[i];
+    return -1;
+  }
+};
+bool information(ceres::Problem* problem, Information* out) {
   ceres::Problem::EvaluateOptions eo;
   problem->GetParameterBlocks(&eo.parameter_blocks);
   eo.num_threads = 1;
   ceres::CRSMatrix j;
-  if (!problem->Evaluate(eo, nullptr, nullptr, nullptr, &j)) return;
-  int col = -1, n = 0;
+  if (!problem->Evaluate(eo, nullptr, nullptr, nullptr, &j)) return false;
+  int n = 0;
+  out->blocks = eo.parameter_blocks;
+  out->col.clear();
   for (double* b : eo.parameter_blocks) {
-    if (b == pose) col = n;
+    out->col.push_back(n);
     n += problem->ParameterBlockTangentSize(b);
   }
-  if (col < 0 || n != j.num_cols) return;
-  Eigen::MatrixXd h = Eigen::MatrixXd::Zero(n, n);
+  if (n != j.num_cols) return false;
+  Eigen::MatrixXd& h = out->h;
+  h = Eigen::MatrixXd::Zero(n, n);
   for (int r = 0; r < j.num_rows; ++r) {
     const int b = j.rows[static_cast<std::size_t>(r)];
     const int e = j.rows[static_cast<std::size_t>(r) + 1];
@@ -148,12 +212,57 @@ void newest_position_covariance(ceres::Problem* problem, const double* pose, Eig
   }
   const double scale = std::max(h.diagonal().maxCoeff(), 1e-300);
   for (int i = 0; i < n; ++i) h(i, i) += 1e-12 * scale + (h(i, i) == 0.0 ? 1.0 : 0.0);
-  const Eigen::LDLT<Eigen::MatrixXd, Eigen::Upper> ldlt(h);  // reads the upper triangle
-  if (ldlt.info() != Eigen::Success) return;
-  const Eigen::MatrixXd cols = ldlt.solve(Eigen::MatrixXd::Identity(n, n).middleCols(col, 3));
-  const Eigen::Matrix3d c = cols.middleRows(col, 3);
-  if (c.allFinite()) *out = 0.5 * (c + c.transpose());
+  return true;
 }
+
+// The marginal covariance of the given columns (each 1 wide, or `width` from the first).
+bool marginal_covariance(const Information& info, const std::vector<int>& cols,
+                         Eigen::MatrixXd* out) {
+  const Eigen::Index n = info.h.rows();
+  const Eigen::LDLT<Eigen::MatrixXd, Eigen::Upper> ldlt(info.h);  // reads the upper triangle
+  if (ldlt.info() != Eigen::Success) return false;
+  Eigen::MatrixXd e = Eigen::MatrixXd::Zero(n, static_cast<Eigen::Index>(cols.size()));
+  for (std::size_t i = 0; i < cols.size(); ++i) e(cols[i], static_cast<Eigen::Index>(i)) = 1.0;
+  const Eigen::MatrixXd x = ldlt.solve(e);
+  out->resize(static_cast<Eigen::Index>(cols.size()), static_cast<Eigen::Index>(cols.size()));
+  for (std::size_t i = 0; i < cols.size(); ++i)
+    out->row(static_cast<Eigen::Index>(i)) = x.row(cols[i]);
+  *out = 0.5 * (*out + out->transpose());
+  return out->allFinite();
+}
+
+// The position block of the marginal covariance of `pose` over the whole problem: the
+// Gauss-Newton information H = J^T J at the solution (tangent space, every parameter block),
+// inverted for the three position columns by a dense LDL^T of H. A direction the window does not
+// observe gets the huge variance it deserves (a relative regularization of 1e-12 keeps H
+// factorable), where ceres::Covariance's DENSE_SVD pseudo-inverse would report it as certain,
+// and costs 2 ms instead of 20 on a ten-keyframe window (measured, bench_lio).
+void newest_position_covariance(ceres::Problem* problem, const double* pose, Eigen::Matrix3d* out) {
+  Information info;
+  if (!information(problem, &info)) return;
+  const int col = info.column_of(pose);
+  if (col < 0) return;
+  Eigen::MatrixXd c;
+  if (marginal_covariance(info, {col, col + 1, col + 2}, &c)) *out = c;
+}
+
+// A held integer DD ambiguity: (N_a - N_r - z) / sigma.
+class HoldFactor {
+ public:
+  HoldFactor(double dd_cycles, double sigma_cycles) : z_(dd_cycles), inv_(1.0 / sigma_cycles) {}
+  template <typename T>
+  bool operator()(const T* a, const T* r, T* res) const {
+    res[0] = (a[0] - r[0] - T(z_)) * T(inv_);
+    return true;
+  }
+  static ceres::CostFunction* create(double dd_cycles, double sigma_cycles) {
+    return new ceres::AutoDiffCostFunction<HoldFactor, 1, 1, 1>(
+        new HoldFactor(dd_cycles, sigma_cycles));
+  }
+
+ private:
+  double z_, inv_;
+};
 
 }  // namespace
 
@@ -162,15 +271,107 @@ SlidingWindow::SlidingWindow(const WindowOptions& options)
 
 void SlidingWindow::start(const KeyframeState& first, const KeyframePrior& p) {
   keyframes_.clear();
-  keyframes_.push_back(Keyframe{first, {}, {}, {}, {}, {}});
-  prior_.x0 = first;
+  keyframes_.push_back(Keyframe{first, {}, {}, {}, {}, {}, {}});
+  Keyframe& k = keyframes_.back();
+  prior_.blocks = {
+      PriorBlock{k.state.pose.data(), 7, true, {first.pose.begin(), first.pose.end()}},
+      PriorBlock{k.state.motion.data(), 9, false, {first.motion.begin(), first.motion.end()}}};
   Vector15 sigma;
   sigma << Eigen::Vector3d::Constant(p.position_m), Eigen::Vector3d::Constant(0.5 * p.attitude_rad),
       Eigen::Vector3d::Constant(p.velocity_m_s), Eigen::Vector3d::Constant(p.accel_bias_m_s2),
       Eigen::Vector3d::Constant(p.gyro_bias_rad_s);
   // The quaternion tangent is half the rotation angle (Ceres' EigenQuaternionManifold).
   prior_.sqrt_h = sigma.cwiseInverse().asDiagonal();
-  prior_.e.setZero();
+  prior_.e = Eigen::VectorXd::Zero(15);
+  link_.fill(0.0);
+  link_prior_folded_ = false;
+  ambs_.clear();
+  holds_.clear();
+  for (auto& a : active_amb_) a.fill(-1);
+}
+
+void SlidingWindow::set_enu_anchor(const Eigen::Vector3d& origin_ecef_m) {
+  gnss_ = true;
+  anchor_ = EnuAnchor::at(origin_ecef_m);
+}
+
+int SlidingWindow::new_ambiguity(SatId sat, int slot, double init_cycles) {
+  int idx = -1;
+  for (std::size_t i = 0; i < ambs_.size() && idx < 0; ++i)
+    if (!ambs_[i].in_use) idx = static_cast<int>(i);
+  if (idx < 0) {
+    ambs_.emplace_back();
+    idx = static_cast<int>(ambs_.size()) - 1;
+  }
+  Ambiguity& a = ambs_[static_cast<std::size_t>(idx)];
+  a = Ambiguity{};
+  a.sat = sat;
+  a.slot = slot;
+  a.cycles[0] = a.init_cycles = init_cycles;
+  a.in_use = a.active = true;
+  return idx;
+}
+
+void SlidingWindow::add_gnss_epoch(const ImuPreintegration& pre, const Eigen::Vector3d& gyro_rad_s,
+                                   std::span<const rtk::SingleDifference> sd) {
+  Keyframe& k = keyframes_.back();
+  GnssEpoch& e = k.gnss.emplace_back();
+  e.link.pre = pre;
+  e.link.gyro_rad_s = gyro_rad_s;
+  e.link.gravity_m_s2 = gravity_;
+  e.link.lever_arm_m = options_.lever_arm_m;
+  e.link.anchor = anchor_;
+  for (const rtk::SingleDifference& d : sd) {
+    const int si = d.sat.index();
+    if (!d.phase_ok || si < 0 || si >= kMaxSatIndex) continue;
+    int& act = active_amb_[static_cast<std::size_t>(si)][static_cast<std::size_t>(d.slot)];
+    if (act >= 0 && !d.restarted) continue;
+    if (act >= 0) ambs_[static_cast<std::size_t>(act)].active = false;
+    act = new_ambiguity(d.sat, d.slot, (d.phase_m - d.code_m) / d.wavelength_m);
+  }
+  for (DdBlock& b : dd_blocks(sd, options_.phase_sigma_ratio)) {
+    if (!b.phase) {
+      e.code.push_back(std::move(b));
+      continue;
+    }
+    std::vector<int> amb;
+    auto slot_of = [&](const DdSignal& s) {
+      return active_amb_[static_cast<std::size_t>(s.sat.index())][static_cast<std::size_t>(s.slot)];
+    };
+    amb.push_back(slot_of(b.ref));
+    for (const DdSignal& s : b.sats) amb.push_back(slot_of(s));
+    for (int a : amb) ++ambs_[static_cast<std::size_t>(a)].refs;
+    e.phase.push_back(std::move(b));
+    e.phase_amb.push_back(std::move(amb));
+  }
+  for (const rtk::SingleDifference& d : sd) {
+    if (!std::isfinite(d.rover_doppler_hz) || !d.code_ok) continue;
+    DopplerObs o;
+    o.sat = d.sat;
+    o.sat_pos_ecef_m = Eigen::Vector3d(d.sat_pos_m[0], d.sat_pos_m[1], d.sat_pos_m[2]);
+    o.sat_vel_ecef_m_s = Eigen::Vector3d(d.sat_vel_m_s[0], d.sat_vel_m_s[1], d.sat_vel_m_s[2]);
+    o.sat_clock_drift_s_s = d.sat_clock_drift_s_s;
+    o.wavelength_m = d.wavelength_m;
+    o.doppler_hz = d.rover_doppler_hz;
+    // The SD code variance is the rover's and the base's: half of it is the rover's.
+    o.sigma_m_s = std::sqrt(0.5 * d.var_code_m2) / options_.doppler_sigma_ratio;
+    e.doppler.push_back(o);
+  }
+}
+
+bool SlidingWindow::ambiguity(SatId sat, int slot, double* cycles) const {
+  const int si = sat.index();
+  if (si < 0 || si >= kMaxSatIndex || slot < 0 || slot >= rtk::kMaxFrequencies) return false;
+  const int a = active_amb_[static_cast<std::size_t>(si)][static_cast<std::size_t>(slot)];
+  if (a < 0) return false;
+  *cycles = ambs_[static_cast<std::size_t>(a)].cycles[0];
+  return true;
+}
+
+int SlidingWindow::ambiguities_in_use() const {
+  int n = 0;
+  for (const Ambiguity& a : ambs_) n += a.in_use ? 1 : 0;
+  return n;
 }
 
 KeyframeState SlidingWindow::propagate(const ImuPreintegration& pre) const {
@@ -199,7 +400,7 @@ void SlidingWindow::add_keyframe(double t_s, const ImuPreintegration& pre) {
   KeyframeState next = propagate(pre);
   next.t_s = t_s;
   keyframes_.back().imu_to_next.assign(1, pre);
-  keyframes_.push_back(Keyframe{next, {}, {}, {}, {}, {}});
+  keyframes_.push_back(Keyframe{next, {}, {}, {}, {}, {}, {}});
 }
 
 void SlidingWindow::add_position(const Eigen::Vector3d& position_m, const Eigen::Matrix3d& cov_m2) {
@@ -223,7 +424,9 @@ void SlidingWindow::translate(const Eigen::Vector3d& delta_m) {
     for (int i = 0; i < 3; ++i) k.state.pose[i] += delta_m(i);
     for (LidarScanCost& l : k.lidar) l.translate(delta_m);
   }
-  for (int i = 0; i < 3; ++i) prior_.x0.pose[i] += delta_m(i);
+  for (PriorBlock& b : prior_.blocks)
+    if (b.pose)
+      for (int i = 0; i < 3; ++i) b.x0[static_cast<std::size_t>(i)] += delta_m(i);
 }
 
 SolveReport SlidingWindow::solve(Marginalize marginalize) {
@@ -245,9 +448,15 @@ SolveReport SlidingWindow::solve(Marginalize marginalize) {
     problem.AddParameterBlock(k.state.pose.data(), 7, new PoseManifold());
     problem.AddParameterBlock(k.state.motion.data(), 9);
   }
-  Keyframe& first = keyframes_.front();
-  problem.AddResidualBlock(prior_cost(prior_.x0, prior_.sqrt_h, prior_.e), nullptr,
-                           first.state.pose.data(), first.state.motion.data());
+  {
+    std::vector<double*> blocks;
+    for (const PriorBlock& b : prior_.blocks) blocks.push_back(b.ptr);
+    problem.AddResidualBlock(prior_cost(prior_), nullptr, blocks);
+  }
+  std::vector<Term> gnss_terms;
+  for (Keyframe& k : keyframes_) gnss_factors(k, &gnss_terms);
+  initial_gnss_priors(&gnss_terms, false);
+  for (Term& t : gnss_terms) problem.AddResidualBlock(t.cost, nullptr, t.blocks);
   for (std::size_t i = 0; i < keyframes_.size(); ++i) {
     Keyframe& k = keyframes_[i];
     for (const auto& [z, cov] : k.positions) {
@@ -281,8 +490,32 @@ SolveReport SlidingWindow::solve(Marginalize marginalize) {
   o.max_solver_time_in_seconds = options_.max_solver_time_s;
   o.num_threads = 1;
   o.logging_type = ceres::SILENT;
+  // Holds whose ambiguities are still in the problem.
+  std::erase_if(holds_, [&](const Hold& h) {
+    return !ambs_[static_cast<std::size_t>(h.amb)].in_use ||
+           !ambs_[static_cast<std::size_t>(h.ref)].in_use ||
+           !problem.HasParameterBlock(ambs_[static_cast<std::size_t>(h.amb)].cycles.data()) ||
+           !problem.HasParameterBlock(ambs_[static_cast<std::size_t>(h.ref)].cycles.data());
+  });
+  auto add_hold = [&](const Hold& h) {
+    problem.AddResidualBlock(HoldFactor::create(h.dd_cycles, options_.hold_sigma_cycles), nullptr,
+                             ambs_[static_cast<std::size_t>(h.amb)].cycles.data(),
+                             ambs_[static_cast<std::size_t>(h.ref)].cycles.data());
+  };
+  for (const Hold& h : holds_) add_hold(h);
   ceres::Solver::Summary summary;
   ceres::Solve(o, &problem, &summary);
+  if (options_.resolve_ambiguities && gnss_ && marginalize == Marginalize::kYes &&
+      summary.IsSolutionUsable()) {
+    const std::size_t held = holds_.size();
+    resolve(&problem, &report);
+    if (holds_.size() > held) {
+      for (std::size_t i = held; i < holds_.size(); ++i) add_hold(holds_[i]);
+      ceres::Solver::Summary fixed;
+      ceres::Solve(o, &problem, &fixed);
+      if (fixed.IsSolutionUsable()) summary = fixed;
+    }
+  }
   report.usable = summary.IsSolutionUsable();
   report.iterations = static_cast<int>(summary.iterations.size());
   report.initial_cost = summary.initial_cost;
@@ -304,53 +537,234 @@ SolveReport SlidingWindow::solve(Marginalize marginalize) {
   return report;
 }
 
+void SlidingWindow::resolve(ceres::Problem* problem, SolveReport* report) {
+  const GnssEpoch* e = nullptr;
+  for (auto k = keyframes_.rbegin(); k != keyframes_.rend() && e == nullptr; ++k)
+    if (!k->gnss.empty()) e = &k->gnss.back();
+  if (e == nullptr) return;
+  // The newest epoch's fixable DD pairs, highest first.
+  struct Pair {
+    int amb, ref;
+    double el_rad;
+  };
+  std::vector<Pair> pairs;
+  for (std::size_t i = 0; i < e->phase.size(); ++i) {
+    const DdBlock& b = e->phase[i];
+    if (!b.ref.fixable) continue;
+    for (std::size_t j = 0; j < b.sats.size(); ++j)
+      if (b.sats[j].fixable)
+        pairs.push_back({e->phase_amb[i][j + 1], e->phase_amb[i][0], b.sats[j].el_rad});
+  }
+  std::stable_sort(pairs.begin(), pairs.end(),
+                   [](const Pair& x, const Pair& y) { return x.el_rad > y.el_rad; });
+  const int n = static_cast<int>(pairs.size());
+  report->n_ambiguities = n;
+  if (n < options_.ar_min_ambiguities) return;
+  Information info;
+  if (!information(problem, &info)) return;
+  // The SD ambiguities involved, their covariance, the DD transform.
+  std::vector<int> sd_of, cols;
+  auto index_of = [&](int amb) {
+    for (std::size_t i = 0; i < sd_of.size(); ++i)
+      if (sd_of[i] == amb) return static_cast<int>(i);
+    sd_of.push_back(amb);
+    cols.push_back(info.column_of(ambs_[static_cast<std::size_t>(amb)].cycles.data()));
+    return static_cast<int>(sd_of.size()) - 1;
+  };
+  Eigen::MatrixXd d = Eigen::MatrixXd::Zero(n, 2 * n);
+  for (int k = 0; k < n; ++k) {
+    d(k, index_of(pairs[static_cast<std::size_t>(k)].amb)) = 1.0;
+    d(k, index_of(pairs[static_cast<std::size_t>(k)].ref)) -= 1.0;
+  }
+  for (int c : cols)
+    if (c < 0) return;
+  Eigen::MatrixXd q_sd;
+  if (!marginal_covariance(info, cols, &q_sd)) return;
+  const Eigen::MatrixXd dd = d.leftCols(static_cast<Eigen::Index>(sd_of.size()));
+  const Eigen::MatrixXd q = dd * q_sd * dd.transpose();
+  Eigen::VectorXd a(n);
+  for (int k = 0; k < n; ++k) {
+    const Pair& p = pairs[static_cast<std::size_t>(k)];
+    a(k) = ambs_[static_cast<std::size_t>(p.amb)].cycles[0] -
+           ambs_[static_cast<std::size_t>(p.ref)].cycles[0];
+  }
+  // Partial AR: the lowest satellites leave one at a time.
+  Eigen::MatrixXd cand(n, 2);
+  std::array<double, 2> res_sq{};
+  for (int m = n; m >= std::max(options_.ar_min_ambiguities, n - options_.ar_max_drops); --m) {
+    const rtk::LambdaResult r =
+        lambda_.solve(a.head(m), q.topLeftCorner(m, m), 2, cand.topRows(m), res_sq);
+    if (m == n) report->adop_cycles = r.adop_cycles;
+    report->ratio = r.ratio;
+    report->success_rate = r.success_rate;
+    if (!r.ok || r.ratio < options_.ar_ratio || r.success_rate < options_.ar_min_success_rate)
+      continue;
+    for (int k = 0; k < m; ++k) {
+      const Pair& p = pairs[static_cast<std::size_t>(k)];
+      bool have = false;
+      for (const Hold& h : holds_) have = have || (h.amb == p.amb && h.ref == p.ref);
+      if (!have) holds_.push_back({p.amb, p.ref, cand(k, 0)});
+    }
+    report->fixed = true;
+    report->n_fixed = m;
+    return;
+  }
+}
+
+void SlidingWindow::gnss_factors(Keyframe& k, std::vector<Term>* out) {
+  for (GnssEpoch& e : k.gnss) {
+    for (const DdBlock& b : e.code)
+      out->push_back({DdPseudorangeFactor::create(e.link, b),
+                      {k.state.pose.data(), k.state.motion.data(), link_.data()}});
+    for (std::size_t i = 0; i < e.phase.size(); ++i) {
+      Term t{DdCarrierFactor::create(e.link, e.phase[i]),
+             {k.state.pose.data(), k.state.motion.data(), link_.data()}};
+      for (int a : e.phase_amb[i])
+        t.blocks.push_back(ambs_[static_cast<std::size_t>(a)].cycles.data());
+      out->push_back(std::move(t));
+    }
+    for (const DopplerObs& d : e.doppler)
+      out->push_back(
+          {DopplerFactor::create(e.link, d),
+           {k.state.pose.data(), k.state.motion.data(), link_.data(), e.drift_m_s.data()}});
+  }
+}
+
+void SlidingWindow::initial_gnss_priors(std::vector<Term>* terms, bool fold) {
+  // The blocks the terms use: the link's and each ambiguity's initial prior goes with them until
+  // a marginalization (fold) takes it into the prior.
+  bool link_used = false;
+  std::vector<bool> amb_used(ambs_.size(), false);
+  for (const Term& t : *terms)
+    for (double* b : t.blocks) {
+      if (b == link_.data()) link_used = true;
+      for (std::size_t i = 0; i < ambs_.size(); ++i)
+        if (b == ambs_[i].cycles.data()) amb_used[i] = true;
+    }
+  std::vector<Term> priors;
+  if (link_used && !link_prior_folded_) {
+    const double y = options_.link_yaw_sigma_rad, t = options_.link_translation_sigma_m;
+    priors.push_back({ScalarPrior::create({0, 0, 0, 0}, {y, t, t, t}), {link_.data()}});
+    if (fold) link_prior_folded_ = true;
+  }
+  for (std::size_t i = 0; i < ambs_.size(); ++i) {
+    Ambiguity& a = ambs_[i];
+    if (!amb_used[i] || a.prior_folded) continue;
+    priors.push_back({ScalarPrior::create({a.init_cycles}, {options_.ambiguity_init_sigma_cycles}),
+                      {a.cycles.data()}});
+    if (fold) a.prior_folded = true;
+  }
+  for (Term& t : priors) terms->push_back(std::move(t));
+}
+
 void SlidingWindow::marginalize_oldest() {
   Keyframe& k0 = keyframes_[0];
   Keyframe& k1 = keyframes_[1];
-  Eigen::Matrix<double, 30, 30> h = Eigen::Matrix<double, 30, 30>::Zero();
-  Eigen::Matrix<double, 30, 1> b = Eigen::Matrix<double, 30, 1>::Zero();
-  auto add = [&](const Linearized& l) {
+  // Every factor on keyframe 0, as (cost, blocks).
+  std::vector<Term> terms;
+  {
+    std::vector<double*> blocks;
+    for (const PriorBlock& b : prior_.blocks) blocks.push_back(b.ptr);
+    terms.push_back({prior_cost(prior_), blocks});
+  }
+  for (const auto& [z, cov] : k0.positions)
+    terms.push_back({PositionFactor::create(z, cov, options_.lever_arm_m), {k0.state.pose.data()}});
+  for (const auto& [q, sigma] : k0.tilts)
+    terms.push_back({TiltFactor::create(q, sigma), {k0.state.pose.data()}});
+  for (const LidarScanCost& l : k0.lidar) terms.push_back({l.create(), {k0.state.pose.data()}});
+  for (const VehicleConstraint& v : k0.vehicle)
+    terms.push_back(
+        {VehicleVelocityFactor::create(v), {k0.state.pose.data(), k0.state.motion.data()}});
+  if (!k0.imu_to_next.empty()) {
+    terms.push_back({ImuFactor::create(k0.imu_to_next[0], gravity_),
+                     {k0.state.pose.data(), k0.state.motion.data(), k1.state.pose.data(),
+                      k1.state.motion.data()}});
+  }
+  gnss_factors(k0, &terms);
+  initial_gnss_priors(&terms, true);
+  // Keyframe 0's ambiguity references leave with it.
+  for (const GnssEpoch& e : k0.gnss)
+    for (const auto& amb : e.phase_amb)
+      for (int a : amb) --ambs_[static_cast<std::size_t>(a)].refs;
+  // The blocks, eliminated ones (keyframe 0, its drifts, retired ambiguities no factor left in
+  // the window uses) first, then the kept ones.
+  struct Block {
+    double* ptr;
+    int size, tangent;
+    bool pose, keep;
+  };
+  std::vector<Block> blocks;
+  auto find = [&](double* p) {
+    for (std::size_t i = 0; i < blocks.size(); ++i)
+      if (blocks[i].ptr == p) return static_cast<int>(i);
+    return -1;
+  };
+  auto eliminated = [&](double* p) {
+    if (p == k0.state.pose.data() || p == k0.state.motion.data()) return true;
+    for (const GnssEpoch& e : k0.gnss)
+      if (p == e.drift_m_s.data()) return true;
+    for (const Ambiguity& a : ambs_)
+      if (p == a.cycles.data()) return !a.active && a.refs <= 0;
+    return false;
+  };
+  for (Term& t : terms) {
+    const auto& sizes = t.cost->parameter_block_sizes();
+    for (std::size_t b = 0; b < t.blocks.size(); ++b) {
+      if (find(t.blocks[b]) >= 0) continue;
+      const bool pose = sizes[b] == 7;
+      blocks.push_back(
+          {t.blocks[b], sizes[b], pose ? 6 : sizes[b], pose, !eliminated(t.blocks[b])});
+    }
+  }
+  std::stable_partition(blocks.begin(), blocks.end(), [](const Block& b) { return !b.keep; });
+  std::vector<int> offset(blocks.size());
+  int n = 0, m = 0;
+  for (std::size_t i = 0; i < blocks.size(); ++i) {
+    offset[i] = n;
+    n += blocks[i].tangent;
+    if (!blocks[i].keep) m = n;
+  }
+  Eigen::MatrixXd h = Eigen::MatrixXd::Zero(n, n);
+  Eigen::VectorXd b = Eigen::VectorXd::Zero(n);
+  for (Term& t : terms) {
+    std::unique_ptr<ceres::CostFunction> c(t.cost);
+    std::vector<int> off;
+    std::vector<bool> pose;
+    for (double* p : t.blocks) {
+      const int i = find(p);
+      off.push_back(offset[static_cast<std::size_t>(i)]);
+      pose.push_back(blocks[static_cast<std::size_t>(i)].pose);
+    }
+    const Linearized l = linearize(*c, t.blocks, off, pose, n);
     h += l.j.transpose() * l.j;
     b += l.j.transpose() * l.r;
-  };
-  {
-    std::unique_ptr<ceres::CostFunction> c(prior_cost(prior_.x0, prior_.sqrt_h, prior_.e));
-    add(linearize(*c, {k0.state.pose.data(), k0.state.motion.data()}, {0, 6}, {true, false}));
   }
-  for (const auto& [z, cov] : k0.positions) {
-    std::unique_ptr<ceres::CostFunction> c(PositionFactor::create(z, cov, options_.lever_arm_m));
-    add(linearize(*c, {k0.state.pose.data()}, {0}, {true}));
-  }
-  for (const auto& [q, sigma] : k0.tilts) {
-    std::unique_ptr<ceres::CostFunction> c(TiltFactor::create(q, sigma));
-    add(linearize(*c, {k0.state.pose.data()}, {0}, {true}));
-  }
-  for (const LidarScanCost& l : k0.lidar) {
-    std::unique_ptr<ceres::CostFunction> c(l.create());
-    add(linearize(*c, {k0.state.pose.data()}, {0}, {true}));
-  }
-  for (const VehicleConstraint& v : k0.vehicle) {
-    std::unique_ptr<ceres::CostFunction> c(VehicleVelocityFactor::create(v));
-    add(linearize(*c, {k0.state.pose.data(), k0.state.motion.data()}, {0, 6}, {true, false}));
-  }
-  if (!k0.imu_to_next.empty()) {
-    std::unique_ptr<ceres::CostFunction> c(ImuFactor::create(k0.imu_to_next[0], gravity_));
-    add(linearize(*c,
-                  {k0.state.pose.data(), k0.state.motion.data(), k1.state.pose.data(),
-                   k1.state.motion.data()},
-                  {0, 6, 15, 21}, {true, false, true, false}));
-  }
-  // Schur complement onto keyframe 1.
-  const PsdRoot r00 = psd_root(h.topLeftCorner<15, 15>());
-  const Matrix15 h00_inv = r00.w.transpose() * r00.w;
-  const Matrix15 h_star = h.bottomRightCorner<15, 15>() -
-                          h.bottomLeftCorner<15, 15>() * h00_inv * h.topRightCorner<15, 15>();
-  const Vector15 b_star = b.tail<15>() - h.bottomLeftCorner<15, 15>() * h00_inv * b.head<15>();
+  // Schur complement onto the kept blocks.
+  const int r = n - m;
+  const PsdRoot r00 = psd_root(h.topLeftCorner(m, m));
+  const Eigen::MatrixXd h00_inv = r00.w.transpose() * r00.w;
+  const Eigen::MatrixXd h_star =
+      h.bottomRightCorner(r, r) - h.bottomLeftCorner(r, m) * h00_inv * h.topRightCorner(m, r);
+  const Eigen::VectorXd b_star = b.tail(r) - h.bottomLeftCorner(r, m) * h00_inv * b.head(m);
   // H* = S^T S, S^T e = b*.
   const PsdRoot root = psd_root(h_star);
-  prior_.x0 = k1.state;
+  prior_.blocks.clear();
+  for (const Block& x : blocks) {
+    if (!x.keep) continue;
+    prior_.blocks.push_back(
+        PriorBlock{x.ptr, x.size, x.pose, std::vector<double>(x.ptr, x.ptr + x.size)});
+  }
   prior_.sqrt_h = root.s;
   prior_.e = root.w * b_star;
+  for (Ambiguity& a : ambs_)
+    if (a.in_use && eliminated(a.cycles.data()) && find(a.cycles.data()) >= 0) a.in_use = false;
+  // Retired ambiguities no factor ever used (or whose last use was eliminated) free their slot.
+  for (Ambiguity& a : ambs_)
+    if (a.in_use && !a.active && a.refs <= 0) {
+      bool in_prior = false;
+      for (const PriorBlock& p : prior_.blocks) in_prior = in_prior || p.ptr == a.cycles.data();
+      if (!in_prior) a.in_use = false;
+    }
   keyframes_.pop_front();
 }
 

@@ -7,6 +7,16 @@
 // LiDAR (seed A's LIO) and visual / double-differenced GNSS factors (seed B) are further cost
 // functors on the same keyframe blocks.
 //
+// Seed B's GNSS (dd_factor.h, doppler_factor.h): epochs hang off the keyframe before them (the
+// IMU preintegrated from it to the epoch), their DD code, DD carrier and Doppler factors reach
+// ECEF through the window's 4-DOF link state (gnss_link.h), each epoch has its clock drift
+// state, and the SD carrier ambiguities are window states (cycles) that outlive keyframes: an
+// ambiguity lives while its signal is tracked without a slip (canyon's RTK slip detection
+// restarts it, SingleDifference::restarted) and while a factor in the window uses it. The
+// marginalization prior is therefore over whatever the oldest keyframe's factors share with the
+// rest of the window: the next keyframe, the link and the ambiguities still in use; those that
+// retired with the marginalized keyframe are eliminated with it.
+//
 // World frame: a local level frame (ENU at the caller's origin) with gravity (0, 0, -g).
 // Pure: no threads, clocks or I/O. Ceres allocates inside solve(); the window itself keeps its
 // keyframes in a deque (stable addresses for the parameter blocks).
@@ -16,11 +26,21 @@
 #include <array>
 #include <cstdint>
 #include <deque>
+#include <span>
 #include <vector>
 
+#include "core/fusion/dd_factor.h"
+#include "core/fusion/doppler_factor.h"
+#include "core/fusion/gnss_link.h"
 #include "core/fusion/imu_preintegration.h"
 #include "core/fusion/lidar_factor.h"
 #include "core/fusion/vehicle_factor.h"
+#include "core/gnss/rtk/lambda.h"
+
+namespace ceres {
+class CostFunction;
+class Problem;
+}  // namespace ceres
 
 namespace canyon::fusion {
 
@@ -61,6 +81,28 @@ struct WindowOptions {
   // are first order: at 2e-3 rad/s over 1 s the rotation's second-order term is ~1e-6 rad).
   double reintegrate_gyro_bias_rad_s = 2e-3;
   double reintegrate_accel_bias_m_s2 = 0.05;
+  // Seed B's GNSS factors. The link's initial prior (world frame = ENU at the anchor, so zero) and
+  // each new SD ambiguity's, at (phase - code) / lambda (the DDs leave one common ambiguity per
+  // block unobserved; this prior holds it, as the RTK EKF's initial sigma does).
+  double link_yaw_sigma_rad = 0.05;
+  double link_translation_sigma_m = 1.0;
+  double ambiguity_init_sigma_cycles = 30.0;
+  // Weight ratios to the code sigma (seed B's k factors): SD phase sigma = SD code sigma /
+  // phase_sigma_ratio; Doppler sigma (m/s) = the rover's code sigma (m) / doppler_sigma_ratio.
+  double phase_sigma_ratio = 100.0;
+  double doppler_sigma_ratio = 3.0;
+  // Integer ambiguity resolution on the window's own information after each solve (kYes): the
+  // float SD ambiguities' covariance from the whole window's Gauss-Newton information, the
+  // newest epoch's DD ambiguities by canyon's LAMBDA (rtk/lambda.h) with the ratio and
+  // bootstrapped success-rate gates, partial AR dropping the lowest satellites; an accepted
+  // fix holds its DDs as constraints (hold_sigma_cycles) until a slip retires an ambiguity, and
+  // the window is solved again with them.
+  bool resolve_ambiguities = false;
+  double ar_ratio = 3.0;
+  double ar_min_success_rate = 0.99;
+  int ar_min_ambiguities = 4;
+  int ar_max_drops = 6;
+  double hold_sigma_cycles = 1e-3;
 };
 
 struct SolveReport {
@@ -70,6 +112,12 @@ struct SolveReport {
   double final_cost = 0.0;
   double solver_time_s = 0.0;
   int reintegrated = 0;  // IMU intervals integrated again at moved biases before the solve
+  // Ambiguity resolution (WindowOptions::resolve_ambiguities).
+  bool fixed = false;
+  int n_ambiguities = 0;  // DD ambiguities of the newest epoch offered
+  int n_fixed = 0;        // in the accepted subset
+  double ratio = 0.0, success_rate = 0.0;
+  double adop_cycles = 0.0;  // of the full offered set
 };
 
 class SlidingWindow {
@@ -91,6 +139,19 @@ class SlidingWindow {
   // Keyframe i's LiDAR factor (its scan's plane matches), replacing the one it had: a LIO
   // associates again after each solve, as an ICP between iterations.
   void set_lidar(int i, const LidarScanCost& cost);
+  // Seed B: GNSS factors map into ECEF through the link at this anchor (call once, before the
+  // first epoch; the link starts at zero: the world frame is ENU at the anchor).
+  void set_enu_anchor(const Eigen::Vector3d& origin_ecef_m);
+  // A GNSS epoch on the newest keyframe: pre from it to the epoch (empty at the keyframe), the
+  // gyro rate at the epoch, the epoch's single differences from canyon's RTK front end
+  // (RtkStage::single_differences: its slip flags restart the ambiguities).
+  void add_gnss_epoch(const ImuPreintegration& pre, const Eigen::Vector3d& gyro_rad_s,
+                      std::span<const rtk::SingleDifference> sd);
+  const std::array<double, kLinkSize>& link() const { return link_; }
+  const EnuAnchor& anchor() const { return anchor_; }
+  // The current SD ambiguity of (sat, slot), false when none is active.
+  bool ambiguity(SatId sat, int slot, double* cycles) const;
+  int ambiguities_in_use() const;
   // Moves every keyframe, the marginalization prior and the LiDAR factors' map by delta (world
   // frame): the map and its window re-anchored (seed A's claim 4). GNSS position and tilt
   // factors stay where they are.
@@ -115,6 +176,23 @@ class SlidingWindow {
   const WindowOptions& options() const { return options_; }
 
  private:
+  struct GnssEpoch {
+    EpochLink link;
+    std::vector<DdBlock> code, phase;
+    std::vector<std::vector<int>> phase_amb;  // per phase block: ambiguity slots, ref first
+    std::vector<DopplerObs> doppler;
+    std::array<double, 1> drift_m_s{};
+  };
+  struct Ambiguity {
+    SatId sat;
+    int slot = 0;
+    std::array<double, 1> cycles{};
+    double init_cycles = 0.0;
+    bool in_use = false;        // slot taken
+    bool active = false;        // the signal's current ambiguity
+    bool prior_folded = false;  // its initial prior went into the marginalization prior
+    int refs = 0;               // factors in the window that use it
+  };
   struct Keyframe {
     KeyframeState state;
     std::vector<ImuPreintegration> imu_to_next;  // 0 or 1 (the newest has none)
@@ -122,20 +200,53 @@ class SlidingWindow {
     std::vector<std::pair<Eigen::Quaterniond, double>> tilts;
     std::vector<LidarScanCost> lidar;        // 0 or 1
     std::vector<VehicleConstraint> vehicle;  // 0 or 1
+    std::deque<GnssEpoch> gnss;              // deque: the drift blocks keep their addresses
   };
-  // Linear prior on the oldest keyframe: r = S (x [-] x0) + e.
+  // Linear prior r = S (x [-] x0) + e on the blocks the marginalized keyframes shared with the
+  // window (the oldest keyframe's pose and motion, the link, ambiguities); [-] is the pose
+  // manifold's Minus for pose blocks.
+  struct PriorBlock {
+    double* ptr = nullptr;
+    int size = 0;
+    bool pose = false;
+    std::vector<double> x0;
+  };
   struct Prior {
-    KeyframeState x0;
-    Eigen::Matrix<double, 15, 15> sqrt_h = Eigen::Matrix<double, 15, 15>::Zero();
-    Eigen::Matrix<double, 15, 1> e = Eigen::Matrix<double, 15, 1>::Zero();
+    std::vector<PriorBlock> blocks;
+    Eigen::MatrixXd sqrt_h;
+    Eigen::VectorXd e;
   };
   void marginalize_oldest();
+  int new_ambiguity(SatId sat, int slot, double init_cycles);
+  // A factor and its parameter blocks (the caller owns the cost).
+  struct Term {
+    ceres::CostFunction* cost;
+    std::vector<double*> blocks;
+  };
+  // Keyframe k's GNSS factors; the initial priors of the link and the ambiguities the terms use
+  // that no marginalization has taken yet (fold: this one does).
+  void gnss_factors(Keyframe& k, std::vector<Term>* out);
+  void initial_gnss_priors(std::vector<Term>* terms, bool fold);
 
   WindowOptions options_;
   Eigen::Vector3d gravity_;
   std::deque<Keyframe> keyframes_;
   Prior prior_;
   Eigen::Matrix3d newest_cov_ = Eigen::Matrix3d::Zero();
+  bool gnss_ = false;
+  EnuAnchor anchor_;
+  std::array<double, kLinkSize> link_{};
+  bool link_prior_folded_ = false;
+  std::deque<Ambiguity> ambs_;  // deque: the ambiguity blocks keep their addresses
+  struct Hold {
+    int amb = -1, ref = -1;  // ambiguities
+    double dd_cycles = 0.0;  // the fixed integer N_amb - N_ref
+  };
+  std::vector<Hold> holds_;
+  rtk::LambdaSolver lambda_;
+  // LAMBDA on the newest epoch's DD ambiguities; new holds are appended to holds_.
+  void resolve(ceres::Problem* problem, SolveReport* report);
+  std::array<std::array<int, rtk::kMaxFrequencies>, kMaxSatIndex> active_amb_{};
 };
 
 }  // namespace canyon::fusion

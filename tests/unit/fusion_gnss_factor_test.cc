@@ -13,12 +13,14 @@
 #include <cstdio>
 #include <map>
 #include <memory>
+#include <optional>
 #include <random>
 #include <string>
 #include <vector>
 
 #include "core/fusion/dd_factor.h"
 #include "core/fusion/doppler_factor.h"
+#include "core/fusion/sliding_window.h"
 #include "core/gnss/rtk/rtk_stage.h"
 #include "tests/unit/test_data.h"
 #include "tools/sim/gnss_sim.h"
@@ -213,32 +215,84 @@ struct Stats {
   double var() const { return sum2 / n - mean() * mean(); }
 };
 
-TEST(FusionGnssFactors, ResidualsAtTheSimulatorsTruthMatchTheirNoise) {
+// The simulated drive: GNSS (rover and base) and the IMU.
+struct Drive {
+  sim::Scenario sc;
+  EphemerisStore eph;
+  std::optional<sim::WaypointTrajectory> traj;
+  sim::GnssSimOutput gnss;
+  std::vector<sim::ImuMeasurement> m;
+  Eigen::Vector3d accel_bias = Eigen::Vector3d::Zero(), gyro_bias = Eigen::Vector3d::Zero();
+
+  // The first IMU sample at or after t_s (scenario time).
+  std::size_t sample_at(double t_s) const {
+    return static_cast<std::size_t>(std::lower_bound(m.begin(), m.end(), t_s,
+                                                     [](const sim::ImuMeasurement& x, double v) {
+                                                       return static_cast<double>(x.t_ns) * 1e-9 <
+                                                              v;
+                                                     }) -
+                                    m.begin());
+  }
+  double t_of(std::size_t i) const { return static_cast<double>(m[i].t_ns) * 1e-9; }
+  // The IMU from sample i0 to t1_s into *pre (the last step to t1 on interpolated samples);
+  // the gyro rate at t1 into *gyro.
+  void preintegrate(std::size_t i0, double t1_s, ImuPreintegration* pre,
+                    Eigen::Vector3d* gyro) const {
+    std::size_t j = i0;
+    for (; t_of(j + 1) <= t1_s; ++j)
+      pre->integrate(m[j].accel_m_s2, m[j].gyro_rad_s, m[j + 1].accel_m_s2, m[j + 1].gyro_rad_s,
+                     t_of(j + 1) - t_of(j));
+    const double u = (t1_s - t_of(j)) / (t_of(j + 1) - t_of(j));
+    const Eigen::Vector3d a = (1 - u) * m[j].accel_m_s2 + u * m[j + 1].accel_m_s2;
+    *gyro = (1 - u) * m[j].gyro_rad_s + u * m[j + 1].gyro_rad_s;
+    pre->integrate(m[j].accel_m_s2, m[j].gyro_rad_s, a, *gyro, t1_s - t_of(j));
+  }
+  // Receive time of rover epoch k (scenario time).
+  double t_rx(std::size_t k) const {
+    return (gnss.rover[k].t - sc.start) - gnss.rover_clock[k].bias_s;
+  }
+  Eigen::Vector3d lever_arm() const {
+    return -sc.mount.imu_to_body.rotation().transpose() * sc.mount.imu_to_body.translation();
+  }
+};
+
+void make_drive(Drive* d) {
   const std::string nav = testing::test_data("nagoya_static/base.nav");
   std::string yaml = kOpenSkyYaml;
   yaml.insert(yaml.find("systems:"), "nav: [\"" + nav + "\"]\n");
   auto sc = sim::parse_scenario(yaml, sim::ScenarioPaths{});
   ASSERT_TRUE(sc.ok()) << sc.error().message;
-  auto eph = sim::load_nav(*sc);
+  d->sc = *sc;
+  auto eph = sim::load_nav(d->sc);
   ASSERT_TRUE(eph.ok()) << eph.error().message;
-  auto traj = sim::WaypointTrajectory::build(sc->trajectory, sc->duration_s);
+  d->eph = *eph;
+  auto traj = sim::WaypointTrajectory::build(d->sc.trajectory, d->sc.duration_s);
   ASSERT_TRUE(traj.ok());
-  const sim::Scene scene(*sc);
-  auto gnss = sim::simulate_gnss(*sc, *eph, scene, *traj);
+  d->traj.emplace(*traj);
+  const sim::Scene scene(d->sc);
+  auto gnss = sim::simulate_gnss(d->sc, d->eph, scene, *d->traj);
   ASSERT_TRUE(gnss.ok()) << gnss.error().message;
-  ASSERT_EQ(gnss->n_nlos + gnss->n_multipath, 0);
-  ASSERT_EQ(gnss->base.size(), gnss->rover.size());
-  auto imu = sim::ImuSimulator::create(*traj, sc->mount, sc->imu);
+  d->gnss = *gnss;
+  ASSERT_EQ(d->gnss.n_nlos + d->gnss.n_multipath, 0);
+  ASSERT_EQ(d->gnss.base.size(), d->gnss.rover.size());
+  auto imu = sim::ImuSimulator::create(*d->traj, d->sc.mount, d->sc.imu);
   ASSERT_TRUE(imu.ok());
-  std::vector<sim::ImuMeasurement> m;
-  for (sim::ImuMeasurement x; imu->next(&x);) m.push_back(x);
-  ASSERT_GT(m.size(), 1000u);
-  const Eigen::Matrix3d r_ib = sc->mount.imu_to_body.rotation();
+  for (sim::ImuMeasurement x; imu->next(&x);) d->m.push_back(x);
+  ASSERT_GT(d->m.size(), 1000u);
+  d->accel_bias = imu->accel_bias_m_s2();
+  d->gyro_bias = imu->gyro_bias_rad_s();
+}
 
+TEST(FusionGnssFactors, ResidualsAtTheSimulatorsTruthMatchTheirNoise) {
+  Drive d;
+  ASSERT_NO_FATAL_FAILURE(make_drive(&d));
+  const sim::Scenario* sc = &d.sc;
+  const EphemerisStore* eph = &d.eph;
+  const sim::GnssSimOutput* gnss = &d.gnss;
   EpochLink link;
   link.anchor = EnuAnchor::at(sim::SceneFrame(*sc).origin_ecef_m);
   link.gravity_m_s2 = Eigen::Vector3d(0.0, 0.0, -sc->imu.gravity_m_s2);
-  link.lever_arm_m = -r_ib.transpose() * sc->mount.imu_to_body.translation();
+  link.lever_arm_m = d.lever_arm();
   const std::vector<double> link_state = {0.0, 0.0, 0.0, 0.0};
   std::map<int, double> base_cn0;  // sat index -> base C/N0 of the epoch
 
@@ -259,36 +313,19 @@ TEST(FusionGnssFactors, ResidualsAtTheSimulatorsTruthMatchTheirNoise) {
     ctx.base_station = &station;
     ctx.ephemerides = &*eph;
     stage.process(ctx, &sol);
-    const double t_rx = (e.t - sc->start) - gnss->rover_clock[k].bias_s;
+    const double t_rx = d.t_rx(k);
     if (t_rx < 1.0) continue;
     // The keyframe before (an IMU sample), the IMU preintegrated from it to the epoch.
-    auto after = [&](double t) {
-      return static_cast<std::size_t>(std::lower_bound(m.begin(), m.end(), t,
-                                                       [](const sim::ImuMeasurement& x, double v) {
-                                                         return static_cast<double>(x.t_ns) * 1e-9 <
-                                                                v;
-                                                       }) -
-                                      m.begin());
-    };
-    const std::size_t i0 = after(t_rx - kKeyframeLead_s);
-    const sim::ImuTruth kf =
-        sim::imu_truth(*traj, sc->mount, static_cast<double>(m[i0].t_ns) * 1e-9);
-    link.pre = ImuPreintegration(imu->accel_bias_m_s2(), imu->gyro_bias_rad_s());
-    std::size_t j = i0;
-    for (; static_cast<double>(m[j + 1].t_ns) * 1e-9 <= t_rx; ++j)
-      link.pre.integrate(m[j].accel_m_s2, m[j].gyro_rad_s, m[j + 1].accel_m_s2, m[j + 1].gyro_rad_s,
-                         static_cast<double>(m[j + 1].t_ns - m[j].t_ns) * 1e-9);
-    const double tj = static_cast<double>(m[j].t_ns) * 1e-9;
-    const double u = (t_rx - tj) / (static_cast<double>(m[j + 1].t_ns - m[j].t_ns) * 1e-9);
-    const Eigen::Vector3d a_e = (1 - u) * m[j].accel_m_s2 + u * m[j + 1].accel_m_s2;
-    link.gyro_rad_s = (1 - u) * m[j].gyro_rad_s + u * m[j + 1].gyro_rad_s;
-    link.pre.integrate(m[j].accel_m_s2, m[j].gyro_rad_s, a_e, link.gyro_rad_s, t_rx - tj);
+    const std::size_t i0 = d.sample_at(t_rx - kKeyframeLead_s);
+    const sim::ImuTruth kf = sim::imu_truth(*d.traj, sc->mount, d.t_of(i0));
+    link.pre = ImuPreintegration(d.accel_bias, d.gyro_bias);
+    d.preintegrate(i0, t_rx, &link.pre, &link.gyro_rad_s);
     const Eigen::Quaterniond q(kf.enu_from_sensor);
     const std::vector<double> pose = {kf.pos_m.x(), kf.pos_m.y(), kf.pos_m.z(), q.x(),
                                       q.y(),        q.z(),        q.w()};
     std::vector<double> motion = {kf.vel_m_s.x(), kf.vel_m_s.y(), kf.vel_m_s.z()};
-    for (int i = 0; i < 3; ++i) motion.push_back(imu->accel_bias_m_s2()(i));
-    for (int i = 0; i < 3; ++i) motion.push_back(imu->gyro_bias_rad_s()(i));
+    for (int i = 0; i < 3; ++i) motion.push_back(d.accel_bias(i));
+    for (int i = 0; i < 3; ++i) motion.push_back(d.gyro_bias(i));
 
     base_cn0.clear();
     for (const SatObs& b : gnss->base[k].sats) base_cn0[b.sat.index()] = b.signals[0].cn0_dbhz;
@@ -362,6 +399,153 @@ TEST(FusionGnssFactors, ResidualsAtTheSimulatorsTruthMatchTheirNoise) {
     EXPECT_NEAR(st->var(), 1.0, 4.0 * std::sqrt(2.0 / st->n));
   }
   EXPECT_LT(worst_frac, 0.1);
+}
+
+// The window with GNSS and its IMU: keyframes every 2 s on IMU samples, each epoch hung off the
+// keyframe before it (0-2 s of IMU propagation), 5 keyframes kept (the ambiguities outlive a
+// dozen marginalizations), started 0.5 m, 0.3 m/s and 1 deg off the truth. A slip of 7 cycles
+// (LLI set) on one satellite half way: canyon's slip detection restarts its ambiguity in the
+// window. Ambiguity resolution on the window's information (LAMBDA, ratio and success-rate
+// gates) holds the fixed DDs. Checked against the simulator: the antenna position over the last
+// 10 s, and every active DD ambiguity against the integer read off the factors at the true
+// antenna.
+TEST(FusionGnssWindow, FixesAmbiguitiesThatSurviveMarginalizationAndSlipsRestartThem) {
+  Drive d;
+  ASSERT_NO_FATAL_FAILURE(make_drive(&d));
+  const sim::SceneFrame frame(d.sc);
+  // The slip: satellite slip_sat's rover carrier +7 cycles from epoch 20 on, LLI at 20.
+  const SatId slip_sat = d.gnss.rover[20].sats[2].sat;
+  for (std::size_t k = 20; k < d.gnss.rover.size(); ++k)
+    for (SatObs& so : d.gnss.rover[k].sats)
+      if (so.sat == slip_sat) {
+        so.signals[0].carrier_cycles += 7.0;
+        if (k == 20) so.signals[0].lli = 1;
+      }
+  WindowOptions wo;
+  wo.max_keyframes = 5;
+  wo.max_solver_time_s = kNoSolverBudget_s;
+  wo.gravity_m_s2 = d.sc.imu.gravity_m_s2;
+  wo.lever_arm_m = d.lever_arm();
+  wo.resolve_ambiguities = true;
+  SlidingWindow w(wo);
+  w.set_enu_anchor(frame.origin_ecef_m);
+  ImuNoise noise;
+  noise.gyro_rad_s_sqrt_hz = d.sc.imu.gyro_noise_rad_s / std::sqrt(d.sc.imu.rate_hz);
+  noise.accel_m_s2_sqrt_hz = d.sc.imu.accel_noise_m_s2 / std::sqrt(d.sc.imu.rate_hz);
+  rtk::RtkOptions ro;
+  ro.frequencies = 1;
+  rtk::RtkStage stage(ro);
+  BaseStation station;
+  station.ecef_m = d.gnss.base_ecef_m;
+  PositionSolution sol;
+  std::size_t kf_sample = 0;
+  double worst_late_m = 0.0;
+  int solves = 0, restarts_seen = 0, fixed = 0;
+  double adop_sum = 0.0;
+  std::vector<rtk::SingleDifference> last_sd;
+  std::size_t last_k = 0;
+  for (std::size_t k = 0; k < d.gnss.rover.size(); ++k) {
+    EpochContext ctx;
+    ctx.rover = &d.gnss.rover[k];
+    ctx.base = &d.gnss.base[k];
+    ctx.base_station = &station;
+    ctx.ephemerides = &d.eph;
+    stage.process(ctx, &sol);
+    const double t = d.t_rx(k);
+    // The trajectory ends at duration_s; the epoch's keyframe sample must lie inside it.
+    if (t < 1.0 || t > d.sc.duration_s - 0.5 || stage.single_differences().empty()) continue;
+    if (!w.started()) {
+      kf_sample = d.sample_at(t);
+      const sim::ImuTruth x = sim::imu_truth(*d.traj, d.sc.mount, d.t_of(kf_sample));
+      KeyframeState s;
+      s.t_s = d.t_of(kf_sample);
+      const Eigen::Vector3d p = x.pos_m + Eigen::Vector3d(0.4, -0.3, 0.1);
+      const Eigen::Quaterniond q(Eigen::AngleAxisd(0.0175, Eigen::Vector3d::UnitZ()) *
+                                 Eigen::Quaterniond(x.enu_from_sensor));
+      s.pose = {p.x(), p.y(), p.z(), q.x(), q.y(), q.z(), q.w()};
+      const Eigen::Vector3d v = x.vel_m_s + Eigen::Vector3d(0.3, 0.0, 0.0);
+      s.motion = {v.x(), v.y(), v.z(), 0, 0, 0, 0, 0, 0};
+      w.start(s, KeyframePrior{});
+      continue;
+    }
+    for (const rtk::SingleDifference& sd : stage.single_differences())
+      if (sd.restarted && sd.sat == slip_sat) ++restarts_seen;
+    const KeyframeState& kf = w.newest();
+    ImuPreintegration pre(kf.accel_bias(), kf.gyro_bias(), noise);
+    Eigen::Vector3d gyro;
+    d.preintegrate(kf_sample, t, &pre, &gyro);
+    w.add_gnss_epoch(pre, gyro, stage.single_differences());
+    last_sd.assign(stage.single_differences().begin(), stage.single_differences().end());
+    last_k = k;
+    if (k % 2 != 0) continue;
+    const std::size_t next = d.sample_at(t);
+    ImuPreintegration full(kf.accel_bias(), kf.gyro_bias(), noise);
+    d.preintegrate(kf_sample, d.t_of(next), &full, &gyro);
+    w.add_keyframe(d.t_of(next), full);
+    kf_sample = next;
+    const SolveReport rep = w.solve();
+    ASSERT_TRUE(rep.usable);
+    ++solves;
+    fixed += rep.fixed ? 1 : 0;
+    adop_sum += rep.adop_cycles;
+    // The newest keyframe's antenna against the truth.
+    EpochLink at;
+    at.anchor = w.anchor();
+    at.lever_arm_m = wo.lever_arm_m;
+    Eigen::Vector3d ant;
+    antenna_ecef<double>(at, w.newest().pose.data(), w.newest().motion.data(), w.link().data(),
+                         &ant, nullptr);
+    const Eigen::Vector3d err = frame.to_enu(ant) - d.traj->at(d.t_of(next)).pos_m;
+    if (d.t_of(next) > d.sc.duration_s - 10.0) worst_late_m = std::max(worst_late_m, err.norm());
+  }
+  EXPECT_GE(solves, 15);
+  EXPECT_EQ(restarts_seen, 1);
+  // DD ambiguities at the last epoch: the window's floats against the integers at the truth.
+  const double t = d.t_rx(last_k);
+  EpochLink truth;
+  truth.anchor = w.anchor();
+  const Eigen::Vector3d pa = d.traj->at(t).pos_m;
+  const std::vector<double> pose = {pa.x(), pa.y(), pa.z(), 0, 0, 0, 1};
+  const std::vector<double> motion(9, 0.0), link(4, 0.0);
+  int n_checked = 0;
+  double worst_cycles = 0.0;
+  for (const DdBlock& b : dd_blocks(last_sd, 0.0)) {
+    if (!b.phase) continue;
+    const DdBlockCost cost(truth, b);
+    const int n = cost.rows();
+    const double zero = 0.0;
+    const std::vector<double> amb(static_cast<std::size_t>(n), 0.0);
+    std::vector<const double*> amb_ptr;
+    for (const double& a : amb) amb_ptr.push_back(&a);
+    Eigen::VectorXd z(n);
+    cost.residuals<double>(pose.data(), motion.data(), link.data(), &zero, amb_ptr.data(),
+                           z.data());
+    const Eigen::VectorXd r = cost.sqrt_information().triangularView<Eigen::Lower>().solve(z);
+    double n_ref = 0.0;
+    ASSERT_TRUE(w.ambiguity(b.ref.sat, b.ref.slot, &n_ref));
+    for (int i = 0; i < n; ++i) {
+      const DdSignal& s = b.sats[static_cast<std::size_t>(i)];
+      double n_sat = 0.0;
+      ASSERT_TRUE(w.ambiguity(s.sat, s.slot, &n_sat));
+      const double truth_dd = std::round(-r(i) / s.wavelength_m);
+      worst_cycles = std::max(worst_cycles, std::fabs((n_sat - n_ref) - truth_dd));
+      ++n_checked;
+    }
+  }
+  std::printf(
+      "[ window ] %d solves, %d fixed, mean ADOP %.3f cycles, antenna worst %.3f m over "
+      "the last 10 s, %d DD ambiguities worst %.3f cycles from the truth, %d ambiguities "
+      "in use\n",
+      solves, fixed, adop_sum / solves, worst_late_m, n_checked, worst_cycles,
+      w.ambiguities_in_use());
+  EXPECT_GE(n_checked, 10);
+  // Held integers: exactly the truth's; the antenna at the fixed solution's millimetres (the float
+  // alone was 0.16 m off after 40 s, measured with resolve_ambiguities off).
+  EXPECT_GE(fixed, solves - 2);
+  EXPECT_LT(worst_cycles, 0.01);
+  EXPECT_LT(worst_late_m, 0.02);
+  // The slipped satellite's old ambiguity left with its last keyframe: one state per signal.
+  EXPECT_LE(w.ambiguities_in_use(), static_cast<int>(last_sd.size()) + 1);
 }
 
 }  // namespace
