@@ -13,12 +13,14 @@
 // satellite clock and a minus on the Doppler; with RINEX's sign the measured term enters with a
 // plus and the satellite drift with a minus.
 //
-// Parameter blocks: pose (7), motion (9), link (4), clock drift (1).
+// Parameter blocks: pose (7), motion (9), link (4), clock drift (1); one factor per epoch.
 #pragma once
 
-#include <ceres/autodiff_cost_function.h>
+#include <ceres/dynamic_autodiff_cost_function.h>
 
 #include <Eigen/Core>
+#include <utility>
+#include <vector>
 
 #include "core/fusion/gnss_link.h"
 #include "core/gnss/constants.h"
@@ -36,31 +38,42 @@ struct DopplerObs {
   double sigma_m_s = 0.1;   // of lambda D
 };
 
+// One factor per epoch, a residual per satellite: the antenna's state is computed once.
 class DopplerFactor {
  public:
-  DopplerFactor(const EpochLink& link, const DopplerObs& obs) : link_(link), obs_(obs) {}
+  DopplerFactor(const EpochLink& link, std::vector<DopplerObs> obs)
+      : link_(link), obs_(std::move(obs)) {}
 
   template <typename T>
-  bool operator()(const T* pose, const T* motion, const T* link, const T* drift_m_s,
-                  T* residual) const {
+  bool operator()(const T* const* x, T* residual) const {
     Eigen::Matrix<T, 3, 1> p, v;
-    antenna_ecef<T>(link_, pose, motion, link, &p, &v);
-    const T rate = geo::geometric_range_rate<T>(obs_.sat_pos_ecef_m, obs_.sat_vel_ecef_m_s, p, v);
-    residual[0] =
-        (rate + drift_m_s[0] +
-         T(obs_.wavelength_m * obs_.doppler_hz - kSpeedOfLight_m_s * obs_.sat_clock_drift_s_s)) /
-        T(obs_.sigma_m_s);
+    antenna_ecef<T>(link_, x[0], x[1], x[2], &p, &v);
+    for (std::size_t i = 0; i < obs_.size(); ++i) {
+      const DopplerObs& o = obs_[i];
+      const T rate = geo::geometric_range_rate<T>(o.sat_pos_ecef_m, o.sat_vel_ecef_m_s, p, v);
+      residual[i] = (rate + x[3][0] +
+                     T(o.wavelength_m * o.doppler_hz - kSpeedOfLight_m_s * o.sat_clock_drift_s_s)) /
+                    T(o.sigma_m_s);
+    }
     return true;
   }
 
-  static ceres::CostFunction* create(const EpochLink& link, const DopplerObs& obs) {
-    return new ceres::AutoDiffCostFunction<DopplerFactor, 1, 7, 9, kLinkSize, 1>(
-        new DopplerFactor(link, obs));
+  // Parameter blocks: pose (7), motion (9), link (4), clock drift (1).
+  static ceres::CostFunction* create(const EpochLink& link, std::vector<DopplerObs> obs) {
+    const int n = static_cast<int>(obs.size());
+    auto* c = new ceres::DynamicAutoDiffCostFunction<DopplerFactor, 4>(
+        new DopplerFactor(link, std::move(obs)));
+    c->AddParameterBlock(7);
+    c->AddParameterBlock(9);
+    c->AddParameterBlock(kLinkSize);
+    c->AddParameterBlock(1);
+    c->SetNumResiduals(n);
+    return c;
   }
 
  private:
   EpochLink link_;
-  DopplerObs obs_;
+  std::vector<DopplerObs> obs_;
 };
 
 }  // namespace canyon::fusion

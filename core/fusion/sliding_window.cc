@@ -555,8 +555,17 @@ void SlidingWindow::resolve(ceres::Problem* problem, SolveReport* report) {
       if (b.sats[j].fixable)
         pairs.push_back({e->phase_amb[i][j + 1], e->phase_amb[i][0], b.sats[j].el_rad});
   }
-  std::stable_sort(pairs.begin(), pairs.end(),
-                   [](const Pair& x, const Pair& y) { return x.el_rad > y.el_rad; });
+  // Held pairs first (their integers are known: the window has them at the hold's sigma), then by
+  // elevation: partial AR drops the new and the low ones first.
+  auto held = [&](const Pair& p) {
+    for (const Hold& h : holds_)
+      if (h.amb == p.amb && h.ref == p.ref) return true;
+    return false;
+  };
+  std::stable_sort(pairs.begin(), pairs.end(), [&](const Pair& x, const Pair& y) {
+    const bool hx = held(x), hy = held(y);
+    return hx != hy ? hx : x.el_rad > y.el_rad;
+  });
   const int n = static_cast<int>(pairs.size());
   report->n_ambiguities = n;
   if (n < options_.ar_min_ambiguities) return;
@@ -623,9 +632,9 @@ void SlidingWindow::gnss_factors(Keyframe& k, std::vector<Term>* out) {
         t.blocks.push_back(ambs_[static_cast<std::size_t>(a)].cycles.data());
       out->push_back(std::move(t));
     }
-    for (const DopplerObs& d : e.doppler)
+    if (!e.doppler.empty())
       out->push_back(
-          {DopplerFactor::create(e.link, d),
+          {DopplerFactor::create(e.link, e.doppler),
            {k.state.pose.data(), k.state.motion.data(), link_.data(), e.drift_m_s.data()}});
   }
 }

@@ -171,7 +171,13 @@ TEST(FusionGnssFactors, DopplerJacobiansMatchCentralDifferences) {
   o.wavelength_m = kSpeedOfLight_m_s / kFreqL1_hz;
   o.doppler_hz = -1234.0;
   o.sigma_m_s = 0.05;
-  std::unique_ptr<ceres::CostFunction> c(DopplerFactor::create(s.link, o));
+  DopplerObs o2 = o;
+  o2.sat_pos_ecef_m =
+      s.link.anchor.origin_ecef_m + s.link.anchor.enu_to_ecef * Eigen::Vector3d(-1.5e7, 4e6, 1.9e7);
+  o2.sat_vel_ecef_m_s = Eigen::Vector3d(-800.0, 1200.0, 2900.0);
+  o2.doppler_hz = 2500.0;
+  std::unique_ptr<ceres::CostFunction> c(DopplerFactor::create(s.link, {o, o2}));
+  ASSERT_EQ(c->num_residuals(), 2);
   const auto e =
       jacobian_errors(*c, {s.pose, s.motion, s.link_state, {120.0}}, {0.5, 1e-2, 1e-3, 1.0});
   for (std::size_t b = 0; b < e.size(); ++b) EXPECT_LT(e[b], 1e-6) << "block " << b;
@@ -369,9 +375,10 @@ TEST(FusionGnssFactors, ResidualsAtTheSimulatorsTruthMatchTheirNoise) {
       }
       for (int i = 0; i < n; ++i) (b.phase ? carrier : code).add(z(i));
     }
+    std::vector<DopplerObs> obs;
     for (const rtk::SingleDifference& s : sd) {
       const SatObs* r = rover_obs[s.sat.index()];
-      DopplerObs o;
+      DopplerObs& o = obs.emplace_back();
       o.sat = s.sat;
       o.sat_pos_ecef_m = Eigen::Vector3d(s.sat_pos_m[0], s.sat_pos_m[1], s.sat_pos_m[2]);
       o.sat_vel_ecef_m_s = Eigen::Vector3d(s.sat_vel_m_s[0], s.sat_vel_m_s[1], s.sat_vel_m_s[2]);
@@ -379,12 +386,13 @@ TEST(FusionGnssFactors, ResidualsAtTheSimulatorsTruthMatchTheirNoise) {
       o.wavelength_m = s.wavelength_m;
       o.doppler_hz = s.rover_doppler_hz;
       o.sigma_m_s = sim::doppler_sigma_hz(rx, r->signals[0].cn0_dbhz) * s.wavelength_m;
-      const DopplerFactor f(link, o);
-      const double drift = kSpeedOfLight_m_s * gnss->rover_clock[k].drift_s_s;
-      double z = 0.0;
-      f(pose.data(), motion.data(), link_state.data(), &drift, &z);
-      doppler.add(z);
     }
+    const DopplerFactor f(link, obs);
+    const double drift = kSpeedOfLight_m_s * gnss->rover_clock[k].drift_s_s;
+    const double* x[] = {pose.data(), motion.data(), link_state.data(), &drift};
+    std::vector<double> z(obs.size());
+    f(x, z.data());
+    for (double v : z) doppler.add(v);
   }
   std::printf(
       "[ truth ] code n %d mean %.3f var %.3f | carrier n %d mean %.3f var %.3f worst "
