@@ -94,7 +94,8 @@ class ScalarPrior {
       : x0_(std::move(x0)), sigma_(std::move(sigma)) {}
   template <typename T>
   bool operator()(const T* const* x, T* r) const {
-    for (std::size_t i = 0; i < x0_.size(); ++i) r[i] = (x[0][i] - T(x0_[i])) / T(sigma_[i]);
+    for (std::size_t i = 0; i < x0_.size(); ++i)
+      r[i] = (x[0][i] - static_cast<T>(x0_[i])) / static_cast<T>(sigma_[i]);
     return true;
   }
   static ceres::CostFunction* create(std::vector<double> x0, std::vector<double> sigma) {
@@ -252,7 +253,7 @@ class HoldFactor {
   HoldFactor(double dd_cycles, double sigma_cycles) : z_(dd_cycles), inv_(1.0 / sigma_cycles) {}
   template <typename T>
   bool operator()(const T* a, const T* r, T* res) const {
-    res[0] = (a[0] - r[0] - T(z_)) * T(inv_);
+    res[0] = (a[0] - r[0] - static_cast<T>(z_)) * static_cast<T>(inv_);
     return true;
   }
   static ceres::CostFunction* create(double dd_cycles, double sigma_cycles) {
@@ -424,9 +425,10 @@ void SlidingWindow::translate(const Eigen::Vector3d& delta_m) {
     for (int i = 0; i < 3; ++i) k.state.pose[i] += delta_m(i);
     for (LidarScanCost& l : k.lidar) l.translate(delta_m);
   }
-  for (PriorBlock& b : prior_.blocks)
-    if (b.pose)
-      for (int i = 0; i < 3; ++i) b.x0[static_cast<std::size_t>(i)] += delta_m(i);
+  for (PriorBlock& b : prior_.blocks) {
+    if (!b.pose) continue;
+    for (int i = 0; i < 3; ++i) b.x0[static_cast<std::size_t>(i)] += delta_m(i);
+  }
 }
 
 SolveReport SlidingWindow::solve(Marginalize marginalize) {
@@ -551,9 +553,10 @@ void SlidingWindow::resolve(ceres::Problem* problem, SolveReport* report) {
   for (std::size_t i = 0; i < e->phase.size(); ++i) {
     const DdBlock& b = e->phase[i];
     if (!b.ref.fixable) continue;
-    for (std::size_t j = 0; j < b.sats.size(); ++j)
+    for (std::size_t j = 0; j < b.sats.size(); ++j) {
       if (b.sats[j].fixable)
         pairs.push_back({e->phase_amb[i][j + 1], e->phase_amb[i][0], b.sats[j].el_rad});
+    }
   }
   // Held pairs first (their integers are known: the window has them at the hold's sigma), then by
   // elevation: partial AR drops the new and the low ones first.
@@ -622,9 +625,10 @@ void SlidingWindow::resolve(ceres::Problem* problem, SolveReport* report) {
 
 void SlidingWindow::gnss_factors(Keyframe& k, std::vector<Term>* out) {
   for (GnssEpoch& e : k.gnss) {
-    for (const DdBlock& b : e.code)
+    for (const DdBlock& b : e.code) {
       out->push_back({DdPseudorangeFactor::create(e.link, b),
                       {k.state.pose.data(), k.state.motion.data(), link_.data()}});
+    }
     for (std::size_t i = 0; i < e.phase.size(); ++i) {
       Term t{DdCarrierFactor::create(e.link, e.phase[i]),
              {k.state.pose.data(), k.state.motion.data(), link_.data()}};
@@ -632,10 +636,11 @@ void SlidingWindow::gnss_factors(Keyframe& k, std::vector<Term>* out) {
         t.blocks.push_back(ambs_[static_cast<std::size_t>(a)].cycles.data());
       out->push_back(std::move(t));
     }
-    if (!e.doppler.empty())
+    if (!e.doppler.empty()) {
       out->push_back(
           {DopplerFactor::create(e.link, e.doppler),
            {k.state.pose.data(), k.state.motion.data(), link_.data(), e.drift_m_s.data()}});
+    }
   }
 }
 
@@ -644,12 +649,13 @@ void SlidingWindow::initial_gnss_priors(std::vector<Term>* terms, bool fold) {
   // a marginalization (fold) takes it into the prior.
   bool link_used = false;
   std::vector<bool> amb_used(ambs_.size(), false);
-  for (const Term& t : *terms)
+  for (const Term& t : *terms) {
     for (double* b : t.blocks) {
       if (b == link_.data()) link_used = true;
       for (std::size_t i = 0; i < ambs_.size(); ++i)
         if (b == ambs_[i].cycles.data()) amb_used[i] = true;
     }
+  }
   std::vector<Term> priors;
   if (link_used && !link_prior_folded_) {
     const double y = options_.link_yaw_sigma_rad, t = options_.link_translation_sigma_m;
@@ -681,9 +687,10 @@ void SlidingWindow::marginalize_oldest() {
   for (const auto& [q, sigma] : k0.tilts)
     terms.push_back({TiltFactor::create(q, sigma), {k0.state.pose.data()}});
   for (const LidarScanCost& l : k0.lidar) terms.push_back({l.create(), {k0.state.pose.data()}});
-  for (const VehicleConstraint& v : k0.vehicle)
+  for (const VehicleConstraint& v : k0.vehicle) {
     terms.push_back(
         {VehicleVelocityFactor::create(v), {k0.state.pose.data(), k0.state.motion.data()}});
+  }
   if (!k0.imu_to_next.empty()) {
     terms.push_back({ImuFactor::create(k0.imu_to_next[0], gravity_),
                      {k0.state.pose.data(), k0.state.motion.data(), k1.state.pose.data(),
@@ -692,9 +699,10 @@ void SlidingWindow::marginalize_oldest() {
   gnss_factors(k0, &terms);
   initial_gnss_priors(&terms, true);
   // Keyframe 0's ambiguity references leave with it.
-  for (const GnssEpoch& e : k0.gnss)
+  for (const GnssEpoch& e : k0.gnss) {
     for (const auto& amb : e.phase_amb)
       for (int a : amb) --ambs_[static_cast<std::size_t>(a)].refs;
+  }
   // The blocks, eliminated ones (keyframe 0, its drifts, retired ambiguities no factor left in
   // the window uses) first, then the kept ones.
   struct Block {
@@ -768,12 +776,13 @@ void SlidingWindow::marginalize_oldest() {
   for (Ambiguity& a : ambs_)
     if (a.in_use && eliminated(a.cycles.data()) && find(a.cycles.data()) >= 0) a.in_use = false;
   // Retired ambiguities no factor ever used (or whose last use was eliminated) free their slot.
-  for (Ambiguity& a : ambs_)
+  for (Ambiguity& a : ambs_) {
     if (a.in_use && !a.active && a.refs <= 0) {
       bool in_prior = false;
       for (const PriorBlock& p : prior_.blocks) in_prior = in_prior || p.ptr == a.cycles.data();
       if (!in_prior) a.in_use = false;
     }
+  }
   keyframes_.pop_front();
 }
 
