@@ -212,4 +212,13 @@ fusion::LioOptions seeda_lio_options(const SeedaConfig& config,
   return o;
 }
 
+fusion::RtkLioOptions seeda_rtk_lio_options(const fusion::LioOptions& lio, bool landmarks,
+                                            fusion::FloatFeedback float_feedback) {
+  fusion::RtkLioOptions o;
+  o.lever_arm_m = lio.window.lever_arm_m;
+  o.use_landmarks = landmarks;
+  o.float_feedback = float_feedback;
+  return o;
+}
+
 }  // namespace canyon

@@ -8,6 +8,7 @@
 
 #include "core/common/result.h"
 #include "core/fusion/lio.h"
+#include "core/fusion/rtk_lio.h"
 #include "core/gnss/weighting.h"
 #include "core/lidar/lidar_odometry.h"
 #include "core/nlos/aided_wls.h"
@@ -52,6 +53,12 @@ fusion::LioOptions seeda_lio_options(const SeedaConfig& config,
 // An error names what is invalid.
 Result<NlosStageOptions> seeda_stage_options(const SeedaConfig& config, NlosMode mode,
                                              const SppOptions& spp, NlosSensorMode sensor);
+
+// Seed A's RTK-LIO loop (core/fusion/rtk_lio.h) as `canyon solve --mode rtk-lio` runs it around
+// the LIO that seeda_lio_options() built: the antenna lever arm is the LIO's; landmarks (the
+// PCM's auxiliary landmark satellites) on or off, and what the map takes without a fix.
+fusion::RtkLioOptions seeda_rtk_lio_options(const fusion::LioOptions& lio, bool landmarks,
+                                            fusion::FloatFeedback float_feedback);
 
 // The LiDAR in the IMU frame (the LIO's extrinsic).
 inline Eigen::Isometry3d seeda_imu_T_lidar(const SeedaConfig& config) {

@@ -50,6 +50,23 @@ struct LidarMapInput {
   Eigen::Matrix3d enu_from_lidar = Eigen::Matrix3d::Identity();
 };
 
+// Seed A's "auxiliary landmark satellites" (claim 1): planes of the LIO's point cloud map, each
+// measured in the newest scan, as linear observations of the antenna position,
+// u_ecef . p_ecef = value_m (u_ecef a unit normal: a "satellite" at the plane's azimuth and the
+// normal's elevation, ~0 for a facade). var_m2 is the scan's own noise (points, attitude); the
+// map's georeferencing uncertainty is one error common to every landmark of the map, so it comes
+// once, as map_cov_ecef_m2, and a stage adds U map_cov U^T to the rows' covariance (it is not
+// independent information per landmark). The spans stay valid during process().
+struct LandmarkRange {
+  Eigen::Vector3d u_ecef = Eigen::Vector3d::UnitX();
+  double value_m = 0.0;
+  double var_m2 = 0.0;
+};
+struct LandmarkInput {
+  std::span<const LandmarkRange> ranges;
+  Eigen::Matrix3d map_cov_ecef_m2 = Eigen::Matrix3d::Zero();
+};
+
 // Everything a stage may use for one rover epoch. Optional inputs are null when absent.
 struct EpochContext {
   const ObsEpoch* rover = nullptr;
@@ -60,6 +77,7 @@ struct EpochContext {
   const LidarMapInput* lidar_map = nullptr;   // map for stages that classify themselves
   const SkyMaskInput* sky_mask = nullptr;     // sky-camera mask for the same (NLOS camera|fused)
   const ImuSample* imu = nullptr;             // the IMU sample at the epoch (its attitude)
+  const LandmarkInput* landmarks = nullptr;   // map landmarks as ranges (RTK-LIO's float)
   // Every IMU sample since the previous epoch up to this one, in time order (fusion stages).
   std::span<const ImuSample> imu_samples;
 };

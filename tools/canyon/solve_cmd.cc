@@ -23,6 +23,7 @@
 #include "core/gnss/atmosphere.h"
 #include "core/gnss/ephemeris.h"
 #include "core/gnss/rinex.h"
+#include "core/fusion/rtk_lio.h"
 #include "core/gnss/rtk/rtk_stage.h"
 #include "core/gnss/spp.h"
 #include "core/integrity/protection_level.h"
@@ -85,6 +86,9 @@ struct SolveArgs {
   std::string imu_path;
   bool lio = false;
   bool lio_map = false;
+  // --mode rtk-lio (seed A embodiment 1, core/fusion/rtk_lio.h).
+  bool no_landmarks = false;
+  std::string float_feedback = "float-snapshot-cov";
   std::string config_path;
   // --mode auto: canyond's configuration (its estimator section builds the ladder).
   std::string canyond_config_path;
@@ -150,6 +154,7 @@ bool apply_systems(const std::string& systems, SppOptions* o, std::string* error
 }
 
 int run_rtk(const SolveArgs& args);
+bool is_rtk_mode(const std::string& mode) { return mode == "rtk" || mode == "rtk-lio"; }
 int run_auto(const SolveArgs& args);
 
 // A RINEX observation file's text: mapped read-only when it is a plain file (no copy into a
@@ -419,13 +424,14 @@ bool open_outputs(const SolveArgs& args, SolveOutputs* out) {
 
 int run_solve(const SolveArgs& args) {
   if (args.mode == "auto") return run_auto(args);
-  if (args.mode == "rtk") {
+  if (is_rtk_mode(args.mode)) {
     if (!args.ubx_path.empty()) {
-      std::fprintf(stderr, "canyon solve: --mode rtk reads RINEX (--obs and --base), not --ubx\n");
+      std::fprintf(stderr, "canyon solve: --mode %s reads RINEX (--obs and --base), not --ubx\n",
+                   args.mode.c_str());
       return 2;
     }
     if (args.obs_path.empty()) {
-      std::fprintf(stderr, "canyon solve: --mode rtk needs --obs ROVER\n");
+      std::fprintf(stderr, "canyon solve: --mode %s needs --obs ROVER\n", args.mode.c_str());
       return 2;
     }
     return run_rtk(args);
@@ -695,6 +701,15 @@ bool parse_base_pos(const std::string& text, Eigen::Vector3d* ecef_m, std::strin
   return true;
 }
 
+// The median of the finite values (NaN when there is none).
+double nan_median(std::vector<double> v) {
+  std::erase_if(v, [](double x) { return !std::isfinite(x); });
+  if (v.empty()) return std::nan("");
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  return *mid;
+}
+
 int run_rtk(const SolveArgs& args) {
   if (args.base_path.empty()) {
     std::fprintf(stderr, "canyon solve: --mode rtk needs --base FILE\n");
@@ -780,7 +795,58 @@ int run_rtk(const SolveArgs& args) {
   // RTK-NE: per-epoch NLOS classes as SppAiding weights (scale < 1 leaves the RTK sets).
   std::vector<NlosLabel> labels;
   std::unique_ptr<SeedaSolver> seeda;
-  if (args.nlos.rfind("labels:", 0) == 0) {
+  // RTK-LIO: the NLOS classes from the LIO's PCM (r-wls: every NLOS leaves the DDs), the PCM's
+  // landmarks in the float, the RTK solution fed back to the PCM.
+  const bool rtk_lio = args.mode == "rtk-lio";
+  std::unique_ptr<fusion::RtkLioLoop> loop;
+  std::vector<double> hdop_gnss, hdop_landmarks;
+  std::size_t n_landmark_rows = 0;
+  if (rtk_lio) {
+    if (!args.nlos.empty() && args.nlos != "lidar") {
+      std::fprintf(stderr, "canyon solve: --mode rtk-lio classifies on the LIO's map (--nlos '%s')\n",
+                   args.nlos.c_str());
+      return 2;
+    }
+    SeedaSolverInputs in{NlosMode::kRWls, options.spp,   args.config_path,
+                         args.lidar_path, args.imu_path, rover_header.approx_pos_m};
+    in.lio = true;
+    in.lio_map = true;
+    in.lio_external_feedback = true;
+    auto s = SeedaSolver::create(in);
+    if (!s) {
+      std::fprintf(stderr, "canyon solve: --mode rtk-lio: %s\n", s.error().message.c_str());
+      return 2;
+    }
+    seeda = std::move(*s);
+    auto cfg = args.config_path.empty() ? Result<SeedaConfig>(default_seeda_config())
+                                        : load_seeda_config(args.config_path);
+    if (!cfg) {
+      std::fprintf(stderr, "canyon solve: %s\n", cfg.error().message.c_str());
+      return 2;
+    }
+    fusion::FloatFeedback ff = fusion::FloatFeedback::kFloatSnapshotCov;
+    if (args.float_feedback == "none") {
+      ff = fusion::FloatFeedback::kNone;
+    } else if (args.float_feedback == "float") {
+      ff = fusion::FloatFeedback::kFloat;
+    } else if (args.float_feedback == "snapshot") {
+      ff = fusion::FloatFeedback::kSnapshot;
+    } else if (args.float_feedback != "float-snapshot-cov") {
+      std::fprintf(stderr,
+                   "canyon solve: --float-feedback '%s': one of none, float, float-snapshot-cov, "
+                   "snapshot\n",
+                   args.float_feedback.c_str());
+      return 2;
+    }
+    const fusion::RtkLioOptions lo = seeda_rtk_lio_options(
+        seeda_lio_options(*cfg, rover_header.approx_pos_m, fusion::kNoSolverBudget_s),
+        !args.no_landmarks, ff);
+    if (!lo.landmarks.is_valid(&error)) {
+      std::fprintf(stderr, "canyon solve: %s\n", error.c_str());
+      return 2;
+    }
+    loop = std::make_unique<fusion::RtkLioLoop>(lo, seeda->lio_for_feedback());
+  } else if (args.nlos.rfind("labels:", 0) == 0) {
     if (!load_nlos_labels(args.nlos.substr(7), &labels, &error)) {
       std::fprintf(stderr, "canyon solve: --nlos: %s\n", error.c_str());
       return 1;
@@ -878,11 +944,24 @@ int run_rtk(const SolveArgs& args) {
       aiding = seeda->stage().aiding();
       ctx.aiding = &aiding;
     }
+    if (loop) ctx.landmarks = loop->landmarks_for(t);
     stage.process(ctx, &sol);
+    const rtk::RtkInfo& ri = stage.info();
+    if (loop) {
+      if (ri.quality == rtk::RtkQuality::kFixed || ri.quality == rtk::RtkQuality::kFloat) {
+        hdop_gnss.push_back(ri.hdop_gnss);
+        hdop_landmarks.push_back(ri.hdop_landmarks);
+        n_landmark_rows += static_cast<std::size_t>(ri.n_landmarks);
+      }
+      loop->after_epoch(t, stage, &seeda_sol, &sol);
+    }
     // The RTK stage's reports are double differences, not a snapshot fix's: covariance.
     monitor.compute(sol, false, &integrity_info);
-    const rtk::RtkInfo& ri = stage.info();
-    if (sol.status == SolutionStatus::kOk && ri.quality != rtk::RtkQuality::kNone) {
+    if (sol.status == SolutionStatus::kOk && sol.quality == NavQuality::kDeadReckoning) {
+      ++by_quality[0];  // the LIO's dead reckoning (RTK-LIO without an RTK solution)
+      pos_records += format_pos_line(sol, PosQuality::kSingle, pos_options, PosRtkColumns{},
+                                     integrity_info);
+    } else if (sol.status == SolutionStatus::kOk && ri.quality != rtk::RtkQuality::kNone) {
       ++by_quality[std::min<std::size_t>(static_cast<std::size_t>(ri.quality), 5)];
       PosRtkColumns cols;
       cols.age_s = ri.quality == rtk::RtkQuality::kSingle ? 0.0 : ri.age_s;
@@ -916,6 +995,16 @@ int run_rtk(const SolveArgs& args) {
                    n_label_excluded);
     }
     if (seeda) std::fputs(seeda->summary().c_str(), stderr);
+    if (loop) {
+      const fusion::RtkLioStats& ls = loop->stats();
+      std::fprintf(stderr,
+                   "canyon solve: rtk-lio: %zu epochs with landmarks (%zu rows used), median HDOP "
+                   "%.2f without / %.2f with them; fed back %zu fixed, %zu float, %zu not (%zu "
+                   "rejected fixes); %zu dead reckoning\n",
+                   ls.epochs_with_landmarks, n_landmark_rows, nan_median(hdop_gnss),
+                   nan_median(hdop_landmarks), ls.fed_fixed, ls.fed_float, ls.not_fed,
+                   ls.rejected_fixes_not_fed, ls.dead_reckoning);
+    }
   }
   for (const ObsStream* in : {&rover_in, &base_in}) {
     if (in->text.damage()) {
@@ -1092,7 +1181,7 @@ void add_solve_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--mode", args->mode,
                   "Estimator: wls, wls-ne, r-wls, cr-wls (LiDAR-aided, need --lidar --imu), rtk "
-                  "(needs --base), auto (canyond's ladder: RTK-NE/RTK -> CR-WLS -> WLS -> hold "
+                  "(needs --base), rtk-lio (RTK on the LIO's map: NLOS out, landmark satellites, feedback; needs --base --lidar --imu), auto (canyond's ladder: RTK-NE/RTK -> CR-WLS -> WLS -> hold "
                   "with the inputs given)")
       ->capture_default_str();
   cmd->add_option("--lidar", args->lidar_path, "Velodyne pcap for the LiDAR-aided modes")
@@ -1106,6 +1195,14 @@ void add_solve_command(CLI::App& app) {
       "--lio-map", args->lio_map,
       "with --lio: classify NLOS on the LIO's point cloud map (seed A claim 1) instead of "
       "the AHRS + ICP sliding-window map");
+  cmd->add_flag("--no-landmarks", args->no_landmarks,
+                "--mode rtk-lio: no auxiliary landmark satellites from the LIO's map in the float");
+  cmd->add_option("--float-feedback", args->float_feedback,
+                  "--mode rtk-lio: what corrects the LIO's map without a fix: none, float (the "
+                  "GNSS float, its covariance x the code variance factor), float-snapshot-cov "
+                  "(the float with the snapshot code solution's covariance), snapshot (the "
+                  "NLOS-excluded WLS itself)")
+      ->capture_default_str();
   cmd->add_option("--config", args->config_path,
                   "Seed-A parameters YAML (sections lidar, nlos, weighting, extrinsic)")
       ->check(CLI::ExistingFile);

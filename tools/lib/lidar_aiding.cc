@@ -285,14 +285,17 @@ Result<std::unique_ptr<SeedaSolver>> SeedaSolver::create(const SeedaSolverInputs
     const fusion::LioOptions lo =
         seeda_lio_options(*cfg, in.initial_ecef_m, fusion::kNoSolverBudget_s);
     s->lio_ = std::make_unique<fusion::LioEstimator>(lo, seeda_imu_T_lidar(*cfg));
-    s->lio_link_ = std::make_unique<fusion::DirectLioLink>(s->lio_.get());
-    fusion::LioStageOptions st;
-    st.lever_arm_m = lo.window.lever_arm_m;
-    s->lio_stage_ = std::make_unique<fusion::LioAidedStage>(s->nlos_.get(), s->lio_link_.get(), st);
-    s->stage_ = s->lio_stage_.get();
+    if (!in.lio_external_feedback) {
+      s->lio_link_ = std::make_unique<fusion::DirectLioLink>(s->lio_.get());
+      fusion::LioStageOptions st;
+      st.lever_arm_m = lo.window.lever_arm_m;
+      s->lio_stage_ =
+          std::make_unique<fusion::LioAidedStage>(s->nlos_.get(), s->lio_link_.get(), st);
+      s->stage_ = s->lio_stage_.get();
+    }
     feed = LioFeed{s->lio_.get(), &s->imu_};
     s->lio_map_ = in.lio_map;
-  } else if (in.lio_map) {
+  } else if (in.lio_map || in.lio_external_feedback) {
     return Error{"--lio-map needs --lio (the map is the LIO's)"};
   }
   s->aiding_ = std::make_unique<LidarAiding>(*cfg, std::move(*reader), std::move(*ahrs), feed);
@@ -432,7 +435,7 @@ std::string SeedaSolver::summary() const {
                   decided_by_nlos_[static_cast<std::size_t>(NlosSensor::kBoth)]);
     out += buf;
   }
-  if (lio_) {
+  if (lio_ && lio_stage_) {
     std::snprintf(buf, sizeof(buf),
                   "canyon solve: lio: %zu epochs on fixes, %zu dead reckoning; %zu fixes "
                   "rejected by the gate; %zu map shifts by the feedback; %zu restarts; %zu "

@@ -133,6 +133,9 @@ struct SeedaSolverInputs {
   // With lio: the NLOS classification ray-casts the LIO's point cloud map (seed A's claim 1:
   // NLOS detection from the LIO's PCM) instead of the AHRS + ICP sliding-window map.
   bool lio_map = false;
+  // With lio: the stage's fixes do not feed the LIO (no LIO rung around it): the caller feeds
+  // it (RTK-LIO: core/fusion/rtk_lio.h) through lio_for_feedback().
+  bool lio_external_feedback = false;
   // Whose evidence classifies (core/nlos/camera_nlos.h). camera and fused need sky masks:
   // sky_masks_dir holds masks.csv + the mask PNGs (the simulator's fisheye/ folder); the camera
   // model and mount come from fisheye_path (the keys of a scenario's fisheye section) or the
@@ -169,6 +172,8 @@ class SeedaSolver {
   const NlosAidedWls& stage() const { return *nlos_; }
   const LidarAiding& aiding() const { return *aiding_; }
   const fusion::LioEstimator* lio() const { return lio_.get(); }
+  // The LIO for a caller's feedback (lio_external_feedback), null without a LIO.
+  fusion::LioEstimator* lio_for_feedback() { return lio_.get(); }
 
  private:
   SeedaSolver() = default;

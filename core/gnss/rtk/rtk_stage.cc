@@ -143,7 +143,10 @@ RtkStage::RtkStage(const RtkOptions& options, const MotionHoldOptions& predictio
       qa_(kMaxAmbiguities, kMaxAmbiguities),
       qxa_(3, kMaxAmbiguities),
       cand_(kMaxAmbiguities, 2),
-      g_(kMaxAmbiguities, 4) {
+      g_(kMaxAmbiguities, 4),
+      x_saved_(Eigen::VectorXd::Zero(kMaxStates)),
+      p_saved_(Eigen::MatrixXd::Zero(kMaxStates, kMaxStates)),
+      hdop_h_(Eigen::MatrixXd::Zero(kMaxSatIndex + kMaxLandmarks, kHdopColumns)) {
   sd_.reserve(kMaxAmbiguities);
   geo_.reserve(kMaxSatIndex);
   sd_geo_.reserve(kMaxAmbiguities);
@@ -1161,9 +1164,30 @@ void RtkStage::solve(const EpochContext& ctx, PositionSolution* out) {
     single_fallback("filter update failed", out);
     return;
   }
+  gnss_float_m_ = x_.head<3>();
+  gnss_float_cov_m2_ = p_.topLeftCorner<3, 3>();
+  // Landmark rows sharpen this epoch's float, its AR and its output only: the filter goes on
+  // from its GNSS-only state, so the map's (common, slowly varying) error enters each epoch
+  // once instead of piling up as if every epoch's landmarks were new information.
+  const bool landmarks = ctx.landmarks != nullptr && !ctx.landmarks->ranges.empty();
+  if (landmarks) {
+    const int n = n_states_;
+    x_saved_.head(n) = x_.head(n);
+    p_saved_.topLeftCorner(n, n) = p_.topLeftCorner(n, n);
+    info_.n_landmarks_offered =
+        std::min(static_cast<int>(ctx.landmarks->ranges.size()), kMaxLandmarks);
+    info_.n_landmarks = landmark_update(*ctx.landmarks, options_.landmark_gate_sigma, n, &x_,
+                                        &p_, &landmark_work_);
+  }
   const bool fixed = info_.n_phase_dd > 0 && resolve(lin_pos);
-  if (fixed && options_.fix_and_hold) hold(n_sel_);
   fill(ctx, spp_, fixed, out);
+  landmark_hdop(ctx);
+  if (landmarks) {
+    const int n = n_states_;
+    x_.head(n) = x_saved_.head(n);
+    p_.topLeftCorner(n, n) = p_saved_.topLeftCorner(n, n);
+  }
+  if (fixed && options_.fix_and_hold) hold(n_sel_);
   info_.quality =
       fixed ? RtkQuality::kFixed : (info_.n_phase_dd > 0 ? RtkQuality::kFloat : RtkQuality::kDgps);
   out->quality = fixed                  ? NavQuality::kRtkFixed
@@ -1190,6 +1214,99 @@ void RtkStage::solve(const EpochContext& ctx, PositionSolution* out) {
     out->reason.format("%d satellites < %d", info_.n_sats, options_.min_sats);
     info_.quality = RtkQuality::kNone;
   }
+}
+
+LandmarkWork::LandmarkWork() : ph(Eigen::MatrixXd::Zero(RtkStage::kMaxStates, kMaxLandmarks)) {}
+
+int landmark_update(const LandmarkInput& in, double gate_sigma, int n, Eigen::VectorXd* x,
+                    Eigen::MatrixXd* p, LandmarkWork* work) {
+  using Small = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxLandmarks, kMaxLandmarks>;
+  using SmallVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxLandmarks, 1>;
+  using SmallU = Eigen::Matrix<double, Eigen::Dynamic, 3, 0, kMaxLandmarks, 3>;
+  const int offered = std::min(static_cast<int>(in.ranges.size()), kMaxLandmarks);
+  const Eigen::Matrix3d ppp = p->topLeftCorner<3, 3>();
+  const Eigen::Vector3d pos = x->head<3>();
+  int m = 0;
+  for (int k = 0; k < offered; ++k) {
+    const LandmarkRange& r = in.ranges[static_cast<std::size_t>(k)];
+    const Eigen::Vector3d& u = r.u_ecef;
+    const double s = u.dot((ppp + in.map_cov_ecef_m2) * u) + r.var_m2;
+    const double v = r.value_m - u.dot(pos);
+    if (!(s > 0.0) || !std::isfinite(v) || std::fabs(v) > gate_sigma * std::sqrt(s)) continue;
+    work->rows[static_cast<std::size_t>(m++)] = k;
+  }
+  if (m == 0) return 0;
+  SmallU u(m, 3);
+  SmallVec v(m);
+  Small r_cov = Small::Zero(m, m);
+  for (int j = 0; j < m; ++j) {
+    const LandmarkRange& r = in.ranges[static_cast<std::size_t>(work->rows[static_cast<std::size_t>(j)])];
+    u.row(j) = r.u_ecef.transpose();
+    v(j) = r.value_m - r.u_ecef.dot(pos);
+    r_cov(j, j) = r.var_m2;
+  }
+  r_cov.noalias() += u * in.map_cov_ecef_m2 * u.transpose();
+  auto ph = work->ph.topLeftCorner(n, m);
+  ph.noalias() = p->topLeftCorner(n, 3) * u.transpose();
+  Small s = r_cov;
+  s.noalias() += u * ph.topRows(3);
+  const Eigen::LLT<Small> llt(s);
+  if (llt.info() != Eigen::Success) return 0;
+  // K = P H^T S^-1: x += K v, P -= K (P H^T)^T.
+  const SmallVec w = llt.solve(v);
+  x->head(n).noalias() += ph * w;
+  const Small s_inv = llt.solve(Small::Identity(m, m));
+  p->topLeftCorner(n, n).noalias() -= ph * s_inv * ph.transpose();
+  auto pp = p->topLeftCorner(n, n);
+  pp = 0.5 * (pp + pp.transpose()).eval();
+  return m;
+}
+
+void RtkStage::landmark_hdop(const EpochContext& ctx) {
+  // Columns: E, N, U, one clock per constellation present in the DDs.
+  constexpr int kMaxCols = kHdopColumns;
+  std::array<int, 8> clock_col{};
+  clock_col.fill(-1);
+  int cols = 3;
+  for (const SatGeometry& g : geo_) {
+    const auto c = static_cast<std::size_t>(g.sat.sys);
+    if (clock_col[c] < 0) clock_col[c] = cols++;
+  }
+  const int n_lm = ctx.landmarks == nullptr ? 0 : info_.n_landmarks;
+  const int rows_gnss = static_cast<int>(geo_.size());
+  auto h = hdop_h_.topLeftCorner(rows_gnss + n_lm, cols);
+  h.setZero();
+  for (int i = 0; i < rows_gnss; ++i) {
+    const SatGeometry& g = geo_[static_cast<std::size_t>(i)];
+    const double ce = std::cos(g.el_rad);
+    h(i, 0) = ce * std::sin(g.az_rad);
+    h(i, 1) = ce * std::cos(g.az_rad);
+    h(i, 2) = std::sin(g.el_rad);
+    h(i, clock_col[static_cast<std::size_t>(g.sat.sys)]) = 1.0;
+  }
+  auto hdop_of = [&](int rows) {
+    if (rows < cols) return kNan;
+    using Normal = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxCols, kMaxCols>;
+    const Normal normal = h.topRows(rows).transpose() * h.topRows(rows);
+    const Eigen::LDLT<Normal> ldlt(normal);
+    if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 1e-9)) return kNan;
+    const Normal identity = Normal::Identity(cols, cols);
+    const Normal q = ldlt.solve(identity);
+    return std::sqrt(q(0, 0) + q(1, 1));
+  };
+  info_.hdop_gnss = hdop_of(rows_gnss);
+  if (n_lm == 0) {
+    info_.hdop_landmarks = info_.hdop_gnss;
+    return;
+  }
+  const Eigen::Vector3d llh = geo::ecef_to_llh(x_.head<3>());
+  const Eigen::Matrix3d rot = geo::ecef_to_enu_rotation(llh.x(), llh.y());
+  for (int j = 0; j < n_lm; ++j) {
+    const LandmarkRange& r = ctx.landmarks->ranges[static_cast<std::size_t>(
+        landmark_work_.rows[static_cast<std::size_t>(j)])];
+    h.block<1, 3>(rows_gnss + j, 0) = (rot * r.u_ecef).transpose();
+  }
+  info_.hdop_landmarks = hdop_of(rows_gnss + n_lm);
 }
 
 }  // namespace canyon::rtk

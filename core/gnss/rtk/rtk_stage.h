@@ -141,6 +141,9 @@ struct RtkOptions {
   // (singular_geometry). In a deep canyon the few satellites left can sit in the street's strip
   // of sky: simulated canyon 2, RTK-NE, 5 satellites, sigma 800 m, 3.3 km off.
   double max_single_gdop = 30.0;
+  // Landmark rows (EpochContext::landmarks, RTK-LIO) beyond this many sigma of their innovation
+  // are left out of the epoch (a plane measured on the wrong facade, a moved object).
+  double landmark_gate_sigma = 4.0;
   SlipOptions slip;
   SppOptions spp;
   // Satellites left out of the DDs by configuration (e.g. known NLOS directions), on top of the
@@ -176,7 +179,29 @@ struct RtkInfo {
   double code_variance_factor = 0.0;
   double code_variance_dof = 0.0;
   double model_success_rate = 0.0;  // the same AR attempt with the model's Qa
+  // Landmarks (EpochContext::landmarks): rows offered, rows used (the rest failed the gate), and
+  // the HDOP of the DD satellites (one clock per constellation, unweighted) without and with the
+  // used landmark rows (no clock: a plane's range has none); NaN where the geometry is singular.
+  int n_landmarks_offered = 0;
+  int n_landmarks = 0;
+  double hdop_gnss = 0.0;
+  double hdop_landmarks = 0.0;
 };
+
+inline constexpr int kMaxLandmarks = 16;
+// Scratch of landmark_update() (sized once: the update allocates nothing).
+struct LandmarkWork {
+  LandmarkWork();
+  Eigen::MatrixXd ph;  // P H^T, kMaxStates x kMaxLandmarks
+  std::array<int, kMaxLandmarks> rows{};
+};
+// The landmark rows as one block update of a filter whose first 3 of its n states are the ECEF
+// position: H = [U 0], R = diag(var_m2) + U map_cov U^T (the map's error once, shared by all
+// rows). Rows whose innovation exceeds gate_sigma sigma (of their own S) are left out first.
+// (x, P) are updated in place, P full symmetric; returns the rows used. At most kMaxLandmarks
+// rows are read.
+int landmark_update(const LandmarkInput& in, double gate_sigma, int n, Eigen::VectorXd* x,
+                    Eigen::MatrixXd* p, LandmarkWork* work);
 
 class RtkStage final : public SnapshotStage {
  public:
@@ -190,6 +215,11 @@ class RtkStage final : public SnapshotStage {
 
   void set_initial_position(const Eigen::Vector3d& ecef_m) { wls_.set_initial_position(ecef_m); }
   const RtkInfo& info() const { return info_; }
+  // The float of the last epoch from the GNSS alone (before landmark rows), ECEF, and its
+  // position covariance: what a map may be corrected with (RTK-LIO's feedback) without taking
+  // back its own landmarks. Valid when info().quality is fixed or float.
+  const Eigen::Vector3d& gnss_float_ecef_m() const { return gnss_float_m_; }
+  const Eigen::Matrix3d& gnss_float_cov_ecef_m2() const { return gnss_float_cov_m2_; }
   const RtkOptions& options() const { return options_; }
 
   static constexpr int kMaxStates = 6 + kMaxAmbiguities;
@@ -304,6 +334,16 @@ class RtkStage final : public SnapshotStage {
   double code_dof_sum_ = 0.0;
   RtkInfo info_;
   PositionSolution spp_;
+  // Landmarks: the filter before their rows (restored after the epoch's AR and output, so the
+  // map's error never accumulates in the filter), the GNSS-only float, HDOP workspace.
+  void landmark_hdop(const EpochContext& ctx);
+  Eigen::VectorXd x_saved_;
+  Eigen::MatrixXd p_saved_;
+  LandmarkWork landmark_work_;
+  static constexpr int kHdopColumns = 3 + 7;  // E, N, U, a clock per constellation
+  Eigen::MatrixXd hdop_h_;
+  Eigen::Vector3d gnss_float_m_ = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d gnss_float_cov_m2_ = Eigen::Matrix3d::Zero();
   mutable std::array<double, kMaxRows + 1> chi2_cache_{};
 };
 

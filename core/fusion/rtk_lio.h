@@ -1,0 +1,168 @@
+// Seed A's first embodiment as a loop (FIG. 1, claims 1-5): RTK on the satellites that survive
+// the NLOS detection on the LIO's point cloud map (PCM), the PCM's planes as "auxiliary landmark
+// satellites" in the RTK float, and the RTK solution fed back to the PCM (claim 4).
+//
+//  - Landmarks (LandmarkSet): near-vertical planes of the PCM around the LiDAR, at most one per
+//    azimuth sector (the sky's low-elevation directions a street never offers), each fitted to
+//    the map's ICP voxel centroids and measured again in the newest scan: the mean of n . (R q)
+//    over the scan points q on it is the LiDAR's signed distance to the plane, from the scan and
+//    the attitude alone (not the LIO's position). With the plane's n . x = d in the map that is
+//    a linear observation n . p_antenna = d - distance - n . R (lidar - antenna) of the antenna:
+//    a "satellite" at the normal's azimuth and ~0 elevation without a clock. Its own variance is
+//    the scan's (points, attitude x range, the extrapolation to the epoch); the map's
+//    georeferencing uncertainty (the LIO's map-offset covariance) is common to all of them and
+//    goes to the RTK stage once (LandmarkInput::map_cov_ecef_m2).
+//  - The RTK stage uses them in the epoch's float, AR and output only (rtk_stage.h): the filter
+//    stays GNSS-only, so the map's error is not taken as new information epoch after epoch.
+//  - Feedback (rtk_feedback()): a validated fix goes to the LIO with its covariance; a float goes
+//    as the GNSS-only float (the landmarks' own map never corrects itself) with its covariance
+//    scaled by the code's a-posteriori variance factor; an epoch whose fix the wrong-fix
+//    protection rejected goes nowhere (its DDs disagree with themselves), nor does anything
+//    else.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "core/estimator/stage.h"
+#include "core/fusion/lio.h"
+#include "core/gnss/rtk/rtk_stage.h"
+
+namespace canyon::fusion {
+
+struct LandmarkOptions {
+  int sectors = 12;  // azimuth sectors around the LiDAR, one landmark each at most
+  double min_range_m = 4.0;
+  double max_range_m = 40.0;
+  // Map points from this far below to this far above the LiDAR (ground and sky cut off).
+  double min_height_m = -1.0;
+  double max_height_m = 20.0;
+  double fit_radius_m = 2.5;  // map points within this (horizontal) of the seed fit the plane
+  int min_map_points = 12;    // ICP voxel centroids on the plane: well observed
+  double max_plane_rms_m = 0.08;
+  double max_normal_z = 0.3;  // near-vertical planes only (facades)
+  // |cos| of the angle between the normal and the ray to the plane: a plane seen at grazing
+  // incidence is measured poorly along its normal.
+  double min_incidence_cos = 0.3;
+  double scan_inlier_m = 0.2;  // scan points this close to the plane measure it
+  int min_scan_points = 6;
+  double point_sigma_m = 0.05;
+  double attitude_sigma_rad = 0.003;
+  double model_sigma_m = 0.05;       // the facade is not a plane (windows, ledges)
+  double velocity_sigma_m_s = 0.1;   // the scan's keyframe extrapolated to the epoch
+  double max_scan_age_s = 0.5;       // epochs further from the newest keyframe get none
+
+  bool is_valid(std::string* error) const;
+};
+
+// One plane of the map, in the LIO's world frame (ENU at its origin).
+struct Landmark {
+  Eigen::Vector3d normal = Eigen::Vector3d::UnitX();  // towards the LiDAR
+  double d_m = 0.0;                                   // n . x = d
+  Eigen::Vector3d centre_m = Eigen::Vector3d::Zero();
+  int map_points = 0;
+  double rms_m = 0.0;
+  int scan_points = 0;
+  double distance_m = 0.0;  // the LiDAR's distance to it, measured in the scan
+};
+
+class LandmarkSet {
+ public:
+  explicit LandmarkSet(const LandmarkOptions& options = LandmarkOptions{});
+
+  // The landmarks of the LIO's map and newest scan for the GNSS epoch at t_ns, as ranges in
+  // ECEF (the LIO's world is ENU at origin_ecef_m, rotated by ecef_to_enu; lever_arm_m is the
+  // antenna in the IMU frame). *out points into this object until the next call. Returns the
+  // number of landmarks (0 when the LIO is not placed or its newest scan is too old).
+  int build(const LioEstimator& lio, std::int64_t t_ns, const Eigen::Vector3d& lever_arm_m,
+            const Eigen::Vector3d& origin_ecef_m, const Eigen::Matrix3d& ecef_to_enu,
+            LandmarkInput* out);
+  std::span<const Landmark> landmarks() const { return landmarks_; }
+  const LandmarkOptions& options() const { return options_; }
+
+ private:
+  // The best plane of one sector's map points (indices into targets_), false when none passes.
+  bool fit_sector(const Eigen::Vector3d& lidar_m, std::span<const int> points, Landmark* out);
+
+  LandmarkOptions options_;
+  std::vector<Eigen::Vector3f> targets_;
+  std::vector<std::vector<int>> sector_points_;
+  std::vector<float> ranges_;
+  std::vector<Landmark> landmarks_;
+  std::vector<LandmarkRange> ranges_out_;
+};
+
+enum class RtkFeedback : std::uint8_t { kNone, kFixed, kFloat };
+struct FeedbackDecision {
+  RtkFeedback kind = RtkFeedback::kNone;
+  Eigen::Vector3d ecef_m = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d cov_ecef_m2 = Eigen::Matrix3d::Zero();
+};
+// What the map may take from one RTK epoch (see the header comment): sol and info the RTK
+// stage's output and RtkInfo, gnss_float its GNSS-only float (RtkStage::gnss_float_*).
+// Without a validated fix the map takes one epoch's worth of GNSS information, not the
+// filter's: the float's covariance has accumulated every epoch since the start, and the LIO
+// integrates the epochs itself, so a filtered float fed epoch after epoch would count the same
+// code many times over (and in a canyon those codes share their NLOS biases).
+enum class FloatFeedback : std::uint8_t {
+  kNone,            // fixes only
+  kFloat,           // the GNSS-only float with its covariance x the code variance factor
+  kFloatSnapshotCov,  // the same position with the snapshot code solution's covariance (if larger)
+  kSnapshot,        // the snapshot code solution itself (the classifier's NLOS-excluded WLS)
+};
+// snapshot: the epoch's code-only solution on the same satellites (null: none).
+FeedbackDecision rtk_feedback(const PositionSolution& sol, const rtk::RtkInfo& info,
+                              const Eigen::Vector3d& gnss_float_ecef_m,
+                              const Eigen::Matrix3d& gnss_float_cov_ecef_m2,
+                              const PositionSolution* snapshot, FloatFeedback mode);
+
+struct RtkLioOptions {
+  LandmarkOptions landmarks;
+  bool use_landmarks = true;
+  FloatFeedback float_feedback = FloatFeedback::kFloatSnapshotCov;
+  Eigen::Vector3d lever_arm_m = Eigen::Vector3d::Zero();  // the antenna in the IMU frame
+  double max_lio_age_s = 0.5;  // dead reckoning from a keyframe up to this old
+};
+
+struct RtkLioStats {
+  std::size_t epochs = 0;
+  std::size_t epochs_with_landmarks = 0;
+  std::size_t fed_fixed = 0, fed_float = 0, not_fed = 0, rejected_fixes_not_fed = 0;
+  std::size_t dead_reckoning = 0;
+};
+
+// The loop around an RTK stage and a LIO (the caller feeds the LIO its scans and IMU, and gives
+// the stage the PCM's NLOS classes): landmarks before the stage, feedback and dead reckoning
+// after it.
+class RtkLioLoop {
+ public:
+  RtkLioLoop(const RtkLioOptions& options, LioEstimator* lio);
+
+  // The landmarks for the epoch at t (null: none; before the first feedback the LIO has no
+  // world frame).
+  const LandmarkInput* landmarks_for(GnssTime t);
+  // After the stage: the feedback into the LIO (entering with its next scan); when the stage
+  // gave no solution, *sol becomes the LIO's dead reckoning if it is placed and fresh. Returns
+  // the feedback decision.
+  // snapshot: as for rtk_feedback().
+  FeedbackDecision after_epoch(GnssTime t, const rtk::RtkStage& rtk,
+                               const PositionSolution* snapshot, PositionSolution* sol);
+
+  const RtkLioStats& stats() const { return stats_; }
+  const LandmarkSet& landmark_set() const { return set_; }
+
+ private:
+  RtkLioOptions options_;
+  LioEstimator* lio_;
+  LandmarkSet set_;
+  LandmarkInput input_;
+  bool have_origin_ = false;
+  Eigen::Vector3d origin_ecef_m_ = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d ecef_to_enu_ = Eigen::Matrix3d::Identity();
+  RtkLioStats stats_;
+};
+
+}  // namespace canyon::fusion
