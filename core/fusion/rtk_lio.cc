@@ -129,7 +129,7 @@ int LandmarkSet::build(const LioEstimator& lio, std::int64_t t_ns,
   const double dt = static_cast<double>(t_ns - lio.newest_t_ns()) * 1e-9;
   if (!(std::fabs(dt) <= options_.max_scan_age_s)) return 0;
   // The map is kept in the window's frame; the world adds the offset not yet fed back.
-  const Eigen::Vector3d offset = lio.map_offset_m();
+  const Eigen::Vector3d& offset = lio.map_offset_m();
   const Eigen::Isometry3d w_imu = lio.world_T_imu();
   const Eigen::Isometry3d w_lidar = w_imu * lio.imu_T_lidar();
   const Eigen::Matrix3d rot = w_lidar.rotation();
@@ -210,7 +210,8 @@ FeedbackDecision rtk_feedback(const PositionSolution& sol, const rtk::RtkInfo& i
                     snapshot->ecef_m.allFinite() && snapshot->cov_ecef_m2.allFinite();
   // The code residuals' own variance factor: the float's covariance is the model's, and in a
   // canyon the model is optimistic by that factor.
-  const Eigen::Matrix3d float_cov = gnss_float_cov_ecef_m2 * std::max(1.0, info.code_variance_factor);
+  const Eigen::Matrix3d float_cov =
+      gnss_float_cov_ecef_m2 * std::max(1.0, info.code_variance_factor);
   switch (mode) {
     case FloatFeedback::kFloat:
       if (!gnss_float_ecef_m.allFinite()) return d;
@@ -249,12 +250,12 @@ const LandmarkInput* RtkLioLoop::landmarks_for(GnssTime t) {
 }
 
 FeedbackDecision RtkLioLoop::after_epoch(GnssTime t, const rtk::RtkStage& rtk,
-                                         const PositionSolution* snapshot,
-                                         PositionSolution* sol) {
+                                         const PositionSolution* snapshot, PositionSolution* sol) {
   const rtk::RtkInfo& info = rtk.info();
-  const FeedbackDecision d =
+  FeedbackDecision d =
       rtk_feedback(*sol, info, rtk.gnss_float_ecef_m(), rtk.gnss_float_cov_ecef_m2(), snapshot,
                    options_.float_feedback);
+  if (d.kind == RtkFeedback::kFloat) d.cov_ecef_m2 *= options_.float_feedback_cov_scale;
   if (d.kind == RtkFeedback::kNone) {
     ++stats_.not_fed;
     if (info.fix_rejected) ++stats_.rejected_fixes_not_fed;

@@ -51,9 +51,9 @@ struct LandmarkOptions {
   int min_scan_points = 6;
   double point_sigma_m = 0.05;
   double attitude_sigma_rad = 0.003;
-  double model_sigma_m = 0.05;       // the facade is not a plane (windows, ledges)
-  double velocity_sigma_m_s = 0.1;   // the scan's keyframe extrapolated to the epoch
-  double max_scan_age_s = 0.5;       // epochs further from the newest keyframe get none
+  double model_sigma_m = 0.05;      // the facade is not a plane (windows, ledges)
+  double velocity_sigma_m_s = 0.1;  // the scan's keyframe extrapolated to the epoch
+  double max_scan_age_s = 0.5;      // epochs further from the newest keyframe get none
 
   bool is_valid(std::string* error) const;
 };
@@ -108,10 +108,10 @@ struct FeedbackDecision {
 // integrates the epochs itself, so a filtered float fed epoch after epoch would count the same
 // code many times over (and in a canyon those codes share their NLOS biases).
 enum class FloatFeedback : std::uint8_t {
-  kNone,            // fixes only
-  kFloat,           // the GNSS-only float with its covariance x the code variance factor
+  kNone,              // fixes only
+  kFloat,             // the GNSS-only float with its covariance x the code variance factor
   kFloatSnapshotCov,  // the same position with the snapshot code solution's covariance (if larger)
-  kSnapshot,        // the snapshot code solution itself (the classifier's NLOS-excluded WLS)
+  kSnapshot,          // the snapshot code solution itself (the classifier's NLOS-excluded WLS)
 };
 // snapshot: the epoch's code-only solution on the same satellites (null: none).
 FeedbackDecision rtk_feedback(const PositionSolution& sol, const rtk::RtkInfo& info,
@@ -123,6 +123,12 @@ struct RtkLioOptions {
   LandmarkOptions landmarks;
   bool use_landmarks = true;
   FloatFeedback float_feedback = FloatFeedback::kFloatSnapshotCov;
+  // A float's (or snapshot's) covariance for the map is multiplied by this: their errors in a
+  // canyon are NLOS biases that last as long as the street (simulated canyon 1: the float is
+  // 7.7 m off for the first 60 s, 1.0 m in the last 130), while the LIO's map offset takes
+  // every position as independent, so without it the map believes the first minute's bias
+  // (and its landmarks hold the float to it). 1 = as stated.
+  double float_feedback_cov_scale = 30.0;
   Eigen::Vector3d lever_arm_m = Eigen::Vector3d::Zero();  // the antenna in the IMU frame
   double max_lio_age_s = 0.5;  // dead reckoning from a keyframe up to this old
 };

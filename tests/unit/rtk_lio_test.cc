@@ -4,6 +4,8 @@
 // The landmark test builds a filter state around a known true position, a prior error drawn from
 // its own covariance, and landmark planes whose map is shifted by a known error; the truth is the
 // position the rows were generated from, never a value the code produced before.
+#include "core/fusion/rtk_lio.h"
+
 #include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
@@ -12,7 +14,6 @@
 #include <random>
 #include <vector>
 
-#include "core/fusion/rtk_lio.h"
 #include "core/geo/geodesy.h"
 #include "core/gnss/rtk/rtk_stage.h"
 
@@ -29,7 +30,8 @@ struct Scene {
 
 Scene scene() {
   Scene s;
-  s.truth_ecef = geo::llh_to_ecef(Eigen::Vector3d(22.30 * M_PI / 180.0, 114.17 * M_PI / 180.0, 5.0));
+  s.truth_ecef =
+      geo::llh_to_ecef(Eigen::Vector3d(22.30 * M_PI / 180.0, 114.17 * M_PI / 180.0, 5.0));
   const Eigen::Vector3d llh = geo::ecef_to_llh(s.truth_ecef);
   s.enu_to_ecef = geo::ecef_to_enu_rotation(llh.x(), llh.y()).transpose();
   return s;
@@ -65,8 +67,7 @@ void make_prior(const Scene& s, std::mt19937* rng, Eigen::VectorXd* x, Eigen::Ma
   a(6, 0) = 0.4;  // ambiguities that move with the position
   a(7, 1) = -0.3;
   Eigen::MatrixXd cov = 0.25 * a * a.transpose();
-  cov.topLeftCorner<3, 3>() =
-      s.enu_to_ecef * cov.topLeftCorner<3, 3>() * s.enu_to_ecef.transpose();
+  cov.topLeftCorner<3, 3>() = s.enu_to_ecef * cov.topLeftCorner<3, 3>() * s.enu_to_ecef.transpose();
   *p = Eigen::MatrixXd::Zero(rtk::RtkStage::kMaxStates, rtk::RtkStage::kMaxStates);
   p->topLeftCorner(kStates, kStates) = cov;
   *x = Eigen::VectorXd::Zero(rtk::RtkStage::kMaxStates);
@@ -127,10 +128,11 @@ TEST(RtkLioLandmarks, MetreMapErrorStaysWithinTheStatedCovariance) {
     ASSERT_EQ(llt.info(), Eigen::Success);
   }
   const double mean = sum_nees / kTrials, mean_naive = sum_naive / kTrials;
-  std::printf("1 m map error: mean NEES %.2f (%d of %d over the 99.9 %% bound), horizontal "
-              "sigma %.3f m; rows as if independent: %.2f (%d over), sigma %.3f m\n",
-              mean, over, kTrials, std::sqrt(var_h / kTrials), mean_naive, over_naive,
-              std::sqrt(var_h_naive / kTrials));
+  std::printf(
+      "1 m map error: mean NEES %.2f (%d of %d over the 99.9 %% bound), horizontal "
+      "sigma %.3f m; rows as if independent: %.2f (%d over), sigma %.3f m\n",
+      mean, over, kTrials, std::sqrt(var_h / kTrials), mean_naive, over_naive,
+      std::sqrt(var_h_naive / kTrials));
   // The shift is 1 sigma of the stated map covariance, so the posterior error is inside it.
   EXPECT_LE(over, kTrials / 100);
   EXPECT_LT(mean, 3.0 * 1.5);
@@ -229,7 +231,8 @@ TEST(RtkLioFeedback, RejectedFixIsNeverFedBack) {
     claimed.quality = NavQuality::kRtkFixed;
     rtk::RtkInfo float_info = info;
     float_info.quality = rtk::RtkQuality::kFloat;
-    const auto d = fusion::rtk_feedback(claimed, float_info, gnss_float, float_cov, &snapshot, mode);
+    const auto d =
+        fusion::rtk_feedback(claimed, float_info, gnss_float, float_cov, &snapshot, mode);
     EXPECT_NE(d.kind, fusion::RtkFeedback::kFixed);
     if (d.kind == fusion::RtkFeedback::kFloat) {
       EXPECT_NE(d.ecef_m, claimed.ecef_m);

@@ -19,11 +19,11 @@
 #include <vector>
 
 #include "config/canyond_config.h"
+#include "core/fusion/rtk_lio.h"
 #include "core/geo/geodesy.h"
 #include "core/gnss/atmosphere.h"
 #include "core/gnss/ephemeris.h"
 #include "core/gnss/rinex.h"
-#include "core/fusion/rtk_lio.h"
 #include "core/gnss/rtk/rtk_stage.h"
 #include "core/gnss/spp.h"
 #include "core/integrity/protection_level.h"
@@ -89,6 +89,7 @@ struct SolveArgs {
   // --mode rtk-lio (seed A embodiment 1, core/fusion/rtk_lio.h).
   bool no_landmarks = false;
   std::string float_feedback = "float-snapshot-cov";
+  double float_feedback_cov_scale = 30.0;
   std::string config_path;
   // --mode auto: canyond's configuration (its estimator section builds the ladder).
   std::string canyond_config_path;
@@ -803,7 +804,8 @@ int run_rtk(const SolveArgs& args) {
   std::size_t n_landmark_rows = 0;
   if (rtk_lio) {
     if (!args.nlos.empty() && args.nlos != "lidar") {
-      std::fprintf(stderr, "canyon solve: --mode rtk-lio classifies on the LIO's map (--nlos '%s')\n",
+      std::fprintf(stderr,
+                   "canyon solve: --mode rtk-lio classifies on the LIO's map (--nlos '%s')\n",
                    args.nlos.c_str());
       return 2;
     }
@@ -824,6 +826,11 @@ int run_rtk(const SolveArgs& args) {
       std::fprintf(stderr, "canyon solve: %s\n", cfg.error().message.c_str());
       return 2;
     }
+    if (!(args.float_feedback_cov_scale >= 1.0 && args.float_feedback_cov_scale <= 1e4)) {
+      std::fprintf(stderr, "canyon solve: --float-feedback-cov-scale %g: outside [1, 10000]\n",
+                   args.float_feedback_cov_scale);
+      return 2;
+    }
     fusion::FloatFeedback ff = fusion::FloatFeedback::kFloatSnapshotCov;
     if (args.float_feedback == "none") {
       ff = fusion::FloatFeedback::kNone;
@@ -838,9 +845,10 @@ int run_rtk(const SolveArgs& args) {
                    args.float_feedback.c_str());
       return 2;
     }
-    const fusion::RtkLioOptions lo = seeda_rtk_lio_options(
+    fusion::RtkLioOptions lo = seeda_rtk_lio_options(
         seeda_lio_options(*cfg, rover_header.approx_pos_m, fusion::kNoSolverBudget_s),
         !args.no_landmarks, ff);
+    lo.float_feedback_cov_scale = args.float_feedback_cov_scale;
     if (!lo.landmarks.is_valid(&error)) {
       std::fprintf(stderr, "canyon solve: %s\n", error.c_str());
       return 2;
@@ -959,8 +967,8 @@ int run_rtk(const SolveArgs& args) {
     monitor.compute(sol, false, &integrity_info);
     if (sol.status == SolutionStatus::kOk && sol.quality == NavQuality::kDeadReckoning) {
       ++by_quality[0];  // the LIO's dead reckoning (RTK-LIO without an RTK solution)
-      pos_records += format_pos_line(sol, PosQuality::kSingle, pos_options, PosRtkColumns{},
-                                     integrity_info);
+      pos_records +=
+          format_pos_line(sol, PosQuality::kSingle, pos_options, PosRtkColumns{}, integrity_info);
     } else if (sol.status == SolutionStatus::kOk && ri.quality != rtk::RtkQuality::kNone) {
       ++by_quality[std::min<std::size_t>(static_cast<std::size_t>(ri.quality), 5)];
       PosRtkColumns cols;
@@ -1004,6 +1012,13 @@ int run_rtk(const SolveArgs& args) {
                    ls.epochs_with_landmarks, n_landmark_rows, nan_median(hdop_gnss),
                    nan_median(hdop_landmarks), ls.fed_fixed, ls.fed_float, ls.not_fed,
                    ls.rejected_fixes_not_fed, ls.dead_reckoning);
+      const fusion::LioEstimator* lio = seeda->lio();
+      std::fprintf(
+          stderr,
+          "canyon solve: rtk-lio: the LIO took %zu positions (%zu rejected by its gate, "
+          "%zu dropped), %zu map shifts, %zu restarts\n",
+          ls.fed_fixed + ls.fed_float - lio->positions_rejected() - lio->positions_dropped(),
+          lio->positions_rejected(), lio->positions_dropped(), lio->map_shifts(), lio->restarts());
     }
   }
   for (const ObsStream* in : {&rover_in, &base_in}) {
@@ -1179,10 +1194,12 @@ void add_solve_command(CLI::App& app) {
       ->check(CLI::ExistingFile);
   cmd->add_option("--systems", args->systems, "Constellations to use, letters of GRECJ")
       ->capture_default_str();
-  cmd->add_option("--mode", args->mode,
-                  "Estimator: wls, wls-ne, r-wls, cr-wls (LiDAR-aided, need --lidar --imu), rtk "
-                  "(needs --base), rtk-lio (RTK on the LIO's map: NLOS out, landmark satellites, feedback; needs --base --lidar --imu), auto (canyond's ladder: RTK-NE/RTK -> CR-WLS -> WLS -> hold "
-                  "with the inputs given)")
+  cmd->add_option(
+         "--mode", args->mode,
+         "Estimator: wls, wls-ne, r-wls, cr-wls (LiDAR-aided, need --lidar --imu), rtk "
+         "(needs --base), rtk-lio (RTK on the LIO's map: NLOS out, landmark satellites, feedback; "
+         "needs --base --lidar --imu), auto (canyond's ladder: RTK-NE/RTK -> CR-WLS -> WLS -> hold "
+         "with the inputs given)")
       ->capture_default_str();
   cmd->add_option("--lidar", args->lidar_path, "Velodyne pcap for the LiDAR-aided modes")
       ->check(CLI::ExistingFile);
@@ -1202,6 +1219,10 @@ void add_solve_command(CLI::App& app) {
                   "GNSS float, its covariance x the code variance factor), float-snapshot-cov "
                   "(the float with the snapshot code solution's covariance), snapshot (the "
                   "NLOS-excluded WLS itself)")
+      ->capture_default_str();
+  cmd->add_option("--float-feedback-cov-scale", args->float_feedback_cov_scale,
+                  "--mode rtk-lio: the float feedback's covariance x this (its errors last as "
+                  "long as a street; the map takes each position as independent)")
       ->capture_default_str();
   cmd->add_option("--config", args->config_path,
                   "Seed-A parameters YAML (sections lidar, nlos, weighting, extrinsic)")

@@ -1176,8 +1176,8 @@ void RtkStage::solve(const EpochContext& ctx, PositionSolution* out) {
     p_saved_.topLeftCorner(n, n) = p_.topLeftCorner(n, n);
     info_.n_landmarks_offered =
         std::min(static_cast<int>(ctx.landmarks->ranges.size()), kMaxLandmarks);
-    info_.n_landmarks = landmark_update(*ctx.landmarks, options_.landmark_gate_sigma, n, &x_,
-                                        &p_, &landmark_work_);
+    info_.n_landmarks =
+        landmark_update(*ctx.landmarks, options_.landmark_gate_sigma, n, &x_, &p_, &landmark_work_);
   }
   const bool fixed = info_.n_phase_dd > 0 && resolve(lin_pos);
   fill(ctx, spp_, fixed, out);
@@ -1220,7 +1220,8 @@ LandmarkWork::LandmarkWork() : ph(Eigen::MatrixXd::Zero(RtkStage::kMaxStates, kM
 
 int landmark_update(const LandmarkInput& in, double gate_sigma, int n, Eigen::VectorXd* x,
                     Eigen::MatrixXd* p, LandmarkWork* work) {
-  using Small = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxLandmarks, kMaxLandmarks>;
+  using Small =
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxLandmarks, kMaxLandmarks>;
   using SmallVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxLandmarks, 1>;
   using SmallU = Eigen::Matrix<double, Eigen::Dynamic, 3, 0, kMaxLandmarks, 3>;
   const int offered = std::min(static_cast<int>(in.ranges.size()), kMaxLandmarks);
@@ -1240,7 +1241,8 @@ int landmark_update(const LandmarkInput& in, double gate_sigma, int n, Eigen::Ve
   SmallVec v(m);
   Small r_cov = Small::Zero(m, m);
   for (int j = 0; j < m; ++j) {
-    const LandmarkRange& r = in.ranges[static_cast<std::size_t>(work->rows[static_cast<std::size_t>(j)])];
+    const LandmarkRange& r =
+        in.ranges[static_cast<std::size_t>(work->rows[static_cast<std::size_t>(j)])];
     u.row(j) = r.u_ecef.transpose();
     v(j) = r.value_m - r.u_ecef.dot(pos);
     r_cov(j, j) = r.var_m2;
@@ -1302,8 +1304,9 @@ void RtkStage::landmark_hdop(const EpochContext& ctx) {
   const Eigen::Vector3d llh = geo::ecef_to_llh(x_.head<3>());
   const Eigen::Matrix3d rot = geo::ecef_to_enu_rotation(llh.x(), llh.y());
   for (int j = 0; j < n_lm; ++j) {
-    const LandmarkRange& r = ctx.landmarks->ranges[static_cast<std::size_t>(
-        landmark_work_.rows[static_cast<std::size_t>(j)])];
+    const LandmarkRange& r =
+        ctx.landmarks
+            ->ranges[static_cast<std::size_t>(landmark_work_.rows[static_cast<std::size_t>(j)])];
     h.block<1, 3>(rows_gnss + j, 0) = (rot * r.u_ecef).transpose();
   }
   info_.hdop_landmarks = hdop_of(rows_gnss + n_lm);
