@@ -31,11 +31,14 @@ bool iequals(std::string_view a, std::string_view b) {
 }
 
 bool parse_class(std::string_view s, OverboundClass* c) {
-  constexpr std::array<std::pair<std::string_view, OverboundClass>, 4> kNames{{
+  constexpr std::array<std::pair<std::string_view, OverboundClass>, 7> kNames{{
       {"all", OverboundClass::kAll},
       {"los", OverboundClass::kLos},
       {"multipath", OverboundClass::kMultipath},
       {"nlos", OverboundClass::kNlos},
+      {"cnlos", OverboundClass::kCnlos},
+      {"fnlos", OverboundClass::kFnlos},
+      {"unknown", OverboundClass::kUnknown},
   }};
   for (const auto& [name, value] : kNames) {
     if (iequals(s, name)) {
@@ -131,10 +134,15 @@ std::vector<OverboundBin> overbound_by_elevation(std::span<const double> bin_edg
   return bins;
 }
 
+bool OverboundTable::has(OverboundClass cls) const {
+  for (int i = 0; i < n_rows; ++i) {
+    if (rows[i].cls == cls) return true;
+  }
+  return false;
+}
+
 double OverboundTable::sigma_m(OverboundClass cls, double el_deg) const {
-  bool has_class = false;
-  for (int i = 0; i < n_rows; ++i) has_class = has_class || rows[i].cls == cls;
-  const OverboundClass use = has_class ? cls : OverboundClass::kAll;
+  const OverboundClass use = has(cls) ? cls : OverboundClass::kAll;
   const Row* lowest = nullptr;
   const Row* highest = nullptr;
   for (int i = 0; i < n_rows; ++i) {
@@ -207,13 +215,14 @@ bool parse_overbound_table(std::string_view csv, OverboundTable* out, std::strin
     OverboundTable::Row r;
     if (!parse_class(f[column[0]], &r.cls)) {
       return fail("class '" + std::string(f[column[0]]) +
-                  "' is not one of all, LOS, MULTIPATH, NLOS");
+                  "' is not one of all, LOS, MULTIPATH, NLOS, CNLOS, FNLOS, UNKNOWN");
     }
     if (!parse_number(f[column[1]], &r.el_min_deg) || !parse_number(f[column[2]], &r.el_max_deg) ||
         !(r.el_min_deg >= 0.0 && r.el_min_deg < r.el_max_deg && r.el_max_deg <= 90.0)) {
       return fail("el_min_deg '" + std::string(f[column[1]]) + "', el_max_deg '" +
                   std::string(f[column[2]]) + "': need 0 <= el_min_deg < el_max_deg <= 90");
     }
+    if (f[column[3]].empty()) continue;  // a bin without enough samples
     if (!parse_number(f[column[3]], &r.sigma_m) || !(r.sigma_m > 0.0)) {
       return fail("sigma_ob_m '" + std::string(f[column[3]]) + "' is not a number > 0");
     }

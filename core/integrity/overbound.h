@@ -53,9 +53,18 @@ std::vector<OverboundBin> overbound_by_elevation(std::span<const double> bin_edg
                                                  std::span<const double> error_m);
 
 // Which rows of a table a signal takes its sigma from. The tables' class column: "all" (every
-// signal, whatever its class), "LOS", "MULTIPATH", "NLOS" (as `canyon pr-errors --classes`
-// writes them; case-insensitive).
-enum class OverboundClass : std::uint8_t { kAll, kLos, kMultipath, kNlos };
+// signal, whatever its class), the simulator's true classes "LOS", "MULTIPATH", "NLOS", or an
+// estimator's (a sat log's) "LOS", "CNLOS", "FNLOS", "UNKNOWN", as `canyon pr-errors --classes`
+// writes them; case-insensitive.
+enum class OverboundClass : std::uint8_t {
+  kAll,
+  kLos,
+  kMultipath,
+  kNlos,
+  kCnlos,
+  kFnlos,
+  kUnknown
+};
 
 // An overbound table as the integrity monitor's nominal error model: sigma_ob by class and
 // elevation bin (config/integrity/overbound_*.csv, written by `canyon pr-errors
@@ -72,6 +81,7 @@ struct OverboundTable {
   int n_rows = 0;
 
   bool empty() const { return n_rows == 0; }
+  bool has(OverboundClass cls) const;
   // sigma_ob of a signal of class `cls` at `el_deg`: from the class's own rows when the table has
   // any, else from the "all" rows; below the lowest bin the lowest bin's sigma, above the highest
   // the highest's. NaN when the table has neither.
@@ -81,7 +91,8 @@ struct OverboundTable {
 
 // Parses a table's CSV text: '#' comments, a header naming at least class, el_min_deg,
 // el_max_deg and sigma_ob_m (any order, other columns ignored), then one row per bin with
-// sigma_ob_m > 0 and el_min_deg < el_max_deg in [0, 90]. false with "line N: ..." in *error.
+// sigma_ob_m > 0 and el_min_deg < el_max_deg in [0, 90]; a row with an empty sigma_ob_m (a bin
+// with fewer than two samples) is skipped. false with "line N: ..." in *error.
 bool parse_overbound_table(std::string_view csv, OverboundTable* out, std::string* error);
 
 }  // namespace canyon

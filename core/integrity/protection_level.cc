@@ -88,19 +88,21 @@ double chi2_upper_quantile(int dof, double p) {
 
 constexpr double kDeg = 180.0 / std::numbers::pi;
 
-// The overbound table's rows a signal of this class takes (see IntegrityOptions::nominal).
-OverboundClass overbound_class(LosClass c) {
+// The overbound table's rows a signal of this class takes (see IntegrityOptions::nominal); the
+// table falls back to its "all" rows for a class it has none of.
+OverboundClass overbound_class(const OverboundTable& t, LosClass c) {
   switch (c) {
     case LosClass::kLos:
-    case LosClass::kCnlos:
+    case LosClass::kCnlos:  // corrected: what is left is a LOS-like error (+ the correction's)
       return OverboundClass::kLos;
     case LosClass::kMultipath:
       return OverboundClass::kMultipath;
     case LosClass::kNlos:
-    case LosClass::kFnlos:
       return OverboundClass::kNlos;
+    case LosClass::kFnlos:
+      return t.has(OverboundClass::kFnlos) ? OverboundClass::kFnlos : OverboundClass::kNlos;
     case LosClass::kUnknown:
-      break;
+      return OverboundClass::kUnknown;
   }
   return OverboundClass::kAll;
 }
@@ -355,7 +357,8 @@ void IntegrityMonitor::solution_separation(const PositionSolution& sol, Integrit
     w_[i] = r.weight;
     double var = 1.0 / r.weight;
     if (!options_.nominal.empty()) {
-      const double s_ob = options_.nominal.sigma_m(overbound_class(r.los_class), r.el_rad * kDeg);
+      const double s_ob =
+          options_.nominal.sigma_m(overbound_class(options_.nominal, r.los_class), r.el_rad * kDeg);
       if (std::isfinite(s_ob)) var = std::max(var, s_ob * s_ob);
     }
     if (r.los_class == LosClass::kCnlos && std::isfinite(r.nlos_delay_m)) {

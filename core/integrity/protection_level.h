@@ -126,7 +126,8 @@ struct IntegrityOptions {
   double cnlos_sigma_fraction = 0.25;
   // Nominal error overbounds from data (config/integrity/overbound_*.csv; empty: the weights
   // alone). A signal's class picks its rows: LOS and corrected NLOS the LOS rows, multipath the
-  // MULTIPATH rows, blocked (NLOS, FNLOS) the NLOS rows, unclassified the "all" rows.
+  // MULTIPATH rows, NLOS the NLOS rows, FNLOS its own (else the NLOS) rows, unclassified the
+  // UNKNOWN rows; a class without rows takes the "all" rows.
   OverboundTable nominal;
   // Publish at least the nominal model's covariance (IntegrityMonitor::inflate_covariance): a
   // solution-separation fix whose covariance is below the model's all-in-view one (per the

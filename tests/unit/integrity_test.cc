@@ -320,7 +320,8 @@ constexpr char kTable[] =
     "\n"
     "10,LOS,1.5,10,40,0\n"
     "10,los,0.8,45,90,0\n"
-    "10,NLOS,25,0,90,9\n";
+    "10,NLOS,25,0,90,9\n"
+    "1,FNLOS,,60,90,9\n";  // a bin with one sample: no sigma, skipped
 
 TEST(Integrity, OverboundTableParsedAndLookedUpByClassAndElevation) {
   OverboundTable t;
@@ -335,6 +336,7 @@ TEST(Integrity, OverboundTableParsedAndLookedUpByClassAndElevation) {
   EXPECT_EQ(t.sigma_m(OverboundClass::kLos, 60.0), 0.8);
   EXPECT_EQ(t.sigma_m(OverboundClass::kNlos, 60.0), 25.0);
   EXPECT_EQ(t.sigma_m(OverboundClass::kMultipath, 60.0), 2.0);  // no rows of its own: "all"
+  EXPECT_FALSE(t.has(OverboundClass::kFnlos));
   // The shipped tables parse.
   for (const char* name : {"nagoya_static_open_sky", "urbannav_tst_2019", "sim_canyon1"}) {
     const std::string text = testing::slurp(std::string(CANYON_TEST_DATA) +
@@ -349,8 +351,8 @@ TEST(Integrity, OverboundTableParsedAndLookedUpByClassAndElevation) {
       {"class,el_min_deg,el_max_deg\n", "line 1: the header has no column 'sigma_ob_m'"},
       {"class,el_min_deg,el_max_deg,sigma_ob_m\n", "no rows"},
       {"class,el_min_deg,el_max_deg,sigma_ob_m\nLOS,0,90\n", "line 2: no value for sigma_ob_m"},
-      {"class,el_min_deg,el_max_deg,sigma_ob_m\nCNLOS,0,90,1\n",
-       "line 2: class 'CNLOS' is not one of all, LOS, MULTIPATH, NLOS"},
+      {"class,el_min_deg,el_max_deg,sigma_ob_m\nBLOCKED,0,90,1\n",
+       "line 2: class 'BLOCKED' is not one of all, LOS, MULTIPATH, NLOS, CNLOS, FNLOS, UNKNOWN"},
       {"class,el_min_deg,el_max_deg,sigma_ob_m\n# x\nLOS,45,30,1\n",
        "line 3: el_min_deg '45', el_max_deg '30': need 0 <= el_min_deg < el_max_deg <= 90"},
       {"class,el_min_deg,el_max_deg,sigma_ob_m\nLOS,0,90,nan\n",
