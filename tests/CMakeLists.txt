@@ -6,11 +6,12 @@ include(GoogleTest)
 # Release), the test sources themselves at -O1 with small-function inlining: 38 % less compile
 # time per test (rinex_test 8.7 -> 5.4 s; the tests are half of CI's compile time), and Eigen in
 # test bodies still inlines. GCC takes the last -O. (The fuzz build, Clang, is untouched.)
-# At -O1 GCC 12 reports std::string's operator+ on a literal as out of bounds (-Warray-bounds,
-# GCC PR 105651, fixed in 13): off for the test sources, which build strings that way.
+# At -O1 GCC 12 reports std::string's operator+ on a literal as out of bounds or overflowing
+# (-Warray-bounds, -Wstringop-overflow: GCC PR 105651, fixed in 13): off for the test sources,
+# which build strings that way.
 set(canyon_test_compile_options
     "$<$<AND:$<CONFIG:Release>,$<CXX_COMPILER_ID:GNU>>:-O1;-finline-small-functions>"
-    "$<$<AND:$<CXX_COMPILER_ID:GNU>,$<VERSION_LESS:$<CXX_COMPILER_VERSION>,13>>:-Wno-array-bounds>")
+    "$<$<AND:$<CXX_COMPILER_ID:GNU>,$<VERSION_LESS:$<CXX_COMPILER_VERSION>,13>>:-Wno-array-bounds;-Wno-stringop-overflow>")
 set(canyon_test_definitions
     CANYON_SHARED_DATA="${CANYON_SHARED_DATA}"
     CANYON_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"

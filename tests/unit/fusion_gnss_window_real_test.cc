@@ -42,12 +42,9 @@ std::vector<WindowEpoch> run_window(const RinexObsFile& rover, const RinexObsFil
   std::size_t bi = 0;
   GnssTime t_prev;
   for (const ObsEpoch& e : rover.epochs) {
-    while (bi + 1 < base.epochs.size() &&
-           std::fabs(base.epochs[bi + 1].t - e.t) <= std::fabs(base.epochs[bi].t - e.t))
-      ++bi;
     EpochContext ctx;
     ctx.rover = &e;
-    ctx.base = &base.epochs[bi];
+    ctx.base = rtk::testing::nearest_base_epoch(base, e.t, &bi);
     ctx.base_station = &station;
     ctx.ephemerides = &eph;
     stage.process(ctx, &sol);

@@ -118,6 +118,10 @@ TEST(IntegrityData, UrbanNavTstWls) {
   fs::remove_all(dir);
 }
 
+// Measured: 100 % of the leg's epochs within 3 sigma (2-D) with the LiDAR-class table and the
+// inflation (HPL p50 99.0 -> 141.8 m); the acceptance is 98 %.
+constexpr double kTstCrWlsTable = 98.0;
+
 TEST(IntegrityData, UrbanNavTstCrWlsSlice) {
   CANYON_REQUIRE_SHARED(kKml);
   CANYON_REQUIRE_SHARED(std::string(kTst) + "/COM3_190428_124409.obs.gz");
@@ -143,6 +147,22 @@ TEST(IntegrityData, UrbanNavTstCrWlsSlice) {
       stanford_of(dir / "crwls.pos", u + "/groundTruth_TST.csv", "TST cr-wls", eo);
   // Zero MI holds; 94.6 % within 3 sigma (measured) on this leg.
   check(s, Floor{0, 94.5, 0});
+
+  // With the table fitted on simulated canyon 1 by the classes its CR-WLS's LiDAR gave (not by
+  // the true ones: the LiDAR's LOS include the NLOS it cannot see), out of sample here, and the
+  // covariance inflated to it.
+  ASSERT_EQ(
+      run_quiet(bin() + " solve --mode cr-wls --obs " + u + "/COM3_190428_124409.obs.gz --nav " +
+                u + "/hksc1180.19n --nav " + u + "/hksc1180.19b --systems GC --quiet --lidar " +
+                (dir / "lidar.pcap").string() + " --imu " + (dir / "imu.xbus").string() +
+                " --inflate-covariance --overbound-table " + std::string(CANYON_TEST_DATA) +
+                "/../../config/integrity/overbound_sim_canyon1_lidar_classes.csv --out " +
+                (dir / "crwls_ob.pos").string()),
+      0);
+  const StanfordStats t =
+      stanford_of(dir / "crwls_ob.pos", u + "/groundTruth_TST.csv", "TST cr-wls + table", eo);
+  check(t, Floor{0, kTstCrWlsTable, 0});
+  EXPECT_GT(t.hpl_p50_m, s.hpl_p50_m);
   fs::remove_all(dir);
 }
 

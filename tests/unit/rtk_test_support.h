@@ -40,6 +40,16 @@ struct RtkEpoch {
   RtkInfo info;
 };
 
+// The base epoch nearest t, searching forward from *bi (rover epochs come in time order); null
+// when the base has none.
+inline const ObsEpoch* nearest_base_epoch(const RinexObsFile& base, GnssTime t, std::size_t* bi) {
+  if (base.epochs.empty()) return nullptr;
+  while (*bi + 1 < base.epochs.size() &&
+         std::fabs(base.epochs[*bi + 1].t - t) <= std::fabs(base.epochs[*bi].t - t))
+    ++*bi;
+  return &base.epochs[*bi];
+}
+
 // Each rover epoch with the nearest base epoch, as `canyon solve --mode rtk` pairs them.
 inline std::vector<RtkEpoch> run_rtk(const RinexObsFile& rover, const RinexObsFile& base,
                                      const EphemerisStore& eph, const Eigen::Vector3d& base_pos,
@@ -51,12 +61,9 @@ inline std::vector<RtkEpoch> run_rtk(const RinexObsFile& rover, const RinexObsFi
   PositionSolution sol;
   std::size_t bi = 0;
   for (const ObsEpoch& e : rover.epochs) {
-    while (bi + 1 < base.epochs.size() &&
-           std::fabs(base.epochs[bi + 1].t - e.t) <= std::fabs(base.epochs[bi].t - e.t))
-      ++bi;
     EpochContext ctx;
     ctx.rover = &e;
-    ctx.base = base.epochs.empty() ? nullptr : &base.epochs[bi];
+    ctx.base = nearest_base_epoch(base, e.t, &bi);
     ctx.base_station = &station;
     ctx.ephemerides = &eph;
     stage.process(ctx, &sol);
