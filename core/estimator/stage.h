@@ -108,6 +108,12 @@ class EstimatorStage {
   // beyond the stage's horizon, or the result is not finite.
   virtual bool predict(GnssTime t, const ImuSample* imu, PositionSolution* out,
                        PredictionInfo* info) const = 0;
+  // The snapshot least-squares fix of the last process() behind a published position that is not
+  // that fix (RTK float or fixed, the LIO's or the fusion window's position), with its satellite
+  // reports' post-fit residuals and weights; null when there is none (a WLS / CR-WLS stage, whose
+  // output is the fix itself, or an epoch without one). The integrity monitor bounds such a
+  // position by the snapshot's solution separation plus the known distance between the two.
+  virtual const PositionSolution* snapshot_fix() const { return nullptr; }
 };
 
 }  // namespace canyon

@@ -17,7 +17,9 @@ FusionStage::FusionStage(std::unique_ptr<EstimatorStage> gnss, const FusionStage
         w.newest_covariance = true;
         return w;
       }()),
-      pre_(Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), options.noise) {}
+      pre_(Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), options.noise) {
+  gnss_fix_.sats.reserve(kMaxSatIndex);
+}
 
 void FusionStage::reset_solver() {
   gnss_->reset();
@@ -57,7 +59,8 @@ void FusionStage::publish(const GnssTime& t, const Eigen::Matrix3d& cov_enu_m2,
 }
 
 void FusionStage::solve(const EpochContext& ctx, PositionSolution* out) {
-  gnss_->process(ctx, out);
+  gnss_->process(ctx, &gnss_fix_);
+  *out = gnss_fix_;
   const bool gnss_ok = out->status == SolutionStatus::kOk && out->ecef_m.allFinite();
   const bool imu = integrate(ctx.imu_samples);
   if (!window_.started()) {

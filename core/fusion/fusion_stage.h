@@ -39,6 +39,11 @@ class FusionStage final : public SnapshotStage {
   std::string_view name() const override { return "fusion"; }
   const SlidingWindow& window() const { return window_; }
   const EstimatorStage& gnss() const { return *gnss_; }
+  // The GNSS stage's own anchor (RTK: its WLS), else its fix of the epoch.
+  const PositionSolution* snapshot_fix() const override {
+    if (const PositionSolution* inner = gnss_->snapshot_fix()) return inner;
+    return gnss_fix_.status == SolutionStatus::kOk ? &gnss_fix_ : nullptr;
+  }
 
  private:
   void solve(const EpochContext& ctx, PositionSolution* out) override;
@@ -52,6 +57,7 @@ class FusionStage final : public SnapshotStage {
   }
 
   std::unique_ptr<EstimatorStage> gnss_;
+  PositionSolution gnss_fix_;  // the GNSS stage's solution of the last epoch
   FusionStageOptions options_;
   SlidingWindow window_;
   ImuPreintegration pre_;

@@ -31,10 +31,13 @@ bool DirectLioLink::latest(LioSnapshot* out) const {
 
 LioAidedStage::LioAidedStage(EstimatorStage* gnss, LioLink* link, const LioStageOptions& options,
                              const MotionHoldOptions& prediction)
-    : SnapshotStage(prediction), gnss_(gnss), link_(link), options_(options) {}
+    : SnapshotStage(prediction), gnss_(gnss), link_(link), options_(options) {
+  gnss_fix_.sats.reserve(kMaxSatIndex);
+}
 
 void LioAidedStage::solve(const EpochContext& ctx, PositionSolution* out) {
-  gnss_->process(ctx, out);
+  gnss_->process(ctx, &gnss_fix_);
+  *out = gnss_fix_;
   const bool fix = out->status == SolutionStatus::kOk && out->ecef_m.allFinite();
   if (fix) {
     if (!have_origin_) {

@@ -82,6 +82,11 @@ class LioAidedStage final : public SnapshotStage {
 
   std::string_view name() const override { return "lio"; }
   const EstimatorStage& gnss() const { return *gnss_; }
+  // The GNSS stage's own anchor (RTK: its WLS), else its fix of the epoch.
+  const PositionSolution* snapshot_fix() const override {
+    if (const PositionSolution* inner = gnss_->snapshot_fix()) return inner;
+    return gnss_fix_.status == SolutionStatus::kOk ? &gnss_fix_ : nullptr;
+  }
   // Epochs published from the LIO on a fix, and as dead reckoning.
   std::uint64_t lio_fixes() const { return lio_fixes_; }
   std::uint64_t lio_dead_reckoning() const { return lio_dead_reckoning_; }
@@ -92,6 +97,7 @@ class LioAidedStage final : public SnapshotStage {
   void reset_solver() override { gnss_->reset(); }
 
   EstimatorStage* gnss_;
+  PositionSolution gnss_fix_;  // the GNSS stage's solution of the last epoch
   LioLink* link_;
   LioStageOptions options_;
   bool have_origin_ = false;

@@ -215,6 +215,8 @@ std::string_view to_string(IntegrityMethod m) {
       return "solution_separation";
     case IntegrityMethod::kCovariance:
       return "covariance";
+    case IntegrityMethod::kAnchoredSeparation:
+      return "anchored_separation";
   }
   return "none";
 }
@@ -230,7 +232,7 @@ void IntegrityMonitor::inflate_covariance(PositionSolution* sol) const {
 }
 
 void IntegrityMonitor::compute(const PositionSolution& sol, bool snapshot_residuals,
-                               IntegrityInfo* info) {
+                               const PositionSolution* snapshot, IntegrityInfo* info) {
   IntegrityInfo& out = *info;
   out = IntegrityInfo{};
   inflate2_.setOnes();
@@ -242,6 +244,9 @@ void IntegrityMonitor::compute(const PositionSolution& sol, bool snapshot_residu
   if ((q == NavQuality::kSingle || q == NavQuality::kSingleAided) && snapshot_residuals &&
       !sol.sats.empty()) {
     solution_separation(sol, &out);
+  } else if (snapshot != nullptr && snapshot != &sol && q != NavQuality::kRtkFixed &&
+             snapshot->status == SolutionStatus::kOk && !snapshot->sats.empty()) {
+    anchored_separation(sol, *snapshot, &out);
   } else {
     covariance_based(sol, &out);
   }
@@ -337,6 +342,27 @@ double IntegrityMonitor::axis_pl(int axis, double phmi) const {
 }
 
 void IntegrityMonitor::solution_separation(const PositionSolution& sol, IntegrityInfo* out) {
+  separate(sol, Published{}, out);
+}
+
+void IntegrityMonitor::anchored_separation(const PositionSolution& sol,
+                                           const PositionSolution& snapshot, IntegrityInfo* out) {
+  IntegrityInfo cov;
+  covariance_based(sol, &cov);
+  Published pub;
+  pub.cov_enu_m2 = &sol.cov_enu_m2;
+  const Eigen::Vector3d llh = geo::ecef_to_llh(snapshot.ecef_m);
+  pub.moved_enu_m = geo::ecef_to_enu_rotation(llh[0], llh[1]) * (sol.ecef_m - snapshot.ecef_m);
+  if (cov.status != IntegrityStatus::kUnavailable) {
+    pub.hpl_floor_m = cov.hpl_m;
+    pub.vpl_floor_m = cov.vpl_m;
+  }
+  separate(snapshot, pub, out);
+  out->method = IntegrityMethod::kAnchoredSeparation;
+}
+
+void IntegrityMonitor::separate(const PositionSolution& sol, const Published& published,
+                                IntegrityInfo* out) {
   *out = IntegrityInfo{};
   out->method = IntegrityMethod::kSolutionSeparation;
   inflate2_.setOnes();
@@ -382,13 +408,36 @@ void IntegrityMonitor::solution_separation(const PositionSolution& sol, Integrit
   int n_clocks = 0;
   for (bool u : clock_used_) n_clocks += u ? 1 : 0;
   const int unknowns = 3 + n_clocks;
-  if (static_cast<int>(n_used_) <= unknowns) {
+  // Without redundancy no fault can be detected (no level), but the fix's nominal covariance is
+  // still bounded: inflate_covariance() takes it from below. Where the satellites alone cannot
+  // form it (the WLS stage's height row made the fix), the published covariance times the largest
+  // ratio of model to weight variance bounds it: W_model >= W / max_i(var_i w_i).
+  const auto bound_by_ratio = [&] {
+    double ratio = 1.0;
+    for (std::size_t i = 0; i < n_used_; ++i) ratio = std::max(ratio, var_m2_[i] * w_[i]);
+    const Eigen::Matrix3d& fix = sol.cov_enu_m2;
+    const Eigen::Matrix3d& pub =
+        published.cov_enu_m2 != nullptr ? *published.cov_enu_m2 : sol.cov_enu_m2;
+    const Eigen::Vector3d& d = published.moved_enu_m;
+    const double h_pub = pub(0, 0) + pub(1, 1);
+    if (!(std::isfinite(h_pub) && h_pub > 0.0 && std::isfinite(pub(2, 2)) && pub(2, 2) > 0.0)) {
+      return;
+    }
+    const double ih = (ratio * (fix(0, 0) + fix(1, 1)) + d.x() * d.x() + d.y() * d.y()) / h_pub;
+    const double iv = (ratio * fix(2, 2) + d.z() * d.z()) / pub(2, 2);
+    if (std::isfinite(ih) && std::isfinite(iv)) {
+      inflate2_ = Eigen::Vector3d(std::max(1.0, ih), std::max(1.0, ih), std::max(1.0, iv));
+    }
+  };
+  if (static_cast<int>(n_used_) < unknowns) {
+    bound_by_ratio();
     out->text.format("unavailable: %d satellites for %d unknowns", static_cast<int>(n_used_),
                      unknowns);
     return;
   }
   Hypothesis all;
   if (!subset_estimator(all, &s0_)) {
+    bound_by_ratio();
     out->text.set("unavailable: singular geometry");
     return;
   }
@@ -404,23 +453,37 @@ void IntegrityMonitor::solution_separation(const PositionSolution& sol, Integrit
   // The published fix minus the satellite-only all-in-view LS (S_0 r): the WLS stage's height and
   // motion pseudo-observations pull it. Separations are taken from the LS (x_k - x_0), and the
   // offset is added to the protection levels as a known bias.
-  offset_m_.setZero();
+  // An anchored position adds its known distance from the fix.
+  offset_m_ = published.moved_enu_m;
   for (std::size_t i = 0; i < n_used_; ++i) {
     offset_m_ -= s0_.col(static_cast<Eigen::Index>(i)) * resid_m_[i];
   }
-  const Eigen::Matrix3d& pub = sol.cov_enu_m2;
+  const Eigen::Matrix3d& fix_cov = sol.cov_enu_m2;
   const double h_model = p0(0, 0) + p0(1, 1);
-  const double h_pub = pub(0, 0) + pub(1, 1);
-  const double sh = std::isfinite(h_pub) && h_model > 0.0 ? std::max(1.0, h_pub / h_model) : 1.0;
-  const double sv =
-      std::isfinite(pub(2, 2)) && p0(2, 2) > 0.0 ? std::max(1.0, pub(2, 2) / p0(2, 2)) : 1.0;
+  const double h_fix = fix_cov(0, 0) + fix_cov(1, 1);
+  const double sh = std::isfinite(h_fix) && h_model > 0.0 ? std::max(1.0, h_fix / h_model) : 1.0;
+  const double sv = std::isfinite(fix_cov(2, 2)) && p0(2, 2) > 0.0
+                        ? std::max(1.0, fix_cov(2, 2) / p0(2, 2))
+                        : 1.0;
   scale2_ = Eigen::Vector3d(sh, sh, sv);
+  // The published position's covariance against the model's for it: the fix's model, plus d d^T
+  // for an anchored one (its error is the fix's plus the known d).
+  const Eigen::Matrix3d& pub = published.cov_enu_m2 != nullptr ? *published.cov_enu_m2 : fix_cov;
+  const Eigen::Vector3d& d = published.moved_enu_m;
+  const double h_target = h_model + d.x() * d.x() + d.y() * d.y();
+  const double v_target = p0(2, 2) + d.z() * d.z();
+  const double h_pub = pub(0, 0) + pub(1, 1);
   if (std::isfinite(h_pub) && h_pub > 0.0 && std::isfinite(pub(2, 2)) && pub(2, 2) > 0.0) {
-    const double ih = std::max(1.0, h_model / h_pub);
-    inflate2_ = Eigen::Vector3d(ih, ih, std::max(1.0, p0(2, 2) / pub(2, 2)));
+    const double ih = std::max(1.0, h_target / h_pub);
+    inflate2_ = Eigen::Vector3d(ih, ih, std::max(1.0, v_target / pub(2, 2)));
   }
   for (int a = 0; a < 3; ++a) sigma0_m_[a] = std::sqrt(p0(a, a) * scale2_[a]);
   const int dof = static_cast<int>(n_used_) - unknowns;
+  if (dof == 0) {
+    out->text.format("unavailable: %d satellites for %d unknowns", static_cast<int>(n_used_),
+                     unknowns);
+    return;
+  }
   out->chi2_ratio = chi2 / chi2_upper_quantile(dof, options_.false_alert_rate);
 
   // Priors: fault-free mass and odds for the "exactly these two" pair mass.
@@ -528,8 +591,8 @@ void IntegrityMonitor::solution_separation(const PositionSolution& sol, Integrit
   if (budget > 0.0) {
     const double pe = axis_pl(0, 0.5 * phmi_h) + std::abs(offset_m_.x());
     const double pn = axis_pl(1, 0.5 * phmi_h) + std::abs(offset_m_.y());
-    out->hpl_m = std::hypot(pe, pn);
-    out->vpl_m = axis_pl(2, phmi_v) + std::abs(offset_m_.z());
+    out->hpl_m = std::max(std::hypot(pe, pn), published.hpl_floor_m);
+    out->vpl_m = std::max(axis_pl(2, phmi_v) + std::abs(offset_m_.z()), published.vpl_floor_m);
   }
   if (p_nm > options_.max_unmonitored_share * ir) {
     out->status = IntegrityStatus::kUnavailable;

@@ -40,7 +40,14 @@
 //    pseudo-observations are not in the per-satellite reports, so the monitored solutions are
 //    satellite-only: the tests use x_k - x_0, and the known offset x - x_0 = -S_0 r is added to
 //    the protection level of each axis.
-//  - The covariance method (RTK float/fixed, fusion, hold) is weaker: it assumes the published
+//  - A position that is not a snapshot fix but has one behind it at the same epoch (RTK float,
+//    the LIO's and the fusion window's outputs: EstimatorStage::snapshot_fix()) is bounded
+//    through it (anchored separation): its error is the snapshot's plus the known difference d,
+//    so the snapshot's per-axis levels plus |d| bound it at the same integrity risk, whatever its
+//    own covariance claims. Conservative (the float is usually closer to the truth than the
+//    snapshot) but it does not trust a covariance that undetected NLOS code makes optimistic: on
+//    simulated canyon 1 the RTK float's 0.2 m sigma came with 7 m errors at every epoch.
+//  - The covariance method (fixed RTK, holds, dead reckoning) is weaker: it assumes the published
 //    covariance is Gaussian and honest and monitors no fault. HPL = sqrt(-2 ln PHMI_H) sigma_major
 //    (the tail of a 2-D Gaussian beyond K times its major axis is at most exp(-K^2 / 2)), VPL =
 //    Q^-1(PHMI_V / 2) sigma_U; for a fixed RTK solution the wrong-fix probability 1 - P_s
@@ -73,9 +80,13 @@ std::string_view to_string(IntegrityStatus s);  // "unavailable", "ok", "alert"
 enum class IntegrityMethod : std::uint8_t {
   kNone,
   kSolutionSeparation,  // snapshot least squares (WLS, CR-WLS): ARAIM-style fault hypotheses
-  kCovariance,          // K sigma from the published covariance (RTK, fusion, hold): no fault model
+  kCovariance,  // K sigma from the published covariance (hold, no snapshot fix): no fault model
+  // RTK float, LIO, fusion: solution separation on the epoch's snapshot fix plus the known
+  // distance from it to the published position (never below the covariance level)
+  kAnchoredSeparation,
 };
-std::string_view to_string(IntegrityMethod m);  // "none", "solution_separation", "covariance"
+// "none", "solution_separation", "covariance", "anchored_separation"
+std::string_view to_string(IntegrityMethod m);
 
 // Protection levels of one solution. hpl_m and vpl_m are 0 when not computed; `text` says "ok",
 // "alert: HPL 14.2 m > AL 10 m", "alert: C14 separates ..." or why not ("unavailable: ...").
@@ -153,10 +164,24 @@ class IntegrityMonitor {
 
   // Solution separation for single / single_aided fixes whose satellite reports carry the fix's
   // own post-fit residuals (`snapshot_residuals`: the WLS and CR-WLS stages; not a fusion or LIO
-  // stage, whose position is not that fix), covariance-based otherwise (RTK, fusion, LIO, holds);
-  // unavailable without a fix.
-  void compute(const PositionSolution& sol, bool snapshot_residuals, IntegrityInfo* out);
+  // stage, whose position is not that fix); anchored separation for any other position with a
+  // snapshot fix of the same epoch behind it (`snapshot`: EstimatorStage::snapshot_fix(); RTK
+  // float, LIO, fusion) unless it is a fixed RTK solution; covariance-based otherwise (fixed RTK,
+  // holds, dead reckoning); unavailable without a fix.
+  void compute(const PositionSolution& sol, bool snapshot_residuals, IntegrityInfo* out) {
+    compute(sol, snapshot_residuals, nullptr, out);
+  }
+  void compute(const PositionSolution& sol, bool snapshot_residuals,
+               const PositionSolution* snapshot, IntegrityInfo* out);
   void solution_separation(const PositionSolution& sol, IntegrityInfo* out);
+  // A position `sol` that is not the snapshot fix `snapshot` of its epoch: its error is the
+  // snapshot's plus the known difference d = sol - snapshot, so the snapshot's solution-separation
+  // levels moved out by |d| per axis bound it, whatever sol's own covariance claims (an RTK float
+  // on undetected NLOS code settles metres off with a decimetre covariance). The levels are never
+  // below sol's covariance level; inflate_covariance() then publishes at least the snapshot model's
+  // covariance plus d d^T.
+  void anchored_separation(const PositionSolution& sol, const PositionSolution& snapshot,
+                           IntegrityInfo* out);
   void covariance_based(const PositionSolution& sol, IntegrityInfo* out) const;
   // With options().inflate_covariance, after compute() on the same solution: scales its
   // cov_enu_m2 (horizontal block and vertical separately, the shape kept) up to the nominal
@@ -196,6 +221,14 @@ class IntegrityMonitor {
   // Position rows of the subset estimator S_k = (N_k^-1 G^T W_k)[0:3] into s (3 x n columns,
   // zero for excluded satellites); false when the subset is singular.
   bool subset_estimator(const Hypothesis& h, Eigen::Matrix<double, 3, kMaxSats>* s);
+  // What the levels are for when it is not the fix itself (anchored separation).
+  struct Published {
+    const Eigen::Matrix3d* cov_enu_m2 = nullptr;            // null: the fix's own
+    Eigen::Vector3d moved_enu_m = Eigen::Vector3d::Zero();  // published position - fix
+    double hpl_floor_m = 0.0;  // the published position's covariance levels
+    double vpl_floor_m = 0.0;
+  };
+  void separate(const PositionSolution& fix, const Published& pub, IntegrityInfo* out);
   double axis_pl(int axis, double phmi) const;
 
   IntegrityOptions options_;

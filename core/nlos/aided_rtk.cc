@@ -20,6 +20,7 @@ void NlosAidedRtk::set_initial_position(const Eigen::Vector3d& ecef_m) {
 
 void NlosAidedRtk::solve(const EpochContext& ctx, PositionSolution* out) {
   if (ctx.lidar_map == nullptr || ctx.lidar_map->map == nullptr) {
+    classified_.status = SolutionStatus::kNoObservations;  // this epoch has no classifier fix
     rtk_.process(ctx, out);
     return;
   }

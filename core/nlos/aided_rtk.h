@@ -26,6 +26,10 @@ class NlosAidedRtk final : public SnapshotStage {
   void set_initial_position(const Eigen::Vector3d& ecef_m);
   const rtk::RtkStage& rtk() const { return rtk_; }
   const NlosAidedWls& classifier() const { return classify_; }
+  // The classifier's NLOS-aided WLS of the epoch when it has one, else the RTK stage's WLS.
+  const PositionSolution* snapshot_fix() const override {
+    return classified_.status == SolutionStatus::kOk ? &classified_ : rtk_.snapshot_fix();
+  }
 
  private:
   void solve(const EpochContext& ctx, PositionSolution* out) override;

@@ -564,7 +564,8 @@ void Estimator::process_epoch(std::int64_t now_ns) {
   }
   if (used >= 0 && !step_down_.empty()) sol_.reason = step_down_;
   if (used >= 0) {
-    integrity_.compute(sol_, ladder_[used].snapshot_residuals, &integrity_fix_);
+    integrity_.compute(sol_, ladder_[used].snapshot_residuals, ladder_[used].stage->snapshot_fix(),
+                       &integrity_fix_);
     integrity_.inflate_covariance(&sol_);
   }
   const std::int64_t t1 = mono_now_ns();

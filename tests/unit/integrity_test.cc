@@ -447,6 +447,119 @@ TEST(Integrity, OverboundTableFloorsTheNominalVarianceOfEachSignal) {
   EXPECT_EQ(c.hpl_m, a.hpl_m);
 }
 
+// A position that is not its epoch's snapshot fix (an RTK float, the LIO's): the snapshot's
+// solution-separation levels moved out by the known distance per axis, never below the
+// position's own covariance level; its covariance inflated to the model's plus d d^T.
+TEST(Integrity, AnchoredSeparationBoundsAPositionMovedFromItsSnapshotFix) {
+  const std::vector<Sat> sats = geometry();
+  const int n = static_cast<int>(sats.size());
+  const Eigen::Vector3d llh(22.3 * M_PI / 180.0, 114.2 * M_PI / 180.0, 10.0);
+  const Eigen::Matrix3d r = geo::ecef_to_enu_rotation(llh[0], llh[1]);
+  const auto place = [&](PositionSolution* s, const Eigen::Vector3d& enu_m) {
+    s->ecef_m = geo::llh_to_ecef(llh) + r.transpose() * enu_m;
+    s->cov_ecef_m2 = r.transpose() * s->cov_enu_m2 * r;
+  };
+  IntegrityOptions o;
+  // Small priors: the unmonitored multiple faults stay inside the budget (a level at every epoch).
+  o.p_los = o.p_cnlos = o.p_nlos = o.p_unknown = 1e-4;
+  Eigen::Vector3d err;
+  PositionSolution snap = make_solution(sats, std::vector<double>(n, 0.0), o, &err);
+  place(&snap, Eigen::Vector3d::Zero());
+  IntegrityMonitor mon(o);
+  IntegrityInfo s0;
+  mon.compute(snap, true, &s0);
+  ASSERT_EQ(s0.status, IntegrityStatus::kAlert) << s0.text.view();  // levels above 10 m
+  const auto anchored = [&](const Eigen::Vector3d& d_enu_m, double sigma_m) {
+    PositionSolution f = snap;
+    f.quality = NavQuality::kRtkFloat;
+    f.sats.clear();  // an RTK stage's reports carry no snapshot residuals
+    f.cov_enu_m2 = Eigen::Matrix3d::Identity() * sigma_m * sigma_m;
+    place(&f, d_enu_m);
+    IntegrityInfo info;
+    mon.compute(f, false, &snap, &info);
+    EXPECT_EQ(info.method, IntegrityMethod::kAnchoredSeparation);
+    return info;
+  };
+  // Zero residuals: the snapshot's levels are pe, pn per axis with no offset, so moving the
+  // position 6 m east gives hypot(pe + 6, pn), 6 m north hypot(pe, pn + 6), 4 m up VPL + 4.
+  const double d = 6.0;
+  const IntegrityInfo east = anchored(Eigen::Vector3d(d, 0, 0), 0.05);
+  const IntegrityInfo north = anchored(Eigen::Vector3d(0, d, 0), 0.05);
+  const IntegrityInfo up = anchored(Eigen::Vector3d(0, 0, 4.0), 0.05);
+  const double h2 = s0.hpl_m * s0.hpl_m;
+  const double pe = (east.hpl_m * east.hpl_m - h2 - d * d) / (2.0 * d);
+  const double pn = (north.hpl_m * north.hpl_m - h2 - d * d) / (2.0 * d);
+  EXPECT_GT(pe, 0.0);
+  EXPECT_GT(pn, 0.0);
+  EXPECT_NEAR(std::hypot(pe, pn), s0.hpl_m, 1e-6 * s0.hpl_m);
+  EXPECT_NEAR(up.vpl_m, s0.vpl_m + 4.0, 1e-6);
+  EXPECT_NEAR(up.hpl_m, s0.hpl_m, 1e-6);
+  EXPECT_EQ(east.status, IntegrityStatus::kAlert);
+  // A position whose own covariance level is larger keeps that one.
+  PositionSolution wide = snap;
+  wide.quality = NavQuality::kRtkFloat;
+  wide.cov_enu_m2 = Eigen::Matrix3d::Identity() * 1e4;
+  place(&wide, Eigen::Vector3d(d, 0, 0));
+  IntegrityInfo cov_level, wide_info;
+  mon.covariance_based(wide, &cov_level);
+  mon.compute(wide, false, &snap, &wide_info);
+  EXPECT_GT(cov_level.hpl_m, east.hpl_m);
+  EXPECT_DOUBLE_EQ(wide_info.hpl_m, cov_level.hpl_m);
+  // A validated fix keeps the covariance method (its wrong-fix probability in the budget).
+  PositionSolution fixed = wide;
+  fixed.quality = NavQuality::kRtkFixed;
+  fixed.rtk.valid = true;
+  fixed.rtk.success_rate = 1.0 - 1e-7;
+  IntegrityInfo fixed_info;
+  mon.compute(fixed, false, &snap, &fixed_info);
+  EXPECT_EQ(fixed_info.method, IntegrityMethod::kCovariance);
+
+  // inflate_covariance: the snapshot's model covariance (here its own) plus d d^T.
+  IntegrityOptions oi = o;
+  oi.inflate_covariance = true;
+  IntegrityMonitor inflating(oi);
+  PositionSolution f = snap;
+  f.quality = NavQuality::kRtkFloat;
+  f.cov_enu_m2 = Eigen::Vector3d(0.02, 0.01, 0.03).asDiagonal();
+  place(&f, Eigen::Vector3d(d, 0, 2.0));
+  IntegrityInfo fi;
+  inflating.compute(f, false, &snap, &fi);
+  inflating.inflate_covariance(&f);
+  const Eigen::Matrix3d& p = snap.cov_enu_m2;
+  // (d goes through ECEF: nm)
+  EXPECT_NEAR(f.cov_enu_m2(0, 0) + f.cov_enu_m2(1, 1), p(0, 0) + p(1, 1) + d * d, 1e-6);
+  EXPECT_NEAR(f.cov_enu_m2(0, 0) / f.cov_enu_m2(1, 1), 2.0, 1e-12);  // its shape kept
+  EXPECT_NEAR(f.cov_enu_m2(2, 2), p(2, 2) + 4.0, 1e-6);
+
+  // Nominal snapshot errors and a float metres away with a decimetre sigma: the covariance level
+  // misses nearly every epoch, the anchored one none.
+  std::mt19937 rng(5);
+  std::normal_distribution<double> z;
+  std::uniform_real_distribution<double> dist(3.0, 12.0), angle(0.0, 2.0 * M_PI);
+  int missed_by_covariance = 0;
+  for (int trial = 0; trial < 200; ++trial) {
+    std::vector<double> y(n);
+    for (int i = 0; i < n; ++i) y[i] = sats[i].sigma_m * z(rng);
+    Eigen::Vector3d e;
+    PositionSolution sn = make_solution(sats, y, o, &e);
+    place(&sn, e);
+    const double a = angle(rng), m = dist(rng);
+    const Eigen::Vector3d moved(m * std::cos(a), m * std::sin(a), 0.0);
+    PositionSolution fl = sn;
+    fl.quality = NavQuality::kRtkFloat;
+    fl.cov_enu_m2 = Eigen::Matrix3d::Identity() * 0.01;
+    place(&fl, e + moved);
+    IntegrityInfo ai, ci;
+    mon.compute(fl, false, &sn, &ai);
+    mon.compute(fl, false, &ci);
+    const double err_h = (e + moved).head<2>().norm();
+    ASSERT_GT(ai.hpl_m, 0.0) << ai.text.view();
+    EXPECT_LE(err_h, ai.hpl_m) << trial;
+    if (err_h > ci.hpl_m) ++missed_by_covariance;
+  }
+  EXPECT_GT(missed_by_covariance, 190);
+}
+
 TEST(Integrity, TooFewSatellitesIsUnavailable) {
   std::vector<Sat> sats = geometry();
   sats.resize(4);

@@ -599,7 +599,8 @@ int run_solve(const SolveArgs& args) {
     } else {
       stage->process(ctx, &sol);
     }
-    monitor.compute(sol, snapshot, &integrity_info);
+    monitor.compute(sol, snapshot, seeda ? seeda->snapshot_fix() : stage->snapshot_fix(),
+                    &integrity_info);
     monitor.inflate_covariance(&sol);
     if (sol.status == SolutionStatus::kOk) {
       ++n_ok;
@@ -973,8 +974,13 @@ int run_rtk(const SolveArgs& args) {
       }
       loop->after_epoch(t, stage, &seeda_sol, &sol);
     }
-    // The RTK stage's reports are double differences, not a snapshot fix's: covariance.
-    monitor.compute(sol, false, &integrity_info);
+    // The RTK stage's reports are double differences, not a snapshot fix's: the float is bounded
+    // through the epoch's snapshot fix (RTK-NE's NLOS-aided WLS, as canyond's rung does, else the
+    // filter's own WLS), a validated fix by its covariance and wrong-fix probability.
+    const PositionSolution* anchor =
+        seeda && seeda_sol.status == SolutionStatus::kOk ? &seeda_sol : stage.snapshot_fix();
+    monitor.compute(sol, false, anchor, &integrity_info);
+    monitor.inflate_covariance(&sol);
     if (sol.status == SolutionStatus::kOk && sol.quality == NavQuality::kDeadReckoning) {
       ++by_quality[0];  // the LIO's dead reckoning (RTK-LIO without an RTK solution)
       pos_records +=
@@ -1257,7 +1263,8 @@ void add_solve_command(CLI::App& app) {
                   "integrity.overbound_table)")
       ->check(CLI::ExistingFile);
   cmd->add_flag("--inflate-covariance", args->inflate_covariance,
-                "Publish at least the integrity model's covariance for WLS / CR-WLS fixes (with "
+                "Publish at least the integrity model's covariance for WLS / CR-WLS fixes and the "
+                "positions anchored to them (RTK float, LIO) (with "
                 "--overbound-table: the fitted errors'; auto: integrity.inflate_covariance)");
   cmd->add_option("--json", args->json_path,
                   "--mode auto: canyond's JSON lines (as outputs.json writes them)");

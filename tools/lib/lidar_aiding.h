@@ -170,6 +170,8 @@ class SeedaSolver {
   std::string summary() const;
 
   const NlosAidedWls& stage() const { return *nlos_; }
+  // The snapshot fix behind the last output (with --lio: the CR-WLS fix the LIO was given).
+  const PositionSolution* snapshot_fix() const { return stage_->snapshot_fix(); }
   const LidarAiding& aiding() const { return *aiding_; }
   const fusion::LioEstimator* lio() const { return lio_.get(); }
   // The LIO for a caller's feedback (lio_external_feedback), null without a LIO.

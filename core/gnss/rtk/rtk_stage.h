@@ -224,6 +224,11 @@ class RtkStage final : public SnapshotStage {
   const Eigen::Vector3d& gnss_float_ecef_m() const { return gnss_float_m_; }
   const Eigen::Matrix3d& gnss_float_cov_ecef_m2() const { return gnss_float_cov_m2_; }
   const RtkOptions& options() const { return options_; }
+  // The epoch's code-only WLS (the filter's seed): what the integrity monitor anchors the float
+  // and fixed positions to.
+  const PositionSolution* snapshot_fix() const override {
+    return spp_.status == SolutionStatus::kOk ? &spp_ : nullptr;
+  }
 
   static constexpr int kMaxStates = 6 + kMaxAmbiguities;
   static constexpr int kMaxRows = 2 * kMaxAmbiguities + 3;
