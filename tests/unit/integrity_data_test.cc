@@ -1,5 +1,7 @@
 // Protection levels on data: the real UrbanNav TST drive (WLS over the whole ground truth,
-// CR-WLS on the slice the building model covers) and the simulated canyons 1 and 2 (WLS and
+// CR-WLS on the slice the building model covers), the other real sets with a reference (Nagoya
+// static pair: WLS, RTK fixed and float; GSI 2005 baseline: WLS, RTK; TST2 static F9P: WLS; the
+// X20P walk from its UBX: WLS; smartLoc Berlin: WLS) and the simulated canyons 1 and 2 (WLS and
 // CR-WLS). canyon solve writes the HPL/VPL/integrity columns, canyon eval's Stanford statistics
 // (tools/lib/stanford.h) count the misleading-information epochs against the truth.
 //
@@ -13,7 +15,10 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <string>
+#include <vector>
 
 #include "tests/unit/test_data.h"
 #include "tests/unit/text_util.h"
@@ -39,13 +44,13 @@ struct Floor {
   int max_mi_usable = 0;            // epochs published ok with err > HPL
   double min_within_3sigma = 98.0;  // % of epochs with a 2-D Mahalanobis error <= 3
   int max_unbounded_over_100m = 0;  // err > 100 m, published ok and not bounded
+  bool need_pl = true;              // some epoch has a protection level
 };
 
 StanfordStats stanford_of(const fs::path& pos, const std::string& truth_path,
-                          const std::string& label, const EvalOptions& eo) {
+                          const std::string& label, const EvalOptions& eo, TruthOptions topt = {}) {
   auto recs = read_pos_file(pos.string());
   EXPECT_TRUE(recs) << pos;
-  TruthOptions topt;
   if (recs && !recs->empty()) topt.reference_time = recs->front().t;
   auto truth = read_truth_file(truth_path, topt);
   EXPECT_TRUE(truth) << truth_path;
@@ -61,7 +66,9 @@ void check(const StanfordStats& s, const Floor& f) {
               s.label.c_str(), s.n_matched, s.mi_h, s.mi_h_usable, s.plain_avail_pct,
               s.avail_al10_pct, s.avail_al3_pct, s.within_3sigma_2d_pct, s.hpl_p50_m);
   ASSERT_GT(s.n_matched, 0);
-  EXPECT_GT(s.n_with_pl, 0) << s.label << ": no protection level at all";
+  if (f.need_pl) {
+    EXPECT_GT(s.n_with_pl, 0) << s.label << ": no protection level at all";
+  }
   EXPECT_LE(s.mi_h_usable, f.max_mi_usable) << s.label;
   EXPECT_EQ(s.mi_h, 0) << s.label << ": epochs whose horizontal error exceeds their HPL";
   EXPECT_GE(s.within_3sigma_2d_pct, f.min_within_3sigma) << s.label;
@@ -200,6 +207,230 @@ TEST_P(IntegritySim, StanfordOnSimulatedCanyon) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Presets, IntegritySim, ::testing::Values("canyon1", "canyon2"));
+
+// The other real sets with a reference. Each solves with canyon solve and scores with canyon
+// eval's Stanford statistics, as above; the acceptance (0 MI, >= 98 % within 3 sigma) is asserted
+// where it holds, and where it does not only what holds is, the row printed (see the comments).
+
+// A scratch folder per test and process.
+fs::path scratch(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+// canyon solve ARGS into DIR/NAME.pos.
+fs::path solve_into(const fs::path& dir, const std::string& name, const std::string& args) {
+  const fs::path pos = dir / (name + ".pos");
+  EXPECT_EQ(run_quiet(bin() + " solve --quiet " + args + " --out " + pos.string()), 0) << args;
+  return pos;
+}
+
+// The first line of a file, split into words (the MatRTKLIB "lat lon h" position files).
+std::vector<std::string> words_of_first_line(const std::string& path) {
+  std::ifstream in(path);
+  std::string line;
+  std::getline(in, line);
+  std::istringstream ss(line);
+  std::vector<std::string> w;
+  for (std::string t; ss >> t;) w.push_back(t);
+  return w;
+}
+
+// A RINEX observation header's APPROX POSITION XYZ as "X Y Z" (a static ECEF truth line).
+std::string approx_position_xyz(const std::string& obs_path) {
+  std::ifstream in(obs_path);
+  for (std::string line; std::getline(in, line);) {
+    if (line.find("APPROX POSITION XYZ") != std::string::npos) {
+      std::istringstream ss(line.substr(0, 60));
+      double x = 0, y = 0, z = 0;
+      if (ss >> x >> y >> z)
+        return std::to_string(x) + " " + std::to_string(y) + " " + std::to_string(z);
+    }
+    if (line.find("END OF HEADER") != std::string::npos) break;
+  }
+  return {};
+}
+
+void write_text(const fs::path& p, const std::string& text) {
+  std::ofstream out(p);
+  out << text << "\n";
+}
+
+constexpr char kNagoya[] = "matrtklib_static_nagoya_rtk";
+
+TEST(IntegrityData, NagoyaStaticPair) {
+  CANYON_REQUIRE_SHARED(std::string(kNagoya) + "/rover.obs.gz");
+  const std::string d = testing::shared_data(kNagoya);
+  const fs::path dir = scratch("integrity_nagoya");
+  const std::string truth = d + "/rover_position.txt";
+  const std::string wls = "--mode wls --obs " + d + "/rover.obs.gz --nav " + d + "/base.nav";
+
+  // WLS with the canyon priors (1e-3 per unclassified satellite, up to 100x at low elevation and
+  // C/N0): with 45 satellites the mass of two or more faults beyond the monitored pairs (2.3e-3)
+  // exceeds the unmonitored budget (5e-5), so no epoch gets a level. The covariance is
+  // consistent (measured 100 %).
+  const StanfordStats plain = stanford_of(solve_into(dir, "wls", wls), truth, "Nagoya wls", {});
+  check(plain, Floor{0, 98.0, 0, false});
+  EXPECT_EQ(plain.n_with_pl, 0) << "the levels became available: update the README row";
+
+  // ARAIM's open-sky satellite fault prior (P_sat 1e-5, the ISM of Blanch et al. 2015) for the
+  // unclassified satellites of this open-sky site: every epoch gets a level (measured HPL p50
+  // 13.2 m), no MI, still consistent.
+  const StanfordStats araim =
+      stanford_of(solve_into(dir, "wls_araim", wls + " --integrity-param p_unknown=1e-5"), truth,
+                  "Nagoya wls, P_sat 1e-5", {});
+  check(araim, Floor{0, 98.0, 0});
+  EXPECT_EQ(araim.n_with_pl, araim.n_matched);
+
+  // RTK against the base at its known position (base_position.txt): fixed in every epoch (measured
+  // 301/301, error <= 1 cm), the K-sigma level with the wrong-fix probability taken first.
+  const std::vector<std::string> b = words_of_first_line(d + "/base_position.txt");
+  ASSERT_EQ(b.size(), 3u);
+  const std::string rtk = "--mode rtk --obs " + d + "/rover.obs.gz --base " + d +
+                          "/base.obs.gz --nav " + d + "/base.nav --base-pos " + b[0] + "," + b[1] +
+                          "," + b[2];
+  const StanfordStats fixed = stanford_of(solve_into(dir, "rtk", rtk), truth, "Nagoya rtk", {});
+  check(fixed, Floor{0, 98.0, 0});
+
+  // The float alone (ratio threshold 100: no epoch fixes). Zero MI holds, the covariance does not:
+  // measured 89.7 % within 3 sigma, the filter's sigma shrinks to 1.6 cm N / 2.8 cm U over the
+  // 5 minutes while its error stays at 2-8 cm (time-correlated carrier errors, multipath on the
+  // 1 m baseline, that the white-noise model averages away). Acceptance not met; not asserted.
+  const StanfordStats flt = stanford_of(solve_into(dir, "rtk_float", rtk + " --ratio 100"), truth,
+                                        "Nagoya rtk float", {});
+  std::printf("%s", format_stanford_table({flt}, 3).c_str());
+  EXPECT_EQ(flt.mi_h, 0);
+  EXPECT_EQ(flt.mi_h_usable, 0);
+  fs::remove_all(dir);
+}
+
+constexpr char kGsi[] = "rtklib_gsi_2005_static_baseline";
+
+TEST(IntegrityData, GsiStaticBaseline) {
+  CANYON_REQUIRE_SHARED(std::string(kGsi) + "/07590920.05o");
+  const std::string d = testing::shared_data(kGsi);
+  const fs::path dir = scratch("integrity_gsi");
+  // WLS against the rover header's APPROX POSITION (GEONET's coordinates; 0.17 m from rnx2rtkp's
+  // static fix below, nothing beside metre-level WLS errors).
+  const std::string header_xyz = approx_position_xyz(d + "/07590920.05o");
+  ASSERT_FALSE(header_xyz.empty());
+  write_text(dir / "header_truth.txt", header_xyz);
+  const std::string header_truth = (dir / "header_truth.txt").string();
+  const StanfordStats wls = stanford_of(
+      solve_into(dir, "wls",
+                 "--mode wls --obs " + d + "/07590920.05o --nav " + d + "/07590920.05n"),
+      header_truth, "GSI wls", {});
+  check(wls, Floor{0, 98.0, 0});
+
+  // RTK: the header point is not good enough a truth for centimetres (against it 112 of 120 fixed
+  // epochs are "MI"); the reference is RTKLIB's static solution of the same hour against the same
+  // base coordinates (rnx2rtkp -p 3, its last epoch), as rtk_gsi_test takes it.
+  if (std::system("command -v rnx2rtkp > /dev/null 2>&1") != 0) {
+    fs::remove_all(dir);
+    GTEST_SKIP() << "rnx2rtkp (Debian rtklib) not installed: the RTK reference comes from it";
+  }
+  const std::string base_xyz = approx_position_xyz(d + "/30400920.05o");
+  const fs::path rtklib_pos = dir / "rnx2rtkp_static.pos";
+  ASSERT_EQ(run_quiet("rnx2rtkp -p 3 -f 2 -m 15 -r " + base_xyz + " -o " + rtklib_pos.string() +
+                      " " + d + "/07590920.05o " + d + "/30400920.05o " + d + "/07590920.05n"),
+            0);
+  const auto ref = read_pos_file(rtklib_pos.string());
+  ASSERT_TRUE(ref && !ref->empty());
+  ASSERT_EQ(ref->back().q, 1);
+  const Eigen::Vector3d x = ref->back().ecef_m;
+  write_text(dir / "rtklib_truth.txt",
+             std::to_string(x.x()) + " " + std::to_string(x.y()) + " " + std::to_string(x.z()));
+  const std::string rtk_args = "--mode rtk --obs " + d + "/07590920.05o --base " + d +
+                               "/30400920.05o --nav " + d + "/07590920.05n --freqs 2";
+  const fs::path rtk_pos = solve_into(dir, "rtk", rtk_args);
+  const StanfordStats rtk =
+      stanford_of(rtk_pos, (dir / "rtklib_truth.txt").string(), "GSI rtk", {});
+  check(rtk, Floor{0, 98.0, 0});
+  const StanfordStats against_header = stanford_of(rtk_pos, header_truth, "GSI rtk vs header", {});
+  std::printf("[ integrity ] GSI rtk against the header point: %d of %d epochs err > HPL\n",
+              against_header.mi_h, against_header.n_matched);
+  fs::remove_all(dir);
+}
+
+constexpr char kF9p[] = "hk_20200603_tst_static_f9p";
+
+TEST(IntegrityData, Tst2StaticF9pWls) {
+  CANYON_REQUIRE_SHARED(std::string(kF9p) + "/2020_06_03_TST_03.obs.gz");
+  const std::string d = testing::shared_data(kF9p);
+  const fs::path dir = scratch("integrity_f9p");
+  std::string args = "--mode wls --obs " + d + "/2020_06_03_TST_03.obs.gz";
+  for (const char* hour : {"c", "d"}) {
+    for (const char* sys : {"n", "g", "l", "b"}) {
+      args += " --nav " + d + "/hksc155" + hour + ".20" + sys;
+    }
+  }
+  // Zero MI and 100 % within 3 sigma (measured). 97 of 157 epochs get no level (unmonitored
+  // multi-fault mass with 30+ satellites at the canyon priors), the other 60 alert (HPL p50 32 m).
+  const StanfordStats s =
+      stanford_of(solve_into(dir, "wls", args), d + "/groundTruth_TST.csv", "TST2 F9P wls", {});
+  check(s, Floor{0, 98.0, 0});
+  fs::remove_all(dir);
+}
+
+constexpr char kX20p[] = "ubx_x20p_rtklibexplorer_walk";
+
+TEST(IntegrityData, X20pWalkWls) {
+  CANYON_REQUIRE_SHARED(std::string(kX20p) + "/gnss_1730.ubx.gz");
+  const std::string d = testing::shared_data(kX20p);
+  const fs::path dir = scratch("integrity_x20p");
+  // Against the RTKLIB RTK reference, fixed epochs only. The reference is the receiver's own RTK
+  // (its GGA to the last digit) and not an absolute truth here: its heights are the GGA's
+  // altitude above the geoid (separation -21.4 m), and canyon's WLS and RTKLIB's rnx2rtkp -p 0
+  // both sit a constant 8 m from it horizontally (std 0.35 m). Zero MI holds (HPL p50 29 m);
+  // the 2-D consistency (measured 3.4 %) measures that offset, not the covariance: not asserted.
+  TruthOptions fixed_only;
+  fixed_only.pos_max_quality = 1;
+  const StanfordStats s =
+      stanford_of(solve_into(dir, "wls", "--mode wls --ubx " + d + "/gnss_1730.ubx.gz"),
+                  d + "/gnss_1730_sf.pos", "X20P wls", {}, fixed_only);
+  std::printf("%s", format_stanford_table({s}, 3).c_str());
+  ASSERT_GT(s.n_matched, 0);
+  EXPECT_GT(s.n_with_pl, 0);
+  EXPECT_EQ(s.mi_h, 0);
+  EXPECT_EQ(s.mi_h_usable, 0);
+  fs::remove_all(dir);
+}
+
+constexpr char kBerlin[] = "smartloc_berlin_potsdamer_platz";
+
+TEST(IntegrityData, SmartLocBerlinWls) {
+  CANYON_REQUIRE_SHARED(std::string(kBerlin) + "/Berlin_Potsdamer_Platz.obs.gz");
+  const std::string d = testing::shared_data(kBerlin);
+  const fs::path dir = scratch("integrity_berlin");
+  const std::string obs = d + "/Berlin_Potsdamer_Platz.obs.gz";
+  const std::string args = "--mode wls --obs " + obs + " --nav " + d + "/brdc1580.16n --nav " + d +
+                           "/brdc1580.16g --systems GR";
+  const std::string truth = d + "/Berlin_Potsdamer_Platz_GT.txt.gz";
+  TruthOptions t0;  // libRSF time from the first RINEX epoch (truth_test checks the pairing)
+  const auto span = read_rinex_obs_span(obs);
+  ASSERT_TRUE(span);
+  t0.t0 = span->first;
+  // Weights only: the acceptance is not met. 15 epochs (two bursts, TOW 126766.9-126767.5 and
+  // 126797.5-126800.3) have errors of 48-60 m beyond their HPL of 45-55 m: five or more NLOS
+  // satellites with 10-31 m residuals at once, beyond the single and pair hypotheses; all 15 are
+  // published as alerts (none usable). 64.9 % within 3 sigma (measured).
+  const StanfordStats s = stanford_of(solve_into(dir, "wls", args), truth, "Berlin wls", {}, t0);
+  std::printf("%s", format_stanford_table({s}, 3).c_str());
+  EXPECT_EQ(s.mi_h_usable, 0);
+  // With the table fitted on simulated canyon 1 (another street: out of sample) as the nominal
+  // model and the covariance inflated to it: zero MI and 100 % within 3 sigma (measured), HPL
+  // p50 72 -> 256 m.
+  const StanfordStats t = stanford_of(
+      solve_into(dir, "wls_ob",
+                 args + " --inflate-covariance --overbound-table " + std::string(CANYON_TEST_DATA) +
+                     "/../../config/integrity/overbound_sim_canyon1.csv"),
+      truth, "Berlin wls + table", {}, t0);
+  check(t, Floor{0, 98.0, 0});
+  EXPECT_GT(t.hpl_p50_m, s.hpl_p50_m);
+  fs::remove_all(dir);
+}
 
 }  // namespace
 }  // namespace canyon

@@ -11,6 +11,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <memory>
 #include <optional>
@@ -19,6 +20,7 @@
 #include <vector>
 
 #include "config/canyond_config.h"
+#include "core/common/param_spec.h"
 #include "core/fusion/rtk_lio.h"
 #include "core/geo/geodesy.h"
 #include "core/gnss/atmosphere.h"
@@ -100,6 +102,7 @@ struct SolveArgs {
   double integrity_risk = NAN;
   std::string overbound_table;  // the integrity monitor's nominal error model (CSV)
   bool inflate_covariance = false;
+  std::vector<std::string> integrity_settings;  // "KEY=VALUE" of integrity_params()
 };
 
 // The integrity options of `base` with the command line's overrides; false with a message when
@@ -108,6 +111,22 @@ bool integrity_options(const SolveArgs& args, IntegrityOptions base, IntegrityOp
   if (std::isfinite(args.hal_m)) base.horizontal_alert_limit_m = args.hal_m;
   if (std::isfinite(args.val_m)) base.vertical_alert_limit_m = args.val_m;
   if (std::isfinite(args.integrity_risk)) base.integrity_risk = args.integrity_risk;
+  for (const std::string& kv : args.integrity_settings) {
+    const std::size_t eq = kv.find('=');
+    const std::string key = kv.substr(0, std::min(eq, kv.size()));
+    const ParamSpec<IntegrityOptions>* spec = find_param(integrity_params(), key);
+    const char* text = eq == std::string::npos ? "" : kv.c_str() + eq + 1;
+    char* end = nullptr;
+    const double value = std::strtod(text, &end);
+    if (spec == nullptr || *text == '\0' || *end != '\0') {
+      std::fprintf(stderr,
+                   "canyon solve: --integrity-param '%s': expected KEY=NUMBER with KEY one of the "
+                   "integrity: keys (e.g. p_unknown=1e-5)\n",
+                   kv.c_str());
+      return false;
+    }
+    base.*(spec->member) = value;  // the range is checked with the rest below
+  }
   std::string error;
   if (args.inflate_covariance) base.inflate_covariance = true;
   if (!args.overbound_table.empty() &&
@@ -1256,6 +1275,9 @@ void add_solve_command(CLI::App& app) {
                   "(config/integrity/overbound_*.csv; auto: the config's "
                   "integrity.overbound_table)")
       ->check(CLI::ExistingFile);
+  cmd->add_option("--integrity-param", args->integrity_settings,
+                  "Set one integrity: key, KEY=VALUE (repeatable; e.g. p_unknown=1e-5 for "
+                  "ARAIM's open-sky satellite fault prior; auto: over the config's)");
   cmd->add_flag("--inflate-covariance", args->inflate_covariance,
                 "Publish at least the integrity model's covariance for WLS / CR-WLS fixes (with "
                 "--overbound-table: the fitted errors'; auto: integrity.inflate_covariance)");
