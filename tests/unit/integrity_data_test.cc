@@ -196,7 +196,9 @@ TEST_P(IntegritySim, StanfordOnSimulatedCanyon) {
       cmd += " --lidar " + (dir / "lidar.pcap").string() + " --imu " + (dir / "imu.xbus").string();
     }
     ASSERT_EQ(run_quiet(cmd), 0);
-    const StanfordStats s = stanford_of(pos, (dir / "truth.csv").string(), preset + " " + mode, {});
+    std::string label = preset;
+    label += " " + mode;
+    const StanfordStats s = stanford_of(pos, (dir / "truth.csv").string(), label, {});
     // Zero MI holds in all four. Covariance consistency (measured, 60 s): see the floors; the
     // WLS covariance does not carry canyon 1's persistent northward NLOS bias.
     const double floor_3sigma = preset == "canyon1" ? (mode == "wls" ? kC1Wls : kC1CrWls)
@@ -214,7 +216,7 @@ INSTANTIATE_TEST_SUITE_P(Presets, IntegritySim, ::testing::Values("canyon1", "ca
 
 // A scratch folder per test and process.
 fs::path scratch(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()));
+  fs::path dir = fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir);
   return dir;
@@ -222,7 +224,7 @@ fs::path scratch(const std::string& name) {
 
 // canyon solve ARGS into DIR/NAME.pos.
 fs::path solve_into(const fs::path& dir, const std::string& name, const std::string& args) {
-  const fs::path pos = dir / (name + ".pos");
+  fs::path pos = dir / (name + ".pos");
   EXPECT_EQ(run_quiet(bin() + " solve --quiet " + args + " --out " + pos.string()), 0) << args;
   return pos;
 }
