@@ -308,6 +308,28 @@ TEST(IntegrityData, NagoyaStaticPair) {
   fs::remove_all(dir);
 }
 
+// --integrity-param on the bundled Nagoya rover (tests/data): a key of the integrity: section
+// changes the monitor (the ARAIM prior gives every epoch a level where the canyon priors give
+// none), an unknown key, a non-number or a value outside the key's range is refused (rc 2).
+TEST(IntegrityData, SolveIntegrityParam) {
+  const std::string d = testing::test_data("nagoya_static");
+  const fs::path dir = scratch("integrity_param");
+  const std::string wls = "--mode wls --obs " + d + "/rover.obs.gz --nav " + d + "/base.nav";
+  const std::string truth = d + "/rover_position.txt";
+  const StanfordStats plain = stanford_of(solve_into(dir, "plain", wls), truth, "plain", {});
+  const StanfordStats araim = stanford_of(
+      solve_into(dir, "araim", wls + " --integrity-param p_unknown=1e-5"), truth, "araim", {});
+  EXPECT_EQ(plain.n_with_pl, 0);
+  EXPECT_EQ(araim.n_with_pl, araim.n_matched);
+  for (const char* bad : {"p_nothing=1e-5", "p_unknown=", "p_unknown=1e-5x", "p_unknown=0.9"}) {
+    EXPECT_EQ(run_quiet(bin() + " solve --quiet " + wls + " --integrity-param " + bad + " --out " +
+                        (dir / "bad.pos").string()),
+              2)
+        << bad;
+  }
+  fs::remove_all(dir);
+}
+
 constexpr char kGsi[] = "rtklib_gsi_2005_static_baseline";
 
 TEST(IntegrityData, GsiStaticBaseline) {
