@@ -16,6 +16,7 @@
 #include "tools/canyon/nlos_eval_cmd.h"
 #include "tools/canyon/pr_errors_cmd.h"
 #include "tools/canyon/sim_cmd.h"
+#include "tools/canyon/sim_vs_real_cmd.h"
 #include "tools/canyon/skyplot_cmd.h"
 #include "tools/canyon/skyseg_cmd.h"
 #include "tools/canyon/solve_cmd.h"
@@ -56,6 +57,7 @@ int main(int argc, char** argv) {
   canyon::add_skyseg_command(app);
   canyon::add_nlos_eval_command(app);
   canyon::add_pr_errors_command(app);
+  canyon::add_sim_vs_real_command(app);
   CLI11_PARSE(app, argc, argv);
   return 0;
 }

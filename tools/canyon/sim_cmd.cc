@@ -46,6 +46,7 @@ struct SimArgs {
   double antenna_height_m = 1.9;
   double lead_in_s = 3.0;
   int threads = 1;
+  bool gnss = false;  // --scene: the GNSS half too (rover.obs, ... on --nav)
 };
 
 int list_presets(const std::string& dir) {
@@ -89,6 +90,15 @@ int run_sensor_only(const SimArgs& a) {
   }
   o.write_lidar = !a.no_lidar;
   o.write_imu = !a.no_imu;
+  if (a.gnss) {
+    if (a.nav.empty()) {
+      std::fprintf(stderr, "canyon sim: --scene --gnss needs the broadcast nav file(s): --nav\n");
+      return 2;
+    }
+    o.gnss.enabled = true;
+    o.gnss.nav_paths = a.nav;
+    if (a.seed >= 0) o.gnss.seed = static_cast<std::uint64_t>(a.seed) + 3;
+  }
   if (!a.fisheye.empty() && !a.no_fisheye) {
     Result<std::string> text = read_file(a.fisheye);
     if (!text) {
@@ -153,6 +163,16 @@ int run_sensor_only(const SimArgs& a) {
   if (rep->fisheye_frames >= 0) {
     std::fprintf(stderr, "  fisheye/: %d frames, %.1f ms/frame to render, mean sky %.1f %%\n",
                  rep->fisheye_frames, rep->fisheye_ms_per_frame, 100.0 * rep->fisheye_sky_fraction);
+  }
+  if (rep->gnss.rover_epochs > 0) {
+    const sim::SimReport& g = rep->gnss;
+    std::fprintf(stderr,
+                 "  rover.obs: %d epochs, %d ephemerides, signals %lld: LOS %lld, MULTIPATH %lld, "
+                 "NLOS %lld; %lld blocked (not tracked); sat_classes.csv, labels.csv\n",
+                 g.rover_epochs, g.ephemerides,
+                 static_cast<long long>(g.los + g.multipath + g.nlos),
+                 static_cast<long long>(g.los), static_cast<long long>(g.multipath),
+                 static_cast<long long>(g.nlos), static_cast<long long>(g.blocked));
   }
   return 0;
 }
@@ -254,7 +274,8 @@ void add_sim_command(CLI::App& app) {
       "fresh clone run them on the bundled MIT file: --nav tests/data/nagoya_static/base.nav "
       "--start 2024-06-24T08:10:00. With --scene (sensor-only mode): a real building model and a "
       "real drive: canyon sim --scene MODEL.kml|MODEL.obj [--epsg N] --trajectory TRUTH --obs "
-      "ROVER.obs --out DIR [--tow-ranges A-B,...] writes lidar.pcap, imu.xbus, skymask.csv. "
+      "ROVER.obs --out DIR [--tow-ranges A-B,...] writes lidar.pcap, imu.xbus, skymask.csv (and "
+      "with --gnss --nav NAV... the simulated rover.obs, labels.csv, sat_classes.csv). "
       "Either mode renders a roof sky camera (fisheye/: PNG, true sky mask, sidecars) with "
       "--fisheye CAM.yaml or a scenario's fisheye: section");
   cmd->add_option("--preset", args->preset, "Scenario in the presets folder (canyon1, canyon2)");
@@ -285,7 +306,7 @@ void add_sim_command(CLI::App& app) {
   cmd->add_option("--scene", args->scene,
                   "Sensor-only mode: building model (.kml Google Earth extruded footprints, "
                   ".obj LOD1 mesh; .gz ok). Writes lidar.pcap, imu.xbus and skymask.csv along "
-                  "--trajectory, aligned with the epochs of --obs; no GNSS outputs")
+                  "--trajectory, aligned with the epochs of --obs; the GNSS outputs with --gnss")
       ->check(CLI::ExistingFile);
   cmd->add_option("--epsg", args->epsg,
                   "OBJ projected CRS: 6669-6687 (JGD2011 Japan Plane Rectangular I-XIX), "
@@ -304,6 +325,10 @@ void add_sim_command(CLI::App& app) {
                   "Antenna phase centre above the road (m, default 1.9)");
   cmd->add_option("--lead-in", args->lead_in_s,
                   "Sensor time simulated before each range's first epoch (s, default 3)");
+  cmd->add_flag("--gnss", args->gnss,
+               "Sensor-only mode: simulate the GNSS receiver too (the presets' receiver and "
+               "propagation on the model, at the epochs of --obs, on the ephemerides of --nav): "
+               "rover.obs, nav.rnx, truth.csv, labels.csv, sat_classes.csv, rover_clock.csv");
   cmd->add_option("--threads", args->threads,
                   "LiDAR ray-casting (--scene) and sky-camera render threads (default 1)");
   cmd->callback([args] {

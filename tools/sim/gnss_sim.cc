@@ -63,6 +63,7 @@ struct Link {
   double rate_err_m_s = 0.0;  // d(path)/dt
   double excess_m = 0.0;
   PathKey path;
+  PathMechanism mechanism = PathMechanism::kBlocked;
 };
 
 std::vector<SatId> candidate_sats(const Scenario& sc) {
@@ -107,6 +108,7 @@ Link propagate(const Scenario& sc, const Scene* scene, const Eigen::Vector3d& p_
   if (scene == nullptr) {
     link.tracked_path = true;
     link.cn0_dbhz = cn0_el;
+    link.mechanism = PathMechanism::kDirect;
     return link;
   }
   constexpr double kSky_m = std::numeric_limits<double>::infinity();
@@ -128,9 +130,11 @@ Link propagate(const Scenario& sc, const Scene* scene, const Eigen::Vector3d& p_
     link.cn0_dbhz = cn0_el - foliage_direct_db;
     if (best == nullptr) {
       link.cls = LinkClass::kLos;
+      link.mechanism = PathMechanism::kDirect;
       return link;
     }
     link.cls = LinkClass::kMultipath;
+    link.mechanism = PathMechanism::kMultipath;
     link.excess_m = best->excess_m;
     const double rel_db = m.reflection_loss_db + best->foliage_db - foliage_direct_db;
     const double alpha = std::min(kMaxRelativeAmplitude, std::pow(10.0, -rel_db / 20.0));
@@ -184,6 +188,7 @@ Link propagate(const Scenario& sc, const Scene* scene, const Eigen::Vector3d& p_
   if (diffracted) {
     link.tracked_path = true;
     link.cls = LinkClass::kNlos;
+    link.mechanism = PathMechanism::kDiffracted;
     link.excess_m = diff.excess_m;
     link.code_err_m = diff.excess_m;
     link.phase_err_m = diff.excess_m;
@@ -198,6 +203,7 @@ Link propagate(const Scenario& sc, const Scene* scene, const Eigen::Vector3d& p_
   if (best == nullptr) return link;  // blocked, nothing reflected or diffracted: not received
   link.tracked_path = true;
   link.cls = LinkClass::kNlos;
+  link.mechanism = best->wall_id2 >= 0 ? PathMechanism::kTwoBounce : PathMechanism::kReflected;
   link.excess_m = best->excess_m;
   link.code_err_m = best->excess_m;
   link.phase_err_m = best->excess_m;
@@ -258,6 +264,24 @@ std::string_view to_string(LinkClass c) {
       return "MULTIPATH";
   }
   return "LOS";
+}
+
+std::string_view to_string(PathMechanism m) {
+  switch (m) {
+    case PathMechanism::kDirect:
+      return "LOS";
+    case PathMechanism::kMultipath:
+      return "MULTIPATH";
+    case PathMechanism::kReflected:
+      return "NLOS_REFLECTED";
+    case PathMechanism::kTwoBounce:
+      return "NLOS_TWO_BOUNCE";
+    case PathMechanism::kDiffracted:
+      return "DIFFRACTED";
+    case PathMechanism::kBlocked:
+      return "BLOCKED";
+  }
+  return "BLOCKED";
 }
 
 SceneFrame::SceneFrame(const Scenario& sc)
@@ -341,13 +365,20 @@ bool sat_geometry(const EphemerisStore& eph, SatId sat, GnssTime t_rx,
   return true;
 }
 
-Result<GnssSimOutput> simulate_gnss(const Scenario& sc, const EphemerisStore& eph,
-                                    const Scene& scene, const Trajectory& trajectory) {
+namespace {
+
+// Both entry points: the epochs `tags`, scenario time from t0; uniform_interval_s > 0 steps the
+// clocks by it (the preset schedule, bit for bit as before), else by the tags' differences.
+Result<GnssSimOutput> simulate_epochs(const Scenario& sc, const EphemerisStore& eph,
+                                      const Scene& scene, const Trajectory& trajectory,
+                                      const std::vector<GnssTime>& tags, GnssTime t0,
+                                      double uniform_interval_s) {
   GnssSimOutput out;
   const SceneFrame frame(sc);
   const std::vector<SatId> sats = candidate_sats(sc);
   const ReceiverModel& m = sc.receiver;
-  const int n_epochs = static_cast<int>(std::floor(sc.duration_s / sc.interval_s + 1e-9)) + 1;
+  const int n_epochs = static_cast<int>(tags.size());
+  if (n_epochs == 0) return Error{"no GNSS epoch to simulate"};
   std::set<int> used;
   std::uint64_t seed_state = sc.seed;
   ReceiverState rover(Rng::splitmix(&seed_state));
@@ -365,12 +396,12 @@ Result<GnssSimOutput> simulate_gnss(const Scenario& sc, const EphemerisStore& ep
   out.rover_approx_ecef_m = frame.to_ecef(trajectory.at(0.0).pos_m);
 
   auto run_epoch = [&](ReceiverState& rs, bool is_rover, int k, ObsEpoch* epoch) {
-    const GnssTime tag = sc.start.plus_s(k * sc.interval_s);
+    const GnssTime tag = tags[static_cast<std::size_t>(k)];
     epoch->t = tag;
     epoch->flag = 0;
     epoch->sats.clear();
     const GnssTime t_rx = tag.plus_s(-rs.bias_s);
-    const double t_scene_s = t_rx - sc.start;
+    const double t_scene_s = t_rx - t0;
     Eigen::Vector3d p_enu = Eigen::Vector3d::Zero(), v_enu = Eigen::Vector3d::Zero();
     Eigen::Vector3d p_ecef = base_ecef, v_ecef = Eigen::Vector3d::Zero();
     if (is_rover) {
@@ -406,7 +437,14 @@ Result<GnssSimOutput> simulate_gnss(const Scenario& sc, const EphemerisStore& ep
       if (is_rover && !link.tracked_path) ++out.n_blocked;
       const double threshold =
           lock.tracking ? m.tracking_threshold_dbhz : m.acquisition_threshold_dbhz;
-      if (!link.tracked_path || link.cn0_dbhz < threshold) {
+      const bool tracked = link.tracked_path && link.cn0_dbhz >= threshold;
+      if (is_rover) {
+        out.sat_classes.push_back(SatClassRow{
+            tag, sat, ae.az_rad, ae.el_rad, link.mechanism, link.excess_m,
+            link.tracked_path ? link.cn0_dbhz : std::numeric_limits<double>::quiet_NaN(),
+            tracked});
+      }
+      if (!tracked) {
         lock.tracking = false;
         continue;
       }
@@ -494,29 +532,56 @@ Result<GnssSimOutput> simulate_gnss(const Scenario& sc, const EphemerisStore& ep
     }
     (is_rover ? out.rover_clock : out.base_clock).push_back({tag, rs.bias_s, rs.drift_s_s});
     // Clock for the next epoch: integrated drift plus random walks.
-    const double dt = sc.interval_s;
+    double dt = uniform_interval_s;
+    if (!(dt > 0.0)) {
+      dt = k + 1 < n_epochs ? tags[static_cast<std::size_t>(k) + 1] - tag : sc.interval_s;
+    }
     rs.bias_s += rs.drift_s_s * dt + m.clock_bias_rw_s * std::sqrt(dt) * rs.rng.normal();
     rs.drift_s_s += m.clock_drift_rw_s_s * std::sqrt(dt) * rs.rng.normal();
   };
 
   out.rover.resize(static_cast<std::size_t>(n_epochs));
   if (sc.has_base) out.base.resize(static_cast<std::size_t>(n_epochs));
+  const double max_gap_s = 5.0 * sc.interval_s;
   for (int k = 0; k < n_epochs; ++k) {
+    const GnssTime tag = tags[static_cast<std::size_t>(k)];
+    if (k > 0 && tag - tags[static_cast<std::size_t>(k) - 1] > max_gap_s) {
+      for (ReceiverState* r : {&rover, &base}) {
+        for (Lock& l : r->locks) l.tracking = false;
+      }
+    }
     run_epoch(rover, true, k, &out.rover[static_cast<std::size_t>(k)]);
     if (sc.has_base) run_epoch(base, false, k, &out.base[static_cast<std::size_t>(k)]);
-    const GnssTime tag = sc.start.plus_s(k * sc.interval_s);
-    const double t = std::clamp(tag - sc.start, 0.0, trajectory.duration_s());
+    const double t = std::clamp(tag - t0, 0.0, trajectory.duration_s());
     out.truth_t.push_back(tag);
     out.truth_llh.push_back(geo::ecef_to_llh(frame.to_ecef(trajectory.at(t).pos_m)));
   }
   out.used_kepler.assign(used.begin(), used.end());
   if (out.used_kepler.empty()) {
     return Error{"no satellite of the enabled systems has a valid ephemeris between " +
-                 to_iso_string(sc.start, TimeSystem::kGpst, 0) + " and " +
-                 to_iso_string(sc.start.plus_s(sc.duration_s), TimeSystem::kGpst, 0) +
+                 to_iso_string(tags.front(), TimeSystem::kGpst, 0) + " and " +
+                 to_iso_string(tags.back(), TimeSystem::kGpst, 0) +
                  " GPST in the nav file(s): pick a start_gpst inside their validity (--start)"};
   }
   return out;
+}
+
+}  // namespace
+
+Result<GnssSimOutput> simulate_gnss(const Scenario& sc, const EphemerisStore& eph,
+                                    const Scene& scene, const Trajectory& trajectory) {
+  const int n_epochs = static_cast<int>(std::floor(sc.duration_s / sc.interval_s + 1e-9)) + 1;
+  std::vector<GnssTime> tags;
+  tags.reserve(static_cast<std::size_t>(n_epochs));
+  for (int k = 0; k < n_epochs; ++k) tags.push_back(sc.start.plus_s(k * sc.interval_s));
+  return simulate_epochs(sc, eph, scene, trajectory, tags, sc.start, sc.interval_s);
+}
+
+Result<GnssSimOutput> simulate_gnss_at(const Scenario& sc, const EphemerisStore& eph,
+                                       const Scene& scene, const Trajectory& trajectory,
+                                       const std::vector<GnssTime>& tags, GnssTime t0) {
+  if (!std::is_sorted(tags.begin(), tags.end())) return Error{"GNSS epochs not sorted"};
+  return simulate_epochs(sc, eph, scene, trajectory, tags, t0, 0.0);
 }
 
 }  // namespace canyon::sim

@@ -51,6 +51,33 @@ namespace canyon::sim {
 enum class LinkClass : std::uint8_t { kLos, kNlos, kMultipath };
 std::string_view to_string(LinkClass c);
 
+// How the model's signal of a satellite reaches the antenna (finer than LinkClass, and defined
+// for the satellites that are not tracked too): the direct path alone, the direct path and a
+// reflection (MULTIPATH), a one-bounce or a two-bounce reflection with the direct path blocked,
+// a roof-edge diffraction, or nothing at all.
+enum class PathMechanism : std::uint8_t {
+  kDirect,
+  kMultipath,
+  kReflected,
+  kTwoBounce,
+  kDiffracted,
+  kBlocked
+};
+// "LOS", "MULTIPATH", "NLOS_REFLECTED", "NLOS_TWO_BOUNCE", "DIFFRACTED", "BLOCKED"
+std::string_view to_string(PathMechanism m);
+
+// The model's class of one satellite above the elevation mask (with a healthy ephemeris) at one
+// rover epoch, tracked or not (sat_classes.csv).
+struct SatClassRow {
+  GnssTime t;  // receiver epoch tag
+  SatId sat;
+  double az_rad = 0.0, el_rad = 0.0;
+  PathMechanism mechanism = PathMechanism::kBlocked;
+  double excess_m = 0.0;  // the arriving path's excess length (0 for LOS and BLOCKED)
+  double cn0_dbhz = 0.0;  // the model's C/N0 before noise (NaN when BLOCKED)
+  bool tracked = false;   // above the lock thresholds: in rover.obs
+};
+
 struct SignalLabel {
   GnssTime t;  // receiver epoch tag
   SatId sat;
@@ -132,13 +159,24 @@ struct GnssSimOutput {
   std::vector<GnssTime> truth_t;           // rover epoch tags
   std::vector<Eigen::Vector3d> truth_llh;  // antenna (lat_rad, lon_rad, h_m) at those tags
   std::vector<int> used_kepler;            // indices into EphemerisStore::nav().kepler, sorted
+  std::vector<SatClassRow> sat_classes;    // rover, every satellite above the mask, every epoch
   Eigen::Vector3d rover_approx_ecef_m = Eigen::Vector3d::Zero();
   Eigen::Vector3d base_ecef_m = Eigen::Vector3d::Zero();
   std::int64_t n_los = 0, n_nlos = 0, n_multipath = 0, n_blocked = 0;
 };
 
-// Runs the rover (in the scene, on the trajectory) and, when the scenario has one, the base.
+// Runs the rover (in the scene, on the trajectory) and, when the scenario has one, the base, at
+// the epochs sc.start + k sc.interval_s, k = 0 .. duration_s / interval_s.
 Result<GnssSimOutput> simulate_gnss(const Scenario& sc, const EphemerisStore& eph,
                                     const Scene& scene, const Trajectory& trajectory);
+
+// The same receiver and propagation at given receiver epoch tags (sorted, e.g. a real receiver's
+// epochs): scenario time t_s = t_rx - t0 places the trajectory and the buses. The clock steps by
+// the tags' differences; across a gap of more than 5 x sc.interval_s (epochs not simulated) every
+// lock is dropped, so the first epoch after it re-acquires at the acquisition threshold.
+// sc.start and sc.duration_s are not used.
+Result<GnssSimOutput> simulate_gnss_at(const Scenario& sc, const EphemerisStore& eph,
+                                       const Scene& scene, const Trajectory& trajectory,
+                                       const std::vector<GnssTime>& tags, GnssTime t0);
 
 }  // namespace canyon::sim

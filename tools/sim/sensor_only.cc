@@ -17,6 +17,7 @@
 #include "drivers/io/file_reader.h"
 #include "tools/sim/building_import.h"
 #include "tools/sim/fisheye_sim.h"
+#include "tools/sim/gnss_sim.h"
 #include "tools/sim/imu_sim.h"
 #include "tools/sim/lidar_sim.h"
 #include "tools/sim/pcap_writer.h"
@@ -378,6 +379,42 @@ Result<bool> write_text(const std::filesystem::path& path, const std::string& te
   return true;
 }
 
+// The GNSS half of the run (see the header): a scenario that carries the receiver, the systems,
+// the frame and the nav files; the scene is the run's own.
+Result<SimReport> simulate_scene_gnss(const SensorOnlyOptions::Gnss& go,
+                                      const Eigen::Vector3d& origin_llh, const Scene& scene,
+                                      const TruthTrajectory& traj, const std::vector<GnssTime>& sel,
+                                      const std::string& out_dir) {
+  if (go.nav_paths.empty()) return Error{"--nav: the GNSS half needs the broadcast nav file(s)"};
+  Scenario gsc;
+  gsc.name = "scene";
+  gsc.lat0_rad = origin_llh.x();
+  gsc.lon0_rad = origin_llh.y();
+  gsc.h0_m = origin_llh.z();
+  gsc.start = traj.t0();
+  gsc.duration_s = traj.duration_s();
+  // The epoch interval: the median step between consecutive selected epochs (a receiver's
+  // rate); it scales the gap that drops the locks and heads rover.obs.
+  std::vector<double> steps;
+  for (std::size_t i = 1; i < sel.size(); ++i) steps.push_back(sel[i] - sel[i - 1]);
+  if (!steps.empty()) {
+    std::nth_element(steps.begin(), steps.begin() + static_cast<std::ptrdiff_t>(steps.size() / 2),
+                     steps.end());
+    gsc.interval_s = std::clamp(std::round(steps[steps.size() / 2] * 100.0) / 100.0, 0.05, 60.0);
+  }
+  gsc.nav_paths = go.nav_paths;
+  gsc.use_gps = go.use_gps;
+  gsc.use_beidou = go.use_beidou;
+  gsc.seed = go.seed;
+  gsc.receiver = go.receiver;
+  gsc.atmosphere = go.atmosphere;
+  Result<EphemerisStore> eph = load_nav(gsc);
+  if (!eph) return eph.error();
+  Result<GnssSimOutput> g = simulate_gnss_at(gsc, *eph, scene, traj, sel, traj.t0());
+  if (!g) return g.error();
+  return write_gnss_files(gsc, *eph, *g, "", out_dir);
+}
+
 struct Segment {
   std::size_t first = 0, last = 0;  // selected epoch indices, inclusive
   GnssTime start, end;              // sensor time written to the pcap
@@ -527,6 +564,12 @@ Result<SensorOnlyReport> run_sensor_only(const SensorOnlyOptions& o, const std::
   sc.buildings = *buildings;
   const Scene scene(sc);
   const RoadFollowingScene road_scene(scene, *traj, o.antenna_height_m);
+
+  if (o.gnss.enabled) {
+    Result<SimReport> g = simulate_scene_gnss(o.gnss, rep.origin_llh, scene, *traj, sel, out_dir);
+    if (!g) return Error{"gnss: " + g.error().message};
+    rep.gnss = *g;
+  }
 
   if (o.write_lidar) {
     LidarSimOptions lo = o.lidar;

@@ -6,6 +6,11 @@
 // row per selected GNSS epoch, "week,tow" then 360 columns, column i = the model's true elevation
 // mask (deg) at azimuth i + 0.5 deg (clockwise from north; the bins of core/nlos
 // elevation_mask_deg) seen from the antenna: the elevation above which that azimuth is open sky.
+// With the GNSS half on (SensorOnlyOptions::gnss, `--gnss`): the receiver's observations at the
+// selected epochs' own time tags, by the presets' receiver and propagation model (simulate_gnss_at:
+// the model's facades, reflections, two bounces, roof-edge diffraction; the model has no buses) on
+// the real broadcast ephemerides: rover.obs, nav.rnx, truth.csv, labels.csv, sat_classes.csv,
+// rover_clock.csv (sim.h, write_gnss_files).
 #pragma once
 
 #include <Eigen/Core>
@@ -20,6 +25,7 @@
 #include "core/time/gnss_time.h"
 #include "tools/sim/scenario.h"
 #include "tools/sim/scene.h"
+#include "tools/sim/sim.h"
 #include "tools/sim/sim_interfaces.h"
 
 namespace canyon::sim {
@@ -127,6 +133,16 @@ struct SensorOnlyOptions {
   // Sky camera along the selected segments (fisheye/, see fisheye_sim.h); t0 set by the run.
   FisheyeSimOptions fisheye;
   int threads = 1;  // LiDAR ray-casting and sky-camera render workers
+  // The GNSS half: off unless enabled; nav_paths (GPS and BeiDou broadcast RINEX) required then.
+  struct Gnss {
+    bool enabled = false;
+    std::vector<std::string> nav_paths;
+    ReceiverModel receiver;  // the presets' defaults
+    AtmosphereModel atmosphere;
+    bool use_gps = true, use_beidou = true;
+    std::uint64_t seed = 1;
+  };
+  Gnss gnss;
 
   static constexpr double kDefaultGeoidOffsetM = 36.7;  // PLATEAU Tokyo sample, see import
   // UrbanNav-HK-Data20190428 extrinsic.yaml (= tools/lib/lidar_aiding default_seeda_config()):
@@ -152,6 +168,7 @@ struct SensorOnlyReport {
   int fisheye_frames = -1;      // -1: not rendered
   double fisheye_ms_per_frame = 0.0;
   double fisheye_sky_fraction = 0.0;
+  SimReport gnss;  // rover_epochs 0: the GNSS half was off
 };
 
 // Runs the sensor-only simulation into out_dir. The LiDAR's revolutions are phase-locked to the

@@ -2,7 +2,9 @@
 //
 // Output folder: rover.obs, base.obs (RINEX 3.04), nav.rnx (mixed RINEX 3.04, the ephemerides
 // used), truth.csv (week,tow,lat,lon,h of the antenna at 1 Hz, GraphGNSSLib format, no header),
-// labels.csv (week,tow,sat,class,excess_m per tracked rover signal), rover_clock.csv and
+// labels.csv (week,tow,sat,class,excess_m per tracked rover signal), sat_classes.csv
+// (week,tow,sat,az_deg,el_deg,class,excess_m,cn0_dbhz,tracked: the model's PathMechanism of every
+// rover satellite above the mask, tracked or not; cn0 "nan" when BLOCKED), rover_clock.csv and
 // base_clock.csv (week,tow,bias_s,drift_s_s: the simulated receiver clocks), scenario.yaml (the
 // scenario as run), lidar.pcap (HDL-32E), imu.xbus (Xsens MTData2) and, with the scenario's
 // fisheye section enabled, fisheye/ (sky-camera PNGs, true sky masks, sidecars: fisheye_sim.h).
@@ -14,6 +16,7 @@
 
 #include "core/common/result.h"
 #include "core/gnss/ephemeris.h"
+#include "tools/sim/gnss_sim.h"
 #include "tools/sim/scenario.h"
 
 namespace canyon::sim {
@@ -54,6 +57,14 @@ struct SimReport {
 // GNSS outputs only (rover/base obs, nav, truth, labels, clocks, scenario copy).
 Result<SimReport> write_gnss_outputs(const Scenario& sc, const std::string& scenario_copy,
                                      const std::string& out_dir);
+
+// The files of a simulated GNSS run g (of scenario sc, on the ephemerides eph) into out_dir
+// (created): rover.obs, base.obs and base_clock.csv when g has a base, nav.rnx, truth.csv,
+// labels.csv, sat_classes.csv, rover_clock.csv, and scenario.yaml when scenario_copy is not
+// empty. Sets the report's epoch, signal and ephemeris counts (the drive's are the caller's).
+Result<SimReport> write_gnss_files(const Scenario& sc, const EphemerisStore& eph,
+                                   const GnssSimOutput& g, const std::string& scenario_copy,
+                                   const std::string& out_dir);
 
 struct SimOptions {
   bool lidar = true;

@@ -133,10 +133,6 @@ Result<EphemerisStore> load_nav(const Scenario& sc) {
 
 Result<SimReport> write_gnss_outputs(const Scenario& sc, const std::string& scenario_copy,
                                      const std::string& out_dir) {
-  std::error_code ec;
-  std::filesystem::create_directories(out_dir, ec);
-  if (ec) return Error{out_dir + ": " + ec.message()};
-  const std::filesystem::path dir(out_dir);
   Result<EphemerisStore> eph = load_nav(sc);
   if (!eph) return eph.error();
   const Scene scene(sc);
@@ -144,7 +140,22 @@ Result<SimReport> write_gnss_outputs(const Scenario& sc, const std::string& scen
   if (!traj) return traj.error();
   Result<GnssSimOutput> sim = simulate_gnss(sc, *eph, scene, *traj);
   if (!sim) return sim.error();
-  const GnssSimOutput& g = *sim;
+  Result<SimReport> rep = write_gnss_files(sc, *eph, *sim, scenario_copy, out_dir);
+  if (!rep) return rep;
+  rep->drive_time_s = traj->drive_time_s();
+  rep->path_length_m = traj->length_m();
+  rep->stopped_time_s = traj->stopped_time_s();
+  return rep;
+}
+
+Result<SimReport> write_gnss_files(const Scenario& sc, const EphemerisStore& eph_store,
+                                   const GnssSimOutput& g, const std::string& scenario_copy,
+                                   const std::string& out_dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(out_dir, ec);
+  if (ec) return Error{out_dir + ": " + ec.message()};
+  const std::filesystem::path dir(out_dir);
+  const EphemerisStore* eph = &eph_store;
   const std::string date = run_date(sc.start);
   const int leap = eph->leap_seconds() >= 0 ? eph->leap_seconds() : gpst_minus_utc_s(sc.start);
 
@@ -155,7 +166,7 @@ Result<SimReport> write_gnss_outputs(const Scenario& sc, const std::string& scen
   rover.interval_s = sc.interval_s;
   rover.leap_seconds = leap;
   if (auto r = write_text(dir / "rover.obs", write_rinex_obs(rover, g.rover)); !r) return r.error();
-  if (sc.has_base) {
+  if (!g.base.empty()) {
     ObsHeaderInfo base = rover;
     base.marker_name = (sc.name.empty() ? std::string("sim") : sc.name) + " base";
     base.marker_type = "GEODETIC";
@@ -195,10 +206,21 @@ Result<SimReport> write_gnss_outputs(const Scenario& sc, const std::string& scen
     labels += buf;
   }
   if (auto r = write_text(dir / "labels.csv", labels); !r) return r.error();
+  std::string classes = "week,tow,sat,az_deg,el_deg,class,excess_m,cn0_dbhz,tracked\n";
+  for (const SatClassRow& c : g.sat_classes) {
+    std::snprintf(buf, sizeof(buf), "%d,%.3f,%s,%.2f,%.2f,%s,%.3f,%.2f,%d\n", c.t.week(),
+                  c.t.tow_s(), c.sat.to_string().c_str(), c.az_rad * kRadToDeg,
+                  c.el_rad * kRadToDeg, std::string(to_string(c.mechanism)).c_str(), c.excess_m,
+                  c.cn0_dbhz, c.tracked ? 1 : 0);
+    classes += buf;
+  }
+  if (auto r = write_text(dir / "sat_classes.csv", classes); !r) return r.error();
   if (auto r = write_text(dir / "rover_clock.csv", clock_csv(g.rover_clock)); !r) {
     return r.error();
   }
-  if (auto r = write_text(dir / "scenario.yaml", scenario_copy); !r) return r.error();
+  if (!scenario_copy.empty()) {
+    if (auto r = write_text(dir / "scenario.yaml", scenario_copy); !r) return r.error();
+  }
 
   SimReport rep;
   rep.rover_epochs = static_cast<int>(g.rover.size());
@@ -208,9 +230,6 @@ Result<SimReport> write_gnss_outputs(const Scenario& sc, const std::string& scen
   rep.multipath = g.n_multipath;
   rep.blocked = g.n_blocked;
   rep.ephemerides = static_cast<int>(used.size());
-  rep.drive_time_s = traj->drive_time_s();
-  rep.path_length_m = traj->length_m();
-  rep.stopped_time_s = traj->stopped_time_s();
   return rep;
 }
 
