@@ -46,7 +46,8 @@ struct SimArgs {
   double antenna_height_m = 1.9;
   double lead_in_s = 3.0;
   int threads = 1;
-  bool gnss = false;  // --scene: the GNSS half too (rover.obs, ... on --nav)
+  bool gnss = false;     // --scene: the GNSS half too (rover.obs, ... on --nav)
+  std::string receiver;  // --scene --gnss: a file with the keys of a scenario's receiver: section
 };
 
 int list_presets(const std::string& dir) {
@@ -97,6 +98,20 @@ int run_sensor_only(const SimArgs& a) {
     }
     o.gnss.enabled = true;
     o.gnss.nav_paths = a.nav;
+    if (!a.receiver.empty()) {
+      Result<std::string> text = read_file(a.receiver);
+      if (!text) {
+        std::fprintf(stderr, "canyon sim: %s: %s\n", a.receiver.c_str(),
+                     text.error().message.c_str());
+        return 1;
+      }
+      Result<sim::ReceiverModel> m = sim::parse_receiver_options(*text, a.receiver);
+      if (!m) {
+        std::fprintf(stderr, "canyon sim: %s\n", m.error().message.c_str());
+        return 2;
+      }
+      o.gnss.receiver = *m;
+    }
     if (a.seed >= 0) o.gnss.seed = static_cast<std::uint64_t>(a.seed) + 3;
   }
   if (!a.fisheye.empty() && !a.no_fisheye) {
@@ -326,9 +341,13 @@ void add_sim_command(CLI::App& app) {
   cmd->add_option("--lead-in", args->lead_in_s,
                   "Sensor time simulated before each range's first epoch (s, default 3)");
   cmd->add_flag("--gnss", args->gnss,
-               "Sensor-only mode: simulate the GNSS receiver too (the presets' receiver and "
-               "propagation on the model, at the epochs of --obs, on the ephemerides of --nav): "
-               "rover.obs, nav.rnx, truth.csv, labels.csv, sat_classes.csv, rover_clock.csv");
+                "Sensor-only mode: simulate the GNSS receiver too (the presets' receiver and "
+                "propagation on the model, at the epochs of --obs, on the ephemerides of --nav): "
+                "rover.obs, nav.rnx, truth.csv, labels.csv, sat_classes.csv, rover_clock.csv");
+  cmd->add_option("--receiver", args->receiver,
+                  "--scene --gnss: the receiver model from this YAML file (the keys of a "
+                  "scenario's receiver: section; absent keys keep the presets' defaults)")
+      ->check(CLI::ExistingFile);
   cmd->add_option("--threads", args->threads,
                   "LiDAR ray-casting (--scene) and sky-camera render threads (default 1)");
   cmd->callback([args] {

@@ -229,9 +229,9 @@ Result<SimVsReal> compare_sim_real(const std::vector<ObsEpoch>& real,
 
   for (std::string_view c : kModelClasses) out.classes.push_back(by_class[std::string(c)]);
   for (const auto& [name, c] : by_class) {
-    const bool fixed = std::find(kModelClasses.begin(), kModelClasses.end(), name) !=
-                           kModelClasses.end() ||
-                       name == kNoModel || name == kNlosAny || name == kAll;
+    const bool fixed =
+        std::find(kModelClasses.begin(), kModelClasses.end(), name) != kModelClasses.end() ||
+        name == kNoModel || name == kNlosAny || name == kAll;
     if (!fixed) out.classes.push_back(c);  // a class this code does not know: still reported
   }
   for (std::string_view c : {kNoModel, kNlosAny, kAll}) {

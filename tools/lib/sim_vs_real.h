@@ -38,8 +38,8 @@ struct SimVsRealOptions {
 struct EpochComparison {
   GnssTime t;
   int real_tracked = 0, sim_tracked = 0, both = 0;  // |R|, |S|, |R n S|
-  double jaccard = 1.0;    // |R n S| / |R u S|; 1 when both are empty
-  int real_no_model = 0;   // real signals of satellites without a model row (not in R)
+  double jaccard = 1.0;                             // |R n S| / |R u S|; 1 when both are empty
+  int real_no_model = 0;  // real signals of satellites without a model row (not in R)
 };
 
 // One model class (or "all" over every class row, "NO_MODEL" for real signals of satellites the
@@ -48,13 +48,13 @@ struct ClassComparison {
   std::string cls;
   int model_n = 0;  // satellite-epochs of the class
   int real_tracked = 0, sim_tracked = 0, both_tracked = 0;
-  std::vector<double> real_cn0_dbhz, sim_cn0_dbhz;      // of the tracked signals
-  std::vector<double> real_error_m, sim_error_m;        // finite pseudorange errors
+  std::vector<double> real_cn0_dbhz, sim_cn0_dbhz;  // of the tracked signals
+  std::vector<double> real_error_m, sim_error_m;    // finite pseudorange errors
 };
 
 struct SimVsReal {
   std::vector<EpochComparison> epochs;
-  int real_epochs_without_sim = 0;  // real epochs (in the ranges) with no simulated epoch
+  int real_epochs_without_sim = 0;       // real epochs (in the ranges) with no simulated epoch
   std::vector<ClassComparison> classes;  // model classes in a fixed order, then NO_MODEL, all
   double real_mean_tracked = 0.0, sim_mean_tracked = 0.0;
   double real_mean_no_model = 0.0;  // EpochComparison::real_no_model per epoch

@@ -441,8 +441,7 @@ Result<GnssSimOutput> simulate_epochs(const Scenario& sc, const EphemerisStore& 
       if (is_rover) {
         out.sat_classes.push_back(SatClassRow{
             tag, sat, ae.az_rad, ae.el_rad, link.mechanism, link.excess_m,
-            link.tracked_path ? link.cn0_dbhz : std::numeric_limits<double>::quiet_NaN(),
-            tracked});
+            link.tracked_path ? link.cn0_dbhz : std::numeric_limits<double>::quiet_NaN(), tracked});
       }
       if (!tracked) {
         lock.tracking = false;

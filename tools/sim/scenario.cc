@@ -708,6 +708,21 @@ Result<FisheyeSimOptions> parse_fisheye_options(std::string_view yaml_text,
   return f;
 }
 
+Result<ReceiverModel> parse_receiver_options(std::string_view yaml_text, const std::string& name) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(std::string(yaml_text));
+  } catch (const YAML::Exception& e) {
+    return Error{name + ": " + e.what()};
+  }
+  if (!root.IsMap()) return Error{name + ": expected a map of the receiver section's keys"};
+  std::optional<Error> err;
+  ReceiverModel m;
+  read_receiver(root, &err, &m);
+  if (err) return Error{name + ": " + err->message};
+  return m;
+}
+
 Result<Scenario> load_scenario(const std::string& path, const std::string& shared_data_dir) {
   Result<std::string> text = read_file(path);
   if (!text) return Error{path + ": " + text.error().message};

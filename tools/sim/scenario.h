@@ -223,6 +223,10 @@ Result<Scenario> load_scenario(const std::string& path, const std::string& share
 Result<FisheyeSimOptions> parse_fisheye_options(std::string_view yaml_text,
                                                 const std::string& name);
 
+// The keys of a scenario's `receiver:` section as a file of their own (`canyon sim --scene ...
+// --gnss --receiver FILE`), on the ReceiverModel defaults. Errors name `name` and the key.
+Result<ReceiverModel> parse_receiver_options(std::string_view yaml_text, const std::string& name);
+
 // "YYYY-MM-DDThh:mm:ss[.fff]" (also with a space or '/' separators) read as GPST.
 Result<GnssTime> parse_iso_gpst(std::string_view text);
 
