@@ -181,11 +181,11 @@ int run_sensor_only(const SimArgs& a) {
   }
   if (rep->gnss.rover_epochs > 0) {
     const sim::SimReport& g = rep->gnss;
+    const std::int64_t signals = g.los + g.multipath + g.nlos;
     std::fprintf(stderr,
                  "  rover.obs: %d epochs, %d ephemerides, signals %lld: LOS %lld, MULTIPATH %lld, "
                  "NLOS %lld; %lld blocked (not tracked); sat_classes.csv, labels.csv\n",
-                 g.rover_epochs, g.ephemerides,
-                 static_cast<long long>(g.los + g.multipath + g.nlos),
+                 g.rover_epochs, g.ephemerides, static_cast<long long>(signals),
                  static_cast<long long>(g.los), static_cast<long long>(g.multipath),
                  static_cast<long long>(g.nlos), static_cast<long long>(g.blocked));
   }

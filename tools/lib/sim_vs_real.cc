@@ -189,9 +189,10 @@ Result<SimVsReal> compare_sim_real(const std::vector<ObsEpoch>& real,
     }
     // Tracked signals of satellites the model has no row for.
     for (const std::map<SatId, double>* m : {&r, &s}) {
-      for (const auto& [sat, cn0] : *m) {
-        if (mit->second.count(sat) > 0) continue;
+      for (const auto& entry : *m) {
+        if (mit->second.count(entry.first) > 0) continue;
         const bool is_real = m == &r;
+        const double cn0 = entry.second;
         add_to(kNoModel, [&](ClassComparison& c) {
           if (is_real) {
             ++c.real_tracked;
@@ -221,7 +222,9 @@ Result<SimVsReal> compare_sim_real(const std::vector<ObsEpoch>& real,
           options.systems.end()) {
         continue;
       }
-      add_to(row.cls.empty() ? kNoModel : std::string_view(row.cls), [&](ClassComparison& c) {
+      std::string_view cls = kNoModel;
+      if (!row.cls.empty()) cls = row.cls;
+      add_to(cls, [&](ClassComparison& c) {
         (is_real ? c.real_error_m : c.sim_error_m).push_back(row.e.error_m);
       });
     }
