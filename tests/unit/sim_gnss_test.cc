@@ -369,7 +369,7 @@ TEST(SimGnss, SameSeedSameBytesOtherSeedOtherNoise) {
   Scenario other = parse_or_die(open_sky_yaml(1.0, 22));
   ASSERT_TRUE(write_gnss_outputs(other, other.text, c).ok());
   for (const char* f : {"rover.obs", "base.obs", "nav.rnx", "truth.csv", "labels.csv",
-                        "rover_clock.csv", "scenario.yaml"}) {
+                        "rover_clock.csv", "scenario.yaml", "sat_classes.csv"}) {
     const std::string fa = slurp(a + "/" + f);
     EXPECT_FALSE(fa.empty()) << f;
     EXPECT_EQ(fa, slurp(b + "/" + f)) << f;

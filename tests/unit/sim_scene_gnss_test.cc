@@ -134,7 +134,7 @@ const SliceRun& the_run() {
                         x.excess[{key_of(t), *SatId::parse(v[2])}] = csv_to_double(v[3]);
                       });
     EXPECT_TRUE(ok.ok());
-    auto clock = parse_receiver_clock_csv(text_or_empty(x.dir + "/rover_clock.csv"));
+    auto clock = read_receiver_clock_file(x.dir + "/rover_clock.csv");
     EXPECT_TRUE(clock.ok());
     if (clock.ok()) x.clock = *clock;
     auto truth = read_truth_file(x.dir + "/truth.csv", TruthOptions{});

@@ -61,14 +61,9 @@ int run_pr_errors(const PrErrorsArgs& a) {
   }
   std::vector<std::pair<GnssTime, double>> clock;
   if (!a.clock.empty()) {
-    auto text = read_file(a.clock);
-    if (!text) {
-      std::fprintf(stderr, "pr-errors: %s\n", text.error().message.c_str());
-      return 1;
-    }
-    auto c = parse_receiver_clock_csv(*text);
+    auto c = read_receiver_clock_file(a.clock);
     if (!c) {
-      std::fprintf(stderr, "pr-errors: %s: %s\n", a.clock.c_str(), c.error().message.c_str());
+      std::fprintf(stderr, "pr-errors: %s\n", c.error().message.c_str());
       return 1;
     }
     clock = std::move(*c);

@@ -105,14 +105,9 @@ int run_sim_vs_real(const SimVsRealArgs& a) {
   }
   std::vector<std::pair<GnssTime, double>> clock;
   if (!a.sim_clock.empty()) {
-    Result<std::string> text = read_file(a.sim_clock);
-    if (!text) {
-      std::fprintf(stderr, "sim-vs-real: %s\n", text.error().message.c_str());
-      return 1;
-    }
-    auto c = parse_receiver_clock_csv(*text);
+    auto c = read_receiver_clock_file(a.sim_clock);
     if (!c) {
-      std::fprintf(stderr, "sim-vs-real: %s: %s\n", a.sim_clock.c_str(), c.error().message.c_str());
+      std::fprintf(stderr, "sim-vs-real: %s\n", c.error().message.c_str());
       return 1;
     }
     clock = std::move(*c);

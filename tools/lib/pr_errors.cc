@@ -11,6 +11,7 @@
 #include <tuple>
 
 #include "core/gnss/constants.h"
+#include "drivers/io/file_reader.h"
 #include "tools/lib/csv_rows.h"
 
 namespace canyon {
@@ -93,6 +94,14 @@ Result<std::vector<std::pair<GnssTime, double>>> parse_receiver_clock_csv(std::s
   if (!r) return r.error();
   std::sort(out.begin(), out.end());
   return out;
+}
+
+Result<std::vector<std::pair<GnssTime, double>>> read_receiver_clock_file(const std::string& path) {
+  Result<std::string> text = read_file(path);
+  if (!text) return Error{path + ": " + text.error().message};
+  auto c = parse_receiver_clock_csv(*text);
+  if (!c) return Error{path + ": " + c.error().message};
+  return c;
 }
 
 Result<PrErrors> compute_pr_errors(const std::vector<ObsEpoch>& epochs, const EphemerisStore& eph,

@@ -29,6 +29,8 @@ struct PrErrorsOptions {
 // The receiver clock of a simulated run (`canyon sim`'s rover_clock.csv: week,tow,bias_s), to
 // take errors against instead of an estimate.
 Result<std::vector<std::pair<GnssTime, double>>> parse_receiver_clock_csv(std::string_view csv);
+// The same read from a file; errors name it.
+Result<std::vector<std::pair<GnssTime, double>>> read_receiver_clock_file(const std::string& path);
 
 struct PrErrorRow {
   GnssTime t;
