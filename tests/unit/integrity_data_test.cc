@@ -173,10 +173,21 @@ TEST(IntegrityData, UrbanNavTstCrWlsSlice) {
   fs::remove_all(dir);
 }
 
-// One 60 s drive per preset, both modes on it (the simulation is the expensive half).
-// Measured on the 60 s drives: canyon 1 wls 22.95 %, cr-wls 80.33 %; canyon 2 wls 86.21 %,
-// cr-wls 100 % within 3 sigma (2-D).
-constexpr double kC1Wls = 22.0, kC1CrWls = 79.0, kC2Wls = 85.0, kC2CrWls = 98.0;
+// One 60 s drive per preset, the modes on it (the simulation is the expensive half): WLS, CR-WLS
+// and RTK (its float bounded through its own WLS: anchored separation) with the weights alone,
+// and WLS and RTK with the simulated canyon-1 table and the covariance inflated (in sample for
+// canyon 1, out of sample for canyon 2). Measured on the 60 s drives, within 3 sigma (2-D):
+// canyon 1 wls 22.95 %, cr-wls 80.33 %, rtk 0 % (0.2 m sigma, 7 m errors), with the table 100 %
+// for both; canyon 2 wls 86.21 %, cr-wls 100 %, rtk 47.6 %, with the table 100 % for both.
+struct SimRun {
+  const char* mode;
+  bool table;
+  double floor_canyon1, floor_canyon2;
+};
+constexpr SimRun kSimRuns[] = {
+    {"wls", false, 22.0, 85.0}, {"cr-wls", false, 79.0, 98.0}, {"rtk", false, 0.0, 45.0},
+    {"wls", true, 98.0, 98.0},  {"rtk", true, 98.0, 98.0},
+};
 
 class IntegritySim : public ::testing::TestWithParam<const char*> {};
 
@@ -188,22 +199,25 @@ TEST_P(IntegritySim, StanfordOnSimulatedCanyon) {
   fs::remove_all(dir);
   ASSERT_EQ(run_quiet(bin() + " sim --preset " + preset + " --duration 60 --out " + dir.string()),
             0);
-  for (const std::string mode : {"wls", "cr-wls"}) {
-    const fs::path pos = dir / (mode + ".pos");
+  const std::string table =
+      std::string(CANYON_TEST_DATA) + "/../../config/integrity/overbound_sim_canyon1.csv";
+  for (const SimRun& run : kSimRuns) {
+    const std::string mode = run.mode;
+    const fs::path pos = dir / (mode + (run.table ? "_table" : "") + ".pos");
     std::string cmd = bin() + " solve --mode " + mode + " --obs " + (dir / "rover.obs").string() +
                       " --nav " + (dir / "nav.rnx").string() + " --quiet --out " + pos.string();
-    if (mode != "wls") {
+    if (mode == "cr-wls") {
       cmd += " --lidar " + (dir / "lidar.pcap").string() + " --imu " + (dir / "imu.xbus").string();
+    } else if (mode == "rtk") {
+      cmd += " --base " + (dir / "base.obs").string();
     }
-    ASSERT_EQ(run_quiet(cmd), 0);
+    if (run.table) cmd += " --inflate-covariance --overbound-table " + table;
+    ASSERT_EQ(run_quiet(cmd), 0) << cmd;
     std::string label = preset;
-    label += " " + mode;
+    label += " " + mode + (run.table ? " + table" : "");
     const StanfordStats s = stanford_of(pos, (dir / "truth.csv").string(), label, {});
-    // Zero MI holds in all four. Covariance consistency (measured, 60 s): see the floors; the
-    // WLS covariance does not carry canyon 1's persistent northward NLOS bias.
-    const double floor_3sigma = preset == "canyon1" ? (mode == "wls" ? kC1Wls : kC1CrWls)
-                                                    : (mode == "wls" ? kC2Wls : kC2CrWls);
-    check(s, Floor{0, floor_3sigma, 0});
+    // Zero MI holds in every run; the floors are the measured consistency (above).
+    check(s, Floor{0, preset == "canyon1" ? run.floor_canyon1 : run.floor_canyon2, 0});
   }
   fs::remove_all(dir);
 }
