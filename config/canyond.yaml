@@ -94,6 +94,7 @@ integrity:                  # protection levels of every output (core/integrity/
   p_constellation: 0.00001
   pair_threshold: 0.001     # satellites at least this risky get pair hypotheses
   max_pair_satellites: 16
+  fault_groups: 8           # too much left unmonitored by the pairs: every pair of 8 azimuth groups instead
   cnlos_sigma_m: 2          # CR-WLS correction uncertainty: max(this, fraction x delay)
   cnlos_sigma_fraction: 0.25
   overbound_table: ""       # nominal errors fitted to data, e.g. config/integrity/overbound_urbannav_tst_2019.csv

@@ -13,7 +13,7 @@ namespace canyon {
 namespace {
 
 using O = IntegrityOptions;
-constexpr std::array<ParamSpec<IntegrityOptions>, 22> kParams{{
+constexpr std::array<ParamSpec<IntegrityOptions>, 23> kParams{{
     {"integrity_risk", "1", 1e-12, 0.1, &O::integrity_risk, false,
      "IR: probability per epoch that the error exceeds its protection level (H + V)"},
     {"horizontal_share", "1", 0.01, 0.99, &O::horizontal_share, false,
@@ -52,6 +52,9 @@ constexpr std::array<ParamSpec<IntegrityOptions>, 22> kParams{{
      "satellites with at least this prior get pair hypotheses"},
     {"max_pair_satellites", "1", 0.0, 16.0, &O::max_pair_satellites, true,
      "at most this many (the riskiest) satellites get pair hypotheses"},
+    {"fault_groups", "1", 0.0, 12.0, &O::fault_groups, true,
+     "when the pairs leave too much unmonitored: every pair of this many satellite groups "
+     "(0 = off)"},
     {"cnlos_sigma_m", "m", 0.0, 100.0, &O::cnlos_sigma_m, false,
      "floor of the one-sigma uncertainty of a CR-WLS correction"},
     {"cnlos_sigma_fraction", "1", 0.0, 2.0, &O::cnlos_sigma_fraction, false,
@@ -262,10 +265,13 @@ bool IntegrityMonitor::subset_estimator(const Hypothesis& h,
                                         Eigen::Matrix<double, 3, kMaxSats>* s) {
   MatN n = n0_;
   std::array<int, kMaxClocks> left{};
+  const auto excluded = [&](std::size_t i) {
+    return static_cast<int>(i) == h.sats[0] || static_cast<int>(i) == h.sats[1] ||
+           clock_[i] == h.constellation ||
+           (h.groups[0] >= 0 && (group_[i] == h.groups[0] || group_[i] == h.groups[1]));
+  };
   for (std::size_t i = 0; i < n_used_; ++i) {
-    const bool out = static_cast<int>(i) == h.sats[0] || static_cast<int>(i) == h.sats[1] ||
-                     clock_[i] == h.constellation;
-    if (out) {
+    if (excluded(i)) {
       n.noalias() -= w_[i] * g_.col(static_cast<Eigen::Index>(i)) *
                      g_.col(static_cast<Eigen::Index>(i)).transpose();
     } else {
@@ -296,9 +302,7 @@ bool IntegrityMonitor::subset_estimator(const Hypothesis& h,
   const Eigen::Matrix<double, kN, 3> ninv3 = ldlt.solve(e);
   for (std::size_t i = 0; i < n_used_; ++i) {
     const auto ii = static_cast<Eigen::Index>(i);
-    const bool out = static_cast<int>(i) == h.sats[0] || static_cast<int>(i) == h.sats[1] ||
-                     clock_[i] == h.constellation;
-    if (out) {
+    if (excluded(i)) {
       s->col(ii).setZero();
     } else {
       s->col(ii).noalias() = w_[i] * (ninv3.transpose() * g_.col(ii));
@@ -527,6 +531,60 @@ void IntegrityMonitor::separate(const PositionSolution& sol, const Published& pu
     }
   }
   p_nm = std::max(0.0, p_nm);
+  // Fault groups (Blanch et al. 2015's fault consolidation): where the riskiest pairs leave more
+  // multiple faults unmonitored than the budget allows (open sky: 30-45 satellites at the canyon
+  // priors), the satellites are dealt round-robin by azimuth into G groups (each spread over the
+  // sky) and every pair of groups becomes a hypothesis instead of the pairs: any faults within two
+  // groups are monitored, only faults in three or more groups stay unmonitored. Each multiple
+  // fault's mass goes to exactly one group pair: faults in groups a and b to (a, b), two or more
+  // in group a alone to (a, a + 1). With q_g = P(no fault in g), r_g = (1 - q_g) / q_g and o_i the
+  // satellites' odds: P(faults in exactly a, b) = p_none r_a r_b, P(>= 2 in a alone) = p_none
+  // (r_a - sum_{i in a} o_i).
+  // Groups of at least two satellites, and every pair of groups leaving a subset with two more
+  // satellites than unknowns.
+  const int n_groups = static_cast<int>(options_.fault_groups);
+  const int n_sats = static_cast<int>(n_used_);
+  const bool groups_fit = n_groups >= 3 && n_sats >= 2 * n_groups &&
+                          n_sats - 2 * ((n_sats + n_groups - 1) / n_groups) >= unknowns + 2;
+  if (p_nm > options_.max_unmonitored_share * options_.integrity_risk && groups_fit) {
+    std::array<int, kMaxSats> order{};
+    for (std::size_t i = 0; i < n_used_; ++i) order[i] = static_cast<int>(i);
+    std::sort(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(n_used_),
+              [&](int x, int y) { return sol.sats[used_[x]].az_rad < sol.sats[used_[y]].az_rad; });
+    for (std::size_t k = 0; k < n_used_; ++k) {
+      group_[order[k]] = static_cast<std::int8_t>(static_cast<int>(k) % n_groups);
+    }
+    std::array<double, kMaxFaultGroups> log_q{}, odds{};
+    for (std::size_t i = 0; i < n_used_; ++i) {
+      log_q[group_[i]] += std::log1p(-prior_[i]);
+      odds[group_[i]] += prior_[i] / (1.0 - prior_[i]);
+    }
+    std::array<double, kMaxFaultGroups> r{};
+    double sum_r = 0.0, sum_r2 = 0.0;
+    for (int g = 0; g < n_groups; ++g) {
+      r[g] = std::expm1(-log_q[g]);
+      sum_r += r[g];
+      sum_r2 += r[g] * r[g];
+    }
+    const double p_nm_groups =
+        std::max(0.0, 1.0 - p_none * (1.0 + sum_r + 0.5 * (sum_r * sum_r - sum_r2)));
+    if (p_nm_groups < p_nm) {
+      n_hyp_ -= n_risky * (n_risky - 1) / 2;  // the pairs go
+      for (int ga = 0; ga < n_groups; ++ga) {
+        for (int gb = ga + 1; gb < n_groups; ++gb) {
+          Hypothesis& h = hyp_[n_hyp_++];
+          h = Hypothesis{};
+          h.groups = {static_cast<std::int8_t>(ga), static_cast<std::int8_t>(gb)};
+          h.prior = p_none * r[ga] * r[gb];
+          if (gb == ga + 1) h.prior += p_none * std::max(0.0, r[ga] - odds[ga]);
+          if (ga == 0 && gb == n_groups - 1) {
+            h.prior += p_none * std::max(0.0, r[gb] - odds[gb]);  // (G - 1, 0)
+          }
+        }
+      }
+      p_nm = p_nm_groups;
+    }
+  }
   if (n_clocks > 1 && options_.p_constellation > 0.0) {
     for (int c = 0; c < kMaxClocks; ++c) {
       if (!clock_used_[c]) continue;
@@ -608,6 +666,10 @@ void IntegrityMonitor::separate(const PositionSolution& sol, const Published& pu
     if (h.constellation >= 0) {
       out->text.format("alert: constellation %d separates %.1f m > %.1f m (%c)", h.constellation,
                        std::abs(h.separation_m[worst_axis]), h.threshold_m[worst_axis],
+                       kAxis[worst_axis]);
+    } else if (h.groups[0] >= 0) {
+      out->text.format("alert: satellite groups %d+%d separate %.1f m > %.1f m (%c)", h.groups[0],
+                       h.groups[1], std::abs(h.separation_m[worst_axis]), h.threshold_m[worst_axis],
                        kAxis[worst_axis]);
     } else {
       const SatId s0 = sol.sats[used_[h.sats[0]]].sat;

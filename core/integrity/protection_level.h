@@ -26,7 +26,11 @@
 //    of at least pair_threshold, at most max_pair_satellites of them: the pair count grows
 //    quadratically), and each constellation (P_const). The unmonitored prior is computed from
 //    the priors (Poisson-binomial): P(>= 2 faults) minus the monitored pairs' "exactly these two"
-//    mass, plus the priors of hypotheses whose subset cannot be solved.
+//    mass, plus the priors of hypotheses whose subset cannot be solved. Where that exceeds the
+//    budget (many satellites at canyon priors, i.e. open sky) the pairs give way to fault groups
+//    (Blanch et al. 2015's fault consolidation): satellites dealt round-robin by azimuth into
+//    fault_groups groups, every pair of groups a hypothesis, so that every double fault is
+//    monitored and only P(>= 3 faults) is left.
 //  - Nominal error: the solution's own weights W (elevation + C/N0 model, NLOS scale, robust
 //    down-weighting) with variance 1/w_i, at least sigma_ob^2 of an overbound table fitted to data
 //    when one is configured (`nominal`: by class and elevation, core/integrity/overbound.h), plus
@@ -132,6 +136,10 @@ struct IntegrityOptions {
   // Pairs for the riskiest satellites.
   double pair_threshold = 1e-3;
   double max_pair_satellites = 16;
+  // Fault groups: where the pairs leave more multiple faults unmonitored than the budget allows,
+  // the satellites are dealt round-robin by azimuth into this many groups (at most a third of the
+  // satellites) and every pair of groups is a hypothesis instead (0 = off).
+  double fault_groups = 8;
   // Uncertainty of a CR-WLS correction (one sigma).
   double cnlos_sigma_m = 2.0;
   double cnlos_sigma_fraction = 0.25;
@@ -196,12 +204,14 @@ class IntegrityMonitor {
   static constexpr int kMaxClocks = 6;  // GPS+QZSS, GLONASS, Galileo, BeiDou, SBAS, IRNSS
   static constexpr int kN = 3 + kMaxClocks;
   static constexpr int kMaxPairSats = 16;
+  static constexpr int kMaxFaultGroups = 12;
   static constexpr int kMaxHypotheses = kMaxSats + kMaxPairSats * (kMaxPairSats - 1) / 2 + 7;
 
   // Per hypothesis of the last solution_separation() (tests, logs).
   struct Hypothesis {
-    std::array<std::int16_t, 2> sats{-1, -1};  // indices into the used satellites (-1: none)
-    int constellation = -1;                    // clock index of a constellation fault, else -1
+    std::array<std::int16_t, 2> sats{-1, -1};   // indices into the used satellites (-1: none)
+    int constellation = -1;                     // clock index of a constellation fault, else -1
+    std::array<std::int8_t, 2> groups{-1, -1};  // a pair of fault groups (-1: none)
     double prior = 0.0;
     bool solvable = false;
     Eigen::Vector3d separation_m = Eigen::Vector3d::Zero();  // x_k - x_0 (ENU)
@@ -239,7 +249,8 @@ class IntegrityMonitor {
   std::array<double, kMaxSats> prior_{};
   std::array<double, kMaxSats> resid_m_{};
   std::array<int, kMaxSats> clock_{};
-  Eigen::Matrix<double, kN, kMaxSats> g_;  // geometry rows as columns
+  std::array<std::int8_t, kMaxSats> group_{};  // fault group of each used satellite (when grouped)
+  Eigen::Matrix<double, kN, kMaxSats> g_;      // geometry rows as columns
   MatN n0_ = MatN::Zero();
   std::array<bool, kMaxClocks> clock_used_{};
   Eigen::Matrix<double, 3, kMaxSats> s0_;

@@ -309,6 +309,90 @@ TEST(Integrity, InjectedSingleFaultIsBoundedOrAlerted) {
   EXPECT_GT(bounded, trials / 10) << alerts << " alerts";
 }
 
+// Open sky at canyon priors: 40 satellites at 3e-4 each leave ~7e-5 of double faults beyond any
+// 16 monitored ones; fault groups (every pair of 8 azimuth groups) monitor them all, leaving only
+// faults in three or more groups, whose prior the test computes independently.
+TEST(Integrity, FaultGroupsMonitorEveryDoubleFault) {
+  std::vector<Sat> sats;
+  for (int i = 0; i < 40; ++i) {
+    sats.push_back({i % 2 == 0 ? Constellation::kGps : Constellation::kGalileo,
+                    35.0 + 50.0 * ((i * 7) % 40) / 40.0, 9.0 * i + 3.0, 1.0 + 0.05 * (i % 5)});
+  }
+  const int n = static_cast<int>(sats.size());
+  IntegrityOptions o;
+  o.p_unknown = 3e-4;  // above 30 deg and 40 dB-Hz: the class prior itself
+  std::mt19937 rng(3);
+  std::normal_distribution<double> z;
+  std::vector<double> y(n);
+  for (int i = 0; i < n; ++i) y[i] = sats[i].sigma_m * z(rng);
+  Eigen::Vector3d err;
+  const PositionSolution sol = make_solution(sats, y, o, &err);
+  IntegrityOptions no_groups = o;
+  no_groups.fault_groups = 0;
+  IntegrityMonitor pairs(no_groups), grouped(o);
+  IntegrityInfo a, b;
+  pairs.compute(sol, true, &a);
+  grouped.compute(sol, true, &b);
+  EXPECT_EQ(a.status, IntegrityStatus::kUnavailable) << a.text.view();
+  ASSERT_GT(b.hpl_m, 0.0) << b.text.view();
+  EXPECT_EQ(b.n_hypotheses, 40 + 28 + 2);  // singles, group pairs, constellations
+  // Independently: groups round-robin by azimuth (here the satellites' own order), P(>= 3 faulty
+  // groups) by a Poisson-binomial over the groups, plus the constellations' priors are monitored.
+  std::vector<double> q(8, 1.0);
+  for (int i = 0; i < n; ++i) q[i % 8] *= 1.0 - grouped.fault_prior(sol.sats[i]);
+  std::vector<double> k_faulty(9, 0.0);  // P(exactly k groups faulty)
+  k_faulty[0] = 1.0;
+  for (int g = 0; g < 8; ++g) {
+    for (int k = 8; k >= 0; --k) {
+      k_faulty[k] = k_faulty[k] * q[g] + (k > 0 ? k_faulty[k - 1] * (1.0 - q[g]) : 0.0);
+    }
+  }
+  const double p_three = 1.0 - k_faulty[0] - k_faulty[1] - k_faulty[2];
+  EXPECT_NEAR(b.p_unmonitored, p_three, 1e-9 * p_three + 1e-15);
+  EXPECT_LT(b.p_unmonitored, 0.5 * o.integrity_risk);
+  // Every group-pair hypothesis leaves out exactly its two groups' 10 satellites, and their
+  // priors carry every multiple fault within at most two groups.
+  double mass = 0.0;
+  for (const auto& h : grouped.hypotheses()) {
+    if (h.groups[0] < 0) continue;
+    mass += h.prior;
+    EXPECT_TRUE(h.solvable);
+  }
+  double p_one_fault = 0.0, p_none = 1.0;
+  for (int i = 0; i < n; ++i) p_none *= 1.0 - grouped.fault_prior(sol.sats[i]);
+  for (int i = 0; i < n; ++i) {
+    const double p = grouped.fault_prior(sol.sats[i]);
+    p_one_fault += p_none * p / (1.0 - p);
+  }
+  EXPECT_NEAR(mass, k_faulty[1] + k_faulty[2] - p_one_fault, 1e-12);
+  // Two faulty satellites in different groups: bounded by the level or alerted, never misleading.
+  int mi = 0, alerts = 0;
+  std::uniform_real_distribution<double> bias(0.0, 40.0);
+  std::uniform_int_distribution<int> pick(0, n - 1);
+  IntegrityOptions wide = o;
+  wide.horizontal_alert_limit_m = 1000.0;
+  IntegrityMonitor mon(wide);
+  for (int t = 0; t < 300; ++t) {
+    for (int i = 0; i < n; ++i) y[i] = sats[i].sigma_m * z(rng);
+    const int f1 = pick(rng);
+    const int f2 = (f1 + 1 + pick(rng) % (n - 1)) % n;
+    y[f1] += bias(rng);
+    y[f2] += bias(rng);
+    Eigen::Vector3d e;
+    const PositionSolution faulty = make_solution(sats, y, o, &e);
+    IntegrityInfo info;
+    mon.compute(faulty, true, &info);
+    ASSERT_GT(info.hpl_m, 0.0) << info.text.view();
+    if (info.status == IntegrityStatus::kAlert) {
+      ++alerts;
+    } else if (std::hypot(e.x(), e.y()) > info.hpl_m) {
+      ++mi;
+    }
+  }
+  EXPECT_EQ(mi, 0);
+  EXPECT_GT(alerts, 30);
+}
+
 // A table as `canyon pr-errors --overbound-out` writes it, with comments, CRLF, extra columns and
 // the columns in another order; a gap (40-45 deg) in the LOS rows.
 constexpr char kTable[] =
