@@ -16,6 +16,7 @@
 #include "tools/canyon/nlos_eval_cmd.h"
 #include "tools/canyon/pr_errors_cmd.h"
 #include "tools/canyon/sim_cmd.h"
+#include "tools/canyon/skycheck_cmd.h"
 #include "tools/canyon/skyplot_cmd.h"
 #include "tools/canyon/skyseg_cmd.h"
 #include "tools/canyon/solve_cmd.h"
@@ -54,6 +55,7 @@ int main(int argc, char** argv) {
   canyon::add_candump_command(app);
   canyon::add_skyplot_command(app);
   canyon::add_skyseg_command(app);
+  canyon::add_skycheck_command(app);
   canyon::add_nlos_eval_command(app);
   canyon::add_pr_errors_command(app);
   CLI11_PARSE(app, argc, argv);
