@@ -133,9 +133,10 @@ Result<GeCameraView> parse_ge_camera_kml(std::string_view text, const std::strin
     if (!f) return f.error();
     v.horiz_fov_deg = *f;
   }
-  if (!(v.horiz_fov_deg > 0.0 && v.horiz_fov_deg < 180.0))
+  if (!(v.horiz_fov_deg > 0.0 && v.horiz_fov_deg < 180.0)) {
     return Error{name + ": gx:horizFov " + std::to_string(v.horiz_fov_deg) +
                  " outside (0, 180) deg"};
+  }
   return v;
 }
 
@@ -162,11 +163,13 @@ Result<vision::FisheyeOptions> parse_fishcam_xml(std::string_view text, const st
   auto xc = one_number(text, "xc", name);
   auto yc = one_number(text, "yc", name);
   auto deg = one_number(text, "degree", name);
-  for (const Result<double>* r : {&w, &h, &xc, &yc, &deg})
+  for (const Result<double>* r : {&w, &h, &xc, &yc, &deg}) {
     if (!*r) return r->error();
-  if (*deg != 1.0)
+  }
+  if (*deg != 1.0) {
     return Error{name + ": degree " + std::to_string(*deg) +
                  " outside [1, 1] (only the equidistant r(el) is a model here)"};
+  }
   const auto rt = tag_text(text, "r"), et = tag_text(text, "el");
   if (!rt || !et) return Error{name + ": no <r> / <el>"};
   const std::vector<double> r = numbers(*rt), el = numbers(*et);
@@ -180,9 +183,10 @@ Result<vision::FisheyeOptions> parse_fishcam_xml(std::string_view text, const st
   }
   const double a = (n * ser - se * sr) / (n * see - se * se);
   const double b = (sr - a * se) / n;
-  if (std::abs(a * 90.0 + b) > 0.5)
+  if (std::abs(a * 90.0 + b) > 0.5) {
     return Error{name + ": r(el 90) = " + std::to_string(a * 90.0 + b) +
                  " px, not the image centre (not an upward equidistant lens)"};
+  }
   o.width_px = *w;
   o.height_px = *h;
   o.cx_px = *xc - 1.0;  // MATLAB's 1-based pixel grid
