@@ -92,9 +92,9 @@ TEST(SkyCheck, RealTokyoRenderCameraLosSatellitesAreAtLeast5DbStrongerThanNlos) 
       (fs::path(CANYON_TEST_DATA) / ".." / ".." / "config" / "models" / "skyseg_unet.onnx")
           .lexically_normal()
           .string();
-  // Measured (canyon skycheck, 33 satellites G/R/E/J/C, 356 epochs): U-net LOS 16 sats 43.53 /
-  // NLOS 12 sats 33.52 dB-Hz (+10.0 dB), model agreement 21/27; Otsu-blue +7.4 dB, 21/29; the
-  // model alone: LOS 15 / NLOS 17 sats, +9.8 dB.
+  // Measured (canyon skycheck, 33 satellites G/R/E/J/C, 356 epochs, L1-family C/N0): U-net LOS
+  // 16 sats 43.54 / NLOS 13 sats 32.91 dB-Hz (+10.6 dB), model agreement 22/28; Otsu-blue
+  // +7.3 dB, 20/28; the model alone: LOS 15 / NLOS 17 sats, +9.9 dB.
   for (const std::string seg : {"unet", "otsu"}) {
     SCOPED_TRACE(seg);
     const SkySegmenterFactory factory = [&](int w, int h) {

@@ -27,8 +27,10 @@ constexpr double kDeg = M_PI / 180.0;
 // The text between <tag> and </tag> after `from`; npos-safe.
 std::optional<std::string_view> tag_text(std::string_view text, std::string_view tag,
                                          std::size_t from = 0) {
-  const std::string open = "<" + std::string(tag) + ">";
-  const std::string close = "</" + std::string(tag) + ">";
+  std::string open(1, '<');
+  open.append(tag).push_back('>');
+  std::string close = open;
+  close.insert(1, 1, '/');
   const std::size_t a = text.find(open, from);
   if (a == std::string_view::npos) return std::nullopt;
   const std::size_t b = text.find(close, a + open.size());
@@ -62,17 +64,15 @@ Result<double> one_number(std::string_view text, std::string_view tag, const std
   return v.front();
 }
 
-// The satellite's highest-frequency signal with a C/N0 (L1 / E1 / B1I; RINEX 3.02 files read
-// BeiDou's B1I as band 2): its index, or -1 when none has one.
+// The satellite's L1-family signal with a C/N0 (L1 C/A, E1, B1I, G1: the bands above 1.5 GHz;
+// RINEX 3.02 files read BeiDou's B1I as band 2): its index, or -1 when it has none this epoch
+// (no fall-back to L2 / L5, whose C/N0 is another scale).
 int l1_signal(const SatObs& s) {
-  int best = -1;
-  double best_hz = 0.0;
   for (int i = 0; i < s.n_signals; ++i) {
     const SignalObs& g = s.signals[i];
-    const double hz = carrier_frequency_hz(s.sat.sys, g.band);
-    if (g.cn0_dbhz > 0.0 && hz > best_hz) best = i, best_hz = hz;
+    if (g.cn0_dbhz > 0.0 && carrier_frequency_hz(s.sat.sys, g.band) > 1.5e9) return i;
   }
-  return best;
+  return -1;
 }
 
 struct GroupSum {
