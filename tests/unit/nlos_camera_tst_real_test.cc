@@ -10,12 +10,13 @@
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <vector>
 
 #include "core/time/gnss_time.h"
 #include "drivers/io/file_reader.h"
+#include "tests/unit/child_process.h"
 #include "tests/unit/pos_eval_util.h"
 #include "tests/unit/test_data.h"
-#include "tests/unit/text_util.h"
 
 namespace canyon {
 namespace {
@@ -28,12 +29,27 @@ constexpr char kDir[] = "urbannav_hk_20190428_tst";
 // (the car at 5.5-8.3 m/s between buildings on both sides); the simulator adds its 3 s lead-in of
 // scans and frames before them. Measured here: WLS 21.53 m, fused CR-WLS 0.730 x, fused R-WLS
 // 0.768 x; on its 30 epochs (46801-46830) 0.746 x / 0.728 x; on all 293 model-covered epochs
-// 0.931 x / 0.983 x (not met: the western leg's NLOS from buildings missing in the model are
-// called LOS by both sensors, whose only world is that model; README, issue 18).
+// 0.931 x / 0.983 x (not met: on the western leg the model lacks buildings whose NLOS both
+// sensors call LOS, and the camera's false NLOS de-weight good signals; README, issue 18).
 constexpr char kRange[] = "46801-46812";
 constexpr double kFirstTow = 46801.0, kLastTow = 46812.0;
 
-using testing::run_quiet;
+// Runs the commands (argv vectors, argv[0] a path) at once, quiet (stderr into dir); their exit
+// codes (-1: killed or no normal exit) in order.
+std::vector<int> run_together(const std::vector<std::vector<std::string>>& cmds,
+                              const fs::path& dir) {
+  std::vector<testing::Child> kids;
+  for (std::size_t i = 0; i < cmds.size(); ++i)
+    kids.push_back(
+        testing::spawn(cmds[i], (dir / ("child" + std::to_string(i) + ".err")).string()));
+  std::vector<int> rc;
+  for (const testing::Child& k : kids) {
+    int st = 0;
+    testing::finish(k, &st, std::chrono::seconds(300));
+    rc.push_back(k.pid > 0 && WIFEXITED(st) ? WEXITSTATUS(st) : -1);
+  }
+  return rc;
+}
 
 // The RINEX 3 observation text with only the epochs whose GPS time of week lies in
 // [first_s, last_s]: the solves then read the slice, not the 29-minute file.
@@ -74,23 +90,44 @@ TEST(NlosCameraTstReal, FusedClassesBeatWlsOnRealPseudoranges) {
   ASSERT_TRUE(full.ok()) << full.error().message;
   const std::string obs = (dir / "rover.obs").string();
   std::ofstream(obs) << rinex_epochs_between(*full, kFirstTow - 4.0, kLastTow + 1.0);
-  ASSERT_EQ(run_quiet(bin + " sim --scene " + testing::shared_data(kKml) + " --trajectory " + u +
-                      "/groundTruth_TST.csv --obs " + obs + " --out " + dir.string() +
-                      " --tow-ranges " + kRange + " --fisheye " + cam.string() + " --threads 2"),
-            0);
-  const std::string gnss =
-      " --obs " + obs + " --nav " + u + "/hksc1180.19n --nav " + u + "/hksc1180.19b --systems GC";
-  const std::string common =
-      gnss + " --lidar " + (dir / "lidar.pcap").string() + " --imu " + (dir / "imu.xbus").string();
-  const std::string camera = " --sky-masks " + (dir / "fisheye").string() + " --fisheye " +
-                             cam.string() + " --mask-max-age 1.0";
-  ASSERT_EQ(run_quiet(bin + " solve --mode wls --out " + (dir / "wls.pos").string() + gnss), 0);
-  ASSERT_EQ(run_quiet(bin + " solve --mode cr-wls --nlos fused --out " +
-                      (dir / "cr_fused.pos").string() + common + camera),
-            0);
-  ASSERT_EQ(run_quiet(bin + " solve --mode r-wls --nlos fused --out " +
-                      (dir / "r_fused.pos").string() + common + camera),
-            0);
+  using Args = std::vector<std::string>;
+  const Args nav = {"--nav", u + "/hksc1180.19n", "--nav", u + "/hksc1180.19b", "--systems", "GC"};
+  auto solve = [&](const std::string& mode, const std::string& out, bool aided) {
+    Args a = {bin, "solve", "--mode", mode, "--obs", obs, "--out", (dir / out).string()};
+    a.insert(a.end(), nav.begin(), nav.end());
+    if (aided) {
+      const Args extra = {"--lidar",        (dir / "lidar.pcap").string(),
+                          "--imu",          (dir / "imu.xbus").string(),
+                          "--nlos",         "fused",
+                          "--sky-masks",    (dir / "fisheye").string(),
+                          "--fisheye",      cam.string(),
+                          "--mask-max-age", "1.0"};
+      a.insert(a.end(), extra.begin(), extra.end());
+    }
+    return a;
+  };
+  // Two at a time (the simulator and the plain WLS, then the two aided solves): a machine's two
+  // cores halve the wall time.
+  const Args sim = {bin,
+                    "sim",
+                    "--scene",
+                    testing::shared_data(kKml),
+                    "--trajectory",
+                    u + "/groundTruth_TST.csv",
+                    "--obs",
+                    obs,
+                    "--out",
+                    dir.string(),
+                    "--tow-ranges",
+                    kRange,
+                    "--fisheye",
+                    cam.string(),
+                    "--threads",
+                    "2"};
+  EXPECT_EQ(run_together({sim, solve("wls", "wls.pos", false)}, dir), (std::vector<int>{0, 0}));
+  EXPECT_EQ(run_together(
+                {solve("cr-wls", "cr_fused.pos", true), solve("r-wls", "r_fused.pos", true)}, dir),
+            (std::vector<int>{0, 0}));
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   EvalOptions eo;
   eo.tow_ranges = {{kFirstTow, kLastTow}};
