@@ -17,6 +17,7 @@
 #include "tools/canyon/pr_errors_cmd.h"
 #include "tools/canyon/sim_cmd.h"
 #include "tools/canyon/sim_vs_real_cmd.h"
+#include "tools/canyon/skycheck_cmd.h"
 #include "tools/canyon/skyplot_cmd.h"
 #include "tools/canyon/skyseg_cmd.h"
 #include "tools/canyon/solve_cmd.h"
@@ -55,6 +56,7 @@ int main(int argc, char** argv) {
   canyon::add_candump_command(app);
   canyon::add_skyplot_command(app);
   canyon::add_skyseg_command(app);
+  canyon::add_skycheck_command(app);
   canyon::add_nlos_eval_command(app);
   canyon::add_pr_errors_command(app);
   canyon::add_sim_vs_real_command(app);
