@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <map>
 #include <set>
@@ -366,6 +367,73 @@ TEST(SceneGnss, ReceiverFileKeysOnTheDefaults) {
   ASSERT_FALSE(order.ok());
   EXPECT_NE(order.error().message.find("acquisition_threshold_dbhz"), std::string::npos)
       << order.error().message;
+}
+
+// The calibration objective of tools/sim/calibrate_receiver.py on one simulated run of segment 2
+// (TOW 47041-47185, out of sample: config/receivers/m8t.yaml was fitted on segment 1): KS of C/N0
+// for model-LOS and any model-NLOS signals, the relative error of the mean tracked count, and
+// 1 - the mean Jaccard index; 0 for a perfect likeness.
+double segment2_objective(const ReceiverModel& receiver, const std::string& tag) {
+  SensorOnlyOptions o = slice_options();
+  o.tow_ranges = *parse_tow_ranges("47041-47185");
+  o.gnss.atmosphere = AtmosphereModel{};
+  o.gnss.receiver = receiver;
+  const std::string dir = (std::filesystem::temp_directory_path() /
+                           ("canyon_scene_gnss_" + tag + std::to_string(::getpid())))
+                              .string();
+  auto rep = run_sensor_only(o, dir);
+  EXPECT_TRUE(rep.ok()) << rep.error().message;
+  const std::vector<ObsEpoch> real = read_obs(testing::shared_data(kObs));
+  const std::vector<ObsEpoch> sim = read_obs(dir + "/rover.obs");
+  const std::string classes = text_or_empty(dir + "/sat_classes.csv");
+  std::filesystem::remove_all(dir);
+  Result<NavData> nav = load_nav_files(o.gnss.nav_paths);
+  EXPECT_TRUE(nav.ok());
+  if (!nav) return NAN;
+  const EphemerisStore eph(std::move(*nav));
+  auto truth = read_truth_file(testing::shared_data(kTruth), TruthOptions{});
+  EXPECT_TRUE(truth.ok());
+  if (!truth) return NAN;
+  SimVsRealOptions opt;
+  opt.tow_ranges = {{47041.0, 47185.0}};
+  Result<SimVsReal> cmp = compare_sim_real(real, sim, eph, *truth, classes, opt);
+  EXPECT_TRUE(cmp.ok()) << (cmp.ok() ? "" : cmp.error().message);
+  if (!cmp) return NAN;
+  EXPECT_GT(cmp->epochs.size(), 140u);
+  double ks_sum = 0.0;
+  for (const ClassComparison& c : cmp->classes) {
+    if (c.cls != "LOS" && c.cls != "NLOS_ANY") continue;
+    const double ks = ks_statistic(c.real_cn0_dbhz, c.sim_cn0_dbhz);
+    ks_sum += std::isnan(ks) ? 1.0 : ks;
+  }
+  // The tracked counts and Jaccard indices from the per-epoch rows, not the summary.
+  double real_n = 0.0, sim_n = 0.0, jaccard = 0.0;
+  for (const EpochComparison& e : cmp->epochs) {
+    real_n += e.real_tracked;
+    sim_n += e.sim_tracked;
+    const int either = e.real_tracked + e.sim_tracked - e.both;
+    jaccard += either == 0 ? 1.0 : static_cast<double>(e.both) / either;
+  }
+  const double n = static_cast<double>(cmp->epochs.size());
+  const double obj = ks_sum + std::fabs(sim_n - real_n) / real_n + (1.0 - jaccard / n);
+  std::printf(
+      "segment 2, %s receiver: objective %.3f (KS LOS + NLOS %.3f, signals/epoch real "
+      "%.2f sim %.2f, Jaccard %.3f)\n",
+      tag.c_str(), obj, ks_sum, real_n / n, sim_n / n, jaccard / n);
+  return obj;
+}
+
+TEST(SceneGnss, M8tReceiverScoresBetterThanTheDefaultOutOfSample) {
+  if (!have_data()) GTEST_SKIP() << "shared data not found under " << CANYON_SHARED_DATA;
+  const std::string path = std::string(CANYON_TEST_DATA) + "/../../config/receivers/m8t.yaml";
+  Result<std::string> text = read_file(path);
+  ASSERT_TRUE(text.ok()) << path;
+  Result<ReceiverModel> m8t = parse_receiver_options(*text, path);
+  ASSERT_TRUE(m8t.ok()) << m8t.error().message;
+  const double base = segment2_objective(ReceiverModel{}, "default");
+  const double fitted = segment2_objective(*m8t, "m8t");
+  ASSERT_TRUE(std::isfinite(base) && std::isfinite(fitted));
+  EXPECT_LT(fitted, base);
 }
 
 }  // namespace
