@@ -13,6 +13,13 @@ parameter in turn is set to the best value of its grid with the others fixed, sw
 until one changes nothing (at most --max-sweeps). Start: the presets' ReceiverModel defaults.
 The search is deterministic (fixed seed, fixed grids and order; ties keep the earlier value).
 
+cn0_noise_db is not searched: it is white noise on each reported C/N0 (the tracking loops see
+the noiseless value), so a large one widens the C/N0 distributions and buys a lower KS while
+making the reported C/N0 jump from one second to the next far more than the real receiver's
+(a free fit ends at the key's 5 dB limit with a median 1-s change of 5 dB against the real 1 dB).
+It is set from the real file instead: the median |C/N0 change| between consecutive seconds of
+a satellite on the fit segment is 0.6745 sqrt(2) sigma for Gaussian noise, rounded to 0.5 dB.
+
 Then the fitted receiver and the default one are both scored on the score segment (TOW
 47041-47185, never seen by the fit), and the fitted values are written as a receiver file
 (config/receivers/m8t.yaml by default) that `canyon sim --receiver FILE` reads.
@@ -22,6 +29,9 @@ Then the fitted receiver and the default one are both scored on the score segmen
 """
 
 import argparse
+import datetime
+import gzip
+import math
 import os
 import subprocess
 import sys
@@ -55,8 +65,8 @@ GRIDS = [
     ("tracking_threshold_dbhz", frange(10.0, 24.0, 1.0)),
     ("acquisition_threshold_dbhz", frange(10.0, 30.0, 1.0)),
     ("reflection_loss_db", frange(1.0, 14.0, 1.0)),
-    ("cn0_noise_db", frange(0.0, 5.0, 0.5)),
 ]
+KEYS = [k for k, _ in GRIDS] + ["cn0_noise_db"]
 
 
 def valid(p):
@@ -66,7 +76,7 @@ def valid(p):
 
 def receiver_yaml(p, header=""):
     lines = [header] if header else []
-    lines += ["%s: %g" % (k, p[k]) for k, _ in GRIDS]
+    lines += ["%s: %g" % (k, p[k]) for k in KEYS]
     return "\n".join(lines) + "\n"
 
 
@@ -113,10 +123,11 @@ class Runner:
     def data(self, rel):
         return os.path.join(self.a.data, rel)
 
-    def run(self, p, tow_range, tag):
-        """sim-vs-real Markdown of receiver p on one TOW range."""
-        key = (tuple(p[k] for k, _ in GRIDS), tow_range)
-        if key in self.cache:
+    def run(self, p, tow_range, tag, fresh=False):
+        """sim-vs-real Markdown of receiver p on one TOW range (fresh: run again, so that
+        sim_TAG/ holds this run's files)."""
+        key = (tuple(p[k] for k in KEYS), tow_range)
+        if key in self.cache and not fresh:
             return self.cache[key]
         rx = os.path.join(self.a.work, "rx_%s.yaml" % tag)
         out = os.path.join(self.a.work, "sim_%s" % tag)
@@ -142,6 +153,49 @@ class Runner:
         return objective(parse_sim_vs_real(self.run(p, tow_range, tag)))
 
 
+def cn0_changes(path, tow_range):
+    """|C/N0 change| (dB) between consecutive whole seconds of each G/C satellite's primary
+    signal (S1C, S2I) in a RINEX 3 file, within tow_range (GPS seconds of week)."""
+    lo, hi = (float(x) for x in tow_range.split("-"))
+    col = {}
+    last = {}
+    out = []
+    tow = None
+    with (gzip.open(path, "rt") if path.endswith(".gz") else open(path)) as f:
+        for line in f:
+            if "END OF HEADER" in line:
+                break
+            if line[60:79] == "SYS / # / OBS TYPES" and line[0] in "GC":
+                types = line[7:60].split()
+                want = "S1C" if line[0] == "G" else "S2I"
+                if want in types:
+                    col[line[0]] = types.index(want)
+        for line in f:
+            if line.startswith(">"):
+                y, mo, d, h, mi, sec = line[1:].split()[:6]
+                day = datetime.date(int(y), int(mo), int(d))
+                tow = ((day.isoweekday() % 7) * 86400 + int(h) * 3600 + int(mi) * 60 +
+                       float(sec))
+                continue
+            sys_ = line[0]
+            if sys_ not in col or tow is None or not lo - 0.5 <= tow <= hi + 0.5:
+                continue
+            i = col[sys_]
+            field = line[3 + 16 * i:3 + 16 * i + 14].strip()
+            if not field:
+                continue
+            sec_ = round(tow)
+            prev = last.get(line[:3])
+            if prev is not None and sec_ - prev[0] == 1:
+                out.append(abs(float(field) - prev[1]))
+            last[line[:3]] = (sec_, float(field))
+    return sorted(out)
+
+
+def median(v):
+    return v[len(v) // 2] if v else float("nan")
+
+
 def terms(text):
     s = parse_sim_vs_real(text)
     return ("objective %.3f = KS LOS %.3f + KS NLOS_ANY %.3f + |dn|/n %.3f + (1 - J) %.3f" %
@@ -165,6 +219,11 @@ def main():
     r = Runner(a)
 
     p = dict(DEFAULTS)
+    real_changes = cn0_changes(os.path.join(a.data, OBS), a.fit)
+    sigma = median(real_changes) / (0.6745 * math.sqrt(2.0))
+    p["cn0_noise_db"] = min(5.0, round(2.0 * sigma) / 2.0)
+    print("real median 1-s |C/N0 change| %.2f dB (%d pairs): cn0_noise_db %g" %
+          (median(real_changes), len(real_changes), p["cn0_noise_db"]), flush=True)
     best = r.score(p, a.fit)
     print("start (defaults): %.4f" % best, flush=True)
     for sweep in range(a.max_sweeps):
@@ -186,9 +245,13 @@ def main():
     report = []
     for label, tow in (("fit", a.fit), ("score", a.score)):
         for rx_name, rx in (("default", DEFAULTS), ("m8t", p)):
-            text = r.run(rx, tow, "%s_%s" % (label, rx_name))
-            report.append("## %s segment %s, %s receiver\n%s\n\n%s" %
-                          (label, tow, rx_name, terms(text), text))
+            text = r.run(rx, tow, "%s_%s" % (label, rx_name), fresh=True)
+            sim_obs = os.path.join(a.work, "sim_%s_%s" % (label, rx_name), "rover.obs")
+            change = ("median 1-s |C/N0 change| real %.2f dB, sim %.2f dB" %
+                      (median(cn0_changes(os.path.join(a.data, OBS), tow)),
+                       median(cn0_changes(sim_obs, tow))))
+            report.append("## %s segment %s, %s receiver\n%s\n%s\n\n%s" %
+                          (label, tow, rx_name, terms(text), change, text))
     with open(os.path.join(a.work, "report.md"), "w") as f:
         f.write("\n".join(report))
     print("\n".join(report))
