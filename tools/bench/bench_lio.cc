@@ -2,21 +2,25 @@
 // through the real drivers) into seed A's LIO (core/fusion/lio.h: 10 keyframes, IMU + LiDAR
 // factors, two association rounds, marginalization, map insert) on one core; prints the time
 // per scan (deskew, ground split, downsampling, kd-tree, matching, both solves, map) p50 / p99 /
-// max, the window solves alone, and the drift against the simulator's truth.
+// max, the window solves alone, and the drift against the simulator's truth; with --plot, an SVG
+// of the LIO's position error against the distance travelled (tools/results/lio_canyon1.svg:
+// `bench_lio 331 --plot tools/results/lio_canyon1.svg`).
 //
-//   bench_lio [seconds=120] [scenario=config/scenarios/canyon1.yaml]
+//   bench_lio [seconds=120] [scenario=config/scenarios/canyon1.yaml] [--plot FILE.svg]
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <string>
 #include <vector>
 
 #include "core/fusion/lio.h"
 #include "tools/lib/lidar_aiding.h"
 #include "tools/lib/odometry_eval.h"
+#include "tools/lib/svg_plot.h"
 #include "tools/sim/imu_sim.h"
 #include "tools/sim/scenario.h"
 #include "tools/sim/trajectory.h"
@@ -35,13 +39,25 @@ double percentile(std::vector<double> v, double p) {
 int main(int argc, char** argv) {
   using namespace canyon;
   namespace fs = std::filesystem;
-  if (argc > 1 && std::string(argv[1]) == "--help") {
-    std::printf("usage: bench_lio [seconds=120] [scenario=config/scenarios/canyon1.yaml]\n");
-    return 0;
+  std::vector<std::string> args;
+  std::string plot;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--help") {
+      std::printf(
+          "usage: bench_lio [seconds=120] [scenario=config/scenarios/canyon1.yaml] "
+          "[--plot FILE.svg]\n");
+      return 0;
+    }
+    if (a == "--plot" && i + 1 < argc) {
+      plot = argv[++i];
+    } else {
+      args.push_back(a);
+    }
   }
-  const double seconds = argc > 1 ? std::atof(argv[1]) : 120.0;
+  const double seconds = !args.empty() ? std::atof(args[0].c_str()) : 120.0;
   const std::string scenario =
-      argc > 2 ? argv[2] : std::string(CANYON_SOURCE_DIR) + "/config/scenarios/canyon1.yaml";
+      args.size() > 1 ? args[1] : std::string(CANYON_SOURCE_DIR) + "/config/scenarios/canyon1.yaml";
   const fs::path dir = fs::temp_directory_path() / "bench_lio";
   fs::remove_all(dir);
   const std::string cmd = std::string(CANYON_BIN_DIR) + "/canyon sim --scenario " + scenario +
@@ -134,5 +150,38 @@ int main(int argc, char** argv) {
       percentile(update_ms, 0.5) <= 30.0 && percentile(update_ms, 0.99) <= 60.0 ? "met" : "NOT met",
       percentile(solve_ms, 0.5));
   std::printf("bench_lio: %s\n", format_odometry_drift(d, "drift without GNSS").c_str());
+  if (!plot.empty() && !est.empty()) {
+    // Error against the distance the truth travelled, with the acceptance's 0.5 % of it.
+    LineSeries err3{"LIO position error, 3-D", {}, {}},
+        err2{"LIO position error, horizontal", {}, {}};
+    LineSeries bound{"0.5 % of the distance travelled", {}, {}, true};
+    double dist = 0.0;
+    for (std::size_t i = 0; i < est.size(); ++i) {
+      if (i > 0) dist += (tru[i].translation() - tru[i - 1].translation()).norm();
+      // One point per metre driven (and the last): the plot, not every scan.
+      if (!err3.x.empty() && dist - err3.x.back() < 1.0 && i + 1 < est.size()) continue;
+      const Eigen::Vector3d e = est[i].translation() - tru[i].translation();
+      for (LineSeries* l : {&err3, &err2, &bound}) l->x.push_back(dist);
+      err3.y.push_back(e.norm());
+      err2.y.push_back(e.head<2>().norm());
+      bound.y.push_back(0.005 * dist);
+    }
+    char title[160];
+    std::snprintf(
+        title, sizeof(title),
+        "LIO without GNSS, simulated canyon 1 (%.0f s): drift %.3f %%, yaw %.4f deg/100 m", seconds,
+        d.translation_pct, d.yaw_deg_per_100m);
+    LinePlotOptions po;
+    po.title = title;
+    po.x_label = "distance travelled (m)";
+    po.y_label = "position error (m)";
+    std::ofstream f(plot);
+    f << render_lines_svg({err3, err2, bound}, po);
+    if (!f) {
+      std::fprintf(stderr, "bench_lio: cannot write %s\n", plot.c_str());
+      return 1;
+    }
+    std::printf("bench_lio: wrote %s\n", plot.c_str());
+  }
   return 0;
 }

@@ -29,6 +29,24 @@ struct CdfPlotOptions {
 // step curve), a legend with every label, and the title.
 std::string render_cdf_svg(const std::vector<CdfSeries>& series, const CdfPlotOptions& options);
 
+struct LineSeries {
+  std::string label;
+  std::vector<double> x, y;  // same length; drawn in order as one polyline
+  bool dashed = false;
+};
+
+struct LinePlotOptions {
+  std::string title;
+  std::string x_label, y_label;
+  int width_px = 720;
+  int height_px = 480;
+};
+
+// A complete SVG document: axes from 0 (or the smallest value, if negative) to round numbers
+// above the largest, ticks, grid, one <polyline> per series, a legend with every label (top
+// left), and the title.
+std::string render_lines_svg(const std::vector<LineSeries>& series, const LinePlotOptions& options);
+
 // Tick spacing of 1, 2 or 5 times a power of ten giving about `target_ticks` intervals on
 // [0, span].
 double nice_tick_step(double span, int target_ticks);
