@@ -285,11 +285,23 @@ TEST(IntegrityData, NagoyaStaticPair) {
 
   // WLS with the canyon priors (1e-3 per unclassified satellite, up to 100x at low elevation and
   // C/N0): with 45 satellites the mass of two or more faults beyond the monitored pairs (2.3e-3)
-  // exceeds the unmonitored budget (5e-5), so no epoch gets a level. The covariance is
-  // consistent (measured 100 %).
+  // exceeds the unmonitored budget (5e-5), so with pairs alone (fault_groups 0) no epoch gets a
+  // level; the fault groups (every pair of 8 azimuth groups) leave only faults in three or more
+  // groups unmonitored: 22 of 301 epochs (measured), and every epoch once the prior is 3e-4.
+  // The covariance is consistent (measured 100 %).
+  const StanfordStats pairs =
+      stanford_of(solve_into(dir, "wls_pairs", wls + " --integrity-param fault_groups=0"), truth,
+                  "Nagoya wls, pairs only", {});
+  check(pairs, Floor{0, 98.0, 0, false});
+  EXPECT_EQ(pairs.n_with_pl, 0) << "the levels became available: update the README row";
   const StanfordStats plain = stanford_of(solve_into(dir, "wls", wls), truth, "Nagoya wls", {});
-  check(plain, Floor{0, 98.0, 0, false});
-  EXPECT_EQ(plain.n_with_pl, 0) << "the levels became available: update the README row";
+  check(plain, Floor{0, 98.0, 0});
+  EXPECT_GT(plain.n_with_pl, 0);
+  const StanfordStats grouped =
+      stanford_of(solve_into(dir, "wls_3e4", wls + " --integrity-param p_unknown=3e-4"), truth,
+                  "Nagoya wls, p_unknown 3e-4", {});
+  check(grouped, Floor{0, 98.0, 0});
+  EXPECT_EQ(grouped.n_with_pl, grouped.n_matched);
 
   // ARAIM's open-sky satellite fault prior (P_sat 1e-5, the ISM of Blanch et al. 2015) for the
   // unclassified satellites of this open-sky site: every epoch gets a level (measured HPL p50
@@ -323,14 +335,16 @@ TEST(IntegrityData, NagoyaStaticPair) {
 }
 
 // --integrity-param on the bundled Nagoya rover (tests/data): a key of the integrity: section
-// changes the monitor (the ARAIM prior gives every epoch a level where the canyon priors give
-// none), an unknown key, a non-number or a value outside the key's range is refused (rc 2).
+// changes the monitor (the ARAIM prior gives every epoch a level where the canyon priors with
+// pairs alone give none), an unknown key, a non-number or a value outside the key's range is
+// refused (rc 2).
 TEST(IntegrityData, SolveIntegrityParam) {
   const std::string d = testing::test_data("nagoya_static");
   const fs::path dir = scratch("integrity_param");
   const std::string wls = "--mode wls --obs " + d + "/rover.obs.gz --nav " + d + "/base.nav";
   const std::string truth = d + "/rover_position.txt";
-  const StanfordStats plain = stanford_of(solve_into(dir, "plain", wls), truth, "plain", {});
+  const StanfordStats plain = stanford_of(
+      solve_into(dir, "plain", wls + " --integrity-param fault_groups=0"), truth, "plain", {});
   const StanfordStats araim = stanford_of(
       solve_into(dir, "araim", wls + " --integrity-param p_unknown=1e-5"), truth, "araim", {});
   EXPECT_EQ(plain.n_with_pl, 0);

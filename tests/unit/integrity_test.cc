@@ -314,6 +314,7 @@ TEST(Integrity, InjectedSingleFaultIsBoundedOrAlerted) {
 // faults in three or more groups, whose prior the test computes independently.
 TEST(Integrity, FaultGroupsMonitorEveryDoubleFault) {
   std::vector<Sat> sats;
+  sats.reserve(40);
   for (int i = 0; i < 40; ++i) {
     sats.push_back({i % 2 == 0 ? Constellation::kGps : Constellation::kGalileo,
                     35.0 + 50.0 * ((i * 7) % 40) / 40.0, 9.0 * i + 3.0, 1.0 + 0.05 * (i % 5)});
