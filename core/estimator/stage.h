@@ -116,4 +116,12 @@ class EstimatorStage {
   virtual const PositionSolution* snapshot_fix() const { return nullptr; }
 };
 
+// The snapshot fix behind a stage that publishes its own position on top of a GNSS stage's (LIO,
+// fusion): the GNSS stage's own anchor (RTK: its WLS), else that stage's fix of the epoch.
+inline const PositionSolution* snapshot_fix_behind(const EstimatorStage& gnss,
+                                                   const PositionSolution& gnss_fix) {
+  if (const PositionSolution* inner = gnss.snapshot_fix()) return inner;
+  return gnss_fix.status == SolutionStatus::kOk ? &gnss_fix : nullptr;
+}
+
 }  // namespace canyon

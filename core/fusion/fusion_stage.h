@@ -39,10 +39,8 @@ class FusionStage final : public SnapshotStage {
   std::string_view name() const override { return "fusion"; }
   const SlidingWindow& window() const { return window_; }
   const EstimatorStage& gnss() const { return *gnss_; }
-  // The GNSS stage's own anchor (RTK: its WLS), else its fix of the epoch.
   const PositionSolution* snapshot_fix() const override {
-    if (const PositionSolution* inner = gnss_->snapshot_fix()) return inner;
-    return gnss_fix_.status == SolutionStatus::kOk ? &gnss_fix_ : nullptr;
+    return snapshot_fix_behind(*gnss_, gnss_fix_);
   }
 
  private:

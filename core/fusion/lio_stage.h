@@ -82,10 +82,8 @@ class LioAidedStage final : public SnapshotStage {
 
   std::string_view name() const override { return "lio"; }
   const EstimatorStage& gnss() const { return *gnss_; }
-  // The GNSS stage's own anchor (RTK: its WLS), else its fix of the epoch.
   const PositionSolution* snapshot_fix() const override {
-    if (const PositionSolution* inner = gnss_->snapshot_fix()) return inner;
-    return gnss_fix_.status == SolutionStatus::kOk ? &gnss_fix_ : nullptr;
+    return snapshot_fix_behind(*gnss_, gnss_fix_);
   }
   // Epochs published from the LIO on a fix, and as dead reckoning.
   std::uint64_t lio_fixes() const { return lio_fixes_; }

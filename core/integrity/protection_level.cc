@@ -412,31 +412,39 @@ void IntegrityMonitor::separate(const PositionSolution& sol, const Published& pu
   int n_clocks = 0;
   for (bool u : clock_used_) n_clocks += u ? 1 : 0;
   const int unknowns = 3 + n_clocks;
-  // Without redundancy no fault can be detected (no level), but the fix's nominal covariance is
-  // still bounded: inflate_covariance() takes it from below. Where the satellites alone cannot
-  // form it (the WLS stage's height row made the fix), the published covariance times the largest
-  // ratio of model to weight variance bounds it: W_model >= W / max_i(var_i w_i).
-  const auto bound_by_ratio = [&] {
-    double ratio = 1.0;
-    for (std::size_t i = 0; i < n_used_; ++i) ratio = std::max(ratio, var_m2_[i] * w_[i]);
-    const Eigen::Matrix3d& fix = sol.cov_enu_m2;
-    const Eigen::Matrix3d& pub =
-        published.cov_enu_m2 != nullptr ? *published.cov_enu_m2 : sol.cov_enu_m2;
-    const Eigen::Vector3d& d = published.moved_enu_m;
+  // inflate_covariance(): the published covariance (the fix's, or the anchored position's) up to
+  // a model covariance of the fix (horizontal trace h, vertical v) plus d d^T for an anchored one
+  // (its error is the fix's plus the known d).
+  const Eigen::Matrix3d& fix_cov = sol.cov_enu_m2;
+  const Eigen::Matrix3d& pub = published.cov_enu_m2 != nullptr ? *published.cov_enu_m2 : fix_cov;
+  const Eigen::Vector3d& d = published.moved_enu_m;
+  const auto inflate_to = [&](double h_model, double v_model) {
     const double h_pub = pub(0, 0) + pub(1, 1);
     if (!(std::isfinite(h_pub) && h_pub > 0.0 && std::isfinite(pub(2, 2)) && pub(2, 2) > 0.0)) {
       return;
     }
-    const double ih = (ratio * (fix(0, 0) + fix(1, 1)) + d.x() * d.x() + d.y() * d.y()) / h_pub;
-    const double iv = (ratio * fix(2, 2) + d.z() * d.z()) / pub(2, 2);
+    const double ih = (h_model + d.x() * d.x() + d.y() * d.y()) / h_pub;
+    const double iv = (v_model + d.z() * d.z()) / pub(2, 2);
     if (std::isfinite(ih) && std::isfinite(iv)) {
       inflate2_ = Eigen::Vector3d(std::max(1.0, ih), std::max(1.0, ih), std::max(1.0, iv));
     }
   };
-  if (static_cast<int>(n_used_) < unknowns) {
-    bound_by_ratio();
+  // Without redundancy no fault can be detected (no level), but the fix's nominal covariance is
+  // still bounded. Where the satellites alone cannot form it (the WLS stage's height row made the
+  // fix), the fix's covariance times the largest ratio of model to weight variance bounds it:
+  // W_model >= W / max_i(var_i w_i).
+  const auto bound_by_ratio = [&] {
+    double ratio = 1.0;
+    for (std::size_t i = 0; i < n_used_; ++i) ratio = std::max(ratio, var_m2_[i] * w_[i]);
+    inflate_to(ratio * (fix_cov(0, 0) + fix_cov(1, 1)), ratio * fix_cov(2, 2));
+  };
+  const auto no_redundancy = [&] {
     out->text.format("unavailable: %d satellites for %d unknowns", static_cast<int>(n_used_),
                      unknowns);
+  };
+  if (static_cast<int>(n_used_) < unknowns) {
+    bound_by_ratio();
+    no_redundancy();
     return;
   }
   Hypothesis all;
@@ -462,7 +470,6 @@ void IntegrityMonitor::separate(const PositionSolution& sol, const Published& pu
   for (std::size_t i = 0; i < n_used_; ++i) {
     offset_m_ -= s0_.col(static_cast<Eigen::Index>(i)) * resid_m_[i];
   }
-  const Eigen::Matrix3d& fix_cov = sol.cov_enu_m2;
   const double h_model = p0(0, 0) + p0(1, 1);
   const double h_fix = fix_cov(0, 0) + fix_cov(1, 1);
   const double sh = std::isfinite(h_fix) && h_model > 0.0 ? std::max(1.0, h_fix / h_model) : 1.0;
@@ -470,22 +477,11 @@ void IntegrityMonitor::separate(const PositionSolution& sol, const Published& pu
                         ? std::max(1.0, fix_cov(2, 2) / p0(2, 2))
                         : 1.0;
   scale2_ = Eigen::Vector3d(sh, sh, sv);
-  // The published position's covariance against the model's for it: the fix's model, plus d d^T
-  // for an anchored one (its error is the fix's plus the known d).
-  const Eigen::Matrix3d& pub = published.cov_enu_m2 != nullptr ? *published.cov_enu_m2 : fix_cov;
-  const Eigen::Vector3d& d = published.moved_enu_m;
-  const double h_target = h_model + d.x() * d.x() + d.y() * d.y();
-  const double v_target = p0(2, 2) + d.z() * d.z();
-  const double h_pub = pub(0, 0) + pub(1, 1);
-  if (std::isfinite(h_pub) && h_pub > 0.0 && std::isfinite(pub(2, 2)) && pub(2, 2) > 0.0) {
-    const double ih = std::max(1.0, h_target / h_pub);
-    inflate2_ = Eigen::Vector3d(ih, ih, std::max(1.0, v_target / pub(2, 2)));
-  }
+  inflate_to(h_model, p0(2, 2));
   for (int a = 0; a < 3; ++a) sigma0_m_[a] = std::sqrt(p0(a, a) * scale2_[a]);
   const int dof = static_cast<int>(n_used_) - unknowns;
   if (dof == 0) {
-    out->text.format("unavailable: %d satellites for %d unknowns", static_cast<int>(n_used_),
-                     unknowns);
+    no_redundancy();
     return;
   }
   out->chi2_ratio = chi2 / chi2_upper_quantile(dof, options_.false_alert_rate);
