@@ -97,8 +97,13 @@ integrity:                  # protection levels of every output (core/integrity/
   fault_groups: 8           # too much left unmonitored by the pairs: every pair of 8 azimuth groups instead
   cnlos_sigma_m: 2          # CR-WLS correction uncertainty: max(this, fraction x delay)
   cnlos_sigma_fraction: 0.25
-  overbound_table: ""       # nominal errors fitted to data, e.g. config/integrity/overbound_urbannav_tst_2019.csv
-  inflate_covariance: false # publish at least the nominal model's covariance (WLS / CR-WLS)
+  float_correlation_s: 30   # RTK float: code-error correlation time; its published covariance x the
+                            #   variance-of-the-mean factor over the filter's span (0 = off)
+  overbound_table: default  # nominal errors fitted to data: default (the street table compiled in,
+                            #   config/integrity/overbound_sim_canyon1_lidar_classes.csv), none
+                            #   (the weights alone) or a CSV, e.g. config/integrity/overbound_urbannav_tst_2019.csv
+  inflate_covariance: true  # publish at least the nominal model's covariance (WLS / CR-WLS and
+                            #   the positions anchored to them)
 
 outputs:
   dds:

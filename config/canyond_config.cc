@@ -780,9 +780,9 @@ Result<DaemonConfig> parse_daemon_config(std::string_view yaml_text, std::string
       in.numbers(integrity_params(), &c.integrity);
       in.boolean("inflate_covariance", &c.integrity.inflate_covariance);
       in.string("overbound_table", &c.integrity_overbound_table);
-      if (r.ok() && !c.integrity_overbound_table.empty()) {
+      if (r.ok()) {
         std::string error;
-        if (!load_overbound_table(c.integrity_overbound_table, &c.integrity.nominal, &error)) {
+        if (!resolve_overbound_table(c.integrity_overbound_table, &c.integrity.nominal, &error)) {
           r.fail(in.node()["overbound_table"], "integrity.overbound_table",
                  "'" + c.integrity_overbound_table + "': " + error);
         }
@@ -833,6 +833,32 @@ bool load_overbound_table(const std::string& path, OverboundTable* out, std::str
     return false;
   }
   return parse_overbound_table(text, out, error);
+}
+
+bool resolve_overbound_table(const std::string& value, OverboundTable* out, std::string* error) {
+  if (value.empty() || value == kOverboundTableNone) {
+    *out = OverboundTable{};
+    return true;
+  }
+  if (value == kOverboundTableDefault) {
+    return parse_overbound_table(default_overbound_table_csv(), out, error);
+  }
+  return load_overbound_table(value, out, error);
+}
+
+const IntegrityOptions& default_integrity_options() {
+  static const IntegrityOptions kDefaults = [] {
+    IntegrityOptions o;
+    std::string error;
+    // The compiled-in table is checked by its test (ConfigLoader.DefaultOverboundTable...); a
+    // table that did not parse would leave the weights alone, never a half-read table.
+    if (!parse_overbound_table(default_overbound_table_csv(), &o.nominal, &error)) {
+      o.nominal = OverboundTable{};
+    }
+    o.inflate_covariance = true;
+    return o;
+  }();
+  return kDefaults;
 }
 
 Result<DaemonConfig> load_daemon_config(const std::string& path) {

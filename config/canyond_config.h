@@ -247,14 +247,33 @@ struct ThreadsOptions {
   bool operator==(const ThreadsOptions&) const = default;
 };
 
+// integrity.overbound_table's values besides a file name: the table compiled into canyon (the
+// default) and no table (the weights alone; "" means the same).
+inline constexpr std::string_view kOverboundTableDefault = "default";
+inline constexpr std::string_view kOverboundTableNone = "none";
+// The default table: config/integrity/overbound_sim_canyon1_lidar_classes.csv, compiled in at
+// build time (config/CMakeLists.txt), so that canyond and canyon solve need no file for it. Its
+// "all" rows (every signal of the simulated canyon 1, whatever its class) serve the fixes
+// without NLOS aiding, its LOS / CNLOS / FNLOS / UNKNOWN rows (by the classes canyon's own CR-WLS
+// gave there) the aided ones (IntegrityOptions::nominal).
+std::string_view default_overbound_table_file();  // the CSV's path in the source tree
+std::string_view default_overbound_table_csv();   // its text
+// The table an integrity.overbound_table value names: "default" the compiled-in one, "none" or ""
+// none (empty), anything else a file (load_overbound_table). false with the reason.
+bool resolve_overbound_table(const std::string& value, OverboundTable* out, std::string* error);
+// The integrity defaults canyond and canyon solve share: IntegrityOptions' numbers, the default
+// table as the nominal error model and inflate_covariance on (the published covariance at least
+// the table's: a sigma the street's errors respect, not the weights' alone).
+const IntegrityOptions& default_integrity_options();
+
 struct DaemonConfig {
   SourcesOptions sources;
   EstimatorOptions estimator;
   // Protection levels and the alert (core/integrity/protection_level.h), section `integrity`.
-  // integrity.overbound_table names the CSV (config/integrity/overbound_*.csv) parsed into
-  // integrity.nominal at load ("" = none).
-  IntegrityOptions integrity;
-  std::string integrity_overbound_table;
+  // integrity.overbound_table ("default", "none" or a CSV such as
+  // config/integrity/overbound_*.csv) is resolved into integrity.nominal at load.
+  IntegrityOptions integrity = default_integrity_options();
+  std::string integrity_overbound_table{kOverboundTableDefault};
   OutputsOptions outputs;
   LoggingOptions logging;
   ThreadsOptions threads;

@@ -96,6 +96,10 @@ struct RtkDetails {
   int n_ambiguities = 0;      // DD ambiguities offered to AR
   int n_fixed = 0;            // of which fixed
   int base_station_id = -1;   // RTCM DF003; -1 when unknown (RINEX base)
+  // The filter's averaging span, for the float's time-correlated errors (IntegrityMonitor::
+  // float_variance_factor): rover time since its previous epoch and since it (re)started.
+  double epoch_interval_s = 0.0;
+  double filter_span_s = 0.0;
 };
 
 // Which sensor's evidence made a satellite's NLOS class (the sat log's nlos_sensor column, DDS

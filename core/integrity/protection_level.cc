@@ -13,7 +13,7 @@ namespace canyon {
 namespace {
 
 using O = IntegrityOptions;
-constexpr std::array<ParamSpec<IntegrityOptions>, 23> kParams{{
+constexpr std::array<ParamSpec<IntegrityOptions>, 24> kParams{{
     {"integrity_risk", "1", 1e-12, 0.1, &O::integrity_risk, false,
      "IR: probability per epoch that the error exceeds its protection level (H + V)"},
     {"horizontal_share", "1", 0.01, 0.99, &O::horizontal_share, false,
@@ -59,6 +59,9 @@ constexpr std::array<ParamSpec<IntegrityOptions>, 23> kParams{{
      "floor of the one-sigma uncertainty of a CR-WLS correction"},
     {"cnlos_sigma_fraction", "1", 0.0, 2.0, &O::cnlos_sigma_fraction, false,
      "CR-WLS correction uncertainty as a share of the corrected delay"},
+    {"float_correlation_s", "s", 0.0, 3600.0, &O::float_correlation_s, false,
+     "correlation time of an RTK float's code errors: its published covariance is scaled by "
+     "their variance-of-the-mean factor over the filter's span (0 = off)"},
 }};
 
 int clock_index(Constellation c) {
@@ -92,8 +95,10 @@ double chi2_upper_quantile(int dof, double p) {
 constexpr double kDeg = 180.0 / std::numbers::pi;
 
 // The overbound table's rows a signal of this class takes (see IntegrityOptions::nominal); the
-// table falls back to its "all" rows for a class it has none of.
-OverboundClass overbound_class(const OverboundTable& t, LosClass c) {
+// table falls back to its "all" rows for a class it has none of. Unclassified in a fix without
+// NLOS aiding (`aided` false: no classifier ran) is every signal, the "all" rows' population;
+// unclassified in an aided fix is what the classifier could not decide, its UNKNOWN rows.
+OverboundClass overbound_class(const OverboundTable& t, LosClass c, bool aided) {
   switch (c) {
     case LosClass::kLos:
     case LosClass::kCnlos:  // corrected: what is left is a LOS-like error (+ the correction's)
@@ -105,7 +110,7 @@ OverboundClass overbound_class(const OverboundTable& t, LosClass c) {
     case LosClass::kFnlos:
       return t.has(OverboundClass::kFnlos) ? OverboundClass::kFnlos : OverboundClass::kNlos;
     case LosClass::kUnknown:
-      return OverboundClass::kUnknown;
+      return aided ? OverboundClass::kUnknown : OverboundClass::kAll;
   }
   return OverboundClass::kAll;
 }
@@ -224,9 +229,30 @@ std::string_view to_string(IntegrityMethod m) {
   return "none";
 }
 
+double IntegrityMonitor::float_variance_factor(const PositionSolution& sol) const {
+  const double tau = options_.float_correlation_s;
+  const double dt = sol.rtk.epoch_interval_s;
+  if (published_quality(sol) != NavQuality::kRtkFloat || !sol.rtk.valid || !(tau > 0.0) ||
+      !(dt > 0.0) || !(sol.rtk.filter_span_s >= 0.0)) {
+    return 1.0;
+  }
+  const double n = sol.rtk.filter_span_s / dt + 1.0;
+  const double rho = std::exp(-dt / tau);
+  const double q = 1.0 - rho;
+  if (q < 1e-9) return n;  // fully correlated: n samples are worth one
+  // sum_{k=1}^{n-1} rho^k and sum_{k=1}^{n-1} k rho^k in closed form.
+  const double rn1 = std::pow(rho, n - 1.0);
+  const double s1 = rho * (1.0 - rn1) / q;
+  const double s2 = rho * (1.0 - n * rn1 + (n - 1.0) * rn1 * rho) / (q * q);
+  const double f = 1.0 + 2.0 * (s1 - s2 / n);
+  return std::clamp(f, 1.0, n);
+}
+
 void IntegrityMonitor::inflate_covariance(PositionSolution* sol) const {
-  if (!options_.inflate_covariance || inflate2_ == Eigen::Vector3d::Ones()) return;
-  const Eigen::Vector3d d = inflate2_.cwiseSqrt();
+  Eigen::Vector3d s = Eigen::Vector3d::Constant(float_factor_);
+  if (options_.inflate_covariance) s = s.cwiseProduct(inflate2_);
+  if (s == Eigen::Vector3d::Ones()) return;
+  const Eigen::Vector3d d = s.cwiseSqrt();
   sol->cov_enu_m2 = d.asDiagonal() * sol->cov_enu_m2 * d.asDiagonal();
   // The ECEF covariance is the same matrix in the other frame: enu = R ecef.
   const Eigen::Vector3d llh = geo::ecef_to_llh(sol->ecef_m);
@@ -239,6 +265,7 @@ void IntegrityMonitor::compute(const PositionSolution& sol, bool snapshot_residu
   IntegrityInfo& out = *info;
   out = IntegrityInfo{};
   inflate2_.setOnes();
+  float_factor_ = 1.0;
   if (sol.status != SolutionStatus::kOk) {
     out.text.set("unavailable: no fix");
     return;
@@ -251,7 +278,8 @@ void IntegrityMonitor::compute(const PositionSolution& sol, bool snapshot_residu
              snapshot->status == SolutionStatus::kOk && !snapshot->sats.empty()) {
     anchored_separation(sol, *snapshot, &out);
   } else {
-    covariance_based(sol, &out);
+    float_factor_ = float_variance_factor(sol);
+    covariance_based(sol, &out, float_factor_);
   }
   if (!std::isfinite(out.hpl_m) || !std::isfinite(out.vpl_m)) {
     const IntegrityMethod method = out.method;
@@ -352,9 +380,12 @@ void IntegrityMonitor::solution_separation(const PositionSolution& sol, Integrit
 void IntegrityMonitor::anchored_separation(const PositionSolution& sol,
                                            const PositionSolution& snapshot, IntegrityInfo* out) {
   IntegrityInfo cov;
-  covariance_based(sol, &cov);
+  float_factor_ = float_variance_factor(sol);
+  float_cov_enu_m2_ = float_factor_ * sol.cov_enu_m2;
+  covariance_based(sol, &cov, float_factor_);
   Published pub;
-  pub.cov_enu_m2 = &sol.cov_enu_m2;
+  // The published covariance the model's inflation starts from: the float's scaled one.
+  pub.cov_enu_m2 = &float_cov_enu_m2_;
   const Eigen::Vector3d llh = geo::ecef_to_llh(snapshot.ecef_m);
   pub.moved_enu_m = geo::ecef_to_enu_rotation(llh[0], llh[1]) * (sol.ecef_m - snapshot.ecef_m);
   if (cov.status != IntegrityStatus::kUnavailable) {
@@ -374,6 +405,7 @@ void IntegrityMonitor::separate(const PositionSolution& sol, const Published& pu
   n_hyp_ = 0;
   n0_.setZero();
   clock_used_.fill(false);
+  const bool aided = published_quality(sol) == NavQuality::kSingleAided;
   for (std::size_t j = 0; j < sol.sats.size(); ++j) {
     const SatReport& r = sol.sats[j];
     if (!r.used || !(r.weight > 0.0) || !std::isfinite(r.residual_m) || !std::isfinite(r.el_rad) ||
@@ -387,8 +419,8 @@ void IntegrityMonitor::separate(const PositionSolution& sol, const Published& pu
     w_[i] = r.weight;
     double var = 1.0 / r.weight;
     if (!options_.nominal.empty()) {
-      const double s_ob =
-          options_.nominal.sigma_m(overbound_class(options_.nominal, r.los_class), r.el_rad * kDeg);
+      const double s_ob = options_.nominal.sigma_m(
+          overbound_class(options_.nominal, r.los_class, aided), r.el_rad * kDeg);
       if (std::isfinite(s_ob)) var = std::max(var, s_ob * s_ob);
     }
     if (r.los_class == LosClass::kCnlos && std::isfinite(r.nlos_delay_m)) {
@@ -697,10 +729,11 @@ void IntegrityMonitor::separate(const PositionSolution& sol, const Published& pu
   out->text.set("ok");
 }
 
-void IntegrityMonitor::covariance_based(const PositionSolution& sol, IntegrityInfo* out) const {
+void IntegrityMonitor::covariance_based(const PositionSolution& sol, IntegrityInfo* out,
+                                        double var_factor) const {
   *out = IntegrityInfo{};
   out->method = IntegrityMethod::kCovariance;
-  const Eigen::Matrix3d& c = sol.cov_enu_m2;
+  const Eigen::Matrix3d c = var_factor * sol.cov_enu_m2;
   if (!c.allFinite() || !(c(0, 0) > 0.0) || !(c(1, 1) > 0.0) || !(c(2, 2) > 0.0)) {
     out->text.set("unavailable: no covariance");
     return;

@@ -143,10 +143,22 @@ struct IntegrityOptions {
   // Uncertainty of a CR-WLS correction (one sigma).
   double cnlos_sigma_m = 2.0;
   double cnlos_sigma_fraction = 0.25;
+  // Time-correlated errors of an RTK float (IntegrityMonitor::float_variance_factor): the filter
+  // averages its code as if every epoch were independent, so at 1 Hz its covariance shrinks as
+  // 1/n while code multipath correlated over tens of seconds does not average away (Nagoya, float
+  // forced: 1.6 cm sigma, 2-8 cm errors). The published float covariance and its covariance
+  // level are scaled by the variance-of-the-mean factor of a first-order Gauss-Markov error of
+  // this correlation time over the filter's span; never the filter's state, its ambiguity search
+  // or a fixed solution. 0 = off. Default: FLOAT_TAU_SOURCE
+  double float_correlation_s = 30.0;
   // Nominal error overbounds from data (config/integrity/overbound_*.csv; empty: the weights
   // alone). A signal's class picks its rows: LOS and corrected NLOS the LOS rows, multipath the
   // MULTIPATH rows, NLOS the NLOS rows, FNLOS its own (else the NLOS) rows, unclassified the
-  // UNKNOWN rows; a class without rows takes the "all" rows.
+  // UNKNOWN rows in an NLOS-aided fix (kSingleAided: what its classifier left undecided) and the
+  // "all" rows in a fix without aiding (every signal is unclassified there); a class without rows
+  // takes the "all" rows. canyond's and canyon solve's default is a shipped street table with
+  // the covariance inflated (config/canyond_config.h: default_integrity_options()); an
+  // IntegrityOptions{} has none.
   OverboundTable nominal;
   // Publish at least the nominal model's covariance (IntegrityMonitor::inflate_covariance): a
   // solution-separation fix whose covariance is below the model's all-in-view one (per the
@@ -190,11 +202,19 @@ class IntegrityMonitor {
   // covariance plus d d^T.
   void anchored_separation(const PositionSolution& sol, const PositionSolution& snapshot,
                            IntegrityInfo* out);
-  void covariance_based(const PositionSolution& sol, IntegrityInfo* out) const;
-  // With options().inflate_covariance, after compute() on the same solution: scales its
-  // cov_enu_m2 (horizontal block and vertical separately, the shape kept) up to the nominal
-  // model's covariance of the last solution separation; nothing otherwise or when the published
-  // one is already larger.
+  // The covariance level of sol with its covariance scaled by var_factor (the float's factor).
+  void covariance_based(const PositionSolution& sol, IntegrityInfo* out,
+                        double var_factor = 1.0) const;
+  // For an RTK float with its filter span (sol.rtk): the variance of the mean of n = span / dt + 1
+  // samples of a first-order Gauss-Markov error (correlation time tau =
+  // options().float_correlation_s, rho = exp(-dt / tau)) over that of n independent ones,
+  //   f = 1 + 2 sum_{k=1}^{n-1} (1 - k / n) rho^k   (1 <= f <= min(n, (1 + rho) / (1 - rho))),
+  // the factor by which the filter's white-noise covariance understates its error. 1 otherwise.
+  double float_variance_factor(const PositionSolution& sol) const;
+  // After compute() on the same solution: scales an RTK float's cov_enu_m2 by its
+  // float_variance_factor(), and with options().inflate_covariance scales it (horizontal block and
+  // vertical separately, the shape kept) up to the nominal model's covariance of the last solution
+  // separation; nothing otherwise or when the published one is already larger.
   void inflate_covariance(PositionSolution* sol) const;
 
   // The prior fault probability of one satellite of a solution (0 when not used).
@@ -262,6 +282,8 @@ class IntegrityMonitor {
   // Variance factors (E and N share one) from the published covariance up to the model's, of the
   // last solution separation; 1 when none.
   Eigen::Vector3d inflate2_ = Eigen::Vector3d::Ones();
+  double float_factor_ = 1.0;  // float_variance_factor() of the last compute()
+  Eigen::Matrix3d float_cov_enu_m2_ = Eigen::Matrix3d::Zero();  // its scaled covariance
   Eigen::Vector3d offset_m_ = Eigen::Vector3d::Zero();  // published fix - all-in-view LS (ENU)
   Eigen::Vector3d scale2_ = Eigen::Vector3d::Ones();    // per-axis variance scale
 };

@@ -308,6 +308,44 @@ TEST(ConfigLoader, OverboundTableLoadsOrNamesKeyFileAndLine) {
   fs::remove(bad);
 }
 
+// The default (no integrity section, or overbound_table: default) is the street table compiled
+// in from its CSV, equal to the shipped file read at run time, with the covariance inflated; none
+// and "" are the weights alone; canyond.yaml spells the default.
+TEST(ConfigLoader, DefaultOverboundTableIsTheShippedStreetTableAndNoneTurnsItOff) {
+  const fs::path shipped =
+      fs::path(CANYON_TEST_DATA) / ".." / ".." / default_overbound_table_file();
+  OverboundTable from_file;
+  std::string error;
+  ASSERT_TRUE(load_overbound_table(shipped.string(), &from_file, &error)) << shipped << error;
+  // 4 "all" rows and the LiDAR classes' (CNLOS and FNLOS have no 60-90 degree samples).
+  EXPECT_EQ(from_file.n_rows, 18);
+  const DaemonConfig defaults;
+  EXPECT_EQ(defaults.integrity_overbound_table, "default");
+  EXPECT_TRUE(defaults.integrity.inflate_covariance);
+  EXPECT_EQ(defaults.integrity.nominal, from_file);
+  EXPECT_EQ(default_integrity_options().nominal, from_file);
+  const auto implicit = parse_daemon_config("", "empty.yaml");
+  ASSERT_TRUE(implicit.ok()) << implicit.error().message;
+  EXPECT_EQ(implicit->integrity.nominal, from_file);
+  const auto example = load_daemon_config(example_path());
+  ASSERT_TRUE(example.ok()) << example.error().message;
+  EXPECT_EQ(example->integrity.nominal, from_file);
+  EXPECT_TRUE(example->integrity.inflate_covariance);
+  for (const char* off : {"none", "\"\""}) {
+    const auto c = parse_daemon_config(
+        std::string("integrity:\n  overbound_table: ") + off + "\n  inflate_covariance: false\n",
+        "off.yaml");
+    ASSERT_TRUE(c.ok()) << c.error().message;
+    EXPECT_TRUE(c->integrity.nominal.empty()) << off;
+    EXPECT_FALSE(c->integrity.inflate_covariance);
+    EXPECT_EQ(*parse_daemon_config(format_daemon_config(*c), "effective.yaml"), *c) << off;
+  }
+  // The class rows: unclassified signals of an unaided fix take the "all" rows (IntegrityMonitor),
+  // the table itself answers per class.
+  EXPECT_EQ(from_file.sigma_m(OverboundClass::kAll, 50.0), 12.83);
+  EXPECT_EQ(from_file.sigma_m(OverboundClass::kUnknown, 50.0), 20.30);
+}
+
 }  // namespace
 }  // namespace canyon
 

@@ -109,8 +109,9 @@ TEST(DaemonReplay, UrbanNavThroughQueueAndEstimatorThread) {
   EXPECT_GT(static_cast<double>(gga), 0.98 * static_cast<double>(n_epochs));
 }
 
-// canyond with an overbound table and integrity.inflate_covariance: its published sigmas are
-// the inflated ones (larger than without, never smaller), and `canyon solve --mode auto` with the
+// canyond with its default integrity section (the street overbound table compiled in and
+// integrity.inflate_covariance on): its published sigmas are the inflated ones (larger than with
+// overbound_table: none and no inflation, never smaller), and `canyon solve --mode auto` with the
 // same config writes the same JSON lines byte for byte (one builder, one monitor).
 TEST(DaemonReplay, OverboundTableInflatesThePublishedSigmasAsCanyonSolveDoes) {
   const std::string rel = "urbannav_hk_20190428_tst/COM3_190428_124409.obs.gz";
@@ -123,8 +124,6 @@ TEST(DaemonReplay, OverboundTableInflatesThePublishedSigmasAsCanyonSolveDoes) {
     fs::create_symlink(testing::shared_data(std::string("urbannav_hk_20190428_tst/") + n),
                        dir / "replay" / n);
   }
-  const std::string table =
-      std::string(CANYON_TEST_DATA) + "/../../config/integrity/overbound_sim_canyon1.csv";
   const std::string bin = CANYON_BIN_DIR;
   const auto run = [&](const std::string& name, const std::string& integrity) {
     const fs::path config = dir / (name + ".yaml");
@@ -137,9 +136,9 @@ TEST(DaemonReplay, OverboundTableInflatesThePublishedSigmasAsCanyonSolveDoes) {
     EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
     return testing::lines_of(testing::slurp(dir / (name + ".jsonl")));
   };
-  const auto plain = run("plain", "");
-  const auto inflated =
-      run("inflated", "integrity:\n  inflate_covariance: true\n  overbound_table: " + table + "\n");
+  const auto plain =
+      run("plain", "integrity:\n  inflate_covariance: false\n  overbound_table: none\n");
+  const auto inflated = run("inflated", "");
   ASSERT_EQ(plain.size(), inflated.size());
   int larger = 0, fixes = 0;
   for (std::size_t i = 0; i < plain.size(); ++i) {

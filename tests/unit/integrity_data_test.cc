@@ -6,8 +6,12 @@
 // (tools/lib/stanford.h) count the misleading-information epochs against the truth.
 //
 // The acceptance is zero MI (error > HPL on an epoch published as usable) and >= 98 % of
-// the epochs within 3 sigma (2-D). Where a set does not reach it, its row asserts the measured
-// floor (the README table gives the numbers) so that a regression shows; see each row's comment.
+// the epochs within 3 sigma (2-D), with the default configuration: the street overbound table
+// compiled in (config/integrity/overbound_sim_canyon1_lidar_classes.csv, fitted on simulated
+// canyon 1: out of sample on every real set) as the nominal error model and the covariance
+// inflated to it. Each set's first row runs canyon solve with its defaults and asserts that;
+// rows with the weights alone (kWeightsAlone) keep the measured floors of the stages' own
+// covariances (the README table gives the numbers) so that a regression shows.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -77,6 +81,9 @@ void check(const StanfordStats& s, const Floor& f) {
       << s.label;
 }
 
+// The stages' own covariances and levels: no overbound table, no inflation.
+constexpr char kWeightsAlone[] = " --overbound-table none --no-inflate-covariance";
+
 constexpr char kTst[] = "urbannav_hk_20190428_tst";
 constexpr char kKml[] = "hk_tst_whampoa_3d_building_kml/demo_HK_TST_fix.kml";
 
@@ -85,49 +92,42 @@ TEST(IntegrityData, UrbanNavTstWls) {
   const std::string u = testing::shared_data(kTst);
   const fs::path dir = fs::temp_directory_path() / ("integrity_tst_" + std::to_string(::getpid()));
   fs::create_directories(dir);
-  ASSERT_EQ(run_quiet(bin() + " solve --mode wls --obs " + u + "/COM3_190428_124409.obs.gz --nav " +
-                      u + "/hksc1180.19n --nav " + u + "/hksc1180.19b --systems GC --quiet --out " +
-                      (dir / "wls.pos").string()),
-            0);
-  const StanfordStats s =
-      stanford_of(dir / "wls.pos", u + "/groundTruth_TST.csv", "TST wls", EvalOptions{});
-  // Zero MI holds. The WLS covariance is not: 96.1 % within 3 sigma (measured), the misses
-  // horizontal NLOS biases of 20-33 m carried with sigmas of 5-7 m.
-  check(s, Floor{0, 96.0, 0});
-
-  // The same fixes with an overbound table as the nominal error model and the covariance
-  // inflated to it: the table fitted on the simulated canyon 1 (not on this drive: out of sample)
-  // makes the published covariance consistent (measured 100 % within 3 sigma; the open-sky Nagoya
-  // table gives 96.5 %, this drive's own 100 %), still no MI, and the levels rise (p50 73 ->
-  // 191 m). The table only raises variances, but the weights-only model is scaled up to the
-  // published covariance as a whole and the table's is not: 3 of 485 epochs (all alerts, 95-160 m)
-  // come out 1-3 % lower.
-  ASSERT_EQ(run_quiet(bin() + " solve --mode wls --obs " + u + "/COM3_190428_124409.obs.gz --nav " +
-                      u + "/hksc1180.19n --nav " + u + "/hksc1180.19b --systems GC --quiet " +
-                      "--inflate-covariance --overbound-table " + std::string(CANYON_TEST_DATA) +
-                      "/../../config/integrity/overbound_sim_canyon1.csv --out " +
-                      (dir / "wls_ob.pos").string()),
-            0);
+  const std::string wls = bin() + " solve --mode wls --obs " + u +
+                          "/COM3_190428_124409.obs.gz --nav " + u + "/hksc1180.19n --nav " + u +
+                          "/hksc1180.19b --systems GC --quiet";
+  // The default: the street table (out of sample here) makes the published covariance consistent
+  // (measured 100 % within 3 sigma; the open-sky Nagoya table gives 96.5 %, this drive's own
+  // 100 %), no MI.
+  ASSERT_EQ(run_quiet(wls + " --out " + (dir / "wls.pos").string()), 0);
   const StanfordStats t =
-      stanford_of(dir / "wls_ob.pos", u + "/groundTruth_TST.csv", "TST wls + table", EvalOptions{});
+      stanford_of(dir / "wls.pos", u + "/groundTruth_TST.csv", "TST wls", EvalOptions{});
   check(t, Floor{0, 98.0, 0});
+
+  // The weights alone: zero MI holds, the covariance does not (96.1 % within 3 sigma, measured:
+  // the misses are horizontal NLOS biases of 20-33 m carried with sigmas of 5-7 m). The table
+  // raises the levels (p50 73 -> 191 m); it only raises variances, but the weights-only model is
+  // scaled up to the published covariance as a whole and the table's is not: 3 of 485 epochs
+  // (all alerts, 95-160 m) come out 1-3 % lower. The positions are the same: only covariances
+  // and levels change.
+  ASSERT_EQ(run_quiet(wls + kWeightsAlone + " --out " + (dir / "wls_w.pos").string()), 0);
+  const StanfordStats s = stanford_of(dir / "wls_w.pos", u + "/groundTruth_TST.csv",
+                                      "TST wls, weights alone", EvalOptions{});
+  check(s, Floor{0, 96.0, 0});
   EXPECT_EQ(t.n_matched, s.n_matched);
   EXPECT_GT(t.hpl_p50_m, s.hpl_p50_m);
-  const auto plain = read_pos_file((dir / "wls.pos").string());
-  const auto table = read_pos_file((dir / "wls_ob.pos").string());
+  const auto plain = read_pos_file((dir / "wls_w.pos").string());
+  const auto table = read_pos_file((dir / "wls.pos").string());
   ASSERT_TRUE(plain && table);
   ASSERT_EQ(plain->size(), table->size());
-  int lower = 0;
+  int lower = 0, moved = 0;
   for (std::size_t i = 0; i < plain->size(); ++i) {
     if ((*table)[i].hpl_m < (*plain)[i].hpl_m - 1e-3) ++lower;
+    if (((*table)[i].ecef_m - (*plain)[i].ecef_m).norm() > 1e-3) ++moved;
   }
   EXPECT_LE(lower, 5) << "epochs whose level went down with the table";
+  EXPECT_EQ(moved, 0) << "epochs whose position changed with the table";
   fs::remove_all(dir);
 }
-
-// Measured: 100 % of the leg's epochs within 3 sigma (2-D) with the LiDAR-class table and the
-// inflation (HPL p50 99.0 -> 141.8 m); the acceptance is 98 %.
-constexpr double kTstCrWlsTable = 98.0;
 
 TEST(IntegrityData, UrbanNavTstCrWlsSlice) {
   CANYON_REQUIRE_SHARED(kKml);
@@ -142,51 +142,42 @@ TEST(IntegrityData, UrbanNavTstCrWlsSlice) {
                       "/groundTruth_TST.csv --obs " + u + "/COM3_190428_124409.obs.gz --out " +
                       dir.string() + " --tow-ranges " + range),
             0);
-  ASSERT_EQ(
-      run_quiet(bin() + " solve --mode cr-wls --obs " + u + "/COM3_190428_124409.obs.gz --nav " +
-                u + "/hksc1180.19n --nav " + u + "/hksc1180.19b --systems GC --quiet --lidar " +
-                (dir / "lidar.pcap").string() + " --imu " + (dir / "imu.xbus").string() +
-                " --out " + (dir / "crwls.pos").string()),
-      0);
+  const std::string crwls = bin() + " solve --mode cr-wls --obs " + u +
+                            "/COM3_190428_124409.obs.gz --nav " + u + "/hksc1180.19n --nav " + u +
+                            "/hksc1180.19b --systems GC --quiet --lidar " +
+                            (dir / "lidar.pcap").string() + " --imu " + (dir / "imu.xbus").string();
   EvalOptions eo;
   eo.tow_ranges = {{46701.0, 46848.0}};
-  const StanfordStats s =
-      stanford_of(dir / "crwls.pos", u + "/groundTruth_TST.csv", "TST cr-wls", eo);
-  // Zero MI holds; 94.6 % within 3 sigma (measured) on this leg.
-  check(s, Floor{0, 94.5, 0});
-
-  // With the table fitted on simulated canyon 1 by the classes its CR-WLS's LiDAR gave (not by
-  // the true ones: the LiDAR's LOS include the NLOS it cannot see), out of sample here, and the
-  // covariance inflated to it.
-  ASSERT_EQ(
-      run_quiet(bin() + " solve --mode cr-wls --obs " + u + "/COM3_190428_124409.obs.gz --nav " +
-                u + "/hksc1180.19n --nav " + u + "/hksc1180.19b --systems GC --quiet --lidar " +
-                (dir / "lidar.pcap").string() + " --imu " + (dir / "imu.xbus").string() +
-                " --inflate-covariance --overbound-table " + std::string(CANYON_TEST_DATA) +
-                "/../../config/integrity/overbound_sim_canyon1_lidar_classes.csv --out " +
-                (dir / "crwls_ob.pos").string()),
-      0);
+  // The default: the street table's rows by the classes canyon's CR-WLS gave on simulated canyon 1
+  // (not the true ones: the LiDAR's LOS include the NLOS it cannot see), out of sample here, and
+  // the covariance inflated to it: measured 100 % within 3 sigma, no MI.
+  ASSERT_EQ(run_quiet(crwls + " --out " + (dir / "crwls.pos").string()), 0);
   const StanfordStats t =
-      stanford_of(dir / "crwls_ob.pos", u + "/groundTruth_TST.csv", "TST cr-wls + table", eo);
-  check(t, Floor{0, kTstCrWlsTable, 0});
+      stanford_of(dir / "crwls.pos", u + "/groundTruth_TST.csv", "TST cr-wls", eo);
+  check(t, Floor{0, 98.0, 0});
+  // The weights alone: zero MI holds; 94.6 % within 3 sigma (measured) on this leg.
+  ASSERT_EQ(run_quiet(crwls + kWeightsAlone + " --out " + (dir / "crwls_w.pos").string()), 0);
+  const StanfordStats s =
+      stanford_of(dir / "crwls_w.pos", u + "/groundTruth_TST.csv", "TST cr-wls, weights alone", eo);
+  check(s, Floor{0, 94.5, 0});
   EXPECT_GT(t.hpl_p50_m, s.hpl_p50_m);
   fs::remove_all(dir);
 }
 
 // One 60 s drive per preset, the modes on it (the simulation is the expensive half): WLS, CR-WLS
-// and RTK (its float bounded through its own WLS: anchored separation) with the weights alone,
-// and WLS and RTK with the simulated canyon-1 table and the covariance inflated (in sample for
-// canyon 1, out of sample for canyon 2). Measured on the 60 s drives, within 3 sigma (2-D):
-// canyon 1 wls 22.95 %, cr-wls 80.33 %, rtk 0 % (0.2 m sigma, 7 m errors), with the table 100 %
-// for both; canyon 2 wls 86.21 %, cr-wls 100 %, rtk 47.6 %, with the table 100 % for both.
+// and RTK (its float bounded through its own WLS: anchored separation) with the defaults (the
+// street table, fitted on simulated canyon 1: in sample for canyon 1, out of sample for canyon 2,
+// and the covariance inflated to it), and WLS and RTK with the weights alone. Measured on the
+// 60 s drives, within 3 sigma (2-D): with the defaults SIM_DEFAULT_MEASURED; with the weights
+// alone canyon 1 wls 22.95 %, rtk 0 % (0.2 m sigma, 7 m errors), canyon 2 wls 86.21 %, rtk 47.6 %.
 struct SimRun {
   const char* mode;
-  bool table;
+  bool weights_alone;
   double floor_canyon1, floor_canyon2;
 };
 constexpr SimRun kSimRuns[] = {
-    {"wls", false, 22.0, 85.0}, {"cr-wls", false, 79.0, 98.0}, {"rtk", false, 0.0, 45.0},
-    {"wls", true, 98.0, 98.0},  {"rtk", true, 98.0, 98.0},
+    {"wls", false, 98.0, 98.0}, {"cr-wls", false, 98.0, 98.0}, {"rtk", false, 98.0, 98.0},
+    {"wls", true, 22.0, 85.0},  {"rtk", true, 0.0, 45.0},
 };
 
 class IntegritySim : public ::testing::TestWithParam<const char*> {};
@@ -199,11 +190,9 @@ TEST_P(IntegritySim, StanfordOnSimulatedCanyon) {
   fs::remove_all(dir);
   ASSERT_EQ(run_quiet(bin() + " sim --preset " + preset + " --duration 60 --out " + dir.string()),
             0);
-  const std::string table =
-      std::string(CANYON_TEST_DATA) + "/../../config/integrity/overbound_sim_canyon1.csv";
   for (const SimRun& run : kSimRuns) {
     const std::string mode = run.mode;
-    const fs::path pos = dir / (mode + (run.table ? "_table" : "") + ".pos");
+    const fs::path pos = dir / (mode + (run.weights_alone ? "_weights" : "") + ".pos");
     std::string cmd = bin() + " solve --mode " + mode + " --obs " + (dir / "rover.obs").string() +
                       " --nav " + (dir / "nav.rnx").string() + " --quiet --out " + pos.string();
     if (mode == "cr-wls") {
@@ -211,10 +200,10 @@ TEST_P(IntegritySim, StanfordOnSimulatedCanyon) {
     } else if (mode == "rtk") {
       cmd += " --base " + (dir / "base.obs").string();
     }
-    if (run.table) cmd += " --inflate-covariance --overbound-table " + table;
+    if (run.weights_alone) cmd += kWeightsAlone;
     ASSERT_EQ(run_quiet(cmd), 0) << cmd;
     std::string label = preset;
-    label += " " + mode + (run.table ? " + table" : "");
+    label += " " + mode + (run.weights_alone ? ", weights alone" : "");
     const StanfordStats s = stanford_of(pos, (dir / "truth.csv").string(), label, {});
     // Zero MI holds in every run; the floors are the measured consistency (above).
     check(s, Floor{0, preset == "canyon1" ? run.floor_canyon1 : run.floor_canyon2, 0});
@@ -282,23 +271,29 @@ TEST(IntegrityData, NagoyaStaticPair) {
   const fs::path dir = scratch("integrity_nagoya");
   const std::string truth = d + "/rover_position.txt";
   const std::string wls = "--mode wls --obs " + d + "/rover.obs.gz --nav " + d + "/base.nav";
+  const std::string wls_w = wls + kWeightsAlone;
 
-  // WLS with the canyon priors (1e-3 per unclassified satellite, up to 100x at low elevation and
-  // C/N0): with 45 satellites the mass of two or more faults beyond the monitored pairs (2.3e-3)
-  // exceeds the unmonitored budget (5e-5), so with pairs alone (fault_groups 0) no epoch gets a
-  // level; the fault groups (every pair of 8 azimuth groups) leave only faults in three or more
-  // groups unmonitored: 22 of 301 epochs (measured), and every epoch once the prior is 3e-4.
-  // The covariance is consistent (measured 100 %).
+  // The default (the street table in open sky: conservative, NAGOYA_WLS_MEASURED).
+  const StanfordStats street = stanford_of(solve_into(dir, "wls", wls), truth, "Nagoya wls", {});
+  check(street, Floor{0, 98.0, 0, false});
+
+  // With the weights alone and the canyon priors (1e-3 per unclassified satellite, up to 100x at
+  // low elevation and C/N0): with 45 satellites the mass of two or more faults beyond the
+  // monitored pairs (2.3e-3) exceeds the unmonitored budget (5e-5), so with pairs alone
+  // (fault_groups 0) no epoch gets a level; the fault groups (every pair of 8 azimuth groups)
+  // leave only faults in three or more groups unmonitored: 22 of 301 epochs (measured), and every
+  // epoch once the prior is 3e-4. The covariance is consistent (measured 100 %).
   const StanfordStats pairs =
-      stanford_of(solve_into(dir, "wls_pairs", wls + " --integrity-param fault_groups=0"), truth,
+      stanford_of(solve_into(dir, "wls_pairs", wls_w + " --integrity-param fault_groups=0"), truth,
                   "Nagoya wls, pairs only", {});
   check(pairs, Floor{0, 98.0, 0, false});
   EXPECT_EQ(pairs.n_with_pl, 0) << "the levels became available: update the README row";
-  const StanfordStats plain = stanford_of(solve_into(dir, "wls", wls), truth, "Nagoya wls", {});
+  const StanfordStats plain =
+      stanford_of(solve_into(dir, "wls_w", wls_w), truth, "Nagoya wls, weights alone", {});
   check(plain, Floor{0, 98.0, 0});
   EXPECT_GT(plain.n_with_pl, 0);
   const StanfordStats grouped =
-      stanford_of(solve_into(dir, "wls_3e4", wls + " --integrity-param p_unknown=3e-4"), truth,
+      stanford_of(solve_into(dir, "wls_3e4", wls_w + " --integrity-param p_unknown=3e-4"), truth,
                   "Nagoya wls, p_unknown 3e-4", {});
   check(grouped, Floor{0, 98.0, 0});
   EXPECT_EQ(grouped.n_with_pl, grouped.n_matched);
@@ -307,7 +302,7 @@ TEST(IntegrityData, NagoyaStaticPair) {
   // unclassified satellites of this open-sky site: every epoch gets a level (measured HPL p50
   // 13.2 m), no MI, still consistent.
   const StanfordStats araim =
-      stanford_of(solve_into(dir, "wls_araim", wls + " --integrity-param p_unknown=1e-5"), truth,
+      stanford_of(solve_into(dir, "wls_araim", wls_w + " --integrity-param p_unknown=1e-5"), truth,
                   "Nagoya wls, P_sat 1e-5", {});
   check(araim, Floor{0, 98.0, 0});
   EXPECT_EQ(araim.n_with_pl, araim.n_matched);
@@ -322,15 +317,25 @@ TEST(IntegrityData, NagoyaStaticPair) {
   const StanfordStats fixed = stanford_of(solve_into(dir, "rtk", rtk), truth, "Nagoya rtk", {});
   check(fixed, Floor{0, 98.0, 0});
 
-  // The float alone (ratio threshold 100: no epoch fixes). Zero MI holds, the covariance does not:
-  // measured 89.7 % within 3 sigma, the filter's sigma shrinks to 1.6 cm N / 2.8 cm U over the
-  // 5 minutes while its error stays at 2-8 cm (time-correlated carrier errors, multipath on the
-  // 1 m baseline, that the white-noise model averages away). Acceptance not met; not asserted.
+  // The float alone (ratio threshold 100: no epoch fixes). The filter's white-noise sigma shrinks
+  // to 1.6 cm N / 2.8 cm U over the 5 minutes while its error stays at 2-8 cm: the 1 Hz code
+  // multipath is correlated over tens of seconds and does not average away (89.7 % within 3
+  // sigma without the correction, measured). Its published covariance carries the
+  // variance-of-the-mean factor of that correlation (integrity.float_correlation_s): with the
+  // weights alone NAGOYA_FLOAT_W_MEASURED; with the defaults (the float's covariance also at least
+  // its snapshot WLS's street model plus the distance to it) NAGOYA_FLOAT_MEASURED.
   const StanfordStats flt = stanford_of(solve_into(dir, "rtk_float", rtk + " --ratio 100"), truth,
                                         "Nagoya rtk float", {});
-  std::printf("%s", format_stanford_table({flt}, 3).c_str());
-  EXPECT_EQ(flt.mi_h, 0);
-  EXPECT_EQ(flt.mi_h_usable, 0);
+  check(flt, Floor{0, 98.0, 0});
+  const StanfordStats flt_w =
+      stanford_of(solve_into(dir, "rtk_float_w", rtk + " --ratio 100" + kWeightsAlone), truth,
+                  "Nagoya rtk float, weights alone", {});
+  check(flt_w, Floor{0, 98.0, 0});
+  // The fixed solutions keep their covariance: the same levels with and without the correction.
+  const StanfordStats fixed_off =
+      stanford_of(solve_into(dir, "rtk_off", rtk + " --integrity-param float_correlation_s=0"),
+                  truth, "Nagoya rtk, no float correction", {});
+  EXPECT_EQ(fixed_off.hpl_p50_m, fixed.hpl_p50_m);
   fs::remove_all(dir);
 }
 
@@ -344,9 +349,11 @@ TEST(IntegrityData, SolveIntegrityParam) {
   const std::string wls = "--mode wls --obs " + d + "/rover.obs.gz --nav " + d + "/base.nav";
   const std::string truth = d + "/rover_position.txt";
   const StanfordStats plain = stanford_of(
-      solve_into(dir, "plain", wls + " --integrity-param fault_groups=0"), truth, "plain", {});
+      solve_into(dir, "plain", wls + kWeightsAlone + " --integrity-param fault_groups=0"), truth,
+      "plain", {});
   const StanfordStats araim = stanford_of(
-      solve_into(dir, "araim", wls + " --integrity-param p_unknown=1e-5"), truth, "araim", {});
+      solve_into(dir, "araim", wls + kWeightsAlone + " --integrity-param p_unknown=1e-5"), truth,
+      "araim", {});
   EXPECT_EQ(plain.n_with_pl, 0);
   EXPECT_EQ(araim.n_with_pl, araim.n_matched);
   for (const char* bad : {"p_nothing=1e-5", "p_unknown=", "p_unknown=1e-5x", "p_unknown=0.9"}) {
@@ -355,6 +362,16 @@ TEST(IntegrityData, SolveIntegrityParam) {
               2)
         << bad;
   }
+  // --overbound-table: a missing file is refused (rc 2), default and none are the table compiled
+  // in and the weights alone.
+  EXPECT_EQ(run_quiet(bin() + " solve --quiet " + wls + " --overbound-table " +
+                      (dir / "missing.csv").string() + " --out " + (dir / "bad.pos").string()),
+            2);
+  const StanfordStats by_name =
+      stanford_of(solve_into(dir, "by_name", wls + " --overbound-table default"), truth, "d", {});
+  const StanfordStats implicit = stanford_of(solve_into(dir, "implicit", wls), truth, "i", {});
+  EXPECT_EQ(by_name.hpl_p50_m, implicit.hpl_p50_m);
+  EXPECT_EQ(by_name.within_3sigma_2d_pct, implicit.within_3sigma_2d_pct);
   fs::remove_all(dir);
 }
 
@@ -464,22 +481,19 @@ TEST(IntegrityData, SmartLocBerlinWls) {
   const auto span = read_rinex_obs_span(obs);
   ASSERT_TRUE(span);
   t0.t0 = span->first;
-  // Weights only: the acceptance is not met. 15 epochs (two bursts, TOW 126766.9-126767.5 and
-  // 126797.5-126800.3) have errors of 48-60 m beyond their HPL of 45-55 m: five or more NLOS
+  // The default: the street table fitted on simulated canyon 1 (another street: out of sample)
+  // as the nominal model and the covariance inflated to it: zero MI and 100 % within 3 sigma
+  // (measured), HPL p50 72 -> 256 m.
+  const StanfordStats t = stanford_of(solve_into(dir, "wls", args), truth, "Berlin wls", {}, t0);
+  check(t, Floor{0, 98.0, 0});
+  // The weights alone: the acceptance is not met. 15 epochs (two bursts, TOW 126766.9-126767.5
+  // and 126797.5-126800.3) have errors of 48-60 m beyond their HPL of 45-55 m: five or more NLOS
   // satellites with 10-31 m residuals at once, beyond the single and pair hypotheses; all 15 are
   // published as alerts (none usable). 64.9 % within 3 sigma (measured).
-  const StanfordStats s = stanford_of(solve_into(dir, "wls", args), truth, "Berlin wls", {}, t0);
+  const StanfordStats s = stanford_of(solve_into(dir, "wls_w", args + kWeightsAlone), truth,
+                                      "Berlin wls, weights alone", {}, t0);
   std::printf("%s", format_stanford_table({s}, 3).c_str());
   EXPECT_EQ(s.mi_h_usable, 0);
-  // With the table fitted on simulated canyon 1 (another street: out of sample) as the nominal
-  // model and the covariance inflated to it: zero MI and 100 % within 3 sigma (measured), HPL
-  // p50 72 -> 256 m.
-  const StanfordStats t = stanford_of(
-      solve_into(dir, "wls_ob",
-                 args + " --inflate-covariance --overbound-table " + std::string(CANYON_TEST_DATA) +
-                     "/../../config/integrity/overbound_sim_canyon1.csv"),
-      truth, "Berlin wls + table", {}, t0);
-  check(t, Floor{0, 98.0, 0});
   EXPECT_GT(t.hpl_p50_m, s.hpl_p50_m);
   fs::remove_all(dir);
 }

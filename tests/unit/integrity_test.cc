@@ -532,6 +532,38 @@ TEST(Integrity, OverboundTableFloorsTheNominalVarianceOfEachSignal) {
   EXPECT_EQ(c.hpl_m, a.hpl_m);
 }
 
+// One table for every rung: an unclassified signal takes the UNKNOWN rows only in an NLOS-aided
+// fix (what its classifier left undecided); in a fix without aiding every signal is
+// unclassified, the population of the "all" rows, and those are what it takes.
+TEST(Integrity, UnknownRowsServeOnlyAidedFixes) {
+  const std::vector<Sat> sats = geometry();
+  const int n = static_cast<int>(sats.size());
+  IntegrityOptions plain, with_unknown;
+  std::string error;
+  ASSERT_TRUE(parse_overbound_table(kTable, &plain.nominal, &error)) << error;
+  ASSERT_TRUE(parse_overbound_table(std::string(kTable) + "10,UNKNOWN,30,0,90,5\n",
+                                    &with_unknown.nominal, &error))
+      << error;
+  std::vector<double> y(n, 0.5);
+  Eigen::Vector3d err;
+  PositionSolution sol = make_solution(sats, y, plain, &err);
+  IntegrityMonitor a(plain), b(with_unknown);
+  IntegrityInfo ia, ib;
+  ASSERT_EQ(sol.quality, NavQuality::kSingle);
+  a.compute(sol, true, &ia);
+  b.compute(sol, true, &ib);
+  ASSERT_GT(ia.hpl_m, 0.0) << ia.text.view();
+  EXPECT_EQ(a.sigma0_m(), b.sigma0_m());
+  EXPECT_EQ(ia.hpl_m, ib.hpl_m);
+  sol.quality = NavQuality::kSingleAided;
+  a.compute(sol, true, &ia);
+  b.compute(sol, true, &ib);
+  ASSERT_GT(ia.hpl_m, 0.0) << ia.text.view();
+  // The four unclassified satellites at 30 m instead of the "all" rows' 2-6 m.
+  for (int k = 0; k < 3; ++k) EXPECT_GT(b.sigma0_m()[k], a.sigma0_m()[k]) << k;
+  EXPECT_GT(ib.hpl_m, ia.hpl_m);
+}
+
 // A position that is not its epoch's snapshot fix (an RTK float, the LIO's): the snapshot's
 // solution-separation levels moved out by the known distance per axis, never below the
 // position's own covariance level; its covariance inflated to the model's plus d d^T.
@@ -643,6 +675,92 @@ TEST(Integrity, AnchoredSeparationBoundsAPositionMovedFromItsSnapshotFix) {
     if (err_h > ci.hpl_m) ++missed_by_covariance;
   }
   EXPECT_GT(missed_by_covariance, 190);
+}
+
+// An RTK float's time-correlated errors: float_variance_factor() is the variance of the mean of n
+// samples of a first-order Gauss-Markov error over sigma^2 / n, checked against the direct sum
+// and against the sample variance of simulated AR(1) means; the float's covariance level scales
+// by its square root and the published covariance by the factor; a fixed solution and a float
+// without its filter span keep theirs.
+TEST(Integrity, FloatCovarianceCarriesTheCorrelatedErrorsVarianceFactor) {
+  IntegrityOptions o;
+  o.float_correlation_s = 20.0;
+  IntegrityOptions o_off = o;
+  o_off.float_correlation_s = 0.0;
+  IntegrityMonitor mon(o), off(o_off);
+  PositionSolution f;
+  f.status = SolutionStatus::kOk;
+  f.quality = NavQuality::kRtkFloat;
+  const Eigen::Vector3d llh(35.1 * M_PI / 180.0, 136.9 * M_PI / 180.0, 50.0);
+  f.ecef_m = geo::llh_to_ecef(llh);
+  const Eigen::Matrix3d r = geo::ecef_to_enu_rotation(llh[0], llh[1]);
+  f.cov_enu_m2 = Eigen::Vector3d(1e-4, 2e-4, 4e-4).asDiagonal();
+  f.cov_ecef_m2 = r.transpose() * f.cov_enu_m2 * r;
+  f.rtk.valid = true;
+  f.rtk.epoch_interval_s = 1.0;
+  f.rtk.filter_span_s = 299.0;  // n = 300 epochs
+  const int n = 300;
+  const double rho = std::exp(-1.0 / 20.0);
+  double direct = 1.0;
+  for (int k = 1; k < n; ++k) direct += 2.0 * (1.0 - static_cast<double>(k) / n) * std::pow(rho, k);
+  const double fac = mon.float_variance_factor(f);
+  EXPECT_NEAR(fac, direct, 1e-9 * direct);
+  EXPECT_GT(fac, 30.0);  // ~ 2 tau / dt: the white-noise sigma is 6 times too small
+  // Simulated: 4000 means of 300 unit-variance AR(1) samples (relative sampling error 2.2 %).
+  std::mt19937 rng(3);
+  std::normal_distribution<double> z;
+  double sum2 = 0.0;
+  const int runs = 4000;
+  for (int run = 0; run < runs; ++run) {
+    double x = z(rng), mean = x;
+    for (int i = 1; i < n; ++i) {
+      x = rho * x + std::sqrt(1.0 - rho * rho) * z(rng);
+      mean += x;
+    }
+    mean /= n;
+    sum2 += mean * mean;
+  }
+  EXPECT_NEAR(sum2 / runs * n / fac, 1.0, 0.1);
+  // One epoch: nothing averaged yet. A long span: the asymptote (1 + rho) / (1 - rho).
+  PositionSolution g = f;
+  g.rtk.filter_span_s = 0.0;
+  EXPECT_DOUBLE_EQ(mon.float_variance_factor(g), 1.0);
+  g.rtk.epoch_interval_s = 30.0;
+  g.rtk.filter_span_s = 1e6;
+  const double r30 = std::exp(-30.0 / 20.0);
+  EXPECT_NEAR(mon.float_variance_factor(g), (1.0 + r30) / (1.0 - r30), 1e-3);
+  g.rtk.valid = false;
+  EXPECT_DOUBLE_EQ(mon.float_variance_factor(g), 1.0);
+  EXPECT_DOUBLE_EQ(off.float_variance_factor(f), 1.0);
+
+  // The covariance level (no snapshot fix) and the published covariance.
+  IntegrityInfo with, without;
+  mon.compute(f, false, &with);
+  off.compute(f, false, &without);
+  ASSERT_EQ(with.method, IntegrityMethod::kCovariance);
+  ASSERT_GT(without.hpl_m, 0.0) << without.text.view();
+  EXPECT_NEAR(with.hpl_m, std::sqrt(fac) * without.hpl_m, 1e-9);
+  EXPECT_NEAR(with.vpl_m, std::sqrt(fac) * without.vpl_m, 1e-9);
+  PositionSolution pub = f;
+  mon.inflate_covariance(&pub);
+  EXPECT_LT((pub.cov_enu_m2 - fac * f.cov_enu_m2).norm(), 1e-12);
+  EXPECT_LT((pub.cov_ecef_m2 - fac * f.cov_ecef_m2).norm(), 1e-12);
+  PositionSolution same = f;
+  off.compute(f, false, &without);
+  off.inflate_covariance(&same);
+  EXPECT_EQ(same.cov_enu_m2, f.cov_enu_m2);
+
+  // A fixed solution keeps its covariance and its level.
+  PositionSolution fx = f;
+  fx.quality = NavQuality::kRtkFixed;
+  fx.rtk.success_rate = 1.0 - 1e-7;
+  IntegrityInfo a, b;
+  mon.compute(fx, false, &a);
+  off.compute(fx, false, &b);
+  EXPECT_EQ(a.hpl_m, b.hpl_m);
+  PositionSolution fx_pub = fx;
+  mon.inflate_covariance(&fx_pub);
+  EXPECT_EQ(fx_pub.cov_enu_m2, fx.cov_enu_m2);
 }
 
 TEST(Integrity, TooFewSatellitesIsUnavailable) {

@@ -100,8 +100,11 @@ struct SolveArgs {
   double hal_m = NAN;
   double val_m = NAN;
   double integrity_risk = NAN;
-  std::string overbound_table;  // the integrity monitor's nominal error model (CSV)
-  bool inflate_covariance = false;
+  // The integrity monitor's nominal error model: "" = the default (auto: the config's), else
+  // "default", "none" or a CSV (config/canyond_config.h: resolve_overbound_table()).
+  std::string overbound_table;
+  bool inflate_covariance = false;              // on by default already; kept for scripts
+  bool no_inflate_covariance = false;           // publish the stage's own covariance
   std::vector<std::string> integrity_settings;  // "KEY=VALUE" of integrity_params()
 };
 
@@ -129,8 +132,9 @@ bool integrity_options(const SolveArgs& args, IntegrityOptions base, IntegrityOp
   }
   std::string error;
   if (args.inflate_covariance) base.inflate_covariance = true;
+  if (args.no_inflate_covariance) base.inflate_covariance = false;
   if (!args.overbound_table.empty() &&
-      !load_overbound_table(args.overbound_table, &base.nominal, &error)) {
+      !resolve_overbound_table(args.overbound_table, &base.nominal, &error)) {
     std::fprintf(stderr, "canyon solve: --overbound-table %s: %s\n", args.overbound_table.c_str(),
                  error.c_str());
     return false;
@@ -552,7 +556,7 @@ int run_solve(const SolveArgs& args) {
   }
 
   IntegrityOptions integrity;
-  if (!integrity_options(args, IntegrityOptions{}, &integrity)) return 2;
+  if (!integrity_options(args, default_integrity_options(), &integrity)) return 2;
   IntegrityMonitor monitor(integrity);
   IntegrityInfo integrity_info;
   // WLS and CR-WLS publish their own snapshot fix; with --lio the LIO's position.
@@ -934,7 +938,7 @@ int run_rtk(const SolveArgs& args) {
   header.options = info;
   const PosWriteOptions pos_options = solve_pos_options();
   IntegrityOptions integrity;
-  if (!integrity_options(args, IntegrityOptions{}, &integrity)) return 2;
+  if (!integrity_options(args, default_integrity_options(), &integrity)) return 2;
   IntegrityMonitor monitor(integrity);
   IntegrityInfo integrity_info;
   // The header names the observation span, known after the last epoch: the records wait in
@@ -1277,17 +1281,21 @@ void add_solve_command(CLI::App& app) {
   cmd->add_option("--integrity-risk", args->integrity_risk,
                   "Integrity risk per epoch (default 1e-4)");
   cmd->add_option("--overbound-table", args->overbound_table,
-                  "Nominal error overbounds by class and elevation for the protection levels "
-                  "(config/integrity/overbound_*.csv; auto: the config's "
-                  "integrity.overbound_table)")
-      ->check(CLI::ExistingFile);
+                  "Nominal error overbounds by class and elevation for the protection levels: "
+                  "a CSV (config/integrity/overbound_*.csv), 'default' (the street table "
+                  "compiled in, config/integrity/overbound_sim_canyon1_lidar_classes.csv) or "
+                  "'none' (the weights alone) (default: default; auto: the config's "
+                  "integrity.overbound_table)");
   cmd->add_option("--integrity-param", args->integrity_settings,
                   "Set one integrity: key, KEY=VALUE (repeatable; e.g. p_unknown=1e-5 for "
                   "ARAIM's open-sky satellite fault prior; auto: over the config's)");
   cmd->add_flag("--inflate-covariance", args->inflate_covariance,
                 "Publish at least the integrity model's covariance for WLS / CR-WLS fixes and the "
-                "positions anchored to them (RTK float, LIO) (with "
-                "--overbound-table: the fitted errors'; auto: integrity.inflate_covariance)");
+                "positions anchored to them (RTK float, LIO) (the overbound table's errors; on "
+                "by default; auto: integrity.inflate_covariance)");
+  cmd->add_flag("--no-inflate-covariance", args->no_inflate_covariance,
+                "Publish the stages' own covariances (integrity.inflate_covariance: false)")
+      ->excludes("--inflate-covariance");
   cmd->add_option("--json", args->json_path,
                   "--mode auto: canyond's JSON lines (as outputs.json writes them)");
   cmd->add_option("--nmea", args->nmea_path, "Also write NMEA GGA/RMC/GSA/GST");

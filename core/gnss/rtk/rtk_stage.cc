@@ -1125,8 +1125,11 @@ void RtkStage::solve(const EpochContext& ctx, PositionSolution* out) {
       return;
     }
     initialise(spp_);
+    t_start_ = t;
+    dt_s_ = 0.0;
   } else {
     predict(dt);
+    dt_s_ = dt;
   }
   t_prev_ = t;
   const Eigen::Vector3d lin_pos = x_.head<3>();
@@ -1215,6 +1218,8 @@ void RtkStage::solve(const EpochContext& ctx, PositionSolution* out) {
   out->rtk.n_ambiguities = info_.n_ambiguities;
   out->rtk.n_fixed = info_.n_fixed;
   out->rtk.base_station_id = ctx.base_station->station_id;
+  out->rtk.epoch_interval_s = dt_s_;
+  out->rtk.filter_span_s = t - t_start_;
   if (info_.n_sats < options_.min_sats) {
     out->status = SolutionStatus::kTooFewSignals;
     out->quality = NavQuality::kNone;

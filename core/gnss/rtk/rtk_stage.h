@@ -278,6 +278,8 @@ class RtkStage final : public SnapshotStage {
   // Filter state: [pos 3, vel 3, SD ambiguities (cycles)].
   bool initialised_ = false;
   GnssTime t_prev_;
+  GnssTime t_start_;   // the filter's (re)start
+  double dt_s_ = 0.0;  // this epoch's interval (0 at a start)
   int n_states_ = 6;
   Eigen::VectorXd x_;
   Eigen::VectorXd x0_;  // x before this epoch's update (the innovations' linearisation)
