@@ -61,7 +61,9 @@ constexpr std::array<ParamSpec<IntegrityOptions>, 24> kParams{{
      "CR-WLS correction uncertainty as a share of the corrected delay"},
     {"float_correlation_s", "s", 0.0, 3600.0, &O::float_correlation_s, false,
      "correlation time of an RTK float's code errors: its published covariance is scaled by "
-     "their variance-of-the-mean factor over the filter's span (0 = off)"},
+     "their variance-of-the-mean factor over the filter's span (0 = off); default 30 s, the code "
+     "errors' correlation time at the truth (canyon pr-errors --out, the mean autocorrelation's "
+     "1/e lag) being 22 s on the Nagoya pair and 9 s on the TST2 F9P at 1 Hz, rounded up"},
 }};
 
 int clock_index(Constellation c) {

@@ -149,7 +149,7 @@ struct IntegrityOptions {
   // forced: 1.6 cm sigma, 2-8 cm errors). The published float covariance and its covariance
   // level are scaled by the variance-of-the-mean factor of a first-order Gauss-Markov error of
   // this correlation time over the filter's span; never the filter's state, its ambiguity search
-  // or a fixed solution. 0 = off. Default: FLOAT_TAU_SOURCE
+  // or a fixed solution. 0 = off. Default 30 s: measured, see the key's doc (integrity_params).
   double float_correlation_s = 30.0;
   // Nominal error overbounds from data (config/integrity/overbound_*.csv; empty: the weights
   // alone). A signal's class picks its rows: LOS and corrected NLOS the LOS rows, multipath the

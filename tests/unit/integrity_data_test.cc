@@ -168,8 +168,9 @@ TEST(IntegrityData, UrbanNavTstCrWlsSlice) {
 // and RTK (its float bounded through its own WLS: anchored separation) with the defaults (the
 // street table, fitted on simulated canyon 1: in sample for canyon 1, out of sample for canyon 2,
 // and the covariance inflated to it), and WLS and RTK with the weights alone. Measured on the
-// 60 s drives, within 3 sigma (2-D): with the defaults SIM_DEFAULT_MEASURED; with the weights
-// alone canyon 1 wls 22.95 %, rtk 0 % (0.2 m sigma, 7 m errors), canyon 2 wls 86.21 %, rtk 47.6 %.
+// 60 s drives, within 3 sigma (2-D): with the defaults 100 % for every mode on both presets;
+// with the weights alone canyon 1 wls 22.95 %, rtk 0 % (0.2 m sigma, 7 m errors), canyon 2 wls
+// 86.21 %, rtk 100 % (47.6 % before the float's correlation factor).
 struct SimRun {
   const char* mode;
   bool weights_alone;
@@ -273,7 +274,8 @@ TEST(IntegrityData, NagoyaStaticPair) {
   const std::string wls = "--mode wls --obs " + d + "/rover.obs.gz --nav " + d + "/base.nav";
   const std::string wls_w = wls + kWeightsAlone;
 
-  // The default (the street table in open sky: conservative, NAGOYA_WLS_MEASURED).
+  // The default: the street table in open sky is conservative (measured 100 % within 3 sigma,
+  // HPL p50 85 m on the 22 of 301 epochs with a level; the weights alone 19 m).
   const StanfordStats street = stanford_of(solve_into(dir, "wls", wls), truth, "Nagoya wls", {});
   check(street, Floor{0, 98.0, 0, false});
 
@@ -321,9 +323,10 @@ TEST(IntegrityData, NagoyaStaticPair) {
   // to 1.6 cm N / 2.8 cm U over the 5 minutes while its error stays at 2-8 cm: the 1 Hz code
   // multipath is correlated over tens of seconds and does not average away (89.7 % within 3
   // sigma without the correction, measured). Its published covariance carries the
-  // variance-of-the-mean factor of that correlation (integrity.float_correlation_s): with the
-  // weights alone NAGOYA_FLOAT_W_MEASURED; with the defaults (the float's covariance also at least
-  // its snapshot WLS's street model plus the distance to it) NAGOYA_FLOAT_MEASURED.
+  // variance-of-the-mean factor of that correlation (integrity.float_correlation_s, 30 s): with
+  // the weights alone 100 % (measured; sigma 1-2 cm -> 8-16 cm at the end, 22 s gives 100 % too);
+  // with the defaults (the float's covariance also at least its snapshot WLS's street model plus
+  // the distance to it: sigma ~11 m, conservative) 100 %.
   const StanfordStats flt = stanford_of(solve_into(dir, "rtk_float", rtk + " --ratio 100"), truth,
                                         "Nagoya rtk float", {});
   check(flt, Floor{0, 98.0, 0});
@@ -449,11 +452,15 @@ TEST(IntegrityData, X20pWalkWls) {
   CANYON_REQUIRE_SHARED(std::string(kX20p) + "/gnss_1730.ubx.gz");
   const std::string d = testing::shared_data(kX20p);
   const fs::path dir = scratch("integrity_x20p");
-  // Against the RTKLIB RTK reference, fixed epochs only. The reference is the receiver's own RTK
-  // (its GGA to the last digit) and not an absolute truth here: its heights are the GGA's
-  // altitude above the geoid (separation -21.4 m), and canyon's WLS and RTKLIB's rnx2rtkp -p 0
-  // both sit a constant 8 m from it horizontally (std 0.35 m). Zero MI holds (HPL p50 29 m);
-  // the 2-D consistency (measured 3.4 %) measures that offset, not the covariance: not asserted.
+  // Against the reference's fixed epochs. gnss_1730_sf.pos is the receiver's own RTK (its
+  // NAV-PVT: 349 fixed / 187 float epochs, the same positions) with hMSL as height (the
+  // ellipsoidal one is 21.387 m lower). Horizontally it is 8.3 m (E 6.2, N 5.5) from canyon's WLS,
+  // and disjoint satellite sets give the same vector (GPS only 8.4 m, Galileo only 7.9 m, BeiDou
+  // only 8.0 m; RTKLIB's single point 8.4 m): the receiver's corrections came with base
+  // coordinates ~8 m off, and the set has no base data for an independent RTK. Zero MI holds (HPL
+  // p50 136 m, weights alone 30 m); the 2-D consistency (100 % with the default table, whose
+  // 13-18 m sigma covers the offset; 3.4 % with the weights alone) measures that offset, not the
+  // covariance: not asserted.
   TruthOptions fixed_only;
   fixed_only.pos_max_quality = 1;
   const StanfordStats s =
