@@ -224,4 +224,26 @@ fusion::RtkLioOptions seeda_rtk_lio_options(const fusion::LioOptions& lio, bool 
   return o;
 }
 
+fusion::RtkIgOptions seeda_rtk_ig_options(const SeedaConfig& config, const rtk::RtkOptions& rtk,
+                                          const Eigen::Vector3d& approx_ecef_m,
+                                          double max_solver_time_s) {
+  fusion::RtkIgOptions o = fusion::RtkIgOptions::defaults();
+  const fusion::LioOptions lio = seeda_lio_options(config, approx_ecef_m, max_solver_time_s);
+  o.rtk = rtk;
+  o.window.gravity_m_s2 = lio.window.gravity_m_s2;
+  o.window.lever_arm_m = lio.window.lever_arm_m;
+  o.window.max_solver_time_s = max_solver_time_s;
+  o.noise = lio.noise;
+  // AR gates and the wrong-fix protection as the RTK stage's.
+  o.window.ar_ratio = rtk.ratio_threshold;
+  o.window.ar_min_success_rate = rtk.min_success_rate;
+  o.window.ar_min_ambiguities = rtk.min_fix_ambiguities;
+  o.window.ar_max_drops = rtk.partial_ar ? rtk.max_partial_drops : 0;
+  o.window.ar_code_variance_factor = rtk.ar_code_variance_factor;
+  o.window.code_variance_time_constant_s = rtk.code_variance_time_constant_s;
+  o.window.wrong_fix_check = rtk.wrong_fix_check;
+  o.window.wrong_fix_false_alarm = rtk.wrong_fix_false_alarm;
+  return o;
+}
+
 }  // namespace canyon

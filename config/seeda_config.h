@@ -8,6 +8,7 @@
 
 #include "core/common/result.h"
 #include "core/fusion/lio.h"
+#include "core/fusion/rtk_ig_stage.h"
 #include "core/fusion/rtk_lio.h"
 #include "core/gnss/weighting.h"
 #include "core/lidar/lidar_odometry.h"
@@ -59,6 +60,13 @@ Result<NlosStageOptions> seeda_stage_options(const SeedaConfig& config, NlosMode
 // PCM's auxiliary landmark satellites) on or off, and what the map takes without a fix.
 fusion::RtkLioOptions seeda_rtk_lio_options(const fusion::LioOptions& lio, bool landmarks,
                                             fusion::FloatFeedback float_feedback);
+
+// RTK-IG (core/fusion/rtk_ig_stage.h) as `canyon solve --mode rtk-ig` (and a canyond rung) build
+// it: the RTK options, and the window of the LIO's builder (local gravity, the antenna lever arm
+// from body_T_imu, the newest covariance, the solver budget) with ambiguity resolution on.
+fusion::RtkIgOptions seeda_rtk_ig_options(const SeedaConfig& config, const rtk::RtkOptions& rtk,
+                                          const Eigen::Vector3d& approx_ecef_m,
+                                          double max_solver_time_s);
 
 // The LiDAR in the IMU frame (the LIO's extrinsic).
 inline Eigen::Isometry3d seeda_imu_T_lidar(const SeedaConfig& config) {

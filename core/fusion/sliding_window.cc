@@ -183,9 +183,17 @@ struct Information {
     return -1;
   }
 };
-bool information(ceres::Problem* problem, Information* out) {
+// H = J^T J of the problem's residual blocks except `without` (none: all of them).
+bool information(ceres::Problem* problem, Information* out,
+                 const std::vector<ceres::ResidualBlockId>& without = {}) {
   ceres::Problem::EvaluateOptions eo;
   problem->GetParameterBlocks(&eo.parameter_blocks);
+  if (!without.empty()) {
+    problem->GetResidualBlocks(&eo.residual_blocks);
+    std::erase_if(eo.residual_blocks, [&](ceres::ResidualBlockId id) {
+      return std::find(without.begin(), without.end(), id) != without.end();
+    });
+  }
   eo.num_threads = 1;
   ceres::CRSMatrix j;
   if (!problem->Evaluate(eo, nullptr, nullptr, nullptr, &j)) return false;
@@ -268,7 +276,9 @@ class HoldFactor {
 }  // namespace
 
 SlidingWindow::SlidingWindow(const WindowOptions& options)
-    : options_(options), gravity_(0.0, 0.0, -options.gravity_m_s2) {}
+    : options_(options),
+      gravity_(0.0, 0.0, -options.gravity_m_s2),
+      code_variance_(options.code_variance_time_constant_s) {}
 
 void SlidingWindow::start(const KeyframeState& first, const KeyframePrior& p) {
   keyframes_.clear();
@@ -322,6 +332,11 @@ void SlidingWindow::add_gnss_epoch(const ImuPreintegration& pre, const Eigen::Ve
   e.link.gravity_m_s2 = gravity_;
   e.link.lever_arm_m = options_.lever_arm_m;
   e.link.anchor = anchor_;
+  // The code's variance factor over the epochs (the wrong-fix protection's success rate).
+  const double t_s = k.state.t_s + pre.dt_s();
+  code_variance_.update(sd, have_gnss_t_ ? t_s - last_gnss_t_s_ : 0.0);
+  last_gnss_t_s_ = t_s;
+  have_gnss_t_ = true;
   for (const rtk::SingleDifference& d : sd) {
     const int si = d.sat.index();
     if (!d.phase_ok || si < 0 || si >= kMaxSatIndex) continue;
@@ -499,10 +514,12 @@ SolveReport SlidingWindow::solve(Marginalize marginalize, int max_iterations) {
            !problem.HasParameterBlock(ambs_[static_cast<std::size_t>(h.amb)].cycles.data()) ||
            !problem.HasParameterBlock(ambs_[static_cast<std::size_t>(h.ref)].cycles.data());
   });
+  std::vector<ceres::ResidualBlockId> hold_ids;
   auto add_hold = [&](const Hold& h) {
-    problem.AddResidualBlock(HoldFactor::create(h.dd_cycles, options_.hold_sigma_cycles), nullptr,
-                             ambs_[static_cast<std::size_t>(h.amb)].cycles.data(),
-                             ambs_[static_cast<std::size_t>(h.ref)].cycles.data());
+    hold_ids.push_back(
+        problem.AddResidualBlock(HoldFactor::create(h.dd_cycles, options_.hold_sigma_cycles),
+                                 nullptr, ambs_[static_cast<std::size_t>(h.amb)].cycles.data(),
+                                 ambs_[static_cast<std::size_t>(h.ref)].cycles.data()));
   };
   for (const Hold& h : holds_) add_hold(h);
   ceres::Solver::Summary summary;
@@ -510,12 +527,36 @@ SolveReport SlidingWindow::solve(Marginalize marginalize, int max_iterations) {
   if (options_.resolve_ambiguities && gnss_ && marginalize == Marginalize::kYes &&
       summary.IsSolutionUsable()) {
     const std::size_t held = holds_.size();
-    resolve(&problem, &report);
+    resolve(&problem, hold_ids, &report);
     if (holds_.size() > held) {
+      // The float state, to return to when the wrong-fix test takes the fix back.
+      std::vector<double*> blocks;
+      problem.GetParameterBlocks(&blocks);
+      std::vector<std::vector<double>> saved;
+      saved.reserve(blocks.size());
+      for (double* b : blocks) {
+        const int size = problem.ParameterBlockSize(b);
+        saved.emplace_back(b, b + size);
+      }
+      const std::size_t first_new_id = hold_ids.size();
       for (std::size_t i = held; i < holds_.size(); ++i) add_hold(holds_[i]);
       ceres::Solver::Summary fixed;
       ceres::Solve(o, &problem, &fixed);
-      if (fixed.IsSolutionUsable()) summary = fixed;
+      const bool pass =
+          fixed.IsSolutionUsable() && (!options_.wrong_fix_check || fix_residuals_pass(&report));
+      if (pass) {
+        summary = fixed;
+      } else {
+        // A fix the residuals reject is output as float and never held (RtkStage's rule).
+        for (std::size_t i = 0; i < blocks.size(); ++i)
+          std::copy(saved[i].begin(), saved[i].end(), blocks[i]);
+        for (std::size_t i = first_new_id; i < hold_ids.size(); ++i)
+          problem.RemoveResidualBlock(hold_ids[i]);
+        hold_ids.resize(first_new_id);
+        holds_.resize(held);
+        report.fixed = false;
+        report.fix_rejected = fixed.IsSolutionUsable();
+      }
     }
   }
   report.usable = summary.IsSolutionUsable();
@@ -539,7 +580,51 @@ SolveReport SlidingWindow::solve(Marginalize marginalize, int max_iterations) {
   return report;
 }
 
-void SlidingWindow::resolve(ceres::Problem* problem, SolveReport* report) {
+bool SlidingWindow::fix_residuals_pass(SolveReport* report) {
+  const GnssEpoch* e = nullptr;
+  const Keyframe* kf = nullptr;
+  for (auto k = keyframes_.rbegin(); k != keyframes_.rend() && e == nullptr; ++k) {
+    if (!k->gnss.empty()) {
+      e = &k->gnss.back();
+      kf = &*k;
+    }
+  }
+  if (e == nullptr) return true;
+  // Whitened residuals of each factor of the epoch at the fixed solution: the sum of squares is
+  // the DD chi-square on the block's full covariance (as RtkStage::validate_fix's).
+  auto chi2 = [&](ceres::CostFunction* cost, const std::vector<const double*>& blocks, int* rows) {
+    const std::unique_ptr<ceres::CostFunction> owned(cost);
+    std::vector<double> r(static_cast<std::size_t>(cost->num_residuals()));
+    if (!cost->Evaluate(blocks.data(), r.data(), nullptr)) return 1e300;
+    *rows += cost->num_residuals();
+    double sum = 0.0;
+    for (const double v : r) sum += v * v;
+    return sum;
+  };
+  int code_rows = 0, phase_rows = 0;
+  double code = 0.0, phase = 0.0;
+  for (const DdBlock& b : e->code) {
+    code += chi2(DdPseudorangeFactor::create(e->link, b),
+                 {kf->state.pose.data(), kf->state.motion.data(), link_.data()}, &code_rows);
+  }
+  for (std::size_t i = 0; i < e->phase.size(); ++i) {
+    std::vector<const double*> blocks{kf->state.pose.data(), kf->state.motion.data(), link_.data()};
+    for (int a : e->phase_amb[i])
+      blocks.push_back(ambs_[static_cast<std::size_t>(a)].cycles.data());
+    phase += chi2(DdCarrierFactor::create(e->link, e->phase[i]), blocks, &phase_rows);
+  }
+  const double alpha = options_.wrong_fix_false_alarm;
+  report->fix_phase_statistic = phase;
+  report->fix_phase_threshold = rtk::chi2_upper_quantile(std::max(1, phase_rows - 3), alpha);
+  report->fix_code_statistic = code;
+  report->fix_code_threshold = code_rows > 3 ? rtk::chi2_upper_quantile(code_rows - 3, alpha) : 0.0;
+  if (phase_rows > 0 && phase > report->fix_phase_threshold) return false;
+  return code_rows <= 3 || code <= report->fix_code_threshold;
+}
+
+void SlidingWindow::resolve(ceres::Problem* problem,
+                            const std::vector<ceres::ResidualBlockId>& hold_ids,
+                            SolveReport* report) {
   const GnssEpoch* e = nullptr;
   for (auto k = keyframes_.rbegin(); k != keyframes_.rend() && e == nullptr; ++k)
     if (!k->gnss.empty()) e = &k->gnss.back();
@@ -594,6 +679,30 @@ void SlidingWindow::resolve(ceres::Problem* problem, SolveReport* report) {
   if (!marginal_covariance(info, cols, &q_sd)) return;
   const Eigen::MatrixXd dd = d.leftCols(static_cast<Eigen::Index>(sd_of.size()));
   const Eigen::MatrixXd q = dd * q_sd * dd.transpose();
+  // ADOP before the holds: det(Qa)^(1 / 2n) of the float information.
+  auto adop = [](const Eigen::MatrixXd& qa) {
+    const Eigen::LLT<Eigen::MatrixXd> llt(qa);
+    if (llt.info() != Eigen::Success) return 0.0;
+    double log_det_half = 0.0;
+    for (Eigen::Index i = 0; i < qa.rows(); ++i) log_det_half += std::log(llt.matrixL()(i, i));
+    return std::exp(log_det_half / static_cast<double>(qa.rows()));
+  };
+  report->adop_float_cycles = adop(q);
+  if (!hold_ids.empty()) {
+    Information float_info;
+    Eigen::MatrixXd q_float;
+    if (information(problem, &float_info, hold_ids)) {
+      std::vector<int> float_cols;
+      for (int amb : sd_of)
+        float_cols.push_back(
+            float_info.column_of(ambs_[static_cast<std::size_t>(amb)].cycles.data()));
+      if (std::find(float_cols.begin(), float_cols.end(), -1) == float_cols.end() &&
+          marginal_covariance(float_info, float_cols, &q_float))
+        report->adop_float_cycles = adop(dd * q_float * dd.transpose());
+    }
+  }
+  const double f = code_variance_.factor();
+  report->code_variance_factor = f;
   Eigen::VectorXd a(n);
   for (int k = 0; k < n; ++k) {
     const Pair& p = pairs[static_cast<std::size_t>(k)];
@@ -608,8 +717,12 @@ void SlidingWindow::resolve(ceres::Problem* problem, SolveReport* report) {
         lambda_.solve(a.head(m), q.topLeftCorner(m, m), 2, cand.topRows(m), res_sq);
     if (m == n) report->adop_cycles = r.adop_cycles;
     report->ratio = r.ratio;
-    report->success_rate = r.success_rate;
-    if (!r.ok || r.ratio < options_.ar_ratio || r.success_rate < options_.ar_min_success_rate)
+    report->model_success_rate = r.success_rate;
+    // Qa scaled by the code's variance factor (RtkStage::try_fix has the reasoning).
+    report->success_rate = options_.ar_code_variance_factor && f > 1.0
+                               ? rtk::scaled_success_rate(lambda_.conditional_variances(), f)
+                               : r.success_rate;
+    if (!r.ok || r.ratio < options_.ar_ratio || report->success_rate < options_.ar_min_success_rate)
       continue;
     for (int k = 0; k < m; ++k) {
       const Pair& p = pairs[static_cast<std::size_t>(k)];

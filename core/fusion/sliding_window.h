@@ -36,10 +36,15 @@
 #include "core/fusion/lidar_factor.h"
 #include "core/fusion/vehicle_factor.h"
 #include "core/gnss/rtk/lambda.h"
+#include "core/gnss/rtk/sd_front_end.h"
 
 namespace ceres {
 class CostFunction;
 class Problem;
+namespace internal {
+class ResidualBlock;
+}  // namespace internal
+using ResidualBlockId = internal::ResidualBlock*;
 }  // namespace ceres
 
 namespace canyon::fusion {
@@ -103,6 +108,16 @@ struct WindowOptions {
   int ar_min_ambiguities = 4;
   int ar_max_drops = 6;
   double hold_sigma_cycles = 1e-3;
+  // The wrong-fix protection of canyon's RTK (rtk_stage.h, "Wrong-fix protection"), reused: the
+  // success rate of Qa scaled by the code's a-posteriori variance factor (rtk::CodeVarianceFactor
+  // over the epochs' SDs, forgotten over code_variance_time_constant_s), and a fix whose newest
+  // epoch's DD code or DD carrier residuals fail a chi-square test (false alarm
+  // wrong_fix_false_alarm, rtk::chi2_upper_quantile) after the fixed solve is taken back: its
+  // holds go and the window returns to the float.
+  bool ar_code_variance_factor = true;
+  double code_variance_time_constant_s = 30.0;
+  bool wrong_fix_check = true;
+  double wrong_fix_false_alarm = 1e-3;
 };
 
 struct SolveReport {
@@ -117,7 +132,15 @@ struct SolveReport {
   int n_ambiguities = 0;  // DD ambiguities of the newest epoch offered
   int n_fixed = 0;        // in the accepted subset
   double ratio = 0.0, success_rate = 0.0;
-  double adop_cycles = 0.0;  // of the full offered set
+  double adop_cycles = 0.0;  // of the full offered set, the window's information with its holds
+  // ADOP of the same set on the float information (the window's factors without the holds): how
+  // well the window alone determines the ambiguities this epoch.
+  double adop_float_cycles = 0.0;
+  double model_success_rate = 0.0;    // the accepted (or last tried) attempt with the model's Qa
+  double code_variance_factor = 0.0;  // rtk::CodeVarianceFactor::factor() at this epoch
+  bool fix_rejected = false;          // the residual test took a fix back
+  double fix_code_statistic = 0.0, fix_code_threshold = 0.0;
+  double fix_phase_statistic = 0.0, fix_phase_threshold = 0.0;
 };
 
 class SlidingWindow {
@@ -245,8 +268,16 @@ class SlidingWindow {
   };
   std::vector<Hold> holds_;
   rtk::LambdaSolver lambda_;
-  // LAMBDA on the newest epoch's DD ambiguities; new holds are appended to holds_.
-  void resolve(ceres::Problem* problem, SolveReport* report);
+  rtk::CodeVarianceFactor code_variance_;
+  double last_gnss_t_s_ = 0.0;
+  bool have_gnss_t_ = false;
+  // LAMBDA on the newest epoch's DD ambiguities; new holds are appended to holds_. float_info:
+  // the problem's information without the holds (ADOP).
+  void resolve(ceres::Problem* problem, const std::vector<ceres::ResidualBlockId>& hold_ids,
+               SolveReport* report);
+  // The newest GNSS epoch's DD code and carrier chi-square at the current state (whitened
+  // residuals); false when either exceeds its threshold.
+  bool fix_residuals_pass(SolveReport* report);
   std::array<std::array<int, rtk::kMaxFrequencies>, kMaxSatIndex> active_amb_{};
 };
 

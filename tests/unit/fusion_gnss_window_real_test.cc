@@ -1,10 +1,13 @@
 // Seed B's window on the real static pairs (issue 22's GNSS + IMU acceptance): DD code, DD
 // carrier and Doppler factors with ambiguity resolution on the window's information, canyon's
-// RTK as the SD front end (formation, slip flags). Neither pair has an IMU: the window is fed a
+// RTK front end without its filter (rtk::SdFrontEnd: formation, slips, locks; the code-only WLS as
+// the linearisation point), so the window's states are the only ambiguities. Neither pair has an
+// IMU: the window is fed a
 // static zero-motion stream (100 Hz, specific force (0, 0, g) in a level body, no rotation), the
 // receivers' known motion model. Keyframe per epoch, 5 kept.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -21,8 +24,10 @@ struct WindowEpoch {
   bool fixed = false;
   Eigen::Vector3d ecef_m = Eigen::Vector3d::Zero();
   double adop_cycles = 0.0;
+  double adop_float_cycles = 0.0;
   double ratio = 0.0;
   int n_amb = 0;
+  bool rejected = false;
 };
 
 std::vector<WindowEpoch> run_window(const RinexObsFile& rover, const RinexObsFile& base,
@@ -34,7 +39,8 @@ std::vector<WindowEpoch> run_window(const RinexObsFile& rover, const RinexObsFil
   wo.max_solver_time_s = kNoSolverBudget_s;
   wo.resolve_ambiguities = true;
   SlidingWindow w(wo);
-  rtk::RtkStage stage(ro);
+  WlsStage wls(ro.spp);
+  rtk::SdFrontEnd front(rtk::sd_front_end_options(ro));
   BaseStation station;
   station.ecef_m = base_pos;
   std::vector<WindowEpoch> out;
@@ -47,8 +53,10 @@ std::vector<WindowEpoch> run_window(const RinexObsFile& rover, const RinexObsFil
     ctx.base = rtk::testing::nearest_base_epoch(base, e.t, &bi);
     ctx.base_station = &station;
     ctx.ephemerides = &eph;
-    stage.process(ctx, &sol);
-    if (stage.single_differences().empty() || sol.status != SolutionStatus::kOk) continue;
+    wls.process(ctx, &sol);
+    if (ctx.base == nullptr || sol.status != SolutionStatus::kOk) continue;
+    if (!front.form(ctx, base_pos, sol.ecef_m)) continue;
+    front.track(e.t, ctx.base->t);
     const ImuPreintegration none(Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero());
     if (!w.started()) {
       w.set_enu_anchor(sol.ecef_m);
@@ -66,7 +74,7 @@ std::vector<WindowEpoch> run_window(const RinexObsFile& rover, const RinexObsFil
       w.add_keyframe(w.newest().t_s + dt, pre);
     }
     t_prev = e.t;
-    w.add_gnss_epoch(none, Eigen::Vector3d::Zero(), stage.single_differences());
+    w.add_gnss_epoch(none, Eigen::Vector3d::Zero(), front.single_differences());
     const SolveReport r = w.solve();
     EpochLink at;
     at.anchor = w.anchor();
@@ -75,6 +83,8 @@ std::vector<WindowEpoch> run_window(const RinexObsFile& rover, const RinexObsFil
                          &we.ecef_m, nullptr);
     we.fixed = r.usable && r.fixed;
     we.adop_cycles = r.adop_cycles;
+    we.adop_float_cycles = r.adop_float_cycles;
+    we.rejected = r.fix_rejected;
     we.ratio = r.ratio;
     we.n_amb = r.n_ambiguities;
     out.push_back(we);
@@ -99,18 +109,31 @@ TEST(FusionGnssWindowReal, NagoyaStaticPair) {
   const Eigen::Vector3d truth = position_file(dir + "rover_position.txt");
   const auto sol =
       run_window(rover, base, eph, position_file(dir + "base_position.txt"), rtk::RtkOptions{});
-  int fixed = 0;
+  int fixed = 0, rejected = 0, adop_below = 0;
   double sum_2d = 0.0, max_2d = 0.0;
+  std::vector<double> adop_float;
   for (const WindowEpoch& e : sol) {
     fixed += e.fixed ? 1 : 0;
+    rejected += e.rejected ? 1 : 0;
+    if (e.n_amb > 0 && e.adop_float_cycles > 0.0) adop_float.push_back(e.adop_float_cycles);
+    // Without the holds the window knows its ambiguities less well, never better.
+    if (e.adop_float_cycles > 0.0 && e.adop_float_cycles < e.adop_cycles * (1.0 - 1e-9))
+      ++adop_below;
     const Eigen::Vector3d enu = geo::ecef_to_enu(e.ecef_m, truth);
     sum_2d += std::hypot(enu.x(), enu.y());
     max_2d = std::max(max_2d, std::hypot(enu.x(), enu.y()));
   }
   const double mean_2d = sol.empty() ? 1e9 : sum_2d / static_cast<double>(sol.size());
-  std::printf("[ nagoya window ] %d/%zu fixed of %zu epochs, 2D mean %.4f m, max %.4f m\n", fixed,
-              sol.size(), rover.epochs.size(), mean_2d, max_2d);
+  std::sort(adop_float.begin(), adop_float.end());
+  const double median_adop = adop_float.empty() ? 0.0 : adop_float[adop_float.size() / 2];
+  std::printf(
+      "[ nagoya window ] %d/%zu fixed of %zu epochs, 2D mean %.4f m, max %.4f m; %d fixes "
+      "rejected by the residual test; float ADOP median %.4f cycles\n",
+      fixed, sol.size(), rover.epochs.size(), mean_2d, max_2d, rejected, median_adop);
   EXPECT_GE(fixed, 298);
+  EXPECT_EQ(adop_below, 0);
+  // Every epoch with ambiguities reports its float ADOP.
+  EXPECT_GE(adop_float.size(), sol.size() - 2);
   EXPECT_LE(mean_2d, 0.003);
 }
 
@@ -135,9 +158,10 @@ TEST(FusionGnssWindowReal, GsiStaticBaseline) {
   ASSERT_GT(ekf_fixed, 0);
   ekf_mean /= ekf_fixed;
   const auto sol = run_window(rover, base, eph, base.header.approx_pos_m, o);
-  int fixed = 0;
+  int fixed = 0, rejected = 0;
   double sum_3d = 0.0, max_3d = 0.0;
   for (const WindowEpoch& e : sol) {
+    rejected += e.rejected ? 1 : 0;
     if (!e.fixed) continue;
     ++fixed;
     sum_3d += (e.ecef_m - ekf_mean).norm();
@@ -146,8 +170,8 @@ TEST(FusionGnssWindowReal, GsiStaticBaseline) {
   const double mean_3d = fixed > 0 ? sum_3d / fixed : 1e9;
   std::printf(
       "[ gsi window ] %d/%zu fixed of %zu epochs (RTK EKF %d), fixed 3D mean %.4f m, max "
-      "%.4f m from the EKF's fixed mean\n",
-      fixed, sol.size(), rover.epochs.size(), ekf_fixed, mean_3d, max_3d);
+      "%.4f m from the EKF's fixed mean; %d fixes rejected by the residual test\n",
+      fixed, sol.size(), rover.epochs.size(), ekf_fixed, mean_3d, max_3d, rejected);
   EXPECT_GE(fixed, 118);
   EXPECT_LE(mean_3d, 0.02);
 }

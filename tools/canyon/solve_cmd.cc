@@ -21,6 +21,7 @@
 
 #include "config/canyond_config.h"
 #include "core/common/param_spec.h"
+#include "core/fusion/rtk_ig_stage.h"
 #include "core/fusion/rtk_lio.h"
 #include "core/geo/geodesy.h"
 #include "core/gnss/atmosphere.h"
@@ -183,7 +184,9 @@ bool apply_systems(const std::string& systems, SppOptions* o, std::string* error
 }
 
 int run_rtk(const SolveArgs& args);
-bool is_rtk_mode(const std::string& mode) { return mode == "rtk" || mode == "rtk-lio"; }
+bool is_rtk_mode(const std::string& mode) {
+  return mode == "rtk" || mode == "rtk-lio" || mode == "rtk-ig";
+}
 int run_auto(const SolveArgs& args);
 
 // A RINEX observation file's text: mapped read-only when it is a plain file (no copy into a
@@ -914,6 +917,35 @@ int run_rtk(const SolveArgs& args) {
   base_station.ecef_m = base_pos;
   if (rover_header.approx_pos_m.norm() > 6.0e6)
     stage.set_initial_position(rover_header.approx_pos_m);
+  // RTK-IG: GNSS-RTK and the IMU in the fusion window (no EKF: the window holds the
+  // ambiguities), built as canyond builds it (seeda_rtk_ig_options).
+  const bool rtk_ig = args.mode == "rtk-ig";
+  std::unique_ptr<fusion::RtkIgStage> ig;
+  std::vector<ImuSample> imu;
+  std::size_t imu_i = 0, ig_epochs = 0, ig_rejected = 0;
+  std::vector<double> ig_adop;
+  if (rtk_ig) {
+    if (args.imu_path.empty()) {
+      std::fprintf(stderr, "canyon solve: --mode rtk-ig needs --imu (Xsens MTData2)\n");
+      return 2;
+    }
+    auto cfg = args.config_path.empty() ? Result<SeedaConfig>(default_seeda_config())
+                                        : load_seeda_config(args.config_path);
+    if (!cfg) {
+      std::fprintf(stderr, "canyon solve: %s\n", cfg.error().message.c_str());
+      return 2;
+    }
+    auto samples = load_xsens_imu(args.imu_path);
+    if (!samples) {
+      std::fprintf(stderr, "canyon solve: --imu: %s\n", samples.error().message.c_str());
+      return 1;
+    }
+    imu = std::move(samples).value();
+    ig = std::make_unique<fusion::RtkIgStage>(
+        seeda_rtk_ig_options(*cfg, options, rover_header.approx_pos_m, fusion::kNoSolverBudget_s));
+    if (rover_header.approx_pos_m.norm() > 6.0e6)
+      ig->set_initial_position(rover_header.approx_pos_m);
+  }
 
   SolveOutputs out;
   if (!open_outputs(args, &out)) return 1;
@@ -983,8 +1015,29 @@ int run_rtk(const SolveArgs& args) {
       ctx.aiding = &aiding;
     }
     if (loop) ctx.landmarks = loop->landmarks_for(t);
-    stage.process(ctx, &sol);
-    const rtk::RtkInfo& ri = stage.info();
+    rtk::RtkInfo ig_info;
+    if (ig) {
+      // The IMU samples up to the epoch.
+      const std::size_t i0 = imu_i;
+      while (imu_i < imu.size() && imu[imu_i].gnss_time_ns <= t.ns) ++imu_i;
+      ctx.imu_samples = std::span<const ImuSample>(imu.data() + i0, imu_i - i0);
+      ig->process(ctx, &sol);
+      const fusion::RtkIgInfo& gi = ig->info();
+      if (gi.window_epoch) {
+        ++ig_epochs;
+        ig_rejected += gi.report.fix_rejected ? 1 : 0;
+        if (gi.report.adop_float_cycles > 0.0) ig_adop.push_back(gi.report.adop_float_cycles);
+      }
+      ig_info.quality = sol.status != SolutionStatus::kOk      ? rtk::RtkQuality::kNone
+                        : sol.quality == NavQuality::kRtkFixed ? rtk::RtkQuality::kFixed
+                        : sol.quality == NavQuality::kRtkFloat ? rtk::RtkQuality::kFloat
+                                                               : rtk::RtkQuality::kSingle;
+      ig_info.ratio = sol.rtk.ratio;
+      ig_info.age_s = sol.rtk.age_s;
+    } else {
+      stage.process(ctx, &sol);
+    }
+    const rtk::RtkInfo& ri = ig ? ig_info : stage.info();
     if (loop) {
       if (ri.quality == rtk::RtkQuality::kFixed || ri.quality == rtk::RtkQuality::kFloat) {
         hdop_gnss.push_back(ri.hdop_gnss);
@@ -996,8 +1049,9 @@ int run_rtk(const SolveArgs& args) {
     // The RTK stage's reports are double differences, not a snapshot fix's: the float is bounded
     // through the epoch's snapshot fix (RTK-NE's NLOS-aided WLS, as canyond's rung does, else the
     // filter's own WLS), a validated fix by its covariance and wrong-fix probability.
-    const PositionSolution* anchor =
-        seeda && seeda_sol.status == SolutionStatus::kOk ? &seeda_sol : stage.snapshot_fix();
+    const PositionSolution* anchor = seeda && seeda_sol.status == SolutionStatus::kOk ? &seeda_sol
+                                     : ig ? ig->snapshot_fix()
+                                          : stage.snapshot_fix();
     monitor.compute(sol, false, anchor, &integrity_info);
     monitor.inflate_covariance(&sol);
     if (sol.status == SolutionStatus::kOk && sol.quality == NavQuality::kDeadReckoning) {
@@ -1038,6 +1092,12 @@ int run_rtk(const SolveArgs& args) {
                    n_label_excluded);
     }
     if (seeda) std::fputs(seeda->summary().c_str(), stderr);
+    if (ig) {
+      std::fprintf(stderr,
+                   "canyon solve: rtk-ig: %zu window epochs, %zu fixes rejected by the residual "
+                   "test, median float ADOP %.3f cycles\n",
+                   ig_epochs, ig_rejected, nan_median(ig_adop));
+    }
     if (loop) {
       const fusion::RtkLioStats& ls = loop->stats();
       std::fprintf(stderr,
@@ -1232,7 +1292,8 @@ void add_solve_command(CLI::App& app) {
   cmd->add_option(
          "--mode", args->mode,
          "Estimator: wls, wls-ne, r-wls, cr-wls (LiDAR-aided, need --lidar --imu), rtk "
-         "(needs --base), rtk-lio (RTK on the LIO's map: NLOS out, landmark satellites, feedback; "
+         "(needs --base), rtk-ig (RTK and the IMU in the fusion window; needs --base --imu), "
+         "rtk-lio (RTK on the LIO's map: NLOS out, landmark satellites, feedback; "
          "needs --base --lidar --imu), auto (canyond's ladder: RTK-NE/RTK -> CR-WLS -> WLS -> hold "
          "with the inputs given)")
       ->capture_default_str();

@@ -18,9 +18,6 @@ namespace canyon::rtk {
 namespace {
 
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
-// Largest base - rover transmit-time difference over which the rover's satellite state is
-// carried to the base (build_single_differences).
-constexpr double kMaxStateCarry_s = 1e-3;
 
 bool check_range(const char* key, double value, double min, double max, const char* unit,
                  std::string* error) {
@@ -33,53 +30,25 @@ bool check_range(const char* key, double value, double min, double max, const ch
   return false;
 }
 
-bool group_enabled(const RtkOptions& o, int g) {
-  switch (static_cast<RtkGroup>(g)) {
-    case RtkGroup::kGps:
-      return o.use_gps;
-    case RtkGroup::kGalileo:
-      return o.use_galileo;
-    case RtkGroup::kBeidou:
-      return o.use_beidou;
-    case RtkGroup::kQzss:
-      return o.use_qzss;
-  }
-  return false;
-}
-
-// Normal upper-tail quantile by bisection on erfc (once per dof, cached).
-double normal_upper_quantile(double alpha) {
-  double lo = 0.0, hi = 40.0;
-  for (int i = 0; i < 200; ++i) {
-    const double mid = 0.5 * (lo + hi);
-    (0.5 * std::erfc(mid / std::sqrt(2.0)) > alpha ? lo : hi) = mid;
-  }
-  return 0.5 * (lo + hi);
-}
-
-// Satellite state at the transmit time of a pseudorange received at tag t_rx: t_rx - P/c, then
-// the satellite clock removed to first order (position moved back by its velocity).
-bool sat_state_at(const EphemerisStore& eph, SatId sat, GnssTime t_rx, double pr_m, double iode,
-                  SatState* st) {
-  const GnssTime t_tx = t_rx.plus_s(-pr_m / kSpeedOfLight_m_s);
-  auto s = eph.compute(sat, t_tx, iode);
-  if (!s) return false;
-  s->pos_m -= s->vel_m_s * s->clock_bias_s;
-  *st = *s;
-  return true;
-}
-
-// Pseudorange to date the transmission: slot 0's signal, else any code of the satellite.
-double dating_pseudorange(const SatObs& s, int idx0) {
-  if (idx0 >= 0) return s.signals[idx0].pseudorange_m;
-  for (int i = 0; i < s.n_signals && i < kMaxSignalsPerSat; ++i) {
-    const double p = s.signals[i].pseudorange_m;
-    if (std::isfinite(p) && p > 0.0) return p;
-  }
-  return kNan;
-}
-
 }  // namespace
+
+SdFrontEndOptions sd_front_end_options(const RtkOptions& o) {
+  SdFrontEndOptions f;
+  f.use_gps = o.use_gps;
+  f.use_galileo = o.use_galileo;
+  f.use_beidou = o.use_beidou;
+  f.use_qzss = o.use_qzss;
+  f.frequencies = o.frequencies;
+  f.elevation_mask_rad = o.elevation_mask_rad;
+  f.code_weighting = o.code_weighting;
+  f.phase_sigma_a_m = o.phase_sigma_a_m;
+  f.phase_sigma_b_m = o.phase_sigma_b_m;
+  f.ar_elevation_mask_rad = o.ar_elevation_mask_rad;
+  f.reference_min_lock_epochs = o.reference_min_lock_epochs;
+  f.slip = o.slip;
+  f.excluded_sats = o.excluded_sats;
+  return f;
+}
 
 bool RtkOptions::is_valid(std::string* error) const {
   if (!use_gps && !use_galileo && !use_beidou && !use_qzss) {
@@ -128,8 +97,8 @@ RtkStage::RtkStage(const RtkOptions& options, const MotionHoldOptions& predictio
     : SnapshotStage(prediction),
       options_(options),
       wls_(options.spp),
-      rover_slips_(options.slip),
-      base_slips_(options.slip),
+      front_(sd_front_end_options(options)),
+      code_variance_(options.code_variance_time_constant_s),
       x_(Eigen::VectorXd::Zero(kMaxStates)),
       x0_(Eigen::VectorXd::Zero(kMaxStates)),
       p_(Eigen::MatrixXd::Zero(kMaxStates, kMaxStates)),
@@ -147,49 +116,38 @@ RtkStage::RtkStage(const RtkOptions& options, const MotionHoldOptions& predictio
       x_saved_(Eigen::VectorXd::Zero(kMaxStates)),
       p_saved_(Eigen::MatrixXd::Zero(kMaxStates, kMaxStates)),
       hdop_h_(Eigen::MatrixXd::Zero(kMaxSatIndex + kMaxLandmarks, kHdopColumns)) {
-  sd_.reserve(kMaxAmbiguities);
-  geo_.reserve(kMaxSatIndex);
-  sd_geo_.reserve(kMaxAmbiguities);
-  rover_slip_in_.reserve(kMaxSatIndex);
-  base_slip_in_.reserve(kMaxSatIndex);
-  rover_flags_.resize(kMaxSatIndex * kMaxFrequencies);
-  base_flags_.resize(kMaxSatIndex * kMaxFrequencies);
   dd_.resize(kMaxRows);
   spp_.sats.reserve(kMaxSatIndex);
-  for (SatId sat : options_.excluded_sats) {
-    const int i = sat.index();
-    if (i >= 0 && i < kMaxSatIndex) excluded_[i] = true;
-  }
   reset();
 }
 
 void RtkStage::reset_solver() {
   wls_.reset();
-  rover_slips_.reset();
-  base_slips_.reset();
+  front_.reset();
+  sd_ = front_.single_differences();
+  geo_ = front_.geometry();
   initialised_ = false;
   n_states_ = 6;
   for (auto& a : amb_state_) a.fill(-1);
-  code_chi2_sum_ = code_dof_sum_ = 0.0;
+  code_variance_.reset();
   info_ = {};
 }
 
 double RtkStage::chi2_quantile(int dof) const {
   if (dof <= 0) return 0.0;
   if (dof < static_cast<int>(chi2_cache_.size()) && chi2_cache_[dof] > 0.0) return chi2_cache_[dof];
-  // Wilson-Hilferty: within 1 % of the exact quantile for dof >= 3 at these tails, which is far
-  // inside the uncertainty of the phase noise model the test is built on.
-  const double z = normal_upper_quantile(options_.wrong_fix_false_alarm);
-  const double k = static_cast<double>(dof);
-  const double t = 1.0 - 2.0 / (9.0 * k) + z * std::sqrt(2.0 / (9.0 * k));
-  const double q = k * t * t * t;
+  // Wilson-Hilferty (chi2_upper_quantile): within 1 % of the exact quantile for dof >= 3 at these
+  // tails, which is far inside the uncertainty of the phase noise model the test is built on.
+  const double q = chi2_upper_quantile(dof, options_.wrong_fix_false_alarm);
   if (dof < static_cast<int>(chi2_cache_.size())) chi2_cache_[dof] = q;
   return q;
 }
 
 void RtkStage::initialise(const PositionSolution& spp) {
   n_states_ = 6;
-  code_chi2_sum_ = code_dof_sum_ = 0.0;
+  code_variance_.reset();
+  // Every ambiguity state starts again: so does every signal's lock.
+  front_.forget_locks();
   for (auto& a : amb_state_) a.fill(-1);
   x_.setZero();
   p_.setZero();
@@ -232,7 +190,6 @@ int RtkStage::add_ambiguity(int sat_index, int slot) {
 void RtkStage::reset_ambiguity(int k, double value_cycles) {
   const int n = n_states_;
   x_(k) = value_cycles;
-  amb_info_[k - 6].lock_epochs = 0;
   p_.row(k).head(n).setZero();
   p_.col(k).head(n).setZero();
   const double s = options_.ambiguity_init_sigma_cycles;
@@ -260,137 +217,6 @@ void RtkStage::drop_stale_ambiguities(GnssTime t) {
   for (int k = n_states_ - 1; k >= 6; --k) {
     if (t - amb_info_[k - 6].last_seen > options_.slip.max_gap_s) remove_ambiguity(k);
   }
-}
-
-bool RtkStage::build_single_differences(const EpochContext& ctx, const Eigen::Vector3d& rover_pos) {
-  const ObsEpoch& rover = *ctx.rover;
-  const ObsEpoch& base = *ctx.base;
-  const EphemerisStore& eph = *ctx.ephemerides;
-  const SppAiding* aiding = ctx.aiding;
-  sd_.clear();
-  geo_.clear();
-  sd_geo_.clear();
-  rover_slip_in_.clear();
-  base_slip_in_.clear();
-  base_index_.fill(-1);
-  for (int i = 0; i < static_cast<int>(base.sats.size()); ++i) {
-    const int si = base.sats[i].sat.index();
-    if (si >= 0 && si < kMaxSatIndex) base_index_[si] = i;
-  }
-  const Eigen::Vector3d llh_r = geo::ecef_to_llh(rover_pos);
-  const Eigen::Vector3d llh_b = geo::ecef_to_llh(base_pos_m_);
-  const Eigen::Matrix3d enu_r = geo::ecef_to_enu_rotation(llh_r.x(), llh_r.y());
-  const Eigen::Matrix3d enu_b_rot = geo::ecef_to_enu_rotation(llh_b.x(), llh_b.y());
-  const double sin_mask = std::sin(options_.elevation_mask_rad);
-  const double pa2 = options_.phase_sigma_a_m * options_.phase_sigma_a_m;
-  const double pb2 = options_.phase_sigma_b_m * options_.phase_sigma_b_m;
-  for (const SatObs& ro : rover.sats) {
-    const int g = group_of(ro.sat.sys);
-    if (g < 0 || !group_enabled(options_, g)) continue;
-    const int si = ro.sat.index();
-    if (si < 0 || si >= kMaxSatIndex || base_index_[si] < 0) continue;
-    double scale = 1.0;
-    if (aiding != nullptr && static_cast<int>(aiding->weight_scale.size()) > si)
-      scale = aiding->weight_scale[si];
-    // RTK-NE: an NLOS-classified (or masked) satellite leaves the float and the AR sets, and its
-    // ambiguities are dropped: while it is out, its phase goes unchecked (a re-lock's LLI flag
-    // comes once and would be missed), so it restarts when it returns.
-    if (excluded_[si] || !(scale >= 1.0)) {
-      for (int f = 0; f < kMaxFrequencies; ++f)
-        if (amb_state_[si][f] >= 0) remove_ambiguity(amb_state_[si][f]);
-      continue;
-    }
-    const SatObs& bo = base.sats[base_index_[si]];
-    std::array<int, kMaxFrequencies> ri{}, bi{};
-    int n_sig = 0;
-    for (int f = 0; f < kMaxFrequencies; ++f) {
-      ri[f] = bi[f] = -1;
-      if (f < options_.frequencies && select_signal(ro, bo, f, &ri[f], &bi[f])) ++n_sig;
-    }
-    if (n_sig == 0) continue;
-    const double pr_r = dating_pseudorange(ro, ri[0] >= 0 ? ri[0] : ri[1]);
-    const double pr_b = dating_pseudorange(bo, bi[0] >= 0 ? bi[0] : bi[1]);
-    if (!std::isfinite(pr_r) || !std::isfinite(pr_b)) continue;
-    SatState st_r, st_b;
-    if (!sat_state_at(eph, ro.sat, rover.t, pr_r, -1.0, &st_r) || !st_r.healthy) continue;
-    // The base's transmit time is the rover's to within the two receiver clocks' offsets and
-    // the baseline (a millisecond at most when both tag the same epoch): over that the orbit
-    // is a straight line and the clock a linear drift to far below a micrometre (a 1 ms step
-    // leaves 0.5 a dt^2 = 3e-7 m of orbital acceleration), so the rover's state is carried
-    // over instead of a second Kepler solution. A base epoch of another time tag (base data
-    // at a lower rate) is evaluated on its own.
-    const GnssTime t_tx_r = rover.t.plus_s(-pr_r / kSpeedOfLight_m_s);
-    const GnssTime t_tx_b = base.t.plus_s(-pr_b / kSpeedOfLight_m_s);
-    const double dt_tx_s = t_tx_b - t_tx_r;
-    if (std::fabs(dt_tx_s) <= kMaxStateCarry_s) {
-      st_b = st_r;
-      st_b.pos_m += st_r.vel_m_s * dt_tx_s;
-      st_b.clock_bias_s += st_r.clock_drift_s_s * dt_tx_s;
-    } else if (!sat_state_at(eph, ro.sat, base.t, pr_b, st_r.iode, &st_b)) {
-      continue;
-    }
-    const Eigen::Vector3d d = st_r.pos_m - rover_pos;
-    const double range_r = geo::geometric_range_m(st_r.pos_m, rover_pos);
-    const double range_b = geo::geometric_range_m(st_b.pos_m, base_pos_m_);
-    const Eigen::Vector3d enu = enu_r * d;
-    const double sin_el = enu.z() / d.norm();
-    if (sin_el < sin_mask) continue;
-    SatGeometry sg;
-    sg.sat = ro.sat;
-    sg.el_rad = std::asin(sin_el);
-    sg.az_rad = std::atan2(enu.x(), enu.y());
-    if (sg.az_rad < 0.0) sg.az_rad += 2.0 * M_PI;
-    sg.los = d / d.norm();
-    sg.aiding_scale = scale;
-    // The base's elevation as geo::azimuth_elevation computes it, with the base's rotation
-    // taken once per epoch instead of once per satellite.
-    const Eigen::Vector3d enu_b = enu_b_rot * (st_b.pos_m - base_pos_m_);
-    const double el_b = std::atan2(enu_b.z(), std::hypot(enu_b.x(), enu_b.y()));
-    const double tropo_r = saastamoinen_delay_m(llh_r.x(), llh_r.z(), sg.el_rad);
-    const double tropo_b = saastamoinen_delay_m(llh_b.x(), llh_b.z(), el_b);
-    const double model_m = (range_r - kSpeedOfLight_m_s * st_r.clock_bias_s + tropo_r) -
-                           (range_b - kSpeedOfLight_m_s * st_b.clock_bias_s + tropo_b);
-    const int gi = static_cast<int>(geo_.size());
-    geo_.push_back(sg);
-    SlipInput rin{ro.sat, {}}, bin{ro.sat, {}};
-    for (int f = 0; f < kMaxFrequencies; ++f) {
-      if (ri[f] < 0) continue;
-      const SignalObs& rs = ro.signals[ri[f]];
-      const SignalObs& bs = bo.signals[bi[f]];
-      const double freq = carrier_frequency_hz(ro.sat.sys, rs.band);
-      if (!(freq > 0.0)) continue;
-      rin.signal[f] = &rs;
-      bin.signal[f] = &bs;
-      if (static_cast<int>(sd_.size()) >= kMaxAmbiguities) break;
-      SingleDifference s;
-      s.sat = ro.sat;
-      s.group = g;
-      s.slot = f;
-      s.band = rs.band;
-      s.el_rad = sg.el_rad;
-      s.wavelength_m = kSpeedOfLight_m_s / freq;
-      s.phase_m = s.wavelength_m * (rs.carrier_cycles - bs.carrier_cycles);
-      s.code_m = rs.pseudorange_m - bs.pseudorange_m;
-      s.model_m = model_m;
-      s.var_phase_m2 = 2.0 * (pa2 + pb2 / (sin_el * sin_el));
-      s.var_code_m2 = pseudorange_variance_m2(options_.code_weighting, sg.el_rad, rs.cn0_dbhz) +
-                      pseudorange_variance_m2(options_.code_weighting, el_b, bs.cn0_dbhz);
-      s.phase_ok = true;
-      s.code_ok = true;
-      s.fixable = sg.el_rad >= options_.ar_elevation_mask_rad;
-      s.los = {sg.los.x(), sg.los.y(), sg.los.z()};
-      s.sat_pos_m = {st_r.pos_m.x(), st_r.pos_m.y(), st_r.pos_m.z()};
-      s.sat_vel_m_s = {st_r.vel_m_s.x(), st_r.vel_m_s.y(), st_r.vel_m_s.z()};
-      s.sat_clock_drift_s_s = st_r.clock_drift_s_s;
-      s.rover_range_m = range_r;
-      s.rover_doppler_hz = rs.doppler_hz;
-      sd_.push_back(s);
-      sd_geo_.push_back(gi);
-    }
-    rover_slip_in_.push_back(rin);
-    base_slip_in_.push_back(bin);
-  }
-  return !sd_.empty();
 }
 
 bool RtkStage::update(const PositionSolution& spp, const Eigen::Vector3d& lin_pos) {
@@ -455,6 +281,7 @@ bool RtkStage::update(const PositionSolution& spp, const Eigen::Vector3d& lin_po
       if (d.phase) {
         SingleDifference& si = sd_[d.sat];
         reset_ambiguity(si.amb_state, (si.phase_m - si.code_m) / si.wavelength_m);
+        front_.restart(si.sat, si.slot);
         si.fixable = false;
         ++info_.n_slips;
       } else {
@@ -466,6 +293,7 @@ bool RtkStage::update(const PositionSolution& spp, const Eigen::Vector3d& lin_po
       SingleDifference& sr = sd_[k];
       if (ref_rows[k] >= 2 && 2 * ref_fail[k] > ref_rows[k] && sr.amb_state >= 0) {
         reset_ambiguity(sr.amb_state, (sr.phase_m - sr.code_m) / sr.wavelength_m);
+        front_.restart(sr.sat, sr.slot);
         sr.fixable = false;
         ++info_.n_slips;
       }
@@ -743,11 +571,8 @@ bool RtkStage::try_fix(int m, const Eigen::Vector3d& lin_pos) {
   // and its float is as overconfident), which is why it, too, fixes wrong in canyon 1.
   double success = res.success_rate;
   const double f = info_.code_variance_factor;
-  if (options_.ar_code_variance_factor && f > 1.0) {
-    success = 1.0;
-    for (const double d : lambda_.conditional_variances())
-      success *= std::erf(1.0 / (2.0 * std::sqrt(2.0 * f * d)));
-  }
+  if (options_.ar_code_variance_factor && f > 1.0)
+    success = scaled_success_rate(lambda_.conditional_variances(), f);
   info_.success_rate = success;
   if (info_.adop_cycles == 0.0) info_.adop_cycles = res.adop_cycles;
   if (res.ratio < options_.ratio_threshold || success < options_.min_success_rate) return false;
@@ -869,75 +694,6 @@ bool RtkStage::validate_fix(int m, const Eigen::Vector3d& lin_pos) {
   info_.fix_code_statistic = code_stat;
   info_.fix_code_threshold = n_code > 3 ? chi2_quantile(n_code - 3) : 0.0;
   return n_code <= 3 || code_stat <= info_.fix_code_threshold;
-}
-
-void RtkStage::update_code_variance(double dt_s) {
-  // Exponential forgetting: the sums are a window of about code_variance_time_constant_s.
-  // Long enough that a handful of redundant DDs per epoch add up to tens of degrees of freedom
-  // (one epoch's chi^2 / 4 exceeds 2 one time in eleven with a correct model), short enough
-  // that entering a canyon shows within the window.
-  const double tau = options_.code_variance_time_constant_s;
-  const double keep = tau > 0.0 ? std::exp(-std::max(dt_s, 0.0) / tau) : 0.0;
-  code_chi2_sum_ *= keep;
-  code_dof_sum_ *= keep;
-  // The SDs' model is evaluated at the linearisation point, so v below is the code DD's
-  // residual there. Every SD's code, also the ones the innovation gate will drop: those are the
-  // evidence that the model is optimistic (the gate judges them against the float, which may itself
-  // be off). The code-only DD least squares per (group, slot, band) block, against each block's
-  // highest satellite: with R = diag(s_i) + s_r 1 1^T, Sherman-Morrison gives the block's
-  // information N = A^T R^-1 A, u = A^T R^-1 v and v^T R^-1 v in O(rows) (as code_update), and
-  // chi^2_min = v^T R^-1 v - u^T N^-1 u is the chi^2 at the least-squares position.
-  const References refs = select_references(sd_);
-  Eigen::Matrix3d info = Eigen::Matrix3d::Zero();
-  Eigen::Vector3d u = Eigen::Vector3d::Zero();
-  double chi2 = 0.0;
-  int n_dd = 0;
-  const int n_sd = static_cast<int>(sd_.size());
-  for (int ref = 0; ref < n_sd; ++ref) {
-    const SingleDifference& sr = sd_[ref];
-    if (sr.band < 0 || sr.band >= kMaxBands || refs.code[sr.group][sr.slot][sr.band] != ref)
-      continue;
-    if (!(sr.var_code_m2 > 0.0) || !std::isfinite(sr.var_code_m2)) continue;
-    Eigen::Matrix3d saa = Eigen::Matrix3d::Zero();
-    Eigen::Vector3d sav = Eigen::Vector3d::Zero(), sa = Eigen::Vector3d::Zero();
-    double svv = 0.0, sv = 0.0, sw = 0.0;
-    int rows = 0;
-    for (int i = 0; i < n_sd; ++i) {
-      const SingleDifference& si = sd_[i];
-      if (i == ref || si.group != sr.group || si.slot != sr.slot || si.band != sr.band) continue;
-      if (!(si.var_code_m2 > 0.0) || !std::isfinite(si.var_code_m2)) continue;
-      const double v = (si.code_m - sr.code_m) - (si.model_m - sr.model_m);
-      if (!std::isfinite(v)) continue;
-      const double w = 1.0 / si.var_code_m2;
-      const Eigen::Vector3d a(sr.los[0] - si.los[0], sr.los[1] - si.los[1], sr.los[2] - si.los[2]);
-      saa.noalias() += (w * a) * a.transpose();
-      sav += (w * v) * a;
-      sa += w * a;
-      svv += w * v * v;
-      sv += w * v;
-      sw += w;
-      ++rows;
-    }
-    if (rows == 0) continue;
-    const double gamma = 1.0 / sr.var_code_m2 + sw;
-    info.noalias() += saa - sa * sa.transpose() / gamma;
-    u += sav - sa * (sv / gamma);
-    chi2 += svv - sv * sv / gamma;
-    n_dd += rows;
-  }
-  if (n_dd > 3) {
-    const Eigen::LDLT<Eigen::Matrix3d> ldlt(info);
-    const Eigen::Vector3d dd = ldlt.vectorD();
-    // Without three independent directions the least squares has no unique position, and no
-    // chi^2 of known degrees of freedom (a street's strip of sky can leave one unseen).
-    if (ldlt.info() == Eigen::Success && dd.minCoeff() > 1e-9 * dd.maxCoeff()) {
-      const double chi2_min = std::max(0.0, chi2 - u.dot(ldlt.solve(u)));
-      code_chi2_sum_ += chi2_min;
-      code_dof_sum_ += n_dd - 3;
-    }
-  }
-  info_.code_variance_dof = code_dof_sum_;
-  info_.code_variance_factor = code_dof_sum_ > 0.0 ? code_chi2_sum_ / code_dof_sum_ : 0.0;
 }
 
 bool RtkStage::resolve(const Eigen::Vector3d& lin_pos) {
@@ -1063,7 +819,7 @@ void RtkStage::fill(const EpochContext& ctx, const PositionSolution& spp, bool f
       rep.used = false;
       rep.weight = 0.0;
       const bool nlos =
-          (i < excluded_.size() && excluded_[i]) ||
+          front_.excluded(static_cast<int>(i)) ||
           (a != nullptr && i < a->weight_scale.size() && !(a->weight_scale[i] >= 1.0));
       if (nlos) {
         rep.reason = SatReason::kNlosExcluded;
@@ -1130,21 +886,25 @@ void RtkStage::solve(const EpochContext& ctx, PositionSolution* out) {
   }
   t_prev_ = t;
   const Eigen::Vector3d lin_pos = x_.head<3>();
-  if (!build_single_differences(ctx, lin_pos)) {
+  const bool formed = front_.form(ctx, base_pos_m_, lin_pos);
+  sd_ = front_.single_differences();
+  geo_ = front_.geometry();
+  // RTK-NE: the ambiguities of satellites the front end left out (excluded, NLOS) are dropped.
+  for (const int si : front_.dropped_sats())
+    for (int f = 0; f < kMaxFrequencies; ++f)
+      if (amb_state_[si][f] >= 0) remove_ambiguity(amb_state_[si][f]);
+  if (!formed) {
     single_fallback("no satellite common to rover and base", out);
     return;
   }
-  update_code_variance(dt);
-  // Slips on both receivers; a flagged signal restarts its SD ambiguity.
-  rover_slips_.update(ctx.rover->t, rover_slip_in_, rover_flags_);
-  base_slips_.update(ctx.base->t, base_slip_in_, base_flags_);
+  code_variance_.update(sd_, dt);
+  info_.code_variance_dof = code_variance_.dof();
+  info_.code_variance_factor = code_variance_.factor();
+  // Slips on both receivers and the locks (front end); a restarted signal restarts its SD
+  // ambiguity state.
+  info_.n_slips += front_.track(ctx.rover->t, ctx.base->t);
   drop_stale_ambiguities(t);
-  for (int k = 0; k < static_cast<int>(sd_.size()); ++k) {
-    SingleDifference& s = sd_[k];
-    const int gi = sd_geo_[k];
-    const std::uint8_t fl =
-        rover_flags_[gi * kMaxFrequencies + s.slot] | base_flags_[gi * kMaxFrequencies + s.slot];
-    if (fl & kHalfCycle) s.fixable = false;
+  for (SingleDifference& s : sd_) {
     const int si = s.sat.index();
     int st = amb_state_[si][s.slot];
     const double init = (s.phase_m - s.code_m) / s.wavelength_m;
@@ -1152,18 +912,14 @@ void RtkStage::solve(const EpochContext& ctx, PositionSolution* out) {
       st = add_ambiguity(si, s.slot);
       if (st < 0) {
         s.phase_ok = false;
+        front_.forget(s.sat, s.slot);
         continue;
       }
       reset_ambiguity(st, init);
       s.restarted = true;
-    } else if (fl & kSlipResetMask) {
+    } else if (s.restarted) {
       reset_ambiguity(st, init);
-      s.restarted = true;
-      ++info_.n_slips;
     }
-    // Until it has been tracked for a while, an ambiguity does not anchor a DD block.
-    s.fresh = amb_info_[st - 6].lock_epochs < options_.reference_min_lock_epochs;
-    ++amb_info_[st - 6].lock_epochs;
     amb_info_[st - 6].last_seen = t;
     s.amb_state = st;
   }

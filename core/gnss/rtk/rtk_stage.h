@@ -66,6 +66,7 @@
 #include "core/gnss/rtk/cycle_slip.h"
 #include "core/gnss/rtk/double_difference.h"
 #include "core/gnss/rtk/lambda.h"
+#include "core/gnss/rtk/sd_front_end.h"
 #include "core/gnss/spp.h"
 #include "core/gnss/weighting.h"
 
@@ -153,6 +154,9 @@ struct RtkOptions {
   bool is_valid(std::string* error) const;
 };
 
+// The SD front end's part of the options (formation, masks, weights, slips, locks).
+SdFrontEndOptions sd_front_end_options(const RtkOptions& o);
+
 // What process() did in the last epoch, beyond PositionSolution's fields.
 struct RtkInfo {
   RtkQuality quality = RtkQuality::kNone;
@@ -237,13 +241,6 @@ class RtkStage final : public SnapshotStage {
   void solve(const EpochContext& ctx, PositionSolution* out) override;
   void reset_solver() override;
 
-  struct SatGeometry {
-    SatId sat;
-    double el_rad = 0.0, az_rad = 0.0;
-    Eigen::Vector3d los = Eigen::Vector3d::Zero();
-    double aiding_scale = 1.0;
-  };
-  bool build_single_differences(const EpochContext& ctx, const Eigen::Vector3d& rover_pos);
   void predict(double dt_s);
   void initialise(const PositionSolution& spp);
   int add_ambiguity(int sat_index, int slot);
@@ -256,9 +253,6 @@ class RtkStage final : public SnapshotStage {
   bool resolve(const Eigen::Vector3d& lin_pos);
   bool try_fix(int n, const Eigen::Vector3d& lin_pos);
   bool validate_fix(int n, const Eigen::Vector3d& lin_pos);
-  // This epoch's code-only DD least squares over every SD (the filter's innovation gate
-  // notwithstanding) into the forgotten chi^2 and dof sums behind info_.code_variance_factor.
-  void update_code_variance(double dt_s);
   void hold(int n);
   void fill(const EpochContext& ctx, const PositionSolution& spp, bool fixed,
             PositionSolution* out);
@@ -268,11 +262,14 @@ class RtkStage final : public SnapshotStage {
   // *out = the code-only fix, quality single unless it fails or its GDOP is over the limit.
   void single_fallback(std::string_view why, PositionSolution* out);
   WlsStage wls_;
-  CycleSlipDetector rover_slips_;
-  CycleSlipDetector base_slips_;
+  // SDs, slips and locks (shared with the fusion window's modes); the EKF maps each signal the
+  // front end tracks to one of its ambiguity states.
+  SdFrontEnd front_;
+  // This epoch's code-only DD least squares over every SD (the filter's innovation gate
+  // notwithstanding), behind info_.code_variance_factor.
+  CodeVarianceFactor code_variance_;
   LambdaSolver lambda_;
   Eigen::Vector3d base_pos_m_ = Eigen::Vector3d::Zero();
-  std::array<bool, kMaxSatIndex> excluded_{};
   std::array<bool, kMaxSatIndex> in_dd_{};  // fill(): the satellite is in the DDs
 
   // Filter state: [pos 3, vel 3, SD ambiguities (cycles)].
@@ -287,17 +284,12 @@ class RtkStage final : public SnapshotStage {
     int sat_index = 0;
     int slot = 0;
     GnssTime last_seen;
-    int lock_epochs = 0;  // epochs since the last (re)start
   };
   std::array<AmbInfo, kMaxAmbiguities> amb_info_{};
 
   // Per epoch.
-  std::vector<SingleDifference> sd_;
-  std::vector<SatGeometry> geo_;
-  std::vector<SlipInput> rover_slip_in_, base_slip_in_;
-  std::vector<std::uint8_t> rover_flags_, base_flags_;
-  std::vector<int> sd_geo_;  // SD -> geo_ index
-  std::array<int, kMaxSatIndex> base_index_{};
+  std::span<SingleDifference> sd_;    // front_'s
+  std::span<const SatGeometry> geo_;  // front_'s
   std::vector<DoubleDifference> dd_;
   int n_dd_ = 0;
   References refs_;
@@ -337,9 +329,6 @@ class RtkStage final : public SnapshotStage {
   // (sat, slot) pairs of the last LAMBDA problem, to warm-start the next one on the same set.
   std::array<std::int64_t, kMaxAmbiguities> lambda_prev_key_{};
   int n_lambda_prev_ = 0;
-  // Exponentially forgotten sums of the code-only chi^2 and its degrees of freedom.
-  double code_chi2_sum_ = 0.0;
-  double code_dof_sum_ = 0.0;
   RtkInfo info_;
   PositionSolution spp_;
   // Landmarks: the filter before their rows (restored after the epoch's AR and output, so the
