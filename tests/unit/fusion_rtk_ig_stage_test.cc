@@ -1,0 +1,98 @@
+// RTK-IG (core/fusion/rtk_ig_stage.h) on the Nagoya static pair's first 30 epochs, fed the
+// receivers' known motion as a 100 Hz static IMU stream (specific force (0, 0, g) in a level body,
+// no rotation, attitude identity): the stage's own output (the window's antenna through its link)
+// fixes after the window has settled and sits at the surveyed rover position; no EKF runs (the
+// stage has none), so the fixes are the window's. Before the window starts (no IMU attitude yet)
+// the output is the code-only fix.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <vector>
+
+#include "core/fusion/rtk_ig_stage.h"
+#include "tests/unit/rtk_test_support.h"
+#include "tests/unit/test_data.h"
+
+namespace canyon::fusion {
+namespace {
+
+Eigen::Vector3d position_file(const std::string& path) {
+  std::ifstream in(path);
+  std::array<double, 3> llh{};
+  for (double& v : llh) in >> v;
+  EXPECT_FALSE(in.fail()) << path;
+  return rtk::testing::llh_deg_to_ecef(llh[0], llh[1], llh[2]);
+}
+
+TEST(RtkIgStage, NagoyaStaticPairFixesInTheWindow) {
+  CANYON_REQUIRE_SHARED("matrtklib_static_nagoya_rtk/rover.obs.gz");
+  const std::string dir = canyon::testing::shared_data("matrtklib_static_nagoya_rtk/");
+  const RinexObsFile rover = rtk::testing::load_obs(dir + "rover.obs.gz");
+  const RinexObsFile base = rtk::testing::load_obs(dir + "base.obs.gz");
+  const EphemerisStore eph(rtk::testing::load_nav(dir + "base.nav"));
+  const Eigen::Vector3d truth = position_file(dir + "rover_position.txt");
+  BaseStation station;
+  station.ecef_m = position_file(dir + "base_position.txt");
+  RtkIgOptions o = RtkIgOptions::defaults();
+  o.window.max_keyframes = 5;
+  o.window.max_solver_time_s = kNoSolverBudget_s;
+  o.first_keyframe.velocity_m_s = 0.01;
+  RtkIgStage stage(o);
+  const int n_epochs = 30;
+  ASSERT_GE(static_cast<int>(rover.epochs.size()), n_epochs);
+  std::vector<ImuSample> imu;
+  const std::int64_t t0 = rover.epochs[0].t.ns;
+  const std::int64_t t1 = rover.epochs[n_epochs - 1].t.ns;
+  for (std::int64_t t = t0 - 100'000'000; t <= t1; t += 10'000'000) {
+    ImuSample s;
+    s.gnss_time_ns = t;
+    s.accel_m_s2 = Eigen::Vector3d(0.0, 0.0, o.window.gravity_m_s2);
+    s.has_accel = s.has_gyro = s.has_attitude = true;
+    imu.push_back(s);
+  }
+  std::size_t bi = 0, ii = 0;
+  int fixed = 0, window_epochs = 0, fixed_after_10 = 0;
+  double sum_2d = 0.0, max_2d = 0.0;
+  PositionSolution sol;
+  for (int k = 0; k < n_epochs; ++k) {
+    const ObsEpoch& e = rover.epochs[static_cast<std::size_t>(k)];
+    EpochContext ctx;
+    ctx.rover = &e;
+    ctx.base = rtk::testing::nearest_base_epoch(base, e.t, &bi);
+    ctx.base_station = &station;
+    ctx.ephemerides = &eph;
+    const std::size_t i0 = ii;
+    while (ii < imu.size() && imu[ii].gnss_time_ns <= e.t.ns) ++ii;
+    // Epoch 0: no IMU yet, the code fix.
+    if (k > 0) ctx.imu_samples = std::span<const ImuSample>(imu.data() + i0, ii - i0);
+    stage.process(ctx, &sol);
+    ASSERT_EQ(sol.status, SolutionStatus::kOk) << k;
+    if (k == 0) {
+      EXPECT_FALSE(stage.info().window_epoch);
+      EXPECT_EQ(sol.quality, NavQuality::kSingle);
+      continue;
+    }
+    ASSERT_TRUE(stage.info().window_epoch) << k;
+    ++window_epochs;
+    const bool fix = sol.quality == NavQuality::kRtkFixed;
+    fixed += fix ? 1 : 0;
+    if (k >= 10) fixed_after_10 += fix ? 1 : 0;
+    // Every window epoch reports its float ADOP.
+    EXPECT_GT(stage.info().report.adop_float_cycles, 0.0) << k;
+    if (!fix) continue;
+    const Eigen::Vector3d enu = geo::ecef_to_enu(sol.ecef_m, truth);
+    sum_2d += std::hypot(enu.x(), enu.y());
+    max_2d = std::max(max_2d, std::hypot(enu.x(), enu.y()));
+  }
+  const double mean_2d = fixed > 0 ? sum_2d / fixed : 1e9;
+  std::printf("[ rtk-ig nagoya ] %d/%d window epochs fixed, fixed 2D mean %.4f m, max %.4f m\n",
+              fixed, window_epochs, mean_2d, max_2d);
+  EXPECT_EQ(fixed_after_10, n_epochs - 10);
+  EXPECT_LE(mean_2d, 0.003);
+  EXPECT_LE(max_2d, 0.01);
+}
+
+}  // namespace
+}  // namespace canyon::fusion
