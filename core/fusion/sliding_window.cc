@@ -693,9 +693,11 @@ void SlidingWindow::resolve(ceres::Problem* problem,
     Eigen::MatrixXd q_float;
     if (information(problem, &float_info, hold_ids)) {
       std::vector<int> float_cols;
-      for (int amb : sd_of)
+      float_cols.reserve(sd_of.size());
+      for (int amb : sd_of) {
         float_cols.push_back(
             float_info.column_of(ambs_[static_cast<std::size_t>(amb)].cycles.data()));
+      }
       if (std::find(float_cols.begin(), float_cols.end(), -1) == float_cols.end() &&
           marginal_covariance(float_info, float_cols, &q_float))
         report->adop_float_cycles = adop(dd * q_float * dd.transpose());

@@ -890,9 +890,11 @@ void RtkStage::solve(const EpochContext& ctx, PositionSolution* out) {
   sd_ = front_.single_differences();
   geo_ = front_.geometry();
   // RTK-NE: the ambiguities of satellites the front end left out (excluded, NLOS) are dropped.
-  for (const int si : front_.dropped_sats())
-    for (int f = 0; f < kMaxFrequencies; ++f)
+  for (const int si : front_.dropped_sats()) {
+    for (int f = 0; f < kMaxFrequencies; ++f) {
       if (amb_state_[si][f] >= 0) remove_ambiguity(amb_state_[si][f]);
+    }
+  }
   if (!formed) {
     single_fallback("no satellite common to rover and base", out);
     return;

@@ -247,9 +247,11 @@ int SdFrontEnd::track(GnssTime t_rover, GnssTime t_base) {
   // Slips on both receivers; a flagged signal restarts its SD ambiguity.
   rover_slips_.update(t_rover, rover_slip_in_, rover_flags_);
   base_slips_.update(t_base, base_slip_in_, base_flags_);
-  for (auto& sat : locks_)
-    for (Lock& l : sat)
+  for (auto& sat : locks_) {
+    for (Lock& l : sat) {
       if (l.active && t_rover - l.last_seen > options_.slip.max_gap_s) l = Lock{};
+    }
+  }
   int slips = 0;
   for (int k = 0; k < static_cast<int>(sd_.size()); ++k) {
     SingleDifference& s = sd_[k];
