@@ -170,6 +170,117 @@ TEST(SensorOnly, SkymaskReproducesSourcesStatement) {
   std::filesystem::remove_all(dir2);
 }
 
+// The vehicle's attitude follows the road and the ground is the truth's road: on the whole TST
+// truth, the pitch against the grade of the GT chord between the fixes 2 s before and after
+// (hand: atan(rise / run)), the body rate against the attitude's own finite difference, the
+// vehicle's vertical velocity in its own frame, and the static ground at every fix against the
+// fix's height minus the antenna height.
+TEST(SensorOnly, PitchFollowsTheRoadGradeAndTheGroundTheTruthHeights) {
+  CANYON_REQUIRE_SHARED(kTruth);
+  const SensorOnlyOptions& in = tst_inputs();
+  ASSERT_GT(in.truth.size(), 100U);
+  const Eigen::Vector3d llh0 = geo::ecef_to_llh(in.truth.front().ecef_m);
+  const GnssTime t0 = in.truth.front().t;
+  const double span_s = in.truth.back().t - t0;
+  auto traj = TruthTrajectory::build(in.truth, llh0, t0, span_s, TruthTrajectoryOptions{});
+  ASSERT_TRUE(traj.ok()) << traj.error().message;
+  const TruthGround ground(*traj, 1.9, 105.0);
+  const Eigen::Matrix3d r_enu = geo::ecef_to_enu_rotation(llh0.x(), llh0.y());
+  int checked = 0, climbing = 0;
+  double max_grade_deg = 0.0;
+  std::vector<double> ground_err, fix_err, pitch_err, slope_err;
+  for (std::size_t i = 2; i + 2 < in.truth.size(); ++i) {
+    const double t = in.truth[i].t - t0;
+    const Eigen::Vector3d p = traj->position_m(t);
+    // The ground under the antenna: the road profile there minus 1.9 m (the track is sampled
+    // every 2 m; a pass nearer another pass of the same street takes that pass's ground).
+    Eigen::Vector2d g;
+    const double h = ground.height_m(p.x(), p.y(), &g);
+    ground_err.push_back(std::fabs(h - (traj->road_profile_m(t) - 1.9)));
+    fix_err.push_back(std::fabs(h - (p.z() - 1.9)));
+    const Eigen::Vector3d d = r_enu * (in.truth[i + 2].ecef_m - in.truth[i - 2].ecef_m);
+    const double run = d.head<2>().norm();
+    if (run < 15.0 || in.truth[i + 2].t - in.truth[i - 2].t > 4.5) continue;  // standing, gaps
+    const double grade_deg = std::atan2(d.z(), run) / kDeg;
+    const Eigen::Vector3d fwd = traj->at(t).body_to_enu.toRotationMatrix().col(0);
+    const double pitch_deg = std::atan2(fwd.z(), fwd.head<2>().norm()) / kDeg;
+    pitch_err.push_back(std::fabs(pitch_deg - grade_deg));
+    max_grade_deg = std::max(max_grade_deg, std::fabs(grade_deg));
+    climbing += std::fabs(grade_deg) > 1.0 ? 1 : 0;
+    // The ground's slope along the track against the vehicle's pitch.
+    const Eigen::Vector2d along = d.head<2>() / run;
+    slope_err.push_back(std::fabs(std::atan(g.dot(along)) / kDeg - pitch_deg));
+    ++checked;
+  }
+  // The body rate: R(t)^T R(t + dt) = exp(omega dt), every 0.5 s of the drive.
+  double max_rate_err = 0.0, vz_sum2 = 0.0;
+  int moving = 0;
+  for (double t = 1.0; t + 1.0 < span_s; t += 0.5) {
+    const VehicleState a = traj->at(t - 5e-4), b = traj->at(t + 5e-4), c = traj->at(t);
+    const Eigen::AngleAxisd step(a.body_to_enu.inverse() * b.body_to_enu);
+    const Eigen::Vector3d omega = step.axis() * step.angle() / 1e-3;
+    max_rate_err = std::max(max_rate_err, (omega - c.omega_body_rad_s).norm());
+    if (c.vel_m_s.head<2>().norm() > 2.0) {
+      const double vz = (c.body_to_enu.inverse() * c.vel_m_s).z();
+      vz_sum2 += vz * vz;
+      ++moving;
+    }
+  }
+  const double vz_rms = std::sqrt(vz_sum2 / std::max(1, moving));
+  // A ray down and ahead of the LiDAR meets the ground on the ground.
+  int rays = 0;
+  double max_off = 0.0;
+  for (double t = 1.0; t + 1.0 < span_s; t += 5.0) {
+    const VehicleState st = traj->at(t);
+    const Eigen::Matrix3d rb = st.body_to_enu.toRotationMatrix();
+    const Eigen::Vector3d o = st.pos_m + rb * Eigen::Vector3d(0, 0, -0.28);
+    for (double el_deg : {-30.0, -10.0, -3.0}) {
+      const Eigen::Vector3d dir =
+          rb * Eigen::Vector3d(std::cos(el_deg * kDeg), 0.0, std::sin(el_deg * kDeg));
+      double range = 0.0;
+      Eigen::Vector3d n;
+      if (!ground.intersect(o, dir, 100.0, &range, &n)) continue;
+      const Eigen::Vector3d q = o + range * dir;
+      max_off = std::max(max_off, std::fabs(q.z() - ground.height_m(q.x(), q.y(), nullptr)));
+      ++rays;
+    }
+  }
+  auto quantile = [](std::vector<double> v, double q) {
+    const auto k = static_cast<std::ptrdiff_t>(q * static_cast<double>(v.size() - 1));
+    std::nth_element(v.begin(), v.begin() + k, v.end());
+    return v[static_cast<std::size_t>(k)];
+  };
+  auto median = [&](const std::vector<double>& v) { return quantile(v, 0.5); };
+  const double ground_median = median(ground_err), fix_median = median(fix_err);
+  const double pitch_median = median(pitch_err), pitch_p90 = quantile(pitch_err, 0.9);
+  const double slope_median = median(slope_err);
+  const double ground_max = *std::max_element(ground_err.begin(), ground_err.end());
+  const double fix_max = *std::max_element(fix_err.begin(), fix_err.end());
+  std::printf(
+      "pitch vs GT grade at %d moving fixes (%d climbing > 1 deg, steepest %.2f deg): |error| "
+      "median %.2f, p90 %.2f deg; ground slope along the track vs pitch median %.2f deg; body rate "
+      "vs finite difference max %.2e rad/s; body-frame vertical velocity "
+      "RMS %.3f m/s; ground vs road profile - 1.9 m median %.3f max %.3f m, vs fix height - 1.9 m "
+      "median %.3f max %.3f m; %d rays, max off the ground %.1e m\n",
+      checked, climbing, max_grade_deg, pitch_median, pitch_p90, slope_median, max_rate_err, vz_rms,
+      ground_median, ground_max, fix_median, fix_max, rays, max_off);
+  EXPECT_GT(checked, 200);  // of the 485 fixes, those moving 15 m in 4 s
+  EXPECT_GT(climbing, 20);  // the drive does climb: the check is not one of level roads
+  // The chord spans 4 s (20-40 m) against the fit's 5 m sigma, and the GT's heights jump in
+  // places (3 m within 40 m at TOW 47023): most fixes agree, not all.
+  EXPECT_LT(pitch_median, 0.5);
+  EXPECT_LT(pitch_p90, 1.5);
+  EXPECT_LT(slope_median, 0.2);
+  EXPECT_LT(max_rate_err, 1e-3);
+  EXPECT_LT(vz_rms, 0.1);
+  // The ground is the road profile except where two passes blend; the fixes' own heights move
+  // about the profile by the GT's noise (12 cm of drift while standing at the start).
+  EXPECT_LT(ground_median, 0.05);
+  EXPECT_LT(fix_median, 0.15);
+  EXPECT_GT(rays, 200);
+  EXPECT_LT(max_off, 1e-3);
+}
+
 struct Scans final : VelodyneSink {
   std::vector<VelodyneScan> scans;
   void on_scan(const VelodyneScan& s) override { scans.push_back(s); }

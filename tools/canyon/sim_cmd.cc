@@ -45,6 +45,8 @@ struct SimArgs {
   std::string tow_ranges;
   double antenna_height_m = 1.9;
   double lead_in_s = 3.0;
+  double pitch_smoothing_m = 5.0;  // 0: a level vehicle
+  bool level_road = false;         // the level road plane following the truth, not TruthGround
   int threads = 1;
   bool gnss = false;     // --scene: the GNSS half too (rover.obs, ... on --nav)
   std::string receiver;  // --scene --gnss: a file with the keys of a scenario's receiver: section
@@ -84,6 +86,8 @@ int run_sensor_only(const SimArgs& a) {
   o.geoid_offset_m = a.geoid_offset_m;
   o.antenna_height_m = a.antenna_height_m;
   o.lead_in_s = a.lead_in_s;
+  o.trajectory.pitch_smoothing_m = a.pitch_smoothing_m;
+  o.static_ground = !a.level_road;
   o.threads = a.threads;
   if (a.seed >= 0) {
     o.lidar.seed = static_cast<std::uint64_t>(a.seed);
@@ -340,6 +344,12 @@ void add_sim_command(CLI::App& app) {
                   "Antenna phase centre above the road (m, default 1.9)");
   cmd->add_option("--lead-in", args->lead_in_s,
                   "Sensor time simulated before each range's first epoch (s, default 3)");
+  cmd->add_option("--pitch-smoothing", args->pitch_smoothing_m,
+                  "Sensor-only mode: the vehicle's pitch follows the truth's road grade, fitted "
+                  "over this sigma of distance (m, default 5; 0: a level vehicle)");
+  cmd->add_flag("--level-road", args->level_road,
+                "Sensor-only mode: the road is a level plane at the truth's current road height "
+                "(moving with the vehicle) instead of a static ground through the truth's heights");
   cmd->add_flag("--gnss", args->gnss,
                 "Sensor-only mode: simulate the GNSS receiver too (the presets' receiver and "
                 "propagation on the model, at the epochs of --obs, on the ephemerides of --nav): "

@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <limits>
 #include <numbers>
+#include <optional>
 #include <thread>
 
 #include "core/geo/geodesy.h"
@@ -32,6 +33,11 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kYawGridS = 0.1;           // heading samples for the smoothing
 constexpr double kRoadTableS = 0.01;        // road height lookup step (the car climbs < 1 cm in it)
 constexpr float kRoadReflectivity = 0.15F;  // asphalt, as the scene's own ground
+constexpr double kGroundNodeM = 2.0;        // TruthGround: track sampling
+constexpr double kGroundToleranceM = 1e-4;  // ray-ground crossing, vertical
+constexpr int kGroundNewtonIterations = 8;
+constexpr float kGroundPassS = 30.0F;  // TruthGround: track this far apart in time, another pass
+constexpr double kGroundBlendM = 5.0;  // TruthGround: the passes' blend
 // The revolution boundary sits this far before the earliest epoch phase: the last firing of a
 // revolution must be strictly before the epoch it serves.
 constexpr std::int64_t kWrapMarginNs = 500'000;
@@ -124,6 +130,10 @@ Result<TruthTrajectory> TruthTrajectory::build(const std::vector<TruthFix>& fixe
     return Error{"heading_smoothing_s: " + std::to_string(options.heading_smoothing_s) +
                  " outside [0, 10] s"};
   }
+  if (!(options.pitch_smoothing_m >= 0.0 && options.pitch_smoothing_m <= 100.0)) {
+    return Error{"pitch_smoothing_m: " + std::to_string(options.pitch_smoothing_m) +
+                 " outside [0, 100] m"};
+  }
   TruthTrajectory tr;
   tr.t0_ = t0;
   tr.duration_s_ = duration_s;
@@ -198,6 +208,64 @@ Result<TruthTrajectory> TruthTrajectory::build(const std::vector<TruthFix>& fixe
   }
   tr.yaw_knots_s_ = grid;
   tr.yaw_ = make_spline(grid, smooth);
+
+  // Pitch: the grade along the track, a line z(s) fitted over the distance s travelled with
+  // Gaussian weights of sigma pitch_smoothing_m, each grid sample weighted by the distance it
+  // stands for (a stop adds nothing; its pitch is that of the road where it stands).
+  std::vector<double> pitch(samples, 0.0), road(samples, 0.0);
+  if (options.pitch_smoothing_m > 0.0) {
+    std::vector<double> dist(samples, 0.0), z(samples, 0.0), ds(samples, 0.0);
+    double vh_prev = 0.0;
+    for (std::size_t k = 0; k < samples; ++k) {
+      double ve = 0, vn = 0, dummy = 0;
+      tr.eval(tr.e_, grid[k], &dummy, &ve, nullptr);
+      tr.eval(tr.n_, grid[k], &dummy, &vn, nullptr);
+      tr.eval(tr.u_, grid[k], &z[k], nullptr, nullptr);
+      const double vh = std::hypot(ve, vn);
+      if (k > 0) dist[k] = dist[k - 1] + 0.5 * (vh_prev + vh) * kYawGridS;
+      vh_prev = vh;
+    }
+    for (std::size_t k = 0; k < samples; ++k) {
+      const double a = k > 0 ? dist[k - 1] : dist[k];
+      const double b = k + 1 < samples ? dist[k + 1] : dist[k];
+      ds[k] = 0.5 * (b - a);
+    }
+    const double sigma = options.pitch_smoothing_m, reach = 3.0 * sigma;
+    std::size_t lo = 0, hi = 0;
+    for (std::size_t k = 0; k < samples; ++k) {
+      while (dist[lo] < dist[k] - reach) ++lo;
+      while (hi + 1 < samples && dist[hi + 1] <= dist[k] + reach) ++hi;
+      double sw = 0.0, ss = 0.0, sz = 0.0;
+      for (std::size_t j = lo; j <= hi; ++j) {
+        const double d = (dist[j] - dist[k]) / sigma;
+        const double w = ds[j] * std::exp(-0.5 * d * d);
+        sw += w;
+        ss += w * dist[j];
+        sz += w * z[j];
+      }
+      if (!(sw > 0.0)) {
+        road[k] = z[k];
+        continue;
+      }
+      const double s_mean = ss / sw, z_mean = sz / sw;
+      double sxx = 0.0, sxz = 0.0;
+      for (std::size_t j = lo; j <= hi; ++j) {
+        const double d = (dist[j] - dist[k]) / sigma;
+        const double w = ds[j] * std::exp(-0.5 * d * d);
+        sxx += w * (dist[j] - s_mean) * (dist[j] - s_mean);
+        sxz += w * (dist[j] - s_mean) * (z[j] - z_mean);
+      }
+      // Less than a few centimetres of track in the window: no grade to fit.
+      const double slope = sxx > 1e-4 * sw ? sxz / sxx : 0.0;
+      pitch[k] = std::atan(slope);
+      road[k] = z_mean + slope * (dist[k] - s_mean);
+    }
+    tr.level_ = false;
+  } else {
+    for (std::size_t k = 0; k < samples; ++k) tr.eval(tr.u_, grid[k], &road[k], nullptr, nullptr);
+  }
+  tr.pitch_ = make_spline(grid, pitch);
+  tr.road_ = make_spline(grid, road);
   return tr;
 }
 
@@ -216,16 +284,170 @@ VehicleState TruthTrajectory::at(double t_s) const {
   eval(u_, t_s, &s.pos_m.z(), &s.vel_m_s.z(), &s.accel_m_s2.z());
   double yaw = 0.0, yaw_rate = 0.0;
   eval_on(yaw_knots_s_, yaw_, t_s, &yaw, &yaw_rate, nullptr);
-  s.body_to_enu = Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()));
-  s.omega_body_rad_s = Eigen::Vector3d(0.0, 0.0, yaw_rate);
+  if (level_) {
+    s.body_to_enu = Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()));
+    s.omega_body_rad_s = Eigen::Vector3d(0.0, 0.0, yaw_rate);
+    return s;
+  }
+  // body_to_enu = Rz(yaw) Ry(-pitch) (nose up is a negative turn about body y, left); the
+  // body rate is Ry(-pitch)^T (0, 0, yaw rate) + (0, -pitch rate, 0).
+  double pitch = 0.0, pitch_rate = 0.0;
+  eval_on(yaw_knots_s_, pitch_, t_s, &pitch, &pitch_rate, nullptr);
+  s.body_to_enu = Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) *
+                                     Eigen::AngleAxisd(-pitch, Eigen::Vector3d::UnitY()));
+  s.omega_body_rad_s =
+      Eigen::Vector3d(yaw_rate * std::sin(pitch), -pitch_rate, yaw_rate * std::cos(pitch));
   return s;
+}
+
+double TruthTrajectory::road_profile_m(double t_s) const {
+  double z = 0.0;
+  eval_on(yaw_knots_s_, road_, t_s, &z, nullptr, nullptr);
+  return z;
+}
+
+// ---- ground -----------------------------------------------------------------------------------
+
+TruthGround::TruthGround(const TruthTrajectory& trajectory, double antenna_height_m,
+                         double reach_m) {
+  // The track every kGroundNodeM of horizontal distance (and its end), with its time.
+  struct Node {
+    Eigen::Vector3d p;
+    double t_s;
+  };
+  std::vector<Node> nodes;
+  const double span = trajectory.duration_s();
+  auto road_point = [&](double t) {
+    Eigen::Vector3d p = trajectory.position_m(t);
+    p.z() = trajectory.road_profile_m(t) - antenna_height_m;
+    return Node{p, t};
+  };
+  nodes.push_back(road_point(0.0));
+  Node last = nodes.back();
+  for (double t = kYawGridS; t < span + kYawGridS; t += kYawGridS) {
+    last = road_point(std::min(t, span));
+    if ((last.p.head<2>() - nodes.back().p.head<2>()).norm() >= kGroundNodeM) nodes.push_back(last);
+  }
+  if (nodes.back().t_s != last.t_s) nodes.push_back(last);
+  if (nodes.size() < 2) nodes.push_back(nodes.back());
+  Eigen::Vector2d lo = nodes.front().p.head<2>(), hi = lo;
+  double lowest = kInf;
+  for (const Node& n : nodes) {
+    lo = lo.cwiseMin(n.p.head<2>());
+    hi = hi.cwiseMax(n.p.head<2>());
+    lowest = std::min(lowest, n.p.z());
+  }
+  x0_m_ = std::floor(lo.x() - reach_m);
+  y0_m_ = std::floor(lo.y() - reach_m);
+  nx_ = static_cast<int>(std::ceil(hi.x() + reach_m - x0_m_)) + 2;
+  ny_ = static_cast<int>(std::ceil(hi.y() + reach_m - y0_m_)) + 2;
+  const auto cells = static_cast<std::size_t>(nx_) * static_cast<std::size_t>(ny_);
+  // Per cell the nearest piece of track and the nearest piece of another pass (more than
+  // kGroundPassS apart in time): the same street driven twice has two GT heights (0.3-0.5 m
+  // apart on TST), and the nearest alone would put a step between them along the street.
+  struct Cell {
+    float d2 = std::numeric_limits<float>::infinity(), z = 0.0F, t = 0.0F;
+    float d2_other = std::numeric_limits<float>::infinity(), z_other = 0.0F;
+  };
+  std::vector<Cell> cell(cells);
+  const int r = static_cast<int>(std::ceil(reach_m + kGroundNodeM));
+  for (std::size_t i = 0; i + 1 < nodes.size(); ++i) {
+    const Eigen::Vector3d& a = nodes[i].p;
+    const Eigen::Vector3d& b = nodes[i + 1].p;
+    const auto t = static_cast<float>(nodes[i].t_s);
+    const Eigen::Vector2d ab = b.head<2>() - a.head<2>();
+    const double len2 = ab.squaredNorm();
+    const Eigen::Vector2d mid = 0.5 * (a.head<2>() + b.head<2>());
+    const int cx = static_cast<int>(std::lround(mid.x() - x0_m_));
+    const int cy = static_cast<int>(std::lround(mid.y() - y0_m_));
+    for (int iy = std::max(0, cy - r); iy <= std::min(ny_ - 1, cy + r); ++iy) {
+      for (int ix = std::max(0, cx - r); ix <= std::min(nx_ - 1, cx + r); ++ix) {
+        const Eigen::Vector2d q(x0_m_ + ix, y0_m_ + iy);
+        const double f = len2 > 0.0 ? std::clamp((q - a.head<2>()).dot(ab) / len2, 0.0, 1.0) : 0.0;
+        const auto d2 = static_cast<float>((q - a.head<2>() - f * ab).squaredNorm());
+        if (d2 > reach_m * reach_m) continue;
+        Cell& c = cell[static_cast<std::size_t>(iy) * static_cast<std::size_t>(nx_) +
+                       static_cast<std::size_t>(ix)];
+        const auto z = static_cast<float>(a.z() + f * (b.z() - a.z()));
+        const bool other = std::abs(t - c.t) > kGroundPassS;
+        if (d2 < c.d2) {
+          if (other && c.d2 < c.d2_other) {  // the old nearest is another pass now
+            c.d2_other = c.d2;
+            c.z_other = c.z;
+          }
+          c.d2 = d2;
+          c.z = z;
+          c.t = t;
+        } else if (other && d2 < c.d2_other) {
+          c.d2_other = d2;
+          c.z_other = z;
+        }
+      }
+    }
+  }
+  // Both passes' heights, weighted 1 / (d^2 + kGroundBlendM^2): a cell on one pass a metre
+  // from the other takes about their mean, one 30 m from the other (a parallel street) its own.
+  z_m_.assign(cells, static_cast<float>(lowest));
+  constexpr double kC2 = kGroundBlendM * kGroundBlendM;
+  for (std::size_t k = 0; k < cells; ++k) {
+    const Cell& c = cell[k];
+    if (!std::isfinite(c.d2)) continue;
+    if (!std::isfinite(c.d2_other)) {
+      z_m_[k] = c.z;
+      continue;
+    }
+    const double w0 = 1.0 / (c.d2 + kC2), w1 = 1.0 / (c.d2_other + kC2);
+    z_m_[k] = static_cast<float>((w0 * c.z + w1 * c.z_other) / (w0 + w1));
+  }
+}
+
+double TruthGround::height_m(double x_m, double y_m, Eigen::Vector2d* gradient) const {
+  const double fx = std::clamp(x_m - x0_m_, 0.0, static_cast<double>(nx_ - 1) - 1e-9);
+  const double fy = std::clamp(y_m - y0_m_, 0.0, static_cast<double>(ny_ - 1) - 1e-9);
+  const auto ix = static_cast<std::size_t>(fx), iy = static_cast<std::size_t>(fy);
+  const double u = fx - static_cast<double>(ix), v = fy - static_cast<double>(iy);
+  const std::size_t c = iy * static_cast<std::size_t>(nx_) + ix;
+  const double z00 = z_m_[c], z10 = z_m_[c + 1];
+  const double z01 = z_m_[c + static_cast<std::size_t>(nx_)];
+  const double z11 = z_m_[c + static_cast<std::size_t>(nx_) + 1];
+  if (gradient != nullptr) {
+    *gradient = Eigen::Vector2d((1.0 - v) * (z10 - z00) + v * (z11 - z01),
+                                (1.0 - u) * (z01 - z00) + u * (z11 - z10));
+  }
+  return (1.0 - v) * ((1.0 - u) * z00 + u * z10) + v * ((1.0 - u) * z01 + u * z11);
+}
+
+bool TruthGround::intersect(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double max_range_m,
+                            double* range_m, Eigen::Vector3d* normal) const {
+  Eigen::Vector2d g;
+  const double z0 = height_m(o.x(), o.y(), &g);
+  if (!(o.z() > z0)) return false;
+  // The tangent plane below the origin, then Newton on f(s) = o_z + s d_z - H(o + s d).
+  const double denom = g.dot(d.head<2>()) - d.z();
+  if (!(denom > 1e-9)) return false;
+  double s = (o.z() - z0) / denom;
+  for (int it = 0; it < kGroundNewtonIterations; ++it) {
+    if (!(s >= 0.0) || s > 2.0 * max_range_m) return false;
+    const double h = height_m(o.x() + s * d.x(), o.y() + s * d.y(), &g);
+    const double f = o.z() + s * d.z() - h;
+    if (std::abs(f) < kGroundToleranceM) {
+      if (s > max_range_m) return false;
+      *range_m = s;
+      *normal = Eigen::Vector3d(-g.x(), -g.y(), 1.0).normalized();
+      return true;
+    }
+    const double fp = d.z() - g.dot(d.head<2>());
+    if (!(fp < -1e-9)) return false;
+    s -= f / fp;
+  }
+  return false;
 }
 
 // ---- scene ------------------------------------------------------------------------------------
 
 RoadFollowingScene::RoadFollowingScene(const Scene& scene, const TruthTrajectory& trajectory,
-                                       double antenna_height_m)
-    : scene_(&scene) {
+                                       double antenna_height_m, const TruthGround* ground)
+    : scene_(&scene), ground_(ground) {
   // Tabulated: a spline lookup per ray would cost more than the ray cast itself.
   const auto n = static_cast<std::size_t>(std::ceil(trajectory.duration_s() / kRoadTableS)) + 2;
   road_z_.resize(n);
@@ -243,6 +465,18 @@ double RoadFollowingScene::road_z_m(double t_s) const {
 
 bool RoadFollowingScene::cast(const Eigen::Vector3d& o, const Eigen::Vector3d& d,
                               double max_range_m, double t_s, RayHit* hit) const {
+  if (ground_ != nullptr) {
+    double s_ground = kInf;
+    Eigen::Vector3d n = Eigen::Vector3d::UnitZ();
+    const bool ground_hit = ground_->intersect(o, d, max_range_m, &s_ground, &n);
+    if (scene_->cast(o, d, ground_hit ? s_ground : max_range_m, t_s, hit)) return true;
+    if (!ground_hit) return false;
+    hit->range_m = s_ground;
+    hit->normal = n;
+    hit->surface = Surface::kGround;
+    hit->reflectivity = kRoadReflectivity;
+    return true;
+  }
   const double road_z = road_z_m(t_s);
   double limit = max_range_m;
   double s_road = kInf;
@@ -563,7 +797,10 @@ Result<SensorOnlyReport> run_sensor_only(const SensorOnlyOptions& o, const std::
   Scenario sc;
   sc.buildings = *buildings;
   const Scene scene(sc);
-  const RoadFollowingScene road_scene(scene, *traj, o.antenna_height_m);
+  std::optional<TruthGround> ground;
+  if (o.static_ground) ground.emplace(*traj, o.antenna_height_m, o.lidar.max_range_m + 5.0);
+  const RoadFollowingScene road_scene(scene, *traj, o.antenna_height_m,
+                                      ground ? &*ground : nullptr);
 
   if (o.gnss.enabled) {
     Result<SimReport> g = simulate_scene_gnss(o.gnss, rep.origin_llh, scene, *traj, sel, out_dir);

@@ -43,13 +43,20 @@ struct TruthTrajectoryOptions {
   // Gaussian smoothing of the heading from the direction of motion: a 1 Hz GT's chord
   // directions step at every sample; a car's yaw rate does not.
   double heading_smoothing_s = 0.5;
+  // The vehicle's pitch follows the road: the grade of the truth's height along the track
+  // (horizontal distance), a Gaussian-weighted line fit over this sigma of distance (the 1 Hz
+  // GT's heights are splined between fixes 5-10 m apart). 0: a level vehicle (zero pitch on
+  // climbing roads, the scene mode before session 32). Roll stays zero (one track gives no
+  // cross slope).
+  double pitch_smoothing_m = 5.0;
 };
 
 // The truth through scene ENU: natural cubic splines of E, N, U over time (C2 position, so the
 // IMU sees continuous velocity and piecewise-linear acceleration), heading from the spline's
-// horizontal velocity, held when stopped, smoothed, splined again for a continuous yaw rate.
-// Roll and pitch are zero: the scene's road is locally level under the vehicle (RoadFollowing
-// below). Scenario time t_s = 0 is `t0`; at() clamps to the truth span.
+// horizontal velocity, held when stopped, smoothed, splined again for a continuous yaw rate;
+// pitch the road's grade along the track (pitch_smoothing_m), splined the same way, so the
+// attitude, the body rate and the IMU's specific force follow the climbing road. Roll is zero.
+// Scenario time t_s = 0 is `t0`; at() clamps to the truth span.
 class TruthTrajectory final : public Trajectory {
  public:
   // fixes sorted by time (>= 2 inside [t0, t0 + duration_s]); enu_from_ecef of the scene origin.
@@ -62,6 +69,10 @@ class TruthTrajectory final : public Trajectory {
   GnssTime t0() const { return t0_; }
   // Scene-ENU antenna position at scenario time t_s (cheaper than at()).
   Eigen::Vector3d position_m(double t_s) const;
+  // The road's profile under the antenna at t_s, at the antenna's level: the height the pitch
+  // fit gives there (the GT's heights smoothed along the track; a standing vehicle's GT drift
+  // is not the road's), the antenna height itself for a level vehicle.
+  double road_profile_m(double t_s) const;
 
  private:
   struct Spline {              // natural cubic spline on the knots x_
@@ -76,25 +87,52 @@ class TruthTrajectory final : public Trajectory {
   double duration_s_ = 0.0;
   std::vector<double> knots_s_;  // truth times, scenario seconds
   Spline e_, n_, u_;
-  std::vector<double> yaw_knots_s_;
+  std::vector<double> yaw_knots_s_;  // also the pitch knots
   Spline yaw_;
+  Spline pitch_;       // nose up, rad
+  Spline road_;        // road_profile_m
+  bool level_ = true;  // pitch_smoothing_m 0: zero pitch (the attitude as before session 32)
+};
+
+// A static ground through the truth's road heights: a 1 m grid over the drive whose cells take
+// the road height (road_profile_m minus antenna_height_m) of the nearest point of the track
+// (sampled every 2 m of distance), bilinear between cells. Along the track it is the road's
+// profile, across it level (the roll the vehicle does not have). Cells farther than reach_m
+// from the track take the lowest road height.
+class TruthGround {
+ public:
+  TruthGround(const TruthTrajectory& trajectory, double antenna_height_m, double reach_m);
+  double height_m(double x_m, double y_m, Eigen::Vector2d* gradient) const;
+  // First crossing of the ray with the ground within max_range_m (Newton from the tangent plane
+  // below the origin); false when the ray does not reach it or the origin is below it.
+  bool intersect(const Eigen::Vector3d& origin_m, const Eigen::Vector3d& dir_unit,
+                 double max_range_m, double* range_m, Eigen::Vector3d* normal) const;
+
+ private:
+  double x0_m_ = 0.0, y0_m_ = 0.0;
+  int nx_ = 0, ny_ = 0;
+  std::vector<float> z_m_;
 };
 
 // The scene seen by the LiDAR on a real drive: the building model's prisms stand on z = 0 (the
-// lowest road point), while the road the car is on is a level plane at the antenna height minus
-// the antenna's height above the road, following the truth (real roads climb; the model has no
-// terrain). Rays that reach that plane before any building return from it.
+// lowest road point); the model has no terrain, real roads climb. The road is either a static
+// ground through the truth's road heights (TruthGround, the default) or a level plane at the
+// antenna height minus the antenna's height above the road, following the truth in time (the
+// same ground seen a few seconds apart then sits at two heights). Rays that reach the road
+// before any building return from it.
 class RoadFollowingScene final : public RayCaster {
  public:
-  // The scene and trajectory must outlive this; the road height is tabulated at 10 ms.
-  RoadFollowingScene(const Scene& scene, const TruthTrajectory& trajectory,
-                     double antenna_height_m);
+  // The scene, trajectory and ground (nullptr: the level plane) must outlive this; the plane's
+  // height is tabulated at 10 ms.
+  RoadFollowingScene(const Scene& scene, const TruthTrajectory& trajectory, double antenna_height_m,
+                     const TruthGround* ground = nullptr);
   bool cast(const Eigen::Vector3d& origin_m, const Eigen::Vector3d& dir_unit, double max_range_m,
             double t_s, RayHit* hit) const override;
   double road_z_m(double t_s) const;
 
  private:
   const Scene* scene_;
+  const TruthGround* ground_;
   std::vector<double> road_z_;
 };
 
@@ -125,6 +163,9 @@ struct SensorOnlyOptions {
   // Sensor time before each selected range's first epoch: the sliding-window map needs its
   // keyframes (N_sw x 1 m of street) before the first epoch it serves. Clipped to the truth.
   double lead_in_s = 3.0;
+  // The road under the LiDAR and the sky camera: a static ground through the truth's heights
+  // (TruthGround) or, false, the level plane following the truth (RoadFollowingScene).
+  bool static_ground = true;
   Mount mount = urbannav_mount();
   LidarSimOptions lidar;  // t0 is set by the run
   ImuSimOptions imu;      // t0 is set by the run
