@@ -357,7 +357,8 @@ TEST(FusionLio, RtkFeedbackAndA30sOutageAt10MetresPerSecond) {
 
 // The real UrbanNav 2019 TST drive through the PolyU TST model (`canyon sim --scene`, the
 // sensor-only mode): the scene's HDL-32E and Xsens along the real ground truth, both segments the
-// model covers, each a LIO run from the truth at its start, without GNSS.
+// model covers, each a LIO run from the truth at its start, without GNSS: issue 17's acceptance
+// (translation drift <= 0.5 % over 100 m segments, yaw <= 0.2 deg/100 m) on both.
 TEST(FusionLio, DriftWithoutGnssOnTheRealTstSceneBothSegments) {
   constexpr char kKml[] = "hk_tst_whampoa_3d_building_kml/demo_HK_TST_fix.kml";
   constexpr char kTruth[] = "urbannav_hk_20190428_tst/groundTruth_TST.csv";
@@ -411,13 +412,14 @@ TEST(FusionLio, DriftWithoutGnssOnTheRealTstSceneBothSegments) {
                 format_odometry_drift(dr, "TST segment " + std::to_string(seg + 1)).c_str(),
                 end_err, est.size());
     EXPECT_GT(dr.segments, 5) << "segment " << seg + 1;
-    // Horizontal: the scene's road is a level plane at the truth's current road height (the
-    // model has no terrain; RoadFollowingScene), so the ground a scan saw a few seconds ago sits
-    // at another height than the same ground seen now, and no LiDAR odometry can keep its
-    // height on it (measured: 3.5 m of vertical error over segment 1, 4 cm horizontal).
+    // The acceptance in 3-D: the scene's vehicle pitches with the road (TruthTrajectory) and
+    // its road is one static ground through the truth's heights (TruthGround). With the level
+    // road moving with the car and a level vehicle (before session 32) the same ground sat at
+    // another height in every scan: 3-D 0.50 % / 1.06 % (horizontal 0.020 % / 0.308 %).
     // Segment 2 crosses open stretches where the model has no buildings (0-40 wall matches a
     // scan for ~20 s): there the vehicle's non-holonomic constraint keeps the IMU's velocity on
-    // its heading (measured 0.30 %, 0.14 deg/100 m; without it 10.8 %, 1.51 deg/100 m).
+    // its heading (without it 10.8 %, 1.51 deg/100 m).
+    EXPECT_LE(dr.translation_pct, 0.5) << "segment " << seg + 1;
     EXPECT_LE(dr.horizontal_pct, 0.5) << "segment " << seg + 1;
     EXPECT_LE(dr.yaw_deg_per_100m, 0.2) << "segment " << seg + 1;
   }
