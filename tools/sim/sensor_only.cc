@@ -191,17 +191,17 @@ Result<TruthTrajectory> TruthTrajectory::build(const std::vector<TruthFix>& fixe
     const double sigma = options.heading_smoothing_s;
     const int half = static_cast<int>(std::ceil(3.0 * sigma / kYawGridS));
     std::vector<double> w(static_cast<std::size_t>(2 * half + 1));
-    for (int j = -half; j <= half; ++j) {
-      const double dt = j * kYawGridS;
-      w[static_cast<std::size_t>(j + half)] = std::exp(-0.5 * dt * dt / (sigma * sigma));
+    for (std::size_t m = 0; m < w.size(); ++m) {
+      const double dt = static_cast<double>(static_cast<int>(m) - half) * kYawGridS;
+      w[m] = std::exp(-0.5 * dt * dt / (sigma * sigma));
     }
     for (std::size_t k = 0; k < samples; ++k) {
       double sum = 0.0, wsum = 0.0;
-      for (int j = -half; j <= half; ++j) {
-        const long long idx = static_cast<long long>(k) + j;
+      for (std::size_t m = 0; m < w.size(); ++m) {
+        const long long idx = static_cast<long long>(k) + static_cast<long long>(m) - half;
         if (idx < 0 || idx >= static_cast<long long>(samples)) continue;
-        sum += w[static_cast<std::size_t>(j + half)] * yaw[static_cast<std::size_t>(idx)];
-        wsum += w[static_cast<std::size_t>(j + half)];
+        sum += w[m] * yaw[static_cast<std::size_t>(idx)];
+        wsum += w[m];
       }
       smooth[k] = sum / wsum;
     }
@@ -538,10 +538,11 @@ Result<std::vector<TowRange>> parse_tow_ranges(const std::string& text) {
     return !s.empty() && r.ec == std::errc() && r.ptr == s.data() + s.size() && *v >= 0.0 &&
            *v < 604800.0;
   };
+  const std::string_view all = text;
   while (pos <= text.size()) {
     std::size_t comma = text.find(',', pos);
     if (comma == std::string::npos) comma = text.size();
-    const std::string_view piece = std::string_view(text).substr(pos, comma - pos);
+    const std::string_view piece = all.substr(pos, comma - pos);
     TowRange r;
     const std::size_t dash = piece.find('-');
     const bool ok = dash == std::string_view::npos
