@@ -53,6 +53,7 @@ estimator:
   fusion: false             # IMU fusion rung on top of the GNSS rungs (needs sources.xsens)
   fusion_max_dead_reckoning_s: 30  # the fusion rung dead-reckons through GNSS loss this long
   lio: false                # seed A's LiDAR-inertial odometry under the CR-WLS rung (its position, fed back by the fixes)
+  rtk_lio: false            # seed A embodiment 1 as the RTK rung: RTK-NE + LIO-map landmark satellites, fed back to the LIO (needs base, LiDAR, IMU; not with lio)
   lidar_timeout_s: 2        # no LiDAR scan for this long: CR-WLS steps aside for WLS
   # The sky camera in the CR-WLS rung: which sensor classifies the satellites. camera and fused
   # need the camera (sources.cameras entry "sky", or fisheye/images.csv in a replay folder).

@@ -559,6 +559,7 @@ void read_estimator(Reader* r, const YAML::Node& n, const SourcesOptions& src,
   s.string("seeda_config", &o->seeda_config);
   s.boolean("fusion", &o->fusion);
   s.boolean("lio", &o->lio);
+  s.boolean("rtk_lio", &o->rtk_lio);
   s.numbers(estimator_params(), o);
   s.finish();
   if (r->ok()) {
@@ -917,6 +918,7 @@ std::string format_daemon_config(const DaemonConfig& c) {
   emit(e, "seeda_config", c.estimator.seeda_config);
   emit(e, "fusion", c.estimator.fusion);
   emit(e, "lio", c.estimator.lio);
+  emit(e, "rtk_lio", c.estimator.rtk_lio);
   emit_numbers(e, estimator_params(), c.estimator);
   e << YAML::EndMap;
 

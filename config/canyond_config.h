@@ -127,6 +127,12 @@ struct EstimatorOptions {
   // CR-WLS fixes (claim 4): the CR-WLS rung publishes the LIO's position, and dead-reckons on it
   // through GNSS loss. Needs the CR-WLS rung (a Velodyne and an Xsens source).
   bool lio = false;
+  // Seed A's first embodiment as the RTK rung (core/fusion/rtk_lio.h, `canyon solve --mode
+  // rtk-lio --rtk-lio-classes window`): RTK-NE with the LIO's map landmarks as auxiliary
+  // satellites in the float, its fixes (and floats) fed back to the LIO on the LiDAR worker, the
+  // LIO's dead reckoning when RTK has none. Needs a base, a Velodyne and an Xsens source; the LIO
+  // then takes its GNSS from this rung alone (estimator.lio, CR-WLS feeding it, stays off).
+  bool rtk_lio = false;
   double lidar_timeout_s = 2;  // no LiDAR scan for this long: CR-WLS steps aside for WLS
   // The sky camera in the CR-WLS rung (nlos_source camera|fused need a camera: sources.cameras
   // entry "sky", or a fisheye/ folder with images.csv in the replay folder). Its frames are

@@ -404,6 +404,17 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
         "cr_wls"};
   }
   const bool rtk = base && (e.mode == EstimatorMode::kAuto || e.mode == EstimatorMode::kRtk);
+  if (e.rtk_lio && (!seeda || !rtk)) {
+    return Error{
+        "estimator.rtk_lio needs the RTK and CR-WLS rungs: a base source (sources.rtcm3 or "
+        "base.obs), a Velodyne and an Xsens source (or lidar.pcap and imu.xbus in the replay "
+        "folder), and mode auto or rtk"};
+  }
+  if (e.rtk_lio && e.lio) {
+    return Error{
+        "estimator.rtk_lio and estimator.lio are both on: the LIO takes its GNSS from one rung "
+        "(rtk_lio: the RTK rung's fixes; lio: CR-WLS's); choose one"};
+  }
   if (e.mode == EstimatorMode::kRtk && !rtk) {
     return Error{
         "estimator.mode rtk needs a base source (sources.rtcm3, or base.obs in the replay "
@@ -440,11 +451,22 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
       description_ += ", NLOS " + std::string(to_string(e.nlos_source)) +
                       " (sky camera: " + camera_->describe() + ")";
     }
-    if (e.lio) {
-      // As SeedaSolver::create builds the LIO for `canyon solve --lio`.
+    if (e.lio || e.rtk_lio) {
+      // As SeedaSolver::create builds the LIO for `canyon solve --lio` (--mode rtk-lio).
       ao.lio = true;
       ao.lio_options = seeda_lio_options(*cfg, approx, solver_budget_s);
       ao.imu_T_lidar = seeda_imu_T_lidar(*cfg);
+    }
+    if (e.rtk_lio) {
+      // As `canyon solve --mode rtk-lio` (seeda_rtk_lio_options): the worker measures the
+      // landmarks after each LIO scan.
+      rtk_lio_options_ =
+          seeda_rtk_lio_options(ao.lio_options, true, fusion::FloatFeedback::kFloatSnapshotCov);
+      std::string err;
+      if (!rtk_lio_options_.landmarks.is_valid(&err)) return Error{"estimator.rtk_lio: " + err};
+      ao.landmarks = true;
+      ao.landmark_options = rtk_lio_options_.landmarks;
+      ao.lever_arm_m = rtk_lio_options_.lever_arm_m;
     }
     aiding_ = std::make_unique<rt::LidarNlosAiding>(ao);
     if (e.lio) {
@@ -468,9 +490,19 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
     }
     std::string err;
     if (!c.is_valid(&err)) return Error{"estimator: RTK-NE classifier options: " + err};
-    rtk_ = std::make_unique<NlosAidedRtk>(*ro, c, prediction);
-    if (initial) rtk_->set_initial_position(approx);
-    rt::LadderStep step{rtk_.get(), aiding_.get(), seeda ? "rtk-ne" : "rtk"};
+    EstimatorStage* rtk_stage = nullptr;
+    if (e.rtk_lio) {
+      rtk_lio_ = std::make_unique<fusion::RtkLioStage>(*ro, c, rtk_lio_options_, aiding_.get(),
+                                                       prediction);
+      if (initial) rtk_lio_->set_initial_position(approx);
+      rtk_stage = rtk_lio_.get();
+    } else {
+      rtk_ = std::make_unique<NlosAidedRtk>(*ro, c, prediction);
+      if (initial) rtk_->set_initial_position(approx);
+      rtk_stage = rtk_.get();
+    }
+    rt::LadderStep step{rtk_stage, aiding_.get(),
+                        e.rtk_lio ? "rtk-lio" : (seeda ? "rtk-ne" : "rtk")};
     switch (e.rtk_accept) {
       case RtkAccept::kDgnss:
         step.min_quality = NavQuality::kDgnss;
@@ -482,6 +514,9 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
         step.min_quality = NavQuality::kRtkFixed;
         break;
     }
+    // RTK-LIO's dead reckoning on the LIO is its own output through an RTK loss (as the LIO
+    // rung's), so the rung publishes every epoch it has a position for.
+    if (e.rtk_lio) step.min_quality = NavQuality::kDeadReckoning;
     ladder.push_back(step);
   }
   if (e.fusion) {
@@ -788,6 +823,21 @@ std::string Canyond::report() const {
                     static_cast<unsigned long long>(lio_stage_->lio_fixes()),
                     static_cast<unsigned long long>(lio_stage_->lio_dead_reckoning()),
                     lio->positions_rejected(), lio->map_shifts(), lio->restarts(),
+                    static_cast<unsigned long long>(aiding_->lio_imu_dropped()),
+                    static_cast<unsigned long long>(aiding_->lio_fixes_dropped()));
+      out += buf;
+    }
+    if (const fusion::LioEstimator* lio = aiding_->lio(); lio != nullptr && rtk_lio_) {
+      const fusion::RtkLioStats& ls = rtk_lio_->loop().stats();
+      std::snprintf(buf, sizeof(buf),
+                    "canyond: RTK-LIO: %llu LIO scans, %zu epochs with landmarks (%zu rows used); "
+                    "fed back %zu fixed, %zu float, %zu not (%zu rejected fixes); %zu dead "
+                    "reckoning; the LIO: %zu positions rejected by its gate, %zu map shifts, %zu "
+                    "restarts; %llu IMU samples and %llu fixes dropped (queues full)\n",
+                    static_cast<unsigned long long>(aiding_->lio_scans()), ls.epochs_with_landmarks,
+                    ls.landmark_rows, ls.fed_fixed, ls.fed_float, ls.not_fed,
+                    ls.rejected_fixes_not_fed, ls.dead_reckoning, lio->positions_rejected(),
+                    lio->map_shifts(), lio->restarts(),
                     static_cast<unsigned long long>(aiding_->lio_imu_dropped()),
                     static_cast<unsigned long long>(aiding_->lio_fixes_dropped()));
       out += buf;

@@ -12,6 +12,7 @@
 #include "core/common/result.h"
 #include "core/fusion/fusion_stage.h"
 #include "core/fusion/lio_stage.h"
+#include "core/fusion/rtk_lio.h"
 #include "core/gnss/rtk/rtk_stage.h"
 #include "core/gnss/spp.h"
 #include "core/nlos/aided_rtk.h"
@@ -93,6 +94,8 @@ class Canyond {
   std::unique_ptr<WlsStage> wls_;
   std::unique_ptr<NlosAidedWls> cr_wls_;
   std::unique_ptr<NlosAidedRtk> rtk_;
+  std::unique_ptr<fusion::RtkLioStage> rtk_lio_;  // estimator.rtk_lio (instead of rtk_)
+  fusion::RtkLioOptions rtk_lio_options_;
   std::unique_ptr<fusion::FusionStage> fusion_;
   std::unique_ptr<runtime::SkyCameraWorker> camera_;  // before aiding_, which points at it
   std::unique_ptr<runtime::LidarNlosAiding> aiding_;

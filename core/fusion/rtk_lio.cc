@@ -118,24 +118,21 @@ bool LandmarkSet::fit_sector(const Eigen::Vector3d& lidar_m, std::span<const int
   return found;
 }
 
-int LandmarkSet::build(const LioEstimator& lio, std::int64_t t_ns,
-                       const Eigen::Vector3d& lever_arm_m, const Eigen::Vector3d& origin_ecef_m,
-                       const Eigen::Matrix3d& ecef_to_enu, LandmarkInput* out) {
-  landmarks_.clear();
-  ranges_out_.clear();
-  out->ranges = {};
-  out->map_cov_ecef_m2.setZero();
-  if (!lio.placed() || lio.map().scans() == 0) return 0;
-  const double dt = static_cast<double>(t_ns - lio.newest_t_ns()) * 1e-9;
-  if (!(std::fabs(dt) <= options_.max_scan_age_s)) return 0;
+bool LandmarkSet::measure(const LioEstimator& lio, const Eigen::Vector3d& lever_arm_m,
+                          LandmarkScan* out) {
+  out->n = 0;
+  if (!lio.placed() || lio.map().scans() == 0) return false;
   // The map is kept in the window's frame; the world adds the offset not yet fed back.
   const Eigen::Vector3d& offset = lio.map_offset_m();
   const Eigen::Isometry3d w_imu = lio.world_T_imu();
   const Eigen::Isometry3d w_lidar = w_imu * lio.imu_T_lidar();
   const Eigen::Matrix3d rot = w_lidar.rotation();
   const Eigen::Vector3d lidar_m = w_lidar.translation() - offset;  // map frame
-  const Eigen::Vector3d lidar_minus_antenna = w_lidar.translation() - w_imu * lever_arm_m;
-  const Eigen::Vector3d vel = lio.window().newest().velocity();
+  out->t_ns = lio.newest_t_ns();
+  out->offset_m = offset;
+  out->offset_cov_m2 = lio.map_offset_cov_m2();
+  out->lidar_minus_antenna_m = w_lidar.translation() - w_imu * lever_arm_m;
+  out->velocity_m_s = lio.window().newest().velocity();
 
   lio.map().icp_targets(&targets_);
   for (auto& s : sector_points_) s.clear();
@@ -152,6 +149,7 @@ int LandmarkSet::build(const LioEstimator& lio, std::int64_t t_ns,
   }
   const std::span<const Eigen::Vector3f> scan = lio.last_points();
   for (const auto& pts : sector_points_) {
+    if (out->n >= rtk::kMaxLandmarks) break;
     Landmark lm;
     if (!fit_sector(lidar_m, pts, &lm)) continue;
     // The LiDAR's distance to the plane from the scan and the attitude alone.
@@ -170,24 +168,57 @@ int LandmarkSet::build(const LioEstimator& lio, std::int64_t t_ns,
     if (m < options_.min_scan_points) continue;
     lm.scan_points = m;
     lm.distance_m = -sum / m;  // n points to the LiDAR: n . w < 0 on the plane
-    const double range = sum_range / m;
+    const auto k = static_cast<std::size_t>(out->n++);
+    out->landmarks[k] = lm;
+    out->mean_range_m[k] = sum_range / m;
+  }
+  return out->n > 0;
+}
+
+int LandmarkSet::ranges_at(const LandmarkScan& scan, std::int64_t t_ns,
+                           const Eigen::Vector3d& origin_ecef_m, const Eigen::Matrix3d& ecef_to_enu,
+                           LandmarkInput* out) {
+  landmarks_.clear();
+  ranges_out_.clear();
+  out->ranges = {};
+  out->map_cov_ecef_m2.setZero();
+  if (scan.n == 0) return 0;
+  const double dt = static_cast<double>(t_ns - scan.t_ns) * 1e-9;
+  if (!(std::fabs(dt) <= options_.max_scan_age_s)) return 0;
+  for (int i = 0; i < scan.n; ++i) {
+    const Landmark& lm = scan.landmarks[static_cast<std::size_t>(i)];
+    const double range = scan.mean_range_m[static_cast<std::size_t>(i)];
     // n . p_antenna(world) = d + n . offset - distance' - n . (lidar - antenna) + n . v dt,
     // distance' = mean n . (R q) = -distance.
-    const double value_world = lm.d_m + lm.normal.dot(offset) + lm.distance_m -
-                               lm.normal.dot(lidar_minus_antenna) + lm.normal.dot(vel) * dt;
+    const double value_world = lm.d_m + lm.normal.dot(scan.offset_m) + lm.distance_m -
+                               lm.normal.dot(scan.lidar_minus_antenna_m) +
+                               lm.normal.dot(scan.velocity_m_s) * dt;
     const double sa = options_.attitude_sigma_rad * range;
     const double sv = options_.velocity_sigma_m_s * dt;
     LandmarkRange r;
     r.u_ecef = ecef_to_enu.transpose() * lm.normal;
     r.value_m = value_world + r.u_ecef.dot(origin_ecef_m);
-    r.var_m2 = options_.point_sigma_m * options_.point_sigma_m / m +
+    r.var_m2 = options_.point_sigma_m * options_.point_sigma_m / lm.scan_points +
                options_.model_sigma_m * options_.model_sigma_m + sa * sa + sv * sv;
     landmarks_.push_back(lm);
     ranges_out_.push_back(r);
   }
   out->ranges = ranges_out_;
-  out->map_cov_ecef_m2 = ecef_to_enu.transpose() * lio.map_offset_cov_m2() * ecef_to_enu;
+  out->map_cov_ecef_m2 = ecef_to_enu.transpose() * scan.offset_cov_m2 * ecef_to_enu;
   return static_cast<int>(ranges_out_.size());
+}
+
+int LandmarkSet::build(const LioEstimator& lio, std::int64_t t_ns,
+                       const Eigen::Vector3d& lever_arm_m, const Eigen::Vector3d& origin_ecef_m,
+                       const Eigen::Matrix3d& ecef_to_enu, LandmarkInput* out) {
+  measure(lio, lever_arm_m, &scan_);
+  return ranges_at(scan_, t_ns, origin_ecef_m, ecef_to_enu, out);
+}
+
+bool DirectRtkLioLink::latest(LioSnapshot* out) const {
+  if (!lio_->started()) return false;
+  *out = snapshot_of(*lio_);
+  return true;
 }
 
 FeedbackDecision rtk_feedback(const PositionSolution& sol, const rtk::RtkInfo& info,
@@ -236,14 +267,14 @@ FeedbackDecision rtk_feedback(const PositionSolution& sol, const rtk::RtkInfo& i
   return d;
 }
 
-RtkLioLoop::RtkLioLoop(const RtkLioOptions& options, LioEstimator* lio)
-    : options_(options), lio_(lio), set_(options.landmarks) {}
+RtkLioLoop::RtkLioLoop(const RtkLioOptions& options, RtkLioLink* link)
+    : options_(options), link_(link), set_(options.landmarks) {}
 
 const LandmarkInput* RtkLioLoop::landmarks_for(GnssTime t) {
   ++stats_.epochs;
   if (!options_.use_landmarks || !have_origin_) return nullptr;
-  const int n =
-      set_.build(*lio_, t.ns, options_.lever_arm_m, origin_ecef_m_, ecef_to_enu_, &input_);
+  if (!link_->landmarks(&scan_)) return nullptr;
+  const int n = set_.ranges_at(scan_, t.ns, origin_ecef_m_, ecef_to_enu_, &input_);
   if (n == 0) return nullptr;
   ++stats_.epochs_with_landmarks;
   return &input_;
@@ -252,6 +283,9 @@ const LandmarkInput* RtkLioLoop::landmarks_for(GnssTime t) {
 FeedbackDecision RtkLioLoop::after_epoch(GnssTime t, const rtk::RtkStage& rtk,
                                          const PositionSolution* snapshot, PositionSolution* sol) {
   const rtk::RtkInfo& info = rtk.info();
+  if (info.quality == rtk::RtkQuality::kFixed || info.quality == rtk::RtkQuality::kFloat) {
+    stats_.landmark_rows += static_cast<std::size_t>(std::max(0, info.n_landmarks));
+  }
   FeedbackDecision d =
       rtk_feedback(*sol, info, rtk.gnss_float_ecef_m(), rtk.gnss_float_cov_ecef_m2(), snapshot,
                    options_.float_feedback);
@@ -266,36 +300,53 @@ FeedbackDecision RtkLioLoop::after_epoch(GnssTime t, const rtk::RtkStage& rtk,
       ecef_to_enu_ = geo::ecef_to_enu_rotation(llh.x(), llh.y());
       have_origin_ = true;
     }
-    lio_->add_position(t.ns, ecef_to_enu_ * (d.ecef_m - origin_ecef_m_),
-                       ecef_to_enu_ * d.cov_ecef_m2 * ecef_to_enu_.transpose());
+    // Enters the LIO with its next scan.
+    LioGnssFix f;
+    f.t_ns = t.ns;
+    f.position_m = ecef_to_enu_ * (d.ecef_m - origin_ecef_m_);
+    f.cov_m2 = ecef_to_enu_ * d.cov_ecef_m2 * ecef_to_enu_.transpose();
     if (sol->has_velocity && sol->vel_cov_ecef_m2_s2.allFinite()) {
-      lio_->add_velocity(t.ns, ecef_to_enu_ * sol->vel_ecef_m_s,
-                         ecef_to_enu_ * sol->vel_cov_ecef_m2_s2 * ecef_to_enu_.transpose());
+      f.has_velocity = true;
+      f.velocity_m_s = ecef_to_enu_ * sol->vel_ecef_m_s;
+      f.velocity_cov_m2_s2 = ecef_to_enu_ * sol->vel_cov_ecef_m2_s2 * ecef_to_enu_.transpose();
     }
+    link_->add_fix(f);
     ++(d.kind == RtkFeedback::kFixed ? stats_.fed_fixed : stats_.fed_float);
   }
-  if (sol->status == SolutionStatus::kOk || !have_origin_ || !lio_->placed()) return d;
+  LioSnapshot lio;
+  if (sol->status == SolutionStatus::kOk || !have_origin_ || !link_->latest(&lio) || !lio.placed)
+    return d;
   // No RTK solution: the LIO's dead reckoning, as the LIO rung gives it.
-  const double dt = static_cast<double>(t.ns - lio_->newest_t_ns()) * 1e-9;
+  const double dt = static_cast<double>(t.ns - lio.t_ns) * 1e-9;
   if (dt < -0.05 || dt > options_.max_lio_age_s) return d;
-  const Eigen::Vector3d vel = lio_->window().newest().velocity();
-  const Eigen::Vector3d p_enu = lio_->world_T_imu() * options_.lever_arm_m + vel * dt;
+  const Eigen::Vector3d p_enu = lio.world_T_imu * options_.lever_arm_m + lio.velocity_m_s * dt;
   const Eigen::Matrix3d enu_to_ecef = ecef_to_enu_.transpose();
   ReasonText why;
-  why.format("rtk-lio: dead reckoning %.0f m since the last feedback",
-             lio_->distance_since_fix_m());
+  why.format("rtk-lio: dead reckoning %.0f m since the last feedback", lio.distance_since_fix_m);
   sol->status = SolutionStatus::kOk;
   sol->quality = NavQuality::kDeadReckoning;
   sol->reason = why;
   sol->t = t;
   sol->n_used = 0;
   sol->ecef_m = origin_ecef_m_ + enu_to_ecef * p_enu;
-  sol->vel_ecef_m_s = enu_to_ecef * vel;
+  sol->vel_ecef_m_s = enu_to_ecef * lio.velocity_m_s;
   sol->has_velocity = true;
-  sol->cov_enu_m2 = lio_->position_cov_m2();
+  sol->cov_enu_m2 = lio.position_cov_m2;
   sol->cov_ecef_m2 = enu_to_ecef * sol->cov_enu_m2 * ecef_to_enu_;
   ++stats_.dead_reckoning;
   return d;
+}
+
+RtkLioStage::RtkLioStage(const rtk::RtkOptions& rtk, const NlosStageOptions& classify,
+                         const RtkLioOptions& options, RtkLioLink* link,
+                         const MotionHoldOptions& prediction)
+    : SnapshotStage(prediction), rtk_(rtk, classify), loop_(options, link) {}
+
+void RtkLioStage::solve(const EpochContext& ctx, PositionSolution* out) {
+  EpochContext c = ctx;
+  c.landmarks = loop_.landmarks_for(ctx.rover->t);
+  rtk_.process(c, out);
+  loop_.after_epoch(ctx.rover->t, rtk_.rtk(), rtk_.snapshot_fix(), out);
 }
 
 }  // namespace canyon::fusion

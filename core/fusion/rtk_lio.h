@@ -22,6 +22,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <array>
 #include <cstdint>
 #include <span>
 #include <string>
@@ -29,7 +30,9 @@
 
 #include "core/estimator/stage.h"
 #include "core/fusion/lio.h"
+#include "core/fusion/lio_stage.h"
 #include "core/gnss/rtk/rtk_stage.h"
+#include "core/nlos/aided_rtk.h"
 
 namespace canyon::fusion {
 
@@ -69,6 +72,21 @@ struct Landmark {
   double distance_m = 0.0;  // the LiDAR's distance to it, measured in the scan
 };
 
+// The scan half of the landmarks (LandmarkSet::measure): the planes of the LIO's map its newest
+// scan measured, and the LIO's state at that scan. It changes only with a scan, so canyond makes
+// it on the LiDAR worker after each one and an epoch turns it into ranges (LandmarkSet::ranges_at)
+// on the estimator thread; `canyon solve` does both at the epoch, with the same numbers.
+struct LandmarkScan {
+  std::int64_t t_ns = 0;                               // the newest keyframe
+  Eigen::Vector3d offset_m = Eigen::Vector3d::Zero();  // the map offset not yet fed back
+  Eigen::Matrix3d offset_cov_m2 = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d lidar_minus_antenna_m = Eigen::Vector3d::Zero();  // world frame
+  Eigen::Vector3d velocity_m_s = Eigen::Vector3d::Zero();
+  int n = 0;
+  std::array<Landmark, rtk::kMaxLandmarks> landmarks{};
+  std::array<double, rtk::kMaxLandmarks> mean_range_m{};  // of the scan points on each
+};
+
 class LandmarkSet {
  public:
   explicit LandmarkSet(const LandmarkOptions& options = LandmarkOptions{});
@@ -77,9 +95,17 @@ class LandmarkSet {
   // ECEF (the LIO's world is ENU at origin_ecef_m, rotated by ecef_to_enu; lever_arm_m is the
   // antenna in the IMU frame). *out points into this object until the next call. Returns the
   // number of landmarks (0 when the LIO is not placed or its newest scan is too old).
+  // measure() then ranges_at().
   int build(const LioEstimator& lio, std::int64_t t_ns, const Eigen::Vector3d& lever_arm_m,
             const Eigen::Vector3d& origin_ecef_m, const Eigen::Matrix3d& ecef_to_enu,
             LandmarkInput* out);
+  // The scan half: false (out->n = 0) when the LIO is not placed or has no map yet.
+  bool measure(const LioEstimator& lio, const Eigen::Vector3d& lever_arm_m, LandmarkScan* out);
+  // The epoch half: scan's landmarks as ranges for the epoch at t_ns (none when the scan is more
+  // than max_scan_age_s from it). Allocates nothing; *out points into this object.
+  int ranges_at(const LandmarkScan& scan, std::int64_t t_ns, const Eigen::Vector3d& origin_ecef_m,
+                const Eigen::Matrix3d& ecef_to_enu, LandmarkInput* out);
+  // The landmarks of the last ranges_at() (or build()).
   std::span<const Landmark> landmarks() const { return landmarks_; }
   const LandmarkOptions& options() const { return options_; }
 
@@ -93,6 +119,32 @@ class LandmarkSet {
   std::vector<float> ranges_;
   std::vector<Landmark> landmarks_;
   std::vector<LandmarkRange> ranges_out_;
+  LandmarkScan scan_;  // build()'s
+};
+
+// The LIO as the RTK-LIO loop reaches it: the LIO-aided stage's link (newest keyframe, fixes in)
+// and the newest scan's landmarks. `canyon solve` calls the LIO directly (DirectRtkLioLink);
+// canyond's LiDAR worker measures the landmarks after each scan and hands them over
+// (runtime::LidarNlosAiding).
+class RtkLioLink : public LioLink {
+ public:
+  // The newest scan's landmarks; false while there are none (out->n = 0).
+  virtual bool landmarks(LandmarkScan* out) = 0;
+};
+
+class DirectRtkLioLink final : public RtkLioLink {
+ public:
+  DirectRtkLioLink(LioEstimator* lio, const LandmarkOptions& options,
+                   const Eigen::Vector3d& lever_arm_m)
+      : lio_(lio), set_(options), lever_arm_m_(lever_arm_m) {}
+  bool latest(LioSnapshot* out) const override;
+  void add_fix(const LioGnssFix& fix) override { give_fix(lio_, fix); }
+  bool landmarks(LandmarkScan* out) override { return set_.measure(*lio_, lever_arm_m_, out); }
+
+ private:
+  LioEstimator* lio_;
+  LandmarkSet set_;
+  Eigen::Vector3d lever_arm_m_;
 };
 
 enum class RtkFeedback : std::uint8_t { kNone, kFixed, kFloat };
@@ -138,6 +190,7 @@ struct RtkLioStats {
   std::size_t epochs_with_landmarks = 0;
   std::size_t fed_fixed = 0, fed_float = 0, not_fed = 0, rejected_fixes_not_fed = 0;
   std::size_t dead_reckoning = 0;
+  std::size_t landmark_rows = 0;  // rows the RTK float used (fixed and float epochs)
 };
 
 // The loop around an RTK stage and a LIO (the caller feeds the LIO its scans and IMU, and gives
@@ -145,7 +198,8 @@ struct RtkLioStats {
 // after it.
 class RtkLioLoop {
  public:
-  RtkLioLoop(const RtkLioOptions& options, LioEstimator* lio);
+  // `link` is the caller's and outlives the loop.
+  RtkLioLoop(const RtkLioOptions& options, RtkLioLink* link);
 
   // The landmarks for the epoch at t (null: none; before the first feedback the LIO has no
   // world frame).
@@ -162,13 +216,40 @@ class RtkLioLoop {
 
  private:
   RtkLioOptions options_;
-  LioEstimator* lio_;
+  RtkLioLink* link_;
   LandmarkSet set_;
+  LandmarkScan scan_;
   LandmarkInput input_;
   bool have_origin_ = false;
   Eigen::Vector3d origin_ecef_m_ = Eigen::Vector3d::Zero();
   Eigen::Matrix3d ecef_to_enu_ = Eigen::Matrix3d::Identity();
   RtkLioStats stats_;
+};
+
+// The RTK-LIO rung (canyond's estimator.rtk_lio): RTK-NE (the classes of the epoch's LiDAR map
+// out of the DDs, core/nlos/aided_rtk.h) with the loop around it. Its output is the RTK stage's,
+// or the LIO's dead reckoning when RTK has none. The same loop `canyon solve --mode rtk-lio`
+// runs around its RTK stage (with --rtk-lio-classes window: the same classes).
+class RtkLioStage final : public SnapshotStage {
+ public:
+  // `link` is the caller's and outlives the stage.
+  RtkLioStage(const rtk::RtkOptions& rtk, const NlosStageOptions& classify,
+              const RtkLioOptions& options, RtkLioLink* link,
+              const MotionHoldOptions& prediction = MotionHoldOptions{});
+
+  std::string_view name() const override { return "rtk-lio"; }
+  void set_initial_position(const Eigen::Vector3d& ecef_m) { rtk_.set_initial_position(ecef_m); }
+  const NlosAidedRtk& rtk() const { return rtk_; }
+  const RtkLioLoop& loop() const { return loop_; }
+  const PositionSolution* snapshot_fix() const override { return rtk_.snapshot_fix(); }
+
+ private:
+  void solve(const EpochContext& ctx, PositionSolution* out) override;
+  // The loop's origin stays (it is the LIO's world frame, which goes on).
+  void reset_solver() override { rtk_.reset(); }
+
+  NlosAidedRtk rtk_;
+  RtkLioLoop loop_;
 };
 
 }  // namespace canyon::fusion

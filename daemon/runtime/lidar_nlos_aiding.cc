@@ -32,6 +32,9 @@ LidarNlosAiding::LidarNlosAiding(const LidarNlosAidingOptions& options)
         std::max<std::size_t>(options_.imu_queue, 16));
     fix_q_ = std::make_unique<moodycamel::ReaderWriterQueue<fusion::LioGnssFix>>(
         std::max<std::size_t>(options_.fix_queue, 4));
+    if (options_.landmarks) {
+      landmark_set_ = std::make_unique<fusion::LandmarkSet>(options_.landmark_options);
+    }
   }
 }
 
@@ -74,9 +77,12 @@ void LidarNlosAiding::lio_scan(std::int64_t end_ns) {
   lio_->add_scan(scratch_);
   ++lio_scans_;
   const fusion::LioSnapshot snap = fusion::snapshot_of(*lio_);
+  // The landmarks change only with a scan: measured here, off the estimator thread.
+  if (landmark_set_) landmark_set_->measure(*lio_, options_.lever_arm_m, &landmark_work_);
   const std::lock_guard<std::mutex> lock(snapshot_mu_);
   snapshot_ = snap;
   have_snapshot_ = lio_->started();
+  if (landmark_set_) landmarks_ = landmark_work_;
 }
 
 bool LidarNlosAiding::latest(fusion::LioSnapshot* out) const {
@@ -95,6 +101,22 @@ bool LidarNlosAiding::latest(fusion::LioSnapshot* out) const {
   if (!have_read_) return false;
   *out = read_;
   return true;
+}
+
+bool LidarNlosAiding::landmarks(fusion::LandmarkScan* out) {
+  if (!landmark_set_) {
+    out->n = 0;
+    return false;
+  }
+  if (!threaded_ || mode_ == RunMode::kFast) {
+    const std::lock_guard<std::mutex> lock(snapshot_mu_);
+    landmarks_read_ = landmarks_;
+  } else if (snapshot_mu_.try_lock()) {
+    landmarks_read_ = landmarks_;
+    snapshot_mu_.unlock();
+  }
+  *out = landmarks_read_;
+  return out->n > 0;
 }
 
 void LidarNlosAiding::add_fix(const fusion::LioGnssFix& fix) {

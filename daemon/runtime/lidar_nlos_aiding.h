@@ -16,6 +16,7 @@
 
 #include "core/fusion/lio.h"
 #include "core/fusion/lio_stage.h"
+#include "core/fusion/rtk_lio.h"
 #include "core/gnss/spp.h"
 #include "core/lidar/deskew.h"
 #include "core/lidar/lidar_odometry.h"
@@ -55,6 +56,12 @@ struct LidarNlosAidingOptions {
   std::size_t imu_queue = 4096;
   std::size_t imu_history = 8192;
   std::size_t fix_queue = 64;
+  // The RTK-LIO rung (estimator.rtk_lio): after each LIO scan the worker also measures the
+  // landmarks of the LIO's map in it (fusion::LandmarkSet::measure) and hands them over with the
+  // snapshot (RtkLioLink::landmarks). lever_arm_m: the antenna in the IMU frame.
+  bool landmarks = false;
+  fusion::LandmarkOptions landmark_options;
+  Eigen::Vector3d lever_arm_m = Eigen::Vector3d::Zero();
   // Test aid only (daemon_lidar_worker_test, via CanyondArgs; not in the configuration): the
   // worker sleeps this long per scan before it takes the map, as if it were that much slower.
   std::int64_t debug_scan_delay_ns = 0;
@@ -86,7 +93,7 @@ struct LidarNlosAidingOptions {
 // them in, so --fast replays equal it. latest() reads the snapshot the worker leaves after each
 // scan under a mutex held for the copy; in real time the estimator does not wait for it (it
 // reads the previous copy while the worker writes).
-class LidarNlosAiding final : public AidingProvider, public fusion::LioLink {
+class LidarNlosAiding final : public AidingProvider, public fusion::RtkLioLink {
  public:
   // `stage` (owned by the caller) is the ladder step this provider prepares. Until
   // start_worker() the scans are processed inside on_scan() (no thread).
@@ -112,6 +119,9 @@ class LidarNlosAiding final : public AidingProvider, public fusion::LioLink {
   // LioLink (options.lio).
   bool latest(fusion::LioSnapshot* out) const override;
   void add_fix(const fusion::LioGnssFix& fix) override;
+  // RtkLioLink (options.landmarks): the newest scan's landmarks, read as latest() reads the
+  // snapshot (real time: never waits, the copy taken before serves while the worker writes).
+  bool landmarks(fusion::LandmarkScan* out) override;
 
   // Read after the threads ended.
   const LidarNlosPipeline& pipeline() const { return pipeline_; }
@@ -216,6 +226,10 @@ class LidarNlosAiding final : public AidingProvider, public fusion::LioLink {
   bool have_snapshot_ = false;        // under snapshot_mu_
   mutable fusion::LioSnapshot read_;  // estimator: the last copy taken
   mutable bool have_read_ = false;
+  std::unique_ptr<fusion::LandmarkSet> landmark_set_;  // worker (options.landmarks)
+  fusion::LandmarkScan landmark_work_;                 // worker
+  fusion::LandmarkScan landmarks_;                     // under snapshot_mu_
+  fusion::LandmarkScan landmarks_read_;                // estimator: the last copy taken
   std::atomic<std::uint64_t> lio_imu_dropped_{0};
   std::atomic<std::uint64_t> lio_fixes_dropped_{0};
 };

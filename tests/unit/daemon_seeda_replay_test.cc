@@ -216,6 +216,120 @@ TEST_F(SeedaReplay, CanyondLioEqualsCanyonSolveLio) {
   EXPECT_GT(max_diff_m, 0.05);
 }
 
+// estimator.rtk_lio: seed A's first embodiment as the RTK rung. The LIO runs on the LiDAR
+// worker, which also measures the landmarks of its map after each scan; the rung (RTK-NE, the
+// landmarks in the float, the feedback to the LIO over the fix queue, the LIO's dead reckoning)
+// runs on the estimator thread. canyond --replay --fast publishes the offline
+// `canyon solve --mode rtk-lio --rtk-lio-classes window` positions on every rtk-lio epoch within
+// 3 cm (see below why not to the bit), with the same landmark epochs and feedback counts;
+// landmark rows were used and the LIO was fed back.
+TEST_F(SeedaReplay, CanyondRtkLioEqualsCanyonSolveRtkLio) {
+  ASSERT_TRUE(sim_ok_) << "canyon sim failed";
+  const fs::path sim = dir_ / "sim";
+  ASSERT_TRUE(fs::exists(sim / "base.obs"));
+  const std::string files = " --obs " + (sim / "rover.obs").string() + " --base " +
+                            (sim / "base.obs").string() + " --nav " + (sim / "nav.rnx").string() +
+                            " --lidar " + (sim / "lidar.pcap").string() + " --imu " +
+                            (sim / "imu.xbus").string();
+  const fs::path pos = dir_ / "rtklio.pos";
+  const fs::path solve_err = dir_ / "rtklio-solve.err";
+  ASSERT_EQ(std::system((bin_ + "/canyon solve --mode rtk-lio --rtk-lio-classes window" + files +
+                         " --out " + pos.string() + " 2>" + solve_err.string())
+                            .c_str()),
+            0)
+      << slurp(solve_err);
+  const auto offline = read_pos(pos);
+  ASSERT_GE(offline.size(), 40u);
+
+  const fs::path json = dir_ / "rtklio.jsonl";
+  const fs::path config = dir_ / "rtklio.yaml";
+  // DDS on loopback with the independent subscriber (C, its own idlc types), as for RTK-NE.
+  const std::string src = CANYON_TEST_DATA;
+  setenv("CYCLONEDDS_URI",
+         ("file://" + (fs::path(src) / ".." / ".." / "config" / "cyclonedds-loopback.xml")
+                          .lexically_normal()
+                          .string())
+             .c_str(),
+         1);
+  const int domain = 200 + static_cast<int>(getpid() % 30);
+  std::ofstream(config) << "estimator:\n  mode: auto\n  rtk_lio: true\n  output_rate_hz: 0\n"
+                           "outputs:\n  dds:\n    enabled: true\n    domain_id: "
+                        << domain
+                        << "\n    satellite_status: true\n    wait_for_readers_s: 20\n"
+                           "  json:\n    enabled: true\n    path: "
+                        << json.string() << "\n    health: false\n";
+  testing::Daemon subscriber;
+  const fs::path sub_out = dir_ / "rtklio-subscriber.txt";
+  ASSERT_TRUE(
+      subscriber.start({bin_ + "/dds_sat_subscriber", std::to_string(domain), "0", "3"}, sub_out));
+  const fs::path err = dir_ / "rtklio.err";
+  ASSERT_EQ(std::system((bin_ + "/canyond --config " + config.string() + " --replay " +
+                         sim.string() + " --fast 2>" + err.string())
+                            .c_str()),
+            0)
+      << slurp(err);
+  const std::int64_t until = testing::mono_ns() + testing::s_to_ns(30.0);
+  while (subscriber.alive() && testing::mono_ns() < until) {
+    testing::sleep_until_ns(testing::mono_ns() + 50'000'000);
+  }
+  EXPECT_FALSE(subscriber.alive()) << "the subscriber did not finish";
+  subscriber.stop(2.0);
+  const std::string log = slurp(err);
+  const std::string solve_log = slurp(solve_err);
+  EXPECT_NE(log.find("ladder rtk-lio -> cr-wls -> wls -> hold"), std::string::npos) << log;
+  EXPECT_NE(log.find("0 IMU samples and 0 fixes dropped"), std::string::npos) << log;
+  // The same counts as the offline loop's: landmark epochs and rows, what was fed back.
+  auto between = [](const std::string& text, const std::string& from, const std::string& to) {
+    const auto b = text.find(from);
+    if (b == std::string::npos) return std::string();
+    const auto e = text.find(to, b);
+    return e == std::string::npos ? std::string() : text.substr(b, e - b);
+  };
+  const std::string landmarks = between(solve_log, "rtk-lio: ", " rows used");
+  ASSERT_FALSE(landmarks.empty()) << solve_log;
+  const std::string rows = landmarks.substr(landmarks.find('(') + 1);
+  const std::string epochs_with = landmarks.substr(9, landmarks.find('(') - 9);
+  EXPECT_NE(log.find(epochs_with), std::string::npos) << log << solve_log;
+  const std::string live = between(log, epochs_with + "(", " rows used");
+  ASSERT_FALSE(live.empty()) << log;
+  const int rows_offline = std::atoi(rows.c_str());
+  const int rows_live = std::atoi(live.substr(live.find('(') + 1).c_str());
+  EXPECT_GT(rows_offline, 0) << solve_log;
+  // The first epoch has no LiDAR map yet: its snapshot fix (the one feedback that places the
+  // LIO, and the covariance of each float fed back) is RTK-NE's WLS in canyond and the seed-A
+  // solver's in `canyon solve`, so the loops differ by millimetres and a few gated rows.
+  EXPECT_NEAR(rows_live, rows_offline, 0.02 * rows_offline) << log << solve_log;
+  const std::string fed = between(solve_log, "fed back ", "dead reckoning");
+  ASSERT_FALSE(fed.empty()) << solve_log;
+  EXPECT_NE(log.find(fed), std::string::npos) << log << solve_log;
+  EXPECT_EQ(fed.find("fed back 0 fixed, 0 float"), std::string::npos) << solve_log;
+
+  const auto fixes = read_fixes(json);
+  std::size_t k = 0, on_rung = 0;
+  double max_h_m = 0.0, max_v_m = 0.0;
+  for (const Fix& f : fixes) {
+    if (f.step != "rtk-lio") continue;
+    ++on_rung;
+    while (k < offline.size() && offline[k].tow_s < f.tow_s - 0.5e-3) ++k;
+    ASSERT_LT(k, offline.size()) << f.tow_s;
+    EXPECT_NEAR(f.tow_s, offline[k].tow_s, 1e-3);
+    const double dn = (f.lat_deg - offline[k].lat_deg) * 111.32e3;
+    const double de =
+        (f.lon_deg - offline[k].lon_deg) * 111.32e3 * std::cos(f.lat_deg * M_PI / 180.0);
+    max_h_m = std::max(max_h_m, std::hypot(dn, de));
+    max_v_m = std::max(max_v_m, std::fabs(f.h_m - offline[k].h_m));
+  }
+  std::printf(
+      "[ rtk-lio ] %zu of %zu published fixes from the rtk-lio rung; against canyon solve "
+      "--mode rtk-lio --rtk-lio-classes window: up to %.4f m horizontal, %.4f m vertical; "
+      "%d rows used (%d offline)\n",
+      on_rung, fixes.size(), max_h_m, max_v_m, rows_live, rows_offline);
+  // Measured: 7.6 mm horizontal, 12.8 mm vertical.
+  EXPECT_LT(max_h_m, 0.03);
+  EXPECT_LT(max_v_m, 0.03);
+  EXPECT_GE(on_rung, fixes.size() * 9 / 10);
+}
+
 // The LiDAR stops for 10 s (packets cut out of the capture, as when the sensor's UDP stream goes
 // silent) and comes back. The ladder's rule (estimator.lidar_timeout_s, 2 s by default): an
 // epoch more than that after the last scan is not LiDAR-aided; CR-WLS steps aside for WLS,

@@ -5,14 +5,17 @@
 // the sample (end to end, beside the write-return figure), the CPU the process and each of its
 // threads used, the LiDAR worker's timing and late-map epochs, and the sky camera's.
 //
-//   bench_daemon_latency DIR [ladder=auto|rtk|cr_wls|lio|wls|fused_unet|fused_otsu] [seconds=60]
+//   bench_daemon_latency DIR [ladder=auto|rtk|rtk_lio|cr_wls|lio|wls|fused_unet|fused_otsu]
+//                        [seconds=60]
 //                        [latency_ms=0] [speed=1]
 //
 // DIR: a replay folder, e.g. `canyon sim --preset canyon1 ... --out DIR`. auto = the ladder the
 // folder's inputs give: RTK-NE (base.obs; LiDAR NLOS classes out of the DDs) -> CR-WLS (LiDAR
 // NLOS aiding, every scan through the odometry) -> WLS -> hold, as canyond runs with a base, a
 // Velodyne and an Xsens; rtk requires the base; cr_wls leaves the RTK rung out; lio is cr_wls
-// with seed A's LIO on the LiDAR worker under it (estimator.lio); fused_unet / fused_otsu are
+// with seed A's LIO on the LiDAR worker under it (estimator.lio); rtk_lio is auto with the RTK
+// rung as seed A's RTK-LIO loop (estimator.rtk_lio: the LIO and its landmarks on the LiDAR
+// worker, the landmark rows in the float, the feedback to the LIO); fused_unet / fused_otsu are
 // cr_wls with the sky camera (DIR/fisheye/, `canyon sim --fisheye`) fused into the NLOS classes,
 // its frames segmented by the shipped U-net (config/models) or Otsu-blue on the camera worker.
 #include <signal.h>
@@ -133,7 +136,8 @@ int main(int argc, char** argv) {
   namespace rt = canyon::runtime;
   if (argc < 2) {
     std::fprintf(stderr,
-                 "usage: bench_daemon_latency DIR [auto|rtk|cr_wls|lio|wls|fused_unet|fused_otsu] "
+                 "usage: bench_daemon_latency DIR "
+                 "[auto|rtk|rtk_lio|cr_wls|lio|wls|fused_unet|fused_otsu] "
                  "[seconds=60] [latency_ms=0] [speed=1]\n");
     return 2;
   }
@@ -154,6 +158,7 @@ int main(int argc, char** argv) {
                           : ladder == "rtk" ? canyon::EstimatorMode::kRtk
                                             : canyon::EstimatorMode::kAuto;
   config.estimator.lio = ladder == "lio";
+  config.estimator.rtk_lio = ladder == "rtk_lio";
   if (camera) {
     config.estimator.nlos_source = canyon::NlosSource::kFused;
     config.estimator.camera_segmenter =

@@ -91,6 +91,9 @@ struct SolveArgs {
   // --mode rtk-lio (seed A embodiment 1, core/fusion/rtk_lio.h).
   bool no_landmarks = false;
   std::string float_feedback = "float-snapshot-cov";
+  // Whose map classifies NLOS: the LIO's (seed A claim 1) or the AHRS + ICP sliding window's
+  // (RTK-NE's; canyond's rtk-lio rung).
+  std::string rtk_lio_classes = "lio";
   double float_feedback_cov_scale = 30.0;
   std::string config_path;
   // --mode auto: canyond's configuration (its estimator section builds the ladder).
@@ -829,6 +832,7 @@ int run_rtk(const SolveArgs& args) {
   // RTK-LIO: the NLOS classes from the LIO's PCM (r-wls: every NLOS leaves the DDs), the PCM's
   // landmarks in the float, the RTK solution fed back to the PCM.
   const bool rtk_lio = args.mode == "rtk-lio";
+  std::unique_ptr<fusion::DirectRtkLioLink> link;
   std::unique_ptr<fusion::RtkLioLoop> loop;
   std::vector<double> hdop_gnss, hdop_landmarks;
   std::size_t n_landmark_rows = 0;
@@ -842,7 +846,12 @@ int run_rtk(const SolveArgs& args) {
     SeedaSolverInputs in{NlosMode::kRWls, options.spp,   args.config_path,
                          args.lidar_path, args.imu_path, rover_header.approx_pos_m};
     in.lio = true;
-    in.lio_map = true;
+    if (args.rtk_lio_classes != "lio" && args.rtk_lio_classes != "window") {
+      std::fprintf(stderr, "canyon solve: --rtk-lio-classes '%s': one of lio, window\n",
+                   args.rtk_lio_classes.c_str());
+      return 2;
+    }
+    in.lio_map = args.rtk_lio_classes == "lio";
     in.lio_external_feedback = true;
     auto s = SeedaSolver::create(in);
     if (!s) {
@@ -883,7 +892,9 @@ int run_rtk(const SolveArgs& args) {
       std::fprintf(stderr, "canyon solve: %s\n", error.c_str());
       return 2;
     }
-    loop = std::make_unique<fusion::RtkLioLoop>(lo, seeda->lio_for_feedback());
+    link = std::make_unique<fusion::DirectRtkLioLink>(seeda->lio_for_feedback(), lo.landmarks,
+                                                      lo.lever_arm_m);
+    loop = std::make_unique<fusion::RtkLioLoop>(lo, link.get());
   } else if (args.nlos.rfind("labels:", 0) == 0) {
     if (!load_nlos_labels(args.nlos.substr(7), &labels, &error)) {
       std::fprintf(stderr, "canyon solve: --nlos: %s\n", error.c_str());
@@ -1258,6 +1269,11 @@ void add_solve_command(CLI::App& app) {
   cmd->add_option("--float-feedback-cov-scale", args->float_feedback_cov_scale,
                   "--mode rtk-lio: the float feedback's covariance x this (its errors last as "
                   "long as a street; the map takes each position as independent)")
+      ->capture_default_str();
+  cmd->add_option("--rtk-lio-classes", args->rtk_lio_classes,
+                  "--mode rtk-lio: whose map classifies NLOS: lio (the LIO's point cloud map) or "
+                  "window (the AHRS + ICP sliding-window map, as RTK-NE and canyond's rtk-lio "
+                  "rung)")
       ->capture_default_str();
   cmd->add_option("--config", args->config_path,
                   "Seed-A parameters YAML (sections lidar, nlos, weighting, extrinsic)")
