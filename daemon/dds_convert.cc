@@ -165,7 +165,7 @@ std::size_t to_dds(const PositionSolution& sol, std::uint32_t seq_no, canyon_Sat
     const SatReport& s = sol.sats[i];
     canyon_SatelliteEntry& e = out->satellites._buffer[i];
     e = canyon_SatelliteEntry{};
-    e.system = constellation_letter(s.sat.sys);
+    e.system = s.kind == SatKind::kLandmark ? 'L' : constellation_letter(s.sat.sys);
     e.prn = s.sat.prn;
     e.elevation_deg = to_float(s.el_rad * kRadToDeg);
     e.azimuth_deg = to_float(s.az_rad * kRadToDeg);
@@ -181,6 +181,7 @@ std::size_t to_dds(const PositionSolution& sol, std::uint32_t seq_no, canyon_Sat
     e.used = s.used;
     e.reason = static_cast<std::uint8_t>(s.reason);
     e.class_sensor = static_cast<std::uint8_t>(s.class_sensor);
+    e.kind = static_cast<std::uint8_t>(s.kind);
   }
   return sol.sats.size() - n;
 }

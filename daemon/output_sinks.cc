@@ -30,7 +30,7 @@ OutputMeta output_meta(const runtime::PublishedSolution& s) {
                                                       : output_mode(step, s.used_imu);
   m.predicted = s.predicted;
   m.rx_mono_ns = s.rx_mono_ns;
-  m.sats_tracked = static_cast<int>(s.solution.sats.size());
+  m.sats_tracked = satellites_tracked(s.solution);
   m.integrity = s.integrity;
   return m;
 }

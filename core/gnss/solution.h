@@ -103,8 +103,18 @@ struct RtkDetails {
 // LiDAR map, the sky camera, or both agreeing.
 enum class NlosSensor : std::uint8_t { kNone, kLidar, kCamera, kBoth };
 
+// What a report is: a satellite's signal, or one of RTK-LIO's auxiliary landmark satellites
+// (seed A claim 1: a plane of the LIO's point cloud map as a ranging source; sat.prn is its row
+// number 1..16 in the epoch, sat.sys means nothing, the sat log names it "L01", DDS system 'L').
+// A landmark's el/az are the direction from the antenna to the plane (along its normal),
+// residual_m its range residual after the epoch's solution, weight 1/(its variance plus the map's
+// georeferencing variance along it), used whether it passed the float's gate (else reason
+// excluded_fde); cn0 0, no class.
+enum class SatKind : std::uint8_t { kSatellite, kLandmark };
+
 struct SatReport {
   SatId sat;
+  SatKind kind = SatKind::kSatellite;
   double el_rad = 0.0;
   double az_rad = 0.0;
   double cn0_dbhz = 0.0;
@@ -143,6 +153,13 @@ struct PositionSolution {
   RtkDetails rtk;
   std::vector<SatReport> sats;
 };
+
+// The satellites among a solution's reports (not RTK-LIO's landmark entries).
+inline int satellites_tracked(const PositionSolution& s) {
+  int n = 0;
+  for (const SatReport& r : s.sats) n += r.kind == SatKind::kSatellite ? 1 : 0;
+  return n;
+}
 
 // The quality the outputs publish: a solution with a position whose stage set no quality (a stage
 // or test written before the field) is a single-point fix; without a position it is none.

@@ -376,8 +376,8 @@ void IntegrityMonitor::separate(const PositionSolution& sol, const Published& pu
   clock_used_.fill(false);
   for (std::size_t j = 0; j < sol.sats.size(); ++j) {
     const SatReport& r = sol.sats[j];
-    if (!r.used || !(r.weight > 0.0) || !std::isfinite(r.residual_m) || !std::isfinite(r.el_rad) ||
-        !std::isfinite(r.az_rad)) {
+    if (r.kind != SatKind::kSatellite || !r.used || !(r.weight > 0.0) ||
+        !std::isfinite(r.residual_m) || !std::isfinite(r.el_rad) || !std::isfinite(r.az_rad)) {
       continue;
     }
     if (n_used_ == static_cast<std::size_t>(kMaxSats)) break;  // more are not monitored

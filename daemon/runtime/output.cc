@@ -123,7 +123,7 @@ void JsonLinesSink::on_solution(const PublishedSolution& s) {
         .field("sd_n_m", std::sqrt(std::max(0.0, sol.cov_enu_m2(1, 1))))
         .field("sd_u_m", std::sqrt(std::max(0.0, sol.cov_enu_m2(2, 2))))
         .field("n_used", sol.n_used)
-        .field("n_tracked", static_cast<std::uint64_t>(sol.sats.size()))
+        .field("n_tracked", static_cast<std::uint64_t>(satellites_tracked(sol)))
         .field("n_aiding_rows", sol.n_aiding_rows)
         .field("hdop", sol.hdop)
         .field("prediction_s", s.prediction_s)

@@ -401,7 +401,7 @@ TEST_F(DdsLoopback, SatelliteStatusBestEffortReachesListener) {
   EXPECT_NE(l.find("{\"sat\":\"G05\",\"elevation_deg\":45,\"azimuth_deg\":90,\"cn0_dbhz\":44,"
                    "\"los_class\":\"unknown\",\"delay_valid\":false,\"nlos_delay_m\":0,"
                    "\"residual_valid\":true,\"residual_m\":1.25,\"weight\":0.5,\"used\":true,"
-                   "\"reason\":\"used\",\"class_sensor\":\"\"}"),
+                   "\"reason\":\"used\",\"class_sensor\":\"\",\"kind\":\"satellite\"}"),
             std::string::npos)
       << l;
   EXPECT_NE(l.find("\"sat\":\"E11\""), std::string::npos) << l;

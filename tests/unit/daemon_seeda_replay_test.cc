@@ -328,6 +328,75 @@ TEST_F(SeedaReplay, CanyondRtkLioEqualsCanyonSolveRtkLio) {
   EXPECT_LT(max_h_m, 0.03);
   EXPECT_LT(max_v_m, 0.03);
   EXPECT_GE(on_rung, fixes.size() * 9 / 10);
+
+  // The landmark satellites as their own kind of entry: in the sat log of
+  // `canyon solve --mode auto` (the same Canyond) as L01.., and on the wire (system 'L', kind 1)
+  // with the same names, used flags and residuals, epoch by epoch.
+  const fs::path sats = dir_ / "rtklio.sats.csv";
+  ASSERT_EQ(std::system((bin_ + "/canyon solve --quiet --mode auto --canyond-config " +
+                         config.string() + files + " --out " + (dir_ / "rtklio-auto.pos").string() +
+                         " --sat-log " + sats.string() + " 2>/dev/null")
+                            .c_str()),
+            0);
+  struct Landmark {
+    std::string name;
+    int used;
+    double residual_m;
+  };
+  std::map<long long, std::vector<Landmark>> logged, wire;
+  for (const std::string& l : lines_of(slurp(sats))) {
+    if (l.empty() || l.rfind("week", 0) == 0) continue;
+    std::vector<std::string> f;
+    std::stringstream ss(l);
+    for (std::string c; std::getline(ss, c, ',');) f.push_back(c);
+    if (f.size() < 10 || f[2].empty() || f[2][0] != 'L') continue;
+    // week,tow,sat,el_deg,az_deg,cn0_dbhz,residual_m,weight,used,reason
+    EXPECT_LT(std::fabs(std::stod(f[3])), 20.0) << l;  // a facade: near the horizon
+    EXPECT_EQ(f[8] == "1", f[9] == "used") << l;
+    logged[std::llround(std::stod(f[1]) * 1e3)].push_back({f[2], std::stoi(f[8]), std::stod(f[6])});
+  }
+  for (const std::string& l : lines_of(slurp(sub_out))) {
+    std::istringstream in(l);
+    std::string tag, sat;
+    in >> tag;
+    if (tag != "S") continue;
+    long long gpst_ns;
+    int cls, delay_valid, used;
+    unsigned reason, sensor, kind;
+    int residual_valid;
+    double delay, residual, weight;
+    in >> gpst_ns >> sat >> cls >> delay_valid >> delay >> used >> reason >> sensor >> kind >>
+        residual_valid >> residual >> weight;
+    ASSERT_FALSE(in.fail()) << l;
+    EXPECT_EQ(kind == 1, sat[0] == 'L') << l;
+    if (kind != 1) continue;
+    EXPECT_EQ(residual_valid, 1) << l;
+    EXPECT_EQ(used == 1, weight > 0.0) << l;
+    const double tow = static_cast<double>(gpst_ns % 604'800'000'000'000LL) * 1e-9;
+    wire[std::llround(tow * 1e3)].push_back({sat, used, residual});
+  }
+  std::size_t n_logged = 0, n_used = 0;
+  for (const auto& [tow_ms, v] : logged) {
+    n_logged += v.size();
+    for (const Landmark& m : v) n_used += static_cast<std::size_t>(m.used);
+  }
+  std::printf(
+      "[ rtk-lio ] %zu landmark entries in the sat log (%zu used) over %zu epochs, %zu "
+      "epochs of them on the wire\n",
+      n_logged, n_used, logged.size(), wire.size());
+  EXPECT_GT(n_used, 0u);
+  // Best effort: an epoch the loopback dropped is gone; most arrive.
+  EXPECT_GE(wire.size(), logged.size() * 9 / 10);
+  for (const auto& [tow_ms, v] : wire) {
+    const auto it = logged.find(tow_ms);
+    ASSERT_NE(it, logged.end()) << "landmarks on the wire at tow " << tow_ms << " ms, not logged";
+    ASSERT_EQ(v.size(), it->second.size()) << tow_ms;
+    for (std::size_t i = 0; i < v.size(); ++i) {
+      EXPECT_EQ(v[i].name, it->second[i].name) << tow_ms;
+      EXPECT_EQ(v[i].used, it->second[i].used) << tow_ms << " " << v[i].name;
+      EXPECT_NEAR(v[i].residual_m, it->second[i].residual_m, 1.5e-3) << tow_ms << " " << v[i].name;
+    }
+  }
 }
 
 // The LiDAR stops for 10 s (packets cut out of the capture, as when the sensor's UDP stream goes

@@ -172,6 +172,7 @@ std::string sat_json(const canyon_SatelliteStatus& s) {
         .field("used", e.used)
         .field("reason", to_string(static_cast<SatReason>(e.reason)))
         .field("class_sensor", to_string(static_cast<NlosSensor>(e.class_sensor & 3u)))
+        .field("kind", e.kind == 1 ? "landmark" : "satellite")
         .end_object();
   }
   j.end_array();

@@ -18,6 +18,14 @@ std::string number(double v, int decimals) {
   return buf;
 }
 
+// "G05"; an RTK-LIO landmark entry "L01".
+std::string sat_name(const SatReport& s) {
+  if (s.kind != SatKind::kLandmark) return s.sat.to_string();
+  char buf[8];
+  std::snprintf(buf, sizeof(buf), "L%02u", static_cast<unsigned>(s.sat.prn));
+  return buf;
+}
+
 }  // namespace
 
 std::vector<SatLogColumn> default_sat_log_columns() {
@@ -26,8 +34,7 @@ std::vector<SatLogColumn> default_sat_log_columns() {
                   const SatReport&) { return std::to_string(t.week()); }},
       {"tow",
        [](GnssTime t, const PositionSolution&, const SatReport&) { return number(t.tow_s(), 3); }},
-      {"sat",
-       [](GnssTime, const PositionSolution&, const SatReport& s) { return s.sat.to_string(); }},
+      {"sat", [](GnssTime, const PositionSolution&, const SatReport& s) { return sat_name(s); }},
       {"el_deg", [](GnssTime, const PositionSolution&,
                     const SatReport& s) { return number(s.el_rad * kRadToDeg, 2); }},
       {"az_deg", [](GnssTime, const PositionSolution&,

@@ -1189,6 +1189,7 @@ void RtkStage::solve(const EpochContext& ctx, PositionSolution* out) {
   const bool fixed = info_.n_phase_dd > 0 && resolve(lin_pos);
   fill(ctx, spp_, fixed, out);
   landmark_hdop(ctx);
+  if (landmarks) landmark_reports(ctx, out);
   if (landmarks) {
     const int n = n_states_;
     x_.head(n) = x_saved_.head(n);
@@ -1269,6 +1270,34 @@ int landmark_update(const LandmarkInput& in, double gate_sigma, int n, Eigen::Ve
   auto pp = p->topLeftCorner(n, n);
   pp = 0.5 * (pp + pp.transpose()).eval();
   return m;
+}
+
+void RtkStage::landmark_reports(const EpochContext& ctx, PositionSolution* out) const {
+  const LandmarkInput& in = *ctx.landmarks;
+  const int offered = std::min(static_cast<int>(in.ranges.size()), kMaxLandmarks);
+  const Eigen::Vector3d llh = geo::ecef_to_llh(out->ecef_m);
+  const Eigen::Matrix3d rot = geo::ecef_to_enu_rotation(llh.x(), llh.y());
+  for (int k = 0; k < offered; ++k) {
+    const LandmarkRange& r = in.ranges[static_cast<std::size_t>(k)];
+    bool used = false;
+    for (int j = 0; j < info_.n_landmarks; ++j) {
+      used = used || landmark_work_.rows[static_cast<std::size_t>(j)] == k;
+    }
+    SatReport rep;
+    rep.kind = SatKind::kLandmark;
+    rep.sat.prn = static_cast<std::uint8_t>(k + 1);
+    // The plane's normal points at the LiDAR: the landmark lies along -n.
+    const Eigen::Vector3d toward = -(rot * r.u_ecef);
+    rep.el_rad = std::asin(std::clamp(toward.z() / toward.norm(), -1.0, 1.0));
+    rep.az_rad = std::atan2(toward.x(), toward.y());
+    if (rep.az_rad < 0.0) rep.az_rad += 2.0 * M_PI;
+    rep.residual_m = r.value_m - r.u_ecef.dot(out->ecef_m);
+    const double var = r.var_m2 + r.u_ecef.dot(in.map_cov_ecef_m2 * r.u_ecef);
+    rep.used = used;
+    rep.weight = used && var > 0.0 ? 1.0 / var : 0.0;
+    rep.reason = used ? SatReason::kUsed : SatReason::kExcludedFde;
+    out->sats.push_back(rep);
+  }
 }
 
 void RtkStage::landmark_hdop(const EpochContext& ctx) {

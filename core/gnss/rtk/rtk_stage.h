@@ -345,6 +345,8 @@ class RtkStage final : public SnapshotStage {
   // Landmarks: the filter before their rows (restored after the epoch's AR and output, so the
   // map's error never accumulates in the filter), the GNSS-only float, HDOP workspace.
   void landmark_hdop(const EpochContext& ctx);
+  // The landmarks offered as their own kind of report (SatKind::kLandmark) after the satellites.
+  void landmark_reports(const EpochContext& ctx, PositionSolution* out) const;
   Eigen::VectorXd x_saved_;
   Eigen::MatrixXd p_saved_;
   LandmarkWork landmark_work_;

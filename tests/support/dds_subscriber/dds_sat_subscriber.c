@@ -4,6 +4,7 @@
  * SatelliteStatus sample and one per NavSolution, then exits after `count` NavSolutions or when
  * nothing arrived for `idle_s` seconds once something had:
  *   S <gpst_ns> <sys><prn> <los_class> <delay_valid> <nlos_delay_m> <used> <reason> <class_sensor>
+ *     <kind> <residual_valid> <residual_m> <weight>
  *   N <gpst_ns> <fix_type> <quality> <mode> <sats_used> <sats_tracked> <rx_ns> <publish_ns>
  * Usage: dds_sat_subscriber DOMAIN COUNT IDLE_S */
 #include <stdio.h>
@@ -15,9 +16,10 @@
 static void print_sats(const canyon_SatelliteStatus* s) {
   for (uint32_t i = 0; i < s->satellites._length; ++i) {
     const canyon_SatelliteEntry* e = &s->satellites._buffer[i];
-    printf("S %lld %c%02u %d %d %.3f %d %u %u\n", (long long)s->gpst_ns, e->system,
+    printf("S %lld %c%02u %d %d %.3f %d %u %u %u %d %.3f %g\n", (long long)s->gpst_ns, e->system,
            (unsigned)e->prn, (int)e->los_class, e->delay_valid ? 1 : 0, (double)e->nlos_delay_m,
-           e->used ? 1 : 0, (unsigned)e->reason, (unsigned)e->class_sensor);
+           e->used ? 1 : 0, (unsigned)e->reason, (unsigned)e->class_sensor, (unsigned)e->kind,
+           e->residual_valid ? 1 : 0, (double)e->residual_m, (double)e->weight);
   }
 }
 
