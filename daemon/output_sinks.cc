@@ -11,7 +11,7 @@ namespace canyon {
 
 OutputMode output_mode(std::string_view step, bool used_imu) {
   if (step == "cr-wls" || step == "cr_wls") return OutputMode::kCrWls;
-  if (step == "rtk" || step == "rtk-ne") return OutputMode::kRtk;
+  if (step == "rtk" || step == "rtk-ne" || step == "rtk-lio") return OutputMode::kRtk;
   if (step == "hold" || step == "predicted") {
     return used_imu ? OutputMode::kImuHold : OutputMode::kMotionHold;
   }
@@ -30,7 +30,7 @@ OutputMeta output_meta(const runtime::PublishedSolution& s) {
                                                       : output_mode(step, s.used_imu);
   m.predicted = s.predicted;
   m.rx_mono_ns = s.rx_mono_ns;
-  m.sats_tracked = static_cast<int>(s.solution.sats.size());
+  m.sats_tracked = satellites_tracked(s.solution);
   m.integrity = s.integrity;
   return m;
 }
