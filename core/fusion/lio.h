@@ -52,8 +52,9 @@ struct VehicleMotionOptions {
   // keyframe (each scan, 10 Hz); 0 = off. Lateral 0.01 m/s measured on the real TST scene
   // without GNSS (segment 2, whose open stretches leave only the road plane to the LiDAR):
   // horizontal drift 10.8 % -> 0.30 % (0.02 m/s: 0.56 %, 0.005 m/s: 0.18 %), yaw 1.51 ->
-  // 0.14 deg/100 m; canyon 1 and TST segment 1 unchanged. Vertical off: the simulator's vehicle
-  // keeps zero pitch on climbing roads (TruthTrajectory), so its body does move vertically.
+  // 0.14 deg/100 m; canyon 1 and TST segment 1 unchanged. Vertical off: measured when the
+  // scene mode's vehicle kept zero pitch on climbing roads; it now pitches with the road
+  // (TruthTrajectory), and the vertical row is not measured on it yet.
   double lateral_sigma_m_s = 0.01;
   double vertical_sigma_m_s = 0.0;
 };
