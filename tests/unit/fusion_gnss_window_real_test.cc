@@ -92,23 +92,16 @@ std::vector<WindowEpoch> run_window(const RinexObsFile& rover, const RinexObsFil
   return out;
 }
 
-Eigen::Vector3d position_file(const std::string& path) {
-  std::ifstream in(path);
-  std::array<double, 3> llh{};
-  for (double& v : llh) in >> v;
-  EXPECT_FALSE(in.fail()) << path;
-  return rtk::testing::llh_deg_to_ecef(llh[0], llh[1], llh[2]);
-}
-
 TEST(FusionGnssWindowReal, NagoyaStaticPair) {
   CANYON_REQUIRE_SHARED("matrtklib_static_nagoya_rtk/rover.obs.gz");
   const std::string dir = canyon::testing::shared_data("matrtklib_static_nagoya_rtk/");
   const RinexObsFile rover = rtk::testing::load_obs(dir + "rover.obs.gz");
   const RinexObsFile base = rtk::testing::load_obs(dir + "base.obs.gz");
   const EphemerisStore eph(rtk::testing::load_nav(dir + "base.nav"));
-  const Eigen::Vector3d truth = position_file(dir + "rover_position.txt");
+  const Eigen::Vector3d truth = rtk::testing::read_position_file(dir + "rover_position.txt");
   const auto sol =
-      run_window(rover, base, eph, position_file(dir + "base_position.txt"), rtk::RtkOptions{});
+      run_window(rover, base, eph, rtk::testing::read_position_file(dir + "base_position.txt"),
+                 rtk::RtkOptions{});
   int fixed = 0, rejected = 0, adop_below = 0;
   double sum_2d = 0.0, max_2d = 0.0;
   std::vector<double> adop_float;

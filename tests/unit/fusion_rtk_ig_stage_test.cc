@@ -18,23 +18,15 @@
 namespace canyon::fusion {
 namespace {
 
-Eigen::Vector3d position_file(const std::string& path) {
-  std::ifstream in(path);
-  std::array<double, 3> llh{};
-  for (double& v : llh) in >> v;
-  EXPECT_FALSE(in.fail()) << path;
-  return rtk::testing::llh_deg_to_ecef(llh[0], llh[1], llh[2]);
-}
-
 TEST(RtkIgStage, NagoyaStaticPairFixesInTheWindow) {
   CANYON_REQUIRE_SHARED("matrtklib_static_nagoya_rtk/rover.obs.gz");
   const std::string dir = canyon::testing::shared_data("matrtklib_static_nagoya_rtk/");
   const RinexObsFile rover = rtk::testing::load_obs(dir + "rover.obs.gz");
   const RinexObsFile base = rtk::testing::load_obs(dir + "base.obs.gz");
   const EphemerisStore eph(rtk::testing::load_nav(dir + "base.nav"));
-  const Eigen::Vector3d truth = position_file(dir + "rover_position.txt");
+  const Eigen::Vector3d truth = rtk::testing::read_position_file(dir + "rover_position.txt");
   BaseStation station;
-  station.ecef_m = position_file(dir + "base_position.txt");
+  station.ecef_m = rtk::testing::read_position_file(dir + "base_position.txt");
   RtkIgOptions o = RtkIgOptions::defaults();
   o.window.max_keyframes = 5;
   o.window.max_solver_time_s = kNoSolverBudget_s;

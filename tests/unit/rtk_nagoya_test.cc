@@ -13,23 +13,14 @@ namespace {
 
 using testing::llh_deg_to_ecef;
 
-// "lat lon h" as written in the data set's *_position.txt files.
-Eigen::Vector3d read_position(const std::string& path) {
-  std::ifstream f(path);
-  double lat = 0, lon = 0, h = 0;
-  f >> lat >> lon >> h;
-  EXPECT_TRUE(static_cast<bool>(f)) << path;
-  return llh_deg_to_ecef(lat, lon, h);
-}
-
 TEST(RtkNagoya, AllEpochsFixedMillimetres) {
   CANYON_REQUIRE_SHARED("matrtklib_static_nagoya_rtk/rover.obs.gz");
   const std::string dir = canyon::testing::shared_data("matrtklib_static_nagoya_rtk/");
   const RinexObsFile rover = testing::load_obs(dir + "rover.obs.gz");
   const RinexObsFile base = testing::load_obs(dir + "base.obs.gz");
   const EphemerisStore eph(testing::load_nav(dir + "base.nav"));
-  const Eigen::Vector3d base_pos = read_position(dir + "base_position.txt");
-  const Eigen::Vector3d truth = read_position(dir + "rover_position.txt");
+  const Eigen::Vector3d base_pos = testing::read_position_file(dir + "base_position.txt");
+  const Eigen::Vector3d truth = testing::read_position_file(dir + "rover_position.txt");
   ASSERT_EQ(rover.epochs.size(), 301u);
 
   const std::vector<testing::RtkEpoch> sol =
@@ -61,10 +52,11 @@ TEST(RtkNagoya, SingleFrequencyFixes) {
   const RinexObsFile rover = testing::load_obs(dir + "rover.obs.gz");
   const RinexObsFile base = testing::load_obs(dir + "base.obs.gz");
   const EphemerisStore eph(testing::load_nav(dir + "base.nav"));
-  const Eigen::Vector3d truth = read_position(dir + "rover_position.txt");
+  const Eigen::Vector3d truth = testing::read_position_file(dir + "rover_position.txt");
   RtkOptions o;
   o.frequencies = 1;
-  const auto sol = testing::run_rtk(rover, base, eph, read_position(dir + "base_position.txt"), o);
+  const auto sol =
+      testing::run_rtk(rover, base, eph, testing::read_position_file(dir + "base_position.txt"), o);
   int fixed = 0;
   double worst_fixed_3d = 0.0;
   for (const auto& e : sol) {

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <fstream>
 #include <string>
 #include <vector>
 
@@ -75,6 +76,15 @@ inline std::vector<RtkEpoch> run_rtk(const RinexObsFile& rover, const RinexObsFi
 
 inline Eigen::Vector3d llh_deg_to_ecef(double lat_deg, double lon_deg, double h_m) {
   return geo::llh_to_ecef(Eigen::Vector3d(lat_deg * M_PI / 180.0, lon_deg * M_PI / 180.0, h_m));
+}
+
+// "lat lon h" (degrees, metres) as written in the data sets' *_position.txt files, to ECEF.
+inline Eigen::Vector3d read_position_file(const std::string& path) {
+  std::ifstream f(path);
+  double lat = 0, lon = 0, h = 0;
+  f >> lat >> lon >> h;
+  EXPECT_TRUE(static_cast<bool>(f)) << path;
+  return llh_deg_to_ecef(lat, lon, h);
 }
 
 }  // namespace canyon::rtk::testing
