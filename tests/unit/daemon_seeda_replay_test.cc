@@ -69,6 +69,44 @@ class SeedaReplay : public ::testing::Test {
 
   static inline fs::path dir_;
   static inline std::string bin_;
+
+  // canyond --replay SIM --fast with estimator.mode auto (+ `estimator_keys`), DDS on loopback in
+  // `domain` with satellite status (waiting for readers) and JSON lines to `json`, while the
+  // independent subscriber (C, its own idlc types) writes its samples to `sub_out`; canyond's
+  // stderr goes to `err`.
+  static void replay_with_subscriber(const fs::path& sim, const std::string& estimator_keys,
+                                     int domain, const fs::path& config, const fs::path& json,
+                                     const fs::path& sub_out, const fs::path& err) {
+    const std::string src = CANYON_TEST_DATA;
+    setenv("CYCLONEDDS_URI",
+           ("file://" + (fs::path(src) / ".." / ".." / "config" / "cyclonedds-loopback.xml")
+                            .lexically_normal()
+                            .string())
+               .c_str(),
+           1);
+    std::ofstream(config) << "estimator:\n  mode: auto\n"
+                          << estimator_keys
+                          << "  output_rate_hz: 0\noutputs:\n  dds:\n    enabled: true\n"
+                             "    domain_id: "
+                          << domain
+                          << "\n    satellite_status: true\n    wait_for_readers_s: 20\n"
+                             "  json:\n    enabled: true\n    path: "
+                          << json.string() << "\n    health: false\n";
+    testing::Daemon subscriber;
+    ASSERT_TRUE(subscriber.start({bin_ + "/dds_sat_subscriber", std::to_string(domain), "0", "3"},
+                                 sub_out));
+    ASSERT_EQ(std::system((bin_ + "/canyond --config " + config.string() + " --replay " +
+                           sim.string() + " --fast 2>" + err.string())
+                              .c_str()),
+              0)
+        << slurp(err);
+    const std::int64_t until = testing::mono_ns() + testing::s_to_ns(30.0);
+    while (subscriber.alive() && testing::mono_ns() < until) {
+      testing::sleep_until_ns(testing::mono_ns() + 50'000'000);
+    }
+    EXPECT_FALSE(subscriber.alive()) << "the subscriber did not finish";
+    subscriber.stop(2.0);
+  }
   static inline bool sim_ok_ = false;
 };
 
@@ -244,36 +282,10 @@ TEST_F(SeedaReplay, CanyondRtkLioEqualsCanyonSolveRtkLio) {
   const fs::path json = dir_ / "rtklio.jsonl";
   const fs::path config = dir_ / "rtklio.yaml";
   // DDS on loopback with the independent subscriber (C, its own idlc types), as for RTK-NE.
-  const std::string src = CANYON_TEST_DATA;
-  setenv("CYCLONEDDS_URI",
-         ("file://" + (fs::path(src) / ".." / ".." / "config" / "cyclonedds-loopback.xml")
-                          .lexically_normal()
-                          .string())
-             .c_str(),
-         1);
-  const int domain = 200 + static_cast<int>(getpid() % 30);
-  std::ofstream(config) << "estimator:\n  mode: auto\n  rtk_lio: true\n  output_rate_hz: 0\n"
-                           "outputs:\n  dds:\n    enabled: true\n    domain_id: "
-                        << domain
-                        << "\n    satellite_status: true\n    wait_for_readers_s: 20\n"
-                           "  json:\n    enabled: true\n    path: "
-                        << json.string() << "\n    health: false\n";
-  testing::Daemon subscriber;
   const fs::path sub_out = dir_ / "rtklio-subscriber.txt";
-  ASSERT_TRUE(
-      subscriber.start({bin_ + "/dds_sat_subscriber", std::to_string(domain), "0", "3"}, sub_out));
   const fs::path err = dir_ / "rtklio.err";
-  ASSERT_EQ(std::system((bin_ + "/canyond --config " + config.string() + " --replay " +
-                         sim.string() + " --fast 2>" + err.string())
-                            .c_str()),
-            0)
-      << slurp(err);
-  const std::int64_t until = testing::mono_ns() + testing::s_to_ns(30.0);
-  while (subscriber.alive() && testing::mono_ns() < until) {
-    testing::sleep_until_ns(testing::mono_ns() + 50'000'000);
-  }
-  EXPECT_FALSE(subscriber.alive()) << "the subscriber did not finish";
-  subscriber.stop(2.0);
+  ASSERT_NO_FATAL_FAILURE(replay_with_subscriber(
+      sim, "  rtk_lio: true\n", 200 + static_cast<int>(getpid() % 30), config, json, sub_out, err));
   const std::string log = slurp(err);
   const std::string solve_log = slurp(solve_err);
   EXPECT_NE(log.find("ladder rtk-lio -> cr-wls -> wls -> hold"), std::string::npos) << log;
@@ -544,36 +556,10 @@ TEST_F(SeedaReplay, CanyondRtkNeEqualsCanyonSolve) {
   const fs::path config = dir_ / "rtkne.yaml";
   // DDS on loopback, a domain of this test's own; the independent subscriber (C, its own idlc
   // types) is up first and canyond waits for it.
-  const std::string src = CANYON_TEST_DATA;
-  setenv("CYCLONEDDS_URI",
-         ("file://" + (fs::path(src) / ".." / ".." / "config" / "cyclonedds-loopback.xml")
-                          .lexically_normal()
-                          .string())
-             .c_str(),
-         1);
-  const int domain = 100 + static_cast<int>(getpid() % 100);
-  std::ofstream(config) << "estimator:\n  mode: auto\n  output_rate_hz: 0\noutputs:\n  dds:\n"
-                           "    enabled: true\n    domain_id: "
-                        << domain
-                        << "\n    satellite_status: true\n    wait_for_readers_s: 20\n"
-                           "  json:\n    enabled: true\n    path: "
-                        << json.string() << "\n    health: false\n";
-  testing::Daemon subscriber;
   const fs::path sub_out = dir_ / "subscriber.txt";
-  ASSERT_TRUE(
-      subscriber.start({bin_ + "/dds_sat_subscriber", std::to_string(domain), "0", "3"}, sub_out));
   const fs::path err = dir_ / "rtkne.err";
-  ASSERT_EQ(std::system((bin_ + "/canyond --config " + config.string() + " --replay " +
-                         sim.string() + " --fast 2>" + err.string())
-                            .c_str()),
-            0)
-      << slurp(err);
-  const std::int64_t until = testing::mono_ns() + testing::s_to_ns(30.0);
-  while (subscriber.alive() && testing::mono_ns() < until) {
-    testing::sleep_until_ns(testing::mono_ns() + 50'000'000);
-  }
-  EXPECT_FALSE(subscriber.alive()) << "the subscriber did not finish";
-  subscriber.stop(2.0);
+  ASSERT_NO_FATAL_FAILURE(replay_with_subscriber(sim, "", 100 + static_cast<int>(getpid() % 100),
+                                                 config, json, sub_out, err));
   const std::string log = slurp(err);
   EXPECT_NE(log.find("ladder rtk-ne -> cr-wls -> wls -> hold"), std::string::npos) << log;
 
