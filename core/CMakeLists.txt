@@ -4,8 +4,7 @@ file(GLOB_RECURSE canyon_core_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_D
 list(FILTER canyon_core_sources EXCLUDE REGEX "/vision/cv/")
 add_library(canyon_core STATIC ${canyon_core_sources})
 canyon_layer(canyon_core core)
-target_link_libraries(canyon_core PUBLIC Eigen3::Eigen Ceres::ceres ${GeographicLib_LIBRARIES}
-                                         nanoflann::nanoflann)
+target_link_libraries(canyon_core PUBLIC Eigen3::Eigen Ceres::ceres ${GeographicLib_LIBRARIES})
 target_include_directories(canyon_core SYSTEM PUBLIC ${GeographicLib_INCLUDE_DIRS})
 
 # canyon_vision_cv: the U-net sky segmenter on OpenCV dnn (core, imgproc, dnn; no videoio, no

@@ -10,7 +10,7 @@ packages=(
   build-essential cmake ninja-build pkg-config git clang-14 libclang-rt-14-dev
   clang-format clang-tidy
   # core maths
-  libeigen3-dev libceres-dev libnanoflann-dev libgeographiclib-dev
+  libeigen3-dev libceres-dev libgeographiclib-dev
   # drivers / daemon / tools
   zlib1g-dev libserialport-dev libpcap-dev libsystemd-dev cyclonedds-dev cyclonedds-tools
   libopencv-dev libyaml-cpp-dev libspdlog-dev libfmt-dev libcli11-dev libreaderwriterqueue-dev

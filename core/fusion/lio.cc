@@ -300,7 +300,7 @@ LioScanReport LioEstimator::add_scan(const PointCloud& cloud) {
   if (map_.scans() > 0) {
     if (target_stale_) {
       // The map changes only when a keyframe slot enters it (or the feedback moves it): the
-      // kd-tree and its cached plane normals serve every scan in between.
+      // search grid and its cached plane normals serve every scan in between.
       map_.icp_targets(&targets_);
       target_.build(targets_);
       target_stale_ = false;

@@ -5,7 +5,7 @@
 #include <Eigen/Eigenvalues>
 #include <array>
 #include <cmath>
-#include <nanoflann.hpp>
+#include <limits>
 #include <numbers>
 
 #include "core/lidar/param_check.h"
@@ -80,21 +80,155 @@ bool IcpOptions::is_valid(std::string* error) const {
   return check_params(icp_params(), *this, error);
 }
 
+// The target as a hash grid of kCellM cubes (as KISS-ICP keeps its map, Vizzo et al. 2023): the
+// target changes with every scan, and a kd-tree's rebuild was 40 % of a CR-WLS run
+// (nanoflann's divideTree; its searches another 22 %), where filling the grid is two passes.
+// The searches are exact: every cell a closer point could be in is visited, for any reach and
+// k; ties go to the lower point index.
+namespace {
+constexpr float kCellM = 1.0F;  // the default match reach (IcpOptions::max_correspondence_m)
+constexpr std::uint32_t kNoCell = 0xFFFFFFFFU;
+
+std::uint32_t cell_hash(const Eigen::Vector3i& c) {
+  return static_cast<std::uint32_t>(c.x()) * 73856093U ^
+         static_cast<std::uint32_t>(c.y()) * 19349663U ^
+         static_cast<std::uint32_t>(c.z()) * 83492791U;
+}
+
+// The squared distance from q to the cube of cell c (0 inside).
+float cell_distance2(const Eigen::Vector3f& q, const Eigen::Vector3i& c) {
+  float d2 = 0.0F;
+  for (int a = 0; a < 3; ++a) {
+    const float lo = static_cast<float>(c[a]) * kCellM;
+    const float hi = lo + kCellM;
+    const float d = q[a] < lo ? lo - q[a] : (q[a] > hi ? q[a] - hi : 0.0F);
+    d2 += d * d;
+  }
+  return d2;
+}
+
+// The k nearest so far, ascending by (distance, index).
+struct Nearest {
+  int k = 0;
+  int n = 0;
+  std::array<float, 50> d2{};
+  std::array<std::uint32_t, 50> idx{};
+  float worst() const { return n < k ? std::numeric_limits<float>::infinity() : d2[n - 1]; }
+  void add(float dist2, std::uint32_t i) {
+    if (n == k && (dist2 > d2[n - 1] || (dist2 == d2[n - 1] && i > idx[n - 1]))) return;
+    int j = n < k ? n++ : n - 1;
+    while (j > 0 && (d2[j - 1] > dist2 || (d2[j - 1] == dist2 && idx[j - 1] > i))) {
+      d2[j] = d2[j - 1];
+      idx[j] = idx[j - 1];
+      --j;
+    }
+    d2[j] = dist2;
+    idx[j] = i;
+  }
+};
+}  // namespace
+
 struct IcpTarget::Index {
-  using Tree =
-      nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, IcpTarget::Cloud>,
-                                          IcpTarget::Cloud, 3, std::uint32_t>;
-  explicit Index(const IcpTarget::Cloud& c)
-      : tree(3, c,
-             nanoflann::KDTreeSingleIndexAdaptorParams(
-                 10, nanoflann::KDTreeSingleIndexAdaptorFlags::SkipInitialBuildIndex)) {}
-  Tree tree;
+  struct Slot {
+    Eigen::Vector3i cell = Eigen::Vector3i::Zero();
+    std::uint32_t begin = 0, end = 0;  // into order (end: the fill cursor while building)
+    bool used = false;
+  };
+  std::vector<Slot> slots;  // open addressing, a power of two at least twice the points
+  std::uint32_t mask = 0;
+  std::vector<std::uint32_t> order;       // point indices grouped by cell, ascending in each
+  std::vector<Eigen::Vector3f> grouped;   // the points in that order (searched contiguously)
+  std::vector<std::uint32_t> point_slot;  // each point's slot
+  Eigen::Vector3i lo = Eigen::Vector3i::Zero(), hi = Eigen::Vector3i::Zero();  // occupied cells
+
+  static Eigen::Vector3i cell_of(const Eigen::Vector3f& p) {
+    return (p / kCellM).array().floor().cast<int>();
+  }
+  std::uint32_t find(const Eigen::Vector3i& c) const {
+    for (std::uint32_t s = cell_hash(c) & mask;; s = (s + 1) & mask) {
+      if (!slots[s].used) return kNoCell;
+      if (slots[s].cell == c) return s;
+    }
+  }
+  void build(const std::vector<Eigen::Vector3f>& pts) {
+    std::uint32_t size = 16;
+    while (size < 2 * pts.size()) size *= 2;
+    slots.assign(size, Slot{});
+    mask = size - 1;
+    point_slot.resize(pts.size());
+    order.resize(pts.size());
+    grouped.resize(pts.size());
+    if (pts.empty()) return;
+    lo = hi = cell_of(pts[0]);
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      const Eigen::Vector3i c = cell_of(pts[i]);
+      lo = lo.cwiseMin(c);
+      hi = hi.cwiseMax(c);
+      std::uint32_t s = cell_hash(c) & mask;
+      while (slots[s].used && slots[s].cell != c) s = (s + 1) & mask;
+      if (!slots[s].used) slots[s] = Slot{c, 0, 0, true};
+      ++slots[s].end;  // the count, for now
+      point_slot[i] = s;
+    }
+    std::uint32_t begin = 0;
+    for (Slot& slot : slots) {
+      if (!slot.used) continue;
+      const std::uint32_t count = slot.end;
+      slot.begin = slot.end = begin;
+      begin += count;
+    }
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      const std::uint32_t j = slots[point_slot[i]].end++;
+      order[j] = static_cast<std::uint32_t>(i);
+      grouped[j] = pts[i];
+    }
+  }
+  // Every point of the cells in the shell at Chebyshev distance r around c0 that could still
+  // enter `best` (cells no nearer than best's worst are skipped).
+  void search_shell(const Eigen::Vector3f& q, const Eigen::Vector3i& c0, int r, float reach2,
+                    Nearest* best) const {
+    for (int dx = -r; dx <= r; ++dx) {
+      for (int dy = -r; dy <= r; ++dy) {
+        const bool face = std::abs(dx) == r || std::abs(dy) == r;
+        for (int dz = -r; dz <= r; dz += face ? 1 : 2 * r) {
+          const Eigen::Vector3i c = c0 + Eigen::Vector3i(dx, dy, dz);
+          if ((c.array() < lo.array()).any() || (c.array() > hi.array()).any()) continue;
+          const float cd2 = cell_distance2(q, c);
+          if (cd2 > reach2 || cd2 > best->worst()) continue;
+          const std::uint32_t s = find(c);
+          if (s != kNoCell) {
+            for (std::uint32_t j = slots[s].begin; j < slots[s].end; ++j) {
+              const float d2 = (grouped[j] - q).squaredNorm();
+              if (d2 <= reach2) best->add(d2, order[j]);
+            }
+          }
+        }
+      }
+    }
+  }
+  // The k nearest points to q within reach_m (ascending; ties by index).
+  void nearest(const Eigen::Vector3f& q, float reach_m, Nearest* best) const {
+    best->n = 0;
+    if (grouped.empty()) return;
+    const Eigen::Vector3i c0 = cell_of(q);
+    const float reach2 = reach_m * reach_m;
+    // The grid's extent in shells around c0: beyond it there is no cell.
+    const int last = std::max((c0 - lo).cwiseAbs().maxCoeff(), (hi - c0).cwiseAbs().maxCoeff());
+    // How far q is inside its own cell: a point in shell r + 1 is at least r * kCellM + inner.
+    const Eigen::Vector3f rel = q / kCellM - c0.cast<float>();
+    const float inner =
+        kCellM * std::min(rel.minCoeff(), (Eigen::Vector3f::Ones() - rel).minCoeff());
+    for (int r = 0; r <= last; ++r) {
+      search_shell(q, c0, r, reach2, best);
+      const float bound = static_cast<float>(r) * kCellM + std::max(inner, 0.0F);
+      if (bound * bound >= reach2 || (best->n == best->k && best->worst() <= bound * bound)) {
+        return;
+      }
+    }
+  }
 };
 
-IcpTarget::IcpTarget() {
-  cloud_.pts = &points_;
-  index_ = std::make_unique<Index>(cloud_);
-}
+IcpTarget::IcpTarget() : index_(std::make_unique<Index>()) {}
 IcpTarget::~IcpTarget() = default;
 
 void IcpTarget::build(std::span<const Eigen::Vector3f> points_world) {
@@ -102,24 +236,23 @@ void IcpTarget::build(std::span<const Eigen::Vector3f> points_world) {
   normals_.resize(points_.size());
   offsets_.resize(points_.size());
   normal_state_.assign(points_.size(), 0);
-  index_->tree.buildIndex();
+  index_->build(points_);
 }
 
 bool IcpTarget::match(const Eigen::Vector3f& q, const IcpOptions& options, Eigen::Vector3d* normal,
                       double* offset_m) {
   if (points_.empty()) return false;
-  std::uint32_t nn = 0;
-  float d2 = 0.0F;
-  if (index_->tree.knnSearch(q.data(), 1, &nn, &d2) != 1) return false;
-  const double max_d = options.max_correspondence_m;
-  if (d2 > max_d * max_d) return false;
+  Nearest best;
+  best.k = 1;
+  index_->nearest(q, static_cast<float>(options.max_correspondence_m), &best);
+  if (best.n != 1) return false;
+  const std::uint32_t nn = best.idx[0];
   if (normal_state_[nn] == 0) {
-    constexpr int kMaxK = 50;
-    std::array<std::uint32_t, kMaxK> idx{};
-    std::array<float, kMaxK> dist{};
-    const int k = static_cast<int>(options.knn);
-    const auto found =
-        static_cast<int>(index_->tree.knnSearch(points_[nn].data(), k, idx.data(), dist.data()));
+    Nearest knn;
+    knn.k = static_cast<int>(options.knn);
+    index_->nearest(points_[nn], std::numeric_limits<float>::infinity(), &knn);
+    const int found = knn.n;
+    const auto& idx = knn.idx;
     normal_state_[nn] = 2;
     if (found >= 3) {
       Eigen::Vector3d mean = Eigen::Vector3d::Zero();

@@ -1,5 +1,6 @@
-// Scan-to-map point-to-plane ICP: nanoflann kd-tree, k-NN PCA normals, Gauss-Newton on SE(3)
-// with an AHRS attitude prior, Huber kernel, fitness and degeneracy (Zhang et al. 2016) report.
+// Scan-to-map point-to-plane ICP: a hash grid of the target, k-NN PCA normals, Gauss-Newton on
+// SE(3) with an AHRS attitude prior, Huber kernel, fitness and degeneracy (Zhang et al. 2016)
+// report.
 #pragma once
 
 #include <Eigen/Core>
@@ -49,8 +50,8 @@ struct IcpOptions {
 };
 std::span<const ParamSpec<IcpOptions>> icp_params();
 
-// The map side: a kd-tree over target points with lazily computed, cached plane normals.
-// build() reuses its buffers; the nanoflann index is rebuilt (its node pool is reallocated).
+// The map side: a hash grid over target points (exact nearest and k-nearest searches) with
+// lazily computed, cached plane normals. build() reuses its buffers (they grow, never shrink).
 class IcpTarget {
  public:
   IcpTarget();
@@ -62,21 +63,10 @@ class IcpTarget {
   std::size_t size() const { return points_.size(); }
 
   // The plane at the target point nearest to q (k-NN PCA around that point, cached per point):
-  // normal . x + offset_m = 0. False when the tree is empty, the nearest point is farther than
+  // normal . x + offset_m = 0. False when the target is empty, the nearest point is farther than
   // max_correspondence_m or its neighbourhood is not planar.
   bool match(const Eigen::Vector3f& q, const IcpOptions& options, Eigen::Vector3d* normal,
              double* offset_m);
-
-  // The adaptor nanoflann reads (public for the index template; not part of the API).
-  struct Cloud {
-    const std::vector<Eigen::Vector3f>* pts = nullptr;
-    std::size_t kdtree_get_point_count() const { return pts->size(); }
-    float kdtree_get_pt(std::size_t i, std::size_t d) const { return (*pts)[i][d]; }
-    template <class Bbox>
-    bool kdtree_get_bbox(Bbox&) const {
-      return false;
-    }
-  };
 
  private:
   struct Index;
@@ -84,7 +74,6 @@ class IcpTarget {
   std::vector<Eigen::Vector3f> normals_;
   std::vector<float> offsets_;
   std::vector<std::uint8_t> normal_state_;  // 0 unknown, 1 planar, 2 not planar
-  Cloud cloud_;
   std::unique_ptr<Index> index_;
 };
 

@@ -2,8 +2,14 @@
 // real UrbanNav HDL-32E scan registered against itself moved by a known transform.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdio>
 #include <numbers>
+#include <numeric>
+#include <random>
+#include <vector>
 
 #include "core/lidar/icp.h"
 #include "core/lidar/pcd.h"
@@ -64,6 +70,104 @@ StreetScene street_with_buses() {
   s.boxes.emplace_back(Eigen::Vector3d(12.0, -8.0, 0.0), Eigen::Vector3d(23.0, -5.5, 4.4));
   s.boxes.emplace_back(Eigen::Vector3d(-18.0, 4.0, 0.0), Eigen::Vector3d(-15.0, 7.0, 2.5));
   return s;
+}
+
+// IcpTarget's searches (a hash grid of 1 m cells) against brute force: three planes, one of
+// them sparse (2.5 m spacing: the 6 nearest lie several cells away) and far above with a few
+// points over it, through negative coordinates, queries anywhere and reaches shorter and longer
+// than a cell. The nearest target point (ties to the lower index) decides the answer: beyond the
+// reach none; when its 6 nearest lie on one plane, that plane; when they straddle two, not planar.
+TEST(LidarIcp, TargetSearchesAreExact) {
+  struct Plane {
+    Eigen::Vector3d n;
+    double d;  // n . x = d
+  };
+  const std::array<Plane, 4> planes{{{Eigen::Vector3d::UnitZ(), 0.37},
+                                     {Eigen::Vector3d(1.0, 0.2, 0.0).normalized(), 3.1},
+                                     {Eigen::Vector3d::UnitZ(), 40.0},
+                                     {Eigen::Vector3d::UnitZ(), 41.2}}};
+  std::vector<Eigen::Vector3f> pts;
+  std::vector<int> plane_of;
+  // Planes 0 and 1 do not meet: the nearest points across them are over a metre apart, so six
+  // nearest with one of the other plane among them are not a plane.
+  for (double u = -6.0; u <= 6.0; u += 0.9) {
+    for (double v = -6.0; v <= 6.0; v += 0.9) {
+      if (u < 1.5) {
+        pts.emplace_back(u, v, 0.37);
+        plane_of.push_back(0);
+      }
+      const double z = 5.0 + 0.5 * v;  // 2 .. 8 m
+      pts.emplace_back(3.1 * std::hypot(1.0, 0.2) - 0.2 * u, u, z);
+      plane_of.push_back(1);
+    }
+  }
+  for (double u = -10.0; u <= 10.0; u += 2.5) {
+    for (double v = -10.0; v <= 10.0; v += 2.5) {
+      pts.emplace_back(u, v, 40.0);
+      plane_of.push_back(2);
+    }
+  }
+  // Four points 1.2 m above the sparse plane: near them the six nearest straddle the two.
+  for (const float x : {-3.2F, -1.9F}) {
+    for (const float y : {6.1F, 7.4F}) {
+      pts.emplace_back(x, y, 41.2F);
+      plane_of.push_back(3);
+    }
+  }
+  IcpTarget target;
+  target.build(pts);
+  IcpOptions o;
+  o.knn = 6;
+  std::mt19937 rng(7);
+  std::uniform_int_distribution<std::size_t> pick(0, 0);
+  std::uniform_real_distribution<float> around(-1.6F, 1.6F);
+  const std::array<double, 3> reaches{0.5, 1.0, 2.7};
+  int matched = 0, beyond = 0, straddling = 0;
+  for (int trial = 0; trial < 3000; ++trial) {
+    // Near a target point, closer or farther than the reach, often in another cell.
+    const std::size_t seed_point = pick(rng, decltype(pick)::param_type(0, pts.size() - 1));
+    const Eigen::Vector3f q =
+        pts[seed_point] +
+        (trial % 5 == 0 ? 2.0F : 1.0F) * Eigen::Vector3f(around(rng), around(rng), around(rng));
+    o.max_correspondence_m = reaches[trial % 3];
+    // Brute force: the nearest (lower index on ties), then its 6 nearest.
+    std::size_t nn = 0;
+    for (std::size_t i = 1; i < pts.size(); ++i) {
+      if ((pts[i] - q).squaredNorm() < (pts[nn] - q).squaredNorm()) nn = i;
+    }
+    std::vector<std::size_t> order(pts.size());
+    std::iota(order.begin(), order.end(), 0);
+    std::partial_sort(order.begin(), order.begin() + 6, order.end(),
+                      [&](std::size_t a, std::size_t b) {
+                        const float da = (pts[a] - pts[nn]).squaredNorm();
+                        const float db = (pts[b] - pts[nn]).squaredNorm();
+                        return da < db || (da == db && a < b);
+                      });
+    bool one_plane = true;
+    for (int j = 0; j < 6; ++j) one_plane = one_plane && plane_of[order[j]] == plane_of[nn];
+    Eigen::Vector3d normal;
+    double offset = 0.0;
+    const bool got = target.match(q, o, &normal, &offset);
+    if ((pts[nn] - q).norm() > o.max_correspondence_m) {
+      EXPECT_FALSE(got) << "trial " << trial;
+      ++beyond;
+    } else if (!one_plane) {
+      EXPECT_FALSE(got) << "trial " << trial;
+      ++straddling;
+    } else {
+      ASSERT_TRUE(got) << "trial " << trial;
+      const Plane& pl = planes[plane_of[nn]];
+      const double sign = normal.dot(pl.n) > 0 ? 1.0 : -1.0;
+      EXPECT_NEAR((sign * normal - pl.n).norm(), 0.0, 1e-4) << "trial " << trial;
+      EXPECT_NEAR(-sign * offset, pl.d, 1e-3) << "trial " << trial;
+      ++matched;
+    }
+  }
+  std::printf("[ target search ] %d matched, %d beyond the reach, %d straddling two planes\n",
+              matched, beyond, straddling);
+  EXPECT_GT(matched, 300);
+  EXPECT_GT(beyond, 300);
+  EXPECT_GT(straddling, 20);
 }
 
 TEST(LidarIcp, RecoversKnownOffsetBetweenStreetScans) {
@@ -150,6 +254,7 @@ TEST(LidarIcp, UrbanNavScanAgainstItselfMovedByKnownTransform) {
   // source and target points are different centroids of the same returns.
   const Eigen::Isometry3d world_T_b = pose(0.6, -0.4, 0.1, 2.5, -0.2, 0.3);
   std::vector<Eigen::Vector3f> moved;
+  moved.reserve(pts.size());
   for (const auto& p : pts) moved.push_back((world_T_b.inverse() * p.cast<double>()).cast<float>());
   IcpTarget target;
   target.build(downsample(pts, 0.3));
