@@ -49,7 +49,7 @@ struct SimArgs {
   bool level_road = false;         // the level road plane following the truth, not TruthGround
   int threads = 1;
   bool gnss = false;     // --scene: the GNSS half too (rover.obs, ... on --nav)
-  std::string receiver;  // --scene --gnss: a file with the keys of a scenario's receiver: section
+  std::string receiver;  // a name in config/receivers or a file of a receiver: section's keys
 };
 
 int list_presets(const std::string& dir) {
@@ -103,13 +103,17 @@ int run_sensor_only(const SimArgs& a) {
     o.gnss.enabled = true;
     o.gnss.nav_paths = a.nav;
     if (!a.receiver.empty()) {
-      Result<std::string> text = read_file(a.receiver);
+      Result<std::string> path = sim::resolve_receiver(a.receiver, sim::default_receiver_dir());
+      if (!path) {
+        std::fprintf(stderr, "canyon sim: --receiver: %s\n", path.error().message.c_str());
+        return 2;
+      }
+      Result<std::string> text = read_file(*path);
       if (!text) {
-        std::fprintf(stderr, "canyon sim: %s: %s\n", a.receiver.c_str(),
-                     text.error().message.c_str());
+        std::fprintf(stderr, "canyon sim: %s: %s\n", path->c_str(), text.error().message.c_str());
         return 1;
       }
-      Result<sim::ReceiverModel> m = sim::parse_receiver_options(*text, a.receiver);
+      Result<sim::ReceiverModel> m = sim::parse_receiver_options(*text, *path);
       if (!m) {
         std::fprintf(stderr, "canyon sim: %s\n", m.error().message.c_str());
         return 2;
@@ -245,6 +249,32 @@ int run_sim(const SimArgs& a) {
     std::fprintf(stderr, "canyon sim: %s: %s\n", path.c_str(), copy.error().message.c_str());
     return 1;
   }
+  if (!a.receiver.empty()) {
+    // The named model's keys on the scenario's receiver; the copy records them.
+    Result<std::string> rx_path = sim::resolve_receiver(a.receiver, sim::default_receiver_dir());
+    if (!rx_path) {
+      std::fprintf(stderr, "canyon sim: --receiver: %s\n", rx_path.error().message.c_str());
+      return 2;
+    }
+    Result<std::string> text = read_file(*rx_path);
+    if (!text) {
+      std::fprintf(stderr, "canyon sim: %s: %s\n", rx_path->c_str(), text.error().message.c_str());
+      return 1;
+    }
+    Result<sim::ReceiverModel> m = sim::parse_receiver_options(*text, *rx_path, sc->receiver);
+    if (!m) {
+      std::fprintf(stderr, "canyon sim: %s\n", m.error().message.c_str());
+      return 2;
+    }
+    sc->receiver = *m;
+    *copy += "\n# receiver: keys replaced by --receiver " + *rx_path + ":\n";
+    std::size_t pos = 0;
+    while (pos < text->size()) {
+      const std::size_t nl = std::min(text->find('\n', pos), text->size());
+      *copy += "#   " + text->substr(pos, nl - pos) + "\n";
+      pos = nl + 1;
+    }
+  }
   sim::SimOptions opt;
   opt.lidar = !a.no_lidar;
   opt.imu = !a.no_imu;
@@ -355,9 +385,9 @@ void add_sim_command(CLI::App& app) {
                 "propagation on the model, at the epochs of --obs, on the ephemerides of --nav): "
                 "rover.obs, nav.rnx, truth.csv, labels.csv, sat_classes.csv, rover_clock.csv");
   cmd->add_option("--receiver", args->receiver,
-                  "--scene --gnss: the receiver model from this YAML file (the keys of a "
-                  "scenario's receiver: section; absent keys keep the presets' defaults)")
-      ->check(CLI::ExistingFile);
+                  "--scene --gnss: the receiver model: a name in config/receivers (m8t) or a "
+                  "YAML file (the keys of a scenario's receiver: section; absent keys keep the "
+                  "presets' defaults)");
   cmd->add_option("--threads", args->threads,
                   "LiDAR ray-casting (--scene) and sky-camera render threads (default 1)");
   cmd->callback([args] {

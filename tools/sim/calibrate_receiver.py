@@ -7,11 +7,21 @@ segment (TOW 46701-46848) for each candidate receiver, and minimises
     objective = KS(C/N0, LOS) + KS(C/N0, NLOS_ANY)
               + |sim signals/epoch - real signals/epoch| / real signals/epoch
               + (1 - mean per-epoch Jaccard of the tracked sets)
+              + KS(pseudorange error, NLOS_ANY)
+              + min(1, |median NLOS_ANY error sim - real| / |real|)
+              + min(1, |WLS 2-D mean sim - real| / real)
 
-(every term 0 for a perfect likeness, each on a 0..1 scale) by coordinate descent: each
-parameter in turn is set to the best value of its grid with the others fixed, sweeps repeat
-until one changes nothing (at most --max-sweeps). Start: the presets' ReceiverModel defaults.
-The search is deterministic (fixed seed, fixed grids and order; ties keep the earlier value).
+(every term 0 for a perfect likeness, each on a 0..1 scale; one per acceptance statistic of
+issue 19) by coordinate descent: each parameter in turn is set to the best value of its grid
+with the others fixed, sweeps repeat until one changes nothing (at most --max-sweeps). Start:
+the presets' ReceiverModel defaults, or --start RX.yaml's keys on them. The search is
+deterministic (fixed seed, fixed grids and order; ties keep the earlier value). The WLS is
+`canyon solve --mode wls --systems GC` on each file, `canyon eval` against the truth on the
+range. --objective cn0 keeps the first slice's four terms only.
+
+The propagation keys the building model lacks (ReceiverModel: the per-satellite Gauss-Markov
+C/N0 fade, diffuse scattering, the LOS blocker, the extra diffraction loss) are searched too;
+diffuse_scattering is on in every candidate (scatter_loss_db at its 40 dB top is as good as off).
 
 cn0_noise_db is not searched: it is white noise on each reported C/N0 (the tracking loops see
 the noiseless value), so a large one widens the C/N0 distributions and buys a lower KS while
@@ -50,6 +60,17 @@ DEFAULTS = {
     "acquisition_threshold_dbhz": 27.0,
     "reflection_loss_db": 7.0,
     "cn0_noise_db": 1.0,
+    "diffraction_loss_db": 0.0,
+    "cn0_fade_sigma_db": 0.0,
+    "cn0_fade_tau_s": 30.0,
+    "diffuse_scattering": "false",
+    "scatter_loss_db": 20.0,
+    "scatter_excess_min_m": 0.0,
+    "scatter_excess_mean_m": 20.0,
+    "blocker_rate_hz": 0.0,
+    "blocker_max_elevation_deg": 60.0,
+    "blocker_duration_s": 10.0,
+    "blocker_loss_db": 25.0,
 }
 
 
@@ -65,8 +86,18 @@ GRIDS = [
     ("tracking_threshold_dbhz", frange(10.0, 24.0, 1.0)),
     ("acquisition_threshold_dbhz", frange(10.0, 30.0, 1.0)),
     ("reflection_loss_db", frange(1.0, 14.0, 1.0)),
+    ("diffraction_loss_db", frange(0.0, 20.0, 2.0)),
+    ("cn0_fade_sigma_db", frange(0.0, 8.0, 0.5)),
+    ("cn0_fade_tau_s", [2.0, 5.0, 10.0, 20.0, 30.0, 60.0, 120.0, 300.0]),
+    ("scatter_loss_db", frange(6.0, 30.0, 1.0) + [40.0]),
+    ("scatter_excess_mean_m", [2.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 60.0, 80.0]),
+    ("scatter_excess_min_m", [0.0, 2.0, 5.0, 10.0, 15.0, 20.0]),
+    ("blocker_rate_hz", [0.0, 0.005, 0.01, 0.02, 0.03, 0.05, 0.08, 0.12, 0.2]),
+    ("blocker_max_elevation_deg", [20.0, 30.0, 45.0, 60.0, 75.0, 90.0]),
+    ("blocker_duration_s", [2.0, 5.0, 10.0, 20.0, 40.0, 80.0]),
+    ("blocker_loss_db", [5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0]),
 ]
-KEYS = [k for k, _ in GRIDS] + ["cn0_noise_db"]
+KEYS = [k for k, _ in GRIDS] + ["cn0_noise_db", "diffuse_scattering"]
 
 
 def valid(p):
@@ -76,7 +107,7 @@ def valid(p):
 
 def receiver_yaml(p, header=""):
     lines = [header] if header else []
-    lines += ["%s: %g" % (k, p[k]) for k in KEYS]
+    lines += ["%s: %s" % (k, p[k] if isinstance(p[k], str) else "%g" % p[k]) for k in KEYS]
     return "\n".join(lines) + "\n"
 
 
@@ -96,6 +127,10 @@ def parse_sim_vs_real(text):
             out["jaccard_median"] = float(r[5])
         elif len(r) == 14:
             out["classes"][r[0]] = r
+    for line in text.splitlines():
+        if line.startswith("WLS 2-D mean real"):
+            f = line.split()
+            out["wls_real"], out["wls_sim"] = float(f[4]), float(f[7])
     return out
 
 
@@ -107,10 +142,51 @@ def ks(stats, cls):
         return 1.0  # no simulated signal of the class: as unlike as it gets
 
 
+def cell(stats, cls, col):
+    row = stats["classes"].get(cls)
+    try:
+        return float(row[col])
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def ks_err(stats, cls):
+    v = cell(stats, cls, 13)
+    return 1.0 if math.isnan(v) else v
+
+
+def median_term(stats):
+    real, sim = cell(stats, "NLOS_ANY", 9), cell(stats, "NLOS_ANY", 10)
+    if math.isnan(real) or math.isnan(sim) or real == 0.0:
+        return 1.0
+    return min(1.0, abs(sim - real) / abs(real))
+
+
+def wls_term(stats):
+    real, sim = stats.get("wls_real", float("nan")), stats.get("wls_sim", float("nan"))
+    if math.isnan(real) or math.isnan(sim) or real == 0.0:
+        return 1.0
+    return min(1.0, abs(sim - real) / real)
+
+
+FULL = True  # --objective full (the default) or cn0
+
+
 def objective(stats):
-    return (ks(stats, "LOS") + ks(stats, "NLOS_ANY") +
+    base = (ks(stats, "LOS") + ks(stats, "NLOS_ANY") +
             abs(stats["sim_per_epoch"] - stats["real_per_epoch"]) / stats["real_per_epoch"] +
             (1.0 - stats["jaccard_mean"]))
+    if not FULL:
+        return base
+    return base + ks_err(stats, "NLOS_ANY") + median_term(stats) + wls_term(stats)
+
+
+def eval_2d_means(text):
+    """label -> 2D_mean of `canyon eval`'s table."""
+    lines = [l.split() for l in text.splitlines() if l.strip()]
+    head = lines[0]
+    col = head.index("2D_mean")
+    return {l[0]: float(l[col]) for l in lines[1:] if len(l) == len(head)}
 
 
 class Runner:
@@ -145,9 +221,32 @@ class Runner:
                os.path.join(out, "rover.obs"), "--truth", self.data(TRUTH), "--tow-ranges",
                tow_range] + nav
         text = subprocess.run(svr, check=True, capture_output=True, text=True).stdout
+        if FULL:
+            text += "\n" + self.wls(os.path.join(out, "rover.obs"), tow_range, tag)
         self.runs += 1
         self.cache[key] = text
         return text
+
+    def wls(self, sim_obs, tow_range, tag):
+        """`canyon eval` of WLS on the real and the simulated file (the real one solved once)."""
+        nav = []
+        for n in NAV:
+            nav += ["--nav", self.data(n)]
+        real_pos = os.path.join(self.a.work, "real_wls.pos")
+        if not os.path.exists(real_pos):
+            subprocess.run([self.a.canyon, "solve", "--obs", self.data(OBS), "--systems", "GC",
+                            "--mode", "wls", "--out", real_pos] + nav, check=True,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        sim_pos = os.path.join(self.a.work, "sim_wls_%s.pos" % tag)
+        subprocess.run([self.a.canyon, "solve", "--obs", sim_obs, "--systems", "GC", "--mode",
+                        "wls", "--out", sim_pos] + nav, check=True, stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL)
+        ev = subprocess.run([self.a.canyon, "eval", "--solution", real_pos, "--label", "real",
+                             "--solution", sim_pos, "--label", "sim", "--truth",
+                             self.data(TRUTH), "--tow-ranges", tow_range], check=True,
+                            capture_output=True, text=True).stdout
+        m = eval_2d_means(ev)
+        return "WLS 2-D mean real %.3f m sim %.3f m\n" % (m["real"], m["sim"])
 
     def score(self, p, tow_range, tag="eval"):
         return objective(parse_sim_vs_real(self.run(p, tow_range, tag)))
@@ -198,10 +297,14 @@ def median(v):
 
 def terms(text):
     s = parse_sim_vs_real(text)
-    return ("objective %.3f = KS LOS %.3f + KS NLOS_ANY %.3f + |dn|/n %.3f + (1 - J) %.3f" %
-            (objective(s), ks(s, "LOS"), ks(s, "NLOS_ANY"),
-             abs(s["sim_per_epoch"] - s["real_per_epoch"]) / s["real_per_epoch"],
-             1.0 - s["jaccard_mean"]))
+    out = ("objective %.3f = KS LOS %.3f + KS NLOS_ANY %.3f + |dn|/n %.3f + (1 - J) %.3f" %
+           (objective(s), ks(s, "LOS"), ks(s, "NLOS_ANY"),
+            abs(s["sim_per_epoch"] - s["real_per_epoch"]) / s["real_per_epoch"],
+            1.0 - s["jaccard_mean"]))
+    if FULL:
+        out += (" + err KS NLOS_ANY %.3f + median term %.3f + WLS term %.3f" %
+                (ks_err(s, "NLOS_ANY"), median_term(s), wls_term(s)))
+    return out
 
 
 def main():
@@ -215,10 +318,24 @@ def main():
     ap.add_argument("--score", default="47041-47185")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--max-sweeps", type=int, default=3)
+    ap.add_argument("--start", default="",
+                    help="receiver YAML whose keys start the search (on the defaults)")
+    ap.add_argument("--objective", choices=["full", "cn0"], default="full")
     a = ap.parse_args()
+    global FULL
+    FULL = a.objective == "full"
     r = Runner(a)
 
     p = dict(DEFAULTS)
+    if a.start:
+        with open(a.start) as f:
+            for line in f:
+                line = line.split("#")[0].strip()
+                if ":" in line:
+                    k, v = (x.strip() for x in line.split(":", 1))
+                    if k in p:
+                        p[k] = v if isinstance(p[k], str) else float(v)
+    p["diffuse_scattering"] = "true"
     real_changes = cn0_changes(os.path.join(a.data, OBS), a.fit)
     sigma = median(real_changes) / (0.6745 * math.sqrt(2.0))
     p["cn0_noise_db"] = min(5.0, round(2.0 * sigma) / 2.0)
@@ -258,7 +375,9 @@ def main():
 
     header = ("# u-blox M8T-class receiver fitted to UrbanNav TST (issue 19, item 3) by\n"
               "# tools/sim/calibrate_receiver.py on TOW %s (seed %d; score segment %s).\n"
-              "# Objective: KS(C/N0 LOS) + KS(C/N0 NLOS) + |dn|/n + (1 - Jaccard):\n"
+              "# Objective: KS(C/N0 LOS) + KS(C/N0 NLOS) + |dn|/n + (1 - Jaccard)"
+              + (" + KS(NLOS error)\n#   + NLOS error median term + WLS term" if FULL else "") +
+              ":\n"
               "#   fit %.3f (defaults %.3f), score %.3f (defaults %.3f).\n"
               "# Keys of a scenario's receiver: section; absent keys keep the presets' defaults." %
               (a.fit, a.seed, a.score, best, r.score(DEFAULTS, a.fit), r.score(p, a.score),

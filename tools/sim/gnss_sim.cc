@@ -38,6 +38,17 @@ struct PathKey {
   bool operator==(const PathKey&) const = default;
 };
 constexpr int kDiffractedPath = -2;  // PathKey::wall2 of a path over `wall`'s roof edge
+constexpr int kScatteredPath = -3;   // PathKey::wall2 of a diffusely scattered path
+
+// The propagation effects the building model lacks (ReceiverModel's fade, blocker and diffuse
+// scattering keys), per satellite; drawn from ReceiverState::fx only when their keys are on.
+struct SatEffects {
+  bool fade_valid = false;
+  double fade_db = 0.0;
+  double blocker_left_s = 0.0;  // > 0: a blocker is on the direct path
+  bool scatter_valid = false;   // the satellite is on a scattered path with this excess
+  double scatter_excess_m = 0.0;
+};
 
 struct Lock {
   bool tracking = false;
@@ -50,7 +61,11 @@ struct ReceiverState {
   double bias_s = 0.0;
   double drift_s_s = 0.0;
   std::array<Lock, kMaxSatIndex> locks{};
-  explicit ReceiverState(std::uint64_t seed) : rng(seed) {}
+  // A stream of its own for the effects, so that with them off (the presets) `rng` draws exactly
+  // what it drew before they existed.
+  Rng fx;
+  std::array<SatEffects, kMaxSatIndex> effects{};
+  explicit ReceiverState(std::uint64_t seed) : rng(seed), fx(seed ^ 0xD1B54A32D192ED03ULL) {}
 };
 
 // What reaches the antenna from one satellite.
@@ -64,6 +79,7 @@ struct Link {
   double excess_m = 0.0;
   PathKey path;
   PathMechanism mechanism = PathMechanism::kBlocked;
+  bool scattered = false;  // the tracked path is the diffusely scattered one
 };
 
 std::vector<SatId> candidate_sats(const Scenario& sc) {
@@ -95,6 +111,23 @@ double iono_delay_m(const EphemerisStore& eph, SatId sat, GnssTime t, double lat
            iono_frequency_scale(kFreqL1_hz, f_hz);
   }
   return 0.0;
+}
+
+// A blocked signal's diffusely scattered path (ReceiverModel::diffuse_scattering) replaces the
+// model's specular or diffracted one (or nothing) when it is stronger. The model's mechanism
+// (sat_classes.csv) stays the geometric one; the excess path is the lock's (apply_effects).
+Link scatter(const ReceiverModel& m, double cn0_el, Link link) {
+  if (!m.diffuse_scattering) return link;
+  const double cn0 = cn0_el - m.scatter_loss_db;
+  if (link.tracked_path && link.cn0_dbhz >= cn0) return link;
+  link.tracked_path = true;
+  link.scattered = true;
+  link.cls = LinkClass::kNlos;
+  link.cn0_dbhz = cn0;
+  link.code_err_m = link.phase_err_m = link.excess_m = 0.0;
+  link.rate_err_m_s = 0.0;
+  link.path = PathKey{true, -1, kScatteredPath};
+  return link;
 }
 
 // Class, power and path errors of one satellite at a receiver in the scene (scene == null: open
@@ -177,7 +210,7 @@ Link propagate(const Scenario& sc, const Scene* scene, const Eigen::Vector3d& p_
           diff.edge_point_m + Eigen::Vector3d(0.0, 0.0, kEdgeClear_m);
       if (!scene->blocked(p_enu, leg_dir, leg_m - kEdgeClear_m, t_scene_s) &&
           !scene->blocked(above_edge, u_enu, kSky_m, t_scene_s)) {
-        diff_loss_db = knife_edge_loss_db(diff.nu);
+        diff_loss_db = knife_edge_loss_db(diff.nu) + m.diffraction_loss_db;
         diff_foliage_db = scene->foliage_loss_db(p_enu, leg_dir, leg_m);
       }
     }
@@ -198,9 +231,9 @@ Link propagate(const Scenario& sc, const Scene* scene, const Eigen::Vector3d& p_
     // edge does not enter to first order): (u - w_hat) . v.
     const Eigen::Vector3d w_hat = (diff.edge_point_m - p_enu).normalized();
     link.rate_err_m_s = (u_enu - w_hat).dot(v_enu);
-    return link;
+    return scatter(m, cn0_el, link);
   }
-  if (best == nullptr) return link;  // blocked, nothing reflected or diffracted: not received
+  if (best == nullptr) return scatter(m, cn0_el, link);  // nothing reflected or diffracted
   link.tracked_path = true;
   link.cls = LinkClass::kNlos;
   link.mechanism = best->wall_id2 >= 0 ? PathMechanism::kTwoBounce : PathMechanism::kReflected;
@@ -222,7 +255,60 @@ Link propagate(const Scenario& sc, const Scene* scene, const Eigen::Vector3d& p_
     image_v = reflect(Eigen::Vector3d(b.normal.x(), b.normal.y(), 0.0), image_v);
   }
   link.rate_err_m_s = (v_enu - image_v).dot(u_enu);
-  return link;
+  return scatter(m, cn0_el, link);
+}
+
+// The effects the building model lacks, on one satellite's link at one epoch, dt_s after the
+// previous epoch (0: none before, every state starts afresh). Draws from fx only for the keys
+// that are on, in a fixed order, so the same seed gives the same bytes.
+void apply_effects(const ReceiverModel& m, double el_rad, double dt_s, Rng& fx, SatEffects* e,
+                   Link* link) {
+  const double gap_s = 5.0 * std::max(m.cn0_fade_tau_s, 1.0);
+  if (!(dt_s > 0.0) || dt_s > gap_s) *e = SatEffects{};
+  if (m.cn0_fade_sigma_db > 0.0) {
+    if (!e->fade_valid) {
+      e->fade_db = m.cn0_fade_sigma_db * fx.normal();
+      e->fade_valid = true;
+    } else {
+      const double phi = std::exp(-dt_s / m.cn0_fade_tau_s);
+      e->fade_db =
+          phi * e->fade_db + std::sqrt(1.0 - phi * phi) * m.cn0_fade_sigma_db * fx.normal();
+    }
+    link->cn0_dbhz += e->fade_db;
+  }
+  if (m.blocker_rate_hz > 0.0) {
+    const bool direct =
+        link->mechanism == PathMechanism::kDirect || link->mechanism == PathMechanism::kMultipath;
+    e->blocker_left_s = std::max(0.0, e->blocker_left_s - dt_s);
+    if (direct && !(e->blocker_left_s > 0.0)) {
+      const double el_deg = el_rad * 180.0 / kPi;
+      const double rate_hz =
+          m.blocker_rate_hz * std::max(0.0, 1.0 - el_deg / m.blocker_max_elevation_deg);
+      // A satellite first seen is blocked with the stationary probability rate d / (1 + rate d).
+      const double p =
+          dt_s > 0.0 ? 1.0 - std::exp(-rate_hz * dt_s)
+                     : rate_hz * m.blocker_duration_s / (1.0 + rate_hz * m.blocker_duration_s);
+      if (fx.uniform() < p) {
+        double u = fx.uniform();
+        while (u <= 0.0) u = fx.uniform();
+        e->blocker_left_s = -m.blocker_duration_s * std::log(u);
+      }
+    }
+    if (direct && e->blocker_left_s > 0.0) link->cn0_dbhz -= m.blocker_loss_db;
+  }
+  if (link->scattered) {
+    if (!e->scatter_valid) {
+      double u = fx.uniform();
+      while (u <= 0.0) u = fx.uniform();
+      e->scatter_excess_m = m.scatter_excess_min_m - m.scatter_excess_mean_m * std::log(u);
+      e->scatter_valid = true;
+    }
+    link->excess_m = e->scatter_excess_m;
+    link->code_err_m = e->scatter_excess_m;
+    link->phase_err_m = e->scatter_excess_m;
+  } else {
+    e->scatter_valid = false;
+  }
 }
 
 }  // namespace
@@ -397,6 +483,8 @@ Result<GnssSimOutput> simulate_epochs(const Scenario& sc, const EphemerisStore& 
 
   auto run_epoch = [&](ReceiverState& rs, bool is_rover, int k, ObsEpoch* epoch) {
     const GnssTime tag = tags[static_cast<std::size_t>(k)];
+    // Time since the previous epoch (0 at the first: the effects start afresh).
+    const double dt_prev_s = k > 0 ? tag - tags[static_cast<std::size_t>(k) - 1] : 0.0;
     epoch->t = tag;
     epoch->flag = 0;
     epoch->sats.clear();
@@ -428,12 +516,15 @@ Result<GnssSimOutput> simulate_epochs(const Scenario& sc, const EphemerisStore& 
       const geo::AzEl ae = geo::azimuth_elevation(p_ecef, g.pos_rx_frame_m);
       if (ae.el_rad <= 0.0 || ae.el_rad < mask_rad) {
         lock.tracking = false;
+        rs.effects[static_cast<std::size_t>(sat.index())] = SatEffects{};
         continue;
       }
       const Eigen::Vector3d u_ecef = (g.pos_rx_frame_m - p_ecef) / g.range_m;
       const Eigen::Vector3d u_enu = frame.ecef_to_enu * u_ecef;
-      const Link link = propagate(sc, is_rover ? &scene : nullptr, p_enu, v_enu, u_enu, ae.el_rad,
-                                  t_scene_s, sat.sys);
+      Link link = propagate(sc, is_rover ? &scene : nullptr, p_enu, v_enu, u_enu, ae.el_rad,
+                            t_scene_s, sat.sys);
+      apply_effects(m, ae.el_rad, dt_prev_s, rs.fx,
+                    &rs.effects[static_cast<std::size_t>(sat.index())], &link);
       if (is_rover && !link.tracked_path) ++out.n_blocked;
       const double threshold =
           lock.tracking ? m.tracking_threshold_dbhz : m.acquisition_threshold_dbhz;
@@ -547,6 +638,7 @@ Result<GnssSimOutput> simulate_epochs(const Scenario& sc, const EphemerisStore& 
     if (k > 0 && tag - tags[static_cast<std::size_t>(k) - 1] > max_gap_s) {
       for (ReceiverState* r : {&rover, &base}) {
         for (Lock& l : r->locks) l.tracking = false;
+        for (SatEffects& e : r->effects) e = SatEffects{};
       }
     }
     run_epoch(rover, true, k, &out.rover[static_cast<std::size_t>(k)]);

@@ -63,7 +63,9 @@ enum class PathMechanism : std::uint8_t {
   kDiffracted,
   kBlocked
 };
-// "LOS", "MULTIPATH", "NLOS_REFLECTED", "NLOS_TWO_BOUNCE", "DIFFRACTED", "BLOCKED"
+// "LOS", "MULTIPATH", "NLOS_REFLECTED", "NLOS_TWO_BOUNCE", "DIFFRACTED", "BLOCKED". The class
+// is the building model's geometry: a signal tracked by diffuse scattering
+// (ReceiverModel::diffuse_scattering) keeps it, so a BLOCKED satellite may then be tracked.
 std::string_view to_string(PathMechanism m);
 
 // The model's class of one satellite above the elevation mask (with a healthy ephemeris) at one

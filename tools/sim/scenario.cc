@@ -388,6 +388,17 @@ void read_receiver(const YAML::Node& node, std::optional<Error>* err, ReceiverMo
   r.boolean("bus_reflections", &m->bus_reflections);
   r.number("two_bounce_distance_m", 0.0, 200.0, "m", &m->two_bounce_distance_m);
   r.boolean("edge_diffraction", &m->edge_diffraction);
+  r.number("diffraction_loss_db", 0.0, 30.0, "dB", &m->diffraction_loss_db);
+  r.number("cn0_fade_sigma_db", 0.0, 10.0, "dB", &m->cn0_fade_sigma_db);
+  r.number("cn0_fade_tau_s", 0.1, 3600.0, "s", &m->cn0_fade_tau_s);
+  r.boolean("diffuse_scattering", &m->diffuse_scattering);
+  r.number("scatter_loss_db", 0.0, 40.0, "dB", &m->scatter_loss_db);
+  r.number("scatter_excess_min_m", 0.0, 500.0, "m", &m->scatter_excess_min_m);
+  r.number("scatter_excess_mean_m", 0.1, 500.0, "m", &m->scatter_excess_mean_m);
+  r.number("blocker_rate_hz", 0.0, 1.0, "1/s", &m->blocker_rate_hz);
+  r.number("blocker_max_elevation_deg", 1.0, 90.0, "deg", &m->blocker_max_elevation_deg);
+  r.number("blocker_duration_s", 0.1, 600.0, "s", &m->blocker_duration_s);
+  r.number("blocker_loss_db", 0.0, 60.0, "dB", &m->blocker_loss_db);
   r.number("dll_bandwidth_hz", 0.05, 10.0, "Hz", &m->dll_bandwidth_hz);
   r.number("correlator_spacing_chips", 0.05, 1.0, "chip", &m->correlator_spacing_chips);
   r.number("integration_time_s", 0.001, 0.02, "s", &m->integration_time_s);
@@ -708,7 +719,8 @@ Result<FisheyeSimOptions> parse_fisheye_options(std::string_view yaml_text,
   return f;
 }
 
-Result<ReceiverModel> parse_receiver_options(std::string_view yaml_text, const std::string& name) {
+Result<ReceiverModel> parse_receiver_options(std::string_view yaml_text, const std::string& name,
+                                             const ReceiverModel& base) {
   YAML::Node root;
   try {
     root = YAML::Load(std::string(yaml_text));
@@ -717,7 +729,7 @@ Result<ReceiverModel> parse_receiver_options(std::string_view yaml_text, const s
   }
   if (!root.IsMap()) return Error{name + ": expected a map of the receiver section's keys"};
   std::optional<Error> err;
-  ReceiverModel m;
+  ReceiverModel m = base;
   read_receiver(root, &err, &m);
   if (err) return Error{name + ": " + err->message};
   return m;

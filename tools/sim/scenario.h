@@ -150,6 +150,33 @@ struct ReceiverModel {
   // shadow arrives 6-20 dB down with centimetres of excess path and is tracked when that is
   // above the thresholds; the stronger of it and the best reflection is the tracked path.
   bool edge_diffraction = true;
+  // Loss added to J(nu) of every diffracted path (rough, non-straight real roof edges, clutter on
+  // the roof); 0 = the ideal knife edge.
+  double diffraction_loss_db = 0.0;
+  // Slowly varying C/N0 of each satellite (antenna pattern ripple, foliage and body shadowing the
+  // scene lacks): a first-order Gauss-Markov fade x added to the C/N0 the loops see, stationary
+  // N(0, sigma^2) with correlation exp(-dt / tau): x' = phi x + sqrt(1 - phi^2) sigma w, phi =
+  // exp(-dt / tau), drawn afresh when the satellite rises or after a gap. 0 = off.
+  double cn0_fade_sigma_db = 0.0;
+  double cn0_fade_tau_s = 30.0;
+  // Diffuse scattering from rough and glass facades: a blocked signal also reaches the antenna
+  // scattered, at cn0(el) - scatter_loss_db; when that beats its specular or diffracted path (or
+  // it has none) the scattered one is tracked, labelled NLOS, with an excess path drawn once per
+  // lock from scatter_excess_min_m + Exponential(mean scatter_excess_mean_m) (a scatterer
+  // anywhere on the surrounding facades: a point at distance r off the direct ray adds up to
+  // ~2 r). sat_classes.csv keeps the model's geometric class (BLOCKED may then be tracked).
+  bool diffuse_scattering = false;
+  double scatter_loss_db = 20.0;
+  double scatter_excess_min_m = 0.0;
+  double scatter_excess_mean_m = 20.0;
+  // Blockers the model lacks (trees, lamp posts, vehicles) on the direct path: per satellite-second
+  // a blocker starts with probability blocker_rate_hz dt at the horizon, falling linearly to 0 at
+  // blocker_max_elevation_deg; it lasts Exponential(mean blocker_duration_s) and costs the direct
+  // path blocker_loss_db. 0 = off.
+  double blocker_rate_hz = 0.0;
+  double blocker_max_elevation_deg = 60.0;
+  double blocker_duration_s = 10.0;
+  double blocker_loss_db = 25.0;
   // DLL: coherent early-minus-late with spacing correlator_spacing_chips, noise bandwidth
   // dll_bandwidth_hz, predetection integration integration_time_s (Kaplan & Hegarty 5.6.2).
   double dll_bandwidth_hz = 1.0;
@@ -224,8 +251,10 @@ Result<FisheyeSimOptions> parse_fisheye_options(std::string_view yaml_text,
                                                 const std::string& name);
 
 // The keys of a scenario's `receiver:` section as a file of their own (`canyon sim --scene ...
-// --gnss --receiver FILE`), on the ReceiverModel defaults. Errors name `name` and the key.
-Result<ReceiverModel> parse_receiver_options(std::string_view yaml_text, const std::string& name);
+// --gnss --receiver FILE`), on `base` (the ReceiverModel defaults; `canyon sim --preset P
+// --receiver X` gives the scenario's receiver). Errors name `name` and the key.
+Result<ReceiverModel> parse_receiver_options(std::string_view yaml_text, const std::string& name,
+                                             const ReceiverModel& base = ReceiverModel{});
 
 // "YYYY-MM-DDThh:mm:ss[.fff]" (also with a space or '/' separators) read as GPST.
 Result<GnssTime> parse_iso_gpst(std::string_view text);

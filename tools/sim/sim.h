@@ -81,5 +81,11 @@ Result<SimReport> run_simulation(const Scenario& sc, const std::string& scenario
 // default shared-data folder (the CANYON_SHARED_DATA of the build); both compiled in.
 std::string default_scenario_dir();
 std::string default_shared_data_dir();
+// Where named receiver models live (config/receivers of the source tree, compiled in).
+std::string default_receiver_dir();
+
+// `--receiver X`: a path when X names a folder or ends in .yaml / .yml, else the model X.yaml
+// in `dir` (an unknown name is an error that lists the known ones).
+Result<std::string> resolve_receiver(const std::string& name_or_path, const std::string& dir);
 
 }  // namespace canyon::sim

@@ -239,4 +239,28 @@ std::string default_scenario_dir() {
 
 std::string default_shared_data_dir() { return CANYON_DEFAULT_SHARED_DATA; }
 
+std::string default_receiver_dir() {
+  return (std::filesystem::path(CANYON_SOURCE_DIR) / "config" / "receivers").string();
+}
+
+Result<std::string> resolve_receiver(const std::string& name_or_path, const std::string& dir) {
+  const std::filesystem::path p(name_or_path);
+  const std::string ext = p.extension().string();
+  if (name_or_path.find('/') != std::string::npos || ext == ".yaml" || ext == ".yml") {
+    return name_or_path;
+  }
+  const std::filesystem::path named = std::filesystem::path(dir) / (name_or_path + ".yaml");
+  std::error_code ec;
+  if (!name_or_path.empty() && std::filesystem::is_regular_file(named, ec)) return named.string();
+  std::vector<std::string> names;
+  for (const auto& e : std::filesystem::directory_iterator(dir, ec)) {
+    if (e.path().extension() == ".yaml") names.push_back(e.path().stem().string());
+  }
+  std::sort(names.begin(), names.end());
+  std::string known;
+  for (const std::string& n : names) known += (known.empty() ? "" : ", ") + n;
+  return Error{"no receiver model '" + name_or_path + "' in " + dir + " (known: " +
+               (known.empty() ? std::string("none") : known) + "; or give a path to a .yaml file)"};
+}
+
 }  // namespace canyon::sim
