@@ -10,6 +10,7 @@ segment (TOW 46701-46848) for each candidate receiver, and minimises
               + KS(pseudorange error, NLOS_ANY)
               + min(1, |median NLOS_ANY error sim - real| / |real|)
               + min(1, |WLS 2-D mean sim - real| / real)
+              + min(1, |median 1-s |C/N0 change| sim - real| / real)
 
 (every term 0 for a perfect likeness, each on a 0..1 scale; one per acceptance statistic of
 issue 19) by coordinate descent: each parameter in turn is set to the best value of its grid
@@ -88,9 +89,9 @@ GRIDS = [
     ("reflection_loss_db", frange(1.0, 14.0, 1.0)),
     ("diffraction_loss_db", frange(0.0, 20.0, 2.0)),
     ("cn0_fade_sigma_db", frange(0.0, 8.0, 0.5)),
-    ("cn0_fade_tau_s", [2.0, 5.0, 10.0, 20.0, 30.0, 60.0, 120.0, 300.0]),
+    ("cn0_fade_tau_s", [2.0, 5.0, 10.0, 20.0, 30.0, 60.0, 120.0, 300.0, 600.0]),
     ("scatter_loss_db", frange(6.0, 30.0, 1.0) + [40.0]),
-    ("scatter_excess_mean_m", [2.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 60.0, 80.0]),
+    ("scatter_excess_mean_m", [2.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 60.0, 80.0, 120.0, 160.0]),
     ("scatter_excess_min_m", [0.0, 2.0, 5.0, 10.0, 15.0, 20.0]),
     ("blocker_rate_hz", [0.0, 0.005, 0.01, 0.02, 0.03, 0.05, 0.08, 0.12, 0.2]),
     ("blocker_max_elevation_deg", [20.0, 30.0, 45.0, 60.0, 75.0, 90.0]),
@@ -131,6 +132,9 @@ def parse_sim_vs_real(text):
         if line.startswith("WLS 2-D mean real"):
             f = line.split()
             out["wls_real"], out["wls_sim"] = float(f[4]), float(f[7])
+        if line.startswith("C/N0 1-s change median real"):
+            f = line.split()
+            out["change_real"], out["change_sim"] = float(f[5]), float(f[8])
     return out
 
 
@@ -178,7 +182,15 @@ def objective(stats):
             (1.0 - stats["jaccard_mean"]))
     if not FULL:
         return base
-    return base + ks_err(stats, "NLOS_ANY") + median_term(stats) + wls_term(stats)
+    return (base + ks_err(stats, "NLOS_ANY") + median_term(stats) + wls_term(stats) +
+            change_term(stats))
+
+
+def change_term(stats):
+    real, sim = stats.get("change_real", float("nan")), stats.get("change_sim", float("nan"))
+    if math.isnan(real) or math.isnan(sim) or real == 0.0:
+        return 1.0
+    return min(1.0, abs(sim - real) / real)
 
 
 def eval_2d_means(text):
@@ -222,7 +234,15 @@ class Runner:
                tow_range] + nav
         text = subprocess.run(svr, check=True, capture_output=True, text=True).stdout
         if FULL:
-            text += "\n" + self.wls(os.path.join(out, "rover.obs"), tow_range, tag)
+            sim_obs = os.path.join(out, "rover.obs")
+            text += "\n" + self.wls(sim_obs, tow_range, tag)
+            # The C/N0's second-to-second change: white noise and the fade's fast part together
+            # must not jump more than the real receiver's (a fast, deep fade buys KS that way).
+            key_real = ("change", tow_range)
+            if key_real not in self.cache:
+                self.cache[key_real] = median(cn0_changes(self.data(OBS), tow_range))
+            text += "C/N0 1-s change median real %.4f dB sim %.4f dB\n" % (
+                self.cache[key_real], median(cn0_changes(sim_obs, tow_range)))
         self.runs += 1
         self.cache[key] = text
         return text
@@ -302,8 +322,8 @@ def terms(text):
             abs(s["sim_per_epoch"] - s["real_per_epoch"]) / s["real_per_epoch"],
             1.0 - s["jaccard_mean"]))
     if FULL:
-        out += (" + err KS NLOS_ANY %.3f + median term %.3f + WLS term %.3f" %
-                (ks_err(s, "NLOS_ANY"), median_term(s), wls_term(s)))
+        out += (" + err KS NLOS_ANY %.3f + median term %.3f + WLS term %.3f + C/N0 change term "
+                "%.3f" % (ks_err(s, "NLOS_ANY"), median_term(s), wls_term(s), change_term(s)))
     return out
 
 
@@ -373,13 +393,13 @@ def main():
         f.write("\n".join(report))
     print("\n".join(report))
 
-    header = ("# u-blox M8T-class receiver fitted to UrbanNav TST (issue 19, item 3) by\n"
-              "# tools/sim/calibrate_receiver.py on TOW %s (seed %d; score segment %s).\n"
-              "# Objective: KS(C/N0 LOS) + KS(C/N0 NLOS) + |dn|/n + (1 - Jaccard)"
-              + (" + KS(NLOS error)\n#   + NLOS error median term + WLS term" if FULL else "") +
-              ":\n"
+    header = (("# u-blox M8T-class receiver fitted to UrbanNav TST (issue 19, item 3) by\n"
+               "# tools/sim/calibrate_receiver.py on TOW %s (seed %d; score segment %s).\n"
+               "# Objective: KS(C/N0 LOS) + KS(C/N0 NLOS) + |dn|/n + (1 - Jaccard)" +
+               (" + KS(NLOS error)\n#   + NLOS error median term + WLS term + 1-s C/N0 change term"
+                if FULL else "") + ":\n"
               "#   fit %.3f (defaults %.3f), score %.3f (defaults %.3f).\n"
-              "# Keys of a scenario's receiver: section; absent keys keep the presets' defaults." %
+              "# Keys of a scenario's receiver: section; absent keys keep the presets' defaults.") %
               (a.fit, a.seed, a.score, best, r.score(DEFAULTS, a.fit), r.score(p, a.score),
                r.score(DEFAULTS, a.score)))
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)

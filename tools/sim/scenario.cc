@@ -38,8 +38,8 @@ std::string scalar_text(const YAML::Node& n) {
 // error is kept (later calls are no-ops) so a loader reads straight through and checks once.
 class MapReader {
  public:
-  MapReader(YAML::Node node, std::string path, std::optional<Error>* error)
-      : node_(std::move(node)), path_(std::move(path)), error_(error) {
+  MapReader(const YAML::Node& node, std::string path, std::optional<Error>* error)
+      : node_(node), path_(std::move(path)), error_(error) {
     if (!node_.IsMap() && !failed()) fail(where() + "expected a map, got " + scalar_text(node_));
   }
 
@@ -65,9 +65,10 @@ class MapReader {
     const YAML::Node n = get(key);
     if (failed()) return;
     if (!n.IsDefined() || n.IsNull()) {
-      if (required)
+      if (required) {
         fail(key_path(key) + ": missing (a number in [" + format_number(min) + ", " +
              format_number(max) + "] " + std::string(unit) + ")");
+      }
       return;
     }
     double v = 0.0;
@@ -268,7 +269,11 @@ void read_trees(const YAML::Node& list, std::optional<Error>* err, Scenario* sc)
     std::string shape = "sphere";
     r.string("crown", &shape);
     if (!r.failed() && shape != "sphere" && shape != "cylinder") {
-      r.fail(path + ".crown: '" + shape + "' is not one of sphere, cylinder");
+      std::string msg = path;
+      msg += ".crown: '";
+      msg += shape;
+      msg += "' is not one of sphere, cylinder";
+      r.fail(msg);
     }
     t.crown = shape == "cylinder" ? CrownShape::kCylinder : CrownShape::kSphere;
     r.number("crown_radius_m", 0.2, 20.0, "m", &t.crown_radius_m);
