@@ -211,10 +211,11 @@ class Runner:
     def data(self, rel):
         return os.path.join(self.a.data, rel)
 
-    def run(self, p, tow_range, tag, fresh=False):
+    def run(self, p, tow_range, tag, fresh=False, seed=None):
         """sim-vs-real Markdown of receiver p on one TOW range (fresh: run again, so that
-        sim_TAG/ holds this run's files)."""
-        key = (tuple(p[k] for k in KEYS), tow_range)
+        sim_TAG/ holds this run's files); seed: --seed's by default."""
+        seed = self.a.seed if seed is None else seed
+        key = (tuple(p[k] for k in KEYS), tow_range, seed)
         if key in self.cache and not fresh:
             return self.cache[key]
         rx = os.path.join(self.a.work, "rx_%s.yaml" % tag)
@@ -226,7 +227,7 @@ class Runner:
             nav += ["--nav", self.data(n)]
         sim = [self.a.canyon, "sim", "--scene", self.data(KML), "--trajectory", self.data(TRUTH),
                "--obs", self.data(OBS), "--tow-ranges", tow_range, "--gnss"] + nav + [
-                   "--no-lidar", "--no-imu", "--receiver", rx, "--seed", str(self.a.seed),
+                   "--no-lidar", "--no-imu", "--receiver", rx, "--seed", str(seed),
                    "--out", out]
         subprocess.run(sim, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         svr = [self.a.canyon, "sim-vs-real", "--real", self.data(OBS), "--sim",
@@ -269,7 +270,11 @@ class Runner:
         return "WLS 2-D mean real %.3f m sim %.3f m\n" % (m["real"], m["sim"])
 
     def score(self, p, tow_range, tag="eval"):
-        return objective(parse_sim_vs_real(self.run(p, tow_range, tag)))
+        """The objective's mean over --seeds seeds from --seed (the fade, blocker and scatter
+        draws make one seed's statistics a noisy estimate of the receiver's)."""
+        seeds = range(self.a.seed, self.a.seed + self.a.seeds)
+        return sum(objective(parse_sim_vs_real(self.run(p, tow_range, tag, seed=s)))
+                   for s in seeds) / len(seeds)
 
 
 def cn0_changes(path, tow_range):
@@ -338,6 +343,8 @@ def main():
     ap.add_argument("--score", default="47041-47185")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--max-sweeps", type=int, default=3)
+    ap.add_argument("--seeds", type=int, default=1,
+                    help="seeds averaged in each objective (--seed, --seed + 1, ...)")
     ap.add_argument("--start", default="",
                     help="receiver YAML whose keys start the search (on the defaults)")
     ap.add_argument("--objective", choices=["full", "cn0"], default="full")
@@ -394,13 +401,13 @@ def main():
     print("\n".join(report))
 
     header = (("# u-blox M8T-class receiver fitted to UrbanNav TST (issue 19, item 3) by\n"
-               "# tools/sim/calibrate_receiver.py on TOW %s (seed %d; score segment %s).\n"
+               "# tools/sim/calibrate_receiver.py on TOW %s (seed %d x %d; score segment %s).\n"
                "# Objective: KS(C/N0 LOS) + KS(C/N0 NLOS) + |dn|/n + (1 - Jaccard)" +
                (" + KS(NLOS error)\n#   + NLOS error median term + WLS term + 1-s C/N0 change term"
                 if FULL else "") + ":\n"
               "#   fit %.3f (defaults %.3f), score %.3f (defaults %.3f).\n"
               "# Keys of a scenario's receiver: section; absent keys keep the presets' defaults.") %
-              (a.fit, a.seed, a.score, best, r.score(DEFAULTS, a.fit), r.score(p, a.score),
+              (a.fit, a.seed, a.seeds, a.score, best, r.score(DEFAULTS, a.fit), r.score(p, a.score),
                r.score(DEFAULTS, a.score)))
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
     with open(a.out, "w") as f:
