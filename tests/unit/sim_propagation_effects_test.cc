@@ -337,6 +337,7 @@ ReceiverModel m8t() {
 struct Stats {
   double sim_per_epoch = 0.0, jaccard = 0.0, ks_cn0_los = 0.0, ks_cn0_nlos = 0.0;
   double nlos_median_m = 0.0;
+  double diffracted_tracked = 0.0;  // share of the model's DIFFRACTED satellite-epochs tracked
 };
 
 Stats stats_of(const SliceRun& r) {
@@ -356,6 +357,9 @@ Stats stats_of(const SliceRun& r) {
   s.jaccard = cmp->mean_jaccard;
   for (const ClassComparison& c : cmp->classes) {
     if (c.cls == "LOS") s.ks_cn0_los = ks_statistic(c.real_cn0_dbhz, c.sim_cn0_dbhz);
+    if (c.cls == "DIFFRACTED" && c.model_n > 0) {
+      s.diffracted_tracked = static_cast<double>(c.sim_tracked) / c.model_n;
+    }
     if (c.cls != "NLOS_ANY") continue;
     s.ks_cn0_nlos = ks_statistic(c.real_cn0_dbhz, c.sim_cn0_dbhz);
     std::vector<double> e = c.sim_error_m;
@@ -370,8 +374,8 @@ Stats stats_of(const SliceRun& r) {
 // fitted (CANYON_PRINT_PIN=1 prints them for a new fit). Each mean is the receiver's long-run
 // value on the slice, not one seed's output; a change of the propagation model that moves a
 // statistic by more than its sampling spread fails. Tolerance: 4 standard errors of the
-// difference between the mean of the 4 seeds run here and the 20-seed mean,
-// 4 s sqrt(1/4 + 1/20).
+// difference between the mean of the 6 seeds run here and the 20-seed mean,
+// 4 s sqrt(1/6 + 1/20).
 struct Pin {
   const char* name;
   double mean, sd;
@@ -382,7 +386,7 @@ TEST(PropagationEffects, SameSeedSameBytesAndTheM8tStatisticsStayPinned) {
   if (!have_data()) GTEST_SKIP() << "shared data not found under " << CANYON_SHARED_DATA;
   const ReceiverModel m = m8t();
   const bool print = std::getenv("CANYON_PRINT_PIN") != nullptr;
-  const int n_seeds = print ? 20 : 4;
+  const int n_seeds = print ? 20 : 6;
   std::vector<Stats> runs;
   for (int seed = 1; seed <= n_seeds; ++seed) {
     const SliceRun r = run_slice(m, static_cast<std::uint64_t>(seed), "pin" + std::to_string(seed));
@@ -405,6 +409,7 @@ TEST(PropagationEffects, SameSeedSameBytesAndTheM8tStatisticsStayPinned) {
       {"KS C/N0 LOS", 0.2787, 0.0538, &Stats::ks_cn0_los},
       {"KS C/N0 NLOS", 0.3372, 0.0860, &Stats::ks_cn0_nlos},
       {"NLOS error median m", 62.9736, 21.1689, &Stats::nlos_median_m},
+      {"DIFFRACTED tracked share", 0.2965, 0.0929, &Stats::diffracted_tracked},
   };
   for (const Pin& p : pins) {
     double sum = 0.0, ss = 0.0;
@@ -418,7 +423,7 @@ TEST(PropagationEffects, SameSeedSameBytesAndTheM8tStatisticsStayPinned) {
     }
     EXPECT_GT(sd, 0.0) << p.name << ": the seeds should differ";
     EXPECT_NEAR(mean, p.mean, 4.0 * p.sd * std::sqrt(1.0 / n_seeds + 1.0 / 20.0))
-        << p.name << " (4 seeds: sd " << sd << ")";
+        << p.name << " (" << n_seeds << " seeds: sd " << sd << ")";
   }
 }
 
