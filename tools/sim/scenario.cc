@@ -38,8 +38,8 @@ std::string scalar_text(const YAML::Node& n) {
 // error is kept (later calls are no-ops) so a loader reads straight through and checks once.
 class MapReader {
  public:
-  MapReader(YAML::Node node, std::string path, std::optional<Error>* error)
-      : node_(std::move(node)), path_(std::move(path)), error_(error) {
+  MapReader(const YAML::Node& node, std::string path, std::optional<Error>* error)
+      : node_(node), path_(std::move(path)), error_(error) {
     if (!node_.IsMap() && !failed()) fail(where() + "expected a map, got " + scalar_text(node_));
   }
 
@@ -65,9 +65,10 @@ class MapReader {
     const YAML::Node n = get(key);
     if (failed()) return;
     if (!n.IsDefined() || n.IsNull()) {
-      if (required)
+      if (required) {
         fail(key_path(key) + ": missing (a number in [" + format_number(min) + ", " +
              format_number(max) + "] " + std::string(unit) + ")");
+      }
       return;
     }
     double v = 0.0;
@@ -268,7 +269,11 @@ void read_trees(const YAML::Node& list, std::optional<Error>* err, Scenario* sc)
     std::string shape = "sphere";
     r.string("crown", &shape);
     if (!r.failed() && shape != "sphere" && shape != "cylinder") {
-      r.fail(path + ".crown: '" + shape + "' is not one of sphere, cylinder");
+      std::string msg = path;
+      msg += ".crown: '";
+      msg += shape;
+      msg += "' is not one of sphere, cylinder";
+      r.fail(msg);
     }
     t.crown = shape == "cylinder" ? CrownShape::kCylinder : CrownShape::kSphere;
     r.number("crown_radius_m", 0.2, 20.0, "m", &t.crown_radius_m);
@@ -388,6 +393,17 @@ void read_receiver(const YAML::Node& node, std::optional<Error>* err, ReceiverMo
   r.boolean("bus_reflections", &m->bus_reflections);
   r.number("two_bounce_distance_m", 0.0, 200.0, "m", &m->two_bounce_distance_m);
   r.boolean("edge_diffraction", &m->edge_diffraction);
+  r.number("diffraction_loss_db", 0.0, 30.0, "dB", &m->diffraction_loss_db);
+  r.number("cn0_fade_sigma_db", 0.0, 10.0, "dB", &m->cn0_fade_sigma_db);
+  r.number("cn0_fade_tau_s", 0.1, 3600.0, "s", &m->cn0_fade_tau_s);
+  r.boolean("diffuse_scattering", &m->diffuse_scattering);
+  r.number("scatter_loss_db", 0.0, 40.0, "dB", &m->scatter_loss_db);
+  r.number("scatter_excess_min_m", 0.0, 500.0, "m", &m->scatter_excess_min_m);
+  r.number("scatter_excess_mean_m", 0.1, 500.0, "m", &m->scatter_excess_mean_m);
+  r.number("blocker_rate_hz", 0.0, 1.0, "1/s", &m->blocker_rate_hz);
+  r.number("blocker_max_elevation_deg", 1.0, 90.0, "deg", &m->blocker_max_elevation_deg);
+  r.number("blocker_duration_s", 0.1, 600.0, "s", &m->blocker_duration_s);
+  r.number("blocker_loss_db", 0.0, 60.0, "dB", &m->blocker_loss_db);
   r.number("dll_bandwidth_hz", 0.05, 10.0, "Hz", &m->dll_bandwidth_hz);
   r.number("correlator_spacing_chips", 0.05, 1.0, "chip", &m->correlator_spacing_chips);
   r.number("integration_time_s", 0.001, 0.02, "s", &m->integration_time_s);
@@ -708,7 +724,8 @@ Result<FisheyeSimOptions> parse_fisheye_options(std::string_view yaml_text,
   return f;
 }
 
-Result<ReceiverModel> parse_receiver_options(std::string_view yaml_text, const std::string& name) {
+Result<ReceiverModel> parse_receiver_options(std::string_view yaml_text, const std::string& name,
+                                             const ReceiverModel& base) {
   YAML::Node root;
   try {
     root = YAML::Load(std::string(yaml_text));
@@ -717,7 +734,7 @@ Result<ReceiverModel> parse_receiver_options(std::string_view yaml_text, const s
   }
   if (!root.IsMap()) return Error{name + ": expected a map of the receiver section's keys"};
   std::optional<Error> err;
-  ReceiverModel m;
+  ReceiverModel m = base;
   read_receiver(root, &err, &m);
   if (err) return Error{name + ": " + err->message};
   return m;
