@@ -463,7 +463,7 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
       rtk_lio_options_ =
           seeda_rtk_lio_options(ao.lio_options, true, fusion::FloatFeedback::kFloatSnapshotCov);
       std::string err;
-      if (!rtk_lio_options_.landmarks.is_valid(&err)) return Error{"estimator.rtk_lio: " + err};
+      if (!rtk_lio_options_.is_valid(&err)) return Error{"estimator.rtk_lio: " + err};
       ao.landmarks = true;
       ao.landmark_options = rtk_lio_options_.landmarks;
       ao.lever_arm_m = rtk_lio_options_.lever_arm_m;

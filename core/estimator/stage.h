@@ -67,6 +67,16 @@ struct LandmarkInput {
   Eigen::Matrix3d map_cov_ecef_m2 = Eigen::Matrix3d::Zero();
 };
 
+// The antenna's displacement between two epochs from an odometry (RTK-LIO: the LIO's own relative
+// motion, without the GNSS corrections of its map offset), ECEF, with its covariance: a filter
+// whose previous epoch is t_from predicts its position by it instead of its own motion model.
+struct OdometryInput {
+  GnssTime t_from;
+  GnssTime t_to;
+  Eigen::Vector3d displacement_ecef_m = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d cov_ecef_m2 = Eigen::Matrix3d::Zero();
+};
+
 // Everything a stage may use for one rover epoch. Optional inputs are null when absent.
 struct EpochContext {
   const ObsEpoch* rover = nullptr;
@@ -78,6 +88,7 @@ struct EpochContext {
   const SkyMaskInput* sky_mask = nullptr;     // sky-camera mask for the same (NLOS camera|fused)
   const ImuSample* imu = nullptr;             // the IMU sample at the epoch (its attitude)
   const LandmarkInput* landmarks = nullptr;   // map landmarks as ranges (RTK-LIO's float)
+  const OdometryInput* odometry = nullptr;    // displacement since the previous epoch (RTK-LIO)
   // Every IMU sample since the previous epoch up to this one, in time order (fusion stages).
   std::span<const ImuSample> imu_samples;
 };

@@ -86,6 +86,7 @@ void LioEstimator::start(std::int64_t t_ns, const KeyframeState& state,
   offset_m_.setZero();
   offset_cov_m2_ = Eigen::Matrix3d::Identity() * prior.position_m * prior.position_m;
   shift_total_m_.setZero();
+  ++starts_;
 }
 
 void LioEstimator::add_imu(const ImuSample& sample) {
@@ -126,6 +127,13 @@ Eigen::Isometry3d LioEstimator::world_T_imu() const {
 }
 
 std::int64_t LioEstimator::newest_t_ns() const { return newest_ns_; }
+
+Eigen::Isometry3d LioEstimator::odometry_T_imu() const {
+  if (!started()) return Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d t = pose_of(window_.newest());
+  t.translation() -= shift_total_m_;
+  return t;
+}
 
 Eigen::Matrix3d LioEstimator::position_cov_m2() const {
   return window_.newest_position_cov() + offset_cov_m2_;

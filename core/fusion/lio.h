@@ -161,6 +161,12 @@ class LioEstimator {
   // plus the map offset not yet fed back).
   Eigen::Isometry3d world_T_imu() const;
   std::int64_t newest_t_ns() const;
+  // The newest keyframe as the odometry alone has it: world_T_imu() without the GNSS
+  // corrections (the map offset and every shift fed back since the start), so that the
+  // difference of two of them is the LIO's own relative motion. Its frame changes at a
+  // (re)start: starts() counts them.
+  Eigen::Isometry3d odometry_T_imu() const;
+  std::size_t starts() const { return starts_; }
   // The newest keyframe's position covariance (world, m^2): the window's marginal against the
   // map (computed when options.window.newest_covariance is on, else zero) plus the map
   // offset's.
@@ -221,6 +227,7 @@ class LioEstimator {
   std::size_t positions_dropped_ = 0;
   std::size_t positions_rejected_ = 0;
   std::size_t restarts_ = 0;
+  std::size_t starts_ = 0;
   std::size_t map_shifts_ = 0;
   double distance_since_fix_m_ = 0.0;
   // The offset's variance of a start without a given state: anywhere.

@@ -15,6 +15,8 @@ LioSnapshot snapshot_of(const LioEstimator& lio) {
   s.velocity_m_s = lio.window().newest().velocity();
   s.position_cov_m2 = lio.position_cov_m2();
   s.distance_since_fix_m = lio.distance_since_fix_m();
+  s.odometry_T_imu = lio.odometry_T_imu();
+  s.starts = lio.starts();
   return s;
 }
 

@@ -12,6 +12,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <cstddef>
 #include <cstdint>
 #include <string_view>
 
@@ -28,6 +29,9 @@ struct LioSnapshot {
   Eigen::Vector3d velocity_m_s = Eigen::Vector3d::Zero();
   Eigen::Matrix3d position_cov_m2 = Eigen::Matrix3d::Zero();
   double distance_since_fix_m = 0.0;
+  // LioEstimator::odometry_T_imu() and starts(): the LIO's relative motion (RTK-LIO's odometry).
+  Eigen::Isometry3d odometry_T_imu = Eigen::Isometry3d::Identity();
+  std::size_t starts = 0;
 };
 
 // A GNSS fix for the LIO, in its world frame (ENU at the first fix).

@@ -267,8 +267,65 @@ FeedbackDecision rtk_feedback(const PositionSolution& sol, const rtk::RtkInfo& i
   return d;
 }
 
+bool RtkLioOptions::is_valid(std::string* error) const {
+  if (!landmarks.is_valid(error)) return false;
+  auto fail = [error](const char* what) {
+    if (error != nullptr) *error = what;
+    return false;
+  };
+  if (!(odometry_sigma_fraction > 0.0 && odometry_sigma_fraction <= 0.1))
+    return fail("rtk_lio.odometry_sigma_fraction must be in (0, 0.1]");
+  if (!(odometry_vertical_sigma_fraction > 0.0 && odometry_vertical_sigma_fraction <= 0.1))
+    return fail("rtk_lio.odometry_vertical_sigma_fraction must be in (0, 0.1]");
+  if (!(odometry_floor_sigma_m >= 0.0 && odometry_floor_sigma_m <= 10.0))
+    return fail("rtk_lio.odometry_floor_sigma_m must be in [0, 10] m");
+  if (!(odometry_velocity_sigma_m_s >= 0.0 && odometry_velocity_sigma_m_s <= 10.0))
+    return fail("rtk_lio.odometry_velocity_sigma_m_s must be in [0, 10] m/s");
+  if (!(max_lio_age_s > 0.0 && max_lio_age_s <= 10.0))
+    return fail("rtk_lio.max_lio_age_s must be in (0, 10] s");
+  return true;
+}
+
 RtkLioLoop::RtkLioLoop(const RtkLioOptions& options, RtkLioLink* link)
     : options_(options), link_(link), set_(options.landmarks) {}
+
+const OdometryInput* RtkLioLoop::odometry_for(GnssTime t) {
+  const bool had = have_odometry_;
+  have_odometry_ = false;
+  if (!options_.use_odometry || !have_origin_) return nullptr;
+  LioSnapshot lio;
+  if (!link_->latest(&lio)) return nullptr;
+  const double dt = static_cast<double>(t.ns - lio.t_ns) * 1e-9;
+  if (dt < -0.05 || dt > options_.max_lio_age_s) return nullptr;
+  // The antenna at t by the odometry alone (the keyframe's velocity is the window's, which the
+  // GNSS never corrects either).
+  const Eigen::Vector3d antenna = lio.odometry_T_imu * options_.lever_arm_m + lio.velocity_m_s * dt;
+  const double extrapolation_m = options_.odometry_velocity_sigma_m_s * std::fabs(dt);
+  const bool same_frame = had && lio.starts == odometry_starts_;
+  const Eigen::Vector3d previous = odometry_antenna_m_;
+  const double previous_extrapolation_m = odometry_extrapolation_m_;
+  const GnssTime t_from = odometry_t_;
+  have_odometry_ = true;
+  odometry_t_ = t;
+  odometry_antenna_m_ = antenna;
+  odometry_extrapolation_m_ = extrapolation_m;
+  odometry_starts_ = lio.starts;
+  if (!same_frame) return nullptr;
+  const Eigen::Vector3d d_enu = antenna - previous;
+  const double distance = d_enu.norm();
+  const double common = options_.odometry_floor_sigma_m * options_.odometry_floor_sigma_m +
+                        extrapolation_m * extrapolation_m +
+                        previous_extrapolation_m * previous_extrapolation_m;
+  const double h = options_.odometry_sigma_fraction * distance;
+  const double v = options_.odometry_vertical_sigma_fraction * distance;
+  const Eigen::Vector3d var_enu(h * h + common, h * h + common, v * v + common);
+  odometry_.t_from = t_from;
+  odometry_.t_to = t;
+  odometry_.displacement_ecef_m = ecef_to_enu_.transpose() * d_enu;
+  odometry_.cov_ecef_m2 = ecef_to_enu_.transpose() * var_enu.asDiagonal() * ecef_to_enu_;
+  ++stats_.epochs_with_odometry;
+  return &odometry_;
+}
 
 const LandmarkInput* RtkLioLoop::landmarks_for(GnssTime t) {
   ++stats_.epochs;
@@ -345,6 +402,7 @@ RtkLioStage::RtkLioStage(const rtk::RtkOptions& rtk, const NlosStageOptions& cla
 void RtkLioStage::solve(const EpochContext& ctx, PositionSolution* out) {
   EpochContext c = ctx;
   c.landmarks = loop_.landmarks_for(ctx.rover->t);
+  c.odometry = loop_.odometry_for(ctx.rover->t);
   rtk_.process(c, out);
   loop_.after_epoch(ctx.rover->t, rtk_.rtk(), rtk_.snapshot_fix(), out);
 }

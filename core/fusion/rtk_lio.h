@@ -14,6 +14,15 @@
 //    goes to the RTK stage once (LandmarkInput::map_cov_ecef_m2).
 //  - The RTK stage uses them in the epoch's float, AR and output only (rtk_stage.h): the filter
 //    stays GNSS-only, so the map's error is not taken as new information epoch after epoch.
+//  - Odometry (RtkLioLoop::odometry_for()): the antenna's displacement since the previous epoch
+//    from the LIO's own relative motion (LioSnapshot::odometry_T_imu, which the GNSS feedback
+//    never moves: two absolute poses would differ by the corrections the RTK solution fed back
+//    in between, and that information would come back to the filter twice), each end dead-
+//    reckoned from its newest keyframe to the epoch. The RTK stage predicts its position by it
+//    instead of its constant velocity (rtk_stage.h), so the float keeps what the earlier epochs
+//    said about the position. Its covariance per axis: (odometry_sigma_fraction x distance)^2
+//    (odometry_vertical_sigma_fraction for up) + odometry_floor_sigma_m^2 + each end's
+//    extrapolation (odometry_velocity_sigma_m_s x dt)^2.
 //  - Feedback (rtk_feedback()): a validated fix goes to the LIO with its covariance; a float goes
 //    as the GNSS-only float (the landmarks' own map never corrects itself) with its covariance
 //    scaled by the code's a-posteriori variance factor; an epoch whose fix the wrong-fix
@@ -183,6 +192,23 @@ struct RtkLioOptions {
   double float_feedback_cov_scale = 30.0;
   Eigen::Vector3d lever_arm_m = Eigen::Vector3d::Zero();  // the antenna in the IMU frame
   double max_lio_age_s = 0.5;  // dead reckoning from a keyframe up to this old
+  // The LIO's displacement as the RTK filter's motion model (see the header comment). Off by
+  // default: measured on simulated canyon 1 it makes the float worse, not better (2-D mean
+  // 4.19 -> 5.37 m, seed 1, sliding-window classes): the float then keeps the first minutes'
+  // NLOS-biased codes (an along-street bias of ~5 m) long after the constant-velocity float
+  // has left them behind; the codes' errors in a street last minutes, they are not white.
+  bool use_odometry = false;
+  // One sigma per axis per metre driven between two epochs: the LIO's drift_sigma_fraction
+  // (3 sigma of its worst 100 m on canyon 1 without GNSS, 0.65 %; mean 0.07 %).
+  double odometry_sigma_fraction = 0.0025;
+  // The same for the vertical: the LIO's height drifts more (simulated canyon 1, seed 1: 3.7 m
+  // over 642 m, 0.57 %, systematic, against 0.044 % along and 0.02 deg of yaw horizontally),
+  // and a flat street's ground plane does not hold it.
+  double odometry_vertical_sigma_fraction = 0.01;
+  double odometry_floor_sigma_m = 0.02;      // keyframe pose noise, per axis
+  double odometry_velocity_sigma_m_s = 0.1;  // a keyframe extrapolated to the epoch
+
+  bool is_valid(std::string* error) const;
 };
 
 struct RtkLioStats {
@@ -190,7 +216,8 @@ struct RtkLioStats {
   std::size_t epochs_with_landmarks = 0;
   std::size_t fed_fixed = 0, fed_float = 0, not_fed = 0, rejected_fixes_not_fed = 0;
   std::size_t dead_reckoning = 0;
-  std::size_t landmark_rows = 0;  // rows the RTK float used (fixed and float epochs)
+  std::size_t landmark_rows = 0;         // rows the RTK float used (fixed and float epochs)
+  std::size_t epochs_with_odometry = 0;  // odometry_for() gave a displacement
 };
 
 // The loop around an RTK stage and a LIO (the caller feeds the LIO its scans and IMU, and gives
@@ -204,6 +231,10 @@ class RtkLioLoop {
   // The landmarks for the epoch at t (null: none; before the first feedback the LIO has no
   // world frame).
   const LandmarkInput* landmarks_for(GnssTime t);
+  // The antenna's displacement from the previous call's epoch to t by the LIO's relative motion
+  // (null: off, no world frame yet, no fresh keyframe at either end, or a LIO restart between
+  // them). Call once per epoch, before the stage.
+  const OdometryInput* odometry_for(GnssTime t);
   // After the stage: the feedback into the LIO (entering with its next scan); when the stage
   // gave no solution, *sol becomes the LIO's dead reckoning if it is placed and fresh. Returns
   // the feedback decision.
@@ -220,6 +251,13 @@ class RtkLioLoop {
   LandmarkSet set_;
   LandmarkScan scan_;
   LandmarkInput input_;
+  OdometryInput odometry_;
+  // The previous epoch's antenna by the odometry (LIO world frame) and its extrapolation sigma.
+  bool have_odometry_ = false;
+  GnssTime odometry_t_;
+  Eigen::Vector3d odometry_antenna_m_ = Eigen::Vector3d::Zero();
+  double odometry_extrapolation_m_ = 0.0;
+  std::size_t odometry_starts_ = 0;
   bool have_origin_ = false;
   Eigen::Vector3d origin_ecef_m_ = Eigen::Vector3d::Zero();
   Eigen::Matrix3d ecef_to_enu_ = Eigen::Matrix3d::Identity();

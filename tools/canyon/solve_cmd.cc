@@ -96,6 +96,11 @@ struct SolveArgs {
   // (RTK-NE's; canyond's rtk-lio rung).
   std::string rtk_lio_classes = "lio";
   double float_feedback_cov_scale = 30.0;
+  bool odometry = false;
+  double odometry_sigma_fraction = fusion::RtkLioOptions{}.odometry_sigma_fraction;
+  double odometry_vertical_sigma_fraction =
+      fusion::RtkLioOptions{}.odometry_vertical_sigma_fraction;
+  double odometry_floor_sigma_m = fusion::RtkLioOptions{}.odometry_floor_sigma_m;
   std::string config_path;
   // --mode auto: canyond's configuration (its estimator section builds the ladder).
   std::string canyond_config_path;
@@ -895,7 +900,11 @@ int run_rtk(const SolveArgs& args) {
         seeda_lio_options(*cfg, rover_header.approx_pos_m, fusion::kNoSolverBudget_s),
         !args.no_landmarks, ff);
     lo.float_feedback_cov_scale = args.float_feedback_cov_scale;
-    if (!lo.landmarks.is_valid(&error)) {
+    lo.use_odometry = args.odometry;
+    lo.odometry_sigma_fraction = args.odometry_sigma_fraction;
+    lo.odometry_vertical_sigma_fraction = args.odometry_vertical_sigma_fraction;
+    lo.odometry_floor_sigma_m = args.odometry_floor_sigma_m;
+    if (!lo.is_valid(&error)) {
       std::fprintf(stderr, "canyon solve: %s\n", error.c_str());
       return 2;
     }
@@ -1029,7 +1038,10 @@ int run_rtk(const SolveArgs& args) {
       aiding = seeda->stage().aiding();
       ctx.aiding = &aiding;
     }
-    if (loop) ctx.landmarks = loop->landmarks_for(t);
+    if (loop) {
+      ctx.landmarks = loop->landmarks_for(t);
+      ctx.odometry = loop->odometry_for(t);
+    }
     rtk::RtkInfo ig_info;
     if (ig) {
       // The IMU samples up to the epoch.
@@ -1118,10 +1130,11 @@ int run_rtk(const SolveArgs& args) {
       std::fprintf(stderr,
                    "canyon solve: rtk-lio: %zu epochs with landmarks (%zu rows used), median HDOP "
                    "%.2f without / %.2f with them; fed back %zu fixed, %zu float, %zu not (%zu "
-                   "rejected fixes); %zu dead reckoning\n",
+                   "rejected fixes); %zu dead reckoning; %zu epochs predicted by the LIO's "
+                   "odometry\n",
                    ls.epochs_with_landmarks, n_landmark_rows, nan_median(hdop_gnss),
                    nan_median(hdop_landmarks), ls.fed_fixed, ls.fed_float, ls.not_fed,
-                   ls.rejected_fixes_not_fed, ls.dead_reckoning);
+                   ls.rejected_fixes_not_fed, ls.dead_reckoning, ls.epochs_with_odometry);
       const fusion::LioEstimator* lio = seeda->lio();
       std::fprintf(
           stderr,
@@ -1334,6 +1347,19 @@ void add_solve_command(CLI::App& app) {
   cmd->add_option("--float-feedback-cov-scale", args->float_feedback_cov_scale,
                   "--mode rtk-lio: the float feedback's covariance x this (its errors last as "
                   "long as a street; the map takes each position as independent)")
+      ->capture_default_str();
+  cmd->add_flag("--odometry", args->odometry,
+                "--mode rtk-lio: the LIO's displacement between epochs as the RTK float's motion "
+                "model instead of its constant velocity (measured worse on simulated canyon 1)");
+  cmd->add_option("--odometry-sigma-fraction", args->odometry_sigma_fraction,
+                  "--mode rtk-lio: the odometry's sigma per axis per metre driven between two "
+                  "epochs, (0, 0.1]")
+      ->capture_default_str();
+  cmd->add_option("--odometry-vertical-sigma-fraction", args->odometry_vertical_sigma_fraction,
+                  "--mode rtk-lio: the same for the vertical, (0, 0.1]")
+      ->capture_default_str();
+  cmd->add_option("--odometry-floor-sigma", args->odometry_floor_sigma_m,
+                  "--mode rtk-lio: the odometry's sigma per axis per epoch on top, metres, [0, 10]")
       ->capture_default_str();
   cmd->add_option("--rtk-lio-classes", args->rtk_lio_classes,
                   "--mode rtk-lio: whose map classifies NLOS: lio (the LIO's point cloud map) or "

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <limits>
 
 #include "core/geo/geodesy.h"
@@ -161,21 +162,30 @@ void RtkStage::initialise(const PositionSolution& spp) {
   initialised_ = true;
 }
 
-void RtkStage::predict(double dt) {
+void RtkStage::predict(double dt, const OdometryInput* odometry) {
   const int n = n_states_;
+  const double q = options_.accel_sigma_m_s2 * options_.accel_sigma_m_s2;
+  const double w = options_.ambiguity_walk_cycles_sqrt_s;
+  if (odometry != nullptr) {
+    // x_pos' = x_pos + d (F = I: the velocity does not move the position), P_pos += cov(d); the
+    // velocity goes on as a random walk of the same white acceleration.
+    x_.head<3>() += odometry->displacement_ecef_m;
+    p_.topLeftCorner<3, 3>() += odometry->cov_ecef_m2;
+    for (int i = 0; i < 3; ++i) p_(3 + i, 3 + i) += q * dt;
+    for (int k = 6; k < n; ++k) p_(k, k) += w * w * dt;
+    return;
+  }
   // x' = F x with F = [I dt I; 0 I] on (pos, vel): P' = F P F^T, written out so that only the
   // position/velocity rows and columns are touched.
   x_.head<3>() += dt * x_.segment<3>(3);
   p_.block(0, 0, 3, n) += dt * p_.block(3, 0, 3, n);
   p_.block(0, 0, n, 3) += dt * p_.block(0, 3, n, 3);
-  const double q = options_.accel_sigma_m_s2 * options_.accel_sigma_m_s2;
   for (int i = 0; i < 3; ++i) {
     p_(i, i) += q * dt * dt * dt / 3.0;
     p_(i, 3 + i) += q * dt * dt / 2.0;
     p_(3 + i, i) += q * dt * dt / 2.0;
     p_(3 + i, 3 + i) += q * dt;
   }
-  const double w = options_.ambiguity_walk_cycles_sqrt_s;
   for (int k = 6; k < n; ++k) p_(k, k) += w * w * dt;
 }
 
@@ -884,7 +894,16 @@ void RtkStage::solve(const EpochContext& ctx, PositionSolution* out) {
     t_start_ = t;
     dt_s_ = 0.0;
   } else {
-    predict(dt);
+    // The odometry only when it spans exactly this interval (1 ms: the epochs' own tags).
+    const OdometryInput* odo = ctx.odometry;
+    if (odo != nullptr &&
+        !(std::llabs(odo->t_from.ns - t_prev_.ns) <= 1'000'000 &&
+          std::llabs(odo->t_to.ns - t.ns) <= 1'000'000 && odo->displacement_ecef_m.allFinite() &&
+          odo->cov_ecef_m2.allFinite() && odo->cov_ecef_m2.trace() >= 0.0)) {
+      odo = nullptr;
+    }
+    predict(dt, odo);
+    info_.odometry = odo != nullptr;
     dt_s_ = dt;
   }
   t_prev_ = t;

@@ -23,6 +23,12 @@
 //    together as one rank-3 update of their information; the rover's Doppler velocity (from
 //    the WLS stage) updates the velocity. Ambiguities start at
 //    (phase - code) / lambda with a 30-cycle sigma and carry a tiny random walk.
+//  - Odometry (EpochContext::odometry, RTK-LIO): when the epoch carries the antenna's
+//    displacement since the filter's previous epoch (the LIO's relative motion), the position
+//    is predicted by it, P_pos += its covariance, instead of by the constant velocity and its
+//    white acceleration; the velocity keeps its own model. The filter then carries the
+//    position's information from epoch to epoch as a static receiver's does, limited by the
+//    odometry's drift instead of by accel_sigma_m_s2 (RtkInfo::odometry says it was used).
 //  - Cycle slips (cycle_slip.h) on rover and base: LLI bit 0, Doppler-predicted phase,
 //    geometry-free jump, tracking gaps and code changes reset that ambiguity; LLI bit 1 (half
 //    cycle) keeps the signal in the float but out of AR. A phase DD whose innovation exceeds
@@ -186,6 +192,8 @@ struct RtkInfo {
   // Landmarks (EpochContext::landmarks): rows offered, rows used (the rest failed the gate), and
   // the HDOP of the DD satellites (one clock per constellation, unweighted) without and with the
   // used landmark rows (no clock: a plane's range has none); NaN where the geometry is singular.
+  // The position was predicted by EpochContext::odometry (its interval matched the filter's).
+  bool odometry = false;
   int n_landmarks_offered = 0;
   int n_landmarks = 0;
   double hdop_gnss = 0.0;
@@ -241,7 +249,8 @@ class RtkStage final : public SnapshotStage {
   void solve(const EpochContext& ctx, PositionSolution* out) override;
   void reset_solver() override;
 
-  void predict(double dt_s);
+  // odometry: the displacement over this interval (null: the constant-velocity model).
+  void predict(double dt_s, const OdometryInput* odometry);
   void initialise(const PositionSolution& spp);
   int add_ambiguity(int sat_index, int slot);
   void remove_ambiguity(int state);
