@@ -1,10 +1,10 @@
 // LIO update time: the simulated canyon-1 drive (`canyon sim`: HDL-32E pcap and Xsens stream,
 // through the real drivers) into seed A's LIO (core/fusion/lio.h: 10 keyframes, IMU + LiDAR
 // factors, two association rounds, marginalization, map insert) on one core; prints the time
-// per scan (deskew, ground split, downsampling, target grid, matching, both solves, map) p50 / p99
-// / max, the window solves alone, and the drift against the simulator's truth; with --plot, an SVG
-// of the LIO's position error against the distance travelled (tools/results/lio_canyon1.svg:
-// `bench_lio 331 --plot tools/results/lio_canyon1.svg`).
+// per scan (deskew, ground split, downsampling, target grid, matching, both solves, map)
+// p50 / p99 / max, the window solves alone, and the drift against the simulator's truth; with
+// --plot, an SVG of the LIO's position error against the distance travelled
+// (tools/results/lio_canyon1.svg: `bench_lio 331 --plot tools/results/lio_canyon1.svg`).
 //
 //   bench_lio [seconds=120] [scenario=config/scenarios/canyon1.yaml] [--plot FILE.svg]
 #include <algorithm>
