@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "core/geo/geodesy.h"
+#include "core/lidar/param_check.h"
 
 namespace canyon::fusion {
 
@@ -267,23 +268,25 @@ FeedbackDecision rtk_feedback(const PositionSolution& sol, const rtk::RtkInfo& i
   return d;
 }
 
+namespace {
+using RO = RtkLioOptions;
+constexpr std::array<ParamSpec<RO>, 5> kRtkLioParams{{
+    {"odometry_sigma_fraction", "1", 1e-6, 0.1, &RO::odometry_sigma_fraction, false,
+     "horizontal odometry sigma per metre travelled"},
+    {"odometry_vertical_sigma_fraction", "1", 1e-6, 0.1, &RO::odometry_vertical_sigma_fraction,
+     false, "vertical odometry sigma per metre travelled"},
+    {"odometry_floor_sigma_m", "m", 0.0, 10.0, &RO::odometry_floor_sigma_m, false,
+     "odometry sigma per axis whatever the distance"},
+    {"odometry_velocity_sigma_m_s", "m/s", 0.0, 10.0, &RO::odometry_velocity_sigma_m_s, false,
+     "velocity sigma of a keyframe extrapolated to the epoch"},
+    {"max_lio_age_s", "s", 1e-3, 10.0, &RO::max_lio_age_s, false,
+     "oldest keyframe dead-reckoned to an epoch"},
+}};
+}  // namespace
+
 bool RtkLioOptions::is_valid(std::string* error) const {
-  if (!landmarks.is_valid(error)) return false;
-  auto fail = [error](const char* what) {
-    if (error != nullptr) *error = what;
-    return false;
-  };
-  if (!(odometry_sigma_fraction > 0.0 && odometry_sigma_fraction <= 0.1))
-    return fail("rtk_lio.odometry_sigma_fraction must be in (0, 0.1]");
-  if (!(odometry_vertical_sigma_fraction > 0.0 && odometry_vertical_sigma_fraction <= 0.1))
-    return fail("rtk_lio.odometry_vertical_sigma_fraction must be in (0, 0.1]");
-  if (!(odometry_floor_sigma_m >= 0.0 && odometry_floor_sigma_m <= 10.0))
-    return fail("rtk_lio.odometry_floor_sigma_m must be in [0, 10] m");
-  if (!(odometry_velocity_sigma_m_s >= 0.0 && odometry_velocity_sigma_m_s <= 10.0))
-    return fail("rtk_lio.odometry_velocity_sigma_m_s must be in [0, 10] m/s");
-  if (!(max_lio_age_s > 0.0 && max_lio_age_s <= 10.0))
-    return fail("rtk_lio.max_lio_age_s must be in (0, 10] s");
-  return true;
+  return landmarks.is_valid(error) &&
+         check_params(std::span<const ParamSpec<RO>>(kRtkLioParams), *this, error);
 }
 
 RtkLioLoop::RtkLioLoop(const RtkLioOptions& options, RtkLioLink* link)
