@@ -163,10 +163,7 @@ TEST_F(CameraReplay, FastEqualsCanyonSolveFused) {
                         "\n    satellite_status: true\n    wait_for_readers_s: 20\n"),
             0)
       << slurp(dir_ / "fast.err");
-  const std::int64_t until = testing::mono_ns() + testing::s_to_ns(20.0);
-  while (subscriber.alive() && testing::mono_ns() < until) {
-    testing::sleep_until_ns(testing::mono_ns() + 50'000'000);
-  }
+  subscriber.wait_exit(20.0);
   subscriber.stop(2.0);
   const std::string log = slurp(dir_ / "fast.err");
   EXPECT_NE(log.find("NLOS fused (sky camera: otsu-blue"), std::string::npos) << log;

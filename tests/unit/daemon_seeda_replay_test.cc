@@ -100,11 +100,7 @@ class SeedaReplay : public ::testing::Test {
                               .c_str()),
               0)
         << slurp(err);
-    const std::int64_t until = testing::mono_ns() + testing::s_to_ns(30.0);
-    while (subscriber.alive() && testing::mono_ns() < until) {
-      testing::sleep_until_ns(testing::mono_ns() + 50'000'000);
-    }
-    EXPECT_FALSE(subscriber.alive()) << "the subscriber did not finish";
+    EXPECT_TRUE(subscriber.wait_exit(30.0)) << "the subscriber did not finish";
     subscriber.stop(2.0);
   }
   static inline bool sim_ok_ = false;

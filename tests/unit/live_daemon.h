@@ -172,6 +172,12 @@ class Daemon {
     pid_ = -1;
     return false;
   }
+  // Waits up to timeout_s for the process to exit by itself; true when it did.
+  bool wait_exit(double timeout_s) {
+    const std::int64_t until = mono_ns() + s_to_ns(timeout_s);
+    while (alive() && mono_ns() < until) sleep_until_ns(mono_ns() + 50'000'000);
+    return !alive();
+  }
   // SIGTERM, then SIGKILL after timeout_s; the wait status (-1 when it had to be killed).
   int stop(double timeout_s) {
     if (pid_ <= 0) return status_;
