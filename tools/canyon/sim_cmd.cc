@@ -52,6 +52,33 @@ struct SimArgs {
   std::string receiver;  // a name in config/receivers or a file of a receiver: section's keys
 };
 
+// --receiver NAME|FILE (a name in config/receivers or a file of a receiver: section's keys): its
+// file, text and the model its keys make on `base`. 0, or the exit code after the message.
+struct NamedReceiver {
+  std::string path;
+  std::string text;
+  sim::ReceiverModel model;
+};
+int load_receiver(const std::string& name, const sim::ReceiverModel& base, NamedReceiver* out) {
+  Result<std::string> path = sim::resolve_receiver(name, sim::default_receiver_dir());
+  if (!path) {
+    std::fprintf(stderr, "canyon sim: --receiver: %s\n", path.error().message.c_str());
+    return 2;
+  }
+  Result<std::string> text = read_file(*path);
+  if (!text) {
+    std::fprintf(stderr, "canyon sim: %s: %s\n", path->c_str(), text.error().message.c_str());
+    return 1;
+  }
+  Result<sim::ReceiverModel> m = sim::parse_receiver_options(*text, *path, base);
+  if (!m) {
+    std::fprintf(stderr, "canyon sim: %s\n", m.error().message.c_str());
+    return 2;
+  }
+  *out = NamedReceiver{*path, *text, *m};
+  return 0;
+}
+
 int list_presets(const std::string& dir) {
   std::error_code ec;
   std::vector<std::string> names;
@@ -103,22 +130,9 @@ int run_sensor_only(const SimArgs& a) {
     o.gnss.enabled = true;
     o.gnss.nav_paths = a.nav;
     if (!a.receiver.empty()) {
-      Result<std::string> path = sim::resolve_receiver(a.receiver, sim::default_receiver_dir());
-      if (!path) {
-        std::fprintf(stderr, "canyon sim: --receiver: %s\n", path.error().message.c_str());
-        return 2;
-      }
-      Result<std::string> text = read_file(*path);
-      if (!text) {
-        std::fprintf(stderr, "canyon sim: %s: %s\n", path->c_str(), text.error().message.c_str());
-        return 1;
-      }
-      Result<sim::ReceiverModel> m = sim::parse_receiver_options(*text, *path);
-      if (!m) {
-        std::fprintf(stderr, "canyon sim: %s\n", m.error().message.c_str());
-        return 2;
-      }
-      o.gnss.receiver = *m;
+      NamedReceiver rx;
+      if (const int rc = load_receiver(a.receiver, sim::ReceiverModel{}, &rx); rc != 0) return rc;
+      o.gnss.receiver = rx.model;
     }
     if (a.seed >= 0) o.gnss.seed = static_cast<std::uint64_t>(a.seed) + 3;
   }
@@ -251,27 +265,14 @@ int run_sim(const SimArgs& a) {
   }
   if (!a.receiver.empty()) {
     // The named model's keys on the scenario's receiver; the copy records them.
-    Result<std::string> rx_path = sim::resolve_receiver(a.receiver, sim::default_receiver_dir());
-    if (!rx_path) {
-      std::fprintf(stderr, "canyon sim: --receiver: %s\n", rx_path.error().message.c_str());
-      return 2;
-    }
-    Result<std::string> text = read_file(*rx_path);
-    if (!text) {
-      std::fprintf(stderr, "canyon sim: %s: %s\n", rx_path->c_str(), text.error().message.c_str());
-      return 1;
-    }
-    Result<sim::ReceiverModel> m = sim::parse_receiver_options(*text, *rx_path, sc->receiver);
-    if (!m) {
-      std::fprintf(stderr, "canyon sim: %s\n", m.error().message.c_str());
-      return 2;
-    }
-    sc->receiver = *m;
-    *copy += "\n# receiver: keys replaced by --receiver " + *rx_path + ":\n";
+    NamedReceiver rx;
+    if (const int rc = load_receiver(a.receiver, sc->receiver, &rx); rc != 0) return rc;
+    sc->receiver = rx.model;
+    *copy += "\n# receiver: keys replaced by --receiver " + rx.path + ":\n";
     std::size_t pos = 0;
-    while (pos < text->size()) {
-      const std::size_t nl = std::min(text->find('\n', pos), text->size());
-      *copy += "#   " + text->substr(pos, nl - pos) + "\n";
+    while (pos < rx.text.size()) {
+      const std::size_t nl = std::min(rx.text.find('\n', pos), rx.text.size());
+      *copy += "#   " + rx.text.substr(pos, nl - pos) + "\n";
       pos = nl + 1;
     }
   }
