@@ -136,8 +136,8 @@ struct IcpTarget::Index {
   };
   std::vector<Slot> slots;  // open addressing, a power of two at least twice the points
   std::uint32_t mask = 0;
+  const std::vector<Eigen::Vector3f>* points = nullptr;  // IcpTarget::points_
   std::vector<std::uint32_t> order;       // point indices grouped by cell, ascending in each
-  std::vector<Eigen::Vector3f> grouped;   // the points in that order (searched contiguously)
   std::vector<std::uint32_t> point_slot;  // each point's slot
   Eigen::Vector3i lo = Eigen::Vector3i::Zero(), hi = Eigen::Vector3i::Zero();  // occupied cells
 
@@ -151,13 +151,13 @@ struct IcpTarget::Index {
     }
   }
   void build(const std::vector<Eigen::Vector3f>& pts) {
+    points = &pts;
     std::uint32_t size = 16;
     while (size < 2 * pts.size()) size *= 2;
     slots.assign(size, Slot{});
     mask = size - 1;
     point_slot.resize(pts.size());
     order.resize(pts.size());
-    grouped.resize(pts.size());
     if (pts.empty()) return;
     lo = hi = cell_of(pts[0]);
     for (std::size_t i = 0; i < pts.size(); ++i) {
@@ -178,9 +178,7 @@ struct IcpTarget::Index {
       begin += count;
     }
     for (std::size_t i = 0; i < pts.size(); ++i) {
-      const std::uint32_t j = slots[point_slot[i]].end++;
-      order[j] = static_cast<std::uint32_t>(i);
-      grouped[j] = pts[i];
+      order[slots[point_slot[i]].end++] = static_cast<std::uint32_t>(i);
     }
   }
   // Every point of the cells in the shell at Chebyshev distance r around c0 that could still
@@ -198,7 +196,7 @@ struct IcpTarget::Index {
           const std::uint32_t s = find(c);
           if (s != kNoCell) {
             for (std::uint32_t j = slots[s].begin; j < slots[s].end; ++j) {
-              const float d2 = (grouped[j] - q).squaredNorm();
+              const float d2 = ((*points)[order[j]] - q).squaredNorm();
               if (d2 <= reach2) best->add(d2, order[j]);
             }
           }
@@ -209,7 +207,7 @@ struct IcpTarget::Index {
   // The k nearest points to q within reach_m (ascending; ties by index).
   void nearest(const Eigen::Vector3f& q, float reach_m, Nearest* best) const {
     best->n = 0;
-    if (grouped.empty()) return;
+    if (order.empty()) return;
     const Eigen::Vector3i c0 = cell_of(q);
     const float reach2 = reach_m * reach_m;
     // The grid's extent in shells around c0: beyond it there is no cell.
