@@ -80,6 +80,7 @@ class NlosAidedWls final : public SnapshotStage {
   WlsStage pre_;  // an unaided fix for az/el when no recent fix exists
   RayMarcher marcher_;
   ReflectorSearch reflector_;
+  SkylineModel skyline_;  // the camera's check of the reflector (fused / camera)
   LosCn0Level los_cn0_;
   bool have_fix_ = false;
   GnssTime fix_t_;

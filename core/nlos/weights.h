@@ -71,6 +71,8 @@ struct NlosSatResult {
   NlosSensor decided_by = NlosSensor::kNone;
   vision::SkyClass sky = vision::SkyClass::kUnknown;
   double sky_margin_px = NAN;
+  // The LiDAR map's reflector was rejected by the camera (SkylineModel): FNLOS, not corrected.
+  bool reflection_vetoed = false;
   double weight_scale = 1.0;  // what went into SppAiding
   double correction_m = NAN;  // what went into SppAiding
 };

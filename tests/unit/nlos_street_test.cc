@@ -11,10 +11,12 @@
 #include <string>
 #include <vector>
 
+#include "core/nlos/camera_nlos.h"
 #include "core/nlos/detect.h"
 #include "core/nlos/nlos_options.h"
 #include "core/nlos/reflect.h"
 #include "core/nlos/weights.h"
+#include "core/vision/fisheye_camera.h"
 #include "tools/lib/skyplot.h"
 
 namespace canyon {
@@ -425,6 +427,75 @@ TEST(NlosReflect, NoReflectorWhenNoFacadeCanReflect) {
     EXPECT_FALSE(r.found);
     EXPECT_GT(r.rejected_blocked, 0);
   }
+}
+
+// The camera's veto of a map reflector (SkylineModel): the map holds the street's facades only up
+// to 4 m (what the LiDAR sees), the sky mask is rendered from the true buildings. A satellite due
+// east is blocked by the east building; the one-bounce path off the west facade leaves it at
+// z = D tan(el) and must climb over the east building's roof 2 D further on: by hand, blocked at
+// el 40 deg (8.4 + 16.8 = 25.2 m < 28.2 m), clear at el 60 deg (17.3 + 34.6 m), and clear at
+// el 40 deg once the east building is 20 m tall (roof 18.2 m above the antenna).
+TEST(NlosReflect, CameraSkylineVetoesTheReflectionTheOppositeRoofBlocks) {
+  auto cam = vision::FisheyeCamera::create(vision::FisheyeOptions{});
+  ASSERT_TRUE(cam);
+  const double d_m = 10.0, ground_z = -1.8;
+  GridMap map;  // what the LiDAR saw of both facades
+  map.facade_x(d_m, -150.0, 150.0, ground_z, 4.0, 0.1);
+  map.facade_x(-d_m, -150.0, 150.0, ground_z, 4.0, 0.1);
+  const RayMarcher marcher(&map, NlosOptions{});
+  const Eigen::Matrix3d camera_to_body = Eigen::Matrix3d::Identity();
+  const Eigen::Quaterniond body_to_enu = Eigen::Quaterniond::Identity();
+  auto render = [&](double h_east_m) {
+    const double top_east = ground_z + h_east_m, top_west = ground_z + 30.0;
+    std::vector<std::uint8_t> px(static_cast<std::size_t>(cam->width()) * cam->height(), 255);
+    for (int v = 0; v < cam->height(); ++v) {
+      for (int u = 0; u < cam->width(); ++u) {
+        Eigen::Vector3d ray;
+        if (!cam->unproject(u, v, &ray)) continue;
+        const Eigen::Vector3d d = body_to_enu * (camera_to_body * ray.normalized());
+        if (std::abs(d.x()) < 1e-9) continue;
+        const double t = d_m / std::abs(d.x());
+        const double top = d.x() > 0.0 ? top_east : top_west;
+        if (t * d.z() < top && std::abs(t * d.y()) < 150.0) {
+          px[static_cast<std::size_t>(v) * cam->width() + u] = 0;
+        }
+      }
+    }
+    return px;
+  };
+  struct Case {
+    double el_deg, h_east_m;
+    bool blocked;
+  };
+  for (const Case c : {Case{40.0, 30.0, true}, Case{60.0, 30.0, false}, Case{40.0, 20.0, false}}) {
+    const std::vector<std::uint8_t> px = render(c.h_east_m);
+    SkyMaskInput in;
+    in.mask = vision::SkyMaskView{px.data(), cam->width(), cam->height(),
+                                  static_cast<std::size_t>(cam->width())};
+    in.camera = &*cam;
+    in.camera_to_body = camera_to_body;
+    in.body_to_enu = body_to_enu;
+    const double el = c.el_deg * kDeg;
+    // The reflection point on the west facade and the hand check of the ray over the east roof.
+    const Eigen::Vector3d p(-d_m, 0.0, d_m * std::tan(el));
+    const bool hand = p.z() + 2.0 * d_m * std::tan(el) < ground_z + c.h_east_m;
+    ASSERT_EQ(hand, c.blocked);
+    SkylineModel skyline;
+    skyline.reset();
+    int queries = 0;
+    EXPECT_EQ(skyline.reflected_ray_blocked(in, marcher, Eigen::Vector3d::Zero(), p,
+                                            Eigen::Vector3d::UnitX(),
+                                            enu_direction(90.0 * kDeg, el), 100.0, &queries),
+              c.blocked)
+        << "el " << c.el_deg << " east building " << c.h_east_m << " m";
+    EXPECT_GT(queries, 0);
+  }
+  // No mask: no opinion.
+  SkylineModel skyline;
+  skyline.reset();
+  EXPECT_FALSE(skyline.reflected_ray_blocked(
+      SkyMaskInput{}, marcher, Eigen::Vector3d::Zero(), Eigen::Vector3d(-d_m, 0.0, 8.0),
+      Eigen::Vector3d::UnitX(), enu_direction(90.0 * kDeg, 40.0 * kDeg), 100.0, nullptr));
 }
 
 TEST(NlosWeights, PerMode) {
