@@ -125,7 +125,11 @@ void NlosAidedWls::solve(const EpochContext& ctx, PositionSolution* out) {
     }
   }
   const Eigen::Vector3d antenna = antenna_in_map(options_.nlos, enu_from_lidar);
-  if (sky != nullptr) skyline_.reset();
+  // The camera's check of the map's reflectors (SkylineModel), with a mask.
+  const bool check_reflectors = sky != nullptr && options_.camera.reflection_check_range_m > 0.0;
+  if (check_reflectors) {
+    skyline_.begin_epoch(sky, &marcher_, antenna, options_.camera.reflection_check_range_m);
+  }
   for (const SatObs& so : epoch.sats) {
     if (n_results_ >= results_.size()) break;
     NlosSatResult& res = results_[n_results_++];
@@ -179,20 +183,11 @@ void NlosAidedWls::solve(const EpochContext& ctx, PositionSolution* out) {
       res.cls = NlosClass::kFnlos;
       continue;
     }
-    const Reflection refl = reflector_.search(antenna, ae.az_rad, ae.el_rad);
+    const Reflection refl =
+        reflector_.search(antenna, ae.az_rad, ae.el_rad, check_reflectors ? &skyline_ : nullptr);
     queries_ += refl.queries;
-    // The camera's veto (camera_nlos.h, SkylineModel): a reflected ray that cannot clear the
-    // buildings across the street is not the path the receiver tracks.
-    bool camera_rejects = false;
-    if (refl.found && sky != nullptr && options_.camera.reflection_check_range_m > 0.0) {
-      int q = 0;
-      camera_rejects = skyline_.reflected_ray_blocked(
-          *sky, marcher_, antenna, refl.point_m, refl.normal, enu_direction(ae.az_rad, ae.el_rad),
-          options_.camera.reflection_check_range_m, &q);
-      queries_ += q;
-      res.reflection_vetoed = camera_rejects;
-    }
-    if (refl.found && std::isfinite(refl.excess_m) && !camera_rejects) {
+    res.reflectors_rejected = refl.rejected_by_check;
+    if (refl.found && std::isfinite(refl.excess_m)) {
       res.cls = NlosClass::kCnlos;
       res.delay_m = refl.excess_m;
       res.reflector_path_m = refl.path_m;

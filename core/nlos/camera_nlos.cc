@@ -90,7 +90,7 @@ const ParamSpec<CameraNlosOptions> kCameraParams[] = {
     {"min_class_fraction", "1", 0.5, 1.0, &CameraNlosOptions::min_class_fraction, false,
      "share of the disc that must be one class"},
     {"reflection_check_range_m", "m", 0.0, 500.0, &CameraNlosOptions::reflection_check_range_m,
-     false, "the camera vetoes map reflectors whose reflected ray is blocked this near (0 = off)"},
+     false, "the camera rejects map reflectors whose reflected ray is blocked this near (0 = off)"},
 };
 }  // namespace
 
@@ -183,29 +183,35 @@ SkyMaskUse sky_mask_for_epoch(const SkyMaskForEpoch& in, std::span<const Attitud
   return SkyMaskUse::kUsed;
 }
 
-const SkylineModel::Bin& SkylineModel::bin(int i, const SkyMaskInput& sky,
-                                           const RayMarcher& marcher,
-                                           const Eigen::Vector3d& antenna_m, double max_range_m,
-                                           int* queries) {
+void SkylineModel::begin_epoch(const SkyMaskInput* sky, const RayMarcher* marcher,
+                               const Eigen::Vector3d& antenna_m, double max_range_m) {
+  sky_ = sky;
+  marcher_ = marcher;
+  antenna_m_ = antenna_m;
+  max_range_m_ = max_range_m;
+  measured_.fill(false);
+}
+
+const SkylineModel::Bin& SkylineModel::bin(int i, int* queries) {
   Bin& b = bins_[static_cast<std::size_t>(i)];
   if (measured_[static_cast<std::size_t>(i)]) return b;
   measured_[static_cast<std::size_t>(i)] = true;
   b = Bin{};
   const double az_rad = (i + 0.5) * (2.0 * kPi / kBins);
   const double el0_rad = kFacadeElevationDeg * kDegToRad;
-  const RayResult ray = marcher.march(antenna_m, enu_direction(az_rad, el0_rad), max_range_m);
+  const RayResult ray = marcher_->march(antenna_m_, enu_direction(az_rad, el0_rad), max_range_m_);
   if (queries != nullptr) *queries += ray.queries;
   if (!ray.blocked) return b;
   b.facade_m = ray.distance_m * std::cos(el0_rad);
   // The roof edge: the first sky pixel going up from the facade's foot (1 deg steps, no margin:
-  // an edge a pixel off moves the height by centimetres at street distances).
+  // at street distances a pixel moves the height by decimetres).
   vision::SkyClassifyOptions so;
   so.margin_px = 0.0;
   double edge_deg = 90.0;
   for (int el_deg = static_cast<int>(kFacadeElevationDeg); el_deg < 90; ++el_deg) {
     const vision::SkyClass c = vision::classify_direction(
-        sky.mask, *sky.camera, vision::SatDirection{az_rad, el_deg * kDegToRad}, sky.body_to_enu,
-        sky.camera_to_body, so);
+        sky_->mask, *sky_->camera, vision::SatDirection{az_rad, el_deg * kDegToRad},
+        sky_->body_to_enu, sky_->camera_to_body, so);
     if (c == vision::SkyClass::kSky) {
       edge_deg = el_deg;
       break;
@@ -215,22 +221,22 @@ const SkylineModel::Bin& SkylineModel::bin(int i, const SkyMaskInput& sky,
   return b;
 }
 
-bool SkylineModel::reflected_ray_blocked(const SkyMaskInput& sky, const RayMarcher& marcher,
-                                         const Eigen::Vector3d& antenna_m,
-                                         const Eigen::Vector3d& from_m,
-                                         const Eigen::Vector3d& normal, const Eigen::Vector3d& dir,
-                                         double max_range_m, int* queries) {
-  if (sky.camera == nullptr || sky.mask.data == nullptr) return false;
+bool SkylineModel::blocked(const Eigen::Vector3d& point_m, const Eigen::Vector3d& normal,
+                           const Eigen::Vector3d& sat_dir, int* queries) {
+  if (sky_ == nullptr || sky_->camera == nullptr || sky_->mask.data == nullptr ||
+      marcher_ == nullptr || !(max_range_m_ > 0.0)) {
+    return false;
+  }
   for (double t = kStepM;; t += kStepM) {
-    const Eigen::Vector3d x = from_m + t * dir;
-    const Eigen::Vector3d rel = x - antenna_m;
+    const Eigen::Vector3d x = point_m + t * sat_dir;
+    const Eigen::Vector3d rel = x - antenna_m_;
     const double r_m = std::hypot(rel.x(), rel.y());
-    if (r_m > max_range_m || rel.z() > kMaxHeightM) return false;
-    if ((x - from_m).dot(normal) < kClearanceM) continue;
+    if (r_m > max_range_m_ || rel.z() > kMaxHeightM) return false;
+    if ((x - point_m).dot(normal) < kClearanceM) continue;
     double az = std::atan2(rel.x(), rel.y());
     if (az < 0.0) az += 2.0 * kPi;
     const int i = std::min(kBins - 1, static_cast<int>(az / (2.0 * kPi) * kBins));
-    const Bin& b = bin(i, sky, marcher, antenna_m, max_range_m, queries);
+    const Bin& b = bin(i, queries);
     if (r_m > b.facade_m && rel.z() < b.roof_up_m) return true;
   }
 }

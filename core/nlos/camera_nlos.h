@@ -16,6 +16,7 @@
 #include "core/gnss/solution.h"
 #include "core/lidar/deskew.h"
 #include "core/nlos/detect.h"
+#include "core/nlos/reflect.h"
 #include "core/vision/fisheye_camera.h"
 #include "core/vision/sky_classify.h"
 
@@ -132,7 +133,7 @@ double sky_margin_px(const SkyMaskInput& in, const vision::SatDirection& sat,
 vision::SkyClass classify_sky(const SkyMaskInput& in, const vision::SatDirection& sat,
                               const CameraNlosOptions& options, double* margin_px = nullptr);
 
-// The camera's check of a one-bounce path that the LiDAR map proposes (cr-wls with the camera).
+// The camera's check of a one-bounce path that the LiDAR map proposes (cr-wls with a mask).
 // The map holds a street's facades only up to a few metres (the HDL-32E's +10.7 deg top beam), so
 // the reflector search cannot see whether the reflected ray, from the reflection point on one
 // facade to the satellite, clears the upper floors of the buildings across the street; when it
@@ -140,34 +141,36 @@ vision::SkyClass classify_sky(const SkyMaskInput& in, const vision::SatDirection
 // canyon 1, a third of the corrected NLOS, each corrected ~19 m short). The camera sees those
 // buildings' roof edges. The model: buildings are vertical prisms; in each azimuth bin the
 // nearest facade's horizontal distance is the map's (a ray at kFacadeElevationDeg), its height
-// the sky mask's first sky pixel above the horizon (the roof edge) at that distance. A point of
-// the reflected ray behind that facade and below that height is inside the building.
-// A bus or a tree in front of the facade shortens the distance, so heights come out low: the
-// check errs towards keeping the reflector. Per epoch reset(); bins are measured on first use.
-// Allocation-free.
-class SkylineModel {
+// the sky mask's first sky pixel above it (the roof edge) at that distance. A point of the
+// reflected ray behind that facade and below that height is inside the building, and the
+// search goes on to its next candidate. A bus or a tree in front of a facade shortens the
+// distance, so heights come out low: the check errs towards keeping the reflector.
+// begin_epoch() once per epoch (bins are measured on first use); allocation-free.
+class SkylineModel final : public ReflectedRayCheck {
  public:
   static constexpr int kBins = 360;
   static constexpr double kFacadeElevationDeg = 3.0;
   static constexpr double kStepM = 1.0;       // along the reflected ray
   static constexpr double kClearanceM = 1.0;  // off the reflecting facade before testing
   static constexpr double kMaxHeightM = 300.0;
-  void reset() { measured_.fill(false); }
-  // Whether the ray from from_m (the reflection point, off a facade with unit normal `normal`
-  // facing the antenna) along dir (to the satellite) enters a building of the model within
-  // max_range_m of the antenna (horizontally). Map frame (ENU axes), antenna_m as the marcher's.
-  bool reflected_ray_blocked(const SkyMaskInput& sky, const RayMarcher& marcher,
-                             const Eigen::Vector3d& antenna_m, const Eigen::Vector3d& from_m,
-                             const Eigen::Vector3d& normal, const Eigen::Vector3d& dir,
-                             double max_range_m, int* queries);
+  // The epoch's mask, map and antenna (map frame, ENU axes, as the marcher's); points of the
+  // reflected ray farther than max_range_m from the antenna (horizontally) are not tested.
+  // Not owned; valid until the next begin_epoch().
+  void begin_epoch(const SkyMaskInput* sky, const RayMarcher* marcher,
+                   const Eigen::Vector3d& antenna_m, double max_range_m);
+  bool blocked(const Eigen::Vector3d& point_m, const Eigen::Vector3d& normal,
+               const Eigen::Vector3d& sat_dir, int* queries) override;
 
  private:
   struct Bin {
     double facade_m = INFINITY;  // horizontal distance of the nearest facade
     double roof_up_m = 0.0;      // its height above the antenna (0: sky above the horizon)
   };
-  const Bin& bin(int i, const SkyMaskInput& sky, const RayMarcher& marcher,
-                 const Eigen::Vector3d& antenna_m, double max_range_m, int* queries);
+  const Bin& bin(int i, int* queries);
+  const SkyMaskInput* sky_ = nullptr;
+  const RayMarcher* marcher_ = nullptr;
+  Eigen::Vector3d antenna_m_ = Eigen::Vector3d::Zero();
+  double max_range_m_ = 0.0;
   std::array<Bin, kBins> bins_{};
   std::array<bool, kBins> measured_{};
 };

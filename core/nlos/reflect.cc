@@ -95,7 +95,7 @@ bool ReflectorSearch::facade_normal(int i, Eigen::Vector3d* normal) {
 }
 
 Reflection ReflectorSearch::search(const Eigen::Vector3d& antenna_m, double sat_az_rad,
-                                   double sat_el_rad) {
+                                   double sat_el_rad, ReflectedRayCheck* check) {
   Reflection result;
   out_ = &result;
   antenna_m_ = antenna_m;
@@ -206,18 +206,21 @@ Reflection ReflectorSearch::search(const Eigen::Vector3d& antenna_m, double sat_
         ++result.rejected_blocked;
         continue;
       }
-      if (!result.found || t_spec < result.path_m) {
-        best = i;
-        result.found = true;
-        result.path_m = t_spec;
-        result.point_m = p_spec;
-        result.normal = n;
-        result.arrival_az_rad = std::atan2(mirrored.x(), mirrored.y());
-        if (result.arrival_az_rad < 0.0) result.arrival_az_rad += 2.0 * std::numbers::pi;
-        // Perpendicular distance antenna -> surface plane.
-        result.wall_distance_m = n.dot(antenna_m) - plane_c;
-        result.excess_m = reflection_excess_m(result.wall_distance_m, n, s);
+      if (result.found && t_spec >= result.path_m) continue;
+      if (check != nullptr && check->blocked(p_spec, n, s, &result.queries)) {
+        ++result.rejected_by_check;
+        continue;
       }
+      best = i;
+      result.found = true;
+      result.path_m = t_spec;
+      result.point_m = p_spec;
+      result.normal = n;
+      result.arrival_az_rad = std::atan2(mirrored.x(), mirrored.y());
+      if (result.arrival_az_rad < 0.0) result.arrival_az_rad += 2.0 * std::numbers::pi;
+      // Perpendicular distance antenna -> surface plane.
+      result.wall_distance_m = n.dot(antenna_m) - plane_c;
+      result.excess_m = reflection_excess_m(result.wall_distance_m, n, s);
     }
   }
   for (const Ray& ray : rays_) result.ring_queries += ray.state.queries;

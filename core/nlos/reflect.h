@@ -29,6 +29,19 @@ namespace canyon {
 double reflection_excess_m(double wall_distance_m, const Eigen::Vector3d& normal,
                            const Eigen::Vector3d& sat_dir);
 
+// A second opinion on a candidate's reflected ray, from the reflection point to the satellite,
+// by a sensor that sees what the map does not (the sky camera's skyline: SkylineModel in
+// camera_nlos.h). The LiDAR map holds a street's facades only up to a few metres, so its own test
+// of that ray misses the upper floors across the street.
+class ReflectedRayCheck {
+ public:
+  virtual ~ReflectedRayCheck() = default;
+  // Whether the ray from point_m (on a facade with unit normal `normal` towards the antenna)
+  // along sat_dir is blocked. Adds the map queries it spends to *queries.
+  virtual bool blocked(const Eigen::Vector3d& point_m, const Eigen::Vector3d& normal,
+                       const Eigen::Vector3d& sat_dir, int* queries) = 0;
+};
+
 struct Reflection {
   bool found = false;
   double excess_m = NAN;         // path delay to subtract from the pseudorange
@@ -42,6 +55,7 @@ struct Reflection {
   int candidates = 0;
   int rejected_blocked = 0;
   int rejected_specular = 0;
+  int rejected_by_check = 0;  // valid in the map, blocked by the ReflectedRayCheck
   int queries = 0;
   int ring_queries = 0;  // of which spent marching the azimuth rays
 };
@@ -74,7 +88,9 @@ class ReflectorSearch {
   ReflectorSearch(const ReflectorSearch&) = delete;
   ReflectorSearch& operator=(const ReflectorSearch&) = delete;
 
-  Reflection search(const Eigen::Vector3d& antenna_m, double sat_az_rad, double sat_el_rad);
+  // check (optional): candidates it finds blocked are skipped, the search goes on to the next.
+  Reflection search(const Eigen::Vector3d& antenna_m, double sat_az_rad, double sat_el_rad,
+                    ReflectedRayCheck* check = nullptr);
 
   static constexpr double kRoundM = 4.0;
   static constexpr double kNormalBaselineM = 1.0;

@@ -71,8 +71,9 @@ struct NlosSatResult {
   NlosSensor decided_by = NlosSensor::kNone;
   vision::SkyClass sky = vision::SkyClass::kUnknown;
   double sky_margin_px = NAN;
-  // The LiDAR map's reflector was rejected by the camera (SkylineModel): FNLOS, not corrected.
-  bool reflection_vetoed = false;
+  // Reflector candidates of the map that the camera's skyline rejected (SkylineModel; cr-wls
+  // with a mask): the search went on to the next, FNLOS when none was left.
+  int reflectors_rejected = 0;
   double weight_scale = 1.0;  // what went into SppAiding
   double correction_m = NAN;  // what went into SppAiding
 };

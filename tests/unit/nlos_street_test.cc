@@ -443,6 +443,9 @@ TEST(NlosReflect, CameraSkylineVetoesTheReflectionTheOppositeRoofBlocks) {
   map.facade_x(d_m, -150.0, 150.0, ground_z, 4.0, 0.1);
   map.facade_x(-d_m, -150.0, 150.0, ground_z, 4.0, 0.1);
   const RayMarcher marcher(&map, NlosOptions{});
+  GridMap tall_west;  // the west facade whole, the east one as the LiDAR saw it
+  tall_west.facade_x(d_m, -150.0, 150.0, ground_z, 4.0, 0.1);
+  tall_west.facade_x(-d_m, -150.0, 150.0, ground_z, ground_z + 30.0, 0.1);
   const Eigen::Matrix3d camera_to_body = Eigen::Matrix3d::Identity();
   const Eigen::Quaterniond body_to_enu = Eigen::Quaterniond::Identity();
   auto render = [&](double h_east_m) {
@@ -481,21 +484,31 @@ TEST(NlosReflect, CameraSkylineVetoesTheReflectionTheOppositeRoofBlocks) {
     const bool hand = p.z() + 2.0 * d_m * std::tan(el) < ground_z + c.h_east_m;
     ASSERT_EQ(hand, c.blocked);
     SkylineModel skyline;
-    skyline.reset();
+    skyline.begin_epoch(&in, &marcher, Eigen::Vector3d::Zero(), 100.0);
     int queries = 0;
-    EXPECT_EQ(skyline.reflected_ray_blocked(in, marcher, Eigen::Vector3d::Zero(), p,
-                                            Eigen::Vector3d::UnitX(),
-                                            enu_direction(90.0 * kDeg, el), 100.0, &queries),
-              c.blocked)
+    EXPECT_EQ(
+        skyline.blocked(p, Eigen::Vector3d::UnitX(), enu_direction(90.0 * kDeg, el), &queries),
+        c.blocked)
         << "el " << c.el_deg << " east building " << c.h_east_m << " m";
     EXPECT_GT(queries, 0);
+    // The reflector search on a map that has the whole west facade finds it either way; with
+    // the camera's check it is rejected where the east roof blocks the reflected ray.
+    const RayMarcher tall(&tall_west, NlosOptions{});
+    ReflectorSearch search(&tall);
+    const Reflection plain = search.search(Eigen::Vector3d::Zero(), 90.0 * kDeg, el);
+    ASSERT_TRUE(plain.found);
+    EXPECT_NEAR(plain.point_m.z(), p.z(), 0.2);
+    skyline.begin_epoch(&in, &tall, Eigen::Vector3d::Zero(), 100.0);
+    const Reflection checked = search.search(Eigen::Vector3d::Zero(), 90.0 * kDeg, el, &skyline);
+    EXPECT_EQ(checked.found, !c.blocked);
+    EXPECT_EQ(checked.rejected_by_check > 0, c.blocked);
   }
   // No mask: no opinion.
   SkylineModel skyline;
-  skyline.reset();
-  EXPECT_FALSE(skyline.reflected_ray_blocked(
-      SkyMaskInput{}, marcher, Eigen::Vector3d::Zero(), Eigen::Vector3d(-d_m, 0.0, 8.0),
-      Eigen::Vector3d::UnitX(), enu_direction(90.0 * kDeg, 40.0 * kDeg), 100.0, nullptr));
+  const SkyMaskInput none;
+  skyline.begin_epoch(&none, &marcher, Eigen::Vector3d::Zero(), 100.0);
+  EXPECT_FALSE(skyline.blocked(Eigen::Vector3d(-d_m, 0.0, 8.0), Eigen::Vector3d::UnitX(),
+                               enu_direction(90.0 * kDeg, 40.0 * kDeg), nullptr));
 }
 
 TEST(NlosWeights, PerMode) {

@@ -399,6 +399,13 @@ std::vector<SatLogColumn> SeedaSolver::sat_log_columns() const {
                     std::snprintf(buf, sizeof(buf), "%.1f", r->sky_margin_px);
                     return std::string(buf);
                   }});
+  // Map reflectors the camera's skyline rejected (SkylineModel) before the one used, if any.
+  cols.push_back(
+      {"reflectors_rejected", [find](GnssTime, const PositionSolution&, const SatReport& sat) {
+         const NlosSatResult* r = find(sat);
+         if (r == nullptr || r->reflectors_rejected == 0) return std::string();
+         return std::to_string(r->reflectors_rejected);
+       }});
   return cols;
 }
 
