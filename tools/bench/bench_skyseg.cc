@@ -6,8 +6,8 @@
 //   BM_OtsuFrame926   the Otsu-blue baseline on the same frame
 // The frame is the first real fisheye image of shared/data when present, else a synthetic one
 // (timing does not depend on content). Exits 1 when BM_UnetNet256's p99 exceeds --max-p99-ms
-// (default 15).
-//   bench_skyseg [--max-p99-ms=15] [benchmark flags]
+// (default 15). --model=PATH times another exported model (default: the shipped one).
+//   bench_skyseg [--max-p99-ms=15] [--model=PATH] [benchmark flags]
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -33,7 +33,10 @@ namespace {
 using canyon::vision::ImageView;
 using canyon::vision::MaskView;
 
-const std::string kModel = std::string(CANYON_SOURCE_DIR) + "/config/models/skyseg_unet.onnx";
+std::string& model_path() {
+  static std::string p = std::string(CANYON_SOURCE_DIR) + "/config/models/skyseg_unet.onnx";
+  return p;
+}
 
 std::map<std::string, double>& p99_by_name() {
   static std::map<std::string, double> m;
@@ -78,7 +81,7 @@ void timed(benchmark::State& state, const char* name, F&& one_frame) {
 }
 
 std::unique_ptr<canyon::vision::UnetSkySegmenter> unet(int w, int h, benchmark::State& state) {
-  auto r = canyon::vision::UnetSkySegmenter::create({kModel, w, h, 256, 1, true, {}});
+  auto r = canyon::vision::UnetSkySegmenter::create({model_path(), w, h, 256, 1, true, {}});
   if (!r.ok()) {
     state.SkipWithError(r.error().message.c_str());
     return nullptr;
@@ -129,6 +132,8 @@ int main(int argc, char** argv) {
   for (int i = 0; i < argc; ++i) {
     if (std::strncmp(argv[i], "--max-p99-ms=", 13) == 0) {
       max_p99_ms = std::atof(argv[i] + 13);
+    } else if (std::strncmp(argv[i], "--model=", 8) == 0) {
+      model_path() = argv[i] + 8;
     } else {
       args.push_back(argv[i]);
     }

@@ -145,8 +145,51 @@ def load_real(real_dir):
     return pairs
 
 
+def load_sim(dirs, size):
+    """`canyon sim --fisheye` renders (tools/skyseg/render_sim_sets.sh): every img_*.png with its
+    true mask_*.png in DIR/fisheye (or DIR), RGB uint8 and a float mask, at size x size."""
+    pairs = []
+    for d in dirs:
+        sub = os.path.join(d, "fisheye") if os.path.isdir(os.path.join(d, "fisheye")) else d
+        files = sorted(glob.glob(os.path.join(sub, "img_*.png")))
+        if not files:
+            raise SystemExit(f"train_skyseg: no img_*.png in {sub}")
+        for f in files:
+            img = cv2.imread(f, cv2.IMREAD_COLOR)
+            gt = cv2.imread(os.path.join(sub, "mask_" + os.path.basename(f)[4:]), cv2.IMREAD_GRAYSCALE)
+            if img is None or gt is None:
+                raise SystemExit(f"train_skyseg: cannot read {f} or its mask")
+            if img.shape[:2] != (size, size):
+                img = cv2.resize(img, (size, size), interpolation=cv2.INTER_AREA)
+                gt = cv2.resize(gt, (size, size), interpolation=cv2.INTER_AREA)
+            pairs.append((os.path.relpath(f, d), img[:, :, ::-1].copy(), gt))
+    return pairs
+
+
+def synth_set(args, log):
+    """synth_sky.py's renders (seeds args.seed + 1000 + i), cached in --synth-cache when given
+    (they take about 0.8 s each; the cache holds exactly what the loop would render)."""
+    key = f"n{args.n_synth}_s{args.size}_seed{args.seed}"
+    if args.synth_cache and os.path.exists(args.synth_cache):
+        z = np.load(args.synth_cache)
+        if str(z["key"]) == key:
+            log(f"  {args.n_synth} synthetic renders from {args.synth_cache}")
+            return list(zip(z["im"], z["m"]))
+    t0 = time.time()
+    synth = [synth_sky.render(np.random.default_rng(args.seed + 1000 + i), args.size) for i in range(args.n_synth)]
+    log(f"  {len(synth)} synthetic renders in {time.time() - t0:.0f} s")
+    if args.synth_cache:
+        np.savez(args.synth_cache, key=key, im=np.stack([a for a, _ in synth]), m=np.stack([b for _, b in synth]))
+    return synth
+
+
 def augment_real(rng, rgb, gt, size):
-    """Rotation about the centre (white surround as in the data), flip, scale, colour."""
+    """Rotation about the centre (white surround as in the data), flip, scale, colour. The pair is
+    first reduced to 2 x size (cv::INTER_AREA): rotating the full 926 x 926 frame cost most of a
+    training step's time."""
+    if gt.shape[0] > 2 * size:
+        rgb = cv2.resize(rgb, (2 * size, 2 * size), interpolation=cv2.INTER_AREA)
+        gt = cv2.resize(gt, (2 * size, 2 * size), interpolation=cv2.INTER_AREA)
     h, w = gt.shape
     ang = rng.uniform(0, 360)
     sc = rng.uniform(0.9, 1.1)
@@ -162,13 +205,13 @@ def augment_real(rng, rgb, gt, size):
 
 def colour_jitter(rng, im):
     x = im.astype(np.float32) / 255
-    x = x * rng.uniform(0.75, 1.3) * rng.uniform(0.9, 1.1, 3)
+    x = x * rng.uniform(0.75, 1.3) * rng.uniform(0.9, 1.1, 3).astype(np.float32)
     grey = x.mean(2, keepdims=True)
     x = grey + (x - grey) * rng.uniform(0.6, 1.4)
     x = np.clip(x, 0, 1) ** rng.uniform(0.75, 1.3)
     if rng.random() < 0.3:
         x = cv2.GaussianBlur(x, (0, 0), rng.uniform(0.3, 1.2))
-    x = x + rng.normal(0, rng.uniform(0, 0.02), x.shape)
+    x = x + rng.standard_normal(x.shape, dtype=np.float32) * np.float32(rng.uniform(0, 0.02))
     out = np.clip(x * 255 + 0.5, 0, 255).astype(np.uint8)
     if rng.random() < 0.3:
         enc = cv2.imencode(".jpg", out[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, int(rng.integers(50, 95))])[1]
@@ -190,7 +233,7 @@ def iou(pred, gt):
     return float(np.logical_and(pred, gt).sum() / u) if u else 1.0
 
 
-def train(args, synth, real_train, seed, log):
+def train(args, synth, real_train, seed, log, sim=()):
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     size, crop = args.size, args.crop
@@ -207,7 +250,11 @@ def train(args, synth, real_train, seed, log):
                 _, rgb, gt = real_train[rng.integers(len(real_train))]
                 im, m = augment_real(rng, rgb, gt, size)
             else:
-                im, m = synth[rng.integers(len(synth))]
+                if sim and rng.random() < args.sim_frac:
+                    _, im, m8 = sim[rng.integers(len(sim))]
+                    m = m8.astype(np.float32) / 255
+                else:
+                    im, m = synth[rng.integers(len(synth))]
                 if rng.random() < 0.5:
                     im, m = im[:, ::-1], m[:, ::-1]
                 k = int(rng.integers(4))
@@ -287,6 +334,20 @@ def export(net, size, out_prefix, log):
     return diff
 
 
+def score_sim(net, pairs, size):
+    """IoU of the sky class on simulator renders (true masks): per-frame mean and min, and pooled
+    over every frame (sum of intersections / sum of unions)."""
+    per, inter, union = [], 0, 0
+    for _, rgb, gt in pairs:
+        p = (predict_logits(net, rgb, size) > 0) & lens_circle(*gt.shape)
+        g = gt > 127
+        i, u = int(np.logical_and(p, g).sum()), int(np.logical_or(p, g).sum())
+        inter, union = inter + i, union + u
+        per.append(i / u if u else 1.0)
+    return {"frames": len(per), "mean": float(np.mean(per)), "min": float(np.min(per)),
+            "pooled": inter / union if union else 1.0}
+
+
 def score(net, pairs, size):
     res = {}
     for key, rgb, gt in pairs:
@@ -317,6 +378,13 @@ def main():
     ap.add_argument("--no-otsu-channel", action="store_true",
                     help="RGB input only (no Otsu-blue mask plane)")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--sim-dir", nargs="+", default=[],
+                    help="canyon sim --fisheye run folders to train on (tools/skyseg/render_sim_sets.sh)")
+    ap.add_argument("--sim-frac", type=float, default=0.5,
+                    help="share of the non-real samples drawn from --sim-dir (the rest: synth_sky.py)")
+    ap.add_argument("--sim-eval-dir", nargs="+", default=[],
+                    help="held-out canyon sim --fisheye run folders, scored and never trained on")
+    ap.add_argument("--synth-cache", default="", help="npz file caching synth_sky.py's renders")
     args = ap.parse_args()
     assert args.size % 2 ** (len(args.channels) - 1) == 0 and args.crop % 2 ** (len(args.channels) - 1) == 0
     global OTSU_CHANNEL
@@ -335,9 +403,20 @@ def main():
     real = load_real(args.real_dir)
     log(f"  {len(real)} real pairs in {args.real_dir}")
     t0 = time.time()
-    synth = [synth_sky.render(np.random.default_rng(args.seed + 1000 + i), args.size) for i in range(args.n_synth)]
-    log(f"  {len(synth)} synthetic renders in {time.time() - t0:.0f} s")
+    synth = synth_set(args, log)
+    sim = load_sim(args.sim_dir, args.size)
+    sim_eval = load_sim(args.sim_eval_dir, args.size)
+    log(f"  {len(sim)} canyon-sim renders for training from {args.sim_dir}")
+    log(f"  {len(sim_eval)} held-out canyon-sim renders from {args.sim_eval_dir}")
     summary = {"args": vars(args)}
+
+    def log_sim(net, tag):
+        if not sim_eval:
+            return None
+        r = score_sim(net, sim_eval, args.size)
+        log(f"  {tag} held-out sim IoU over {r['frames']} frames: mean {r['mean']:.4f} "
+            f"min {r['min']:.4f} pooled {r['pooled']:.4f}")
+        return r
     if args.folds:
         keys = [k for k, _, _ in real]
         held = {}
@@ -345,8 +424,9 @@ def main():
             test = [p for i, p in enumerate(real) if i % args.folds == f]
             tr = [] if args.no_real else [p for i, p in enumerate(real) if i % args.folds != f]
             log(f"fold {f}: held out {[k for k, _, _ in test]}")
-            net = train(args, synth, tr, args.seed + f, log)
+            net = train(args, synth, tr, args.seed + f, log, sim)
             torch.save(net.state_dict(), f"{args.out}_fold{f}.pt")
+            summary[f"sim_iou_fold{f}"] = log_sim(net, f"fold {f}")
             for k, v in score(net, test, args.size).items():
                 held[k] = v
                 log(f"  held-out IoU {k}: {v:.4f}")
@@ -354,8 +434,9 @@ def main():
         log("held-out IoU: " + " ".join(f"{k} {held[k]:.3f}" for k in keys if k in held) +
             f"  mean {np.mean(list(held.values())):.4f} min {min(held.values()):.4f}")
     else:
-        net = train(args, synth, [] if args.no_real else real, args.seed, log)
+        net = train(args, synth, [] if args.no_real else real, args.seed, log, sim)
         summary["opencv_vs_torch_max_abs_diff"] = export(net, args.size, args.out, log)
+        summary["sim_iou"] = log_sim(net, "shipped model")
         s = score(net, real, args.size)
         summary["iou_real"] = s
         log("IoU on the real pairs" + (" (not seen in training)" if args.no_real else " (trained on them)") +
