@@ -302,21 +302,27 @@ TEST(CameraFusionCanyon1, CameraAndFusedClassesAgainstLabels) {
   EXPECT_LT(fused.pos.err_2d.mean_m, wls.err_2d.mean_m);
 
   // The camera side as it runs without a true mask: the rendered images segmented by the shipped
-  // U-net (trained on real photos and its own synthetic skies, never on these renders) and by
-  // Otsu-blue. Measured on this drive: U-net fused P 0.966 / R 0.873, Otsu 0.975 / 0.762, true
-  // masks 0.980 / 0.939, LiDAR alone 0.952 / 0.386.
+  // U-net and by Otsu-blue. The U-net was trained on real photos, its own synthetic skies and
+  // canyon-sim renders of this street at seeds 2-5 (never seed 1, this drive). Measured on this
+  // drive: U-net fused P 0.968 / R 0.915 (the previous model, which never saw a canyon-sim
+  // render, 0.966 / 0.873), Otsu 0.975 / 0.762, true masks 0.980 / 0.939, LiDAR alone
+  // 0.952 / 0.386.
   const std::string model =
       (fs::path(CANYON_TEST_DATA) / ".." / ".." / "config" / "models" / "skyseg_unet.onnx")
           .lexically_normal()
           .string();
   std::map<std::string, NlosEvalResult> segmented;
   for (const std::string m : {"unet", "otsu"}) {
-    std::string cmd =
-        bin + " solve --mode cr-wls --nlos fused --segmenter " + m + " --skyseg-model " + model +
-        " --sky-images " + (sim / "fisheye").string() + " --out " + (dir / (m + ".pos")).string() +
-        " --sat-log " + (dir / (m + ".csv")).string() + " --obs " + (sim / "rover.obs").string() +
-        " --nav " + (sim / "nav.rnx").string() + " --lidar " + (sim / "lidar.pcap").string() +
-        " --imu " + (sim / "imu.xbus").string() + " --quiet";
+    std::string cmd = bin;
+    cmd += " solve --mode cr-wls --nlos fused --segmenter " + m;
+    cmd += " --skyseg-model " + model;
+    cmd += " --sky-images " + (sim / "fisheye").string();
+    cmd += " --out " + (dir / (m + ".pos")).string();
+    cmd += " --sat-log " + (dir / (m + ".csv")).string();
+    cmd += " --obs " + (sim / "rover.obs").string();
+    cmd += " --nav " + (sim / "nav.rnx").string();
+    cmd += " --lidar " + (sim / "lidar.pcap").string();
+    cmd += " --imu " + (sim / "imu.xbus").string() + " --quiet";
     ASSERT_EQ(run_quiet(cmd), 0) << m;
     auto nl = evaluate_nlos(labels, slurp(dir / (m + ".csv")));
     ASSERT_TRUE(nl) << nl.error().message;
@@ -325,6 +331,8 @@ TEST(CameraFusionCanyon1, CameraAndFusedClassesAgainstLabels) {
     segmented[m] = *nl;
   }
   EXPECT_GE(segmented["unet"].precision, 0.95) << format_nlos_eval(segmented["unet"], "unet");
+  // The fused recall (>= 0.90), here with the segmented images instead of true masks.
+  EXPECT_GE(segmented["unet"].recall_all, 0.90) << format_nlos_eval(segmented["unet"], "unet");
   EXPECT_GE(segmented["unet"].recall_all, lidar.nl.recall_all + 0.3);
   EXPECT_GT(segmented["unet"].recall_all, segmented["otsu"].recall_all);
   fs::remove_all(dir);

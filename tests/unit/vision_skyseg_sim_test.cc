@@ -29,9 +29,10 @@ namespace fs = std::filesystem;
 const std::string kModel = std::string(CANYON_MODEL_DIR) + "/skyseg_unet.onnx";
 constexpr int kNet = 256;
 // Regression floor for the shipped model on these frames, NOT the target (IoU >= 0.97),
-// which it does not meet: measured 0.490 pooled over the 31 frames (tools/skyseg/README.md has
-// the whole 166-frame held-out set). Otsu-blue scores 0.329 on the same frames.
-constexpr double kUnetPooledFloor = 0.47;
+// which it does not meet: measured 0.510 pooled over the 31 frames (per-frame mean 0.577; the
+// previous model, which never saw a canyon-sim render, 0.490 / 0.526; tools/skyseg/README.md has
+// the whole 166-frame held-out set). Otsu-blue scores 0.329 / 0.466 on the same frames.
+constexpr double kUnetPooledFloor = 0.49;
 
 ImageView view(const cv::Mat& m) {
   return {m.cols,

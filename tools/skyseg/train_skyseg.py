@@ -11,11 +11,15 @@ Deployed contract (core/vision/cv/unet_sky_segmenter.cc does exactly this):
   output  1 x 1 x SIZE x SIZE sky logit; resized to the image with cv::INTER_LINEAR; sky = logit > 0
           inside the circle inscribed in the image
 
-Shipped model (config/models/skyseg_unet.onnx), reproduced by
-  nice -n 10 /usr/bin/python3 tools/skyseg/train_skyseg.py --out config/models/skyseg_unet
+Shipped model (config/models/skyseg_unet.onnx), reproduced by (tools/skyseg/README.md)
+  tools/skyseg/render_sim_sets.sh build/bin/canyon /tmp/skyseg_sim
+  S=/tmp/skyseg_sim
+  nice -n 10 /usr/bin/python3 tools/skyseg/train_skyseg.py --out config/models/skyseg_unet \
+      --synth-cache $S/synth600.npz --sim-dir $S/canyon1_s2 $S/canyon1_s3 $S/canyon1_s4 \
+      $S/canyon1_s5 $S/tst_s1 $S/tst_s2 --sim-eval-dir $S/canyon2_s7
 Held-out scores, 3-fold cross-validation (the model scoring image k never saw image k; same
-recipe and seeds as the shipped model, 4 real pairs for training instead of 6):
-  nice -n 10 /usr/bin/python3 tools/skyseg/train_skyseg.py --folds 3 --out /tmp/skyseg_cv
+recipe and seeds as the shipped model, 4 real pairs for training instead of 6): the same command
+with --folds 3 --out /tmp/skyseg_cv/cv
   (or one process per fold: add --only-fold 0, 1, 2; the folds are independent and identical)
 """
 
@@ -53,9 +57,10 @@ class Block(nn.Sequential):
 class UNet(nn.Module):
     """U-net of depth len(ch) - 1; ConvTranspose(2, stride 2) up-sampling (OpenCV 4.6 imports
     it). The full-resolution level has one conv per side instead of two: it costs most per
-    channel and the speed target (15 ms p99 on one core) is met this way."""
+    channel. The shipped (4, 8, 16, 32, 48) with one decoder conv per level costs 11 ms CPU per
+    256 x 256 frame in OpenCV dnn (the previous (6, 12, 24, 32) with two: 17.7 ms)."""
 
-    def __init__(self, ch=(6, 12, 24, 32), dec_convs=2, cin=4):
+    def __init__(self, ch=(4, 8, 16, 32, 48), dec_convs=1, cin=4):
         super().__init__()
         depth = [1] + [dec_convs] * (len(ch) - 1)
         self.enc = nn.ModuleList([Block(cin, ch[0], 1)] + [Block(ch[i], ch[i + 1]) for i in range(len(ch) - 1)])
@@ -367,8 +372,9 @@ def main():
     ap.add_argument("--out", required=True, help="output prefix (.onnx, _ref_input.png, _ref_output.f32, .json, .log)")
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--crop", type=int, default=128)
-    ap.add_argument("--channels", type=int, nargs="+", default=[6, 12, 24, 32])
-    ap.add_argument("--dec-convs", type=int, default=2, help="3x3 convs per decoder level below the top")
+    ap.add_argument("--channels", type=int, nargs="+", default=[4, 8, 16, 32, 48],
+                    help="channels per level (the previous model: 6 12 24 32 with --dec-convs 2)")
+    ap.add_argument("--dec-convs", type=int, default=1, help="3x3 convs per decoder level below the top")
     ap.add_argument("--iters", type=int, default=1500)
     ap.add_argument("--batch", type=int, default=8)
     ap.add_argument("--lr", type=float, default=5e-3)
