@@ -171,7 +171,7 @@ void add_nlos_eval_command(CLI::App& app) {
   cmd->add_option("--scenario", args->scenario,
                   "Scenario the labels were simulated in (SIMDIR/scenario.yaml is the exact one)")
       ->check(CLI::ExistingFile);
-  cmd->add_option("--preset", args->preset, "Or a `canyon sim` preset (canyon1, canyon2)");
+  cmd->add_option("--preset", args->preset, "Or a `canyon sim` preset (canyon1, canyon2, seedb1)");
   cmd->add_option("--shared-data", args->shared_data,
                   "Folder that ${CANYON_SHARED_DATA}/ in the scenario means (as canyon sim)");
   cmd->add_option("--truth", args->truth,

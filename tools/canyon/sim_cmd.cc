@@ -328,7 +328,9 @@ void add_sim_command(CLI::App& app) {
       "with --gnss --nav NAV... the simulated rover.obs, labels.csv, sat_classes.csv). "
       "Either mode renders a roof sky camera (fisheye/: PNG, true sky mask, sidecars) with "
       "--fisheye CAM.yaml or a scenario's fisheye: section");
-  cmd->add_option("--preset", args->preset, "Scenario in the presets folder (canyon1, canyon2)");
+  cmd->add_option("--preset", args->preset,
+                  "Scenario in the presets folder (canyon1, canyon2, seedb1: seed B's street with "
+                  "the m8t; --list-presets)");
   cmd->add_option("--scenario", args->scenario, "Scenario YAML file")->check(CLI::ExistingFile);
   cmd->add_option("--presets-dir", args->presets_dir,
                   "Presets folder (default: config/scenarios of the source tree)");
