@@ -62,6 +62,9 @@ class ImuPreintegration {
                  const Eigen::Vector3d& accel1_m_s2, const Eigen::Vector3d& gyro1_rad_s,
                  double dt_s);
 
+  // Room for this many integrate() steps: a copy or integrate() within it allocates nothing.
+  void reserve(std::size_t steps) { steps_.reserve(steps); }
+
   double dt_s() const { return dt_s_; }
   const Eigen::Matrix3d& delta_r() const { return dr_; }
   const Eigen::Vector3d& delta_v_m_s() const { return dv_; }

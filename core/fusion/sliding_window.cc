@@ -390,16 +390,16 @@ int SlidingWindow::ambiguities_in_use() const {
   return n;
 }
 
-KeyframeState SlidingWindow::propagate(const ImuPreintegration& pre) const {
-  const KeyframeState& s = keyframes_.back().state;
+KeyframeState propagate_keyframe(const KeyframeState& s, const ImuPreintegration& pre,
+                                 const Eigen::Vector3d& gravity_m_s2) {
   KeyframeState out = s;
   out.t_s = s.t_s + pre.dt_s();
   const Eigen::Quaterniond qi = s.attitude();
   const double dt = pre.dt_s();
   const Eigen::Vector3d ba = s.accel_bias(), bg = s.gyro_bias();
-  const Eigen::Vector3d p = s.position() + s.velocity() * dt + 0.5 * gravity_ * dt * dt +
+  const Eigen::Vector3d p = s.position() + s.velocity() * dt + 0.5 * gravity_m_s2 * dt * dt +
                             qi * pre.corrected_delta_p(ba, bg);
-  const Eigen::Vector3d v = s.velocity() + gravity_ * dt + qi * pre.corrected_delta_v(ba, bg);
+  const Eigen::Vector3d v = s.velocity() + gravity_m_s2 * dt + qi * pre.corrected_delta_v(ba, bg);
   const Eigen::Quaterniond q = (qi * Eigen::Quaterniond(pre.corrected_delta_r(bg))).normalized();
   for (int i = 0; i < 3; ++i) {
     out.pose[i] = p(i);
@@ -410,6 +410,10 @@ KeyframeState SlidingWindow::propagate(const ImuPreintegration& pre) const {
   out.pose[5] = q.z();
   out.pose[6] = q.w();
   return out;
+}
+
+KeyframeState SlidingWindow::propagate(const ImuPreintegration& pre) const {
+  return propagate_keyframe(keyframes_.back().state, pre, gravity_);
 }
 
 void SlidingWindow::add_keyframe(double t_s, const ImuPreintegration& pre) {

@@ -61,6 +61,11 @@ struct KeyframeState {
   Eigen::Vector3d gyro_bias() const { return {motion[6], motion[7], motion[8]}; }
 };
 
+// State s moved by an IMU preintegration from it under gravity (world frame): SlidingWindow's
+// prediction of its next keyframe, and RTK-IG's of its newest solution to a later epoch.
+KeyframeState propagate_keyframe(const KeyframeState& s, const ImuPreintegration& pre,
+                                 const Eigen::Vector3d& gravity_m_s2);
+
 // Initial uncertainty of the first keyframe (1 sigma per axis).
 struct KeyframePrior {
   double position_m = 1.0;
