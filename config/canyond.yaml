@@ -54,6 +54,8 @@ estimator:
   fusion_max_dead_reckoning_s: 30  # the fusion rung dead-reckons through GNSS loss this long
   lio: false                # seed A's LiDAR-inertial odometry under the CR-WLS rung (its position, fed back by the fixes)
   rtk_lio: false            # seed A embodiment 1 as the RTK rung: RTK-NE + LIO-map landmark satellites, fed back to the LIO (needs base, LiDAR, IMU; not with lio)
+  rtk_ig: false             # seed B (no camera) as the top rung: RTK + IMU in the fusion window, solved on a worker thread (needs base, IMU; not with rtk_lio / lio)
+  rtk_ig_max_age_s: 2.5     # rtk_ig: a window solution older than this is not published (the ladder steps down)
   lidar_timeout_s: 2        # no LiDAR scan for this long: CR-WLS steps aside for WLS
   # The sky camera in the CR-WLS rung: which sensor classifies the satellites. camera and fused
   # need the camera (sources.cameras entry "sky", or fisheye/images.csv in a replay folder).

@@ -107,7 +107,7 @@ constexpr std::array<ParamSpec<CameraSourceOptions>, 3> kCameraParams{{
     {"height_px", "px", 16, 8192, &CameraSourceOptions::height_px, true, "capture height"},
     {"rate_hz", "Hz", 0.1, 120, &CameraSourceOptions::rate_hz, false, "frame rate"},
 }};
-constexpr std::array<ParamSpec<EstimatorOptions>, 20> kEstimatorParams{{
+constexpr std::array<ParamSpec<EstimatorOptions>, 21> kEstimatorParams{{
     {"latency_ms", "ms", 0, 5000, &EstimatorOptions::latency_ms, false,
      "fixed latency L: epoch t is processed at t + L"},
     {"ubx_delay_ms", "ms", 0, 5000, &EstimatorOptions::ubx_delay_ms, false, "UBX arrival delay"},
@@ -131,6 +131,8 @@ constexpr std::array<ParamSpec<EstimatorOptions>, 20> kEstimatorParams{{
      "an epoch uses the newest sky mask not later than it up to this old, else LiDAR only"},
     {"camera_budget_ms", "ms", 1, 5000, &EstimatorOptions::camera_budget_ms, false,
      "sky-camera worker: frames waiting longer are dropped, slower segmentations counted"},
+    {"rtk_ig_max_age_s", "s", 0.05, 30, &EstimatorOptions::rtk_ig_max_age_s, false,
+     "rtk_ig: a window solution older than this (IMU-propagated) is not published"},
     {"fusion_max_dead_reckoning_s", "s", 0, 600, &EstimatorOptions::fusion_max_dead_reckoning_s,
      false, "the fusion rung dead-reckons through GNSS loss this long, then steps down"},
     {"rtk_max_base_age_s", "s", 0.1, 600, &EstimatorOptions::rtk_max_base_age_s, false,
@@ -560,8 +562,17 @@ void read_estimator(Reader* r, const YAML::Node& n, const SourcesOptions& src,
   s.boolean("fusion", &o->fusion);
   s.boolean("lio", &o->lio);
   s.boolean("rtk_lio", &o->rtk_lio);
+  s.boolean("rtk_ig", &o->rtk_ig);
   s.numbers(estimator_params(), o);
   s.finish();
+  // The RTK-IG rung holds its own IMU window: the LIO rungs take their GNSS from another rung.
+  if (r->ok() && o->rtk_ig && (o->rtk_lio || o->lio)) {
+    const std::string_view other = o->rtk_lio ? "rtk_lio" : "lio";
+    r->fail(s.node()["rtk_ig"], s.path("rtk_ig"),
+            "true together with estimator." + std::string(other) +
+                " true: choose one (rtk_ig solves RTK and the IMU in its own window; " +
+                std::string(other) + " feeds the LIO from another rung)");
+  }
   if (r->ok()) {
     const bool letters =
         !o->systems.empty() && o->systems.find_first_not_of("GRECJ") == std::string::npos;
@@ -945,6 +956,7 @@ std::string format_daemon_config(const DaemonConfig& c) {
   emit(e, "fusion", c.estimator.fusion);
   emit(e, "lio", c.estimator.lio);
   emit(e, "rtk_lio", c.estimator.rtk_lio);
+  emit(e, "rtk_ig", c.estimator.rtk_ig);
   emit_numbers(e, estimator_params(), c.estimator);
   e << YAML::EndMap;
 

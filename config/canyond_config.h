@@ -133,6 +133,14 @@ struct EstimatorOptions {
   // LIO's dead reckoning when RTK has none. Needs a base, a Velodyne and an Xsens source; the LIO
   // then takes its GNSS from this rung alone (estimator.lio, CR-WLS feeding it, stays off).
   bool rtk_lio = false;
+  // Seed B without the camera as the top rung (core/fusion/rtk_ig_stage.h, `canyon solve --mode
+  // rtk-ig`): the per-epoch front half (WLS, SDs, IMU preintegration) on the estimator thread,
+  // the window (DD code / carrier / Doppler factors, ambiguities, LAMBDA) on a worker thread of
+  // its own. Real time: the epoch publishes the worker's newest solution moved by the IMU to the
+  // epoch, with its age, when it is at most rtk_ig_max_age_s old; else the ladder steps down
+  // (RTK-NE / RTK / WLS). Needs a base and an Xsens source; not with rtk_lio or lio.
+  bool rtk_ig = false;
+  double rtk_ig_max_age_s = 2.5;
   double lidar_timeout_s = 2;  // no LiDAR scan for this long: CR-WLS steps aside for WLS
   // The sky camera in the CR-WLS rung (nlos_source camera|fused need a camera: sources.cameras
   // entry "sky", or a fisheye/ folder with images.csv in the replay folder). Its frames are

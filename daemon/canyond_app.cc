@@ -415,6 +415,15 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
         "estimator.rtk_lio and estimator.lio are both on: the LIO takes its GNSS from one rung "
         "(rtk_lio: the RTK rung's fixes; lio: CR-WLS's); choose one"};
   }
+  if (e.rtk_ig && (!rtk || !imu)) {
+    return Error{
+        "estimator.rtk_ig needs a base source (sources.rtcm3, or base.obs in the replay folder), "
+        "an Xsens source (sources.xsens, or imu.xbus in the replay folder) and mode auto or rtk"};
+  }
+  if (e.rtk_ig && (e.rtk_lio || e.lio)) {
+    return Error{std::string("estimator.rtk_ig and estimator.") + (e.rtk_lio ? "rtk_lio" : "lio") +
+                 " are both on: choose one"};
+  }
   if (e.mode == EstimatorMode::kRtk && !rtk) {
     return Error{
         "estimator.mode rtk needs a base source (sources.rtcm3, or base.obs in the replay "
@@ -481,6 +490,23 @@ Result<bool> Canyond::build_ladder(const DaemonConfig& config, const CanyondArgs
   if (rtk) {
     auto ro = daemon_rtk_options(e);
     if (!ro) return ro.error();
+    if (e.rtk_ig) {
+      // As `canyon solve --mode rtk-ig` builds it (seeda_rtk_ig_options), its window on a worker.
+      Result<SeedaConfig> cfg = e.seeda_config.empty() ? Result<SeedaConfig>(default_seeda_config())
+                                                       : load_seeda_config(e.seeda_config);
+      if (!cfg) return Error{"estimator.seeda_config: " + cfg.error().message};
+      rt::RtkIgWorkerOptions wo;
+      wo.ig = seeda_rtk_ig_options(*cfg, *ro, approx, solver_budget_s);
+      wo.max_age_ns = static_cast<std::int64_t>(std::llround(e.rtk_ig_max_age_s * 1e9));
+      wo.debug_solve_delay_ns = args.debug_rtk_ig_delay_ns;
+      rtk_ig_ = std::make_unique<rt::RtkIgWorker>(wo, prediction);
+      if (initial) rtk_ig_->set_initial_position(approx);
+      rt::LadderStep step{rtk_ig_.get(), rtk_ig_.get(), "rtk-ig"};
+      // Its float and fixed window solutions; the code-only fix (no solution young enough)
+      // leaves the epoch to the rungs below, with the reason.
+      step.min_quality = NavQuality::kRtkFloat;
+      ladder.push_back(step);
+    }
     // RTK-NE as `canyon solve --mode rtk --nlos lidar`: r-wls classes, every NLOS out of the DDs.
     NlosStageOptions c = classify;
     c.mode = NlosMode::kRWls;
@@ -842,6 +868,21 @@ std::string Canyond::report() const {
                     static_cast<unsigned long long>(aiding_->lio_fixes_dropped()));
       out += buf;
     }
+  }
+  if (const rt::RtkIgWorkerHealth& g = s.rtk_ig; g.active) {
+    std::snprintf(buf, sizeof(buf),
+                  "canyond: RTK-IG worker: %llu keyframes handed, %llu solved (p50 %.3f ms, p99 "
+                  "%.3f ms, max %.3f ms), %llu late results, %llu epochs without a free slot; "
+                  "epochs: %llu own solution, %llu IMU-propagated (lag p50 %.3f ms, p99 %.3f ms, "
+                  "max %.3f ms), %llu stepped down\n",
+                  static_cast<unsigned long long>(g.keyframes_handed),
+                  static_cast<unsigned long long>(g.worker_epochs), g.solve_p50_ms, g.solve_p99_ms,
+                  g.solve_max_ms, static_cast<unsigned long long>(g.late_results),
+                  static_cast<unsigned long long>(g.no_slot_epochs),
+                  static_cast<unsigned long long>(g.epochs_own),
+                  static_cast<unsigned long long>(g.epochs_propagated), g.lag_p50_ms, g.lag_p99_ms,
+                  g.lag_max_ms, static_cast<unsigned long long>(g.epochs_stepped_down));
+    out += buf;
   }
   if (const rt::CameraWorkerHealth& c = s.camera; c.active) {
     std::snprintf(buf, sizeof(buf),

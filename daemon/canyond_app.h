@@ -23,6 +23,7 @@
 #include "daemon/dds_publisher.h"
 #include "daemon/output_sinks.h"
 #include "daemon/runtime/lidar_nlos_aiding.h"
+#include "daemon/runtime/rtk_ig_worker.h"
 #include "daemon/runtime/runtime.h"
 #include "daemon/watchdog.h"
 
@@ -41,6 +42,7 @@ struct CanyondArgs {
   // Test aids (C++ only, not flags): the LiDAR worker holds the map this much longer per scan;
   // RuntimeOptions' estimator/LiDAR thread hooks (allocation counting).
   std::int64_t debug_lidar_scan_delay_ns = 0;
+  std::int64_t debug_rtk_ig_delay_ns = 0;  // the RTK-IG worker sleeps this long per keyframe
   void (*estimator_thread_hook)(bool entering) = nullptr;
   void (*lidar_thread_hook)(bool entering) = nullptr;
 };
@@ -97,6 +99,7 @@ class Canyond {
   std::unique_ptr<fusion::RtkLioStage> rtk_lio_;  // estimator.rtk_lio (instead of rtk_)
   fusion::RtkLioOptions rtk_lio_options_;
   std::unique_ptr<fusion::FusionStage> fusion_;
+  std::unique_ptr<runtime::RtkIgWorker> rtk_ig_;      // estimator.rtk_ig: the top rung
   std::unique_ptr<runtime::SkyCameraWorker> camera_;  // before aiding_, which points at it
   std::unique_ptr<runtime::LidarNlosAiding> aiding_;
   std::string sky_images_dir_;  // the replay folder's fisheye/ (empty: none, or live)

@@ -11,7 +11,9 @@ namespace canyon {
 
 OutputMode output_mode(std::string_view step, bool used_imu) {
   if (step == "cr-wls" || step == "cr_wls") return OutputMode::kCrWls;
-  if (step == "rtk" || step == "rtk-ne" || step == "rtk-lio") return OutputMode::kRtk;
+  if (step == "rtk" || step == "rtk-ne" || step == "rtk-lio" || step == "rtk-ig") {
+    return OutputMode::kRtk;
+  }
   if (step == "hold" || step == "predicted") {
     return used_imu ? OutputMode::kImuHold : OutputMode::kMotionHold;
   }

@@ -568,7 +568,10 @@ void Estimator::process_epoch(std::int64_t now_ns) {
                        &integrity_fix_);
     integrity_.inflate_covariance(&sol_);
   }
-  const std::int64_t t1 = mono_now_ns();
+  // --fast: a worker's result the ladder waited for is the worker's time, not the ladder's.
+  std::int64_t waited_ns = 0;
+  for (AidingProvider* a : providers_) waited_ns += a->take_waited_ns();
+  const std::int64_t t1 = mono_now_ns() - waited_ns;
 
   counters_.epochs.fetch_add(1, std::memory_order_relaxed);
   const IonoSource iono = choose_broadcast_iono(store_.nav()).source;
@@ -685,6 +688,12 @@ LidarWorkerHealth Estimator::lidar_worker_health() const {
     if (a->has_worker()) a->health(&w);
   }
   return w;
+}
+
+RtkIgWorkerHealth Estimator::rtk_ig_health() const {
+  RtkIgWorkerHealth g;
+  for (const AidingProvider* a : providers_) a->rtk_ig_health(&g);
+  return g;
 }
 
 CameraWorkerHealth Estimator::camera_health() const {
@@ -852,6 +861,7 @@ void Estimator::publish_health(std::int64_t now_ns) {
   h->publish_drops = publisher_->drops();
   h->lidar_worker = lidar_worker_health();
   h->camera = camera_health();
+  h->rtk_ig = rtk_ig_health();
   if (h->lidar_worker.active && h->n_sources < kMaxHealthSources) {
     // As a source too, for readers of the version-1 Health (sources only).
     const LidarWorkerHealth& w = h->lidar_worker;

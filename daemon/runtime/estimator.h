@@ -70,6 +70,11 @@ class AidingProvider {
   virtual void health(LidarWorkerHealth* /*out*/) const {}
   // A provider with a sky camera (the CR-WLS rung's): its worker's and the epochs' counts.
   virtual void camera_health(CameraWorkerHealth* /*out*/) const {}
+  // A provider whose stage waits for its worker inside the epoch's processing (--fast: the
+  // RTK-IG window): how long it waited since the last call. That wait is the worker's time, not
+  // the ladder's (not counted as processing).
+  virtual std::int64_t take_waited_ns() { return 0; }
+  virtual void rtk_ig_health(RtkIgWorkerHealth* /*out*/) const {}
 };
 
 // One rung of the degradation ladder, best first: e.g. {cr-wls + NLOS aiding}, {wls}. Below the
@@ -230,6 +235,7 @@ class Estimator {
   // The ladder's LiDAR worker (inactive without one); any thread.
   LidarWorkerHealth lidar_worker_health() const;
   CameraWorkerHealth camera_health() const;  // the ladder's sky camera (inactive without one)
+  RtkIgWorkerHealth rtk_ig_health() const;   // the ladder's RTK-IG worker (inactive without)
   // The distinct aiding providers of the ladder.
   const std::vector<AidingProvider*>& providers() const { return providers_; }
 

@@ -101,6 +101,26 @@ struct LidarWorkerHealth {
   std::uint64_t late_map_fallback = 0;
 };
 
+// The RTK-IG rung's window worker (daemon/runtime/rtk_ig_worker.h) and what the epochs got.
+struct RtkIgWorkerHealth {
+  bool active = false;
+  std::uint64_t keyframes_handed = 0;  // epochs handed to the worker
+  std::uint64_t worker_epochs = 0;     // keyframes the worker solved
+  std::uint64_t no_slot_epochs = 0;    // real time: every hand-off slot busy (kept for the next)
+  // Results that came back after the next epoch had been processed (the worker took longer
+  // than an epoch interval).
+  std::uint64_t late_results = 0;
+  std::uint64_t epochs_own = 0;           // published the epoch's own solution (--fast)
+  std::uint64_t epochs_propagated = 0;    // published an older solution moved by the IMU
+  std::uint64_t epochs_stepped_down = 0;  // no solution young enough: the ladder stepped down
+  double lag_p50_ms = 0.0;                // epoch time - the published solution's keyframe time
+  double lag_p99_ms = 0.0;
+  double lag_max_ms = 0.0;
+  double solve_p50_ms = 0.0;  // worker time per keyframe (window add + solve + AR)
+  double solve_p99_ms = 0.0;
+  double solve_max_ms = 0.0;
+};
+
 // The sky camera's worker (daemon/runtime/sky_camera_worker.h) and what the epochs got from it.
 struct CameraWorkerHealth {
   bool active = false;
@@ -166,6 +186,7 @@ struct HealthSnapshot {
   // (messages = frames received, rate_hz = frames/s, drops = frames dropped, parse_errors =
   // frame errors, late = epochs LiDAR only for want of a mask).
   CameraWorkerHealth camera;
+  RtkIgWorkerHealth rtk_ig;  // the RTK-IG rung's window worker (inactive without one)
   // The outputs that count their deliveries (OutputSink::output_health), as of this snapshot's
   // turn on the publisher thread (every output published before it is counted).
   std::array<OutputHealth, kMaxHealthOutputs> outputs{};

@@ -254,6 +254,7 @@ RuntimeSummary Runtime::summary() const {
     s.scans_dropped = e.scans_dropped.load();
     s.lidar_worker = estimator_->lidar_worker_health();
     s.camera = estimator_->camera_health();
+    s.rtk_ig = estimator_->rtk_ig_health();
     if (joined_) {
       const LatencyHistogram& latency = estimator_->latency_run();
       const LatencyHistogram& processing = estimator_->processing_run();

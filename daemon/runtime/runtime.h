@@ -77,6 +77,7 @@ struct RuntimeSummary {
   std::uint64_t scans_dropped = 0;            // real time: the scan hold was full (worker behind)
   LidarWorkerHealth lidar_worker;             // the ladder's LiDAR worker (inactive without one)
   CameraWorkerHealth camera;                  // the ladder's sky camera (inactive without one)
+  RtkIgWorkerHealth rtk_ig;                   // the ladder's RTK-IG worker (inactive without one)
   // Over the whole run (every epoch since the start); Health carries them per report period.
   std::uint64_t latency_run_samples = 0;
   double latency_run_p50_ms = 0, latency_run_p99_ms = 0, latency_run_max_ms = 0;

@@ -176,6 +176,17 @@ TEST(ConfigLoader, CrossFieldRules) {
   EXPECT_NE(error_of("sources:\n  xsens:\n    enabled: true\nestimator:\n  xsens_delay_ms: 300\n")
                 .find("estimator.xsens_delay_ms: 300 ms exceeds estimator.latency_ms 200 ms"),
             std::string::npos);
+  // The RTK-IG rung holds its own IMU window: not with the LIO rungs; the key and the other named.
+  EXPECT_EQ(error_of("estimator:\n  rtk_ig: true\n  rtk_lio: true\n"),
+            "t.yaml:2:11: estimator.rtk_ig: true together with estimator.rtk_lio true: choose one "
+            "(rtk_ig solves RTK and the IMU in its own window; rtk_lio feeds the LIO from another "
+            "rung)");
+  EXPECT_NE(error_of("estimator:\n  rtk_ig: true\n  lio: true\n")
+                .find("estimator.rtk_ig: true together with estimator.lio true"),
+            std::string::npos);
+  EXPECT_TRUE(error_of("estimator:\n  rtk_ig: true\n").empty());
+  EXPECT_NE(error_of("estimator:\n  rtk_ig_max_age_s: 60\n").find("estimator.rtk_ig_max_age_s"),
+            std::string::npos);
   EXPECT_NE(error_of("outputs:\n  nmea:\n    target: udp:1.2.3.4:5\n")
                 .find("outputs.nmea.target: 'udp:1.2.3.4:5' is not"),
             std::string::npos);
