@@ -3,10 +3,12 @@
 // `canyon solve --mode rtk-ig` epoch by epoch (to the .pos precision), and a real-time replay
 // with the worker made slow on purpose publishes every epoch without a deadline miss, the
 // rung publishing IMU-propagated solutions with their age and stepping down (counted) when the
-// newest is too old.
+// newest is too old; no allocation on the estimator thread with the rung (the window allocates on
+// its worker, as Ceres does).
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -19,6 +21,23 @@
 #include "daemon/runtime/time_base.h"
 #include "test_data.h"
 #include "text_util.h"
+
+// Allocation counting: only operator new calls on a thread that set its flag (the estimator, or
+// the provider worker threads: the RTK-IG window's), between start-up and exit, are counted.
+namespace {
+thread_local int g_count_here = 0;  // 0: not counted, 1: estimator, 2: worker
+std::atomic<std::uint64_t> g_estimator_allocations{0};
+std::atomic<std::uint64_t> g_worker_allocations{0};
+void estimator_hook(bool entering) { g_count_here = entering ? 1 : 0; }
+void worker_hook(bool entering) { g_count_here = entering ? 2 : 0; }
+}  // namespace
+
+void count_allocation() {
+  if (g_count_here == 1) g_estimator_allocations.fetch_add(1, std::memory_order_relaxed);
+  if (g_count_here == 2) g_worker_allocations.fetch_add(1, std::memory_order_relaxed);
+}
+
+#include "allocation_hook.h"
 
 namespace canyon {
 namespace {
@@ -82,7 +101,7 @@ class RtkIgRung : public ::testing::Test {
   }
 
   static ReplayResult replay(const std::string& tag, rt::RunMode mode, double speed,
-                             std::int64_t delay_ns) {
+                             std::int64_t delay_ns, bool count_allocations = false) {
     ReplayResult r;
     const fs::path json = dir_ / (tag + ".jsonl");
     DaemonConfig c;
@@ -99,6 +118,13 @@ class RtkIgRung : public ::testing::Test {
     args.replay_mode = mode;
     args.speed = speed;
     args.debug_rtk_ig_delay_ns = delay_ns;
+    if (count_allocations) {
+      args.estimator_thread_hook = &estimator_hook;
+      args.lidar_thread_hook = &worker_hook;
+      c.estimator.output_rate_hz = 50;  // predictions between epochs on the estimator thread too
+      g_estimator_allocations = 0;
+      g_worker_allocations = 0;
+    }
     auto created = Canyond::create(c, args);
     EXPECT_TRUE(created.ok()) << created.error().message;
     if (!created.ok()) return r;
@@ -207,6 +233,18 @@ TEST_F(RtkIgRung, SlowWorkerInRealTimeNeverMissesADeadlineAndStepsDown) {
   EXPECT_GE(g.solve_p50_ms, 200.0);
   EXPECT_GT(g.lag_p50_ms, 0.0);
   EXPECT_LE(g.lag_max_ms, 2500.0);
+}
+
+TEST_F(RtkIgRung, NoAllocationOnTheEstimatorThread) {
+  const ReplayResult r = replay("alloc", rt::RunMode::kFast, 1.0, 0, true);
+  const rt::RtkIgWorkerHealth& g = r.summary.rtk_ig;
+  ASSERT_GE(g.epochs_own, 30u);
+  EXPECT_EQ(g_estimator_allocations.load(), 0u);
+  // The window (Ceres, the marginalization) is not allocation-free: measured, not asserted.
+  std::printf("RTK-IG worker thread: %llu allocations for %llu keyframes\n",
+              static_cast<unsigned long long>(g_worker_allocations.load()),
+              static_cast<unsigned long long>(g.worker_epochs));
+  EXPECT_GT(g_worker_allocations.load(), 0u) << "the worker hook is not counting";
 }
 
 }  // namespace

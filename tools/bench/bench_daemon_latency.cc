@@ -5,7 +5,8 @@
 // the sample (end to end, beside the write-return figure), the CPU the process and each of its
 // threads used, the LiDAR worker's timing and late-map epochs, and the sky camera's.
 //
-//   bench_daemon_latency DIR [ladder=auto|rtk|rtk_lio|cr_wls|lio|wls|fused_unet|fused_otsu]
+//   bench_daemon_latency DIR
+//                        [ladder=auto|rtk|rtk_lio|rtk_ig|cr_wls|lio|wls|fused_unet|fused_otsu]
 //                        [seconds=60]
 //                        [latency_ms=0] [speed=1]
 //
@@ -15,7 +16,9 @@
 // Velodyne and an Xsens; rtk requires the base; cr_wls leaves the RTK rung out; lio is cr_wls
 // with seed A's LIO on the LiDAR worker under it (estimator.lio); rtk_lio is auto with the RTK
 // rung as seed A's RTK-LIO loop (estimator.rtk_lio: the LIO and its landmarks on the LiDAR
-// worker, the landmark rows in the float, the feedback to the LIO); fused_unet / fused_otsu are
+// worker, the landmark rows in the float, the feedback to the LIO); rtk_ig is auto with seed B's
+// RTK-IG rung on top (estimator.rtk_ig: RTK and the IMU in the fusion window, solved on its own
+// worker thread; RTK-NE below it); fused_unet / fused_otsu are
 // cr_wls with the sky camera (DIR/fisheye/, `canyon sim --fisheye`) fused into the NLOS classes,
 // its frames segmented by the shipped U-net (config/models) or Otsu-blue on the camera worker.
 #include <signal.h>
@@ -137,7 +140,7 @@ int main(int argc, char** argv) {
   if (argc < 2) {
     std::fprintf(stderr,
                  "usage: bench_daemon_latency DIR "
-                 "[auto|rtk|rtk_lio|cr_wls|lio|wls|fused_unet|fused_otsu] "
+                 "[auto|rtk|rtk_lio|rtk_ig|cr_wls|lio|wls|fused_unet|fused_otsu] "
                  "[seconds=60] [latency_ms=0] [speed=1]\n");
     return 2;
   }
@@ -159,6 +162,7 @@ int main(int argc, char** argv) {
                                             : canyon::EstimatorMode::kAuto;
   config.estimator.lio = ladder == "lio";
   config.estimator.rtk_lio = ladder == "rtk_lio";
+  config.estimator.rtk_ig = ladder == "rtk_ig";
   if (camera) {
     config.estimator.nlos_source = canyon::NlosSource::kFused;
     config.estimator.camera_segmenter =
@@ -277,6 +281,20 @@ int main(int argc, char** argv) {
         static_cast<unsigned long long>(cw.frames_over_budget),
         static_cast<unsigned long long>(cw.epochs_with_mask),
         static_cast<unsigned long long>(cw.epochs_lidar_only));
+  }
+  const rt::RtkIgWorkerHealth& gw = s.rtk_ig;
+  if (gw.active) {
+    std::printf(
+        "  RTK-IG worker: %llu keyframes handed, %llu solved (p50 %.3f ms, p99 %.3f ms, max %.3f "
+        "ms), %llu late results, %llu epochs without a free slot; epochs %llu own, %llu "
+        "IMU-propagated (lag p50 %.1f ms, p99 %.1f ms, max %.1f ms), %llu stepped down\n",
+        static_cast<unsigned long long>(gw.keyframes_handed),
+        static_cast<unsigned long long>(gw.worker_epochs), gw.solve_p50_ms, gw.solve_p99_ms,
+        gw.solve_max_ms, static_cast<unsigned long long>(gw.late_results),
+        static_cast<unsigned long long>(gw.no_slot_epochs),
+        static_cast<unsigned long long>(gw.epochs_own),
+        static_cast<unsigned long long>(gw.epochs_propagated), gw.lag_p50_ms, gw.lag_p99_ms,
+        gw.lag_max_ms, static_cast<unsigned long long>(gw.epochs_stepped_down));
   }
   std::printf("  ladder use:");
   for (std::size_t i = 0; i < s.step_used.size(); ++i) {
