@@ -206,9 +206,14 @@ void RtkIgWorker::solve(const EpochContext& ctx, PositionSolution* out) {
   }
   const bool current = have_latest_ && front_.started() && latest_.window_id == front_.window_id();
   const std::int64_t age_ns = current ? t_ns - latest_.t_ns : 0;
-  if (!current || age_ns > options_.max_age_ns || age_ns < 0) {
+  // --fast publishes only the epoch's own solution, as `canyon solve` (an epoch the window did
+  // not solve, or solved without a usable result, gives the code fix there).
+  const bool too_old = mode_ == RunMode::kFast ? age_ns != 0 : age_ns > options_.max_age_ns;
+  if (!current || too_old || age_ns < 0) {
     stepped_down_.fetch_add(1, std::memory_order_relaxed);
-    if (current) {
+    if (current && mode_ == RunMode::kFast) {
+      out->reason.set("no window solution for this epoch");
+    } else if (current) {
       out->reason.format("newest window solution %.2f s old (limit %.2f s)", age_ns * 1e-9,
                          static_cast<double>(options_.max_age_ns) * 1e-9);
     } else {

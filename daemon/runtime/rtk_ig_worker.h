@@ -44,8 +44,9 @@ struct RtkIgWorkerOptions {
 // moved by the IMU from its keyframe to the epoch (SlidingWindow's propagation; covariance grown
 // by the preintegration's), with its age in the reason; when there is none, or it is older than
 // max_age_ns, the rung gives the code fix with the reason and its single quality makes the
-// ladder step down. --fast: the estimator waits for the epoch's own solution, so the replay is
-// deterministic and equals `canyon solve --mode rtk-ig`.
+// ladder step down. --fast: the estimator waits for the epoch's own solution and publishes only
+// that (an epoch without one steps down), so the replay is deterministic and equals
+// `canyon solve --mode rtk-ig` on the rung's epochs.
 class RtkIgWorker final : public SnapshotStage, public AidingProvider {
  public:
   RtkIgWorker(const RtkIgWorkerOptions& options, const MotionHoldOptions& prediction);
