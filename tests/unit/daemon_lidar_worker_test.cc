@@ -27,23 +27,7 @@
 #include "daemon/runtime/time_base.h"
 #include "test_data.h"
 #include "text_util.h"
-
-// Allocation counting: only operator new calls on a thread that set its flag (the estimator or
-// the LiDAR worker thread, between start-up and exit) are counted.
-namespace {
-thread_local int g_count_here = 0;  // 0: not counted, 1: estimator, 2: worker
-std::atomic<std::uint64_t> g_estimator_allocations{0};
-std::atomic<std::uint64_t> g_worker_allocations{0};
-void estimator_hook(bool entering) { g_count_here = entering ? 1 : 0; }
-void worker_hook(bool entering) { g_count_here = entering ? 2 : 0; }
-}  // namespace
-
-void count_allocation() {
-  if (g_count_here == 1) g_estimator_allocations.fetch_add(1, std::memory_order_relaxed);
-  if (g_count_here == 2) g_worker_allocations.fetch_add(1, std::memory_order_relaxed);
-}
-
-#include "allocation_hook.h"
+#include "thread_allocation_counter.h"
 
 namespace canyon {
 namespace {
