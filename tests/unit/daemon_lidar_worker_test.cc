@@ -35,6 +35,7 @@ namespace {
 namespace fs = std::filesystem;
 using testing::lines_of;
 using testing::number_after;
+using testing::rinex_epochs;
 using testing::slurp;
 namespace rt = runtime;
 
@@ -54,13 +55,6 @@ std::vector<EpochLine> epoch_lines(const std::string& json) {
                    l.substr(s, l.find('"', s) - s), l.find("\"lidar\":true") != std::string::npos});
   }
   return out;
-}
-
-// The number of observation epochs in a RINEX 3 file (lines starting with '>').
-int rinex_epochs(const fs::path& obs) {
-  int n = 0;
-  for (const std::string& l : lines_of(slurp(obs))) n += !l.empty() && l[0] == '>' ? 1 : 0;
-  return n;
 }
 
 struct ReplayRun {

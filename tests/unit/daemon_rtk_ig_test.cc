@@ -30,7 +30,9 @@ namespace fs = std::filesystem;
 using testing::lines_of;
 using testing::number_after;
 using testing::read_pos;
+using testing::rinex_epochs;
 using testing::slurp;
+using testing::text_after;
 namespace rt = runtime;
 
 struct Line {
@@ -39,24 +41,13 @@ struct Line {
 };
 std::vector<Line> solution_lines(const std::string& json) {
   std::vector<Line> out;
-  auto text = [](const std::string& l, const std::string& key) {
-    const auto b = l.find("\"" + key + "\":\"");
-    if (b == std::string::npos) return std::string();
-    const auto s = b + key.size() + 4;
-    return l.substr(s, l.find('"', s) - s);
-  };
   for (const std::string& l : lines_of(json)) {
     if (l.find("\"type\":\"solution\"") == std::string::npos) continue;
     out.push_back({number_after(l, "tow_s"), number_after(l, "lat_deg"), number_after(l, "lon_deg"),
-                   number_after(l, "h_m"), text(l, "kind"), text(l, "step"), text(l, "why")});
+                   number_after(l, "h_m"), text_after(l, "kind"), text_after(l, "step"),
+                   text_after(l, "why")});
   }
   return out;
-}
-
-int rinex_epochs(const fs::path& obs) {
-  int n = 0;
-  for (const std::string& l : lines_of(slurp(obs))) n += !l.empty() && l[0] == '>' ? 1 : 0;
-  return n;
 }
 
 struct ReplayResult {

@@ -65,6 +65,13 @@ inline std::string text_after(const std::string& line, const std::string& key) {
   return line.substr(b, line.find('"', b) - b);
 }
 
+// The number of observation epochs in a RINEX 3 file (lines starting with '>').
+inline int rinex_epochs(const std::filesystem::path& obs) {
+  int n = 0;
+  for (const std::string& l : lines_of(slurp(obs))) n += !l.empty() && l[0] == '>' ? 1 : 0;
+  return n;
+}
+
 // The solution lines of an RTKLIB .pos file (week tow lat lon h Q ...).
 struct PosRow {
   double tow_s = 0.0, lat_deg = 0.0, lon_deg = 0.0, h_m = 0.0;
