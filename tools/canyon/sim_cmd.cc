@@ -34,7 +34,9 @@ struct SimArgs {
   bool no_lidar = false;
   bool no_imu = false;
   bool no_fisheye = false;
-  std::string fisheye;  // a file with the keys of a scenario's fisheye: section
+  bool forward_camera = false;     // enables the scenario's camera: section
+  bool no_forward_camera = false;  // skips it even when the scenario enables it
+  std::string fisheye;             // a file with the keys of a scenario's fisheye: section
   bool list = false;
   // Sensor-only mode (--scene): a real building model and a real drive.
   std::string scene;
@@ -250,6 +252,7 @@ int run_sim(const SimArgs& a) {
   o.start_gpst = a.start;
   o.duration_s = a.duration_s;
   o.seed = a.seed;
+  o.forward_camera = a.forward_camera && !a.no_forward_camera;
   if (!a.fisheye.empty()) {
     Result<std::string> text = read_file(a.fisheye);
     if (!text) {
@@ -280,6 +283,7 @@ int run_sim(const SimArgs& a) {
   opt.lidar = !a.no_lidar;
   opt.imu = !a.no_imu;
   opt.fisheye = !a.no_fisheye;
+  opt.camera = !a.no_forward_camera;
   opt.threads = a.threads;
   Result<sim::SimReport> rep = sim::run_simulation(*sc, *copy, a.out, opt);
   if (!rep) {
@@ -309,6 +313,14 @@ int run_sim(const SimArgs& a) {
   if (rep->fisheye_frames >= 0) {
     std::fprintf(stderr, "  fisheye/: %d frames, %.1f ms/frame to render, mean sky %.1f %%\n",
                  rep->fisheye_frames, rep->fisheye_ms_per_frame, 100.0 * rep->fisheye_sky_fraction);
+  }
+  if (rep->camera_frames >= 0) {
+    std::fprintf(stderr,
+                 "  camera/: %d frames, %.1f features/frame, %lld tracks on %lld landmarks, "
+                 "%.0f ms\n",
+                 rep->camera_frames, rep->camera_features_per_frame,
+                 static_cast<long long>(rep->camera_tracks),
+                 static_cast<long long>(rep->camera_landmarks), rep->camera_ms);
   }
   return 0;
 }
@@ -349,6 +361,12 @@ void add_sim_command(CLI::App& app) {
   cmd->add_flag("--no-imu", args->no_imu, "Do not write imu.xbus");
   cmd->add_flag("--no-fisheye", args->no_fisheye,
                 "Do not render the sky camera even when the scenario enables it");
+  cmd->add_flag("--forward-camera", args->forward_camera,
+                "Simulate the forward camera's feature tracks (camera/: features.csv, tracks.csv "
+                "truth, mismatches.csv, camera.yaml, poses.csv) with the scenario's camera: keys "
+                "(UrbanNav calibration by default)");
+  cmd->add_flag("--no-forward-camera", args->no_forward_camera,
+                "Do not simulate the forward camera even when the scenario enables it");
   cmd->add_option("--fisheye", args->fisheye,
                   "Render the sky camera (fisheye/: PNG + true sky mask + sidecars) with the keys "
                   "of a scenario's fisheye: section in this YAML file (enabled defaults to true; "

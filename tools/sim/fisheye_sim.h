@@ -85,7 +85,7 @@ Result<FisheyeReport> write_fisheye_frames(const FisheyeRenderer& renderer,
                                            const std::vector<FrameSpan>& spans,
                                            const std::string& dir);
 
-// Unix UTC ns of scenario time t_s after t0 (GPST): the pcap record clock.
-std::int64_t scenario_unix_ns(GnssTime t0, double t_s);
+// Unix UTC ns of scenario time t_ns (ns after t0, GPST): the pcap record clock.
+std::int64_t scenario_unix_ns(GnssTime t0, std::int64_t t_ns);
 
 }  // namespace canyon::sim

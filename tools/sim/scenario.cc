@@ -495,6 +495,66 @@ void read_fisheye(const YAML::Node& node, const std::string& path, std::optional
   if (!f->camera.is_valid(&e)) r.fail(path + "." + e);
 }
 
+// The forward camera's section (see scenario.h); the intrinsics are checked by
+// vision::PinholeIntrinsics::is_valid, the mount like the fisheye's.
+void read_camera(const YAML::Node& node, const std::string& path, std::optional<Error>* err,
+                 ForwardCameraOptions* c) {
+  if (!node.IsDefined() || node.IsNull()) return;
+  MapReader r(node, path, err);
+  r.boolean("enabled", &c->enabled);
+  r.number("rate_hz", 0.5, 60.0, "Hz", &c->rate_hz);
+  vision::PinholeIntrinsics& k = c->intrinsics;
+  std::int64_t w = k.width, h = k.height;
+  r.integer("width_px", 16, 8192, &w);
+  r.integer("height_px", 16, 8192, &h);
+  k.width = static_cast<int>(w);
+  k.height = static_cast<int>(h);
+  r.number("fx", 1.0, 1e5, "px", &k.fx);
+  r.number("fy", 1.0, 1e5, "px", &k.fy);
+  r.number("cx", -0.5, 8192.0, "px", &k.cx);
+  r.number("cy", -0.5, 8192.0, "px", &k.cy);
+  r.number("k1", -2.0, 2.0, "1", &k.k1);
+  r.number("k2", -2.0, 2.0, "1", &k.k2);
+  r.number("p1", -0.5, 0.5, "1", &k.p1);
+  r.number("p2", -0.5, 0.5, "1", &k.p2);
+  {
+    // {translation_m, rpy_deg}: rpy turns the forward-looking axes (rpy 0 = the default's
+    // level forward view); {matrix}: the whole camera -> body transform.
+    const YAML::Node mount = r.get("mount");
+    if (mount.IsDefined() && !mount.IsNull()) {
+      const bool full = mount.IsMap() && mount["matrix"].IsDefined();
+      Eigen::Isometry3d m = Eigen::Isometry3d::Identity();
+      read_pose(mount, path + ".mount", err, &m);
+      if (!full) m.linear() = m.linear() * ForwardCameraOptions::default_camera_to_body().linear();
+      c->camera_to_body = m;
+    }
+  }
+  r.number("max_range_m", 2.0, 500.0, "m", &c->max_range_m);
+  r.number("min_range_m", 0.1, 50.0, "m", &c->min_range_m);
+  r.number("pixel_sigma_px", 0.0, 20.0, "px", &c->pixel_sigma_px);
+  r.number("dropout_probability", 0.0, 1.0, "1", &c->dropout_probability);
+  r.number("mismatch_probability", 0.0, 0.5, "1", &c->mismatch_probability);
+  std::int64_t n = c->max_features;
+  r.integer("max_features", 1, 5000, &n);
+  c->max_features = static_cast<int>(n);
+  r.number("min_distance_px", 0.0, 500.0, "px", &c->min_distance_px);
+  r.number("facade_spacing_m", 0.5, 100.0, "m", &c->facade_spacing_m);
+  r.number("road_spacing_m", 0.5, 100.0, "m", &c->road_spacing_m);
+  r.number("pole_spacing_m", 2.0, 1000.0, "m", &c->pole_spacing_m);
+  std::int64_t b = c->bus_points_per_side;
+  r.integer("bus_points_per_side", 0, 100, &b);
+  c->bus_points_per_side = static_cast<int>(b);
+  r.finish();
+  if (r.failed()) return;
+  std::string e;
+  if (!k.is_valid(&e)) {
+    r.fail(path + "." + e);
+  } else if (!(c->min_range_m < c->max_range_m)) {
+    r.fail(path + ".min_range_m: " + format_number(c->min_range_m) + " not below max_range_m " +
+           format_number(c->max_range_m));
+  }
+}
+
 std::uint64_t mix_seed(std::uint64_t seed, std::uint64_t stream) {
   std::uint64_t z = seed + 0x9E3779B97F4A7C15ULL * (stream + 1);
   z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
@@ -695,9 +755,12 @@ Result<Scenario> parse_scenario(std::string_view yaml_text, const ScenarioPaths&
   }
   sc.fisheye.seed = mix_seed(sc.seed, 3);
   if (!err) read_fisheye(r.get("fisheye"), "fisheye", &err, &sc.fisheye);
+  sc.camera.seed = mix_seed(sc.seed, 4);
+  if (!err) read_camera(r.get("camera"), "camera", &err, &sc.camera);
   r.finish();
   if (err) return *err;
   sc.fisheye.t0 = sc.start;
+  sc.camera.t0 = sc.start;
   sc.lidar.t0 = sc.start;
   sc.imu.t0 = sc.start;
   for (const std::string& raw : sc.nav_paths_raw) {

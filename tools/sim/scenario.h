@@ -54,6 +54,21 @@
 //     mount: {translation_m: [0, 0, 0.1], rpy_deg: [0, 0, 90]}   # camera -> body, the default;
 //                                       # camera axes are OpenCV's (x right, y down, z optical);
 //                                       # give both keys (an absent one is zero)
+//   camera:                             # forward camera, feature tracks (forward_camera_sim.h);
+//     enabled: true                     # off by default (or canyon sim --forward-camera)
+//     rate_hz: 10                       # [0.5, 60]; frames at t = k / rate_hz
+//     width_px: 1920, height_px: 1200   # intrinsics: the UrbanNav calibration by default
+//     fx: 1086.16, fy: 1090.24, cx: 940.07, cy: 586.74   # px
+//     k1: -0.109, k2: 0.0635, p1: -0.0034, p2: -0.0006    # OpenCV radial-tangential
+//     mount: {translation_m: [0.172, 0.017, -0.045], rpy_deg: [0, 0, 0]}  # camera -> body as
+//                                       # fisheye.mount, rpy on top of the forward-looking axes
+//                                       # (or {matrix: 16 numbers}, the full camera -> body)
+//     max_range_m: 60, min_range_m: 1   # landmark range from the camera
+//     pixel_sigma_px: 1                 # [0, 20] white noise per axis
+//     dropout_probability: 0.02         # per track and frame [0, 1]: a new id on re-detection
+//     mismatch_probability: 0.01        # per observation [0, 0.5]: flagged in mismatches.csv
+//     max_features: 150, min_distance_px: 20   # KLT-like cap, the longest-tracked first
+//     facade_spacing_m: 4, road_spacing_m: 3, pole_spacing_m: 25, bus_points_per_side: 12
 //   imu: {rate_hz: 100, gyro_noise_rad_s: .., accel_noise_m_s2: .., gyro_bias_rad_s: ..,
 //         accel_bias_m_s2: .., roll_pitch_sigma_rad: .., heading_drift_rad_per_s: ..}
 #pragma once
@@ -240,6 +255,7 @@ struct Scenario {
   LidarSimOptions lidar;
   ImuSimOptions imu;
   FisheyeSimOptions fisheye;
+  ForwardCameraOptions camera;
 };
 
 Result<Scenario> parse_scenario(std::string_view yaml_text, const ScenarioPaths& paths);

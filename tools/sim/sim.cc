@@ -7,6 +7,7 @@
 
 #include "core/geo/geodesy.h"
 #include "tools/sim/fisheye_sim.h"
+#include "tools/sim/forward_camera_sim.h"
 #include "tools/sim/gnss_sim.h"
 #include "tools/sim/scene.h"
 #include "tools/sim/sim_interfaces.h"
@@ -19,7 +20,8 @@ Result<SimReport> run_simulation(const Scenario& sc, const std::string& scenario
   Result<SimReport> rep = write_gnss_outputs(sc, scenario_copy, out_dir);
   if (!rep) return rep;
   const bool fisheye = options.fisheye && sc.fisheye.enabled;
-  if (!options.lidar && !options.imu && !fisheye) return rep;
+  const bool camera = options.camera && sc.camera.enabled;
+  if (!options.lidar && !options.imu && !fisheye && !camera) return rep;
   const Scene scene(sc);
   Result<WaypointTrajectory> traj = WaypointTrajectory::build(sc.trajectory, sc.duration_s);
   if (!traj) return traj.error();
@@ -69,6 +71,16 @@ Result<SimReport> run_simulation(const Scenario& sc, const std::string& scenario
     rep->fisheye_frames = f->frames;
     rep->fisheye_ms_per_frame = f->render_ms_per_frame;
     rep->fisheye_sky_fraction = f->mean_sky_fraction;
+  }
+  if (camera) {
+    Result<ForwardCameraReport> c =
+        write_forward_camera(sc, scene, *traj, sc.camera, (dir / "camera").string());
+    if (!c) return Error{"camera: " + c.error().message};
+    rep->camera_frames = c->frames;
+    rep->camera_features_per_frame = c->features_per_frame;
+    rep->camera_tracks = c->tracks;
+    rep->camera_landmarks = c->landmarks;
+    rep->camera_ms = c->tracking_ms;
   }
   return rep;
 }

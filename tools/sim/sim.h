@@ -29,6 +29,7 @@ struct ScenarioOverrides {
   double duration_s = 0.0;             // replaces `duration_s` when > 0
   std::int64_t seed = -1;              // replaces `seed` when >= 0
   std::string fisheye_yaml;            // replaces the `fisheye` section when not empty
+  bool forward_camera = false;         // sets camera.enabled (the forward camera's tracks)
 };
 
 // Applies the overrides to a loaded scenario, and returns the YAML to save as the run's copy:
@@ -52,6 +53,11 @@ struct SimReport {
   int fisheye_frames = -1;  // -1: not rendered
   double fisheye_ms_per_frame = 0.0;
   double fisheye_sky_fraction = 0.0;  // mean over the frames
+  int camera_frames = -1;             // -1: the forward camera is off
+  double camera_features_per_frame = 0.0;
+  std::int64_t camera_tracks = 0;
+  std::int64_t camera_landmarks = 0;
+  double camera_ms = 0.0;  // landmark generation + tracking, without file writing
 };
 
 // GNSS outputs only (rover/base obs, nav, truth, labels, clocks, scenario copy).
@@ -70,10 +76,12 @@ struct SimOptions {
   bool lidar = true;
   bool imu = true;
   bool fisheye = true;  // render the sky camera when the scenario enables it
+  bool camera = true;   // the forward camera's feature tracks when the scenario enables it
   int threads = 1;      // sky-camera render workers (the output does not depend on it)
 };
 // Everything: write_gnss_outputs, then lidar.pcap and imu.xbus through the sensor half, and the
-// sky camera's fisheye/ folder when the scenario's fisheye.enabled is set.
+// sky camera's fisheye/ folder when the scenario's fisheye.enabled is set, and the forward
+// camera's camera/ folder (forward_camera_sim.h) when camera.enabled is.
 Result<SimReport> run_simulation(const Scenario& sc, const std::string& scenario_copy,
                                  const std::string& out_dir, const SimOptions& options);
 

@@ -11,6 +11,7 @@
 #include "core/common/result.h"
 #include "core/time/gnss_time.h"
 #include "core/vision/fisheye_camera.h"
+#include "core/vision/pinhole_camera.h"
 
 namespace canyon::sim {
 
@@ -107,6 +108,43 @@ struct FisheyeSimOptions {
     m.linear() = Eigen::AngleAxisd(0.5 * 3.14159265358979323846, Eigen::Vector3d::UnitZ())
                      .toRotationMatrix();
     m.translation() = Eigen::Vector3d(0.0, 0.0, 0.1);
+    return m;
+  }
+};
+
+// A forward-looking pinhole camera that outputs feature tracks (tools/sim/forward_camera_sim.h:
+// what a KLT front end gives, with the landmark truth). Off by default.
+struct ForwardCameraOptions {
+  bool enabled = false;
+  vision::PinholeIntrinsics intrinsics;  // the UrbanNav calibration by default
+  double rate_hz = 10.0;                 // frames at scenario t = k / rate_hz
+  // Camera (OpenCV axes: x right, y down, z optical axis) -> body (x forward, y left, z up,
+  // origin = antenna). The default looks straight ahead, level, with UrbanNav's body_T_cam lever
+  // arm (0.172 m ahead, 0.017 m left, 0.045 m below the reference point).
+  Eigen::Isometry3d camera_to_body = default_camera_to_body();
+  double max_range_m = 60.0;           // landmarks farther from the camera are not seen
+  double min_range_m = 1.0;            // nor nearer ones
+  double pixel_sigma_px = 1.0;         // white pixel noise per axis
+  double dropout_probability = 0.02;   // per track and frame: the tracker loses it
+  double mismatch_probability = 0.01;  // per observation: the pixel of a wrong point
+  int max_features = 150;              // per frame, the longest-tracked first
+  double min_distance_px = 20.0;       // between the features of a frame
+  // Landmark generation (deterministic from the scene and the seed).
+  double facade_spacing_m = 4.0;  // grid on every building facade, ground to roof
+  double road_spacing_m = 3.0;    // lane-marking points along the drive
+  double pole_spacing_m = 25.0;   // lamp posts in front of the facades (camera-only objects)
+  int bus_points_per_side = 12;   // on each bus side, front and back
+  GnssTime t0;                    // GPST of scenario t = 0
+  std::uint64_t seed = 4;
+
+  static Eigen::Isometry3d default_camera_to_body() {
+    Eigen::Isometry3d m = Eigen::Isometry3d::Identity();
+    Eigen::Matrix3d r;
+    r.col(0) = Eigen::Vector3d(0.0, -1.0, 0.0);  // image right = body right (-y)
+    r.col(1) = Eigen::Vector3d(0.0, 0.0, -1.0);  // image down = body down (-z)
+    r.col(2) = Eigen::Vector3d(1.0, 0.0, 0.0);   // optical axis = body forward (x)
+    m.linear() = r;
+    m.translation() = Eigen::Vector3d(0.172, 0.017, -0.045);
     return m;
   }
 };

@@ -63,7 +63,7 @@ std::string clock_csv(const std::vector<ClockTruth>& rows) {
 
 Result<std::string> apply_overrides(const ScenarioOverrides& o, Scenario* sc) {
   if (o.nav_paths.empty() && o.start_gpst.empty() && o.duration_s <= 0.0 && o.seed < 0 &&
-      o.fisheye_yaml.empty()) {
+      o.fisheye_yaml.empty() && !o.forward_camera) {
     return sc->text;
   }
   YAML::Node root;
@@ -106,6 +106,11 @@ Result<std::string> apply_overrides(const ScenarioOverrides& o, Scenario* sc) {
     if (!f["enabled"]) f["enabled"] = true;
     root["fisheye"] = f;
     note += " --fisheye";
+  }
+  if (o.forward_camera) {
+    if (!root["camera"].IsDefined() || root["camera"].IsNull()) root["camera"] = YAML::Node();
+    root["camera"]["enabled"] = true;
+    note += " --forward-camera";
   }
   YAML::Emitter em;
   em << root;
