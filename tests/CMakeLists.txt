@@ -120,6 +120,15 @@ if(TARGET vision_fisheye_camera_test)
   target_link_libraries(vision_fisheye_camera_test PRIVATE ${OpenCV_LIBS})
   target_include_directories(vision_fisheye_camera_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 endif()
+# The pinhole model is checked against cv::projectPoints and the UrbanNav file through
+# cv::FileStorage; the forward-camera simulator's reprojection through cv::projectPoints too.
+foreach(t vision_pinhole_camera_test sim_forward_camera_test)
+  if(TARGET ${t})
+    find_package(OpenCV 4 REQUIRED COMPONENTS core calib3d)
+    target_link_libraries(${t} PRIVATE ${OpenCV_LIBS})
+    target_include_directories(${t} SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+  endif()
+endforeach()
 # The held-out simulator renders come from `canyon sim --fisheye`.
 if(TARGET vision_skyseg_sim_test)
   add_dependencies(vision_skyseg_sim_test canyon)
