@@ -151,3 +151,8 @@ mount:
 lidar: {range_noise_m: 0.02, max_range_m: 100, rpm: 600}
 imu: {rate_hz: 100, gyro_noise_rad_s: 1.0e-3, accel_noise_m_s2: 0.02, gyro_bias_rad_s: 2.0e-4,
       accel_bias_m_s2: 0.02, roll_pitch_sigma_rad: 0.0035, heading_drift_rad_per_s: 2.0e-4}
+
+# Forward camera (UrbanNav calibration, looking ahead, 10 Hz): KLT-like feature tracks and the
+# landmark truth in camera/ (tools/sim/forward_camera_sim.h); +1-1.5 % CPU of the run;
+# --no-forward-camera skips it.
+camera: {enabled: true}

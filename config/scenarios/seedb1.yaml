@@ -186,3 +186,8 @@ imu: {rate_hz: 100, gyro_noise_rad_s: 1.0e-3, accel_noise_m_s2: 0.02, gyro_bias_
 
 # Seed B's sky-pointing fisheye (185 deg), true masks beside the renders; --no-fisheye skips it.
 fisheye: {enabled: true, rate_hz: 2}
+
+# Forward camera (UrbanNav calibration, looking ahead, 10 Hz): KLT-like feature tracks and the
+# landmark truth in camera/ (tools/sim/forward_camera_sim.h); +1-1.5 % CPU of the run;
+# --no-forward-camera skips it.
+camera: {enabled: true}

@@ -84,8 +84,8 @@ Eigen::Vector2d PinholeCamera::distort(const Eigen::Vector2d& xy, Eigen::Matrix2
   const double x = xy.x(), y = xy.y();
   const double r2 = x * x + y * y;
   const double radial = 1.0 + k_.k1 * r2 + k_.k2 * r2 * r2;
-  const Eigen::Vector2d d(x * radial + 2.0 * k_.p1 * x * y + k_.p2 * (r2 + 2.0 * x * x),
-                          y * radial + k_.p1 * (r2 + 2.0 * y * y) + 2.0 * k_.p2 * x * y);
+  Eigen::Vector2d d(x * radial + 2.0 * k_.p1 * x * y + k_.p2 * (r2 + 2.0 * x * x),
+                    y * radial + k_.p1 * (r2 + 2.0 * y * y) + 2.0 * k_.p2 * x * y);
   if (jac != nullptr) {
     const double dradial = k_.k1 + 2.0 * k_.k2 * r2;  // d radial / d r2
     (*jac)(0, 0) = radial + 2.0 * x * x * dradial + 2.0 * k_.p1 * y + 6.0 * k_.p2 * x;
