@@ -103,6 +103,7 @@ struct TrackRow {
   bool moving = false;
   std::int64_t first_t_ns = 0;
   int length = 0;
+  double height_m = 0.0, elevation_deg = 0.0, max_elevation_deg = 0.0;
 };
 
 struct CamPose {
@@ -131,7 +132,7 @@ SimRun* ForwardCamera::run_ = nullptr;
 std::map<std::uint64_t, TrackRow> read_tracks(const std::string& dir) {
   std::map<std::uint64_t, TrackRow> t;
   for (const auto& f : csv_rows(dir + "/tracks.csv")) {
-    EXPECT_EQ(f.size(), 11U);
+    EXPECT_EQ(f.size(), 12U);
     TrackRow r;
     r.landmark = static_cast<std::uint32_t>(std::stoul(f[1]));
     r.cls = f[2];
@@ -139,6 +140,9 @@ std::map<std::uint64_t, TrackRow> read_tracks(const std::string& dir) {
     r.moving = f[6] == "1";
     r.first_t_ns = std::stoll(f[9]);
     r.length = std::stoi(f[10]);
+    r.height_m = std::stod(f[7]);
+    r.elevation_deg = std::stod(f[8]);
+    r.max_elevation_deg = std::stod(f[11]);
     t[std::stoull(f[0])] = r;
   }
   return t;
@@ -202,7 +206,7 @@ TEST_F(ForwardCamera, ObservationsReprojectFromTheTruthWithinTheNoise) {
   const cv::Matx33d kmat(k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1);
   const std::vector<double> dist = {k.k1, k.k2, k.p1, k.p2};
   const double sigma = sc_->camera.pixel_sigma_px;
-  std::int64_t n = 0, within4 = 0, mism = 0, mism_far = 0, bus_obs = 0;
+  std::int64_t n = 0, within4 = 0, mism = 0, mism_far = 0, bus_obs = 0, first_sights = 0;
   double sum2 = 0.0, worst = 0.0;
   for (const vision::FeatureFrame& fr : frames) {
     ASSERT_TRUE(poses.count(fr.t_ns));
@@ -220,6 +224,15 @@ TEST_F(ForwardCamera, ObservationsReprojectFromTheTruthWithinTheNoise) {
         EXPECT_GE(b, 0) << "bus landmark of track " << o.track_id << " on no bus";
         if (b >= 0) p.head<2>() += buses_now[b].center_m - then[b].center_m;
         ++bus_obs;
+      }
+      // The truth's height and elevations, from the pose and the position here.
+      const Eigen::Vector3d d = p - cam.pos;
+      const double el = std::atan2(d.z(), d.head<2>().norm()) * 180.0 / M_PI;
+      EXPECT_LE(el, t.max_elevation_deg + 0.01) << o.track_id;
+      if (fr.t_ns == t.first_t_ns) {
+        EXPECT_NEAR(el, t.elevation_deg, 0.01) << o.track_id;
+        EXPECT_NEAR(p.z(), t.height_m, 1e-3) << o.track_id;
+        ++first_sights;
       }
       const Eigen::Vector3d pc = cam.cam_to_enu.transpose() * (p - cam.pos);
       pts.emplace_back(pc.x(), pc.y(), pc.z());
@@ -246,6 +259,7 @@ TEST_F(ForwardCamera, ObservationsReprojectFromTheTruthWithinTheNoise) {
       static_cast<long long>(n), static_cast<long long>(bus_obs), static_cast<long long>(mism),
       static_cast<long long>(mism_far), std::sqrt(sum2 / (2.0 * static_cast<double>(n))), worst);
   ASSERT_GT(n, 10000);
+  EXPECT_EQ(first_sights, static_cast<std::int64_t>(tracks.size()));
   EXPECT_GT(bus_obs, 100);
   // Radial error of 2-D Gaussian noise: P(r > 4 sigma) = exp(-8) = 3.4e-4, P(r > 6 sigma) = 1.5e-8.
   EXPECT_GE(static_cast<double>(within4), 0.999 * static_cast<double>(n));

@@ -380,6 +380,7 @@ void ForwardCameraSim::step(std::int64_t t_ns, double t_s, const VehicleState& s
       t.height_m = v.p.z();
       const Eigen::Vector3d d = v.p - c;
       t.elevation_deg = std::atan2(d.z(), d.head<2>().norm()) * kRadToDeg;
+      t.max_elevation_deg = t.elevation_deg;
       t.first_t_ns = t_ns;
       live_track_[id] = static_cast<std::int64_t>(tracks_.size());
       tracks_.push_back(t);
@@ -391,6 +392,9 @@ void ForwardCameraSim::step(std::int64_t t_ns, double t_s, const VehicleState& s
     TrackTruth& t = tracks_[static_cast<std::size_t>(live_track_[id])];
     ++t.length;
     const Visible& v = visible[static_cast<std::size_t>(visible_index[id])];
+    const Eigen::Vector3d d = v.p - c;
+    t.max_elevation_deg =
+        std::max(t.max_elevation_deg, std::atan2(d.z(), d.head<2>().norm()) * kRadToDeg);
     Eigen::Vector2d px = v.px + o_.pixel_sigma_px * Eigen::Vector2d(rng_.normal(), rng_.normal());
     if (o_.mismatch_probability > 0.0 && rng_.uniform() < o_.mismatch_probability) {
       Mismatch m;
@@ -580,13 +584,14 @@ Result<ForwardCameraReport> write_forward_camera(const Scenario& sc, const Scene
     ++rep.frames;
   }
   std::string tracks =
-      "track_id,landmark_id,class,e_m,n_m,u_m,moving,height_m,elevation_deg,first_t_ns,length\n";
+      "track_id,landmark_id,class,e_m,n_m,u_m,moving,height_m,elevation_deg,first_t_ns,length,"
+      "max_elevation_deg\n";
   for (const TrackTruth& t : sim->tracks()) {
-    std::snprintf(buf, sizeof(buf), "%llu,%u,%s,%.4f,%.4f,%.4f,%d,%.4f,%.3f,%lld,%d\n",
+    std::snprintf(buf, sizeof(buf), "%llu,%u,%s,%.4f,%.4f,%.4f,%d,%.4f,%.3f,%lld,%d,%.3f\n",
                   static_cast<unsigned long long>(t.track_id), t.landmark_id,
                   std::string(to_string(t.cls)).c_str(), t.first_pos_m.x(), t.first_pos_m.y(),
                   t.first_pos_m.z(), t.moving ? 1 : 0, t.height_m, t.elevation_deg,
-                  static_cast<long long>(t.first_t_ns), t.length);
+                  static_cast<long long>(t.first_t_ns), t.length, t.max_elevation_deg);
     tracks += buf;
   }
   std::string mm = "t_ns,track_id,true_u_px,true_v_px,source_landmark\n";

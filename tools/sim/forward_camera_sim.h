@@ -30,9 +30,10 @@
 //   features.csv    t_ns,track_id,u_px,v_px: t_ns = exposure, Unix UTC ns (the clock of
 //                   fisheye/images.csv and lidar.pcap's records); rows in frame order
 //   tracks.csv      track_id,landmark_id,class,e_m,n_m,u_m,moving,height_m,elevation_deg,
-//                   first_t_ns,length: the truth per track (landmark position in scene ENU and
-//                   its elevation seen from the camera at first sight; moving = on a bus;
-//                   height_m above the ground; length = frames observed)
+//                   first_t_ns,length,max_elevation_deg: the truth per track (landmark position
+//                   in scene ENU and its elevation seen from the camera at first sight; moving =
+//                   on a bus; height_m above the ground; length = frames observed; the largest
+//                   elevation over the track)
 //   mismatches.csv  t_ns,track_id,true_u_px,true_v_px,source_landmark (-1: no landmark)
 //   camera.yaml     the intrinsics (UrbanNav / cv::FileStorage layout) + body_T_cam (camera ->
 //                   body, x forward, y left, z up, origin the antenna) + rate and pixel sigma
@@ -82,8 +83,9 @@ struct TrackTruth {
   LandmarkClass cls = LandmarkClass::kFacade;
   Eigen::Vector3d first_pos_m = Eigen::Vector3d::Zero();  // scene ENU at first sight
   bool moving = false;
-  double height_m = 0.0;       // above the ground
-  double elevation_deg = 0.0;  // seen from the camera at first sight
+  double height_m = 0.0;           // above the ground
+  double elevation_deg = 0.0;      // seen from the camera at first sight
+  double max_elevation_deg = 0.0;  // the largest over the track (it grows as the car nears)
   std::int64_t first_t_ns = 0;
   int length = 0;  // frames observed
 };
