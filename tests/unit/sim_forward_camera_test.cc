@@ -14,11 +14,13 @@
 #include <fstream>
 #include <map>
 #include <opencv2/calib3d.hpp>
+#include <random>
 #include <set>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "core/vision/landmark_selection.h"
 #include "core/vision/pinhole_camera.h"
 #include "drivers/camera/feature_csv.h"
 #include "tests/unit/test_data.h"
@@ -435,6 +437,84 @@ TEST_F(ForwardCamera, SameSeedSameBytes) {
   EXPECT_EQ(slurp(run_->dir + "/poses.csv"), slurp(changed.dir + "/poses.csv"));
   fs::remove_all(again.dir);
   fs::remove_all(changed.dir);
+}
+
+// Seed B's low-lying landmark selection (core/vision/landmark_selection.h) on the slice's tracks,
+// with the true camera poses moved by white noise (5 mm, 0.05 deg per frame: an estimator's
+// relative pose error), against the simulator's truth: selected = static and never seen above
+// 20 deg. Issue 22's targets: precision >= 0.9 (holds), bus tracks rejected >= 90 % (does not).
+TEST_F(ForwardCamera, LowLyingSelectionAgainstTheTruth) {
+  FeatureCsvParser parser;
+  const std::vector<vision::FeatureFrame> frames = read_features(run_->dir, &parser);
+  const auto tracks = read_tracks(run_->dir);
+  const auto poses = read_poses(run_->dir);
+  Result<vision::PinholeCamera> cam = vision::PinholeCamera::create(sc_->camera.intrinsics);
+  ASSERT_TRUE(cam.ok());
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> pos_n(0.0, 0.005), ang_n(0.0, 0.05 * M_PI / 180.0);
+  std::map<std::int64_t, CamPose> noisy;
+  for (const auto& [t, p] : poses) {
+    CamPose q = p;
+    q.pos += Eigen::Vector3d(pos_n(rng), pos_n(rng), pos_n(rng));
+    const Eigen::Vector3d aa(ang_n(rng), ang_n(rng), ang_n(rng));
+    q.cam_to_enu = Eigen::AngleAxisd(aa.norm(), aa.normalized()).toRotationMatrix() * q.cam_to_enu;
+    noisy[t] = q;
+  }
+  std::map<std::uint64_t, std::vector<vision::TrackView>> views;
+  for (const vision::FeatureFrame& f : frames) {
+    const auto it = noisy.find(f.t_ns);
+    ASSERT_NE(it, noisy.end());
+    for (const vision::FeatureObservation& o : f.features) {
+      vision::TrackView v;
+      v.camera_position_m = it->second.pos;
+      v.camera_to_world = it->second.cam_to_enu;
+      v.xy = cam->normalized(Eigen::Vector2d(o.u_px, o.v_px));
+      views[o.track_id].push_back(v);
+    }
+  }
+  const vision::LandmarkSelectionOptions options;
+  std::string err;
+  ASSERT_TRUE(options.is_valid(&err)) << err;
+  int selected = 0, selected_true = 0, truth_low = 0, truth_low_assessed = 0, bus = 0,
+      bus_rejected = 0, assessed = 0;
+  std::map<std::string, std::map<std::string, int>> by_class;
+  for (const auto& [id, v] : views) {
+    const TrackRow& t = tracks.at(id);
+    const vision::LandmarkAssessment a = vision::assess_landmark(v, options);
+    const bool truth = !t.moving && t.max_elevation_deg <= options.max_elevation_deg;
+    truth_low += truth;
+    by_class[t.cls][vision::to_string(a.verdict)]++;
+    if (a.verdict == vision::LandmarkVerdict::kTooFewViews) continue;
+    ++assessed;
+    truth_low_assessed += truth;
+    const bool sel = a.verdict == vision::LandmarkVerdict::kSelected;
+    selected += sel;
+    selected_true += sel && truth;
+    if (t.moving) {
+      ++bus;
+      bus_rejected += !sel;
+    }
+  }
+  const double precision = selected > 0 ? static_cast<double>(selected_true) / selected : 0.0;
+  const double recall =
+      truth_low_assessed > 0 ? static_cast<double>(selected_true) / truth_low_assessed : 0.0;
+  const double bus_rej = bus > 0 ? static_cast<double>(bus_rejected) / bus : 0.0;
+  std::printf("tracks %zu, assessed (>= %d views) %d, truly low-lying static %d (%d assessed)\n",
+              views.size(), options.min_views, assessed, truth_low, truth_low_assessed);
+  std::printf("selected %d: precision %.3f, recall %.3f; bus tracks %d, rejected %.3f\n", selected,
+              precision, recall, bus, bus_rej);
+  for (const auto& [cls, m] : by_class) {
+    std::printf("  %-7s", cls.c_str());
+    for (const auto& [verdict, n] : m) std::printf(" %s %d", verdict.c_str(), n);
+    std::printf("\n");
+  }
+  EXPECT_GT(bus, 20);
+  EXPECT_GE(precision, 0.9);
+  EXPECT_GE(recall, 0.5);
+  // Not the issue's 90 %: a bus moving along the camera's own motion images like a static point
+  // at another depth (measured 0.47 here), which one camera's track cannot tell apart. Those
+  // that cross the view fail the test; at least a quarter of the buses here do.
+  EXPECT_GE(bus_rej, 0.25);
 }
 
 TEST(ForwardCameraScenario, KeysAndErrors) {
