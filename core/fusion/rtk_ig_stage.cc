@@ -139,6 +139,13 @@ bool RtkIgFront::measure(const EpochContext& ctx, bool may_hand, RtkIgKeyframe* 
     const std::span<const rtk::SingleDifference> sd = front_.single_differences();
     out->n_sds = static_cast<int>(std::min<std::size_t>(sd.size(), kRtkIgMaxSds));
     std::copy_n(sd.begin(), out->n_sds, out->sds.begin());
+    if (options_.exclude_wls_fde && spp_good) {
+      for (int i = 0; i < out->n_sds; ++i) {
+        rtk::SingleDifference& d = out->sds[static_cast<std::size_t>(i)];
+        for (const SatReport& r : spp_.sats)
+          if (r.sat == d.sat && r.reason == SatReason::kExcludedFde) d.code_ok = false;
+      }
+    }
     out->has_gnss = true;
     out->gyro_rad_s = last_sample_.gyro_rad_s;
     last_gnss_ns_ = t_ns;

@@ -45,6 +45,11 @@ struct RtkIgOptions {
   KeyframePrior first_keyframe;  // position_m from the first code fix's covariance
   // The IMU's own attitude (AHRS) as a tilt factor on each keyframe; 0 = not used.
   double ahrs_tilt_sigma_rad = 0.0035;
+  // The epoch's code WLS (spp.h: Cauchy IRLS, then residual FDE) excluded a satellite: its SD code
+  // and Doppler stay out of the window (code_ok false; its phase stays). The window's own
+  // robust weights (WindowOptions::gnss_robust_loss) see one epoch at a time too, but about a
+  // block median that a reflected reference and two or three NLOS in a block of five move.
+  bool exclude_wls_fde = true;
   // A window that has seen no GNSS epoch for this long restarts at the next code fix.
   double max_gap_s = 30.0;
 

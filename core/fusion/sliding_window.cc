@@ -273,6 +273,36 @@ class HoldFactor {
   double z_, inv_;
 };
 
+// The IRLS weight of a standardised residual u (units of the robust scale): Huber min(1, c / |u|),
+// Cauchy 1 / (1 + (u / c)^2) (spp.cc's), floored so a DD covariance stays factorable.
+constexpr double kGatedWeight = 1e-6;  // a gated signal: its sigma x 1000, out of the fit
+
+double robust_weight(RobustLoss loss, double c, double u) {
+  const double a = std::fabs(u);
+  double w = 1.0;
+  if (loss == RobustLoss::kHuber) w = a > c ? c / a : 1.0;
+  if (loss == RobustLoss::kCauchy) w = 1.0 / (1.0 + (a / c) * (a / c));
+  return std::max(w, kGatedWeight);
+}
+
+double median_of(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  const std::size_t h = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(h), v.end());
+  const double hi = v[h];
+  if (v.size() % 2 == 1) return hi;
+  return 0.5 * (hi + *std::max_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(h)));
+}
+
+// A block with its signals' sigmas divided by sqrt(w) (w: the reference, then the satellites).
+DdBlock weighted(const DdBlock& b, const std::vector<double>& w) {
+  if (w.size() != b.sats.size() + 1) return b;
+  DdBlock out = b;
+  out.ref.sigma_m /= std::sqrt(w[0]);
+  for (std::size_t i = 0; i < out.sats.size(); ++i) out.sats[i].sigma_m /= std::sqrt(w[i + 1]);
+  return out;
+}
+
 }  // namespace
 
 SlidingWindow::SlidingWindow(const WindowOptions& options)
@@ -347,6 +377,7 @@ void SlidingWindow::add_gnss_epoch(const ImuPreintegration& pre, const Eigen::Ve
   }
   for (DdBlock& b : dd_blocks(sd, options_.phase_sigma_ratio)) {
     if (!b.phase) {
+      e.code_w.emplace_back(b.sats.size() + 1, 1.0);
       e.code.push_back(std::move(b));
       continue;
     }
@@ -372,6 +403,61 @@ void SlidingWindow::add_gnss_epoch(const ImuPreintegration& pre, const Eigen::Ve
     // The SD code variance is the rover's and the base's: half of it is the rover's.
     o.sigma_m_s = std::sqrt(0.5 * d.var_code_m2) / options_.doppler_sigma_ratio;
     e.doppler.push_back(o);
+  }
+  e.doppler_w.assign(e.doppler.size(), 1.0);
+}
+
+void SlidingWindow::reweight_gnss() {
+  if (options_.gnss_robust_loss == RobustLoss::kNone && options_.gnss_gate_false_alarm <= 0.0)
+    return;
+  const double c = options_.gnss_robust_threshold;
+  // The gate in units of the robust scale: the two-sided normal quantile of the false alarm.
+  const double gate = options_.gnss_gate_false_alarm > 0.0
+                          ? std::sqrt(rtk::chi2_upper_quantile(1, options_.gnss_gate_false_alarm))
+                          : 0.0;
+  auto weight = [&](double u_scaled) {
+    if (gate > 0.0 && std::fabs(u_scaled) > gate) return kGatedWeight;
+    return robust_weight(options_.gnss_robust_loss, c, u_scaled);
+  };
+  std::vector<double> r, u, abs_u;
+  for (Keyframe& k : keyframes_) {
+    for (GnssEpoch& e : k.gnss) {
+      Eigen::Vector3d p, v;
+      antenna_ecef<double>(e.link, k.state.pose.data(), k.state.motion.data(), link_.data(), &p,
+                           &v);
+      // Code: u per signal of each block about the block's median residual.
+      u.clear();
+      for (const DdBlock& b : e.code) {
+        r.clear();
+        r.push_back(geo::geometric_range<double>(b.ref.sat_pos_ecef_m, p) + b.ref.rest_m -
+                    b.ref.observed_m);
+        for (const DdSignal& x : b.sats)
+          r.push_back(geo::geometric_range<double>(x.sat_pos_ecef_m, p) + x.rest_m - x.observed_m);
+        const double m = median_of(r);
+        u.push_back((r[0] - m) / b.ref.sigma_m);
+        for (std::size_t i = 0; i < b.sats.size(); ++i)
+          u.push_back((r[i + 1] - m) / b.sats[i].sigma_m);
+      }
+      abs_u.resize(u.size());
+      for (std::size_t i = 0; i < u.size(); ++i) abs_u[i] = std::fabs(u[i]);
+      double scale = std::max(1.0, 1.4826 * median_of(abs_u));
+      std::size_t j = 0;
+      for (std::vector<double>& w : e.code_w)
+        for (double& x : w) x = weight(u[j++] / scale);
+      // Doppler: the range-rate residual without the clock drift, about the epoch's median.
+      if (e.doppler.empty()) continue;
+      r.clear();
+      for (const DopplerObs& o : e.doppler) {
+        r.push_back(geo::geometric_range_rate<double>(o.sat_pos_ecef_m, o.sat_vel_ecef_m_s, p, v) +
+                    o.wavelength_m * o.doppler_hz - kSpeedOfLight_m_s * o.sat_clock_drift_s_s);
+      }
+      const double m = median_of(r);
+      abs_u.resize(r.size());
+      for (std::size_t i = 0; i < r.size(); ++i)
+        abs_u[i] = std::fabs(r[i] - m) / e.doppler[i].sigma_m_s;
+      scale = std::max(1.0, 1.4826 * median_of(abs_u));
+      for (std::size_t i = 0; i < r.size(); ++i) e.doppler_w[i] = weight(abs_u[i] / scale);
+    }
   }
 }
 
@@ -464,6 +550,7 @@ SolveReport SlidingWindow::solve(Marginalize marginalize, int max_iterations) {
       ++report.reintegrated;
     }
   }
+  reweight_gnss();
   ceres::Problem problem;
   for (Keyframe& k : keyframes_) {
     problem.AddParameterBlock(k.state.pose.data(), 7, new PoseManifold());
@@ -607,8 +694,8 @@ bool SlidingWindow::fix_residuals_pass(SolveReport* report) {
   };
   int code_rows = 0, phase_rows = 0;
   double code = 0.0, phase = 0.0;
-  for (const DdBlock& b : e->code) {
-    code += chi2(DdPseudorangeFactor::create(e->link, b),
+  for (std::size_t i = 0; i < e->code.size(); ++i) {
+    code += chi2(DdPseudorangeFactor::create(e->link, weighted(e->code[i], e->code_w[i])),
                  {kf->state.pose.data(), kf->state.motion.data(), link_.data()}, &code_rows);
   }
   for (std::size_t i = 0; i < e->phase.size(); ++i) {
@@ -744,8 +831,8 @@ void SlidingWindow::resolve(ceres::Problem* problem,
 
 void SlidingWindow::gnss_factors(Keyframe& k, std::vector<Term>* out) {
   for (GnssEpoch& e : k.gnss) {
-    for (const DdBlock& b : e.code) {
-      out->push_back({DdPseudorangeFactor::create(e.link, b),
+    for (std::size_t i = 0; i < e.code.size(); ++i) {
+      out->push_back({DdPseudorangeFactor::create(e.link, weighted(e.code[i], e.code_w[i])),
                       {k.state.pose.data(), k.state.motion.data(), link_.data()}});
     }
     for (std::size_t i = 0; i < e.phase.size(); ++i) {
@@ -756,8 +843,11 @@ void SlidingWindow::gnss_factors(Keyframe& k, std::vector<Term>* out) {
       out->push_back(std::move(t));
     }
     if (!e.doppler.empty()) {
+      std::vector<DopplerObs> obs = e.doppler;
+      for (std::size_t i = 0; i < obs.size() && i < e.doppler_w.size(); ++i)
+        obs[i].sigma_m_s /= std::sqrt(e.doppler_w[i]);
       out->push_back(
-          {DopplerFactor::create(e.link, e.doppler),
+          {DopplerFactor::create(e.link, std::move(obs)),
            {k.state.pose.data(), k.state.motion.data(), link_.data(), e.drift_m_s.data()}});
     }
   }

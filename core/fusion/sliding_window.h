@@ -37,6 +37,7 @@
 #include "core/fusion/vehicle_factor.h"
 #include "core/gnss/rtk/lambda.h"
 #include "core/gnss/rtk/sd_front_end.h"
+#include "core/gnss/spp.h"
 
 namespace ceres {
 class CostFunction;
@@ -123,6 +124,23 @@ struct WindowOptions {
   double code_variance_time_constant_s = 30.0;
   bool wrong_fix_check = true;
   double wrong_fix_false_alarm = 1e-3;
+  // Robust GNSS code and Doppler (NLOS): before every solve each epoch's single differences are
+  // re-weighted at the window's current estimate (IRLS across the solves: a new epoch at its IMU
+  // prediction, an old one at the window's latest estimate), with the loss and threshold of
+  // canyon's WLS (spp.h: Cauchy 2.385 in units of the robust scale s = max(1, 1.4826 median
+  // |u|)). u = (r - m) / sigma per signal, r its SD code residual (Doppler: range-rate residual)
+  // at the estimate, m the median of r over its DD block (Doppler: over the epoch), which takes
+  // out the receiver clock (drift) the DDs cancel. The weight w divides the signal's SD variance
+  // before the DD covariance is formed, so a reflected reference down-weights its whole block
+  // (the DDs then carry it as the common term) and an NLOS satellite only its own row.
+  // A signal beyond the gate (|u| / s above the two-sided normal quantile of
+  // gnss_gate_false_alarm, sqrt(rtk::chi2_upper_quantile(1, alpha)): 3.29 at 1e-3) is left out
+  // of that solve (weight 1e-6), as the WLS's FDE and RtkStage's innovation gate leave out theirs;
+  // the loss alone keeps a 30 m reflection at half weight when s is 3 (measured on seedb1).
+  // kNone and gnss_gate_false_alarm 0: every signal at its model sigma.
+  RobustLoss gnss_robust_loss = RobustLoss::kCauchy;
+  double gnss_robust_threshold = 2.385;
+  double gnss_gate_false_alarm = 1e-3;
 };
 
 struct SolveReport {
@@ -211,6 +229,10 @@ class SlidingWindow {
     std::vector<std::vector<int>> phase_amb;  // per phase block: ambiguity slots, ref first
     std::vector<DopplerObs> doppler;
     std::array<double, 1> drift_m_s{};
+    // Robust weights (WindowOptions::gnss_robust_loss) of the code blocks' signals (per block:
+    // the reference, then its satellites) and of the Doppler rows; 1 = the model sigma.
+    std::vector<std::vector<double>> code_w;
+    std::vector<double> doppler_w;
   };
   struct Ambiguity {
     SatId sat;
@@ -255,6 +277,8 @@ class SlidingWindow {
   // Keyframe k's GNSS factors; the initial priors of the link and the ambiguities the terms use
   // that no marginalization has taken yet (fold: this one does).
   void gnss_factors(Keyframe& k, std::vector<Term>* out);
+  // The robust weights of every epoch in the window at the current estimate.
+  void reweight_gnss();
   void initial_gnss_priors(std::vector<Term>* terms, bool fold);
 
   WindowOptions options_;

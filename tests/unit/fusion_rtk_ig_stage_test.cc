@@ -86,5 +86,89 @@ TEST(RtkIgStage, NagoyaStaticPairFixesInTheWindow) {
   EXPECT_LE(max_2d, 0.01);
 }
 
+// One satellite's rover pseudoranges 80 m long in every epoch (a reflected path: seed B's street
+// draws 15 + Exp(80) m), the same 30 Nagoya epochs. Without a robust window the 80 m enters at
+// its code sigma and pulls the float by metres (80 m over a dozen satellites' code). With the
+// window's own gate (the WLS's FDE left off, so the window's part is what is tested) the
+// satellite leaves the code and the float stays at the clean pair's decimetres. (Neither run
+// fixes: the code's a-posteriori variance factor of the AR gate is taken over the raw SDs, the
+// 80 m included, and holds every fix back; see REPORT-h22-seedb.)
+struct InjectedRun {
+  int fixed_after_10 = 0;  // reported
+  double mean_2d_m = 1e9;  // of every window epoch after 10, fixed or float
+};
+InjectedRun run_with_injected_code_error(const RtkIgOptions& o, double error_m) {
+  const std::string dir = canyon::testing::shared_data("matrtklib_static_nagoya_rtk/");
+  const RinexObsFile rover = rtk::testing::load_obs(dir + "rover.obs.gz");
+  const RinexObsFile base = rtk::testing::load_obs(dir + "base.obs.gz");
+  const EphemerisStore eph(rtk::testing::load_nav(dir + "base.nav"));
+  const Eigen::Vector3d truth = rtk::testing::read_position_file(dir + "rover_position.txt");
+  BaseStation station;
+  station.ecef_m = rtk::testing::read_position_file(dir + "base_position.txt");
+  RtkIgStage stage(o);
+  const int n_epochs = 30;
+  std::vector<ImuSample> imu;
+  const std::int64_t t0 = rover.epochs[0].t.ns;
+  const std::int64_t t1 = rover.epochs[n_epochs - 1].t.ns;
+  for (std::int64_t t = t0 - 100'000'000; t <= t1; t += 10'000'000) {
+    ImuSample s;
+    s.gnss_time_ns = t;
+    s.accel_m_s2 = Eigen::Vector3d(0.0, 0.0, o.window.gravity_m_s2);
+    s.has_accel = s.has_gyro = s.has_attitude = true;
+    imu.push_back(s);
+  }
+  // The third satellite of the first epoch (not the highest: the reference is kept clean so the
+  // row is one satellite's, as a reflected non-reference is).
+  const SatId bad = rover.epochs[0].sats[2].sat;
+  std::size_t bi = 0, ii = 0;
+  InjectedRun out;
+  double sum_2d = 0.0;
+  int n_2d = 0;
+  PositionSolution sol;
+  for (int k = 0; k < n_epochs; ++k) {
+    ObsEpoch e = rover.epochs[static_cast<std::size_t>(k)];
+    for (SatObs& so : e.sats) {
+      if (so.sat != bad) continue;
+      for (std::size_t j = 0; j < so.n_signals; ++j) so.signals[j].pseudorange_m += error_m;
+    }
+    EpochContext ctx;
+    ctx.rover = &e;
+    ctx.base = rtk::testing::nearest_base_epoch(base, e.t, &bi);
+    ctx.base_station = &station;
+    ctx.ephemerides = &eph;
+    const std::size_t i0 = ii;
+    while (ii < imu.size() && imu[ii].gnss_time_ns <= e.t.ns) ++ii;
+    if (k > 0) ctx.imu_samples = std::span<const ImuSample>(imu.data() + i0, ii - i0);
+    stage.process(ctx, &sol);
+    if (k < 10 || !stage.info().window_epoch) continue;
+    out.fixed_after_10 += sol.quality == NavQuality::kRtkFixed ? 1 : 0;
+    const Eigen::Vector3d enu = geo::ecef_to_enu(sol.ecef_m, truth);
+    sum_2d += std::hypot(enu.x(), enu.y());
+    ++n_2d;
+  }
+  if (n_2d > 0) out.mean_2d_m = sum_2d / n_2d;
+  return out;
+}
+
+TEST(RtkIgStage, WindowGateKeepsAnInjected80mCodeErrorOut) {
+  CANYON_REQUIRE_SHARED("matrtklib_static_nagoya_rtk/rover.obs.gz");
+  RtkIgOptions o = RtkIgOptions::defaults();
+  o.window.max_keyframes = 5;
+  o.window.max_solver_time_s = kNoSolverBudget_s;
+  o.first_keyframe.velocity_m_s = 0.01;
+  o.exclude_wls_fde = false;
+  const InjectedRun robust = run_with_injected_code_error(o, 80.0);
+  o.window.gnss_robust_loss = RobustLoss::kNone;
+  o.window.gnss_gate_false_alarm = 0.0;
+  const InjectedRun plain = run_with_injected_code_error(o, 80.0);
+  std::printf("[ rtk-ig 80 m ] robust: %d/20 fixed, 2D mean %.4f m; plain: %d/20, %.4f m\n",
+              robust.fixed_after_10, robust.mean_2d_m, plain.fixed_after_10, plain.mean_2d_m);
+  EXPECT_LE(robust.mean_2d_m, 0.5);
+  // The same run without the window's robust weights: the error is in (the check that the test
+  // can fail), and the gate takes out at least 90 % of it.
+  EXPECT_GE(plain.mean_2d_m, 2.0);
+  EXPECT_LE(robust.mean_2d_m, 0.1 * plain.mean_2d_m);
+}
+
 }  // namespace
 }  // namespace canyon::fusion

@@ -96,6 +96,10 @@ struct SolveArgs {
   // (RTK-NE's; canyond's rtk-lio rung).
   std::string rtk_lio_classes = "lio";
   double float_feedback_cov_scale = 30.0;
+  // --mode rtk-ig: the window's robust code / Doppler (WindowOptions) and the WLS's FDE.
+  std::string rtk_ig_robust = "cauchy";
+  double rtk_ig_gate_false_alarm = fusion::WindowOptions{}.gnss_gate_false_alarm;
+  bool rtk_ig_no_wls_fde = false;
   bool odometry = false;
   double odometry_sigma_fraction = fusion::RtkLioOptions{}.odometry_sigma_fraction;
   double odometry_vertical_sigma_fraction =
@@ -965,8 +969,26 @@ int run_rtk(const SolveArgs& args) {
       return 1;
     }
     imu = std::move(samples).value();
-    ig = std::make_unique<fusion::RtkIgStage>(
-        seeda_rtk_ig_options(*cfg, options, rover_header.approx_pos_m, fusion::kNoSolverBudget_s));
+    fusion::RtkIgOptions igo =
+        seeda_rtk_ig_options(*cfg, options, rover_header.approx_pos_m, fusion::kNoSolverBudget_s);
+    if (args.rtk_ig_robust == "none") {
+      igo.window.gnss_robust_loss = RobustLoss::kNone;
+    } else if (args.rtk_ig_robust == "huber") {
+      igo.window.gnss_robust_loss = RobustLoss::kHuber;
+    } else if (args.rtk_ig_robust != "cauchy") {
+      std::fprintf(stderr, "canyon solve: --rtk-ig-robust: '%s' is not none, huber or cauchy\n",
+                   args.rtk_ig_robust.c_str());
+      return 2;
+    }
+    if (!(args.rtk_ig_gate_false_alarm >= 0.0 && args.rtk_ig_gate_false_alarm < 0.5)) {
+      std::fprintf(stderr,
+                   "canyon solve: --rtk-ig-gate-false-alarm: %g is outside [0, 0.5) (0 = off)\n",
+                   args.rtk_ig_gate_false_alarm);
+      return 2;
+    }
+    igo.window.gnss_gate_false_alarm = args.rtk_ig_gate_false_alarm;
+    igo.exclude_wls_fde = !args.rtk_ig_no_wls_fde;
+    ig = std::make_unique<fusion::RtkIgStage>(igo);
     if (rover_header.approx_pos_m.norm() > 6.0e6)
       ig->set_initial_position(rover_header.approx_pos_m);
   }
@@ -1348,6 +1370,16 @@ void add_solve_command(CLI::App& app) {
                   "--mode rtk-lio: the float feedback's covariance x this (its errors last as "
                   "long as a street; the map takes each position as independent)")
       ->capture_default_str();
+  cmd->add_option("--rtk-ig-robust", args->rtk_ig_robust,
+                  "--mode rtk-ig: the window's robust loss on the SD code and Doppler, re-weighted "
+                  "before every solve: none, huber, cauchy")
+      ->capture_default_str();
+  cmd->add_option("--rtk-ig-gate-false-alarm", args->rtk_ig_gate_false_alarm,
+                  "--mode rtk-ig: code / Doppler signals beyond the normal quantile of this false "
+                  "alarm (in robust-scale units) leave the solve; 0 = no gate")
+      ->capture_default_str();
+  cmd->add_flag("--rtk-ig-no-wls-fde", args->rtk_ig_no_wls_fde,
+                "--mode rtk-ig: keep the code of satellites the epoch's WLS excluded by FDE");
   cmd->add_flag("--odometry", args->odometry,
                 "--mode rtk-lio: the LIO's displacement between epochs as the RTK float's motion "
                 "model instead of its constant velocity (measured worse on simulated canyon 1)");
