@@ -80,10 +80,11 @@ class DdBlockCost {
     const T r_ref = sd_residual(block_.ref, amb_ref);
     const int n = rows();
     Eigen::Matrix<T, Eigen::Dynamic, 1> r(n);
-    for (int k = 0; k < n; ++k)
+    for (int k = 0; k < n; ++k) {
       r(k) =
           sd_residual(block_.sats[static_cast<std::size_t>(k)], amb == nullptr ? nullptr : amb[k]) -
           r_ref;
+    }
     Eigen::Map<Eigen::Matrix<T, Eigen::Dynamic, 1>>(out, n) = sqrt_info_.cast<T>() * r;
   }
 

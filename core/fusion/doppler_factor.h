@@ -52,8 +52,9 @@ class DopplerFactor {
       const DopplerObs& o = obs_[i];
       const T rate = geo::geometric_range_rate<T>(o.sat_pos_ecef_m, o.sat_vel_ecef_m_s, p, v);
       residual[i] = (rate + x[3][0] +
-                     T(o.wavelength_m * o.doppler_hz - kSpeedOfLight_m_s * o.sat_clock_drift_s_s)) /
-                    T(o.sigma_m_s);
+                     static_cast<T>(o.wavelength_m * o.doppler_hz -
+                                    kSpeedOfLight_m_s * o.sat_clock_drift_s_s)) /
+                    static_cast<T>(o.sigma_m_s);
     }
     return true;
   }

@@ -70,7 +70,7 @@ void antenna_ecef(const EpochLink& e, const T* pose, const T* motion, const T* l
       pre.delta_v_m_s().cast<T>() + pre.j_v_ba().cast<T>() * dba + pre.j_v_bg().cast<T>() * dbg;
   const Vec3 dp =
       pre.delta_p_m().cast<T>() + pre.j_p_ba().cast<T>() * dba + pre.j_p_bg().cast<T>() * dbg;
-  const Vec3 p = p_k + v_k * dt + T(0.5) * g * dt * dt + q_k * dp;
+  const Vec3 p = p_k + v_k * dt + static_cast<T>(0.5) * g * dt * dt + q_k * dp;
   const Vec3 v = v_k + g * dt + q_k * dv;
   const Vec3 lever = e.lever_arm_m.cast<T>();
   const Vec3 omega = e.gyro_rad_s.cast<T>() - bg;
