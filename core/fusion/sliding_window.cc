@@ -282,8 +282,9 @@ SlidingWindow::SlidingWindow(const WindowOptions& options)
 
 void SlidingWindow::start(const KeyframeState& first, const KeyframePrior& p) {
   keyframes_.clear();
-  keyframes_.push_back(Keyframe{first, {}, {}, {}, {}, {}, {}});
+  keyframes_.push_back(Keyframe{first, {}, {}, {}, {}, {}, {}, next_serial_++});
   Keyframe& k = keyframes_.back();
+  tracks_.clear();
   prior_.blocks = {
       PriorBlock{k.state.pose.data(), 7, true, {first.pose.begin(), first.pose.end()}},
       PriorBlock{k.state.motion.data(), 9, false, {first.motion.begin(), first.motion.end()}}};
@@ -420,7 +421,7 @@ void SlidingWindow::add_keyframe(double t_s, const ImuPreintegration& pre) {
   KeyframeState next = propagate(pre);
   next.t_s = t_s;
   keyframes_.back().imu_to_next.assign(1, pre);
-  keyframes_.push_back(Keyframe{next, {}, {}, {}, {}, {}, {}});
+  keyframes_.push_back(Keyframe{next, {}, {}, {}, {}, {}, {}, next_serial_++});
 }
 
 void SlidingWindow::add_position(const Eigen::Vector3d& position_m, const Eigen::Matrix3d& cov_m2) {
@@ -437,6 +438,206 @@ void SlidingWindow::set_vehicle_constraint(const VehicleConstraint& c) {
 
 void SlidingWindow::set_lidar(int i, const LidarScanCost& cost) {
   keyframes_[static_cast<std::size_t>(i)].lidar.assign(1, cost);
+}
+
+const SlidingWindow::Keyframe* SlidingWindow::keyframe_of(std::uint64_t serial) const {
+  if (keyframes_.empty() || serial < keyframes_.front().serial) return nullptr;
+  const std::uint64_t i = serial - keyframes_.front().serial;
+  return i < keyframes_.size() ? &keyframes_[static_cast<std::size_t>(i)] : nullptr;
+}
+
+SlidingWindow::Keyframe* SlidingWindow::keyframe_of(std::uint64_t serial) {
+  return const_cast<Keyframe*>(std::as_const(*this).keyframe_of(serial));
+}
+
+void SlidingWindow::add_visual(std::span<const VisualObservation> obs) {
+  if (keyframes_.empty()) return;
+  const std::uint64_t kf = keyframes_.back().serial;
+  for (const VisualObservation& o : obs) {
+    if (!o.xy.allFinite()) continue;
+    Track& t = tracks_[o.track_id];
+    if (!t.obs.empty() && t.obs.back().kf == kf) {
+      t.obs.back().xy = o.xy;
+    } else {
+      t.obs.push_back({kf, o.xy});
+    }
+  }
+}
+
+int SlidingWindow::landmarks() const {
+  int n = 0;
+  for (const auto& [id, t] : tracks_) n += t.landmark ? 1 : 0;
+  return n;
+}
+
+namespace {
+
+// A keyframe's camera: camera-to-world rotation and centre.
+struct CameraPose {
+  Eigen::Matrix3d r_wc;
+  Eigen::Vector3d c_w;
+};
+CameraPose camera_pose(const KeyframeState& s, const CameraExtrinsic& e) {
+  const Eigen::Quaterniond q = s.attitude().normalized();
+  return {(q * e.camera_to_body.normalized()).toRotationMatrix(),
+          s.position() + q * e.camera_in_body_m};
+}
+
+}  // namespace
+
+bool SlidingWindow::landmark_position(std::uint64_t id, Eigen::Vector3d* p_world_m) const {
+  const auto it = tracks_.find(id);
+  if (it == tracks_.end() || !it->second.landmark) return false;
+  const Track& t = it->second;
+  const Keyframe* a = keyframe_of(t.obs.front().kf);
+  if (a == nullptr) return false;
+  const CameraPose c = camera_pose(a->state, options_.camera);
+  const Eigen::Vector3d p_ca = Eigen::Vector3d(t.lm[0], t.lm[1], 1.0) / t.lm[2];
+  *p_world_m = c.r_wc * p_ca + c.c_w;
+  return true;
+}
+
+int SlidingWindow::triangulate_tracks() {
+  int have = landmarks();
+  // Candidates: the longest tracks first (the ones a KLT front end trusts most).
+  std::vector<std::pair<std::size_t, Track*>> cand;
+  for (auto& [id, t] : tracks_)
+    if (!t.landmark && t.obs.size() >= 2) cand.emplace_back(t.obs.size(), &t);
+  std::stable_sort(cand.begin(), cand.end(),
+                   [](const auto& a, const auto& b) { return a.first > b.first; });
+  const double cos_min = std::cos(options_.min_parallax_deg * M_PI / 180.0);
+  int created = 0;
+  for (auto& [n_obs, t] : cand) {
+    if (have >= options_.max_landmarks) break;
+    // Rays in the world frame; parallax between the anchor's and the widest other one.
+    std::vector<CameraPose> cams;
+    cams.reserve(t->obs.size());
+    bool ok = true;
+    for (const TrackObs& o : t->obs) {
+      const Keyframe* k = keyframe_of(o.kf);
+      if (k == nullptr) {
+        ok = false;
+        break;
+      }
+      cams.push_back(camera_pose(k->state, options_.camera));
+    }
+    if (!ok) continue;
+    const Eigen::Vector3d ray0 =
+        cams[0].r_wc * Eigen::Vector3d(t->obs[0].xy.x(), t->obs[0].xy.y(), 1.0).normalized();
+    double cos_best = 1.0;
+    for (std::size_t i = 1; i < t->obs.size(); ++i) {
+      const Eigen::Vector3d ray =
+          cams[i].r_wc * Eigen::Vector3d(t->obs[i].xy.x(), t->obs[i].xy.y(), 1.0).normalized();
+      cos_best = std::min(cos_best, ray0.dot(ray));
+    }
+    if (cos_best > cos_min) continue;
+    // DLT: x (r3 X + t3) - (r1 X + t1) = 0, y (r3 X + t3) - (r2 X + t2) = 0 per observation, in
+    // world coordinates relative to the anchor's centre (conditioning).
+    Eigen::MatrixXd a(2 * static_cast<Eigen::Index>(t->obs.size()), 4);
+    for (std::size_t i = 0; i < t->obs.size(); ++i) {
+      const Eigen::Matrix3d r_cw = cams[i].r_wc.transpose();
+      const Eigen::Vector3d t_cw = -r_cw * (cams[i].c_w - cams[0].c_w);
+      Eigen::Matrix<double, 3, 4> p;
+      p << r_cw, t_cw;
+      const auto row = static_cast<Eigen::Index>(2 * i);
+      a.row(row) = t->obs[i].xy.x() * p.row(2) - p.row(0);
+      a.row(row + 1) = t->obs[i].xy.y() * p.row(2) - p.row(1);
+    }
+    const Eigen::JacobiSVD<Eigen::MatrixXd> svd(a, Eigen::ComputeFullV);
+    const Eigen::Vector4d x = svd.matrixV().col(3);
+    if (std::abs(x(3)) < 1e-12) continue;
+    const Eigen::Vector3d p_rel = x.head<3>() / x(3);
+    bool in_front = true;
+    for (std::size_t i = 0; i < cams.size(); ++i) {
+      const double z = (cams[i].r_wc.transpose() * (p_rel + cams[0].c_w - cams[i].c_w)).z();
+      in_front = in_front && z > options_.min_depth_m && z < options_.max_depth_m;
+    }
+    if (!in_front) continue;
+    // Every observation within visual_outlier_px of the point (a wrong match among three or
+    // more rays shows here; between two it shows in the solve's residuals).
+    const double limit = options_.visual_outlier_px / options_.camera_focal_px;
+    bool fits = true;
+    for (std::size_t i = 0; i < cams.size() && fits; ++i) {
+      const Eigen::Vector3d p_c = cams[i].r_wc.transpose() * (p_rel + cams[0].c_w - cams[i].c_w);
+      fits = (p_c.head<2>() / p_c.z() - t->obs[i].xy).norm() <= limit;
+    }
+    if (!fits) continue;
+    const Eigen::Vector3d p_ca = cams[0].r_wc.transpose() * p_rel;
+    t->lm = {p_ca.x() / p_ca.z(), p_ca.y() / p_ca.z(), 1.0 / p_ca.z()};
+    t->landmark = true;
+    ++have;
+    ++created;
+  }
+  return created;
+}
+
+void SlidingWindow::visual_factors(Track& t, std::vector<Term>* out) {
+  Keyframe* a = keyframe_of(t.obs.front().kf);
+  if (a == nullptr) return;
+  const double sigma = options_.visual_sigma_px / options_.camera_focal_px;
+  out->push_back({AnchorFactor::create(t.obs.front().xy, sigma), {t.lm.data()}});
+  for (std::size_t i = 1; i < t.obs.size(); ++i) {
+    Keyframe* k = keyframe_of(t.obs[i].kf);
+    if (k == nullptr) continue;
+    out->push_back({VisualFactor::create(t.obs[i].xy, options_.camera, sigma),
+                    {a->state.pose.data(), k->state.pose.data(), t.lm.data()}});
+  }
+}
+
+void SlidingWindow::reject_visual_outliers(double limit_px, SolveReport* report) {
+  const double sigma = options_.visual_sigma_px / options_.camera_focal_px;
+  const double limit = limit_px / options_.visual_sigma_px;  // whitened
+  for (auto it = tracks_.begin(); it != tracks_.end();) {
+    Track& t = it->second;
+    if (!t.landmark) {
+      ++it;
+      continue;
+    }
+    const double depth = 1.0 / t.lm[2];
+    bool drop = !(t.lm[2] > 0.0) || depth < options_.min_depth_m || depth > options_.max_depth_m;
+    // The anchor's own observation off: the landmark goes (its anchor cannot move).
+    const AnchorFactor af(t.obs.front().xy, sigma);
+    Eigen::Vector2d ra;
+    af(t.lm.data(), ra.data());
+    drop = drop || !(ra.norm() <= limit);
+    std::vector<bool> bad(t.obs.size(), false);
+    int n_bad = 0;
+    const Keyframe* a = keyframe_of(t.obs.front().kf);
+    for (std::size_t i = 1; i < t.obs.size() && !drop && a != nullptr; ++i) {
+      const Keyframe* k = keyframe_of(t.obs[i].kf);
+      if (k == nullptr) continue;
+      const VisualFactor f(t.obs[i].xy, options_.camera, sigma);
+      Eigen::Vector2d r;
+      f(a->state.pose.data(), k->state.pose.data(), t.lm.data(), r.data());
+      const Eigen::Vector3d p_c = VisualFactor::in_observer(
+          a->state.pose.data(), k->state.pose.data(), t.lm.data(),
+          options_.camera.camera_to_body.normalized(), options_.camera.camera_in_body_m);
+      if (!(r.norm() <= limit) || p_c.z() <= 0.0) {
+        bad[i] = true;
+        ++n_bad;
+      }
+    }
+    // Half of the observations off: the anchor's own observation (or the track) is the wrong one.
+    const int n_res = static_cast<int>(t.obs.size()) - 1;
+    if (drop || 2 * n_bad >= std::max(2, n_res)) {
+      report->n_visual_outliers += n_bad;
+      ++report->n_landmarks_dropped;
+      it = tracks_.erase(it);
+      continue;
+    }
+    if (n_bad > 0) {
+      report->n_visual_outliers += n_bad;
+      std::vector<TrackObs> kept;
+      for (std::size_t i = 0; i < t.obs.size(); ++i)
+        if (!bad[i]) kept.push_back(t.obs[i]);
+      t.obs = std::move(kept);
+      if (t.obs.size() < 2) {
+        t.landmark = false;
+        ++report->n_landmarks_dropped;
+      }
+    }
+    ++it;
+  }
 }
 
 void SlidingWindow::translate(const Eigen::Vector3d& delta_m) {
@@ -464,10 +665,30 @@ SolveReport SlidingWindow::solve(Marginalize marginalize, int max_iterations) {
       ++report.reintegrated;
     }
   }
+  reject_visual_outliers(options_.visual_gate_px, &report);
+  report.n_landmarks_created = triangulate_tracks();
   ceres::Problem problem;
   for (Keyframe& k : keyframes_) {
     problem.AddParameterBlock(k.state.pose.data(), 7, new PoseManifold());
     problem.AddParameterBlock(k.state.motion.data(), 9);
+  }
+  {
+    std::vector<Term> visual;
+    for (auto& [id, t] : tracks_) {
+      if (!t.landmark) continue;
+      ++report.n_landmarks;
+      visual_factors(t, &visual);
+    }
+    report.n_visual_residuals = static_cast<int>(visual.size());
+    // One loss for all of them (the problem deletes it once).
+    const double c = options_.visual_loss_px / options_.visual_sigma_px;
+    ceres::LossFunction* loss = nullptr;
+    if (!visual.empty()) {
+      loss = options_.visual_loss == WindowOptions::VisualLoss::kCauchy
+                 ? static_cast<ceres::LossFunction*>(new ceres::CauchyLoss(c))
+                 : new ceres::HuberLoss(c);
+    }
+    for (Term& t : visual) problem.AddResidualBlock(t.cost, loss, t.blocks);
   }
   {
     std::vector<double*> blocks;
@@ -578,6 +799,7 @@ SolveReport SlidingWindow::solve(Marginalize marginalize, int max_iterations) {
     Eigen::Map<Eigen::Quaterniond> q(k.state.pose.data() + 3);
     q.normalize();
   }
+  if (report.usable) reject_visual_outliers(options_.visual_outlier_px, &report);
   if (marginalize == Marginalize::kYes) {
     while (options_.max_keyframes > 0 && size() > options_.max_keyframes) marginalize_oldest();
   }
@@ -901,6 +1123,43 @@ void SlidingWindow::marginalize_oldest() {
       for (const PriorBlock& p : prior_.blocks) in_prior = in_prior || p.ptr == a.cycles.data();
       if (!in_prior) a.in_use = false;
     }
+  }
+  // Keyframe 0's visual observations leave with it, and the landmarks anchored in it (every
+  // landmark it sees: a landmark's anchor is the oldest keyframe that sees it) move their
+  // anchor to their next observing keyframe, at the current estimate of the point. Keyframe 0's
+  // observation of them is dropped, not linearized into the prior: eliminating the landmarks
+  // with keyframe 0 (VINS-Mono) couples every keyframe that sees them in a dense prior fixed at
+  // their poses of that moment, and on the synthetic street (tests/unit/
+  // fusion_visual_factor_test.cc) that prior's fixed linearization gave the window a yaw it
+  // does not observe: 32 mrad of yaw drift and 3.6 m of error in 120 m where the batch of all
+  // keyframes stayed at 5 mrad and 0.7 m. Moving the anchor keeps the prior on keyframe 1
+  // alone (as without vision) and every later observation as a factor, counted once; the
+  // information lost is one observation per landmark and marginalization.
+  for (auto it = tracks_.begin(); it != tracks_.end();) {
+    Track& t = it->second;
+    if (t.landmark && t.obs.front().kf == k0.serial) {
+      Eigen::Vector3d p_w;
+      const bool have = landmark_position(it->first, &p_w);
+      t.obs.erase(t.obs.begin());
+      const Keyframe* a = t.obs.size() >= 2 ? keyframe_of(t.obs.front().kf) : nullptr;
+      t.landmark = false;
+      if (have && a != nullptr) {
+        const CameraPose c = camera_pose(a->state, options_.camera);
+        const Eigen::Vector3d p_c = c.r_wc.transpose() * (p_w - c.c_w);
+        if (p_c.z() > options_.min_depth_m && p_c.z() < options_.max_depth_m) {
+          t.lm = {p_c.x() / p_c.z(), p_c.y() / p_c.z(), 1.0 / p_c.z()};
+          t.landmark = true;
+        }
+      }
+      ++it;
+      continue;
+    }
+    std::erase_if(t.obs, [&](const TrackObs& o) { return o.kf == k0.serial; });
+    if (t.obs.empty()) {
+      it = tracks_.erase(it);
+      continue;
+    }
+    ++it;
   }
   keyframes_.pop_front();
 }

@@ -26,6 +26,7 @@
 #include <array>
 #include <cstdint>
 #include <deque>
+#include <map>
 #include <span>
 #include <vector>
 
@@ -35,6 +36,7 @@
 #include "core/fusion/imu_preintegration.h"
 #include "core/fusion/lidar_factor.h"
 #include "core/fusion/vehicle_factor.h"
+#include "core/fusion/visual_factor.h"
 #include "core/gnss/rtk/lambda.h"
 #include "core/gnss/rtk/sd_front_end.h"
 
@@ -123,6 +125,33 @@ struct WindowOptions {
   double code_variance_time_constant_s = 30.0;
   bool wrong_fix_check = true;
   double wrong_fix_false_alarm = 1e-3;
+  // Seed B's visual landmarks (visual_factor.h, add_visual). The camera's mount (default: looking
+  // along the body's x, level: camera x = -body y, camera y = -body z), the reprojection sigma
+  // on the image (whitened on the normalized plane by sigma / focal), a robust loss at scale
+  // visual_loss_px (Cauchy: a wrong match hundreds of pixels off pulls with c^2 / r, next to
+  // nothing; Huber: with c, three times an inlier's pull at c = 3 sigma), and after each solve an
+  // observation whose reprojection error exceeds visual_outlier_px is dropped (its landmark too
+  // when it keeps fewer than two keyframes or when half of its observations fail). A track becomes
+  // a landmark once two keyframes see it with min_parallax_deg between their rays (DLT
+  // triangulation from the window's current poses) at an anchor depth in (min_depth_m,
+  // max_depth_m); at most max_landmarks at a time.
+  CameraExtrinsic camera{Eigen::Quaterniond(Eigen::Matrix3d{{0, 0, 1}, {-1, 0, 0}, {0, -1, 0}}),
+                         Eigen::Vector3d::Zero()};
+  double visual_sigma_px = 1.5;
+  double camera_focal_px = 1086.16;  // the UrbanNav camera's fx
+  enum class VisualLoss : std::uint8_t { kCauchy, kHuber };
+  VisualLoss visual_loss = VisualLoss::kCauchy;
+  double visual_loss_px = 3.0;
+  double visual_outlier_px = 6.0;
+  // Before each solve, at the predicted state (the new keyframe's pose propagated by the IMU),
+  // observations of landmarks further than this from their prediction are dropped: a wrong
+  // match far off never enters the solve. At triangulation each observation must reproject
+  // within visual_outlier_px.
+  double visual_gate_px = 30.0;
+  double min_parallax_deg = 1.0;
+  double min_depth_m = 1.0;
+  double max_depth_m = 150.0;
+  int max_landmarks = 200;
 };
 
 struct SolveReport {
@@ -146,6 +175,13 @@ struct SolveReport {
   bool fix_rejected = false;          // the residual test took a fix back
   double fix_code_statistic = 0.0, fix_code_threshold = 0.0;
   double fix_phase_statistic = 0.0, fix_phase_threshold = 0.0;
+  // Visual landmarks (add_visual): in the solve, their reprojection residuals, the observations
+  // and landmarks the outlier test dropped after it, and the landmarks triangulated before it.
+  int n_landmarks = 0;
+  int n_visual_residuals = 0;
+  int n_visual_outliers = 0;
+  int n_landmarks_dropped = 0;
+  int n_landmarks_created = 0;
 };
 
 class SlidingWindow {
@@ -167,6 +203,17 @@ class SlidingWindow {
   // Keyframe i's LiDAR factor (its scan's plane matches), replacing the one it had: a LIO
   // associates again after each solve, as an ICP between iterations.
   void set_lidar(int i, const LidarScanCost& cost);
+  // The newest keyframe's image features (one per track; a track seen again replaces its
+  // observation). Each track's observations wait until it can be triangulated (see
+  // WindowOptions::min_parallax_deg), then it is a landmark: its ray and inverse depth in its
+  // anchor (the oldest keyframe that sees it) are a window state, every later observation a
+  // VisualFactor. Marginalizing the anchor moves the landmark's anchor to its next keyframe
+  // (marginalize_oldest has why); a landmark seen by fewer than two keyframes waits again.
+  void add_visual(std::span<const VisualObservation> obs);
+  int landmarks() const;
+  // Track `id`'s landmark in the world frame (its anchor's pose and inverse depth), false when
+  // the track is not a landmark.
+  bool landmark_position(std::uint64_t id, Eigen::Vector3d* p_world_m) const;
   // Seed B: GNSS factors map into ECEF through the link at this anchor (call once, before the
   // first epoch; the link starts at zero: the world frame is ENU at the anchor).
   void set_enu_anchor(const Eigen::Vector3d& origin_ecef_m);
@@ -230,6 +277,7 @@ class SlidingWindow {
     std::vector<LidarScanCost> lidar;        // 0 or 1
     std::vector<VehicleConstraint> vehicle;  // 0 or 1
     std::deque<GnssEpoch> gnss;              // deque: the drift blocks keep their addresses
+    std::uint64_t serial = 0;                // visual observations name their keyframe by it
   };
   // Linear prior r = S (x [-] x0) + e on the blocks the marginalized keyframes shared with the
   // window (the oldest keyframe's pose and motion, the link, ambiguities); [-] is the pose
@@ -256,6 +304,28 @@ class SlidingWindow {
   // that no marginalization has taken yet (fold: this one does).
   void gnss_factors(Keyframe& k, std::vector<Term>* out);
   void initial_gnss_priors(std::vector<Term>* terms, bool fold);
+  // Visual tracks: each keyframe's observation (oldest first); a landmark's anchor is the first.
+  struct TrackObs {
+    std::uint64_t kf = 0;
+    Eigen::Vector2d xy;
+  };
+  struct Track {
+    std::vector<TrackObs> obs;
+    bool landmark = false;
+    std::array<double, 3> lm{};  // anchor camera: x, y (normalized), inverse depth
+  };
+  const Keyframe* keyframe_of(std::uint64_t serial) const;
+  Keyframe* keyframe_of(std::uint64_t serial);
+  // Tracks that can now be triangulated become landmarks; returns how many.
+  int triangulate_tracks();
+  // Landmark t's factors: its anchor's observation (AnchorFactor), then a VisualFactor per later
+  // observation.
+  void visual_factors(Track& t, std::vector<Term>* out);
+  // Drops the observations reprojecting further than limit_px and landmarks out of the depth
+  // range (after a solve at visual_outlier_px, before it at visual_gate_px).
+  void reject_visual_outliers(double limit_px, SolveReport* report);
+  std::map<std::uint64_t, Track> tracks_;  // map: the inverse depth blocks keep their addresses
+  std::uint64_t next_serial_ = 0;
 
   WindowOptions options_;
   Eigen::Vector3d gravity_;

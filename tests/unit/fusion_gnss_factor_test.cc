@@ -556,5 +556,130 @@ TEST(FusionGnssWindow, FixesAmbiguitiesThatSurviveMarginalizationAndSlipsRestart
   EXPECT_LE(w.ambiguities_in_use(), static_cast<int>(last_sd.size()) + 1);
 }
 
+// Seed B's key claim (its Fig. 7): the visual constraints lower the window's float ambiguity
+// ADOP. The drive above (no slip) twice on the same epochs, the window with GNSS and IMU, and
+// then with 300 static points scattered 8-45 m around the route seen at each keyframe by a
+// 1920 x 1200, fx 1086 pinhole along the IMU's x (1 px noise, the test's own projection). No fix
+// is accepted (ratio gate 1e9), so both windows stay float and the ADOP of the newest epoch's
+// DD ambiguities compares like with like.
+TEST(FusionGnssWindow, VisualLandmarksLowerTheFloatAmbiguityAdop) {
+  Drive d;
+  ASSERT_NO_FATAL_FAILURE(make_drive(&d));
+  const sim::SceneFrame frame(d.sc);
+  std::mt19937 rng(41);
+  std::uniform_real_distribution<double> ux(-45.0, 135.0), uy(-45.0, 125.0), uh(0.0, 10.0);
+  std::normal_distribution<double> pix(0.0, 1.0);
+  std::vector<Eigen::Vector3d> pts;
+  while (pts.size() < 300) {
+    const Eigen::Vector3d p(ux(rng), uy(rng), uh(rng));
+    // Off the route (the segments (0,0)-(90,0)-(90,80)) by 8 m at least.
+    const double dx = std::max({0.0 - p.x(), p.x() - 90.0, 0.0});
+    const double d1 = std::hypot(dx, p.y());
+    const double dy = std::max({0.0 - p.y(), p.y() - 80.0, 0.0});
+    const double d2 = std::hypot(p.x() - 90.0, dy);
+    if (std::min(d1, d2) >= 8.0) pts.push_back(p);
+  }
+  auto run = [&](bool vision, std::vector<double>* adop) {
+    WindowOptions wo;
+    wo.max_keyframes = 5;
+    wo.max_solver_time_s = kNoSolverBudget_s;
+    wo.gravity_m_s2 = d.sc.imu.gravity_m_s2;
+    wo.lever_arm_m = d.lever_arm();
+    wo.resolve_ambiguities = true;
+    wo.ar_ratio = 1e9;
+    wo.camera.camera_in_body_m = Eigen::Vector3d(0.2, 0.0, 0.1);
+    wo.visual_sigma_px = 1.0;
+    wo.camera_focal_px = 1086.0;
+    SlidingWindow w(wo);
+    w.set_enu_anchor(frame.origin_ecef_m);
+    ImuNoise noise;
+    noise.gyro_rad_s_sqrt_hz = d.sc.imu.gyro_noise_rad_s / std::sqrt(d.sc.imu.rate_hz);
+    noise.accel_m_s2_sqrt_hz = d.sc.imu.accel_noise_m_s2 / std::sqrt(d.sc.imu.rate_hz);
+    rtk::RtkOptions ro;
+    ro.frequencies = 1;
+    rtk::RtkStage stage(ro);
+    BaseStation station;
+    station.ecef_m = d.gnss.base_ecef_m;
+    PositionSolution sol;
+    std::mt19937 noise_rng(43);
+    auto observe = [&](double t) {
+      const sim::ImuTruth x = sim::imu_truth(*d.traj, d.sc.mount, t);
+      const Eigen::Matrix3d r_wc = x.enu_from_sensor * wo.camera.camera_to_body.toRotationMatrix();
+      const Eigen::Vector3d c = x.pos_m + x.enu_from_sensor * wo.camera.camera_in_body_m;
+      std::vector<VisualObservation> obs;
+      for (std::size_t i = 0; i < pts.size(); ++i) {
+        const Eigen::Vector3d pc = r_wc.transpose() * (pts[i] - c);
+        if (pc.z() < 1.0 || pc.z() > 60.0) continue;
+        const double u = 1086.0 * pc.x() / pc.z() + 960.0 + pix(noise_rng);
+        const double v = 1086.0 * pc.y() / pc.z() + 600.0 + pix(noise_rng);
+        if (u < 0 || v < 0 || u >= 1920 || v >= 1200) continue;
+        obs.push_back({i, Eigen::Vector2d((u - 960.0) / 1086.0, (v - 600.0) / 1086.0)});
+      }
+      w.add_visual(obs);
+    };
+    std::size_t kf_sample = 0;
+    int landmarks = 0;
+    for (std::size_t k = 0; k < d.gnss.rover.size(); ++k) {
+      EpochContext ctx;
+      ctx.rover = &d.gnss.rover[k];
+      ctx.base = &d.gnss.base[k];
+      ctx.base_station = &station;
+      ctx.ephemerides = &d.eph;
+      stage.process(ctx, &sol);
+      const double t = d.t_rx(k);
+      if (t < 1.0 || t > d.sc.duration_s - 0.5 || stage.single_differences().empty()) continue;
+      if (!w.started()) {
+        kf_sample = d.sample_at(t);
+        const sim::ImuTruth x = sim::imu_truth(*d.traj, d.sc.mount, d.t_of(kf_sample));
+        KeyframeState s;
+        s.t_s = d.t_of(kf_sample);
+        const Eigen::Vector3d p = x.pos_m + Eigen::Vector3d(0.4, -0.3, 0.1);
+        const Eigen::Quaterniond q(x.enu_from_sensor);
+        s.pose = {p.x(), p.y(), p.z(), q.x(), q.y(), q.z(), q.w()};
+        const Eigen::Vector3d v = x.vel_m_s + Eigen::Vector3d(0.3, 0.0, 0.0);
+        s.motion = {v.x(), v.y(), v.z(), 0, 0, 0, 0, 0, 0};
+        w.start(s, KeyframePrior{});
+        if (vision) observe(s.t_s);
+        continue;
+      }
+      const KeyframeState& kf = w.newest();
+      ImuPreintegration pre(kf.accel_bias(), kf.gyro_bias(), noise);
+      Eigen::Vector3d gyro;
+      d.preintegrate(kf_sample, t, &pre, &gyro);
+      w.add_gnss_epoch(pre, gyro, stage.single_differences());
+      const std::size_t next = d.sample_at(t);
+      ImuPreintegration full(kf.accel_bias(), kf.gyro_bias(), noise);
+      d.preintegrate(kf_sample, d.t_of(next), &full, &gyro);
+      w.add_keyframe(d.t_of(next), full);
+      kf_sample = next;
+      if (vision) observe(d.t_of(next));
+      const SolveReport rep = w.solve();
+      EXPECT_TRUE(rep.usable);
+      EXPECT_FALSE(rep.fixed);
+      landmarks = std::max(landmarks, rep.n_landmarks);
+      adop->push_back(rep.adop_float_cycles);
+    }
+    return landmarks;
+  };
+  std::vector<double> without, with;
+  run(false, &without);
+  const int landmarks = run(true, &with);
+  ASSERT_EQ(with.size(), without.size());
+  ASSERT_GE(with.size(), 20u);
+  auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+  };
+  int lower = 0;
+  for (std::size_t i = 0; i < with.size(); ++i) lower += with[i] < without[i] ? 1 : 0;
+  std::printf(
+      "[ window ] float ADOP over %zu epochs: median %.4f cycles with %d landmarks, %.4f "
+      "without; lower at %d epochs\n",
+      with.size(), median(with), landmarks, median(without), lower);
+  EXPECT_GT(landmarks, 20);
+  EXPECT_LT(median(with), median(without));
+  EXPECT_GE(lower, static_cast<int>(with.size()) * 3 / 4);
+}
+
 }  // namespace
 }  // namespace canyon::fusion

@@ -42,7 +42,9 @@ struct Samples {
   double dt = 1.0 / kRate_hz;
 };
 
-inline Samples sample(const Trajectory& tr, double t0, double t1, const Eigen::Vector3d& ba,
+// Any motion with accel(t) and gyro(t) (Trajectory's members).
+template <class Motion>
+inline Samples sample(const Motion& tr, double t0, double t1, const Eigen::Vector3d& ba,
                       const Eigen::Vector3d& bg, std::mt19937* rng = nullptr,
                       const ImuNoise& noise = ImuNoise{}) {
   Samples s;
