@@ -22,6 +22,7 @@
 #include "core/fusion/doppler_factor.h"
 #include "core/fusion/sliding_window.h"
 #include "core/gnss/rtk/rtk_stage.h"
+#include "tests/unit/cost_jacobian_check.h"
 #include "tests/unit/test_data.h"
 #include "tools/sim/gnss_sim.h"
 #include "tools/sim/imu_sim.h"
@@ -31,69 +32,19 @@
 namespace canyon::fusion {
 namespace {
 
-using PoseManifold =
-    ceres::ProductManifold<ceres::EuclideanManifold<3>, ceres::EigenQuaternionManifold>;
-using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-
 // Automatic Jacobians (tangent space for the pose) against Richardson-extrapolated central
 // differences with a step per block (h[b]); the largest |difference| over the block's largest
 // |entry| (at least 1) is returned per block.
 std::vector<double> jacobian_errors(const ceres::CostFunction& cost,
                                     std::vector<std::vector<double>> params,
                                     const std::vector<double>& h) {
-  const int rows = cost.num_residuals();
-  const auto& sizes = cost.parameter_block_sizes();
-  const std::size_t nb = sizes.size();
-  std::vector<const double*> ptr(nb);
-  for (std::size_t b = 0; b < nb; ++b) ptr[b] = params[b].data();
-  std::vector<RowMajor> jac(nb);
-  std::vector<double*> jptr(nb);
-  for (std::size_t b = 0; b < nb; ++b) {
-    jac[b].resize(rows, sizes[b]);
-    jptr[b] = jac[b].data();
-  }
-  Eigen::VectorXd r(rows);
-  EXPECT_TRUE(cost.Evaluate(ptr.data(), r.data(), jptr.data()));
-  const PoseManifold manifold;
-  std::vector<double> out;
-  for (std::size_t b = 0; b < nb; ++b) {
-    const bool pose = b == 0;
-    const int tangent = pose ? 6 : sizes[b];
-    Eigen::MatrixXd analytic = jac[b];
-    if (pose) {
-      Eigen::Matrix<double, 7, 6, Eigen::RowMajor> plus;
-      manifold.PlusJacobian(params[0].data(), plus.data());
-      analytic = jac[b] * plus;
-    }
-    const std::vector<double> x0 = params[b];
-    auto eval = [&](int k, double step) {
-      std::vector<double> x = x0;
-      if (pose) {
-        Eigen::Matrix<double, 6, 1> d = Eigen::Matrix<double, 6, 1>::Zero();
-        d(k) = step;
-        manifold.Plus(x0.data(), d.data(), x.data());
-      } else {
-        x[static_cast<std::size_t>(k)] += step;
-      }
-      params[b] = x;
-      ptr[b] = params[b].data();
-      Eigen::VectorXd rr(rows);
-      cost.Evaluate(ptr.data(), rr.data(), nullptr);
-      params[b] = x0;
-      ptr[b] = params[b].data();
-      return rr;
-    };
-    Eigen::MatrixXd numeric(rows, tangent);
-    for (int k = 0; k < tangent; ++k) {
-      const double s = pose && k >= 3 ? 1e-2 : (b == 1 ? (k < 6 ? 1.0 : 0.05) : h[b]);
-      const Eigen::VectorXd d1 = (eval(k, s) - eval(k, -s)) / (2.0 * s);
-      const Eigen::VectorXd d2 = (eval(k, 0.5 * s) - eval(k, -0.5 * s)) / s;
-      numeric.col(k) = (4.0 * d2 - d1) / 3.0;
-    }
-    out.push_back((analytic - numeric).cwiseAbs().maxCoeff() /
-                  std::max(1.0, analytic.cwiseAbs().maxCoeff()));
-  }
-  return out;
+  testing::JacobianCheck check;
+  check.is_pose = [](std::size_t b, int) { return b == 0; };
+  check.step = [&h](std::size_t b, int k, bool pose) {
+    return pose && k >= 3 ? 1e-2 : (b == 1 ? (k < 6 ? 1.0 : 0.05) : h[b]);
+  };
+  check.floor = 1.0;
+  return testing::jacobian_errors(cost, std::move(params), check);
 }
 
 // A keyframe 0.4 s before the epoch, the IMU turning and accelerating in between, a lever arm, a

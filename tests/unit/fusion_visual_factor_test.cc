@@ -22,74 +22,22 @@
 #include "core/fusion/sliding_window.h"
 #include "core/fusion/visual_factor.h"
 #include "fusion_test_motion.h"
+#include "tests/unit/cost_jacobian_check.h"
 
 namespace canyon::fusion {
 namespace {
 
-using PoseManifold =
-    ceres::ProductManifold<ceres::EuclideanManifold<3>, ceres::EigenQuaternionManifold>;
-using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-
 // The factor's Jacobians (the two poses through the manifold's Plus Jacobian) against
 // Richardson-extrapolated central differences; the largest |difference| over the block's largest
-// |entry| (at least 1e-3 of the whitened residual's unit), per block.
+// |entry| (at least 1e-3 of the whitened residual's unit), per block. Steps: 1 cm, 1 mrad of
+// quaternion tangent, 1e-4 of the ray and of the inverse depth (0.02 ... 0.2 /m).
 std::vector<double> jacobian_errors(const ceres::CostFunction& cost,
                                     std::vector<std::vector<double>> params) {
-  const int rows = cost.num_residuals();
-  const auto& sizes = cost.parameter_block_sizes();
-  const std::size_t nb = sizes.size();
-  std::vector<const double*> ptr(nb);
-  for (std::size_t b = 0; b < nb; ++b) ptr[b] = params[b].data();
-  std::vector<RowMajor> jac(nb);
-  std::vector<double*> jptr(nb);
-  for (std::size_t b = 0; b < nb; ++b) {
-    jac[b].resize(rows, sizes[b]);
-    jptr[b] = jac[b].data();
-  }
-  Eigen::VectorXd r(rows);
-  EXPECT_TRUE(cost.Evaluate(ptr.data(), r.data(), jptr.data()));
-  const PoseManifold manifold;
-  std::vector<double> out;
-  for (std::size_t b = 0; b < nb; ++b) {
-    const bool pose = sizes[b] == 7;
-    const int tangent = pose ? 6 : sizes[b];
-    Eigen::MatrixXd analytic = jac[b];
-    if (pose) {
-      Eigen::Matrix<double, 7, 6, Eigen::RowMajor> plus;
-      manifold.PlusJacobian(params[b].data(), plus.data());
-      analytic = jac[b] * plus;
-    }
-    const std::vector<double> x0 = params[b];
-    auto eval = [&](int k, double step) {
-      std::vector<double> x = x0;
-      if (pose) {
-        Eigen::Matrix<double, 6, 1> d = Eigen::Matrix<double, 6, 1>::Zero();
-        d(k) = step;
-        manifold.Plus(x0.data(), d.data(), x.data());
-      } else {
-        x[static_cast<std::size_t>(k)] += step;
-      }
-      params[b] = x;
-      ptr[b] = params[b].data();
-      Eigen::VectorXd rr(rows);
-      cost.Evaluate(ptr.data(), rr.data(), nullptr);
-      params[b] = x0;
-      ptr[b] = params[b].data();
-      return rr;
-    };
-    Eigen::MatrixXd numeric(rows, tangent);
-    for (int k = 0; k < tangent; ++k) {
-      // Steps: 1 cm, 1 mrad of quaternion tangent, 1e-4 of the ray and of the inverse depth
-      // (0.02 ... 0.2 /m).
-      const double s = pose ? (k < 3 ? 1e-2 : 1e-3) : 1e-4;
-      const Eigen::VectorXd d1 = (eval(k, s) - eval(k, -s)) / (2.0 * s);
-      const Eigen::VectorXd d2 = (eval(k, 0.5 * s) - eval(k, -0.5 * s)) / s;
-      numeric.col(k) = (4.0 * d2 - d1) / 3.0;
-    }
-    out.push_back((analytic - numeric).cwiseAbs().maxCoeff() /
-                  std::max(1e-3, analytic.cwiseAbs().maxCoeff()));
-  }
-  return out;
+  testing::JacobianCheck check;
+  check.is_pose = [](std::size_t, int size) { return size == 7; };
+  check.step = [](std::size_t, int k, bool pose) { return pose ? (k < 3 ? 1e-2 : 1e-3) : 1e-4; };
+  check.floor = 1e-3;
+  return testing::jacobian_errors(cost, std::move(params), check);
 }
 
 std::vector<double> pose_vector(const Eigen::Vector3d& p, const Eigen::Quaterniond& q) {

@@ -24,6 +24,7 @@
 #include "core/vision/pinhole_camera.h"
 #include "drivers/camera/feature_csv.h"
 #include "tests/unit/test_data.h"
+#include "tests/unit/text_util.h"
 #include "tools/sim/forward_camera_sim.h"
 #include "tools/sim/scenario.h"
 #include "tools/sim/scene.h"
@@ -44,12 +45,7 @@ std::string temp_dir(const std::string& name) {
       .string();
 }
 
-std::string slurp(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
-}
+using canyon::testing::slurp;
 
 std::vector<std::vector<std::string>> csv_rows(const std::string& path) {
   std::vector<std::vector<std::string>> rows;
