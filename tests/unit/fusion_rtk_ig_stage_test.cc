@@ -18,6 +18,19 @@
 namespace canyon::fusion {
 namespace {
 
+// A static IMU at 100 Hz from 0.1 s before t0_ns to t1_ns (the Nagoya pair is a static antenna).
+std::vector<ImuSample> static_imu(std::int64_t t0_ns, std::int64_t t1_ns, double gravity_m_s2) {
+  std::vector<ImuSample> imu;
+  for (std::int64_t t = t0_ns - 100'000'000; t <= t1_ns; t += 10'000'000) {
+    ImuSample s;
+    s.gnss_time_ns = t;
+    s.accel_m_s2 = Eigen::Vector3d(0.0, 0.0, gravity_m_s2);
+    s.has_accel = s.has_gyro = s.has_attitude = true;
+    imu.push_back(s);
+  }
+  return imu;
+}
+
 TEST(RtkIgStage, NagoyaStaticPairFixesInTheWindow) {
   CANYON_REQUIRE_SHARED("matrtklib_static_nagoya_rtk/rover.obs.gz");
   const std::string dir = canyon::testing::shared_data("matrtklib_static_nagoya_rtk/");
@@ -34,16 +47,8 @@ TEST(RtkIgStage, NagoyaStaticPairFixesInTheWindow) {
   RtkIgStage stage(o);
   const int n_epochs = 30;
   ASSERT_GE(static_cast<int>(rover.epochs.size()), n_epochs);
-  std::vector<ImuSample> imu;
-  const std::int64_t t0 = rover.epochs[0].t.ns;
-  const std::int64_t t1 = rover.epochs[n_epochs - 1].t.ns;
-  for (std::int64_t t = t0 - 100'000'000; t <= t1; t += 10'000'000) {
-    ImuSample s;
-    s.gnss_time_ns = t;
-    s.accel_m_s2 = Eigen::Vector3d(0.0, 0.0, o.window.gravity_m_s2);
-    s.has_accel = s.has_gyro = s.has_attitude = true;
-    imu.push_back(s);
-  }
+  const std::vector<ImuSample> imu =
+      static_imu(rover.epochs[0].t.ns, rover.epochs[n_epochs - 1].t.ns, o.window.gravity_m_s2);
   std::size_t bi = 0, ii = 0;
   int fixed = 0, window_epochs = 0, fixed_after_10 = 0;
   double sum_2d = 0.0, max_2d = 0.0;
@@ -107,16 +112,8 @@ InjectedRun run_with_injected_code_error(const RtkIgOptions& o, double error_m) 
   station.ecef_m = rtk::testing::read_position_file(dir + "base_position.txt");
   RtkIgStage stage(o);
   const int n_epochs = 30;
-  std::vector<ImuSample> imu;
-  const std::int64_t t0 = rover.epochs[0].t.ns;
-  const std::int64_t t1 = rover.epochs[n_epochs - 1].t.ns;
-  for (std::int64_t t = t0 - 100'000'000; t <= t1; t += 10'000'000) {
-    ImuSample s;
-    s.gnss_time_ns = t;
-    s.accel_m_s2 = Eigen::Vector3d(0.0, 0.0, o.window.gravity_m_s2);
-    s.has_accel = s.has_gyro = s.has_attitude = true;
-    imu.push_back(s);
-  }
+  const std::vector<ImuSample> imu =
+      static_imu(rover.epochs[0].t.ns, rover.epochs[n_epochs - 1].t.ns, o.window.gravity_m_s2);
   // The third satellite of the first epoch (not the highest: the reference is kept clean so the
   // row is one satellite's, as a reflected non-reference is).
   const SatId bad = rover.epochs[0].sats[2].sat;
