@@ -22,26 +22,41 @@ Eigen::Vector3d ray_world(const TrackView& v) {
 
 }  // namespace
 
+namespace {
+const ParamSpec<LandmarkSelectionOptions> kLandmarkParams[] = {
+    {"min_views", "1", 3.0, 1000.0, &LandmarkSelectionOptions::min_views, true,
+     "observations a track needs"},
+    {"min_parallax_deg", "deg", 0.0, 45.0, &LandmarkSelectionOptions::min_parallax_deg, false,
+     "ray angle between the first and a later view"},
+    {"sigma_px", "px", 1e-3, 100.0, &LandmarkSelectionOptions::sigma_px, false,
+     "reprojection sigma (pixel noise and pose error)"},
+    {"focal_px", "px", 1.0, 1e5, &LandmarkSelectionOptions::focal_px, false,
+     "the camera's focal length"},
+    {"false_alarm", "1", 1e-9, 0.5, &LandmarkSelectionOptions::false_alarm, false,
+     "of the stationarity chi-square"},
+    {"outlier_sigma", "1", 2.0, 100.0, &LandmarkSelectionOptions::outlier_sigma, false,
+     "residual beyond which a view is dropped as a mismatch"},
+    {"max_outlier_fraction", "1", 0.0, 0.3, &LandmarkSelectionOptions::max_outlier_fraction, false,
+     "views that may be dropped"},
+    {"max_elevation_deg", "deg", 1e-3, 90.0, &LandmarkSelectionOptions::max_elevation_deg, false,
+     "highest ray elevation of a low-lying landmark"},
+    {"min_depth_m", "m", 1e-3, 1e4, &LandmarkSelectionOptions::min_depth_m, false,
+     "nearest depth in every view"},
+    {"max_depth_m", "m", 1e-3, 1e4, &LandmarkSelectionOptions::max_depth_m, false,
+     "farthest depth in every view"},
+};
+}  // namespace
+
+std::span<const ParamSpec<LandmarkSelectionOptions>> landmark_selection_params() {
+  return kLandmarkParams;
+}
+
 bool LandmarkSelectionOptions::is_valid(std::string* error) const {
-  const auto bad = [error](const char* key, double v, const char* range) {
-    if (error != nullptr)
-      *error = std::string(key) + ": " + std::to_string(v) + " outside " + range;
+  if (!check_params(*this, landmark_selection_params(), error)) return false;
+  if (!(min_depth_m < max_depth_m)) {
+    if (error != nullptr) *error = "min_depth_m: must be below max_depth_m";
     return false;
-  };
-  if (min_views < 3 || min_views > 1000) return bad("min_views", min_views, "[3, 1000]");
-  if (!(min_parallax_deg >= 0.0 && min_parallax_deg <= 45.0))
-    return bad("min_parallax_deg", min_parallax_deg, "[0, 45] deg");
-  if (!(sigma_px > 0.0 && sigma_px <= 100.0)) return bad("sigma_px", sigma_px, "(0, 100] px");
-  if (!(focal_px >= 1.0 && focal_px <= 1e5)) return bad("focal_px", focal_px, "[1, 100000] px");
-  if (!(false_alarm > 0.0 && false_alarm < 0.5)) return bad("false_alarm", false_alarm, "(0, 0.5)");
-  if (!(max_elevation_deg > 0.0 && max_elevation_deg <= 90.0))
-    return bad("max_elevation_deg", max_elevation_deg, "(0, 90] deg");
-  if (!(outlier_sigma >= 2.0 && outlier_sigma <= 100.0))
-    return bad("outlier_sigma", outlier_sigma, "[2, 100]");
-  if (!(max_outlier_fraction >= 0.0 && max_outlier_fraction <= 0.3))
-    return bad("max_outlier_fraction", max_outlier_fraction, "[0, 0.3]");
-  if (!(min_depth_m > 0.0 && min_depth_m < max_depth_m))
-    return bad("min_depth_m", min_depth_m, "(0, max_depth_m)");
+  }
   return true;
 }
 

@@ -24,6 +24,8 @@
 #include <span>
 #include <string>
 
+#include "core/common/param_spec.h"
+
 namespace canyon::vision {
 
 // A longer track is judged on its newest views.
@@ -36,7 +38,7 @@ struct TrackView {
 };
 
 struct LandmarkSelectionOptions {
-  int min_views = 5;
+  double min_views = 5;  // whole
   double min_parallax_deg = 1.0;
   // Reprojection sigma: the pixel noise and what the poses' error adds.
   double sigma_px = 1.5;
@@ -71,6 +73,9 @@ struct LandmarkAssessment {
   double max_elevation_deg = 0.0;
   double chi2 = 0.0, chi2_threshold = 0.0;
 };
+
+// The options' keys, units and ranges (is_valid checks them).
+std::span<const ParamSpec<LandmarkSelectionOptions>> landmark_selection_params();
 
 LandmarkAssessment assess_landmark(std::span<const TrackView> views,
                                    const LandmarkSelectionOptions& options);

@@ -31,30 +31,24 @@ std::vector<ImuSample> static_imu(std::int64_t t0_ns, std::int64_t t1_ns, double
   return imu;
 }
 
-TEST(RtkIgStage, NagoyaStaticPairFixesInTheWindow) {
-  CANYON_REQUIRE_SHARED("matrtklib_static_nagoya_rtk/rover.obs.gz");
-  const std::string dir = canyon::testing::shared_data("matrtklib_static_nagoya_rtk/");
-  const RinexObsFile rover = rtk::testing::load_obs(dir + "rover.obs.gz");
-  const RinexObsFile base = rtk::testing::load_obs(dir + "base.obs.gz");
-  const EphemerisStore eph(rtk::testing::load_nav(dir + "base.nav"));
-  const Eigen::Vector3d truth = rtk::testing::read_position_file(dir + "rover_position.txt");
-  BaseStation station;
-  station.ecef_m = rtk::testing::read_position_file(dir + "base_position.txt");
-  RtkIgOptions o = RtkIgOptions::defaults();
-  o.window.max_keyframes = 5;
-  o.window.max_solver_time_s = kNoSolverBudget_s;
-  o.first_keyframe.velocity_m_s = 0.01;
-  RtkIgStage stage(o);
-  const int n_epochs = 30;
-  ASSERT_GE(static_cast<int>(rover.epochs.size()), n_epochs);
-  const std::vector<ImuSample> imu =
-      static_imu(rover.epochs[0].t.ns, rover.epochs[n_epochs - 1].t.ns, o.window.gravity_m_s2);
-  std::size_t bi = 0, ii = 0;
-  int fixed = 0, window_epochs = 0, fixed_after_10 = 0;
-  double sum_2d = 0.0, max_2d = 0.0;
-  PositionSolution sol;
-  for (int k = 0; k < n_epochs; ++k) {
-    const ObsEpoch& e = rover.epochs[static_cast<std::size_t>(k)];
+// MatRTKLIB's static Nagoya pair with a static IMU over its first kEpochs epochs, and each
+// epoch's context: its base epoch, the station, and the IMU samples since the previous epoch
+// (none at epoch 0: the code fix).
+struct NagoyaPair {
+  static constexpr int kEpochs = 30;
+  explicit NagoyaPair(double gravity_m_s2)
+      : dir(canyon::testing::shared_data("matrtklib_static_nagoya_rtk/")),
+        rover(rtk::testing::load_obs(dir + "rover.obs.gz")),
+        base(rtk::testing::load_obs(dir + "base.obs.gz")),
+        eph(rtk::testing::load_nav(dir + "base.nav")),
+        truth(rtk::testing::read_position_file(dir + "rover_position.txt")) {
+    station.ecef_m = rtk::testing::read_position_file(dir + "base_position.txt");
+    if (static_cast<int>(rover.epochs.size()) >= kEpochs) {
+      imu = static_imu(rover.epochs[0].t.ns, rover.epochs[kEpochs - 1].t.ns, gravity_m_s2);
+    }
+  }
+  // In epoch order (the cursors move forward).
+  EpochContext context(const ObsEpoch& e, int k) {
     EpochContext ctx;
     ctx.rover = &e;
     ctx.base = rtk::testing::nearest_base_epoch(base, e.t, &bi);
@@ -62,8 +56,34 @@ TEST(RtkIgStage, NagoyaStaticPairFixesInTheWindow) {
     ctx.ephemerides = &eph;
     const std::size_t i0 = ii;
     while (ii < imu.size() && imu[ii].gnss_time_ns <= e.t.ns) ++ii;
-    // Epoch 0: no IMU yet, the code fix.
     if (k > 0) ctx.imu_samples = std::span<const ImuSample>(imu.data() + i0, ii - i0);
+    return ctx;
+  }
+  std::string dir;
+  RinexObsFile rover, base;
+  EphemerisStore eph;
+  Eigen::Vector3d truth;
+  BaseStation station;
+  std::vector<ImuSample> imu;
+  std::size_t bi = 0, ii = 0;
+};
+
+TEST(RtkIgStage, NagoyaStaticPairFixesInTheWindow) {
+  CANYON_REQUIRE_SHARED("matrtklib_static_nagoya_rtk/rover.obs.gz");
+  RtkIgOptions o = RtkIgOptions::defaults();
+  o.window.max_keyframes = 5;
+  o.window.max_solver_time_s = kNoSolverBudget_s;
+  o.first_keyframe.velocity_m_s = 0.01;
+  NagoyaPair pair(o.window.gravity_m_s2);
+  RtkIgStage stage(o);
+  const int n_epochs = NagoyaPair::kEpochs;
+  ASSERT_GE(static_cast<int>(pair.rover.epochs.size()), n_epochs);
+  int fixed = 0, window_epochs = 0, fixed_after_10 = 0;
+  double sum_2d = 0.0, max_2d = 0.0;
+  PositionSolution sol;
+  for (int k = 0; k < n_epochs; ++k) {
+    const ObsEpoch& e = pair.rover.epochs[static_cast<std::size_t>(k)];
+    const EpochContext ctx = pair.context(e, k);
     stage.process(ctx, &sol);
     ASSERT_EQ(sol.status, SolutionStatus::kOk) << k;
     if (k == 0) {
@@ -79,7 +99,7 @@ TEST(RtkIgStage, NagoyaStaticPairFixesInTheWindow) {
     // Every window epoch reports its float ADOP.
     EXPECT_GT(stage.info().report.adop_float_cycles, 0.0) << k;
     if (!fix) continue;
-    const Eigen::Vector3d enu = geo::ecef_to_enu(sol.ecef_m, truth);
+    const Eigen::Vector3d enu = geo::ecef_to_enu(sol.ecef_m, pair.truth);
     sum_2d += std::hypot(enu.x(), enu.y());
     max_2d = std::max(max_2d, std::hypot(enu.x(), enu.y()));
   }
@@ -103,43 +123,27 @@ struct InjectedRun {
   double mean_2d_m = 1e9;  // of every window epoch after 10, fixed or float
 };
 InjectedRun run_with_injected_code_error(const RtkIgOptions& o, double error_m) {
-  const std::string dir = canyon::testing::shared_data("matrtklib_static_nagoya_rtk/");
-  const RinexObsFile rover = rtk::testing::load_obs(dir + "rover.obs.gz");
-  const RinexObsFile base = rtk::testing::load_obs(dir + "base.obs.gz");
-  const EphemerisStore eph(rtk::testing::load_nav(dir + "base.nav"));
-  const Eigen::Vector3d truth = rtk::testing::read_position_file(dir + "rover_position.txt");
-  BaseStation station;
-  station.ecef_m = rtk::testing::read_position_file(dir + "base_position.txt");
+  NagoyaPair pair(o.window.gravity_m_s2);
   RtkIgStage stage(o);
-  const int n_epochs = 30;
-  const std::vector<ImuSample> imu =
-      static_imu(rover.epochs[0].t.ns, rover.epochs[n_epochs - 1].t.ns, o.window.gravity_m_s2);
+  const int n_epochs = NagoyaPair::kEpochs;
   // The third satellite of the first epoch (not the highest: the reference is kept clean so the
   // row is one satellite's, as a reflected non-reference is).
-  const SatId bad = rover.epochs[0].sats[2].sat;
-  std::size_t bi = 0, ii = 0;
+  const SatId bad = pair.rover.epochs[0].sats[2].sat;
   InjectedRun out;
   double sum_2d = 0.0;
   int n_2d = 0;
   PositionSolution sol;
   for (int k = 0; k < n_epochs; ++k) {
-    ObsEpoch e = rover.epochs[static_cast<std::size_t>(k)];
+    ObsEpoch e = pair.rover.epochs[static_cast<std::size_t>(k)];
     for (SatObs& so : e.sats) {
       if (so.sat != bad) continue;
       for (std::size_t j = 0; j < so.n_signals; ++j) so.signals[j].pseudorange_m += error_m;
     }
-    EpochContext ctx;
-    ctx.rover = &e;
-    ctx.base = rtk::testing::nearest_base_epoch(base, e.t, &bi);
-    ctx.base_station = &station;
-    ctx.ephemerides = &eph;
-    const std::size_t i0 = ii;
-    while (ii < imu.size() && imu[ii].gnss_time_ns <= e.t.ns) ++ii;
-    if (k > 0) ctx.imu_samples = std::span<const ImuSample>(imu.data() + i0, ii - i0);
+    const EpochContext ctx = pair.context(e, k);
     stage.process(ctx, &sol);
     if (k < 10 || !stage.info().window_epoch) continue;
     out.fixed_after_10 += sol.quality == NavQuality::kRtkFixed ? 1 : 0;
-    const Eigen::Vector3d enu = geo::ecef_to_enu(sol.ecef_m, truth);
+    const Eigen::Vector3d enu = geo::ecef_to_enu(sol.ecef_m, pair.truth);
     sum_2d += std::hypot(enu.x(), enu.y());
     ++n_2d;
   }

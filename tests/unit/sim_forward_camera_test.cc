@@ -495,7 +495,7 @@ TEST_F(ForwardCamera, LowLyingSelectionAgainstTheTruth) {
   const double recall =
       truth_low_assessed > 0 ? static_cast<double>(selected_true) / truth_low_assessed : 0.0;
   const double bus_rej = bus > 0 ? static_cast<double>(bus_rejected) / bus : 0.0;
-  std::printf("tracks %zu, assessed (>= %d views) %d, truly low-lying static %d (%d assessed)\n",
+  std::printf("tracks %zu, assessed (>= %g views) %d, truly low-lying static %d (%d assessed)\n",
               views.size(), options.min_views, assessed, truth_low, truth_low_assessed);
   std::printf("selected %d: precision %.3f, recall %.3f; bus tracks %d, rejected %.3f\n", selected,
               precision, recall, bus, bus_rej);
