@@ -58,9 +58,8 @@ std::vector<DdBlock> dd_blocks(std::span<const rtk::SingleDifference> sd,
   return out;
 }
 
-DdBlockCost::DdBlockCost(const EpochLink& link, const DdBlock& block) : link_(link), block_(block) {
-  // DD covariance diag(sigma_k^2) + sigma_w^2 1 1^T; sqrt_info = L^-1 of its Cholesky factor.
-  const int n = rows();
+Eigen::MatrixXd dd_block_sqrt_information(const DdBlock& block) {
+  const int n = static_cast<int>(block.sats.size());
   const double var_ref = block.ref.sigma_m * block.ref.sigma_m;
   Eigen::MatrixXd cov = Eigen::MatrixXd::Constant(n, n, var_ref);
   for (int k = 0; k < n; ++k) {
@@ -68,8 +67,11 @@ DdBlockCost::DdBlockCost(const EpochLink& link, const DdBlock& block) : link_(li
     cov(k, k) += s * s;
   }
   const Eigen::LLT<Eigen::MatrixXd> llt(cov);
-  sqrt_info_ = llt.matrixL().solve(Eigen::MatrixXd::Identity(n, n));
+  return llt.matrixL().solve(Eigen::MatrixXd::Identity(n, n));
 }
+
+DdBlockCost::DdBlockCost(const EpochLink& link, const DdBlock& block)
+    : link_(link), block_(block), sqrt_info_(dd_block_sqrt_information(block)) {}
 
 ceres::CostFunction* DdPseudorangeFactor::create(const EpochLink& link, const DdBlock& block) {
   auto* f = new DdPseudorangeFactor(link, block);

@@ -56,6 +56,10 @@ struct DdBlock {
 // a weight ratio); <= 0 keeps the SDs' own phase variance.
 std::vector<DdBlock> dd_blocks(std::span<const rtk::SingleDifference> sd, double phase_sigma_ratio);
 
+// The block's whitening: L^-1 of the Cholesky factor of its DD covariance diag(sigma_k^2) +
+// sigma_w^2 1 1^T, so that sqrt_info^T sqrt_info is the covariance's inverse.
+Eigen::MatrixXd dd_block_sqrt_information(const DdBlock& block);
+
 // Shared by both factors: the whitened residuals of one block given the ambiguity terms (zero for
 // code).
 class DdBlockCost {
