@@ -101,13 +101,18 @@ struct SimEpoch {
   GnssInitEpoch init;
 };
 
-class GnssViInitSim : public ::testing::Test {
+// Simulated canyon 1 and seed B's street (the m8t receiver, heavy scattered NLOS), 200 s of
+// GNSS each, made by the test.
+class GnssViInitSim : public ::testing::TestWithParam<const char*> {
  protected:
-  static void SetUpTestSuite() {
-    dir_ = fs::temp_directory_path() / ("canyon_gnssvi_" + std::to_string(getpid()));
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           (std::string("canyon_gnssvi_") + GetParam() + "_" + std::to_string(getpid()));
     fs::remove_all(dir_);
     std::string cmd = CANYON_BIN_DIR;
-    cmd += "/canyon sim --preset canyon1 --start 2024-06-24T08:10:00 --duration 200";
+    cmd += "/canyon sim --preset ";
+    cmd += GetParam();
+    cmd += " --start 2024-06-24T08:10:00 --duration 200";
     cmd += " --no-lidar --no-imu --no-fisheye --no-forward-camera --nav ";
     cmd += testing::test_data("nagoya_static/base.nav");
     cmd += " --out ";
@@ -115,14 +120,12 @@ class GnssViInitSim : public ::testing::Test {
     cmd += " >/dev/null 2>&1";
     sim_ok_ = std::system(cmd.c_str()) == 0;
   }
-  static void TearDownTestSuite() { fs::remove_all(dir_); }
-  static fs::path dir_;
-  static bool sim_ok_;
+  void TearDown() override { fs::remove_all(dir_); }
+  fs::path dir_;
+  bool sim_ok_ = false;
 };
-fs::path GnssViInitSim::dir_;
-bool GnssViInitSim::sim_ok_ = false;
 
-TEST_F(GnssViInitSim, YawOverTwentyStartsBeatsTheWlsAlignment) {
+TEST_P(GnssViInitSim, YawOverTwentyStartsBeatsTheWlsAlignment) {
   ASSERT_TRUE(sim_ok_) << "canyon sim failed";
   const RinexObsFile rover = rtk::testing::load_obs((dir_ / "rover.obs").string());
   const RinexObsFile base = rtk::testing::load_obs((dir_ / "base.obs").string());
@@ -247,8 +250,9 @@ TEST_F(GnssViInitSim, YawOverTwentyStartsBeatsTheWlsAlignment) {
     Result<LinkAlignment> al = align_yaw_translation(samples, options);
     ASSERT_TRUE(al.ok()) << al.error().message;
     const double e_wls = std::fabs(wrap(al->yaw_rad - yaw_true));
-    std::printf("[ gnss-vi init ] epoch %3d: yaw error %.2f deg (code + Doppler %.2f), WLS %.2f\n",
-                i, e_new / kDeg, e_code / kDeg, e_wls / kDeg);
+    std::printf(
+        "[ gnss-vi init %s ] epoch %3d: yaw error %.2f deg (code + Doppler %.2f), WLS %.2f\n",
+        GetParam(), i, e_new / kDeg, e_code / kDeg, e_wls / kDeg);
     sum_new += e_new;
     sum_code += e_code;
     sum_wls += e_wls;
@@ -259,12 +263,14 @@ TEST_F(GnssViInitSim, YawOverTwentyStartsBeatsTheWlsAlignment) {
   ASSERT_EQ(n, kStarts);
   const double mean_new = sum_new / n / kDeg, mean_wls = sum_wls / n / kDeg;
   std::printf(
-      "[ gnss-vi init ] %d starts: mean yaw error %.2f deg (max %.2f), code + Doppler %.2f, WLS "
+      "[ gnss-vi init %s ] %d starts: mean yaw error %.2f deg (max %.2f), code + Doppler %.2f, WLS "
       "alignment %.2f (max %.2f)\n",
-      n, mean_new, max_new / kDeg, sum_code / n / kDeg, mean_wls, max_wls / kDeg);
+      GetParam(), n, mean_new, max_new / kDeg, sum_code / n / kDeg, mean_wls, max_wls / kDeg);
   EXPECT_LE(mean_new, 2.0);
   EXPECT_LE(mean_new, 0.5 * mean_wls);
 }
+
+INSTANTIATE_TEST_SUITE_P(Presets, GnssViInitSim, ::testing::Values("canyon1", "seedb1"));
 
 }  // namespace
 }  // namespace canyon::fusion
