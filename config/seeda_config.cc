@@ -246,4 +246,20 @@ fusion::RtkIgOptions seeda_rtk_ig_options(const SeedaConfig& config, const rtk::
   return o;
 }
 
+void seeda_rtk_ig_camera(const SeedaConfig& config, const CameraCalibration& camera,
+                         fusion::RtkIgOptions* o) {
+  o->use_camera = true;
+  o->camera = camera.intrinsics;
+  o->window.camera_focal_px = camera.intrinsics.fx;
+  if (camera.has_body_T_cam) {
+    const Eigen::Isometry3d imu_T_cam = config.body_T_imu.inverse() * camera.camera_to_body;
+    o->window.camera.camera_to_body = Eigen::Quaterniond(imu_T_cam.rotation()).normalized();
+    o->window.camera.camera_in_body_m = imu_T_cam.translation();
+  } else {
+    o->window.camera.camera_to_body = Eigen::Quaterniond(config.body_T_imu.rotation()).conjugate() *
+                                      fusion::WindowOptions{}.camera.camera_to_body;
+    o->window.camera.camera_in_body_m = Eigen::Vector3d::Zero();
+  }
+}
+
 }  // namespace canyon

@@ -6,6 +6,7 @@
 #include <string>
 #include <string_view>
 
+#include "config/forward_camera.h"
 #include "core/common/result.h"
 #include "core/fusion/lio.h"
 #include "core/fusion/rtk_ig_stage.h"
@@ -67,6 +68,13 @@ fusion::RtkLioOptions seeda_rtk_lio_options(const fusion::LioOptions& lio, bool 
 fusion::RtkIgOptions seeda_rtk_ig_options(const SeedaConfig& config, const rtk::RtkOptions& rtk,
                                           const Eigen::Vector3d& approx_ecef_m,
                                           double max_solver_time_s);
+
+// RTK-IG's forward camera (RtkIgOptions::use_camera on): its intrinsics, the focal length the
+// window whitens with (fx), and the mount in the window's body frame, the IMU's: camera.yaml's
+// body_T_cam (camera -> vehicle body) composed with the IMU mount, imu_T_cam = body_T_imu^-1 *
+// body_T_cam. Without a body_T_cam the camera looks along the body's x, level, at the IMU.
+void seeda_rtk_ig_camera(const SeedaConfig& config, const CameraCalibration& camera,
+                         fusion::RtkIgOptions* o);
 
 // The LiDAR in the IMU frame (the LIO's extrinsic).
 inline Eigen::Isometry3d seeda_imu_T_lidar(const SeedaConfig& config) {

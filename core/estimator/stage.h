@@ -20,6 +20,9 @@ namespace canyon {
 class EphemerisStore;
 class OccupancyQuery;
 struct SkyMaskInput;  // core/nlos/camera_nlos.h
+namespace vision {
+struct FeatureFrame;  // core/vision/feature_frame.h
+}  // namespace vision
 
 // Per-satellite aiding from an NLOS classifier (LiDAR map, sky camera, labels). Spans are indexed
 // by SatId::index() and either empty or kMaxSatIndex long; they stay valid during process().
@@ -91,6 +94,10 @@ struct EpochContext {
   const OdometryInput* odometry = nullptr;    // displacement since the previous epoch (RTK-LIO)
   // Every IMU sample since the previous epoch up to this one, in time order (fusion stages).
   std::span<const ImuSample> imu_samples;
+  // The forward camera's feature tracks nearest the epoch, t_ns on the GNSS time scale (GPST ns,
+  // as the epoch's), for the fusion stages' visual landmarks (RTK-IG); the stage checks the
+  // frame's offset from the epoch.
+  const vision::FeatureFrame* camera_features = nullptr;
 };
 
 // What EstimatorStage::predict() did.

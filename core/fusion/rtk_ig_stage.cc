@@ -5,6 +5,7 @@
 #include <span>
 
 #include "core/geo/geodesy.h"
+#include "core/vision/feature_frame.h"
 
 namespace canyon::fusion {
 
@@ -28,6 +29,27 @@ RtkIgFront::RtkIgFront(const RtkIgOptions& options)
       pre_(Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), options.noise) {
   spp_.sats.reserve(kMaxSatIndex);
   pre_.reserve(kRtkIgImuSteps);
+  if (options.use_camera) {
+    if (Result<vision::PinholeCamera> c = vision::PinholeCamera::create(options.camera); c.ok())
+      camera_ = *c;
+  }
+}
+
+void RtkIgFront::take_features(const EpochContext& ctx, RtkIgKeyframe* out) const {
+  out->n_visual = 0;
+  const vision::FeatureFrame* f = ctx.camera_features;
+  if (!camera_ || f == nullptr) return;
+  const double offset_s = static_cast<double>(f->t_ns - ctx.rover->t.ns) * 1e-9;
+  if (!(std::fabs(offset_s) <= options_.camera_max_offset_s)) return;
+  int n = 0;
+  for (const vision::FeatureObservation& o : f->features) {
+    if (n >= kRtkIgMaxFeatures) break;
+    VisualObservation& v = out->visual[static_cast<std::size_t>(n)];
+    v.track_id = o.track_id;
+    v.xy = camera_->normalized(Eigen::Vector2d(o.u_px, o.v_px));
+    n += v.xy.allFinite() ? 1 : 0;
+  }
+  out->n_visual = n;
 }
 
 void RtkIgFront::reset() {
@@ -157,6 +179,7 @@ bool RtkIgFront::measure(const EpochContext& ctx, bool may_hand, RtkIgKeyframe* 
   pre_.reset(ba, bg);
   cursor_ns_ = t_ns;
   have_newest_ = false;  // the prediction needs this keyframe's solution
+  take_features(ctx, out);
   return true;
 }
 
@@ -191,6 +214,7 @@ void RtkIgWindow::process(const RtkIgKeyframe& k, RtkIgSolution* out) {
   out->report = {};
   out->n_sds = k.n_sds;
   out->n_slips = k.n_slips;
+  out->n_visual = k.n_visual;
   if (k.start) {
     window_ = SlidingWindow(options_.window);
     window_.set_enu_anchor(k.anchor_ecef_m);
@@ -201,6 +225,10 @@ void RtkIgWindow::process(const RtkIgKeyframe& k, RtkIgSolution* out) {
     return;
   } else {
     window_.add_keyframe(k.t_s, k.pre);
+  }
+  if (k.n_visual > 0) {
+    window_.add_visual(
+        std::span<const VisualObservation>(k.visual.data(), static_cast<std::size_t>(k.n_visual)));
   }
   if (k.has_tilt) window_.add_tilt(k.tilt, options_.ahrs_tilt_sigma_rad);
   if (k.has_gnss) {
@@ -290,6 +318,7 @@ void RtkIgStage::solve(const EpochContext& ctx, PositionSolution* out) {
   front_.on_solution(sol_);
   info_.n_sds = sol_.n_sds;
   info_.n_slips = sol_.n_slips;
+  info_.n_visual = sol_.n_visual;
   info_.report = sol_.report;
   if (!sol_.usable) return;  // the code-only fix
   info_.window_epoch = true;

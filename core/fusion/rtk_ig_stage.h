@@ -1,4 +1,5 @@
-// RTK-IG (seed B without the camera): GNSS-RTK and the IMU tightly coupled in the fusion window.
+// RTK-IG (seed B): GNSS-RTK, the IMU and (use_camera) the forward camera's visual landmarks
+// tightly coupled in the fusion window.
 // Each GNSS epoch is a keyframe at the epoch's time, tied to the previous one by the IMU
 // preintegrated between them (EpochContext::imu_samples); its DD code, DD carrier and Doppler
 // factors come from canyon's RTK front end without a filter (rtk::SdFrontEnd: SD formation,
@@ -6,7 +7,11 @@
 // states, the only ones (no RTK EKF runs), and they are fixed by LAMBDA on the window's own
 // information with RtkStage's wrong-fix protection (WindowOptions). The output is the newest
 // keyframe's antenna through the window's 4-DOF link, quality fixed when the epoch's AR holds,
-// float otherwise, with the window's marginal position covariance.
+// float otherwise, with the window's marginal position covariance. With the camera, each keyframe
+// also takes the epoch's feature frame (EpochContext::camera_features, the frame nearest the
+// epoch) as the window's visual observations (SlidingWindow::add_visual: anchored inverse-depth
+// landmarks, their reprojection factors in the same problem as the DD factors, so they reach the
+// float ambiguities' information and LAMBDA).
 //
 // Body frame = the IMU's; world = ENU at the first epoch's code fix (the link's anchor). Until the
 // window starts (it needs an IMU attitude and a code fix) and on epochs without a base, the
@@ -25,6 +30,7 @@
 #include <Eigen/Core>
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <string_view>
 
 #include "core/estimator/snapshot_stage.h"
@@ -35,6 +41,7 @@
 #include "core/gnss/rtk/sd_front_end.h"
 #include "core/gnss/spp.h"
 #include "core/imu/imu_types.h"
+#include "core/vision/pinhole_camera.h"
 
 namespace canyon::fusion {
 
@@ -52,6 +59,15 @@ struct RtkIgOptions {
   bool exclude_wls_fde = true;
   // A window that has seen no GNSS epoch for this long restarts at the next code fix.
   double max_gap_s = 30.0;
+  // Seed B's forward camera: a keyframe takes the epoch's feature frame when its exposure is
+  // within camera_max_offset_s of the epoch (the keyframe's pose is the epoch's: at 10 m/s,
+  // 50 ms is 0.5 m along the track), its pixels undistorted into normalized coordinates by
+  // `camera` (vision::PinholeCamera). The mount in the IMU frame and the focal length the
+  // window whitens with are WindowOptions::camera and camera_focal_px
+  // (config/seeda_config.h: seeda_rtk_ig_camera sets all of them).
+  bool use_camera = false;
+  vision::PinholeIntrinsics camera;
+  double camera_max_offset_s = 0.05;
 
   static RtkIgOptions defaults();
 };
@@ -62,12 +78,16 @@ struct RtkIgInfo {
   SolveReport report;
   int n_sds = 0;
   int n_slips = 0;
+  int n_visual = 0;  // the camera's features this keyframe took
 };
 
 // SDs one epoch can hand over (SdFrontEnd forms at most this many).
 inline constexpr int kRtkIgMaxSds = rtk::kMaxAmbiguities;
 // IMU steps a hand-off's preintegration holds without allocating (10 s at 400 Hz).
 inline constexpr std::size_t kRtkIgImuSteps = 4096;
+// Features one keyframe can hand over (the simulator's front end keeps 150 per frame); a denser
+// frame hands over its first ones.
+inline constexpr int kRtkIgMaxFeatures = 512;
 
 // Front half -> window half: one epoch's keyframe. Owns everything (no pointer into the front
 // end); its preintegration is reserved at construction, so assigning one allocates nothing.
@@ -90,6 +110,9 @@ struct RtkIgKeyframe {
   int n_sds = 0;
   int n_slips = 0;
   std::array<rtk::SingleDifference, kRtkIgMaxSds> sds{};
+  // The camera's features at the epoch (undistorted normalized coordinates).
+  int n_visual = 0;
+  std::array<VisualObservation, kRtkIgMaxFeatures> visual{};
 };
 
 // Window half -> front half and output: the window after one keyframe. Plain values.
@@ -102,6 +125,7 @@ struct RtkIgSolution {
   SolveReport report;
   int n_sds = 0;
   int n_slips = 0;
+  int n_visual = 0;
   KeyframeState newest;  // world frame
   std::array<double, kLinkSize> link{};
   EnuAnchor anchor;
@@ -134,7 +158,11 @@ class RtkIgFront {
   void integrate_to(std::span<const ImuSample> samples, std::int64_t t_ns);
   bool start(const EpochContext& ctx, RtkIgKeyframe* out);
 
+  // The keyframe's visual observations from the epoch's feature frame (use_camera).
+  void take_features(const EpochContext& ctx, RtkIgKeyframe* out) const;
+
   RtkIgOptions options_;
+  std::optional<vision::PinholeCamera> camera_;  // use_camera with valid intrinsics
   WlsStage wls_;
   rtk::SdFrontEnd front_;
   ImuPreintegration pre_;

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "config/forward_camera.h"
 #include "core/vision/pinhole_camera.h"
 #include "drivers/io/file_reader.h"
 #include "tests/unit/test_data.h"
@@ -126,15 +127,15 @@ TEST(PinholeCamera, OptionErrorsNameTheKey) {
   EXPECT_FALSE(PinholeCamera::create(k).ok());
 }
 
-// The UrbanNav calibration: the simulator's loader and cv::FileStorage read the same numbers,
-// and they are the compiled-in defaults.
+// The UrbanNav calibration: the camera.yaml loader (config/forward_camera.h) and cv::FileStorage
+// read the same numbers, and they are the compiled-in defaults.
 TEST(PinholeCamera, UrbanNavCalibrationFile) {
   const std::string rel = "urbannav_hk_20190428_tst/camera_intrinsics.yaml";
   CANYON_REQUIRE_SHARED(rel);
   const std::string path = ::canyon::testing::shared_data(rel);
   Result<std::string> text = read_file(path);
   ASSERT_TRUE(text.ok());
-  Result<sim::CameraCalibration> c = sim::parse_camera_yaml(*text, path);
+  Result<::canyon::CameraCalibration> c = ::canyon::parse_camera_yaml(*text, path);
   ASSERT_TRUE(c.ok()) << c.error().message;
   EXPECT_FALSE(c->has_body_T_cam);
   cv::FileStorage fsr(path, cv::FileStorage::READ);
@@ -174,7 +175,7 @@ TEST(PinholeCamera, SimCameraYamlRoundTrip) {
   o.rate_hz = 15.0;
   o.camera_to_body.translation() = Eigen::Vector3d(0.5, -0.25, 0.125);
   const std::string text = sim::camera_yaml_text(o);
-  Result<sim::CameraCalibration> c = sim::parse_camera_yaml(text, "camera.yaml");
+  Result<::canyon::CameraCalibration> c = ::canyon::parse_camera_yaml(text, "camera.yaml");
   ASSERT_TRUE(c.ok()) << c.error().message;
   EXPECT_EQ(c->intrinsics.fx, 1000.25);
   EXPECT_EQ(c->intrinsics.k2, 0.01);
@@ -191,13 +192,13 @@ TEST(PinholeCamera, SimCameraYamlRoundTrip) {
   EXPECT_EQ(m.at<double>(1, 3), -0.25);
   EXPECT_EQ(static_cast<double>(fsr["projection_parameters"]["fx"]), 1000.25);
   // Errors name the key.
-  Result<sim::CameraCalibration> bad =
-      sim::parse_camera_yaml("image_width: 640\nimage_height: 480\n", "x.yaml");
+  Result<::canyon::CameraCalibration> bad =
+      ::canyon::parse_camera_yaml("image_width: 640\nimage_height: 480\n", "x.yaml");
   ASSERT_FALSE(bad.ok());
   EXPECT_EQ(bad.error().message, "x.yaml: distortion_parameters: missing (k1 k2 p1 p2)");
   std::string t2 = text;
   t2.replace(t2.find("fx: 1000.25"), 11, "fx: -3");
-  bad = sim::parse_camera_yaml(t2, "y.yaml");
+  bad = ::canyon::parse_camera_yaml(t2, "y.yaml");
   ASSERT_FALSE(bad.ok());
   EXPECT_EQ(bad.error().message, "y.yaml: fx: -3 outside [1, 100000] px");
 }

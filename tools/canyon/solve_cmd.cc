@@ -31,12 +31,14 @@
 #include "core/gnss/spp.h"
 #include "core/integrity/protection_level.h"
 #include "core/vision/cv/sky_segmenter_factory.h"
+#include "core/vision/feature_frame.h"
 #include "daemon/canyond_app.h"
 #include "daemon/runtime/output.h"
 #include "drivers/io/file_reader.h"
 #include "drivers/io/geoid_gtx.h"
 #include "drivers/io/rinex_files.h"
 #include "drivers/nmea/nmea_writer.h"
+#include "tools/lib/forward_camera_input.h"
 #include "tools/lib/lidar_aiding.h"
 #include "tools/lib/obs_input.h"
 #include "tools/lib/pos_format.h"
@@ -100,6 +102,9 @@ struct SolveArgs {
   std::string rtk_ig_robust = "cauchy";
   double rtk_ig_gate_false_alarm = fusion::WindowOptions{}.gnss_gate_false_alarm;
   bool rtk_ig_no_wls_fde = false;
+  // --mode rtk-ig: the forward camera's folder (features.csv + camera.yaml, the sim's camera/).
+  std::string camera_dir;
+  double camera_max_offset_s = fusion::RtkIgOptions{}.camera_max_offset_s;
   bool odometry = false;
   double odometry_sigma_fraction = fusion::RtkLioOptions{}.odometry_sigma_fraction;
   double odometry_vertical_sigma_fraction =
@@ -471,6 +476,11 @@ bool open_outputs(const SolveArgs& args, SolveOutputs* out) {
 }
 
 int run_solve(const SolveArgs& args) {
+  if (!args.camera_dir.empty() && args.mode != "rtk-ig") {
+    std::fprintf(stderr, "canyon solve: --camera is for --mode rtk-ig (not %s)\n",
+                 args.mode.c_str());
+    return 2;
+  }
   if (args.mode == "auto") return run_auto(args);
   if (is_rtk_mode(args.mode)) {
     if (!args.ubx_path.empty()) {
@@ -952,6 +962,8 @@ int run_rtk(const SolveArgs& args) {
   std::vector<ImuSample> imu;
   std::size_t imu_i = 0, ig_epochs = 0, ig_rejected = 0;
   std::vector<double> ig_adop;
+  std::vector<vision::FeatureFrame> camera_frames;  // --camera, t_ns in GPST
+  std::size_t cam_i = 0, ig_visual = 0, ig_landmarks = 0;
   if (rtk_ig) {
     if (args.imu_path.empty()) {
       std::fprintf(stderr, "canyon solve: --mode rtk-ig needs --imu (Xsens MTData2)\n");
@@ -988,6 +1000,28 @@ int run_rtk(const SolveArgs& args) {
     }
     igo.window.gnss_gate_false_alarm = args.rtk_ig_gate_false_alarm;
     igo.exclude_wls_fde = !args.rtk_ig_no_wls_fde;
+    if (!args.camera_dir.empty()) {
+      Result<ForwardCameraInput> cam = load_forward_camera_dir(args.camera_dir);
+      if (!cam) {
+        std::fprintf(stderr, "canyon solve: --camera: %s\n", cam.error().message.c_str());
+        return 1;
+      }
+      if (cam->bad_lines > 0) {
+        std::fprintf(stderr,
+                     "canyon solve: warning: --camera: %lld bad features.csv lines skipped "
+                     "(first: %s)\n",
+                     static_cast<long long>(cam->bad_lines), cam->first_bad.c_str());
+      }
+      camera_frames = std::move(cam->frames);
+      const CameraCalibration cal = cam->calibration;
+      if (!(args.camera_max_offset_s >= 0.0 && args.camera_max_offset_s <= 1.0)) {
+        std::fprintf(stderr, "canyon solve: --camera-max-offset: %g is outside [0, 1] s\n",
+                     args.camera_max_offset_s);
+        return 2;
+      }
+      seeda_rtk_ig_camera(*cfg, cal, &igo);
+      igo.camera_max_offset_s = args.camera_max_offset_s;
+    }
     ig = std::make_unique<fusion::RtkIgStage>(igo);
     if (rover_header.approx_pos_m.norm() > 6.0e6)
       ig->set_initial_position(rover_header.approx_pos_m);
@@ -1070,9 +1104,14 @@ int run_rtk(const SolveArgs& args) {
       const std::size_t i0 = imu_i;
       while (imu_i < imu.size() && imu[imu_i].gnss_time_ns <= t.ns) ++imu_i;
       ctx.imu_samples = std::span<const ImuSample>(imu.data() + i0, imu_i - i0);
+      // The camera frame nearest the epoch (the stage checks its offset).
+      cam_i = nearest_frame(camera_frames, cam_i, t.ns);
+      ctx.camera_features = cam_i < camera_frames.size() ? &camera_frames[cam_i] : nullptr;
       ig->process(ctx, &sol);
       const fusion::RtkIgInfo& gi = ig->info();
       if (gi.window_epoch) {
+        ig_visual += static_cast<std::size_t>(gi.n_visual);
+        ig_landmarks += static_cast<std::size_t>(gi.report.n_landmarks);
         ++ig_epochs;
         ig_rejected += gi.report.fix_rejected ? 1 : 0;
         if (gi.report.adop_float_cycles > 0.0) ig_adop.push_back(gi.report.adop_float_cycles);
@@ -1146,6 +1185,14 @@ int run_rtk(const SolveArgs& args) {
                    "canyon solve: rtk-ig: %zu window epochs, %zu fixes rejected by the residual "
                    "test, median float ADOP %.3f cycles\n",
                    ig_epochs, ig_rejected, nan_median(ig_adop));
+      if (!camera_frames.empty()) {
+        const double n = ig_epochs == 0 ? 1.0 : static_cast<double>(ig_epochs);
+        std::fprintf(stderr,
+                     "canyon solve: rtk-ig camera: %zu frames, %.1f features and %.1f landmarks "
+                     "in the window per window epoch\n",
+                     camera_frames.size(), static_cast<double>(ig_visual) / n,
+                     static_cast<double>(ig_landmarks) / n);
+      }
     }
     if (loop) {
       const fusion::RtkLioStats& ls = loop->stats();
@@ -1378,6 +1425,13 @@ void add_solve_command(CLI::App& app) {
                   "--mode rtk-ig: code / Doppler signals beyond the normal quantile of this false "
                   "alarm (in robust-scale units) leave the solve; 0 = no gate")
       ->capture_default_str();
+  cmd->add_option("--camera", args->camera_dir,
+                  "--mode rtk-ig: the forward camera's folder (features.csv: t_ns in Unix UTC ns, "
+                  "track_id, u_px, v_px; camera.yaml: intrinsics and body_T_cam; the simulator's "
+                  "camera/): its tracks become the window's visual landmarks");
+  cmd->add_option("--camera-max-offset", args->camera_max_offset_s,
+                  "--mode rtk-ig --camera: a keyframe takes the frame nearest its epoch within "
+                  "this many seconds (default 0.05)");
   cmd->add_flag("--rtk-ig-no-wls-fde", args->rtk_ig_no_wls_fde,
                 "--mode rtk-ig: keep the code of satellites the epoch's WLS excluded by FDE");
   cmd->add_flag("--odometry", args->odometry,

@@ -151,19 +151,7 @@ Result<ForwardCameraReport> write_forward_camera(const Scenario& sc, const Scene
                                                  const ForwardCameraOptions& o,
                                                  const std::string& dir);
 
-// camera.yaml: the calibration a solver needs.
-struct CameraCalibration {
-  vision::PinholeIntrinsics intrinsics;
-  bool has_body_T_cam = false;
-  Eigen::Isometry3d camera_to_body = Eigen::Isometry3d::Identity();
-  double rate_hz = 0.0;         // 0: not given
-  double pixel_sigma_px = 0.0;  // 0: not given
-};
+// camera.yaml: the calibration a solver needs (config/forward_camera.h reads it).
 std::string camera_yaml_text(const ForwardCameraOptions& o);
-// Reads the UrbanNav camera_intrinsics.yaml layout (cv::FileStorage YAML: a "%YAML:1.0" first
-// line, model_type PINHOLE, image_width/height, distortion_parameters {k1 k2 p1 p2},
-// projection_parameters {fx fy cx cy}) and, when present, body_T_cam (an opencv-matrix 4x4),
-// rate_hz and pixel_sigma_px. Errors name `name` and the key.
-Result<CameraCalibration> parse_camera_yaml(std::string_view text, const std::string& name);
 
 }  // namespace canyon::sim
