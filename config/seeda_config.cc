@@ -251,6 +251,7 @@ void seeda_rtk_ig_camera(const SeedaConfig& config, const CameraCalibration& cam
   o->use_camera = true;
   o->camera = camera.intrinsics;
   o->window.camera_focal_px = camera.intrinsics.fx;
+  o->window.visual_selection.focal_px = camera.intrinsics.fx;
   if (camera.has_body_T_cam) {
     const Eigen::Isometry3d imu_T_cam = config.body_T_imu.inverse() * camera.camera_to_body;
     o->window.camera.camera_to_body = Eigen::Quaterniond(imu_T_cam.rotation()).normalized();

@@ -70,9 +70,10 @@ fusion::RtkIgOptions seeda_rtk_ig_options(const SeedaConfig& config, const rtk::
                                           double max_solver_time_s);
 
 // RTK-IG's forward camera (RtkIgOptions::use_camera on): its intrinsics, the focal length the
-// window whitens with (fx), and the mount in the window's body frame, the IMU's: camera.yaml's
-// body_T_cam (camera -> vehicle body) composed with the IMU mount, imu_T_cam = body_T_imu^-1 *
-// body_T_cam. Without a body_T_cam the camera looks along the body's x, level, at the IMU.
+// window whitens with (fx; the low-lying selection's too), and the mount in the window's body
+// frame, the IMU's: camera.yaml's body_T_cam (camera -> vehicle body) composed with the IMU mount,
+// imu_T_cam = body_T_imu^-1 * body_T_cam. Without a body_T_cam the camera looks along the body's x,
+// level, at the IMU.
 void seeda_rtk_ig_camera(const SeedaConfig& config, const CameraCalibration& camera,
                          fusion::RtkIgOptions* o);
 

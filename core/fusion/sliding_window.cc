@@ -648,6 +648,15 @@ int SlidingWindow::triangulate_tracks() {
       fits = (p_c.head<2>() / p_c.z() - t->obs[i].xy).norm() <= limit;
     }
     if (!fits) continue;
+    if (options_.visual_low_lying) {
+      std::vector<vision::TrackView> views(cams.size());
+      for (std::size_t i = 0; i < cams.size(); ++i)
+        views[i] = {cams[i].c_w, cams[i].r_wc, t->obs[i].xy};
+      if (vision::assess_landmark(views, options_.visual_selection).verdict !=
+          vision::LandmarkVerdict::kSelected) {
+        continue;
+      }
+    }
     const Eigen::Vector3d p_ca = cams[0].r_wc.transpose() * p_rel;
     t->lm = {p_ca.x() / p_ca.z(), p_ca.y() / p_ca.z(), 1.0 / p_ca.z()};
     t->landmark = true;

@@ -40,6 +40,7 @@
 #include "core/gnss/rtk/lambda.h"
 #include "core/gnss/rtk/sd_front_end.h"
 #include "core/gnss/spp.h"
+#include "core/vision/landmark_selection.h"
 
 namespace ceres {
 class CostFunction;
@@ -170,6 +171,11 @@ struct WindowOptions {
   double min_depth_m = 1.0;
   double max_depth_m = 150.0;
   int max_landmarks = 200;
+  // Seed B's low-lying selection ([0140]-[0142], vision::assess_landmark) before a track becomes
+  // a landmark: its views at the window's current poses must pass the stationarity test and stay
+  // below visual_selection.max_elevation_deg; a track that fails waits (more views may pass).
+  bool visual_low_lying = false;
+  vision::LandmarkSelectionOptions visual_selection{.min_views = 3};
 };
 
 struct SolveReport {

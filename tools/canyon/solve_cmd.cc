@@ -105,6 +105,7 @@ struct SolveArgs {
   // --mode rtk-ig: the forward camera's folder (features.csv + camera.yaml, the sim's camera/).
   std::string camera_dir;
   double camera_max_offset_s = fusion::RtkIgOptions{}.camera_max_offset_s;
+  bool camera_low_lying = false;
   bool odometry = false;
   double odometry_sigma_fraction = fusion::RtkLioOptions{}.odometry_sigma_fraction;
   double odometry_vertical_sigma_fraction =
@@ -1021,6 +1022,7 @@ int run_rtk(const SolveArgs& args) {
       }
       seeda_rtk_ig_camera(*cfg, cal, &igo);
       igo.camera_max_offset_s = args.camera_max_offset_s;
+      igo.window.visual_low_lying = args.camera_low_lying;
     }
     ig = std::make_unique<fusion::RtkIgStage>(igo);
     if (rover_header.approx_pos_m.norm() > 6.0e6)
@@ -1432,6 +1434,9 @@ void add_solve_command(CLI::App& app) {
   cmd->add_option("--camera-max-offset", args->camera_max_offset_s,
                   "--mode rtk-ig --camera: a keyframe takes the frame nearest its epoch within "
                   "this many seconds (default 0.05)");
+  cmd->add_flag("--camera-low-lying", args->camera_low_lying,
+                "--mode rtk-ig --camera: a track becomes a landmark only when seed B's low-lying "
+                "selection passes it (stationary, never above 20 deg; vision::assess_landmark)");
   cmd->add_flag("--rtk-ig-no-wls-fde", args->rtk_ig_no_wls_fde,
                 "--mode rtk-ig: keep the code of satellites the epoch's WLS excluded by FDE");
   cmd->add_flag("--odometry", args->odometry,
