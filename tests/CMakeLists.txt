@@ -113,6 +113,16 @@ if(TARGET daemon_latency_stats_test)
   add_dependencies(daemon_latency_stats_test canyond canyon)
 endif()
 
+# bench_gvio on a 14 s canyon-1 slice: it runs, measures and prints its numbers (no timing check:
+# --no-fail; the targets are the benchmark's, on a full run).
+if(TARGET bench_gvio)
+  add_test(NAME bench_gvio_smoke COMMAND bench_gvio --seconds 14 --no-fail
+           WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+  set_tests_properties(bench_gvio_smoke PROPERTIES
+    PASS_REGULAR_EXPRESSION "window update p50 [0-9.]+ ms, p99 [0-9.]+ ms, max [0-9.]+ ms.*rnx2rtkp"
+    TIMEOUT 60)
+endif()
+
 # The camera-model test checks core/vision against cv::fisheye (calib3d), an independent
 # implementation of the Kannala-Brandt model; core itself links no OpenCV.
 if(TARGET vision_fisheye_camera_test)

@@ -183,11 +183,40 @@ struct Information {
     return -1;
   }
 };
-// H = J^T J of the problem's residual blocks except `without` (none: all of them).
+// H = J^T J of the problem's residual blocks except `without` (none: all of them), over every
+// parameter block but those in `eliminate` (the visual landmarks), which are eliminated by their
+// Schur complement: each residual block reaches at most one of them, so their part of H is
+// block diagonal (3 x 3 per landmark) and H* = H_kk - sum_l H_kl H_ll^-1 H_lk is exact, with the
+// same marginal covariance of the kept blocks as the full H (the regularization below applied
+// to both parts, as it would be to the full H) at a fraction of the dense factorization's cost:
+// 200 landmarks make 600 of a ten-keyframe window's ~850 tangent parameters.
 bool information(ceres::Problem* problem, Information* out,
-                 const std::vector<ceres::ResidualBlockId>& without = {}) {
+                 const std::vector<ceres::ResidualBlockId>& without = {},
+                 const std::vector<double*>& eliminate = {}) {
   ceres::Problem::EvaluateOptions eo;
-  problem->GetParameterBlocks(&eo.parameter_blocks);
+  std::vector<double*> all;
+  problem->GetParameterBlocks(&all);
+  std::vector<double*> elim;
+  for (double* b : all) {
+    if (std::find(eliminate.begin(), eliminate.end(), b) == eliminate.end()) {
+      eo.parameter_blocks.push_back(b);
+    } else {
+      elim.push_back(b);
+    }
+  }
+  out->blocks = eo.parameter_blocks;
+  out->col.clear();
+  int n = 0;
+  for (double* b : eo.parameter_blocks) {
+    out->col.push_back(n);
+    n += problem->ParameterBlockTangentSize(b);
+  }
+  int n_elim = 0;
+  for (double* b : elim) {
+    if (problem->ParameterBlockTangentSize(b) != 3) return false;
+    n_elim += 3;
+  }
+  eo.parameter_blocks.insert(eo.parameter_blocks.end(), elim.begin(), elim.end());
   if (!without.empty()) {
     problem->GetResidualBlocks(&eo.residual_blocks);
     std::erase_if(eo.residual_blocks, [&](ceres::ResidualBlockId id) {
@@ -197,30 +226,73 @@ bool information(ceres::Problem* problem, Information* out,
   eo.num_threads = 1;
   ceres::CRSMatrix j;
   if (!problem->Evaluate(eo, nullptr, nullptr, nullptr, &j)) return false;
-  int n = 0;
-  out->blocks = eo.parameter_blocks;
-  out->col.clear();
-  for (double* b : eo.parameter_blocks) {
-    out->col.push_back(n);
-    n += problem->ParameterBlockTangentSize(b);
-  }
-  if (n != j.num_cols) return false;
+  if (n + n_elim != j.num_cols) return false;
   Eigen::MatrixXd& h = out->h;
   h = Eigen::MatrixXd::Zero(n, n);
+  // Per eliminated block: H_ll, and H_kl as (kept column, 3-row) pairs.
+  struct Eliminated {
+    Eigen::Matrix3d c = Eigen::Matrix3d::Zero();
+    std::vector<int> cols;
+    std::vector<Eigen::RowVector3d> b;
+  };
+  std::vector<Eliminated> el(elim.size());
   for (int r = 0; r < j.num_rows; ++r) {
     const int b = j.rows[static_cast<std::size_t>(r)];
     const int e = j.rows[static_cast<std::size_t>(r) + 1];
+    int l = -1;  // the eliminated block the row reaches, if any
+    Eigen::RowVector3d jl = Eigen::RowVector3d::Zero();
     for (int a = b; a < e; ++a) {
       const int ca = j.cols[static_cast<std::size_t>(a)];
       const double va = j.values[static_cast<std::size_t>(a)];
+      if (ca >= n) {
+        if (l >= 0 && (ca - n) / 3 != l) return false;  // two landmarks in one residual block
+        l = (ca - n) / 3;
+        jl(ca - n - 3 * l) = va;
+        continue;
+      }
       for (int c = a; c < e; ++c) {
         const int cc = j.cols[static_cast<std::size_t>(c)];
-        h(std::min(ca, cc), std::max(ca, cc)) += va * j.values[static_cast<std::size_t>(c)];
+        if (cc < n)
+          h(std::min(ca, cc), std::max(ca, cc)) += va * j.values[static_cast<std::size_t>(c)];
+      }
+    }
+    if (l < 0) continue;
+    Eliminated& x = el[static_cast<std::size_t>(l)];
+    x.c += jl.transpose() * jl;
+    for (int a = b; a < e; ++a) {
+      const int ca = j.cols[static_cast<std::size_t>(a)];
+      if (ca >= n) continue;
+      const auto it = std::find(x.cols.begin(), x.cols.end(), ca);
+      const Eigen::RowVector3d v = j.values[static_cast<std::size_t>(a)] * jl;
+      if (it == x.cols.end()) {
+        x.cols.push_back(ca);
+        x.b.push_back(v);
+      } else {
+        x.b[static_cast<std::size_t>(it - x.cols.begin())] += v;
       }
     }
   }
-  const double scale = std::max(h.diagonal().maxCoeff(), 1e-300);
+  double scale = n > 0 ? h.diagonal().maxCoeff() : 0.0;
+  for (const Eliminated& x : el) scale = std::max(scale, x.c.diagonal().maxCoeff());
+  scale = std::max(scale, 1e-300);
   for (int i = 0; i < n; ++i) h(i, i) += 1e-12 * scale + (h(i, i) == 0.0 ? 1.0 : 0.0);
+  for (Eliminated& x : el) {
+    for (int i = 0; i < 3; ++i) x.c(i, i) += 1e-12 * scale + (x.c(i, i) == 0.0 ? 1.0 : 0.0);
+    const Eigen::LDLT<Eigen::Matrix3d> ldlt(x.c);
+    if (ldlt.info() != Eigen::Success) return false;
+    const std::size_t m = x.cols.size();
+    Eigen::MatrixXd bm(static_cast<Eigen::Index>(m), 3);
+    for (std::size_t i = 0; i < m; ++i) bm.row(static_cast<Eigen::Index>(i)) = x.b[i];
+    const Eigen::MatrixXd cinv_bt = ldlt.solve(bm.transpose());  // 3 x m
+    for (std::size_t i = 0; i < m; ++i) {
+      for (std::size_t k = 0; k < m; ++k) {
+        const int ci = x.cols[i], ck = x.cols[k];
+        if (ci > ck) continue;  // the upper triangle
+        h(ci, ck) -=
+            bm.row(static_cast<Eigen::Index>(i)).dot(cinv_bt.col(static_cast<Eigen::Index>(k)));
+      }
+    }
+  }
   return true;
 }
 
@@ -246,9 +318,10 @@ bool marginal_covariance(const Information& info, const std::vector<int>& cols,
 // observe gets the huge variance it deserves (a relative regularization of 1e-12 keeps H
 // factorable), where ceres::Covariance's DENSE_SVD pseudo-inverse would report it as certain,
 // and costs 2 ms instead of 20 on a ten-keyframe window (measured, bench_lio).
-void newest_position_covariance(ceres::Problem* problem, const double* pose, Eigen::Matrix3d* out) {
+void newest_position_covariance(ceres::Problem* problem, const double* pose,
+                                const std::vector<double*>& landmarks, Eigen::Matrix3d* out) {
   Information info;
-  if (!information(problem, &info)) return;
+  if (!information(problem, &info, {}, landmarks)) return;
   const int col = info.column_of(pose);
   if (col < 0) return;
   Eigen::MatrixXd c;
@@ -815,6 +888,22 @@ SolveReport SlidingWindow::solve(Marginalize marginalize, int max_iterations) {
   o.linear_solver_type = ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)
                              ? ceres::SPARSE_NORMAL_CHOLESKY
                              : ceres::DENSE_NORMAL_CHOLESKY;
+  // With visual landmarks (3 parameters each, each factor on one of them): the Schur complement,
+  // landmarks eliminated first, as in bundle adjustment (bench_gvio: 200 landmarks are ~600 of
+  // the ~850 tangent parameters of ten keyframes).
+  if (report.n_landmarks > 0) {
+    auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
+    std::vector<double*> blocks;
+    problem.GetParameterBlocks(&blocks);
+    for (double* b : blocks) ordering->AddElementToGroup(b, 1);
+    for (auto& [id, t] : tracks_)
+      if (t.landmark && problem.HasParameterBlock(t.lm.data()))
+        ordering->AddElementToGroup(t.lm.data(), 0);
+    o.linear_solver_ordering = ordering;
+    o.linear_solver_type = ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)
+                               ? ceres::SPARSE_SCHUR
+                               : ceres::DENSE_SCHUR;
+  }
   o.max_num_iterations = max_iterations > 0 ? max_iterations : options_.max_iterations;
   o.max_solver_time_in_seconds = options_.max_solver_time_s;
   o.num_threads = 1;
@@ -876,11 +965,20 @@ SolveReport SlidingWindow::solve(Marginalize marginalize, int max_iterations) {
   report.initial_cost = summary.initial_cost;
   report.final_cost = summary.final_cost;
   report.solver_time_s = summary.total_time_in_seconds;
+  report.n_residual_blocks = summary.num_residual_blocks;
+  report.n_parameter_blocks = summary.num_parameter_blocks;
+  report.n_effective_parameters = summary.num_effective_parameters;
+  report.n_residuals = summary.num_residuals;
+  report.n_gnss_residual_blocks = static_cast<int>(gnss_terms.size());
   // Only the solve whose result stays (it marginalizes; the association rounds before it are
   // re-solved): the dense covariance costs more than the solve.
   if (marginalize == Marginalize::kYes) newest_cov_.setZero();
   if (options_.newest_covariance && report.usable && marginalize == Marginalize::kYes) {
-    newest_position_covariance(&problem, keyframes_.back().state.pose.data(), &newest_cov_);
+    std::vector<double*> landmarks;
+    for (auto& [id, t] : tracks_)
+      if (t.landmark) landmarks.push_back(t.lm.data());
+    newest_position_covariance(&problem, keyframes_.back().state.pose.data(), landmarks,
+                               &newest_cov_);
   }
   for (Keyframe& k : keyframes_) {
     Eigen::Map<Eigen::Quaterniond> q(k.state.pose.data() + 3);
@@ -970,8 +1068,12 @@ void SlidingWindow::resolve(ceres::Problem* problem,
   const int n = static_cast<int>(pairs.size());
   report->n_ambiguities = n;
   if (n < options_.ar_min_ambiguities) return;
+  // The visual landmarks are eliminated from the information (Schur complement), not inverted.
+  std::vector<double*> landmarks;
+  for (auto& [id, t] : tracks_)
+    if (t.landmark) landmarks.push_back(t.lm.data());
   Information info;
-  if (!information(problem, &info)) return;
+  if (!information(problem, &info, {}, landmarks)) return;
   // The SD ambiguities involved, their covariance, the DD transform.
   std::vector<int> sd_of, cols;
   auto index_of = [&](int amb) {
@@ -1004,7 +1106,7 @@ void SlidingWindow::resolve(ceres::Problem* problem,
   if (!hold_ids.empty()) {
     Information float_info;
     Eigen::MatrixXd q_float;
-    if (information(problem, &float_info, hold_ids)) {
+    if (information(problem, &float_info, hold_ids, landmarks)) {
       std::vector<int> float_cols;
       float_cols.reserve(sd_of.size());
       for (int amb : sd_of) {

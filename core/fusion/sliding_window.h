@@ -200,6 +200,14 @@ struct SolveReport {
   int n_visual_outliers = 0;
   int n_landmarks_dropped = 0;
   int n_landmarks_created = 0;
+  // The Ceres problem of the (last) solve: residual and parameter blocks, the tangent-space
+  // parameters, the residuals, and the GNSS factors among the blocks (DD code, DD carrier, Doppler,
+  // holds excluded, initial link / ambiguity priors included).
+  int n_residual_blocks = 0;
+  int n_parameter_blocks = 0;
+  int n_effective_parameters = 0;
+  int n_residuals = 0;
+  int n_gnss_residual_blocks = 0;
 };
 
 class SlidingWindow {

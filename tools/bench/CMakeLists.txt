@@ -89,9 +89,21 @@ if(TARGET canyon_sim)
     CANYON_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
 endif()
 
+# Seed B's tightly coupled GNSS-RTK / visual / inertial window update on a simulated canyon-1
+# slice, with rnx2rtkp -p 2 on the same files (smoke test: tests/CMakeLists.txt).
+if(TARGET canyon_sim)
+  add_executable(bench_gvio bench_gvio.cc)
+  target_link_libraries(bench_gvio PRIVATE canyon_tools_lib canyon_config canyon_sim canyon_drivers
+                                           canyon_core benchmark::benchmark)
+  target_compile_definitions(bench_gvio PRIVATE
+    CANYON_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    CANYON_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  add_dependencies(bench_gvio canyon)
+endif()
+
 # The benchmarks are tools: they see tools/ (vs_rtklib.h, street_drive.h, the simulator's street).
 foreach(bench bench_spp bench_ubx bench_ubx_resync bench_rtcm3 bench_velodyne bench_wls bench_daemon_latency bench_swm bench_nlos
-              bench_sim_lidar bench_rtk bench_fusion bench_lio bench_integrity)
+              bench_sim_lidar bench_rtk bench_fusion bench_lio bench_integrity bench_gvio)
   if(TARGET ${bench})
     canyon_layer(${bench} tools)
   endif()
