@@ -896,9 +896,10 @@ SolveReport SlidingWindow::solve(Marginalize marginalize, int max_iterations) {
     std::vector<double*> blocks;
     problem.GetParameterBlocks(&blocks);
     for (double* b : blocks) ordering->AddElementToGroup(b, 1);
-    for (auto& [id, t] : tracks_)
+    for (auto& [id, t] : tracks_) {
       if (t.landmark && problem.HasParameterBlock(t.lm.data()))
         ordering->AddElementToGroup(t.lm.data(), 0);
+    }
     o.linear_solver_ordering = ordering;
     o.linear_solver_type = ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)
                                ? ceres::SPARSE_SCHUR

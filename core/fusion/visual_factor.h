@@ -24,6 +24,7 @@
 #pragma once
 
 #include <ceres/autodiff_cost_function.h>
+#include <ceres/sized_cost_function.h>
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
@@ -78,11 +79,21 @@ class VisualFactor {
     return true;
   }
 
+  // The factor with the analytic Jacobians below (VisualCost); create_autodiff: with automatic
+  // ones (the test holds the two to each other).
   static ceres::CostFunction* create(const Eigen::Vector2d& observed_xy,
-                                     const CameraExtrinsic& extrinsic, double sigma_normalized) {
+                                     const CameraExtrinsic& extrinsic, double sigma_normalized);
+  static ceres::CostFunction* create_autodiff(const Eigen::Vector2d& observed_xy,
+                                              const CameraExtrinsic& extrinsic,
+                                              double sigma_normalized) {
     return new ceres::AutoDiffCostFunction<VisualFactor, 2, 7, 7, 3>(
         new VisualFactor(observed_xy, extrinsic, sigma_normalized));
   }
+
+  const Eigen::Vector2d& observed() const { return observed_; }
+  const Eigen::Quaterniond& q_bc() const { return q_bc_; }
+  const Eigen::Vector3d& t_bc() const { return t_bc_; }
+  double inv_sigma() const { return inv_sigma_; }
 
  private:
   Eigen::Vector2d observed_;
@@ -90,6 +101,102 @@ class VisualFactor {
   Eigen::Vector3d t_bc_;
   double inv_sigma_;
 };
+
+// VisualFactor with analytic Jacobians in the ambient coordinates (p, q x y z w) the automatic
+// ones take, so the pose manifold maps both alike. The rotations are Eigen's q * v = v + 2 w
+// (u x v) + 2 u x (u x v) (q = (u, w)) differentiated as written, which the automatic
+// Jacobians differentiate too: d/dw = 2 u x v, d/du = -2 w [v]x + 2 ((u.v) I + u v^T - 2 v u^T),
+// d/dv = I + 2 w [u]x + 2 [u]x^2 (the conjugate: u -> -u, d/du negated in its first term).
+// The automatic ones cost a third of a window solve with 150 landmarks (bench_gvio, perf).
+class VisualCost final : public ceres::SizedCostFunction<2, 7, 7, 3> {
+ public:
+  explicit VisualCost(const VisualFactor& f) : f_(f), r_bc_(f.q_bc().toRotationMatrix()) {}
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    using M3 = Eigen::Matrix3d;
+    using V3 = Eigen::Vector3d;
+    const double* pose_a = parameters[0];
+    const double* pose_j = parameters[1];
+    const double* lm = parameters[2];
+    const V3 pa(pose_a[0], pose_a[1], pose_a[2]), pj(pose_j[0], pose_j[1], pose_j[2]);
+    const V3 ua(pose_a[3], pose_a[4], pose_a[5]), uj(pose_j[3], pose_j[4], pose_j[5]);
+    const double wa = pose_a[6], wj = pose_j[6];
+    const double rho = lm[2];
+    const V3 p_ca = V3(lm[0], lm[1], 1.0) / rho;
+    const V3 a = r_bc_ * p_ca + f_.t_bc();
+    const V3 p_w = rotate(ua, wa, a) + pa;
+    const V3 d = p_w - pj;
+    const V3 b = rotate(-uj, wj, d);
+    const V3 p = r_bc_.transpose() * (b - f_.t_bc());
+    const double s = f_.inv_sigma();
+    residuals[0] = (p.x() / p.z() - f_.observed().x()) * s;
+    residuals[1] = (p.y() / p.z() - f_.observed().y()) * s;
+    if (jacobians == nullptr) return true;
+    Eigen::Matrix<double, 2, 3> dr_dp;
+    const double iz = 1.0 / p.z();
+    dr_dp << s * iz, 0.0, -s * p.x() * iz * iz, 0.0, s * iz, -s * p.y() * iz * iz;
+    const Eigen::Matrix<double, 2, 3> dr_db = dr_dp * r_bc_.transpose();
+    const M3 m_j = rotate_dv(-uj, wj);
+    const Eigen::Matrix<double, 2, 3> dr_dpw = dr_db * m_j;
+    if (jacobians[0] != nullptr) {
+      Eigen::Map<Eigen::Matrix<double, 2, 7, Eigen::RowMajor>> j(jacobians[0]);
+      j.leftCols<3>() = dr_dpw;
+      j.rightCols<4>() = dr_dpw * rotate_dq(ua, wa, a, false);
+    }
+    if (jacobians[1] != nullptr) {
+      Eigen::Map<Eigen::Matrix<double, 2, 7, Eigen::RowMajor>> j(jacobians[1]);
+      j.leftCols<3>() = -dr_dpw;
+      j.rightCols<4>() = dr_db * rotate_dq(uj, wj, d, true);
+    }
+    if (jacobians[2] != nullptr) {
+      M3 dpc;
+      dpc << 1.0 / rho, 0.0, -lm[0] / (rho * rho), 0.0, 1.0 / rho, -lm[1] / (rho * rho), 0.0, 0.0,
+          -1.0 / (rho * rho);
+      Eigen::Map<Eigen::Matrix<double, 2, 3, Eigen::RowMajor>> j(jacobians[2]);
+      j = dr_dpw * rotate_dv(ua, wa) * r_bc_ * dpc;
+    }
+    return true;
+  }
+
+ private:
+  // Eigen's q * v for q = (u, w): v + 2 w (u x v) + 2 u x (u x v).
+  static Eigen::Vector3d rotate(const Eigen::Vector3d& u, double w, const Eigen::Vector3d& v) {
+    const Eigen::Vector3d uv = 2.0 * u.cross(v);
+    return v + w * uv + u.cross(uv);
+  }
+  static Eigen::Matrix3d rotate_dv(const Eigen::Vector3d& u, double w) {
+    const Eigen::Matrix3d k = cross_matrix(u);
+    return Eigen::Matrix3d::Identity() + 2.0 * w * k + 2.0 * k * k;
+  }
+  // d rotate / d (u x, u y, u z, w); conjugate: the rotation is by (-u, w), the columns still
+  // with respect to u.
+  static Eigen::Matrix<double, 3, 4> rotate_dq(const Eigen::Vector3d& u, double w,
+                                               const Eigen::Vector3d& v, bool conjugate) {
+    const Eigen::Vector3d uu = conjugate ? Eigen::Vector3d(-u) : u;
+    Eigen::Matrix<double, 3, 4> out;
+    const Eigen::Matrix3d du =
+        -2.0 * w * cross_matrix(v) + 2.0 * (uu.dot(v) * Eigen::Matrix3d::Identity() +
+                                            uu * v.transpose() - 2.0 * v * uu.transpose());
+    out.leftCols<3>() = conjugate ? Eigen::Matrix3d(-du) : du;
+    out.col(3) = 2.0 * uu.cross(v);
+    return out;
+  }
+  static Eigen::Matrix3d cross_matrix(const Eigen::Vector3d& v) {
+    Eigen::Matrix3d k;
+    k << 0.0, -v.z(), v.y(), v.z(), 0.0, -v.x(), -v.y(), v.x(), 0.0;
+    return k;
+  }
+
+  VisualFactor f_;
+  Eigen::Matrix3d r_bc_;
+};
+
+inline ceres::CostFunction* VisualFactor::create(const Eigen::Vector2d& observed_xy,
+                                                 const CameraExtrinsic& extrinsic,
+                                                 double sigma_normalized) {
+  return new VisualCost(VisualFactor(observed_xy, extrinsic, sigma_normalized));
+}
 
 // The anchor keyframe's own observation of its landmark: ((x, y) - (x_a, y_a)) / sigma.
 class AnchorFactor {

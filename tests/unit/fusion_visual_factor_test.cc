@@ -17,6 +17,7 @@
 #include <map>
 #include <memory>
 #include <random>
+#include <span>
 #include <vector>
 
 #include "core/fusion/sliding_window.h"
@@ -85,6 +86,55 @@ TEST(VisualFactor, JacobiansMatchCentralDifferencesAtRandomStates) {
     }
   }
   std::printf("[ visual ] worst relative Jacobian error over 50 random states: %.2e\n", worst);
+}
+
+// The analytic Jacobians (VisualFactor::create) against the automatic ones (create_autodiff) in
+// the ambient coordinates, residuals too, at random states whose quaternions are scaled off the
+// unit sphere by up to 10 % (Ceres evaluates at whatever the blocks hold): the same function
+// differentiated two ways agrees to rounding.
+TEST(VisualFactor, AnalyticJacobiansEqualTheAutomaticOnes) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  double worst = 0.0;
+  for (int trial = 0; trial < 200; ++trial) {
+    CameraExtrinsic e;
+    e.camera_to_body = random_rotation(&rng, M_PI);
+    e.camera_in_body_m = Eigen::Vector3d(u(rng), u(rng), u(rng));
+    const Eigen::Quaterniond qa = random_rotation(&rng, M_PI), qj = random_rotation(&rng, M_PI);
+    std::vector<double> a = pose_vector(Eigen::Vector3d(5 * u(rng), 5 * u(rng), u(rng)), qa);
+    std::vector<double> j = pose_vector(Eigen::Vector3d(5 * u(rng), 5 * u(rng), u(rng)), qj);
+    for (int k = 3; k < 7; ++k) {
+      a[static_cast<std::size_t>(k)] *= 1.0 + 0.1 * u(rng);
+      j[static_cast<std::size_t>(k)] *= 1.0 + 0.1 * u(rng);
+    }
+    const std::vector<double> lm{0.5 * u(rng), 0.5 * u(rng), 0.1 + 0.09 * u(rng)};
+    const Eigen::Vector2d obs(0.3 * u(rng), 0.2 * u(rng));
+    const std::unique_ptr<ceres::CostFunction> an(VisualFactor::create(obs, e, 1e-3));
+    const std::unique_ptr<ceres::CostFunction> ad(VisualFactor::create_autodiff(obs, e, 1e-3));
+    const double* params[3] = {a.data(), j.data(), lm.data()};
+    std::array<double, 2> r_an{}, r_ad{};
+    std::array<std::array<double, 14>, 2> j_an{}, j_ad{};
+    std::array<double, 6> l_an{}, l_ad{};
+    double* jac_an[3] = {j_an[0].data(), j_an[1].data(), l_an.data()};
+    double* jac_ad[3] = {j_ad[0].data(), j_ad[1].data(), l_ad.data()};
+    ASSERT_TRUE(an->Evaluate(params, r_an.data(), jac_an));
+    ASSERT_TRUE(ad->Evaluate(params, r_ad.data(), jac_ad));
+    auto rel = [](std::span<const double> x, std::span<const double> y) {
+      double d = 0.0, m = 1e-12;
+      for (std::size_t i = 0; i < x.size(); ++i) {
+        d = std::max(d, std::fabs(x[i] - y[i]));
+        m = std::max(m, std::fabs(y[i]));
+      }
+      return d / m;
+    };
+    for (const double err :
+         {rel(r_an, r_ad), rel(j_an[0], j_ad[0]), rel(j_an[1], j_ad[1]), rel(l_an, l_ad)}) {
+      EXPECT_LT(err, 1e-9) << "trial " << trial;
+      worst = std::max(worst, err);
+    }
+  }
+  std::printf("[ visual ] analytic vs automatic Jacobians, 200 states: worst relative %.2e\n",
+              worst);
 }
 
 // A street drive: 6-10 m/s along x (speeding up and slowing down at up to 1.1 m/s^2: a VIO's
