@@ -889,8 +889,10 @@ SolveReport SlidingWindow::solve(Marginalize marginalize, int max_iterations) {
                              ? ceres::SPARSE_NORMAL_CHOLESKY
                              : ceres::DENSE_NORMAL_CHOLESKY;
   // With visual landmarks (3 parameters each, each factor on one of them): the Schur complement,
-  // landmarks eliminated first, as in bundle adjustment (bench_gvio: 200 landmarks are ~600 of
-  // the ~850 tangent parameters of ten keyframes).
+  // landmarks eliminated first, as in bundle adjustment, and the reduced system (keyframes, link,
+  // ambiguities: ~260 parameters of ten keyframes, coupled through the ambiguities) dense.
+  // bench_gvio (150 landmarks, canyon 1): CPU per window update 39 ms with SPARSE_SCHUR, 28 ms
+  // with DENSE_SCHUR (the same estimates).
   if (report.n_landmarks > 0) {
     auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
     std::vector<double*> blocks;
@@ -901,9 +903,7 @@ SolveReport SlidingWindow::solve(Marginalize marginalize, int max_iterations) {
         ordering->AddElementToGroup(t.lm.data(), 0);
     }
     o.linear_solver_ordering = ordering;
-    o.linear_solver_type = ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)
-                               ? ceres::SPARSE_SCHUR
-                               : ceres::DENSE_SCHUR;
+    o.linear_solver_type = ceres::DENSE_SCHUR;
   }
   o.max_num_iterations = max_iterations > 0 ? max_iterations : options_.max_iterations;
   o.max_solver_time_in_seconds = options_.max_solver_time_s;
