@@ -26,14 +26,25 @@ std::string where(std::string_view origin, const YAML::Node& n) {
 
 // Reads the scalar keys of one section into `o` through its parameter table: the key must be in
 // the table, the value a number inside the range (and whole where the table says so).
+// `text_key` (optional) takes the section's keys that are not numbers first: true when it took
+// the key, an error when its value is wrong.
+template <typename Options>
+using TextKey = Result<bool> (*)(const std::string& full, const YAML::Node& key,
+                                 const YAML::Node& value, std::string_view origin, Options* o);
 template <typename Options>
 Result<bool> apply_section(const YAML::Node& node, std::span<const ParamSpec<Options>> specs,
-                           std::string_view path, std::string_view origin, Options* o) {
+                           std::string_view path, std::string_view origin, Options* o,
+                           TextKey<Options> text_key = nullptr) {
   if (!node.IsMap())
     return Error{where(origin, node) + ": " + std::string(path) + ": expected a map"};
   for (const auto& kv : node) {
     const std::string key = kv.first.as<std::string>();
     const std::string full = std::string(path) + "." + key;
+    if (text_key != nullptr) {
+      const Result<bool> took = text_key(full, kv.first, kv.second, origin, o);
+      if (!took) return took.error();
+      if (*took) continue;
+    }
     const ParamSpec<Options>* s = find_param(specs, key);
     if (s == nullptr) return Error{where(origin, kv.first) + ": " + full + ": unknown key"};
     double v = 0.0;
@@ -54,6 +65,31 @@ Result<bool> apply_section(const YAML::Node& node, std::span<const ParamSpec<Opt
   }
   return true;
 }
+
+// rtk_ig.robust_loss: a name, not a number.
+Result<bool> rtk_ig_text_key(const std::string& full, const YAML::Node& key,
+                             const YAML::Node& value, std::string_view origin, RtkIgConfig* o) {
+  if (key.as<std::string>() != "robust_loss") return false;
+  const std::string name = value.IsScalar() ? value.as<std::string>() : std::string();
+  if (!parse_robust_loss(name, &o->robust_loss)) {
+    return Error{where(origin, value) + ": " + full + ": '" + name +
+                 "' is not none, huber or cauchy"};
+  }
+  return true;
+}
+
+constexpr ParamSpec<RtkIgConfig> kRtkIgParams[] = {
+    {"robust_threshold", "1", 0.5, 10.0, &RtkIgConfig::robust_threshold, false,
+     "the window's Huber / Cauchy threshold on the SD code and Doppler, in robust-scale units"},
+    {"gate_false_alarm", "1", 0.0, 0.5, &RtkIgConfig::gate_false_alarm, false,
+     "signals beyond the two-sided normal quantile of this false alarm (robust-scale units) "
+     "leave the solve (0 = no gate)"},
+    {"exclude_wls_fde", "1", 0.0, 1.0, &RtkIgConfig::exclude_wls_fde, true,
+     "1: the code and Doppler of satellites the epoch's WLS excluded by FDE stay out"},
+    {"code_variance_weighted", "1", 0.0, 1.0, &RtkIgConfig::code_variance_weighted, true,
+     "1: the AR gate's code variance factor over the code the window weighted; 0: over the raw "
+     "SDs"},
+};
 
 Result<Eigen::Isometry3d> read_matrix(const YAML::Node& n, std::string_view path,
                                       std::string_view origin) {
@@ -76,6 +112,21 @@ Result<Eigen::Isometry3d> read_matrix(const YAML::Node& n, std::string_view path
 }
 
 }  // namespace
+
+std::span<const ParamSpec<RtkIgConfig>> rtk_ig_params() { return kRtkIgParams; }
+
+bool parse_robust_loss(std::string_view name, RobustLoss* out) {
+  if (name == "none") {
+    *out = RobustLoss::kNone;
+  } else if (name == "huber") {
+    *out = RobustLoss::kHuber;
+  } else if (name == "cauchy") {
+    *out = RobustLoss::kCauchy;
+  } else {
+    return false;
+  }
+  return true;
+}
 
 SeedaConfig default_seeda_config() {
   SeedaConfig c;
@@ -130,6 +181,8 @@ Result<SeedaConfig> parse_seeda_config(std::string_view yaml_text, std::string_v
           }
           if (!r) return r.error();
         }
+      } else if (section == "rtk_ig") {
+        r = apply_section(n, rtk_ig_params(), "rtk_ig", origin, &c.rtk_ig, &rtk_ig_text_key);
       } else if (section == "extrinsic") {
         if (!n.IsMap()) return Error{where(origin, n) + ": extrinsic: expected a map"};
         for (const auto& sub : n) {
@@ -149,7 +202,7 @@ Result<SeedaConfig> parse_seeda_config(std::string_view yaml_text, std::string_v
         }
       } else {
         return Error{where(origin, kv.first) + ": " + section +
-                     ": unknown section (lidar, nlos, camera, weighting, extrinsic)"};
+                     ": unknown section (lidar, nlos, camera, weighting, extrinsic, rtk_ig)"};
       }
       if (!r) return r.error();
     }
@@ -243,6 +296,11 @@ fusion::RtkIgOptions seeda_rtk_ig_options(const SeedaConfig& config, const rtk::
   o.window.code_variance_time_constant_s = rtk.code_variance_time_constant_s;
   o.window.wrong_fix_check = rtk.wrong_fix_check;
   o.window.wrong_fix_false_alarm = rtk.wrong_fix_false_alarm;
+  o.window.gnss_robust_loss = config.rtk_ig.robust_loss;
+  o.window.gnss_robust_threshold = config.rtk_ig.robust_threshold;
+  o.window.gnss_gate_false_alarm = config.rtk_ig.gate_false_alarm;
+  o.window.ar_code_variance_weighted = config.rtk_ig.code_variance_weighted != 0.0;
+  o.exclude_wls_fde = config.rtk_ig.exclude_wls_fde != 0.0;
   return o;
 }
 

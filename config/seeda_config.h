@@ -3,9 +3,11 @@
 #pragma once
 
 #include <Eigen/Geometry>
+#include <span>
 #include <string>
 #include <string_view>
 
+#include "core/common/param_spec.h"
 #include "core/common/result.h"
 #include "core/fusion/lio.h"
 #include "core/fusion/rtk_ig_stage.h"
@@ -24,8 +26,24 @@ namespace canyon {
 //   weighting: cn0_weighting_params() (seed Eq. 12 T, a, A, F)
 //   camera:    camera_nlos_params() (core/nlos/camera_nlos.h; --nlos camera|fused)
 //   extrinsic: body_T_lidar: [16 numbers row-major], body_T_imu: [16 numbers row-major]
+//   rtk_ig:    rtk_ig_params() and robust_loss: none | huber | cauchy (RTK-IG's robust window)
 // The extrinsic default is UrbanNav-HK-Data20190428's extrinsic.yaml body_T_LiDAR (HDL-32E
 // rotated +90 deg in yaw, 0.28 m below the body origin); the IMU defines the body frame.
+// RTK-IG's robust code and Doppler (fusion::WindowOptions gnss_robust_loss,
+// gnss_robust_threshold, gnss_gate_false_alarm, ar_code_variance_weighted;
+// fusion::RtkIgOptions::exclude_wls_fde), the `rtk_ig:` section; `canyon solve`'s --rtk-ig-*
+// flags override it.
+struct RtkIgConfig {
+  RobustLoss robust_loss = fusion::WindowOptions{}.gnss_robust_loss;
+  double robust_threshold = fusion::WindowOptions{}.gnss_robust_threshold;
+  double gate_false_alarm = fusion::WindowOptions{}.gnss_gate_false_alarm;
+  double exclude_wls_fde = fusion::RtkIgOptions{}.exclude_wls_fde ? 1.0 : 0.0;
+  double code_variance_weighted = fusion::WindowOptions{}.ar_code_variance_weighted ? 1.0 : 0.0;
+};
+std::span<const ParamSpec<RtkIgConfig>> rtk_ig_params();
+// "none", "huber", "cauchy"; false for any other name.
+bool parse_robust_loss(std::string_view name, RobustLoss* out);
+
 struct SeedaConfig {
   LidarOdometryOptions lidar;
   NlosOptions nlos;
@@ -34,6 +52,7 @@ struct SeedaConfig {
   bool weighting_given = false;  // else the solver's --weighting choice stands
   Eigen::Isometry3d body_T_lidar = Eigen::Isometry3d::Identity();
   Eigen::Isometry3d body_T_imu = Eigen::Isometry3d::Identity();
+  RtkIgConfig rtk_ig;
 };
 SeedaConfig default_seeda_config();
 // Errors read "origin:line:col: section.key: value outside [min, max] unit" or name the unknown
@@ -63,7 +82,8 @@ fusion::RtkLioOptions seeda_rtk_lio_options(const fusion::LioOptions& lio, bool 
 
 // RTK-IG (core/fusion/rtk_ig_stage.h) as `canyon solve --mode rtk-ig` (and a canyond rung) build
 // it: the RTK options, and the window of the LIO's builder (local gravity, the antenna lever arm
-// from body_T_imu, the newest covariance, the solver budget) with ambiguity resolution on.
+// from body_T_imu, the newest covariance, the solver budget) with ambiguity resolution on, and the
+// file's rtk_ig section.
 fusion::RtkIgOptions seeda_rtk_ig_options(const SeedaConfig& config, const rtk::RtkOptions& rtk,
                                           const Eigen::Vector3d& approx_ecef_m,
                                           double max_solver_time_s);

@@ -363,9 +363,15 @@ void SlidingWindow::add_gnss_epoch(const ImuPreintegration& pre, const Eigen::Ve
   e.link.gravity_m_s2 = gravity_;
   e.link.lever_arm_m = options_.lever_arm_m;
   e.link.anchor = anchor_;
-  // The code's variance factor over the epochs (the wrong-fix protection's success rate).
+  // The code's variance factor over the epochs (the wrong-fix protection's success rate): over
+  // the window's weighted code at the epoch's first solve (count_code_variance), or here over
+  // the raw SDs.
   const double t_s = k.state.t_s + pre.dt_s();
-  code_variance_.update(sd, have_gnss_t_ ? t_s - last_gnss_t_s_ : 0.0);
+  e.dt_s = have_gnss_t_ ? t_s - last_gnss_t_s_ : 0.0;
+  if (!options_.ar_code_variance_weighted) {
+    code_variance_.update(sd, e.dt_s);
+    e.counted = true;
+  }
   last_gnss_t_s_ = t_s;
   have_gnss_t_ = true;
   for (const rtk::SingleDifference& d : sd) {
@@ -458,6 +464,74 @@ void SlidingWindow::reweight_gnss() {
         abs_u[i] = std::fabs(r[i] - m) / e.doppler[i].sigma_m_s;
       scale = std::max(1.0, 1.4826 * median_of(abs_u));
       for (std::size_t i = 0; i < r.size(); ++i) e.doppler_w[i] = weight(abs_u[i] / scale);
+    }
+  }
+}
+
+void SlidingWindow::count_code_variance() {
+  for (Keyframe& k : keyframes_) {
+    for (GnssEpoch& e : k.gnss) {
+      if (e.counted) continue;
+      e.counted = true;
+      Eigen::Vector3d p, v;
+      antenna_ecef<double>(e.link, k.state.pose.data(), k.state.motion.data(), link_.data(), &p,
+                           &v);
+      // rtk::CodeVarianceFactor::update's least squares (Sherman-Morrison per block, the
+      // position taken out; the range with its Sagnac term, as the SDs' model), each signal's SD
+      // variance divided by its weight. A gated signal
+      // (kGatedWeight) is out of the fit and of the degrees of freedom; a gated reference leaves
+      // its block's common term to the others (one row less).
+      Eigen::Matrix3d info = Eigen::Matrix3d::Zero();
+      Eigen::Vector3d u = Eigen::Vector3d::Zero();
+      double chi2 = 0.0;
+      int n_dd = 0;
+      for (std::size_t b = 0; b < e.code.size(); ++b) {
+        const DdBlock& blk = e.code[b];
+        const std::vector<double>& w = e.code_w[b];
+        auto in_fit = [](double x) { return x > 2.0 * kGatedWeight; };
+        const Eigen::Vector3d dr = blk.ref.sat_pos_ecef_m - p;
+        const double rr = geo::geometric_range<double>(blk.ref.sat_pos_ecef_m, p) + blk.ref.rest_m -
+                          blk.ref.observed_m;
+        const Eigen::Vector3d er = dr.normalized();
+        const double var_r = blk.ref.sigma_m * blk.ref.sigma_m / w[0];
+        Eigen::Matrix3d saa = Eigen::Matrix3d::Zero();
+        Eigen::Vector3d sav = Eigen::Vector3d::Zero(), sa = Eigen::Vector3d::Zero();
+        double svv = 0.0, sv = 0.0, sw = 0.0;
+        int rows = 0;
+        for (std::size_t i = 0; i < blk.sats.size(); ++i) {
+          const DdSignal& x = blk.sats[i];
+          const Eigen::Vector3d d = x.sat_pos_ecef_m - p;
+          const double vi =
+              (geo::geometric_range<double>(x.sat_pos_ecef_m, p) + x.rest_m - x.observed_m) - rr;
+          const double wi = w[i + 1] / (x.sigma_m * x.sigma_m);
+          if (!std::isfinite(vi) || !(wi > 0.0)) continue;
+          const Eigen::Vector3d a = er - d.normalized();
+          saa.noalias() += (wi * a) * a.transpose();
+          sav += (wi * vi) * a;
+          sa += wi * a;
+          svv += wi * vi * vi;
+          sv += wi * vi;
+          sw += wi;
+          rows += in_fit(w[i + 1]) ? 1 : 0;
+        }
+        if (!in_fit(w[0])) rows = std::max(0, rows - 1);
+        if (!(var_r > 0.0) || !std::isfinite(var_r) || sw <= 0.0) continue;
+        const double gamma = 1.0 / var_r + sw;
+        info.noalias() += saa - sa * sa.transpose() / gamma;
+        u += sav - sa * (sv / gamma);
+        chi2 += svv - sv * sv / gamma;
+        n_dd += rows;
+      }
+      double chi2_min = 0.0, dof = 0.0;
+      if (n_dd > 3) {
+        const Eigen::LDLT<Eigen::Matrix3d> ldlt(info);
+        const Eigen::Vector3d dd = ldlt.vectorD();
+        if (ldlt.info() == Eigen::Success && dd.minCoeff() > 1e-9 * dd.maxCoeff()) {
+          chi2_min = std::max(0.0, chi2 - u.dot(ldlt.solve(u)));
+          dof = n_dd - 3;
+        }
+      }
+      code_variance_.add(chi2_min, dof, e.dt_s);
     }
   }
 }
@@ -752,6 +826,7 @@ SolveReport SlidingWindow::solve(Marginalize marginalize, int max_iterations) {
     }
   }
   reweight_gnss();
+  count_code_variance();
   reject_visual_outliers(options_.visual_gate_px, &report);
   report.n_landmarks_created = triangulate_tracks();
   ceres::Problem problem;

@@ -122,7 +122,15 @@ struct WindowOptions {
   // epoch's DD code or DD carrier residuals fail a chi-square test (false alarm
   // wrong_fix_false_alarm, rtk::chi2_upper_quantile) after the fixed solve is taken back: its
   // holds go and the window returns to the float.
+  // ar_code_variance_weighted: the factor's chi^2 is the window's own code model, each epoch's
+  // code DD blocks with the robust weights (gnss_robust_loss, the gate) the solve gives them, at
+  // the window's estimate when the epoch is first solved (its IMU prediction), less the three
+  // position degrees of freedom; a gated signal's row is not counted. Without it (the RTK
+  // stage's form) the factor is over every SD the front end formed, NLOS and FDE exclusions
+  // included, which the window has already taken out: on canyon 1 it was 5-20 and the success
+  // rate of a 0.1-cycle ADOP float below 0.3.
   bool ar_code_variance_factor = true;
+  bool ar_code_variance_weighted = true;
   double code_variance_time_constant_s = 30.0;
   bool wrong_fix_check = true;
   double wrong_fix_false_alarm = 1e-3;
@@ -280,6 +288,9 @@ class SlidingWindow {
     // the reference, then its satellites) and of the Doppler rows; 1 = the model sigma.
     std::vector<std::vector<double>> code_w;
     std::vector<double> doppler_w;
+    // Time since the previous GNSS epoch; counted: in the code variance factor.
+    double dt_s = 0.0;
+    bool counted = false;
   };
   struct Ambiguity {
     SatId sat;
@@ -327,6 +338,8 @@ class SlidingWindow {
   void gnss_factors(Keyframe& k, std::vector<Term>* out);
   // The robust weights of every epoch in the window at the current estimate.
   void reweight_gnss();
+  // The code variance factor (ar_code_variance_weighted) over the epochs not yet counted.
+  void count_code_variance();
   void initial_gnss_priors(std::vector<Term>* terms, bool fold);
   // Visual tracks: each keyframe's observation (oldest first); a landmark's anchor is the first.
   struct TrackObs {

@@ -115,12 +115,12 @@ TEST(RtkIgStage, NagoyaStaticPairFixesInTheWindow) {
 // draws 15 + Exp(80) m), the same 30 Nagoya epochs. Without a robust window the 80 m enters at
 // its code sigma and pulls the float by metres (80 m over a dozen satellites' code). With the
 // window's own gate (the WLS's FDE left off, so the window's part is what is tested) the
-// satellite leaves the code and the float stays at the clean pair's decimetres. (Neither run
-// fixes: the code's a-posteriori variance factor of the AR gate is taken over the raw SDs, the
-// 80 m included, and holds every fix back; see REPORT-h22-seedb.)
+// satellite leaves the code and the float stays at the clean pair's decimetres.
 struct InjectedRun {
   int fixed_after_10 = 0;  // reported
   double mean_2d_m = 1e9;  // of every window epoch after 10, fixed or float
+  double fixed_max_2d_m = 0.0;
+  double max_code_variance_factor = 0.0;  // of the epochs after 10
 };
 InjectedRun run_with_injected_code_error(const RtkIgOptions& o, double error_m) {
   NagoyaPair pair(o.window.gravity_m_s2);
@@ -142,10 +142,14 @@ InjectedRun run_with_injected_code_error(const RtkIgOptions& o, double error_m) 
     const EpochContext ctx = pair.context(e, k);
     stage.process(ctx, &sol);
     if (k < 10 || !stage.info().window_epoch) continue;
-    out.fixed_after_10 += sol.quality == NavQuality::kRtkFixed ? 1 : 0;
+    const bool fix = sol.quality == NavQuality::kRtkFixed;
+    out.fixed_after_10 += fix ? 1 : 0;
     const Eigen::Vector3d enu = geo::ecef_to_enu(sol.ecef_m, pair.truth);
     sum_2d += std::hypot(enu.x(), enu.y());
     ++n_2d;
+    if (fix) out.fixed_max_2d_m = std::max(out.fixed_max_2d_m, std::hypot(enu.x(), enu.y()));
+    out.max_code_variance_factor =
+        std::max(out.max_code_variance_factor, stage.info().report.code_variance_factor);
   }
   if (n_2d > 0) out.mean_2d_m = sum_2d / n_2d;
   return out;
@@ -169,6 +173,36 @@ TEST(RtkIgStage, WindowGateKeepsAnInjected80mCodeErrorOut) {
   // can fail), and the gate takes out at least 90 % of it.
   EXPECT_GE(plain.mean_2d_m, 2.0);
   EXPECT_LE(robust.mean_2d_m, 0.1 * plain.mean_2d_m);
+}
+
+// The same 80 m on one satellite, now for the ambiguities: the AR gate's code variance factor is
+// over the code the window weighted (WindowOptions::ar_code_variance_weighted), so the gated
+// satellite leaves it as it leaves the solve, and the float, as good as the clean pair's, fixes
+// to the same millimetres. Over the raw SDs (the RTK stage's form, the option off) the 80 m row
+// makes the factor hundreds and no epoch fixes: the check that the test can fail.
+TEST(RtkIgStage, AmbiguitiesFixWithAnInjected80mCodeErrorGated) {
+  CANYON_REQUIRE_SHARED("matrtklib_static_nagoya_rtk/rover.obs.gz");
+  RtkIgOptions o = RtkIgOptions::defaults();
+  o.window.max_keyframes = 5;
+  o.window.max_solver_time_s = kNoSolverBudget_s;
+  o.first_keyframe.velocity_m_s = 0.01;
+  o.exclude_wls_fde = false;
+  const InjectedRun weighted = run_with_injected_code_error(o, 80.0);
+  o.window.ar_code_variance_weighted = false;
+  const InjectedRun raw = run_with_injected_code_error(o, 80.0);
+  std::printf(
+      "[ rtk-ig 80 m AR ] weighted factor: %d/20 fixed (max %.4f m), factor max %.2f; raw SDs: "
+      "%d/20, factor max %.1f\n",
+      weighted.fixed_after_10, weighted.fixed_max_2d_m, weighted.max_code_variance_factor,
+      raw.fixed_after_10, raw.max_code_variance_factor);
+  // The clean pair fixes 20/20 at <= 1 cm (NagoyaStaticPairFixesInTheWindow).
+  EXPECT_GE(weighted.fixed_after_10, 18);
+  EXPECT_LE(weighted.fixed_max_2d_m, 0.01);
+  // A correct code model's factor is about 1 (chi^2 per degree of freedom); 3 leaves room for
+  // the Nagoya pair's own multipath.
+  EXPECT_LE(weighted.max_code_variance_factor, 3.0);
+  EXPECT_GE(raw.max_code_variance_factor, 10.0);
+  EXPECT_LE(raw.fixed_after_10, 2);
 }
 
 }  // namespace

@@ -103,5 +103,51 @@ TEST(SeedaConfig, ReadsSectionsAndRejectsBadInput) {
   EXPECT_NE(matrix.error().message.find("16 numbers"), std::string::npos);
 }
 
+// RTK-IG's robust options are configuration (canyond and `canyon solve` build RTK-IG through
+// seeda_rtk_ig_options from the same file): the rtk_ig section reaches the window's options, and a
+// value outside its range or an unknown loss names the key, the value and what is allowed.
+TEST(SeedaConfig, RtkIgSectionReachesTheWindowAndRejectsBadValues) {
+  auto ok = parse_seeda_config(
+      "rtk_ig:\n  robust_loss: huber\n  robust_threshold: 1.5\n  gate_false_alarm: 0\n"
+      "  exclude_wls_fde: 0\n  code_variance_weighted: 0\n",
+      "t.yaml");
+  ASSERT_TRUE(ok) << ok.error().message;
+  const fusion::RtkIgOptions o =
+      seeda_rtk_ig_options(*ok, rtk::RtkOptions{}, Eigen::Vector3d::Zero(), 0.03);
+  EXPECT_EQ(o.window.gnss_robust_loss, RobustLoss::kHuber);
+  EXPECT_DOUBLE_EQ(o.window.gnss_robust_threshold, 1.5);
+  EXPECT_DOUBLE_EQ(o.window.gnss_gate_false_alarm, 0.0);
+  EXPECT_FALSE(o.exclude_wls_fde);
+  EXPECT_FALSE(o.window.ar_code_variance_weighted);
+  // Without the section: the window's own defaults.
+  const fusion::RtkIgOptions d = seeda_rtk_ig_options(
+      *parse_seeda_config("", "t.yaml"), rtk::RtkOptions{}, Eigen::Vector3d::Zero(), 0.03);
+  EXPECT_EQ(d.window.gnss_robust_loss, fusion::WindowOptions{}.gnss_robust_loss);
+  EXPECT_DOUBLE_EQ(d.window.gnss_gate_false_alarm, fusion::WindowOptions{}.gnss_gate_false_alarm);
+  EXPECT_TRUE(d.exclude_wls_fde);
+  EXPECT_TRUE(d.window.ar_code_variance_weighted);
+
+  auto range = parse_seeda_config("rtk_ig:\n  gate_false_alarm: 0.7\n", "t.yaml");
+  ASSERT_FALSE(range);
+  EXPECT_NE(range.error().message.find("t.yaml:2:"), std::string::npos) << range.error().message;
+  EXPECT_NE(range.error().message.find("rtk_ig.gate_false_alarm: 0.7 outside [0, 0.5]"),
+            std::string::npos)
+      << range.error().message;
+  auto whole = parse_seeda_config("rtk_ig:\n  exclude_wls_fde: 0.5\n", "t.yaml");
+  ASSERT_FALSE(whole);
+  EXPECT_NE(whole.error().message.find("rtk_ig.exclude_wls_fde: 0.5 is not a whole number"),
+            std::string::npos)
+      << whole.error().message;
+  auto loss = parse_seeda_config("rtk_ig:\n  robust_loss: tukey\n", "t.yaml");
+  ASSERT_FALSE(loss);
+  EXPECT_NE(loss.error().message.find("rtk_ig.robust_loss: 'tukey' is not none, huber or cauchy"),
+            std::string::npos)
+      << loss.error().message;
+  auto unknown = parse_seeda_config("rtk_ig:\n  gate: 0.01\n", "t.yaml");
+  ASSERT_FALSE(unknown);
+  EXPECT_NE(unknown.error().message.find("rtk_ig.gate: unknown key"), std::string::npos)
+      << unknown.error().message;
+}
+
 }  // namespace
 }  // namespace canyon

@@ -96,10 +96,13 @@ struct SolveArgs {
   // (RTK-NE's; canyond's rtk-lio rung).
   std::string rtk_lio_classes = "lio";
   double float_feedback_cov_scale = 30.0;
-  // --mode rtk-ig: the window's robust code / Doppler (WindowOptions) and the WLS's FDE.
-  std::string rtk_ig_robust = "cauchy";
-  double rtk_ig_gate_false_alarm = fusion::WindowOptions{}.gnss_gate_false_alarm;
+  // --mode rtk-ig: the window's robust code / Doppler (WindowOptions) and the WLS's FDE; when
+  // given they override the --config file's rtk_ig section (empty / negative: not given).
+  std::string rtk_ig_robust;
+  double rtk_ig_gate_false_alarm = -1.0;
   bool rtk_ig_no_wls_fde = false;
+  bool rtk_ig_gate_false_alarm_given = false;
+  std::string rtk_ig_log_path;  // per-epoch AR report (CSV)
   bool odometry = false;
   double odometry_sigma_fraction = fusion::RtkLioOptions{}.odometry_sigma_fraction;
   double odometry_vertical_sigma_fraction =
@@ -952,6 +955,7 @@ int run_rtk(const SolveArgs& args) {
   std::vector<ImuSample> imu;
   std::size_t imu_i = 0, ig_epochs = 0, ig_rejected = 0;
   std::vector<double> ig_adop;
+  std::ofstream ig_log;
   if (rtk_ig) {
     if (args.imu_path.empty()) {
       std::fprintf(stderr, "canyon solve: --mode rtk-ig needs --imu (Xsens MTData2)\n");
@@ -971,24 +975,36 @@ int run_rtk(const SolveArgs& args) {
     imu = std::move(samples).value();
     fusion::RtkIgOptions igo =
         seeda_rtk_ig_options(*cfg, options, rover_header.approx_pos_m, fusion::kNoSolverBudget_s);
-    if (args.rtk_ig_robust == "none") {
-      igo.window.gnss_robust_loss = RobustLoss::kNone;
-    } else if (args.rtk_ig_robust == "huber") {
-      igo.window.gnss_robust_loss = RobustLoss::kHuber;
-    } else if (args.rtk_ig_robust != "cauchy") {
+    // The flags given override the configuration's rtk_ig section (seeda_rtk_ig_options).
+    if (!args.rtk_ig_robust.empty() &&
+        !parse_robust_loss(args.rtk_ig_robust, &igo.window.gnss_robust_loss)) {
       std::fprintf(stderr, "canyon solve: --rtk-ig-robust: '%s' is not none, huber or cauchy\n",
                    args.rtk_ig_robust.c_str());
       return 2;
     }
-    if (!(args.rtk_ig_gate_false_alarm >= 0.0 && args.rtk_ig_gate_false_alarm < 0.5)) {
-      std::fprintf(stderr,
-                   "canyon solve: --rtk-ig-gate-false-alarm: %g is outside [0, 0.5) (0 = off)\n",
-                   args.rtk_ig_gate_false_alarm);
-      return 2;
+    if (args.rtk_ig_gate_false_alarm_given) {
+      RtkIgConfig flags = cfg->rtk_ig;
+      flags.gate_false_alarm = args.rtk_ig_gate_false_alarm;
+      std::string err;
+      if (!check_params(flags, rtk_ig_params(), &err)) {
+        std::fprintf(stderr, "canyon solve: --rtk-ig-gate-false-alarm: %s (0 = no gate)\n",
+                     err.c_str());
+        return 2;
+      }
+      igo.window.gnss_gate_false_alarm = args.rtk_ig_gate_false_alarm;
     }
-    igo.window.gnss_gate_false_alarm = args.rtk_ig_gate_false_alarm;
-    igo.exclude_wls_fde = !args.rtk_ig_no_wls_fde;
+    if (args.rtk_ig_no_wls_fde) igo.exclude_wls_fde = false;
     ig = std::make_unique<fusion::RtkIgStage>(igo);
+    if (!args.rtk_ig_log_path.empty()) {
+      ig_log.open(args.rtk_ig_log_path);
+      if (!ig_log) {
+        std::fprintf(stderr, "canyon solve: --rtk-ig-log: cannot write %s\n",
+                     args.rtk_ig_log_path.c_str());
+        return 1;
+      }
+      ig_log << "gpst_s,window,n_amb,n_fixed,fixed,rejected,ratio,model_success,success,"
+                "code_variance_factor,adop_float_cycles\n";
+    }
     if (rover_header.approx_pos_m.norm() > 6.0e6)
       ig->set_initial_position(rover_header.approx_pos_m);
   }
@@ -1076,6 +1092,16 @@ int run_rtk(const SolveArgs& args) {
         ++ig_epochs;
         ig_rejected += gi.report.fix_rejected ? 1 : 0;
         if (gi.report.adop_float_cycles > 0.0) ig_adop.push_back(gi.report.adop_float_cycles);
+      }
+      if (ig_log.is_open()) {
+        const fusion::SolveReport& r = gi.report;
+        char line[256];
+        std::snprintf(line, sizeof(line), "%.3f,%d,%d,%d,%d,%d,%.3f,%.6f,%.6f,%.4g,%.4f\n",
+                      static_cast<double>(t.ns) * 1e-9, gi.window_epoch ? 1 : 0, r.n_ambiguities,
+                      r.n_fixed, r.fixed ? 1 : 0, r.fix_rejected ? 1 : 0, r.ratio,
+                      r.model_success_rate, r.success_rate, r.code_variance_factor,
+                      r.adop_float_cycles);
+        ig_log << line;
       }
       ig_info.quality = sol.status != SolutionStatus::kOk      ? rtk::RtkQuality::kNone
                         : sol.quality == NavQuality::kRtkFixed ? rtk::RtkQuality::kFixed
@@ -1372,14 +1398,19 @@ void add_solve_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--rtk-ig-robust", args->rtk_ig_robust,
                   "--mode rtk-ig: the window's robust loss on the SD code and Doppler, re-weighted "
-                  "before every solve: none, huber, cauchy")
-      ->capture_default_str();
+                  "before every solve: none, huber, cauchy (default: --config's "
+                  "rtk_ig.robust_loss, cauchy)");
   cmd->add_option("--rtk-ig-gate-false-alarm", args->rtk_ig_gate_false_alarm,
                   "--mode rtk-ig: code / Doppler signals beyond the normal quantile of this false "
-                  "alarm (in robust-scale units) leave the solve; 0 = no gate")
-      ->capture_default_str();
+                  "alarm (in robust-scale units) leave the solve; 0 = no gate (default: --config's "
+                  "rtk_ig.gate_false_alarm, 1e-3)")
+      ->each([args](const std::string&) { args->rtk_ig_gate_false_alarm_given = true; });
   cmd->add_flag("--rtk-ig-no-wls-fde", args->rtk_ig_no_wls_fde,
-                "--mode rtk-ig: keep the code of satellites the epoch's WLS excluded by FDE");
+                "--mode rtk-ig: keep the code of satellites the epoch's WLS excluded by FDE "
+                "(--config: rtk_ig.exclude_wls_fde: 0)");
+  cmd->add_option("--rtk-ig-log", args->rtk_ig_log_path,
+                  "--mode rtk-ig: per-epoch ambiguity resolution report (CSV: ratio, success rate "
+                  "with the model's and the scaled Qa, code variance factor, float ADOP)");
   cmd->add_flag("--odometry", args->odometry,
                 "--mode rtk-lio: the LIO's displacement between epochs as the RTK float's motion "
                 "model instead of its constant velocity (measured worse on simulated canyon 1)");

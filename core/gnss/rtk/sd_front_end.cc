@@ -278,14 +278,6 @@ int SdFrontEnd::track(GnssTime t_rover, GnssTime t_base) {
 }
 
 void CodeVarianceFactor::update(std::span<const SingleDifference> sd, double dt_s) {
-  // Exponential forgetting: the sums are a window of about code_variance_time_constant_s.
-  // Long enough that a handful of redundant DDs per epoch add up to tens of degrees of freedom
-  // (one epoch's chi^2 / 4 exceeds 2 one time in eleven with a correct model), short enough
-  // that entering a canyon shows within the window.
-  const double tau = tau_s_;
-  const double keep = tau > 0.0 ? std::exp(-std::max(dt_s, 0.0) / tau) : 0.0;
-  chi2_sum_ *= keep;
-  dof_sum_ *= keep;
   // The SDs' model is evaluated at the linearisation point, so v below is the code DD's
   // residual there. Every SD's code, also the ones the innovation gate will drop: those are the
   // evidence that the model is optimistic (the gate judges them against the float, which may itself
@@ -331,17 +323,31 @@ void CodeVarianceFactor::update(std::span<const SingleDifference> sd, double dt_
     chi2 += svv - sv * sv / gamma;
     n_dd += rows;
   }
+  double chi2_min = 0.0, dof = 0.0;
   if (n_dd > 3) {
     const Eigen::LDLT<Eigen::Matrix3d> ldlt(info);
     const Eigen::Vector3d dd = ldlt.vectorD();
     // Without three independent directions the least squares has no unique position, and no
     // chi^2 of known degrees of freedom (a street's strip of sky can leave one unseen).
     if (ldlt.info() == Eigen::Success && dd.minCoeff() > 1e-9 * dd.maxCoeff()) {
-      const double chi2_min = std::max(0.0, chi2 - u.dot(ldlt.solve(u)));
-      chi2_sum_ += chi2_min;
-      dof_sum_ += n_dd - 3;
+      chi2_min = std::max(0.0, chi2 - u.dot(ldlt.solve(u)));
+      dof = n_dd - 3;
     }
   }
+  add(chi2_min, dof, dt_s);
+}
+
+void CodeVarianceFactor::add(double chi2, double dof, double dt_s) {
+  // Exponential forgetting: the sums are a window of about code_variance_time_constant_s.
+  // Long enough that a handful of redundant DDs per epoch add up to tens of degrees of freedom
+  // (one epoch's chi^2 / 4 exceeds 2 one time in eleven with a correct model), short enough
+  // that entering a canyon shows within the window.
+  const double keep = tau_s_ > 0.0 ? std::exp(-std::max(dt_s, 0.0) / tau_s_) : 0.0;
+  chi2_sum_ *= keep;
+  dof_sum_ *= keep;
+  if (dof <= 0.0 || !std::isfinite(chi2)) return;
+  chi2_sum_ += chi2;
+  dof_sum_ += dof;
 }
 
 double scaled_success_rate(std::span<const double> conditional_variances, double f) {

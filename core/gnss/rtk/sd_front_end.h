@@ -120,6 +120,9 @@ class CodeVarianceFactor {
   void reset() { chi2_sum_ = dof_sum_ = 0.0; }
   // One epoch's SDs (their model at the linearisation point), dt_s after the previous one.
   void update(std::span<const SingleDifference> sd, double dt_s);
+  // One epoch's chi^2 and degrees of freedom computed elsewhere (the fusion window's, over the
+  // code it weighted), dt_s after the previous one; dof <= 0 only forgets.
+  void add(double chi2, double dof, double dt_s);
   double factor() const { return dof_sum_ > 0.0 ? chi2_sum_ / dof_sum_ : 0.0; }
   double dof() const { return dof_sum_; }
 
