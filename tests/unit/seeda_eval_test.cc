@@ -5,6 +5,7 @@
 #include <cmath>
 #include <string>
 
+#include "config/seeda_config.h"
 #include "tools/lib/lidar_aiding.h"
 #include "tools/lib/nlos_eval.h"
 
