@@ -34,6 +34,7 @@
 #include <string>
 #include <vector>
 
+#include "config/forward_camera.h"
 #include "config/seeda_config.h"
 #include "core/fusion/rtk_ig_stage.h"
 #include "core/gnss/ephemeris.h"
@@ -127,7 +128,7 @@ struct Inputs {
   NavData nav;
   std::vector<ImuSample> imu;
   std::vector<vision::FeatureFrame> frames;
-  sim::CameraCalibration cal;
+  CameraCalibration cal;
   Truth truth;
   Eigen::Isometry3d imu_to_body = Eigen::Isometry3d::Identity();
 };
@@ -153,7 +154,7 @@ bool load(const fs::path& dir, Inputs* in) {
   if (!feats) return fail(feats.error().message);
   if (!yaml) return fail(yaml.error().message);
   if (!truth) return fail(truth.error().message);
-  auto cal = sim::parse_camera_yaml(*yaml, "camera.yaml");
+  auto cal = parse_camera_yaml(*yaml, "camera.yaml");
   if (!cal) return fail(cal.error().message);
   if (!cal->has_body_T_cam) return fail("camera.yaml has no body_T_cam");
   FeatureCsvParser parser;
