@@ -549,15 +549,12 @@ void SlidingWindow::count_code_variance() {
       Eigen::Vector3d p, v;
       antenna_ecef<double>(e.link, k.state.pose.data(), k.state.motion.data(), link_.data(), &p,
                            &v);
-      // rtk::CodeVarianceFactor::update's least squares (Sherman-Morrison per block, the
+      // CodeVarianceFactor's least squares (rtk::DdCodeChi2: Sherman-Morrison per block, the
       // position taken out; the range with its Sagnac term, as the SDs' model), each signal's SD
       // variance divided by its weight. A gated signal
       // (kGatedWeight) is out of the fit and of the degrees of freedom; a gated reference leaves
       // its block's common term to the others (one row less).
-      Eigen::Matrix3d info = Eigen::Matrix3d::Zero();
-      Eigen::Vector3d u = Eigen::Vector3d::Zero();
-      double chi2 = 0.0;
-      int n_dd = 0;
+      rtk::DdCodeChi2 ls;
       for (std::size_t b = 0; b < e.code.size(); ++b) {
         const DdBlock& blk = e.code[b];
         const std::vector<double>& w = e.code_w[b];
@@ -566,10 +563,7 @@ void SlidingWindow::count_code_variance() {
         const double rr = geo::geometric_range<double>(blk.ref.sat_pos_ecef_m, p) + blk.ref.rest_m -
                           blk.ref.observed_m;
         const Eigen::Vector3d er = dr.normalized();
-        const double var_r = blk.ref.sigma_m * blk.ref.sigma_m / w[0];
-        Eigen::Matrix3d saa = Eigen::Matrix3d::Zero();
-        Eigen::Vector3d sav = Eigen::Vector3d::Zero(), sa = Eigen::Vector3d::Zero();
-        double svv = 0.0, sv = 0.0, sw = 0.0;
+        ls.begin_block(blk.ref.sigma_m * blk.ref.sigma_m / w[0]);
         int rows = 0;
         for (std::size_t i = 0; i < blk.sats.size(); ++i) {
           const DdSignal& x = blk.sats[i];
@@ -578,32 +572,14 @@ void SlidingWindow::count_code_variance() {
               (geo::geometric_range<double>(x.sat_pos_ecef_m, p) + x.rest_m - x.observed_m) - rr;
           const double wi = w[i + 1] / (x.sigma_m * x.sigma_m);
           if (!std::isfinite(vi) || !(wi > 0.0)) continue;
-          const Eigen::Vector3d a = er - d.normalized();
-          saa.noalias() += (wi * a) * a.transpose();
-          sav += (wi * vi) * a;
-          sa += wi * a;
-          svv += wi * vi * vi;
-          sv += wi * vi;
-          sw += wi;
+          ls.add_row(er - d.normalized(), vi, wi);
           rows += in_fit(w[i + 1]) ? 1 : 0;
         }
         if (!in_fit(w[0])) rows = std::max(0, rows - 1);
-        if (!(var_r > 0.0) || !std::isfinite(var_r) || sw <= 0.0) continue;
-        const double gamma = 1.0 / var_r + sw;
-        info.noalias() += saa - sa * sa.transpose() / gamma;
-        u += sav - sa * (sv / gamma);
-        chi2 += svv - sv * sv / gamma;
-        n_dd += rows;
+        ls.end_block(rows);
       }
       double chi2_min = 0.0, dof = 0.0;
-      if (n_dd > 3) {
-        const Eigen::LDLT<Eigen::Matrix3d> ldlt(info);
-        const Eigen::Vector3d dd = ldlt.vectorD();
-        if (ldlt.info() == Eigen::Success && dd.minCoeff() > 1e-9 * dd.maxCoeff()) {
-          chi2_min = std::max(0.0, chi2 - u.dot(ldlt.solve(u)));
-          dof = n_dd - 3;
-        }
-      }
+      ls.result(&chi2_min, &dof);
       code_variance_.add(chi2_min, dof, e.dt_s);
     }
   }

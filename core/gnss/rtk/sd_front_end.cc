@@ -277,28 +277,59 @@ int SdFrontEnd::track(GnssTime t_rover, GnssTime t_base) {
   return slips;
 }
 
+void DdCodeChi2::begin_block(double var_ref_m2) {
+  var_ref_ = var_ref_m2;
+  saa_.setZero();
+  sav_.setZero();
+  sa_.setZero();
+  svv_ = sv_ = sw_ = 0.0;
+}
+
+void DdCodeChi2::add_row(const Eigen::Vector3d& a, double v_m, double weight) {
+  saa_.noalias() += (weight * a) * a.transpose();
+  sav_ += (weight * v_m) * a;
+  sa_ += weight * a;
+  svv_ += weight * v_m * v_m;
+  sv_ += weight * v_m;
+  sw_ += weight;
+}
+
+void DdCodeChi2::end_block(int dof_rows) {
+  if (!(var_ref_ > 0.0) || !std::isfinite(var_ref_) || !(sw_ > 0.0)) return;
+  const double gamma = 1.0 / var_ref_ + sw_;
+  info_.noalias() += saa_ - sa_ * sa_.transpose() / gamma;
+  u_ += sav_ - sa_ * (sv_ / gamma);
+  chi2_ += svv_ - sv_ * sv_ / gamma;
+  n_dd_ += dof_rows;
+}
+
+void DdCodeChi2::result(double* chi2_min, double* dof) const {
+  *chi2_min = 0.0;
+  *dof = 0.0;
+  if (n_dd_ <= 3) return;
+  const Eigen::LDLT<Eigen::Matrix3d> ldlt(info_);
+  const Eigen::Vector3d dd = ldlt.vectorD();
+  if (ldlt.info() == Eigen::Success && dd.minCoeff() > 1e-9 * dd.maxCoeff()) {
+    *chi2_min = std::max(0.0, chi2_ - u_.dot(ldlt.solve(u_)));
+    *dof = n_dd_ - 3;
+  }
+}
+
 void CodeVarianceFactor::update(std::span<const SingleDifference> sd, double dt_s) {
   // The SDs' model is evaluated at the linearisation point, so v below is the code DD's
   // residual there. Every SD's code, also the ones the innovation gate will drop: those are the
   // evidence that the model is optimistic (the gate judges them against the float, which may itself
-  // be off). The code-only DD least squares per (group, slot, band) block, against each block's
-  // highest satellite: with R = diag(s_i) + s_r 1 1^T, Sherman-Morrison gives the block's
-  // information N = A^T R^-1 A, u = A^T R^-1 v and v^T R^-1 v in O(rows) (as code_update), and
-  // chi^2_min = v^T R^-1 v - u^T N^-1 u is the chi^2 at the least-squares position.
+  // be off). The code-only DD least squares (DdCodeChi2) per (group, slot, band) block, against
+  // each block's highest satellite.
   const References refs = select_references(sd);
-  Eigen::Matrix3d info = Eigen::Matrix3d::Zero();
-  Eigen::Vector3d u = Eigen::Vector3d::Zero();
-  double chi2 = 0.0;
-  int n_dd = 0;
+  DdCodeChi2 ls;
   const int n_sd = static_cast<int>(sd.size());
   for (int ref = 0; ref < n_sd; ++ref) {
     const SingleDifference& sr = sd[ref];
     if (sr.band < 0 || sr.band >= kMaxBands || refs.code[sr.group][sr.slot][sr.band] != ref)
       continue;
     if (!(sr.var_code_m2 > 0.0) || !std::isfinite(sr.var_code_m2)) continue;
-    Eigen::Matrix3d saa = Eigen::Matrix3d::Zero();
-    Eigen::Vector3d sav = Eigen::Vector3d::Zero(), sa = Eigen::Vector3d::Zero();
-    double svv = 0.0, sv = 0.0, sw = 0.0;
+    ls.begin_block(sr.var_code_m2);
     int rows = 0;
     for (int i = 0; i < n_sd; ++i) {
       const SingleDifference& si = sd[i];
@@ -306,34 +337,14 @@ void CodeVarianceFactor::update(std::span<const SingleDifference> sd, double dt_
       if (!(si.var_code_m2 > 0.0) || !std::isfinite(si.var_code_m2)) continue;
       const double v = (si.code_m - sr.code_m) - (si.model_m - sr.model_m);
       if (!std::isfinite(v)) continue;
-      const double w = 1.0 / si.var_code_m2;
       const Eigen::Vector3d a(sr.los[0] - si.los[0], sr.los[1] - si.los[1], sr.los[2] - si.los[2]);
-      saa.noalias() += (w * a) * a.transpose();
-      sav += (w * v) * a;
-      sa += w * a;
-      svv += w * v * v;
-      sv += w * v;
-      sw += w;
+      ls.add_row(a, v, 1.0 / si.var_code_m2);
       ++rows;
     }
-    if (rows == 0) continue;
-    const double gamma = 1.0 / sr.var_code_m2 + sw;
-    info.noalias() += saa - sa * sa.transpose() / gamma;
-    u += sav - sa * (sv / gamma);
-    chi2 += svv - sv * sv / gamma;
-    n_dd += rows;
+    ls.end_block(rows);
   }
   double chi2_min = 0.0, dof = 0.0;
-  if (n_dd > 3) {
-    const Eigen::LDLT<Eigen::Matrix3d> ldlt(info);
-    const Eigen::Vector3d dd = ldlt.vectorD();
-    // Without three independent directions the least squares has no unique position, and no
-    // chi^2 of known degrees of freedom (a street's strip of sky can leave one unseen).
-    if (ldlt.info() == Eigen::Success && dd.minCoeff() > 1e-9 * dd.maxCoeff()) {
-      chi2_min = std::max(0.0, chi2 - u.dot(ldlt.solve(u)));
-      dof = n_dd - 3;
-    }
-  }
+  ls.result(&chi2_min, &dof);
   add(chi2_min, dof, dt_s);
 }
 

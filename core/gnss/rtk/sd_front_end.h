@@ -109,6 +109,33 @@ class SdFrontEnd {
   std::array<int, kMaxSatIndex> base_index_{};
 };
 
+// The code-only DD least squares behind CodeVarianceFactor, block by block (one reference per
+// (group, slot, band)): with R = diag(s_i) + s_r 1 1^T, Sherman-Morrison gives each block's
+// information N = A^T R^-1 A, u = A^T R^-1 v and v^T R^-1 v in O(rows), and chi^2_min = v^T R^-1 v
+// - u^T N^-1 u is the chi^2 at the least-squares position. Rows: a = los_ref - los_i, v the DD
+// residual, weight 1 / (SD variance).
+class DdCodeChi2 {
+ public:
+  void begin_block(double var_ref_m2);
+  void add_row(const Eigen::Vector3d& a, double v_m, double weight);
+  // Closes the block; `dof_rows` of its rows count as degrees of freedom. A block without a
+  // positive reference variance or any weight adds nothing.
+  void end_block(int dof_rows);
+  // chi^2 at the least-squares position and its degrees of freedom; (0, 0) without three
+  // independent directions (a street's strip of sky can leave one unseen) or with <= 3 rows.
+  void result(double* chi2_min, double* dof) const;
+
+ private:
+  Eigen::Matrix3d info_ = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d u_ = Eigen::Vector3d::Zero();
+  double chi2_ = 0.0;
+  int n_dd_ = 0;
+  double var_ref_ = 0.0;
+  Eigen::Matrix3d saa_ = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d sav_ = Eigen::Vector3d::Zero(), sa_ = Eigen::Vector3d::Zero();
+  double svv_ = 0.0, sv_ = 0.0, sw_ = 0.0;
+};
+
 // The code's a-posteriori variance factor (RtkStage's wrong-fix protection, rtk_stage.h): the
 // chi^2 per degree of freedom of each epoch's code-only DD least squares over every SD,
 // accumulated with exponential forgetting (time constant tau_s; 0 = this epoch alone). A factor
